@@ -1,0 +1,50 @@
+//! Library errors, typed by layer. Every message is one line that names the file, the key
+//! and the value where they are known. `is_input` separates bad input (exit 2) from
+//! everything else (exit 1).
+
+use std::path::PathBuf;
+
+#[derive(Debug, thiserror::Error)]
+pub enum Error {
+    /// A scan file could not be read.
+    #[error("{path}: cannot read: {source}")]
+    Read { path: PathBuf, source: std::io::Error },
+    /// TOML syntax or schema error, with the line where the parser knows it.
+    #[error("{path}{line}: {message}", line = line.map(|l| format!(":{l}")).unwrap_or_default())]
+    Parse { path: PathBuf, line: Option<usize>, message: String },
+    /// A value that parsed but is not valid (names key and value).
+    #[error("{path}: {message}")]
+    Invalid { path: PathBuf, message: String },
+    /// A bad command-line argument (`--set`, `--start`, `--objective`, …).
+    #[error("{arg}: {message}")]
+    Argument { arg: String, message: String },
+    /// A grid that the host or device cannot hold.
+    #[error("{0}")]
+    TooLarge(String),
+    /// No GPU adapter where one was required.
+    #[error("{0}")]
+    NoAdapter(String),
+    /// A GPU failure while running (device lost, out of memory, validation).
+    #[error("GPU error: {0}")]
+    Gpu(String),
+    /// Writing outputs failed.
+    #[error("{path}: cannot write: {source}")]
+    Write { path: PathBuf, source: std::io::Error },
+}
+
+impl Error {
+    /// Bad input: exit code 2.
+    pub fn is_input(&self) -> bool {
+        matches!(
+            self,
+            Error::Read { .. }
+                | Error::Parse { .. }
+                | Error::Invalid { .. }
+                | Error::Argument { .. }
+                | Error::TooLarge(_)
+                | Error::NoAdapter(_)
+        )
+    }
+}
+
+pub type Result<T> = std::result::Result<T, Error>;

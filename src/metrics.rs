@@ -1,0 +1,217 @@
+//! Performance indexes of one run (SPEC §4) and their names (SPEC §9 keys).
+//!
+//! A metric is addressed by a [`MetricId`] resolved once from its name when a scan is
+//! validated; evaluation never looks names up. "Not reached" is `None`, never a number;
+//! objectives turn it into a documented finite penalty ([`Metrics::penalised`]).
+
+use crate::model::{Config, TopSpeedLimit, steady_top_speed};
+use crate::sim::{MAX_DISTANCE_TARGETS, MAX_SPEED_TARGETS, Outcome, SimSettings};
+
+/// Seconds of penalty per m/s by which a speed target was missed.
+pub const PENALTY_S_PER_M_S: f64 = 10.0;
+/// Seconds of penalty per metre by which a distance target was missed.
+pub const PENALTY_S_PER_M: f64 = 0.1;
+
+/// Which quantity a metric name refers to.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
+pub enum MetricId {
+    /// Time to speed target j [s] (j = 0: `t100_s`).
+    SpeedTime(usize),
+    /// Time to distance target j [s] (j = 0: `t_quarter_s`).
+    DistanceTime(usize),
+    /// Speed at distance target j [m/s] (j = 0: `v_quarter_m_s`).
+    DistanceSpeed(usize),
+    /// Steady top speed [m/s].
+    Vmax,
+    /// Speed at `t_end` [m/s].
+    VEnd,
+    /// Distance at `t_end` [m].
+    SEnd,
+    /// Highest speed reached [m/s].
+    VPeak,
+    /// Speed cap `w_max d_w/(2i)` [m/s].
+    VCap,
+    PN,
+    M1,
+    M2,
+    M3,
+    MTotal,
+    MaxTorque,
+    GearRatio,
+    FrictionTorque,
+}
+
+impl MetricId {
+    /// Whether the metric needs the run to go on to `t_end`.
+    pub fn needs_full_run(self) -> bool {
+        matches!(self, MetricId::VEnd | MetricId::SEnd | MetricId::VPeak)
+    }
+
+    /// Whether the metric comes from the time integration (vs derived from the config).
+    pub fn is_event(self) -> bool {
+        matches!(self, MetricId::SpeedTime(_) | MetricId::DistanceTime(_) | MetricId::DistanceSpeed(_))
+    }
+}
+
+/// Names for every metric of a scan, in output order.
+#[derive(Debug, Clone, PartialEq)]
+pub struct MetricNames {
+    pub entries: Vec<(String, MetricId, &'static str)>,
+}
+
+impl MetricNames {
+    /// Standard names plus the scan's extra targets: `speed_names[j]` names speed target
+    /// j+1, `distance_names[j]` (time, speed) distance target j+1.
+    pub fn new(speed_names: &[String], distance_names: &[(String, Option<String>)]) -> Self {
+        let mut e: Vec<(String, MetricId, &'static str)> = vec![
+            ("t100_s".into(), MetricId::SpeedTime(0), "0-100 km/h time t100 [s]"),
+            ("t_quarter_s".into(), MetricId::DistanceTime(0), "quarter-mile time [s]"),
+            ("v_quarter_m_s".into(), MetricId::DistanceSpeed(0), "quarter-mile speed [m/s]"),
+        ];
+        for (j, n) in speed_names.iter().enumerate() {
+            e.push((n.clone(), MetricId::SpeedTime(j + 1), "time to speed target [s]"));
+        }
+        for (j, (t, v)) in distance_names.iter().enumerate() {
+            e.push((t.clone(), MetricId::DistanceTime(j + 1), "time to distance target [s]"));
+            if let Some(v) = v {
+                e.push((v.clone(), MetricId::DistanceSpeed(j + 1), "speed at distance target [m/s]"));
+            }
+        }
+        let rest: [(&str, MetricId, &'static str); 12] = [
+            ("vmax_m_s", MetricId::Vmax, "top speed vmax [m/s]"),
+            ("v_end_m_s", MetricId::VEnd, "speed at t_end [m/s]"),
+            ("s_end_m", MetricId::SEnd, "distance at t_end [m]"),
+            ("v_peak_m_s", MetricId::VPeak, "peak speed [m/s]"),
+            ("v_cap_m_s", MetricId::VCap, "speed cap [m/s]"),
+            ("p_n_w", MetricId::PN, "rated power P_N [W]"),
+            ("m1_kg", MetricId::M1, "rotor mass m1 [kg]"),
+            ("m2_kg", MetricId::M2, "body mass m2 [kg]"),
+            ("m3_kg", MetricId::M3, "rotating mass m3 [kg]"),
+            ("m_total_kg", MetricId::MTotal, "total mass m [kg]"),
+            ("max_torque_nm", MetricId::MaxTorque, "peak torque M_max [Nm]"),
+            ("friction_torque_nm", MetricId::FrictionTorque, "friction torque M_mu [Nm]"),
+        ];
+        e.extend(rest.iter().map(|(n, id, l)| (n.to_string(), *id, *l)));
+        e.push(("gear_ratio".into(), MetricId::GearRatio, "gear ratio i [-]"));
+        MetricNames { entries: e }
+    }
+
+    pub fn find(&self, name: &str) -> Option<MetricId> {
+        self.entries.iter().find(|e| e.0 == name).map(|e| e.1)
+    }
+
+    pub fn name_of(&self, id: MetricId) -> &str {
+        self.entries.iter().find(|e| e.1 == id).map(|e| e.0.as_str()).unwrap_or("?")
+    }
+
+    pub fn label_of(&self, id: MetricId) -> &'static str {
+        self.entries.iter().find(|e| e.1 == id).map(|e| e.2).unwrap_or("?")
+    }
+
+    pub fn names(&self) -> Vec<&str> {
+        self.entries.iter().map(|e| e.0.as_str()).collect()
+    }
+}
+
+/// All metrics of one configuration.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Metrics {
+    pub speed_time_s: [Option<f64>; MAX_SPEED_TARGETS],
+    pub distance_time_s: [Option<f64>; MAX_DISTANCE_TARGETS],
+    pub distance_speed_m_s: [Option<f64>; MAX_DISTANCE_TARGETS],
+    pub vmax_m_s: f64,
+    pub vmax_limited_by: TopSpeedLimit,
+    pub v_end_m_s: f64,
+    pub s_end_m: f64,
+    pub v_peak_m_s: f64,
+    pub v_cap_m_s: f64,
+    pub p_n_w: f64,
+    pub m1_kg: f64,
+    pub m2_kg: f64,
+    pub m3_kg: f64,
+    pub m_total_kg: f64,
+    pub max_torque_nm: f64,
+    pub friction_torque_nm: f64,
+    pub gear_ratio: f64,
+}
+
+impl Metrics {
+    /// Combine a run's outcome with the configuration's derived quantities.
+    pub fn new(cfg: &Config, out: &Outcome) -> Self {
+        let (vmax, lim) = steady_top_speed(cfg);
+        Self::with_top_speed(cfg, out, vmax, lim)
+    }
+
+    /// As [`Metrics::new`] with a precomputed top speed.
+    pub fn with_top_speed(cfg: &Config, out: &Outcome, vmax_m_s: f64, lim: TopSpeedLimit) -> Self {
+        let mut dt = [None; MAX_DISTANCE_TARGETS];
+        let mut dv = [None; MAX_DISTANCE_TARGETS];
+        for j in 0..MAX_DISTANCE_TARGETS {
+            dt[j] = out.distance_event[j].map(|e| e.0);
+            dv[j] = out.distance_event[j].map(|e| e.1);
+        }
+        Metrics {
+            speed_time_s: out.speed_event_s,
+            distance_time_s: dt,
+            distance_speed_m_s: dv,
+            vmax_m_s,
+            vmax_limited_by: lim,
+            v_end_m_s: out.v_end_m_s,
+            s_end_m: out.s_end_m,
+            v_peak_m_s: out.v_peak_m_s,
+            v_cap_m_s: cfg.speed_cap_m_s(),
+            p_n_w: cfg.p_n_w,
+            m1_kg: cfg.m1_kg,
+            m2_kg: cfg.m2_kg,
+            m3_kg: cfg.m3_kg,
+            m_total_kg: cfg.m_total_kg,
+            max_torque_nm: cfg.curve.peak_torque_nm(),
+            friction_torque_nm: cfg.friction_torque_nm,
+            gear_ratio: cfg.gear_ratio,
+        }
+    }
+
+    /// The value, or `None` where an event was not reached.
+    pub fn value(&self, id: MetricId) -> Option<f64> {
+        match id {
+            MetricId::SpeedTime(j) => self.speed_time_s[j],
+            MetricId::DistanceTime(j) => self.distance_time_s[j],
+            MetricId::DistanceSpeed(j) => self.distance_speed_m_s[j],
+            MetricId::Vmax => Some(self.vmax_m_s),
+            MetricId::VEnd => Some(self.v_end_m_s),
+            MetricId::SEnd => Some(self.s_end_m),
+            MetricId::VPeak => Some(self.v_peak_m_s),
+            MetricId::VCap => Some(self.v_cap_m_s),
+            MetricId::PN => Some(self.p_n_w),
+            MetricId::M1 => Some(self.m1_kg),
+            MetricId::M2 => Some(self.m2_kg),
+            MetricId::M3 => Some(self.m3_kg),
+            MetricId::MTotal => Some(self.m_total_kg),
+            MetricId::MaxTorque => Some(self.max_torque_nm),
+            MetricId::FrictionTorque => Some(self.friction_torque_nm),
+            MetricId::GearRatio => Some(self.gear_ratio),
+        }
+    }
+
+    /// The value with the documented penalty for events not reached: a missed speed target
+    /// counts as `t_end + 10 s per m/s` between the target and the peak speed; a missed
+    /// distance `t_end + 0.1 s per m` short of it; the speed at a missed distance is the
+    /// speed at `t_end`. Finite, and growing with the shortfall, so Nelder–Mead is steered
+    /// back towards designs that reach it.
+    pub fn penalised(&self, id: MetricId, settings: &SimSettings) -> f64 {
+        if let Some(x) = self.value(id) {
+            return x;
+        }
+        match id {
+            MetricId::SpeedTime(j) => {
+                let miss = (settings.speed_targets_m_s[j] - self.v_peak_m_s).max(0.0);
+                settings.t_end_s + PENALTY_S_PER_M_S * miss
+            }
+            MetricId::DistanceTime(j) => {
+                let miss = (settings.distance_targets_m[j] - self.s_end_m).max(0.0);
+                settings.t_end_s + PENALTY_S_PER_M * miss
+            }
+            _ => self.v_end_m_s,
+        }
+    }
+}

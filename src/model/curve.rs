@@ -1,0 +1,231 @@
+//! Full-throttle torque–speed envelopes `M_e(w)` of the motor (SPEC §2).
+//!
+//! The two analytic families (two-zone PMSM, three-zone induction) are both written as one
+//! three-zone curve — constant torque to `w_1`, constant power `P = M_max w_1` to `w_2`,
+//! `M = P w_2 / w²` to `w_max`, zero above — so the CPU lockstep and the WGSL kernel need a
+//! single branch-free formula: `M = min(M_max, P/w, P w_2/w²)` for `0 < w ≤ w_max`. A PMSM is
+//! the case `w_2 = w_max`. A measured curve is a [`TorqueTable`].
+
+use std::sync::Arc;
+
+/// Three-zone analytic envelope (PMSM: `constant_power_end_rad_s == max_speed_rad_s`).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct ZoneCurve {
+    pub max_torque_nm: f64,
+    /// End of the constant-torque zone, `w_N` (PMSM) or `w_1` (induction) [rad/s].
+    pub base_speed_rad_s: f64,
+    /// End of the constant-power zone, `w_2` [rad/s].
+    pub constant_power_end_rad_s: f64,
+    /// Speed limit of the motor [rad/s]; torque is zero above.
+    pub max_speed_rad_s: f64,
+}
+
+impl ZoneCurve {
+    /// Corner power `P_N = M_max · w_N` [W].
+    pub fn power_w(&self) -> f64 {
+        self.max_torque_nm * self.base_speed_rad_s
+    }
+
+    /// Torque at motor speed `w` (w ≥ 0).
+    #[inline(always)]
+    pub fn torque_nm(&self, w_rad_s: f64) -> f64 {
+        zone_torque(
+            self.max_torque_nm,
+            self.power_w(),
+            self.power_w() * self.constant_power_end_rad_s,
+            self.max_speed_rad_s,
+            w_rad_s,
+        )
+    }
+}
+
+/// The branch-free three-zone formula shared by every analytic curve: `p_w` is the constant
+/// power, `p_w2` is `P · w_2`. One division. Mirrored line by line in `shaders/scan.wgsl`.
+#[inline(always)]
+pub fn zone_torque(max_torque_nm: f64, p_w: f64, p_w2: f64, max_speed_rad_s: f64, w: f64) -> f64 {
+    let inv_w = 1.0 / w.max(1e-6);
+    let m = max_torque_nm.min(p_w * inv_w).min(p_w2 * inv_w * inv_w);
+    if w <= max_speed_rad_s { m } else { 0.0 }
+}
+
+/// A measured curve: points `(w [rad/s], M [Nm])`, linear between points, zero above the last
+/// point, constant at the first point's torque below it.
+#[derive(Debug, Clone, PartialEq)]
+pub struct TorqueTable {
+    pub speeds_rad_s: Vec<f64>,
+    pub torques_nm: Vec<f64>,
+}
+
+impl TorqueTable {
+    /// Build and check a table: at least two points, speeds strictly increasing from ≥ 0,
+    /// torques finite and ≥ 0. The message names the offending point.
+    pub fn new(points: &[(f64, f64)]) -> Result<Self, String> {
+        if points.len() < 2 {
+            return Err(format!("a torque table needs at least 2 points, got {}", points.len()));
+        }
+        for (k, &(w, m)) in points.iter().enumerate() {
+            if !w.is_finite() || w < 0.0 {
+                return Err(format!("point {k}: speed {w} rad/s must be finite and >= 0"));
+            }
+            if !m.is_finite() || m < 0.0 {
+                return Err(format!("point {k}: torque {m} Nm must be finite and >= 0"));
+            }
+            if k > 0 && w <= points[k - 1].0 {
+                return Err(format!("point {k}: speeds must increase strictly ({} then {w} rad/s)", points[k - 1].0));
+            }
+        }
+        Ok(Self {
+            speeds_rad_s: points.iter().map(|p| p.0).collect(),
+            torques_nm: points.iter().map(|p| p.1).collect(),
+        })
+    }
+
+    pub fn peak_torque_nm(&self) -> f64 {
+        self.torques_nm.iter().cloned().fold(0.0, f64::max)
+    }
+
+    pub fn max_speed_rad_s(&self) -> f64 {
+        *self.speeds_rad_s.last().expect("table has >= 2 points")
+    }
+
+    /// Peak power of the curve over its points' segments [W] (evaluated at the points, where
+    /// a piecewise-linear torque curve's power can peak only at a point or inside a segment;
+    /// segments are sampled finely).
+    pub fn peak_power_w(&self) -> f64 {
+        let mut best: f64 = 0.0;
+        for k in 0..self.speeds_rad_s.len() - 1 {
+            for j in 0..=16 {
+                let w = self.speeds_rad_s[k] + (self.speeds_rad_s[k + 1] - self.speeds_rad_s[k]) * j as f64 / 16.0;
+                best = best.max(w * self.torque_nm(w));
+            }
+        }
+        best
+    }
+
+    /// Unscaled torque at `w`.
+    pub fn torque_nm(&self, w: f64) -> f64 {
+        let ws = &self.speeds_rad_s;
+        let ms = &self.torques_nm;
+        if w <= ws[0] {
+            return ms[0];
+        }
+        if w > ws[ws.len() - 1] {
+            return 0.0;
+        }
+        // Tables are short; a linear search is as fast as a binary one and mirrors the shader.
+        let mut k = 1;
+        while ws[k] < w {
+            k += 1;
+        }
+        let f = (w - ws[k - 1]) / (ws[k] - ws[k - 1]);
+        ms[k - 1] + f * (ms[k] - ms[k - 1])
+    }
+}
+
+/// A resolved envelope.
+#[derive(Debug, Clone, PartialEq)]
+pub enum Curve {
+    Zones(ZoneCurve),
+    /// A table scaled by `scale` (torque multiplied; speeds unchanged).
+    Table {
+        table: Arc<TorqueTable>,
+        scale: f64,
+    },
+}
+
+impl Curve {
+    #[inline]
+    pub fn torque_nm(&self, w_rad_s: f64) -> f64 {
+        match self {
+            Curve::Zones(z) => z.torque_nm(w_rad_s),
+            Curve::Table { table, scale } => scale * table.torque_nm(w_rad_s),
+        }
+    }
+
+    pub fn max_speed_rad_s(&self) -> f64 {
+        match self {
+            Curve::Zones(z) => z.max_speed_rad_s,
+            Curve::Table { table, .. } => table.max_speed_rad_s(),
+        }
+    }
+
+    pub fn peak_torque_nm(&self) -> f64 {
+        match self {
+            Curve::Zones(z) => z.max_torque_nm,
+            Curve::Table { table, scale } => scale * table.peak_torque_nm(),
+        }
+    }
+
+    /// Rated (corner) power `P_N` [W]: `M_max w_N` for analytic curves, the peak power of a
+    /// table.
+    pub fn power_w(&self) -> f64 {
+        match self {
+            Curve::Zones(z) => z.power_w(),
+            Curve::Table { table, scale } => scale * table.peak_power_w(),
+        }
+    }
+
+    /// Whether the envelope can only fall with speed (then net force is monotone and the
+    /// steady top speed has a single root).
+    pub fn is_non_increasing(&self) -> bool {
+        match self {
+            Curve::Zones(_) => true,
+            Curve::Table { table, .. } => table.torques_nm.windows(2).all(|p| p[1] <= p[0]),
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn pmsm() -> ZoneCurve {
+        ZoneCurve {
+            max_torque_nm: 300.0,
+            base_speed_rad_s: 400.0,
+            constant_power_end_rad_s: 1200.0,
+            max_speed_rad_s: 1200.0,
+        }
+    }
+
+    #[test]
+    fn pmsm_two_zones() {
+        let c = pmsm();
+        assert_eq!(c.torque_nm(0.0), 300.0);
+        assert_eq!(c.torque_nm(399.0), 300.0);
+        assert_eq!(c.torque_nm(400.0), 300.0);
+        assert!((c.torque_nm(800.0) - 150.0).abs() < 1e-12);
+        assert!((c.torque_nm(1200.0) - 100.0).abs() < 1e-12);
+        assert_eq!(c.torque_nm(1200.1), 0.0);
+    }
+
+    #[test]
+    fn induction_three_zones() {
+        let c = ZoneCurve {
+            max_torque_nm: 600.0,
+            base_speed_rad_s: 511.666_666_666_666_7,
+            constant_power_end_rad_s: 1028.0,
+            max_speed_rad_s: 1658.0,
+        };
+        let p = 307_000.0;
+        assert!((c.power_w() - p).abs() < 1e-6);
+        assert_eq!(c.torque_nm(300.0), 600.0);
+        assert!((c.torque_nm(800.0) - p / 800.0).abs() < 1e-9);
+        assert!((c.torque_nm(1028.0) - p / 1028.0).abs() < 1e-9);
+        assert!((c.torque_nm(1400.0) - p * 1028.0 / (1400.0 * 1400.0)).abs() < 1e-9);
+        assert_eq!(c.torque_nm(1700.0), 0.0);
+    }
+
+    #[test]
+    fn table_interpolates_and_scales() {
+        let t = Arc::new(TorqueTable::new(&[(0.0, 200.0), (100.0, 200.0), (300.0, 100.0)]).unwrap());
+        let c = Curve::Table { table: t.clone(), scale: 2.0 };
+        assert_eq!(c.torque_nm(50.0), 400.0);
+        assert!((c.torque_nm(200.0) - 300.0).abs() < 1e-12);
+        assert_eq!(c.torque_nm(301.0), 0.0);
+        assert_eq!(c.peak_torque_nm(), 400.0);
+        assert!(TorqueTable::new(&[(0.0, 1.0), (0.0, 2.0)]).is_err());
+        assert!(TorqueTable::new(&[(0.0, 1.0)]).is_err());
+        assert!(TorqueTable::new(&[(0.0, f64::NAN), (1.0, 2.0)]).is_err());
+    }
+}

@@ -1,0 +1,138 @@
+//! The right-hand side of the equation of motion (paper eq. 5), as per-configuration
+//! constants ([`Coeffs`]) and one pure, branch-free function of speed ([`Coeffs::accel`]).
+//!
+//! `m dv/dt = F_T − (F_D + F_r + F_g)`, with `F_T = (M_e(w) − M_mu sign(w)) · 2i/d_w` clipped
+//! to the tyre limit when that option is on. The WGSL kernel (`shaders/scan.wgsl`) and the
+//! CPU lockstep (`sim::cpu`) mirror [`accel_zones`] line by line; the motor-frame form
+//! (eq. 13) is [`Coeffs::motor_frame_dw_dt`], kept for the test that both frames agree.
+
+use super::{Config, Curve, DriveAxle};
+
+/// A traction limit that never binds (used when the option is off).
+pub const NO_TRACTION_LIMIT_N: f64 = 1e30;
+
+/// Per-configuration constants of the body-frame dynamics, SI.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Coeffs {
+    /// `k = 2 i / d_w` [rad/m].
+    pub speed_factor: f64,
+    pub max_torque_nm: f64,
+    /// Constant power of zone 2, `P = M_max w_1` [W] (analytic curves).
+    pub power_w: f64,
+    /// `P · w_2` [W·rad/s] (analytic curves).
+    pub power_w2: f64,
+    pub max_speed_rad_s: f64,
+    /// Friction torque seen as a force on the body, `M_mu · k` [N].
+    pub friction_force_n: f64,
+    /// Speed-independent resistance `f0 m2 g + m2 g sin(alpha)` [N].
+    pub resist0_n: f64,
+    /// Rolling resistance per m/s, `f0 m2 g · 3.6/161` [N·s/m].
+    pub resist1_n_s_m: f64,
+    /// `½ rho Cd A` [kg/m].
+    pub drag_kg_m: f64,
+    pub wind_speed_m_s: f64,
+    /// `1/m` [1/kg].
+    pub inv_mass_1_kg: f64,
+    /// Speed cap `w_max / k` [m/s].
+    pub v_cap_m_s: f64,
+    /// Traction limit `F ≤ a − b·R` as a function of the resistance `R` (SPEC §8, with the
+    /// load transfer solved in closed form); `a` = [`NO_TRACTION_LIMIT_N`], `b` = 0 when off.
+    pub traction_a_n: f64,
+    pub traction_b: f64,
+}
+
+impl Coeffs {
+    pub fn new(cfg: &Config) -> Self {
+        let k = cfg.speed_factor();
+        let g = cfg.gravity_m_s2;
+        let m2 = cfg.m2_kg;
+        let m = cfg.m_total_kg;
+        let (max_torque_nm, power_w, power_w2, max_speed_rad_s) = match &cfg.curve {
+            Curve::Zones(z) => {
+                (z.max_torque_nm, z.power_w(), z.power_w() * z.constant_power_end_rad_s, z.max_speed_rad_s)
+            }
+            Curve::Table { .. } => (0.0, 0.0, 0.0, cfg.curve.max_speed_rad_s()),
+        };
+        // Load transfer: N = m2 g x + s m2 h a / L with a = (F − R)/m and s = +1 (rear drive)
+        // or −1 (front). Setting F = mu N and solving for F gives F = (A − B R) with
+        // A = mu m2 g x / (1 − s mu m2 h/(L m)) and B = s mu m2 h/(L m) / (1 − s mu m2 h/(L m)).
+        let (traction_a_n, traction_b) = match cfg.traction {
+            None => (NO_TRACTION_LIMIT_N, 0.0),
+            Some(t) => {
+                let s = match t.drive {
+                    DriveAxle::Rear => 1.0,
+                    DriveAxle::Front => -1.0,
+                };
+                let q = s * t.friction_coefficient * m2 * t.cg_height_m / (t.wheelbase_m * m);
+                let a = t.friction_coefficient * m2 * g * t.static_drive_axle_fraction / (1.0 - q);
+                (a, q / (1.0 - q))
+            }
+        };
+        let f0m2g = cfg.rolling_coefficient * m2 * g;
+        Coeffs {
+            speed_factor: k,
+            max_torque_nm,
+            power_w,
+            power_w2,
+            max_speed_rad_s,
+            friction_force_n: cfg.friction_torque_nm * k,
+            resist0_n: f0m2g + m2 * g * cfg.grade_rad.sin(),
+            resist1_n_s_m: f0m2g * 3.6 / 161.0,
+            drag_kg_m: 0.5 * cfg.air_density_kg_m3 * cfg.drag_coefficient * cfg.frontal_area_m2,
+            wind_speed_m_s: cfg.wind_speed_m_s,
+            inv_mass_1_kg: 1.0 / m,
+            v_cap_m_s: max_speed_rad_s / k,
+            traction_a_n,
+            traction_b,
+        }
+    }
+
+    /// Resistance `F_D + F_r + F_g` [N] at body speed `v`.
+    #[inline(always)]
+    pub fn resistance_n(&self, v: f64) -> f64 {
+        let rel = v - self.wind_speed_m_s;
+        self.resist0_n + self.resist1_n_s_m * v + self.drag_kg_m * rel * rel.abs()
+    }
+
+    /// Tractive force from a motor torque `m_e` at body speed `v`, friction and tyre limit
+    /// applied, given the resistance `res` [N].
+    #[inline(always)]
+    pub fn traction_n(&self, m_e: f64, v: f64, res: f64) -> f64 {
+        let fric = if v > 0.0 { self.friction_force_n } else { 0.0 };
+        (m_e * self.speed_factor - fric).min(self.traction_a_n - self.traction_b * res)
+    }
+
+    /// Net force [N] at speed `v` for any curve (the table is evaluated through `cfg`).
+    pub fn net_force_n(&self, cfg: &Config, v: f64) -> f64 {
+        let res = self.resistance_n(v);
+        self.traction_n(cfg.curve.torque_nm(self.speed_factor * v), v, res) - res
+    }
+
+    /// Acceleration [m/s²] for an analytic (zone) curve: the hot-loop function.
+    #[inline(always)]
+    pub fn accel(&self, v: f64) -> f64 {
+        accel_zones(self, v)
+    }
+
+    /// Motor-frame form (eq. 13): `dw/dt = (M_e − M_m) / J`, with
+    /// `J = J1 + (m2 + m3) d_w²/(4 i²)` and `M_m = M_mu sign(w) + R d_w/(2i)`.
+    pub fn motor_frame_dw_dt(cfg: &Config, w: f64) -> f64 {
+        let k = cfg.speed_factor();
+        let v = w / k;
+        let j = cfg.rotor_inertia_kg_m2 + (cfg.m2_kg + cfg.m3_kg) / (k * k);
+        let c = Coeffs::new(cfg);
+        let sign = if w > 0.0 { 1.0 } else { 0.0 };
+        let load = cfg.friction_torque_nm * sign + c.resistance_n(v) / k;
+        (cfg.curve.torque_nm(w) - load) / j
+    }
+}
+
+/// Body acceleration for an analytic curve: the one function the lockstep CPU path inlines
+/// per lane and the shader mirrors. One division (inside the zone formula).
+#[inline(always)]
+pub fn accel_zones(c: &Coeffs, v: f64) -> f64 {
+    let w = c.speed_factor * v;
+    let m_e = super::curve::zone_torque(c.max_torque_nm, c.power_w, c.power_w2, c.max_speed_rad_s, w);
+    let res = c.resistance_n(v);
+    (c.traction_n(m_e, v, res) - res) * c.inv_mass_1_kg
+}

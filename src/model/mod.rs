@@ -1,0 +1,131 @@
+//! The longitudinal EV model of Sieklucki (2021), SPEC §1–3 and §8.
+//!
+//! [`params`] holds the physical inputs as a scan file states them; [`Design::resolve`] turns
+//! them, once, into a [`Config`] — every derived quantity (`m1`, coupled `m2` and `J1`, `P_N`,
+//! `M_mu`, `v_cap`) computed in one place. [`dynamics`] is the pure right-hand side that the
+//! CPU simulators and the WGSL kernel all mirror.
+
+pub mod curve;
+pub mod dynamics;
+pub mod params;
+
+pub use curve::{Curve, TorqueTable, ZoneCurve};
+pub use dynamics::Coeffs;
+pub use params::{Couplings, Design, DriveAxle, MotorKind, MotorParams, TractionParams, VehicleParams};
+
+/// Standard ¼ statute mile [m] (the paper prints 402.5 m).
+pub const QUARTER_MILE_M: f64 = 402.336;
+/// 100 km/h in m/s.
+pub const V100_M_S: f64 = 100.0 / 3.6;
+/// 1 mph in m/s.
+pub const MPH_M_S: f64 = 0.44704;
+
+/// Tyre traction limit (SPEC §8), resolved to SI.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Traction {
+    pub friction_coefficient: f64,
+    pub static_drive_axle_fraction: f64,
+    pub cg_height_m: f64,
+    pub wheelbase_m: f64,
+    pub drive: DriveAxle,
+}
+
+/// One fully resolved vehicle configuration, SI units throughout.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Config {
+    pub gear_ratio: f64,
+    pub wheel_diameter_m: f64,
+    /// Rotor inertia `J1` [kg·m²] (after couplings).
+    pub rotor_inertia_kg_m2: f64,
+    /// Rotor inertia seen on the body, `m1 = J1 · 4 i² / d_w²` [kg].
+    pub m1_kg: f64,
+    /// Body + driver `m2` [kg] (after couplings); carries rolling and grade resistance.
+    pub m2_kg: f64,
+    /// Rotating parts `m3` [kg].
+    pub m3_kg: f64,
+    /// `m = m1 + m2 + m3` [kg].
+    pub m_total_kg: f64,
+    /// Rated power `P_N` [W].
+    pub p_n_w: f64,
+    /// Coulomb friction torque of the drive on the motor shaft `M_mu` [Nm].
+    pub friction_torque_nm: f64,
+    pub drag_coefficient: f64,
+    pub frontal_area_m2: f64,
+    pub air_density_kg_m3: f64,
+    /// Wind speed along the direction of travel (tailwind > 0) [m/s].
+    pub wind_speed_m_s: f64,
+    pub rolling_coefficient: f64,
+    pub grade_rad: f64,
+    pub gravity_m_s2: f64,
+    pub curve: Curve,
+    pub traction: Option<Traction>,
+}
+
+impl Config {
+    /// `2 i / d_w`: motor speed per body speed [rad/m].
+    pub fn speed_factor(&self) -> f64 {
+        2.0 * self.gear_ratio / self.wheel_diameter_m
+    }
+
+    /// The speed cap of the drive, `v_cap = w_max d_w / (2 i)` [m/s].
+    pub fn speed_cap_m_s(&self) -> f64 {
+        self.curve.max_speed_rad_s() / self.speed_factor()
+    }
+
+    pub fn coeffs(&self) -> Coeffs {
+        Coeffs::new(self)
+    }
+}
+
+/// Which limit sets the top speed (SPEC §4).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum TopSpeedLimit {
+    /// Net force reaches zero below the motor speed limit.
+    Power,
+    /// The car is still accelerating when the motor reaches `w_max`.
+    Speed,
+}
+
+impl TopSpeedLimit {
+    pub fn as_str(self) -> &'static str {
+        match self {
+            TopSpeedLimit::Power => "power",
+            TopSpeedLimit::Speed => "speed",
+        }
+    }
+}
+
+/// Steady top speed: the speed where net force reaches zero, or `v_cap` if the car still
+/// accelerates there. Bisection to 1e-12 m/s; where the envelope can rise with speed (a
+/// table), the first sign change is located on a 256-point scan before bisecting.
+pub fn steady_top_speed(cfg: &Config) -> (f64, TopSpeedLimit) {
+    let c = cfg.coeffs();
+    let v_cap = c.v_cap_m_s;
+    let net = |v: f64| c.net_force_n(cfg, v);
+    if net(v_cap) >= 0.0 {
+        return (v_cap, TopSpeedLimit::Speed);
+    }
+    if net(0.0) <= 0.0 {
+        return (0.0, TopSpeedLimit::Power);
+    }
+    let (mut lo, mut hi) = (0.0, v_cap);
+    if !cfg.curve.is_non_increasing() {
+        let n = 256;
+        for j in 1..=n {
+            let v = v_cap * j as f64 / n as f64;
+            if net(v) < 0.0 {
+                hi = v;
+                lo = v_cap * (j - 1) as f64 / n as f64;
+                break;
+            }
+        }
+    }
+    for _ in 0..200 {
+        if hi - lo <= 1e-12 {
+            break;
+        }
+        let mid = 0.5 * (lo + hi);
+        if net(mid) >= 0.0 { lo = mid } else { hi = mid }
+    }
+    (0.5 * (lo + hi), TopSpeedLimit::Power)
+}

@@ -1,0 +1,556 @@
+//! Physical inputs of one design, as a scan file states them ([`Design`]), and their
+//! validation and resolution into a [`Config`] (SPEC §1–3, §8).
+//!
+//! Validation lives here, in one place: every number is checked (finite, in range) and
+//! every error names the key and the value. Numeric keys a grid axis, a design variable or a
+//! `--set` can change are listed in [`ParamPath`].
+
+use std::sync::Arc;
+
+use serde::{Deserialize, Serialize};
+
+use super::{Config, Curve, TorqueTable, Traction, ZoneCurve};
+
+/// A value that failed validation: which key, which value, why.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+#[error("{key} = {value}: {reason}")]
+pub struct ParamError {
+    pub key: String,
+    pub value: String,
+    pub reason: String,
+}
+
+fn err(key: &str, value: impl std::fmt::Display, reason: &str) -> ParamError {
+    ParamError { key: key.to_string(), value: value.to_string(), reason: reason.to_string() }
+}
+
+fn positive(key: &str, v: f64) -> Result<f64, ParamError> {
+    if !v.is_finite() {
+        return Err(err(key, v, "must be a finite number"));
+    }
+    if v <= 0.0 {
+        return Err(err(key, v, "must be > 0"));
+    }
+    Ok(v)
+}
+
+fn non_negative(key: &str, v: f64) -> Result<f64, ParamError> {
+    if !v.is_finite() {
+        return Err(err(key, v, "must be a finite number"));
+    }
+    if v < 0.0 {
+        return Err(err(key, v, "must be >= 0"));
+    }
+    Ok(v)
+}
+
+fn finite(key: &str, v: f64) -> Result<f64, ParamError> {
+    if !v.is_finite() {
+        return Err(err(key, v, "must be a finite number"));
+    }
+    Ok(v)
+}
+
+fn default_air_density() -> f64 {
+    1.225
+}
+fn default_gravity() -> f64 {
+    9.81
+}
+fn default_efficiency() -> f64 {
+    0.97
+}
+
+/// `[vehicle]`: body, drive train and environment.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct VehicleParams {
+    /// Gear ratio `i` [-].
+    pub gear_ratio: f64,
+    /// Body + driver `m2` [kg]; the base mass `m_base` when a body-mass coupling is set.
+    pub body_mass_kg: f64,
+    /// Rotating parts as an equivalent mass `m3 = Σ m_i r_i² / r_w²` [kg].
+    pub rotating_mass_kg: f64,
+    /// Rotor inertia `J1` [kg·m²]; leave out when a rotor-inertia coupling sets it.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub rotor_inertia_kg_m2: Option<f64>,
+    pub drag_coefficient: f64,
+    pub frontal_area_m2: f64,
+    pub wheel_diameter_m: f64,
+    /// Rolling coefficient `f0` [-] (0.01…0.02 for road tyres).
+    pub rolling_coefficient: f64,
+    /// Drive efficiency `eta`; friction torque `M_mu = M_max (1 − eta)` unless
+    /// `friction_torque_nm` is given.
+    #[serde(default = "default_efficiency")]
+    pub drive_efficiency: f64,
+    /// Friction torque `M_mu` [Nm], given directly (takes precedence over `drive_efficiency`).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub friction_torque_nm: Option<f64>,
+    #[serde(default = "default_air_density")]
+    pub air_density_kg_m3: f64,
+    /// Wind along the direction of travel (tailwind > 0) [m/s].
+    #[serde(default)]
+    pub wind_speed_m_s: f64,
+    /// Road grade [%] (uphill > 0); `alpha = atan(grade/100)`.
+    #[serde(default)]
+    pub grade_percent: f64,
+    #[serde(default = "default_gravity")]
+    pub gravity_m_s2: f64,
+}
+
+/// Motor families (SPEC §2).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum MotorKind {
+    /// Two zones: constant torque to `w_N`, constant power to `w_max`.
+    Pmsm,
+    /// Three zones: constant torque to `w_1`, constant power to `w_2`, `1/w²` to `w_max`.
+    Induction,
+    /// Measured points, linearly interpolated.
+    Table,
+}
+
+/// `[motor]`: the full-throttle envelope.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct MotorParams {
+    pub kind: MotorKind,
+    /// Peak torque `M_max` [Nm]. For a table: the peak the table is scaled to (omit to use
+    /// the table as measured).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub max_torque_nm: Option<f64>,
+    /// `w_N` (PMSM) or `w_1` (induction) [rad/s]. A PMSM may give `zone_ratio` instead.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub base_speed_rad_s: Option<f64>,
+    /// `w_max / w_N` for a PMSM (the Mini: 3).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub zone_ratio: Option<f64>,
+    /// `w_2`, end of the constant-power zone of an induction motor [rad/s].
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub constant_power_end_rad_s: Option<f64>,
+    /// `w_max` [rad/s]; torque is zero above.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub max_speed_rad_s: Option<f64>,
+    /// Table points `[[w_rad_s, torque_nm], ...]` inline.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub points: Option<Vec<[f64; 2]>>,
+    /// Table points from a CSV file (`w_rad_s,torque_nm` per line, header allowed), relative
+    /// to the scan file.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub file: Option<String>,
+    /// The table once loaded (from `points` or `file`).
+    #[serde(skip)]
+    pub table: Option<Arc<TorqueTable>>,
+}
+
+/// `[couplings]`: motor-size rules (SPEC §3), as data.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Couplings {
+    /// Reference power for the body-mass rule [W].
+    #[serde(default)]
+    pub reference_power_w: f64,
+    /// `m2 = body_mass_kg + body_mass_kg_per_kw · (P_N − P_ref)/1000`.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub body_mass_kg_per_kw: Option<f64>,
+    /// `J1 = rotor_inertia_kg_m2_per_kw · P_N/1000` (paper: 0.05 kg·m² per 100 kW).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub rotor_inertia_kg_m2_per_kw: Option<f64>,
+}
+
+/// Driven axle for the traction limit.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum DriveAxle {
+    Front,
+    Rear,
+}
+
+/// `[traction]`: tyre limit with load transfer (SPEC §8), off unless `enabled`.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct TractionParams {
+    #[serde(default)]
+    pub enabled: bool,
+    /// Tyre–road friction coefficient `mu`.
+    pub friction_coefficient: f64,
+    /// Share of the static weight on the driven axle, `x_static` (0…1).
+    pub static_drive_axle_fraction: f64,
+    pub cg_height_m: f64,
+    pub wheelbase_m: f64,
+    pub drive: DriveAxle,
+}
+
+/// Everything physical about one design: the inputs of [`Design::resolve`].
+#[derive(Debug, Clone, PartialEq)]
+pub struct Design {
+    pub vehicle: VehicleParams,
+    pub motor: MotorParams,
+    pub couplings: Option<Couplings>,
+    pub traction: Option<TractionParams>,
+}
+
+/// A numeric key that design variables, grid axes and objectives can change per evaluation.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
+pub enum ParamPath {
+    GearRatio,
+    BodyMass,
+    RotatingMass,
+    RotorInertia,
+    DragCoefficient,
+    FrontalArea,
+    WheelDiameter,
+    RollingCoefficient,
+    DriveEfficiency,
+    FrictionTorque,
+    AirDensity,
+    WindSpeed,
+    GradePercent,
+    MaxTorque,
+    BaseSpeed,
+    ZoneRatio,
+    ConstantPowerEnd,
+    MaxSpeed,
+    TractionFriction,
+    TractionStaticFraction,
+    TractionCgHeight,
+    TractionWheelbase,
+}
+
+const PATHS: &[(&str, ParamPath, &str)] = &[
+    ("vehicle.gear_ratio", ParamPath::GearRatio, "gear ratio i [-]"),
+    ("vehicle.body_mass_kg", ParamPath::BodyMass, "body mass m2 [kg]"),
+    ("vehicle.rotating_mass_kg", ParamPath::RotatingMass, "rotating mass m3 [kg]"),
+    ("vehicle.rotor_inertia_kg_m2", ParamPath::RotorInertia, "rotor inertia J1 [kg m^2]"),
+    ("vehicle.drag_coefficient", ParamPath::DragCoefficient, "drag coefficient Cd [-]"),
+    ("vehicle.frontal_area_m2", ParamPath::FrontalArea, "frontal area A [m^2]"),
+    ("vehicle.wheel_diameter_m", ParamPath::WheelDiameter, "wheel diameter d_w [m]"),
+    ("vehicle.rolling_coefficient", ParamPath::RollingCoefficient, "rolling coefficient f0 [-]"),
+    ("vehicle.drive_efficiency", ParamPath::DriveEfficiency, "drive efficiency eta [-]"),
+    ("vehicle.friction_torque_nm", ParamPath::FrictionTorque, "friction torque M_mu [Nm]"),
+    ("vehicle.air_density_kg_m3", ParamPath::AirDensity, "air density rho [kg/m^3]"),
+    ("vehicle.wind_speed_m_s", ParamPath::WindSpeed, "wind speed v_w [m/s]"),
+    ("vehicle.grade_percent", ParamPath::GradePercent, "grade [%]"),
+    ("motor.max_torque_nm", ParamPath::MaxTorque, "peak torque M_max [Nm]"),
+    ("motor.base_speed_rad_s", ParamPath::BaseSpeed, "base speed w_N [rad/s]"),
+    ("motor.zone_ratio", ParamPath::ZoneRatio, "zone ratio w_max/w_N [-]"),
+    ("motor.constant_power_end_rad_s", ParamPath::ConstantPowerEnd, "constant-power end w_2 [rad/s]"),
+    ("motor.max_speed_rad_s", ParamPath::MaxSpeed, "max motor speed w_max [rad/s]"),
+    ("traction.friction_coefficient", ParamPath::TractionFriction, "tyre friction mu [-]"),
+    ("traction.static_drive_axle_fraction", ParamPath::TractionStaticFraction, "driven-axle load share [-]"),
+    ("traction.cg_height_m", ParamPath::TractionCgHeight, "CG height h [m]"),
+    ("traction.wheelbase_m", ParamPath::TractionWheelbase, "wheelbase L [m]"),
+];
+
+impl ParamPath {
+    pub fn parse(path: &str) -> Option<ParamPath> {
+        PATHS.iter().find(|p| p.0 == path).map(|p| p.1)
+    }
+
+    pub fn all_names() -> Vec<&'static str> {
+        PATHS.iter().map(|p| p.0).collect()
+    }
+
+    pub fn name(self) -> &'static str {
+        PATHS.iter().find(|p| p.1 == self).map(|p| p.0).unwrap_or("?")
+    }
+
+    /// Axis label with units, for plots.
+    pub fn label(self) -> &'static str {
+        PATHS.iter().find(|p| p.1 == self).map(|p| p.2).unwrap_or("?")
+    }
+}
+
+impl Design {
+    /// Current value of a numeric key (`None` where the file leaves it unset).
+    pub fn get(&self, p: ParamPath) -> Option<f64> {
+        let v = &self.vehicle;
+        let m = &self.motor;
+        let t = self.traction.as_ref();
+        match p {
+            ParamPath::GearRatio => Some(v.gear_ratio),
+            ParamPath::BodyMass => Some(v.body_mass_kg),
+            ParamPath::RotatingMass => Some(v.rotating_mass_kg),
+            ParamPath::RotorInertia => v.rotor_inertia_kg_m2,
+            ParamPath::DragCoefficient => Some(v.drag_coefficient),
+            ParamPath::FrontalArea => Some(v.frontal_area_m2),
+            ParamPath::WheelDiameter => Some(v.wheel_diameter_m),
+            ParamPath::RollingCoefficient => Some(v.rolling_coefficient),
+            ParamPath::DriveEfficiency => Some(v.drive_efficiency),
+            ParamPath::FrictionTorque => v.friction_torque_nm,
+            ParamPath::AirDensity => Some(v.air_density_kg_m3),
+            ParamPath::WindSpeed => Some(v.wind_speed_m_s),
+            ParamPath::GradePercent => Some(v.grade_percent),
+            ParamPath::MaxTorque => m.max_torque_nm,
+            ParamPath::BaseSpeed => m.base_speed_rad_s,
+            ParamPath::ZoneRatio => m.zone_ratio,
+            ParamPath::ConstantPowerEnd => m.constant_power_end_rad_s,
+            ParamPath::MaxSpeed => m.max_speed_rad_s,
+            ParamPath::TractionFriction => t.map(|t| t.friction_coefficient),
+            ParamPath::TractionStaticFraction => t.map(|t| t.static_drive_axle_fraction),
+            ParamPath::TractionCgHeight => t.map(|t| t.cg_height_m),
+            ParamPath::TractionWheelbase => t.map(|t| t.wheelbase_m),
+        }
+    }
+
+    /// Set a numeric key. Traction keys need a `[traction]` section (checked when the scan is
+    /// validated); here they are ignored without one.
+    pub fn set(&mut self, p: ParamPath, x: f64) {
+        let v = &mut self.vehicle;
+        let m = &mut self.motor;
+        match p {
+            ParamPath::GearRatio => v.gear_ratio = x,
+            ParamPath::BodyMass => v.body_mass_kg = x,
+            ParamPath::RotatingMass => v.rotating_mass_kg = x,
+            ParamPath::RotorInertia => v.rotor_inertia_kg_m2 = Some(x),
+            ParamPath::DragCoefficient => v.drag_coefficient = x,
+            ParamPath::FrontalArea => v.frontal_area_m2 = x,
+            ParamPath::WheelDiameter => v.wheel_diameter_m = x,
+            ParamPath::RollingCoefficient => v.rolling_coefficient = x,
+            ParamPath::DriveEfficiency => v.drive_efficiency = x,
+            ParamPath::FrictionTorque => v.friction_torque_nm = Some(x),
+            ParamPath::AirDensity => v.air_density_kg_m3 = x,
+            ParamPath::WindSpeed => v.wind_speed_m_s = x,
+            ParamPath::GradePercent => v.grade_percent = x,
+            ParamPath::MaxTorque => m.max_torque_nm = Some(x),
+            ParamPath::BaseSpeed => m.base_speed_rad_s = Some(x),
+            ParamPath::ZoneRatio => m.zone_ratio = Some(x),
+            ParamPath::ConstantPowerEnd => m.constant_power_end_rad_s = Some(x),
+            ParamPath::MaxSpeed => m.max_speed_rad_s = Some(x),
+            ParamPath::TractionFriction
+            | ParamPath::TractionStaticFraction
+            | ParamPath::TractionCgHeight
+            | ParamPath::TractionWheelbase => {
+                if let Some(t) = self.traction.as_mut() {
+                    match p {
+                        ParamPath::TractionFriction => t.friction_coefficient = x,
+                        ParamPath::TractionStaticFraction => t.static_drive_axle_fraction = x,
+                        ParamPath::TractionCgHeight => t.cg_height_m = x,
+                        _ => t.wheelbase_m = x,
+                    }
+                }
+            }
+        }
+    }
+
+    fn curve(&self) -> Result<Curve, ParamError> {
+        let m = &self.motor;
+        let need = |key: &str, v: Option<f64>| {
+            v.ok_or_else(|| err(key, "(missing)", &format!("required for motor.kind = {:?}", m.kind).to_lowercase()))
+        };
+        match m.kind {
+            MotorKind::Pmsm | MotorKind::Induction => {
+                let m_max = positive("motor.max_torque_nm", need("motor.max_torque_nm", m.max_torque_nm)?)?;
+                let w_max = positive("motor.max_speed_rad_s", need("motor.max_speed_rad_s", m.max_speed_rad_s)?)?;
+                let w_1 = match (m.base_speed_rad_s, m.zone_ratio, m.kind) {
+                    (Some(_), Some(r), _) => {
+                        return Err(err(
+                            "motor.zone_ratio",
+                            r,
+                            "give either motor.base_speed_rad_s or motor.zone_ratio, not both",
+                        ));
+                    }
+                    (Some(w), None, _) => positive("motor.base_speed_rad_s", w)?,
+                    (None, Some(r), MotorKind::Pmsm) => {
+                        let r = positive("motor.zone_ratio", r)?;
+                        if r < 1.0 {
+                            return Err(err("motor.zone_ratio", r, "must be >= 1 (w_N <= w_max)"));
+                        }
+                        w_max / r
+                    }
+                    (None, Some(r), _) => {
+                        return Err(err(
+                            "motor.zone_ratio",
+                            r,
+                            "is for a pmsm; an induction motor takes motor.base_speed_rad_s",
+                        ));
+                    }
+                    (None, None, _) => {
+                        return Err(err(
+                            "motor.base_speed_rad_s",
+                            "(missing)",
+                            "give motor.base_speed_rad_s (or motor.zone_ratio for a pmsm)",
+                        ));
+                    }
+                };
+                if w_1 > w_max {
+                    return Err(err(
+                        "motor.base_speed_rad_s",
+                        w_1,
+                        &format!("must not exceed motor.max_speed_rad_s = {w_max}"),
+                    ));
+                }
+                let w_2 = if m.kind == MotorKind::Induction {
+                    let w_2 = positive(
+                        "motor.constant_power_end_rad_s",
+                        need("motor.constant_power_end_rad_s", m.constant_power_end_rad_s)?,
+                    )?;
+                    if w_2 < w_1 || w_2 > w_max {
+                        return Err(err(
+                            "motor.constant_power_end_rad_s",
+                            w_2,
+                            &format!("must lie between the base speed {w_1} and the max speed {w_max} rad/s"),
+                        ));
+                    }
+                    w_2
+                } else {
+                    if let Some(w2) = m.constant_power_end_rad_s {
+                        return Err(err("motor.constant_power_end_rad_s", w2, "is for an induction motor, not a pmsm"));
+                    }
+                    w_max
+                };
+                Ok(Curve::Zones(ZoneCurve {
+                    max_torque_nm: m_max,
+                    base_speed_rad_s: w_1,
+                    constant_power_end_rad_s: w_2,
+                    max_speed_rad_s: w_max,
+                }))
+            }
+            MotorKind::Table => {
+                let table = m.table.clone().ok_or_else(|| {
+                    err("motor.points", "(missing)", "a table motor needs motor.points or motor.file")
+                })?;
+                let peak = table.peak_torque_nm();
+                if peak <= 0.0 {
+                    return Err(err("motor.points", "all zero", "the table's peak torque must be > 0"));
+                }
+                let scale = match m.max_torque_nm {
+                    Some(t) => positive("motor.max_torque_nm", t)? / peak,
+                    None => 1.0,
+                };
+                Ok(Curve::Table { table, scale })
+            }
+        }
+    }
+
+    /// Validate and derive: the single place where `m1`, coupled `m2` and `J1`, `P_N`,
+    /// `M_mu` and the traction limit are computed.
+    pub fn resolve(&self) -> Result<Config, ParamError> {
+        let v = &self.vehicle;
+        let gear_ratio = positive("vehicle.gear_ratio", v.gear_ratio)?;
+        let base_m2 = positive("vehicle.body_mass_kg", v.body_mass_kg)?;
+        let m3 = non_negative("vehicle.rotating_mass_kg", v.rotating_mass_kg)?;
+        let cd = non_negative("vehicle.drag_coefficient", v.drag_coefficient)?;
+        let area = non_negative("vehicle.frontal_area_m2", v.frontal_area_m2)?;
+        let d_w = positive("vehicle.wheel_diameter_m", v.wheel_diameter_m)?;
+        let f0 = non_negative("vehicle.rolling_coefficient", v.rolling_coefficient)?;
+        let rho = non_negative("vehicle.air_density_kg_m3", v.air_density_kg_m3)?;
+        let wind = finite("vehicle.wind_speed_m_s", v.wind_speed_m_s)?;
+        let grade = finite("vehicle.grade_percent", v.grade_percent)?;
+        let g = positive("vehicle.gravity_m_s2", v.gravity_m_s2)?;
+        let curve = self.curve()?;
+        let p_n = curve.power_w();
+
+        let coupling = self.couplings.as_ref();
+        let m2 = match coupling.and_then(|c| c.body_mass_kg_per_kw) {
+            Some(rate) => {
+                let rate = finite("couplings.body_mass_kg_per_kw", rate)?;
+                let p_ref = finite("couplings.reference_power_w", coupling.map_or(0.0, |c| c.reference_power_w))?;
+                let m2 = base_m2 + rate * (p_n - p_ref) / 1000.0;
+                if m2 <= 0.0 {
+                    return Err(err("vehicle.body_mass_kg", m2, "coupled body mass m2 must be > 0"));
+                }
+                m2
+            }
+            None => base_m2,
+        };
+        let j1 = match (coupling.and_then(|c| c.rotor_inertia_kg_m2_per_kw), v.rotor_inertia_kg_m2) {
+            (Some(_), Some(j)) => {
+                return Err(err(
+                    "vehicle.rotor_inertia_kg_m2",
+                    j,
+                    "conflicts with couplings.rotor_inertia_kg_m2_per_kw (which sets J1 from P_N); give one",
+                ));
+            }
+            (Some(rate), None) => non_negative("couplings.rotor_inertia_kg_m2_per_kw", rate)? * p_n / 1000.0,
+            (None, Some(j)) => non_negative("vehicle.rotor_inertia_kg_m2", j)?,
+            (None, None) => {
+                return Err(err("vehicle.rotor_inertia_kg_m2", "(missing)", "give J1 or a rotor-inertia coupling"));
+            }
+        };
+        let friction = match v.friction_torque_nm {
+            Some(t) => non_negative("vehicle.friction_torque_nm", t)?,
+            None => {
+                let eta = finite("vehicle.drive_efficiency", v.drive_efficiency)?;
+                if !(eta > 0.0 && eta <= 1.0) {
+                    return Err(err("vehicle.drive_efficiency", eta, "must be in (0, 1]"));
+                }
+                curve.peak_torque_nm() * (1.0 - eta)
+            }
+        };
+        let traction = match &self.traction {
+            Some(t) if t.enabled => {
+                let mu = positive("traction.friction_coefficient", t.friction_coefficient)?;
+                let x = finite("traction.static_drive_axle_fraction", t.static_drive_axle_fraction)?;
+                if !(x > 0.0 && x <= 1.0) {
+                    return Err(err("traction.static_drive_axle_fraction", x, "must be in (0, 1]"));
+                }
+                let h = non_negative("traction.cg_height_m", t.cg_height_m)?;
+                let l = positive("traction.wheelbase_m", t.wheelbase_m)?;
+                Some(Traction {
+                    friction_coefficient: mu,
+                    static_drive_axle_fraction: x,
+                    cg_height_m: h,
+                    wheelbase_m: l,
+                    drive: t.drive,
+                })
+            }
+            _ => None,
+        };
+        let k = 2.0 * gear_ratio / d_w;
+        let m1 = j1 * k * k;
+        let cfg = Config {
+            gear_ratio,
+            wheel_diameter_m: d_w,
+            rotor_inertia_kg_m2: j1,
+            m1_kg: m1,
+            m2_kg: m2,
+            m3_kg: m3,
+            m_total_kg: m1 + m2 + m3,
+            p_n_w: p_n,
+            friction_torque_nm: friction,
+            drag_coefficient: cd,
+            frontal_area_m2: area,
+            air_density_kg_m3: rho,
+            wind_speed_m_s: wind,
+            rolling_coefficient: f0,
+            grade_rad: (grade / 100.0).atan(),
+            gravity_m_s2: g,
+            curve,
+            traction,
+        };
+        if let Some(t) = cfg.traction {
+            // With rear drive, load transfer adds load as the car accelerates; the closed form
+            // needs 1 − mu m2 h / (L m) > 0 (otherwise the tyres could never slip).
+            let q = t.friction_coefficient * cfg.m2_kg * t.cg_height_m / (t.wheelbase_m * cfg.m_total_kg);
+            if t.drive == DriveAxle::Rear && q >= 1.0 {
+                return Err(err(
+                    "traction.cg_height_m",
+                    t.cg_height_m,
+                    "mu·h/L too large: the rear-drive traction limit is unbounded",
+                ));
+            }
+        }
+        Ok(cfg)
+    }
+}
+
+/// Read a torque table from CSV text: `w_rad_s,torque_nm` per line; blank lines, `#`
+/// comments and one header line are skipped. Errors name the line.
+pub fn parse_table_csv(text: &str) -> Result<TorqueTable, String> {
+    let mut pts = Vec::new();
+    for (n, line) in text.lines().enumerate() {
+        let line = line.trim();
+        if line.is_empty() || line.starts_with('#') {
+            continue;
+        }
+        let mut it = line.split(',').map(str::trim);
+        let (a, b) = (it.next().unwrap_or(""), it.next().unwrap_or(""));
+        match (a.parse::<f64>(), b.parse::<f64>()) {
+            (Ok(w), Ok(m)) => pts.push((w, m)),
+            _ if pts.is_empty() && n == 0 => continue, // header
+            _ => return Err(format!("line {}: expected `w_rad_s,torque_nm`, got `{line}`", n + 1)),
+        }
+    }
+    TorqueTable::new(&pts)
+}

@@ -1,0 +1,285 @@
+//! The scan file as written (serde, TOML): the raw stage of the two-stage configuration.
+//! [`load`] reads it, applies `--set PATH=VALUE` overrides on the TOML tree, and
+//! deserialises with unknown keys rejected. Validation into a [`super::Scan`] follows.
+
+use std::collections::BTreeMap;
+use std::path::Path;
+
+use serde::{Deserialize, Serialize};
+
+use crate::error::{Error, Result};
+use crate::model::{Couplings, MotorParams, TractionParams, VehicleParams};
+use crate::sim::{EventMode, Integrator};
+
+fn default_dt() -> f64 {
+    0.01
+}
+fn default_t_end() -> f64 {
+    30.0
+}
+fn default_weight() -> f64 {
+    1.0
+}
+
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ScanFile {
+    /// Short name; outputs go to `out/<name>/`.
+    pub name: String,
+    #[serde(default)]
+    pub description: String,
+    pub vehicle: VehicleParams,
+    pub motor: MotorParams,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub couplings: Option<Couplings>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub traction: Option<TractionParams>,
+    #[serde(default)]
+    pub simulation: SimulationSection,
+    /// Design variables (what `optimize` varies), in order.
+    #[serde(default)]
+    pub design: Vec<DesignVarSection>,
+    #[serde(default)]
+    pub objectives: BTreeMap<String, ObjectiveSection>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub optimizer: Option<OptimizerSection>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub scan: Option<ScanSection>,
+}
+
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct SimulationSection {
+    #[serde(default = "default_integrator")]
+    pub integrator: Integrator,
+    #[serde(default = "default_dt")]
+    pub dt_s: f64,
+    #[serde(default = "default_t_end")]
+    pub t_end_s: f64,
+    #[serde(default = "default_events")]
+    pub events: EventMode,
+    /// Extra speed targets, e.g. `{ name = "t_60mph_s", speed_m_s = 26.8224 }`.
+    #[serde(default)]
+    pub speed_targets: Vec<SpeedTarget>,
+    /// Extra distance targets, e.g. `{ name = "t_1km_s", distance_m = 1000, speed_name = "v_1km_m_s" }`.
+    #[serde(default)]
+    pub distance_targets: Vec<DistanceTarget>,
+}
+
+fn default_integrator() -> Integrator {
+    Integrator::Euler
+}
+fn default_events() -> EventMode {
+    EventMode::Interpolate
+}
+
+impl Default for SimulationSection {
+    fn default() -> Self {
+        SimulationSection {
+            integrator: Integrator::Euler,
+            dt_s: default_dt(),
+            t_end_s: default_t_end(),
+            events: EventMode::Interpolate,
+            speed_targets: vec![],
+            distance_targets: vec![],
+        }
+    }
+}
+
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct SpeedTarget {
+    pub name: String,
+    pub speed_m_s: f64,
+}
+
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct DistanceTarget {
+    pub name: String,
+    pub distance_m: f64,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub speed_name: Option<String>,
+}
+
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct DesignVarSection {
+    /// A numeric key, e.g. `vehicle.gear_ratio`.
+    pub path: String,
+    pub min: f64,
+    pub max: f64,
+    /// Start of the search; the file's nominal value when left out.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub start: Option<f64>,
+}
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum TermKindName {
+    Squared,
+    Linear,
+    Maximize,
+}
+
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct TermSection {
+    pub metric: String,
+    pub kind: TermKindName,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub target: Option<f64>,
+    #[serde(default = "default_weight")]
+    pub weight: f64,
+}
+
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ObjectiveSection {
+    #[serde(default)]
+    pub description: String,
+    pub terms: Vec<TermSection>,
+    /// Draw this objective's heatmap on a log colour scale.
+    #[serde(default)]
+    pub log_color: bool,
+}
+
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct OptimizerSection {
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub tol_x: Option<f64>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub tol_fun: Option<f64>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub max_iter: Option<usize>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub max_evals: Option<usize>,
+}
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Spacing {
+    Linear,
+    Log,
+}
+
+fn default_spacing() -> Spacing {
+    Spacing::Linear
+}
+
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct AxisSection {
+    pub path: String,
+    pub min: f64,
+    pub max: f64,
+    pub points: usize,
+    #[serde(default = "default_spacing")]
+    pub spacing: Spacing,
+}
+
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ContourSection {
+    pub metric: String,
+    pub values: Vec<f64>,
+    /// Label format, `{}` replaced by the value in display units (default: metric = value).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub label: Option<String>,
+    /// Multiplier from SI to the label's unit (e.g. 0.001 for kW, 3.6 for km/h).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub label_scale: Option<f64>,
+}
+
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ReferencePoint {
+    pub label: String,
+    /// Values of the scan axes, in axis order.
+    pub x: Vec<f64>,
+    /// Draw only on this objective's heatmap (all heatmaps when left out).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub objective: Option<String>,
+}
+
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ScanSection {
+    /// One or two axes over numeric keys.
+    pub axes: Vec<AxisSection>,
+    /// Nelder–Mead starts per objective from the best distinct cells (default 5).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub starts: Option<usize>,
+    /// Which objectives to refine (default: all).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub refine: Option<Vec<String>>,
+    #[serde(default)]
+    pub contours: Vec<ContourSection>,
+    /// Metric pairs that compete (both minimised unless prefixed with `-`, maximised).
+    #[serde(default)]
+    pub pareto: Vec<[String; 2]>,
+    #[serde(default)]
+    pub reference_points: Vec<ReferencePoint>,
+}
+
+/// 1-based line of a byte offset.
+fn line_of(text: &str, offset: usize) -> usize {
+    text[..offset.min(text.len())].bytes().filter(|&b| b == b'\n').count() + 1
+}
+
+fn parse_error(path: &Path, text: &str, e: &toml::de::Error) -> Error {
+    let line = e.span().map(|s| line_of(text, s.start));
+    let snippet = e
+        .span()
+        .and_then(|s| text.lines().nth(line_of(text, s.start) - 1).map(|l| l.trim().to_string()))
+        .filter(|l| !l.is_empty())
+        .map(|l| format!(" (at `{l}`)"))
+        .unwrap_or_default();
+    Error::Parse { path: path.to_path_buf(), line, message: format!("{}{snippet}", e.message().trim()) }
+}
+
+/// Parse the value of a `--set`: TOML syntax (number, bool, quoted string, array), or a
+/// bare word taken as a string (`--set motor.kind=pmsm`).
+fn parse_set_value(raw: &str) -> toml::Value {
+    match toml::from_str::<toml::Table>(&format!("v = {raw}")) {
+        Ok(mut t) => t.remove("v").unwrap_or(toml::Value::String(raw.to_string())),
+        Err(_) => toml::Value::String(raw.to_string()),
+    }
+}
+
+/// Apply one `PATH=VALUE` to the tree; the path's tables must exist or be creatable.
+pub fn apply_set(root: &mut toml::Table, arg: &str) -> Result<()> {
+    let bad = |m: &str| Error::Argument { arg: format!("--set {arg}"), message: m.to_string() };
+    let (path, raw) = arg.split_once('=').ok_or_else(|| bad("expected PATH=VALUE"))?;
+    let path = path.trim();
+    let keys: Vec<&str> = path.split('.').collect();
+    if keys.iter().any(|k| k.is_empty()) {
+        return Err(bad("empty key in PATH"));
+    }
+    let mut table = root;
+    for k in &keys[..keys.len() - 1] {
+        let entry = table.entry(k.to_string()).or_insert_with(|| toml::Value::Table(toml::Table::new()));
+        table = entry.as_table_mut().ok_or_else(|| bad(&format!("`{k}` is not a table")))?;
+    }
+    table.insert(keys[keys.len() - 1].to_string(), parse_set_value(raw.trim()));
+    Ok(())
+}
+
+/// Read and parse a scan file, with `--set` overrides applied.
+pub fn load(path: &Path, sets: &[String]) -> Result<(ScanFile, String)> {
+    let text = std::fs::read_to_string(path).map_err(|e| Error::Read { path: path.to_path_buf(), source: e })?;
+    let file: ScanFile = toml::from_str(&text).map_err(|e| parse_error(path, &text, &e))?;
+    if sets.is_empty() {
+        return Ok((file, text));
+    }
+    let mut tree: toml::Table = toml::from_str(&text).map_err(|e| parse_error(path, &text, &e))?;
+    for s in sets {
+        apply_set(&mut tree, s)?;
+    }
+    let file = ScanFile::deserialize(toml::Value::Table(tree)).map_err(|e| Error::Argument {
+        arg: format!("--set {}", sets.join(" --set ")),
+        message: e.message().trim().to_string(),
+    })?;
+    Ok((file, text))
+}

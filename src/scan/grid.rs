@@ -1,0 +1,115 @@
+//! The `[scan]` section: grid axes, refinement, overlays — validated against the design.
+
+use std::path::Path;
+
+use super::file::{ScanSection, Spacing};
+use super::{Axis, Contour, GridSpec, ObjectiveSpec, ParetoPair, check_paths_usable, invalid};
+use crate::error::Result;
+use crate::metrics::MetricNames;
+use crate::model::Design;
+use crate::model::params::ParamPath;
+
+/// Most cells a grid may have (the memory estimate refuses larger grids sooner where needed).
+pub const MAX_CELLS: usize = 1 << 26;
+
+pub(crate) fn validate(
+    path: &Path,
+    g: &ScanSection,
+    nominal: &Design,
+    names: &MetricNames,
+    objectives: &[ObjectiveSpec],
+) -> Result<GridSpec> {
+    let inv = |m: String| invalid(path, m);
+    if g.axes.is_empty() || g.axes.len() > 2 {
+        return Err(inv(format!("scan.axes: {} given; a scan has one or two axes", g.axes.len())));
+    }
+    let mut axes = Vec::new();
+    for (j, a) in g.axes.iter().enumerate() {
+        let key = format!("scan.axes[{j}]");
+        let p = ParamPath::parse(&a.path).ok_or_else(|| {
+            inv(format!("{key}.path = {:?}: not a numeric key; one of {}", a.path, ParamPath::all_names().join(", ")))
+        })?;
+        if !a.min.is_finite() || !a.max.is_finite() {
+            return Err(inv(format!("{key} ({}): min = {}, max = {}: must be finite", a.path, a.min, a.max)));
+        }
+        if a.min >= a.max {
+            return Err(inv(format!("{key} ({}): min = {} must be < max = {}", a.path, a.min, a.max)));
+        }
+        if a.points < 2 {
+            return Err(inv(format!("{key}.points = {}: must be >= 2", a.points)));
+        }
+        if a.spacing == Spacing::Log && a.min <= 0.0 {
+            return Err(inv(format!("{key}.min = {}: log spacing needs min > 0", a.min)));
+        }
+        if axes.iter().any(|x: &Axis| x.path == p) {
+            return Err(inv(format!("{key}.path = {:?}: used by both axes", a.path)));
+        }
+        axes.push(Axis { path: p, min: a.min, max: a.max, points: a.points, spacing: a.spacing });
+    }
+    let cells = axes.iter().try_fold(1usize, |acc, a| acc.checked_mul(a.points));
+    match cells {
+        Some(c) if c <= MAX_CELLS => {}
+        _ => {
+            return Err(inv(format!(
+                "scan.axes: {} cells is more than the {MAX_CELLS} a scan may have",
+                axes.iter().map(|a| a.points.to_string()).collect::<Vec<_>>().join(" x ")
+            )));
+        }
+    }
+    check_paths_usable(path, nominal, axes.iter().map(|a| (a.path, a.min, a.max)))?;
+    let starts = g.starts.unwrap_or(5);
+    if starts > 100 {
+        return Err(inv(format!("scan.starts = {starts}: at most 100")));
+    }
+    let refine = match &g.refine {
+        None => (0..objectives.len()).collect(),
+        Some(list) => list
+            .iter()
+            .map(|n| {
+                objectives
+                    .iter()
+                    .position(|o| &o.objective.name == n)
+                    .ok_or_else(|| inv(format!("scan.refine: unknown objective {n:?}")))
+            })
+            .collect::<Result<Vec<_>>>()?,
+    };
+    let metric = |key: &str, n: &str| {
+        names.find(n).ok_or_else(|| inv(format!("{key} = {n:?}: unknown metric; one of {}", names.names().join(", "))))
+    };
+    let mut contours = Vec::new();
+    for (j, c) in g.contours.iter().enumerate() {
+        let id = metric(&format!("scan.contours[{j}].metric"), &c.metric)?;
+        if let Some(v) = c.values.iter().find(|v| !v.is_finite()) {
+            return Err(inv(format!("scan.contours[{j}].values: {v} is not finite")));
+        }
+        let scale = c.label_scale.unwrap_or(1.0);
+        contours.push(Contour {
+            metric: id,
+            values: c.values.clone(),
+            label: c.label.clone().unwrap_or_else(|| format!("{} = {{}}", c.metric)),
+            label_scale: scale,
+        });
+    }
+    let mut pareto = Vec::new();
+    for (j, [a, b]) in g.pareto.iter().enumerate() {
+        let side = |s: &str| -> Result<_> {
+            let (max, n) = match s.strip_prefix('-') {
+                Some(n) => (true, n),
+                None => (false, s),
+            };
+            Ok((metric(&format!("scan.pareto[{j}]"), n)?, max))
+        };
+        pareto.push(ParetoPair { a: side(a)?, b: side(b)? });
+    }
+    for (j, r) in g.reference_points.iter().enumerate() {
+        if r.x.len() != axes.len() {
+            return Err(inv(format!("scan.reference_points[{j}].x: {} values for {} axes", r.x.len(), axes.len())));
+        }
+        if let Some(o) = &r.objective
+            && !objectives.iter().any(|s| &s.objective.name == o)
+        {
+            return Err(inv(format!("scan.reference_points[{j}].objective = {o:?}: unknown objective")));
+        }
+    }
+    Ok(GridSpec { axes, starts, refine, contours, pareto, reference_points: g.reference_points.clone() })
+}

@@ -1,0 +1,40 @@
+//! Output formats: metrics as JSON (SPEC §9 keys) and atomic file writes.
+
+use std::io::Write;
+use std::path::Path;
+
+use serde_json::{Map, Value, json};
+
+use crate::error::{Error, Result};
+use crate::metrics::{MetricNames, Metrics};
+
+/// Metrics keyed by their names (SI); unreached events are `null`.
+pub fn metrics_json(m: &Metrics, names: &MetricNames) -> Map<String, Value> {
+    let mut o = Map::new();
+    for (n, id, _) in &names.entries {
+        o.insert(n.clone(), m.value(*id).map_or(Value::Null, |x| json!(x)));
+    }
+    o.insert("vmax_limited_by".into(), json!(m.vmax_limited_by.as_str()));
+    o
+}
+
+/// Write a file atomically: into a temporary file beside it, flushed and synced, then
+/// renamed over the target. An interrupted run leaves the old file (or none), never half.
+pub fn write_atomic(path: &Path, bytes: &[u8]) -> Result<()> {
+    let werr = |e| Error::Write { path: path.to_path_buf(), source: e };
+    let dir = path.parent().filter(|p| !p.as_os_str().is_empty()).unwrap_or(Path::new("."));
+    std::fs::create_dir_all(dir).map_err(werr)?;
+    let name = path.file_name().map(|n| n.to_string_lossy().into_owned()).unwrap_or_default();
+    let tmp = dir.join(format!(".{name}.tmp-{}", std::process::id()));
+    let res = (|| {
+        let mut f = std::fs::File::create(&tmp)?;
+        f.write_all(bytes)?;
+        f.sync_all()?;
+        std::fs::rename(&tmp, path)
+    })();
+    if let Err(e) = res {
+        let _ = std::fs::remove_file(&tmp);
+        return Err(werr(e));
+    }
+    Ok(())
+}

@@ -1,0 +1,130 @@
+//! The scalar f64 reference simulator: one configuration, any curve, Euler or RK4, exactly
+//! as SPEC §5 states the scheme. The optimiser evaluates it, and the lockstep CPU and GPU
+//! scans are tested against it.
+
+use super::{EventMode, Integrator, MAX_DISTANCE_TARGETS, MAX_SPEED_TARGETS, SimSettings, StopRule};
+use crate::model::{Coeffs, Config, Curve};
+
+/// Events and end state of one run. `None` = not reached within `t_end`.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Outcome {
+    pub speed_event_s: [Option<f64>; MAX_SPEED_TARGETS],
+    /// Time and speed at each distance target.
+    pub distance_event: [Option<(f64, f64)>; MAX_DISTANCE_TARGETS],
+    /// Speed at the last simulated step (at `t_end` unless stopped early) [m/s].
+    pub v_end_m_s: f64,
+    pub s_end_m: f64,
+    pub v_peak_m_s: f64,
+    pub steps_run: u32,
+}
+
+/// One sample of a trace (for `simulate --plot`).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct TracePoint {
+    pub t_s: f64,
+    pub v_m_s: f64,
+    pub s_m: f64,
+    pub torque_nm: f64,
+    pub power_w: f64,
+}
+
+/// Acceleration for any curve: the analytic path is [`crate::model::dynamics::accel_zones`];
+/// tables go through the general net force.
+#[inline(always)]
+fn accel(c: &Coeffs, cfg: &Config, v: f64) -> f64 {
+    match cfg.curve {
+        Curve::Zones(_) => c.accel(v),
+        Curve::Table { .. } => c.net_force_n(cfg, v) * c.inv_mass_1_kg,
+    }
+}
+
+/// Advance `(v, s)` by one step; returns `(v_next, s_next)` before the speed clamp.
+#[inline(always)]
+pub(crate) fn step(c: &Coeffs, cfg: &Config, integrator: Integrator, dt: f64, v: f64, s: f64) -> (f64, f64) {
+    match integrator {
+        Integrator::Euler => (v + dt * accel(c, cfg, v), s + dt * v),
+        Integrator::Rk4 => {
+            let k1 = accel(c, cfg, v);
+            let v2 = v + 0.5 * dt * k1;
+            let k2 = accel(c, cfg, v2);
+            let v3 = v + 0.5 * dt * k2;
+            let k3 = accel(c, cfg, v3);
+            let v4 = v + dt * k3;
+            let k4 = accel(c, cfg, v4);
+            (v + dt / 6.0 * (k1 + 2.0 * k2 + 2.0 * k3 + k4), s + dt / 6.0 * (v + 2.0 * v2 + 2.0 * v3 + v4))
+        }
+    }
+}
+
+/// Simulate one configuration from standstill (SPEC §5). Speed is clamped to `[0, v_cap]`
+/// after every step (the drive's speed limit; and on a grade the model does not roll back).
+pub fn simulate(cfg: &Config, settings: &SimSettings, stop: StopRule) -> Outcome {
+    run(cfg, settings, stop, |_, _, _| {})
+}
+
+/// Simulate to `t_end` and record every step (t, v, s, motor torque and power).
+pub fn simulate_trace(cfg: &Config, settings: &SimSettings) -> (Outcome, Vec<TracePoint>) {
+    let mut pts = Vec::with_capacity(settings.n_steps() as usize + 1);
+    let k = cfg.speed_factor();
+    let point = |t: f64, v: f64, s: f64| {
+        let w = k * v;
+        let m = cfg.curve.torque_nm(w);
+        TracePoint { t_s: t, v_m_s: v, s_m: s, torque_nm: m, power_w: m * w }
+    };
+    pts.push(point(0.0, 0.0, 0.0));
+    let out = run(cfg, settings, StopRule::RunToEnd, |t, v, s| pts.push(point(t, v, s)));
+    (out, pts)
+}
+
+fn run(cfg: &Config, settings: &SimSettings, stop: StopRule, mut on_step: impl FnMut(f64, f64, f64)) -> Outcome {
+    let c = cfg.coeffs();
+    let dt = settings.dt_s;
+    let n = settings.n_steps();
+    let ns = settings.speed_targets_m_s.len().min(MAX_SPEED_TARGETS);
+    let nd = settings.distance_targets_m.len().min(MAX_DISTANCE_TARGETS);
+    let mut out = Outcome {
+        speed_event_s: [None; MAX_SPEED_TARGETS],
+        distance_event: [None; MAX_DISTANCE_TARGETS],
+        v_end_m_s: 0.0,
+        s_end_m: 0.0,
+        v_peak_m_s: 0.0,
+        steps_run: 0,
+    };
+    let sample = settings.events == EventMode::Sample;
+    let (mut v, mut s) = (0.0f64, 0.0f64);
+    let mut pending = ns + nd;
+    for k in 0..n {
+        let (vn, sn) = step(&c, cfg, settings.integrator, dt, v, s);
+        let vn = vn.min(c.v_cap_m_s).max(0.0);
+        let t_k = k as f64 * dt;
+        let t_next = (k + 1) as f64 * dt;
+        for (j, &target) in settings.speed_targets_m_s[..ns].iter().enumerate() {
+            if out.speed_event_s[j].is_none() && vn >= target {
+                out.speed_event_s[j] = Some(if sample { t_next } else { t_k + dt * (target - v) / (vn - v) });
+                pending -= 1;
+            }
+        }
+        for (j, &d) in settings.distance_targets_m[..nd].iter().enumerate() {
+            if out.distance_event[j].is_none() && sn >= d {
+                out.distance_event[j] = Some(if sample {
+                    (t_next, vn)
+                } else {
+                    let f = (d - s) / (sn - s);
+                    (t_k + dt * f, v + f * (vn - v))
+                });
+                pending -= 1;
+            }
+        }
+        v = vn;
+        s = sn;
+        out.v_peak_m_s = out.v_peak_m_s.max(v);
+        out.steps_run = k + 1;
+        on_step(t_next, v, s);
+        if pending == 0 && stop == StopRule::AllEvents {
+            break;
+        }
+    }
+    out.v_end_m_s = v;
+    out.s_end_m = s;
+    out
+}
