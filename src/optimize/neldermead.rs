@@ -397,7 +397,11 @@ mod tests {
         assert_eq!(a, Action::ContractInside);
         assert!(s.vertices.iter().any(|v| (v[0] + 0.025).abs() < 1e-15 && (v[1] + 0.225).abs() < 1e-15));
         // A function that punishes everything but the best vertex forces a shrink.
-        let mut spike = |x: &[f64]| if x[0] == 0.0 && x[1] == 0.0 { 0.0 } else { 10.0 + x[0].abs() };
+        let mut spike = |x: &[f64]| match (x[0], x[1]) {
+            (0.0, 0.0) => 0.0,
+            (1.0, 0.0) | (0.0, 1.0) => 11.0,
+            _ => 100.0,
+        };
         let mut s = Simplex {
             vertices: vec![
                 DVector::from_vec(vec![0.0, 0.0]),
