@@ -181,14 +181,14 @@ fn mini_optima() {
     for opt in data["mini_optima"].as_array().unwrap() {
         let name = match (opt["kind"].as_str().unwrap(), f(opt, "t_opt")) {
             ("J1", _) => "j1",
-            ("J2", t) if t == 4.0 => "j2",
+            ("J2", 4.0) => "j2",
             ("J2", _) => "j2_3_35",
             _ => "j3",
         };
         let o = optimum("scans/mini-cooper-se.toml", name, &[]);
         let x = opt["x_opt"].as_array().unwrap();
-        for j in 0..2 {
-            rel_close(o.x[j], x[j].as_f64().unwrap(), 1e-4, &format!("{name} x[{j}]"));
+        for (j, (got, want)) in o.x.iter().zip(x).enumerate() {
+            rel_close(*got, want.as_f64().unwrap(), 1e-4, &format!("{name} x[{j}]"));
         }
         let nfev = f(opt, "nfev") as i64;
         assert!((o.evaluations as i64 - nfev).abs() <= 2, "{name}: {} evaluations vs oracle {nfev}", o.evaluations);
