@@ -4,6 +4,7 @@
 //! CPU lockstep and GPU simulators), [`metrics`] and [`objective`], [`optimize`]
 //! (Nelder–Mead), [`scan`] (scan files, grids, outputs), [`plot`] (images, no GPU code).
 
+pub mod bench;
 pub mod cli;
 pub mod error;
 pub mod metrics;

@@ -43,8 +43,8 @@ impl ZoneCurve {
 /// power, `p_w2` is `P · w_2`. One division. Mirrored line by line in `shaders/scan.wgsl`.
 #[inline(always)]
 pub fn zone_torque(max_torque_nm: f64, p_w: f64, p_w2: f64, max_speed_rad_s: f64, w: f64) -> f64 {
-    let inv_w = 1.0 / w.max(1e-6);
-    let m = max_torque_nm.min(p_w * inv_w).min(p_w2 * inv_w * inv_w);
+    let inv_w = 1.0 / super::fmax(w, 1e-6);
+    let m = super::fmin(super::fmin(max_torque_nm, p_w * inv_w), p_w2 * inv_w * inv_w);
     if w <= max_speed_rad_s { m } else { 0.0 }
 }
 

@@ -99,7 +99,7 @@ impl Coeffs {
     #[inline(always)]
     pub fn traction_n(&self, m_e: f64, v: f64, res: f64) -> f64 {
         let fric = if v > 0.0 { self.friction_force_n } else { 0.0 };
-        (m_e * self.speed_factor - fric).min(self.traction_a_n - self.traction_b * res)
+        super::fmin(m_e * self.speed_factor - fric, self.traction_a_n - self.traction_b * res)
     }
 
     /// Net force [N] at speed `v` for any curve (the table is evaluated through `cfg`).

@@ -13,6 +13,19 @@ pub use curve::{Curve, TorqueTable, ZoneCurve};
 pub use dynamics::Coeffs;
 pub use params::{Couplings, Design, DriveAxle, MotorKind, MotorParams, TractionParams, VehicleParams};
 
+/// `min` for numbers known not to be NaN: one instruction (`f64::min` also handles NaN,
+/// which costs a compare and a blend per call in the vectorised hot loop).
+#[inline(always)]
+pub fn fmin(a: f64, b: f64) -> f64 {
+    if a < b { a } else { b }
+}
+
+/// `max` for numbers known not to be NaN (see [`fmin`]).
+#[inline(always)]
+pub fn fmax(a: f64, b: f64) -> f64 {
+    if a > b { a } else { b }
+}
+
 /// Standard ¼ statute mile [m] (the paper prints 402.5 m).
 pub const QUARTER_MILE_M: f64 = 402.336;
 /// 100 km/h in m/s.

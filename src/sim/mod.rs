@@ -2,6 +2,9 @@
 //! configurations ([`cpu`]) and the WGSL kernel on a wgpu adapter ([`gpu`]). [`select`] is
 //! the one place a backend is chosen.
 
+pub mod cpu;
+pub mod gpu;
+pub mod params;
 pub mod reference;
 
 use serde::{Deserialize, Serialize};

@@ -3,7 +3,7 @@
 //! scans are tested against it.
 
 use super::{EventMode, Integrator, MAX_DISTANCE_TARGETS, MAX_SPEED_TARGETS, SimSettings, StopRule};
-use crate::model::{Coeffs, Config, Curve};
+use crate::model::{Coeffs, Config, Curve, fmax, fmin};
 
 /// Events and end state of one run. `None` = not reached within `t_end`.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -38,21 +38,42 @@ fn accel(c: &Coeffs, cfg: &Config, v: f64) -> f64 {
     }
 }
 
-/// Advance `(v, s)` by one step; returns `(v_next, s_next)` before the speed clamp.
+/// One step of the scheme (SPEC §5) for any acceleration function; returns `(v, s)` at
+/// `t_{k+1}` before the speed clamp. The CPU lockstep inlines this same function per lane.
 #[inline(always)]
-pub(crate) fn step(c: &Coeffs, cfg: &Config, integrator: Integrator, dt: f64, v: f64, s: f64) -> (f64, f64) {
+pub fn step_with(accel: impl Fn(f64) -> f64, integrator: Integrator, dt: f64, v: f64, s: f64) -> (f64, f64) {
     match integrator {
-        Integrator::Euler => (v + dt * accel(c, cfg, v), s + dt * v),
+        Integrator::Euler => (v + dt * accel(v), s + dt * v),
         Integrator::Rk4 => {
-            let k1 = accel(c, cfg, v);
+            let k1 = accel(v);
             let v2 = v + 0.5 * dt * k1;
-            let k2 = accel(c, cfg, v2);
+            let k2 = accel(v2);
             let v3 = v + 0.5 * dt * k2;
-            let k3 = accel(c, cfg, v3);
+            let k3 = accel(v3);
             let v4 = v + dt * k3;
-            let k4 = accel(c, cfg, v4);
+            let k4 = accel(v4);
             (v + dt / 6.0 * (k1 + 2.0 * k2 + 2.0 * k3 + k4), s + dt / 6.0 * (v + 2.0 * v2 + 2.0 * v3 + v4))
         }
+    }
+}
+
+/// The speed limit and the no-roll-back floor, applied after every step.
+#[inline(always)]
+pub fn clamp_speed(v: f64, v_cap: f64) -> f64 {
+    fmax(fmin(v, v_cap), 0.0)
+}
+
+/// Time of an event whose crossing happened in step `k` (value `x0` at `t_k`, `x1` at
+/// `t_{k+1}`), and the fraction of the step at which it happened: linear interpolation, or
+/// `t_{k+1}` (fraction 1) in sample mode. Shared by every simulator, so all finish events
+/// with the same f64 arithmetic.
+#[inline]
+pub fn event_time(sample: bool, dt: f64, k: u32, x0: f64, x1: f64, target: f64) -> (f64, f64) {
+    if sample {
+        ((k + 1) as f64 * dt, 1.0)
+    } else {
+        let f = (target - x0) / (x1 - x0);
+        (k as f64 * dt + dt * f, f)
     }
 }
 
@@ -94,24 +115,19 @@ fn run(cfg: &Config, settings: &SimSettings, stop: StopRule, mut on_step: impl F
     let (mut v, mut s) = (0.0f64, 0.0f64);
     let mut pending = ns + nd;
     for k in 0..n {
-        let (vn, sn) = step(&c, cfg, settings.integrator, dt, v, s);
-        let vn = vn.min(c.v_cap_m_s).max(0.0);
-        let t_k = k as f64 * dt;
+        let (vn, sn) = step_with(|x| accel(&c, cfg, x), settings.integrator, dt, v, s);
+        let vn = clamp_speed(vn, c.v_cap_m_s);
         let t_next = (k + 1) as f64 * dt;
         for (j, &target) in settings.speed_targets_m_s[..ns].iter().enumerate() {
             if out.speed_event_s[j].is_none() && vn >= target {
-                out.speed_event_s[j] = Some(if sample { t_next } else { t_k + dt * (target - v) / (vn - v) });
+                out.speed_event_s[j] = Some(event_time(sample, dt, k, v, vn, target).0);
                 pending -= 1;
             }
         }
         for (j, &d) in settings.distance_targets_m[..nd].iter().enumerate() {
             if out.distance_event[j].is_none() && sn >= d {
-                out.distance_event[j] = Some(if sample {
-                    (t_next, vn)
-                } else {
-                    let f = (d - s) / (sn - s);
-                    (t_k + dt * f, v + f * (vn - v))
-                });
+                let (t, f) = event_time(sample, dt, k, s, sn, d);
+                out.distance_event[j] = Some((t, v + f * (vn - v)));
                 pending -= 1;
             }
         }

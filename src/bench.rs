@@ -1,0 +1,117 @@
+//! `drivespace bench`: the SPEC §10 reference workload on every available backend.
+//!
+//! Mini coupling rules (w_max 1200 rad/s, zone ratio 3, m_base 1450 kg, f0 0.01), Euler at
+//! 0.01 s, grid i ∈ [4, 16] × M_max ∈ [150, 700] Nm, 512 × 512 cells, 2000 steps per cell,
+//! every cell running all steps (no early exit). Throughput is configuration-steps per
+//! second of the integration alone (the per-cell setup is timed apart).
+
+use std::time::Instant;
+
+use crate::error::Result;
+use crate::model::params::ParamPath;
+use crate::model::{Coeffs, Config, Curve, Design};
+use crate::scan::Scan;
+use crate::sim::{SimSettings, StopRule, cpu};
+
+/// One backend's figures.
+#[derive(Debug, Clone, PartialEq)]
+pub struct BenchFigure {
+    pub backend: String,
+    pub detail: String,
+    pub configs: usize,
+    pub steps: u32,
+    pub wall_s: f64,
+    pub config_steps_per_s: f64,
+}
+
+/// The reference workload's configurations.
+pub fn reference_configs(nominal: &Design, n_i: usize, n_m: usize) -> Vec<Config> {
+    let mut out = Vec::with_capacity(n_i * n_m);
+    for a in 0..n_m {
+        let m = 150.0 + (700.0 - 150.0) * a as f64 / (n_m - 1) as f64;
+        for b in 0..n_i {
+            let i = 4.0 + (16.0 - 4.0) * b as f64 / (n_i - 1) as f64;
+            let mut d = nominal.clone();
+            d.set(ParamPath::GearRatio, i);
+            d.set(ParamPath::MaxTorque, m);
+            out.push(d.resolve().expect("reference grid resolves"));
+        }
+    }
+    out
+}
+
+/// The reference settings: Euler 0.01 s, 2000 steps, t100 and the quarter mile.
+pub fn reference_settings(steps: u32) -> SimSettings {
+    SimSettings::paper(steps as f64 * 0.01)
+}
+
+fn figure(backend: &str, detail: String, configs: usize, steps: u32, wall_s: f64) -> BenchFigure {
+    BenchFigure {
+        backend: backend.into(),
+        detail,
+        configs,
+        steps,
+        wall_s,
+        config_steps_per_s: configs as f64 * steps as f64 / wall_s,
+    }
+}
+
+/// Median wall time of `reps` runs of `f`.
+pub fn median_time(reps: usize, mut f: impl FnMut()) -> f64 {
+    let mut t: Vec<f64> = (0..reps.max(1))
+        .map(|_| {
+            let t0 = Instant::now();
+            f();
+            t0.elapsed().as_secs_f64()
+        })
+        .collect();
+    t.sort_by(f64::total_cmp);
+    t[t.len() / 2]
+}
+
+/// CPU lockstep and scalar figures for the reference workload built from `scan`'s nominal.
+pub fn bench_cpu(scan: &Scan, n: usize, steps: u32, reps: usize, scalar_cells: usize) -> Result<Vec<BenchFigure>> {
+    let configs = reference_configs(&scan.nominal, n, n);
+    debug_assert!(configs.iter().all(|c| matches!(c.curve, Curve::Zones(_))));
+    let coeffs: Vec<Coeffs> = configs.iter().map(Coeffs::new).collect();
+    let st = reference_settings(steps);
+    let none = |_: u64| {};
+    let threads = rayon::current_num_threads();
+    let wall = median_time(reps, || {
+        std::hint::black_box(cpu::run_lockstep(&coeffs, &st, StopRule::RunToEnd, &none));
+    });
+    let mut figs = vec![figure(
+        "cpu",
+        format!("lockstep f64, {} lanes/block, {}, {threads} threads", cpu::LANES, cpu::simd_level()),
+        configs.len(),
+        steps,
+        wall,
+    )];
+    let sub = &configs[..scalar_cells.min(configs.len())];
+    let wall = median_time(reps, || {
+        std::hint::black_box(cpu::run_scalar(sub, &st, StopRule::RunToEnd, &none));
+    });
+    figs.push(figure("scalar", format!("per-configuration loop f64, {threads} threads"), sub.len(), steps, wall));
+    Ok(figs)
+}
+
+/// GPU figure for the reference workload on an opened context.
+pub fn bench_gpu(ctx: &crate::sim::gpu::GpuContext, scan: &Scan, n: usize, steps: u32, reps: usize) -> Result<BenchFigure> {
+    let configs = reference_configs(&scan.nominal, n, n);
+    let params: Vec<crate::sim::params::GpuParams> =
+        configs.iter().map(|c| crate::sim::params::GpuParams::new(&Coeffs::new(c), None)).collect();
+    let st = reference_settings(steps);
+    // One warm-up run (pipeline caches, first-touch of buffers), then the median.
+    ctx.run(&params, &[], &st, StopRule::RunToEnd, &|_| {})?;
+    let mut err = None;
+    let wall = median_time(reps, || {
+        if let Err(e) = ctx.run(&params, &[], &st, StopRule::RunToEnd, &|_| {}) {
+            err = Some(e);
+        }
+    });
+    if let Some(e) = err {
+        return Err(e);
+    }
+    let i = &ctx.info;
+    Ok(figure("gpu", format!("WGSL f32 on {} ({}, {})", i.name, i.backend, i.device_type), configs.len(), steps, wall))
+}

@@ -1,0 +1,290 @@
+//! CPU fallback: configurations integrated in lockstep, in blocks of [`LANES`] held as
+//! structure-of-arrays, blocks spread over cores with rayon.
+//!
+//! The per-lane body is the reference scheme itself — [`step_with`] over
+//! [`accel_zones`] and [`clamp_speed`], all `#[inline(always)]` — written branch-free so
+//! that LLVM vectorises the lane loop; the block is compiled for AVX-512, AVX2 or baseline
+//! x86-64 and picked at run time. Events are recorded as crossings ([`RawRun`]) and finished
+//! in f64 like every other simulator's, so the lockstep reproduces the reference bit for
+//! bit (tests/cpu_lockstep.rs). Table curves, whose interpolation search does not
+//! vectorise, run the scalar reference per configuration (still parallel).
+
+use rayon::prelude::*;
+
+use super::params::{EVENT_SLOTS, NONE, RawRun};
+use super::reference::{clamp_speed, step_with};
+use super::{Integrator, MAX_DISTANCE_TARGETS, MAX_SPEED_TARGETS, Outcome, SimSettings, StopRule, simulate};
+use crate::model::dynamics::accel_zones;
+use crate::model::{Coeffs, Config, fmax};
+
+/// Configurations per block: four AVX-512 vectors of f64, enough independent chains to hide
+/// the latency of the one division per step.
+pub const LANES: usize = 32;
+/// How often (in steps) a block checks whether all its lanes reached every event.
+const EXIT_CHECK_STEPS: u32 = 16;
+/// Blocks per rayon task.
+const BLOCKS_PER_TASK: usize = 8;
+
+/// Structure-of-arrays copy of a block's coefficients.
+struct Soa {
+    speed_factor: [f64; LANES],
+    max_torque_nm: [f64; LANES],
+    power_w: [f64; LANES],
+    power_w2: [f64; LANES],
+    max_speed_rad_s: [f64; LANES],
+    friction_force_n: [f64; LANES],
+    resist0_n: [f64; LANES],
+    resist1_n_s_m: [f64; LANES],
+    drag_kg_m: [f64; LANES],
+    wind_speed_m_s: [f64; LANES],
+    inv_mass_1_kg: [f64; LANES],
+    v_cap_m_s: [f64; LANES],
+    traction_a_n: [f64; LANES],
+    traction_b: [f64; LANES],
+}
+
+impl Soa {
+    fn new(c: &[Coeffs]) -> Self {
+        let g = |f: fn(&Coeffs) -> f64| std::array::from_fn(|l| f(&c[l.min(c.len() - 1)]));
+        Soa {
+            speed_factor: g(|c| c.speed_factor),
+            max_torque_nm: g(|c| c.max_torque_nm),
+            power_w: g(|c| c.power_w),
+            power_w2: g(|c| c.power_w2),
+            max_speed_rad_s: g(|c| c.max_speed_rad_s),
+            friction_force_n: g(|c| c.friction_force_n),
+            resist0_n: g(|c| c.resist0_n),
+            resist1_n_s_m: g(|c| c.resist1_n_s_m),
+            drag_kg_m: g(|c| c.drag_kg_m),
+            wind_speed_m_s: g(|c| c.wind_speed_m_s),
+            inv_mass_1_kg: g(|c| c.inv_mass_1_kg),
+            v_cap_m_s: g(|c| c.v_cap_m_s),
+            traction_a_n: g(|c| c.traction_a_n),
+            traction_b: g(|c| c.traction_b),
+        }
+    }
+
+    #[inline(always)]
+    fn lane(&self, l: usize) -> Coeffs {
+        Coeffs {
+            speed_factor: self.speed_factor[l],
+            max_torque_nm: self.max_torque_nm[l],
+            power_w: self.power_w[l],
+            power_w2: self.power_w2[l],
+            max_speed_rad_s: self.max_speed_rad_s[l],
+            friction_force_n: self.friction_force_n[l],
+            resist0_n: self.resist0_n[l],
+            resist1_n_s_m: self.resist1_n_s_m[l],
+            drag_kg_m: self.drag_kg_m[l],
+            wind_speed_m_s: self.wind_speed_m_s[l],
+            inv_mass_1_kg: self.inv_mass_1_kg[l],
+            v_cap_m_s: self.v_cap_m_s[l],
+            traction_a_n: self.traction_a_n[l],
+            traction_b: self.traction_b[l],
+        }
+    }
+}
+
+/// Block-independent settings.
+#[derive(Clone, Copy)]
+struct BlockSettings {
+    dt: f64,
+    n_steps: u32,
+    stop_early: bool,
+    speed: [f64; MAX_SPEED_TARGETS],
+    dist: [f64; MAX_DISTANCE_TARGETS],
+}
+
+/// Integrate one block of LANES configurations (analytic curves). `NS`/`ND`: number of
+/// speed/distance targets, as constants so the event loops unroll.
+#[inline(always)]
+fn block<const RK4: bool, const NS: usize, const ND: usize>(c: &Soa, b: &BlockSettings) -> [RawRun; LANES] {
+    const NOT: f64 = -1.0;
+    let mut v = [0.0f64; LANES];
+    let mut s = [0.0f64; LANES];
+    let mut peak = [0.0f64; LANES];
+    let mut ek = [[NOT; LANES]; EVENT_SLOTS];
+    let mut ex0 = [[0.0f64; LANES]; EVENT_SLOTS];
+    let mut ex1 = [[0.0f64; LANES]; EVENT_SLOTS];
+    let mut dv0 = [[0.0f64; LANES]; MAX_DISTANCE_TARGETS];
+    let mut dv1 = [[0.0f64; LANES]; MAX_DISTANCE_TARGETS];
+    let integ = if RK4 { Integrator::Rk4 } else { Integrator::Euler };
+    let dt = b.dt;
+    let mut steps = b.n_steps;
+    for k in 0..b.n_steps {
+        let kf = k as f64;
+        for l in 0..LANES {
+            let cl = c.lane(l);
+            let (v0, s0) = (v[l], s[l]);
+            let (vn, sn) = step_with(|x| accel_zones(&cl, x), integ, dt, v0, s0);
+            let vn = clamp_speed(vn, cl.v_cap_m_s);
+            for j in 0..NS {
+                let hit = ek[j][l] == NOT && vn >= b.speed[j];
+                ek[j][l] = if hit { kf } else { ek[j][l] };
+                ex0[j][l] = if hit { v0 } else { ex0[j][l] };
+                ex1[j][l] = if hit { vn } else { ex1[j][l] };
+            }
+            for j in 0..ND {
+                let e = MAX_SPEED_TARGETS + j;
+                let hit = ek[e][l] == NOT && sn >= b.dist[j];
+                ek[e][l] = if hit { kf } else { ek[e][l] };
+                ex0[e][l] = if hit { s0 } else { ex0[e][l] };
+                ex1[e][l] = if hit { sn } else { ex1[e][l] };
+                dv0[j][l] = if hit { v0 } else { dv0[j][l] };
+                dv1[j][l] = if hit { vn } else { dv1[j][l] };
+            }
+            v[l] = vn;
+            s[l] = sn;
+            peak[l] = fmax(peak[l], vn);
+        }
+        if b.stop_early && k % EXIT_CHECK_STEPS == EXIT_CHECK_STEPS - 1 {
+            let mut done = true;
+            for j in (0..NS).chain(MAX_SPEED_TARGETS..MAX_SPEED_TARGETS + ND) {
+                done &= ek[j].iter().all(|&x| x != NOT);
+            }
+            if done {
+                steps = k + 1;
+                break;
+            }
+        }
+    }
+    std::array::from_fn(|l| {
+        let mut r = RawRun {
+            ev_k: [NONE; EVENT_SLOTS],
+            ev_x0: [0.0; EVENT_SLOTS],
+            ev_x1: [0.0; EVENT_SLOTS],
+            dv0: [0.0; MAX_DISTANCE_TARGETS],
+            dv1: [0.0; MAX_DISTANCE_TARGETS],
+            v_end_m_s: v[l],
+            s_end_m: s[l],
+            v_peak_m_s: peak[l],
+            steps,
+        };
+        for e in 0..EVENT_SLOTS {
+            if ek[e][l] != NOT {
+                r.ev_k[e] = ek[e][l] as u32;
+                r.ev_x0[e] = ex0[e][l];
+                r.ev_x1[e] = ex1[e][l];
+            }
+        }
+        for j in 0..MAX_DISTANCE_TARGETS {
+            r.dv0[j] = dv0[j][l];
+            r.dv1[j] = dv1[j][l];
+        }
+        r
+    })
+}
+
+/// Integrate a run of blocks with a chosen monomorphisation.
+#[inline(always)]
+fn blocks_generic(coeffs: &[Coeffs], b: &BlockSettings, rk4: bool, ns: usize, nd: usize, out: &mut Vec<RawRun>) {
+    macro_rules! go {
+        ($rk:literal, $ns:literal, $nd:literal) => {
+            for chunk in coeffs.chunks(LANES) {
+                let soa = Soa::new(chunk);
+                let r = block::<$rk, $ns, $nd>(&soa, b);
+                out.extend_from_slice(&r[..chunk.len()]);
+            }
+        };
+    }
+    macro_rules! by_targets {
+        ($rk:literal) => {
+            match (ns, nd) {
+                (1, 1) => go!($rk, 1, 1),
+                (2, 1) => go!($rk, 2, 1),
+                (3, 1) => go!($rk, 3, 1),
+                (4, 1) => go!($rk, 4, 1),
+                (1, 2) => go!($rk, 1, 2),
+                (2, 2) => go!($rk, 2, 2),
+                (3, 2) => go!($rk, 3, 2),
+                _ => go!($rk, 4, 2),
+            }
+        };
+    }
+    if rk4 {
+        by_targets!(true)
+    } else {
+        by_targets!(false)
+    }
+}
+
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx512f,avx512dq,avx512vl,avx2,fma")]
+unsafe fn blocks_avx512(coeffs: &[Coeffs], b: &BlockSettings, rk4: bool, ns: usize, nd: usize, out: &mut Vec<RawRun>) {
+    blocks_generic(coeffs, b, rk4, ns, nd, out)
+}
+
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2,fma")]
+unsafe fn blocks_avx2(coeffs: &[Coeffs], b: &BlockSettings, rk4: bool, ns: usize, nd: usize, out: &mut Vec<RawRun>) {
+    blocks_generic(coeffs, b, rk4, ns, nd, out)
+}
+
+/// The instruction set the lockstep kernel runs with on this machine.
+pub fn simd_level() -> &'static str {
+    #[cfg(target_arch = "x86_64")]
+    {
+        if is_x86_feature_detected!("avx512f") && is_x86_feature_detected!("avx512dq") && is_x86_feature_detected!("avx512vl") {
+            return "avx512";
+        }
+        if is_x86_feature_detected!("avx2") && is_x86_feature_detected!("fma") {
+            return "avx2";
+        }
+    }
+    "baseline"
+}
+
+fn run_blocks(coeffs: &[Coeffs], b: &BlockSettings, rk4: bool, ns: usize, nd: usize) -> Vec<RawRun> {
+    let mut out = Vec::with_capacity(coeffs.len());
+    #[cfg(target_arch = "x86_64")]
+    {
+        match simd_level() {
+            // SAFETY: the features these functions are compiled for were detected above.
+            "avx512" => unsafe { blocks_avx512(coeffs, b, rk4, ns, nd, &mut out) },
+            "avx2" => unsafe { blocks_avx2(coeffs, b, rk4, ns, nd, &mut out) },
+            _ => blocks_generic(coeffs, b, rk4, ns, nd, &mut out),
+        }
+        out
+    }
+    #[cfg(not(target_arch = "x86_64"))]
+    {
+        blocks_generic(coeffs, b, rk4, ns, nd, &mut out);
+        out
+    }
+}
+
+/// Integrate analytic-curve configurations in lockstep; `progress` is told the number of
+/// configurations done after each task.
+pub fn run_lockstep(coeffs: &[Coeffs], s: &SimSettings, stop: StopRule, progress: &(dyn Fn(u64) + Sync)) -> Vec<Outcome> {
+    let mut speed = [f64::INFINITY; MAX_SPEED_TARGETS];
+    let mut dist = [f64::INFINITY; MAX_DISTANCE_TARGETS];
+    let ns = s.speed_targets_m_s.len().clamp(1, MAX_SPEED_TARGETS);
+    let nd = s.distance_targets_m.len().clamp(1, MAX_DISTANCE_TARGETS);
+    speed[..s.speed_targets_m_s.len().min(ns)].copy_from_slice(&s.speed_targets_m_s[..s.speed_targets_m_s.len().min(ns)]);
+    dist[..s.distance_targets_m.len().min(nd)].copy_from_slice(&s.distance_targets_m[..s.distance_targets_m.len().min(nd)]);
+    let b = BlockSettings { dt: s.dt_s, n_steps: s.n_steps(), stop_early: stop == StopRule::AllEvents, speed, dist };
+    let rk4 = s.integrator == Integrator::Rk4;
+    let raws: Vec<Vec<RawRun>> = coeffs
+        .par_chunks(LANES * BLOCKS_PER_TASK)
+        .map(|chunk| {
+            let r = run_blocks(chunk, &b, rk4, ns, nd);
+            progress(chunk.len() as u64);
+            r
+        })
+        .collect();
+    raws.into_iter().flatten().map(|r| r.finish(s)).collect()
+}
+
+/// Per-configuration scalar reference over all configurations (any curve), parallel: the
+/// baseline of `bench` and the path for table curves.
+pub fn run_scalar(configs: &[Config], s: &SimSettings, stop: StopRule, progress: &(dyn Fn(u64) + Sync)) -> Vec<Outcome> {
+    configs
+        .par_chunks(256)
+        .map(|chunk| {
+            let r: Vec<Outcome> = chunk.iter().map(|c| simulate(c, s, stop)).collect();
+            progress(chunk.len() as u64);
+            r
+        })
+        .flatten_iter()
+        .collect()
+}

@@ -1,0 +1,361 @@
+//! The WGSL lockstep kernel on a wgpu adapter (headless, no window system).
+//!
+//! [`adapters`] lists what wgpu finds; [`GpuContext::open`] picks one and builds the device,
+//! pipeline and bind-group layout once; [`GpuContext::run`] integrates a batch of
+//! configurations in chunks that respect the adapter's limits, and in segments of steps with
+//! the state kept on the device between dispatches — so progress can be reported, cells that
+//! reached every event stop early, and no single dispatch runs long enough to trip a driver
+//! watchdog (segments are sized from the measured time of the previous one). Errors
+//! (validation, out of memory, device lost) are caught and returned, never panics.
+
+use std::borrow::Cow;
+use std::collections::HashMap;
+use std::sync::{Arc, Mutex};
+use std::time::Instant;
+
+use wgpu::util::DeviceExt;
+
+use super::params::{GpuParams, GpuSettings, GpuState, RawRun};
+use super::{SimSettings, StopRule};
+use crate::error::{Error, Result};
+
+/// The kernel source, compiled into the binary.
+pub const SHADER: &str = include_str!("../../shaders/scan.wgsl");
+const WORKGROUP: u32 = 64;
+/// Target wall time of one dispatch segment (well under any watchdog's seconds).
+const SEGMENT_TARGET_S: f64 = 0.2;
+/// Most configurations per chunk (bounds device memory: 160 B state + 64 B params each).
+const MAX_CHUNK: usize = 1 << 20;
+
+/// wgpu's messages span lines; errors here are one line.
+fn one_line(s: &str) -> String {
+    s.split_whitespace().collect::<Vec<_>>().join(" ")
+}
+
+/// What `drivespace devices` prints of an adapter.
+#[derive(Debug, Clone, PartialEq)]
+pub struct AdapterSummary {
+    pub name: String,
+    pub device_type: String,
+    pub backend: String,
+    pub driver: String,
+}
+
+fn summary(i: &wgpu::AdapterInfo) -> AdapterSummary {
+    AdapterSummary {
+        name: i.name.clone(),
+        device_type: format!("{:?}", i.device_type),
+        backend: format!("{:?}", i.backend),
+        driver: format!("{} {}", i.driver, i.driver_info).trim().to_string(),
+    }
+}
+
+fn instance() -> wgpu::Instance {
+    let mut desc = wgpu::InstanceDescriptor::new_without_display_handle();
+    desc.backends = wgpu::Backends::PRIMARY;
+    wgpu::Instance::new(desc.with_env())
+}
+
+fn rank(t: wgpu::DeviceType) -> u8 {
+    match t {
+        wgpu::DeviceType::DiscreteGpu => 0,
+        wgpu::DeviceType::IntegratedGpu => 1,
+        wgpu::DeviceType::VirtualGpu => 2,
+        wgpu::DeviceType::Other => 3,
+        wgpu::DeviceType::Cpu => 4,
+    }
+}
+
+/// Every adapter wgpu finds, hardware first.
+pub fn adapters() -> Vec<AdapterSummary> {
+    let mut a = pollster::block_on(instance().enumerate_adapters(wgpu::Backends::PRIMARY));
+    a.sort_by_key(|x| rank(x.get_info().device_type));
+    a.iter().map(|x| summary(&x.get_info())).collect()
+}
+
+/// The override constants of one pipeline specialisation (see `shaders/scan.wgsl`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
+struct Spec {
+    rk4: bool,
+    table: bool,
+    n_speed: u32,
+    n_dist: u32,
+    stop_early: bool,
+}
+
+fn make_pipeline(dev: &wgpu::Device, pl: &wgpu::PipelineLayout, module: &wgpu::ShaderModule, s: Spec) -> wgpu::ComputePipeline {
+    let constants = [
+        ("INTEGRATOR", s.rk4 as u32 as f64),
+        ("CURVE", s.table as u32 as f64),
+        ("N_SPEED", s.n_speed as f64),
+        ("N_DIST", s.n_dist as f64),
+        ("STOP_EARLY", s.stop_early as u32 as f64),
+    ];
+    dev.create_compute_pipeline(&wgpu::ComputePipelineDescriptor {
+        label: Some("scan"),
+        layout: Some(pl),
+        module,
+        entry_point: Some("main"),
+        compilation_options: wgpu::PipelineCompilationOptions { constants: &constants, ..Default::default() },
+        cache: None,
+    })
+}
+
+/// A device with the kernel's pipelines, built once and reused for every chunk.
+pub struct GpuContext {
+    pub info: AdapterSummary,
+    /// Whether the adapter is a software rasteriser on the CPU (lavapipe, SwiftShader).
+    pub is_software: bool,
+    device: wgpu::Device,
+    queue: wgpu::Queue,
+    module: wgpu::ShaderModule,
+    pipeline_layout: wgpu::PipelineLayout,
+    pipelines: Mutex<HashMap<Spec, wgpu::ComputePipeline>>,
+    layout: wgpu::BindGroupLayout,
+    max_chunk: usize,
+    errors: Arc<Mutex<Vec<String>>>,
+}
+
+impl GpuContext {
+    /// Open the best adapter whose name contains `filter` (case-insensitive), hardware GPUs
+    /// before software ones. `None` where no adapter exists or matches.
+    pub fn open(filter: Option<&str>) -> Result<Option<GpuContext>> {
+        let inst = instance();
+        let mut list = pollster::block_on(inst.enumerate_adapters(wgpu::Backends::PRIMARY));
+        list.sort_by_key(|x| rank(x.get_info().device_type));
+        let want = filter.map(str::to_lowercase);
+        let adapter = list.into_iter().find(|a| want.as_ref().is_none_or(|w| a.get_info().name.to_lowercase().contains(w)));
+        let Some(adapter) = adapter else { return Ok(None) };
+        Self::with_adapter(adapter).map(Some)
+    }
+
+    fn with_adapter(adapter: wgpu::Adapter) -> Result<GpuContext> {
+        let info = adapter.get_info();
+        let limits = adapter.limits();
+        let (device, queue) = pollster::block_on(adapter.request_device(&wgpu::DeviceDescriptor {
+            label: Some("drivespace"),
+            required_features: wgpu::Features::empty(),
+            required_limits: limits.clone(),
+            experimental_features: wgpu::ExperimentalFeatures::disabled(),
+            memory_hints: wgpu::MemoryHints::Performance,
+            trace: wgpu::Trace::Off,
+        }))
+        .map_err(|e| Error::Gpu(format!("{}: cannot open a device: {e}", info.name)))?;
+        let errors = Arc::new(Mutex::new(Vec::new()));
+        {
+            let errs = errors.clone();
+            device.on_uncaptured_error(Arc::new(move |e: wgpu::Error| {
+                errs.lock().expect("error list").push(one_line(&e.to_string()));
+            }));
+            let errs = errors.clone();
+            device.set_device_lost_callback(move |reason, msg| {
+                errs.lock().expect("error list").push(format!("device lost ({reason:?}): {msg}"));
+            });
+        }
+        let scope = device.push_error_scope(wgpu::ErrorFilter::Validation);
+        let module = device.create_shader_module(wgpu::ShaderModuleDescriptor {
+            label: Some("scan.wgsl"),
+            source: wgpu::ShaderSource::Wgsl(Cow::Borrowed(SHADER)),
+        });
+        let entry = |binding, ty| wgpu::BindGroupLayoutEntry {
+            binding,
+            visibility: wgpu::ShaderStages::COMPUTE,
+            ty: wgpu::BindingType::Buffer { ty, has_dynamic_offset: false, min_binding_size: None },
+            count: None,
+        };
+        let storage = |read_only| wgpu::BufferBindingType::Storage { read_only };
+        let layout = device.create_bind_group_layout(&wgpu::BindGroupLayoutDescriptor {
+            label: Some("scan"),
+            entries: &[
+                entry(0, wgpu::BufferBindingType::Uniform),
+                entry(1, storage(true)),
+                entry(2, storage(false)),
+                entry(3, storage(true)),
+                entry(4, storage(false)),
+            ],
+        });
+        let pl = device.create_pipeline_layout(&wgpu::PipelineLayoutDescriptor {
+            label: Some("scan"),
+            bind_group_layouts: &[Some(&layout)],
+            immediate_size: 0,
+        });
+        // Compile the common specialisation now, so a broken kernel fails at open.
+        let pipeline = make_pipeline(&device, &pl, &module, Spec { rk4: false, table: false, n_speed: 1, n_dist: 1, stop_early: true });
+        if let Some(e) = pollster::block_on(scope.pop()) {
+            return Err(Error::Gpu(format!("{}: the kernel does not compile: {}", info.name, one_line(&e.to_string()))));
+        }
+        let state_size = std::mem::size_of::<GpuState>() as u64;
+        let binding = (limits.max_storage_buffer_binding_size as u64).min(limits.max_buffer_size);
+        let max_chunk = ((binding / state_size) as usize)
+            .min(limits.max_compute_workgroups_per_dimension as usize * WORKGROUP as usize)
+            .min(MAX_CHUNK);
+        let max_chunk = max_chunk / WORKGROUP as usize * WORKGROUP as usize;
+        if max_chunk == 0 {
+            return Err(Error::Gpu(format!("{}: storage buffers too small for one workgroup", info.name)));
+        }
+        Ok(GpuContext {
+            is_software: info.device_type == wgpu::DeviceType::Cpu,
+            info: summary(&info),
+            pipelines: Mutex::new(HashMap::from([(Spec { rk4: false, table: false, n_speed: 1, n_dist: 1, stop_early: true }, pipeline)])),
+            device,
+            queue,
+            module,
+            pipeline_layout: pl,
+            layout,
+            max_chunk,
+            errors,
+        })
+    }
+
+    /// Configurations per chunk on this device.
+    pub fn max_chunk(&self) -> usize {
+        self.max_chunk
+    }
+
+    fn check_errors(&self) -> Result<()> {
+        let mut e = self.errors.lock().expect("error list");
+        if e.is_empty() {
+            return Ok(());
+        }
+        let msg = format!("{}: {}", self.info.name, e.join("; "));
+        e.clear();
+        Err(Error::Gpu(msg))
+    }
+
+    fn wait(&self) -> Result<()> {
+        self.device
+            .poll(wgpu::PollType::wait_indefinitely())
+            .map_err(|e| Error::Gpu(format!("{}: waiting for the device failed: {e}", self.info.name)))?;
+        self.check_errors()
+    }
+
+    /// Map a MAP_READ buffer and copy out its first `bytes` bytes.
+    fn read(&self, buf: &wgpu::Buffer, bytes: u64) -> Result<Vec<u8>> {
+        let slot: Arc<Mutex<Option<std::result::Result<(), wgpu::BufferAsyncError>>>> = Arc::new(Mutex::new(None));
+        let s2 = slot.clone();
+        buf.map_async(wgpu::MapMode::Read, 0..bytes, move |r| {
+            *s2.lock().expect("map slot") = Some(r);
+        });
+        self.wait()?;
+        match slot.lock().expect("map slot").take() {
+            Some(Ok(())) => {}
+            Some(Err(e)) => return Err(Error::Gpu(format!("{}: reading results failed: {e}", self.info.name))),
+            None => return Err(Error::Gpu(format!("{}: the device never returned the results", self.info.name))),
+        }
+        let data = {
+            let view = buf
+                .get_mapped_range(0..bytes)
+                .map_err(|e| Error::Gpu(format!("{}: reading results failed: {e}", self.info.name)))?;
+            view.to_vec()
+        };
+        buf.unmap();
+        Ok(data)
+    }
+
+    /// Integrate `params` (one per configuration) and return their crossing records.
+    /// `table` holds the points of a table curve shared by all configurations (empty for
+    /// analytic curves). `progress(n)` is told configuration-steps done.
+    pub fn run(
+        &self,
+        params: &[GpuParams],
+        table: &[[f32; 2]],
+        s: &SimSettings,
+        stop: StopRule,
+        progress: &dyn Fn(u64),
+    ) -> Result<Vec<RawRun>> {
+        let n_steps = s.n_steps();
+        let pending = (s.speed_targets_m_s.len() + s.distance_targets_m.len()) as u32;
+        let chunk = self.max_chunk.min(params.len().div_ceil(WORKGROUP as usize) * WORKGROUP as usize).max(WORKGROUP as usize);
+        let state_size = std::mem::size_of::<GpuState>() as u64;
+        let dev = &self.device;
+        let mk = |label, size: u64, usage| {
+            dev.create_buffer(&wgpu::BufferDescriptor { label: Some(label), size, usage, mapped_at_creation: false })
+        };
+        use wgpu::BufferUsages as U;
+        let settings_buf = mk("settings", std::mem::size_of::<GpuSettings>() as u64, U::UNIFORM | U::COPY_DST);
+        let params_buf = mk("params", chunk as u64 * std::mem::size_of::<GpuParams>() as u64, U::STORAGE | U::COPY_DST);
+        let states_buf = mk("states", chunk as u64 * state_size, U::STORAGE | U::COPY_DST | U::COPY_SRC);
+        let staging = mk("staging", chunk as u64 * state_size, U::MAP_READ | U::COPY_DST);
+        let active_buf = mk("active", 4, U::STORAGE | U::COPY_DST | U::COPY_SRC);
+        let active_read = mk("active-read", 4, U::MAP_READ | U::COPY_DST);
+        let table_data: Vec<[f32; 2]> = if table.is_empty() { vec![[0.0, 0.0]] } else { table.to_vec() };
+        let table_buf = dev.create_buffer_init(&wgpu::util::BufferInitDescriptor {
+            label: Some("table"),
+            contents: bytemuck::cast_slice(&table_data),
+            usage: U::STORAGE,
+        });
+        let bind = dev.create_bind_group(&wgpu::BindGroupDescriptor {
+            label: Some("scan"),
+            layout: &self.layout,
+            entries: &[
+                wgpu::BindGroupEntry { binding: 0, resource: settings_buf.as_entire_binding() },
+                wgpu::BindGroupEntry { binding: 1, resource: params_buf.as_entire_binding() },
+                wgpu::BindGroupEntry { binding: 2, resource: states_buf.as_entire_binding() },
+                wgpu::BindGroupEntry { binding: 3, resource: table_buf.as_entire_binding() },
+                wgpu::BindGroupEntry { binding: 4, resource: active_buf.as_entire_binding() },
+            ],
+        });
+        let spec = Spec {
+            rk4: s.integrator == super::Integrator::Rk4,
+            table: !table.is_empty(),
+            n_speed: s.speed_targets_m_s.len().clamp(1, super::MAX_SPEED_TARGETS) as u32,
+            n_dist: s.distance_targets_m.len().clamp(1, super::MAX_DISTANCE_TARGETS) as u32,
+            stop_early: stop == StopRule::AllEvents,
+        };
+        let pipeline = {
+            let mut cache = self.pipelines.lock().expect("pipeline cache");
+            cache.entry(spec).or_insert_with(|| make_pipeline(dev, &self.pipeline_layout, &self.module, spec)).clone()
+        };
+        self.check_errors()?;
+        let mut out = Vec::with_capacity(params.len());
+        let mut seg_steps: u32 = 64;
+        for part in params.chunks(chunk) {
+            let n = part.len();
+            let mut gs = GpuSettings::new(s, n as u32, table.len() as u32, stop == StopRule::AllEvents);
+            self.queue.write_buffer(&params_buf, 0, bytemuck::cast_slice(part));
+            let init = vec![GpuState::start(pending); n];
+            self.queue.write_buffer(&states_buf, 0, bytemuck::cast_slice(&init));
+            let groups = (n as u32).div_ceil(WORKGROUP);
+            let mut k = 0u32;
+            while k < n_steps {
+                let count = seg_steps.min(n_steps - k);
+                gs.step_begin = k;
+                gs.step_count = count;
+                self.queue.write_buffer(&settings_buf, 0, bytemuck::bytes_of(&gs));
+                self.queue.write_buffer(&active_buf, 0, &[0u8; 4]);
+                let mut enc = dev.create_command_encoder(&wgpu::CommandEncoderDescriptor { label: Some("segment") });
+                {
+                    let mut pass = enc.begin_compute_pass(&wgpu::ComputePassDescriptor { label: Some("steps"), timestamp_writes: None });
+                    pass.set_pipeline(&pipeline);
+                    pass.set_bind_group(0, &bind, &[]);
+                    pass.dispatch_workgroups(groups, 1, 1);
+                }
+                enc.copy_buffer_to_buffer(&active_buf, 0, &active_read, 0, 4);
+                let t0 = Instant::now();
+                self.queue.submit([enc.finish()]);
+                let active = u32::from_le_bytes(self.read(&active_read, 4)?.try_into().expect("4 bytes"));
+                let took = t0.elapsed().as_secs_f64();
+                if std::env::var_os("DRIVESPACE_GPU_TRACE").is_some() {
+                    eprintln!("gpu segment: {n} cells x {count} steps in {took:.4} s ({active} unfinished)");
+                }
+                progress(n as u64 * count as u64);
+                k += count;
+                // Size the next segment to take about SEGMENT_TARGET_S.
+                let scale = (SEGMENT_TARGET_S / took.max(1e-4)).clamp(0.25, 4.0);
+                seg_steps = ((seg_steps as f64 * scale) as u32).clamp(16, 1 << 16);
+                if stop == StopRule::AllEvents && active == 0 {
+                    progress(n as u64 * (n_steps - k) as u64);
+                    break;
+                }
+            }
+            let mut enc = dev.create_command_encoder(&wgpu::CommandEncoderDescriptor { label: Some("readback") });
+            enc.copy_buffer_to_buffer(&states_buf, 0, &staging, 0, n as u64 * state_size);
+            self.queue.submit([enc.finish()]);
+            let bytes = self.read(&staging, n as u64 * state_size)?;
+            // Copy into an aligned Vec: a Vec<u8> carries no alignment guarantee for casting.
+            let states: Vec<GpuState> = bytemuck::pod_collect_to_vec(&bytes);
+            out.extend(states.iter().map(GpuState::to_raw));
+        }
+        Ok(out)
+    }
+}

@@ -1,0 +1,201 @@
+//! Data shared with the WGSL kernel (`shaders/scan.wgsl`): `#[repr(C)]` bytemuck twins of
+//! its structs (checked against naga's layout in `tests/gpu_layout.rs`), the packing of
+//! [`Coeffs`] into them, and [`RawRun`]: a crossing record (step index and the values either
+//! side) that both the CPU lockstep and the GPU produce and [`RawRun::finish`] turns into
+//! event times in f64, with the same [`event_time`] the reference uses.
+
+use bytemuck::{Pod, Zeroable};
+
+use super::reference::event_time;
+use super::{EventMode, Integrator, MAX_DISTANCE_TARGETS, MAX_SPEED_TARGETS, Outcome, SimSettings};
+use crate::model::Coeffs;
+
+/// "Not reached" in a crossing record.
+pub const NONE: u32 = u32::MAX;
+/// Event slots: speed targets `0..MAX_SPEED_TARGETS`, distances after them.
+pub const EVENT_SLOTS: usize = MAX_SPEED_TARGETS + MAX_DISTANCE_TARGETS;
+
+/// WGSL `Settings` (uniform).
+#[repr(C)]
+#[derive(Debug, Clone, Copy, PartialEq, Pod, Zeroable)]
+pub struct GpuSettings {
+    pub dt_s: f32,
+    pub step_begin: u32,
+    pub step_count: u32,
+    pub n_cells: u32,
+    pub integrator: u32,
+    pub stop_early: u32,
+    pub n_table: u32,
+    pub n_speed: u32,
+    pub n_dist: u32,
+    pub _pad: [u32; 3],
+    pub speed_targets_m_s: [f32; 4],
+    pub dist_targets_m: [f32; 4],
+}
+
+impl GpuSettings {
+    pub fn new(s: &SimSettings, n_cells: u32, n_table: u32, stop_early: bool) -> Self {
+        let mut st = [0.0f32; 4];
+        let mut dt = [0.0f32; 4];
+        for (o, v) in st.iter_mut().zip(&s.speed_targets_m_s) {
+            *o = *v as f32;
+        }
+        for (o, v) in dt.iter_mut().zip(&s.distance_targets_m) {
+            *o = *v as f32;
+        }
+        GpuSettings {
+            dt_s: s.dt_s as f32,
+            step_begin: 0,
+            step_count: 0,
+            n_cells,
+            integrator: match s.integrator {
+                Integrator::Euler => 0,
+                Integrator::Rk4 => 1,
+            },
+            stop_early: stop_early as u32,
+            n_table,
+            n_speed: s.speed_targets_m_s.len().min(MAX_SPEED_TARGETS) as u32,
+            n_dist: s.distance_targets_m.len().min(MAX_DISTANCE_TARGETS) as u32,
+            _pad: [0; 3],
+            speed_targets_m_s: st,
+            dist_targets_m: dt,
+        }
+    }
+}
+
+/// WGSL `Params`: one configuration's constants in f32.
+#[repr(C)]
+#[derive(Debug, Clone, Copy, PartialEq, Pod, Zeroable)]
+pub struct GpuParams {
+    pub speed_factor: f32,
+    pub max_torque_nm: f32,
+    pub power_w: f32,
+    pub power_w2: f32,
+    pub max_speed_rad_s: f32,
+    pub friction_force_n: f32,
+    pub resist0_n: f32,
+    pub resist1_n_s_m: f32,
+    pub drag_kg_m: f32,
+    pub wind_speed_m_s: f32,
+    pub inv_mass_1_kg: f32,
+    pub v_cap_m_s: f32,
+    pub traction_a_n: f32,
+    pub traction_b: f32,
+    pub table_scale: f32,
+    pub curve_kind: u32,
+}
+
+impl GpuParams {
+    /// Pack; `table_scale` is `Some` for a table curve.
+    pub fn new(c: &Coeffs, table_scale: Option<f64>) -> Self {
+        GpuParams {
+            speed_factor: c.speed_factor as f32,
+            max_torque_nm: c.max_torque_nm as f32,
+            power_w: c.power_w as f32,
+            power_w2: c.power_w2 as f32,
+            max_speed_rad_s: c.max_speed_rad_s as f32,
+            friction_force_n: c.friction_force_n as f32,
+            resist0_n: c.resist0_n as f32,
+            resist1_n_s_m: c.resist1_n_s_m as f32,
+            drag_kg_m: c.drag_kg_m as f32,
+            wind_speed_m_s: c.wind_speed_m_s as f32,
+            inv_mass_1_kg: c.inv_mass_1_kg as f32,
+            v_cap_m_s: c.v_cap_m_s as f32,
+            traction_a_n: c.traction_a_n as f32,
+            traction_b: c.traction_b as f32,
+            table_scale: table_scale.unwrap_or(1.0) as f32,
+            curve_kind: table_scale.is_some() as u32,
+        }
+    }
+}
+
+/// WGSL `State`: one configuration's integration state and crossing record.
+#[repr(C)]
+#[derive(Debug, Clone, Copy, PartialEq, Pod, Zeroable)]
+pub struct GpuState {
+    pub v_m_s: f32,
+    pub s_m: f32,
+    pub s_comp_m: f32,
+    pub v_peak_m_s: f32,
+    pub steps: u32,
+    pub pending: u32,
+    pub _pad: [u32; 2],
+    pub ev_k: [u32; 8],
+    pub ev_x0: [f32; 8],
+    pub ev_x1: [f32; 8],
+    pub dv0: [f32; 4],
+    pub dv1: [f32; 4],
+}
+
+impl GpuState {
+    /// Standstill with `pending` events to find.
+    pub fn start(pending: u32) -> Self {
+        GpuState { pending, ev_k: [NONE; 8], ..Zeroable::zeroed() }
+    }
+
+    pub fn to_raw(&self) -> RawRun {
+        let mut r = RawRun {
+            ev_k: [NONE; EVENT_SLOTS],
+            ev_x0: [0.0; EVENT_SLOTS],
+            ev_x1: [0.0; EVENT_SLOTS],
+            dv0: [0.0; MAX_DISTANCE_TARGETS],
+            dv1: [0.0; MAX_DISTANCE_TARGETS],
+            v_end_m_s: self.v_m_s as f64,
+            s_end_m: self.s_m as f64,
+            v_peak_m_s: self.v_peak_m_s as f64,
+            steps: self.steps,
+        };
+        for e in 0..EVENT_SLOTS {
+            r.ev_k[e] = self.ev_k[e];
+            r.ev_x0[e] = self.ev_x0[e] as f64;
+            r.ev_x1[e] = self.ev_x1[e] as f64;
+        }
+        for e in 0..MAX_DISTANCE_TARGETS {
+            r.dv0[e] = self.dv0[e] as f64;
+            r.dv1[e] = self.dv1[e] as f64;
+        }
+        r
+    }
+}
+
+/// A run as a crossing record, before event times are taken.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct RawRun {
+    pub ev_k: [u32; EVENT_SLOTS],
+    pub ev_x0: [f64; EVENT_SLOTS],
+    pub ev_x1: [f64; EVENT_SLOTS],
+    pub dv0: [f64; MAX_DISTANCE_TARGETS],
+    pub dv1: [f64; MAX_DISTANCE_TARGETS],
+    pub v_end_m_s: f64,
+    pub s_end_m: f64,
+    pub v_peak_m_s: f64,
+    pub steps: u32,
+}
+
+impl RawRun {
+    /// Event times (f64) from the crossing record.
+    pub fn finish(&self, s: &SimSettings) -> Outcome {
+        let sample = s.events == EventMode::Sample;
+        let mut out = Outcome {
+            speed_event_s: [None; MAX_SPEED_TARGETS],
+            distance_event: [None; MAX_DISTANCE_TARGETS],
+            v_end_m_s: self.v_end_m_s,
+            s_end_m: self.s_end_m,
+            v_peak_m_s: self.v_peak_m_s,
+            steps_run: self.steps,
+        };
+        for (j, target) in s.speed_targets_m_s.iter().enumerate().take(MAX_SPEED_TARGETS) {
+            if self.ev_k[j] != NONE {
+                out.speed_event_s[j] = Some(event_time(sample, s.dt_s, self.ev_k[j], self.ev_x0[j], self.ev_x1[j], *target).0);
+            }
+        }
+        for (j, d) in s.distance_targets_m.iter().enumerate().take(MAX_DISTANCE_TARGETS) {
+            let e = MAX_SPEED_TARGETS + j;
+            if self.ev_k[e] != NONE {
+                let (t, f) = event_time(sample, s.dt_s, self.ev_k[e], self.ev_x0[e], self.ev_x1[e], *d);
+                out.distance_event[j] = Some((t, self.dv0[j] + f * (self.dv1[j] - self.dv0[j])));
+            }
+        }
+        out
+    }
+}
