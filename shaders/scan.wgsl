@@ -29,7 +29,8 @@ struct Settings {
     n_table: u32,         // points in `table` (0: analytic curves only)
     n_speed: u32,
     n_dist: u32,
-    _pad0: u32,
+    one: f32,             // 1.0, opaque to the compiler: keeps the Kahan sums from being
+                          // simplified away ((s + y) - s -> y is legal for inexact floats)
     _pad1: u32,
     _pad2: u32,
     speed_targets_m_s: vec4<f32>,
@@ -62,8 +63,8 @@ struct State {
     v_peak_m_s: f32,
     steps: u32,
     pending: u32,
+    v_comp_m_s: f32,      // Kahan compensation of v
     _pad0: u32,
-    _pad1: u32,
     ev_k: array<u32, 8>,  // step of each crossing: speed targets 0..4, distances 4..6
     ev_x0: array<f32, 8>, // value before (v or s)
     ev_x1: array<f32, 8>, // value after
@@ -77,14 +78,15 @@ struct State {
 @group(0) @binding(3) var<storage, read> table: array<vec2<f32>>;
 @group(0) @binding(4) var<storage, read_write> unfinished: atomic<u32>;
 
-// curve.rs: zone_torque / TorqueTable::torque_nm
-fn torque_nm(p: Params, w: f32) -> f32 {
+// curve.rs: zone_torque / TorqueTable::torque_nm (below w_max; the caller applies the cap)
+fn torque_nm(p: Params, w_in: f32) -> f32 {
     if (CURVE == 0u) {
-        let inv_w = 1.0 / max(w, 1e-6);
-        let m = min(min(p.max_torque_nm, p.power_w * inv_w), p.power_w2 * inv_w * inv_w);
-        return select(0.0, m, w <= p.max_speed_rad_s);
+        let inv_w = 1.0 / max(w_in, 1e-6);
+        return min(min(p.max_torque_nm, p.power_w * inv_w), p.power_w2 * inv_w * inv_w);
     }
+    // dynamics.rs: net_force_n holds w within the table at the cap.
     let n = cfg.n_table;
+    let w = min(w_in, p.max_speed_rad_s);
     if (w <= table[0].x) {
         return p.table_scale * table[0].y;
     }
@@ -103,8 +105,9 @@ fn torque_nm(p: Params, w: f32) -> f32 {
 
 // dynamics.rs: accel_zones (resistance_n, traction_n)
 fn accel(p: Params, v: f32) -> f32 {
+    // The speed cap in the body frame, on the number the clamp uses (see zone_torque).
     let w = p.speed_factor * v;
-    let m_e = torque_nm(p, w);
+    let m_e = select(0.0, torque_nm(p, w), v <= p.v_cap_m_s);
     let rel = v - p.wind_speed_m_s;
     let res = p.resist0_n + p.resist1_n_s_m * v + p.drag_kg_m * rel * abs(rel);
     let fric = select(0.0, p.friction_force_n, v > 0.0);
@@ -154,6 +157,7 @@ fn main(@builtin(global_invocation_id) gid: vec3<u32>) {
     var v = st0.v_m_s;
     var s = st0.s_m;
     var s_comp = st0.s_comp_m;
+    var v_comp = st0.v_comp_m_s;
     var v_peak = st0.v_peak_m_s;
     var steps = st0.steps;
     var pending = st0.pending;
@@ -168,10 +172,10 @@ fn main(@builtin(global_invocation_id) gid: vec3<u32>) {
     for (var j = 0u; j < cfg.step_count; j = j + 1u) {
         let k = cfg.step_begin + j;
         // reference.rs: step_with
-        var vn: f32;
+        var dv: f32;
         var ds: f32;
         if (INTEGRATOR == 0u) {
-            vn = v + dt * accel(p, v);
+            dv = dt * accel(p, v);
             ds = dt * v;
         } else {
             let q1 = accel(p, v);
@@ -181,15 +185,24 @@ fn main(@builtin(global_invocation_id) gid: vec3<u32>) {
             let q3 = accel(p, v3);
             let v4 = v + dt * q3;
             let q4 = accel(p, v4);
-            vn = v + dt / 6.0 * (q1 + 2.0 * q2 + 2.0 * q3 + q4);
+            dv = dt / 6.0 * (q1 + 2.0 * q2 + 2.0 * q3 + q4);
             ds = dt / 6.0 * (v + 2.0 * v2 + 2.0 * v3 + v4);
         }
-        // reference.rs: clamp_speed
-        vn = max(min(vn, p.v_cap_m_s), 0.0);
-        // s += ds, compensated (Kahan)
+        // v += dv and s += ds, compensated (Kahan): in f32, a rounding bias of half an ulp
+        // per step adds up over thousands of steps (mm/s in v, cm in s); the compensation
+        // keeps both within an ulp or so of the f64 sums.
+        let yv = dv - v_comp;
+        var vn = v + yv;
+        v_comp = (vn * cfg.one - v) - yv;
+        // reference.rs: clamp_speed (a clamped speed is exact: no compensation to carry)
+        let vc = max(min(vn, p.v_cap_m_s), 0.0);
+        if (vc != vn) {
+            v_comp = 0.0;
+        }
+        vn = vc;
         let y = ds - s_comp;
         let sn = s + y;
-        s_comp = (sn - s) - y;
+        s_comp = (sn * cfg.one - s) - y;
         // events (uniform branches on the number of targets)
         var hits = speed_event(&k0, &a0, &b0, tg.x, k, v, vn);
         if (N_SPEED > 1u) { hits += speed_event(&k1, &a1, &b1, tg.y, k, v, vn); }
@@ -210,6 +223,7 @@ fn main(@builtin(global_invocation_id) gid: vec3<u32>) {
     st.v_m_s = v;
     st.s_m = s;
     st.s_comp_m = s_comp;
+    st.v_comp_m_s = v_comp;
     st.v_peak_m_s = v_peak;
     st.steps = steps;
     st.pending = pending;

@@ -96,7 +96,13 @@ pub fn bench_cpu(scan: &Scan, n: usize, steps: u32, reps: usize, scalar_cells: u
 }
 
 /// GPU figure for the reference workload on an opened context.
-pub fn bench_gpu(ctx: &crate::sim::gpu::GpuContext, scan: &Scan, n: usize, steps: u32, reps: usize) -> Result<BenchFigure> {
+pub fn bench_gpu(
+    ctx: &crate::sim::gpu::GpuContext,
+    scan: &Scan,
+    n: usize,
+    steps: u32,
+    reps: usize,
+) -> Result<BenchFigure> {
     let configs = reference_configs(&scan.nominal, n, n);
     let params: Vec<crate::sim::params::GpuParams> =
         configs.iter().map(|c| crate::sim::params::GpuParams::new(&Coeffs::new(c), None)).collect();

@@ -12,6 +12,7 @@ use crate::metrics::{MetricId, Metrics};
 use crate::model::params::ParamPath;
 use crate::scan::output::metrics_json;
 use crate::scan::{Optimum, Scan};
+use crate::sim::select::{BackendChoice, select};
 use crate::sim::{StopRule, simulate};
 
 #[derive(Debug, Parser)]
@@ -58,6 +59,52 @@ pub enum Command {
         #[command(flatten)]
         file: FileArgs,
     },
+    /// Evaluate the file's grid on a backend; write grid.csv and summary.json.
+    Scan {
+        #[command(flatten)]
+        file: FileArgs,
+        /// Output folder (default out/<scan name>/).
+        #[arg(long)]
+        out: Option<PathBuf>,
+        #[command(flatten)]
+        backend: BackendArgs,
+        /// Run every cell to t_end (otherwise cells stop once every event is reached, unless
+        /// an objective needs v_end, s_end or v_peak).
+        #[arg(long)]
+        full: bool,
+        /// Print summary.json to stdout.
+        #[arg(long)]
+        json: bool,
+    },
+    /// List the GPU adapters wgpu finds.
+    Devices,
+    /// Throughput of the SPEC §10 reference workload on every available backend.
+    Bench {
+        #[command(flatten)]
+        backend: BackendArgs,
+        /// Grid points per axis (the reference is 512).
+        #[arg(long, default_value_t = 512)]
+        points: usize,
+        /// Steps per configuration (the reference is 2000).
+        #[arg(long, default_value_t = 2000)]
+        steps: u32,
+        /// Repetitions; the median is reported.
+        #[arg(long, default_value_t = 3)]
+        reps: usize,
+        #[arg(long)]
+        json: bool,
+    },
+}
+
+#[derive(Debug, clap::Args)]
+pub struct BackendArgs {
+    /// auto: a hardware GPU if present, else the CPU lockstep; gpu: any wgpu adapter
+    /// (error if none); cpu: the CPU lockstep.
+    #[arg(long, value_enum, default_value_t = BackendChoice::Auto)]
+    pub backend: BackendChoice,
+    /// Pick the adapter whose name contains this (case-insensitive); implies a GPU.
+    #[arg(long)]
+    pub adapter: Option<String>,
 }
 
 /// Run a parsed command; the caller maps errors to exit codes.
@@ -66,6 +113,9 @@ pub fn run(cli: Cli) -> Result<()> {
         Command::Simulate { file, json } => cmd_simulate(&file, json),
         Command::Optimize { file, objective, start, json } => cmd_optimize(&file, &objective, start, json),
         Command::Validate { file } => cmd_validate(&file),
+        Command::Scan { file, out, backend, full, json } => cmd_scan(&file, out, &backend, full, json),
+        Command::Devices => cmd_devices(),
+        Command::Bench { backend, points, steps, reps, json } => cmd_bench(&backend, points, steps, reps, json),
     }
 }
 
@@ -232,5 +282,106 @@ fn cmd_validate(f: &FileArgs) -> Result<()> {
         println!("  grid: {}", axes.join(" by "));
     }
     let _ = ParamPath::all_names();
+    Ok(())
+}
+
+fn cmd_scan(f: &FileArgs, out: Option<PathBuf>, b: &BackendArgs, full: bool, json_out: bool) -> Result<()> {
+    let t0 = std::time::Instant::now();
+    let scan = load(f)?;
+    if scan.grid.is_none() {
+        return Err(Error::Invalid {
+            path: f.file.clone(),
+            message: "scan: (missing): the file has no [scan] section with axes".into(),
+        });
+    }
+    let (backend, notice) = select(b.backend, b.adapter.as_deref())?;
+    if let Some(n) = &notice {
+        eprintln!("{n}");
+    }
+    let out = out.unwrap_or_else(|| crate::scan::run::default_out_dir(&scan));
+    let report = crate::report::run_scan(&scan, &backend, notice.as_deref(), &out, full, t0)?;
+    if json_out {
+        println!("{}", serde_json::to_string_pretty(&Value::Object(report)).expect("json"));
+    } else {
+        println!("{} — scan on {}", scan.name, backend.describe());
+        if let Some(Value::Object(objs)) = report.get("objectives") {
+            for (name, o) in objs {
+                let best = o.get("best").unwrap_or(&o["best_cell"]);
+                let x: Vec<String> = best["x"]
+                    .as_object()
+                    .map(|m| m.iter().map(|(k, v)| format!("{k} = {:.4}", v.as_f64().unwrap_or(f64::NAN))).collect())
+                    .unwrap_or_default();
+                println!(
+                    "  {name:<10} J = {:<12.6e} at {}",
+                    best["objective"].as_f64().unwrap_or(f64::NAN),
+                    x.join(", ")
+                );
+            }
+        }
+        println!("  outputs in {}", out.display());
+    }
+    Ok(())
+}
+
+fn cmd_devices() -> Result<()> {
+    let list = crate::sim::gpu::adapters();
+    if list.is_empty() {
+        println!("no GPU adapters found (the CPU lockstep backend is always available)");
+    }
+    for a in list {
+        println!("{}\t{}\t{}\t{}", a.name, a.device_type, a.backend, a.driver);
+    }
+    Ok(())
+}
+
+/// The Mini file, embedded: the vehicle of the SPEC §10 reference workload.
+const REFERENCE_SCAN: &str = include_str!("../scans/mini-cooper-se.toml");
+
+fn cmd_bench(b: &BackendArgs, points: usize, steps: u32, reps: usize, json_out: bool) -> Result<()> {
+    if points < 2 || steps == 0 {
+        return Err(Error::Argument {
+            arg: "--points/--steps".into(),
+            message: "need at least 2 points and 1 step".into(),
+        });
+    }
+    let dir = std::env::temp_dir().join(format!("drivespace-bench-{}", std::process::id()));
+    let path = dir.join("mini-cooper-se.toml");
+    crate::scan::output::write_atomic(&path, REFERENCE_SCAN.as_bytes())?;
+    let scan = Scan::load(&path, &[]);
+    let _ = std::fs::remove_dir_all(&dir);
+    let scan = scan?;
+    let mut figs = Vec::new();
+    if b.backend != BackendChoice::Cpu {
+        match crate::sim::gpu::GpuContext::open(b.adapter.as_deref())? {
+            Some(ctx) => figs.push(crate::bench::bench_gpu(&ctx, &scan, points, steps, reps)?),
+            None if b.backend == BackendChoice::Gpu || b.adapter.is_some() => {
+                return Err(Error::NoAdapter("bench --backend gpu: no GPU adapter found".into()));
+            }
+            None => eprintln!("notice: no GPU adapter found; benchmarking the CPU backends only"),
+        }
+    }
+    if b.backend != BackendChoice::Gpu {
+        figs.extend(crate::bench::bench_cpu(&scan, points, steps, reps, 32768)?);
+    }
+    if json_out {
+        let mut o = serde_json::Map::new();
+        for f in &figs {
+            o.insert(
+                f.backend.clone(),
+                json!({"config_steps_per_s": f.config_steps_per_s, "wall_s": f.wall_s, "configs": f.configs, "steps": f.steps, "detail": f.detail}),
+            );
+        }
+        println!("{}", serde_json::to_string_pretty(&Value::Object(o)).expect("json"));
+    } else {
+        println!(
+            "reference workload: {points} x {points} cells, {steps} Euler steps each, no early exit (median of {reps})"
+        );
+        for f in &figs {
+            println!(
+                "  {:<7} {:>10.3e} config-steps/s  {:>8.3} s for {} configs  [{}]",
+                f.backend, f.config_steps_per_s, f.wall_s, f.configs, f.detail
+            );
+        }
+    }
     Ok(())
 }

@@ -26,26 +26,26 @@ impl ZoneCurve {
         self.max_torque_nm * self.base_speed_rad_s
     }
 
-    /// Torque at motor speed `w` (w ≥ 0).
+    /// Torque at motor speed `w` (w ≥ 0); zero above `w_max`.
     #[inline(always)]
     pub fn torque_nm(&self, w_rad_s: f64) -> f64 {
-        zone_torque(
-            self.max_torque_nm,
-            self.power_w(),
-            self.power_w() * self.constant_power_end_rad_s,
-            self.max_speed_rad_s,
-            w_rad_s,
-        )
+        if w_rad_s <= self.max_speed_rad_s {
+            zone_torque(self.max_torque_nm, self.power_w(), self.power_w() * self.constant_power_end_rad_s, w_rad_s)
+        } else {
+            0.0
+        }
     }
 }
 
-/// The branch-free three-zone formula shared by every analytic curve: `p_w` is the constant
-/// power, `p_w2` is `P · w_2`. One division. Mirrored line by line in `shaders/scan.wgsl`.
+/// The branch-free three-zone formula shared by every analytic curve, below `w_max`: `p_w`
+/// is the constant power, `p_w2` is `P · w_2`. One division. Mirrored in
+/// `shaders/scan.wgsl`. (The `w ≤ w_max` limit is applied by the caller: the simulators test
+/// it in the body frame, `v ≤ v_cap`, on the very number the speed clamp uses, so a car held
+/// at the cap keeps its torque instead of losing it to the rounding of `k · v_cap`.)
 #[inline(always)]
-pub fn zone_torque(max_torque_nm: f64, p_w: f64, p_w2: f64, max_speed_rad_s: f64, w: f64) -> f64 {
+pub fn zone_torque(max_torque_nm: f64, p_w: f64, p_w2: f64, w: f64) -> f64 {
     let inv_w = 1.0 / super::fmax(w, 1e-6);
-    let m = super::fmin(super::fmin(max_torque_nm, p_w * inv_w), p_w2 * inv_w * inv_w);
-    if w <= max_speed_rad_s { m } else { 0.0 }
+    super::fmin(super::fmin(max_torque_nm, p_w * inv_w), p_w2 * inv_w * inv_w)
 }
 
 /// A measured curve: points `(w [rad/s], M [Nm])`, linear between points, zero above the last

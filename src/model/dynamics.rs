@@ -102,10 +102,13 @@ impl Coeffs {
         super::fmin(m_e * self.speed_factor - fric, self.traction_a_n - self.traction_b * res)
     }
 
-    /// Net force [N] at speed `v` for any curve (the table is evaluated through `cfg`).
+    /// Net force [N] at speed `v` for any curve (the table is evaluated through `cfg`);
+    /// torque is zero above the speed cap (tested in the body frame, see `zone_torque`).
     pub fn net_force_n(&self, cfg: &Config, v: f64) -> f64 {
         let res = self.resistance_n(v);
-        self.traction_n(cfg.curve.torque_nm(self.speed_factor * v), v, res) - res
+        let w = super::fmin(self.speed_factor * v, self.max_speed_rad_s);
+        let m_e = if v <= self.v_cap_m_s { cfg.curve.torque_nm(w) } else { 0.0 };
+        self.traction_n(m_e, v, res) - res
     }
 
     /// Acceleration [m/s²] for an analytic (zone) curve: the hot-loop function.
@@ -132,7 +135,8 @@ impl Coeffs {
 #[inline(always)]
 pub fn accel_zones(c: &Coeffs, v: f64) -> f64 {
     let w = c.speed_factor * v;
-    let m_e = super::curve::zone_torque(c.max_torque_nm, c.power_w, c.power_w2, c.max_speed_rad_s, w);
+    let m_e = super::curve::zone_torque(c.max_torque_nm, c.power_w, c.power_w2, w);
+    let m_e = if v <= c.v_cap_m_s { m_e } else { 0.0 };
     let res = c.resistance_n(v);
     (c.traction_n(m_e, v, res) - res) * c.inv_mass_1_kg
 }

@@ -6,6 +6,7 @@
 pub mod file;
 pub mod grid;
 pub mod output;
+pub mod run;
 
 use std::path::{Path, PathBuf};
 use std::sync::Arc;

@@ -201,11 +201,7 @@ fn blocks_generic(coeffs: &[Coeffs], b: &BlockSettings, rk4: bool, ns: usize, nd
             }
         };
     }
-    if rk4 {
-        by_targets!(true)
-    } else {
-        by_targets!(false)
-    }
+    if rk4 { by_targets!(true) } else { by_targets!(false) }
 }
 
 #[cfg(target_arch = "x86_64")]
@@ -224,7 +220,10 @@ unsafe fn blocks_avx2(coeffs: &[Coeffs], b: &BlockSettings, rk4: bool, ns: usize
 pub fn simd_level() -> &'static str {
     #[cfg(target_arch = "x86_64")]
     {
-        if is_x86_feature_detected!("avx512f") && is_x86_feature_detected!("avx512dq") && is_x86_feature_detected!("avx512vl") {
+        if is_x86_feature_detected!("avx512f")
+            && is_x86_feature_detected!("avx512dq")
+            && is_x86_feature_detected!("avx512vl")
+        {
             return "avx512";
         }
         if is_x86_feature_detected!("avx2") && is_x86_feature_detected!("fma") {
@@ -255,13 +254,20 @@ fn run_blocks(coeffs: &[Coeffs], b: &BlockSettings, rk4: bool, ns: usize, nd: us
 
 /// Integrate analytic-curve configurations in lockstep; `progress` is told the number of
 /// configurations done after each task.
-pub fn run_lockstep(coeffs: &[Coeffs], s: &SimSettings, stop: StopRule, progress: &(dyn Fn(u64) + Sync)) -> Vec<Outcome> {
+pub fn run_lockstep(
+    coeffs: &[Coeffs],
+    s: &SimSettings,
+    stop: StopRule,
+    progress: &(dyn Fn(u64) + Sync),
+) -> Vec<Outcome> {
     let mut speed = [f64::INFINITY; MAX_SPEED_TARGETS];
     let mut dist = [f64::INFINITY; MAX_DISTANCE_TARGETS];
     let ns = s.speed_targets_m_s.len().clamp(1, MAX_SPEED_TARGETS);
     let nd = s.distance_targets_m.len().clamp(1, MAX_DISTANCE_TARGETS);
-    speed[..s.speed_targets_m_s.len().min(ns)].copy_from_slice(&s.speed_targets_m_s[..s.speed_targets_m_s.len().min(ns)]);
-    dist[..s.distance_targets_m.len().min(nd)].copy_from_slice(&s.distance_targets_m[..s.distance_targets_m.len().min(nd)]);
+    speed[..s.speed_targets_m_s.len().min(ns)]
+        .copy_from_slice(&s.speed_targets_m_s[..s.speed_targets_m_s.len().min(ns)]);
+    dist[..s.distance_targets_m.len().min(nd)]
+        .copy_from_slice(&s.distance_targets_m[..s.distance_targets_m.len().min(nd)]);
     let b = BlockSettings { dt: s.dt_s, n_steps: s.n_steps(), stop_early: stop == StopRule::AllEvents, speed, dist };
     let rk4 = s.integrator == Integrator::Rk4;
     let raws: Vec<Vec<RawRun>> = coeffs
@@ -277,7 +283,12 @@ pub fn run_lockstep(coeffs: &[Coeffs], s: &SimSettings, stop: StopRule, progress
 
 /// Per-configuration scalar reference over all configurations (any curve), parallel: the
 /// baseline of `bench` and the path for table curves.
-pub fn run_scalar(configs: &[Config], s: &SimSettings, stop: StopRule, progress: &(dyn Fn(u64) + Sync)) -> Vec<Outcome> {
+pub fn run_scalar(
+    configs: &[Config],
+    s: &SimSettings,
+    stop: StopRule,
+    progress: &(dyn Fn(u64) + Sync),
+) -> Vec<Outcome> {
     configs
         .par_chunks(256)
         .map(|chunk| {

@@ -83,7 +83,12 @@ struct Spec {
     stop_early: bool,
 }
 
-fn make_pipeline(dev: &wgpu::Device, pl: &wgpu::PipelineLayout, module: &wgpu::ShaderModule, s: Spec) -> wgpu::ComputePipeline {
+fn make_pipeline(
+    dev: &wgpu::Device,
+    pl: &wgpu::PipelineLayout,
+    module: &wgpu::ShaderModule,
+    s: Spec,
+) -> wgpu::ComputePipeline {
     let constants = [
         ("INTEGRATOR", s.rk4 as u32 as f64),
         ("CURVE", s.table as u32 as f64),
@@ -124,7 +129,8 @@ impl GpuContext {
         let mut list = pollster::block_on(inst.enumerate_adapters(wgpu::Backends::PRIMARY));
         list.sort_by_key(|x| rank(x.get_info().device_type));
         let want = filter.map(str::to_lowercase);
-        let adapter = list.into_iter().find(|a| want.as_ref().is_none_or(|w| a.get_info().name.to_lowercase().contains(w)));
+        let adapter =
+            list.into_iter().find(|a| want.as_ref().is_none_or(|w| a.get_info().name.to_lowercase().contains(w)));
         let Some(adapter) = adapter else { return Ok(None) };
         Self::with_adapter(adapter).map(Some)
     }
@@ -180,12 +186,21 @@ impl GpuContext {
             immediate_size: 0,
         });
         // Compile the common specialisation now, so a broken kernel fails at open.
-        let pipeline = make_pipeline(&device, &pl, &module, Spec { rk4: false, table: false, n_speed: 1, n_dist: 1, stop_early: true });
+        let pipeline = make_pipeline(
+            &device,
+            &pl,
+            &module,
+            Spec { rk4: false, table: false, n_speed: 1, n_dist: 1, stop_early: true },
+        );
         if let Some(e) = pollster::block_on(scope.pop()) {
-            return Err(Error::Gpu(format!("{}: the kernel does not compile: {}", info.name, one_line(&e.to_string()))));
+            return Err(Error::Gpu(format!(
+                "{}: the kernel does not compile: {}",
+                info.name,
+                one_line(&e.to_string())
+            )));
         }
         let state_size = std::mem::size_of::<GpuState>() as u64;
-        let binding = (limits.max_storage_buffer_binding_size as u64).min(limits.max_buffer_size);
+        let binding = limits.max_storage_buffer_binding_size.min(limits.max_buffer_size);
         let max_chunk = ((binding / state_size) as usize)
             .min(limits.max_compute_workgroups_per_dimension as usize * WORKGROUP as usize)
             .min(MAX_CHUNK);
@@ -196,7 +211,10 @@ impl GpuContext {
         Ok(GpuContext {
             is_software: info.device_type == wgpu::DeviceType::Cpu,
             info: summary(&info),
-            pipelines: Mutex::new(HashMap::from([(Spec { rk4: false, table: false, n_speed: 1, n_dist: 1, stop_early: true }, pipeline)])),
+            pipelines: Mutex::new(HashMap::from([(
+                Spec { rk4: false, table: false, n_speed: 1, n_dist: 1, stop_early: true },
+                pipeline,
+            )])),
             device,
             queue,
             module,
@@ -265,7 +283,8 @@ impl GpuContext {
     ) -> Result<Vec<RawRun>> {
         let n_steps = s.n_steps();
         let pending = (s.speed_targets_m_s.len() + s.distance_targets_m.len()) as u32;
-        let chunk = self.max_chunk.min(params.len().div_ceil(WORKGROUP as usize) * WORKGROUP as usize).max(WORKGROUP as usize);
+        let chunk =
+            self.max_chunk.min(params.len().div_ceil(WORKGROUP as usize) * WORKGROUP as usize).max(WORKGROUP as usize);
         let state_size = std::mem::size_of::<GpuState>() as u64;
         let dev = &self.device;
         let mk = |label, size: u64, usage| {
@@ -325,7 +344,10 @@ impl GpuContext {
                 self.queue.write_buffer(&active_buf, 0, &[0u8; 4]);
                 let mut enc = dev.create_command_encoder(&wgpu::CommandEncoderDescriptor { label: Some("segment") });
                 {
-                    let mut pass = enc.begin_compute_pass(&wgpu::ComputePassDescriptor { label: Some("steps"), timestamp_writes: None });
+                    let mut pass = enc.begin_compute_pass(&wgpu::ComputePassDescriptor {
+                        label: Some("steps"),
+                        timestamp_writes: None,
+                    });
                     pass.set_pipeline(&pipeline);
                     pass.set_bind_group(0, &bind, &[]);
                     pass.dispatch_workgroups(groups, 1, 1);

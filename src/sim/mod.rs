@@ -6,6 +6,7 @@ pub mod cpu;
 pub mod gpu;
 pub mod params;
 pub mod reference;
+pub mod select;
 
 use serde::{Deserialize, Serialize};
 

@@ -28,7 +28,9 @@ pub struct GpuSettings {
     pub n_table: u32,
     pub n_speed: u32,
     pub n_dist: u32,
-    pub _pad: [u32; 3],
+    /// Always 1.0; see the shader (keeps compensated sums intact).
+    pub one: f32,
+    pub _pad: [u32; 2],
     pub speed_targets_m_s: [f32; 4],
     pub dist_targets_m: [f32; 4],
 }
@@ -56,7 +58,8 @@ impl GpuSettings {
             n_table,
             n_speed: s.speed_targets_m_s.len().min(MAX_SPEED_TARGETS) as u32,
             n_dist: s.distance_targets_m.len().min(MAX_DISTANCE_TARGETS) as u32,
-            _pad: [0; 3],
+            one: 1.0,
+            _pad: [0; 2],
             speed_targets_m_s: st,
             dist_targets_m: dt,
         }
@@ -119,7 +122,8 @@ pub struct GpuState {
     pub v_peak_m_s: f32,
     pub steps: u32,
     pub pending: u32,
-    pub _pad: [u32; 2],
+    pub v_comp_m_s: f32,
+    pub _pad: u32,
     pub ev_k: [u32; 8],
     pub ev_x0: [f32; 8],
     pub ev_x1: [f32; 8],
@@ -186,7 +190,8 @@ impl RawRun {
         };
         for (j, target) in s.speed_targets_m_s.iter().enumerate().take(MAX_SPEED_TARGETS) {
             if self.ev_k[j] != NONE {
-                out.speed_event_s[j] = Some(event_time(sample, s.dt_s, self.ev_k[j], self.ev_x0[j], self.ev_x1[j], *target).0);
+                out.speed_event_s[j] =
+                    Some(event_time(sample, s.dt_s, self.ev_k[j], self.ev_x0[j], self.ev_x1[j], *target).0);
             }
         }
         for (j, d) in s.distance_targets_m.iter().enumerate().take(MAX_DISTANCE_TARGETS) {

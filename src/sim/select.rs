@@ -1,0 +1,133 @@
+//! The one place a backend is chosen (`--backend auto|gpu|cpu`, `--adapter SUBSTRING`),
+//! and the uniform way to run a batch of configurations on it.
+//!
+//! `auto` takes a hardware GPU adapter when one exists. A software adapter (Mesa's
+//! lavapipe, a CPU rasteriser) is not taken by `auto`: it competes for the same cores as the
+//! CPU lockstep, which is faster on this kind of machine and integrates in f64 (see
+//! BENCHMARKS.md); `--backend gpu` (or `--adapter llvmpipe`) runs the shader on it.
+
+use std::sync::Arc;
+
+use clap::ValueEnum;
+
+use super::cpu;
+use super::gpu::{AdapterSummary, GpuContext};
+use super::params::GpuParams;
+use super::{Outcome, SimSettings, StopRule};
+use crate::error::{Error, Result};
+use crate::model::{Coeffs, Config, Curve, TorqueTable};
+
+/// What the user asked for.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
+pub enum BackendChoice {
+    /// A hardware GPU if there is one, else the CPU lockstep.
+    Auto,
+    /// A wgpu adapter (hardware or software); an error if there is none.
+    Gpu,
+    /// The CPU lockstep (f64).
+    Cpu,
+}
+
+/// A backend ready to run.
+pub enum Backend {
+    Gpu(Box<GpuContext>),
+    Cpu,
+}
+
+impl Backend {
+    pub fn name(&self) -> &'static str {
+        match self {
+            Backend::Gpu(_) => "gpu",
+            Backend::Cpu => "cpu",
+        }
+    }
+
+    pub fn adapter(&self) -> Option<&AdapterSummary> {
+        match self {
+            Backend::Gpu(g) => Some(&g.info),
+            Backend::Cpu => None,
+        }
+    }
+
+    /// One line describing it, for humans.
+    pub fn describe(&self) -> String {
+        match self {
+            Backend::Gpu(g) => format!("gpu: {} ({}, {}), f32", g.info.name, g.info.backend, g.info.device_type),
+            Backend::Cpu => format!(
+                "cpu: lockstep f64, {} lanes/block, {}, {} threads",
+                cpu::LANES,
+                cpu::simd_level(),
+                rayon::current_num_threads()
+            ),
+        }
+    }
+
+    /// Integrate `configs` (with their precomputed `coeffs`). A table curve must be the
+    /// same table for every configuration (only its scale may vary), as in a scan.
+    pub fn run(
+        &self,
+        configs: &[Config],
+        coeffs: &[Coeffs],
+        s: &SimSettings,
+        stop: StopRule,
+        progress: &(dyn Fn(u64) + Sync),
+    ) -> Result<Vec<Outcome>> {
+        let table: Option<Arc<TorqueTable>> = match configs.first().map(|c| &c.curve) {
+            Some(Curve::Table { table, .. }) => Some(table.clone()),
+            _ => None,
+        };
+        match self {
+            Backend::Cpu => Ok(match table {
+                None => cpu::run_lockstep(coeffs, s, stop, progress),
+                Some(_) => cpu::run_scalar(configs, s, stop, progress),
+            }),
+            Backend::Gpu(g) => {
+                let scale = |c: &Config| match &c.curve {
+                    Curve::Table { scale, .. } => Some(*scale),
+                    Curve::Zones(_) => None,
+                };
+                let params: Vec<GpuParams> =
+                    configs.iter().zip(coeffs).map(|(c, k)| GpuParams::new(k, scale(c))).collect();
+                let points: Vec<[f32; 2]> = table
+                    .as_ref()
+                    .map(|t| t.speeds_rad_s.iter().zip(&t.torques_nm).map(|(w, m)| [*w as f32, *m as f32]).collect())
+                    .unwrap_or_default();
+                let raw = g.run(&params, &points, s, stop, progress)?;
+                Ok(raw.iter().map(|r| r.finish(s)).collect())
+            }
+        }
+    }
+}
+
+/// Choose the backend. Returns it and, where the choice fell back, a one-line notice.
+pub fn select(choice: BackendChoice, adapter: Option<&str>) -> Result<(Backend, Option<String>)> {
+    match choice {
+        BackendChoice::Cpu => Ok((Backend::Cpu, None)),
+        BackendChoice::Gpu => match GpuContext::open(adapter)? {
+            Some(g) => Ok((Backend::Gpu(Box::new(g)), None)),
+            None => Err(Error::NoAdapter(match adapter {
+                Some(a) => format!(
+                    "--backend gpu: no GPU adapter matches --adapter {a:?} (see `drivespace devices`)"
+                ),
+                None => "--backend gpu: no GPU adapter found (no Vulkan/Metal/DX12 device; on Linux, Mesa's lavapipe from the package mesa-vulkan-drivers provides one); use --backend cpu or auto".into(),
+            })),
+        },
+        BackendChoice::Auto => {
+            if adapter.is_some() {
+                return select(BackendChoice::Gpu, adapter);
+            }
+            match GpuContext::open(None) {
+                Ok(Some(g)) if !g.is_software => Ok((Backend::Gpu(Box::new(g)), None)),
+                Ok(Some(g)) => Ok((
+                    Backend::Cpu,
+                    Some(format!(
+                        "notice: only a software GPU adapter ({}) found; using the CPU lockstep, which is faster here (--backend gpu to use the adapter)",
+                        g.info.name
+                    )),
+                )),
+                Ok(None) => Ok((Backend::Cpu, Some("notice: no GPU adapter found; using the CPU lockstep (f64)".into()))),
+                Err(e) => Ok((Backend::Cpu, Some(format!("notice: the GPU adapter failed ({e}); using the CPU lockstep")))),
+            }
+        }
+    }
+}

@@ -1,0 +1,81 @@
+//! The CPU lockstep against the scalar reference: the same scheme in f64, so the same
+//! numbers, bit for bit, for every integrator, event mode and option.
+
+use std::path::Path;
+
+use drivespace::model::params::ParamPath;
+use drivespace::model::{Coeffs, Config};
+use drivespace::scan::Scan;
+use drivespace::sim::{EventMode, Integrator, StopRule, cpu, simulate};
+
+fn load(f: &str, sets: &[&str]) -> Scan {
+    let sets: Vec<String> = sets.iter().map(|s| s.to_string()).collect();
+    Scan::load(&Path::new(env!("CARGO_MANIFEST_DIR")).join(f), &sets).unwrap()
+}
+
+fn grid(scan: &Scan, n: usize) -> Vec<Config> {
+    let mut out = Vec::new();
+    for a in 0..n {
+        for b in 0..n {
+            let mut d = scan.nominal.clone();
+            d.set(ParamPath::GearRatio, 2.0 + 28.0 * a as f64 / (n - 1) as f64);
+            d.set(ParamPath::MaxTorque, 150.0 + 750.0 * b as f64 / (n - 1) as f64);
+            out.push(d.resolve().unwrap());
+        }
+    }
+    out
+}
+
+fn compare(scan: &Scan, stop: StopRule) {
+    // 37 x 37 = 1369 cells: not a multiple of the block size, so the padded tail is tested.
+    let configs = grid(scan, 37);
+    let coeffs: Vec<Coeffs> = configs.iter().map(Coeffs::new).collect();
+    let lock = cpu::run_lockstep(&coeffs, &scan.settings, stop, &|_| {});
+    let mut reached = 0;
+    for (c, (cfg, got)) in configs.iter().zip(&lock).enumerate() {
+        let want = simulate(cfg, &scan.settings, stop);
+        assert_eq!(got.speed_event_s, want.speed_event_s, "cell {c}");
+        assert_eq!(got.distance_event, want.distance_event, "cell {c}");
+        if stop == StopRule::RunToEnd {
+            assert_eq!(
+                (got.v_end_m_s, got.s_end_m, got.v_peak_m_s),
+                (want.v_end_m_s, want.s_end_m, want.v_peak_m_s),
+                "cell {c}"
+            );
+        }
+        reached += want.speed_event_s[0].is_some() as usize;
+    }
+    assert!(reached > 0 && reached < configs.len(), "the grid must hold reached and unreached cells ({reached})");
+}
+
+#[test]
+fn lockstep_equals_reference_euler_interpolated() {
+    compare(&load("scans/tesla-s-p85.toml", &["simulation.t_end_s=20"]), StopRule::RunToEnd);
+    compare(&load("scans/mini-cooper-se.toml", &[]), StopRule::AllEvents);
+}
+
+#[test]
+fn lockstep_equals_reference_rk4_sampled_with_options() {
+    let s = load(
+        "scans/mini-cooper-se.toml",
+        &[
+            "simulation.integrator=rk4",
+            "simulation.events=sample",
+            "vehicle.wind_speed_m_s=-3",
+            "vehicle.grade_percent=2",
+            "traction.enabled=true",
+            "traction.friction_coefficient=0.9",
+            "traction.static_drive_axle_fraction=0.6",
+            "traction.cg_height_m=0.55",
+            "traction.wheelbase_m=2.5",
+            "traction.drive=\"front\"",
+            "simulation.speed_targets=[{name=\"t_60mph_s\", speed_m_s=26.8224}, {name=\"t_50kmh_s\", speed_m_s=13.89}]",
+            "simulation.distance_targets=[{name=\"t_100m_s\", distance_m=100.0, speed_name=\"v_100m_m_s\"}]",
+        ],
+    );
+    assert_eq!(s.settings.integrator, Integrator::Rk4);
+    assert_eq!(s.settings.events, EventMode::Sample);
+    assert!(s.nominal.resolve().unwrap().traction.is_some());
+    compare(&s, StopRule::RunToEnd);
+    compare(&s, StopRule::AllEvents);
+}

@@ -1,0 +1,303 @@
+//! The WGSL kernel: validated with naga (no GPU needed), its structs checked against the
+//! Rust `#[repr(C)]` twins, and — on a real adapter — parity with the CPU f64 lockstep.
+//!
+//! GPU tests print `SKIP: no GPU adapter` where none exists and fail instead when
+//! `DRIVESPACE_REQUIRE_GPU=1` (CI sets it and installs Mesa's lavapipe).
+
+use std::mem::{offset_of, size_of};
+use std::path::Path;
+
+use drivespace::model::params::ParamPath;
+use drivespace::model::{Coeffs, Config, V100_M_S};
+use drivespace::scan::Scan;
+use drivespace::sim::gpu::{GpuContext, SHADER};
+use drivespace::sim::params::{GpuParams, GpuSettings, GpuState};
+use drivespace::sim::select::Backend;
+use drivespace::sim::{EventMode, StopRule};
+use wgpu::naga;
+
+fn module() -> naga::Module {
+    naga::front::wgsl::parse_str(SHADER).unwrap_or_else(|e| panic!("scan.wgsl: {}", e.emit_to_string(SHADER)))
+}
+
+#[test]
+fn shader_validates_with_naga() {
+    let m = module();
+    naga::valid::Validator::new(naga::valid::ValidationFlags::all(), naga::valid::Capabilities::all())
+        .validate(&m)
+        .unwrap_or_else(|e| panic!("scan.wgsl does not validate: {e:?}"));
+}
+
+/// (name, offset) of every member of the WGSL struct `name`, and its size.
+fn wgsl_layout(m: &naga::Module, name: &str) -> (Vec<(String, u32)>, u32) {
+    for (_, t) in m.types.iter() {
+        if t.name.as_deref() == Some(name)
+            && let naga::TypeInner::Struct { members, span } = &t.inner
+        {
+            return (members.iter().map(|x| (x.name.clone().unwrap_or_default(), x.offset)).collect(), *span);
+        }
+    }
+    panic!("struct {name} not in scan.wgsl");
+}
+
+macro_rules! check_layout {
+    ($m:expr, $wgsl:literal, $ty:ty, [$($field:ident),* $(,)?]) => {{
+        let (members, span) = wgsl_layout(&$m, $wgsl);
+        assert_eq!(span as usize, size_of::<$ty>(), "size of {} vs {}", $wgsl, stringify!($ty));
+        let rust: Vec<(&str, usize)> = vec![$((stringify!($field), offset_of!($ty, $field))),*];
+        // Every named (non-padding) WGSL member has a Rust field at the same offset.
+        let named: Vec<&(String, u32)> = members.iter().filter(|(n, _)| !n.starts_with('_')).collect();
+        assert_eq!(named.len(), rust.len(), "{}: member count", $wgsl);
+        for ((wn, wo), (rn, ro)) in named.iter().zip(&rust) {
+            assert_eq!(wn, rn, "{}: member order", $wgsl);
+            assert_eq!(*wo as usize, *ro, "{}.{}: offset", $wgsl, wn);
+        }
+    }};
+}
+
+#[test]
+fn struct_layouts_match_wgsl() {
+    let m = module();
+    check_layout!(
+        m,
+        "Settings",
+        GpuSettings,
+        [
+            dt_s,
+            step_begin,
+            step_count,
+            n_cells,
+            integrator,
+            stop_early,
+            n_table,
+            n_speed,
+            n_dist,
+            one,
+            speed_targets_m_s,
+            dist_targets_m
+        ]
+    );
+    check_layout!(
+        m,
+        "Params",
+        GpuParams,
+        [
+            speed_factor,
+            max_torque_nm,
+            power_w,
+            power_w2,
+            max_speed_rad_s,
+            friction_force_n,
+            resist0_n,
+            resist1_n_s_m,
+            drag_kg_m,
+            wind_speed_m_s,
+            inv_mass_1_kg,
+            v_cap_m_s,
+            traction_a_n,
+            traction_b,
+            table_scale,
+            curve_kind
+        ]
+    );
+    check_layout!(
+        m,
+        "State",
+        GpuState,
+        [v_m_s, s_m, s_comp_m, v_peak_m_s, steps, pending, v_comp_m_s, ev_k, ev_x0, ev_x1, dv0, dv1]
+    );
+}
+
+/// The adapter, or `None` after printing the skip notice; panics when a GPU is required.
+fn gpu() -> Option<GpuContext> {
+    let required = std::env::var("DRIVESPACE_REQUIRE_GPU").is_ok_and(|v| v == "1");
+    match GpuContext::open(None) {
+        Ok(Some(g)) => Some(g),
+        Ok(None) if required => panic!("DRIVESPACE_REQUIRE_GPU=1 but no GPU adapter was found"),
+        Err(e) if required => panic!("DRIVESPACE_REQUIRE_GPU=1 but the GPU adapter failed: {e}"),
+        Ok(None) => {
+            eprintln!("SKIP: no GPU adapter");
+            None
+        }
+        Err(e) => {
+            eprintln!("SKIP: no GPU adapter ({e})");
+            None
+        }
+    }
+}
+
+fn load(f: &str, sets: &[&str]) -> Scan {
+    let sets: Vec<String> = sets.iter().map(|s| s.to_string()).collect();
+    Scan::load(&Path::new(env!("CARGO_MANIFEST_DIR")).join(f), &sets).unwrap()
+}
+
+fn grid(scan: &Scan, i: (f64, f64, usize), m: (f64, f64, usize)) -> Vec<Config> {
+    let mut out = Vec::new();
+    for a in 0..m.2 {
+        for b in 0..i.2 {
+            let mut d = scan.nominal.clone();
+            d.set(ParamPath::GearRatio, i.0 + (i.1 - i.0) * b as f64 / (i.2 - 1) as f64);
+            d.set(ParamPath::MaxTorque, m.0 + (m.1 - m.0) * a as f64 / (m.2 - 1) as f64);
+            out.push(d.resolve().unwrap());
+        }
+    }
+    out
+}
+
+/// Parity of the f32 kernel with the f64 lockstep over `configs`.
+///
+/// Tolerances: event times within 2 ms, speeds within 0.01 m/s, reached flags identical.
+/// Where a crossing is ill-conditioned — the car creeps up on the target with little
+/// acceleration left, so an f32 rounding of the speed moves the time a lot — the time is
+/// bounded instead by 0.01 m/s / a(target) (+ 2 ms), and a flag may differ only where the
+/// target lies within 0.01 m/s of the top speed reached (or 0.5 m of the end distance).
+fn parity(tag: &str, g: &GpuContext, scan: &Scan, configs: &[Config], stop: StopRule) {
+    let coeffs: Vec<Coeffs> = configs.iter().map(Coeffs::new).collect();
+    let s = &scan.settings;
+    let want = Backend::Cpu.run(configs, &coeffs, s, stop, &|_| {}).expect("CPU run");
+    let backend = Backend::Gpu(Box::new(clone_ctx(g)));
+    let got = backend.run(configs, &coeffs, s, stop, &|_| {}).expect("GPU run");
+    let (mut plain, mut conditioned, mut quantised, mut flag_edge, mut unreached) = (0, 0, 0, 0, 0);
+    let (mut worst_t, mut worst_v): (f64, f64) = (0.0, 0.0);
+    for c in 0..configs.len() {
+        let (w, o) = (&want[c], &got[c]);
+        for j in 0..s.speed_targets_m_s.len() {
+            let target = s.speed_targets_m_s[j];
+            match (w.speed_event_s[j], o.speed_event_s[j]) {
+                (Some(a), Some(b)) => {
+                    let acc = coeffs[c].accel(target.min(coeffs[c].v_cap_m_s)).max(1e-9);
+                    let err = (a - b).abs();
+                    worst_t = worst_t.max(err);
+                    if err <= 0.002 {
+                        plain += 1;
+                    } else if s.events == EventMode::Sample && (err - s.dt_s).abs() < 1e-9 {
+                        // Sampled times are step times: a crossing within rounding of a
+                        // step boundary moves by exactly one step.
+                        quantised += 1;
+                    } else {
+                        assert!(err <= 0.01 / acc + 0.002, "{tag} cell {c} speed target {j}: {a} vs {b} (a = {acc})");
+                        conditioned += 1;
+                    }
+                }
+                (None, None) => unreached += 1,
+                (a, b) => {
+                    assert!(
+                        (w.v_peak_m_s - target).abs() < 0.01,
+                        "{tag} cell {c}: reached flag differs ({a:?} vs {b:?})"
+                    );
+                    flag_edge += 1;
+                }
+            }
+        }
+        for j in 0..s.distance_targets_m.len() {
+            match (w.distance_event[j], o.distance_event[j]) {
+                (Some(a), Some(b)) => {
+                    worst_t = worst_t.max((a.0 - b.0).abs());
+                    worst_v = worst_v.max((a.1 - b.1).abs());
+                    let dt_err = (a.0 - b.0).abs();
+                    if s.events == EventMode::Sample && (dt_err - s.dt_s).abs() < 1e-9 {
+                        quantised += 1;
+                    } else {
+                        assert!(dt_err <= 0.002, "{tag} cell {c} distance {j}: t {} vs {}", a.0, b.0);
+                        assert!((a.1 - b.1).abs() <= 0.01, "{tag} cell {c} distance {j}: v {} vs {}", a.1, b.1);
+                        plain += 1;
+                    }
+                }
+                (None, None) => unreached += 1,
+                (a, b) => {
+                    assert!(
+                        (w.s_end_m - s.distance_targets_m[j]).abs() < 0.5,
+                        "{tag} cell {c}: distance flag differs ({a:?} vs {b:?})"
+                    );
+                    flag_edge += 1;
+                }
+            }
+        }
+        if stop == StopRule::RunToEnd {
+            worst_v = worst_v.max((w.v_end_m_s - o.v_end_m_s).abs()).max((w.v_peak_m_s - o.v_peak_m_s).abs());
+            assert!(
+                (w.v_end_m_s - o.v_end_m_s).abs() <= 0.01,
+                "{tag} cell {c}: v_end {} vs {}",
+                w.v_end_m_s,
+                o.v_end_m_s
+            );
+            assert!((w.v_peak_m_s - o.v_peak_m_s).abs() <= 0.01, "{tag} cell {c}: v_peak");
+        }
+    }
+    eprintln!(
+        "{tag}: {} cells on {}: {plain} events within 2 ms, {conditioned} by the conditioning bound, {quantised} one sample step apart, {flag_edge} flag differences at the edge, {unreached} unreached in both; worst |dt| {:.2e} s, worst |dv| {:.2e} m/s",
+        configs.len(),
+        g.info.name,
+        worst_t,
+        worst_v
+    );
+    assert!(unreached > 0 || tag.contains("table"), "{tag}: the grid should include unreached cells");
+    assert!(flag_edge * 100 <= configs.len(), "{tag}: too many flag differences ({flag_edge})");
+    assert!(quantised * 100 <= configs.len(), "{tag}: too many one-step sample differences ({quantised})");
+}
+
+/// A second handle on the same adapter for a Backend (contexts own their device).
+fn clone_ctx(g: &GpuContext) -> GpuContext {
+    GpuContext::open(Some(&g.info.name)).unwrap().expect("adapter still there")
+}
+
+#[test]
+fn parity_tesla_every_zone_and_speed_limit() {
+    let Some(g) = gpu() else { return };
+    // i from 1.5 (power-limited, all three induction zones) to 32 (v_cap below 100 km/h:
+    // t100 never reached); 25 s is too short for the quarter mile at the lowest ratios.
+    let scan = load("scans/tesla-s-p85.toml", &["simulation.t_end_s=25"]);
+    let configs = grid(&scan, (1.5, 32.0, 61), (250.0, 900.0, 17));
+    assert!(configs.iter().any(|c| c.speed_cap_m_s() < V100_M_S));
+    parity("tesla euler", &g, &scan, &configs, StopRule::RunToEnd);
+}
+
+#[test]
+fn parity_mini_early_exit_and_rk4_sampled() {
+    let Some(g) = gpu() else { return };
+    let scan =
+        load("scans/mini-cooper-se.toml", &["simulation.speed_targets=[{name=\"t_60mph_s\", speed_m_s=26.8224}]"]);
+    let configs = grid(&scan, (3.0, 45.0, 57), (120.0, 900.0, 19));
+    parity("mini euler early-exit", &g, &scan, &configs, StopRule::AllEvents);
+    let scan = load("scans/mini-cooper-se.toml", &["simulation.integrator=rk4", "simulation.events=sample"]);
+    parity("mini rk4 sample", &g, &scan, &configs, StopRule::RunToEnd);
+}
+
+#[test]
+fn parity_options_traction_wind_grade() {
+    let Some(g) = gpu() else { return };
+    let scan = load(
+        "scans/mini-cooper-se.toml",
+        &[
+            "vehicle.wind_speed_m_s=-4",
+            "vehicle.grade_percent=3",
+            "traction.enabled=true",
+            "traction.friction_coefficient=0.9",
+            "traction.static_drive_axle_fraction=0.6",
+            "traction.cg_height_m=0.55",
+            "traction.wheelbase_m=2.5",
+            "traction.drive=\"front\"",
+        ],
+    );
+    let configs = grid(&scan, (3.0, 45.0, 41), (120.0, 900.0, 13));
+    parity("mini traction+wind+grade", &g, &scan, &configs, StopRule::RunToEnd);
+}
+
+#[test]
+fn parity_table_curve() {
+    let Some(g) = gpu() else { return };
+    let dir = std::env::temp_dir().join(format!("drivespace-gpu-table-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let text =
+        std::fs::read_to_string(Path::new(env!("CARGO_MANIFEST_DIR")).join("scans/mini-cooper-se.toml")).unwrap();
+    // A measured-looking curve: torque sags a little before the corner, falls after it.
+    let text = text.replace(
+        "kind = \"pmsm\"\nmax_torque_nm = 370.0\nmax_speed_rad_s = 1200.0\nzone_ratio = 3.0",
+        "kind = \"table\"\nmax_torque_nm = 370.0\npoints = [[0, 300], [200, 298], [400, 290], [600, 200], [900, 130], [1200, 95]]",
+    );
+    std::fs::write(dir.join("t.toml"), text).unwrap();
+    let scan = Scan::load(&dir.join("t.toml"), &[]).unwrap();
+    let configs = grid(&scan, (3.0, 20.0, 35), (150.0, 800.0, 11));
+    parity("mini table", &g, &scan, &configs, StopRule::RunToEnd);
+    std::fs::remove_dir_all(&dir).ok();
+}
