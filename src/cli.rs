@@ -10,8 +10,8 @@ use serde_json::{Value, json};
 use crate::error::{Error, Result};
 use crate::metrics::{MetricId, Metrics};
 use crate::model::params::ParamPath;
-use crate::scan::output::metrics_json;
-use crate::scan::{Optimum, Scan};
+use crate::scan::Scan;
+use crate::scan::output::{metrics_json, optimum_json};
 use crate::sim::select::{BackendChoice, select};
 use crate::sim::{StopRule, simulate};
 
@@ -193,25 +193,6 @@ fn cmd_simulate(f: &FileArgs, json_out: bool) -> Result<()> {
     Ok(())
 }
 
-/// `optimize --json` object (SPEC §9): metrics at the optimum plus the search's record.
-pub fn optimum_json(scan: &Scan, o: &Optimum) -> serde_json::Map<String, Value> {
-    let mut x = serde_json::Map::new();
-    let mut start = serde_json::Map::new();
-    for (j, d) in scan.design_vars.iter().enumerate() {
-        x.insert(d.path.name().into(), json!(o.x[j]));
-        start.insert(d.path.name().into(), json!(o.start[j]));
-    }
-    let mut r = metrics_json(&o.metrics, &scan.metric_names);
-    r.insert("x".into(), Value::Object(x));
-    r.insert("start".into(), Value::Object(start));
-    r.insert("objective".into(), json!(o.objective));
-    r.insert("iterations".into(), json!(o.iterations));
-    r.insert("evaluations".into(), json!(o.evaluations));
-    r.insert("termination".into(), json!(o.termination.as_str()));
-    r.insert("metrics".into(), Value::Object(metrics_json(&o.metrics, &scan.metric_names)));
-    r
-}
-
 fn cmd_optimize(f: &FileArgs, objective: &str, start: Option<Vec<f64>>, json_out: bool) -> Result<()> {
     let scan = load(f)?;
     let k = scan.objective_index(objective)?;
@@ -230,7 +211,8 @@ fn cmd_optimize(f: &FileArgs, objective: &str, start: Option<Vec<f64>>, json_out
     };
     let o = scan.optimize(k, &start);
     if json_out {
-        let mut r = optimum_json(&scan, &o);
+        let paths: Vec<ParamPath> = scan.design_vars.iter().map(|d| d.path).collect();
+        let mut r = optimum_json(&scan, &paths, &o);
         r.insert("objective_name".into(), json!(objective));
         println!("{}", serde_json::to_string_pretty(&Value::Object(r)).expect("json"));
     } else {
@@ -281,7 +263,6 @@ fn cmd_validate(f: &FileArgs) -> Result<()> {
             g.axes.iter().map(|a| format!("{} [{}, {}] x {}", a.path.name(), a.min, a.max, a.points)).collect();
         println!("  grid: {}", axes.join(" by "));
     }
-    let _ = ParamPath::all_names();
     Ok(())
 }
 

@@ -11,6 +11,7 @@ pub mod metrics;
 pub mod model;
 pub mod objective;
 pub mod optimize;
+pub mod plot;
 pub mod report;
 pub mod scan;
 pub mod sim;

@@ -6,6 +6,7 @@
 pub mod file;
 pub mod grid;
 pub mod output;
+pub mod pareto;
 pub mod run;
 
 use std::path::{Path, PathBuf};
@@ -381,17 +382,6 @@ impl Scan {
         Some(Metrics::new(&cfg, &out))
     }
 
-    /// Objective value at a point of the design variables: finite always (a design that
-    /// does not resolve — impossible inside validated bounds — counts as 1e12).
-    pub fn objective_at(&self, obj: &Objective, x: &[f64]) -> f64 {
-        let paths: Vec<ParamPath> = self.design_vars.iter().map(|d| d.path).collect();
-        let stop = if obj.needs_full_run() { StopRule::RunToEnd } else { StopRule::AllEvents };
-        match self.metrics_at(&paths, x, stop) {
-            Some(m) => obj.value(&m, &self.settings),
-            None => 1e12,
-        }
-    }
-
     /// Check a start point given on the command line.
     pub fn check_start(&self, x: &[f64]) -> Result<()> {
         let arg = |m: String| Error::Argument { arg: "--start".into(), message: m };
@@ -413,14 +403,31 @@ impl Scan {
     /// Nelder–Mead over the design variables from `start` (bounded: see
     /// [`crate::optimize::bounded`]).
     pub fn optimize(&self, objective: usize, start: &[f64]) -> Optimum {
-        let obj = &self.objectives[objective].objective;
+        let paths: Vec<ParamPath> = self.design_vars.iter().map(|d| d.path).collect();
         let lo: Vec<f64> = self.design_vars.iter().map(|d| d.min).collect();
         let hi: Vec<f64> = self.design_vars.iter().map(|d| d.max).collect();
-        let r = self.optimizer.minimize(bounded(&lo, &hi, |x| self.objective_at(obj, x)), start);
-        let x = clamp_into(&r.x, &lo, &hi);
-        let paths: Vec<ParamPath> = self.design_vars.iter().map(|d| d.path).collect();
-        let metrics =
-            self.metrics_at(&paths, &x, StopRule::RunToEnd).expect("a point inside validated bounds resolves");
+        self.optimize_over(objective, &paths, &lo, &hi, start)
+    }
+
+    /// Nelder–Mead over any numeric keys within `[lo, hi]` (the grid refinement searches
+    /// over the scan's axes, inside the scanned box).
+    pub fn optimize_over(
+        &self,
+        objective: usize,
+        paths: &[ParamPath],
+        lo: &[f64],
+        hi: &[f64],
+        start: &[f64],
+    ) -> Optimum {
+        let obj = &self.objectives[objective].objective;
+        let stop = if obj.needs_full_run() { StopRule::RunToEnd } else { StopRule::AllEvents };
+        let f = |x: &[f64]| match self.metrics_at(paths, x, stop) {
+            Some(m) => obj.value(&m, &self.settings),
+            None => 1e12,
+        };
+        let r = self.optimizer.minimize(bounded(lo, hi, f), start);
+        let x = clamp_into(&r.x, lo, hi);
+        let metrics = self.metrics_at(paths, &x, StopRule::RunToEnd).expect("a point inside validated bounds resolves");
         Optimum {
             start: start.to_vec(),
             objective: obj.value(&metrics, &self.settings),
@@ -429,7 +436,7 @@ impl Scan {
             iterations: r.iterations,
             evaluations: r.evaluations,
             termination: r.termination,
-            path: r.path.iter().map(|p| clamp_into(p, &lo, &hi)).collect(),
+            path: r.path.iter().map(|p| clamp_into(p, lo, hi)).collect(),
         }
     }
 }

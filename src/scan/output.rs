@@ -7,6 +7,8 @@ use serde_json::{Map, Value, json};
 
 use crate::error::{Error, Result};
 use crate::metrics::{MetricNames, Metrics};
+use crate::model::params::ParamPath;
+use crate::scan::{Optimum, Scan};
 
 /// Metrics keyed by their names (SI); unreached events are `null`.
 pub fn metrics_json(m: &Metrics, names: &MetricNames) -> Map<String, Value> {
@@ -37,4 +39,21 @@ pub fn write_atomic(path: &Path, bytes: &[u8]) -> Result<()> {
         return Err(werr(e));
     }
     Ok(())
+}
+
+/// An optimum as `optimize --json` shapes it (SPEC §9): its metrics at top level and under
+/// `metrics`, `x` and `start` keyed by the searched paths, and the search's record.
+pub fn optimum_json(scan: &Scan, paths: &[ParamPath], o: &Optimum) -> Map<String, Value> {
+    let key = |v: &[f64]| -> Map<String, Value> {
+        paths.iter().zip(v).map(|(p, x)| (p.name().to_string(), json!(x))).collect()
+    };
+    let mut r = metrics_json(&o.metrics, &scan.metric_names);
+    r.insert("x".into(), Value::Object(key(&o.x)));
+    r.insert("start".into(), Value::Object(key(&o.start)));
+    r.insert("objective".into(), json!(o.objective));
+    r.insert("iterations".into(), json!(o.iterations));
+    r.insert("evaluations".into(), json!(o.evaluations));
+    r.insert("termination".into(), json!(o.termination.as_str()));
+    r.insert("metrics".into(), Value::Object(metrics_json(&o.metrics, &scan.metric_names)));
+    r
 }

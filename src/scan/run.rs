@@ -67,6 +67,9 @@ pub struct Grid {
     pub objectives: Vec<Vec<f64>>,
     /// Whether every cell ran to `t_end` (so `v_end`, `s_end`, `v_peak` are meaningful).
     pub full_run: bool,
+    /// With the traction limit on: launch force of the motor over the tyre limit, per cell
+    /// (> 1 where the tyres, not the motor, limit the launch).
+    pub traction_ratio: Option<Vec<f64>>,
     pub timings: Vec<(&'static str, f64)>,
 }
 
@@ -153,7 +156,15 @@ pub fn evaluate(scan: &Scan, backend: &Backend, full: bool, show_progress: bool)
         .map(|o| metrics.par_iter().map(|m| o.objective.value(m, &scan.settings)).collect())
         .collect();
     let t_obj = t2.elapsed().as_secs_f64();
+    let traction_ratio = configs.first().and_then(|c| c.traction).map(|_| {
+        configs
+            .par_iter()
+            .zip(&coeffs)
+            .map(|(cfg, k)| cfg.curve.torque_nm(0.0) * k.speed_factor / (k.traction_a_n - k.traction_b * k.resist0_n))
+            .collect()
+    });
     Ok(Grid {
+        traction_ratio,
         axes: g.axes.clone(),
         values,
         metrics,
@@ -163,14 +174,10 @@ pub fn evaluate(scan: &Scan, backend: &Backend, full: bool, show_progress: bool)
     })
 }
 
-fn fmt(x: Option<f64>) -> String {
-    x.map_or(String::new(), |v| format!("{v}"))
-}
-
 /// Write `grid.csv`: axis columns (named by path), every metric (SPEC §9 keys), every
 /// objective; unreached (or not simulated) values are empty fields.
 pub fn write_grid_csv(scan: &Scan, grid: &Grid, path: &Path) -> Result<()> {
-    let mut buf: Vec<u8> = Vec::with_capacity(grid.metrics.len() * 300);
+    let mut buf: Vec<u8> = Vec::with_capacity(grid.metrics.len() * 400);
     let mut header: Vec<String> = grid.axes.iter().map(|a| a.path.name().to_string()).collect();
     for (n, _, _) in &scan.metric_names.entries {
         header.push(n.clone());
@@ -181,15 +188,20 @@ pub fn write_grid_csv(scan: &Scan, grid: &Grid, path: &Path) -> Result<()> {
     }
     let _ = writeln!(buf, "{}", header.join(","));
     for c in 0..grid.metrics.len() {
-        let mut row: Vec<String> = grid.point(c).iter().map(|v| format!("{v}")).collect();
+        for (j, v) in grid.point(c).iter().enumerate() {
+            let _ = if j == 0 { write!(buf, "{v}") } else { write!(buf, ",{v}") };
+        }
         for (_, id, _) in &scan.metric_names.entries {
-            row.push(fmt(grid.metric(c, *id)));
+            let _ = match grid.metric(c, *id) {
+                Some(v) => write!(buf, ",{v}"),
+                None => write!(buf, ","),
+            };
         }
-        row.push(grid.metrics[c].vmax_limited_by.as_str().into());
+        let _ = write!(buf, ",{}", grid.metrics[c].vmax_limited_by.as_str());
         for o in &grid.objectives {
-            row.push(format!("{}", o[c]));
+            let _ = write!(buf, ",{}", o[c]);
         }
-        let _ = writeln!(buf, "{}", row.join(","));
+        buf.push(b'\n');
     }
     write_atomic(path, &buf)
 }

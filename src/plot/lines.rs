@@ -1,0 +1,120 @@
+//! Line plots: one or more stacked panels sharing an x axis — a metric or objective along a
+//! 1-D scan (like the paper's gear-ratio studies), or a trace against time (Fig. 8). Gaps
+//! where a value is missing (not reached).
+
+use super::canvas::*;
+
+pub struct Series {
+    pub points: Vec<(f64, Option<f64>)>,
+    pub color: Color,
+}
+
+pub struct Panel {
+    pub y_label: String,
+    pub series: Vec<Series>,
+    /// Vertical markers: x, label, colour.
+    pub vlines: Vec<(f64, String, Color)>,
+    /// Point markers (x, y, label).
+    pub markers: Vec<(f64, f64, String)>,
+}
+
+pub struct LinePlot {
+    pub title: String,
+    pub subtitle: String,
+    pub x_label: String,
+    pub panels: Vec<Panel>,
+}
+
+const W: i32 = 800;
+const PANEL_H: i32 = 190;
+
+/// Where a panel's plot area is.
+#[derive(Debug, Clone, Copy)]
+pub struct PanelGeometry {
+    pub x0: i32,
+    pub y0: i32,
+    pub w: i32,
+    pub h: i32,
+}
+
+pub fn render(p: &LinePlot) -> (Canvas, Vec<PanelGeometry>) {
+    let n = p.panels.len().max(1) as i32;
+    let top = 56;
+    let gap = 22;
+    let h_total = top + n * PANEL_H + (n - 1) * gap + 70;
+    let mut cv = Canvas::new(W as u32, h_total as u32);
+    cv.text(90, 10, &p.title, 2, BLACK);
+    for (k, line) in wrap(&p.subtitle, ((W - 100) / 8) as usize).iter().take(2).enumerate() {
+        cv.text(90, 32 + 11 * k as i32, line, 1, GREY);
+    }
+    let xs: Vec<f64> =
+        p.panels.iter().flat_map(|q| q.series.iter().flat_map(|s| s.points.iter().map(|pt| pt.0))).collect();
+    let (xlo, xhi) = xs.iter().fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), v| (a.min(*v), b.max(*v)));
+    let (xlo, xhi) = if xhi > xlo { (xlo, xhi) } else { (xlo - 0.5, xlo + 0.5) };
+    let mut geos = Vec::new();
+    for (k, panel) in p.panels.iter().enumerate() {
+        let g = PanelGeometry { x0: 90, y0: top + k as i32 * (PANEL_H + gap), w: W - 130, h: PANEL_H };
+        let ys: Vec<f64> =
+            panel.series.iter().flat_map(|s| s.points.iter().filter_map(|pt| pt.1)).filter(|v| v.is_finite()).collect();
+        let (mut ylo, mut yhi) = ys.iter().fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), v| (a.min(*v), b.max(*v)));
+        if !ylo.is_finite() {
+            (ylo, yhi) = (0.0, 1.0);
+        }
+        let pad = if yhi > ylo { 0.05 * (yhi - ylo) } else { 0.5 };
+        let (ylo, yhi) = (ylo - pad, yhi + pad);
+        let mx = |x: f64| g.x0 + ((x - xlo) / (xhi - xlo) * (g.w - 1) as f64).round() as i32;
+        let my = |y: f64| g.y0 + g.h - 1 - ((y - ylo) / (yhi - ylo) * (g.h - 1) as f64).round() as i32;
+        for v in ticks(ylo, yhi, 4) {
+            let py = my(v);
+            cv.line(g.x0, py, g.x0 + g.w - 1, py, LIGHT, 1);
+            cv.line(g.x0 - 5, py, g.x0 - 1, py, BLACK, 1);
+            let s = fmt_tick(v);
+            cv.text(g.x0 - 8 - text_width(&s, 1), py - 4, &s, 1, BLACK);
+        }
+        for v in ticks(xlo, xhi, 8) {
+            let px = mx(v);
+            cv.line(px, g.y0, px, g.y0 + g.h - 1, LIGHT, 1);
+            cv.line(px, g.y0 + g.h, px, g.y0 + g.h + 4, BLACK, 1);
+            let s = fmt_tick(v);
+            cv.text(px - text_width(&s, 1) / 2, g.y0 + g.h + 7, &s, 1, BLACK);
+        }
+        cv.frame(g.x0 - 1, g.y0 - 1, g.x0 + g.w, g.y0 + g.h, BLACK);
+        cv.text_vertical(12, g.y0 + g.h / 2 + text_width(&panel.y_label, 1) / 2, &panel.y_label, 1, BLACK);
+        for s in &panel.series {
+            let mut run: Vec<(i32, i32)> = Vec::new();
+            for pt in &s.points {
+                match pt.1 {
+                    Some(y) if y.is_finite() => run.push((mx(pt.0), my(y))),
+                    _ => {
+                        cv.lines(&run, s.color, 2);
+                        run.clear();
+                    }
+                }
+            }
+            cv.lines(&run, s.color, 2);
+            if s.points.len() == 1 {
+                for p in &run {
+                    cv.circle(p.0, p.1, 3, s.color, true);
+                }
+            }
+        }
+        for (x, label, c) in &panel.vlines {
+            let px = mx(*x);
+            if px >= g.x0 && px < g.x0 + g.w {
+                cv.line(px, g.y0, px, g.y0 + g.h - 1, *c, 1);
+                cv.label((px + 4).min(g.x0 + g.w - text_width(label, 1) - 2), g.y0 + 4, label, 1, *c, WHITE);
+            }
+        }
+        for (x, y, label) in &panel.markers {
+            let (px, py) = (mx(*x), my(*y));
+            cv.diamond(px, py, 6, MAGENTA, BLACK);
+            if !label.is_empty() {
+                cv.label(px + 9, py - 12, label, 1, BLACK, WHITE);
+            }
+        }
+        geos.push(g);
+    }
+    let last = geos.last().copied().unwrap_or(PanelGeometry { x0: 90, y0: top, w: W - 130, h: PANEL_H });
+    cv.text(last.x0 + last.w / 2 - text_width(&p.x_label, 2) / 2, last.y0 + last.h + 24, &p.x_label, 2, BLACK);
+    (cv, geos)
+}

@@ -1,0 +1,8 @@
+//! Images (PNG): heatmaps, line plots, traces, Pareto fronts. No GPU code here.
+
+pub mod canvas;
+pub mod heatmap;
+pub mod lines;
+pub mod scatter;
+
+pub use canvas::{Canvas, viridis};

@@ -1,0 +1,81 @@
+//! Scatter plot of two metrics with a highlighted front (Pareto plots).
+
+use super::canvas::*;
+
+pub struct Scatter {
+    pub title: String,
+    pub subtitle: String,
+    pub x_label: String,
+    pub y_label: String,
+    /// All points (light), the front (connected, in order of x) and labelled markers.
+    pub cloud: Vec<(f64, f64)>,
+    pub front: Vec<(f64, f64)>,
+    pub markers: Vec<(f64, f64, String)>,
+}
+
+pub fn render(s: &Scatter) -> Canvas {
+    let (w, h) = (800, 620);
+    let mut cv = Canvas::new(w, h);
+    let (x0, y0, pw, ph) = (96, 64, 660, 470);
+    cv.text(x0, 10, &s.title, 2, BLACK);
+    cv.text(x0, 34, &s.subtitle, 1, GREY);
+    let all = s
+        .cloud
+        .iter()
+        .chain(&s.front)
+        .chain(s.markers.iter().map(|m| (m.0, m.1)).collect::<Vec<_>>().iter())
+        .copied()
+        .collect::<Vec<_>>();
+    let fin: Vec<&(f64, f64)> = all.iter().filter(|p| p.0.is_finite() && p.1.is_finite()).collect();
+    let range = |f: &dyn Fn(&(f64, f64)) -> f64| {
+        let (a, b) = fin.iter().fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), p| (a.min(f(p)), b.max(f(p))));
+        if !a.is_finite() {
+            (0.0, 1.0)
+        } else if b > a {
+            (a - 0.03 * (b - a), b + 0.03 * (b - a))
+        } else {
+            (a - 0.5, a + 0.5)
+        }
+    };
+    let (xlo, xhi) = range(&|p| p.0);
+    let (ylo, yhi) = range(&|p| p.1);
+    let mx = |x: f64| x0 + ((x - xlo) / (xhi - xlo) * (pw - 1) as f64).round() as i32;
+    let my = |y: f64| y0 + ph - 1 - ((y - ylo) / (yhi - ylo) * (ph - 1) as f64).round() as i32;
+    for v in ticks(xlo, xhi, 8) {
+        let px = mx(v);
+        cv.line(px, y0, px, y0 + ph - 1, LIGHT, 1);
+        let t = fmt_tick(v);
+        cv.text(px - text_width(&t, 1) / 2, y0 + ph + 7, &t, 1, BLACK);
+    }
+    for v in ticks(ylo, yhi, 6) {
+        let py = my(v);
+        cv.line(x0, py, x0 + pw - 1, py, LIGHT, 1);
+        let t = fmt_tick(v);
+        cv.text(x0 - 8 - text_width(&t, 1), py - 4, &t, 1, BLACK);
+    }
+    cv.frame(x0 - 1, y0 - 1, x0 + pw, y0 + ph, BLACK);
+    for p in &s.cloud {
+        if p.0.is_finite() && p.1.is_finite() {
+            cv.px(mx(p.0), my(p.1), [150, 150, 150]);
+        }
+    }
+    let pts: Vec<(i32, i32)> = s.front.iter().map(|p| (mx(p.0), my(p.1))).collect();
+    cv.lines(&pts, RED, 2);
+    for p in &pts {
+        cv.circle(p.0, p.1, 2, RED, true);
+    }
+    for (x, y, l) in &s.markers {
+        cv.diamond(mx(*x), my(*y), 6, MAGENTA, BLACK);
+        cv.label(mx(*x) + 9, my(*y) - 12, l, 1, BLACK, WHITE);
+    }
+    cv.text(x0 + pw / 2 - text_width(&s.x_label, 2) / 2, y0 + ph + 24, &s.x_label, 2, BLACK);
+    cv.text_vertical(14, y0 + ph / 2 + text_width(&s.y_label, 2) / 2, &s.y_label, 2, BLACK);
+    let ly = y0 + ph + 50;
+    cv.rect(x0, ly + 4, x0 + 3, ly + 7, [150, 150, 150]);
+    let mut lx = x0 + 10 + cv.text(x0 + 10, ly + 1, "grid cells", 1, BLACK) + 16;
+    cv.line(lx, ly + 5, lx + 14, ly + 5, RED, 2);
+    lx += 20 + cv.text(lx + 20, ly + 1, "non-dominated (Pareto front)", 1, BLACK) + 16;
+    cv.diamond(lx + 7, ly + 5, 6, MAGENTA, BLACK);
+    cv.text(lx + 20, ly + 1, "refined optima", 1, BLACK);
+    cv
+}
