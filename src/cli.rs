@@ -11,9 +11,9 @@ use crate::error::{Error, Result};
 use crate::metrics::{MetricId, Metrics};
 use crate::model::params::ParamPath;
 use crate::scan::Scan;
-use crate::scan::output::{metrics_json, optimum_json};
+use crate::scan::output::{metrics_json, optimum_json, write_atomic};
 use crate::sim::select::{BackendChoice, select};
-use crate::sim::{StopRule, simulate};
+use crate::sim::{StopRule, simulate, simulate_trace};
 
 #[derive(Debug, Parser)]
 #[command(name = "drivespace", version, about = "Map the design space of EV powertrains (Sieklucki 2021)")]
@@ -40,6 +40,12 @@ pub enum Command {
         /// Print the SPEC §9 keys as JSON (SI units).
         #[arg(long)]
         json: bool,
+        /// Draw speed, distance, motor torque and power against time (PNG).
+        #[arg(long, value_name = "PNG")]
+        plot: Option<PathBuf>,
+        /// Write the trace, one row per step (t_s, v_m_s, s_m, torque_nm, power_w).
+        #[arg(long, value_name = "CSV")]
+        trace_csv: Option<PathBuf>,
     },
     /// Run Nelder–Mead (fminsearch defaults) on one objective of the file.
     Optimize {
@@ -110,7 +116,7 @@ pub struct BackendArgs {
 /// Run a parsed command; the caller maps errors to exit codes.
 pub fn run(cli: Cli) -> Result<()> {
     match cli.command {
-        Command::Simulate { file, json } => cmd_simulate(&file, json),
+        Command::Simulate { file, json, plot, trace_csv } => cmd_simulate(&file, json, plot, trace_csv),
         Command::Optimize { file, objective, start, json } => cmd_optimize(&file, &objective, start, json),
         Command::Validate { file } => cmd_validate(&file),
         Command::Scan { file, out, backend, full, json } => cmd_scan(&file, out, &backend, full, json),
@@ -174,10 +180,26 @@ pub fn metrics_table(scan: &Scan, m: &Metrics) -> String {
     s
 }
 
-fn cmd_simulate(f: &FileArgs, json_out: bool) -> Result<()> {
+fn cmd_simulate(f: &FileArgs, json_out: bool, plot: Option<PathBuf>, trace_csv: Option<PathBuf>) -> Result<()> {
     let scan = load(f)?;
     let cfg = scan.nominal.resolve().map_err(|e| Error::Invalid { path: f.file.clone(), message: e.to_string() })?;
-    let out = simulate(&cfg, &scan.settings, StopRule::RunToEnd);
+    let out = if plot.is_some() || trace_csv.is_some() {
+        let (out, trace) = simulate_trace(&cfg, &scan.settings);
+        if let Some(p) = &trace_csv {
+            let mut csv = String::from("t_s,v_m_s,s_m,torque_nm,power_w\n");
+            for q in &trace {
+                let _ = writeln!(csv, "{},{},{},{},{}", q.t_s, q.v_m_s, q.s_m, q.torque_nm, q.power_w);
+            }
+            write_atomic(p, csv.as_bytes())?;
+        }
+        if let Some(p) = &plot {
+            let m = Metrics::new(&cfg, &out);
+            crate::plot::trace::render(&scan.name, &m, &trace).save_png(p)?;
+        }
+        out
+    } else {
+        simulate(&cfg, &scan.settings, StopRule::RunToEnd)
+    };
     let m = Metrics::new(&cfg, &out);
     if json_out {
         let mut o = metrics_json(&m, &scan.metric_names);

@@ -33,11 +33,10 @@ impl AxisMap {
     }
 }
 
-/// An iso-line overlay.
+/// An iso-line overlay: segments from [`contour_segments`], computed once per scan.
+#[derive(Clone)]
 pub struct ContourOverlay {
-    /// Values per cell (same layout as the heatmap), `None` where unknown.
-    pub values: Vec<Option<f64>>,
-    pub level: f64,
+    pub segments: Vec<((f64, f64), (f64, f64))>,
     pub label: String,
     pub color: Color,
 }
@@ -220,8 +219,8 @@ pub fn render(spec: &HeatmapSpec) -> (Canvas, Geometry) {
     cv.text_vertical(W as i32 - 26, g.y0 + g.h / 2 + text_width(&bl, 1) / 2, &bl, 1, BLACK);
     // Iso-lines with labels.
     for c in &spec.contours {
-        let segs = contour_segments(&c.values, nx, ny, c.level);
-        for (a, b) in &segs {
+        let segs = &c.segments;
+        for (a, b) in segs {
             let (p, q) = (g.frac_px(a.0, a.1), g.frac_px(b.0, b.1));
             cv.line(p.0, p.1, q.0, q.1, c.color, 2);
         }

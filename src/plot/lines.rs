@@ -98,11 +98,12 @@ pub fn render(p: &LinePlot) -> (Canvas, Vec<PanelGeometry>) {
                 }
             }
         }
-        for (x, label, c) in &panel.vlines {
+        for (k, (x, label, c)) in panel.vlines.iter().enumerate() {
             let px = mx(*x);
             if px >= g.x0 && px < g.x0 + g.w {
                 cv.line(px, g.y0, px, g.y0 + g.h - 1, *c, 1);
-                cv.label((px + 4).min(g.x0 + g.w - text_width(label, 1) - 2), g.y0 + 4, label, 1, *c, WHITE);
+                let ly = g.y0 + g.h - 16 - 13 * k as i32;
+                cv.label((px + 4).min(g.x0 + g.w - text_width(label, 1) - 2), ly, label, 1, *c, WHITE);
             }
         }
         for (x, y, label) in &panel.markers {

@@ -4,5 +4,6 @@ pub mod canvas;
 pub mod heatmap;
 pub mod lines;
 pub mod scatter;
+pub mod trace;
 
 pub use canvas::{Canvas, viridis};

@@ -14,7 +14,7 @@ use crate::metrics::MetricId;
 use crate::model::params::ParamPath;
 use crate::optimize::multistart::select_starts;
 use crate::plot::canvas::{CYAN, Color, MAGENTA, ORANGE, RED, WHITE};
-use crate::plot::heatmap::{self, AxisMap, ContourOverlay, HeatmapSpec, SearchPath};
+use crate::plot::heatmap::{self, AxisMap, ContourOverlay, HeatmapSpec, SearchPath, contour_segments};
 use crate::plot::lines::{self, LinePlot, Panel, Series};
 use crate::plot::scatter::{self, Scatter};
 use crate::scan::output::{optimum_json, write_atomic};
@@ -87,6 +87,10 @@ fn plotted_metrics(scan: &Scan, grid: &Grid) -> (Vec<(String, MetricId)>, Vec<St
 
 fn contours(scan: &Scan, grid: &Grid) -> Vec<ContourOverlay> {
     let Some(g) = &scan.grid else { return vec![] };
+    if grid.axes.len() != 2 {
+        return vec![];
+    }
+    let (nx, ny) = (grid.axes[0].points, grid.axes[1].points);
     let colors: [Color; 4] = [WHITE, CYAN, ORANGE, MAGENTA];
     let mut out = Vec::new();
     for (k, c) in g.contours.iter().enumerate() {
@@ -95,17 +99,16 @@ fn contours(scan: &Scan, grid: &Grid) -> Vec<ContourOverlay> {
             let shown = level * c.label_scale;
             let s = if shown.fract() == 0.0 { format!("{shown:.0}") } else { format!("{shown:.1}") };
             out.push(ContourOverlay {
-                values: values.clone(),
-                level,
+                segments: contour_segments(&values, nx, ny, level),
                 label: c.label.replace("{}", &s),
                 color: colors[k % colors.len()],
             });
         }
     }
     if let Some(r) = &grid.traction_ratio {
+        let values: Vec<Option<f64>> = r.iter().map(|v| Some(*v)).collect();
         out.push(ContourOverlay {
-            values: r.iter().map(|v| Some(*v)).collect(),
-            level: 1.0,
+            segments: contour_segments(&values, nx, ny, 1.0),
             label: "traction limit at launch".into(),
             color: RED,
         });
@@ -156,7 +159,7 @@ fn draw_2d(
                 y: ym,
                 values,
                 log_color: spec.log_color,
-                contours: overlays.iter().map(|c| ContourOverlay { values: c.values.clone(), level: c.level, label: c.label.clone(), color: c.color }).collect(),
+                contours: overlays.clone(),
                 paths,
                 best,
                 references,
@@ -180,15 +183,7 @@ fn draw_2d(
                 y: ym,
                 values,
                 log_color: false,
-                contours: overlays
-                    .iter()
-                    .map(|c| ContourOverlay {
-                        values: c.values.clone(),
-                        level: c.level,
-                        label: c.label.clone(),
-                        color: c.color,
-                    })
-                    .collect(),
+                contours: overlays.clone(),
                 paths: vec![],
                 best: None,
                 references: vec![],

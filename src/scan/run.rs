@@ -5,14 +5,14 @@
 //! once on the CPU by the same [`Design::resolve`](crate::model::Design::resolve) the
 //! optimiser uses; only the time integration runs on the backend.
 
-use std::io::{IsTerminal, Write};
+use std::io::IsTerminal;
 use std::path::{Path, PathBuf};
 use std::time::Instant;
 
 use rayon::prelude::*;
 use serde_json::{Map, Value, json};
 
-use super::output::{metrics_json, write_atomic};
+use super::output::{metrics_json, write_atomic_with};
 use super::{Axis, Scan};
 use crate::error::{Error, Result};
 use crate::metrics::{MetricId, Metrics};
@@ -177,7 +177,6 @@ pub fn evaluate(scan: &Scan, backend: &Backend, full: bool, show_progress: bool)
 /// Write `grid.csv`: axis columns (named by path), every metric (SPEC §9 keys), every
 /// objective; unreached (or not simulated) values are empty fields.
 pub fn write_grid_csv(scan: &Scan, grid: &Grid, path: &Path) -> Result<()> {
-    let mut buf: Vec<u8> = Vec::with_capacity(grid.metrics.len() * 400);
     let mut header: Vec<String> = grid.axes.iter().map(|a| a.path.name().to_string()).collect();
     for (n, _, _) in &scan.metric_names.entries {
         header.push(n.clone());
@@ -186,24 +185,48 @@ pub fn write_grid_csv(scan: &Scan, grid: &Grid, path: &Path) -> Result<()> {
     for o in &scan.objectives {
         header.push(o.objective.name.clone());
     }
-    let _ = writeln!(buf, "{}", header.join(","));
-    for c in 0..grid.metrics.len() {
+    // Rows are formatted in parallel, a batch at a time, and streamed in order.
+    let row = |c: usize, buf: &mut Vec<u8>| -> std::io::Result<()> {
+        use std::io::Write;
         for (j, v) in grid.point(c).iter().enumerate() {
-            let _ = if j == 0 { write!(buf, "{v}") } else { write!(buf, ",{v}") };
+            if j == 0 { write!(buf, "{v}")? } else { write!(buf, ",{v}")? }
         }
         for (_, id, _) in &scan.metric_names.entries {
-            let _ = match grid.metric(c, *id) {
-                Some(v) => write!(buf, ",{v}"),
-                None => write!(buf, ","),
-            };
+            match grid.metric(c, *id) {
+                Some(v) => write!(buf, ",{v}")?,
+                None => buf.push(b','),
+            }
         }
-        let _ = write!(buf, ",{}", grid.metrics[c].vmax_limited_by.as_str());
+        write!(buf, ",{}", grid.metrics[c].vmax_limited_by.as_str())?;
         for o in &grid.objectives {
-            let _ = write!(buf, ",{}", o[c]);
+            write!(buf, ",{}", o[c])?;
         }
         buf.push(b'\n');
-    }
-    write_atomic(path, &buf)
+        Ok(())
+    };
+    const BATCH: usize = 1 << 16;
+    write_atomic_with(path, |out| {
+        writeln!(out, "{}", header.join(","))?;
+        let n = grid.metrics.len();
+        for start in (0..n).step_by(BATCH) {
+            let end = (start + BATCH).min(n);
+            let parts: Vec<Vec<u8>> = (start..end)
+                .into_par_iter()
+                .chunks(4096)
+                .map(|cells| {
+                    let mut buf = Vec::with_capacity(cells.len() * 400);
+                    for c in cells {
+                        row(c, &mut buf)?;
+                    }
+                    Ok(buf)
+                })
+                .collect::<std::io::Result<_>>()?;
+            for p in parts {
+                out.write_all(&p)?;
+            }
+        }
+        Ok(())
+    })
 }
 
 /// The best cell of objective `o`.

@@ -86,11 +86,15 @@ pub fn simulate(cfg: &Config, settings: &SimSettings, stop: StopRule) -> Outcome
 /// Simulate to `t_end` and record every step (t, v, s, motor torque and power).
 pub fn simulate_trace(cfg: &Config, settings: &SimSettings) -> (Outcome, Vec<TracePoint>) {
     let mut pts = Vec::with_capacity(settings.n_steps() as usize + 1);
-    let k = cfg.speed_factor();
+    let c = cfg.coeffs();
+    let k = c.speed_factor;
+    // The torque the motor delivers: the envelope, cut by the tyre limit where it binds.
     let point = |t: f64, v: f64, s: f64| {
-        let w = k * v;
-        let m = cfg.curve.torque_nm(w);
-        TracePoint { t_s: t, v_m_s: v, s_m: s, torque_nm: m, power_w: m * w }
+        let w = fmin(k * v, c.max_speed_rad_s);
+        let envelope = if v <= c.v_cap_m_s { cfg.curve.torque_nm(w) } else { 0.0 };
+        let fric = if v > 0.0 { cfg.friction_torque_nm } else { 0.0 };
+        let m = fmin(envelope, (c.traction_n(envelope, v, c.resistance_n(v)) / k) + fric);
+        TracePoint { t_s: t, v_m_s: v, s_m: s, torque_nm: m, power_w: m * k * v }
     };
     pts.push(point(0.0, 0.0, 0.0));
     let out = run(cfg, settings, StopRule::RunToEnd, |t, v, s| pts.push(point(t, v, s)));

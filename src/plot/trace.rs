@@ -1,0 +1,47 @@
+//! A run against time (the paper's Fig. 8): speed, distance, motor torque and power, with
+//! t100 and the quarter mile marked.
+
+use super::canvas::{Canvas, RED};
+use super::lines::{LinePlot, Panel, Series, render as render_lines};
+use crate::metrics::Metrics;
+use crate::sim::TracePoint;
+
+pub fn render(name: &str, m: &Metrics, trace: &[TracePoint]) -> Canvas {
+    let mut marks = Vec::new();
+    if let Some(t) = m.speed_time_s[0] {
+        marks.push((t, format!("t100 {t:.2} s"), RED));
+    }
+    if let Some(t) = m.distance_time_s[0] {
+        marks.push((t, format!("1/4 mile {t:.2} s"), [31, 119, 180]));
+    }
+    let series = |f: &dyn Fn(&TracePoint) -> f64, color| Series {
+        points: trace.iter().map(|p| (p.t_s, Some(f(p)))).collect(),
+        color,
+    };
+    let panel = |label: &str, s: Series| Panel {
+        y_label: label.into(),
+        series: vec![s],
+        vlines: marks.clone(),
+        markers: vec![],
+    };
+    let plot = LinePlot {
+        title: format!("{name} - full-throttle run"),
+        subtitle: format!(
+            "i = {:.3}, M_max = {:.0} Nm, P_N = {:.1} kW, m = {:.0} kg; top speed {:.1} km/h ({}-limited)",
+            m.gear_ratio,
+            m.max_torque_nm,
+            m.p_n_w / 1000.0,
+            m.m_total_kg,
+            m.vmax_m_s * 3.6,
+            m.vmax_limited_by.as_str()
+        ),
+        x_label: "time t [s]".into(),
+        panels: vec![
+            panel("speed v [km/h]", series(&|p| p.v_m_s * 3.6, [31, 119, 180])),
+            panel("distance s [m]", series(&|p| p.s_m, [44, 160, 44])),
+            panel("motor torque M_e [Nm]", series(&|p| p.torque_nm, [214, 39, 40])),
+            panel("motor power [kW]", series(&|p| p.power_w / 1000.0, [148, 103, 189])),
+        ],
+    };
+    render_lines(&plot).0
+}
