@@ -115,12 +115,15 @@ fn gpu() -> Option<GpuContext> {
         Ok(Some(g)) => Some(g),
         Ok(None) if required => panic!("DRIVESPACE_REQUIRE_GPU=1 but no GPU adapter was found"),
         Err(e) if required => panic!("DRIVESPACE_REQUIRE_GPU=1 but the GPU adapter failed: {e}"),
+        // Written to the stderr handle itself, past the test harness's capture, so the skip
+        // shows in a normal `cargo test` run.
         Ok(None) => {
-            eprintln!("SKIP: no GPU adapter");
+            let _ = std::io::Write::write_all(&mut std::io::stderr(), b"SKIP: no GPU adapter\n");
             None
         }
         Err(e) => {
-            eprintln!("SKIP: no GPU adapter ({e})");
+            let _ =
+                std::io::Write::write_all(&mut std::io::stderr(), format!("SKIP: no GPU adapter ({e})\n").as_bytes());
             None
         }
     }
@@ -299,5 +302,49 @@ fn parity_table_curve() {
     let scan = Scan::load(&dir.join("t.toml"), &[]).unwrap();
     let configs = grid(&scan, (3.0, 20.0, 35), (150.0, 800.0, 11));
     parity("mini table", &g, &scan, &configs, StopRule::RunToEnd);
+    std::fs::remove_dir_all(&dir).ok();
+}
+
+/// `scan` on the GPU adapter and on the CPU fallback: same cells, same columns, matching
+/// values, and the same refined optima.
+#[test]
+fn scan_matches_on_both_backends() {
+    let Some(g) = gpu() else { return };
+    let sets = vec![
+        "scan.axes=[{path=\"vehicle.gear_ratio\", min=4.0, max=16.0, points=40}, {path=\"motor.max_torque_nm\", min=150.0, max=700.0, points=36}]".to_string(),
+    ];
+    let scan = Scan::load(&Path::new(env!("CARGO_MANIFEST_DIR")).join("scans/mini-cooper-se.toml"), &sets).unwrap();
+    let dir = std::env::temp_dir().join(format!("drivespace-gpu-scan-{}", std::process::id()));
+    let run = |b: &Backend, tag: &str| {
+        let out = dir.join(tag);
+        let s = drivespace::report::run_scan(&scan, b, None, &out, false, std::time::Instant::now()).unwrap();
+        (s, std::fs::read_to_string(out.join("grid.csv")).unwrap())
+    };
+    let (sg, cg) = run(&Backend::Gpu(Box::new(g)), "gpu");
+    let (sc, cc) = run(&Backend::Cpu, "cpu");
+    assert_eq!(sg["backend"], "gpu");
+    let (lg, lc): (Vec<&str>, Vec<&str>) = (cg.lines().collect(), cc.lines().collect());
+    assert_eq!(lg.len(), lc.len());
+    assert_eq!(lg[0], lc[0], "same columns");
+    let header: Vec<&str> = lg[0].split(',').collect();
+    let col = |n: &str| header.iter().position(|h| *h == n).unwrap();
+    let (t100, tq) = (col("t100_s"), col("t_quarter_s"));
+    for (a, b) in lg.iter().zip(&lc).skip(1) {
+        let (a, b): (Vec<&str>, Vec<&str>) = (a.split(',').collect(), b.split(',').collect());
+        for c in [t100, tq] {
+            assert_eq!(a[c].is_empty(), b[c].is_empty(), "reached flags");
+            if !a[c].is_empty() {
+                let (x, y): (f64, f64) = (a[c].parse().unwrap(), b[c].parse().unwrap());
+                assert!((x - y).abs() <= 0.002, "{} {x} vs {y}", header[c]);
+            }
+        }
+    }
+    for o in ["j2", "j3"] {
+        let (a, b) = (&sg["objectives"][o]["best"]["x"], &sc["objectives"][o]["best"]["x"]);
+        for k in ["motor.max_torque_nm", "vehicle.gear_ratio"] {
+            let (x, y) = (a[k].as_f64().unwrap(), b[k].as_f64().unwrap());
+            assert!((x - y).abs() <= 1e-3 * y.abs(), "{o} {k}: gpu {x} vs cpu {y}");
+        }
+    }
     std::fs::remove_dir_all(&dir).ok();
 }
