@@ -17,9 +17,10 @@ use super::{Integrator, MAX_DISTANCE_TARGETS, MAX_SPEED_TARGETS, Outcome, SimSet
 use crate::model::dynamics::accel_zones;
 use crate::model::{Coeffs, Config, fmax};
 
-/// Configurations per block: four AVX-512 vectors of f64, enough independent chains to hide
-/// the latency of the one division per step.
-pub const LANES: usize = 32;
+/// Configurations per block: eight AVX-512 vectors of f64, enough independent chains to hide
+/// the latency of the one division per step (measured: 32 lanes 1.1e9, 64 lanes 1.3e9,
+/// 128 lanes 1.2e9 config-steps/s on the 2-core reference machine).
+pub const LANES: usize = 64;
 /// How often (in steps) a block checks whether all its lanes reached every event.
 const EXIT_CHECK_STEPS: u32 = 16;
 /// Blocks per rayon task.
