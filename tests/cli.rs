@@ -197,3 +197,30 @@ fn bad_missing_file_and_unknown_metric() {
     let p = mini_with("metric", "metric = \"p_n_w\", kind = \"linear\"", "metric = \"power\", kind = \"linear\"");
     bad(&["validate", p.to_str().unwrap()], &["objectives.j2.terms[1].metric = \"power\""]);
 }
+
+#[test]
+fn simulate_plot_and_trace_csv() {
+    let d = tmpdir("trace");
+    let (png, csv) = (d.join("trace.png"), d.join("trace.csv"));
+    let o = run(&["simulate", "scans/mini-cooper-se.toml", "--plot", png.to_str().unwrap(), "--trace-csv", csv.to_str().unwrap()]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let img = image::open(&png).unwrap().to_rgb8();
+    assert!(img.width() >= 600 && img.height() >= 600);
+    let text = std::fs::read_to_string(&csv).unwrap();
+    let lines: Vec<&str> = text.lines().collect();
+    assert_eq!(lines[0], "t_s,v_m_s,s_m,torque_nm,power_w");
+    assert_eq!(lines.len(), 3000 + 2, "one row per step plus t = 0 and the header");
+    std::fs::remove_dir_all(&d).ok();
+}
+
+#[test]
+fn bench_json_keys_and_devices() {
+    let o = run(&["bench", "--points", "16", "--steps", "50", "--reps", "1", "--json"]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let v: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
+    for k in ["cpu", "scalar"] {
+        assert!(v[k]["config_steps_per_s"].as_f64().unwrap() > 0.0 && v[k]["wall_s"].as_f64().unwrap() > 0.0, "{k}");
+    }
+    let o = run(&["devices"]);
+    assert!(o.status.success());
+}
