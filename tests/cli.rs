@@ -202,7 +202,14 @@ fn bad_missing_file_and_unknown_metric() {
 fn simulate_plot_and_trace_csv() {
     let d = tmpdir("trace");
     let (png, csv) = (d.join("trace.png"), d.join("trace.csv"));
-    let o = run(&["simulate", "scans/mini-cooper-se.toml", "--plot", png.to_str().unwrap(), "--trace-csv", csv.to_str().unwrap()]);
+    let o = run(&[
+        "simulate",
+        "scans/mini-cooper-se.toml",
+        "--plot",
+        png.to_str().unwrap(),
+        "--trace-csv",
+        csv.to_str().unwrap(),
+    ]);
     assert!(o.status.success(), "{}", stderr(&o));
     let img = image::open(&png).unwrap().to_rgb8();
     assert!(img.width() >= 600 && img.height() >= 600);
