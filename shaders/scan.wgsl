@@ -1,5 +1,8 @@
-// drivespace lockstep kernel: one vehicle configuration per invocation, `step_count` steps
-// per dispatch, state kept on the device between dispatches.
+// drivespace lockstep kernel: four vehicle configurations per invocation, integrated side
+// by side as vec4 lanes (independent dependency chains: a software rasteriser such as
+// lavapipe runs each invocation's step loop as one SIMD chain and is latency-bound with one
+// configuration per invocation), `step_count` steps per dispatch, state kept on the device
+// between dispatches. `n_cells` is a multiple of 4 (the host pads).
 //
 // Mirrors src/model/dynamics.rs (accel_zones, Coeffs::resistance_n, Coeffs::traction_n),
 // src/model/curve.rs (zone_torque, TorqueTable::torque_nm) and src/sim/reference.rs (step,
@@ -78,17 +81,51 @@ struct State {
 @group(0) @binding(3) var<storage, read> table: array<vec2<f32>>;
 @group(0) @binding(4) var<storage, read_write> unfinished: atomic<u32>;
 
-// curve.rs: zone_torque / TorqueTable::torque_nm (below w_max; the caller applies the cap)
-fn torque_nm(p: Params, w_in: f32) -> f32 {
-    if (CURVE == 0u) {
-        let inv_w = 1.0 / max(w_in, 1e-6);
-        return min(min(p.max_torque_nm, p.power_w * inv_w), p.power_w2 * inv_w * inv_w);
-    }
-    // dynamics.rs: net_force_n holds w within the table at the cap.
+// Four configurations' constants as vec4 lanes.
+struct P4 {
+    speed_factor: vec4<f32>,
+    max_torque_nm: vec4<f32>,
+    power_w: vec4<f32>,
+    power_w2: vec4<f32>,
+    max_speed_rad_s: vec4<f32>,
+    friction_force_n: vec4<f32>,
+    resist0_n: vec4<f32>,
+    resist1_n_s_m: vec4<f32>,
+    drag_kg_m: vec4<f32>,
+    wind_speed_m_s: vec4<f32>,
+    inv_mass_1_kg: vec4<f32>,
+    v_cap_m_s: vec4<f32>,
+    traction_a_n: vec4<f32>,
+    traction_b: vec4<f32>,
+    table_scale: vec4<f32>,
+}
+
+fn pack(a: Params, b: Params, c: Params, d: Params) -> P4 {
+    var q: P4;
+    q.speed_factor = vec4(a.speed_factor, b.speed_factor, c.speed_factor, d.speed_factor);
+    q.max_torque_nm = vec4(a.max_torque_nm, b.max_torque_nm, c.max_torque_nm, d.max_torque_nm);
+    q.power_w = vec4(a.power_w, b.power_w, c.power_w, d.power_w);
+    q.power_w2 = vec4(a.power_w2, b.power_w2, c.power_w2, d.power_w2);
+    q.max_speed_rad_s = vec4(a.max_speed_rad_s, b.max_speed_rad_s, c.max_speed_rad_s, d.max_speed_rad_s);
+    q.friction_force_n = vec4(a.friction_force_n, b.friction_force_n, c.friction_force_n, d.friction_force_n);
+    q.resist0_n = vec4(a.resist0_n, b.resist0_n, c.resist0_n, d.resist0_n);
+    q.resist1_n_s_m = vec4(a.resist1_n_s_m, b.resist1_n_s_m, c.resist1_n_s_m, d.resist1_n_s_m);
+    q.drag_kg_m = vec4(a.drag_kg_m, b.drag_kg_m, c.drag_kg_m, d.drag_kg_m);
+    q.wind_speed_m_s = vec4(a.wind_speed_m_s, b.wind_speed_m_s, c.wind_speed_m_s, d.wind_speed_m_s);
+    q.inv_mass_1_kg = vec4(a.inv_mass_1_kg, b.inv_mass_1_kg, c.inv_mass_1_kg, d.inv_mass_1_kg);
+    q.v_cap_m_s = vec4(a.v_cap_m_s, b.v_cap_m_s, c.v_cap_m_s, d.v_cap_m_s);
+    q.traction_a_n = vec4(a.traction_a_n, b.traction_a_n, c.traction_a_n, d.traction_a_n);
+    q.traction_b = vec4(a.traction_b, b.traction_b, c.traction_b, d.traction_b);
+    q.table_scale = vec4(a.table_scale, b.table_scale, c.table_scale, d.table_scale);
+    return q;
+}
+
+// curve.rs: TorqueTable::torque_nm, one lane (dynamics.rs: net_force_n holds w in the table)
+fn table_torque(scale: f32, w_max: f32, w_in: f32) -> f32 {
     let n = cfg.n_table;
-    let w = min(w_in, p.max_speed_rad_s);
+    let w = min(w_in, w_max);
     if (w <= table[0].x) {
-        return p.table_scale * table[0].y;
+        return scale * table[0].y;
     }
     if (w > table[n - 1u].x) {
         return 0.0;
@@ -100,80 +137,95 @@ fn torque_nm(p: Params, w_in: f32) -> f32 {
     let a = table[k - 1u];
     let b = table[k];
     let f = (w - a.x) / (b.x - a.x);
-    return p.table_scale * (a.y + f * (b.y - a.y));
+    return scale * (a.y + f * (b.y - a.y));
+}
+
+// curve.rs: zone_torque (below w_max; the caller applies the cap)
+fn torque_nm(p: P4, w: vec4<f32>) -> vec4<f32> {
+    if (CURVE == 0u) {
+        let inv_w = 1.0 / max(w, vec4(1e-6));
+        return min(min(p.max_torque_nm, p.power_w * inv_w), p.power_w2 * inv_w * inv_w);
+    }
+    return vec4(
+        table_torque(p.table_scale.x, p.max_speed_rad_s.x, w.x),
+        table_torque(p.table_scale.y, p.max_speed_rad_s.y, w.y),
+        table_torque(p.table_scale.z, p.max_speed_rad_s.z, w.z),
+        table_torque(p.table_scale.w, p.max_speed_rad_s.w, w.w),
+    );
 }
 
 // dynamics.rs: accel_zones (resistance_n, traction_n)
-fn accel(p: Params, v: f32) -> f32 {
-    // The speed cap in the body frame, on the number the clamp uses (see zone_torque).
+fn accel(p: P4, v: vec4<f32>) -> vec4<f32> {
     let w = p.speed_factor * v;
-    let m_e = select(0.0, torque_nm(p, w), v <= p.v_cap_m_s);
+    // The speed cap in the body frame, on the number the clamp uses (see zone_torque).
+    let m_e = select(vec4(0.0), torque_nm(p, w), v <= p.v_cap_m_s);
     let rel = v - p.wind_speed_m_s;
     let res = p.resist0_n + p.resist1_n_s_m * v + p.drag_kg_m * rel * abs(rel);
-    let fric = select(0.0, p.friction_force_n, v > 0.0);
+    let fric = select(vec4(0.0), p.friction_force_n, v > vec4(0.0));
     let ft = min(m_e * p.speed_factor - fric, p.traction_a_n - p.traction_b * res);
     return (ft - res) * p.inv_mass_1_kg;
 }
 
-// One speed crossing: first step with v[k+1] >= target (SPEC §5). Scalars, not arrays:
-// dynamically indexed private arrays become memory traffic on many drivers.
-fn speed_event(ek: ptr<function, u32>, x0: ptr<function, f32>, x1: ptr<function, f32>,
-               goal: f32, k: u32, v: f32, vn: f32) -> u32 {
-    if (*ek == NONE && vn >= goal) {
-        *ek = k;
-        *x0 = v;
-        *x1 = vn;
-        return 1u;
-    }
-    return 0u;
+// One crossing record, four lanes: first step with x[k+1] >= goal (SPEC §5).
+struct Ev {
+    k: vec4<u32>,
+    x0: vec4<f32>,
+    x1: vec4<f32>,
 }
 
-fn distance_event(ek: ptr<function, u32>, x0: ptr<function, f32>, x1: ptr<function, f32>,
-                  v0: ptr<function, f32>, v1: ptr<function, f32>,
-                  goal: f32, k: u32, s: f32, sn: f32, v: f32, vn: f32) -> u32 {
-    if (*ek == NONE && sn >= goal) {
-        *ek = k;
-        *x0 = s;
-        *x1 = sn;
-        *v0 = v;
-        *v1 = vn;
-        return 1u;
-    }
-    return 0u;
+fn ev_load(a: State, b: State, c: State, d: State, e: u32) -> Ev {
+    return Ev(vec4(a.ev_k[e], b.ev_k[e], c.ev_k[e], d.ev_k[e]),
+              vec4(a.ev_x0[e], b.ev_x0[e], c.ev_x0[e], d.ev_x0[e]),
+              vec4(a.ev_x1[e], b.ev_x1[e], c.ev_x1[e], d.ev_x1[e]));
+}
+
+fn ev_store(st: ptr<function, State>, lane: u32, e: u32, ev: Ev) {
+    (*st).ev_k[e] = ev.k[lane];
+    (*st).ev_x0[e] = ev.x0[lane];
+    (*st).ev_x1[e] = ev.x1[lane];
 }
 
 @compute @workgroup_size(64)
 fn main(@builtin(global_invocation_id) gid: vec3<u32>) {
-    let i = gid.x;
+    let i = gid.x * 4u;
     if (i >= cfg.n_cells) {
         return;
     }
-    let st0 = states[i];
-    if (STOP_EARLY && st0.pending == 0u) {
+    let s0 = states[i];
+    let s1 = states[i + 1u];
+    let s2 = states[i + 2u];
+    let s3 = states[i + 3u];
+    var pending = vec4(s0.pending, s1.pending, s2.pending, s3.pending);
+    if (STOP_EARLY && all(pending == vec4(0u))) {
         return;
     }
-    let p = params[i];
+    let p = pack(params[i], params[i + 1u], params[i + 2u], params[i + 3u]);
     let dt = cfg.dt_s;
-    var v = st0.v_m_s;
-    var s = st0.s_m;
-    var s_comp = st0.s_comp_m;
-    var v_comp = st0.v_comp_m_s;
-    var v_peak = st0.v_peak_m_s;
-    var steps = st0.steps;
-    var pending = st0.pending;
-    var k0 = st0.ev_k[0]; var a0 = st0.ev_x0[0]; var b0 = st0.ev_x1[0];
-    var k1 = st0.ev_k[1]; var a1 = st0.ev_x0[1]; var b1 = st0.ev_x1[1];
-    var k2 = st0.ev_k[2]; var a2 = st0.ev_x0[2]; var b2 = st0.ev_x1[2];
-    var k3 = st0.ev_k[3]; var a3 = st0.ev_x0[3]; var b3 = st0.ev_x1[3];
-    var kd0 = st0.ev_k[4]; var sa0 = st0.ev_x0[4]; var sb0 = st0.ev_x1[4]; var va0 = st0.dv0[0]; var vb0 = st0.dv1[0];
-    var kd1 = st0.ev_k[5]; var sa1 = st0.ev_x0[5]; var sb1 = st0.ev_x1[5]; var va1 = st0.dv0[1]; var vb1 = st0.dv1[1];
+    var v = vec4(s0.v_m_s, s1.v_m_s, s2.v_m_s, s3.v_m_s);
+    var s = vec4(s0.s_m, s1.s_m, s2.s_m, s3.s_m);
+    var s_comp = vec4(s0.s_comp_m, s1.s_comp_m, s2.s_comp_m, s3.s_comp_m);
+    var v_comp = vec4(s0.v_comp_m_s, s1.v_comp_m_s, s2.v_comp_m_s, s3.v_comp_m_s);
+    var v_peak = vec4(s0.v_peak_m_s, s1.v_peak_m_s, s2.v_peak_m_s, s3.v_peak_m_s);
+    var steps = s0.steps;
+    var e0 = ev_load(s0, s1, s2, s3, 0u);
+    var e1 = ev_load(s0, s1, s2, s3, 1u);
+    var e2 = ev_load(s0, s1, s2, s3, 2u);
+    var e3 = ev_load(s0, s1, s2, s3, 3u);
+    var d0 = ev_load(s0, s1, s2, s3, 4u);
+    var d1 = ev_load(s0, s1, s2, s3, 5u);
+    var dv0 = vec4(s0.dv0[0], s1.dv0[0], s2.dv0[0], s3.dv0[0]);
+    var dw0 = vec4(s0.dv1[0], s1.dv1[0], s2.dv1[0], s3.dv1[0]);
+    var dv1 = vec4(s0.dv0[1], s1.dv0[1], s2.dv0[1], s3.dv0[1]);
+    var dw1 = vec4(s0.dv1[1], s1.dv1[1], s2.dv1[1], s3.dv1[1]);
     let tg = cfg.speed_targets_m_s;
     let td = cfg.dist_targets_m;
+    let none = vec4(NONE);
     for (var j = 0u; j < cfg.step_count; j = j + 1u) {
         let k = cfg.step_begin + j;
+        let kv = vec4(k);
         // reference.rs: step_with
-        var dv: f32;
-        var ds: f32;
+        var dv: vec4<f32>;
+        var ds: vec4<f32>;
         if (INTEGRATOR == 0u) {
             dv = dt * accel(p, v);
             ds = dt * v;
@@ -190,53 +242,82 @@ fn main(@builtin(global_invocation_id) gid: vec3<u32>) {
         }
         // v += dv and s += ds, compensated (Kahan): in f32, a rounding bias of half an ulp
         // per step adds up over thousands of steps (mm/s in v, cm in s); the compensation
-        // keeps both within an ulp or so of the f64 sums.
+        // keeps both within an ulp or so of the f64 sums. `cfg.one` keeps the compiler from
+        // simplifying (a + b) - a to b.
         let yv = dv - v_comp;
-        var vn = v + yv;
-        v_comp = (vn * cfg.one - v) - yv;
+        let vs = v + yv;
+        v_comp = (vs * cfg.one - v) - yv;
         // reference.rs: clamp_speed (a clamped speed is exact: no compensation to carry)
-        let vc = max(min(vn, p.v_cap_m_s), 0.0);
-        if (vc != vn) {
-            v_comp = 0.0;
-        }
-        vn = vc;
+        let vn = max(min(vs, p.v_cap_m_s), vec4(0.0));
+        v_comp = select(v_comp, vec4(0.0), vn != vs);
         let y = ds - s_comp;
         let sn = s + y;
         s_comp = (sn * cfg.one - s) - y;
-        // events (uniform branches on the number of targets)
-        var hits = speed_event(&k0, &a0, &b0, tg.x, k, v, vn);
-        if (N_SPEED > 1u) { hits += speed_event(&k1, &a1, &b1, tg.y, k, v, vn); }
-        if (N_SPEED > 2u) { hits += speed_event(&k2, &a2, &b2, tg.z, k, v, vn); }
-        if (N_SPEED > 3u) { hits += speed_event(&k3, &a3, &b3, tg.w, k, v, vn); }
-        hits += distance_event(&kd0, &sa0, &sb0, &va0, &vb0, td.x, k, s, sn, v, vn);
-        if (N_DIST > 1u) { hits += distance_event(&kd1, &sa1, &sb1, &va1, &vb1, td.y, k, s, sn, v, vn); }
-        pending -= hits;
+        // events
+        var h = (e0.k == none) & (vn >= vec4(tg.x));
+        e0 = Ev(select(e0.k, kv, h), select(e0.x0, v, h), select(e0.x1, vn, h));
+        pending -= select(vec4(0u), vec4(1u), h);
+        if (N_SPEED > 1u) {
+            h = (e1.k == none) & (vn >= vec4(tg.y));
+            e1 = Ev(select(e1.k, kv, h), select(e1.x0, v, h), select(e1.x1, vn, h));
+            pending -= select(vec4(0u), vec4(1u), h);
+        }
+        if (N_SPEED > 2u) {
+            h = (e2.k == none) & (vn >= vec4(tg.z));
+            e2 = Ev(select(e2.k, kv, h), select(e2.x0, v, h), select(e2.x1, vn, h));
+            pending -= select(vec4(0u), vec4(1u), h);
+        }
+        if (N_SPEED > 3u) {
+            h = (e3.k == none) & (vn >= vec4(tg.w));
+            e3 = Ev(select(e3.k, kv, h), select(e3.x0, v, h), select(e3.x1, vn, h));
+            pending -= select(vec4(0u), vec4(1u), h);
+        }
+        h = (d0.k == none) & (sn >= vec4(td.x));
+        d0 = Ev(select(d0.k, kv, h), select(d0.x0, s, h), select(d0.x1, sn, h));
+        dv0 = select(dv0, v, h);
+        dw0 = select(dw0, vn, h);
+        pending -= select(vec4(0u), vec4(1u), h);
+        if (N_DIST > 1u) {
+            h = (d1.k == none) & (sn >= vec4(td.y));
+            d1 = Ev(select(d1.k, kv, h), select(d1.x0, s, h), select(d1.x1, sn, h));
+            dv1 = select(dv1, v, h);
+            dw1 = select(dw1, vn, h);
+            pending -= select(vec4(0u), vec4(1u), h);
+        }
         v = vn;
         s = sn;
         v_peak = max(v_peak, vn);
         steps = k + 1u;
-        if (STOP_EARLY && pending == 0u) {
+        if (STOP_EARLY && all(pending == vec4(0u))) {
             break;
         }
     }
-    var st: State;
-    st.v_m_s = v;
-    st.s_m = s;
-    st.s_comp_m = s_comp;
-    st.v_comp_m_s = v_comp;
-    st.v_peak_m_s = v_peak;
-    st.steps = steps;
-    st.pending = pending;
-    st.ev_k[0] = k0; st.ev_x0[0] = a0; st.ev_x1[0] = b0;
-    st.ev_k[1] = k1; st.ev_x0[1] = a1; st.ev_x1[1] = b1;
-    st.ev_k[2] = k2; st.ev_x0[2] = a2; st.ev_x1[2] = b2;
-    st.ev_k[3] = k3; st.ev_x0[3] = a3; st.ev_x1[3] = b3;
-    st.ev_k[4] = kd0; st.ev_x0[4] = sa0; st.ev_x1[4] = sb0; st.dv0[0] = va0; st.dv1[0] = vb0;
-    st.ev_k[5] = kd1; st.ev_x0[5] = sa1; st.ev_x1[5] = sb1; st.dv0[1] = va1; st.dv1[1] = vb1;
-    st.ev_k[6] = NONE;
-    st.ev_k[7] = NONE;
-    states[i] = st;
-    if (pending != 0u) {
-        atomicAdd(&unfinished, 1u);
+    var unfinished_here = 0u;
+    for (var lane = 0u; lane < 4u; lane = lane + 1u) {
+        var st: State;
+        st.v_m_s = v[lane];
+        st.s_m = s[lane];
+        st.s_comp_m = s_comp[lane];
+        st.v_comp_m_s = v_comp[lane];
+        st.v_peak_m_s = v_peak[lane];
+        st.steps = steps;
+        st.pending = pending[lane];
+        ev_store(&st, lane, 0u, e0);
+        ev_store(&st, lane, 1u, e1);
+        ev_store(&st, lane, 2u, e2);
+        ev_store(&st, lane, 3u, e3);
+        ev_store(&st, lane, 4u, d0);
+        ev_store(&st, lane, 5u, d1);
+        st.ev_k[6] = NONE;
+        st.ev_k[7] = NONE;
+        st.dv0[0] = dv0[lane];
+        st.dv1[0] = dw0[lane];
+        st.dv0[1] = dv1[lane];
+        st.dv1[1] = dw1[lane];
+        states[i + lane] = st;
+        unfinished_here += select(0u, 1u, pending[lane] != 0u);
+    }
+    if (unfinished_here != 0u) {
+        atomicAdd(&unfinished, unfinished_here);
     }
 }

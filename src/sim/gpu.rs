@@ -22,6 +22,10 @@ use crate::error::{Error, Result};
 /// The kernel source, compiled into the binary.
 pub const SHADER: &str = include_str!("../../shaders/scan.wgsl");
 const WORKGROUP: u32 = 64;
+/// Configurations per invocation (vec4 lanes in the kernel).
+const PER_INVOCATION: usize = 4;
+/// Configurations per workgroup.
+const GROUP_CELLS: usize = WORKGROUP as usize * PER_INVOCATION;
 /// Target wall time of one dispatch segment (well under any watchdog's seconds).
 const SEGMENT_TARGET_S: f64 = 0.2;
 /// Most configurations per chunk (bounds device memory: 160 B state + 64 B params each).
@@ -202,9 +206,9 @@ impl GpuContext {
         let state_size = std::mem::size_of::<GpuState>() as u64;
         let binding = limits.max_storage_buffer_binding_size.min(limits.max_buffer_size);
         let max_chunk = ((binding / state_size) as usize)
-            .min(limits.max_compute_workgroups_per_dimension as usize * WORKGROUP as usize)
+            .min(limits.max_compute_workgroups_per_dimension as usize * GROUP_CELLS)
             .min(MAX_CHUNK);
-        let max_chunk = max_chunk / WORKGROUP as usize * WORKGROUP as usize;
+        let max_chunk = max_chunk / GROUP_CELLS * GROUP_CELLS;
         if max_chunk == 0 {
             return Err(Error::Gpu(format!("{}: storage buffers too small for one workgroup", info.name)));
         }
@@ -330,11 +334,15 @@ impl GpuContext {
         let mut seg_steps: u32 = 64;
         for part in params.chunks(chunk) {
             let n = part.len();
-            let mut gs = GpuSettings::new(s, n as u32, table.len() as u32, stop == StopRule::AllEvents);
-            self.queue.write_buffer(&params_buf, 0, bytemuck::cast_slice(part));
-            let init = vec![GpuState::start(pending); n];
+            // The kernel takes configurations four at a time: pad with copies of the last.
+            let n_pad = n.div_ceil(PER_INVOCATION) * PER_INVOCATION;
+            let mut padded = part.to_vec();
+            padded.resize(n_pad, part[n - 1]);
+            let mut gs = GpuSettings::new(s, n_pad as u32, table.len() as u32, stop == StopRule::AllEvents);
+            self.queue.write_buffer(&params_buf, 0, bytemuck::cast_slice(&padded));
+            let init = vec![GpuState::start(pending); n_pad];
             self.queue.write_buffer(&states_buf, 0, bytemuck::cast_slice(&init));
-            let groups = (n as u32).div_ceil(WORKGROUP);
+            let groups = (n_pad as u32).div_ceil(WORKGROUP * PER_INVOCATION as u32);
             let mut k = 0u32;
             while k < n_steps {
                 let count = seg_steps.min(n_steps - k);
