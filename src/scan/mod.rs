@@ -170,9 +170,13 @@ impl Scan {
             )
             .to_lowercase()));
         }
+        // The loaded table carries the points; the design needs no copy of them (designs are
+        // cloned per evaluation).
+        let mut motor = raw.motor.clone();
+        motor.points = None;
         let nominal = Design {
             vehicle: raw.vehicle.clone(),
-            motor: raw.motor.clone(),
+            motor,
             couplings: raw.couplings.clone(),
             traction: raw.traction.clone(),
         };

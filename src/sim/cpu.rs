@@ -11,7 +11,7 @@
 
 use rayon::prelude::*;
 
-use super::params::{EVENT_SLOTS, NONE, RawRun};
+use super::params::{EVENT_SLOTS, RawRun};
 use super::reference::{clamp_speed, step_with};
 use super::{Integrator, MAX_DISTANCE_TARGETS, MAX_SPEED_TARGETS, Outcome, SimSettings, StopRule, simulate};
 use crate::model::dynamics::accel_zones;
@@ -150,17 +150,7 @@ fn block<const RK4: bool, const NS: usize, const ND: usize>(c: &Soa, b: &BlockSe
         }
     }
     std::array::from_fn(|l| {
-        let mut r = RawRun {
-            ev_k: [NONE; EVENT_SLOTS],
-            ev_x0: [0.0; EVENT_SLOTS],
-            ev_x1: [0.0; EVENT_SLOTS],
-            dv0: [0.0; MAX_DISTANCE_TARGETS],
-            dv1: [0.0; MAX_DISTANCE_TARGETS],
-            v_end_m_s: v[l],
-            s_end_m: s[l],
-            v_peak_m_s: peak[l],
-            steps,
-        };
+        let mut r = RawRun::empty(v[l], s[l], peak[l], steps);
         for e in 0..EVENT_SLOTS {
             if ek[e][l] != NOT {
                 r.ev_k[e] = ek[e][l] as u32;

@@ -138,17 +138,7 @@ impl GpuState {
     }
 
     pub fn to_raw(&self) -> RawRun {
-        let mut r = RawRun {
-            ev_k: [NONE; EVENT_SLOTS],
-            ev_x0: [0.0; EVENT_SLOTS],
-            ev_x1: [0.0; EVENT_SLOTS],
-            dv0: [0.0; MAX_DISTANCE_TARGETS],
-            dv1: [0.0; MAX_DISTANCE_TARGETS],
-            v_end_m_s: self.v_m_s as f64,
-            s_end_m: self.s_m as f64,
-            v_peak_m_s: self.v_peak_m_s as f64,
-            steps: self.steps,
-        };
+        let mut r = RawRun::empty(self.v_m_s as f64, self.s_m as f64, self.v_peak_m_s as f64, self.steps);
         for e in 0..EVENT_SLOTS {
             r.ev_k[e] = self.ev_k[e];
             r.ev_x0[e] = self.ev_x0[e] as f64;
@@ -177,6 +167,21 @@ pub struct RawRun {
 }
 
 impl RawRun {
+    /// A record with no crossings and the given end state.
+    pub fn empty(v_end_m_s: f64, s_end_m: f64, v_peak_m_s: f64, steps: u32) -> Self {
+        RawRun {
+            ev_k: [NONE; EVENT_SLOTS],
+            ev_x0: [0.0; EVENT_SLOTS],
+            ev_x1: [0.0; EVENT_SLOTS],
+            dv0: [0.0; MAX_DISTANCE_TARGETS],
+            dv1: [0.0; MAX_DISTANCE_TARGETS],
+            v_end_m_s,
+            s_end_m,
+            v_peak_m_s,
+            steps,
+        }
+    }
+
     /// Event times (f64) from the crossing record.
     pub fn finish(&self, s: &SimSettings) -> Outcome {
         let sample = s.events == EventMode::Sample;
