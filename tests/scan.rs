@@ -292,3 +292,30 @@ fn cli_scan_backends_and_failures() {
     assert_eq!(o.status.code(), Some(2), "a non-positive ratio inside the axis range is refused");
     std::fs::remove_dir_all(&out).ok();
 }
+
+/// With the traction limit on, the boundary where the tyres start to limit the launch is
+/// drawn (in red) on the metric heatmaps, which carry no other red mark.
+#[test]
+fn traction_boundary_is_drawn() {
+    let (out, _) = run_scan(
+        "scans/mini-cooper-se.toml",
+        &[
+            SMALL,
+            "traction.enabled=true",
+            "traction.friction_coefficient=0.9",
+            "traction.static_drive_axle_fraction=0.6",
+            "traction.cg_height_m=0.55",
+            "traction.wheelbase_m=2.5",
+            "traction.drive=\"front\"",
+        ],
+        "traction",
+    );
+    let img = image::open(out.join("heatmap_t100_s.png")).unwrap().to_rgb8();
+    let red = img.pixels().filter(|p| p.0 == drivespace::plot::canvas::RED).count();
+    assert!(red > 100, "traction boundary drawn ({red} px)");
+    let (out2, _) = run_scan("scans/mini-cooper-se.toml", &[SMALL], "no-traction");
+    let img = image::open(out2.join("heatmap_t100_s.png")).unwrap().to_rgb8();
+    assert_eq!(img.pixels().filter(|p| p.0 == drivespace::plot::canvas::RED).count(), 0);
+    std::fs::remove_dir_all(&out).ok();
+    std::fs::remove_dir_all(&out2).ok();
+}
