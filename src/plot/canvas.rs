@@ -155,6 +155,12 @@ impl Canvas {
         cx - x
     }
 
+    /// A title: scale 2 where it fits in `max_w` pixels, else scale 1.
+    pub fn title(&mut self, x: i32, y: i32, s: &str, max_w: i32) {
+        let scale = if text_width(s, 2) <= max_w { 2 } else { 1 };
+        self.text(x, y + if scale == 1 { 4 } else { 0 }, s, scale, BLACK);
+    }
+
     /// Text with a filled background box.
     pub fn label(&mut self, x: i32, y: i32, s: &str, scale: i32, fg: Color, bg: Color) {
         let w = text_width(s, scale);
@@ -247,10 +253,9 @@ pub fn fmt_tick(v: f64) -> String {
         format!("{v:.0}")
     } else if a >= 10.0 {
         format!("{v:.1}")
-    } else if a >= 1.0 {
-        format!("{v:.2}")
     } else {
-        format!("{v:.3}")
+        let s = if a >= 1.0 { format!("{v:.2}") } else { format!("{v:.3}") };
+        s.trim_end_matches('0').trim_end_matches('.').to_string()
     }
 }
 

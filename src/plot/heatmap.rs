@@ -147,6 +147,31 @@ pub fn contour_segments(values: &[Option<f64>], nx: usize, ny: usize, level: f64
     segs
 }
 
+/// Ticks of a log colour scale spanning `10^lo ..= 10^hi`: 1, 2, 5 per decade (only 1 per
+/// decade where that would be more than 8), labelled with the values themselves.
+pub fn log_ticks(lo: f64, hi: f64) -> Vec<(f64, String)> {
+    let mut all = Vec::new();
+    let mut ones = Vec::new();
+    for d in (lo.floor() as i32)..=(hi.ceil() as i32) {
+        for m in [1.0, 2.0, 5.0] {
+            let u = (m * 10f64.powi(d)).log10();
+            if u >= lo - 1e-9 && u <= hi + 1e-9 {
+                let label = if (-3..=4).contains(&d) { fmt_tick(10f64.powf(u)) } else { format!("{m:.0}e{d}") };
+                if m == 1.0 {
+                    ones.push((u, label.clone()));
+                }
+                all.push((u, label));
+            }
+        }
+    }
+    let pick = if all.len() > 8 { ones } else { all };
+    if pick.len() > 8 {
+        let step = pick.len().div_ceil(8);
+        return pick.into_iter().step_by(step).collect();
+    }
+    pick
+}
+
 const W: u32 = 800;
 const H: u32 = 660;
 
@@ -170,7 +195,7 @@ pub fn render(spec: &HeatmapSpec) -> (Canvas, Geometry) {
     }
     cv.frame(g.x0 - 1, g.y0 - 1, g.x0 + g.w, g.y0 + g.h, BLACK);
     // Titles.
-    cv.text(g.x0, 10, &spec.title, 2, BLACK);
+    cv.title(g.x0, 10, &spec.title, W as i32 - g.x0 - 8);
     for (k, line) in wrap(&spec.subtitle, ((W as i32 - g.x0 - 10) / 8) as usize).iter().take(3).enumerate() {
         cv.text(g.x0, 32 + 11 * k as i32, line, 1, GREY);
     }
@@ -208,11 +233,16 @@ pub fn render(spec: &HeatmapSpec) -> (Canvas, Geometry) {
         cv.rect(g.bar_x, g.y0 + py, g.bar_x + 20, g.y0 + py, viridis(t));
     }
     cv.frame(g.bar_x - 1, g.y0 - 1, g.bar_x + 21, g.y0 + g.h, BLACK);
-    for u in ticks(lo, hi, 6) {
+    // Tick positions in colour-scale units (log10 for a log scale) and their labels.
+    let bar_ticks: Vec<(f64, String)> = if spec.log_color {
+        log_ticks(lo, hi)
+    } else {
+        ticks(lo, hi, 6).into_iter().map(|u| (u, fmt_tick(u))).collect()
+    };
+    for (u, s) in bar_ticks {
         let t = if hi > lo { (u - lo) / (hi - lo) } else { 0.5 };
         let py = g.y0 + g.h - 1 - (t * (g.h - 1) as f64).round() as i32;
         cv.line(g.bar_x + 21, py, g.bar_x + 25, py, BLACK, 1);
-        let s = if spec.log_color { format!("1e{}", fmt_tick(u)) } else { fmt_tick(u) };
         cv.text(g.bar_x + 28, py - 4, &s, 1, BLACK);
     }
     let bl = if spec.log_color { format!("{} (log)", spec.bar_label) } else { spec.bar_label.clone() };

@@ -43,7 +43,7 @@ pub fn render(p: &LinePlot) -> (Canvas, Vec<PanelGeometry>) {
     let gap = 22;
     let h_total = top + n * PANEL_H + (n - 1) * gap + 70;
     let mut cv = Canvas::new(W as u32, h_total as u32);
-    cv.text(90, 10, &p.title, 2, BLACK);
+    cv.title(90, 10, &p.title, W - 98);
     for (k, line) in wrap(&p.subtitle, ((W - 100) / 8) as usize).iter().take(2).enumerate() {
         cv.text(90, 32 + 11 * k as i32, line, 1, GREY);
     }

@@ -17,7 +17,7 @@ pub fn render(s: &Scatter) -> Canvas {
     let (w, h) = (800, 620);
     let mut cv = Canvas::new(w, h);
     let (x0, y0, pw, ph) = (96, 64, 660, 470);
-    cv.text(x0, 10, &s.title, 2, BLACK);
+    cv.title(x0, 10, &s.title, w as i32 - x0 - 8);
     cv.text(x0, 34, &s.subtitle, 1, GREY);
     let all = s
         .cloud
