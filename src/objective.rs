@@ -71,6 +71,16 @@ impl Objective {
     }
 }
 
+/// A coefficient for display: exact where short, else 6 significant digits.
 fn fmt_num(x: f64) -> String {
-    if x != 0.0 && (x.abs() < 1e-3 || x.abs() >= 1e5) { format!("{x:e}") } else { format!("{x}") }
+    if x != 0.0 && (x.abs() < 1e-3 || x.abs() >= 1e5) {
+        return format!("{x:e}");
+    }
+    let s = format!("{x}");
+    if s.len() <= 8 {
+        return s;
+    }
+    let digits = (5 - x.abs().log10().floor() as i32).max(0) as usize;
+    let r = format!("{x:.digits$}");
+    if r.contains('.') { r.trim_end_matches('0').trim_end_matches('.').to_string() } else { r }
 }

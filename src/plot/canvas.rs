@@ -252,7 +252,8 @@ pub fn fmt_tick(v: f64) -> String {
     } else if a >= 100.0 || v.fract() == 0.0 {
         format!("{v:.0}")
     } else if a >= 10.0 {
-        format!("{v:.1}")
+        let s = format!("{v:.1}");
+        s.trim_end_matches('0').trim_end_matches('.').to_string()
     } else {
         let s = if a >= 1.0 { format!("{v:.2}") } else { format!("{v:.3}") };
         s.trim_end_matches('0').trim_end_matches('.').to_string()
