@@ -26,8 +26,9 @@ const WORKGROUP: u32 = 64;
 const PER_INVOCATION: usize = 4;
 /// Configurations per workgroup.
 const GROUP_CELLS: usize = WORKGROUP as usize * PER_INVOCATION;
-/// Target wall time of one dispatch segment (well under any watchdog's seconds).
-const SEGMENT_TARGET_S: f64 = 0.2;
+/// Target wall time of one dispatch segment (well under any watchdog's seconds; long enough
+/// that the fixed cost of a dispatch — tens of ms on lavapipe — stays small).
+const SEGMENT_TARGET_S: f64 = 0.4;
 /// Most configurations per chunk (bounds device memory: 160 B state + 64 B params each).
 const MAX_CHUNK: usize = 1 << 20;
 
@@ -123,6 +124,9 @@ pub struct GpuContext {
     layout: wgpu::BindGroupLayout,
     max_chunk: usize,
     errors: Arc<Mutex<Vec<String>>>,
+    /// Measured configuration-steps per second of the last segment, to size the first
+    /// segment of the next run.
+    rate: Mutex<Option<f64>>,
 }
 
 impl GpuContext {
@@ -226,6 +230,7 @@ impl GpuContext {
             layout,
             max_chunk,
             errors,
+            rate: Mutex::new(None),
         })
     }
 
@@ -331,7 +336,7 @@ impl GpuContext {
         };
         self.check_errors()?;
         let mut out = Vec::with_capacity(params.len());
-        let mut seg_steps: u32 = 64;
+        let learned = *self.rate.lock().expect("rate");
         for part in params.chunks(chunk) {
             let n = part.len();
             // The kernel takes configurations four at a time: pad with copies of the last.
@@ -343,6 +348,10 @@ impl GpuContext {
             let init = vec![GpuState::start(pending); n_pad];
             self.queue.write_buffer(&states_buf, 0, bytemuck::cast_slice(&init));
             let groups = (n_pad as u32).div_ceil(WORKGROUP * PER_INVOCATION as u32);
+            let mut seg_steps: u32 = match learned {
+                Some(r) => ((SEGMENT_TARGET_S * r / n_pad as f64) as u32).clamp(16, 1 << 16),
+                None => 64,
+            };
             let mut k = 0u32;
             while k < n_steps {
                 let count = seg_steps.min(n_steps - k);
@@ -371,6 +380,9 @@ impl GpuContext {
                 progress(n as u64 * count as u64);
                 k += count;
                 // Size the next segment to take about SEGMENT_TARGET_S.
+                if took > 1e-3 {
+                    *self.rate.lock().expect("rate") = Some(n_pad as f64 * count as f64 / took);
+                }
                 let scale = (SEGMENT_TARGET_S / took.max(1e-4)).clamp(0.25, 4.0);
                 seg_steps = ((seg_steps as f64 * scale) as u32).clamp(16, 1 << 16);
                 if stop == StopRule::AllEvents && active == 0 {
