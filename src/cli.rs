@@ -309,7 +309,12 @@ fn cmd_scan(f: &FileArgs, out: Option<PathBuf>, b: &BackendArgs, full: bool, jso
         println!("{} — scan on {}", scan.name, backend.describe());
         if let Some(Value::Object(objs)) = report.get("objectives") {
             for (name, o) in objs {
-                let best = o.get("best").unwrap_or(&o["best_cell"]);
+                let Some(best) = o.get("best") else {
+                    println!(
+                        "  {name:<10} no cell reaches every event the objective uses (see grid.csv); nothing refined"
+                    );
+                    continue;
+                };
                 let x: Vec<String> = best["x"]
                     .as_object()
                     .map(|m| m.iter().map(|(k, v)| format!("{k} = {:.4}", v.as_f64().unwrap_or(f64::NAN))).collect())

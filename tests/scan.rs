@@ -319,3 +319,32 @@ fn traction_boundary_is_drawn() {
     std::fs::remove_dir_all(&out).ok();
     std::fs::remove_dir_all(&out2).ok();
 }
+
+/// A scan where no cell reaches 100 km/h still completes: no refinement for the objectives
+/// that need t100, a clear line saying so, and the grid written.
+#[test]
+fn scan_with_nothing_reached_completes() {
+    let out = tmp("unreached");
+    let o = bin()
+        .args([
+            "scan",
+            "scans/mini-cooper-se.toml",
+            "--backend",
+            "cpu",
+            "--set",
+            SMALL,
+            "--set",
+            "simulation.t_end_s=1",
+            "--out",
+            out.to_str().unwrap(),
+        ])
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    assert!(String::from_utf8_lossy(&o.stdout).contains("no cell reaches every event"));
+    let s: Value = serde_json::from_str(&std::fs::read_to_string(out.join("summary.json")).unwrap()).unwrap();
+    assert_eq!(s["objectives"]["j3"]["cells_reaching_all_events"], 0);
+    assert!(s["objectives"]["j3"].get("best").is_none());
+    assert!(out.join("heatmap_j3.png").exists());
+    std::fs::remove_dir_all(&out).ok();
+}

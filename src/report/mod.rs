@@ -44,14 +44,18 @@ pub fn refine(scan: &Scan, grid: &Grid, k: usize) -> Vec<Refinement> {
     let hi: Vec<f64> = g.axes.iter().map(|a| a.max).collect();
     g.refine
         .iter()
-        .map(|&o| {
+        .filter_map(|&o| {
             let valid: Vec<bool> = (0..grid.metrics.len()).map(|c| objective_valid(scan, grid, o, c)).collect();
             let starts = select_starts(&grid.objectives[o], &valid, &grid.shape(), k);
+            if starts.is_empty() {
+                // No cell reaches what the objective needs: nothing to refine from.
+                return None;
+            }
             let optima: Vec<Optimum> =
                 starts.par_iter().map(|&c| scan.optimize_over(o, &paths, &lo, &hi, &grid.point(c))).collect();
             let best =
                 (0..optima.len()).min_by(|&a, &b| optima[a].objective.total_cmp(&optima[b].objective)).unwrap_or(0);
-            Refinement { objective: o, starts, optima, best }
+            Some(Refinement { objective: o, starts, optima, best })
         })
         .collect()
 }
@@ -395,6 +399,14 @@ pub fn run_scan(
                     .collect();
                 o.insert("starts".into(), Value::Array(starts));
                 o.insert("best".into(), Value::Object(optimum_json(scan, &paths, &r.optima[r.best])));
+            }
+        }
+    }
+    if let Some(Value::Object(objs)) = s.get_mut("objectives") {
+        for (o, spec) in scan.objectives.iter().enumerate() {
+            if let Some(Value::Object(j)) = objs.get_mut(&spec.objective.name) {
+                let reached = (0..grid.metrics.len()).filter(|&c| objective_valid(scan, &grid, o, c)).count();
+                j.insert("cells_reaching_all_events".into(), json!(reached));
             }
         }
     }
