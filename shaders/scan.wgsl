@@ -27,11 +27,11 @@ struct Settings {
     step_begin: u32,
     step_count: u32,
     n_cells: u32,
-    integrator: u32,      // 0 Euler, 1 RK4
-    stop_early: u32,      // 1: a cell stops once every event is reached
+    integrator: u32,      // informational: the kernel uses the INTEGRATOR override
+    stop_early: u32,      // informational: the kernel uses the STOP_EARLY override
     n_table: u32,         // points in `table` (0: analytic curves only)
-    n_speed: u32,
-    n_dist: u32,
+    n_speed: u32,         // informational: N_SPEED override
+    n_dist: u32,          // informational: N_DIST override
     one: f32,             // 1.0, opaque to the compiler: keeps the Kahan sums from being
                           // simplified away ((s + y) - s -> y is legal for inexact floats)
     _pad1: u32,
@@ -56,7 +56,7 @@ struct Params {
     traction_a_n: f32,
     traction_b: f32,
     table_scale: f32,
-    curve_kind: u32,      // 0 zones, 1 table
+    curve_kind: u32,      // 0 zones, 1 table (informational: the CURVE override decides)
 }
 
 struct State {
