@@ -352,12 +352,7 @@ fn cmd_bench(b: &BackendArgs, points: usize, steps: u32, reps: usize, json_out: 
             message: "need at least 2 points and 1 step".into(),
         });
     }
-    let dir = std::env::temp_dir().join(format!("drivespace-bench-{}", std::process::id()));
-    let path = dir.join("mini-cooper-se.toml");
-    crate::scan::output::write_atomic(&path, REFERENCE_SCAN.as_bytes())?;
-    let scan = Scan::load(&path, &[]);
-    let _ = std::fs::remove_dir_all(&dir);
-    let scan = scan?;
+    let scan = Scan::from_text(std::path::Path::new("scans/mini-cooper-se.toml (embedded)"), REFERENCE_SCAN, &[])?;
     let mut figs = Vec::new();
     if b.backend != BackendChoice::Cpu {
         match crate::sim::gpu::GpuContext::open(b.adapter.as_deref())? {

@@ -269,6 +269,11 @@ pub fn apply_set(root: &mut toml::Table, arg: &str) -> Result<()> {
 /// Read and parse a scan file, with `--set` overrides applied.
 pub fn load(path: &Path, sets: &[String]) -> Result<(ScanFile, String)> {
     let text = std::fs::read_to_string(path).map_err(|e| Error::Read { path: path.to_path_buf(), source: e })?;
+    parse(path, text, sets)
+}
+
+/// Parse scan-file text (`path` names it in errors and anchors relative table files).
+pub fn parse(path: &Path, text: String, sets: &[String]) -> Result<(ScanFile, String)> {
     let file: ScanFile = toml::from_str(&text).map_err(|e| parse_error(path, &text, &e))?;
     if sets.is_empty() {
         return Ok((file, text));

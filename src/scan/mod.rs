@@ -138,6 +138,12 @@ impl Scan {
         Self::from_file(path, raw, &text)
     }
 
+    /// As [`Scan::load`], from text already in memory (`path` names it in errors).
+    pub fn from_text(path: &Path, text: &str, sets: &[String]) -> Result<Scan> {
+        let (raw, text) = file::parse(path, text.to_string(), sets)?;
+        Self::from_file(path, raw, &text)
+    }
+
     fn from_file(path: &Path, mut raw: ScanFile, text: &str) -> Result<Scan> {
         let inv = |m: String| invalid(path, m);
         if raw.name.trim().is_empty() || raw.name.contains(['/', '\\']) || raw.name.contains("..") {
