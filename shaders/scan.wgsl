@@ -1,8 +1,8 @@
-// drivespace lockstep kernel: four vehicle configurations per invocation, integrated side
-// by side as vec4 lanes (independent dependency chains: a software rasteriser such as
+// drivespace lockstep kernel: eight vehicle configurations per invocation, integrated side
+// by side as two sets of vec4 lanes (independent dependency chains: a software rasteriser such as
 // lavapipe runs each invocation's step loop as one SIMD chain and is latency-bound with one
 // configuration per invocation), `step_count` steps per dispatch, state kept on the device
-// between dispatches. `n_cells` is a multiple of 4 (the host pads).
+// between dispatches. `n_cells` is a multiple of 8 (the host pads).
 //
 // Mirrors src/model/dynamics.rs (accel_zones, Coeffs::resistance_n, Coeffs::traction_n),
 // src/model/curve.rs (zone_torque, TorqueTable::torque_nm) and src/sim/reference.rs (step,
@@ -185,138 +185,182 @@ fn ev_store(st: ptr<function, State>, lane: u32, e: u32, ev: Ev) {
     (*st).ev_x1[e] = ev.x1[lane];
 }
 
-@compute @workgroup_size(64)
-fn main(@builtin(global_invocation_id) gid: vec3<u32>) {
-    let i = gid.x * 4u;
-    if (i >= cfg.n_cells) {
-        return;
-    }
+// The integration state of four configurations, as vec4 lanes.
+struct S4 {
+    v: vec4<f32>,
+    s: vec4<f32>,
+    s_comp: vec4<f32>,
+    v_comp: vec4<f32>,
+    v_peak: vec4<f32>,
+    pending: vec4<u32>,
+    e0: Ev,
+    e1: Ev,
+    e2: Ev,
+    e3: Ev,
+    d0: Ev,
+    d1: Ev,
+    dv0: vec4<f32>,
+    dw0: vec4<f32>,
+    dv1: vec4<f32>,
+    dw1: vec4<f32>,
+}
+
+fn load4(i: u32) -> S4 {
     let s0 = states[i];
     let s1 = states[i + 1u];
     let s2 = states[i + 2u];
     let s3 = states[i + 3u];
-    var pending = vec4(s0.pending, s1.pending, s2.pending, s3.pending);
-    if (STOP_EARLY && all(pending == vec4(0u))) {
-        return;
-    }
-    let p = pack(params[i], params[i + 1u], params[i + 2u], params[i + 3u]);
-    let dt = cfg.dt_s;
-    var v = vec4(s0.v_m_s, s1.v_m_s, s2.v_m_s, s3.v_m_s);
-    var s = vec4(s0.s_m, s1.s_m, s2.s_m, s3.s_m);
-    var s_comp = vec4(s0.s_comp_m, s1.s_comp_m, s2.s_comp_m, s3.s_comp_m);
-    var v_comp = vec4(s0.v_comp_m_s, s1.v_comp_m_s, s2.v_comp_m_s, s3.v_comp_m_s);
-    var v_peak = vec4(s0.v_peak_m_s, s1.v_peak_m_s, s2.v_peak_m_s, s3.v_peak_m_s);
-    var steps = s0.steps;
-    var e0 = ev_load(s0, s1, s2, s3, 0u);
-    var e1 = ev_load(s0, s1, s2, s3, 1u);
-    var e2 = ev_load(s0, s1, s2, s3, 2u);
-    var e3 = ev_load(s0, s1, s2, s3, 3u);
-    var d0 = ev_load(s0, s1, s2, s3, 4u);
-    var d1 = ev_load(s0, s1, s2, s3, 5u);
-    var dv0 = vec4(s0.dv0[0], s1.dv0[0], s2.dv0[0], s3.dv0[0]);
-    var dw0 = vec4(s0.dv1[0], s1.dv1[0], s2.dv1[0], s3.dv1[0]);
-    var dv1 = vec4(s0.dv0[1], s1.dv0[1], s2.dv0[1], s3.dv0[1]);
-    var dw1 = vec4(s0.dv1[1], s1.dv1[1], s2.dv1[1], s3.dv1[1]);
-    let tg = cfg.speed_targets_m_s;
-    let td = cfg.dist_targets_m;
-    let none = vec4(NONE);
-    for (var j = 0u; j < cfg.step_count; j = j + 1u) {
-        let k = cfg.step_begin + j;
-        let kv = vec4(k);
-        // reference.rs: step_with
-        var dv: vec4<f32>;
-        var ds: vec4<f32>;
-        if (INTEGRATOR == 0u) {
-            dv = dt * accel(p, v);
-            ds = dt * v;
-        } else {
-            let q1 = accel(p, v);
-            let v2 = v + 0.5 * dt * q1;
-            let q2 = accel(p, v2);
-            let v3 = v + 0.5 * dt * q2;
-            let q3 = accel(p, v3);
-            let v4 = v + dt * q3;
-            let q4 = accel(p, v4);
-            dv = dt / 6.0 * (q1 + 2.0 * q2 + 2.0 * q3 + q4);
-            ds = dt / 6.0 * (v + 2.0 * v2 + 2.0 * v3 + v4);
-        }
-        // v += dv and s += ds, compensated (Kahan): in f32, a rounding bias of half an ulp
-        // per step adds up over thousands of steps (mm/s in v, cm in s); the compensation
-        // keeps both within an ulp or so of the f64 sums. `cfg.one` keeps the compiler from
-        // simplifying (a + b) - a to b.
-        let yv = dv - v_comp;
-        let vs = v + yv;
-        v_comp = (vs * cfg.one - v) - yv;
-        // reference.rs: clamp_speed (a clamped speed is exact: no compensation to carry)
-        let vn = max(min(vs, p.v_cap_m_s), vec4(0.0));
-        v_comp = select(v_comp, vec4(0.0), vn != vs);
-        let y = ds - s_comp;
-        let sn = s + y;
-        s_comp = (sn * cfg.one - s) - y;
-        // events
-        var h = (e0.k == none) & (vn >= vec4(tg.x));
-        e0 = Ev(select(e0.k, kv, h), select(e0.x0, v, h), select(e0.x1, vn, h));
-        pending -= select(vec4(0u), vec4(1u), h);
-        if (N_SPEED > 1u) {
-            h = (e1.k == none) & (vn >= vec4(tg.y));
-            e1 = Ev(select(e1.k, kv, h), select(e1.x0, v, h), select(e1.x1, vn, h));
-            pending -= select(vec4(0u), vec4(1u), h);
-        }
-        if (N_SPEED > 2u) {
-            h = (e2.k == none) & (vn >= vec4(tg.z));
-            e2 = Ev(select(e2.k, kv, h), select(e2.x0, v, h), select(e2.x1, vn, h));
-            pending -= select(vec4(0u), vec4(1u), h);
-        }
-        if (N_SPEED > 3u) {
-            h = (e3.k == none) & (vn >= vec4(tg.w));
-            e3 = Ev(select(e3.k, kv, h), select(e3.x0, v, h), select(e3.x1, vn, h));
-            pending -= select(vec4(0u), vec4(1u), h);
-        }
-        h = (d0.k == none) & (sn >= vec4(td.x));
-        d0 = Ev(select(d0.k, kv, h), select(d0.x0, s, h), select(d0.x1, sn, h));
-        dv0 = select(dv0, v, h);
-        dw0 = select(dw0, vn, h);
-        pending -= select(vec4(0u), vec4(1u), h);
-        if (N_DIST > 1u) {
-            h = (d1.k == none) & (sn >= vec4(td.y));
-            d1 = Ev(select(d1.k, kv, h), select(d1.x0, s, h), select(d1.x1, sn, h));
-            dv1 = select(dv1, v, h);
-            dw1 = select(dw1, vn, h);
-            pending -= select(vec4(0u), vec4(1u), h);
-        }
-        v = vn;
-        s = sn;
-        v_peak = max(v_peak, vn);
-        steps = k + 1u;
-        if (STOP_EARLY && all(pending == vec4(0u))) {
-            break;
-        }
-    }
+    var q: S4;
+    q.v = vec4(s0.v_m_s, s1.v_m_s, s2.v_m_s, s3.v_m_s);
+    q.s = vec4(s0.s_m, s1.s_m, s2.s_m, s3.s_m);
+    q.s_comp = vec4(s0.s_comp_m, s1.s_comp_m, s2.s_comp_m, s3.s_comp_m);
+    q.v_comp = vec4(s0.v_comp_m_s, s1.v_comp_m_s, s2.v_comp_m_s, s3.v_comp_m_s);
+    q.v_peak = vec4(s0.v_peak_m_s, s1.v_peak_m_s, s2.v_peak_m_s, s3.v_peak_m_s);
+    q.pending = vec4(s0.pending, s1.pending, s2.pending, s3.pending);
+    q.e0 = ev_load(s0, s1, s2, s3, 0u);
+    q.e1 = ev_load(s0, s1, s2, s3, 1u);
+    q.e2 = ev_load(s0, s1, s2, s3, 2u);
+    q.e3 = ev_load(s0, s1, s2, s3, 3u);
+    q.d0 = ev_load(s0, s1, s2, s3, 4u);
+    q.d1 = ev_load(s0, s1, s2, s3, 5u);
+    q.dv0 = vec4(s0.dv0[0], s1.dv0[0], s2.dv0[0], s3.dv0[0]);
+    q.dw0 = vec4(s0.dv1[0], s1.dv1[0], s2.dv1[0], s3.dv1[0]);
+    q.dv1 = vec4(s0.dv0[1], s1.dv0[1], s2.dv0[1], s3.dv0[1]);
+    q.dw1 = vec4(s0.dv1[1], s1.dv1[1], s2.dv1[1], s3.dv1[1]);
+    return q;
+}
+
+// Write four states back; returns how many still have events to find.
+fn store4(i: u32, q: S4, steps: u32) -> u32 {
     var unfinished_here = 0u;
     for (var lane = 0u; lane < 4u; lane = lane + 1u) {
         var st: State;
-        st.v_m_s = v[lane];
-        st.s_m = s[lane];
-        st.s_comp_m = s_comp[lane];
-        st.v_comp_m_s = v_comp[lane];
-        st.v_peak_m_s = v_peak[lane];
+        st.v_m_s = q.v[lane];
+        st.s_m = q.s[lane];
+        st.s_comp_m = q.s_comp[lane];
+        st.v_comp_m_s = q.v_comp[lane];
+        st.v_peak_m_s = q.v_peak[lane];
         st.steps = steps;
-        st.pending = pending[lane];
-        ev_store(&st, lane, 0u, e0);
-        ev_store(&st, lane, 1u, e1);
-        ev_store(&st, lane, 2u, e2);
-        ev_store(&st, lane, 3u, e3);
-        ev_store(&st, lane, 4u, d0);
-        ev_store(&st, lane, 5u, d1);
+        st.pending = q.pending[lane];
+        ev_store(&st, lane, 0u, q.e0);
+        ev_store(&st, lane, 1u, q.e1);
+        ev_store(&st, lane, 2u, q.e2);
+        ev_store(&st, lane, 3u, q.e3);
+        ev_store(&st, lane, 4u, q.d0);
+        ev_store(&st, lane, 5u, q.d1);
         st.ev_k[6] = NONE;
         st.ev_k[7] = NONE;
-        st.dv0[0] = dv0[lane];
-        st.dv1[0] = dw0[lane];
-        st.dv0[1] = dv1[lane];
-        st.dv1[1] = dw1[lane];
+        st.dv0[0] = q.dv0[lane];
+        st.dv1[0] = q.dw0[lane];
+        st.dv0[1] = q.dv1[lane];
+        st.dv1[1] = q.dw1[lane];
         states[i + lane] = st;
-        unfinished_here += select(0u, 1u, pending[lane] != 0u);
+        unfinished_here += select(0u, 1u, q.pending[lane] != 0u);
     }
+    return unfinished_here;
+}
+
+// One step of four configurations (reference.rs: step_with, clamp_speed, event detection).
+fn advance(p: P4, q: ptr<function, S4>, k: u32) {
+    let dt = cfg.dt_s;
+    let v = (*q).v;
+    let s = (*q).s;
+    let kv = vec4(k);
+    let none = vec4(NONE);
+    let tg = cfg.speed_targets_m_s;
+    let td = cfg.dist_targets_m;
+    var dv: vec4<f32>;
+    var ds: vec4<f32>;
+    if (INTEGRATOR == 0u) {
+        dv = dt * accel(p, v);
+        ds = dt * v;
+    } else {
+        let q1 = accel(p, v);
+        let v2 = v + 0.5 * dt * q1;
+        let q2 = accel(p, v2);
+        let v3 = v + 0.5 * dt * q2;
+        let q3 = accel(p, v3);
+        let v4 = v + dt * q3;
+        let q4 = accel(p, v4);
+        dv = dt / 6.0 * (q1 + 2.0 * q2 + 2.0 * q3 + q4);
+        ds = dt / 6.0 * (v + 2.0 * v2 + 2.0 * v3 + v4);
+    }
+    // v += dv and s += ds, compensated (Kahan): in f32, a rounding bias of half an ulp per
+    // step adds up over thousands of steps (mm/s in v, cm in s); the compensation keeps both
+    // within an ulp or so of the f64 sums. `cfg.one` keeps the compiler from simplifying
+    // (a + b) - a to b.
+    let yv = dv - (*q).v_comp;
+    let vs = v + yv;
+    var v_comp = (vs * cfg.one - v) - yv;
+    // reference.rs: clamp_speed (a clamped speed is exact: no compensation to carry)
+    let vn = max(min(vs, p.v_cap_m_s), vec4(0.0));
+    (*q).v_comp = select(v_comp, vec4(0.0), vn != vs);
+    let y = ds - (*q).s_comp;
+    let sn = s + y;
+    (*q).s_comp = (sn * cfg.one - s) - y;
+    // events: first step with x[k+1] >= target
+    var pending = (*q).pending;
+    var h = ((*q).e0.k == none) & (vn >= vec4(tg.x));
+    (*q).e0 = Ev(select((*q).e0.k, kv, h), select((*q).e0.x0, v, h), select((*q).e0.x1, vn, h));
+    pending -= select(vec4(0u), vec4(1u), h);
+    if (N_SPEED > 1u) {
+        h = ((*q).e1.k == none) & (vn >= vec4(tg.y));
+        (*q).e1 = Ev(select((*q).e1.k, kv, h), select((*q).e1.x0, v, h), select((*q).e1.x1, vn, h));
+        pending -= select(vec4(0u), vec4(1u), h);
+    }
+    if (N_SPEED > 2u) {
+        h = ((*q).e2.k == none) & (vn >= vec4(tg.z));
+        (*q).e2 = Ev(select((*q).e2.k, kv, h), select((*q).e2.x0, v, h), select((*q).e2.x1, vn, h));
+        pending -= select(vec4(0u), vec4(1u), h);
+    }
+    if (N_SPEED > 3u) {
+        h = ((*q).e3.k == none) & (vn >= vec4(tg.w));
+        (*q).e3 = Ev(select((*q).e3.k, kv, h), select((*q).e3.x0, v, h), select((*q).e3.x1, vn, h));
+        pending -= select(vec4(0u), vec4(1u), h);
+    }
+    h = ((*q).d0.k == none) & (sn >= vec4(td.x));
+    (*q).d0 = Ev(select((*q).d0.k, kv, h), select((*q).d0.x0, s, h), select((*q).d0.x1, sn, h));
+    (*q).dv0 = select((*q).dv0, v, h);
+    (*q).dw0 = select((*q).dw0, vn, h);
+    pending -= select(vec4(0u), vec4(1u), h);
+    if (N_DIST > 1u) {
+        h = ((*q).d1.k == none) & (sn >= vec4(td.y));
+        (*q).d1 = Ev(select((*q).d1.k, kv, h), select((*q).d1.x0, s, h), select((*q).d1.x1, sn, h));
+        (*q).dv1 = select((*q).dv1, v, h);
+        (*q).dw1 = select((*q).dw1, vn, h);
+        pending -= select(vec4(0u), vec4(1u), h);
+    }
+    (*q).pending = pending;
+    (*q).v = vn;
+    (*q).s = sn;
+    (*q).v_peak = max((*q).v_peak, vn);
+}
+
+@compute @workgroup_size(64)
+fn main(@builtin(global_invocation_id) gid: vec3<u32>) {
+    // Eight configurations per invocation: two sets of four vec4 lanes.
+    let i = gid.x * 8u;
+    if (i >= cfg.n_cells) {
+        return;
+    }
+    var a = load4(i);
+    var b = load4(i + 4u);
+    if (STOP_EARLY && all(a.pending == vec4(0u)) && all(b.pending == vec4(0u))) {
+        return;
+    }
+    let pa = pack(params[i], params[i + 1u], params[i + 2u], params[i + 3u]);
+    let pb = pack(params[i + 4u], params[i + 5u], params[i + 6u], params[i + 7u]);
+    var steps = states[i].steps;
+    for (var j = 0u; j < cfg.step_count; j = j + 1u) {
+        let k = cfg.step_begin + j;
+        advance(pa, &a, k);
+        advance(pb, &b, k);
+        steps = k + 1u;
+        if (STOP_EARLY && all(a.pending == vec4(0u)) && all(b.pending == vec4(0u))) {
+            break;
+        }
+    }
+    let unfinished_here = store4(i, a, steps) + store4(i + 4u, b, steps);
     if (unfinished_here != 0u) {
         atomicAdd(&unfinished, unfinished_here);
     }
