@@ -67,12 +67,11 @@ struct State {
     steps: u32,
     pending: u32,
     v_comp_m_s: f32,      // Kahan compensation of v
-    _pad0: u32,
-    ev_k: array<u32, 8>,  // step of each crossing: speed targets 0..4, distances 4..6
-    ev_x0: array<f32, 8>, // value before (v or s)
-    ev_x1: array<f32, 8>, // value after
-    dv0: array<f32, 4>,   // speed before/after at distance crossings
-    dv1: array<f32, 4>,
+    ev_k: array<u32, 6>,  // step of each crossing: speed targets 0..4, distances 4..6
+    ev_x0: array<f32, 6>, // value before (v or s)
+    ev_x1: array<f32, 6>, // value after
+    dv0: array<f32, 2>,   // speed before/after at distance crossings
+    dv1: array<f32, 2>,
 }
 
 @group(0) @binding(0) var<uniform> cfg: Settings;
@@ -248,8 +247,6 @@ fn store4(i: u32, q: S4, steps: u32) -> u32 {
         ev_store(&st, lane, 3u, q.e3);
         ev_store(&st, lane, 4u, q.d0);
         ev_store(&st, lane, 5u, q.d1);
-        st.ev_k[6] = NONE;
-        st.ev_k[7] = NONE;
         st.dv0[0] = q.dv0[lane];
         st.dv1[0] = q.dw0[lane];
         st.dv0[1] = q.dv1[lane];
@@ -258,6 +255,19 @@ fn store4(i: u32, q: S4, steps: u32) -> u32 {
         unfinished_here += select(0u, 1u, q.pending[lane] != 0u);
     }
     return unfinished_here;
+}
+
+// Events still to find per lane, from the crossing records (counted when needed, not per step).
+fn remaining(q: S4) -> vec4<u32> {
+    let none = vec4(NONE);
+    let one = vec4(1u);
+    let zero = vec4(0u);
+    var r = select(zero, one, q.e0.k == none) + select(zero, one, q.d0.k == none);
+    if (N_SPEED > 1u) { r += select(zero, one, q.e1.k == none); }
+    if (N_SPEED > 2u) { r += select(zero, one, q.e2.k == none); }
+    if (N_SPEED > 3u) { r += select(zero, one, q.e3.k == none); }
+    if (N_DIST > 1u) { r += select(zero, one, q.d1.k == none); }
+    return r;
 }
 
 // One step of four configurations (reference.rs: step_with, clamp_speed, event detection).
@@ -291,46 +301,38 @@ fn advance(p: P4, q: ptr<function, S4>, k: u32) {
     // (a + b) - a to b.
     let yv = dv - (*q).v_comp;
     let vs = v + yv;
-    var v_comp = (vs * cfg.one - v) - yv;
-    // reference.rs: clamp_speed (a clamped speed is exact: no compensation to carry)
+    (*q).v_comp = (vs * cfg.one - v) - yv;
+    // reference.rs: clamp_speed. (The compensation left over when the speed is clamped is an
+    // ulp-sized remainder of the unclamped sum; carrying it is harmless.)
     let vn = max(min(vs, p.v_cap_m_s), vec4(0.0));
-    (*q).v_comp = select(v_comp, vec4(0.0), vn != vs);
     let y = ds - (*q).s_comp;
     let sn = s + y;
     (*q).s_comp = (sn * cfg.one - s) - y;
     // events: first step with x[k+1] >= target
-    var pending = (*q).pending;
     var h = ((*q).e0.k == none) & (vn >= vec4(tg.x));
     (*q).e0 = Ev(select((*q).e0.k, kv, h), select((*q).e0.x0, v, h), select((*q).e0.x1, vn, h));
-    pending -= select(vec4(0u), vec4(1u), h);
     if (N_SPEED > 1u) {
         h = ((*q).e1.k == none) & (vn >= vec4(tg.y));
         (*q).e1 = Ev(select((*q).e1.k, kv, h), select((*q).e1.x0, v, h), select((*q).e1.x1, vn, h));
-        pending -= select(vec4(0u), vec4(1u), h);
     }
     if (N_SPEED > 2u) {
         h = ((*q).e2.k == none) & (vn >= vec4(tg.z));
         (*q).e2 = Ev(select((*q).e2.k, kv, h), select((*q).e2.x0, v, h), select((*q).e2.x1, vn, h));
-        pending -= select(vec4(0u), vec4(1u), h);
     }
     if (N_SPEED > 3u) {
         h = ((*q).e3.k == none) & (vn >= vec4(tg.w));
         (*q).e3 = Ev(select((*q).e3.k, kv, h), select((*q).e3.x0, v, h), select((*q).e3.x1, vn, h));
-        pending -= select(vec4(0u), vec4(1u), h);
     }
     h = ((*q).d0.k == none) & (sn >= vec4(td.x));
     (*q).d0 = Ev(select((*q).d0.k, kv, h), select((*q).d0.x0, s, h), select((*q).d0.x1, sn, h));
     (*q).dv0 = select((*q).dv0, v, h);
     (*q).dw0 = select((*q).dw0, vn, h);
-    pending -= select(vec4(0u), vec4(1u), h);
     if (N_DIST > 1u) {
         h = ((*q).d1.k == none) & (sn >= vec4(td.y));
         (*q).d1 = Ev(select((*q).d1.k, kv, h), select((*q).d1.x0, s, h), select((*q).d1.x1, sn, h));
         (*q).dv1 = select((*q).dv1, v, h);
         (*q).dw1 = select((*q).dw1, vn, h);
-        pending -= select(vec4(0u), vec4(1u), h);
     }
-    (*q).pending = pending;
     (*q).v = vn;
     (*q).s = sn;
     (*q).v_peak = max((*q).v_peak, vn);
@@ -356,10 +358,12 @@ fn main(@builtin(global_invocation_id) gid: vec3<u32>) {
         advance(pa, &a, k);
         advance(pb, &b, k);
         steps = k + 1u;
-        if (STOP_EARLY && all(a.pending == vec4(0u)) && all(b.pending == vec4(0u))) {
+        if (STOP_EARLY && all(remaining(a) == vec4(0u)) && all(remaining(b) == vec4(0u))) {
             break;
         }
     }
+    a.pending = remaining(a);
+    b.pending = remaining(b);
     let unfinished_here = store4(i, a, steps) + store4(i + 4u, b, steps);
     if (unfinished_here != 0u) {
         atomicAdd(&unfinished, unfinished_here);

@@ -29,7 +29,7 @@ const GROUP_CELLS: usize = WORKGROUP as usize * PER_INVOCATION;
 /// Target wall time of one dispatch segment (well under any watchdog's seconds; long enough
 /// that the fixed cost of a dispatch — tens of ms on lavapipe — stays small).
 const SEGMENT_TARGET_S: f64 = 0.4;
-/// Most configurations per chunk (bounds device memory: 160 B state + 64 B params each).
+/// Most configurations per chunk (bounds device memory: 116 B state + 64 B params each).
 const MAX_CHUNK: usize = 1 << 20;
 
 /// wgpu's messages span lines; errors here are one line.
@@ -258,6 +258,11 @@ impl GpuContext {
 
     /// Map a MAP_READ buffer and copy out its first `bytes` bytes.
     fn read(&self, buf: &wgpu::Buffer, bytes: u64) -> Result<Vec<u8>> {
+        self.read_with(buf, bytes, |d| d.to_vec())
+    }
+
+    /// Map a MAP_READ buffer and hand its first `bytes` bytes to `f` (no intermediate copy).
+    fn read_with<T>(&self, buf: &wgpu::Buffer, bytes: u64, f: impl FnOnce(&[u8]) -> T) -> Result<T> {
         let slot: Arc<Mutex<Option<std::result::Result<(), wgpu::BufferAsyncError>>>> = Arc::new(Mutex::new(None));
         let s2 = slot.clone();
         buf.map_async(wgpu::MapMode::Read, 0..bytes, move |r| {
@@ -273,7 +278,7 @@ impl GpuContext {
             let view = buf
                 .get_mapped_range(0..bytes)
                 .map_err(|e| Error::Gpu(format!("{}: reading results failed: {e}", self.info.name)))?;
-            view.to_vec()
+            f(&view)
         };
         buf.unmap();
         Ok(data)
@@ -337,6 +342,8 @@ impl GpuContext {
         self.check_errors()?;
         let mut out = Vec::with_capacity(params.len());
         let learned = *self.rate.lock().expect("rate");
+        let trace = std::env::var_os("DRIVESPACE_GPU_TRACE").is_some();
+        let t_run = Instant::now();
         for part in params.chunks(chunk) {
             let n = part.len();
             // The kernel takes configurations four at a time: pad with copies of the last.
@@ -348,6 +355,9 @@ impl GpuContext {
             let init = vec![GpuState::start(pending); n_pad];
             self.queue.write_buffer(&states_buf, 0, bytemuck::cast_slice(&init));
             let groups = (n_pad as u32).div_ceil(WORKGROUP * PER_INVOCATION as u32);
+            if trace {
+                eprintln!("gpu chunk: {n} cells, set-up {:.4} s", t_run.elapsed().as_secs_f64());
+            }
             let mut seg_steps: u32 = match learned {
                 Some(r) => ((SEGMENT_TARGET_S * r / n_pad as f64) as u32).clamp(16, 1 << 16),
                 None => 64,
@@ -390,13 +400,27 @@ impl GpuContext {
                     break;
                 }
             }
+            let t_read = Instant::now();
             let mut enc = dev.create_command_encoder(&wgpu::CommandEncoderDescriptor { label: Some("readback") });
             enc.copy_buffer_to_buffer(&states_buf, 0, &staging, 0, n as u64 * state_size);
             self.queue.submit([enc.finish()]);
-            let bytes = self.read(&staging, n as u64 * state_size)?;
-            // Copy into an aligned Vec: a Vec<u8> carries no alignment guarantee for casting.
-            let states: Vec<GpuState> = bytemuck::pod_collect_to_vec(&bytes);
-            out.extend(states.iter().map(GpuState::to_raw));
+            let raws = self.read_with(&staging, n as u64 * state_size, |bytes| {
+                use rayon::prelude::*;
+                match bytemuck::try_cast_slice::<u8, GpuState>(bytes) {
+                    Ok(states) => states.par_iter().map(GpuState::to_raw).collect::<Vec<_>>(),
+                    // A mapping without the struct's alignment: copy into an aligned Vec first.
+                    Err(_) => {
+                        bytemuck::pod_collect_to_vec::<u8, GpuState>(bytes).par_iter().map(GpuState::to_raw).collect()
+                    }
+                }
+            })?;
+            out.extend(raws);
+            if trace {
+                eprintln!("gpu chunk: readback {:.4} s", t_read.elapsed().as_secs_f64());
+            }
+        }
+        if trace {
+            eprintln!("gpu run: {:.4} s", t_run.elapsed().as_secs_f64());
         }
         Ok(out)
     }

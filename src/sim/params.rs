@@ -123,18 +123,17 @@ pub struct GpuState {
     pub steps: u32,
     pub pending: u32,
     pub v_comp_m_s: f32,
-    pub _pad: u32,
-    pub ev_k: [u32; 8],
-    pub ev_x0: [f32; 8],
-    pub ev_x1: [f32; 8],
-    pub dv0: [f32; 4],
-    pub dv1: [f32; 4],
+    pub ev_k: [u32; EVENT_SLOTS],
+    pub ev_x0: [f32; EVENT_SLOTS],
+    pub ev_x1: [f32; EVENT_SLOTS],
+    pub dv0: [f32; MAX_DISTANCE_TARGETS],
+    pub dv1: [f32; MAX_DISTANCE_TARGETS],
 }
 
 impl GpuState {
     /// Standstill with `pending` events to find.
     pub fn start(pending: u32) -> Self {
-        GpuState { pending, ev_k: [NONE; 8], ..Zeroable::zeroed() }
+        GpuState { pending, ev_k: [NONE; EVENT_SLOTS], ..Zeroable::zeroed() }
     }
 
     pub fn to_raw(&self) -> RawRun {
