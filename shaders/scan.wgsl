@@ -11,7 +11,9 @@
 // Event times are finished on the CPU in f64 from the raw crossing record (step index and
 // the values either side), with the same code the CPU simulators use.
 
-const NONE: u32 = 0xffffffffu;
+// Crossing records hold the step + 1 of the crossing; 0 is "not reached", so a cleared
+// (all-zero) state buffer is a car at standstill with every event still to find.
+const NONE: u32 = 0u;
 
 // Pipeline-overridable constants: one pipeline per combination, so the driver compiles
 // only the code a scan uses. (A software rasteriser such as lavapipe runs both sides of a
@@ -67,7 +69,7 @@ struct State {
     steps: u32,
     pending: u32,
     v_comp_m_s: f32,      // Kahan compensation of v
-    ev_k: array<u32, 6>,  // step of each crossing: speed targets 0..4, distances 4..6
+    ev_k: array<u32, 6>,  // step + 1 of each crossing (0: none): speed targets 0..4, distances 4..6
     ev_x0: array<f32, 6>, // value before (v or s)
     ev_x1: array<f32, 6>, // value after
     dv0: array<f32, 2>,   // speed before/after at distance crossings
@@ -275,7 +277,7 @@ fn advance(p: P4, q: ptr<function, S4>, k: u32) {
     let dt = cfg.dt_s;
     let v = (*q).v;
     let s = (*q).s;
-    let kv = vec4(k);
+    let kv = vec4(k + 1u);
     let none = vec4(NONE);
     let tg = cfg.speed_targets_m_s;
     let td = cfg.dist_targets_m;
@@ -347,7 +349,7 @@ fn main(@builtin(global_invocation_id) gid: vec3<u32>) {
     }
     var a = load4(i);
     var b = load4(i + 4u);
-    if (STOP_EARLY && all(a.pending == vec4(0u)) && all(b.pending == vec4(0u))) {
+    if (STOP_EARLY && all(remaining(a) == vec4(0u)) && all(remaining(b) == vec4(0u))) {
         return;
     }
     let pa = pack(params[i], params[i + 1u], params[i + 2u], params[i + 3u]);

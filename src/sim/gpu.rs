@@ -26,9 +26,12 @@ const WORKGROUP: u32 = 64;
 const PER_INVOCATION: usize = 8;
 /// Configurations per workgroup.
 const GROUP_CELLS: usize = WORKGROUP as usize * PER_INVOCATION;
-/// Target wall time of one dispatch segment (well under any watchdog's seconds; long enough
-/// that the fixed cost of a dispatch — tens of ms on lavapipe — stays small).
+/// Target wall time of one dispatch segment on a hardware adapter: well under any driver
+/// watchdog's seconds, long enough that the fixed cost of a dispatch stays small.
 const SEGMENT_TARGET_S: f64 = 0.4;
+/// The same on a software adapter (lavapipe runs on the CPU: no watchdog), where each
+/// dispatch costs tens of ms of state traffic.
+const SEGMENT_TARGET_SOFTWARE_S: f64 = 1.5;
 /// Most configurations per chunk (bounds device memory: 116 B state + 64 B params each).
 const MAX_CHUNK: usize = 1 << 20;
 
@@ -296,7 +299,6 @@ impl GpuContext {
         progress: &dyn Fn(u64),
     ) -> Result<Vec<RawRun>> {
         let n_steps = s.n_steps();
-        let pending = (s.speed_targets_m_s.len() + s.distance_targets_m.len()) as u32;
         let chunk =
             self.max_chunk.min(params.len().div_ceil(WORKGROUP as usize) * WORKGROUP as usize).max(WORKGROUP as usize);
         let state_size = std::mem::size_of::<GpuState>() as u64;
@@ -343,6 +345,7 @@ impl GpuContext {
         let mut out = Vec::with_capacity(params.len());
         let learned = *self.rate.lock().expect("rate");
         let trace = std::env::var_os("DRIVESPACE_GPU_TRACE").is_some();
+        let target_s = if self.is_software { SEGMENT_TARGET_SOFTWARE_S } else { SEGMENT_TARGET_S };
         let t_run = Instant::now();
         for part in params.chunks(chunk) {
             let n = part.len();
@@ -352,14 +355,17 @@ impl GpuContext {
             padded.resize(n_pad, part[n - 1]);
             let mut gs = GpuSettings::new(s, n_pad as u32, table.len() as u32, stop == StopRule::AllEvents);
             self.queue.write_buffer(&params_buf, 0, bytemuck::cast_slice(&padded));
-            let init = vec![GpuState::start(pending); n_pad];
-            self.queue.write_buffer(&states_buf, 0, bytemuck::cast_slice(&init));
+            // Standstill is the all-zero state (the kernel stores step + 1 of a crossing, 0 for
+            // none), so the device clears the buffer instead of the host uploading it.
+            let mut enc = dev.create_command_encoder(&wgpu::CommandEncoderDescriptor { label: Some("init") });
+            enc.clear_buffer(&states_buf, 0, Some(n_pad as u64 * state_size));
+            self.queue.submit([enc.finish()]);
             let groups = (n_pad as u32).div_ceil(WORKGROUP * PER_INVOCATION as u32);
             if trace {
                 eprintln!("gpu chunk: {n} cells, set-up {:.4} s", t_run.elapsed().as_secs_f64());
             }
             let mut seg_steps: u32 = match learned {
-                Some(r) => ((SEGMENT_TARGET_S * r / n_pad as f64) as u32).clamp(16, 1 << 16),
+                Some(r) => ((target_s * r / n_pad as f64) as u32).clamp(16, 1 << 16),
                 None => 64,
             };
             let mut k = 0u32;
@@ -393,7 +399,7 @@ impl GpuContext {
                 if took > 1e-3 {
                     *self.rate.lock().expect("rate") = Some(n_pad as f64 * count as f64 / took);
                 }
-                let scale = (SEGMENT_TARGET_S / took.max(1e-4)).clamp(0.25, 4.0);
+                let scale = (target_s / took.max(1e-4)).clamp(0.25, 4.0);
                 seg_steps = ((seg_steps as f64 * scale) as u32).clamp(16, 1 << 16);
                 if stop == StopRule::AllEvents && active == 0 {
                     progress(n as u64 * (n_steps - k) as u64);
@@ -414,7 +420,11 @@ impl GpuContext {
                     }
                 }
             })?;
-            out.extend(raws);
+            if out.is_empty() {
+                out = raws;
+            } else {
+                out.extend(raws);
+            }
             if trace {
                 eprintln!("gpu chunk: readback {:.4} s", t_read.elapsed().as_secs_f64());
             }

@@ -123,6 +123,7 @@ pub struct GpuState {
     pub steps: u32,
     pub pending: u32,
     pub v_comp_m_s: f32,
+    /// Step + 1 of each crossing; 0: not reached.
     pub ev_k: [u32; EVENT_SLOTS],
     pub ev_x0: [f32; EVENT_SLOTS],
     pub ev_x1: [f32; EVENT_SLOTS],
@@ -131,15 +132,11 @@ pub struct GpuState {
 }
 
 impl GpuState {
-    /// Standstill with `pending` events to find.
-    pub fn start(pending: u32) -> Self {
-        GpuState { pending, ev_k: [NONE; EVENT_SLOTS], ..Zeroable::zeroed() }
-    }
-
+    /// The crossing record in f64, with "step + 1, 0 for none" mapped back to step / NONE.
     pub fn to_raw(&self) -> RawRun {
         let mut r = RawRun::empty(self.v_m_s as f64, self.s_m as f64, self.v_peak_m_s as f64, self.steps);
         for e in 0..EVENT_SLOTS {
-            r.ev_k[e] = self.ev_k[e];
+            r.ev_k[e] = if self.ev_k[e] == 0 { NONE } else { self.ev_k[e] - 1 };
             r.ev_x0[e] = self.ev_x0[e] as f64;
             r.ev_x1[e] = self.ev_x1[e] as f64;
         }
