@@ -1,8 +1,8 @@
-// drivespace lockstep kernel: eight vehicle configurations per invocation, integrated side
-// by side as two sets of vec4 lanes (independent dependency chains: a software rasteriser such as
+// drivespace lockstep kernel: four vehicle configurations per invocation, integrated side
+// by side as vec4 lanes (independent dependency chains: a software rasteriser such as
 // lavapipe runs each invocation's step loop as one SIMD chain and is latency-bound with one
 // configuration per invocation), `step_count` steps per dispatch, state kept on the device
-// between dispatches. `n_cells` is a multiple of 8 (the host pads).
+// between dispatches. `n_cells` is a multiple of 4 (the host pads).
 //
 // Mirrors src/model/dynamics.rs (accel_zones, Coeffs::resistance_n, Coeffs::traction_n),
 // src/model/curve.rs (zone_torque, TorqueTable::torque_nm) and src/sim/reference.rs (step,
@@ -342,31 +342,29 @@ fn advance(p: P4, q: ptr<function, S4>, k: u32) {
 
 @compute @workgroup_size(64)
 fn main(@builtin(global_invocation_id) gid: vec3<u32>) {
-    // Eight configurations per invocation: two sets of four vec4 lanes.
-    let i = gid.x * 8u;
+    // Four configurations per invocation, as vec4 lanes. (Two sets of four per invocation,
+    // calling advance() twice, ran 3 % faster on lavapipe but gave wrong speeds for table
+    // curves there — Mesa 22.3 / LLVM 15 — so one set it is; tests/gpu.rs catches it.)
+    let i = gid.x * 4u;
     if (i >= cfg.n_cells) {
         return;
     }
     var a = load4(i);
-    var b = load4(i + 4u);
-    if (STOP_EARLY && all(remaining(a) == vec4(0u)) && all(remaining(b) == vec4(0u))) {
+    if (STOP_EARLY && all(remaining(a) == vec4(0u))) {
         return;
     }
     let pa = pack(params[i], params[i + 1u], params[i + 2u], params[i + 3u]);
-    let pb = pack(params[i + 4u], params[i + 5u], params[i + 6u], params[i + 7u]);
     var steps = states[i].steps;
     for (var j = 0u; j < cfg.step_count; j = j + 1u) {
         let k = cfg.step_begin + j;
         advance(pa, &a, k);
-        advance(pb, &b, k);
         steps = k + 1u;
-        if (STOP_EARLY && all(remaining(a) == vec4(0u)) && all(remaining(b) == vec4(0u))) {
+        if (STOP_EARLY && all(remaining(a) == vec4(0u))) {
             break;
         }
     }
     a.pending = remaining(a);
-    b.pending = remaining(b);
-    let unfinished_here = store4(i, a, steps) + store4(i + 4u, b, steps);
+    let unfinished_here = store4(i, a, steps);
     if (unfinished_here != 0u) {
         atomicAdd(&unfinished, unfinished_here);
     }

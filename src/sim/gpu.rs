@@ -22,8 +22,8 @@ use crate::error::{Error, Result};
 /// The kernel source, compiled into the binary.
 pub const SHADER: &str = include_str!("../../shaders/scan.wgsl");
 const WORKGROUP: u32 = 64;
-/// Configurations per invocation (two sets of vec4 lanes in the kernel).
-const PER_INVOCATION: usize = 8;
+/// Configurations per invocation (vec4 lanes in the kernel).
+const PER_INVOCATION: usize = 4;
 /// Configurations per workgroup.
 const GROUP_CELLS: usize = WORKGROUP as usize * PER_INVOCATION;
 /// Target wall time of one dispatch segment on a hardware adapter: well under any driver
