@@ -1,8 +1,8 @@
-// drivespace lockstep kernel: four vehicle configurations per invocation, integrated side
-// by side as vec4 lanes (independent dependency chains: a software rasteriser such as
+// drivespace lockstep kernel: four or eight vehicle configurations per invocation,
+// integrated side by side as one or two sets of vec4 lanes (independent dependency chains: a software rasteriser such as
 // lavapipe runs each invocation's step loop as one SIMD chain and is latency-bound with one
 // configuration per invocation), `step_count` steps per dispatch, state kept on the device
-// between dispatches. `n_cells` is a multiple of 4 (the host pads).
+// between dispatches. `n_cells` is a multiple of 8 (the host pads).
 //
 // Mirrors src/model/dynamics.rs (accel_zones, Coeffs::resistance_n, Coeffs::traction_n),
 // src/model/curve.rs (zone_torque, TorqueTable::torque_nm) and src/sim/reference.rs (step,
@@ -23,6 +23,7 @@ override CURVE: u32 = 0u;        // 0 analytic zones, 1 table
 override N_SPEED: u32 = 1u;      // speed targets, 1..4
 override N_DIST: u32 = 1u;       // distance targets, 1..2
 override STOP_EARLY: bool = false;
+override SETS: u32 = 2u;         // sets of four configurations per invocation, 1 or 2
 
 struct Settings {
     dt_s: f32,
@@ -342,29 +343,45 @@ fn advance(p: P4, q: ptr<function, S4>, k: u32) {
 
 @compute @workgroup_size(64)
 fn main(@builtin(global_invocation_id) gid: vec3<u32>) {
-    // Four configurations per invocation, as vec4 lanes. (Two sets of four per invocation,
-    // calling advance() twice, ran 3 % faster on lavapipe but gave wrong speeds for table
-    // curves there — Mesa 22.3 / LLVM 15 — so one set it is; tests/gpu.rs catches it.)
-    let i = gid.x * 4u;
+    // SETS sets of four configurations per invocation, as vec4 lanes: more independent
+    // chains per invocation. (Two sets miscompile for table curves on lavapipe — Mesa 22.3,
+    // LLVM 15: wrong speeds when advance() with the table's search loop is inlined twice —
+    // so the host asks for one set there; tests/gpu.rs catches it.)
+    let i = gid.x * 4u * SETS;
     if (i >= cfg.n_cells) {
         return;
     }
     var a = load4(i);
-    if (STOP_EARLY && all(remaining(a) == vec4(0u))) {
+    var b: S4;
+    if (SETS > 1u) {
+        b = load4(i + 4u);
+    }
+    if (STOP_EARLY && all(remaining(a) == vec4(0u)) && (SETS == 1u || all(remaining(b) == vec4(0u)))) {
         return;
     }
     let pa = pack(params[i], params[i + 1u], params[i + 2u], params[i + 3u]);
+    var pb: P4;
+    if (SETS > 1u) {
+        pb = pack(params[i + 4u], params[i + 5u], params[i + 6u], params[i + 7u]);
+    }
     var steps = states[i].steps;
     for (var j = 0u; j < cfg.step_count; j = j + 1u) {
         let k = cfg.step_begin + j;
         advance(pa, &a, k);
+        if (SETS > 1u) {
+            advance(pb, &b, k);
+        }
         steps = k + 1u;
-        if (STOP_EARLY && all(remaining(a) == vec4(0u))) {
+        if (STOP_EARLY && all(remaining(a) == vec4(0u)) && (SETS == 1u || all(remaining(b) == vec4(0u)))) {
             break;
         }
     }
     a.pending = remaining(a);
-    let unfinished_here = store4(i, a, steps);
+    var unfinished_here = store4(i, a, steps);
+    if (SETS > 1u) {
+        b.pending = remaining(b);
+        unfinished_here += store4(i + 4u, b, steps);
+    }
     if (unfinished_here != 0u) {
         atomicAdd(&unfinished, unfinished_here);
     }

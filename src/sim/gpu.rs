@@ -22,9 +22,9 @@ use crate::error::{Error, Result};
 /// The kernel source, compiled into the binary.
 pub const SHADER: &str = include_str!("../../shaders/scan.wgsl");
 const WORKGROUP: u32 = 64;
-/// Configurations per invocation (vec4 lanes in the kernel).
-const PER_INVOCATION: usize = 4;
-/// Configurations per workgroup.
+/// Most configurations per invocation (two sets of vec4 lanes in the kernel; see `Spec`).
+const PER_INVOCATION: usize = 8;
+/// Most configurations per workgroup; chunks and padding are multiples of it.
 const GROUP_CELLS: usize = WORKGROUP as usize * PER_INVOCATION;
 /// Target wall time of one dispatch segment on a hardware adapter: well under any driver
 /// watchdog's seconds, long enough that the fixed cost of a dispatch stays small.
@@ -91,6 +91,14 @@ struct Spec {
     stop_early: bool,
 }
 
+impl Spec {
+    /// Sets of four configurations per invocation: two, except for table curves, which
+    /// lavapipe (Mesa 22.3, LLVM 15) miscompiles with two (wrong speeds; tests/gpu.rs).
+    fn sets(self) -> u32 {
+        if self.table { 1 } else { 2 }
+    }
+}
+
 fn make_pipeline(
     dev: &wgpu::Device,
     pl: &wgpu::PipelineLayout,
@@ -103,6 +111,7 @@ fn make_pipeline(
         ("N_SPEED", s.n_speed as f64),
         ("N_DIST", s.n_dist as f64),
         ("STOP_EARLY", s.stop_early as u32 as f64),
+        ("SETS", s.sets() as f64),
     ];
     dev.create_compute_pipeline(&wgpu::ComputePipelineDescriptor {
         label: Some("scan"),
@@ -360,7 +369,7 @@ impl GpuContext {
             let mut enc = dev.create_command_encoder(&wgpu::CommandEncoderDescriptor { label: Some("init") });
             enc.clear_buffer(&states_buf, 0, Some(n_pad as u64 * state_size));
             self.queue.submit([enc.finish()]);
-            let groups = (n_pad as u32).div_ceil(WORKGROUP * PER_INVOCATION as u32);
+            let groups = (n_pad as u32).div_ceil(WORKGROUP * 4 * spec.sets());
             if trace {
                 eprintln!("gpu chunk: {n} cells, set-up {:.4} s", t_run.elapsed().as_secs_f64());
             }
