@@ -134,9 +134,29 @@ impl Coeffs {
 /// per lane and the shader mirrors. One division (inside the zone formula).
 #[inline(always)]
 pub fn accel_zones(c: &Coeffs, v: f64) -> f64 {
+    accel_zones_with::<true, true>(c, v)
+}
+
+/// [`accel_zones`] with the wind and traction-limit terms compiled in or out. With
+/// `WIND = false` for a configuration whose wind is 0 and `TRACTION = false` for one without
+/// the limit, the result is bit for bit the general one (`v - 0.0 == v`, and
+/// `min(F, 1e30 - 0·R) == F`); the lockstep uses this to save four operations per step.
+#[inline(always)]
+pub fn accel_zones_with<const WIND: bool, const TRACTION: bool>(c: &Coeffs, v: f64) -> f64 {
     let w = c.speed_factor * v;
     let m_e = super::curve::zone_torque(c.max_torque_nm, c.power_w, c.power_w2, w);
     let m_e = if v <= c.v_cap_m_s { m_e } else { 0.0 };
-    let res = c.resistance_n(v);
-    (c.traction_n(m_e, v, res) - res) * c.inv_mass_1_kg
+    let rel = if WIND { v - c.wind_speed_m_s } else { v };
+    let res = c.resist0_n + c.resist1_n_s_m * v + c.drag_kg_m * rel * rel.abs();
+    let fric = if v > 0.0 { c.friction_force_n } else { 0.0 };
+    let ft = m_e * c.speed_factor - fric;
+    let ft = if TRACTION { super::fmin(ft, c.traction_a_n - c.traction_b * res) } else { ft };
+    (ft - res) * c.inv_mass_1_kg
+}
+
+impl Coeffs {
+    /// Whether the wind and traction terms vanish (see [`accel_zones_with`]).
+    pub fn is_simple(&self) -> bool {
+        self.wind_speed_m_s == 0.0 && self.traction_b == 0.0 && self.traction_a_n == NO_TRACTION_LIMIT_N
+    }
 }

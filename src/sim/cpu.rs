@@ -14,7 +14,7 @@ use rayon::prelude::*;
 use super::params::{EVENT_SLOTS, RawRun};
 use super::reference::{clamp_speed, step_with};
 use super::{Integrator, MAX_DISTANCE_TARGETS, MAX_SPEED_TARGETS, Outcome, SimSettings, StopRule, simulate};
-use crate::model::dynamics::accel_zones;
+use crate::model::dynamics::{accel_zones, accel_zones_with};
 use crate::model::{Coeffs, Config, fmax};
 
 /// Configurations per block: eight AVX-512 vectors of f64, enough independent chains to hide
@@ -99,7 +99,10 @@ struct BlockSettings {
 /// Integrate one block of LANES configurations (analytic curves). `NS`/`ND`: number of
 /// speed/distance targets, as constants so the event loops unroll.
 #[inline(always)]
-fn block<const RK4: bool, const NS: usize, const ND: usize>(c: &Soa, b: &BlockSettings) -> [RawRun; LANES] {
+fn block<const RK4: bool, const NS: usize, const ND: usize, const SIMPLE: bool>(
+    c: &Soa,
+    b: &BlockSettings,
+) -> [RawRun; LANES] {
     const NOT: f64 = -1.0;
     let mut v = [0.0f64; LANES];
     let mut s = [0.0f64; LANES];
@@ -117,7 +120,13 @@ fn block<const RK4: bool, const NS: usize, const ND: usize>(c: &Soa, b: &BlockSe
         for l in 0..LANES {
             let cl = c.lane(l);
             let (v0, s0) = (v[l], s[l]);
-            let (vn, sn) = step_with(|x| accel_zones(&cl, x), integ, dt, v0, s0);
+            let (vn, sn) = step_with(
+                |x| if SIMPLE { accel_zones_with::<false, false>(&cl, x) } else { accel_zones(&cl, x) },
+                integ,
+                dt,
+                v0,
+                s0,
+            );
             let vn = clamp_speed(vn, cl.v_cap_m_s);
             for j in 0..NS {
                 let hit = ek[j][l] == NOT && vn >= b.speed[j];
@@ -173,7 +182,12 @@ fn blocks_generic(coeffs: &[Coeffs], b: &BlockSettings, rk4: bool, ns: usize, nd
         ($rk:literal, $ns:literal, $nd:literal) => {
             for chunk in coeffs.chunks(LANES) {
                 let soa = Soa::new(chunk);
-                let r = block::<$rk, $ns, $nd>(&soa, b);
+                // No wind and no tyre limit in any lane: the leaner, bit-identical body.
+                let r = if chunk.iter().all(Coeffs::is_simple) {
+                    block::<$rk, $ns, $nd, true>(&soa, b)
+                } else {
+                    block::<$rk, $ns, $nd, false>(&soa, b)
+                };
                 out.extend_from_slice(&r[..chunk.len()]);
             }
         };
