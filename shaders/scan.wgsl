@@ -23,6 +23,7 @@ override CURVE: u32 = 0u;        // 0 analytic zones, 1 table
 override N_SPEED: u32 = 1u;      // speed targets, 1..4
 override N_DIST: u32 = 1u;       // distance targets, 1..2
 override STOP_EARLY: bool = false;
+override SIMPLE: bool = false;  // no wind and no tyre limit in any configuration
 override SETS: u32 = 2u;         // sets of four configurations per invocation, 1 or 2
 
 struct Settings {
@@ -161,10 +162,18 @@ fn accel(p: P4, v: vec4<f32>) -> vec4<f32> {
     let w = p.speed_factor * v;
     // The speed cap in the body frame, on the number the clamp uses (see zone_torque).
     let m_e = select(vec4(0.0), torque_nm(p, w), v <= p.v_cap_m_s);
-    let rel = v - p.wind_speed_m_s;
+    // dynamics.rs: accel_zones_with — SIMPLE (no wind, no tyre limit anywhere in the run)
+    // compiles those terms out; the result is the same.
+    var rel = v;
+    if (!SIMPLE) {
+        rel = v - p.wind_speed_m_s;
+    }
     let res = p.resist0_n + p.resist1_n_s_m * v + p.drag_kg_m * rel * abs(rel);
     let fric = select(vec4(0.0), p.friction_force_n, v > vec4(0.0));
-    let ft = min(m_e * p.speed_factor - fric, p.traction_a_n - p.traction_b * res);
+    var ft = m_e * p.speed_factor - fric;
+    if (!SIMPLE) {
+        ft = min(ft, p.traction_a_n - p.traction_b * res);
+    }
     return (ft - res) * p.inv_mass_1_kg;
 }
 

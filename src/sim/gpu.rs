@@ -89,6 +89,8 @@ struct Spec {
     n_speed: u32,
     n_dist: u32,
     stop_early: bool,
+    /// No wind and no tyre limit in any configuration of the run.
+    simple: bool,
 }
 
 impl Spec {
@@ -112,6 +114,7 @@ fn make_pipeline(
         ("N_DIST", s.n_dist as f64),
         ("STOP_EARLY", s.stop_early as u32 as f64),
         ("SETS", s.sets() as f64),
+        ("SIMPLE", s.simple as u32 as f64),
     ];
     dev.create_compute_pipeline(&wgpu::ComputePipelineDescriptor {
         label: Some("scan"),
@@ -210,7 +213,7 @@ impl GpuContext {
             &device,
             &pl,
             &module,
-            Spec { rk4: false, table: false, n_speed: 1, n_dist: 1, stop_early: true },
+            Spec { rk4: false, table: false, n_speed: 1, n_dist: 1, stop_early: true, simple: true },
         );
         if let Some(e) = pollster::block_on(scope.pop()) {
             return Err(Error::Gpu(format!(
@@ -232,7 +235,7 @@ impl GpuContext {
             is_software: info.device_type == wgpu::DeviceType::Cpu,
             info: summary(&info),
             pipelines: Mutex::new(HashMap::from([(
-                Spec { rk4: false, table: false, n_speed: 1, n_dist: 1, stop_early: true },
+                Spec { rk4: false, table: false, n_speed: 1, n_dist: 1, stop_early: true, simple: true },
                 pipeline,
             )])),
             device,
@@ -345,6 +348,11 @@ impl GpuContext {
             n_speed: s.speed_targets_m_s.len().clamp(1, super::MAX_SPEED_TARGETS) as u32,
             n_dist: s.distance_targets_m.len().clamp(1, super::MAX_DISTANCE_TARGETS) as u32,
             stop_early: stop == StopRule::AllEvents,
+            simple: params.iter().all(|p| {
+                p.wind_speed_m_s == 0.0
+                    && p.traction_b == 0.0
+                    && p.traction_a_n == crate::model::dynamics::NO_TRACTION_LIMIT_N as f32
+            }),
         };
         let pipeline = {
             let mut cache = self.pipelines.lock().expect("pipeline cache");
