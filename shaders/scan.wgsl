@@ -1,13 +1,14 @@
 // drivespace lockstep kernel: four or eight vehicle configurations per invocation,
-// integrated side by side as one or two sets of vec4 lanes (independent dependency chains: a software rasteriser such as
-// lavapipe runs each invocation's step loop as one SIMD chain and is latency-bound with one
-// configuration per invocation), `step_count` steps per dispatch, state kept on the device
-// between dispatches. `n_cells` is a multiple of 8 (the host pads).
+// integrated side by side as one or two sets of vec4 lanes (independent dependency chains:
+// a software rasteriser such as lavapipe runs each invocation's step loop as one SIMD chain
+// and is latency-bound with one configuration per invocation), `step_count` steps per
+// dispatch, state kept on the device between dispatches. `n_cells` is a multiple of 8 (the
+// host pads).
 //
 // Mirrors src/model/dynamics.rs (accel_zones, Coeffs::resistance_n, Coeffs::traction_n),
 // src/model/curve.rs (zone_torque, TorqueTable::torque_nm) and src/sim/reference.rs (step,
 // clamp, event detection) line by line, in f32. The structs mirror src/sim/params.rs
-// (#[repr(C)] bytemuck); tests/gpu_layout.rs checks sizes and offsets with naga.
+// (#[repr(C)] bytemuck); tests/gpu.rs checks sizes and offsets with naga.
 // Event times are finished on the CPU in f64 from the raw crossing record (step index and
 // the values either side), with the same code the CPU simulators use.
 
