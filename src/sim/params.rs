@@ -1,5 +1,5 @@
 //! Data shared with the WGSL kernel (`shaders/scan.wgsl`): `#[repr(C)]` bytemuck twins of
-//! its structs (checked against naga's layout in `tests/gpu_layout.rs`), the packing of
+//! its structs (checked against naga's layout in `tests/gpu.rs`), the packing of
 //! [`Coeffs`] into them, and [`RawRun`]: a crossing record (step index and the values either
 //! side) that both the CPU lockstep and the GPU produce and [`RawRun::finish`] turns into
 //! event times in f64, with the same [`event_time`] the reference uses.
