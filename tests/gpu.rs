@@ -348,3 +348,25 @@ fn scan_matches_on_both_backends() {
     }
     std::fs::remove_dir_all(&dir).ok();
 }
+
+/// A device lost in the middle of a scan (destroyed for real after the first segment, via a
+/// test seam): exit 1, an error naming the adapter and the loss, and no outputs written.
+#[test]
+fn device_lost_mid_scan_is_an_error_and_writes_nothing() {
+    let Some(g) = gpu() else { return };
+    let out = std::env::temp_dir().join(format!("drivespace-gpu-lost-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&out);
+    let o = std::process::Command::new(env!("CARGO_BIN_EXE_drivespace"))
+        .current_dir(env!("CARGO_MANIFEST_DIR"))
+        .env("DRIVESPACE_TEST_LOSE_DEVICE", "1")
+        .args(["scan", "scans/mini-cooper-se.toml", "--backend", "gpu", "--out", out.to_str().unwrap()])
+        .output()
+        .unwrap();
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert_eq!(o.status.code(), Some(1), "{err}");
+    assert!(err.contains("device lost") && err.contains(&g.info.name), "{err}");
+    assert!(!err.contains("panicked"), "{err}");
+    for f in ["grid.csv", "summary.json", "report.md"] {
+        assert!(!out.join(f).exists(), "{f} written after a lost device");
+    }
+}

@@ -178,7 +178,9 @@ impl GpuContext {
             }));
             let errs = errors.clone();
             device.set_device_lost_callback(move |reason, msg| {
-                errs.lock().expect("error list").push(format!("device lost ({reason:?}): {msg}"));
+                let msg = one_line(&msg);
+                let detail = if msg.is_empty() { String::new() } else { format!(": {msg}") };
+                errs.lock().expect("error list").push(format!("device lost ({reason:?}){detail}"));
             });
         }
         let scope = device.push_error_scope(wgpu::ErrorFilter::Validation);
@@ -407,6 +409,11 @@ impl GpuContext {
                 self.queue.submit([enc.finish()]);
                 let active = u32::from_le_bytes(self.read(&active_read, 4)?.try_into().expect("4 bytes"));
                 let took = t0.elapsed().as_secs_f64();
+                // Test seam: lose the device for real after the first segment, to exercise the
+                // device-lost path end to end (tests/gpu.rs).
+                if std::env::var_os("DRIVESPACE_TEST_LOSE_DEVICE").is_some() {
+                    self.device.destroy();
+                }
                 if std::env::var_os("DRIVESPACE_GPU_TRACE").is_some() {
                     eprintln!("gpu segment: {n} cells x {count} steps in {took:.4} s ({active} unfinished)");
                 }
