@@ -313,8 +313,8 @@ impl GpuContext {
         progress: &dyn Fn(u64),
     ) -> Result<Vec<RawRun>> {
         let n_steps = s.n_steps();
-        let chunk =
-            self.max_chunk.min(params.len().div_ceil(WORKGROUP as usize) * WORKGROUP as usize).max(WORKGROUP as usize);
+        // A multiple of GROUP_CELLS, so the padded tail of the last chunk still fits.
+        let chunk = self.max_chunk.min(params.len().div_ceil(GROUP_CELLS) * GROUP_CELLS);
         let state_size = std::mem::size_of::<GpuState>() as u64;
         let dev = &self.device;
         let mk = |label, size: u64, usage| {
