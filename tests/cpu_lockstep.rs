@@ -1,17 +1,13 @@
 //! The CPU lockstep against the scalar reference: the same scheme in f64, so the same
 //! numbers, bit for bit, for every integrator, event mode and option.
 
-use std::path::Path;
-
 use drivespace::model::params::ParamPath;
 use drivespace::model::{Coeffs, Config};
 use drivespace::scan::Scan;
 use drivespace::sim::{EventMode, Integrator, StopRule, cpu, simulate};
 
-fn load(f: &str, sets: &[&str]) -> Scan {
-    let sets: Vec<String> = sets.iter().map(|s| s.to_string()).collect();
-    Scan::load(&Path::new(env!("CARGO_MANIFEST_DIR")).join(f), &sets).unwrap()
-}
+mod common;
+use common::{FRONT_TRACTION, load};
 
 fn grid(scan: &Scan, n: usize) -> Vec<Config> {
     let mut out = Vec::new();
@@ -56,23 +52,16 @@ fn lockstep_equals_reference_euler_interpolated() {
 
 #[test]
 fn lockstep_equals_reference_rk4_sampled_with_options() {
-    let s = load(
-        "scans/mini-cooper-se.toml",
-        &[
-            "simulation.integrator=rk4",
-            "simulation.events=sample",
-            "vehicle.wind_speed_m_s=-3",
-            "vehicle.grade_percent=2",
-            "traction.enabled=true",
-            "traction.friction_coefficient=0.9",
-            "traction.static_drive_axle_fraction=0.6",
-            "traction.cg_height_m=0.55",
-            "traction.wheelbase_m=2.5",
-            "traction.drive=\"front\"",
-            "simulation.speed_targets=[{name=\"t_60mph_s\", speed_m_s=26.8224}, {name=\"t_50kmh_s\", speed_m_s=13.89}]",
-            "simulation.distance_targets=[{name=\"t_100m_s\", distance_m=100.0, speed_name=\"v_100m_m_s\"}]",
-        ],
-    );
+    let mut sets = vec![
+        "simulation.integrator=rk4",
+        "simulation.events=sample",
+        "vehicle.wind_speed_m_s=-3",
+        "vehicle.grade_percent=2",
+        "simulation.speed_targets=[{name=\"t_60mph_s\", speed_m_s=26.8224}, {name=\"t_50kmh_s\", speed_m_s=13.89}]",
+        "simulation.distance_targets=[{name=\"t_100m_s\", distance_m=100.0, speed_name=\"v_100m_m_s\"}]",
+    ];
+    sets.extend(FRONT_TRACTION);
+    let s = load("scans/mini-cooper-se.toml", &sets);
     assert_eq!(s.settings.integrator, Integrator::Rk4);
     assert_eq!(s.settings.events, EventMode::Sample);
     assert!(s.nominal.resolve().unwrap().traction.is_some());

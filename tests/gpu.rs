@@ -129,10 +129,8 @@ fn gpu() -> Option<GpuContext> {
     }
 }
 
-fn load(f: &str, sets: &[&str]) -> Scan {
-    let sets: Vec<String> = sets.iter().map(|s| s.to_string()).collect();
-    Scan::load(&Path::new(env!("CARGO_MANIFEST_DIR")).join(f), &sets).unwrap()
-}
+mod common;
+use common::{FRONT_TRACTION, load};
 
 fn grid(scan: &Scan, i: (f64, f64, usize), m: (f64, f64, usize)) -> Vec<Config> {
     let mut out = Vec::new();
@@ -269,19 +267,9 @@ fn parity_mini_early_exit_and_rk4_sampled() {
 #[test]
 fn parity_options_traction_wind_grade() {
     let Some(g) = gpu() else { return };
-    let scan = load(
-        "scans/mini-cooper-se.toml",
-        &[
-            "vehicle.wind_speed_m_s=-4",
-            "vehicle.grade_percent=3",
-            "traction.enabled=true",
-            "traction.friction_coefficient=0.9",
-            "traction.static_drive_axle_fraction=0.6",
-            "traction.cg_height_m=0.55",
-            "traction.wheelbase_m=2.5",
-            "traction.drive=\"front\"",
-        ],
-    );
+    let mut sets = vec!["vehicle.wind_speed_m_s=-4", "vehicle.grade_percent=3"];
+    sets.extend(FRONT_TRACTION);
+    let scan = load("scans/mini-cooper-se.toml", &sets);
     let configs = grid(&scan, (3.0, 45.0, 41), (120.0, 900.0, 13));
     parity("mini traction+wind+grade", &g, &scan, &configs, StopRule::RunToEnd);
 }

@@ -1,7 +1,7 @@
 //! Scans end to end (CPU backend): outputs and their columns, refinement from grid cells,
 //! images; plus the plotting primitives on synthetic data.
 
-use std::path::{Path, PathBuf};
+use std::path::PathBuf;
 use std::process::Command;
 use std::time::Instant;
 
@@ -19,9 +19,8 @@ fn tmp(tag: &str) -> PathBuf {
     d
 }
 
-fn repo(p: &str) -> PathBuf {
-    Path::new(env!("CARGO_MANIFEST_DIR")).join(p)
-}
+mod common;
+use common::repo;
 
 fn run_scan(file: &str, sets: &[&str], tag: &str) -> (PathBuf, Value) {
     let sets: Vec<String> = sets.iter().map(|s| s.to_string()).collect();
@@ -258,6 +257,11 @@ fn cli_scan_backends_and_failures() {
         .unwrap();
     assert_eq!(o.status.code(), Some(2));
     assert!(String::from_utf8_lossy(&o.stderr).contains("no GPU adapter"));
+    // An adapter filter that matches nothing is an input error naming the filter.
+    let o =
+        bin().args(["scan", "scans/mini-cooper-se.toml", "--adapter", "no-such-gpu", "--set", SMALL]).output().unwrap();
+    assert_eq!(o.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&o.stderr).contains("no-such-gpu"));
     // A grid too large for memory is refused before anything runs.
     let huge = "scan.axes=[{path=\"vehicle.gear_ratio\", min=4.0, max=16.0, points=8192}, {path=\"motor.max_torque_nm\", min=150.0, max=700.0, points=8192}]";
     let o = bin()
@@ -297,19 +301,9 @@ fn cli_scan_backends_and_failures() {
 /// drawn (in red) on the metric heatmaps, which carry no other red mark.
 #[test]
 fn traction_boundary_is_drawn() {
-    let (out, _) = run_scan(
-        "scans/mini-cooper-se.toml",
-        &[
-            SMALL,
-            "traction.enabled=true",
-            "traction.friction_coefficient=0.9",
-            "traction.static_drive_axle_fraction=0.6",
-            "traction.cg_height_m=0.55",
-            "traction.wheelbase_m=2.5",
-            "traction.drive=\"front\"",
-        ],
-        "traction",
-    );
+    let mut sets = vec![SMALL];
+    sets.extend(common::FRONT_TRACTION);
+    let (out, _) = run_scan("scans/mini-cooper-se.toml", &sets, "traction");
     let img = image::open(out.join("heatmap_t100_s.png")).unwrap().to_rgb8();
     let red = img.pixels().filter(|p| p.0 == drivespace::plot::canvas::RED).count();
     assert!(red > 100, "traction boundary drawn ({red} px)");
