@@ -78,6 +78,10 @@ pub enum Command {
         /// an objective needs v_end, s_end or v_peak).
         #[arg(long)]
         full: bool,
+        /// Nelder–Mead starts per objective from the best distinct cells (overrides
+        /// `scan.starts`; 0 skips refinement).
+        #[arg(long, value_name = "K")]
+        starts: Option<usize>,
         /// Print summary.json to stdout.
         #[arg(long)]
         json: bool,
@@ -119,7 +123,7 @@ pub fn run(cli: Cli) -> Result<()> {
         Command::Simulate { file, json, plot, trace_csv } => cmd_simulate(&file, json, plot, trace_csv),
         Command::Optimize { file, objective, start, json } => cmd_optimize(&file, &objective, start, json),
         Command::Validate { file } => cmd_validate(&file),
-        Command::Scan { file, out, backend, full, json } => cmd_scan(&file, out, &backend, full, json),
+        Command::Scan { file, out, backend, full, starts, json } => cmd_scan(&file, out, &backend, full, starts, json),
         Command::Devices => cmd_devices(),
         Command::Bench { backend, points, steps, reps, json } => cmd_bench(&backend, points, steps, reps, json),
     }
@@ -288,14 +292,30 @@ fn cmd_validate(f: &FileArgs) -> Result<()> {
     Ok(())
 }
 
-fn cmd_scan(f: &FileArgs, out: Option<PathBuf>, b: &BackendArgs, full: bool, json_out: bool) -> Result<()> {
+fn cmd_scan(
+    f: &FileArgs,
+    out: Option<PathBuf>,
+    b: &BackendArgs,
+    full: bool,
+    starts: Option<usize>,
+    json_out: bool,
+) -> Result<()> {
     let t0 = std::time::Instant::now();
-    let scan = load(f)?;
-    if scan.grid.is_none() {
+    let mut scan = load(f)?;
+    let Some(grid) = scan.grid.as_mut() else {
         return Err(Error::Invalid {
             path: f.file.clone(),
             message: "scan: (missing): the file has no [scan] section with axes".into(),
         });
+    };
+    if let Some(k) = starts {
+        if k > 100 {
+            return Err(Error::Argument {
+                arg: format!("--starts {k}"),
+                message: "at most 100 starts per objective".into(),
+            });
+        }
+        grid.starts = k;
     }
     let (backend, notice) = select(b.backend, b.adapter.as_deref())?;
     if let Some(n) = &notice {
