@@ -330,9 +330,17 @@ fn cmd_scan(
         if let Some(Value::Object(objs)) = report.get("objectives") {
             for (name, o) in objs {
                 let Some(best) = o.get("best") else {
-                    println!(
-                        "  {name:<10} no cell reaches every event the objective uses (see grid.csv); nothing refined"
-                    );
+                    if o["cells_reaching_all_events"].as_u64() == Some(0) {
+                        println!(
+                            "  {name:<10} no cell reaches every event the objective uses (see grid.csv); nothing refined"
+                        );
+                    } else {
+                        let c = &o["best_cell"];
+                        println!(
+                            "  {name:<10} J = {:<12.6e} at the best grid cell (not refined)",
+                            c["objective"].as_f64().unwrap_or(f64::NAN)
+                        );
+                    }
                     continue;
                 };
                 let x: Vec<String> = best["x"]

@@ -257,6 +257,23 @@ fn cli_scan_backends_and_failures() {
         .unwrap();
     assert_eq!(o.status.code(), Some(2));
     assert!(String::from_utf8_lossy(&o.stderr).contains("no GPU adapter"));
+    // --starts overrides the file; 0 skips refinement and says so.
+    let o = bin()
+        .args(["scan", "scans/mini-cooper-se.toml", "--backend", "cpu", "--set", SMALL, "--starts", "2"])
+        .args(["--out", out.to_str().unwrap(), "--json"])
+        .output()
+        .unwrap();
+    let s: Value = serde_json::from_slice(&o.stdout).unwrap();
+    assert!(s["objectives"]["j3"]["starts"].as_array().unwrap().len() <= 2);
+    let o = bin()
+        .args(["scan", "scans/mini-cooper-se.toml", "--backend", "cpu", "--set", SMALL, "--starts", "0"])
+        .args(["--out", out.to_str().unwrap()])
+        .output()
+        .unwrap();
+    assert!(o.status.success());
+    assert!(String::from_utf8_lossy(&o.stdout).contains("not refined"));
+    let o = bin().args(["scan", "scans/mini-cooper-se.toml", "--starts", "500"]).output().unwrap();
+    assert_eq!(o.status.code(), Some(2));
     // An adapter filter that matches nothing is an input error naming the filter.
     let o =
         bin().args(["scan", "scans/mini-cooper-se.toml", "--adapter", "no-such-gpu", "--set", SMALL]).output().unwrap();
