@@ -279,12 +279,17 @@ pub fn parse(path: &Path, text: String, sets: &[String]) -> Result<(ScanFile, St
         return Ok((file, text));
     }
     let mut tree: toml::Table = toml::from_str(&text).map_err(|e| parse_error(path, &text, &e))?;
+    let mut file = file;
+    // One override at a time, so an error names the `--set` that caused it.
     for s in sets {
-        apply_set(&mut tree, s)?;
+        apply_set(&mut tree, s).map_err(|e| match e {
+            Error::Argument { arg, message } => Error::Argument { arg: format!("{}: {arg}", path.display()), message },
+            other => other,
+        })?;
+        file = ScanFile::deserialize(toml::Value::Table(tree.clone())).map_err(|e| Error::Argument {
+            arg: format!("{}: --set {s}", path.display()),
+            message: e.message().trim().to_string(),
+        })?;
     }
-    let file = ScanFile::deserialize(toml::Value::Table(tree)).map_err(|e| Error::Argument {
-        arg: format!("--set {}", sets.join(" --set ")),
-        message: e.message().trim().to_string(),
-    })?;
     Ok((file, text))
 }
