@@ -279,17 +279,30 @@ pub fn parse(path: &Path, text: String, sets: &[String]) -> Result<(ScanFile, St
         return Ok((file, text));
     }
     let mut tree: toml::Table = toml::from_str(&text).map_err(|e| parse_error(path, &text, &e))?;
-    let mut file = file;
-    // One override at a time, so an error names the `--set` that caused it.
     for s in sets {
         apply_set(&mut tree, s).map_err(|e| match e {
             Error::Argument { arg, message } => Error::Argument { arg: format!("{}: {arg}", path.display()), message },
             other => other,
         })?;
-        file = ScanFile::deserialize(toml::Value::Table(tree.clone())).map_err(|e| Error::Argument {
-            arg: format!("{}: --set {s}", path.display()),
-            message: e.message().trim().to_string(),
-        })?;
     }
+    // All overrides together (one may need another, as a new [traction] section needs all
+    // its keys); an error names the override it mentions, else all of them.
+    let file = ScanFile::deserialize(toml::Value::Table(tree)).map_err(|e| {
+        let message = e.message().trim().to_string();
+        // The override serde complains about: an unknown key it names first, or the value it
+        // quotes (a wrong type or variant).
+        let mentions = |s: &&String| {
+            let (k, v) = s.split_once('=').unwrap_or((s.as_str(), ""));
+            let key = k.rsplit('.').next().unwrap_or(k).trim();
+            let v = v.trim().trim_matches('"');
+            message.starts_with(&format!("unknown field `{key}`"))
+                || (!v.is_empty() && (message.contains(&format!("`{v}`")) || message.contains(&format!("\"{v}\""))))
+        };
+        let named = match sets.iter().find(mentions) {
+            Some(s) => format!("--set {s}"),
+            None => format!("--set {}", sets.join(" --set ")),
+        };
+        Error::Argument { arg: format!("{}: {named}", path.display()), message }
+    })?;
     Ok((file, text))
 }
