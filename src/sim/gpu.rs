@@ -47,6 +47,8 @@ pub struct AdapterSummary {
     pub device_type: String,
     pub backend: String,
     pub driver: String,
+    /// A rasteriser running on the CPU (lavapipe, SwiftShader).
+    pub is_software: bool,
 }
 
 fn summary(i: &wgpu::AdapterInfo) -> AdapterSummary {
@@ -55,6 +57,7 @@ fn summary(i: &wgpu::AdapterInfo) -> AdapterSummary {
         device_type: format!("{:?}", i.device_type),
         backend: format!("{:?}", i.backend),
         driver: format!("{} {}", i.driver, i.driver_info).trim().to_string(),
+        is_software: i.device_type == wgpu::DeviceType::Cpu,
     }
 }
 

@@ -116,15 +116,24 @@ pub fn select(choice: BackendChoice, adapter: Option<&str>) -> Result<(Backend, 
             if adapter.is_some() {
                 return select(BackendChoice::Gpu, adapter);
             }
+            // Look before opening: a software adapter is not taken, so it need not be set up.
+            match super::gpu::adapters().first() {
+                None => {
+                    return Ok((Backend::Cpu, Some("notice: no GPU adapter found; using the CPU lockstep (f64)".into())));
+                }
+                Some(a) if a.is_software => {
+                    return Ok((
+                        Backend::Cpu,
+                        Some(format!(
+                            "notice: only a software GPU adapter ({}) found; using the CPU lockstep, which is faster here (--backend gpu to use the adapter)",
+                            a.name
+                        )),
+                    ));
+                }
+                Some(_) => {}
+            }
             match GpuContext::open(None) {
-                Ok(Some(g)) if !g.is_software => Ok((Backend::Gpu(Box::new(g)), None)),
-                Ok(Some(g)) => Ok((
-                    Backend::Cpu,
-                    Some(format!(
-                        "notice: only a software GPU adapter ({}) found; using the CPU lockstep, which is faster here (--backend gpu to use the adapter)",
-                        g.info.name
-                    )),
-                )),
+                Ok(Some(g)) => Ok((Backend::Gpu(Box::new(g)), None)),
                 Ok(None) => Ok((Backend::Cpu, Some("notice: no GPU adapter found; using the CPU lockstep (f64)".into()))),
                 Err(e) => Ok((Backend::Cpu, Some(format!("notice: the GPU adapter failed ({e}); using the CPU lockstep")))),
             }
