@@ -1,4 +1,4 @@
-//! `drivespace bench`: the SPEC §10 reference workload on every available backend.
+//! `drivespace bench`: the reference workload on every backend the choice allows.
 //!
 //! Mini coupling rules (w_max 1200 rad/s, zone ratio 3, m_base 1450 kg, f0 0.01), Euler at
 //! 0.01 s, grid i ∈ [4, 16] × M_max ∈ [150, 700] Nm, 512 × 512 cells, 2000 steps per cell,
@@ -11,6 +11,7 @@ use crate::error::Result;
 use crate::model::params::ParamPath;
 use crate::model::{Coeffs, Config, Curve, Design};
 use crate::scan::Scan;
+use crate::sim::select::Backend;
 use crate::sim::{SimSettings, StopRule, cpu};
 
 /// One backend's figures.
@@ -69,55 +70,40 @@ pub fn median_time(reps: usize, mut f: impl FnMut()) -> f64 {
     t[t.len() / 2]
 }
 
-/// CPU lockstep and scalar figures for the reference workload built from `scan`'s nominal.
-pub fn bench_cpu(scan: &Scan, n: usize, steps: u32, reps: usize, scalar_cells: usize) -> Result<Vec<BenchFigure>> {
+/// The figure of one backend on the reference workload built from `scan`'s nominal, run
+/// through [`Backend::run`] as a scan runs it (a GPU backend gets one warm-up run first:
+/// pipeline caches, first touch of buffers).
+pub fn bench_backend(backend: &Backend, scan: &Scan, n: usize, steps: u32, reps: usize) -> Result<BenchFigure> {
     let configs = reference_configs(&scan.nominal, n, n);
     debug_assert!(configs.iter().all(|c| matches!(c.curve, Curve::Zones(_))));
     let coeffs: Vec<Coeffs> = configs.iter().map(Coeffs::new).collect();
     let st = reference_settings(steps);
     let none = |_: u64| {};
-    let threads = rayon::current_num_threads();
-    let wall = median_time(reps, || {
-        std::hint::black_box(cpu::run_lockstep(&coeffs, &st, StopRule::RunToEnd, &none));
-    });
-    let mut figs = vec![figure(
-        "cpu",
-        format!("lockstep f64, {} lanes/block, {}, {threads} threads", cpu::LANES, cpu::simd_level()),
-        configs.len(),
-        steps,
-        wall,
-    )];
-    let sub = &configs[..scalar_cells.min(configs.len())];
-    let wall = median_time(reps, || {
-        std::hint::black_box(cpu::run_scalar(sub, &st, StopRule::RunToEnd, &none));
-    });
-    figs.push(figure("scalar", format!("per-configuration loop f64, {threads} threads"), sub.len(), steps, wall));
-    Ok(figs)
-}
-
-/// GPU figure for the reference workload on an opened context.
-pub fn bench_gpu(
-    ctx: &crate::sim::gpu::GpuContext,
-    scan: &Scan,
-    n: usize,
-    steps: u32,
-    reps: usize,
-) -> Result<BenchFigure> {
-    let configs = reference_configs(&scan.nominal, n, n);
-    let params: Vec<crate::sim::params::GpuParams> =
-        configs.iter().map(|c| crate::sim::params::GpuParams::new(&Coeffs::new(c), None)).collect();
-    let st = reference_settings(steps);
-    // One warm-up run (pipeline caches, first-touch of buffers), then the median.
-    ctx.run(&params, &[], &st, StopRule::RunToEnd, &|_| {})?;
+    if matches!(backend, Backend::Gpu(_)) {
+        backend.run(&configs, &coeffs, &st, StopRule::RunToEnd, &none)?;
+    }
     let mut err = None;
-    let wall = median_time(reps, || {
-        if let Err(e) = ctx.run(&params, &[], &st, StopRule::RunToEnd, &|_| {}) {
-            err = Some(e);
+    let wall = median_time(reps, || match backend.run(&configs, &coeffs, &st, StopRule::RunToEnd, &none) {
+        Ok(r) => {
+            std::hint::black_box(r);
         }
+        Err(e) => err = Some(e),
     });
     if let Some(e) = err {
         return Err(e);
     }
-    let i = &ctx.info;
-    Ok(figure("gpu", format!("WGSL f32 on {} ({}, {})", i.name, i.backend, i.device_type), configs.len(), steps, wall))
+    Ok(figure(backend.name(), backend.kernel(), configs.len(), steps, wall))
+}
+
+/// The scalar baseline: the per-configuration reference loop over the first `cells`
+/// configurations of the reference workload.
+pub fn bench_scalar(scan: &Scan, n: usize, steps: u32, reps: usize, cells: usize) -> BenchFigure {
+    let configs = reference_configs(&scan.nominal, n, n);
+    let sub = &configs[..cells.min(configs.len())];
+    let st = reference_settings(steps);
+    let wall = median_time(reps, || {
+        std::hint::black_box(cpu::run_scalar(sub, &st, StopRule::RunToEnd, &|_| {}));
+    });
+    let threads = rayon::current_num_threads();
+    figure("scalar", format!("per-configuration loop f64, {threads} threads"), sub.len(), steps, wall)
 }

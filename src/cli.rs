@@ -5,15 +5,22 @@ use std::fmt::Write as _;
 use std::path::PathBuf;
 
 use clap::{Parser, Subcommand};
-use serde_json::{Value, json};
+use serde::Serialize;
 
 use crate::error::{Error, Result};
+use crate::io::write_atomic;
 use crate::metrics::{MetricId, Metrics};
 use crate::model::params::ParamPath;
 use crate::scan::Scan;
-use crate::scan::output::{metrics_json, optimum_json, write_atomic};
-use crate::sim::select::{BackendChoice, select};
+use crate::scan::summary::{MetricsRecord, OptimumRecord, ScanSummary};
+use crate::sim::select::{Backend, BackendChoice, Purpose, select, select_for};
 use crate::sim::{StopRule, simulate, simulate_trace};
+
+/// JSON with sorted keys, pretty-printed (as summary.json is written).
+fn print_json(v: &impl Serialize) {
+    let v = serde_json::to_value(v).expect("serialises");
+    println!("{}", serde_json::to_string_pretty(&v).expect("prints"));
+}
 
 #[derive(Debug, Parser)]
 #[command(name = "drivespace", version, about = "Map the design space of EV powertrains (Sieklucki 2021)")]
@@ -106,12 +113,33 @@ pub enum Command {
     },
 }
 
+/// `--backend`: the command-line spelling of [`BackendChoice`].
+#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
+pub enum BackendArg {
+    /// A hardware GPU if there is one, else the CPU lockstep.
+    Auto,
+    /// A wgpu adapter (hardware or software); an error if there is none.
+    Gpu,
+    /// The CPU lockstep (f64).
+    Cpu,
+}
+
+impl From<BackendArg> for BackendChoice {
+    fn from(a: BackendArg) -> Self {
+        match a {
+            BackendArg::Auto => BackendChoice::Auto,
+            BackendArg::Gpu => BackendChoice::Gpu,
+            BackendArg::Cpu => BackendChoice::Cpu,
+        }
+    }
+}
+
 #[derive(Debug, clap::Args)]
 pub struct BackendArgs {
     /// auto: a hardware GPU if present, else the CPU lockstep; gpu: any wgpu adapter
     /// (error if none); cpu: the CPU lockstep.
-    #[arg(long, value_enum, default_value_t = BackendChoice::Auto)]
-    pub backend: BackendChoice,
+    #[arg(long, value_enum, default_value_t = BackendArg::Auto)]
+    pub backend: BackendArg,
     /// Pick the adapter whose name contains this (case-insensitive); implies a GPU.
     #[arg(long)]
     pub adapter: Option<String>,
@@ -206,9 +234,13 @@ fn cmd_simulate(f: &FileArgs, json_out: bool, plot: Option<PathBuf>, trace_csv: 
     };
     let m = Metrics::new(&cfg, &out);
     if json_out {
-        let mut o = metrics_json(&m, &scan.metric_names);
-        o.insert("scan".into(), json!(scan.name));
-        println!("{}", serde_json::to_string_pretty(&Value::Object(o)).expect("json"));
+        #[derive(Serialize)]
+        struct SimulateJson {
+            #[serde(flatten)]
+            metrics: MetricsRecord,
+            scan: String,
+        }
+        print_json(&SimulateJson { metrics: MetricsRecord::new(&m, &scan.metric_names), scan: scan.name.clone() });
     } else {
         println!(
             "{} — nominal vehicle ({:?}, dt {} s, t_end {} s)",
@@ -235,12 +267,13 @@ fn cmd_optimize(f: &FileArgs, objective: &str, start: Option<Vec<f64>>, json_out
         }
         None => scan.design_vars.iter().map(|d| d.start).collect(),
     };
-    let o = scan.optimize(k, &start);
+    let o = crate::scan::refine::optimize(&scan, k, &start);
     if json_out {
         let paths: Vec<ParamPath> = scan.design_vars.iter().map(|d| d.path).collect();
-        let mut r = optimum_json(&scan, &paths, &o);
-        r.insert("objective_name".into(), json!(objective));
-        println!("{}", serde_json::to_string_pretty(&Value::Object(r)).expect("json"));
+        print_json(&OptimumRecord {
+            objective_name: Some(objective.to_string()),
+            ..OptimumRecord::new(&scan, &paths, &o)
+        });
     } else {
         let obj = &scan.objectives[k].objective;
         println!("{} — objective {objective}: J = {}", scan.name, obj.formula(&scan.metric_names));
@@ -302,12 +335,7 @@ fn cmd_scan(
 ) -> Result<()> {
     let t0 = std::time::Instant::now();
     let mut scan = load(f)?;
-    let Some(grid) = scan.grid.as_mut() else {
-        return Err(Error::Invalid {
-            path: f.file.clone(),
-            message: "scan: (missing): the file has no [scan] section with axes".into(),
-        });
-    };
+    let grid = scan.grid_spec_mut()?;
     if let Some(k) = starts {
         if k > 100 {
             return Err(Error::Argument {
@@ -317,46 +345,45 @@ fn cmd_scan(
         }
         grid.starts = k;
     }
-    let (backend, notice) = select(b.backend, b.adapter.as_deref())?;
+    let (backend, notice) = select(b.backend.into(), b.adapter.as_deref())?;
     if let Some(n) = &notice {
         eprintln!("{n}");
     }
-    let out = out.unwrap_or_else(|| crate::scan::run::default_out_dir(&scan));
-    let report = crate::report::run_scan(&scan, &backend, notice.as_deref(), &out, full, t0)?;
+    let out = out.unwrap_or_else(|| crate::scan::outputs::default_out_dir(&scan));
+    let summary = crate::scan::pipeline::run_scan(&scan, &backend, notice.as_deref(), &out, full, t0)?;
     if json_out {
-        println!("{}", serde_json::to_string_pretty(&Value::Object(report)).expect("json"));
+        println!("{}", summary.to_json());
     } else {
-        println!("{} — scan on {}", scan.name, backend.describe());
-        if let Some(Value::Object(objs)) = report.get("objectives") {
-            for (name, o) in objs {
-                let Some(best) = o.get("best") else {
-                    if o["cells_reaching_all_events"].as_u64() == Some(0) {
-                        println!(
-                            "  {name:<10} no cell reaches every event the objective uses (see grid.csv); nothing refined"
-                        );
-                    } else {
-                        let c = &o["best_cell"];
-                        println!(
-                            "  {name:<10} J = {:<12.6e} at the best grid cell (not refined)",
-                            c["objective"].as_f64().unwrap_or(f64::NAN)
-                        );
-                    }
-                    continue;
-                };
-                let x: Vec<String> = best["x"]
-                    .as_object()
-                    .map(|m| m.iter().map(|(k, v)| format!("{k} = {:.4}", v.as_f64().unwrap_or(f64::NAN))).collect())
-                    .unwrap_or_default();
-                println!(
-                    "  {name:<10} J = {:<12.6e} at {}",
-                    best["objective"].as_f64().unwrap_or(f64::NAN),
-                    x.join(", ")
-                );
-            }
-        }
+        print!("{}", scan_table(&summary, &backend));
         println!("  outputs in {}", out.display());
     }
     Ok(())
+}
+
+/// The human summary of a scan: each objective's refined optimum (or why there is none).
+pub fn scan_table(s: &ScanSummary, backend: &Backend) -> String {
+    let mut t = String::new();
+    let _ = writeln!(t, "{} — scan on {}", s.scan, backend.describe());
+    for (name, o) in &s.objectives {
+        let Some(best) = &o.best else {
+            if o.cells_reaching_all_events == 0 {
+                let _ = writeln!(
+                    t,
+                    "  {name:<10} no cell reaches every event the objective uses (see grid.csv); nothing refined"
+                );
+            } else {
+                let _ = writeln!(
+                    t,
+                    "  {name:<10} J = {:<12.6e} at the best grid cell (not refined)",
+                    o.best_cell.objective
+                );
+            }
+            continue;
+        };
+        let x: Vec<String> = best.x.iter().map(|(k, v)| format!("{k} = {v:.4}")).collect();
+        let _ = writeln!(t, "  {name:<10} J = {:<12.6e} at {}", best.objective, x.join(", "));
+    }
+    t
 }
 
 fn cmd_devices() -> Result<()> {
@@ -381,28 +408,42 @@ fn cmd_bench(b: &BackendArgs, points: usize, steps: u32, reps: usize, json_out: 
         });
     }
     let scan = Scan::from_text(std::path::Path::new("scans/mini-cooper-se.toml (embedded)"), REFERENCE_SCAN, &[])?;
-    let mut figs = Vec::new();
-    if b.backend != BackendChoice::Cpu {
-        match crate::sim::gpu::GpuContext::open(b.adapter.as_deref())? {
-            Some(ctx) => figs.push(crate::bench::bench_gpu(&ctx, &scan, points, steps, reps)?),
-            None if b.backend == BackendChoice::Gpu || b.adapter.is_some() => {
-                return Err(Error::NoAdapter("bench --backend gpu: no GPU adapter found".into()));
-            }
-            None => eprintln!("notice: no GPU adapter found; benchmarking the CPU backends only"),
-        }
+    let (backends, notice) = select_for(Purpose::Bench, b.backend.into(), b.adapter.as_deref())?;
+    if let Some(n) = notice {
+        eprintln!("{n}");
     }
-    if b.backend != BackendChoice::Gpu {
-        figs.extend(crate::bench::bench_cpu(&scan, points, steps, reps, 32768)?);
+    let mut figs = Vec::new();
+    for backend in &backends {
+        figs.push(crate::bench::bench_backend(backend, &scan, points, steps, reps)?);
+        if matches!(backend, Backend::Cpu) {
+            figs.push(crate::bench::bench_scalar(&scan, points, steps, reps, 32768));
+        }
     }
     if json_out {
-        let mut o = serde_json::Map::new();
-        for f in &figs {
-            o.insert(
-                f.backend.clone(),
-                json!({"config_steps_per_s": f.config_steps_per_s, "wall_s": f.wall_s, "configs": f.configs, "steps": f.steps, "detail": f.detail}),
-            );
+        #[derive(Serialize)]
+        struct Figure<'a> {
+            config_steps_per_s: f64,
+            wall_s: f64,
+            configs: usize,
+            steps: u32,
+            detail: &'a str,
         }
-        println!("{}", serde_json::to_string_pretty(&Value::Object(o)).expect("json"));
+        let o: std::collections::BTreeMap<&str, Figure> = figs
+            .iter()
+            .map(|f| {
+                (
+                    f.backend.as_str(),
+                    Figure {
+                        config_steps_per_s: f.config_steps_per_s,
+                        wall_s: f.wall_s,
+                        configs: f.configs,
+                        steps: f.steps,
+                        detail: &f.detail,
+                    },
+                )
+            })
+            .collect();
+        print_json(&o);
     } else {
         println!(
             "reference workload: {points} x {points} cells, {steps} Euler steps each, no early exit (median of {reps})"

@@ -1,13 +1,10 @@
 //! CLI tests: run the built binary on the scan files and on bad input of every class.
 
 use std::path::{Path, PathBuf};
-use std::process::{Command, Output};
+use std::process::Output;
 
-fn bin() -> Command {
-    let mut c = Command::new(env!("CARGO_BIN_EXE_drivespace"));
-    c.current_dir(env!("CARGO_MANIFEST_DIR"));
-    c
-}
+mod common;
+use common::bin;
 
 fn run(args: &[&str]) -> Output {
     bin().args(args).output().expect("run drivespace")

@@ -1,7 +1,6 @@
 //! The CPU lockstep against the scalar reference: the same scheme in f64, so the same
 //! numbers, bit for bit, for every integrator, event mode and option.
 
-use drivespace::model::params::ParamPath;
 use drivespace::model::{Coeffs, Config};
 use drivespace::scan::Scan;
 use drivespace::sim::{EventMode, Integrator, StopRule, cpu, simulate};
@@ -10,16 +9,7 @@ mod common;
 use common::{FRONT_TRACTION, load};
 
 fn grid(scan: &Scan, n: usize) -> Vec<Config> {
-    let mut out = Vec::new();
-    for a in 0..n {
-        for b in 0..n {
-            let mut d = scan.nominal.clone();
-            d.set(ParamPath::GearRatio, 2.0 + 28.0 * a as f64 / (n - 1) as f64);
-            d.set(ParamPath::MaxTorque, 150.0 + 750.0 * b as f64 / (n - 1) as f64);
-            out.push(d.resolve().unwrap());
-        }
-    }
-    out
+    common::grid(scan, (2.0, 30.0, n), (150.0, 900.0, n))
 }
 
 fn compare(scan: &Scan, stop: StopRule) {

@@ -5,9 +5,8 @@
 //! `DRIVESPACE_REQUIRE_GPU=1` (CI sets it and installs Mesa's lavapipe).
 
 use std::mem::{offset_of, size_of};
-use std::path::Path;
+use std::sync::Arc;
 
-use drivespace::model::params::ParamPath;
 use drivespace::model::{Coeffs, Config, V100_M_S};
 use drivespace::scan::Scan;
 use drivespace::sim::gpu::{GpuContext, SHADER};
@@ -15,6 +14,9 @@ use drivespace::sim::params::{GpuParams, GpuSettings, GpuState};
 use drivespace::sim::select::Backend;
 use drivespace::sim::{EventMode, StopRule};
 use wgpu::naga;
+
+mod common;
+use common::{FRONT_TRACTION, gpu, grid, load, mini_with_table, repo, tmp};
 
 fn module() -> naga::Module {
     naga::front::wgsl::parse_str(SHADER).unwrap_or_else(|e| panic!("scan.wgsl: {}", e.emit_to_string(SHADER)))
@@ -77,72 +79,22 @@ fn struct_layouts_match_wgsl() {
             dist_targets_m
         ]
     );
-    check_layout!(
-        m,
-        "Params",
-        GpuParams,
-        [
-            speed_factor,
-            max_torque_nm,
-            power_w,
-            power_w2,
-            max_speed_rad_s,
-            friction_force_n,
-            resist0_n,
-            resist1_n_s_m,
-            drag_kg_m,
-            wind_speed_m_s,
-            inv_mass_1_kg,
-            v_cap_m_s,
-            traction_a_n,
-            traction_b,
-            table_scale,
-            curve_kind
-        ]
-    );
+    // Params is generated from the one coefficient list: compare every generated field
+    // with the WGSL struct, so a coefficient added to the list fails here until the shader
+    // declares it.
+    let (members, span) = wgsl_layout(&m, "Params");
+    assert_eq!(span as usize, size_of::<GpuParams>(), "size of Params vs GpuParams");
+    let wgsl: Vec<(String, usize)> =
+        members.iter().filter(|(n, _)| !n.starts_with('_')).map(|(n, o)| (n.clone(), *o as usize)).collect();
+    let rust: Vec<(String, usize)> = GpuParams::layout().into_iter().map(|(n, o)| (n.to_string(), o)).collect();
+    assert_eq!(wgsl, rust, "Params members (name, offset) vs GpuParams");
+    assert_eq!(&rust[..Coeffs::NAMES.len()].iter().map(|r| r.0.as_str()).collect::<Vec<_>>()[..], Coeffs::NAMES);
     check_layout!(
         m,
         "State",
         GpuState,
         [v_m_s, s_m, s_comp_m, v_peak_m_s, steps, pending, v_comp_m_s, ev_k, ev_x0, ev_x1, dv0, dv1]
     );
-}
-
-/// The adapter, or `None` after printing the skip notice; panics when a GPU is required.
-fn gpu() -> Option<GpuContext> {
-    let required = std::env::var("DRIVESPACE_REQUIRE_GPU").is_ok_and(|v| v == "1");
-    match GpuContext::open(None) {
-        Ok(Some(g)) => Some(g),
-        Ok(None) if required => panic!("DRIVESPACE_REQUIRE_GPU=1 but no GPU adapter was found"),
-        Err(e) if required => panic!("DRIVESPACE_REQUIRE_GPU=1 but the GPU adapter failed: {e}"),
-        // Written to the stderr handle itself, past the test harness's capture, so the skip
-        // shows in a normal `cargo test` run.
-        Ok(None) => {
-            let _ = std::io::Write::write_all(&mut std::io::stderr(), b"SKIP: no GPU adapter\n");
-            None
-        }
-        Err(e) => {
-            let _ =
-                std::io::Write::write_all(&mut std::io::stderr(), format!("SKIP: no GPU adapter ({e})\n").as_bytes());
-            None
-        }
-    }
-}
-
-mod common;
-use common::{FRONT_TRACTION, load};
-
-fn grid(scan: &Scan, i: (f64, f64, usize), m: (f64, f64, usize)) -> Vec<Config> {
-    let mut out = Vec::new();
-    for a in 0..m.2 {
-        for b in 0..i.2 {
-            let mut d = scan.nominal.clone();
-            d.set(ParamPath::GearRatio, i.0 + (i.1 - i.0) * b as f64 / (i.2 - 1) as f64);
-            d.set(ParamPath::MaxTorque, m.0 + (m.1 - m.0) * a as f64 / (m.2 - 1) as f64);
-            out.push(d.resolve().unwrap());
-        }
-    }
-    out
 }
 
 /// Parity of the f32 kernel with the f64 lockstep over `configs`.
@@ -152,11 +104,11 @@ fn grid(scan: &Scan, i: (f64, f64, usize), m: (f64, f64, usize)) -> Vec<Config> 
 /// acceleration left, so an f32 rounding of the speed moves the time a lot — the time is
 /// bounded instead by 0.01 m/s / a(target) (+ 2 ms), and a flag may differ only where the
 /// target lies within 0.01 m/s of the top speed reached (or 0.5 m of the end distance).
-fn parity(tag: &str, g: &GpuContext, scan: &Scan, configs: &[Config], stop: StopRule) {
+fn parity(tag: &str, g: &Arc<GpuContext>, scan: &Scan, configs: &[Config], stop: StopRule) {
     let coeffs: Vec<Coeffs> = configs.iter().map(Coeffs::new).collect();
     let s = &scan.settings;
     let want = Backend::Cpu.run(configs, &coeffs, s, stop, &|_| {}).expect("CPU run");
-    let backend = Backend::Gpu(Box::new(clone_ctx(g)));
+    let backend = Backend::Gpu(g.clone());
     let got = backend.run(configs, &coeffs, s, stop, &|_| {}).expect("GPU run");
     let (mut plain, mut conditioned, mut quantised, mut flag_edge, mut unreached) = (0, 0, 0, 0, 0);
     let (mut worst_t, mut worst_v): (f64, f64) = (0.0, 0.0);
@@ -237,11 +189,6 @@ fn parity(tag: &str, g: &GpuContext, scan: &Scan, configs: &[Config], stop: Stop
     assert!(quantised * 100 <= configs.len(), "{tag}: too many one-step sample differences ({quantised})");
 }
 
-/// A second handle on the same adapter for a Backend (contexts own their device).
-fn clone_ctx(g: &GpuContext) -> GpuContext {
-    GpuContext::open(Some(&g.info.name)).unwrap().expect("adapter still there")
-}
-
 #[test]
 fn parity_tesla_every_zone_and_speed_limit() {
     let Some(g) = gpu() else { return };
@@ -277,17 +224,10 @@ fn parity_options_traction_wind_grade() {
 #[test]
 fn parity_table_curve() {
     let Some(g) = gpu() else { return };
-    let dir = std::env::temp_dir().join(format!("drivespace-gpu-table-{}", std::process::id()));
-    std::fs::create_dir_all(&dir).unwrap();
-    let text =
-        std::fs::read_to_string(Path::new(env!("CARGO_MANIFEST_DIR")).join("scans/mini-cooper-se.toml")).unwrap();
+    let dir = tmp("gpu-table");
     // A measured-looking curve: torque sags a little before the corner, falls after it.
-    let text = text.replace(
-        "kind = \"pmsm\"\nmax_torque_nm = 370.0\nmax_speed_rad_s = 1200.0\nzone_ratio = 3.0",
-        "kind = \"table\"\nmax_torque_nm = 370.0\npoints = [[0, 300], [200, 298], [400, 290], [600, 200], [900, 130], [1200, 95]]",
-    );
-    std::fs::write(dir.join("t.toml"), text).unwrap();
-    let scan = Scan::load(&dir.join("t.toml"), &[]).unwrap();
+    let path = mini_with_table(&dir, "[[0, 300], [200, 298], [400, 290], [600, 200], [900, 130], [1200, 95]]");
+    let scan = Scan::load(&path, &[]).unwrap();
     let configs = grid(&scan, (3.0, 20.0, 35), (150.0, 800.0, 11));
     parity("mini table", &g, &scan, &configs, StopRule::RunToEnd);
     std::fs::remove_dir_all(&dir).ok();
@@ -301,14 +241,14 @@ fn scan_matches_on_both_backends() {
     let sets = vec![
         "scan.axes=[{path=\"vehicle.gear_ratio\", min=4.0, max=16.0, points=40}, {path=\"motor.max_torque_nm\", min=150.0, max=700.0, points=36}]".to_string(),
     ];
-    let scan = Scan::load(&Path::new(env!("CARGO_MANIFEST_DIR")).join("scans/mini-cooper-se.toml"), &sets).unwrap();
-    let dir = std::env::temp_dir().join(format!("drivespace-gpu-scan-{}", std::process::id()));
+    let scan = Scan::load(&repo("scans/mini-cooper-se.toml"), &sets).unwrap();
+    let dir = tmp("gpu-scan");
     let run = |b: &Backend, tag: &str| {
         let out = dir.join(tag);
-        let s = drivespace::report::run_scan(&scan, b, None, &out, false, std::time::Instant::now()).unwrap();
-        (s, std::fs::read_to_string(out.join("grid.csv")).unwrap())
+        let s = drivespace::scan::pipeline::run_scan(&scan, b, None, &out, false, std::time::Instant::now()).unwrap();
+        (serde_json::to_value(&s).unwrap(), std::fs::read_to_string(out.join("grid.csv")).unwrap())
     };
-    let (sg, cg) = run(&Backend::Gpu(Box::new(g)), "gpu");
+    let (sg, cg) = run(&Backend::Gpu(g), "gpu");
     let (sc, cc) = run(&Backend::Cpu, "cpu");
     assert_eq!(sg["backend"], "gpu");
     let (lg, lc): (Vec<&str>, Vec<&str>) = (cg.lines().collect(), cc.lines().collect());
@@ -337,23 +277,22 @@ fn scan_matches_on_both_backends() {
     std::fs::remove_dir_all(&dir).ok();
 }
 
-/// A device lost in the middle of a scan (destroyed for real after the first segment, via a
-/// test seam): exit 1, an error naming the adapter and the loss, and no outputs written.
+/// A device lost in the middle of a scan (destroyed for real after the first segment, by a
+/// context built with the test-only constructor): an error that is not an input error (the
+/// CLI's exit 1), names the adapter and the loss, and no outputs written.
 #[test]
 fn device_lost_mid_scan_is_an_error_and_writes_nothing() {
-    let Some(g) = gpu() else { return };
-    let out = std::env::temp_dir().join(format!("drivespace-gpu-lost-{}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&out);
-    let o = std::process::Command::new(env!("CARGO_BIN_EXE_drivespace"))
-        .current_dir(env!("CARGO_MANIFEST_DIR"))
-        .env("DRIVESPACE_TEST_LOSE_DEVICE", "1")
-        .args(["scan", "scans/mini-cooper-se.toml", "--backend", "gpu", "--out", out.to_str().unwrap()])
-        .output()
-        .unwrap();
-    let err = String::from_utf8_lossy(&o.stderr);
-    assert_eq!(o.status.code(), Some(1), "{err}");
-    assert!(err.contains("device lost") && err.contains(&g.info.name), "{err}");
-    assert!(!err.contains("panicked"), "{err}");
+    let Some(_) = gpu() else { return };
+    let ctx = GpuContext::open(None).unwrap().expect("adapter").losing_device_after_first_segment();
+    let name = ctx.info.name.clone();
+    let backend = Backend::Gpu(Arc::new(ctx));
+    let scan = load("scans/mini-cooper-se.toml", &[]);
+    let out = tmp("gpu-lost");
+    let err = drivespace::scan::pipeline::run_scan(&scan, &backend, None, &out, false, std::time::Instant::now())
+        .expect_err("a lost device is an error");
+    let msg = err.to_string();
+    assert!(!err.is_input(), "{msg}");
+    assert!(msg.contains("device lost") && msg.contains(&name), "{msg}");
     for f in ["grid.csv", "summary.json", "report.md"] {
         assert!(!out.join(f).exists(), "{f} written after a lost device");
     }

@@ -7,6 +7,8 @@ use drivespace::model::dynamics::Coeffs;
 use drivespace::model::params::ParamPath;
 use drivespace::model::{Config, DriveAxle, TractionParams, steady_top_speed};
 use drivespace::scan::Scan;
+
+mod common;
 use drivespace::sim::{SimSettings, StopRule, simulate, simulate_trace};
 
 fn mini() -> Scan {
@@ -169,16 +171,8 @@ fn table_curve_matches_equivalent_pmsm() {
             format!("[{w}, {}]", cfg.curve.torque_nm(w) * 2.0)
         })
         .collect();
-    let dir = std::env::temp_dir().join(format!("drivespace-table-{}", std::process::id()));
-    std::fs::create_dir_all(&dir).unwrap();
-    let text =
-        std::fs::read_to_string(Path::new(env!("CARGO_MANIFEST_DIR")).join("scans/mini-cooper-se.toml")).unwrap();
-    let text = text.replace(
-        "kind = \"pmsm\"\nmax_torque_nm = 370.0\nmax_speed_rad_s = 1200.0\nzone_ratio = 3.0",
-        &format!("kind = \"table\"\nmax_torque_nm = 370.0\npoints = [{}]", pts.join(", ")),
-    );
-    let path = dir.join("table.toml");
-    std::fs::write(&path, text).unwrap();
+    let dir = common::tmp("table");
+    let path = common::mini_with_table(&dir, &format!("[{}]", pts.join(", ")));
     let t = Scan::load(&path, &[]).unwrap();
     let tcfg = t.nominal.resolve().unwrap();
     let st = SimSettings::paper(30.0);

@@ -113,9 +113,8 @@ fn all_reference_cases_match_to_1e9() {
     assert_eq!(checked, 18);
 }
 
-fn repo(p: &str) -> std::path::PathBuf {
-    Path::new(env!("CARGO_MANIFEST_DIR")).join(p)
-}
+mod common;
+use common::repo;
 
 /// SPEC §7, Tesla at the catalog ratio: 0–60 mph, 0–100 km/h, quarter mile, top speed.
 #[test]
@@ -138,7 +137,7 @@ fn optimum(file: &str, objective: &str, sets: &[&str]) -> drivespace::scan::Opti
     let scan = Scan::load(&repo(file), &sets).unwrap();
     let k = scan.objective_index(objective).unwrap();
     let start: Vec<f64> = scan.design_vars.iter().map(|d| d.start).collect();
-    scan.optimize(k, &start)
+    drivespace::scan::refine::optimize(&scan, k, &start)
 }
 
 /// SPEC §7, Tesla optima from i = 9.73.

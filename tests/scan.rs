@@ -2,32 +2,28 @@
 //! images; plus the plotting primitives on synthetic data.
 
 use std::path::PathBuf;
-use std::process::Command;
 use std::time::Instant;
 
+use drivespace::io::write_atomic;
 use drivespace::plot::canvas::{NOT_REACHED, WHITE, viridis};
 use drivespace::plot::heatmap::{self, AxisMap, HeatmapSpec, contour_segments};
 use drivespace::scan::Scan;
-use drivespace::scan::output::write_atomic;
 use drivespace::sim::select::Backend;
 use serde_json::Value;
 
-fn tmp(tag: &str) -> PathBuf {
-    let d = std::env::temp_dir().join(format!("drivespace-scan-{tag}-{}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&d);
-    std::fs::create_dir_all(&d).unwrap();
-    d
-}
-
 mod common;
-use common::repo;
+use common::{bin, repo};
+
+fn tmp(tag: &str) -> PathBuf {
+    common::tmp(&format!("scan-{tag}"))
+}
 
 fn run_scan(file: &str, sets: &[&str], tag: &str) -> (PathBuf, Value) {
     let sets: Vec<String> = sets.iter().map(|s| s.to_string()).collect();
     let scan = Scan::load(&repo(file), &sets).unwrap();
     let out = tmp(tag);
-    let s = drivespace::report::run_scan(&scan, &Backend::Cpu, None, &out, false, Instant::now()).unwrap();
-    (out, Value::Object(s))
+    let s = drivespace::scan::pipeline::run_scan(&scan, &Backend::Cpu, None, &out, false, Instant::now()).unwrap();
+    (out, serde_json::to_value(&s).unwrap())
 }
 
 fn spec(values: Vec<Option<f64>>, nx: usize, ny: usize, log: bool) -> HeatmapSpec {
@@ -226,12 +222,6 @@ fn atomic_write_replaces_whole_files_and_leaves_no_temporaries() {
     assert_eq!(std::fs::read(&p).unwrap(), b"new contents");
     assert_eq!(std::fs::read_dir(&d).unwrap().count(), 1);
     std::fs::remove_dir_all(&d).ok();
-}
-
-fn bin() -> Command {
-    let mut c = Command::new(env!("CARGO_BIN_EXE_drivespace"));
-    c.current_dir(env!("CARGO_MANIFEST_DIR"));
-    c
 }
 
 const SMALL: &str = "scan.axes=[{path=\"vehicle.gear_ratio\", min=4.0, max=16.0, points=24}, {path=\"motor.max_torque_nm\", min=150.0, max=700.0, points=20}]";

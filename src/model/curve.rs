@@ -48,6 +48,23 @@ pub fn zone_torque(max_torque_nm: f64, p_w: f64, p_w2: f64, w: f64) -> f64 {
     super::fmin(super::fmin(max_torque_nm, p_w * inv_w), p_w2 * inv_w * inv_w)
 }
 
+/// A torque table that cannot be used; the caller adds the file and key.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum TableError {
+    #[error("a torque table needs at least 2 points, got {0}")]
+    TooFewPoints(usize),
+    #[error("point {point}: speed {speed_rad_s} rad/s must be finite and >= 0")]
+    Speed { point: usize, speed_rad_s: f64 },
+    #[error("point {point}: torque {torque_nm} Nm must be finite and >= 0")]
+    Torque { point: usize, torque_nm: f64 },
+    #[error("point {point}: speeds must increase strictly ({previous_rad_s} then {speed_rad_s} rad/s)")]
+    NotIncreasing { point: usize, previous_rad_s: f64, speed_rad_s: f64 },
+    /// A CSV line that is not two numbers (its content is not echoed: the file may be any
+    /// readable file).
+    #[error("line {line}: expected two numbers `w_rad_s,torque_nm`")]
+    CsvLine { line: usize },
+}
+
 /// A measured curve: points `(w [rad/s], M [Nm])`, linear between points, zero above the last
 /// point, constant at the first point's torque below it.
 #[derive(Debug, Clone, PartialEq)]
@@ -59,19 +76,19 @@ pub struct TorqueTable {
 impl TorqueTable {
     /// Build and check a table: at least two points, speeds strictly increasing from ≥ 0,
     /// torques finite and ≥ 0. The message names the offending point.
-    pub fn new(points: &[(f64, f64)]) -> Result<Self, String> {
+    pub fn new(points: &[(f64, f64)]) -> Result<Self, TableError> {
         if points.len() < 2 {
-            return Err(format!("a torque table needs at least 2 points, got {}", points.len()));
+            return Err(TableError::TooFewPoints(points.len()));
         }
         for (k, &(w, m)) in points.iter().enumerate() {
             if !w.is_finite() || w < 0.0 {
-                return Err(format!("point {k}: speed {w} rad/s must be finite and >= 0"));
+                return Err(TableError::Speed { point: k, speed_rad_s: w });
             }
             if !m.is_finite() || m < 0.0 {
-                return Err(format!("point {k}: torque {m} Nm must be finite and >= 0"));
+                return Err(TableError::Torque { point: k, torque_nm: m });
             }
             if k > 0 && w <= points[k - 1].0 {
-                return Err(format!("point {k}: speeds must increase strictly ({} then {w} rad/s)", points[k - 1].0));
+                return Err(TableError::NotIncreasing { point: k, previous_rad_s: points[k - 1].0, speed_rad_s: w });
             }
         }
         Ok(Self {

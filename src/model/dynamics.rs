@@ -11,35 +11,64 @@ use super::{Config, Curve, DriveAxle};
 /// A traction limit that never binds (used when the option is off).
 pub const NO_TRACTION_LIMIT_N: f64 = 1e30;
 
-/// Per-configuration constants of the body-frame dynamics, SI.
-#[derive(Debug, Clone, Copy, PartialEq)]
-pub struct Coeffs {
-    /// `k = 2 i / d_w` [rad/m].
-    pub speed_factor: f64,
-    pub max_torque_nm: f64,
-    /// Constant power of zone 2, `P = M_max w_1` [W] (analytic curves).
-    pub power_w: f64,
-    /// `P · w_2` [W·rad/s] (analytic curves).
-    pub power_w2: f64,
-    pub max_speed_rad_s: f64,
-    /// Friction torque seen as a force on the body, `M_mu · k` [N].
-    pub friction_force_n: f64,
-    /// Speed-independent resistance `f0 m2 g + m2 g sin(alpha)` [N].
-    pub resist0_n: f64,
-    /// Rolling resistance per m/s, `f0 m2 g · 3.6/161` [N·s/m].
-    pub resist1_n_s_m: f64,
-    /// `½ rho Cd A` [kg/m].
-    pub drag_kg_m: f64,
-    pub wind_speed_m_s: f64,
-    /// `1/m` [1/kg].
-    pub inv_mass_1_kg: f64,
-    /// Speed cap `w_max / k` [m/s].
-    pub v_cap_m_s: f64,
-    /// Traction limit `F ≤ a − b·R` as a function of the resistance `R` (SPEC §8, with the
-    /// load transfer solved in closed form); `a` = [`NO_TRACTION_LIMIT_N`], `b` = 0 when off.
-    pub traction_a_n: f64,
-    pub traction_b: f64,
+/// The per-configuration coefficients of the body-frame dynamics, listed once, in the order
+/// the WGSL `Params` struct holds them. `for_each_coeff!(m)` expands to
+/// `m! { /// doc  name, ... }`: [`Coeffs`] here, the CPU lockstep's structure-of-arrays
+/// (`sim::cpu`) and the GPU's `GpuParams` (`sim::params`) are all generated from it, so a
+/// coefficient added here is a compile error until the places that construct a `Coeffs` set
+/// it, and a layout-test failure until `shaders/scan.wgsl` declares it (tests/gpu.rs).
+macro_rules! for_each_coeff {
+    ($m:ident) => {
+        $m! {
+            /// `k = 2 i / d_w` [rad/m].
+            speed_factor,
+            /// Peak torque `M_max` [Nm] (analytic curves).
+            max_torque_nm,
+            /// Constant power of zone 2, `P = M_max w_1` [W] (analytic curves).
+            power_w,
+            /// `P · w_2` [W·rad/s] (analytic curves).
+            power_w2,
+            /// `w_max` [rad/s].
+            max_speed_rad_s,
+            /// Friction torque seen as a force on the body, `M_mu · k` [N].
+            friction_force_n,
+            /// Speed-independent resistance `f0 m2 g + m2 g sin(alpha)` [N].
+            resist0_n,
+            /// Rolling resistance per m/s, `f0 m2 g · 3.6/161` [N·s/m].
+            resist1_n_s_m,
+            /// `½ rho Cd A` [kg/m].
+            drag_kg_m,
+            /// Wind along the direction of travel (tailwind > 0) [m/s].
+            wind_speed_m_s,
+            /// `1/m` [1/kg].
+            inv_mass_1_kg,
+            /// Speed cap `w_max / k` [m/s].
+            v_cap_m_s,
+            /// Traction limit `F ≤ a − b·R` as a function of the resistance `R` (the load
+            /// transfer solved in closed form); `a` = [`NO_TRACTION_LIMIT_N`] when off.
+            traction_a_n,
+            /// `b` of the traction limit; 0 when off.
+            traction_b,
+        }
+    };
 }
+pub(crate) use for_each_coeff;
+
+macro_rules! define_coeffs {
+    ($($(#[$doc:meta])* $name:ident),* $(,)?) => {
+        /// Per-configuration constants of the body-frame dynamics, SI (see [`for_each_coeff`]).
+        #[derive(Debug, Clone, Copy, PartialEq)]
+        pub struct Coeffs {
+            $($(#[$doc])* pub $name: f64,)*
+        }
+
+        impl Coeffs {
+            /// The coefficient names, in declaration order.
+            pub const NAMES: &'static [&'static str] = &[$(stringify!($name)),*];
+        }
+    };
+}
+for_each_coeff!(define_coeffs);
 
 impl Coeffs {
     pub fn new(cfg: &Config) -> Self {
@@ -155,8 +184,16 @@ pub fn accel_zones_with<const WIND: bool, const TRACTION: bool>(c: &Coeffs, v: f
 }
 
 impl Coeffs {
-    /// Whether the wind and traction terms vanish (see [`accel_zones_with`]).
+    /// Whether the wind and traction terms vanish (see [`accel_zones_with`]). The one place
+    /// that decides it: the CPU lockstep (per block) and the GPU kernel (per run, through
+    /// [`all_simple`]) both ask here.
     pub fn is_simple(&self) -> bool {
         self.wind_speed_m_s == 0.0 && self.traction_b == 0.0 && self.traction_a_n == NO_TRACTION_LIMIT_N
     }
+}
+
+/// Whether every configuration of a batch may take the body without wind and tyre-limit
+/// terms (bit-identical where [`Coeffs::is_simple`] holds).
+pub fn all_simple(coeffs: &[Coeffs]) -> bool {
+    coeffs.iter().all(Coeffs::is_simple)
 }

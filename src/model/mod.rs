@@ -9,7 +9,7 @@ pub mod curve;
 pub mod dynamics;
 pub mod params;
 
-pub use curve::{Curve, TorqueTable, ZoneCurve};
+pub use curve::{Curve, TableError, TorqueTable, ZoneCurve};
 pub use dynamics::Coeffs;
 pub use params::{Couplings, Design, DriveAxle, MotorKind, MotorParams, TractionParams, VehicleParams};
 

@@ -9,6 +9,7 @@ use std::sync::Arc;
 
 use serde::{Deserialize, Serialize};
 
+use super::curve::TableError;
 use super::{Config, Curve, TorqueTable, Traction, ZoneCurve};
 
 /// A value that failed validation: which key, which value, why.
@@ -537,7 +538,7 @@ impl Design {
 
 /// Read a torque table from CSV text: `w_rad_s,torque_nm` per line; blank lines, `#`
 /// comments and one header line are skipped. Errors name the line.
-pub fn parse_table_csv(text: &str) -> Result<TorqueTable, String> {
+pub fn parse_table_csv(text: &str) -> Result<TorqueTable, TableError> {
     let mut pts = Vec::new();
     for (n, line) in text.lines().enumerate() {
         let line = line.trim();
@@ -549,7 +550,7 @@ pub fn parse_table_csv(text: &str) -> Result<TorqueTable, String> {
         match (a.parse::<f64>(), b.parse::<f64>()) {
             (Ok(w), Ok(m)) => pts.push((w, m)),
             _ if pts.is_empty() && n == 0 => continue, // header
-            _ => return Err(format!("line {}: expected `w_rad_s,torque_nm`, got `{line}`", n + 1)),
+            _ => return Err(TableError::CsvLine { line: n + 1 }),
         }
     }
     TorqueTable::new(&pts)

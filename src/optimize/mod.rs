@@ -4,4 +4,4 @@
 pub mod multistart;
 pub mod neldermead;
 
-pub use neldermead::{Action, NelderMead, NmResult, Simplex, Termination, bounded, clamp_into};
+pub use neldermead::{Action, NelderMead, NmResult, OptionError, Simplex, Termination, bounded, clamp_into};

@@ -5,14 +5,19 @@
 //! once. If fewer than `k` local minima exist, the best remaining cells at least `r` cells
 //! (Chebyshev distance, r = max(2, n/20)) from every seed fill the list.
 
+use crate::grid::GridShape;
+
 /// Up to `k` seed cells of `values` (grid of `shape`, cell `ix + nx * iy`); cells with
 /// `valid[c] == false` are never seeds.
 pub fn select_starts(values: &[f64], valid: &[bool], shape: &[usize], k: usize) -> Vec<usize> {
-    let nx = shape[0];
-    let ny = if shape.len() > 1 { shape[1] } else { 1 };
+    let grid = GridShape::new(shape);
+    let (nx, ny) = grid.nx_ny();
     let mut order: Vec<usize> = (0..values.len()).filter(|&c| valid[c] && values[c].is_finite()).collect();
     order.sort_by(|&a, &b| values[a].total_cmp(&values[b]).then(a.cmp(&b)));
-    let xy = |c: usize| ((c % nx) as i64, (c / nx) as i64);
+    let xy = |c: usize| {
+        let (x, y) = grid.xy(c);
+        (x as i64, y as i64)
+    };
     let is_local_min = |c: usize| {
         let (x, y) = xy(c);
         for dy in -1..=1i64 {
@@ -21,7 +26,7 @@ pub fn select_starts(values: &[f64], valid: &[bool], shape: &[usize], k: usize) 
                 if (dx, dy) == (0, 0) || u < 0 || v < 0 || u >= nx as i64 || v >= ny as i64 {
                     continue;
                 }
-                let o = (u + v * nx as i64) as usize;
+                let o = grid.cell(&[u as usize, v as usize]);
                 if valid[o] && (values[o] < values[c] || (values[o] == values[c] && o < c)) {
                     return false;
                 }

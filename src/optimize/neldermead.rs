@@ -76,40 +76,49 @@ pub struct NmResult {
     pub actions: Vec<Action>,
 }
 
+/// An optimiser option out of its range (the caller adds the file it came from).
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+#[error("{option} must be {expected}, got {value}")]
+pub struct OptionError {
+    pub option: &'static str,
+    pub expected: &'static str,
+    pub value: String,
+}
+
+fn positive_tolerance(option: &'static str, tol: f64) -> Result<f64, OptionError> {
+    if tol.is_finite() && tol > 0.0 {
+        Ok(tol)
+    } else {
+        Err(OptionError { option, expected: "a finite number > 0", value: tol.to_string() })
+    }
+}
+
+fn at_least_one(option: &'static str, n: usize) -> Result<usize, OptionError> {
+    if n >= 1 { Ok(n) } else { Err(OptionError { option, expected: ">= 1", value: n.to_string() }) }
+}
+
 impl NelderMead {
     pub fn new() -> Self {
         NelderMead { tol_x: 1e-4, tol_fun: 1e-4, max_iter: None, max_evals: None }
     }
 
-    pub fn with_tol_x(mut self, tol: f64) -> Result<Self, String> {
-        if !(tol.is_finite() && tol > 0.0) {
-            return Err(format!("tol_x must be a finite number > 0, got {tol}"));
-        }
-        self.tol_x = tol;
+    pub fn with_tol_x(mut self, tol: f64) -> Result<Self, OptionError> {
+        self.tol_x = positive_tolerance("tol_x", tol)?;
         Ok(self)
     }
 
-    pub fn with_tol_fun(mut self, tol: f64) -> Result<Self, String> {
-        if !(tol.is_finite() && tol > 0.0) {
-            return Err(format!("tol_fun must be a finite number > 0, got {tol}"));
-        }
-        self.tol_fun = tol;
+    pub fn with_tol_fun(mut self, tol: f64) -> Result<Self, OptionError> {
+        self.tol_fun = positive_tolerance("tol_fun", tol)?;
         Ok(self)
     }
 
-    pub fn with_max_iter(mut self, n: usize) -> Result<Self, String> {
-        if n == 0 {
-            return Err("max_iter must be >= 1".into());
-        }
-        self.max_iter = Some(n);
+    pub fn with_max_iter(mut self, n: usize) -> Result<Self, OptionError> {
+        self.max_iter = Some(at_least_one("max_iter", n)?);
         Ok(self)
     }
 
-    pub fn with_max_evals(mut self, n: usize) -> Result<Self, String> {
-        if n == 0 {
-            return Err("max_evals must be >= 1".into());
-        }
-        self.max_evals = Some(n);
+    pub fn with_max_evals(mut self, n: usize) -> Result<Self, OptionError> {
+        self.max_evals = Some(at_least_one("max_evals", n)?);
         Ok(self)
     }
 

@@ -8,7 +8,7 @@ use font8x8::UnicodeFonts;
 use image::{ImageEncoder, Rgb, RgbImage};
 
 use crate::error::{Error, Result};
-use crate::scan::output::write_atomic;
+use crate::io::write_atomic;
 
 pub type Color = [u8; 3];
 pub const WHITE: Color = [255, 255, 255];

@@ -1,6 +1,6 @@
-//! The scan file as written (serde, TOML): the raw stage of the two-stage configuration.
-//! [`load`] reads it, applies `--set PATH=VALUE` overrides on the TOML tree, and
-//! deserialises with unknown keys rejected. Validation into a [`super::Scan`] follows.
+//! Stage 1, parse: the scan file as written (serde, TOML). [`load`] reads it, applies
+//! `--set PATH=VALUE` overrides on the TOML tree, and deserialises with unknown keys
+//! rejected. Stage 2 ([`super::validate`]) checks it into a [`super::Scan`].
 
 use std::collections::BTreeMap;
 use std::path::Path;
@@ -157,12 +157,7 @@ pub struct OptimizerSection {
     pub max_evals: Option<usize>,
 }
 
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
-#[serde(rename_all = "lowercase")]
-pub enum Spacing {
-    Linear,
-    Log,
-}
+pub use crate::grid::Spacing;
 
 fn default_spacing() -> Spacing {
     Spacing::Linear

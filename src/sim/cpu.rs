@@ -14,7 +14,7 @@ use rayon::prelude::*;
 use super::params::{EVENT_SLOTS, RawRun};
 use super::reference::{clamp_speed, step_with};
 use super::{Integrator, MAX_DISTANCE_TARGETS, MAX_SPEED_TARGETS, Outcome, SimSettings, StopRule, simulate};
-use crate::model::dynamics::{accel_zones, accel_zones_with};
+use crate::model::dynamics::{accel_zones, accel_zones_with, all_simple, for_each_coeff};
 use crate::model::{Coeffs, Config, fmax};
 
 /// Configurations per block: eight AVX-512 vectors of f64, enough independent chains to hide
@@ -26,65 +26,29 @@ const EXIT_CHECK_STEPS: u32 = 16;
 /// Blocks per rayon task.
 const BLOCKS_PER_TASK: usize = 8;
 
-/// Structure-of-arrays copy of a block's coefficients.
-struct Soa {
-    speed_factor: [f64; LANES],
-    max_torque_nm: [f64; LANES],
-    power_w: [f64; LANES],
-    power_w2: [f64; LANES],
-    max_speed_rad_s: [f64; LANES],
-    friction_force_n: [f64; LANES],
-    resist0_n: [f64; LANES],
-    resist1_n_s_m: [f64; LANES],
-    drag_kg_m: [f64; LANES],
-    wind_speed_m_s: [f64; LANES],
-    inv_mass_1_kg: [f64; LANES],
-    v_cap_m_s: [f64; LANES],
-    traction_a_n: [f64; LANES],
-    traction_b: [f64; LANES],
-}
-
-impl Soa {
-    fn new(c: &[Coeffs]) -> Self {
-        let g = |f: fn(&Coeffs) -> f64| std::array::from_fn(|l| f(&c[l.min(c.len() - 1)]));
-        Soa {
-            speed_factor: g(|c| c.speed_factor),
-            max_torque_nm: g(|c| c.max_torque_nm),
-            power_w: g(|c| c.power_w),
-            power_w2: g(|c| c.power_w2),
-            max_speed_rad_s: g(|c| c.max_speed_rad_s),
-            friction_force_n: g(|c| c.friction_force_n),
-            resist0_n: g(|c| c.resist0_n),
-            resist1_n_s_m: g(|c| c.resist1_n_s_m),
-            drag_kg_m: g(|c| c.drag_kg_m),
-            wind_speed_m_s: g(|c| c.wind_speed_m_s),
-            inv_mass_1_kg: g(|c| c.inv_mass_1_kg),
-            v_cap_m_s: g(|c| c.v_cap_m_s),
-            traction_a_n: g(|c| c.traction_a_n),
-            traction_b: g(|c| c.traction_b),
+macro_rules! define_soa {
+    ($($(#[$doc:meta])* $name:ident),* $(,)?) => {
+        /// Structure-of-arrays copy of a block's coefficients (one array per coefficient of
+        /// [`for_each_coeff`]).
+        struct Soa {
+            $($name: [f64; LANES],)*
         }
-    }
 
-    #[inline(always)]
-    fn lane(&self, l: usize) -> Coeffs {
-        Coeffs {
-            speed_factor: self.speed_factor[l],
-            max_torque_nm: self.max_torque_nm[l],
-            power_w: self.power_w[l],
-            power_w2: self.power_w2[l],
-            max_speed_rad_s: self.max_speed_rad_s[l],
-            friction_force_n: self.friction_force_n[l],
-            resist0_n: self.resist0_n[l],
-            resist1_n_s_m: self.resist1_n_s_m[l],
-            drag_kg_m: self.drag_kg_m[l],
-            wind_speed_m_s: self.wind_speed_m_s[l],
-            inv_mass_1_kg: self.inv_mass_1_kg[l],
-            v_cap_m_s: self.v_cap_m_s[l],
-            traction_a_n: self.traction_a_n[l],
-            traction_b: self.traction_b[l],
+        impl Soa {
+            /// Lanes past the end of `c` repeat its last configuration.
+            fn new(c: &[Coeffs]) -> Self {
+                let last = c.len() - 1;
+                Soa { $($name: std::array::from_fn(|l| c[l.min(last)].$name),)* }
+            }
+
+            #[inline(always)]
+            fn lane(&self, l: usize) -> Coeffs {
+                Coeffs { $($name: self.$name[l],)* }
+            }
         }
-    }
+    };
 }
+for_each_coeff!(define_soa);
 
 /// Block-independent settings.
 #[derive(Clone, Copy)]
@@ -183,7 +147,7 @@ fn blocks_generic(coeffs: &[Coeffs], b: &BlockSettings, rk4: bool, ns: usize, nd
             for chunk in coeffs.chunks(LANES) {
                 let soa = Soa::new(chunk);
                 // No wind and no tyre limit in any lane: the leaner, bit-identical body.
-                let r = if chunk.iter().all(Coeffs::is_simple) {
+                let r = if all_simple(chunk) {
                     block::<$rk, $ns, $nd, true>(&soa, b)
                 } else {
                     block::<$rk, $ns, $nd, false>(&soa, b)
@@ -275,15 +239,15 @@ pub fn run_lockstep(
         .copy_from_slice(&s.distance_targets_m[..s.distance_targets_m.len().min(nd)]);
     let b = BlockSettings { dt: s.dt_s, n_steps: s.n_steps(), stop_early: stop == StopRule::AllEvents, speed, dist };
     let rk4 = s.integrator == Integrator::Rk4;
-    let raws: Vec<Vec<RawRun>> = coeffs
+    // Each task finishes its own crossing records (event times in f64), in parallel.
+    coeffs
         .par_chunks(LANES * BLOCKS_PER_TASK)
-        .map(|chunk| {
+        .flat_map_iter(|chunk| {
             let r = run_blocks(chunk, &b, rk4, ns, nd);
             progress(chunk.len() as u64);
-            r
+            r.into_iter().map(|r| r.finish(s))
         })
-        .collect();
-    raws.into_iter().flatten().map(|r| r.finish(s)).collect()
+        .collect()
 }
 
 /// Per-configuration scalar reference over all configurations (any curve), parallel: the

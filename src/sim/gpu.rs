@@ -1,7 +1,8 @@
 //! The WGSL lockstep kernel on a wgpu adapter (headless, no window system).
 //!
-//! [`adapters`] lists what wgpu finds; [`GpuContext::open`] picks one and builds the device,
-//! pipeline and bind-group layout once; [`GpuContext::run`] integrates a batch of
+//! [`adapters`] lists what wgpu finds; [`GpuContext::open`] picks one and opens a device on
+//! it, or [`GpuContext::on_device`] takes a device and queue the caller already has (as
+//! wgpu's examples hand theirs in); either builds the pipeline and bind-group layout once; [`GpuContext::run`] integrates a batch of
 //! configurations in chunks that respect the adapter's limits, and in segments of steps with
 //! the state kept on the device between dispatches — so progress can be reported, cells that
 //! reached every event stop early, and no single dispatch runs long enough to trip a driver
@@ -84,6 +85,28 @@ pub fn adapters() -> Vec<AdapterSummary> {
     a.iter().map(|x| summary(&x.get_info())).collect()
 }
 
+/// The best adapter whose name contains `filter` (case-insensitive), hardware GPUs before
+/// software ones; `None` where no adapter exists or matches.
+pub fn find_adapter(filter: Option<&str>) -> Option<wgpu::Adapter> {
+    let mut list = pollster::block_on(instance().enumerate_adapters(wgpu::Backends::PRIMARY));
+    list.sort_by_key(|x| rank(x.get_info().device_type));
+    let want = filter.map(str::to_lowercase);
+    list.into_iter().find(|a| want.as_ref().is_none_or(|w| a.get_info().name.to_lowercase().contains(w)))
+}
+
+/// The device the kernel needs on `adapter`: no features, the adapter's own limits (the
+/// chunk size follows them).
+pub fn device_descriptor(adapter: &wgpu::Adapter) -> wgpu::DeviceDescriptor<'static> {
+    wgpu::DeviceDescriptor {
+        label: Some("drivespace"),
+        required_features: wgpu::Features::empty(),
+        required_limits: adapter.limits(),
+        experimental_features: wgpu::ExperimentalFeatures::disabled(),
+        memory_hints: wgpu::MemoryHints::Performance,
+        trace: wgpu::Trace::Off,
+    }
+}
+
 /// The override constants of one pipeline specialisation (see `shaders/scan.wgsl`).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
 struct Spec {
@@ -145,34 +168,39 @@ pub struct GpuContext {
     /// Measured configuration-steps per second of the last segment, to size the first
     /// segment of the next run.
     rate: Mutex<Option<f64>>,
+    /// `DRIVESPACE_GPU_TRACE` set when the context was built: print per-chunk and
+    /// per-segment timings on stderr.
+    trace: bool,
+    /// Test seam: destroy the device after the first segment of a run (only
+    /// [`GpuContext::losing_device_after_first_segment`] sets it; no normal run can).
+    lose_device: bool,
 }
 
 impl GpuContext {
     /// Open the best adapter whose name contains `filter` (case-insensitive), hardware GPUs
     /// before software ones. `None` where no adapter exists or matches.
     pub fn open(filter: Option<&str>) -> Result<Option<GpuContext>> {
-        let inst = instance();
-        let mut list = pollster::block_on(inst.enumerate_adapters(wgpu::Backends::PRIMARY));
-        list.sort_by_key(|x| rank(x.get_info().device_type));
-        let want = filter.map(str::to_lowercase);
-        let adapter =
-            list.into_iter().find(|a| want.as_ref().is_none_or(|w| a.get_info().name.to_lowercase().contains(w)));
-        let Some(adapter) = adapter else { return Ok(None) };
-        Self::with_adapter(adapter).map(Some)
+        match find_adapter(filter) {
+            Some(adapter) => Self::with_adapter(adapter).map(Some),
+            None => Ok(None),
+        }
     }
 
     fn with_adapter(adapter: wgpu::Adapter) -> Result<GpuContext> {
         let info = adapter.get_info();
-        let limits = adapter.limits();
-        let (device, queue) = pollster::block_on(adapter.request_device(&wgpu::DeviceDescriptor {
-            label: Some("drivespace"),
-            required_features: wgpu::Features::empty(),
-            required_limits: limits.clone(),
-            experimental_features: wgpu::ExperimentalFeatures::disabled(),
-            memory_hints: wgpu::MemoryHints::Performance,
-            trace: wgpu::Trace::Off,
-        }))
-        .map_err(|e| Error::Gpu(format!("{}: cannot open a device: {e}", info.name)))?;
+        let (device, queue) = pollster::block_on(adapter.request_device(&device_descriptor(&adapter)))
+            .map_err(|e| Error::Gpu(format!("{}: cannot open a device: {e}", info.name)))?;
+        Self::on_device(&info, device, queue)
+    }
+
+    /// Build the context on a device and queue the caller opened on the adapter described
+    /// by `info` (for instance with [`device_descriptor`]). The context installs the
+    /// device's uncaptured-error and device-lost handlers, so that failures come back as
+    /// errors of [`GpuContext::run`]; give it a device of its own, or one whose handlers
+    /// the caller does not need.
+    pub fn on_device(info: &wgpu::AdapterInfo, device: wgpu::Device, queue: wgpu::Queue) -> Result<GpuContext> {
+        let info = info.clone();
+        let limits = device.limits();
         let errors = Arc::new(Mutex::new(Vec::new()));
         {
             let errs = errors.clone();
@@ -251,7 +279,17 @@ impl GpuContext {
             max_chunk,
             errors,
             rate: Mutex::new(None),
+            trace: std::env::var_os("DRIVESPACE_GPU_TRACE").is_some(),
+            lose_device: false,
         })
+    }
+
+    /// Test seam: the same context, which destroys its device for real after the first
+    /// segment of a run, to exercise the device-lost path end to end (tests/gpu.rs).
+    #[doc(hidden)]
+    pub fn losing_device_after_first_segment(mut self) -> Self {
+        self.lose_device = true;
+        self
     }
 
     /// Configurations per chunk on this device.
@@ -306,11 +344,14 @@ impl GpuContext {
 
     /// Integrate `params` (one per configuration) and return their crossing records.
     /// `table` holds the points of a table curve shared by all configurations (empty for
-    /// analytic curves). `progress(n)` is told configuration-steps done.
+    /// analytic curves). `simple`: no configuration has wind or a tyre limit, as
+    /// [`crate::model::dynamics::all_simple`] decides it. `progress(n)` is told
+    /// configuration-steps done.
     pub fn run(
         &self,
         params: &[GpuParams],
         table: &[[f32; 2]],
+        simple: bool,
         s: &SimSettings,
         stop: StopRule,
         progress: &dyn Fn(u64),
@@ -353,11 +394,7 @@ impl GpuContext {
             n_speed: s.speed_targets_m_s.len().clamp(1, super::MAX_SPEED_TARGETS) as u32,
             n_dist: s.distance_targets_m.len().clamp(1, super::MAX_DISTANCE_TARGETS) as u32,
             stop_early: stop == StopRule::AllEvents,
-            simple: params.iter().all(|p| {
-                p.wind_speed_m_s == 0.0
-                    && p.traction_b == 0.0
-                    && p.traction_a_n == crate::model::dynamics::NO_TRACTION_LIMIT_N as f32
-            }),
+            simple,
         };
         let pipeline = {
             let mut cache = self.pipelines.lock().expect("pipeline cache");
@@ -366,7 +403,7 @@ impl GpuContext {
         self.check_errors()?;
         let mut out = Vec::with_capacity(params.len());
         let learned = *self.rate.lock().expect("rate");
-        let trace = std::env::var_os("DRIVESPACE_GPU_TRACE").is_some();
+        let trace = self.trace;
         let target_s = if self.is_software { SEGMENT_TARGET_SOFTWARE_S } else { SEGMENT_TARGET_S };
         let t_run = Instant::now();
         for part in params.chunks(chunk) {
@@ -412,12 +449,10 @@ impl GpuContext {
                 self.queue.submit([enc.finish()]);
                 let active = u32::from_le_bytes(self.read(&active_read, 4)?.try_into().expect("4 bytes"));
                 let took = t0.elapsed().as_secs_f64();
-                // Test seam: lose the device for real after the first segment, to exercise the
-                // device-lost path end to end (tests/gpu.rs).
-                if std::env::var_os("DRIVESPACE_TEST_LOSE_DEVICE").is_some() {
+                if self.lose_device {
                     self.device.destroy();
                 }
-                if std::env::var_os("DRIVESPACE_GPU_TRACE").is_some() {
+                if trace {
                     eprintln!("gpu segment: {n} cells x {count} steps in {took:.4} s ({active} unfinished)");
                 }
                 progress(n as u64 * count as u64);

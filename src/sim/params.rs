@@ -1,6 +1,6 @@
 //! Data shared with the WGSL kernel (`shaders/scan.wgsl`): `#[repr(C)]` bytemuck twins of
 //! its structs (checked against naga's layout in `tests/gpu.rs`), the packing of
-//! [`Coeffs`] into them, and [`RawRun`]: a crossing record (step index and the values either
+//! [`Coeffs`] into them (generated from the one coefficient list), and [`RawRun`]: a crossing record (step index and the values either
 //! side) that both the CPU lockstep and the GPU produce and [`RawRun::finish`] turns into
 //! event times in f64, with the same [`event_time`] the reference uses.
 
@@ -9,6 +9,7 @@ use bytemuck::{Pod, Zeroable};
 use super::reference::event_time;
 use super::{EventMode, Integrator, MAX_DISTANCE_TARGETS, MAX_SPEED_TARGETS, Outcome, SimSettings};
 use crate::model::Coeffs;
+use crate::model::dynamics::for_each_coeff;
 
 /// "Not reached" in a crossing record.
 pub const NONE: u32 = u32::MAX;
@@ -66,51 +67,44 @@ impl GpuSettings {
     }
 }
 
-/// WGSL `Params`: one configuration's constants in f32.
-#[repr(C)]
-#[derive(Debug, Clone, Copy, PartialEq, Pod, Zeroable)]
-pub struct GpuParams {
-    pub speed_factor: f32,
-    pub max_torque_nm: f32,
-    pub power_w: f32,
-    pub power_w2: f32,
-    pub max_speed_rad_s: f32,
-    pub friction_force_n: f32,
-    pub resist0_n: f32,
-    pub resist1_n_s_m: f32,
-    pub drag_kg_m: f32,
-    pub wind_speed_m_s: f32,
-    pub inv_mass_1_kg: f32,
-    pub v_cap_m_s: f32,
-    pub traction_a_n: f32,
-    pub traction_b: f32,
-    pub table_scale: f32,
-    pub curve_kind: u32,
-}
-
-impl GpuParams {
-    /// Pack; `table_scale` is `Some` for a table curve.
-    pub fn new(c: &Coeffs, table_scale: Option<f64>) -> Self {
-        GpuParams {
-            speed_factor: c.speed_factor as f32,
-            max_torque_nm: c.max_torque_nm as f32,
-            power_w: c.power_w as f32,
-            power_w2: c.power_w2 as f32,
-            max_speed_rad_s: c.max_speed_rad_s as f32,
-            friction_force_n: c.friction_force_n as f32,
-            resist0_n: c.resist0_n as f32,
-            resist1_n_s_m: c.resist1_n_s_m as f32,
-            drag_kg_m: c.drag_kg_m as f32,
-            wind_speed_m_s: c.wind_speed_m_s as f32,
-            inv_mass_1_kg: c.inv_mass_1_kg as f32,
-            v_cap_m_s: c.v_cap_m_s as f32,
-            traction_a_n: c.traction_a_n as f32,
-            traction_b: c.traction_b as f32,
-            table_scale: table_scale.unwrap_or(1.0) as f32,
-            curve_kind: table_scale.is_some() as u32,
+macro_rules! define_gpu_params {
+    ($($(#[$doc:meta])* $name:ident),* $(,)?) => {
+        /// WGSL `Params`: one configuration's constants in f32 — every coefficient of
+        /// [`for_each_coeff`] in its order, then the curve selector.
+        #[repr(C)]
+        #[derive(Debug, Clone, Copy, PartialEq, Pod, Zeroable)]
+        pub struct GpuParams {
+            $($(#[$doc])* pub $name: f32,)*
+            /// Scale of the shared torque table (1 for analytic curves).
+            pub table_scale: f32,
+            /// 0: analytic zones, 1: table.
+            pub curve_kind: u32,
         }
-    }
+
+        impl GpuParams {
+            /// Pack; `table_scale` is `Some` for a table curve.
+            pub fn new(c: &Coeffs, table_scale: Option<f64>) -> Self {
+                let Coeffs { $($name),* } = *c;
+                GpuParams {
+                    $($name: $name as f32,)*
+                    table_scale: table_scale.unwrap_or(1.0) as f32,
+                    curve_kind: table_scale.is_some() as u32,
+                }
+            }
+
+            /// `(field, byte offset)` of every field, in order (the layout test compares it
+            /// with naga's reading of the WGSL struct).
+            pub fn layout() -> Vec<(&'static str, usize)> {
+                vec![
+                    $((stringify!($name), std::mem::offset_of!(GpuParams, $name)),)*
+                    ("table_scale", std::mem::offset_of!(GpuParams, table_scale)),
+                    ("curve_kind", std::mem::offset_of!(GpuParams, curve_kind)),
+                ]
+            }
+        }
+    };
 }
+for_each_coeff!(define_gpu_params);
 
 /// WGSL `State`: one configuration's integration state and crossing record.
 #[repr(C)]

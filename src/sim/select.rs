@@ -1,5 +1,6 @@
-//! The one place a backend is chosen (`--backend auto|gpu|cpu`, `--adapter SUBSTRING`),
-//! and the uniform way to run a batch of configurations on it.
+//! The one place a backend is chosen (`--backend auto|gpu|cpu`, `--adapter SUBSTRING` on
+//! the command line), for a scan and for `bench` alike, and the uniform way to run a batch
+//! of configurations on it.
 //!
 //! `auto` takes a hardware GPU adapter when one exists. A software adapter (Mesa's
 //! lavapipe, a CPU rasteriser) is not taken by `auto`: it competes for the same cores as the
@@ -8,17 +9,18 @@
 
 use std::sync::Arc;
 
-use clap::ValueEnum;
+use rayon::prelude::*;
 
 use super::cpu;
 use super::gpu::{AdapterSummary, GpuContext};
 use super::params::GpuParams;
 use super::{Outcome, SimSettings, StopRule};
 use crate::error::{Error, Result};
+use crate::model::dynamics::all_simple;
 use crate::model::{Coeffs, Config, Curve, TorqueTable};
 
 /// What the user asked for.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum BackendChoice {
     /// A hardware GPU if there is one, else the CPU lockstep.
     Auto,
@@ -28,9 +30,21 @@ pub enum BackendChoice {
     Cpu,
 }
 
-/// A backend ready to run.
+/// What the backends are chosen for.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Purpose {
+    /// One backend to run a scan on: `auto` skips software adapters.
+    Scan,
+    /// Every backend the choice allows, to measure each: `auto` takes any adapter (a
+    /// software one too) and the CPU lockstep.
+    Bench,
+}
+
+/// A backend ready to run. The GPU context is shared (`Arc`), so one device serves every
+/// run that holds it.
+#[derive(Clone)]
 pub enum Backend {
-    Gpu(Box<GpuContext>),
+    Gpu(Arc<GpuContext>),
     Cpu,
 }
 
@@ -53,8 +67,16 @@ impl Backend {
     pub fn describe(&self) -> String {
         match self {
             Backend::Gpu(g) => format!("gpu: {} ({}, {}), f32", g.info.name, g.info.backend, g.info.device_type),
+            Backend::Cpu => format!("cpu: {}", self.kernel()),
+        }
+    }
+
+    /// What runs the integration, as `bench` reports it.
+    pub fn kernel(&self) -> String {
+        match self {
+            Backend::Gpu(g) => format!("WGSL f32 on {} ({}, {})", g.info.name, g.info.backend, g.info.device_type),
             Backend::Cpu => format!(
-                "cpu: lockstep f64, {} lanes/block, {}, {} threads",
+                "lockstep f64, {} lanes/block, {}, {} threads",
                 cpu::LANES,
                 cpu::simd_level(),
                 rayon::current_num_threads()
@@ -92,38 +114,66 @@ impl Backend {
                     .as_ref()
                     .map(|t| t.speeds_rad_s.iter().zip(&t.torques_nm).map(|(w, m)| [*w as f32, *m as f32]).collect())
                     .unwrap_or_default();
-                let raw = g.run(&params, &points, s, stop, progress)?;
-                Ok(raw.iter().map(|r| r.finish(s)).collect())
+                let raw = g.run(&params, &points, all_simple(coeffs), s, stop, progress)?;
+                Ok(raw.par_iter().map(|r| r.finish(s)).collect())
             }
         }
     }
 }
 
-/// Choose the backend. Returns it and, where the choice fell back, a one-line notice.
+fn no_adapter(adapter: Option<&str>) -> Error {
+    Error::NoAdapter(match adapter {
+        Some(a) => format!("--backend gpu: no GPU adapter matches --adapter {a:?} (see `drivespace devices`)"),
+        None => "--backend gpu: no GPU adapter found (no Vulkan/Metal/DX12 device; on Linux, Mesa's lavapipe from the package mesa-vulkan-drivers provides one); use --backend cpu or auto".into(),
+    })
+}
+
+const NO_ADAPTER_NOTICE: &str = "notice: no GPU adapter found; using the CPU lockstep (f64)";
+
+fn gpu(g: GpuContext) -> Backend {
+    Backend::Gpu(Arc::new(g))
+}
+
+/// Choose the backend of a scan. Returns it and, where the choice fell back, a one-line
+/// notice.
 pub fn select(choice: BackendChoice, adapter: Option<&str>) -> Result<(Backend, Option<String>)> {
-    match choice {
-        BackendChoice::Cpu => Ok((Backend::Cpu, None)),
-        BackendChoice::Gpu => match GpuContext::open(adapter)? {
-            Some(g) => Ok((Backend::Gpu(Box::new(g)), None)),
-            None => Err(Error::NoAdapter(match adapter {
-                Some(a) => format!(
-                    "--backend gpu: no GPU adapter matches --adapter {a:?} (see `drivespace devices`)"
-                ),
-                None => "--backend gpu: no GPU adapter found (no Vulkan/Metal/DX12 device; on Linux, Mesa's lavapipe from the package mesa-vulkan-drivers provides one); use --backend cpu or auto".into(),
-            })),
+    let (mut list, notice) = select_for(Purpose::Scan, choice, adapter)?;
+    Ok((list.remove(0), notice))
+}
+
+/// Choose the backends for `purpose` (never empty). `--adapter` implies a GPU; a missing
+/// adapter is an error under `gpu` (or with `--adapter`), a notice under `auto`.
+pub fn select_for(
+    purpose: Purpose,
+    choice: BackendChoice,
+    adapter: Option<&str>,
+) -> Result<(Vec<Backend>, Option<String>)> {
+    let choice = if adapter.is_some() && choice == BackendChoice::Auto && purpose == Purpose::Scan {
+        BackendChoice::Gpu
+    } else {
+        choice
+    };
+    match (choice, purpose) {
+        (BackendChoice::Cpu, _) => Ok((vec![Backend::Cpu], None)),
+        (BackendChoice::Gpu, _) => match GpuContext::open(adapter)? {
+            Some(g) => Ok((vec![gpu(g)], None)),
+            None => Err(no_adapter(adapter)),
         },
-        BackendChoice::Auto => {
-            if adapter.is_some() {
-                return select(BackendChoice::Gpu, adapter);
-            }
+        (BackendChoice::Auto, Purpose::Bench) => match GpuContext::open(adapter)? {
+            Some(g) => Ok((vec![gpu(g), Backend::Cpu], None)),
+            None if adapter.is_some() => Err(no_adapter(adapter)),
+            None => Ok((
+                vec![Backend::Cpu],
+                Some("notice: no GPU adapter found; benchmarking the CPU backends only".into()),
+            )),
+        },
+        (BackendChoice::Auto, Purpose::Scan) => {
             // Look before opening: a software adapter is not taken, so it need not be set up.
             match super::gpu::adapters().first() {
-                None => {
-                    return Ok((Backend::Cpu, Some("notice: no GPU adapter found; using the CPU lockstep (f64)".into())));
-                }
+                None => return Ok((vec![Backend::Cpu], Some(NO_ADAPTER_NOTICE.into()))),
                 Some(a) if a.is_software => {
                     return Ok((
-                        Backend::Cpu,
+                        vec![Backend::Cpu],
                         Some(format!(
                             "notice: only a software GPU adapter ({}) found; using the CPU lockstep, which is faster here (--backend gpu to use the adapter)",
                             a.name
@@ -133,9 +183,12 @@ pub fn select(choice: BackendChoice, adapter: Option<&str>) -> Result<(Backend, 
                 Some(_) => {}
             }
             match GpuContext::open(None) {
-                Ok(Some(g)) => Ok((Backend::Gpu(Box::new(g)), None)),
-                Ok(None) => Ok((Backend::Cpu, Some("notice: no GPU adapter found; using the CPU lockstep (f64)".into()))),
-                Err(e) => Ok((Backend::Cpu, Some(format!("notice: the GPU adapter failed ({e}); using the CPU lockstep")))),
+                Ok(Some(g)) => Ok((vec![gpu(g)], None)),
+                Ok(None) => Ok((vec![Backend::Cpu], Some(NO_ADAPTER_NOTICE.into()))),
+                Err(e) => Ok((
+                    vec![Backend::Cpu],
+                    Some(format!("notice: the GPU adapter failed ({e}); using the CPU lockstep")),
+                )),
             }
         }
     }

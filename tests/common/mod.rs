@@ -1,9 +1,16 @@
-//! Helpers shared by the integration tests.
+//! Fixtures shared by the integration tests: repository paths, scan loading, the built
+//! binary, grids of configurations, a table-curve scan file, and the GPU adapter (or the
+//! skip notice).
 #![allow(dead_code)]
 
 use std::path::{Path, PathBuf};
+use std::process::Command;
+use std::sync::Arc;
 
+use drivespace::model::Config;
+use drivespace::model::params::ParamPath;
 use drivespace::scan::Scan;
+use drivespace::sim::gpu::{GpuContext, device_descriptor, find_adapter};
 
 /// A path inside the repository.
 pub fn repo(p: &str) -> PathBuf {
@@ -16,6 +23,51 @@ pub fn load(f: &str, sets: &[&str]) -> Scan {
     Scan::load(&repo(f), &sets).unwrap()
 }
 
+/// The built binary, run from the repository root.
+pub fn bin() -> Command {
+    let mut c = Command::new(env!("CARGO_BIN_EXE_drivespace"));
+    c.current_dir(env!("CARGO_MANIFEST_DIR"));
+    c
+}
+
+/// A fresh, empty temporary folder for one test.
+pub fn tmp(tag: &str) -> PathBuf {
+    let d = std::env::temp_dir().join(format!("drivespace-{tag}-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&d);
+    std::fs::create_dir_all(&d).unwrap();
+    d
+}
+
+/// The nominal design of `scan` over gear ratio `i = (lo, hi, n)` × peak torque
+/// `m = (lo, hi, n)`, gear ratio fastest.
+pub fn grid(scan: &Scan, i: (f64, f64, usize), m: (f64, f64, usize)) -> Vec<Config> {
+    let mut out = Vec::new();
+    for a in 0..m.2 {
+        for b in 0..i.2 {
+            let mut d = scan.nominal.clone();
+            d.set(ParamPath::GearRatio, i.0 + (i.1 - i.0) * b as f64 / (i.2 - 1) as f64);
+            d.set(ParamPath::MaxTorque, m.0 + (m.1 - m.0) * a as f64 / (m.2 - 1) as f64);
+            out.push(d.resolve().unwrap());
+        }
+    }
+    out
+}
+
+/// The Mini's motor section, as `scans/mini-cooper-se.toml` writes it.
+const MINI_PMSM: &str = "kind = \"pmsm\"\nmax_torque_nm = 370.0\nmax_speed_rad_s = 1200.0\nzone_ratio = 3.0";
+
+/// The Mini scan file with its PMSM replaced by a table motor of these points (TOML array
+/// text, e.g. `[[0, 300], [1200, 95]]`), scaled to 370 Nm, written into `dir`; its path.
+pub fn mini_with_table(dir: &Path, points: &str) -> PathBuf {
+    let text = std::fs::read_to_string(repo("scans/mini-cooper-se.toml")).unwrap();
+    assert!(text.contains(MINI_PMSM), "the Mini file's motor section changed");
+    let text = text.replace(MINI_PMSM, &format!("kind = \"table\"\nmax_torque_nm = 370.0\npoints = {points}"));
+    std::fs::create_dir_all(dir).unwrap();
+    let path = dir.join("table.toml");
+    std::fs::write(&path, text).unwrap();
+    path
+}
+
 /// `--set`s that turn on a front-drive tyre limit (mu 0.9, 60 % on the driven axle).
 pub const FRONT_TRACTION: [&str; 6] = [
     "traction.enabled=true",
@@ -25,3 +77,35 @@ pub const FRONT_TRACTION: [&str; 6] = [
     "traction.wheelbase_m=2.5",
     "traction.drive=\"front\"",
 ];
+
+fn skip(msg: &str) {
+    // Written to the stderr handle itself, past the test harness's capture, so the skip
+    // shows in a normal `cargo test` run.
+    let _ = std::io::Write::write_all(&mut std::io::stderr(), format!("{msg}\n").as_bytes());
+}
+
+/// The GPU adapter, opened the way wgpu's examples do (the test asks for the adapter and
+/// device, then hands them in), or `None` after printing the skip notice. Panics instead of
+/// skipping when `DRIVESPACE_REQUIRE_GPU=1`.
+pub fn gpu() -> Option<Arc<GpuContext>> {
+    let required = std::env::var("DRIVESPACE_REQUIRE_GPU").is_ok_and(|v| v == "1");
+    let Some(adapter) = find_adapter(None) else {
+        if required {
+            panic!("DRIVESPACE_REQUIRE_GPU=1 but no GPU adapter was found");
+        }
+        skip("SKIP: no GPU adapter");
+        return None;
+    };
+    let info = adapter.get_info();
+    let opened = pollster::block_on(adapter.request_device(&device_descriptor(&adapter)))
+        .map_err(|e| drivespace::Error::Gpu(e.to_string()))
+        .and_then(|(device, queue)| GpuContext::on_device(&info, device, queue));
+    match opened {
+        Ok(g) => Some(Arc::new(g)),
+        Err(e) if required => panic!("DRIVESPACE_REQUIRE_GPU=1 but the GPU adapter failed: {e}"),
+        Err(e) => {
+            skip(&format!("SKIP: no GPU adapter ({e})"));
+            None
+        }
+    }
+}

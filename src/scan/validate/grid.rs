@@ -1,13 +1,14 @@
-//! The `[scan]` section: grid axes, refinement, overlays — validated against the design.
+//! `[scan]`: grid axes, refinement, overlays — validated against the design.
 
 use std::path::Path;
 
-use super::file::{ScanSection, Spacing};
-use super::{Axis, Contour, GridSpec, ObjectiveSpec, ParetoPair, check_paths_usable, invalid};
+use super::{check_paths_usable, invalid};
 use crate::error::Result;
 use crate::metrics::MetricNames;
 use crate::model::Design;
 use crate::model::params::ParamPath;
+use crate::scan::file::{ScanSection, Spacing};
+use crate::scan::{Axis, Contour, GridSpec, ObjectiveSpec, ParetoPair};
 
 /// Most cells a grid may have (the memory estimate refuses larger grids sooner where needed).
 pub const MAX_CELLS: usize = 1 << 26;

@@ -1,0 +1,205 @@
+//! Stage 3, evaluate: every cell of the grid on a backend ([`evaluate`]), and a single
+//! point on the f64 reference ([`metrics_at`], what the optimiser calls).
+//!
+//! Per-cell derived quantities (couplings, masses, `P_N`, the steady top speed) are computed
+//! once on the CPU by the same [`Design::resolve`](crate::model::Design::resolve) the
+//! optimiser uses; only the time integration runs on the backend.
+
+use std::io::IsTerminal;
+use std::time::Instant;
+
+use rayon::prelude::*;
+
+use super::{Axis, Scan};
+use crate::error::{Error, Result};
+use crate::grid::GridShape;
+use crate::metrics::{MetricId, Metrics};
+use crate::model::params::ParamPath;
+use crate::model::{Coeffs, Config, steady_top_speed};
+use crate::sim::select::Backend;
+use crate::sim::{StopRule, params::GpuState, simulate};
+
+/// Bytes of host memory a cell needs while a scan runs (configuration, coefficients,
+/// outcome, metrics, objective values, and its share of a GPU chunk's staging).
+pub fn bytes_per_cell(n_objectives: usize) -> usize {
+    std::mem::size_of::<Config>()
+        + std::mem::size_of::<Coeffs>()
+        + std::mem::size_of::<crate::sim::Outcome>()
+        + std::mem::size_of::<Metrics>()
+        + 8 * n_objectives
+        + 2 * std::mem::size_of::<GpuState>()
+}
+
+/// Memory this machine can give, from /proc/meminfo (`None` where unknown).
+pub fn available_memory_bytes() -> Option<u64> {
+    let text = std::fs::read_to_string("/proc/meminfo").ok()?;
+    let line = text.lines().find(|l| l.starts_with("MemAvailable:"))?;
+    let kb: u64 = line.split_whitespace().nth(1)?.parse().ok()?;
+    Some(kb * 1024)
+}
+
+/// Refuse a grid that would not fit in memory (80 % of what is available).
+pub fn check_memory(scan: &Scan, cells: usize) -> Result<()> {
+    let need = cells as u64 * bytes_per_cell(scan.objectives.len()) as u64;
+    if let Some(avail) = available_memory_bytes()
+        && need > avail / 10 * 8
+    {
+        return Err(Error::TooLarge(format!(
+            "{}: scan.axes: {cells} cells need about {:.1} GiB of memory, more than the {:.1} GiB this machine has available; use fewer points",
+            scan.path.display(),
+            need as f64 / (1u64 << 30) as f64,
+            avail as f64 / (1u64 << 30) as f64
+        )));
+    }
+    Ok(())
+}
+
+/// The evaluated grid.
+pub struct Grid {
+    pub axes: Vec<Axis>,
+    /// Axis values, per axis.
+    pub values: Vec<Vec<f64>>,
+    /// Metrics per cell (cell numbering: [`GridShape`], axis 0 fastest).
+    pub metrics: Vec<Metrics>,
+    /// `objectives[o][c]`: objective `o` at cell `c` (penalised, finite).
+    pub objectives: Vec<Vec<f64>>,
+    /// Whether every cell ran to `t_end` (so `v_end`, `s_end`, `v_peak` are meaningful).
+    pub full_run: bool,
+    /// With the traction limit on: launch force of the motor over the tyre limit, per cell
+    /// (> 1 where the tyres, not the motor, limit the launch).
+    pub traction_ratio: Option<Vec<f64>>,
+    /// Wall time of each part of the evaluation [s].
+    pub timings: EvalTimings,
+}
+
+/// Wall times of the evaluation stage [s].
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct EvalTimings {
+    pub setup: f64,
+    pub simulate: f64,
+    pub metrics_objectives: f64,
+}
+
+/// Axis values of cell `c` of a grid over `values` (one list per axis).
+pub fn cell_point(shape: &GridShape, values: &[Vec<f64>], c: usize) -> Vec<f64> {
+    shape.indices(c).iter().zip(values).map(|(&i, v)| v[i]).collect()
+}
+
+impl Grid {
+    pub fn shape(&self) -> Vec<usize> {
+        self.axes.iter().map(|a| a.points).collect()
+    }
+
+    pub fn grid_shape(&self) -> GridShape {
+        GridShape::new(&self.shape())
+    }
+
+    pub fn cells(&self) -> usize {
+        self.metrics.len()
+    }
+
+    /// Axis values of cell `c`.
+    pub fn point(&self, c: usize) -> Vec<f64> {
+        cell_point(&self.grid_shape(), &self.values, c)
+    }
+
+    /// A metric value where it is meaningful (`None`: not reached, or not simulated).
+    pub fn metric(&self, c: usize, id: MetricId) -> Option<f64> {
+        if !self.full_run && id.needs_full_run() {
+            return None;
+        }
+        self.metrics[c].value(id)
+    }
+
+    /// The best cell of objective `o`.
+    pub fn best_cell(&self, o: usize) -> usize {
+        let v = &self.objectives[o];
+        (0..v.len()).min_by(|&a, &b| v[a].total_cmp(&v[b])).unwrap_or(0)
+    }
+
+    /// Whether every event metric objective `o` uses was reached in cell `c`.
+    pub fn objective_valid(&self, scan: &Scan, o: usize, c: usize) -> bool {
+        scan.objectives[o].objective.terms.iter().all(|t| self.metric(c, t.metric).is_some())
+    }
+}
+
+/// Evaluate the scan's grid on `backend`. `full` forces every cell to run to `t_end`.
+pub fn evaluate(scan: &Scan, backend: &Backend, full: bool, show_progress: bool) -> Result<Grid> {
+    let g = scan.grid_spec()?;
+    let t0 = Instant::now();
+    let values: Vec<Vec<f64>> = g.axes.iter().map(|a| a.values()).collect();
+    let shape = g.shape();
+    let cells = shape.cells();
+    check_memory(scan, cells)?;
+    let paths: Vec<ParamPath> = g.paths();
+    let point = |c: usize| cell_point(&shape, &values, c);
+    let configs: Vec<Config> = (0..cells)
+        .into_par_iter()
+        .map(|c| {
+            scan.design_at(&paths, &point(c)).resolve().map_err(|e| Error::Invalid {
+                path: scan.path.clone(),
+                message: format!("grid cell {c} at {:?}: {e}", point(c)),
+            })
+        })
+        .collect::<Result<_>>()?;
+    let coeffs: Vec<Coeffs> = configs.par_iter().map(Coeffs::new).collect();
+    let tops: Vec<_> = configs.par_iter().map(steady_top_speed).collect();
+    let t_setup = t0.elapsed().as_secs_f64();
+
+    let full_run = full || scan.objectives.iter().any(|o| o.objective.needs_full_run());
+    let stop = if full_run { StopRule::RunToEnd } else { StopRule::AllEvents };
+    let total = cells as u64 * scan.settings.n_steps() as u64;
+    let bar = if show_progress && std::io::stderr().is_terminal() {
+        let b = indicatif::ProgressBar::new(total);
+        b.set_style(
+            indicatif::ProgressStyle::with_template(
+                "{spinner} simulating [{bar:40}] {percent}% {per_sec} config-steps, eta {eta}",
+            )
+            .unwrap_or_else(|_| indicatif::ProgressStyle::default_bar()),
+        );
+        b
+    } else {
+        indicatif::ProgressBar::hidden()
+    };
+    let t1 = Instant::now();
+    let progress = |n: u64| bar.inc(n);
+    let outcomes = backend.run(&configs, &coeffs, &scan.settings, stop, &progress)?;
+    bar.finish_and_clear();
+    let t_sim = t1.elapsed().as_secs_f64();
+
+    let t2 = Instant::now();
+    let metrics: Vec<Metrics> = (0..cells)
+        .into_par_iter()
+        .map(|c| Metrics::with_top_speed(&configs[c], &outcomes[c], tops[c].0, tops[c].1))
+        .collect();
+    let objectives: Vec<Vec<f64>> = scan
+        .objectives
+        .iter()
+        .map(|o| metrics.par_iter().map(|m| o.objective.value(m, &scan.settings)).collect())
+        .collect();
+    let t_obj = t2.elapsed().as_secs_f64();
+    let traction_ratio = configs.first().and_then(|c| c.traction).map(|_| {
+        configs
+            .par_iter()
+            .zip(&coeffs)
+            .map(|(cfg, k)| cfg.curve.torque_nm(0.0) * k.speed_factor / (k.traction_a_n - k.traction_b * k.resist0_n))
+            .collect()
+    });
+    Ok(Grid {
+        traction_ratio,
+        axes: g.axes.clone(),
+        values,
+        metrics,
+        objectives,
+        full_run,
+        timings: EvalTimings { setup: t_setup, simulate: t_sim, metrics_objectives: t_obj },
+    })
+}
+
+/// Metrics of the design with `paths = x` on the f64 reference; `None` if the design does
+/// not resolve.
+pub fn metrics_at(scan: &Scan, paths: &[ParamPath], x: &[f64], stop: StopRule) -> Option<Metrics> {
+    let cfg = scan.design_at(paths, x).resolve().ok()?;
+    let out = simulate(&cfg, &scan.settings, stop);
+    Some(Metrics::new(&cfg, &out))
+}

@@ -1,0 +1,282 @@
+//! Figures: a heatmap (2-D scans) or a line plot (1-D) of every objective and of every
+//! metric that varies, with iso-lines, Nelder–Mead paths and reference points; and a plot of
+//! each Pareto front. Images are drawn in parallel and written atomically.
+
+use std::path::Path;
+
+use rayon::prelude::*;
+
+use super::Image;
+use super::files::ParetoFront;
+use crate::error::Result;
+use crate::metrics::MetricId;
+use crate::model::params::ParamPath;
+use crate::plot::canvas::{CYAN, Color, MAGENTA, ORANGE, RED, WHITE};
+use crate::plot::heatmap::{self, AxisMap, ContourOverlay, HeatmapSpec, SearchPath, contour_segments};
+use crate::plot::lines::{self, LinePlot, Panel, Series};
+use crate::plot::scatter::{self, Scatter};
+use crate::scan::evaluate::Grid;
+use crate::scan::refine::Refinement;
+use crate::scan::{Scan, Spacing};
+
+fn axis_map(grid: &Grid, j: usize) -> AxisMap {
+    let a = &grid.axes[j];
+    AxisMap { first: a.min, last: a.max, n: a.points, log: a.spacing == Spacing::Log }
+}
+
+/// Metrics worth an image: not an axis duplicate, not constant over the grid. Returns them
+/// and the constant ones as `name = value`.
+pub fn plotted_metrics(scan: &Scan, grid: &Grid) -> (Vec<(String, MetricId)>, Vec<String>) {
+    let mut out = Vec::new();
+    let mut constant = Vec::new();
+    for (name, id, _) in &scan.metric_names.entries {
+        let dup = matches!(id, MetricId::GearRatio) && grid.axes.iter().any(|a| a.path == ParamPath::GearRatio)
+            || matches!(id, MetricId::MaxTorque) && grid.axes.iter().any(|a| a.path == ParamPath::MaxTorque);
+        if dup {
+            continue;
+        }
+        let vals: Vec<f64> = (0..grid.cells()).filter_map(|c| grid.metric(c, *id)).collect();
+        if vals.is_empty() && id.needs_full_run() {
+            continue; // not simulated (early exit)
+        }
+        let (lo, hi) = vals.iter().fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), v| (a.min(*v), b.max(*v)));
+        if !vals.is_empty() && hi - lo <= 1e-12 * lo.abs().max(1.0) && vals.len() == grid.cells() {
+            constant.push(format!("{name} = {}", lo));
+            continue;
+        }
+        out.push((name.clone(), *id));
+    }
+    (out, constant)
+}
+
+fn contours(scan: &Scan, grid: &Grid) -> Vec<ContourOverlay> {
+    let Some(g) = &scan.grid else { return vec![] };
+    if grid.axes.len() != 2 {
+        return vec![];
+    }
+    let (nx, ny) = (grid.axes[0].points, grid.axes[1].points);
+    let colors: [Color; 4] = [WHITE, CYAN, ORANGE, MAGENTA];
+    let mut out = Vec::new();
+    for (k, c) in g.contours.iter().enumerate() {
+        let values: Vec<Option<f64>> = (0..grid.metrics.len()).map(|i| grid.metric(i, c.metric)).collect();
+        for &level in &c.values {
+            let shown = level * c.label_scale;
+            let s = if shown.fract() == 0.0 { format!("{shown:.0}") } else { format!("{shown:.1}") };
+            out.push(ContourOverlay {
+                segments: contour_segments(&values, nx, ny, level),
+                label: c.label.replace("{}", &s),
+                color: colors[k % colors.len()],
+            });
+        }
+    }
+    if let Some(r) = &grid.traction_ratio {
+        let values: Vec<Option<f64>> = r.iter().map(|v| Some(*v)).collect();
+        out.push(ContourOverlay {
+            segments: contour_segments(&values, nx, ny, 1.0),
+            label: "traction limit at launch".into(),
+            color: RED,
+        });
+    }
+    out
+}
+
+pub fn draw_2d(scan: &Scan, grid: &Grid, refs: &[Refinement], out: &Path, images: &mut Vec<Image>) -> Result<()> {
+    let g = scan.grid.as_ref().expect("grid");
+    let (xm, ym) = (axis_map(grid, 0), axis_map(grid, 1));
+    let (xl, yl) = (grid.axes[0].path.label().to_string(), grid.axes[1].path.label().to_string());
+    let overlays = contours(scan, grid);
+    let mut specs: Vec<(String, HeatmapSpec, String)> = Vec::new();
+    for (o, spec) in scan.objectives.iter().enumerate() {
+        let name = &spec.objective.name;
+        let values: Vec<Option<f64>> =
+            (0..grid.cells()).map(|c| grid.objective_valid(scan, o, c).then_some(grid.objectives[o][c])).collect();
+        let r = refs.iter().find(|r| r.objective == o);
+        let paths = r
+            .map(|r| {
+                r.optima.iter().map(|p| SearchPath { points: p.path.iter().map(|q| (q[0], q[1])).collect() }).collect()
+            })
+            .unwrap_or_default();
+        let best = r.map(|r| (r.optima[r.best].x[0], r.optima[r.best].x[1]));
+        let references = g
+            .reference_points
+            .iter()
+            .filter(|p| p.objective.as_ref().is_none_or(|n| n == name))
+            .map(|p| (p.label.clone(), p.x[0], p.x[1]))
+            .collect();
+        let formula = spec.objective.formula(&scan.metric_names);
+        specs.push((
+            format!("heatmap_{name}.png"),
+            HeatmapSpec {
+                title: format!("{name} - {}", scan.name),
+                subtitle: format!("J = {formula}"),
+                x_label: xl.clone(),
+                y_label: yl.clone(),
+                bar_label: format!("{name} [-]"),
+                x: xm,
+                y: ym,
+                values,
+                log_color: spec.log_color,
+                contours: overlays.clone(),
+                paths,
+                best,
+                references,
+            },
+            format!("Objective {name}: J = {formula}; Nelder-Mead paths from the best distinct cells, the overall best (star) and reference points"),
+        ));
+    }
+    let (metrics, _) = plotted_metrics(scan, grid);
+    for (name, id) in metrics {
+        let values: Vec<Option<f64>> = (0..grid.cells()).map(|c| grid.metric(c, id)).collect();
+        let label = scan.metric_names.label_of(id);
+        specs.push((
+            format!("heatmap_{name}.png"),
+            HeatmapSpec {
+                title: format!("{name} - {}", scan.name),
+                subtitle: label.to_string(),
+                x_label: xl.clone(),
+                y_label: yl.clone(),
+                bar_label: label.to_string(),
+                x: xm,
+                y: ym,
+                values,
+                log_color: false,
+                contours: overlays.clone(),
+                paths: vec![],
+                best: None,
+                references: vec![],
+            },
+            format!("Metric {name}: {label}"),
+        ));
+    }
+    let done: Vec<Result<()>> =
+        specs.par_iter().map(|(file, spec, _)| heatmap::render(spec).0.save_png(&out.join(file))).collect();
+    for r in done {
+        r?;
+    }
+    images.extend(specs.into_iter().map(|(file, _, caption)| Image { file, caption }));
+    Ok(())
+}
+
+pub fn draw_1d(scan: &Scan, grid: &Grid, refs: &[Refinement], out: &Path, images: &mut Vec<Image>) -> Result<()> {
+    let g = scan.grid.as_ref().expect("grid");
+    let x = &grid.values[0];
+    let xl = grid.axes[0].path.label().to_string();
+    let refv: Vec<(f64, String, Color)> =
+        g.reference_points.iter().map(|p| (p.x[0], p.label.clone(), MAGENTA)).collect();
+    let mut plots: Vec<(String, LinePlot, String)> = Vec::new();
+    for (o, spec) in scan.objectives.iter().enumerate() {
+        let name = &spec.objective.name;
+        let pts =
+            (0..x.len()).map(|c| (x[c], grid.objective_valid(scan, o, c).then_some(grid.objectives[o][c]))).collect();
+        let r = refs.iter().find(|r| r.objective == o);
+        let markers = r
+            .map(|r| {
+                r.optima
+                    .iter()
+                    .enumerate()
+                    .map(|(k, p)| {
+                        (p.x[0], p.objective, if k == r.best { format!("best {:.3}", p.x[0]) } else { String::new() })
+                    })
+                    .collect()
+            })
+            .unwrap_or_default();
+        let mut vlines: Vec<(f64, String, Color)> = refv
+            .iter()
+            .filter(|v| {
+                g.reference_points.iter().any(|p| p.label == v.1 && p.objective.as_ref().is_none_or(|n| n == name))
+            })
+            .cloned()
+            .collect();
+        if let Some(r) = r {
+            vlines.push((r.optima[r.best].x[0], "optimum".into(), RED));
+        }
+        let formula = spec.objective.formula(&scan.metric_names);
+        plots.push((
+            format!("line_{name}.png"),
+            LinePlot {
+                title: format!("{name} - {}", scan.name),
+                subtitle: format!("J = {formula}"),
+                x_label: xl.clone(),
+                panels: vec![Panel {
+                    y_label: format!("{name} [-]"),
+                    series: vec![Series { points: pts, color: [31, 119, 180] }],
+                    vlines,
+                    markers,
+                }],
+            },
+            format!("Objective {name} along {}: J = {formula}", grid.axes[0].path.name()),
+        ));
+    }
+    let (metrics, _) = plotted_metrics(scan, grid);
+    for (name, id) in metrics {
+        let label = scan.metric_names.label_of(id);
+        let pts = (0..x.len()).map(|c| (x[c], grid.metric(c, id))).collect();
+        plots.push((
+            format!("line_{name}.png"),
+            LinePlot {
+                title: format!("{name} - {}", scan.name),
+                subtitle: label.to_string(),
+                x_label: xl.clone(),
+                panels: vec![Panel {
+                    y_label: label.to_string(),
+                    series: vec![Series { points: pts, color: [31, 119, 180] }],
+                    vlines: refv.clone(),
+                    markers: vec![],
+                }],
+            },
+            format!("Metric {name}: {label}"),
+        ));
+    }
+    for (f, p, _) in &plots {
+        lines::render(p).0.save_png(&out.join(f))?;
+    }
+    images.extend(plots.into_iter().map(|(file, _, caption)| Image { file, caption }));
+    Ok(())
+}
+
+/// A plot of each Pareto front: every cell, the front, and the refined optima.
+pub fn draw_pareto(
+    scan: &Scan,
+    grid: &Grid,
+    fronts: &[ParetoFront],
+    refs: &[Refinement],
+    out: &Path,
+    images: &mut Vec<Image>,
+) -> Result<()> {
+    for f in fronts {
+        let (pair, na, nb, raw, front) = (&f.pair, &f.name_a, &f.name_b, &f.raw, &f.front);
+        let base = f.base();
+        let markers = refs
+            .iter()
+            .map(|r| {
+                let o = r.best();
+                (
+                    o.metrics.value(pair.a.0).unwrap_or(f64::NAN),
+                    o.metrics.value(pair.b.0).unwrap_or(f64::NAN),
+                    scan.objectives[r.objective].objective.name.clone(),
+                )
+            })
+            .collect();
+        let cv = scatter::render(&Scatter {
+            title: format!("Pareto front {na} vs {nb} - {}", scan.name),
+            subtitle: format!(
+                "{} {na}, {} {nb}; {} non-dominated of {} cells",
+                if pair.a.1 { "max" } else { "min" },
+                if pair.b.1 { "max" } else { "min" },
+                front.len(),
+                grid.cells()
+            ),
+            x_label: scan.metric_names.label_of(pair.a.0).to_string(),
+            y_label: scan.metric_names.label_of(pair.b.0).to_string(),
+            cloud: raw.iter().map(|(a, b)| (a.unwrap_or(f64::NAN), b.unwrap_or(f64::NAN))).collect(),
+            front: front.iter().map(|&c| (raw[c].0.unwrap_or(f64::NAN), raw[c].1.unwrap_or(f64::NAN))).collect(),
+            markers,
+        });
+        cv.save_png(&out.join(format!("{base}.png")))?;
+        images.push(Image {
+            file: format!("{base}.png"),
+            caption: format!("Pareto front of {na} vs {nb} ({} cells, data in {base}.csv)", front.len()),
+        });
+    }
+    Ok(())
+}

@@ -1,0 +1,107 @@
+//! Stage 4, refine: Nelder–Mead (fminsearch semantics) on one objective — over the design
+//! variables for `optimize` ([`optimize`]), or over the scan's axes inside the scanned box
+//! from the best distinct cells of the grid ([`refine`]). Every evaluation is one f64
+//! reference run ([`metrics_at`]). This is the one place to change how optima are searched.
+
+use rayon::prelude::*;
+
+use super::Scan;
+use super::evaluate::{Grid, metrics_at};
+use crate::metrics::Metrics;
+use crate::model::params::ParamPath;
+use crate::optimize::multistart::select_starts;
+use crate::optimize::{Termination, bounded, clamp_into};
+use crate::sim::StopRule;
+
+/// Result of one Nelder–Mead search.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Optimum {
+    pub start: Vec<f64>,
+    pub x: Vec<f64>,
+    pub objective: f64,
+    pub metrics: Metrics,
+    pub iterations: usize,
+    pub evaluations: usize,
+    pub termination: Termination,
+    pub path: Vec<Vec<f64>>,
+}
+
+/// Refinement of one objective: every start's optimum and the best of them.
+pub struct Refinement {
+    pub objective: usize,
+    /// The grid cells the searches started from.
+    pub starts: Vec<usize>,
+    pub optima: Vec<Optimum>,
+    /// Index of the best of `optima`.
+    pub best: usize,
+}
+
+impl Refinement {
+    pub fn best(&self) -> &Optimum {
+        &self.optima[self.best]
+    }
+}
+
+/// Nelder–Mead over the design variables from `start` (bounded: see
+/// [`crate::optimize::bounded`]).
+pub fn optimize(scan: &Scan, objective: usize, start: &[f64]) -> Optimum {
+    let paths: Vec<ParamPath> = scan.design_vars.iter().map(|d| d.path).collect();
+    let lo: Vec<f64> = scan.design_vars.iter().map(|d| d.min).collect();
+    let hi: Vec<f64> = scan.design_vars.iter().map(|d| d.max).collect();
+    optimize_over(scan, objective, &paths, &lo, &hi, start)
+}
+
+/// Nelder–Mead over any numeric keys within `[lo, hi]`.
+pub fn optimize_over(
+    scan: &Scan,
+    objective: usize,
+    paths: &[ParamPath],
+    lo: &[f64],
+    hi: &[f64],
+    start: &[f64],
+) -> Optimum {
+    let obj = &scan.objectives[objective].objective;
+    let stop = if obj.needs_full_run() { StopRule::RunToEnd } else { StopRule::AllEvents };
+    let f = |x: &[f64]| match metrics_at(scan, paths, x, stop) {
+        Some(m) => obj.value(&m, &scan.settings),
+        None => 1e12,
+    };
+    let r = scan.optimizer.minimize(bounded(lo, hi, f), start);
+    let x = clamp_into(&r.x, lo, hi);
+    let metrics = metrics_at(scan, paths, &x, StopRule::RunToEnd).expect("a point inside validated bounds resolves");
+    Optimum {
+        start: start.to_vec(),
+        objective: obj.value(&metrics, &scan.settings),
+        x,
+        metrics,
+        iterations: r.iterations,
+        evaluations: r.evaluations,
+        termination: r.termination,
+        path: r.path.iter().map(|p| clamp_into(p, lo, hi)).collect(),
+    }
+}
+
+/// Nelder–Mead from the `k` best distinct cells of each refined objective, over the scan's
+/// axes within the scanned box; starts run in parallel. An objective that no cell reaches
+/// (every event it needs missed) is not refined.
+pub fn refine(scan: &Scan, grid: &Grid, k: usize) -> Vec<Refinement> {
+    let Some(g) = &scan.grid else { return vec![] };
+    let paths = g.paths();
+    let lo: Vec<f64> = g.axes.iter().map(|a| a.min).collect();
+    let hi: Vec<f64> = g.axes.iter().map(|a| a.max).collect();
+    g.refine
+        .iter()
+        .filter_map(|&o| {
+            let valid: Vec<bool> = (0..grid.cells()).map(|c| grid.objective_valid(scan, o, c)).collect();
+            let starts = select_starts(&grid.objectives[o], &valid, &grid.shape(), k);
+            if starts.is_empty() {
+                return None;
+            }
+            let optima: Vec<Optimum> =
+                starts.par_iter().map(|&c| optimize_over(scan, o, &paths, &lo, &hi, &grid.point(c))).collect();
+            let best =
+                (0..optima.len()).min_by(|&a, &b| optima[a].objective.total_cmp(&optima[b].objective)).unwrap_or(0);
+            Some(Refinement { objective: o, starts, optima, best })
+        })
+        .collect()
+}

@@ -1,0 +1,301 @@
+//! The typed result of a scan: what `summary.json` holds, what `report.md` and the CLI's
+//! human summary are written from. The evaluate and refine stages fill it
+//! ([`ScanSummary::new`]); the outputs stage adds its files and timings through fields.
+//!
+//! JSON objects are written with their keys sorted (the document goes through
+//! `serde_json::Value`, whose maps are ordered), so field order in these structs does not
+//! matter to readers, and the bytes do not depend on it.
+
+use std::collections::BTreeMap;
+
+use serde::Serialize;
+
+use super::evaluate::Grid;
+use super::refine::{Optimum, Refinement};
+use super::{Axis, Scan};
+use crate::metrics::{MetricNames, Metrics};
+use crate::model::params::ParamPath;
+use crate::sim::select::Backend;
+
+/// Every metric of one configuration, by name (SI); unreached events are `null`.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct MetricsRecord {
+    #[serde(flatten)]
+    pub values: BTreeMap<String, Option<f64>>,
+    pub vmax_limited_by: &'static str,
+}
+
+impl MetricsRecord {
+    pub fn new(m: &Metrics, names: &MetricNames) -> Self {
+        MetricsRecord {
+            values: names.entries.iter().map(|(n, id, _)| (n.clone(), m.value(*id))).collect(),
+            vmax_limited_by: m.vmax_limited_by.as_str(),
+        }
+    }
+}
+
+/// Axis values keyed by their paths.
+pub type Point = BTreeMap<String, f64>;
+
+fn point(paths: &[ParamPath], x: &[f64]) -> Point {
+    paths.iter().zip(x).map(|(p, v)| (p.name().to_string(), *v)).collect()
+}
+
+/// One Nelder–Mead search: its metrics at top level and under `metrics`, `x` and `start`
+/// keyed by the searched paths, and the search's record.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct OptimumRecord {
+    #[serde(flatten)]
+    pub top: MetricsRecord,
+    pub x: Point,
+    pub start: Point,
+    pub objective: f64,
+    pub iterations: usize,
+    pub evaluations: usize,
+    pub termination: &'static str,
+    pub metrics: MetricsRecord,
+    /// The grid cell a refinement search started from.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub start_cell: Option<usize>,
+    /// The objective's name (`optimize --json`).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub objective_name: Option<String>,
+}
+
+impl OptimumRecord {
+    pub fn new(scan: &Scan, paths: &[ParamPath], o: &Optimum) -> Self {
+        let m = MetricsRecord::new(&o.metrics, &scan.metric_names);
+        OptimumRecord {
+            top: m.clone(),
+            x: point(paths, &o.x),
+            start: point(paths, &o.start),
+            objective: o.objective,
+            iterations: o.iterations,
+            evaluations: o.evaluations,
+            termination: o.termination.as_str(),
+            metrics: m,
+            start_cell: None,
+            objective_name: None,
+        }
+    }
+}
+
+/// The best grid cell of an objective.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct BestCell {
+    pub index: usize,
+    pub x: Point,
+    pub objective: f64,
+    /// Metrics of the cell; `null` for those not simulated (early exit).
+    pub metrics: MetricsRecord,
+}
+
+/// One objective's results.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct ObjectiveRecord {
+    pub formula: String,
+    pub description: String,
+    pub best_cell: BestCell,
+    pub cells_reaching_all_events: usize,
+    /// Every refinement search (absent when not refined).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub starts: Option<Vec<OptimumRecord>>,
+    /// The best refined optimum (absent when not refined).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub best: Option<OptimumRecord>,
+}
+
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct AxisRecord {
+    pub path: &'static str,
+    pub min: f64,
+    pub max: f64,
+    pub points: usize,
+    pub spacing: &'static str,
+}
+
+impl AxisRecord {
+    fn new(a: &Axis) -> Self {
+        AxisRecord {
+            path: a.path.name(),
+            min: a.min,
+            max: a.max,
+            points: a.points,
+            spacing: match a.spacing {
+                super::Spacing::Linear => "linear",
+                super::Spacing::Log => "log",
+            },
+        }
+    }
+}
+
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct GridRecord {
+    pub shape: Vec<usize>,
+    pub cells: usize,
+    pub axes: Vec<AxisRecord>,
+}
+
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct SimulationRecord {
+    pub integrator: &'static str,
+    pub dt_s: f64,
+    pub t_end_s: f64,
+    pub steps: u32,
+    pub events: &'static str,
+    /// Whether cells stopped once every event was reached.
+    pub early_exit: bool,
+}
+
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct AdapterRecord {
+    pub name: String,
+    pub device_type: String,
+    pub backend: String,
+    pub driver: String,
+}
+
+/// Wall times of the stages [s].
+#[derive(Debug, Clone, Copy, PartialEq, Default, Serialize)]
+pub struct Timings {
+    pub setup: f64,
+    pub simulate: f64,
+    pub metrics_objectives: f64,
+    pub write_csv: f64,
+    pub refine: f64,
+    pub images: f64,
+    pub total: f64,
+}
+
+impl Timings {
+    /// `(name, seconds)` in name order, as summary.json lists them.
+    pub fn entries(&self) -> Vec<(&'static str, f64)> {
+        let mut e = vec![
+            ("setup", self.setup),
+            ("simulate", self.simulate),
+            ("metrics_objectives", self.metrics_objectives),
+            ("write_csv", self.write_csv),
+            ("refine", self.refine),
+            ("images", self.images),
+            ("total", self.total),
+        ];
+        e.sort_by(|a, b| a.0.cmp(b.0));
+        e
+    }
+}
+
+/// `summary.json`.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct ScanSummary {
+    pub scan: String,
+    pub file: String,
+    pub file_sha256: String,
+    pub backend: &'static str,
+    pub backend_detail: String,
+    pub adapter: Option<AdapterRecord>,
+    pub notice: Option<String>,
+    pub grid: GridRecord,
+    pub simulation: SimulationRecord,
+    pub timings_s: Timings,
+    pub objectives: BTreeMap<String, ObjectiveRecord>,
+    /// Image files written (outputs stage).
+    pub images: Vec<String>,
+    /// Pareto CSV files written (outputs stage).
+    pub pareto: Vec<String>,
+    /// Metrics constant over the grid, as `name = value` (not drawn).
+    pub constant_metrics: Vec<String>,
+}
+
+impl ScanSummary {
+    /// The summary of an evaluated and refined grid; files and the output timings are
+    /// added by the outputs stage.
+    pub fn new(scan: &Scan, grid: &Grid, refs: &[Refinement], backend: &Backend, notice: Option<&str>) -> Self {
+        let paths: Vec<ParamPath> = grid.axes.iter().map(|a| a.path).collect();
+        let mut objectives = BTreeMap::new();
+        for (o, spec) in scan.objectives.iter().enumerate() {
+            let c = grid.best_cell(o);
+            let mut metrics = MetricsRecord::new(&grid.metrics[c], &scan.metric_names);
+            if !grid.full_run {
+                for (n, id, _) in &scan.metric_names.entries {
+                    if id.needs_full_run() {
+                        metrics.values.insert(n.clone(), None);
+                    }
+                }
+            }
+            let r = refs.iter().find(|r| r.objective == o);
+            let starts = r.map(|r| {
+                r.optima
+                    .iter()
+                    .zip(&r.starts)
+                    .map(|(p, c)| OptimumRecord { start_cell: Some(*c), ..OptimumRecord::new(scan, &paths, p) })
+                    .collect()
+            });
+            objectives.insert(
+                spec.objective.name.clone(),
+                ObjectiveRecord {
+                    formula: spec.objective.formula(&scan.metric_names),
+                    description: spec.objective.description.clone(),
+                    best_cell: BestCell {
+                        index: c,
+                        x: point(&paths, &grid.point(c)),
+                        objective: grid.objectives[o][c],
+                        metrics,
+                    },
+                    cells_reaching_all_events: (0..grid.cells()).filter(|&c| grid.objective_valid(scan, o, c)).count(),
+                    starts,
+                    best: r.map(|r| OptimumRecord::new(scan, &paths, r.best())),
+                },
+            );
+        }
+        let s = &scan.settings;
+        ScanSummary {
+            scan: scan.name.clone(),
+            file: scan.path.display().to_string(),
+            file_sha256: scan.file_sha256.clone(),
+            backend: backend.name(),
+            backend_detail: backend.describe(),
+            adapter: backend.adapter().map(|a| AdapterRecord {
+                name: a.name.clone(),
+                device_type: a.device_type.clone(),
+                backend: a.backend.clone(),
+                driver: a.driver.clone(),
+            }),
+            notice: notice.map(str::to_string),
+            grid: GridRecord {
+                shape: grid.shape(),
+                cells: grid.cells(),
+                axes: grid.axes.iter().map(AxisRecord::new).collect(),
+            },
+            simulation: SimulationRecord {
+                integrator: match s.integrator {
+                    crate::sim::Integrator::Euler => "euler",
+                    crate::sim::Integrator::Rk4 => "rk4",
+                },
+                dt_s: s.dt_s,
+                t_end_s: s.t_end_s,
+                steps: s.n_steps(),
+                events: match s.events {
+                    crate::sim::EventMode::Interpolate => "interpolate",
+                    crate::sim::EventMode::Sample => "sample",
+                },
+                early_exit: !grid.full_run,
+            },
+            timings_s: Timings {
+                setup: grid.timings.setup,
+                simulate: grid.timings.simulate,
+                metrics_objectives: grid.timings.metrics_objectives,
+                ..Timings::default()
+            },
+            objectives,
+            images: vec![],
+            pareto: vec![],
+            constant_metrics: vec![],
+        }
+    }
+
+    /// The JSON text of `summary.json` (pretty, keys sorted).
+    pub fn to_json(&self) -> String {
+        let v = serde_json::to_value(self).expect("a summary serialises");
+        serde_json::to_string_pretty(&v).expect("a JSON value prints")
+    }
+}

@@ -1,0 +1,107 @@
+//! Stage 2, validate: a raw [`ScanFile`] into a [`Scan`]. One function per section, each in
+//! its own module, called in the order below; every error names the file, the key and the
+//! value. Names (design variables, metrics, objectives) are resolved to typed ids here,
+//! once.
+
+mod design;
+pub(crate) mod grid;
+mod motor;
+mod objectives;
+mod simulation;
+
+use std::path::Path;
+
+use sha2::{Digest, Sha256};
+
+use super::{Scan, ScanFile};
+use crate::error::{Error, Result};
+use crate::model::Design;
+use crate::model::params::ParamPath;
+
+pub(crate) fn invalid(path: &Path, message: impl Into<String>) -> Error {
+    Error::Invalid { path: path.to_path_buf(), message: message.into() }
+}
+
+pub(crate) fn check_finite(path: &Path, key: &str, v: f64) -> Result<f64> {
+    if v.is_finite() { Ok(v) } else { Err(invalid(path, format!("{key} = {v}: must be a finite number"))) }
+}
+
+/// Validate every section of `raw` (`text` is the file's text, hashed for provenance).
+pub fn scan(path: &Path, mut raw: ScanFile, text: &str) -> Result<Scan> {
+    name(path, &raw.name)?;
+    motor::load_table(path, &mut raw.motor)?;
+    // The loaded table carries the points; the design needs no copy of them (designs are
+    // cloned per evaluation).
+    let mut motor = raw.motor.clone();
+    motor.points = None;
+    let nominal = Design {
+        vehicle: raw.vehicle.clone(),
+        motor,
+        couplings: raw.couplings.clone(),
+        traction: raw.traction.clone(),
+    };
+    nominal.resolve().map_err(|e| invalid(path, e.to_string()))?;
+    let (settings, metric_names) = simulation::settings(path, &raw.simulation)?;
+    let design_vars = design::variables(path, &raw.design, &nominal)?;
+    let objectives = objectives::objectives(path, &raw.objectives, &metric_names)?;
+    let optimizer = design::optimizer(path, raw.optimizer.as_ref())?;
+    let grid = match &raw.scan {
+        None => None,
+        Some(g) => Some(grid::validate(path, g, &nominal, &metric_names, &objectives)?),
+    };
+    let file_sha256 = Sha256::digest(text.as_bytes()).iter().map(|b| format!("{b:02x}")).collect();
+    Ok(Scan {
+        path: path.to_path_buf(),
+        name: raw.name.clone(),
+        description: raw.description.clone(),
+        file_sha256,
+        nominal,
+        settings,
+        metric_names,
+        design_vars,
+        objectives,
+        optimizer,
+        grid,
+        raw,
+    })
+}
+
+/// `name`: it names the default output folder.
+fn name(path: &Path, name: &str) -> Result<()> {
+    if name.trim().is_empty() || name.contains(['/', '\\']) || name.contains("..") {
+        return Err(invalid(path, format!("name = {name:?}: must be a non-empty file-name-safe string")));
+    }
+    Ok(())
+}
+
+/// Every numeric key that varies must be one the design uses, and the design must resolve
+/// at every corner of the box (all rules are monotone in each key, so corners suffice).
+pub(crate) fn check_paths_usable(
+    path: &Path,
+    nominal: &Design,
+    vars: impl Iterator<Item = (ParamPath, f64, f64)>,
+) -> Result<()> {
+    let vars: Vec<(ParamPath, f64, f64)> = vars.collect();
+    for (p, _, _) in &vars {
+        let name = p.name();
+        if name.starts_with("traction.") && nominal.traction.is_none() {
+            return Err(invalid(path, format!("{name}: varied, but the file has no [traction] section")));
+        }
+    }
+    let n = vars.len();
+    for corner in 0..(1usize << n) {
+        let mut d = nominal.clone();
+        for (j, (p, lo, hi)) in vars.iter().enumerate() {
+            d.set(*p, if corner >> j & 1 == 1 { *hi } else { *lo });
+        }
+        if let Err(e) = d.resolve() {
+            let at: Vec<String> = vars
+                .iter()
+                .enumerate()
+                .map(|(j, (p, lo, hi))| format!("{} = {}", p.name(), if corner >> j & 1 == 1 { hi } else { lo }))
+                .collect();
+            return Err(invalid(path, format!("at the corner {} of the design box: {e}", at.join(", "))));
+        }
+    }
+    Ok(())
+}

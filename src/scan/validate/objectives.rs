@@ -1,0 +1,54 @@
+//! `[objectives.NAME]`: weighted terms over metrics, resolved to metric ids.
+
+use std::collections::BTreeMap;
+use std::path::Path;
+
+use super::{check_finite, invalid};
+use crate::error::Result;
+use crate::metrics::MetricNames;
+use crate::objective::{Objective, Term, TermKind};
+use crate::scan::ObjectiveSpec;
+use crate::scan::file::{ObjectiveSection, TermKindName};
+
+pub(super) fn objectives(
+    path: &Path,
+    raw: &BTreeMap<String, ObjectiveSection>,
+    metric_names: &MetricNames,
+) -> Result<Vec<ObjectiveSpec>> {
+    let inv = |m: String| invalid(path, m);
+    let mut objectives = Vec::new();
+    for (name, o) in raw {
+        if o.terms.is_empty() {
+            return Err(inv(format!("objectives.{name}.terms: empty; an objective needs at least one term")));
+        }
+        let mut terms = Vec::new();
+        for (k, t) in o.terms.iter().enumerate() {
+            let key = format!("objectives.{name}.terms[{k}]");
+            let metric = metric_names.find(&t.metric).ok_or_else(|| {
+                inv(format!(
+                    "{key}.metric = {:?}: unknown metric; one of {}",
+                    t.metric,
+                    metric_names.names().join(", ")
+                ))
+            })?;
+            let weight = check_finite(path, &format!("{key}.weight"), t.weight)?;
+            let kind = match (t.kind, t.target) {
+                (TermKindName::Squared, Some(x)) => {
+                    TermKind::Squared { target: check_finite(path, &format!("{key}.target"), x)? }
+                }
+                (TermKindName::Squared, None) => {
+                    return Err(inv(format!("{key}.target: (missing): a squared term needs a target")));
+                }
+                (_, Some(x)) => return Err(inv(format!("{key}.target = {x}: only a squared term takes a target"))),
+                (TermKindName::Linear, None) => TermKind::Linear,
+                (TermKindName::Maximize, None) => TermKind::Maximize,
+            };
+            terms.push(Term { metric, kind, weight });
+        }
+        objectives.push(ObjectiveSpec {
+            objective: Objective { name: name.clone(), description: o.description.clone(), terms },
+            log_color: o.log_color,
+        });
+    }
+    Ok(objectives)
+}

@@ -1,0 +1,80 @@
+//! `[simulation]`: integrator, step, horizon, event targets, and the metric names they give.
+
+use std::path::Path;
+
+use super::{check_finite, invalid};
+use crate::error::Result;
+use crate::metrics::MetricNames;
+use crate::model::{QUARTER_MILE_M, V100_M_S};
+use crate::scan::file::SimulationSection;
+use crate::sim::{MAX_DISTANCE_TARGETS, MAX_SPEED_TARGETS, SimSettings};
+
+pub(super) fn settings(path: &Path, s: &SimulationSection) -> Result<(SimSettings, MetricNames)> {
+    let inv = |m: String| invalid(path, m);
+    let dt = check_finite(path, "simulation.dt_s", s.dt_s)?;
+    let t_end = check_finite(path, "simulation.t_end_s", s.t_end_s)?;
+    if dt <= 0.0 {
+        return Err(inv(format!("simulation.dt_s = {dt}: must be > 0")));
+    }
+    if t_end <= 0.0 {
+        return Err(inv(format!("simulation.t_end_s = {t_end}: must be > 0")));
+    }
+    if t_end / dt > 1e8 {
+        return Err(inv(format!(
+            "simulation.t_end_s = {t_end}: {:.0} steps of dt {dt} s is more than 1e8",
+            t_end / dt
+        )));
+    }
+    if s.speed_targets.len() > MAX_SPEED_TARGETS - 1 {
+        return Err(inv(format!(
+            "simulation.speed_targets: {} given, at most {} besides t100",
+            s.speed_targets.len(),
+            MAX_SPEED_TARGETS - 1
+        )));
+    }
+    if s.distance_targets.len() > MAX_DISTANCE_TARGETS - 1 {
+        return Err(inv(format!(
+            "simulation.distance_targets: {} given, at most {} besides the quarter mile",
+            s.distance_targets.len(),
+            MAX_DISTANCE_TARGETS - 1
+        )));
+    }
+    let mut speed_targets = vec![V100_M_S];
+    for t in &s.speed_targets {
+        let v = check_finite(path, &format!("simulation.speed_targets.{}.speed_m_s", t.name), t.speed_m_s)?;
+        if v <= 0.0 {
+            return Err(inv(format!("simulation.speed_targets.{}.speed_m_s = {v}: must be > 0", t.name)));
+        }
+        speed_targets.push(v);
+    }
+    let mut distance_targets = vec![QUARTER_MILE_M];
+    for t in &s.distance_targets {
+        let d = check_finite(path, &format!("simulation.distance_targets.{}.distance_m", t.name), t.distance_m)?;
+        if d <= 0.0 {
+            return Err(inv(format!("simulation.distance_targets.{}.distance_m = {d}: must be > 0", t.name)));
+        }
+        distance_targets.push(d);
+    }
+    let settings = SimSettings {
+        integrator: s.integrator,
+        dt_s: dt,
+        t_end_s: t_end,
+        events: s.events,
+        speed_targets_m_s: speed_targets,
+        distance_targets_m: distance_targets,
+    };
+    let speed_names: Vec<String> = s.speed_targets.iter().map(|t| t.name.clone()).collect();
+    let dist_names: Vec<(String, Option<String>)> =
+        s.distance_targets.iter().map(|t| (t.name.clone(), t.speed_name.clone())).collect();
+    let metric_names = MetricNames::new(&speed_names, &dist_names);
+    let mut seen = std::collections::HashSet::new();
+    for n in metric_names.names() {
+        if !seen.insert(n) {
+            return Err(inv(format!("simulation: metric name {n:?} is used twice")));
+        }
+        if n.is_empty() || !n.chars().all(|c| c.is_ascii_alphanumeric() || c == '_') {
+            return Err(inv(format!("simulation: metric name {n:?} must be letters, digits and _")));
+        }
+    }
+    Ok((settings, metric_names))
+}
