@@ -134,10 +134,19 @@ fn table_torque(scale: f32, w_max: f32, w_in: f32) -> f32 {
     if (w > table[n - 1u].x) {
         return 0.0;
     }
-    var k = 1u;
-    while (table[k].x < w) {
-        k = k + 1u;
+    // Binary search for the first point at or above w (as curve.rs does): lo ends in
+    // [1, n - 1]; at most 32 halvings of a u32 range, so the loop is bounded.
+    var lo = 1u;
+    var hi = n - 1u;
+    while (lo < hi) {
+        let mid = (lo + hi) / 2u;
+        if (table[mid].x < w) {
+            lo = mid + 1u;
+        } else {
+            hi = mid;
+        }
     }
+    let k = lo;
     let a = table[k - 1u];
     let b = table[k];
     let f = (w - a.x) / (b.x - a.x);

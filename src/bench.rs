@@ -25,6 +25,33 @@ pub struct BenchFigure {
     pub config_steps_per_s: f64,
 }
 
+/// Host memory a benchmark cell needs: its configuration, coefficients, outcome, and the
+/// GPU backend's packed parameters and crossing record.
+pub fn bytes_per_cell() -> usize {
+    std::mem::size_of::<Config>()
+        + std::mem::size_of::<Coeffs>()
+        + std::mem::size_of::<crate::sim::Outcome>()
+        + std::mem::size_of::<crate::sim::params::GpuParams>()
+        + std::mem::size_of::<crate::sim::params::RawRun>()
+        + 2 * std::mem::size_of::<crate::sim::params::GpuState>()
+}
+
+/// Refuse a workload of `cells` that would not fit in memory (80 % of what is available),
+/// before anything is allocated.
+pub fn check_memory(cells: usize) -> Result<()> {
+    let need = cells as u64 * bytes_per_cell() as u64;
+    if let Some(avail) = crate::scan::evaluate::available_memory_bytes()
+        && need > avail / 10 * 8
+    {
+        return Err(crate::Error::TooLarge(format!(
+            "bench: {cells} cells need about {:.1} GiB of memory, more than the {:.1} GiB available; use fewer --points",
+            need as f64 / (1u64 << 30) as f64,
+            avail as f64 / (1u64 << 30) as f64
+        )));
+    }
+    Ok(())
+}
+
 /// The reference workload's configurations.
 pub fn reference_configs(nominal: &Design, n_i: usize, n_m: usize) -> Vec<Config> {
     let mut out = Vec::with_capacity(n_i * n_m);

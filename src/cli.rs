@@ -8,13 +8,48 @@ use clap::{Parser, Subcommand};
 use serde::Serialize;
 
 use crate::error::{Error, Result};
-use crate::io::write_atomic;
+use crate::io::write_atomic_with;
 use crate::metrics::{MetricId, Metrics};
 use crate::model::params::ParamPath;
 use crate::scan::Scan;
 use crate::scan::summary::{MetricsRecord, OptimumRecord, ScanSummary};
 use crate::sim::select::{Backend, BackendChoice, Purpose, select, select_for};
 use crate::sim::{StopRule, simulate, simulate_trace};
+
+/// Standard output that a closed pipe (`drivespace validate F | head -c1`) ends quietly:
+/// once a write fails with `BrokenPipe`, the rest is dropped and the command still succeeds.
+/// Any other write error is kept and returned by [`run`].
+mod stdout {
+    use std::io::Write;
+    use std::sync::Mutex;
+
+    static STATE: Mutex<(bool, Option<std::io::Error>)> = Mutex::new((false, None));
+
+    pub fn emit(s: &str) {
+        let mut st = STATE.lock().unwrap_or_else(|e| e.into_inner());
+        if st.0 || st.1.is_some() {
+            return;
+        }
+        let mut out = std::io::stdout().lock();
+        match out.write_all(s.as_bytes()).and_then(|_| out.flush()) {
+            Ok(()) => {}
+            Err(e) if e.kind() == std::io::ErrorKind::BrokenPipe => st.0 = true,
+            Err(e) => st.1 = Some(e),
+        }
+    }
+
+    /// The first write error other than a closed pipe.
+    pub fn take_error() -> Option<std::io::Error> {
+        STATE.lock().unwrap_or_else(|e| e.into_inner()).1.take()
+    }
+}
+
+macro_rules! println {
+    ($($t:tt)*) => { stdout::emit(&format!("{}\n", format_args!($($t)*))) };
+}
+macro_rules! print {
+    ($($t:tt)*) => { stdout::emit(&format!($($t)*)) };
+}
 
 /// JSON with sorted keys, pretty-printed (as summary.json is written).
 fn print_json(v: &impl Serialize) {
@@ -145,8 +180,23 @@ pub struct BackendArgs {
     pub adapter: Option<String>,
 }
 
+/// `--adapter` picks a GPU: with `--backend cpu` it has no effect, which is said.
+fn warn_ignored_adapter(b: &BackendArgs) {
+    if let (BackendArg::Cpu, Some(a)) = (b.backend, &b.adapter) {
+        eprintln!("notice: --adapter {a:?} is ignored with --backend cpu");
+    }
+}
+
 /// Run a parsed command; the caller maps errors to exit codes.
 pub fn run(cli: Cli) -> Result<()> {
+    let r = dispatch(cli);
+    match stdout::take_error() {
+        Some(e) if r.is_ok() => Err(Error::Write { path: "standard output".into(), source: e }),
+        _ => r,
+    }
+}
+
+fn dispatch(cli: Cli) -> Result<()> {
     match cli.command {
         Command::Simulate { file, json, plot, trace_csv } => cmd_simulate(&file, json, plot, trace_csv),
         Command::Optimize { file, objective, start, json } => cmd_optimize(&file, &objective, start, json),
@@ -216,13 +266,33 @@ fn cmd_simulate(f: &FileArgs, json_out: bool, plot: Option<PathBuf>, trace_csv: 
     let scan = load(f)?;
     let cfg = scan.nominal.resolve().map_err(|e| Error::Invalid { path: f.file.clone(), message: e.to_string() })?;
     let out = if plot.is_some() || trace_csv.is_some() {
+        // The trace is held in memory (one point per step): refuse one that would not fit.
+        let need = (scan.settings.n_steps() as u64 + 1) * std::mem::size_of::<crate::sim::TracePoint>() as u64;
+        if let Some(avail) = crate::scan::evaluate::available_memory_bytes()
+            && need > avail / 10 * 8
+        {
+            return Err(Error::TooLarge(format!(
+                "{}: --plot/--trace-csv: a trace of {} steps needs about {:.1} GiB, more than the {:.1} GiB available; use a larger simulation.dt_s or a shorter t_end_s",
+                f.file.display(),
+                scan.settings.n_steps(),
+                need as f64 / (1u64 << 30) as f64,
+                avail as f64 / (1u64 << 30) as f64
+            )));
+        }
+        for p in plot.iter().chain(&trace_csv) {
+            if let Some(dir) = p.parent().filter(|d| !d.as_os_str().is_empty()) {
+                std::fs::create_dir_all(dir).map_err(|e| Error::Write { path: p.clone(), source: e })?;
+            }
+        }
         let (out, trace) = simulate_trace(&cfg, &scan.settings);
         if let Some(p) = &trace_csv {
-            let mut csv = String::from("t_s,v_m_s,s_m,torque_nm,power_w\n");
-            for q in &trace {
-                let _ = writeln!(csv, "{},{},{},{},{}", q.t_s, q.v_m_s, q.s_m, q.torque_nm, q.power_w);
-            }
-            write_atomic(p, csv.as_bytes())?;
+            write_atomic_with(p, |w| {
+                writeln!(w, "t_s,v_m_s,s_m,torque_nm,power_w")?;
+                for q in &trace {
+                    writeln!(w, "{},{},{},{},{}", q.t_s, q.v_m_s, q.s_m, q.torque_nm, q.power_w)?;
+                }
+                Ok(())
+            })?;
         }
         if let Some(p) = &plot {
             let m = Metrics::new(&cfg, &out);
@@ -345,6 +415,7 @@ fn cmd_scan(
         }
         grid.starts = k;
     }
+    warn_ignored_adapter(b);
     let (backend, notice) = select(b.backend.into(), b.adapter.as_deref())?;
     if let Some(n) = &notice {
         eprintln!("{n}");
@@ -407,7 +478,19 @@ fn cmd_bench(b: &BackendArgs, points: usize, steps: u32, reps: usize, json_out: 
             message: "need at least 2 points and 1 step".into(),
         });
     }
+    if reps == 0 {
+        return Err(Error::Argument { arg: "--reps 0".into(), message: "need at least 1 repetition".into() });
+    }
+    let cells = points.checked_mul(points).filter(|&c| c <= crate::scan::validate::grid::MAX_CELLS);
+    let Some(cells) = cells else {
+        return Err(Error::TooLarge(format!(
+            "--points {points}: {points} x {points} cells is more than the {} a grid may have",
+            crate::scan::validate::grid::MAX_CELLS
+        )));
+    };
+    crate::bench::check_memory(cells)?;
     let scan = Scan::from_text(std::path::Path::new("scans/mini-cooper-se.toml (embedded)"), REFERENCE_SCAN, &[])?;
+    warn_ignored_adapter(b);
     let (backends, notice) = select_for(Purpose::Bench, b.backend.into(), b.adapter.as_deref())?;
     if let Some(n) = notice {
         eprintln!("{n}");

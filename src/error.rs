@@ -30,6 +30,13 @@ pub enum Error {
     /// Writing outputs failed.
     #[error("{path}: cannot write: {source}")]
     Write { path: PathBuf, source: std::io::Error },
+    /// An output path that cannot be used as given (a symlink, a folder that is not a
+    /// scan's, a folder another scan holds), found before anything runs.
+    #[error("{path}: {message}")]
+    Output { path: PathBuf, message: String },
+    /// A configuration the chosen backend cannot represent faithfully (f32 range).
+    #[error("{0}")]
+    Unrepresentable(String),
 }
 
 impl Error {
@@ -43,6 +50,8 @@ impl Error {
                 | Error::Argument { .. }
                 | Error::TooLarge(_)
                 | Error::NoAdapter(_)
+                | Error::Output { .. }
+                | Error::Unrepresentable(_)
         )
     }
 }

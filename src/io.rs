@@ -1,34 +1,275 @@
-//! Output files, written atomically: into a temporary file beside the target, flushed and
-//! synced, then renamed over it. An interrupted run leaves the old file (or none), never a
-//! half-written one. Every module that writes a file goes through here.
+//! Output files and output folders, written so that a reader never sees half of them.
+//!
+//! - [`write_atomic`]: one file, into a temporary file beside the target (an unpredictable
+//!   name created with `O_EXCL`, so a planted symlink cannot redirect it), flushed and
+//!   synced, then renamed over the target. A target that is a character device or a FIFO
+//!   (`/dev/stdout`, a named pipe) is written through instead; a target that is a symbolic
+//!   link or a folder is refused.
+//! - [`OutputSet`]: a whole output folder. Its files are written into a fresh staging folder
+//!   beside it; [`OutputSet::commit`] swaps that folder in for the old one in one step
+//!   (`renameat2(RENAME_EXCHANGE)` on Linux). A lock beside the folder makes a second
+//!   concurrent writer fail at once; staging folders left by an interrupted run are removed
+//!   by the next one.
+//!
+//! Every module that writes a file goes through here.
 
+use std::fs::File;
 use std::io::Write;
-use std::path::Path;
+use std::path::{Path, PathBuf};
 
 use crate::error::{Error, Result};
+
+fn werr(path: &Path) -> impl Fn(std::io::Error) -> Error + '_ {
+    move |e| Error::Write { path: path.to_path_buf(), source: e }
+}
+
+fn refuse(path: &Path, message: impl Into<String>) -> Error {
+    Error::Output { path: path.to_path_buf(), message: message.into() }
+}
+
+/// Read a text input of at most `limit` bytes (a scan file, a torque table): a larger input
+/// (or an endless one, such as `/dev/zero`) is an error, never read whole.
+pub fn read_text_limited(path: &Path, limit: u64) -> Result<String> {
+    use std::io::Read;
+    let rerr = |e| Error::Read { path: path.to_path_buf(), source: e };
+    let f = File::open(path).map_err(rerr)?;
+    let mut buf = Vec::new();
+    f.take(limit + 1).read_to_end(&mut buf).map_err(rerr)?;
+    if buf.len() as u64 > limit {
+        return Err(Error::Invalid {
+            path: path.to_path_buf(),
+            message: format!("larger than {} MiB; not a scan input", limit >> 20),
+        });
+    }
+    String::from_utf8(buf).map_err(|e| Error::Invalid {
+        path: path.to_path_buf(),
+        message: format!("not UTF-8 text (byte {})", e.utf8_error().valid_up_to()),
+    })
+}
+
+/// Largest scan file read.
+pub const MAX_SCAN_FILE_BYTES: u64 = 4 << 20;
+/// Largest torque-table file read.
+pub const MAX_TABLE_FILE_BYTES: u64 = 16 << 20;
 
 /// Write `bytes` to `path` atomically.
 pub fn write_atomic(path: &Path, bytes: &[u8]) -> Result<()> {
     write_atomic_with(path, |w| w.write_all(bytes))
 }
 
-/// [`write_atomic`], streaming: `fill` writes into a buffered temporary file.
-pub fn write_atomic_with(path: &Path, fill: impl FnOnce(&mut dyn Write) -> std::io::Result<()>) -> Result<()> {
-    let werr = |e| Error::Write { path: path.to_path_buf(), source: e };
-    let dir = path.parent().filter(|p| !p.as_os_str().is_empty()).unwrap_or(Path::new("."));
-    std::fs::create_dir_all(dir).map_err(werr)?;
-    let name = path.file_name().map(|n| n.to_string_lossy().into_owned()).unwrap_or_default();
-    let tmp = dir.join(format!(".{name}.tmp-{}", std::process::id()));
-    let res = (|| {
-        let mut w = std::io::BufWriter::with_capacity(1 << 20, std::fs::File::create(&tmp)?);
-        fill(&mut w)?;
-        let f = w.into_inner().map_err(|e| e.into_error())?;
-        f.sync_all()?;
-        std::fs::rename(&tmp, path)
-    })();
-    if let Err(e) = res {
-        let _ = std::fs::remove_file(&tmp);
-        return Err(werr(e));
+/// What is at an output path now.
+enum Target {
+    Absent,
+    Regular,
+    /// A character device or a FIFO: written through, never replaced.
+    Stream,
+}
+
+fn target_kind(path: &Path) -> Result<Target> {
+    match std::fs::symlink_metadata(path) {
+        Err(e) if e.kind() == std::io::ErrorKind::NotFound => Ok(Target::Absent),
+        Err(e) => Err(werr(path)(e)),
+        Ok(m) => {
+            let t = m.file_type();
+            if t.is_file() {
+                return Ok(Target::Regular);
+            }
+            if t.is_symlink() {
+                return Err(refuse(path, "is a symbolic link; refusing to replace it or write through it"));
+            }
+            if t.is_dir() {
+                return Err(refuse(path, "is a folder, not a file"));
+            }
+            #[cfg(unix)]
+            {
+                use std::os::unix::fs::FileTypeExt;
+                if t.is_char_device() || t.is_fifo() {
+                    return Ok(Target::Stream);
+                }
+            }
+            Err(refuse(path, "is not a regular file; refusing to replace it"))
+        }
     }
-    Ok(())
+}
+
+/// [`write_atomic`], streaming: `fill` writes into a buffered temporary file. The target's
+/// folder must exist.
+pub fn write_atomic_with(path: &Path, fill: impl FnOnce(&mut dyn Write) -> std::io::Result<()>) -> Result<()> {
+    let werr = werr(path);
+    match target_kind(path)? {
+        Target::Stream => {
+            let f = std::fs::OpenOptions::new().write(true).open(path).map_err(&werr)?;
+            let mut w = std::io::BufWriter::with_capacity(1 << 16, f);
+            fill(&mut w).and_then(|_| w.flush()).map_err(&werr)
+        }
+        Target::Absent | Target::Regular => {
+            let dir = path.parent().filter(|p| !p.as_os_str().is_empty()).unwrap_or(Path::new("."));
+            let name = path.file_name().map(|n| n.to_string_lossy().into_owned()).unwrap_or_default();
+            let tmp =
+                tempfile::Builder::new().prefix(&format!(".{name}.")).suffix(".tmp").tempfile_in(dir).map_err(&werr)?;
+            let mut w = std::io::BufWriter::with_capacity(1 << 20, tmp);
+            fill(&mut w).map_err(&werr)?;
+            let tmp = w.into_inner().map_err(|e| werr(e.into_error()))?;
+            tmp.as_file().sync_all().map_err(&werr)?;
+            // The temporary file is removed if this fails (NamedTempFile's drop).
+            tmp.persist(path).map_err(|e| werr(e.error))?;
+            Ok(())
+        }
+    }
+}
+
+/// The marker a scan leaves in its output folder: a folder with it may be replaced whole.
+pub const OUTPUT_MARKER: &str = ".drivespace-output";
+
+/// Whether a file name is one a scan writes (so a folder holding only such files, from a
+/// version before the marker, may be replaced).
+fn is_scan_output(name: &str) -> bool {
+    const FIXED: [&str; 4] = ["grid.csv", "summary.json", "report.md", OUTPUT_MARKER];
+    FIXED.contains(&name)
+        || ((name.starts_with("heatmap_") || name.starts_with("line_") || name.starts_with("pareto_"))
+            && (name.ends_with(".png") || name.ends_with(".csv")))
+}
+
+/// A scan's output folder while it is being written (see the module documentation).
+pub struct OutputSet {
+    target: PathBuf,
+    staging: Option<tempfile::TempDir>,
+    _lock: File,
+}
+
+impl OutputSet {
+    /// Check `out` and take it: it must be absent, empty, or a scan's output folder (a
+    /// symlink to a folder is followed). Fails at once, before any work, when another
+    /// writer holds it. Removes staging folders that interrupted runs left beside it.
+    pub fn prepare(out: &Path) -> Result<OutputSet> {
+        let out = match std::fs::symlink_metadata(out) {
+            Ok(m) if m.file_type().is_symlink() => std::fs::canonicalize(out).map_err(werr(out))?,
+            _ => out.to_path_buf(),
+        };
+        let name = match out.file_name() {
+            Some(n) => n.to_string_lossy().into_owned(),
+            None => return Err(refuse(&out, "--out needs a folder name (not `/`, `.` or `..`)")),
+        };
+        match std::fs::metadata(&out) {
+            Err(e) if e.kind() == std::io::ErrorKind::NotFound => {}
+            Err(e) => return Err(werr(&out)(e)),
+            Ok(m) if !m.is_dir() => return Err(refuse(&out, "--out exists and is not a folder")),
+            Ok(_) => {
+                let entries = std::fs::read_dir(&out).map_err(werr(&out))?;
+                let mut foreign = None;
+                let mut marked = false;
+                for e in entries {
+                    let e = e.map_err(werr(&out))?;
+                    let n = e.file_name().to_string_lossy().into_owned();
+                    marked |= n == OUTPUT_MARKER;
+                    if !is_scan_output(&n) && foreign.is_none() {
+                        foreign = Some(n);
+                    }
+                }
+                if let (false, Some(f)) = (marked, foreign) {
+                    return Err(refuse(
+                        &out,
+                        format!(
+                            "--out is a folder that holds other files ({f:?}, ...); a scan replaces its output folder whole, so give a new or empty folder"
+                        ),
+                    ));
+                }
+            }
+        }
+        let parent = out.parent().filter(|p| !p.as_os_str().is_empty()).unwrap_or(Path::new(".")).to_path_buf();
+        std::fs::create_dir_all(&parent).map_err(werr(&parent))?;
+        let lock_path = parent.join(format!(".{name}.lock"));
+        let lock = std::fs::OpenOptions::new()
+            .create(true)
+            .truncate(false)
+            .write(true)
+            .open(&lock_path)
+            .map_err(werr(&lock_path))?;
+        match lock.try_lock() {
+            Ok(()) => {}
+            Err(std::fs::TryLockError::WouldBlock) => {
+                return Err(refuse(
+                    &out,
+                    format!("another drivespace scan is writing into this folder (it holds {})", lock_path.display()),
+                ));
+            }
+            Err(std::fs::TryLockError::Error(e)) => return Err(werr(&lock_path)(e)),
+        }
+        // Holding the lock, any staging folder beside the target is a dead run's.
+        let prefix = format!(".{name}.staging-");
+        if let Ok(entries) = std::fs::read_dir(&parent) {
+            for e in entries.flatten() {
+                if e.file_name().to_string_lossy().starts_with(&prefix) {
+                    let _ = std::fs::remove_dir_all(e.path());
+                }
+            }
+        }
+        let staging = tempfile::Builder::new().prefix(&prefix).tempdir_in(&parent).map_err(werr(&parent))?;
+        #[cfg(unix)]
+        {
+            // tempfile makes the folder private (0700); an output folder is an ordinary one.
+            use std::os::unix::fs::PermissionsExt;
+            std::fs::set_permissions(staging.path(), std::fs::Permissions::from_mode(0o755))
+                .map_err(werr(staging.path()))?;
+        }
+        write_atomic(
+            &staging.path().join(OUTPUT_MARKER),
+            b"drivespace scan output: the next scan into this folder replaces it whole\n",
+        )?;
+        Ok(OutputSet { target: out, staging: Some(staging), _lock: lock })
+    }
+
+    /// Where the files go until [`OutputSet::commit`].
+    pub fn dir(&self) -> &Path {
+        self.staging.as_ref().expect("staging until commit").path()
+    }
+
+    /// The folder the outputs will be in.
+    pub fn target(&self) -> &Path {
+        &self.target
+    }
+
+    /// Swap the finished folder in. A reader of the target sees the old set or the new
+    /// one, never a mix. Dropping an `OutputSet` without committing removes the staging
+    /// folder and leaves the target as it was.
+    pub fn commit(mut self) -> Result<()> {
+        let staging = self.staging.take().expect("commit once").keep();
+        let werr = werr(&self.target);
+        File::open(&staging).and_then(|d| d.sync_all()).map_err(&werr)?;
+        if std::fs::symlink_metadata(&self.target).is_ok() {
+            if exchange(&staging, &self.target).is_err() {
+                // No atomic exchange here (not Linux, or a file system without it): move the
+                // old folder aside, then the new one in.
+                let aside = staging.with_extension("old");
+                std::fs::rename(&self.target, &aside).map_err(&werr)?;
+                std::fs::rename(&staging, &self.target).map_err(&werr)?;
+                let _ = std::fs::remove_dir_all(&aside);
+                return Ok(());
+            }
+            // `staging` now holds the old set.
+            let _ = std::fs::remove_dir_all(&staging);
+        } else {
+            std::fs::rename(&staging, &self.target).map_err(&werr)?;
+        }
+        if let Some(p) = self.target.parent().filter(|p| !p.as_os_str().is_empty()) {
+            let _ = File::open(p).and_then(|d| d.sync_all());
+        }
+        Ok(())
+    }
+}
+
+#[cfg(target_os = "linux")]
+fn exchange(a: &Path, b: &Path) -> std::io::Result<()> {
+    use std::ffi::CString;
+    use std::os::unix::ffi::OsStrExt;
+    let ca = CString::new(a.as_os_str().as_bytes())?;
+    let cb = CString::new(b.as_os_str().as_bytes())?;
+    // SAFETY: both are valid NUL-terminated paths; renameat2 only reads them.
+    let r = unsafe { libc::renameat2(libc::AT_FDCWD, ca.as_ptr(), libc::AT_FDCWD, cb.as_ptr(), libc::RENAME_EXCHANGE) };
+    if r == 0 { Ok(()) } else { Err(std::io::Error::last_os_error()) }
+}
+
+#[cfg(not(target_os = "linux"))]
+fn exchange(_: &Path, _: &Path) -> std::io::Result<()> {
+    Err(std::io::Error::from(std::io::ErrorKind::Unsupported))
 }

@@ -5,12 +5,18 @@ use std::process::ExitCode;
 use clap::Parser;
 use drivespace::cli::{Cli, run};
 
+/// An error is one line: control characters that a user's string may carry (a newline in a
+/// `--set`, a NUL in a name) are shown escaped.
+fn one_line(s: &str) -> String {
+    s.chars().flat_map(|c| if c.is_control() { c.escape_default().collect::<Vec<_>>() } else { vec![c] }).collect()
+}
+
 fn main() -> ExitCode {
     let cli = Cli::parse();
     match run(cli) {
         Ok(()) => ExitCode::SUCCESS,
         Err(e) => {
-            eprintln!("error: {e:#}");
+            eprintln!("error: {}", one_line(&format!("{e:#}")));
             if e.is_input() { ExitCode::from(2) } else { ExitCode::from(1) }
         }
     }

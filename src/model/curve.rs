@@ -129,11 +129,9 @@ impl TorqueTable {
         if w > ws[ws.len() - 1] {
             return 0.0;
         }
-        // Tables are short; a linear search is as fast as a binary one and mirrors the shader.
-        let mut k = 1;
-        while ws[k] < w {
-            k += 1;
-        }
+        // The first point at or above w (binary search, as the shader does): k >= 1 since
+        // w > ws[0], and k <= n - 1 since w <= ws[n - 1].
+        let k = ws.partition_point(|&x| x < w);
         let f = (w - ws[k - 1]) / (ws[k] - ws[k - 1]);
         ms[k - 1] + f * (ms[k] - ms[k - 1])
     }

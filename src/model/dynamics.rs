@@ -65,6 +65,11 @@ macro_rules! define_coeffs {
         impl Coeffs {
             /// The coefficient names, in declaration order.
             pub const NAMES: &'static [&'static str] = &[$(stringify!($name)),*];
+
+            /// `(name, value)` of every coefficient, in declaration order.
+            pub fn named_values(&self) -> [(&'static str, f64); Self::NAMES.len()] {
+                [$((stringify!($name), self.$name)),*]
+            }
         }
     };
 }

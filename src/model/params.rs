@@ -134,7 +134,7 @@ pub struct MotorParams {
     pub max_speed_rad_s: Option<f64>,
     /// Table points `[[w_rad_s, torque_nm], ...]` inline.
     #[serde(default, skip_serializing_if = "Option::is_none")]
-    pub points: Option<Vec<[f64; 2]>>,
+    pub points: Option<Vec<Vec<f64>>>,
     /// Table points from a CSV file (`w_rad_s,torque_nm` per line, header allowed), relative
     /// to the scan file.
     #[serde(default, skip_serializing_if = "Option::is_none")]
@@ -520,6 +520,25 @@ impl Design {
             curve,
             traction,
         };
+        // Inputs that are each finite can still overflow together (a mass of 1e308 times g):
+        // every derived quantity and every coefficient the simulators use must be finite.
+        let derived = [
+            ("p_n_w", cfg.p_n_w),
+            ("m1_kg", cfg.m1_kg),
+            ("m_total_kg", cfg.m_total_kg),
+            ("friction_torque_nm", cfg.friction_torque_nm),
+            ("v_cap_m_s", cfg.speed_cap_m_s()),
+        ];
+        let coeffs = super::Coeffs::new(&cfg);
+        for (name, value) in derived.into_iter().chain(coeffs.named_values()) {
+            if !value.is_finite() || (name == "inv_mass_1_kg" && value == 0.0) {
+                return Err(err(
+                    &format!("derived {name}"),
+                    value,
+                    "is not a finite number: the inputs are out of any physical range (check masses, speeds and torques)",
+                ));
+            }
+        }
         if let Some(t) = cfg.traction {
             // With rear drive, load transfer adds load as the car accelerates; the closed form
             // needs 1 − mu m2 h / (L m) > 0 (otherwise the tyres could never slip).

@@ -65,8 +65,12 @@ impl Canvas {
         self.line(x0, y1, x0, y0, c, 1);
     }
 
-    /// Bresenham line of `width` pixels.
+    /// Bresenham line of `width` pixels. Endpoints far outside the canvas are first clipped
+    /// to it (so the loop is bounded by the canvas size, whatever the data).
     pub fn line(&mut self, x0: i32, y0: i32, x1: i32, y1: i32, c: Color, width: i32) {
+        let m = width.max(1) + 2;
+        let (w, h) = (self.img.width() as i32, self.img.height() as i32);
+        let Some((x0, y0, x1, y1)) = clip_segment((x0, y0, x1, y1), (-m, -m, w + m, h + m)) else { return };
         let (dx, dy) = ((x1 - x0).abs(), -(y1 - y0).abs());
         let (sx, sy) = (if x0 < x1 { 1 } else { -1 }, if y0 < y1 { 1 } else { -1 });
         let (mut x, mut y, mut err) = (x0, y0, dx + dy);
@@ -225,6 +229,37 @@ pub fn viridis(t: f64) -> Color {
     [0, 1, 2].map(|j| (a[j] as f64 + f * (b[j] as f64 - a[j] as f64)).round() as u8)
 }
 
+/// Liang–Barsky: the part of the segment inside the box `(x0, y0, x1, y1)`, or `None`.
+fn clip_segment(s: (i32, i32, i32, i32), b: (i32, i32, i32, i32)) -> Option<(i32, i32, i32, i32)> {
+    let inside = |x: i32, y: i32| x >= b.0 && x <= b.2 && y >= b.1 && y <= b.3;
+    if inside(s.0, s.1) && inside(s.2, s.3) {
+        return Some(s);
+    }
+    let (x0, y0, x1, y1) = (s.0 as f64, s.1 as f64, s.2 as f64, s.3 as f64);
+    let (dx, dy) = (x1 - x0, y1 - y0);
+    let (mut t0, mut t1) = (0.0f64, 1.0f64);
+    for (p, q) in [(-dx, x0 - b.0 as f64), (dx, b.2 as f64 - x0), (-dy, y0 - b.1 as f64), (dy, b.3 as f64 - y0)] {
+        if p == 0.0 {
+            if q < 0.0 {
+                return None;
+            }
+        } else {
+            let r = q / p;
+            if p < 0.0 {
+                t0 = t0.max(r);
+            } else {
+                t1 = t1.min(r);
+            }
+        }
+    }
+    if t0 > t1 {
+        return None;
+    }
+    let at = |t: f64| ((x0 + t * dx).round() as i32, (y0 + t * dy).round() as i32);
+    let (a, c) = (at(t0), at(t1));
+    Some((a.0, a.1, c.0, c.1))
+}
+
 /// "Nice" tick values covering [lo, hi]: steps of 1, 2 or 5 × 10^k, about `n` of them.
 pub fn ticks(lo: f64, hi: f64, n: usize) -> Vec<f64> {
     if hi <= lo || !lo.is_finite() || !hi.is_finite() {
@@ -235,9 +270,15 @@ pub fn ticks(lo: f64, hi: f64, n: usize) -> Vec<f64> {
     let step = [1.0, 2.0, 5.0, 10.0].iter().map(|m| m * mag).find(|s| *s >= raw).unwrap_or(10.0 * mag);
     let mut v = (lo / step).ceil() * step;
     let mut out = Vec::new();
-    while v <= hi + step * 1e-9 {
+    // Bounded: a range narrower than the float spacing at `lo` would never advance `v`.
+    let most = 4 * n.max(1) + 16;
+    while v <= hi + step * 1e-9 && out.len() < most {
         out.push(if v.abs() < step * 1e-9 { 0.0 } else { v });
-        v += step;
+        let next = v + step;
+        if next <= v {
+            break;
+        }
+        v = next;
     }
     out
 }

@@ -213,7 +213,7 @@ pub struct ScanSection {
     pub contours: Vec<ContourSection>,
     /// Metric pairs that compete (both minimised unless prefixed with `-`, maximised).
     #[serde(default)]
-    pub pareto: Vec<[String; 2]>,
+    pub pareto: Vec<Vec<String>>,
     #[serde(default)]
     pub reference_points: Vec<ReferencePoint>,
 }
@@ -234,12 +234,17 @@ fn parse_error(path: &Path, text: &str, e: &toml::de::Error) -> Error {
     Error::Parse { path: path.to_path_buf(), line, message: format!("{}{snippet}", e.message().trim()) }
 }
 
-/// Parse the value of a `--set`: TOML syntax (number, bool, quoted string, array), or a
-/// bare word taken as a string (`--set motor.kind=pmsm`).
-fn parse_set_value(raw: &str) -> toml::Value {
+/// Parse the value of a `--set`: one TOML value (number, bool, quoted string, array, inline
+/// table), or a bare word taken as a string (`--set motor.kind=pmsm`). Anything after the
+/// value (a second `key = value` on a new line) is an error, never dropped.
+fn parse_set_value(raw: &str) -> std::result::Result<toml::Value, String> {
     match toml::from_str::<toml::Table>(&format!("v = {raw}")) {
-        Ok(mut t) => t.remove("v").unwrap_or(toml::Value::String(raw.to_string())),
-        Err(_) => toml::Value::String(raw.to_string()),
+        Ok(t) if t.len() == 1 && t.contains_key("v") => Ok(t.into_iter().next().map(|(_, v)| v).expect("one entry")),
+        Ok(_) => Err(format!("the value {raw:?} is more than one TOML value")),
+        Err(_) if raw.contains(['\n', '\r', '=']) || raw.is_empty() => {
+            Err(format!("the value {raw:?} is not a TOML value (quote a string: --set key='\"text\"')"))
+        }
+        Err(_) => Ok(toml::Value::String(raw.to_string())),
     }
 }
 
@@ -257,13 +262,14 @@ pub fn apply_set(root: &mut toml::Table, arg: &str) -> Result<()> {
         let entry = table.entry(k.to_string()).or_insert_with(|| toml::Value::Table(toml::Table::new()));
         table = entry.as_table_mut().ok_or_else(|| bad(&format!("`{k}` is not a table")))?;
     }
-    table.insert(keys[keys.len() - 1].to_string(), parse_set_value(raw.trim()));
+    let value = parse_set_value(raw.trim()).map_err(|m| bad(&m))?;
+    table.insert(keys[keys.len() - 1].to_string(), value);
     Ok(())
 }
 
 /// Read and parse a scan file, with `--set` overrides applied.
 pub fn load(path: &Path, sets: &[String]) -> Result<(ScanFile, String)> {
-    let text = std::fs::read_to_string(path).map_err(|e| Error::Read { path: path.to_path_buf(), source: e })?;
+    let text = crate::io::read_text_limited(path, crate::io::MAX_SCAN_FILE_BYTES)?;
     parse(path, text, sets)
 }
 

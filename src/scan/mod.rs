@@ -114,6 +114,8 @@ pub struct Scan {
     pub description: String,
     /// SHA-256 of the file's text.
     pub file_sha256: String,
+    /// The `--set PATH=VALUE` overrides applied on top of the file, in order.
+    pub overrides: Vec<String>,
     pub nominal: Design,
     pub settings: SimSettings,
     pub metric_names: MetricNames,
@@ -128,13 +130,13 @@ impl Scan {
     /// Load, override and validate a scan file (stages 1 and 2).
     pub fn load(path: &Path, sets: &[String]) -> Result<Scan> {
         let (raw, text) = file::load(path, sets)?;
-        validate::scan(path, raw, &text)
+        validate::scan(path, raw, &text, sets)
     }
 
     /// As [`Scan::load`], from text already in memory (`path` names it in errors).
     pub fn from_text(path: &Path, text: &str, sets: &[String]) -> Result<Scan> {
         let (raw, text) = file::parse(path, text.to_string(), sets)?;
-        validate::scan(path, raw, &text)
+        validate::scan(path, raw, &text, sets)
     }
 
     /// The `[scan]` section, or the one error for a file that has none.

@@ -9,11 +9,16 @@ use super::outputs::{Image, figures, files, report};
 use super::refine::refine;
 use super::summary::ScanSummary;
 use crate::error::Result;
+use crate::io::OutputSet;
 use crate::sim::select::Backend;
 
 /// Run the scan on `backend` and write every output into `out`; returns the summary that
 /// `summary.json` holds. `full` runs every cell to `t_end`; `t0` is when the command
 /// started (for the total time).
+///
+/// The output folder is checked and locked before anything runs, the files are written
+/// into a staging folder beside it, and the whole set replaces `out` at the end
+/// ([`OutputSet`]): a failed or interrupted scan leaves `out` as it was.
 pub fn run_scan(
     scan: &Scan,
     backend: &Backend,
@@ -23,6 +28,8 @@ pub fn run_scan(
     t0: Instant,
 ) -> Result<ScanSummary> {
     let g = scan.grid_spec()?;
+    let set = OutputSet::prepare(out)?;
+    let out = set.dir();
     let grid = evaluate(scan, backend, full, true)?;
     let t = Instant::now();
     files::write_grid_csv(scan, &grid, &out.join("grid.csv"))?;
@@ -57,5 +64,6 @@ pub fn run_scan(
     s.timings_s.total = t0.elapsed().as_secs_f64();
     report::write_report(scan, &s, &refs, &images, out)?;
     files::write_summary(&s, out)?;
+    set.commit()?;
     Ok(s)
 }

@@ -17,18 +17,34 @@ use crate::metrics::{MetricNames, Metrics};
 use crate::model::params::ParamPath;
 use crate::sim::select::Backend;
 
+/// A metric's value in JSON: a number, `null` for "not reached" (or not simulated), and —
+/// never confused with that — a non-finite number as the string `"NaN"`, `"inf"` or
+/// `"-inf"` (JSON has no such numbers; validation is meant to make them impossible).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct MetricValue(pub Option<f64>);
+
+impl Serialize for MetricValue {
+    fn serialize<S: serde::Serializer>(&self, s: S) -> std::result::Result<S::Ok, S::Error> {
+        match self.0 {
+            None => s.serialize_none(),
+            Some(x) if x.is_finite() => s.serialize_f64(x),
+            Some(x) => s.serialize_str(&x.to_string()),
+        }
+    }
+}
+
 /// Every metric of one configuration, by name (SI); unreached events are `null`.
 #[derive(Debug, Clone, PartialEq, Serialize)]
 pub struct MetricsRecord {
     #[serde(flatten)]
-    pub values: BTreeMap<String, Option<f64>>,
+    pub values: BTreeMap<String, MetricValue>,
     pub vmax_limited_by: &'static str,
 }
 
 impl MetricsRecord {
     pub fn new(m: &Metrics, names: &MetricNames) -> Self {
         MetricsRecord {
-            values: names.entries.iter().map(|(n, id, _)| (n.clone(), m.value(*id))).collect(),
+            values: names.entries.iter().map(|(n, id, _)| (n.clone(), MetricValue(m.value(*id)))).collect(),
             vmax_limited_by: m.vmax_limited_by.as_str(),
         }
     }
@@ -190,6 +206,8 @@ pub struct ScanSummary {
     pub scan: String,
     pub file: String,
     pub file_sha256: String,
+    /// The `--set` overrides applied on top of the file, in order.
+    pub overrides: Vec<String>,
     pub backend: &'static str,
     pub backend_detail: String,
     pub adapter: Option<AdapterRecord>,
@@ -218,7 +236,7 @@ impl ScanSummary {
             if !grid.full_run {
                 for (n, id, _) in &scan.metric_names.entries {
                     if id.needs_full_run() {
-                        metrics.values.insert(n.clone(), None);
+                        metrics.values.insert(n.clone(), MetricValue(None));
                     }
                 }
             }
@@ -252,6 +270,7 @@ impl ScanSummary {
             scan: scan.name.clone(),
             file: scan.path.display().to_string(),
             file_sha256: scan.file_sha256.clone(),
+            overrides: scan.overrides.clone(),
             backend: backend.name(),
             backend_detail: backend.describe(),
             adapter: backend.adapter().map(|a| AdapterRecord {

@@ -104,6 +104,7 @@ impl Backend {
                 Some(_) => cpu::run_scalar(configs, s, stop, progress),
             }),
             Backend::Gpu(g) => {
+                check_f32(configs, coeffs, table.as_deref())?;
                 let scale = |c: &Config| match &c.curve {
                     Curve::Table { scale, .. } => Some(*scale),
                     Curve::Zones(_) => None,
@@ -119,6 +120,40 @@ impl Backend {
             }
         }
     }
+}
+
+/// Whether `x` survives the conversion to the kernel's f32: zero, or a normal f32 (not
+/// overflowing to infinity, not flushed towards zero).
+fn fits_f32(x: f64) -> bool {
+    x == 0.0 || (x.abs() >= f32::MIN_POSITIVE as f64 && x.abs() <= f32::MAX as f64)
+}
+
+/// Refuse a batch the f32 kernel cannot represent, naming the first cell and coefficient
+/// (the f64 CPU backend runs it).
+fn check_f32(configs: &[Config], coeffs: &[Coeffs], table: Option<&TorqueTable>) -> Result<()> {
+    let bad = |what: String| {
+        Err(Error::Unrepresentable(format!(
+            "{what} is outside the range of the GPU kernel's f32 ({:e} to {:e}); run it with --backend cpu (f64)",
+            f32::MIN_POSITIVE,
+            f32::MAX
+        )))
+    };
+    for (c, (cfg, k)) in configs.iter().zip(coeffs).enumerate() {
+        if let Some((name, x)) = k.named_values().into_iter().find(|(_, x)| !fits_f32(*x)) {
+            return bad(format!("grid cell {c}: coefficient {name} = {x:e}"));
+        }
+        if let Curve::Table { scale, .. } = &cfg.curve
+            && !fits_f32(*scale)
+        {
+            return bad(format!("grid cell {c}: table scale = {scale:e}"));
+        }
+    }
+    if let Some(t) = table
+        && let Some(x) = t.speeds_rad_s.iter().chain(&t.torques_nm).find(|x| !fits_f32(**x))
+    {
+        return bad(format!("torque table value {x:e}"));
+    }
+    Ok(())
 }
 
 fn no_adapter(adapter: Option<&str>) -> Error {

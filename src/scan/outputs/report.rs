@@ -19,6 +19,12 @@ pub fn report_md(scan: &Scan, s: &ScanSummary, refs: &[Refinement], images: &[Im
         let _ = writeln!(m, "{}\n", scan.description);
     }
     let _ = writeln!(m, "- scan file: `{}` (sha256 `{}`)", scan.path.display(), scan.file_sha256);
+    if s.overrides.is_empty() {
+        let _ = writeln!(m, "- overrides: none");
+    } else {
+        let sets: Vec<String> = s.overrides.iter().map(|o| format!("`--set {}`", o.escape_default())).collect();
+        let _ = writeln!(m, "- overrides: {}", sets.join(", "));
+    }
     let _ = writeln!(m, "- backend: {}", s.backend_detail);
     let shape: Vec<String> = s.grid.shape.iter().map(|n| n.to_string()).collect();
     let _ = writeln!(m, "- grid: {} cells, shape [{}]", s.grid.cells, shape.join(","));

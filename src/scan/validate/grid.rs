@@ -45,7 +45,27 @@ pub(crate) fn validate(
         if axes.iter().any(|x: &Axis| x.path == p) {
             return Err(inv(format!("{key}.path = {:?}: used by both axes", a.path)));
         }
-        axes.push(Axis { path: p, min: a.min, max: a.max, points: a.points, spacing: a.spacing });
+        if a.points > MAX_CELLS {
+            return Err(inv(format!("{key}.points = {}: more than the {MAX_CELLS} cells a scan may have", a.points)));
+        }
+        let axis = Axis { path: p, min: a.min, max: a.max, points: a.points, spacing: a.spacing };
+        // Every point must be a distinct, increasing f64: a range narrower than the float
+        // spacing allows would give equal points (and degenerate plots).
+        let v = axis.values();
+        if let Some(k) = (1..v.len()).find(|&k| !(v[k] > v[k - 1]) || !v[k].is_finite()) {
+            return Err(inv(format!(
+                "{key} ({}): min = {}, max = {}: {} points are not distinct increasing numbers (point {} = {}, point {} = {}); widen the range or use fewer points",
+                a.path,
+                a.min,
+                a.max,
+                a.points,
+                k - 1,
+                v[k - 1],
+                k,
+                v[k]
+            )));
+        }
+        axes.push(axis);
     }
     let cells = axes.iter().try_fold(1usize, |acc, a| acc.checked_mul(a.points));
     match cells {
@@ -92,7 +112,11 @@ pub(crate) fn validate(
         });
     }
     let mut pareto = Vec::new();
-    for (j, [a, b]) in g.pareto.iter().enumerate() {
+    let mut bases = std::collections::HashMap::new();
+    for (j, pair) in g.pareto.iter().enumerate() {
+        let [a, b] = pair.as_slice() else {
+            return Err(inv(format!("scan.pareto[{j}] = {pair:?}: a pair is two metric names, [a, b]")));
+        };
         let side = |s: &str| -> Result<_> {
             let (max, n) = match s.strip_prefix('-') {
                 Some(n) => (true, n),
@@ -100,7 +124,15 @@ pub(crate) fn validate(
             };
             Ok((metric(&format!("scan.pareto[{j}]"), n)?, max))
         };
-        pareto.push(ParetoPair { a: side(a)?, b: side(b)? });
+        let p = ParetoPair { a: side(a)?, b: side(b)? };
+        // Files are named pareto_<a>_<b>: two pairs must not share a name.
+        let base = format!("{}_{}", names.name_of(p.a.0), names.name_of(p.b.0));
+        if let Some(k) = bases.insert(base.clone(), j) {
+            return Err(inv(format!(
+                "scan.pareto[{j}] = {pair:?}: writes the same files (pareto_{base}.*) as scan.pareto[{k}]"
+            )));
+        }
+        pareto.push(p);
     }
     for (j, r) in g.reference_points.iter().enumerate() {
         if r.x.len() != axes.len() {

@@ -26,8 +26,9 @@ pub(crate) fn check_finite(path: &Path, key: &str, v: f64) -> Result<f64> {
     if v.is_finite() { Ok(v) } else { Err(invalid(path, format!("{key} = {v}: must be a finite number"))) }
 }
 
-/// Validate every section of `raw` (`text` is the file's text, hashed for provenance).
-pub fn scan(path: &Path, mut raw: ScanFile, text: &str) -> Result<Scan> {
+/// Validate every section of `raw` (`text` is the file's text, hashed for provenance;
+/// `sets` the overrides applied to it, recorded).
+pub fn scan(path: &Path, mut raw: ScanFile, text: &str, sets: &[String]) -> Result<Scan> {
     name(path, &raw.name)?;
     motor::load_table(path, &mut raw.motor)?;
     // The loaded table carries the points; the design needs no copy of them (designs are
@@ -55,6 +56,7 @@ pub fn scan(path: &Path, mut raw: ScanFile, text: &str) -> Result<Scan> {
         name: raw.name.clone(),
         description: raw.description.clone(),
         file_sha256,
+        overrides: sets.to_vec(),
         nominal,
         settings,
         metric_names,
@@ -66,10 +68,48 @@ pub fn scan(path: &Path, mut raw: ScanFile, text: &str) -> Result<Scan> {
     })
 }
 
-/// `name`: it names the default output folder.
+/// Longest name of a scan, an objective or a metric.
+pub const MAX_NAME_LEN: usize = 64;
+
+/// A name for messages: quoted and escaped, long ones cut.
+pub(crate) fn show(name: &str) -> String {
+    if name.chars().count() > 40 {
+        format!("{:?}… ({} characters)", name.chars().take(40).collect::<String>(), name.chars().count())
+    } else {
+        format!("{name:?}")
+    }
+}
+
+/// Objective and metric names become grid.csv columns, JSON keys and file names
+/// (`heatmap_<name>.png`): 1 to 64 ASCII letters, digits and `_`.
+pub(crate) fn check_identifier(path: &Path, key: &str, name: &str) -> Result<()> {
+    let ok =
+        !name.is_empty() && name.len() <= MAX_NAME_LEN && name.chars().all(|c| c.is_ascii_alphanumeric() || c == '_');
+    if ok {
+        Ok(())
+    } else {
+        Err(invalid(
+            path,
+            format!("{key} = {}: a name must be 1 to {MAX_NAME_LEN} ASCII letters, digits and _", show(name)),
+        ))
+    }
+}
+
+/// `name`: it names the default output folder `out/<name>/`: 1 to 64 ASCII letters,
+/// digits, `_`, `-` and `.`, not starting with `.` or `-`.
 fn name(path: &Path, name: &str) -> Result<()> {
-    if name.trim().is_empty() || name.contains(['/', '\\']) || name.contains("..") {
-        return Err(invalid(path, format!("name = {name:?}: must be a non-empty file-name-safe string")));
+    let ok = !name.is_empty()
+        && name.len() <= MAX_NAME_LEN
+        && name.chars().all(|c| c.is_ascii_alphanumeric() || matches!(c, '_' | '-' | '.'))
+        && !name.starts_with(['.', '-']);
+    if !ok {
+        return Err(invalid(
+            path,
+            format!(
+                "name = {}: must be 1 to {MAX_NAME_LEN} ASCII letters, digits, _, - and . (not starting with . or -); it names the output folder",
+                show(name)
+            ),
+        ));
     }
     Ok(())
 }

@@ -4,7 +4,7 @@ use std::path::Path;
 use std::sync::Arc;
 
 use super::invalid;
-use crate::error::{Error, Result};
+use crate::error::Result;
 use crate::model::params::parse_table_csv;
 use crate::model::{MotorKind, MotorParams, TorqueTable};
 
@@ -17,12 +17,17 @@ pub(super) fn load_table(path: &Path, motor: &mut MotorParams) -> Result<()> {
                 return Err(inv(format!("motor.file = {f:?}: give motor.points or motor.file, not both")));
             }
             (Some(p), None) => {
+                if let Some((k, q)) = p.iter().enumerate().find(|(_, q)| q.len() != 2) {
+                    return Err(inv(format!(
+                        "motor.points[{k}] = {q:?}: a point is [w_rad_s, torque_nm], two numbers"
+                    )));
+                }
                 let pts: Vec<(f64, f64)> = p.iter().map(|q| (q[0], q[1])).collect();
                 TorqueTable::new(&pts).map_err(|e| inv(format!("motor.points: {e}")))?
             }
             (None, Some(f)) => {
                 let csv = path.parent().unwrap_or(Path::new(".")).join(f);
-                let t = std::fs::read_to_string(&csv).map_err(|e| Error::Read { path: csv.clone(), source: e })?;
+                let t = crate::io::read_text_limited(&csv, crate::io::MAX_TABLE_FILE_BYTES)?;
                 parse_table_csv(&t).map_err(|e| invalid(&csv, format!("motor.file: {e}")))?
             }
             (None, None) => {

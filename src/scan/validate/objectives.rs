@@ -3,7 +3,7 @@
 use std::collections::BTreeMap;
 use std::path::Path;
 
-use super::{check_finite, invalid};
+use super::{check_finite, check_identifier, invalid};
 use crate::error::Result;
 use crate::metrics::MetricNames;
 use crate::objective::{Objective, Term, TermKind};
@@ -18,6 +18,12 @@ pub(super) fn objectives(
     let inv = |m: String| invalid(path, m);
     let mut objectives = Vec::new();
     for (name, o) in raw {
+        check_identifier(path, "objectives.<name>", name)?;
+        if metric_names.find(name).is_some() || name == "vmax_limited_by" {
+            return Err(inv(format!(
+                "objectives.{name}: also a metric's name; objectives and metrics share grid.csv columns and image files, so give the objective another name"
+            )));
+        }
         if o.terms.is_empty() {
             return Err(inv(format!("objectives.{name}.terms: empty; an objective needs at least one term")));
         }

@@ -2,7 +2,7 @@
 
 use std::path::Path;
 
-use super::{check_finite, invalid};
+use super::{check_finite, check_identifier, invalid};
 use crate::error::Result;
 use crate::metrics::MetricNames;
 use crate::model::{QUARTER_MILE_M, V100_M_S};
@@ -63,17 +63,18 @@ pub(super) fn settings(path: &Path, s: &SimulationSection) -> Result<(SimSetting
         speed_targets_m_s: speed_targets,
         distance_targets_m: distance_targets,
     };
+    if settings.n_steps() == 0 {
+        return Err(inv(format!("simulation.dt_s = {dt}: more than twice t_end_s = {t_end}; not one step would run")));
+    }
     let speed_names: Vec<String> = s.speed_targets.iter().map(|t| t.name.clone()).collect();
     let dist_names: Vec<(String, Option<String>)> =
         s.distance_targets.iter().map(|t| (t.name.clone(), t.speed_name.clone())).collect();
     let metric_names = MetricNames::new(&speed_names, &dist_names);
     let mut seen = std::collections::HashSet::new();
     for n in metric_names.names() {
-        if !seen.insert(n) {
+        check_identifier(path, "simulation: metric name", n)?;
+        if !seen.insert(n) || n == "vmax_limited_by" {
             return Err(inv(format!("simulation: metric name {n:?} is used twice")));
-        }
-        if n.is_empty() || !n.chars().all(|c| c.is_ascii_alphanumeric() || c == '_') {
-            return Err(inv(format!("simulation: metric name {n:?} must be letters, digits and _")));
         }
     }
     Ok((settings, metric_names))
