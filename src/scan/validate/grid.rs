@@ -52,7 +52,9 @@ pub(crate) fn validate(
         // Every point must be a distinct, increasing f64: a range narrower than the float
         // spacing allows would give equal points (and degenerate plots).
         let v = axis.values();
-        if let Some(k) = (1..v.len()).find(|&k| !(v[k] > v[k - 1]) || !v[k].is_finite()) {
+        if let Some(k) = (1..v.len())
+            .find(|&k| v[k].partial_cmp(&v[k - 1]) != Some(std::cmp::Ordering::Greater) || !v[k].is_finite())
+        {
             return Err(inv(format!(
                 "{key} ({}): min = {}, max = {}: {} points are not distinct increasing numbers (point {} = {}, point {} = {}); widen the range or use fewer points",
                 a.path,
