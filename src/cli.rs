@@ -262,21 +262,24 @@ pub fn metrics_table(scan: &Scan, m: &Metrics) -> String {
     s
 }
 
+/// Longest trace `simulate --plot/--trace-csv` records (8e7 steps: 3 GB in memory, 13 min
+/// of simulated time at the default 0.01 s step).
+pub const MAX_TRACE_STEPS: u64 = 80_000_000;
+
 fn cmd_simulate(f: &FileArgs, json_out: bool, plot: Option<PathBuf>, trace_csv: Option<PathBuf>) -> Result<()> {
     let scan = load(f)?;
     let cfg = scan.nominal.resolve().map_err(|e| Error::Invalid { path: f.file.clone(), message: e.to_string() })?;
     let out = if plot.is_some() || trace_csv.is_some() {
-        // The trace is held in memory (one point per step): refuse one that would not fit.
-        let need = (scan.settings.n_steps() as u64 + 1) * std::mem::size_of::<crate::sim::TracePoint>() as u64;
-        if let Some(avail) = crate::scan::evaluate::available_memory_bytes()
-            && need > avail / 10 * 8
-        {
+        // The trace is held in memory (one point per step): refuse one that is longer than
+        // any plot or CSV can use, or that would not fit.
+        let steps = scan.settings.n_steps() as u64;
+        let need = (steps + 1) * std::mem::size_of::<crate::sim::TracePoint>() as u64;
+        let avail = crate::scan::evaluate::available_memory_bytes();
+        if steps > MAX_TRACE_STEPS || avail.is_some_and(|a| need > a / 10 * 8) {
             return Err(Error::TooLarge(format!(
-                "{}: --plot/--trace-csv: a trace of {} steps needs about {:.1} GiB, more than the {:.1} GiB available; use a larger simulation.dt_s or a shorter t_end_s",
+                "{}: --plot/--trace-csv: a trace of {steps} steps (about {:.1} GiB) is more than the {MAX_TRACE_STEPS} steps a trace may have, or than this machine's memory; use a larger simulation.dt_s or a shorter t_end_s",
                 f.file.display(),
-                scan.settings.n_steps(),
                 need as f64 / (1u64 << 30) as f64,
-                avail as f64 / (1u64 << 30) as f64
             )));
         }
         for p in plot.iter().chain(&trace_csv) {

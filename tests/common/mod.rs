@@ -23,9 +23,11 @@ pub fn load(f: &str, sets: &[&str]) -> Scan {
     Scan::load(&repo(f), &sets).unwrap()
 }
 
-/// The built binary, run from the repository root.
+/// The built binary, run from the repository root. `DRIVESPACE_TEST_BIN` points the CLI
+/// tests at another build (to check that a regression test fails on the build before a fix).
 pub fn bin() -> Command {
-    let mut c = Command::new(env!("CARGO_BIN_EXE_drivespace"));
+    let exe = std::env::var_os("DRIVESPACE_TEST_BIN").unwrap_or_else(|| env!("CARGO_BIN_EXE_drivespace").into());
+    let mut c = Command::new(exe);
     c.current_dir(env!("CARGO_MANIFEST_DIR"));
     c
 }

@@ -1,0 +1,209 @@
+//! A bounded fuzz test of the parser and validator: proptest generates structured scan files
+//! (the shipped files with keys replaced by hostile values, removed, or added) and `--set`
+//! lists, and every one must give a scan or an error, never a panic. Files that validate
+//! with a small grid also run the pipeline on the CPU. The case count bounds the run time
+//! in CI (`PROPTEST_CASES` overrides it for a longer local run).
+
+use std::panic::{AssertUnwindSafe, catch_unwind};
+use std::path::Path;
+
+use drivespace::scan::Scan;
+use drivespace::sim::select::Backend;
+use proptest::prelude::*;
+use toml::Value;
+
+mod common;
+
+const FILES: [&str; 3] = ["scans/mini-cooper-se.toml", "scans/tesla-s-p85.toml", "scans/mini-cooper-se-paper.toml"];
+
+/// Every dotted path of the tree's tables, leaves and tables alike.
+fn paths(t: &toml::Table, prefix: &str, out: &mut Vec<String>) {
+    for (k, v) in t {
+        let p = if prefix.is_empty() { k.clone() } else { format!("{prefix}.{k}") };
+        out.push(p.clone());
+        if let Value::Table(sub) = v {
+            paths(sub, &p, out);
+        }
+    }
+}
+
+fn hostile_value() -> impl Strategy<Value = Value> {
+    let num = prop_oneof![
+        Just(0.0),
+        Just(-1.0),
+        Just(1e308),
+        Just(-1e308),
+        Just(f64::NAN),
+        Just(f64::INFINITY),
+        Just(f64::NEG_INFINITY),
+        Just(1e-320),
+        Just(4.000000000000001),
+        -1e6..1e6f64,
+        0.0..2.0f64,
+    ];
+    let text = prop_oneof![
+        Just(String::new()),
+        Just(".".to_string()),
+        Just("../../x".to_string()),
+        Just("a,b\nc".to_string()),
+        Just("t100_s".to_string()),
+        Just("pmsm".to_string()),
+        Just("table".to_string()),
+        Just("\u{0}".to_string()),
+        "[a-z_]{1,12}",
+    ];
+    let leaf = prop_oneof![
+        num.clone().prop_map(Value::Float),
+        (-5i64..100_000).prop_map(Value::Integer),
+        any::<bool>().prop_map(Value::Boolean),
+        text.prop_map(Value::String),
+    ];
+    leaf.prop_recursive(2, 8, 4, |inner| {
+        prop_oneof![
+            prop::collection::vec(inner.clone(), 0..4).prop_map(Value::Array),
+            prop::collection::btree_map("[a-z_]{1,8}", inner, 0..3).prop_map(|m| Value::Table(m.into_iter().collect())),
+        ]
+    })
+}
+
+#[derive(Debug, Clone)]
+enum Edit {
+    /// Multiply a number by a factor (mostly plausible changes, so that files validate).
+    Scale(usize, f64),
+    Set(usize, Value),
+    Remove(usize),
+    Add(usize, String, Value),
+}
+
+fn edit() -> impl Strategy<Value = Edit> {
+    prop_oneof![
+        6 => (any::<usize>(), 0.5..2.0f64).prop_map(|(k, f)| Edit::Scale(k, f)),
+        3 => (any::<usize>(), hostile_value()).prop_map(|(k, v)| Edit::Set(k, v)),
+        1 => any::<usize>().prop_map(Edit::Remove),
+        1 => (any::<usize>(), "[a-z_]{1,10}", hostile_value()).prop_map(|(k, n, v)| Edit::Add(k, n, v)),
+    ]
+}
+
+fn set_arg() -> impl Strategy<Value = String> {
+    prop_oneof![
+        Just("vehicle.gear_ratio=9.5".to_string()),
+        Just("simulation.t_end_s=12".to_string()),
+        "[a-z_.]{0,30}=[ -~]{0,20}",
+        "(vehicle|motor|simulation|scan)\\.[a-z_]{1,20}=[0-9e.+-]{1,10}",
+        Just("vehicle.gear_ratio=8\nvehicle.body_mass_kg=2".to_string()),
+        Just("scan.axes=[]".to_string()),
+    ]
+}
+
+fn apply(tree: &mut toml::Table, all: &[String], e: &Edit) {
+    let get = |k: usize| all[k % all.len()].clone();
+    let (path, op) = match e {
+        Edit::Scale(k, f) => {
+            let p = get(*k);
+            let keys: Vec<&str> = p.split('.').collect();
+            let mut t = &mut *tree;
+            for k in &keys[..keys.len() - 1] {
+                match t.get_mut(*k) {
+                    Some(Value::Table(sub)) => t = sub,
+                    _ => return,
+                }
+            }
+            match t.get_mut(keys[keys.len() - 1]) {
+                Some(Value::Float(x)) => *x *= f,
+                Some(Value::Integer(n)) => *n = ((*n as f64) * f).round() as i64,
+                _ => {}
+            }
+            return;
+        }
+        Edit::Set(k, v) => (get(*k), Some((None, v.clone()))),
+        Edit::Remove(k) => (get(*k), None),
+        Edit::Add(k, n, v) => (get(*k), Some((Some(n.clone()), v.clone()))),
+    };
+    let keys: Vec<&str> = path.split('.').collect();
+    let mut t = &mut *tree;
+    for k in &keys[..keys.len() - 1] {
+        match t.get_mut(*k) {
+            Some(Value::Table(sub)) => t = sub,
+            _ => return,
+        }
+    }
+    let last = keys[keys.len() - 1];
+    match op {
+        None => {
+            t.remove(last);
+        }
+        Some((None, v)) => {
+            t.insert(last.to_string(), v);
+        }
+        Some((Some(n), v)) => {
+            if let Some(Value::Table(sub)) = t.get_mut(last) {
+                sub.insert(n, v);
+            }
+        }
+    }
+}
+
+static VALID: std::sync::atomic::AtomicUsize = std::sync::atomic::AtomicUsize::new(0);
+static RAN: std::sync::atomic::AtomicUsize = std::sync::atomic::AtomicUsize::new(0);
+
+fn check(file: &str, text: &str, sets: &[String]) {
+    let path = common::repo(file);
+    let r = catch_unwind(AssertUnwindSafe(|| Scan::from_text(&path, text, sets)));
+    let scan = match r {
+        Err(_) => panic!("validation panicked on:\n{text}\nsets {sets:?}"),
+        Ok(Err(e)) => {
+            let msg = e.to_string();
+            assert!(!msg.is_empty());
+            return;
+        }
+        Ok(Ok(s)) => s,
+    };
+    VALID.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
+    // Made small enough to run: the whole pipeline on the CPU on at most 6 x 6 cells, with
+    // one refinement start.
+    let mut scan = scan;
+    let Some(g) = scan.grid.as_mut() else { return };
+    if scan.settings.n_steps() > 20_000 {
+        return;
+    }
+    for a in &mut g.axes {
+        a.points = a.points.min(6);
+    }
+    g.starts = g.starts.min(1);
+    RAN.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
+    let out = std::env::temp_dir().join(format!("drivespace-fuzz-{}", std::process::id())).join("out");
+    let r = catch_unwind(AssertUnwindSafe(|| {
+        drivespace::scan::pipeline::run_scan(&scan, &Backend::Cpu, None, &out, false, std::time::Instant::now())
+    }));
+    assert!(r.is_ok(), "the pipeline panicked on:\n{text}\nsets {sets:?}");
+    let _ = std::fs::remove_dir_all(out.parent().unwrap_or(Path::new("/nonexistent")));
+}
+
+/// Proptest over generated scan files; then the generator must have reached the pipeline,
+/// not only the validator's first check.
+#[test]
+fn scan_files_never_panic() {
+    let cases = std::env::var("PROPTEST_CASES").ok().and_then(|v| v.parse().ok()).unwrap_or(400);
+    let config = ProptestConfig { cases, failure_persistence: None, ..ProptestConfig::default() };
+    let mut runner = proptest::test_runner::TestRunner::new(config);
+    let strategy = (0usize..3, prop::collection::vec(edit(), 1..5), prop::collection::vec(set_arg(), 0..3));
+    let result = runner.run(&strategy, |(f, edits, sets)| {
+        let file = FILES[f];
+        let text = std::fs::read_to_string(common::repo(file)).unwrap();
+        let mut tree: toml::Table = toml::from_str(&text).unwrap();
+        let mut all = Vec::new();
+        paths(&tree, "", &mut all);
+        for e in &edits {
+            apply(&mut tree, &all, e);
+        }
+        let text = toml::to_string(&tree).unwrap_or(text);
+        check(file, &text, &sets);
+        Ok(())
+    });
+    if let Err(e) = result {
+        panic!("{e}");
+    }
+    let (v, r) = (VALID.load(std::sync::atomic::Ordering::Relaxed), RAN.load(std::sync::atomic::Ordering::Relaxed));
+    eprintln!("fuzz: {cases} cases, {v} generated files validated, {r} ran the pipeline");
+    assert!(v * 10 >= cases as usize && r * 20 >= cases as usize, "only {v} files validated and {r} ran");
+}
