@@ -85,9 +85,14 @@ pub enum Command {
         /// Draw speed, distance, motor torque and power against time (PNG).
         #[arg(long, value_name = "PNG")]
         plot: Option<PathBuf>,
-        /// Write the trace, one row per step (t_s, v_m_s, s_m, torque_nm, power_w).
+        /// Write the trace, one row per step (t_s, v_m_s, s_m, torque_nm, power_w); with
+        /// drive cycles, one row per interval of each cycle instead.
         #[arg(long, value_name = "CSV")]
         trace_csv: Option<PathBuf>,
+        /// Also drive this cycle (a built-in: wltc3b, udds, hwfet, us06; or a CSV trace,
+        /// named by its file stem). Repeatable; adds to the file's `[[cycles]]`.
+        #[arg(long = "cycle", value_name = "NAME|PATH")]
+        cycles: Vec<String>,
     },
     /// Run Nelder–Mead (fminsearch defaults) on one objective of the file.
     Optimize {
@@ -198,7 +203,9 @@ pub fn run(cli: Cli) -> Result<()> {
 
 fn dispatch(cli: Cli) -> Result<()> {
     match cli.command {
-        Command::Simulate { file, json, plot, trace_csv } => cmd_simulate(&file, json, plot, trace_csv),
+        Command::Simulate { file, json, plot, trace_csv, cycles } => {
+            cmd_simulate(&file, json, plot, trace_csv, &cycles)
+        }
         Command::Optimize { file, objective, start, json } => cmd_optimize(&file, &objective, start, json),
         Command::Validate { file } => cmd_validate(&file),
         Command::Scan { file, out, backend, full, starts, json } => cmd_scan(&file, out, &backend, full, starts, json),
@@ -259,16 +266,84 @@ pub fn metrics_table(scan: &Scan, m: &Metrics) -> String {
         m.vmax_limited_by.as_str()
     );
     let _ = writeln!(s, "  v({:.0} s)    {:.1} km/h ({:.2} m/s)", scan.settings.t_end_s, kmh(m.v_end_m_s), m.v_end_m_s);
+    for (spec, c) in scan.cycles.iter().zip(m.cycles.iter().flatten()) {
+        let range = c.range_km.map_or(String::new(), |r| format!(", range {r:.0} km"));
+        let _ = writeln!(
+            s,
+            "  {:<11} {:.1} Wh/km ({:.0} kWh/100 km), {:.3} kWh over {:.2} km, regen {:.3} kWh, missed {:.0} s{range}",
+            spec.name,
+            c.wh_per_km,
+            c.wh_per_km / 10.0,
+            c.wh / 1000.0,
+            spec.distance_m / 1000.0,
+            c.regen_wh / 1000.0,
+            c.miss_s
+        );
+    }
     s
+}
+
+/// `simulate --cycle ... --trace-csv`: one row per interval of each cycle.
+fn write_cycle_trace_csv(scan: &Scan, cfg: &crate::model::Config, p: &std::path::Path) -> Result<()> {
+    if let Some(dir) = p.parent().filter(|d| !d.as_os_str().is_empty()) {
+        std::fs::create_dir_all(dir).map_err(|e| Error::Write { path: p.to_path_buf(), source: e })?;
+    }
+    let cc = crate::model::energy::CycleCoeffs::new(cfg);
+    let rows: Vec<_> = scan
+        .cycles
+        .iter()
+        .map(|spec| {
+            let r = crate::sim::cycle::cycle_trace(cfg, &cc, &spec.intervals, spec.trace.has_grade());
+            (spec, r)
+        })
+        .collect();
+    write_atomic_with(p, |w| {
+        writeln!(
+            w,
+            "cycle,t_start_s,dt_s,speed_m_s,accel_m_s2,torque_nm,motor_speed_rad_s,loss_w,battery_w,energy_wh,missed"
+        )?;
+        for (spec, r) in &rows {
+            let mut t = 0.0;
+            for (iv, o, e) in r {
+                writeln!(
+                    w,
+                    "{},{t},{},{},{},{},{},{},{},{},{}",
+                    spec.name,
+                    iv.dt_s,
+                    iv.v_mean_m_s,
+                    iv.accel_m_s2,
+                    o.torque_nm,
+                    o.motor_speed_rad_s,
+                    o.loss_w,
+                    o.battery_w,
+                    e / 3600.0,
+                    o.missed as u8
+                )?;
+                t += iv.dt_s;
+            }
+        }
+        Ok(())
+    })
 }
 
 /// Longest trace `simulate --plot/--trace-csv` records (8e7 steps: 3 GB in memory, 13 min
 /// of simulated time at the default 0.01 s step).
 pub const MAX_TRACE_STEPS: u64 = 80_000_000;
 
-fn cmd_simulate(f: &FileArgs, json_out: bool, plot: Option<PathBuf>, trace_csv: Option<PathBuf>) -> Result<()> {
-    let scan = load(f)?;
+fn cmd_simulate(
+    f: &FileArgs,
+    json_out: bool,
+    plot: Option<PathBuf>,
+    trace_csv: Option<PathBuf>,
+    extra_cycles: &[String],
+) -> Result<()> {
+    let scan = Scan::load_with_cycles(&f.file, &f.sets, extra_cycles)?;
     let cfg = scan.nominal.resolve().map_err(|e| Error::Invalid { path: f.file.clone(), message: e.to_string() })?;
+    let cycle_metrics = crate::scan::evaluate::cycles_at(&scan, &cfg);
+    if let (Some(p), false) = (&trace_csv, scan.cycles.is_empty()) {
+        write_cycle_trace_csv(&scan, &cfg, p)?;
+    }
+    let trace_csv = trace_csv.filter(|_| scan.cycles.is_empty());
     let out = if plot.is_some() || trace_csv.is_some() {
         // The trace is held in memory (one point per step): refuse one that is longer than
         // any plot or CSV can use, or that would not fit.
@@ -305,7 +380,7 @@ fn cmd_simulate(f: &FileArgs, json_out: bool, plot: Option<PathBuf>, trace_csv: 
     } else {
         simulate(&cfg, &scan.settings, StopRule::RunToEnd)
     };
-    let m = Metrics::new(&cfg, &out);
+    let m = Metrics::new(&cfg, &out).with_cycles(&cycle_metrics);
     if json_out {
         #[derive(Serialize)]
         struct SimulateJson {

@@ -4,8 +4,9 @@
 //! validated; evaluation never looks names up. "Not reached" is `None`, never a number;
 //! objectives turn it into a documented finite penalty ([`Metrics::penalised`]).
 
+use crate::model::energy::CycleMetrics;
 use crate::model::{Config, TopSpeedLimit, steady_top_speed};
-use crate::sim::{MAX_DISTANCE_TARGETS, MAX_SPEED_TARGETS, Outcome, SimSettings};
+use crate::sim::{MAX_CYCLES, MAX_DISTANCE_TARGETS, MAX_SPEED_TARGETS, Outcome, SimSettings};
 
 /// Seconds of penalty per m/s by which a speed target was missed.
 pub const PENALTY_S_PER_M_S: f64 = 10.0;
@@ -39,6 +40,33 @@ pub enum MetricId {
     MaxTorque,
     GearRatio,
     FrictionTorque,
+    /// A quantity of drive cycle j.
+    Cycle(usize, CycleQuantity),
+}
+
+/// What a drive-cycle metric measures.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
+pub enum CycleQuantity {
+    /// Net battery energy [Wh] (`<cycle>_wh`).
+    Energy,
+    /// Consumption [Wh/km] (`<cycle>_wh_per_km`).
+    Consumption,
+    /// Time the car could not follow the trace [s] (`<cycle>_miss_s`).
+    Missed,
+    /// Energy returned to the battery [Wh] (`<cycle>_regen_wh`).
+    Regen,
+    /// Range on the usable battery energy [km] (`<cycle>_range_km`).
+    Range,
+}
+
+impl CycleQuantity {
+    pub const ALL: [(CycleQuantity, &'static str, &'static str); 5] = [
+        (CycleQuantity::Energy, "wh", "cycle energy [Wh]"),
+        (CycleQuantity::Consumption, "wh_per_km", "cycle consumption [Wh/km]"),
+        (CycleQuantity::Missed, "miss_s", "time the trace is missed [s]"),
+        (CycleQuantity::Regen, "regen_wh", "regenerated energy [Wh]"),
+        (CycleQuantity::Range, "range_km", "range [km]"),
+    ];
 }
 
 impl MetricId {
@@ -62,7 +90,7 @@ pub struct MetricNames {
 impl MetricNames {
     /// Standard names plus the scan's extra targets: `speed_names[j]` names speed target
     /// j+1, `distance_names[j]` (time, speed) distance target j+1.
-    pub fn new(speed_names: &[String], distance_names: &[(String, Option<String>)]) -> Self {
+    pub fn new(speed_names: &[String], distance_names: &[(String, Option<String>)], cycle_names: &[String]) -> Self {
         let mut e: Vec<(String, MetricId, &'static str)> = vec![
             ("t100_s".into(), MetricId::SpeedTime(0), "0-100 km/h time t100 [s]"),
             ("t_quarter_s".into(), MetricId::DistanceTime(0), "quarter-mile time [s]"),
@@ -93,6 +121,11 @@ impl MetricNames {
         ];
         e.extend(rest.iter().map(|(n, id, l)| (n.to_string(), *id, *l)));
         e.push(("gear_ratio".into(), MetricId::GearRatio, "gear ratio i [-]"));
+        for (j, c) in cycle_names.iter().enumerate() {
+            for (q, suffix, label) in CycleQuantity::ALL {
+                e.push((format!("{c}_{suffix}"), MetricId::Cycle(j, q), label));
+            }
+        }
         MetricNames { entries: e }
     }
 
@@ -133,9 +166,19 @@ pub struct Metrics {
     pub max_torque_nm: f64,
     pub friction_torque_nm: f64,
     pub gear_ratio: f64,
+    /// Per drive cycle of the scan, in its order (`None` past the last).
+    pub cycles: [Option<CycleMetrics>; MAX_CYCLES],
 }
 
 impl Metrics {
+    /// The same metrics with the drive cycles' results.
+    pub fn with_cycles(mut self, cycles: &[CycleMetrics]) -> Self {
+        for (o, c) in self.cycles.iter_mut().zip(cycles) {
+            *o = Some(*c);
+        }
+        self
+    }
+
     /// Combine a run's outcome with the configuration's derived quantities.
     pub fn new(cfg: &Config, out: &Outcome) -> Self {
         let (vmax, lim) = steady_top_speed(cfg);
@@ -168,6 +211,7 @@ impl Metrics {
             max_torque_nm: cfg.curve.peak_torque_nm(),
             friction_torque_nm: cfg.friction_torque_nm,
             gear_ratio: cfg.gear_ratio,
+            cycles: [None; MAX_CYCLES],
         }
     }
 
@@ -190,6 +234,13 @@ impl Metrics {
             MetricId::MaxTorque => Some(self.max_torque_nm),
             MetricId::FrictionTorque => Some(self.friction_torque_nm),
             MetricId::GearRatio => Some(self.gear_ratio),
+            MetricId::Cycle(j, q) => self.cycles[j].and_then(|c| match q {
+                CycleQuantity::Energy => Some(c.wh),
+                CycleQuantity::Consumption => Some(c.wh_per_km),
+                CycleQuantity::Missed => Some(c.miss_s),
+                CycleQuantity::Regen => Some(c.regen_wh),
+                CycleQuantity::Range => c.range_km,
+            }),
         }
     }
 
@@ -211,6 +262,8 @@ impl Metrics {
                 let miss = (settings.distance_targets_m[j] - self.s_end_m).max(0.0);
                 settings.t_end_s + PENALTY_S_PER_M * miss
             }
+            // No range (no usable energy given, or no net consumption): none to count.
+            MetricId::Cycle(..) => 0.0,
             _ => self.v_end_m_s,
         }
     }

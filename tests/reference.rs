@@ -34,6 +34,7 @@ fn design(p: &Value) -> Design {
         points: None,
         file: None,
         table: None,
+        losses: Default::default(),
     };
     let vehicle = VehicleParams {
         gear_ratio: f(p, "i"),
@@ -51,7 +52,7 @@ fn design(p: &Value) -> Design {
         grade_percent: 0.0,
         gravity_m_s2: 9.81,
     };
-    Design { vehicle, motor, couplings: None, traction: None }
+    Design { vehicle, motor, couplings: None, traction: None, battery: Default::default() }
 }
 
 fn settings(integrator: Integrator, dt: f64, t_end: f64) -> SimSettings {
@@ -217,6 +218,7 @@ fn analytic_constant_force() {
         points: None,
         file: None,
         table: None,
+        losses: Default::default(),
     };
     let vehicle = VehicleParams {
         gear_ratio: 8.0,
@@ -234,7 +236,8 @@ fn analytic_constant_force() {
         grade_percent: 0.0,
         gravity_m_s2: 9.81,
     };
-    let cfg = Design { vehicle, motor, couplings: None, traction: None }.resolve().unwrap();
+    let cfg =
+        Design { vehicle, motor, couplings: None, traction: None, battery: Default::default() }.resolve().unwrap();
     assert!(matches!(cfg.curve, Curve::Zones(ZoneCurve { .. })));
     let a = 400.0 * cfg.speed_factor() / cfg.m_total_kg;
     let t100 = (100.0 / 3.6) / a;

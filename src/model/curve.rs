@@ -119,6 +119,21 @@ impl TorqueTable {
         best
     }
 
+    /// The speed where [`TorqueTable::peak_power_w`] is found (the loss model's corner speed).
+    pub fn peak_power_speed_rad_s(&self) -> f64 {
+        let (mut best, mut at) = (0.0f64, self.speeds_rad_s[0]);
+        for k in 0..self.speeds_rad_s.len() - 1 {
+            for j in 0..=16 {
+                let w = self.speeds_rad_s[k] + (self.speeds_rad_s[k + 1] - self.speeds_rad_s[k]) * j as f64 / 16.0;
+                if w * self.torque_nm(w) > best {
+                    best = w * self.torque_nm(w);
+                    at = w;
+                }
+            }
+        }
+        at
+    }
+
     /// Unscaled torque at `w`.
     pub fn torque_nm(&self, w: f64) -> f64 {
         let ws = &self.speeds_rad_s;

@@ -18,8 +18,8 @@ pub const NO_TRACTION_LIMIT_N: f64 = 1e30;
 /// coefficient added here is a compile error until the places that construct a `Coeffs` set
 /// it, and a layout-test failure until `shaders/scan.wgsl` declares it (tests/gpu.rs).
 macro_rules! for_each_coeff {
-    ($m:ident) => {
-        $m! {
+    ($m:ident $(, $a:ident)*) => {
+        $m! { $($a),* ;
             /// `k = 2 i / d_w` [rad/m].
             speed_factor,
             /// Peak torque `M_max` [Nm] (analytic curves).
@@ -54,15 +54,17 @@ macro_rules! for_each_coeff {
 }
 pub(crate) use for_each_coeff;
 
+/// Generate a coefficient struct `$s` (all `f64`, with its field names and values) from a
+/// list such as [`for_each_coeff`]'s.
 macro_rules! define_coeffs {
-    ($($(#[$doc:meta])* $name:ident),* $(,)?) => {
-        /// Per-configuration constants of the body-frame dynamics, SI (see [`for_each_coeff`]).
+    ($(#[$sdoc:meta])* $s:ident ; $($(#[$doc:meta])* $name:ident),* $(,)?) => {
+        $(#[$sdoc])*
         #[derive(Debug, Clone, Copy, PartialEq)]
-        pub struct Coeffs {
+        pub struct $s {
             $($(#[$doc])* pub $name: f64,)*
         }
 
-        impl Coeffs {
+        impl $s {
             /// The coefficient names, in declaration order.
             pub const NAMES: &'static [&'static str] = &[$(stringify!($name)),*];
 
@@ -73,7 +75,8 @@ macro_rules! define_coeffs {
         }
     };
 }
-for_each_coeff!(define_coeffs);
+pub(crate) use define_coeffs;
+for_each_coeff!(define_coeffs, Coeffs);
 
 impl Coeffs {
     pub fn new(cfg: &Config) -> Self {

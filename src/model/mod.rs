@@ -7,7 +7,9 @@
 
 pub mod curve;
 pub mod dynamics;
+pub mod energy;
 pub mod params;
+pub mod trace;
 
 pub use curve::{Curve, TableError, TorqueTable, ZoneCurve};
 pub use dynamics::Coeffs;
@@ -72,6 +74,8 @@ pub struct Config {
     pub gravity_m_s2: f64,
     pub curve: Curve,
     pub traction: Option<Traction>,
+    /// Battery, auxiliaries and losses for drive cycles.
+    pub energy: energy::Energy,
 }
 
 impl Config {

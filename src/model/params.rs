@@ -10,6 +10,7 @@ use std::sync::Arc;
 use serde::{Deserialize, Serialize};
 
 use super::curve::TableError;
+use super::energy::{BatteryParams, Energy, LossParams, NO_REGEN_LIMIT_W};
 use super::{Config, Curve, TorqueTable, Traction, ZoneCurve};
 
 /// A value that failed validation: which key, which value, why.
@@ -142,6 +143,9 @@ pub struct MotorParams {
     /// The table once loaded (from `points` or `file`).
     #[serde(skip)]
     pub table: Option<Arc<TorqueTable>>,
+    /// Motor + inverter loss model of drive cycles.
+    #[serde(default)]
+    pub losses: LossParams,
 }
 
 /// `[couplings]`: motor-size rules (SPEC §3), as data.
@@ -189,6 +193,8 @@ pub struct Design {
     pub motor: MotorParams,
     pub couplings: Option<Couplings>,
     pub traction: Option<TractionParams>,
+    /// Battery and auxiliaries (drive cycles).
+    pub battery: BatteryParams,
 }
 
 /// A numeric key that design variables, grid axes and objectives can change per evaluation.
@@ -216,6 +222,14 @@ pub enum ParamPath {
     TractionStaticFraction,
     TractionCgHeight,
     TractionWheelbase,
+    BatteryUsable,
+    BatteryRoundTrip,
+    BatteryAux,
+    BatteryRegenMax,
+    LossCopper,
+    LossIron,
+    LossEddy,
+    LossConstant,
 }
 
 const PATHS: &[(&str, ParamPath, &str)] = &[
@@ -241,6 +255,14 @@ const PATHS: &[(&str, ParamPath, &str)] = &[
     ("traction.static_drive_axle_fraction", ParamPath::TractionStaticFraction, "driven-axle load share [-]"),
     ("traction.cg_height_m", ParamPath::TractionCgHeight, "CG height h [m]"),
     ("traction.wheelbase_m", ParamPath::TractionWheelbase, "wheelbase L [m]"),
+    ("battery.usable_kwh", ParamPath::BatteryUsable, "usable battery energy [kWh]"),
+    ("battery.round_trip_efficiency", ParamPath::BatteryRoundTrip, "battery round-trip efficiency [-]"),
+    ("battery.aux_power_w", ParamPath::BatteryAux, "auxiliary power [W]"),
+    ("battery.regen_max_power_w", ParamPath::BatteryRegenMax, "regeneration limit [W]"),
+    ("motor.losses.copper", ParamPath::LossCopper, "copper loss coefficient [-]"),
+    ("motor.losses.iron", ParamPath::LossIron, "iron loss coefficient [-]"),
+    ("motor.losses.eddy", ParamPath::LossEddy, "eddy loss coefficient [-]"),
+    ("motor.losses.constant", ParamPath::LossConstant, "constant loss coefficient [-]"),
 ];
 
 impl ParamPath {
@@ -291,6 +313,14 @@ impl Design {
             ParamPath::TractionStaticFraction => t.map(|t| t.static_drive_axle_fraction),
             ParamPath::TractionCgHeight => t.map(|t| t.cg_height_m),
             ParamPath::TractionWheelbase => t.map(|t| t.wheelbase_m),
+            ParamPath::BatteryUsable => self.battery.usable_kwh,
+            ParamPath::BatteryRoundTrip => Some(self.battery.round_trip_efficiency),
+            ParamPath::BatteryAux => Some(self.battery.aux_power_w),
+            ParamPath::BatteryRegenMax => self.battery.regen_max_power_w,
+            ParamPath::LossCopper => Some(m.losses.copper),
+            ParamPath::LossIron => Some(m.losses.iron),
+            ParamPath::LossEddy => Some(m.losses.eddy),
+            ParamPath::LossConstant => Some(m.losses.constant),
         }
     }
 
@@ -318,6 +348,14 @@ impl Design {
             ParamPath::ZoneRatio => m.zone_ratio = Some(x),
             ParamPath::ConstantPowerEnd => m.constant_power_end_rad_s = Some(x),
             ParamPath::MaxSpeed => m.max_speed_rad_s = Some(x),
+            ParamPath::BatteryUsable => self.battery.usable_kwh = Some(x),
+            ParamPath::BatteryRoundTrip => self.battery.round_trip_efficiency = x,
+            ParamPath::BatteryAux => self.battery.aux_power_w = x,
+            ParamPath::BatteryRegenMax => self.battery.regen_max_power_w = Some(x),
+            ParamPath::LossCopper => m.losses.copper = x,
+            ParamPath::LossIron => m.losses.iron = x,
+            ParamPath::LossEddy => m.losses.eddy = x,
+            ParamPath::LossConstant => m.losses.constant = x,
             ParamPath::TractionFriction
             | ParamPath::TractionStaticFraction
             | ParamPath::TractionCgHeight
@@ -424,6 +462,53 @@ impl Design {
         }
     }
 
+    /// The battery, auxiliaries and losses of drive cycles, checked.
+    fn energy(&self, curve: &Curve, friction_nm: f64) -> Result<Energy, ParamError> {
+        let b = &self.battery;
+        let usable_j = match b.usable_kwh {
+            Some(k) => Some(positive("battery.usable_kwh", k)? * 3.6e6),
+            None => None,
+        };
+        let eta_b = finite("battery.round_trip_efficiency", b.round_trip_efficiency)?;
+        if !(eta_b > 0.0 && eta_b <= 1.0) {
+            return Err(err("battery.round_trip_efficiency", eta_b, "must be in (0, 1]"));
+        }
+        let aux = non_negative("battery.aux_power_w", b.aux_power_w)?;
+        let regen = match b.regen_max_power_w {
+            Some(p) => non_negative("battery.regen_max_power_w", p)?,
+            None => NO_REGEN_LIMIT_W,
+        };
+        let l = &self.motor.losses;
+        let losses = [
+            non_negative("motor.losses.copper", l.copper)?,
+            non_negative("motor.losses.iron", l.iron)?,
+            non_negative("motor.losses.eddy", l.eddy)?,
+            non_negative("motor.losses.constant", l.constant)?,
+        ];
+        if friction_nm >= curve.peak_torque_nm() {
+            return Err(err(
+                "vehicle.friction_torque_nm",
+                friction_nm,
+                &format!(
+                    "must be less than the peak torque {} Nm (the drive could not move the car)",
+                    curve.peak_torque_nm()
+                ),
+            ));
+        }
+        let corner_speed_rad_s = match curve {
+            Curve::Zones(z) => z.base_speed_rad_s,
+            Curve::Table { table, .. } => table.peak_power_speed_rad_s(),
+        };
+        Ok(Energy {
+            usable_j,
+            round_trip_efficiency: eta_b,
+            aux_power_w: aux,
+            regen_max_power_w: regen,
+            losses,
+            corner_speed_rad_s,
+        })
+    }
+
     /// Validate and derive: the single place where `m1`, coupled `m2` and `J1`, `P_N`,
     /// `M_mu` and the traction limit are computed.
     pub fn resolve(&self) -> Result<Config, ParamError> {
@@ -498,6 +583,7 @@ impl Design {
             }
             _ => None,
         };
+        let energy = self.energy(&curve, friction)?;
         let k = 2.0 * gear_ratio / d_w;
         let m1 = j1 * k * k;
         let cfg = Config {
@@ -519,6 +605,7 @@ impl Design {
             gravity_m_s2: g,
             curve,
             traction,
+            energy,
         };
         // Inputs that are each finite can still overflow together (a mass of 1e308 times g):
         // every derived quantity and every coefficient the simulators use must be finite.

@@ -14,8 +14,10 @@ use super::{Axis, Scan};
 use crate::error::{Error, Result};
 use crate::grid::GridShape;
 use crate::metrics::{MetricId, Metrics};
+use crate::model::energy::{CycleCoeffs, CycleMetrics};
 use crate::model::params::ParamPath;
 use crate::model::{Coeffs, Config, steady_top_speed};
+use crate::sim::cycle::simulate_cycle;
 use crate::sim::select::Backend;
 use crate::sim::{StopRule, params::GpuState, simulate};
 
@@ -26,6 +28,8 @@ pub fn bytes_per_cell(n_objectives: usize) -> usize {
         + std::mem::size_of::<Coeffs>()
         + std::mem::size_of::<crate::sim::Outcome>()
         + std::mem::size_of::<Metrics>()
+        + std::mem::size_of::<CycleCoeffs>()
+        + std::mem::size_of::<crate::sim::params::GpuCycleParams>()
         + 8 * n_objectives
         + 2 * std::mem::size_of::<GpuState>()
 }
@@ -77,6 +81,8 @@ pub struct Grid {
 pub struct EvalTimings {
     pub setup: f64,
     pub simulate: f64,
+    /// Drive cycles (0 without any).
+    pub cycles: f64,
     pub metrics_objectives: f64,
 }
 
@@ -167,10 +173,26 @@ pub fn evaluate(scan: &Scan, backend: &Backend, full: bool, show_progress: bool)
     bar.finish_and_clear();
     let t_sim = t1.elapsed().as_secs_f64();
 
+    // Drive cycles: every configuration over each trace, on the same backend.
+    let t_c = Instant::now();
+    let mut cycle_metrics: Vec<Vec<CycleMetrics>> = vec![Vec::with_capacity(scan.cycles.len()); cells];
+    if !scan.cycles.is_empty() {
+        let cc: Vec<CycleCoeffs> = configs.par_iter().map(CycleCoeffs::new).collect();
+        for spec in &scan.cycles {
+            let sums = backend.run_cycle(&configs, &cc, &spec.intervals, spec.trace.has_grade(), &|_| {})?;
+            for (c, s) in sums.iter().enumerate() {
+                cycle_metrics[c].push(CycleMetrics::new(s, spec.distance_m, configs[c].energy.usable_j));
+            }
+        }
+    }
+    let t_cycles = t_c.elapsed().as_secs_f64();
+
     let t2 = Instant::now();
     let metrics: Vec<Metrics> = (0..cells)
         .into_par_iter()
-        .map(|c| Metrics::with_top_speed(&configs[c], &outcomes[c], tops[c].0, tops[c].1))
+        .map(|c| {
+            Metrics::with_top_speed(&configs[c], &outcomes[c], tops[c].0, tops[c].1).with_cycles(&cycle_metrics[c])
+        })
         .collect();
     let objectives: Vec<Vec<f64>> = scan
         .objectives
@@ -192,7 +214,7 @@ pub fn evaluate(scan: &Scan, backend: &Backend, full: bool, show_progress: bool)
         metrics,
         objectives,
         full_run,
-        timings: EvalTimings { setup: t_setup, simulate: t_sim, metrics_objectives: t_obj },
+        timings: EvalTimings { setup: t_setup, simulate: t_sim, cycles: t_cycles, metrics_objectives: t_obj },
     })
 }
 
@@ -201,5 +223,20 @@ pub fn evaluate(scan: &Scan, backend: &Backend, full: bool, show_progress: bool)
 pub fn metrics_at(scan: &Scan, paths: &[ParamPath], x: &[f64], stop: StopRule) -> Option<Metrics> {
     let cfg = scan.design_at(paths, x).resolve().ok()?;
     let out = simulate(&cfg, &scan.settings, stop);
-    Some(Metrics::new(&cfg, &out))
+    Some(Metrics::new(&cfg, &out).with_cycles(&cycles_at(scan, &cfg)))
+}
+
+/// The drive-cycle metrics of one configuration on the f64 reference.
+pub fn cycles_at(scan: &Scan, cfg: &Config) -> Vec<CycleMetrics> {
+    if scan.cycles.is_empty() {
+        return vec![];
+    }
+    let cc = CycleCoeffs::new(cfg);
+    scan.cycles
+        .iter()
+        .map(|spec| {
+            let s = simulate_cycle(cfg, &cc, &spec.intervals, spec.trace.has_grade());
+            CycleMetrics::new(&s, spec.distance_m, cfg.energy.usable_j)
+        })
+        .collect()
 }

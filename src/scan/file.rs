@@ -8,6 +8,7 @@ use std::path::Path;
 use serde::{Deserialize, Serialize};
 
 use crate::error::{Error, Result};
+use crate::model::energy::BatteryParams;
 use crate::model::{Couplings, MotorParams, TractionParams, VehicleParams};
 use crate::sim::{EventMode, Integrator};
 
@@ -34,6 +35,12 @@ pub struct ScanFile {
     pub couplings: Option<Couplings>,
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub traction: Option<TractionParams>,
+    /// Battery and auxiliaries (drive cycles).
+    #[serde(default)]
+    pub battery: BatteryParams,
+    /// Drive cycles to evaluate every configuration on.
+    #[serde(default)]
+    pub cycles: Vec<CycleSection>,
     #[serde(default)]
     pub simulation: SimulationSection,
     /// Design variables (what `optimize` varies), in order.
@@ -84,6 +91,16 @@ impl Default for SimulationSection {
             distance_targets: vec![],
         }
     }
+}
+
+/// `[[cycles]]`: a built-in cycle by `name`, or a CSV `file` (relative to the scan file)
+/// named `name`.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct CycleSection {
+    pub name: String,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub file: Option<String>,
 }
 
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]

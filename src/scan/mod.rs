@@ -119,6 +119,8 @@ pub struct Scan {
     pub nominal: Design,
     pub settings: SimSettings,
     pub metric_names: MetricNames,
+    /// Drive cycles every configuration is evaluated on (energy metrics).
+    pub cycles: Vec<validate::cycles::CycleSpec>,
     pub design_vars: Vec<DesignVar>,
     pub objectives: Vec<ObjectiveSpec>,
     pub optimizer: NelderMead,
@@ -130,6 +132,25 @@ impl Scan {
     /// Load, override and validate a scan file (stages 1 and 2).
     pub fn load(path: &Path, sets: &[String]) -> Result<Scan> {
         let (raw, text) = file::load(path, sets)?;
+        validate::scan(path, raw, &text, sets)
+    }
+
+    /// As [`Scan::load`], with more drive cycles than the file lists (`simulate --cycle`):
+    /// each a built-in name, or a CSV path (relative to the working folder) whose cycle is
+    /// named by its file stem.
+    pub fn load_with_cycles(path: &Path, sets: &[String], cycles: &[String]) -> Result<Scan> {
+        let (mut raw, text) = file::load(path, sets)?;
+        for c in cycles {
+            let builtin = crate::model::trace::built_in_names().contains(&c.as_str());
+            raw.cycles.push(if builtin {
+                file::CycleSection { name: c.clone(), file: None }
+            } else {
+                let p = Path::new(c);
+                let name = p.file_stem().map(|s| s.to_string_lossy().into_owned()).unwrap_or_default();
+                let abs = std::env::current_dir().map(|d| d.join(p)).unwrap_or_else(|_| p.to_path_buf());
+                file::CycleSection { name, file: Some(abs.to_string_lossy().into_owned()) }
+            });
+        }
         validate::scan(path, raw, &text, sets)
     }
 

@@ -176,6 +176,7 @@ pub struct AdapterRecord {
 pub struct Timings {
     pub setup: f64,
     pub simulate: f64,
+    pub cycles: f64,
     pub metrics_objectives: f64,
     pub write_csv: f64,
     pub refine: f64,
@@ -189,6 +190,7 @@ impl Timings {
         let mut e = vec![
             ("setup", self.setup),
             ("simulate", self.simulate),
+            ("cycles", self.cycles),
             ("metrics_objectives", self.metrics_objectives),
             ("write_csv", self.write_csv),
             ("refine", self.refine),
@@ -302,6 +304,7 @@ impl ScanSummary {
             timings_s: Timings {
                 setup: grid.timings.setup,
                 simulate: grid.timings.simulate,
+                cycles: grid.timings.cycles,
                 metrics_objectives: grid.timings.metrics_objectives,
                 ..Timings::default()
             },

@@ -26,29 +26,30 @@ const EXIT_CHECK_STEPS: u32 = 16;
 /// Blocks per rayon task.
 const BLOCKS_PER_TASK: usize = 8;
 
+/// Generate `$soa`, the structure-of-arrays copy of a block of `$c` (one array per
+/// coefficient of its list).
 macro_rules! define_soa {
-    ($($(#[$doc:meta])* $name:ident),* $(,)?) => {
-        /// Structure-of-arrays copy of a block's coefficients (one array per coefficient of
-        /// [`for_each_coeff`]).
-        struct Soa {
+    ($soa:ident, $c:ident ; $($(#[$doc:meta])* $name:ident),* $(,)?) => {
+        pub(crate) struct $soa {
             $($name: [f64; LANES],)*
         }
 
-        impl Soa {
+        impl $soa {
             /// Lanes past the end of `c` repeat its last configuration.
-            fn new(c: &[Coeffs]) -> Self {
+            pub(crate) fn new(c: &[$c]) -> Self {
                 let last = c.len() - 1;
-                Soa { $($name: std::array::from_fn(|l| c[l.min(last)].$name),)* }
+                $soa { $($name: std::array::from_fn(|l| c[l.min(last)].$name),)* }
             }
 
             #[inline(always)]
-            fn lane(&self, l: usize) -> Coeffs {
-                Coeffs { $($name: self.$name[l],)* }
+            pub(crate) fn lane(&self, l: usize) -> $c {
+                $c { $($name: self.$name[l],)* }
             }
         }
     };
 }
-for_each_coeff!(define_soa);
+pub(crate) use define_soa;
+for_each_coeff!(define_soa, Soa, Coeffs);
 
 /// Block-independent settings.
 #[derive(Clone, Copy)]

@@ -16,12 +16,17 @@ use std::time::Instant;
 
 use wgpu::util::DeviceExt;
 
-use super::params::{GpuParams, GpuSettings, GpuState, RawRun};
+use super::params::{GpuCycleParams, GpuCycleSettings, GpuCycleState, GpuParams, GpuSettings, GpuState, RawRun};
 use super::{SimSettings, StopRule};
 use crate::error::{Error, Result};
 
 /// The kernel source, compiled into the binary.
 pub const SHADER: &str = include_str!("../../shaders/scan.wgsl");
+/// The drive-cycle kernel's source.
+pub const CYCLE_SHADER: &str = include_str!("../../shaders/cycle.wgsl");
+/// Most interval evaluations (cells × intervals) per drive-cycle dispatch: well under a
+/// second on any adapter, so no driver watchdog trips on a long trace.
+const CYCLE_SEGMENT_EVALS: u64 = 1 << 27;
 const WORKGROUP: u32 = 64;
 /// Most configurations per invocation (two sets of vec4 lanes in the kernel; see `Spec`).
 const PER_INVOCATION: usize = 8;
@@ -174,6 +179,14 @@ pub struct GpuContext {
     /// Test seam: destroy the device after the first segment of a run (only
     /// [`GpuContext::losing_device_after_first_segment`] sets it; no normal run can).
     lose_device: bool,
+    /// The drive-cycle kernel, built on first use: bind-group layout and one pipeline per
+    /// curve kind.
+    cycle: Mutex<Option<CycleKernel>>,
+}
+
+struct CycleKernel {
+    layout: wgpu::BindGroupLayout,
+    pipelines: [wgpu::ComputePipeline; 2],
 }
 
 impl GpuContext {
@@ -281,6 +294,7 @@ impl GpuContext {
             rate: Mutex::new(None),
             trace: std::env::var_os("DRIVESPACE_GPU_TRACE").is_some(),
             lose_device: false,
+            cycle: Mutex::new(None),
         })
     }
 
@@ -290,6 +304,170 @@ impl GpuContext {
     pub fn losing_device_after_first_segment(mut self) -> Self {
         self.lose_device = true;
         self
+    }
+
+    fn cycle_kernel(&self) -> Result<(wgpu::BindGroupLayout, [wgpu::ComputePipeline; 2])> {
+        let mut k = self.cycle.lock().expect("cycle kernel");
+        if k.is_none() {
+            let dev = &self.device;
+            let scope = dev.push_error_scope(wgpu::ErrorFilter::Validation);
+            let module = dev.create_shader_module(wgpu::ShaderModuleDescriptor {
+                label: Some("cycle.wgsl"),
+                source: wgpu::ShaderSource::Wgsl(Cow::Borrowed(CYCLE_SHADER)),
+            });
+            let entry = |binding, ty| wgpu::BindGroupLayoutEntry {
+                binding,
+                visibility: wgpu::ShaderStages::COMPUTE,
+                ty: wgpu::BindingType::Buffer { ty, has_dynamic_offset: false, min_binding_size: None },
+                count: None,
+            };
+            let storage = |read_only| wgpu::BufferBindingType::Storage { read_only };
+            let layout = dev.create_bind_group_layout(&wgpu::BindGroupLayoutDescriptor {
+                label: Some("cycle"),
+                entries: &[
+                    entry(0, wgpu::BufferBindingType::Uniform),
+                    entry(1, storage(true)),
+                    entry(2, storage(true)),
+                    entry(3, storage(true)),
+                    entry(4, storage(false)),
+                ],
+            });
+            let pl = dev.create_pipeline_layout(&wgpu::PipelineLayoutDescriptor {
+                label: Some("cycle"),
+                bind_group_layouts: &[Some(&layout)],
+                immediate_size: 0,
+            });
+            let make = |curve: u32| {
+                dev.create_compute_pipeline(&wgpu::ComputePipelineDescriptor {
+                    label: Some("cycle"),
+                    layout: Some(&pl),
+                    module: &module,
+                    entry_point: Some("main"),
+                    compilation_options: wgpu::PipelineCompilationOptions {
+                        constants: &[("CURVE", curve as f64)],
+                        ..Default::default()
+                    },
+                    cache: None,
+                })
+            };
+            let pipelines = [make(0), make(1)];
+            if let Some(e) = pollster::block_on(scope.pop()) {
+                return Err(Error::Gpu(format!(
+                    "{}: the drive-cycle kernel does not compile: {}",
+                    self.info.name,
+                    one_line(&e.to_string())
+                )));
+            }
+            *k = Some(CycleKernel { layout, pipelines });
+        }
+        let k = k.as_ref().expect("built above");
+        Ok((k.layout.clone(), k.pipelines.clone()))
+    }
+
+    /// Every configuration (`params`) over the shared `intervals`; `table` holds a table
+    /// curve's points (empty for analytic curves). `progress(n)` is told configurations done.
+    pub fn run_cycle(
+        &self,
+        params: &[GpuCycleParams],
+        table: &[[f32; 2]],
+        intervals: &[crate::model::trace::Interval],
+        has_grade: bool,
+        progress: &(dyn Fn(u64) + Sync),
+    ) -> Result<Vec<crate::model::energy::CycleSums>> {
+        if params.is_empty() {
+            return Ok(vec![]);
+        }
+        let (layout, pipelines) = self.cycle_kernel()?;
+        let pipeline = &pipelines[!table.is_empty() as usize];
+        let dev = &self.device;
+        use wgpu::BufferUsages as U;
+        let state_size = std::mem::size_of::<GpuCycleState>() as u64;
+        let param_size = std::mem::size_of::<GpuCycleParams>() as u64;
+        let chunk = self.max_chunk.min(params.len().div_ceil(WORKGROUP as usize) * WORKGROUP as usize);
+        let mk = |label, size: u64, usage| {
+            dev.create_buffer(&wgpu::BufferDescriptor { label: Some(label), size, usage, mapped_at_creation: false })
+        };
+        let settings_buf =
+            mk("cycle-settings", std::mem::size_of::<GpuCycleSettings>() as u64, U::UNIFORM | U::COPY_DST);
+        let params_buf = mk("cycle-params", chunk as u64 * param_size, U::STORAGE | U::COPY_DST);
+        let states_buf = mk("cycle-states", chunk as u64 * state_size, U::STORAGE | U::COPY_DST | U::COPY_SRC);
+        let staging = mk("cycle-staging", chunk as u64 * state_size, U::MAP_READ | U::COPY_DST);
+        let trace: Vec<[f32; 4]> = intervals
+            .iter()
+            .map(|i| [i.dt_s as f32, i.v_mean_m_s as f32, i.accel_m_s2 as f32, i.sin_grade as f32])
+            .collect();
+        let trace_buf = dev.create_buffer_init(&wgpu::util::BufferInitDescriptor {
+            label: Some("cycle-trace"),
+            contents: bytemuck::cast_slice(&trace),
+            usage: U::STORAGE,
+        });
+        let table_data: Vec<[f32; 2]> = if table.is_empty() { vec![[0.0, 0.0]] } else { table.to_vec() };
+        let table_buf = dev.create_buffer_init(&wgpu::util::BufferInitDescriptor {
+            label: Some("cycle-table"),
+            contents: bytemuck::cast_slice(&table_data),
+            usage: U::STORAGE,
+        });
+        let bind = dev.create_bind_group(&wgpu::BindGroupDescriptor {
+            label: Some("cycle"),
+            layout: &layout,
+            entries: &[
+                wgpu::BindGroupEntry { binding: 0, resource: settings_buf.as_entire_binding() },
+                wgpu::BindGroupEntry { binding: 1, resource: params_buf.as_entire_binding() },
+                wgpu::BindGroupEntry { binding: 2, resource: trace_buf.as_entire_binding() },
+                wgpu::BindGroupEntry { binding: 3, resource: table_buf.as_entire_binding() },
+                wgpu::BindGroupEntry { binding: 4, resource: states_buf.as_entire_binding() },
+            ],
+        });
+        self.check_errors()?;
+        let n_iv = intervals.len() as u32;
+        let mut out = Vec::with_capacity(params.len());
+        for part in params.chunks(chunk) {
+            let n = part.len();
+            self.queue.write_buffer(&params_buf, 0, bytemuck::cast_slice(part));
+            let mut enc = dev.create_command_encoder(&wgpu::CommandEncoderDescriptor { label: Some("cycle-init") });
+            enc.clear_buffer(&states_buf, 0, Some(n as u64 * state_size));
+            self.queue.submit([enc.finish()]);
+            let seg = ((CYCLE_SEGMENT_EVALS / n as u64).max(1) as u32).min(n_iv);
+            let mut begin = 0u32;
+            while begin < n_iv {
+                let count = seg.min(n_iv - begin);
+                let st = GpuCycleSettings {
+                    n_cells: n as u32,
+                    n_table: table.len() as u32,
+                    interval_begin: begin,
+                    interval_count: count,
+                    has_grade: has_grade as u32,
+                    one: 1.0,
+                    _pad: [0; 2],
+                };
+                self.queue.write_buffer(&settings_buf, 0, bytemuck::bytes_of(&st));
+                let mut enc = dev.create_command_encoder(&wgpu::CommandEncoderDescriptor { label: Some("cycle") });
+                {
+                    let mut pass = enc.begin_compute_pass(&wgpu::ComputePassDescriptor {
+                        label: Some("cycle"),
+                        timestamp_writes: None,
+                    });
+                    pass.set_pipeline(pipeline);
+                    pass.set_bind_group(0, &bind, &[]);
+                    pass.dispatch_workgroups((n as u32).div_ceil(WORKGROUP), 1, 1);
+                }
+                self.queue.submit([enc.finish()]);
+                self.wait()?;
+                begin += count;
+            }
+            let mut enc = dev.create_command_encoder(&wgpu::CommandEncoderDescriptor { label: Some("cycle-read") });
+            enc.copy_buffer_to_buffer(&states_buf, 0, &staging, 0, n as u64 * state_size);
+            self.queue.submit([enc.finish()]);
+            let sums = self.read_with(&staging, n as u64 * state_size, |bytes| {
+                bytemuck::pod_collect_to_vec::<u8, GpuCycleState>(bytes)
+                    .iter()
+                    .map(GpuCycleState::sums)
+                    .collect::<Vec<_>>()
+            })?;
+            out.extend(sums);
+            progress(n as u64);
+        }
+        Ok(out)
     }
 
     /// Configurations per chunk on this device.

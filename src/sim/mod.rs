@@ -3,6 +3,7 @@
 //! the one place a backend is chosen.
 
 pub mod cpu;
+pub mod cycle;
 pub mod gpu;
 pub mod params;
 pub mod reference;
@@ -14,6 +15,8 @@ pub use reference::{Outcome, TracePoint, simulate, simulate_trace};
 
 /// Most speed targets a simulation tracks (t100 plus three a scan names).
 pub const MAX_SPEED_TARGETS: usize = 4;
+/// Most drive cycles a scan evaluates.
+pub const MAX_CYCLES: usize = 4;
 /// Most distance targets (the quarter mile plus one a scan names).
 pub const MAX_DISTANCE_TARGETS: usize = 2;
 

@@ -10,6 +10,7 @@ use super::reference::event_time;
 use super::{EventMode, Integrator, MAX_DISTANCE_TARGETS, MAX_SPEED_TARGETS, Outcome, SimSettings};
 use crate::model::Coeffs;
 use crate::model::dynamics::for_each_coeff;
+use crate::model::energy::{CycleCoeffs, CycleSums, for_each_cycle_coeff};
 
 /// "Not reached" in a crossing record.
 pub const NONE: u32 = u32::MAX;
@@ -67,13 +68,14 @@ impl GpuSettings {
     }
 }
 
+/// Generate `$gpu`, the f32 `#[repr(C)]` twin of a coefficient struct `$c` for a WGSL
+/// struct: every coefficient in list order, then the table scale and the curve selector.
 macro_rules! define_gpu_params {
-    ($($(#[$doc:meta])* $name:ident),* $(,)?) => {
-        /// WGSL `Params`: one configuration's constants in f32 — every coefficient of
-        /// [`for_each_coeff`] in its order, then the curve selector.
+    ($(#[$sdoc:meta])* $gpu:ident, $c:ident ; $($(#[$doc:meta])* $name:ident),* $(,)?) => {
+        $(#[$sdoc])*
         #[repr(C)]
         #[derive(Debug, Clone, Copy, PartialEq, Pod, Zeroable)]
-        pub struct GpuParams {
+        pub struct $gpu {
             $($(#[$doc])* pub $name: f32,)*
             /// Scale of the shared torque table (1 for analytic curves).
             pub table_scale: f32,
@@ -81,11 +83,11 @@ macro_rules! define_gpu_params {
             pub curve_kind: u32,
         }
 
-        impl GpuParams {
+        impl $gpu {
             /// Pack; `table_scale` is `Some` for a table curve.
-            pub fn new(c: &Coeffs, table_scale: Option<f64>) -> Self {
-                let Coeffs { $($name),* } = *c;
-                GpuParams {
+            pub fn new(c: &$c, table_scale: Option<f64>) -> Self {
+                let $c { $($name),* } = *c;
+                $gpu {
                     $($name: $name as f32,)*
                     table_scale: table_scale.unwrap_or(1.0) as f32,
                     curve_kind: table_scale.is_some() as u32,
@@ -96,15 +98,56 @@ macro_rules! define_gpu_params {
             /// with naga's reading of the WGSL struct).
             pub fn layout() -> Vec<(&'static str, usize)> {
                 vec![
-                    $((stringify!($name), std::mem::offset_of!(GpuParams, $name)),)*
-                    ("table_scale", std::mem::offset_of!(GpuParams, table_scale)),
-                    ("curve_kind", std::mem::offset_of!(GpuParams, curve_kind)),
+                    $((stringify!($name), std::mem::offset_of!($gpu, $name)),)*
+                    ("table_scale", std::mem::offset_of!($gpu, table_scale)),
+                    ("curve_kind", std::mem::offset_of!($gpu, curve_kind)),
                 ]
             }
         }
     };
 }
-for_each_coeff!(define_gpu_params);
+for_each_coeff!(define_gpu_params, GpuParams, Coeffs);
+for_each_cycle_coeff!(define_gpu_params, GpuCycleParams, CycleCoeffs);
+
+/// WGSL `CycleSettings` (uniform) of the drive-cycle kernel (`shaders/cycle.wgsl`).
+#[repr(C)]
+#[derive(Debug, Clone, Copy, PartialEq, Pod, Zeroable)]
+pub struct GpuCycleSettings {
+    pub n_cells: u32,
+    pub n_table: u32,
+    pub interval_begin: u32,
+    pub interval_count: u32,
+    pub has_grade: u32,
+    /// Always 1.0 (keeps the compensated sums intact; see the shader).
+    pub one: f32,
+    pub _pad: [u32; 2],
+}
+
+/// WGSL `CycleState`: one configuration's compensated sums, kept on the device between
+/// segments of intervals.
+#[repr(C)]
+#[derive(Debug, Clone, Copy, PartialEq, Pod, Zeroable)]
+pub struct GpuCycleState {
+    pub energy_j: f32,
+    pub energy_comp: f32,
+    pub regen_j: f32,
+    pub regen_comp: f32,
+    pub missed_s: f32,
+    pub missed_comp: f32,
+    pub missed: u32,
+    pub _pad: u32,
+}
+
+impl GpuCycleState {
+    pub fn sums(&self) -> CycleSums {
+        CycleSums {
+            energy_j: self.energy_j as f64 - self.energy_comp as f64,
+            regen_j: self.regen_j as f64 - self.regen_comp as f64,
+            missed_s: self.missed_s as f64 - self.missed_comp as f64,
+            missed: self.missed,
+        }
+    }
+}
 
 /// WGSL `State`: one configuration's integration state and crossing record.
 #[repr(C)]

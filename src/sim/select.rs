@@ -13,10 +13,13 @@ use rayon::prelude::*;
 
 use super::cpu;
 use super::gpu::{AdapterSummary, GpuContext};
+use super::params::GpuCycleParams;
 use super::params::GpuParams;
 use super::{Outcome, SimSettings, StopRule};
 use crate::error::{Error, Result};
 use crate::model::dynamics::all_simple;
+use crate::model::energy::{CycleCoeffs, CycleSums};
+use crate::model::trace::Interval;
 use crate::model::{Coeffs, Config, Curve, TorqueTable};
 
 /// What the user asked for.
@@ -94,10 +97,7 @@ impl Backend {
         stop: StopRule,
         progress: &(dyn Fn(u64) + Sync),
     ) -> Result<Vec<Outcome>> {
-        let table: Option<Arc<TorqueTable>> = match configs.first().map(|c| &c.curve) {
-            Some(Curve::Table { table, .. }) => Some(table.clone()),
-            _ => None,
-        };
+        let table = table_of(configs);
         match self {
             Backend::Cpu => Ok(match table {
                 None => cpu::run_lockstep(coeffs, s, stop, progress),
@@ -105,21 +105,70 @@ impl Backend {
             }),
             Backend::Gpu(g) => {
                 check_f32(configs, coeffs, table.as_deref())?;
-                let scale = |c: &Config| match &c.curve {
-                    Curve::Table { scale, .. } => Some(*scale),
-                    Curve::Zones(_) => None,
-                };
                 let params: Vec<GpuParams> =
-                    configs.iter().zip(coeffs).map(|(c, k)| GpuParams::new(k, scale(c))).collect();
-                let points: Vec<[f32; 2]> = table
-                    .as_ref()
-                    .map(|t| t.speeds_rad_s.iter().zip(&t.torques_nm).map(|(w, m)| [*w as f32, *m as f32]).collect())
-                    .unwrap_or_default();
+                    configs.iter().zip(coeffs).map(|(c, k)| GpuParams::new(k, table_scale(c))).collect();
+                let points = table_points(table.as_deref());
                 let raw = g.run(&params, &points, all_simple(coeffs), s, stop, progress)?;
                 Ok(raw.par_iter().map(|r| r.finish(s)).collect())
             }
         }
     }
+}
+
+impl Backend {
+    /// Every configuration over a drive cycle's intervals (shared by all): the battery
+    /// energy, regeneration and missed time per configuration.
+    pub fn run_cycle(
+        &self,
+        configs: &[Config],
+        coeffs: &[CycleCoeffs],
+        intervals: &[Interval],
+        has_grade: bool,
+        progress: &(dyn Fn(u64) + Sync),
+    ) -> Result<Vec<CycleSums>> {
+        match self {
+            Backend::Cpu => Ok(super::cycle::run_cycle(configs, coeffs, intervals, has_grade, progress)),
+            Backend::Gpu(g) => {
+                let table = table_of(configs);
+                check_f32_cycle(coeffs)?;
+                let params: Vec<GpuCycleParams> =
+                    configs.iter().zip(coeffs).map(|(c, k)| GpuCycleParams::new(k, table_scale(c))).collect();
+                g.run_cycle(&params, &table_points(table.as_deref()), intervals, has_grade, progress)
+            }
+        }
+    }
+}
+
+fn table_of(configs: &[Config]) -> Option<Arc<TorqueTable>> {
+    match configs.first().map(|c| &c.curve) {
+        Some(Curve::Table { table, .. }) => Some(table.clone()),
+        _ => None,
+    }
+}
+
+fn table_scale(c: &Config) -> Option<f64> {
+    match &c.curve {
+        Curve::Table { scale, .. } => Some(*scale),
+        Curve::Zones(_) => None,
+    }
+}
+
+/// A table's points in f32 for a kernel (empty for analytic curves).
+fn table_points(table: Option<&TorqueTable>) -> Vec<[f32; 2]> {
+    table
+        .map(|t| t.speeds_rad_s.iter().zip(&t.torques_nm).map(|(w, m)| [*w as f32, *m as f32]).collect())
+        .unwrap_or_default()
+}
+
+fn check_f32_cycle(coeffs: &[CycleCoeffs]) -> Result<()> {
+    for (c, k) in coeffs.iter().enumerate() {
+        if let Some((name, x)) = k.named_values().into_iter().find(|(n, x)| *n != "regen_max_w" && !fits_f32(*x)) {
+            return Err(Error::Unrepresentable(format!(
+                "grid cell {c}: cycle coefficient {name} = {x:e} is outside the range of the GPU kernel's f32; run it with --backend cpu (f64)"
+            )));
+        }
+    }
+    Ok(())
 }
 
 /// Whether `x` survives the conversion to the kernel's f32: zero, or a normal f32 (not

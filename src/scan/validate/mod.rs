@@ -3,6 +3,7 @@
 //! value. Names (design variables, metrics, objectives) are resolved to typed ids here,
 //! once.
 
+pub mod cycles;
 mod design;
 pub(crate) mod grid;
 mod motor;
@@ -40,9 +41,11 @@ pub fn scan(path: &Path, mut raw: ScanFile, text: &str, sets: &[String]) -> Resu
         motor,
         couplings: raw.couplings.clone(),
         traction: raw.traction.clone(),
+        battery: raw.battery.clone(),
     };
     nominal.resolve().map_err(|e| invalid(path, e.to_string()))?;
-    let (settings, metric_names) = simulation::settings(path, &raw.simulation)?;
+    let cycles = cycles::cycles(path, &raw.cycles)?;
+    let (settings, metric_names) = simulation::settings(path, &raw.simulation, &cycles)?;
     let design_vars = design::variables(path, &raw.design, &nominal)?;
     let objectives = objectives::objectives(path, &raw.objectives, &metric_names)?;
     let optimizer = design::optimizer(path, raw.optimizer.as_ref())?;
@@ -60,6 +63,7 @@ pub fn scan(path: &Path, mut raw: ScanFile, text: &str, sets: &[String]) -> Resu
         nominal,
         settings,
         metric_names,
+        cycles,
         design_vars,
         objectives,
         optimizer,

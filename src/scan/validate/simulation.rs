@@ -2,6 +2,7 @@
 
 use std::path::Path;
 
+use super::cycles::CycleSpec;
 use super::{check_finite, check_identifier, invalid};
 use crate::error::Result;
 use crate::metrics::MetricNames;
@@ -9,7 +10,7 @@ use crate::model::{QUARTER_MILE_M, V100_M_S};
 use crate::scan::file::SimulationSection;
 use crate::sim::{MAX_DISTANCE_TARGETS, MAX_SPEED_TARGETS, SimSettings};
 
-pub(super) fn settings(path: &Path, s: &SimulationSection) -> Result<(SimSettings, MetricNames)> {
+pub(super) fn settings(path: &Path, s: &SimulationSection, cycles: &[CycleSpec]) -> Result<(SimSettings, MetricNames)> {
     let inv = |m: String| invalid(path, m);
     let dt = check_finite(path, "simulation.dt_s", s.dt_s)?;
     let t_end = check_finite(path, "simulation.t_end_s", s.t_end_s)?;
@@ -69,7 +70,8 @@ pub(super) fn settings(path: &Path, s: &SimulationSection) -> Result<(SimSetting
     let speed_names: Vec<String> = s.speed_targets.iter().map(|t| t.name.clone()).collect();
     let dist_names: Vec<(String, Option<String>)> =
         s.distance_targets.iter().map(|t| (t.name.clone(), t.speed_name.clone())).collect();
-    let metric_names = MetricNames::new(&speed_names, &dist_names);
+    let cycle_names: Vec<String> = cycles.iter().map(|c| c.name.clone()).collect();
+    let metric_names = MetricNames::new(&speed_names, &dist_names, &cycle_names);
     let mut seen = std::collections::HashSet::new();
     for n in metric_names.names() {
         check_identifier(path, "simulation: metric name", n)?;

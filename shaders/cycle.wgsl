@@ -1,0 +1,170 @@
+// drivespace drive-cycle kernel: one vehicle configuration per invocation walks the shared
+// trace (every invocation reads the same interval at the same time: a broadcast read), a
+// segment of `interval_count` intervals per dispatch, with its compensated sums kept on the
+// device between segments.
+//
+// Mirrors src/model/energy.rs (`interval`, `CycleSums::add`) line by line, in f32, and
+// src/model/curve.rs (zone_torque, TorqueTable::torque_nm). The structs mirror
+// src/sim/params.rs (GpuCycleSettings, GpuCycleParams, GpuCycleState); tests/gpu.rs checks
+// their layout with naga.
+
+override CURVE: u32 = 0u;        // 0 analytic zones, 1 table
+
+struct CycleSettings {
+    n_cells: u32,
+    n_table: u32,          // points in `table` (0: analytic curves)
+    interval_begin: u32,
+    interval_count: u32,
+    has_grade: u32,        // 1: the trace's grade, 0: each configuration's own
+    one: f32,              // 1.0, opaque to the compiler: keeps the Kahan sums intact
+    _pad0: u32,
+    _pad1: u32,
+}
+
+// One per configuration: the coefficients of energy.rs's list, in its order.
+struct CycleParams {
+    speed_factor: f32,
+    inv_speed_factor: f32,
+    mass_kg: f32,
+    drag_kg_m: f32,
+    wind_speed_m_s: f32,
+    rolling0_n: f32,
+    rolling1_n_s_m: f32,
+    m2g_n: f32,
+    sin_grade: f32,
+    drive_eff: f32,
+    inv_drive_eff: f32,
+    max_torque_nm: f32,
+    power_w: f32,
+    power_w2: f32,
+    max_speed_rad_s: f32,
+    v_cap_m_s: f32,
+    inv_max_torque: f32,
+    inv_corner_speed: f32,
+    p_n_w: f32,
+    c_cu: f32,
+    c_fe: f32,
+    c_ed: f32,
+    c_0: f32,
+    regen_max_w: f32,
+    aux_power_w: f32,
+    sqrt_eta_b: f32,
+    inv_sqrt_eta_b: f32,
+    table_scale: f32,
+    curve_kind: u32,       // informational: the CURVE override decides
+}
+
+// Kahan sums (value, compensation) and the missed count.
+struct CycleState {
+    energy_j: f32,
+    energy_comp: f32,
+    regen_j: f32,
+    regen_comp: f32,
+    missed_s: f32,
+    missed_comp: f32,
+    missed: u32,
+    _pad: u32,
+}
+
+@group(0) @binding(0) var<uniform> cs: CycleSettings;
+@group(0) @binding(1) var<storage, read> params: array<CycleParams>;
+// Per interval: (dt_s, mean speed, acceleration, sine of the grade).
+@group(0) @binding(2) var<storage, read> trace: array<vec4<f32>>;
+@group(0) @binding(3) var<storage, read> table: array<vec2<f32>>;
+@group(0) @binding(4) var<storage, read_write> states: array<CycleState>;
+
+// The full-throttle envelope at w <= w_max.
+fn envelope(p: CycleParams, w: f32) -> f32 {
+    if (CURVE == 0u) {
+        let inv_w = 1.0 / max(w, 1e-6);
+        return min(min(p.max_torque_nm, p.power_w * inv_w), p.power_w2 * inv_w * inv_w);
+    }
+    let n = cs.n_table;
+    if (w <= table[0].x) {
+        return p.table_scale * table[0].y;
+    }
+    if (w > table[n - 1u].x) {
+        return 0.0;
+    }
+    var lo = 1u;
+    var hi = n - 1u;
+    while (lo < hi) {
+        let mid = (lo + hi) / 2u;
+        if (table[mid].x < w) {
+            lo = mid + 1u;
+        } else {
+            hi = mid;
+        }
+    }
+    let a = table[lo - 1u];
+    let b = table[lo];
+    let f = (w - a.x) / (b.x - a.x);
+    return p.table_scale * (a.y + f * (b.y - a.y));
+}
+
+// s.x += x with compensation in s.y.
+fn kahan(s: vec2<f32>, x: f32) -> vec2<f32> {
+    let y = x - s.y;
+    let t = s.x + y;
+    return vec2(t, ((t - s.x) * cs.one) - y);
+}
+
+@compute @workgroup_size(64)
+fn main(@builtin(global_invocation_id) gid: vec3<u32>) {
+    let i = gid.x;
+    if (i >= cs.n_cells) {
+        return;
+    }
+    let p = params[i];
+    let st = states[i];
+    var e = vec2(st.energy_j, st.energy_comp);
+    var r = vec2(st.regen_j, st.regen_comp);
+    var ms = vec2(st.missed_s, st.missed_comp);
+    var mn = st.missed;
+    let end = cs.interval_begin + cs.interval_count;
+    for (var j = cs.interval_begin; j < end; j = j + 1u) {
+        let iv = trace[j];
+        let v = iv.y;
+        let rel = v - p.wind_speed_m_s;
+        var sg = p.sin_grade;
+        if (cs.has_grade == 1u) {
+            sg = iv.w;
+        }
+        let force = p.mass_kg * iv.z + p.drag_kg_m * rel * abs(rel) + (p.rolling0_n + p.rolling1_n_s_m * v)
+            + p.m2g_n * sg;
+        let w = p.speed_factor * v;
+        let m_net = force * p.inv_speed_factor;
+        var m_demand = m_net * p.drive_eff;
+        if (m_net > 0.0) {
+            m_demand = m_net * p.inv_drive_eff;
+        }
+        let env = envelope(p, min(w, p.max_speed_rad_s));
+        let over_cap = v > p.v_cap_m_s;
+        let missed = over_cap || m_demand > env;
+        var m = min(max(m_demand, -env), env);
+        if (over_cap) {
+            m = 0.0;
+        }
+        let tq = m * p.inv_max_torque;
+        let wn = w * p.inv_corner_speed;
+        var loss = 0.0;
+        if (w > 0.0) {
+            loss = p.p_n_w * (p.c_cu * tq * tq + p.c_fe * wn + p.c_ed * wn * wn + p.c_0);
+        }
+        let p_m = max(m * w + loss, -p.regen_max_w);
+        let p_b = p_m + p.aux_power_w;
+        var de = p_b * iv.x * p.sqrt_eta_b;
+        if (p_b >= 0.0) {
+            de = p_b * iv.x * p.inv_sqrt_eta_b;
+        }
+        e = kahan(e, de);
+        if (de < 0.0) {
+            r = kahan(r, -de);
+        }
+        if (missed) {
+            ms = kahan(ms, iv.x);
+            mn = mn + 1u;
+        }
+    }
+    states[i] = CycleState(e.x, e.y, r.x, r.y, ms.x, ms.y, mn, 0u);
+}

@@ -1,0 +1,306 @@
+//! Energy over a drive cycle: a backward-facing pass (the trace says what the car must do;
+//! the model says what that costs the battery and whether the motor can deliver it).
+//!
+//! Per interval: force demand from the trace's mean speed and acceleration, motor torque
+//! through the drive efficiency `eta_d = 1 − M_mu/M_max`, clipped to the full-throttle
+//! envelope (the interval is *missed* when the demand exceeds it, or the mean speed exceeds
+//! the speed cap), motor + inverter losses per unit of the motor's size, a regeneration
+//! limit, auxiliaries and a battery with a round-trip efficiency. [`interval`] is the one
+//! function the f64 reference, the CPU lockstep and the WGSL kernel (`shaders/cycle.wgsl`)
+//! all compute; [`CycleCoeffs`] are its per-configuration constants, listed once in
+//! [`for_each_cycle_coeff`].
+
+use serde::{Deserialize, Serialize};
+
+use super::dynamics::define_coeffs;
+use super::trace::Interval;
+use super::{Config, Curve, fmax, fmin};
+
+fn default_round_trip() -> f64 {
+    0.95
+}
+fn default_aux() -> f64 {
+    300.0
+}
+
+/// `[battery]`.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct BatteryParams {
+    /// Usable energy [kWh]; gives the range per cycle.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub usable_kwh: Option<f64>,
+    /// Round-trip efficiency `eta_b` (charge and discharge each `√eta_b`).
+    #[serde(default = "default_round_trip")]
+    pub round_trip_efficiency: f64,
+    /// Auxiliary load, always on [W].
+    #[serde(default = "default_aux")]
+    pub aux_power_w: f64,
+    /// Most electrical power the motor may return while braking [W] (none when left out).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub regen_max_power_w: Option<f64>,
+}
+
+impl Default for BatteryParams {
+    fn default() -> Self {
+        BatteryParams {
+            usable_kwh: None,
+            round_trip_efficiency: default_round_trip(),
+            aux_power_w: default_aux(),
+            regen_max_power_w: None,
+        }
+    }
+}
+
+fn c_cu() -> f64 {
+    0.035
+}
+fn c_fe() -> f64 {
+    0.004
+}
+fn c_ed() -> f64 {
+    0.001
+}
+fn c_0() -> f64 {
+    0.002
+}
+
+/// `[motor.losses]`: motor + inverter losses per unit of rated power,
+/// `P_loss = P_N (copper (M/M_max)² + iron (w/w_N) + eddy (w/w_N)² + constant)` for `w > 0`.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct LossParams {
+    #[serde(default = "c_cu")]
+    pub copper: f64,
+    #[serde(default = "c_fe")]
+    pub iron: f64,
+    #[serde(default = "c_ed")]
+    pub eddy: f64,
+    #[serde(default = "c_0")]
+    pub constant: f64,
+}
+
+impl Default for LossParams {
+    fn default() -> Self {
+        LossParams { copper: c_cu(), iron: c_fe(), eddy: c_ed(), constant: c_0() }
+    }
+}
+
+/// A regeneration limit that never binds.
+pub const NO_REGEN_LIMIT_W: f64 = 1e30;
+
+/// The energy inputs of a resolved configuration, SI.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Energy {
+    pub usable_j: Option<f64>,
+    pub round_trip_efficiency: f64,
+    pub aux_power_w: f64,
+    pub regen_max_power_w: f64,
+    pub losses: [f64; 4],
+    /// Corner speed `w_N` of the loss model (`w_1`; for a table, the speed of peak power).
+    pub corner_speed_rad_s: f64,
+}
+
+/// The per-configuration constants of [`interval`], listed once (as
+/// [`super::dynamics::for_each_coeff`] lists the acceleration's): the struct, the CPU
+/// lockstep's arrays and the GPU twin are generated from this list.
+macro_rules! for_each_cycle_coeff {
+    ($m:ident $(, $a:ident)*) => {
+        $m! { $($a),* ;
+            /// `k = 2 i / d_w` [rad/m].
+            speed_factor,
+            /// `1/k` [m/rad].
+            inv_speed_factor,
+            /// Total mass `m` [kg].
+            mass_kg,
+            /// `½ rho Cd A` [kg/m].
+            drag_kg_m,
+            wind_speed_m_s,
+            /// `f0 m2 g` [N].
+            rolling0_n,
+            /// `f0 m2 g · 3.6/161` [N·s/m].
+            rolling1_n_s_m,
+            /// `m2 g` [N] (times the sine of the grade).
+            m2g_n,
+            /// Sine of the vehicle's grade, where the trace gives none.
+            sin_grade,
+            /// `eta_d = 1 − M_mu/M_max`.
+            drive_eff,
+            inv_drive_eff,
+            /// Envelope (analytic curves): `M_max`, `P`, `P w_2`, `w_max`.
+            max_torque_nm,
+            power_w,
+            power_w2,
+            max_speed_rad_s,
+            /// Speed cap `w_max / k` [m/s].
+            v_cap_m_s,
+            /// `1/M_max` of the loss model (the peak torque, for a table the scaled peak).
+            inv_max_torque,
+            /// `1/w_N` [s/rad].
+            inv_corner_speed,
+            /// Rated power `P_N` [W], the loss model's scale.
+            p_n_w,
+            c_cu,
+            c_fe,
+            c_ed,
+            c_0,
+            /// Regeneration limit [W] ([`NO_REGEN_LIMIT_W`] for none).
+            regen_max_w,
+            aux_power_w,
+            /// `√eta_b` (charging) and `1/√eta_b` (discharging).
+            sqrt_eta_b,
+            inv_sqrt_eta_b,
+        }
+    };
+}
+pub(crate) use for_each_cycle_coeff;
+for_each_cycle_coeff!(define_coeffs, CycleCoeffs);
+
+impl CycleCoeffs {
+    pub fn new(cfg: &Config) -> Self {
+        let c = cfg.coeffs();
+        let e = &cfg.energy;
+        let m_max = cfg.curve.peak_torque_nm();
+        let eta_d = 1.0 - cfg.friction_torque_nm / m_max;
+        let g = cfg.gravity_m_s2;
+        let f0m2g = cfg.rolling_coefficient * cfg.m2_kg * g;
+        let sqrt_eta_b = e.round_trip_efficiency.sqrt();
+        CycleCoeffs {
+            speed_factor: c.speed_factor,
+            inv_speed_factor: 1.0 / c.speed_factor,
+            mass_kg: cfg.m_total_kg,
+            drag_kg_m: c.drag_kg_m,
+            wind_speed_m_s: c.wind_speed_m_s,
+            rolling0_n: f0m2g,
+            rolling1_n_s_m: c.resist1_n_s_m,
+            m2g_n: cfg.m2_kg * g,
+            sin_grade: cfg.grade_rad.sin(),
+            drive_eff: eta_d,
+            inv_drive_eff: 1.0 / eta_d,
+            max_torque_nm: c.max_torque_nm,
+            power_w: c.power_w,
+            power_w2: c.power_w2,
+            max_speed_rad_s: c.max_speed_rad_s,
+            v_cap_m_s: c.v_cap_m_s,
+            inv_max_torque: 1.0 / m_max,
+            inv_corner_speed: 1.0 / e.corner_speed_rad_s,
+            p_n_w: cfg.p_n_w,
+            c_cu: e.losses[0],
+            c_fe: e.losses[1],
+            c_ed: e.losses[2],
+            c_0: e.losses[3],
+            regen_max_w: e.regen_max_power_w,
+            aux_power_w: e.aux_power_w,
+            sqrt_eta_b,
+            inv_sqrt_eta_b: 1.0 / sqrt_eta_b,
+        }
+    }
+}
+
+/// One interval's result.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct IntervalOut {
+    /// Motor torque delivered [Nm] (negative: braking by the motor).
+    pub torque_nm: f64,
+    pub motor_speed_rad_s: f64,
+    pub loss_w: f64,
+    /// Battery power `P_b` [W] (negative: charging).
+    pub battery_w: f64,
+    /// Energy drawn from the battery `ΔE` [J] (negative: returned).
+    pub energy_j: f64,
+    pub missed: bool,
+}
+
+/// One interval of the backward-facing model. `grade` is the trace's `sin(grade)` where it
+/// has one (`None`: the vehicle's). `envelope(w)` is the full-throttle torque at
+/// `w ≤ w_max` (the caller passes [`super::curve::zone_torque`] for analytic curves or the
+/// table). Reciprocals are precomputed: `M_n = F · (1/k)`, `M = M_n · (1/eta_d)`.
+#[inline(always)]
+pub fn interval(c: &CycleCoeffs, iv: &Interval, grade: Option<f64>, envelope: impl Fn(f64) -> f64) -> IntervalOut {
+    let v = iv.v_mean_m_s;
+    let rel = v - c.wind_speed_m_s;
+    let sg = match grade {
+        Some(s) => s,
+        None => c.sin_grade,
+    };
+    let force = c.mass_kg * iv.accel_m_s2
+        + c.drag_kg_m * rel * rel.abs()
+        + (c.rolling0_n + c.rolling1_n_s_m * v)
+        + c.m2g_n * sg;
+    let w = c.speed_factor * v;
+    let m_net = force * c.inv_speed_factor;
+    let m_demand = if m_net > 0.0 { m_net * c.inv_drive_eff } else { m_net * c.drive_eff };
+    let e = envelope(fmin(w, c.max_speed_rad_s));
+    let over_cap = v > c.v_cap_m_s;
+    let missed = over_cap || m_demand > e;
+    let m = if over_cap { 0.0 } else { fmin(fmax(m_demand, -e), e) };
+    let tq = m * c.inv_max_torque;
+    let wn = w * c.inv_corner_speed;
+    let loss = if w > 0.0 { c.p_n_w * (c.c_cu * tq * tq + c.c_fe * wn + c.c_ed * wn * wn + c.c_0) } else { 0.0 };
+    let p_m = fmax(m * w + loss, -c.regen_max_w);
+    let p_b = p_m + c.aux_power_w;
+    let energy = if p_b >= 0.0 { p_b * iv.dt_s * c.inv_sqrt_eta_b } else { p_b * iv.dt_s * c.sqrt_eta_b };
+    IntervalOut { torque_nm: m, motor_speed_rad_s: w, loss_w: loss, battery_w: p_b, energy_j: energy, missed }
+}
+
+/// The envelope of `cfg`'s curve at `w ≤ w_max`, for [`interval`] (any curve; the lockstep
+/// inlines the zone formula instead).
+pub fn envelope_of(cfg: &Config) -> impl Fn(f64) -> f64 + '_ {
+    move |w| match &cfg.curve {
+        Curve::Zones(z) => {
+            super::curve::zone_torque(z.max_torque_nm, z.power_w(), z.power_w() * z.constant_power_end_rad_s, w)
+        }
+        Curve::Table { table, scale } => scale * table.torque_nm(w),
+    }
+}
+
+/// The sums over a cycle.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct CycleSums {
+    /// Σ ΔE [J].
+    pub energy_j: f64,
+    /// Energy returned to the battery, Σ −ΔE over the intervals where ΔE < 0 [J].
+    pub regen_j: f64,
+    /// Σ Δt of missed intervals [s].
+    pub missed_s: f64,
+    /// Number of missed intervals.
+    pub missed: u32,
+}
+
+impl CycleSums {
+    #[inline(always)]
+    pub fn add(&mut self, iv: &Interval, o: &IntervalOut) {
+        self.energy_j += o.energy_j;
+        self.regen_j += if o.energy_j < 0.0 { -o.energy_j } else { 0.0 };
+        self.missed_s += if o.missed { iv.dt_s } else { 0.0 };
+        self.missed += o.missed as u32;
+    }
+}
+
+/// The metrics of one cycle, SI (what `<cycle>_…` names).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct CycleMetrics {
+    pub wh: f64,
+    pub wh_per_km: f64,
+    pub miss_s: f64,
+    pub regen_wh: f64,
+    /// Usable energy over consumption, where the battery's usable energy is given and the
+    /// consumption is positive.
+    pub range_km: Option<f64>,
+    pub missed_intervals: u32,
+}
+
+impl CycleMetrics {
+    pub fn new(s: &CycleSums, distance_m: f64, usable_j: Option<f64>) -> Self {
+        let wh = s.energy_j / 3600.0;
+        let wh_per_km = wh / (distance_m / 1000.0);
+        CycleMetrics {
+            wh,
+            wh_per_km,
+            miss_s: s.missed_s,
+            regen_wh: s.regen_j / 3600.0,
+            range_km: usable_j.filter(|_| wh_per_km > 0.0).map(|j| j / 3600.0 / wh_per_km),
+            missed_intervals: s.missed,
+        }
+    }
+}

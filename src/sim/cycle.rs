@@ -1,0 +1,152 @@
+//! Drive cycles on the CPU: the f64 reference per configuration ([`simulate_cycle`],
+//! [`cycle_trace`]) and the lockstep over blocks of [`LANES`] configurations
+//! ([`run_cycle_lockstep`]), both through the one [`interval`] function, so the lockstep
+//! reproduces the reference bit for bit. The trace is shared by every lane: each interval is
+//! read once per block and broadcast. Table curves run the reference per configuration
+//! (still parallel).
+
+use rayon::prelude::*;
+
+use super::cpu::{LANES, define_soa, simd_level};
+use crate::model::curve::zone_torque;
+use crate::model::energy::{CycleCoeffs, CycleSums, IntervalOut, envelope_of, for_each_cycle_coeff, interval};
+use crate::model::trace::Interval;
+use crate::model::{Config, Curve};
+
+for_each_cycle_coeff!(define_soa, CycleSoa, CycleCoeffs);
+
+/// Blocks per rayon task.
+const BLOCKS_PER_TASK: usize = 4;
+
+fn grade(iv: &Interval, has_grade: bool) -> Option<f64> {
+    if has_grade { Some(iv.sin_grade) } else { None }
+}
+
+/// The sums of one configuration over the intervals (any curve).
+pub fn simulate_cycle(cfg: &Config, c: &CycleCoeffs, intervals: &[Interval], has_grade: bool) -> CycleSums {
+    let mut s = CycleSums::default();
+    let env = envelope_of(cfg);
+    for iv in intervals {
+        let o = interval(c, iv, grade(iv, has_grade), &env);
+        s.add(iv, &o);
+    }
+    s
+}
+
+/// One row per interval: the interval, its result and the cumulative battery energy [J].
+pub fn cycle_trace(
+    cfg: &Config,
+    c: &CycleCoeffs,
+    intervals: &[Interval],
+    has_grade: bool,
+) -> Vec<(Interval, IntervalOut, f64)> {
+    let env = envelope_of(cfg);
+    let mut e = 0.0;
+    intervals
+        .iter()
+        .map(|iv| {
+            let o = interval(c, iv, grade(iv, has_grade), &env);
+            e += o.energy_j;
+            (*iv, o, e)
+        })
+        .collect()
+}
+
+/// One block of analytic-curve configurations over every interval.
+#[inline(always)]
+fn block<const GRADE: bool>(c: &CycleSoa, intervals: &[Interval]) -> [CycleSums; LANES] {
+    let mut energy = [0.0f64; LANES];
+    let mut regen = [0.0f64; LANES];
+    let mut missed_s = [0.0f64; LANES];
+    let mut missed = [0u32; LANES];
+    for iv in intervals {
+        let g = if GRADE { Some(iv.sin_grade) } else { None };
+        for l in 0..LANES {
+            let cl = c.lane(l);
+            let o = interval(&cl, iv, g, |w| zone_torque(cl.max_torque_nm, cl.power_w, cl.power_w2, w));
+            // As CycleSums::add, lane by lane.
+            energy[l] += o.energy_j;
+            regen[l] += if o.energy_j < 0.0 { -o.energy_j } else { 0.0 };
+            missed_s[l] += if o.missed { iv.dt_s } else { 0.0 };
+            missed[l] += o.missed as u32;
+        }
+    }
+    std::array::from_fn(|l| CycleSums {
+        energy_j: energy[l],
+        regen_j: regen[l],
+        missed_s: missed_s[l],
+        missed: missed[l],
+    })
+}
+
+#[inline(always)]
+fn blocks_generic(c: &[CycleCoeffs], intervals: &[Interval], has_grade: bool, out: &mut Vec<CycleSums>) {
+    for chunk in c.chunks(LANES) {
+        let soa = CycleSoa::new(chunk);
+        let r = if has_grade { block::<true>(&soa, intervals) } else { block::<false>(&soa, intervals) };
+        out.extend_from_slice(&r[..chunk.len()]);
+    }
+}
+
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx512f,avx512dq,avx512vl,avx2,fma")]
+unsafe fn blocks_avx512(c: &[CycleCoeffs], intervals: &[Interval], has_grade: bool, out: &mut Vec<CycleSums>) {
+    blocks_generic(c, intervals, has_grade, out)
+}
+
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2,fma")]
+unsafe fn blocks_avx2(c: &[CycleCoeffs], intervals: &[Interval], has_grade: bool, out: &mut Vec<CycleSums>) {
+    blocks_generic(c, intervals, has_grade, out)
+}
+
+fn run_blocks(c: &[CycleCoeffs], intervals: &[Interval], has_grade: bool) -> Vec<CycleSums> {
+    let mut out = Vec::with_capacity(c.len());
+    #[cfg(target_arch = "x86_64")]
+    match simd_level() {
+        // SAFETY: the features these functions are compiled for were detected.
+        "avx512" => unsafe { blocks_avx512(c, intervals, has_grade, &mut out) },
+        "avx2" => unsafe { blocks_avx2(c, intervals, has_grade, &mut out) },
+        _ => blocks_generic(c, intervals, has_grade, &mut out),
+    }
+    #[cfg(not(target_arch = "x86_64"))]
+    blocks_generic(c, intervals, has_grade, &mut out);
+    out
+}
+
+/// Every configuration over the intervals: the lockstep for analytic curves, the reference
+/// per configuration for tables. `progress` is told configurations done.
+pub fn run_cycle(
+    configs: &[Config],
+    coeffs: &[CycleCoeffs],
+    intervals: &[Interval],
+    has_grade: bool,
+    progress: &(dyn Fn(u64) + Sync),
+) -> Vec<CycleSums> {
+    if configs.first().is_some_and(|c| matches!(c.curve, Curve::Table { .. })) {
+        return configs
+            .par_iter()
+            .zip(coeffs)
+            .with_min_len(64)
+            .map(|(cfg, c)| simulate_cycle(cfg, c, intervals, has_grade))
+            .collect();
+    }
+    run_cycle_lockstep(coeffs, intervals, has_grade, progress)
+}
+
+/// The lockstep over analytic-curve configurations.
+pub fn run_cycle_lockstep(
+    coeffs: &[CycleCoeffs],
+    intervals: &[Interval],
+    has_grade: bool,
+    progress: &(dyn Fn(u64) + Sync),
+) -> Vec<CycleSums> {
+    coeffs
+        .par_chunks(LANES * BLOCKS_PER_TASK)
+        .flat_map_iter(|chunk| {
+            let r = run_blocks(chunk, intervals, has_grade);
+            progress(chunk.len() as u64);
+            r
+        })
+        .collect()
+}
