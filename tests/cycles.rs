@@ -1,0 +1,249 @@
+//! Drive cycles: closed forms of the backward-facing model, the CPU lockstep against the f64
+//! reference (bit for bit), GPU parity on WLTC 3b, and bad traces and battery values.
+
+use std::path::Path;
+
+use drivespace::model::energy::{CycleCoeffs, CycleSums};
+use drivespace::model::trace::{Interval, Trace};
+use drivespace::model::{Config, Curve};
+use drivespace::sim::cycle::{run_cycle_lockstep, simulate_cycle};
+use drivespace::sim::select::Backend;
+
+mod common;
+use common::{bin, gpu, grid, load, tmp};
+
+const MINI: &str = "scans/mini-cooper-se.toml";
+
+fn trace(points: &[(f64, f64)]) -> Trace {
+    let mut csv = String::from("time_s,speed_m_s\n");
+    for (t, v) in points {
+        csv.push_str(&format!("{t},{v}\n"));
+    }
+    Trace::parse("test", &csv).unwrap()
+}
+
+fn run(cfg: &Config, t: &Trace) -> CycleSums {
+    simulate_cycle(cfg, &CycleCoeffs::new(cfg), &t.intervals(), t.has_grade())
+}
+
+fn rel(a: f64, b: f64) -> f64 {
+    (a - b).abs() / b.abs().max(1e-12)
+}
+
+/// Constant-speed cruise on the flat: energy = (F v/eta_d + P_loss + P_aux) T / √eta_b, with
+/// every term written out here from the vehicle's inputs.
+#[test]
+fn cruise_matches_the_closed_form() {
+    let scan = load(MINI, &["vehicle.gear_ratio=9"]);
+    let cfg = scan.nominal.resolve().unwrap();
+    let (v, t_s) = (25.0, 600.0);
+    let s = run(&cfg, &trace(&[(0.0, v), (t_s, v)]));
+    let g = 9.81;
+    let f = 0.5 * 1.225 * 0.3 * 2.1 * v * v + 0.01 * (1.0 + 3.6 * v / 161.0) * cfg.m2_kg * g;
+    let k = 2.0 * 9.0 / 0.616;
+    let m_max = 370.0;
+    let eta_d = 1.0 - cfg.friction_torque_nm / m_max;
+    let torque = f / k / eta_d;
+    let (w, w_n) = (k * v, 1200.0 / 3.0);
+    let p_n = m_max * w_n;
+    let loss = p_n * (0.035 * (torque / m_max).powi(2) + 0.004 * w / w_n + 0.001 * (w / w_n).powi(2) + 0.002);
+    let want = (torque * w + loss + 300.0) * t_s / 0.95f64.sqrt();
+    assert!(rel(s.energy_j, want) < 1e-12, "{} vs {want}", s.energy_j);
+    assert_eq!((s.regen_j, s.missed_s, s.missed), (0.0, 0.0, 0));
+    // And the same as F v / eta_d, the closed form's first term.
+    assert!(rel(torque * w, f * v / eta_d) < 1e-12);
+}
+
+/// A hard stop: the motor brakes at the regeneration limit, the friction brakes take the
+/// rest; the battery gets (P_regen − P_aux) √eta_b.
+#[test]
+fn braking_is_limited_by_the_regeneration_power() {
+    let scan = load(MINI, &["vehicle.gear_ratio=9", "battery.regen_max_power_w=20000"]);
+    let cfg = scan.nominal.resolve().unwrap();
+    let s = run(&cfg, &trace(&[(0.0, 20.0), (2.0, 10.0)]));
+    let want = (-20000.0 + 300.0) * 2.0 * 0.95f64.sqrt();
+    assert!(rel(s.energy_j, want) < 1e-12, "{} vs {want}", s.energy_j);
+    assert!(rel(s.regen_j, -want) < 1e-12);
+    // Without the limit the motor returns more.
+    let free =
+        run(&load(MINI, &["vehicle.gear_ratio=9"]).nominal.resolve().unwrap(), &trace(&[(0.0, 20.0), (2.0, 10.0)]));
+    assert!(free.energy_j < want);
+}
+
+/// Above the speed cap the car cannot follow: every such interval is missed, and costs only
+/// the auxiliaries and the losses of the spinning motor.
+#[test]
+fn a_trace_above_the_speed_cap_is_missed() {
+    let scan = load(MINI, &[]); // i = 13: v_cap = 28.4 m/s
+    let cfg = scan.nominal.resolve().unwrap();
+    assert!(cfg.speed_cap_m_s() < 40.0);
+    let s = run(&cfg, &trace(&[(0.0, 40.0), (5.0, 40.0), (10.0, 40.0)]));
+    assert_eq!((s.missed_s, s.missed), (10.0, 2));
+    // Below the cap, the same demand is followed.
+    let s = run(&cfg, &trace(&[(0.0, 20.0), (10.0, 20.0)]));
+    assert_eq!(s.missed, 0);
+}
+
+/// Standing still costs the auxiliaries and nothing else.
+#[test]
+fn standstill_costs_only_the_auxiliaries() {
+    let cfg = load(MINI, &["battery.aux_power_w=450"]).nominal.resolve().unwrap();
+    let s = run(&cfg, &trace(&[(0.0, 0.0), (100.0, 0.0), (300.0, 0.0)]));
+    let want = 450.0 * 300.0 / 0.95f64.sqrt();
+    assert!(rel(s.energy_j, want) < 1e-12, "{} vs {want}", s.energy_j);
+}
+
+fn intervals_with_grade() -> Trace {
+    let mut csv = String::from("time_s,speed_kmh,grade_percent\n");
+    for j in 0..=300 {
+        let t = j as f64;
+        let v = 60.0 * (1.0 - (t / 47.0).cos()).max(0.0);
+        csv.push_str(&format!("{t},{v},{}\n", 4.0 * (t / 31.0).sin()));
+    }
+    Trace::parse("hilly", &csv).unwrap()
+}
+
+/// The lockstep is the reference, bit for bit: built-in cycles, a graded trace, and a grid
+/// whose size is not a multiple of the block.
+#[test]
+fn lockstep_matches_the_reference_bit_for_bit() {
+    let scan = load(MINI, &["vehicle.wind_speed_m_s=-3", "battery.regen_max_power_w=40000"]);
+    let configs = grid(&scan, (3.0, 20.0, 23), (150.0, 700.0, 9));
+    let cc: Vec<CycleCoeffs> = configs.iter().map(CycleCoeffs::new).collect();
+    for t in [Trace::built_in("wltc3b").unwrap(), Trace::built_in("us06").unwrap(), intervals_with_grade()] {
+        let iv: Vec<Interval> = t.intervals();
+        let lock = run_cycle_lockstep(&cc, &iv, t.has_grade(), &|_| {});
+        let mut missed_cells = 0;
+        for (c, (cfg, got)) in configs.iter().zip(&lock).enumerate() {
+            let want = simulate_cycle(cfg, &cc[c], &iv, t.has_grade());
+            assert_eq!(*got, want, "{} cell {c}", t.name);
+            missed_cells += (want.missed > 0) as usize;
+        }
+        assert!(missed_cells > 0 && missed_cells < configs.len(), "{}: the grid spans missed and followed", t.name);
+    }
+}
+
+/// GPU (f32, compensated sums) against the f64 CPU on a 256 x 256 grid over WLTC 3b: every
+/// energy metric within 1e-4 relative, and the same number of missed intervals except where
+/// an interval's demand lies within f32 rounding of the envelope or the speed cap.
+#[test]
+fn gpu_parity_on_wltc() {
+    let Some(g) = gpu() else { return };
+    for (tag, sets, n) in [("pmsm", vec![], 256usize), ("graded wind", vec!["vehicle.wind_speed_m_s=2"], 64)] {
+        let scan = load(MINI, &sets);
+        let configs = grid(&scan, (3.0, 20.0, n), (150.0, 700.0, n));
+        let cc: Vec<CycleCoeffs> = configs.iter().map(CycleCoeffs::new).collect();
+        let t = if tag == "pmsm" { Trace::built_in("wltc3b").unwrap() } else { intervals_with_grade() };
+        let iv = t.intervals();
+        let cpu = Backend::Cpu.run_cycle(&configs, &cc, &iv, t.has_grade(), &|_| {}).unwrap();
+        let gpu = Backend::Gpu(g.clone()).run_cycle(&configs, &cc, &iv, t.has_grade(), &|_| {}).unwrap();
+        let (mut worst, mut edge) = (0.0f64, 0);
+        for (c, (a, b)) in cpu.iter().zip(&gpu).enumerate() {
+            let close = |x: f64, y: f64, scale: f64| (x - y).abs() <= 1e-4 * x.abs().max(scale);
+            if a.missed != b.missed {
+                // A different verdict on one interval (at the cap, the torque drops to 0): only
+                // where f32 and f64 can decide differently.
+                edge += 1;
+                assert!(near_edge(&configs[c], &cc[c], &iv), "{tag} cell {c}: missed {} vs {}", a.missed, b.missed);
+                continue;
+            }
+            worst = worst.max((a.energy_j - b.energy_j).abs() / a.energy_j.abs());
+            assert!(close(a.energy_j, b.energy_j, 3600.0), "{tag} cell {c}: energy {} vs {}", a.energy_j, b.energy_j);
+            assert!(close(a.regen_j, b.regen_j, 3600.0), "{tag} cell {c}: regen {} vs {}", a.regen_j, b.regen_j);
+            assert!(close(a.missed_s, b.missed_s, 1.0), "{tag} cell {c}: missed_s");
+        }
+        eprintln!(
+            "cycle parity {tag}: {} cells on {}, worst energy rel {worst:.1e}, {edge} cells at the edge",
+            configs.len(),
+            g.info.name
+        );
+        assert!(edge * 100 <= configs.len(), "{tag}: {edge} cells differ in missed intervals");
+    }
+}
+
+/// Whether some interval's demand is within 1e-5 relative of the envelope, or its speed of
+/// the cap (where f32 and f64 may decide differently).
+fn near_edge(cfg: &Config, c: &CycleCoeffs, iv: &[Interval]) -> bool {
+    iv.iter().any(|i| {
+        let v = i.v_mean_m_s;
+        if (v - c.v_cap_m_s).abs() <= 1e-5 * c.v_cap_m_s {
+            return true;
+        }
+        let rel = v - c.wind_speed_m_s;
+        let f = c.mass_kg * i.accel_m_s2
+            + c.drag_kg_m * rel * rel.abs()
+            + c.rolling0_n
+            + c.rolling1_n_s_m * v
+            + c.m2g_n * c.sin_grade;
+        let m = f * c.inv_speed_factor * c.inv_drive_eff;
+        let w = (c.speed_factor * v).min(c.max_speed_rad_s);
+        let e = match &cfg.curve {
+            Curve::Zones(z) => z.torque_nm(w),
+            Curve::Table { .. } => cfg.curve.torque_nm(w),
+        };
+        (m - e).abs() <= 1e-5 * e.abs().max(1.0)
+    })
+}
+
+#[test]
+fn bad_traces_and_battery_values_are_input_errors() {
+    let d = tmp("cycles-bad");
+    let write = |name: &str, bytes: &[u8]| {
+        let p = d.join(name);
+        std::fs::write(&p, bytes).unwrap();
+        p
+    };
+    let cases: Vec<(std::path::PathBuf, &str)> = vec![
+        (
+            write("unsorted.csv", b"time_s,speed_m_s\n0,0\n2,1\n1,2\n"),
+            "line 4: time_s = 1: time must increase strictly",
+        ),
+        (write("negative.csv", b"time_s,speed_m_s\n0,0\n1,-2\n"), "line 3: speed = -2"),
+        (write("nan.csv", b"time_s,speed_m_s\n0,0\n1,nan\n"), "line 3: speed = NaN"),
+        (write("unit.csv", b"time_s,speed_furlongs\n0,0\n1,2\n"), "\"speed_furlongs\""),
+        (write("one.csv", b"time_s,speed_m_s\n0,0\n"), "at least 2 points, got 1"),
+        (write("latin1.csv", b"time_s,speed_m_s\n0,0\n1,\xe9\n"), "not UTF-8"),
+        (d.join("missing.csv"), "missing.csv: cannot read"),
+    ];
+    for (p, needle) in cases {
+        let o = bin().args(["simulate", MINI, "--cycle", p.to_str().unwrap()]).output().unwrap();
+        let e = String::from_utf8_lossy(&o.stderr);
+        assert_eq!(o.status.code(), Some(2), "{}: {e}", p.display());
+        assert!(e.contains(needle) && e.contains(p.file_name().unwrap().to_str().unwrap()), "{needle:?} in {e}");
+        assert_eq!(e.lines().count(), 1, "{e}");
+    }
+    for (set, needle) in [
+        ("battery.usable_kwh=-1", "battery.usable_kwh = -1"),
+        ("battery.round_trip_efficiency=1.2", "battery.round_trip_efficiency = 1.2"),
+        ("battery.aux_power_w=nan", "battery.aux_power_w = NaN"),
+        ("battery.regen_max_power_w=-5", "battery.regen_max_power_w = -5"),
+        ("motor.losses.copper=-0.1", "motor.losses.copper = -0.1"),
+        ("motor.losses.iron=inf", "motor.losses.iron = inf"),
+        ("battery.typo=1", "unknown field `typo`"),
+    ] {
+        let o = bin().args(["simulate", MINI, "--cycle", "wltc3b", "--set", set]).output().unwrap();
+        let e = String::from_utf8_lossy(&o.stderr);
+        assert_eq!(o.status.code(), Some(2), "{set}: {e}");
+        assert!(e.contains(needle), "{needle:?} in {e}");
+    }
+    let o = bin().args(["simulate", MINI, "--cycle", "nedc"]).output().unwrap();
+    assert_eq!(o.status.code(), Some(2));
+    std::fs::remove_dir_all(&d).ok();
+    let _ = Path::new("");
+}
+
+#[test]
+fn simulate_prints_the_cycle_keys() {
+    let o = bin()
+        .args(["simulate", MINI, "--cycle", "wltc3b", "--set", "battery.usable_kwh=28.9", "--json"])
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let v: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
+    for k in ["wltc3b_wh", "wltc3b_wh_per_km", "wltc3b_miss_s", "wltc3b_regen_wh", "wltc3b_range_km"] {
+        assert!(v[k].is_number(), "{k}: {}", v[k]);
+    }
+    let wh = v["wltc3b_wh"].as_f64().unwrap();
+    assert!((v["wltc3b_wh_per_km"].as_f64().unwrap() - wh / 23.2663).abs() < 0.01);
+    assert!((v["wltc3b_range_km"].as_f64().unwrap() - 28900.0 / (wh / 23.2663)).abs() < 0.1);
+}
