@@ -418,10 +418,10 @@ fn cmd_optimize(f: &FileArgs, objective: &str, start: Option<Vec<f64>>, json_out
     let o = crate::scan::refine::optimize(&scan, k, &start);
     if json_out {
         let paths: Vec<ParamPath> = scan.design_vars.iter().map(|d| d.path).collect();
-        print_json(&OptimumRecord {
-            objective_name: Some(objective.to_string()),
-            ..OptimumRecord::new(&scan, &paths, &o)
-        });
+        print_json(
+            &OptimumRecord { objective_name: Some(objective.to_string()), ..OptimumRecord::new(&scan, &paths, &o) }
+                .with_feasibility(&scan, k, &o),
+        );
     } else {
         let obj = &scan.objectives[k].objective;
         println!("{} — objective {objective}: J = {}", scan.name, obj.formula(&scan.metric_names));
@@ -429,6 +429,14 @@ fn cmd_optimize(f: &FileArgs, objective: &str, start: Option<Vec<f64>>, json_out
             scan.design_vars.iter().zip(&o.x).map(|(d, x)| format!("{} = {x:.4}", d.path.name())).collect();
         println!("  optimum     {}", xs.join(", "));
         println!("  J           {:.6e}", o.objective);
+        for (j, b) in &o.on_bound {
+            let d = &scan.design_vars[*j];
+            let v = if *b == "min" { d.min } else { d.max };
+            println!("  on bound    {} at its {b} {v} (the optimum may lie beyond the design box)", d.path.name());
+        }
+        if !obj.constraints().is_empty() && !obj.feasible(&o.metrics, &scan.settings) {
+            println!("  infeasible  a constraint term is violated at the optimum");
+        }
         println!(
             "  search      {} iterations, {} evaluations, {}",
             o.iterations,
@@ -530,7 +538,12 @@ pub fn scan_table(s: &ScanSummary, backend: &Backend) -> String {
             continue;
         };
         let x: Vec<String> = best.x.iter().map(|(k, v)| format!("{k} = {v:.4}")).collect();
-        let _ = writeln!(t, "  {name:<10} J = {:<12.6e} at {}", best.objective, x.join(", "));
+        let mut notes: Vec<String> = best.on_bound.iter().map(|(k, b)| format!("{k} at its {b}")).collect();
+        if !best.feasible {
+            notes.push("infeasible".into());
+        }
+        let notes = if notes.is_empty() { String::new() } else { format!(" ({})", notes.join(", ")) };
+        let _ = writeln!(t, "  {name:<10} J = {:<12.6e} at {}{notes}", best.objective, x.join(", "));
     }
     t
 }

@@ -6,12 +6,27 @@
 use crate::metrics::{MetricId, MetricNames, Metrics};
 use crate::sim::SimSettings;
 
+/// How far past its bound a constraint may be and still count as met: 0.1 % of the bound
+/// (of 1, for a bound of 0).
+pub const FEASIBILITY_TOLERANCE: f64 = 1e-3;
+
 /// The shape of one term.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub enum TermKind {
-    Squared { target: f64 },
+    Squared {
+        target: f64,
+    },
     Linear,
     Maximize,
+    /// Inequality constraint `x ≥ value`: a quadratic penalty `w (value − x)²` on the
+    /// violation only.
+    AtLeast {
+        value: f64,
+    },
+    /// Inequality constraint `x ≤ value`: `w (x − value)²` where violated.
+    AtMost {
+        value: f64,
+    },
 }
 
 #[derive(Debug, Clone, PartialEq)]
@@ -39,9 +54,42 @@ impl Objective {
                     TermKind::Squared { target } => t.weight * (x - target) * (x - target),
                     TermKind::Linear => t.weight * x,
                     TermKind::Maximize => -t.weight * x,
+                    TermKind::AtLeast { value } => {
+                        let d = (value - x).max(0.0);
+                        t.weight * d * d
+                    }
+                    TermKind::AtMost { value } => {
+                        let d = (x - value).max(0.0);
+                        t.weight * d * d
+                    }
                 }
             })
             .sum()
+    }
+
+    /// Whether every constraint term holds, within [`FEASIBILITY_TOLERANCE`] of its bound
+    /// (a quadratic penalty's optimum lies just outside the bound; true without constraints).
+    pub fn feasible(&self, m: &Metrics, settings: &SimSettings) -> bool {
+        self.terms.iter().all(|t| {
+            let x = m.penalised(t.metric, settings);
+            match t.kind {
+                TermKind::AtLeast { value } => x >= value - FEASIBILITY_TOLERANCE * value.abs().max(1.0),
+                TermKind::AtMost { value } => x <= value + FEASIBILITY_TOLERANCE * value.abs().max(1.0),
+                _ => true,
+            }
+        })
+    }
+
+    /// The constraint terms: metric, bound, and whether it is a lower bound.
+    pub fn constraints(&self) -> Vec<(MetricId, f64, bool)> {
+        self.terms
+            .iter()
+            .filter_map(|t| match t.kind {
+                TermKind::AtLeast { value } => Some((t.metric, value, true)),
+                TermKind::AtMost { value } => Some((t.metric, value, false)),
+                _ => None,
+            })
+            .collect()
     }
 
     /// Whether evaluating it needs the simulation to run to `t_end`.
@@ -59,6 +107,8 @@ impl Objective {
                 TermKind::Squared { target } => format!("{w}({n} - {})^2", fmt_num(target)),
                 TermKind::Linear => format!("{w}{n}"),
                 TermKind::Maximize => format!("-{w}{n}"),
+                TermKind::AtLeast { value } => format!("{w}max(0, {} - {n})^2", fmt_num(value)),
+                TermKind::AtMost { value } => format!("{w}max(0, {n} - {})^2", fmt_num(value)),
             };
             if k > 0 && !body.starts_with('-') {
                 s.push_str(" + ");

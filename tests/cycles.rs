@@ -247,3 +247,73 @@ fn simulate_prints_the_cycle_keys() {
     assert!((v["wltc3b_wh_per_km"].as_f64().unwrap() - wh / 23.2663).abs() < 0.01);
     assert!((v["wltc3b_range_km"].as_f64().unwrap() - 28900.0 / (wh / 23.2663)).abs() < 0.1);
 }
+
+/// The shipped range scan: the constrained optimum meets its constraints (within the stated
+/// tolerance), the cycle metrics are grid.csv columns, the infeasible region is hatched, and
+/// a consumption Pareto front is written.
+#[test]
+fn range_scan_finds_a_feasible_constrained_optimum() {
+    let scan = load("scans/mini-cooper-se-range.toml", &[]);
+    let out = tmp("cycles-range");
+    let s = drivespace::scan::pipeline::run_scan(&scan, &Backend::Cpu, None, &out, false, std::time::Instant::now())
+        .unwrap();
+    let q = s.objectives["quickest_200km"].best.as_ref().unwrap();
+    assert!(q.feasible, "quickest_200km infeasible");
+    let get = |k: &str| q.top.values[k].0.unwrap();
+    assert!(get("wltc3b_range_km") >= 199.8, "range {}", get("wltc3b_range_km"));
+    assert_eq!((get("wltc3b_miss_s"), get("us06_miss_s")), (0.0, 0.0));
+    // No feasible grid cell is quicker than the refined optimum (by more than a grid step).
+    let csv = std::fs::read_to_string(out.join("grid.csv")).unwrap();
+    let mut lines = csv.lines();
+    let header: Vec<&str> = lines.next().unwrap().split(',').collect();
+    let col = |n: &str| header.iter().position(|h| *h == n).unwrap();
+    let (t, r, mw, mu) = (col("t100_s"), col("wltc3b_range_km"), col("wltc3b_miss_s"), col("us06_miss_s"));
+    let best_feasible = lines
+        .map(|l| l.split(',').map(|x| x.parse::<f64>().unwrap_or(f64::NAN)).collect::<Vec<_>>())
+        .filter(|v| v[r] >= 200.0 && v[mw] == 0.0 && v[mu] == 0.0)
+        .map(|v| v[t])
+        .fold(f64::INFINITY, f64::min);
+    assert!(
+        best_feasible.is_finite() && get("t100_s") <= best_feasible + 0.05,
+        "{} vs grid {best_feasible}",
+        get("t100_s")
+    );
+    let img = image::open(out.join("heatmap_quickest_200km.png")).unwrap().to_rgb8();
+    assert!(img.pixels().filter(|p| p.0 == [255, 255, 255]).count() > 10_000, "hatching drawn");
+    assert!(out.join("pareto_t100_s_wltc3b_wh_per_km.csv").exists());
+    std::fs::remove_dir_all(&out).ok();
+}
+
+/// `optimize` says when the optimum lies on a bound of the design box.
+#[test]
+fn optimize_reports_an_optimum_on_a_bound() {
+    let o = bin()
+        .args([
+            "optimize",
+            "scans/mini-cooper-se-range.toml",
+            "--objective",
+            "quickest_200km",
+            "--json",
+            "--set",
+            "battery.usable_kwh=60",
+        ])
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let v: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
+    // With a 60 kWh battery the range no longer binds: the quickest car takes the most torque.
+    assert_eq!(v["on_bound"]["motor.max_torque_nm"], "max", "{v}");
+    assert_eq!(v["feasible"], true);
+    let o = bin()
+        .args([
+            "optimize",
+            "scans/mini-cooper-se-range.toml",
+            "--objective",
+            "quickest_200km",
+            "--set",
+            "battery.usable_kwh=60",
+        ])
+        .output()
+        .unwrap();
+    assert!(String::from_utf8_lossy(&o.stdout).contains("on bound    motor.max_torque_nm at its max 500"));
+}

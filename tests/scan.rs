@@ -41,6 +41,7 @@ fn spec(values: Vec<Option<f64>>, nx: usize, ny: usize, log: bool) -> HeatmapSpe
         paths: vec![],
         best: None,
         references: vec![],
+        infeasible: vec![],
     }
 }
 

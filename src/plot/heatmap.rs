@@ -61,6 +61,8 @@ pub struct HeatmapSpec {
     pub paths: Vec<SearchPath>,
     pub best: Option<(f64, f64)>,
     pub references: Vec<(String, f64, f64)>,
+    /// Cells that violate a constraint of the objective, hatched (empty: none).
+    pub infeasible: Vec<bool>,
 }
 
 /// Where things are on the image (for overlays and tests).
@@ -190,7 +192,9 @@ pub fn render(spec: &HeatmapSpec) -> (Canvas, Geometry) {
                 Some(v) => viridis(g.t(v)),
                 None => NOT_REACHED,
             };
-            cv.px(g.x0 + px, g.y0 + py, c);
+            // Infeasible cells: white diagonal hatching over the colour.
+            let hatch = spec.infeasible.get(ix + nx * iy).copied().unwrap_or(false) && (px + py) % 8 < 2;
+            cv.px(g.x0 + px, g.y0 + py, if hatch { WHITE } else { c });
         }
     }
     cv.frame(g.x0 - 1, g.y0 - 1, g.x0 + g.w, g.y0 + g.h, BLACK);
@@ -291,6 +295,14 @@ pub fn render(spec: &HeatmapSpec) -> (Canvas, Geometry) {
         cv.rect(lx, ly - 3, lx + 14, ly + 13, GREY);
         cv.cross(lx + 7, ly + 5, 5, ORANGE, 2);
         lx += 20 + cv.text(lx + 20, ly + 1, "Nelder-Mead optimum", 1, BLACK) + 12;
+    }
+    if spec.infeasible.iter().any(|&b| b) {
+        cv.rect(lx, ly, lx + 14, ly + 10, GREY);
+        for k in [3, 7, 11] {
+            cv.line(lx + k - 2, ly + 8, lx + k + 2, ly + 2, WHITE, 1);
+        }
+        cv.frame(lx, ly, lx + 14, ly + 10, BLACK);
+        lx += 20 + cv.text(lx + 20, ly + 1, "infeasible", 1, BLACK) + 12;
     }
     if spec.best.is_some() {
         cv.star(lx + 7, ly + 5, 7, RED, GREY);

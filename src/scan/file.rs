@@ -137,6 +137,10 @@ pub enum TermKindName {
     Squared,
     Linear,
     Maximize,
+    #[serde(rename = "at_least")]
+    AtLeast,
+    #[serde(rename = "at_most")]
+    AtMost,
 }
 
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -146,6 +150,9 @@ pub struct TermSection {
     pub kind: TermKindName,
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub target: Option<f64>,
+    /// Bound of an `at_least` / `at_most` constraint.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub value: Option<f64>,
     #[serde(default = "default_weight")]
     pub weight: f64,
 }

@@ -24,6 +24,9 @@ pub struct Optimum {
     pub evaluations: usize,
     pub termination: Termination,
     pub path: Vec<Vec<f64>>,
+    /// The variables (by index) at one of their bounds, `"min"` or `"max"`: the optimum may
+    /// lie beyond the searched box.
+    pub on_bound: Vec<(usize, &'static str)>,
 }
 
 /// Refinement of one objective: every start's optimum and the best of them.
@@ -69,9 +72,23 @@ pub fn optimize_over(
     let r = scan.optimizer.minimize(bounded(lo, hi, f), start);
     let x = clamp_into(&r.x, lo, hi);
     let metrics = metrics_at(scan, paths, &x, StopRule::RunToEnd).expect("a point inside validated bounds resolves");
+    // Within 1e-6 of the range of a bound counts as on it.
+    let on_bound = (0..x.len())
+        .filter_map(|j| {
+            let tol = 1e-6 * (hi[j] - lo[j]);
+            if x[j] <= lo[j] + tol {
+                Some((j, "min"))
+            } else if x[j] >= hi[j] - tol {
+                Some((j, "max"))
+            } else {
+                None
+            }
+        })
+        .collect();
     Optimum {
         start: start.to_vec(),
         objective: obj.value(&metrics, &scan.settings),
+        on_bound,
         x,
         metrics,
         iterations: r.iterations,

@@ -73,6 +73,12 @@ pub struct OptimumRecord {
     /// The grid cell a refinement search started from.
     #[serde(skip_serializing_if = "Option::is_none")]
     pub start_cell: Option<usize>,
+    /// Variables at a bound of the search box, `"min"` or `"max"` (absent when none): the
+    /// optimum may lie beyond the box.
+    #[serde(skip_serializing_if = "BTreeMap::is_empty")]
+    pub on_bound: BTreeMap<String, &'static str>,
+    /// Whether every constraint term of the objective holds at the optimum.
+    pub feasible: bool,
     /// The objective's name (`optimize --json`).
     #[serde(skip_serializing_if = "Option::is_none")]
     pub objective_name: Option<String>,
@@ -91,8 +97,16 @@ impl OptimumRecord {
             termination: o.termination.as_str(),
             metrics: m,
             start_cell: None,
+            on_bound: o.on_bound.iter().map(|(j, b)| (paths[*j].name().to_string(), *b)).collect(),
+            feasible: true,
             objective_name: None,
         }
+    }
+
+    /// With the feasibility of objective `o` at the optimum.
+    pub fn with_feasibility(mut self, scan: &Scan, objective: usize, opt: &Optimum) -> Self {
+        self.feasible = scan.objectives[objective].objective.feasible(&opt.metrics, &scan.settings);
+        self
     }
 }
 
@@ -247,7 +261,10 @@ impl ScanSummary {
                 r.optima
                     .iter()
                     .zip(&r.starts)
-                    .map(|(p, c)| OptimumRecord { start_cell: Some(*c), ..OptimumRecord::new(scan, &paths, p) })
+                    .map(|(p, c)| {
+                        OptimumRecord { start_cell: Some(*c), ..OptimumRecord::new(scan, &paths, p) }
+                            .with_feasibility(scan, o, p)
+                    })
                     .collect()
             });
             objectives.insert(
@@ -263,7 +280,7 @@ impl ScanSummary {
                     },
                     cells_reaching_all_events: (0..grid.cells()).filter(|&c| grid.objective_valid(scan, o, c)).count(),
                     starts,
-                    best: r.map(|r| OptimumRecord::new(scan, &paths, r.best())),
+                    best: r.map(|r| OptimumRecord::new(scan, &paths, r.best()).with_feasibility(scan, o, r.best())),
                 },
             );
         }

@@ -69,6 +69,26 @@ fn contours(scan: &Scan, grid: &Grid) -> Vec<ContourOverlay> {
             });
         }
     }
+    // Constraint boundaries of the objectives (each metric and bound once).
+    let mut seen: Vec<(MetricId, u64)> = Vec::new();
+    for o in &scan.objectives {
+        for (metric, value, lower) in o.objective.constraints() {
+            if seen.contains(&(metric, value.to_bits())) {
+                continue;
+            }
+            seen.push((metric, value.to_bits()));
+            let values: Vec<Option<f64>> = (0..grid.cells()).map(|i| grid.metric(i, metric)).collect();
+            out.push(ContourOverlay {
+                segments: contour_segments(&values, nx, ny, value),
+                label: format!(
+                    "{} {} {value} (constraint)",
+                    scan.metric_names.name_of(metric),
+                    if lower { ">=" } else { "<=" }
+                ),
+                color: RED,
+            });
+        }
+    }
     if let Some(r) = &grid.traction_ratio {
         let values: Vec<Option<f64>> = r.iter().map(|v| Some(*v)).collect();
         out.push(ContourOverlay {
@@ -120,6 +140,11 @@ pub fn draw_2d(scan: &Scan, grid: &Grid, refs: &[Refinement], out: &Path, images
                 paths,
                 best,
                 references,
+                infeasible: if spec.objective.constraints().is_empty() {
+                    vec![]
+                } else {
+                    grid.metrics.iter().map(|m| !spec.objective.feasible(m, &scan.settings)).collect()
+                },
             },
             format!("Objective {name}: J = {formula}; Nelder-Mead paths from the best distinct cells, the overall best (star) and reference points"),
         ));
@@ -144,6 +169,7 @@ pub fn draw_2d(scan: &Scan, grid: &Grid, refs: &[Refinement], out: &Path, images
                 paths: vec![],
                 best: None,
                 references: vec![],
+                infeasible: vec![],
             },
             format!("Metric {name}: {label}"),
         ));

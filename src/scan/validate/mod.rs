@@ -16,6 +16,7 @@ use sha2::{Digest, Sha256};
 
 use super::{Scan, ScanFile};
 use crate::error::{Error, Result};
+use crate::metrics::{CycleQuantity, MetricId};
 use crate::model::Design;
 use crate::model::params::ParamPath;
 
@@ -48,6 +49,22 @@ pub fn scan(path: &Path, mut raw: ScanFile, text: &str, sets: &[String]) -> Resu
     let (settings, metric_names) = simulation::settings(path, &raw.simulation, &cycles)?;
     let design_vars = design::variables(path, &raw.design, &nominal)?;
     let objectives = objectives::objectives(path, &raw.objectives, &metric_names)?;
+    if raw.battery.usable_kwh.is_none() {
+        for o in &objectives {
+            if let Some(t) =
+                o.objective.terms.iter().find(|t| matches!(t.metric, MetricId::Cycle(_, CycleQuantity::Range)))
+            {
+                return Err(invalid(
+                    path,
+                    format!(
+                        "objectives.{}: uses {}, but the file gives no battery.usable_kwh to compute a range from",
+                        o.objective.name,
+                        metric_names.name_of(t.metric)
+                    ),
+                ));
+            }
+        }
+    }
     let optimizer = design::optimizer(path, raw.optimizer.as_ref())?;
     let grid = match &raw.scan {
         None => None,

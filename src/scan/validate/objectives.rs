@@ -38,6 +38,16 @@ pub(super) fn objectives(
                 ))
             })?;
             let weight = check_finite(path, &format!("{key}.weight"), t.weight)?;
+            let constraint = matches!(t.kind, TermKindName::AtLeast | TermKindName::AtMost);
+            match (constraint, t.value) {
+                (true, None) => {
+                    return Err(inv(format!("{key}.value: (missing): an at_least/at_most term needs a value")));
+                }
+                (false, Some(x)) => {
+                    return Err(inv(format!("{key}.value = {x}: only an at_least/at_most term takes a value")));
+                }
+                _ => {}
+            }
             let kind = match (t.kind, t.target) {
                 (TermKindName::Squared, Some(x)) => {
                     TermKind::Squared { target: check_finite(path, &format!("{key}.target"), x)? }
@@ -48,6 +58,12 @@ pub(super) fn objectives(
                 (_, Some(x)) => return Err(inv(format!("{key}.target = {x}: only a squared term takes a target"))),
                 (TermKindName::Linear, None) => TermKind::Linear,
                 (TermKindName::Maximize, None) => TermKind::Maximize,
+                (TermKindName::AtLeast, None) => {
+                    TermKind::AtLeast { value: check_finite(path, &format!("{key}.value"), t.value.unwrap_or(0.0))? }
+                }
+                (TermKindName::AtMost, None) => {
+                    TermKind::AtMost { value: check_finite(path, &format!("{key}.value"), t.value.unwrap_or(0.0))? }
+                }
             };
             terms.push(Term { metric, kind, weight });
         }
