@@ -133,6 +133,18 @@ pub enum Command {
         #[arg(long)]
         json: bool,
     },
+    /// Draw the motor + inverter efficiency map (motor speed x torque) with the
+    /// full-throttle envelope and each drive cycle's operating points.
+    MotorMap {
+        #[command(flatten)]
+        file: FileArgs,
+        /// Drive cycles whose operating points to draw (adds to the file's `[[cycles]]`).
+        #[arg(long = "cycle", value_name = "NAME|PATH")]
+        cycles: Vec<String>,
+        /// The image to write (PNG).
+        #[arg(long, value_name = "PNG")]
+        out: PathBuf,
+    },
     /// List the GPU adapters wgpu finds.
     Devices,
     /// Throughput of the SPEC §10 reference workload on every available backend.
@@ -209,6 +221,7 @@ fn dispatch(cli: Cli) -> Result<()> {
         Command::Optimize { file, objective, start, json } => cmd_optimize(&file, &objective, start, json),
         Command::Validate { file } => cmd_validate(&file),
         Command::Scan { file, out, backend, full, starts, json } => cmd_scan(&file, out, &backend, full, starts, json),
+        Command::MotorMap { file, cycles, out } => cmd_motor_map(&file, &cycles, &out),
         Command::Devices => cmd_devices(),
         Command::Bench { backend, points, steps, reps, json } => cmd_bench(&backend, points, steps, reps, json),
     }
@@ -546,6 +559,93 @@ pub fn scan_table(s: &ScanSummary, backend: &Backend) -> String {
         let _ = writeln!(t, "  {name:<10} J = {:<12.6e} at {}{notes}", best.objective, x.join(", "));
     }
     t
+}
+
+fn cmd_motor_map(f: &FileArgs, extra_cycles: &[String], out: &std::path::Path) -> Result<()> {
+    use crate::plot::canvas::{CYAN, MAGENTA, ORANGE, RED, WHITE};
+    use crate::plot::heatmap::{AxisMap, ContourOverlay, HeatmapSpec, contour_segments};
+    let scan = Scan::load_with_cycles(&f.file, &f.sets, extra_cycles)?;
+    let cfg = scan.nominal.resolve().map_err(|e| Error::Invalid { path: f.file.clone(), message: e.to_string() })?;
+    let cc = crate::model::energy::CycleCoeffs::new(&cfg);
+    let (w_max, m_max) = (cfg.curve.max_speed_rad_s(), cfg.curve.peak_torque_nm());
+    let (nx, ny) = (240usize, 240usize);
+    let w_at = |i: usize| w_max * (i as f64 + 0.5) / nx as f64;
+    let m_at = |j: usize| -m_max + 2.0 * m_max * (j as f64 + 0.5) / ny as f64;
+    // Efficiency inside the envelope (both quadrants: motoring above 0, braking below).
+    let values: Vec<Option<f64>> = (0..nx * ny)
+        .map(|c| {
+            let (w, m) = (w_at(c % nx), m_at(c / nx));
+            if m.abs() > cfg.curve.torque_nm(w) {
+                return None;
+            }
+            // Below 70 % drawn as 70 %, so that the colours resolve the region that matters.
+            crate::model::energy::efficiency(&cc, m, w).map(|e| (100.0 * e).clamp(70.0, 100.0))
+        })
+        .collect();
+    let contours = [80.0, 85.0, 90.0, 93.0, 95.0]
+        .iter()
+        .map(|&level| ContourOverlay {
+            segments: contour_segments(&values, nx, ny, level),
+            label: format!("{level} %"),
+            color: WHITE,
+        })
+        .collect();
+    let colors = [RED, ORANGE, CYAN, MAGENTA];
+    let mut dots = Vec::new();
+    let mut legend = Vec::new();
+    for (k, spec) in scan.cycles.iter().enumerate() {
+        let color = colors[k % colors.len()];
+        let rows = crate::sim::cycle::cycle_trace(&cfg, &cc, &spec.intervals, spec.trace.has_grade());
+        let (mut e_motor, mut e_loss) = (0.0, 0.0);
+        for (iv, o, _) in &rows {
+            if o.motor_speed_rad_s > 0.0 && o.torque_nm != 0.0 {
+                dots.push((o.motor_speed_rad_s, o.torque_nm, color));
+            }
+            if o.torque_nm > 0.0 {
+                e_motor += o.torque_nm * o.motor_speed_rad_s * iv.dt_s;
+            }
+            e_loss += o.loss_w * iv.dt_s;
+        }
+        legend.push(format!(
+            "{} ({}; losses {:.0} Wh, {:.1} % of the traction energy)",
+            spec.name,
+            ["red", "orange", "cyan", "magenta"][k % 4],
+            e_loss / 3600.0,
+            100.0 * e_loss / e_motor.max(1e-9)
+        ));
+    }
+    let subtitle = if legend.is_empty() {
+        "motor + inverter efficiency inside the full-throttle envelope".to_string()
+    } else {
+        format!("operating points: {}", legend.join("; "))
+    };
+    let spec = HeatmapSpec {
+        title: format!("Motor efficiency map - {}", scan.name),
+        subtitle,
+        x_label: "motor speed w [rad/s]".into(),
+        y_label: "motor torque M [Nm]".into(),
+        bar_label: "efficiency [%] (70 % and below in one colour)".into(),
+        x: AxisMap { first: w_at(0), last: w_at(nx - 1), n: nx, log: false },
+        y: AxisMap { first: m_at(0), last: m_at(ny - 1), n: ny, log: false },
+        values,
+        log_color: false,
+        contours,
+        paths: vec![],
+        best: None,
+        references: vec![],
+        infeasible: vec![],
+        dots,
+        grey_label: "outside the envelope".into(),
+    };
+    if let Some(dir) = out.parent().filter(|d| !d.as_os_str().is_empty()) {
+        std::fs::create_dir_all(dir).map_err(|e| Error::Write { path: out.to_path_buf(), source: e })?;
+    }
+    crate::plot::heatmap::render(&spec).0.save_png(out)?;
+    println!("{}: motor map written to {}", scan.name, out.display());
+    for l in &legend {
+        println!("  {l}");
+    }
+    Ok(())
 }
 
 fn cmd_devices() -> Result<()> {

@@ -317,3 +317,26 @@ fn optimize_reports_an_optimum_on_a_bound() {
         .unwrap();
     assert!(String::from_utf8_lossy(&o.stdout).contains("on bound    motor.max_torque_nm at its max 500"));
 }
+
+/// The acceleration trace at the speed cap shows the torque that holds the speed
+/// (resistance and friction), not the envelope; and `motor-map` draws a map.
+#[test]
+fn trace_at_the_cap_and_motor_map() {
+    let d = tmp("cycles-trace");
+    let csv = d.join("acc.csv");
+    let o = bin().args(["simulate", MINI, "--trace-csv", csv.to_str().unwrap()]).output().unwrap();
+    assert!(o.status.success());
+    let cfg = load(MINI, &[]).nominal.resolve().unwrap();
+    let c = cfg.coeffs();
+    let last: Vec<f64> =
+        std::fs::read_to_string(&csv).unwrap().lines().last().unwrap().split(',').map(|x| x.parse().unwrap()).collect();
+    assert!((last[1] - c.v_cap_m_s).abs() < 1e-9, "held at the cap");
+    let hold = c.resistance_n(last[1]) / c.speed_factor + cfg.friction_torque_nm;
+    assert!((last[3] - hold).abs() < 1e-9 && last[4] < 40e3, "torque {} (hold {hold}), power {}", last[3], last[4]);
+    let png = d.join("map.png");
+    let o = bin().args(["motor-map", MINI, "--cycle", "wltc3b", "--out", png.to_str().unwrap()]).output().unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    assert!(String::from_utf8_lossy(&o.stdout).contains("wltc3b (red; losses"));
+    assert!(image::open(&png).unwrap().width() > 0);
+    std::fs::remove_dir_all(&d).ok();
+}

@@ -42,6 +42,8 @@ fn spec(values: Vec<Option<f64>>, nx: usize, ny: usize, log: bool) -> HeatmapSpe
         best: None,
         references: vec![],
         infeasible: vec![],
+        dots: vec![],
+        grey_label: "not reached".into(),
     }
 }
 

@@ -304,3 +304,17 @@ impl CycleMetrics {
         }
     }
 }
+
+/// Motor + inverter efficiency at torque `m` and speed `w` (`None` at standstill or zero
+/// torque): motoring `M w / (M w + P_loss)`, generating `(|M w| − P_loss) / |M w|` (can be
+/// negative where the losses exceed what is recovered).
+pub fn efficiency(c: &CycleCoeffs, m: f64, w: f64) -> Option<f64> {
+    let p = m * w;
+    if w <= 0.0 || p == 0.0 {
+        return None;
+    }
+    let tq = m * c.inv_max_torque;
+    let wn = w * c.inv_corner_speed;
+    let loss = c.p_n_w * (c.c_cu * tq * tq + c.c_fe * wn + c.c_ed * wn * wn + c.c_0);
+    Some(if p > 0.0 { p / (p + loss) } else { (-p - loss) / -p })
+}

@@ -63,6 +63,10 @@ pub struct HeatmapSpec {
     pub references: Vec<(String, f64, f64)>,
     /// Cells that violate a constraint of the objective, hatched (empty: none).
     pub infeasible: Vec<bool>,
+    /// What the grey cells mean in the legend ("not reached").
+    pub grey_label: String,
+    /// Data points drawn as small dots `(x, y, colour)` (operating points of a motor map).
+    pub dots: Vec<(f64, f64, Color)>,
 }
 
 /// Where things are on the image (for overlays and tests).
@@ -264,6 +268,13 @@ pub fn render(spec: &HeatmapSpec) -> (Canvas, Geometry) {
             cv.label(x, (py - 12).max(g.y0 + 2), &c.label, 1, BLACK, WHITE);
         }
     }
+    for (x, y, c) in &spec.dots {
+        let (fx, fy) = (spec.x.frac(*x), spec.y.frac(*y));
+        if (0.0..=1.0).contains(&fx) && (0.0..=1.0).contains(&fy) {
+            let (px, py) = g.frac_px(fx, fy);
+            cv.rect(px - 1, py - 1, px + 1, py + 1, *c);
+        }
+    }
     // Searches: path in white, start circle, end cross.
     for s in &spec.paths {
         let pts: Vec<(i32, i32)> = s.points.iter().map(|p| g.frac_px(spec.x.frac(p.0), spec.y.frac(p.1))).collect();
@@ -287,7 +298,7 @@ pub fn render(spec: &HeatmapSpec) -> (Canvas, Geometry) {
     let mut lx = g.x0;
     cv.rect(lx, ly, lx + 14, ly + 10, NOT_REACHED);
     cv.frame(lx, ly, lx + 14, ly + 10, BLACK);
-    lx += 20 + cv.text(lx + 20, ly + 1, "not reached", 1, BLACK) + 16;
+    lx += 20 + cv.text(lx + 20, ly + 1, &spec.grey_label, 1, BLACK) + 16;
     if !spec.paths.is_empty() {
         cv.rect(lx, ly - 3, lx + 14, ly + 13, GREY);
         cv.circle(lx + 7, ly + 5, 5, WHITE, false);

@@ -88,12 +88,15 @@ pub fn simulate_trace(cfg: &Config, settings: &SimSettings) -> (Outcome, Vec<Tra
     let mut pts = Vec::with_capacity(settings.n_steps() as usize + 1);
     let c = cfg.coeffs();
     let k = c.speed_factor;
-    // The torque the motor delivers: the envelope, cut by the tyre limit where it binds.
+    // The torque the motor delivers: the envelope, cut by the tyre limit where it binds; held
+    // at the speed cap (the clamp), only what holds the speed there: resistance and friction.
     let point = |t: f64, v: f64, s: f64| {
         let w = fmin(k * v, c.max_speed_rad_s);
         let envelope = if v <= c.v_cap_m_s { cfg.curve.torque_nm(w) } else { 0.0 };
         let fric = if v > 0.0 { cfg.friction_torque_nm } else { 0.0 };
-        let m = fmin(envelope, (c.traction_n(envelope, v, c.resistance_n(v)) / k) + fric);
+        let res = c.resistance_n(v);
+        let m = fmin(envelope, (c.traction_n(envelope, v, res) / k) + fric);
+        let m = if v >= c.v_cap_m_s { fmin(m, res / k + fric) } else { m };
         TracePoint { t_s: t, v_m_s: v, s_m: s, torque_nm: m, power_w: m * k * v }
     };
     pts.push(point(0.0, 0.0, 0.0));

@@ -140,6 +140,8 @@ pub fn draw_2d(scan: &Scan, grid: &Grid, refs: &[Refinement], out: &Path, images
                 paths,
                 best,
                 references,
+                dots: vec![],
+                grey_label: "not reached".into(),
                 infeasible: if spec.objective.constraints().is_empty() {
                     vec![]
                 } else {
@@ -170,6 +172,8 @@ pub fn draw_2d(scan: &Scan, grid: &Grid, refs: &[Refinement], out: &Path, images
                 best: None,
                 references: vec![],
                 infeasible: vec![],
+                dots: vec![],
+                grey_label: "not reached".into(),
             },
             format!("Metric {name}: {label}"),
         ));
