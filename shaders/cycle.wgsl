@@ -28,10 +28,10 @@ struct CycleParams {
     mass_kg: f32,
     drag_kg_m: f32,
     wind_speed_m_s: f32,
+    resist0_n: f32,
     rolling0_n: f32,
     rolling1_n_s_m: f32,
     m2g_n: f32,
-    sin_grade: f32,
     drive_eff: f32,
     inv_drive_eff: f32,
     max_torque_nm: f32,
@@ -39,13 +39,10 @@ struct CycleParams {
     power_w2: f32,
     max_speed_rad_s: f32,
     v_cap_m_s: f32,
-    inv_max_torque: f32,
-    inv_corner_speed: f32,
-    p_n_w: f32,
-    c_cu: f32,
-    c_fe: f32,
-    c_ed: f32,
-    c_0: f32,
+    loss_cu: f32,
+    loss_fe: f32,
+    loss_ed: f32,
+    loss_0: f32,
     regen_max_w: f32,
     aux_power_w: f32,
     sqrt_eta_b: f32,
@@ -73,13 +70,15 @@ struct CycleState {
 @group(0) @binding(3) var<storage, read> table: array<vec2<f32>>;
 @group(0) @binding(4) var<storage, read_write> states: array<CycleState>;
 
-// The full-throttle envelope at w <= w_max.
-fn envelope(p: CycleParams, w: f32) -> f32 {
+// The full-throttle envelope (a table is read at min(w, w_max)).
+fn envelope(p: CycleParams, w_in: f32) -> f32 {
     if (CURVE == 0u) {
+        let w = w_in;
         let inv_w = 1.0 / max(w, 1e-6);
         return min(min(p.max_torque_nm, p.power_w * inv_w), p.power_w2 * inv_w * inv_w);
     }
     let n = cs.n_table;
+    let w = min(w_in, p.max_speed_rad_s);
     if (w <= table[0].x) {
         return p.table_scale * table[0].y;
     }
@@ -126,30 +125,27 @@ fn main(@builtin(global_invocation_id) gid: vec3<u32>) {
         let iv = trace[j];
         let v = iv.y;
         let rel = v - p.wind_speed_m_s;
-        var sg = p.sin_grade;
+        var resist = p.resist0_n;
         if (cs.has_grade == 1u) {
-            sg = iv.w;
+            resist = p.rolling0_n + p.m2g_n * iv.w;
         }
-        let force = p.mass_kg * iv.z + p.drag_kg_m * rel * abs(rel) + (p.rolling0_n + p.rolling1_n_s_m * v)
-            + p.m2g_n * sg;
+        let force = p.mass_kg * iv.z + p.drag_kg_m * rel * abs(rel) + (resist + p.rolling1_n_s_m * v);
         let w = p.speed_factor * v;
         let m_net = force * p.inv_speed_factor;
         var m_demand = m_net * p.drive_eff;
         if (m_net > 0.0) {
             m_demand = m_net * p.inv_drive_eff;
         }
-        let env = envelope(p, min(w, p.max_speed_rad_s));
+        let env = envelope(p, w);
         let over_cap = v > p.v_cap_m_s;
         let missed = over_cap || m_demand > env;
         var m = min(max(m_demand, -env), env);
         if (over_cap) {
             m = 0.0;
         }
-        let tq = m * p.inv_max_torque;
-        let wn = w * p.inv_corner_speed;
         var loss = 0.0;
         if (w > 0.0) {
-            loss = p.p_n_w * (p.c_cu * tq * tq + p.c_fe * wn + p.c_ed * wn * wn + p.c_0);
+            loss = p.loss_cu * m * m + p.loss_fe * w + p.loss_ed * w * w + p.loss_0;
         }
         let p_m = max(m * w + loss, -p.regen_max_w);
         let p_b = p_m + p.aux_power_w;

@@ -134,3 +134,29 @@ pub fn bench_scalar(scan: &Scan, n: usize, steps: u32, reps: usize, cells: usize
     let threads = rayon::current_num_threads();
     figure("scalar", format!("per-configuration loop f64, {threads} threads"), sub.len(), steps, wall)
 }
+
+/// The cycle workload: the reference grid's configurations over WLTC class 3b (1800
+/// intervals) through [`Backend::run_cycle`]. Throughput is configuration-intervals per
+/// second.
+pub fn bench_cycle(backend: &Backend, scan: &Scan, n: usize, reps: usize) -> Result<BenchFigure> {
+    let configs = reference_configs(&scan.nominal, n, n);
+    let cc: Vec<crate::model::energy::CycleCoeffs> =
+        configs.iter().map(crate::model::energy::CycleCoeffs::new).collect();
+    let trace = crate::model::trace::Trace::built_in("wltc3b").expect("built in");
+    let iv = trace.intervals();
+    let none = |_: u64| {};
+    if matches!(backend, Backend::Gpu(_)) {
+        backend.run_cycle(&configs, &cc, &iv, false, &none)?;
+    }
+    let mut err = None;
+    let wall = median_time(reps, || match backend.run_cycle(&configs, &cc, &iv, false, &none) {
+        Ok(r) => {
+            std::hint::black_box(r);
+        }
+        Err(e) => err = Some(e),
+    });
+    if let Some(e) = err {
+        return Err(e);
+    }
+    Ok(figure(&format!("{}-cycle", backend.name()), backend.kernel(), configs.len(), iv.len() as u32, wall))
+}

@@ -147,7 +147,8 @@ pub enum Command {
     },
     /// List the GPU adapters wgpu finds.
     Devices,
-    /// Throughput of the SPEC §10 reference workload on every available backend.
+    /// Throughput of the reference workloads (acceleration, and WLTC 3b energy) on every
+    /// available backend.
     Bench {
         #[command(flatten)]
         backend: BackendArgs,
@@ -692,6 +693,7 @@ fn cmd_bench(b: &BackendArgs, points: usize, steps: u32, reps: usize, json_out: 
         if matches!(backend, Backend::Cpu) {
             figs.push(crate::bench::bench_scalar(&scan, points, steps, reps, 32768));
         }
+        figs.push(crate::bench::bench_cycle(backend, &scan, points, reps)?);
     }
     if json_out {
         #[derive(Serialize)]
@@ -720,11 +722,12 @@ fn cmd_bench(b: &BackendArgs, points: usize, steps: u32, reps: usize, json_out: 
         print_json(&o);
     } else {
         println!(
-            "reference workload: {points} x {points} cells, {steps} Euler steps each, no early exit (median of {reps})"
+            "reference workload: {points} x {points} cells, {steps} Euler steps each, no early exit (median of {reps}); cycle workload: the same cells over WLTC 3b (1800 intervals)"
         );
         for f in &figs {
+            let unit = if f.backend.ends_with("-cycle") { "config-intervals/s" } else { "config-steps/s" };
             println!(
-                "  {:<7} {:>10.3e} config-steps/s  {:>8.3} s for {} configs  [{}]",
+                "  {:<10} {:>10.3e} {unit:<18}  {:>8.3} s for {} configs  [{}]",
                 f.backend, f.config_steps_per_s, f.wall_s, f.configs, f.detail
             );
         }

@@ -170,11 +170,7 @@ fn near_edge(cfg: &Config, c: &CycleCoeffs, iv: &[Interval]) -> bool {
             return true;
         }
         let rel = v - c.wind_speed_m_s;
-        let f = c.mass_kg * i.accel_m_s2
-            + c.drag_kg_m * rel * rel.abs()
-            + c.rolling0_n
-            + c.rolling1_n_s_m * v
-            + c.m2g_n * c.sin_grade;
+        let f = c.mass_kg * i.accel_m_s2 + c.drag_kg_m * rel * rel.abs() + c.rolling0_n + c.rolling1_n_s_m * v;
         let m = f * c.inv_speed_factor * c.inv_drive_eff;
         let w = (c.speed_factor * v).min(c.max_speed_rad_s);
         let e = match &cfg.curve {

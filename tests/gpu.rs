@@ -7,10 +7,11 @@
 use std::mem::{offset_of, size_of};
 use std::sync::Arc;
 
+use drivespace::model::energy::CycleCoeffs;
 use drivespace::model::{Coeffs, Config, V100_M_S};
 use drivespace::scan::Scan;
-use drivespace::sim::gpu::{GpuContext, SHADER};
-use drivespace::sim::params::{GpuParams, GpuSettings, GpuState};
+use drivespace::sim::gpu::{CYCLE_SHADER, GpuContext, SHADER};
+use drivespace::sim::params::{GpuCycleParams, GpuCycleSettings, GpuCycleState, GpuParams, GpuSettings, GpuState};
 use drivespace::sim::select::Backend;
 use drivespace::sim::{EventMode, StopRule};
 use wgpu::naga;
@@ -22,12 +23,18 @@ fn module() -> naga::Module {
     naga::front::wgsl::parse_str(SHADER).unwrap_or_else(|e| panic!("scan.wgsl: {}", e.emit_to_string(SHADER)))
 }
 
+fn cycle_module() -> naga::Module {
+    naga::front::wgsl::parse_str(CYCLE_SHADER)
+        .unwrap_or_else(|e| panic!("cycle.wgsl: {}", e.emit_to_string(CYCLE_SHADER)))
+}
+
 #[test]
 fn shader_validates_with_naga() {
-    let m = module();
-    naga::valid::Validator::new(naga::valid::ValidationFlags::all(), naga::valid::Capabilities::all())
-        .validate(&m)
-        .unwrap_or_else(|e| panic!("scan.wgsl does not validate: {e:?}"));
+    for (name, m) in [("scan.wgsl", module()), ("cycle.wgsl", cycle_module())] {
+        naga::valid::Validator::new(naga::valid::ValidationFlags::all(), naga::valid::Capabilities::all())
+            .validate(&m)
+            .unwrap_or_else(|e| panic!("{name} does not validate: {e:?}"));
+    }
 }
 
 /// (name, offset) of every member of the WGSL struct `name`, and its size.
@@ -94,6 +101,35 @@ fn struct_layouts_match_wgsl() {
         "State",
         GpuState,
         [v_m_s, s_m, s_comp_m, v_peak_m_s, steps, pending, v_comp_m_s, ev_k, ev_x0, ev_x1, dv0, dv1]
+    );
+}
+
+/// The drive-cycle kernel's structs: `CycleParams` is generated from the cycle coefficient
+/// list, the others are checked field by field.
+#[test]
+fn cycle_struct_layouts_match_wgsl() {
+    let m = cycle_module();
+    let (members, span) = wgsl_layout(&m, "CycleParams");
+    assert_eq!(span as usize, size_of::<GpuCycleParams>());
+    let wgsl: Vec<(String, usize)> =
+        members.iter().filter(|(n, _)| !n.starts_with('_')).map(|(n, o)| (n.clone(), *o as usize)).collect();
+    let rust: Vec<(String, usize)> = GpuCycleParams::layout().into_iter().map(|(n, o)| (n.to_string(), o)).collect();
+    assert_eq!(wgsl, rust, "CycleParams (name, offset) vs GpuCycleParams");
+    assert_eq!(
+        &rust[..CycleCoeffs::NAMES.len()].iter().map(|r| r.0.as_str()).collect::<Vec<_>>()[..],
+        CycleCoeffs::NAMES
+    );
+    check_layout!(
+        m,
+        "CycleSettings",
+        GpuCycleSettings,
+        [n_cells, n_table, interval_begin, interval_count, has_grade, one]
+    );
+    check_layout!(
+        m,
+        "CycleState",
+        GpuCycleState,
+        [energy_j, energy_comp, regen_j, regen_comp, missed_s, missed_comp, missed]
     );
 }
 

@@ -116,14 +116,15 @@ macro_rules! for_each_cycle_coeff {
             /// `½ rho Cd A` [kg/m].
             drag_kg_m,
             wind_speed_m_s,
-            /// `f0 m2 g` [N].
+            /// Speed-independent resistance on the vehicle's own grade,
+            /// `f0 m2 g + m2 g sin(alpha)` [N] (used where the trace has no grade).
+            resist0_n,
+            /// `f0 m2 g` [N] (used with the trace's grade).
             rolling0_n,
             /// `f0 m2 g · 3.6/161` [N·s/m].
             rolling1_n_s_m,
-            /// `m2 g` [N] (times the sine of the grade).
+            /// `m2 g` [N] (times the sine of the trace's grade).
             m2g_n,
-            /// Sine of the vehicle's grade, where the trace gives none.
-            sin_grade,
             /// `eta_d = 1 − M_mu/M_max`.
             drive_eff,
             inv_drive_eff,
@@ -134,16 +135,13 @@ macro_rules! for_each_cycle_coeff {
             max_speed_rad_s,
             /// Speed cap `w_max / k` [m/s].
             v_cap_m_s,
-            /// `1/M_max` of the loss model (the peak torque, for a table the scaled peak).
-            inv_max_torque,
-            /// `1/w_N` [s/rad].
-            inv_corner_speed,
-            /// Rated power `P_N` [W], the loss model's scale.
-            p_n_w,
-            c_cu,
-            c_fe,
-            c_ed,
-            c_0,
+            /// The loss model folded into per-configuration constants:
+            /// `P_loss = a_cu M² + a_fe w + a_ed w² + a_0` with `a_cu = P_N c_cu / M_max²`,
+            /// `a_fe = P_N c_fe / w_N`, `a_ed = P_N c_ed / w_N²`, `a_0 = P_N c_0`.
+            loss_cu,
+            loss_fe,
+            loss_ed,
+            loss_0,
             /// Regeneration limit [W] ([`NO_REGEN_LIMIT_W`] for none).
             regen_max_w,
             aux_power_w,
@@ -165,16 +163,17 @@ impl CycleCoeffs {
         let g = cfg.gravity_m_s2;
         let f0m2g = cfg.rolling_coefficient * cfg.m2_kg * g;
         let sqrt_eta_b = e.round_trip_efficiency.sqrt();
+        let (p_n, w_n) = (cfg.p_n_w, e.corner_speed_rad_s);
         CycleCoeffs {
             speed_factor: c.speed_factor,
             inv_speed_factor: 1.0 / c.speed_factor,
             mass_kg: cfg.m_total_kg,
             drag_kg_m: c.drag_kg_m,
             wind_speed_m_s: c.wind_speed_m_s,
+            resist0_n: c.resist0_n,
             rolling0_n: f0m2g,
             rolling1_n_s_m: c.resist1_n_s_m,
             m2g_n: cfg.m2_kg * g,
-            sin_grade: cfg.grade_rad.sin(),
             drive_eff: eta_d,
             inv_drive_eff: 1.0 / eta_d,
             max_torque_nm: c.max_torque_nm,
@@ -182,13 +181,10 @@ impl CycleCoeffs {
             power_w2: c.power_w2,
             max_speed_rad_s: c.max_speed_rad_s,
             v_cap_m_s: c.v_cap_m_s,
-            inv_max_torque: 1.0 / m_max,
-            inv_corner_speed: 1.0 / e.corner_speed_rad_s,
-            p_n_w: cfg.p_n_w,
-            c_cu: e.losses[0],
-            c_fe: e.losses[1],
-            c_ed: e.losses[2],
-            c_0: e.losses[3],
+            loss_cu: p_n * e.losses[0] / (m_max * m_max),
+            loss_fe: p_n * e.losses[1] / w_n,
+            loss_ed: p_n * e.losses[2] / (w_n * w_n),
+            loss_0: p_n * e.losses[3],
             regen_max_w: e.regen_max_power_w,
             aux_power_w: e.aux_power_w,
             sqrt_eta_b,
@@ -212,35 +208,44 @@ pub struct IntervalOut {
 }
 
 /// One interval of the backward-facing model. `grade` is the trace's `sin(grade)` where it
-/// has one (`None`: the vehicle's). `envelope(w)` is the full-throttle torque at
-/// `w ≤ w_max` (the caller passes [`super::curve::zone_torque`] for analytic curves or the
-/// table). Reciprocals are precomputed: `M_n = F · (1/k)`, `M = M_n · (1/eta_d)`.
+/// has one (`None`: the vehicle's own grade, folded into `resist0_n`). `envelope(w)` is the
+/// full-throttle torque (the caller passes [`super::curve::zone_torque`] for analytic
+/// curves, which is continuous at `w_max`, or the table with `w` held at `w_max`, which
+/// drops to 0 above; above the speed cap the interval is missed either way). `WIND = false` drops the wind term for a configuration
+/// without wind (bit-identical: `v − 0 = v`). Reciprocals are precomputed:
+/// `M_n = F · (1/k)`, `M = M_n · (1/eta_d)`; the loss model is folded into four constants.
 #[inline(always)]
-pub fn interval(c: &CycleCoeffs, iv: &Interval, grade: Option<f64>, envelope: impl Fn(f64) -> f64) -> IntervalOut {
+pub fn interval_with<const WIND: bool>(
+    c: &CycleCoeffs,
+    iv: &Interval,
+    grade: Option<f64>,
+    envelope: impl Fn(f64) -> f64,
+) -> IntervalOut {
     let v = iv.v_mean_m_s;
-    let rel = v - c.wind_speed_m_s;
-    let sg = match grade {
-        Some(s) => s,
-        None => c.sin_grade,
+    let rel = if WIND { v - c.wind_speed_m_s } else { v };
+    let resist = match grade {
+        Some(sg) => c.rolling0_n + c.m2g_n * sg,
+        None => c.resist0_n,
     };
-    let force = c.mass_kg * iv.accel_m_s2
-        + c.drag_kg_m * rel * rel.abs()
-        + (c.rolling0_n + c.rolling1_n_s_m * v)
-        + c.m2g_n * sg;
+    let force = c.mass_kg * iv.accel_m_s2 + c.drag_kg_m * rel * rel.abs() + (resist + c.rolling1_n_s_m * v);
     let w = c.speed_factor * v;
     let m_net = force * c.inv_speed_factor;
-    let m_demand = if m_net > 0.0 { m_net * c.inv_drive_eff } else { m_net * c.drive_eff };
-    let e = envelope(fmin(w, c.max_speed_rad_s));
+    let m_demand = m_net * if m_net > 0.0 { c.inv_drive_eff } else { c.drive_eff };
+    let e = envelope(w);
     let over_cap = v > c.v_cap_m_s;
     let missed = over_cap || m_demand > e;
     let m = if over_cap { 0.0 } else { fmin(fmax(m_demand, -e), e) };
-    let tq = m * c.inv_max_torque;
-    let wn = w * c.inv_corner_speed;
-    let loss = if w > 0.0 { c.p_n_w * (c.c_cu * tq * tq + c.c_fe * wn + c.c_ed * wn * wn + c.c_0) } else { 0.0 };
+    let loss = if w > 0.0 { c.loss_cu * m * m + c.loss_fe * w + c.loss_ed * w * w + c.loss_0 } else { 0.0 };
     let p_m = fmax(m * w + loss, -c.regen_max_w);
     let p_b = p_m + c.aux_power_w;
-    let energy = if p_b >= 0.0 { p_b * iv.dt_s * c.inv_sqrt_eta_b } else { p_b * iv.dt_s * c.sqrt_eta_b };
+    let energy = p_b * iv.dt_s * if p_b >= 0.0 { c.inv_sqrt_eta_b } else { c.sqrt_eta_b };
     IntervalOut { torque_nm: m, motor_speed_rad_s: w, loss_w: loss, battery_w: p_b, energy_j: energy, missed }
+}
+
+/// [`interval_with`] for any configuration (wind included).
+#[inline(always)]
+pub fn interval(c: &CycleCoeffs, iv: &Interval, grade: Option<f64>, envelope: impl Fn(f64) -> f64) -> IntervalOut {
+    interval_with::<true>(c, iv, grade, envelope)
 }
 
 /// The envelope of `cfg`'s curve at `w ≤ w_max`, for [`interval`] (any curve; the lockstep
@@ -250,7 +255,7 @@ pub fn envelope_of(cfg: &Config) -> impl Fn(f64) -> f64 + '_ {
         Curve::Zones(z) => {
             super::curve::zone_torque(z.max_torque_nm, z.power_w(), z.power_w() * z.constant_power_end_rad_s, w)
         }
-        Curve::Table { table, scale } => scale * table.torque_nm(w),
+        Curve::Table { table, scale } => scale * table.torque_nm(fmin(w, table.max_speed_rad_s())),
     }
 }
 
@@ -313,8 +318,6 @@ pub fn efficiency(c: &CycleCoeffs, m: f64, w: f64) -> Option<f64> {
     if w <= 0.0 || p == 0.0 {
         return None;
     }
-    let tq = m * c.inv_max_torque;
-    let wn = w * c.inv_corner_speed;
-    let loss = c.p_n_w * (c.c_cu * tq * tq + c.c_fe * wn + c.c_ed * wn * wn + c.c_0);
+    let loss = c.loss_cu * m * m + c.loss_fe * w + c.loss_ed * w * w + c.loss_0;
     Some(if p > 0.0 { p / (p + loss) } else { (-p - loss) / -p })
 }

@@ -7,16 +7,22 @@
 
 use rayon::prelude::*;
 
-use super::cpu::{LANES, define_soa, simd_level};
+use super::cpu::{define_soa, simd_level};
 use crate::model::curve::zone_torque;
-use crate::model::energy::{CycleCoeffs, CycleSums, IntervalOut, envelope_of, for_each_cycle_coeff, interval};
+use crate::model::energy::{
+    CycleCoeffs, CycleSums, IntervalOut, envelope_of, for_each_cycle_coeff, interval, interval_with,
+};
 use crate::model::trace::Interval;
 use crate::model::{Config, Curve};
 
 for_each_cycle_coeff!(define_soa, CycleSoa, CycleCoeffs);
 
+/// Configurations per block: one AVX-512 vector of f64, so that a block's coefficients and
+/// sums stay in registers across the whole trace (measured: 8 lanes 1.4e9, 16 lanes
+/// 1.2e9, 64 lanes 8.3e8 config-intervals/s on the 2-core reference machine).
+pub const LANES: usize = 8;
 /// Blocks per rayon task.
-const BLOCKS_PER_TASK: usize = 4;
+const BLOCKS_PER_TASK: usize = 64;
 
 fn grade(iv: &Interval, has_grade: bool) -> Option<f64> {
     if has_grade { Some(iv.sin_grade) } else { None }
@@ -52,9 +58,10 @@ pub fn cycle_trace(
         .collect()
 }
 
-/// One block of analytic-curve configurations over every interval.
+/// One block of analytic-curve configurations over every interval. `WIND = false` where no
+/// lane has wind (bit-identical, see [`interval_with`]).
 #[inline(always)]
-fn block<const GRADE: bool>(c: &CycleSoa, intervals: &[Interval]) -> [CycleSums; LANES] {
+fn block<const GRADE: bool, const WIND: bool>(c: &CycleSoa, intervals: &[Interval]) -> [CycleSums; LANES] {
     let mut energy = [0.0f64; LANES];
     let mut regen = [0.0f64; LANES];
     let mut missed_s = [0.0f64; LANES];
@@ -63,7 +70,7 @@ fn block<const GRADE: bool>(c: &CycleSoa, intervals: &[Interval]) -> [CycleSums;
         let g = if GRADE { Some(iv.sin_grade) } else { None };
         for l in 0..LANES {
             let cl = c.lane(l);
-            let o = interval(&cl, iv, g, |w| zone_torque(cl.max_torque_nm, cl.power_w, cl.power_w2, w));
+            let o = interval_with::<WIND>(&cl, iv, g, |w| zone_torque(cl.max_torque_nm, cl.power_w, cl.power_w2, w));
             // As CycleSums::add, lane by lane.
             energy[l] += o.energy_j;
             regen[l] += if o.energy_j < 0.0 { -o.energy_j } else { 0.0 };
@@ -83,7 +90,13 @@ fn block<const GRADE: bool>(c: &CycleSoa, intervals: &[Interval]) -> [CycleSums;
 fn blocks_generic(c: &[CycleCoeffs], intervals: &[Interval], has_grade: bool, out: &mut Vec<CycleSums>) {
     for chunk in c.chunks(LANES) {
         let soa = CycleSoa::new(chunk);
-        let r = if has_grade { block::<true>(&soa, intervals) } else { block::<false>(&soa, intervals) };
+        let wind = chunk.iter().any(|c| c.wind_speed_m_s != 0.0);
+        let r = match (has_grade, wind) {
+            (true, true) => block::<true, true>(&soa, intervals),
+            (true, false) => block::<true, false>(&soa, intervals),
+            (false, true) => block::<false, true>(&soa, intervals),
+            (false, false) => block::<false, false>(&soa, intervals),
+        };
         out.extend_from_slice(&r[..chunk.len()]);
     }
 }
