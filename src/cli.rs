@@ -79,7 +79,7 @@ pub enum Command {
     Simulate {
         #[command(flatten)]
         file: FileArgs,
-        /// Print the SPEC §9 keys as JSON (SI units).
+        /// Print every metric as JSON, under its SI key.
         #[arg(long)]
         json: bool,
         /// Draw speed, distance, motor torque and power against time (PNG).
@@ -660,7 +660,7 @@ fn cmd_devices() -> Result<()> {
     Ok(())
 }
 
-/// The Mini file, embedded: the vehicle of the SPEC §10 reference workload.
+/// The Mini file, embedded: the vehicle of the reference workload.
 const REFERENCE_SCAN: &str = include_str!("../scans/mini-cooper-se.toml");
 
 fn cmd_bench(b: &BackendArgs, points: usize, steps: u32, reps: usize, json_out: bool) -> Result<()> {
