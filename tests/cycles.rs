@@ -129,11 +129,21 @@ fn lockstep_matches_the_reference_bit_for_bit() {
 #[test]
 fn gpu_parity_on_wltc() {
     let Some(g) = gpu() else { return };
-    for (tag, sets, n) in [("pmsm", vec![], 256usize), ("graded wind", vec!["vehicle.wind_speed_m_s=2"], 64)] {
-        let scan = load(MINI, &sets);
+    let table_dir = tmp("cycles-gpu-table");
+    let table =
+        common::mini_with_table(&table_dir, "[[0, 300], [200, 298], [400, 290], [600, 200], [900, 130], [1200, 95]]");
+    let table = table.to_str().unwrap().to_string();
+    for (tag, file, sets, n) in [
+        ("pmsm", MINI, vec![], 256usize),
+        ("graded wind", MINI, vec!["vehicle.wind_speed_m_s=2"], 64),
+        ("induction", "scans/tesla-s-p85.toml", vec!["battery.regen_max_power_w=60000"], 64),
+        ("table", table.as_str(), vec![], 64),
+    ] {
+        let scan =
+            if file == table { drivespace::scan::Scan::load(Path::new(file), &[]).unwrap() } else { load(file, &sets) };
         let configs = grid(&scan, (3.0, 20.0, n), (150.0, 700.0, n));
         let cc: Vec<CycleCoeffs> = configs.iter().map(CycleCoeffs::new).collect();
-        let t = if tag == "pmsm" { Trace::built_in("wltc3b").unwrap() } else { intervals_with_grade() };
+        let t = if tag == "graded wind" { intervals_with_grade() } else { Trace::built_in("wltc3b").unwrap() };
         let iv = t.intervals();
         let cpu = Backend::Cpu.run_cycle(&configs, &cc, &iv, t.has_grade(), &|_| {}).unwrap();
         let gpu = Backend::Gpu(g.clone()).run_cycle(&configs, &cc, &iv, t.has_grade(), &|_| {}).unwrap();
@@ -159,6 +169,7 @@ fn gpu_parity_on_wltc() {
         );
         assert!(edge * 100 <= configs.len(), "{tag}: {edge} cells differ in missed intervals");
     }
+    std::fs::remove_dir_all(&table_dir).ok();
 }
 
 /// Whether some interval's demand is within 1e-5 relative of the envelope, or its speed of
@@ -225,7 +236,6 @@ fn bad_traces_and_battery_values_are_input_errors() {
     let o = bin().args(["simulate", MINI, "--cycle", "nedc"]).output().unwrap();
     assert_eq!(o.status.code(), Some(2));
     std::fs::remove_dir_all(&d).ok();
-    let _ = Path::new("");
 }
 
 #[test]
