@@ -105,7 +105,6 @@ impl Coeffs {
                 (a, q / (1.0 - q))
             }
         };
-        let f0m2g = cfg.rolling_coefficient * m2 * g;
         Coeffs {
             speed_factor: k,
             max_torque_nm,
@@ -113,12 +112,12 @@ impl Coeffs {
             power_w2,
             max_speed_rad_s,
             friction_force_n: cfg.friction_torque_nm * k,
-            resist0_n: f0m2g + m2 * g * cfg.grade_rad.sin(),
-            resist1_n_s_m: f0m2g * 3.6 / 161.0,
-            drag_kg_m: 0.5 * cfg.air_density_kg_m3 * cfg.drag_coefficient * cfg.frontal_area_m2,
+            resist0_n: cfg.road_a_n + m2 * g * cfg.grade_rad.sin(),
+            resist1_n_s_m: cfg.road_b_n_s_m,
+            drag_kg_m: cfg.road_c_kg_m,
             wind_speed_m_s: cfg.wind_speed_m_s,
             inv_mass_1_kg: 1.0 / m,
-            v_cap_m_s: max_speed_rad_s / k,
+            v_cap_m_s: cfg.speed_cap_m_s(),
             traction_a_n,
             traction_b,
         }

@@ -161,7 +161,7 @@ impl CycleCoeffs {
         let m_max = cfg.curve.peak_torque_nm();
         let eta_d = 1.0 - cfg.friction_torque_nm / m_max;
         let g = cfg.gravity_m_s2;
-        let f0m2g = cfg.rolling_coefficient * cfg.m2_kg * g;
+        let f0m2g = cfg.road_a_n;
         let sqrt_eta_b = e.round_trip_efficiency.sqrt();
         let (p_n, w_n) = (cfg.p_n_w, e.corner_speed_rad_s);
         CycleCoeffs {

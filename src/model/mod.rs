@@ -74,6 +74,13 @@ pub struct Config {
     pub gravity_m_s2: f64,
     pub curve: Curve,
     pub traction: Option<Traction>,
+    /// Road load `F = A + B v + C v_rel²` without grade: from drag, area and rolling
+    /// coefficient (`A = f0 m2 g`, `B = A · 3.6 c_r`, `C = ½ rho Cd A`) or coast-down data.
+    pub road_a_n: f64,
+    pub road_b_n_s_m: f64,
+    pub road_c_kg_m: f64,
+    /// A top-speed limiter [m/s], where the vehicle has one.
+    pub speed_limit_m_s: Option<f64>,
     /// Battery, auxiliaries and losses for drive cycles.
     pub energy: energy::Energy,
 }
@@ -84,9 +91,18 @@ impl Config {
         2.0 * self.gear_ratio / self.wheel_diameter_m
     }
 
-    /// The speed cap of the drive, `v_cap = w_max d_w / (2 i)` [m/s].
+    /// The speed cap: the drive's `w_max d_w / (2 i)` [m/s], or the limiter where lower.
     pub fn speed_cap_m_s(&self) -> f64 {
-        self.curve.max_speed_rad_s() / self.speed_factor()
+        let motor = self.curve.max_speed_rad_s() / self.speed_factor();
+        match self.speed_limit_m_s {
+            Some(l) if l < motor => l,
+            _ => motor,
+        }
+    }
+
+    /// Whether the limiter, not the motor's speed, sets the speed cap.
+    pub fn limiter_binds(&self) -> bool {
+        self.speed_limit_m_s.is_some_and(|l| l < self.curve.max_speed_rad_s() / self.speed_factor())
     }
 
     pub fn coeffs(&self) -> Coeffs {
@@ -101,6 +117,8 @@ pub enum TopSpeedLimit {
     Power,
     /// The car is still accelerating when the motor reaches `w_max`.
     Speed,
+    /// The car is still accelerating when it reaches its top-speed limiter.
+    Limiter,
 }
 
 impl TopSpeedLimit {
@@ -108,6 +126,7 @@ impl TopSpeedLimit {
         match self {
             TopSpeedLimit::Power => "power",
             TopSpeedLimit::Speed => "speed",
+            TopSpeedLimit::Limiter => "limiter",
         }
     }
 }
@@ -120,7 +139,7 @@ pub fn steady_top_speed(cfg: &Config) -> (f64, TopSpeedLimit) {
     let v_cap = c.v_cap_m_s;
     let net = |v: f64| c.net_force_n(cfg, v);
     if net(v_cap) >= 0.0 {
-        return (v_cap, TopSpeedLimit::Speed);
+        return (v_cap, if cfg.limiter_binds() { TopSpeedLimit::Limiter } else { TopSpeedLimit::Speed });
     }
     if net(0.0) <= 0.0 {
         return (0.0, TopSpeedLimit::Power);

@@ -62,6 +62,95 @@ fn default_gravity() -> f64 {
 fn default_efficiency() -> f64 {
     0.97
 }
+fn default_rolling_speed() -> f64 {
+    1.0 / 161.0
+}
+
+/// Pound-force in newtons.
+pub const LBF_N: f64 = 4.4482216152605;
+
+/// `[vehicle.road_load]`: coast-down coefficients, in SI or as the EPA publishes its target
+/// coefficients (lbf, lbf/mph, lbf/mph²); not both forms.
+#[derive(Debug, Clone, PartialEq, Default, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct RoadLoad {
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub a_n: Option<f64>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub b_n_per_m_s: Option<f64>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub c_n_per_m2_s2: Option<f64>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub a_lbf: Option<f64>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub b_lbf_per_mph: Option<f64>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub c_lbf_per_mph2: Option<f64>,
+}
+
+impl RoadLoad {
+    /// `(A [N], B [N·s/m], C [N·s²/m²])`.
+    fn resolve(&self) -> Result<(f64, f64, f64), ParamError> {
+        let si = [self.a_n, self.b_n_per_m_s, self.c_n_per_m2_s2];
+        let us = [self.a_lbf, self.b_lbf_per_mph, self.c_lbf_per_mph2];
+        let k = "vehicle.road_load";
+        match (si.iter().any(Option::is_some), us.iter().any(Option::is_some)) {
+            (true, true) => Err(err(
+                k,
+                "SI and lbf keys",
+                "give a_n, b_n_per_m_s, c_n_per_m2_s2 or a_lbf, b_lbf_per_mph, c_lbf_per_mph2, not both",
+            )),
+            (false, false) => Err(err(k, "(empty)", "give a_n, b_n_per_m_s, c_n_per_m2_s2 (or the lbf forms)")),
+            (true, false) => {
+                let need = |name: &str, v: Option<f64>| match v {
+                    Some(x) => non_negative(&format!("{k}.{name}"), x),
+                    None => {
+                        Err(err(&format!("{k}.{name}"), "(missing)", "the SI road load needs all three coefficients"))
+                    }
+                };
+                Ok((need("a_n", si[0])?, need("b_n_per_m_s", si[1])?, need("c_n_per_m2_s2", si[2])?))
+            }
+            (false, true) => {
+                let need = |name: &str, v: Option<f64>| match v {
+                    Some(x) => non_negative(&format!("{k}.{name}"), x),
+                    None => {
+                        Err(err(&format!("{k}.{name}"), "(missing)", "the lbf road load needs all three coefficients"))
+                    }
+                };
+                let mph = crate::model::MPH_M_S;
+                Ok((
+                    need("a_lbf", us[0])? * LBF_N,
+                    need("b_lbf_per_mph", us[1])? * LBF_N / mph,
+                    need("c_lbf_per_mph2", us[2])? * LBF_N / (mph * mph),
+                ))
+            }
+        }
+    }
+}
+
+/// The wheel diameter of an ISO metric tyre size such as `215/55R17` (also `215/55 R17`,
+/// `215/55ZR17`) [m].
+pub fn tyre_diameter_m(size: &str) -> Result<f64, ParamError> {
+    let bad = || {
+        err(
+            "vehicle.tyre",
+            format!("{size:?}"),
+            "expected an ISO metric size such as \"215/55R17\" (width mm / aspect % R rim inches)",
+        )
+    };
+    // No allocation on success: resolve() calls this per evaluation.
+    let t = size.trim();
+    let (width, rest) = t.split_once('/').ok_or_else(bad)?;
+    let r = rest.find(['R', 'r']).ok_or_else(bad)?;
+    let aspect = rest[..r].trim().trim_end_matches(['Z', 'z']).trim();
+    let rim = rest[r + 1..].trim();
+    let num = |x: &str| x.parse::<f64>().ok().filter(|v| v.is_finite() && *v > 0.0);
+    let (w, a, d) = (num(width.trim()).ok_or_else(bad)?, num(aspect).ok_or_else(bad)?, num(rim).ok_or_else(bad)?);
+    if !(100.0..=500.0).contains(&w) || !(10.0..=100.0).contains(&a) || !(8.0..=30.0).contains(&d) {
+        return Err(bad());
+    }
+    Ok(d * 0.0254 + 2.0 * w / 1000.0 * a / 100.0)
+}
 
 /// `[vehicle]`: body, drive train and environment.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -76,11 +165,33 @@ pub struct VehicleParams {
     /// Rotor inertia `J1` [kg·m²]; leave out when a rotor-inertia coupling sets it.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub rotor_inertia_kg_m2: Option<f64>,
-    pub drag_coefficient: f64,
-    pub frontal_area_m2: f64,
-    pub wheel_diameter_m: f64,
-    /// Rolling coefficient `f0` [-] (0.01…0.02 for road tyres).
-    pub rolling_coefficient: f64,
+    /// Drag coefficient `Cd` (or give `road_load`).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub drag_coefficient: Option<f64>,
+    /// Frontal area `A` [m²] (or give `road_load`).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub frontal_area_m2: Option<f64>,
+    /// Wheel diameter `d_w` [m] (or give `tyre`).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub wheel_diameter_m: Option<f64>,
+    /// ISO metric tyre size, e.g. `"215/55R17"`: the wheel diameter is
+    /// `rim · 25.4 mm + 2 · width · aspect/100`.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub tyre: Option<String>,
+    /// Rolling coefficient `f0` [-] (0.01…0.02 for road tyres; or give `road_load`).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub rolling_coefficient: Option<f64>,
+    /// Speed term of rolling resistance, `F_r = f0 (1 + c v_kmh) m2 g` [1/(km/h)]: the
+    /// paper's 1/161 by default; 0 gives the constant coefficient most tools use.
+    #[serde(default = "default_rolling_speed")]
+    pub rolling_speed_coefficient_per_kmh: f64,
+    /// Coast-down road load `F = A + B v + C v²` instead of drag, area and rolling
+    /// coefficient.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub road_load: Option<RoadLoad>,
+    /// A top-speed limiter [km/h]: the speed cap is the lower of the motor's and this.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub top_speed_kmh: Option<f64>,
     /// Drive efficiency `eta`; friction torque `M_mu = M_max (1 − eta)` unless
     /// `friction_torque_nm` is given.
     #[serde(default = "default_efficiency")]
@@ -133,6 +244,17 @@ pub struct MotorParams {
     /// `w_max` [rad/s]; torque is zero above.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub max_speed_rad_s: Option<f64>,
+    /// `w_max` as a datasheet gives it [rpm] (instead of `max_speed_rad_s`).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub max_speed_rpm: Option<f64>,
+    /// `w_N` / `w_1` as a datasheet gives it [rpm] (instead of `base_speed_rad_s`).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub base_speed_rpm: Option<f64>,
+    /// Peak power [kW]: with `max_torque_nm` it gives the corner speed `w_N = P / M_max`
+    /// (instead of a base speed or zone ratio). As a grid axis it stays the power: each
+    /// cell's corner speed follows from its own torque.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub max_power_kw: Option<f64>,
     /// Table points `[[w_rad_s, torque_nm], ...]` inline.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub points: Option<Vec<Vec<f64>>>,
@@ -230,6 +352,17 @@ pub enum ParamPath {
     LossIron,
     LossEddy,
     LossConstant,
+    MaxPowerKw,
+    MaxSpeedRpm,
+    BaseSpeedRpm,
+    TopSpeedKmh,
+    RollingSpeedCoefficient,
+    RoadA,
+    RoadB,
+    RoadC,
+    RoadALbf,
+    RoadBLbf,
+    RoadCLbf,
 }
 
 const PATHS: &[(&str, ParamPath, &str)] = &[
@@ -263,6 +396,21 @@ const PATHS: &[(&str, ParamPath, &str)] = &[
     ("motor.losses.iron", ParamPath::LossIron, "iron loss coefficient [-]"),
     ("motor.losses.eddy", ParamPath::LossEddy, "eddy loss coefficient [-]"),
     ("motor.losses.constant", ParamPath::LossConstant, "constant loss coefficient [-]"),
+    ("motor.max_power_kw", ParamPath::MaxPowerKw, "peak power [kW]"),
+    ("motor.max_speed_rpm", ParamPath::MaxSpeedRpm, "max motor speed [rpm]"),
+    ("motor.base_speed_rpm", ParamPath::BaseSpeedRpm, "base speed [rpm]"),
+    ("vehicle.top_speed_kmh", ParamPath::TopSpeedKmh, "top-speed limiter [km/h]"),
+    (
+        "vehicle.rolling_speed_coefficient_per_kmh",
+        ParamPath::RollingSpeedCoefficient,
+        "rolling speed coefficient [1/(km/h)]",
+    ),
+    ("vehicle.road_load.a_n", ParamPath::RoadA, "road load A [N]"),
+    ("vehicle.road_load.b_n_per_m_s", ParamPath::RoadB, "road load B [N s/m]"),
+    ("vehicle.road_load.c_n_per_m2_s2", ParamPath::RoadC, "road load C [N s^2/m^2]"),
+    ("vehicle.road_load.a_lbf", ParamPath::RoadALbf, "road load A [lbf]"),
+    ("vehicle.road_load.b_lbf_per_mph", ParamPath::RoadBLbf, "road load B [lbf/mph]"),
+    ("vehicle.road_load.c_lbf_per_mph2", ParamPath::RoadCLbf, "road load C [lbf/mph^2]"),
 ];
 
 impl ParamPath {
@@ -295,10 +443,10 @@ impl Design {
             ParamPath::BodyMass => Some(v.body_mass_kg),
             ParamPath::RotatingMass => Some(v.rotating_mass_kg),
             ParamPath::RotorInertia => v.rotor_inertia_kg_m2,
-            ParamPath::DragCoefficient => Some(v.drag_coefficient),
-            ParamPath::FrontalArea => Some(v.frontal_area_m2),
-            ParamPath::WheelDiameter => Some(v.wheel_diameter_m),
-            ParamPath::RollingCoefficient => Some(v.rolling_coefficient),
+            ParamPath::DragCoefficient => v.drag_coefficient,
+            ParamPath::FrontalArea => v.frontal_area_m2,
+            ParamPath::WheelDiameter => v.wheel_diameter_m,
+            ParamPath::RollingCoefficient => v.rolling_coefficient,
             ParamPath::DriveEfficiency => Some(v.drive_efficiency),
             ParamPath::FrictionTorque => v.friction_torque_nm,
             ParamPath::AirDensity => Some(v.air_density_kg_m3),
@@ -321,6 +469,17 @@ impl Design {
             ParamPath::LossIron => Some(m.losses.iron),
             ParamPath::LossEddy => Some(m.losses.eddy),
             ParamPath::LossConstant => Some(m.losses.constant),
+            ParamPath::MaxPowerKw => m.max_power_kw,
+            ParamPath::MaxSpeedRpm => m.max_speed_rpm,
+            ParamPath::BaseSpeedRpm => m.base_speed_rpm,
+            ParamPath::TopSpeedKmh => v.top_speed_kmh,
+            ParamPath::RollingSpeedCoefficient => Some(v.rolling_speed_coefficient_per_kmh),
+            ParamPath::RoadA => v.road_load.as_ref().and_then(|r| r.a_n),
+            ParamPath::RoadB => v.road_load.as_ref().and_then(|r| r.b_n_per_m_s),
+            ParamPath::RoadC => v.road_load.as_ref().and_then(|r| r.c_n_per_m2_s2),
+            ParamPath::RoadALbf => v.road_load.as_ref().and_then(|r| r.a_lbf),
+            ParamPath::RoadBLbf => v.road_load.as_ref().and_then(|r| r.b_lbf_per_mph),
+            ParamPath::RoadCLbf => v.road_load.as_ref().and_then(|r| r.c_lbf_per_mph2),
         }
     }
 
@@ -334,10 +493,10 @@ impl Design {
             ParamPath::BodyMass => v.body_mass_kg = x,
             ParamPath::RotatingMass => v.rotating_mass_kg = x,
             ParamPath::RotorInertia => v.rotor_inertia_kg_m2 = Some(x),
-            ParamPath::DragCoefficient => v.drag_coefficient = x,
-            ParamPath::FrontalArea => v.frontal_area_m2 = x,
-            ParamPath::WheelDiameter => v.wheel_diameter_m = x,
-            ParamPath::RollingCoefficient => v.rolling_coefficient = x,
+            ParamPath::DragCoefficient => v.drag_coefficient = Some(x),
+            ParamPath::FrontalArea => v.frontal_area_m2 = Some(x),
+            ParamPath::WheelDiameter => v.wheel_diameter_m = Some(x),
+            ParamPath::RollingCoefficient => v.rolling_coefficient = Some(x),
             ParamPath::DriveEfficiency => v.drive_efficiency = x,
             ParamPath::FrictionTorque => v.friction_torque_nm = Some(x),
             ParamPath::AirDensity => v.air_density_kg_m3 = x,
@@ -356,6 +515,27 @@ impl Design {
             ParamPath::LossIron => m.losses.iron = x,
             ParamPath::LossEddy => m.losses.eddy = x,
             ParamPath::LossConstant => m.losses.constant = x,
+            ParamPath::MaxPowerKw => m.max_power_kw = Some(x),
+            ParamPath::MaxSpeedRpm => m.max_speed_rpm = Some(x),
+            ParamPath::BaseSpeedRpm => m.base_speed_rpm = Some(x),
+            ParamPath::TopSpeedKmh => v.top_speed_kmh = Some(x),
+            ParamPath::RollingSpeedCoefficient => v.rolling_speed_coefficient_per_kmh = x,
+            ParamPath::RoadA
+            | ParamPath::RoadB
+            | ParamPath::RoadC
+            | ParamPath::RoadALbf
+            | ParamPath::RoadBLbf
+            | ParamPath::RoadCLbf => {
+                let r = v.road_load.get_or_insert_with(RoadLoad::default);
+                match p {
+                    ParamPath::RoadA => r.a_n = Some(x),
+                    ParamPath::RoadB => r.b_n_per_m_s = Some(x),
+                    ParamPath::RoadC => r.c_n_per_m2_s2 = Some(x),
+                    ParamPath::RoadALbf => r.a_lbf = Some(x),
+                    ParamPath::RoadBLbf => r.b_lbf_per_mph = Some(x),
+                    _ => r.c_lbf_per_mph2 = Some(x),
+                }
+            }
             ParamPath::TractionFriction
             | ParamPath::TractionStaticFraction
             | ParamPath::TractionCgHeight
@@ -380,43 +560,69 @@ impl Design {
         match m.kind {
             MotorKind::Pmsm | MotorKind::Induction => {
                 let m_max = positive("motor.max_torque_nm", need("motor.max_torque_nm", m.max_torque_nm)?)?;
-                let w_max = positive("motor.max_speed_rad_s", need("motor.max_speed_rad_s", m.max_speed_rad_s)?)?;
-                let w_1 = match (m.base_speed_rad_s, m.zone_ratio, m.kind) {
-                    (Some(_), Some(r), _) => {
+                let rpm = std::f64::consts::PI / 30.0;
+                let w_max = match (m.max_speed_rad_s, m.max_speed_rpm) {
+                    (Some(_), Some(_)) => {
+                        return Err(err("motor.max_speed_rad_s", "and motor.max_speed_rpm", "both given; give one"));
+                    }
+                    (Some(w), None) => positive("motor.max_speed_rad_s", w)?,
+                    (None, Some(n)) => positive("motor.max_speed_rpm", n)? * rpm,
+                    (None, None) => {
                         return Err(err(
-                            "motor.zone_ratio",
-                            r,
-                            "give either motor.base_speed_rad_s or motor.zone_ratio, not both",
+                            "motor.max_speed_rad_s",
+                            "(missing)",
+                            "give motor.max_speed_rad_s or motor.max_speed_rpm",
                         ));
                     }
-                    (Some(w), None, _) => positive("motor.base_speed_rad_s", w)?,
-                    (None, Some(r), MotorKind::Pmsm) => {
-                        let r = positive("motor.zone_ratio", r)?;
-                        if r < 1.0 {
-                            return Err(err("motor.zone_ratio", r, "must be >= 1 (w_N <= w_max)"));
-                        }
-                        w_max / r
-                    }
-                    (None, Some(r), _) => {
+                };
+                let given: Vec<&str> = [
+                    ("motor.base_speed_rad_s", m.base_speed_rad_s.is_some()),
+                    ("motor.base_speed_rpm", m.base_speed_rpm.is_some()),
+                    ("motor.zone_ratio", m.zone_ratio.is_some()),
+                    ("motor.max_power_kw", m.max_power_kw.is_some()),
+                ]
+                .iter()
+                .filter(|g| g.1)
+                .map(|g| g.0)
+                .collect();
+                if given.len() > 1 {
+                    return Err(err(
+                        given[0],
+                        format!("and {}", given[1..].join(", ")),
+                        "each sets the corner speed; give one",
+                    ));
+                }
+                let w_1 = if let Some(w) = m.base_speed_rad_s {
+                    positive("motor.base_speed_rad_s", w)?
+                } else if let Some(n) = m.base_speed_rpm {
+                    positive("motor.base_speed_rpm", n)? * rpm
+                } else if let Some(p_kw) = m.max_power_kw {
+                    positive("motor.max_power_kw", p_kw)? * 1000.0 / m_max
+                } else if let Some(r) = m.zone_ratio {
+                    if m.kind != MotorKind::Pmsm {
                         return Err(err(
                             "motor.zone_ratio",
                             r,
                             "is for a pmsm; an induction motor takes motor.base_speed_rad_s",
                         ));
                     }
-                    (None, None, _) => {
-                        return Err(err(
-                            "motor.base_speed_rad_s",
-                            "(missing)",
-                            "give motor.base_speed_rad_s (or motor.zone_ratio for a pmsm)",
-                        ));
+                    let r = positive("motor.zone_ratio", r)?;
+                    if r < 1.0 {
+                        return Err(err("motor.zone_ratio", r, "must be >= 1 (w_N <= w_max)"));
                     }
+                    w_max / r
+                } else {
+                    return Err(err(
+                        "motor.base_speed_rad_s",
+                        "(missing)",
+                        "give motor.base_speed_rad_s, base_speed_rpm, max_power_kw (or zone_ratio for a pmsm)",
+                    ));
                 };
                 if w_1 > w_max {
                     return Err(err(
                         "motor.base_speed_rad_s",
                         w_1,
-                        &format!("must not exceed motor.max_speed_rad_s = {w_max}"),
+                        &format!("(the corner speed) must not exceed the max speed {w_max} rad/s"),
                     ));
                 }
                 let w_2 = if m.kind == MotorKind::Induction {
@@ -516,11 +722,63 @@ impl Design {
         let gear_ratio = positive("vehicle.gear_ratio", v.gear_ratio)?;
         let base_m2 = positive("vehicle.body_mass_kg", v.body_mass_kg)?;
         let m3 = non_negative("vehicle.rotating_mass_kg", v.rotating_mass_kg)?;
-        let cd = non_negative("vehicle.drag_coefficient", v.drag_coefficient)?;
-        let area = non_negative("vehicle.frontal_area_m2", v.frontal_area_m2)?;
-        let d_w = positive("vehicle.wheel_diameter_m", v.wheel_diameter_m)?;
-        let f0 = non_negative("vehicle.rolling_coefficient", v.rolling_coefficient)?;
+        let d_w = match (v.wheel_diameter_m, &v.tyre) {
+            (Some(_), Some(_)) => {
+                return Err(err("vehicle.wheel_diameter_m", "and vehicle.tyre", "both given; give one"));
+            }
+            (Some(d), None) => positive("vehicle.wheel_diameter_m", d)?,
+            (None, Some(t)) => tyre_diameter_m(t)?,
+            (None, None) => {
+                return Err(err(
+                    "vehicle.wheel_diameter_m",
+                    "(missing)",
+                    "give vehicle.wheel_diameter_m or vehicle.tyre",
+                ));
+            }
+        };
         let rho = non_negative("vehicle.air_density_kg_m3", v.air_density_kg_m3)?;
+        let c_r = non_negative("vehicle.rolling_speed_coefficient_per_kmh", v.rolling_speed_coefficient_per_kmh)?;
+        // Drag, area and rolling coefficient, or the coast-down road load: not both.
+        let road = match &v.road_load {
+            Some(r) => {
+                if let Some((k, _)) = [
+                    ("vehicle.drag_coefficient", v.drag_coefficient),
+                    ("vehicle.frontal_area_m2", v.frontal_area_m2),
+                    ("vehicle.rolling_coefficient", v.rolling_coefficient),
+                ]
+                .iter()
+                .find(|x| x.1.is_some())
+                {
+                    return Err(err(
+                        k,
+                        "and vehicle.road_load",
+                        "both given: the road load replaces drag, area and rolling coefficient",
+                    ));
+                }
+                Some(r.resolve()?)
+            }
+            None => None,
+        };
+        let (cd, area, f0) = match road {
+            Some(_) => (0.0, 0.0, 0.0),
+            None => {
+                let need = |k: &str, x: Option<f64>| {
+                    x.ok_or_else(|| err(k, "(missing)", "give it, or the coast-down coefficients [vehicle.road_load]"))
+                };
+                (
+                    non_negative("vehicle.drag_coefficient", need("vehicle.drag_coefficient", v.drag_coefficient)?)?,
+                    non_negative("vehicle.frontal_area_m2", need("vehicle.frontal_area_m2", v.frontal_area_m2)?)?,
+                    non_negative(
+                        "vehicle.rolling_coefficient",
+                        need("vehicle.rolling_coefficient", v.rolling_coefficient)?,
+                    )?,
+                )
+            }
+        };
+        let speed_limit = match v.top_speed_kmh {
+            Some(x) => Some(positive("vehicle.top_speed_kmh", x)? / 3.6),
+            None => None,
+        };
         let wind = finite("vehicle.wind_speed_m_s", v.wind_speed_m_s)?;
         let grade = finite("vehicle.grade_percent", v.grade_percent)?;
         let g = positive("vehicle.gravity_m_s2", v.gravity_m_s2)?;
@@ -586,7 +844,20 @@ impl Design {
         let energy = self.energy(&curve, friction)?;
         let k = 2.0 * gear_ratio / d_w;
         let m1 = j1 * k * k;
+        let (road_a_n, road_b_n_s_m, road_c_kg_m) = match road {
+            Some(abc) => abc,
+            None => {
+                let f0m2g = f0 * m2 * g;
+                // The paper's 1/161 in its own form, so that default results stay bit for bit.
+                let b = if c_r == default_rolling_speed() { f0m2g * 3.6 / 161.0 } else { f0m2g * 3.6 * c_r };
+                (f0m2g, b, 0.5 * rho * cd * area)
+            }
+        };
         let cfg = Config {
+            road_a_n,
+            road_b_n_s_m,
+            road_c_kg_m,
+            speed_limit_m_s: speed_limit,
             gear_ratio,
             wheel_diameter_m: d_w,
             rotor_inertia_kg_m2: j1,
