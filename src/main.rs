@@ -12,6 +12,13 @@ fn one_line(s: &str) -> String {
 }
 
 fn main() -> ExitCode {
+    // Mesa's Vulkan loader prints "error: XDG_RUNTIME_DIR is invalid or not set" on every
+    // adapter query where the variable is unset (headless machines, CI): give it an existing
+    // folder. Nothing is written there (no window system is used); real errors stay visible.
+    if std::env::var_os("XDG_RUNTIME_DIR").is_none() {
+        // SAFETY: at the start of main, before any other thread exists.
+        unsafe { std::env::set_var("XDG_RUNTIME_DIR", std::env::temp_dir()) };
+    }
     let cli = Cli::parse();
     match run(cli) {
         Ok(()) => ExitCode::SUCCESS,

@@ -619,10 +619,11 @@ impl Design {
                     ));
                 };
                 if w_1 > w_max {
+                    let key = given.first().copied().unwrap_or("motor.base_speed_rad_s");
                     return Err(err(
-                        "motor.base_speed_rad_s",
-                        w_1,
-                        &format!("(the corner speed) must not exceed the max speed {w_max} rad/s"),
+                        key,
+                        format!("(corner speed {w_1} rad/s)"),
+                        &format!("the corner speed must not exceed the max speed {w_max} rad/s"),
                     ));
                 }
                 let w_2 = if m.kind == MotorKind::Induction {

@@ -297,19 +297,142 @@ pub fn load(path: &Path, sets: &[String]) -> Result<(ScanFile, String)> {
     parse(path, text, sets)
 }
 
+/// Every required key the tree lacks, as `key` or `key (or other)`: reported all at once,
+/// before serde would report the first.
+pub fn missing_keys(tree: &toml::Table) -> Vec<String> {
+    let mut out = Vec::new();
+    let table = |k: &str| tree.get(k).and_then(|v| v.as_table());
+    let has = |t: Option<&toml::Table>, k: &str| t.is_some_and(|t| t.contains_key(k));
+    if !tree.contains_key("name") {
+        out.push("name".to_string());
+    }
+    let (v, m, c) = (table("vehicle"), table("motor"), table("couplings"));
+    if v.is_none() {
+        out.push("[vehicle]".into());
+    }
+    if m.is_none() {
+        out.push("[motor]".into());
+    }
+    if v.is_some() {
+        for k in ["gear_ratio", "body_mass_kg", "rotating_mass_kg"] {
+            if !has(v, k) {
+                out.push(format!("vehicle.{k}"));
+            }
+        }
+        if !has(v, "wheel_diameter_m") && !has(v, "tyre") {
+            out.push("vehicle.wheel_diameter_m (or vehicle.tyre)".into());
+        }
+        if !has(v, "road_load") {
+            for k in ["drag_coefficient", "frontal_area_m2", "rolling_coefficient"] {
+                if !has(v, k) {
+                    out.push(format!("vehicle.{k} (or [vehicle.road_load])"));
+                }
+            }
+        }
+        if !has(v, "rotor_inertia_kg_m2") && !has(c, "rotor_inertia_kg_m2_per_kw") {
+            out.push("vehicle.rotor_inertia_kg_m2 (or couplings.rotor_inertia_kg_m2_per_kw)".into());
+        }
+    }
+    if let Some(mt) = m {
+        match mt.get("kind").and_then(|k| k.as_str()) {
+            None => out.push("motor.kind".into()),
+            Some(kind @ ("pmsm" | "induction")) => {
+                if !has(m, "max_torque_nm") {
+                    out.push("motor.max_torque_nm".into());
+                }
+                if !has(m, "max_speed_rad_s") && !has(m, "max_speed_rpm") {
+                    out.push("motor.max_speed_rad_s (or motor.max_speed_rpm)".into());
+                }
+                let corner = ["base_speed_rad_s", "base_speed_rpm", "max_power_kw", "zone_ratio"];
+                if !corner.iter().any(|k| has(m, k)) {
+                    out.push(format!(
+                        "motor.base_speed_rad_s (or base_speed_rpm, max_power_kw{})",
+                        if kind == "pmsm" { ", zone_ratio" } else { "" }
+                    ));
+                }
+                if kind == "induction" && !has(m, "constant_power_end_rad_s") {
+                    out.push("motor.constant_power_end_rad_s".into());
+                }
+            }
+            Some("table") => {
+                if !has(m, "points") && !has(m, "file") {
+                    out.push("motor.points (or motor.file)".into());
+                }
+            }
+            Some(_) => {}
+        }
+    }
+    out
+}
+
+/// The defaults a file relies on: every optional key it leaves out, with the value used.
+pub fn defaults_applied(tree: &toml::Table) -> Vec<(String, String)> {
+    let get = |sec: &str| tree.get(sec).and_then(|v| v.as_table());
+    let has = |sec: &str, k: &str| get(sec).is_some_and(|t| t.contains_key(k));
+    let mut out = Vec::new();
+    let mut check = |sec: &str, k: &str, v: &str| {
+        if !has(sec, k) {
+            out.push((format!("{sec}.{k}"), v.to_string()));
+        }
+    };
+    let vehicle_friction = has("vehicle", "friction_torque_nm");
+    if !vehicle_friction {
+        check("vehicle", "drive_efficiency", "0.97 (M_mu = M_max (1 - eta))");
+    }
+    check("vehicle", "air_density_kg_m3", "1.225");
+    check("vehicle", "gravity_m_s2", "9.81");
+    check("vehicle", "wind_speed_m_s", "0");
+    check("vehicle", "grade_percent", "0");
+    if !has("vehicle", "road_load") {
+        check("vehicle", "rolling_speed_coefficient_per_kmh", "1/161 (the paper's)");
+    }
+    check("simulation", "integrator", "euler");
+    check("simulation", "dt_s", "0.01");
+    check("simulation", "t_end_s", "30");
+    check("simulation", "events", "interpolate");
+    let cycles = tree.get("cycles").and_then(|c| c.as_array()).is_some_and(|a| !a.is_empty());
+    if cycles {
+        check("battery", "round_trip_efficiency", "0.95");
+        check("battery", "aux_power_w", "300");
+        check("battery", "regen_max_power_w", "no limit");
+    }
+    if get("scan").is_some() {
+        check("scan", "starts", "5");
+    }
+    if cycles {
+        let losses = tree.get("motor").and_then(|m| m.get("losses")).and_then(|l| l.as_table());
+        for (k, v) in [("copper", "0.035"), ("iron", "0.004"), ("eddy", "0.001"), ("constant", "0.002")] {
+            if !losses.is_some_and(|l| l.contains_key(k)) {
+                out.push((format!("motor.losses.{k}"), v.to_string()));
+            }
+        }
+    }
+    out
+}
+
+fn check_missing(path: &Path, tree: &toml::Table) -> Result<()> {
+    let missing = missing_keys(tree);
+    if missing.is_empty() {
+        return Ok(());
+    }
+    Err(Error::Invalid { path: path.to_path_buf(), message: format!("missing required keys: {}", missing.join(", ")) })
+}
+
 /// Parse scan-file text (`path` names it in errors and anchors relative table files).
 pub fn parse(path: &Path, text: String, sets: &[String]) -> Result<(ScanFile, String)> {
-    let file: ScanFile = toml::from_str(&text).map_err(|e| parse_error(path, &text, &e))?;
+    let mut tree: toml::Table = toml::from_str(&text).map_err(|e| parse_error(path, &text, &e))?;
     if sets.is_empty() {
+        check_missing(path, &tree)?;
+        let file: ScanFile = toml::from_str(&text).map_err(|e| parse_error(path, &text, &e))?;
         return Ok((file, text));
     }
-    let mut tree: toml::Table = toml::from_str(&text).map_err(|e| parse_error(path, &text, &e))?;
     for s in sets {
         apply_set(&mut tree, s).map_err(|e| match e {
             Error::Argument { arg, message } => Error::Argument { arg: format!("{}: {arg}", path.display()), message },
             other => other,
         })?;
     }
+    check_missing(path, &tree)?;
     // All overrides together (one may need another, as a new [traction] section needs all
     // its keys); an error names the override it mentions, else all of them.
     let file = ScanFile::deserialize(toml::Value::Table(tree)).map_err(|e| {
