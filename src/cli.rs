@@ -261,8 +261,15 @@ pub fn metrics_table(scan: &Scan, m: &Metrics) -> String {
         m.m1_kg, m.m2_kg, m.m3_kg, m.m_total_kg
     );
     let _ = writeln!(s, "  0-100 km/h  {}", fmt_time(m.speed_time_s[0]));
-    let vq = m.distance_speed_m_s[0]
-        .map_or(String::new(), |v| format!(" @ {:.1} km/h ({:.1} mph)", kmh(v), v / crate::model::MPH_M_S));
+    // mph beside km/h only where the file asks for a US metric (a target named in mph).
+    let us = names.names().iter().any(|n| n.contains("mph"));
+    let vq = m.distance_speed_m_s[0].map_or(String::new(), |v| {
+        if us {
+            format!(" @ {:.1} km/h ({:.1} mph)", kmh(v), v / crate::model::MPH_M_S)
+        } else {
+            format!(" @ {:.1} km/h", kmh(v))
+        }
+    });
     let _ = writeln!(s, "  1/4 mile    {}{vq}", fmt_time(m.distance_time_s[0]));
     for (n, id, _) in &names.entries {
         match id {
@@ -442,10 +449,12 @@ fn cmd_optimize(f: &FileArgs, objective: &str, start: Option<Vec<f64>>, json_out
     } else {
         let obj = &scan.objectives[k].objective;
         println!("{} — objective {objective}: J = {}", scan.name, obj.formula(&scan.metric_names));
-        let xs: Vec<String> =
-            scan.design_vars.iter().zip(&o.x).map(|(d, x)| format!("{} = {x:.4}", d.path.name())).collect();
+        // Keys in name order, as `scan` prints them.
+        let mut xs: Vec<(&str, f64)> = scan.design_vars.iter().zip(&o.x).map(|(d, x)| (d.path.name(), *x)).collect();
+        xs.sort_by(|a, b| a.0.cmp(b.0));
+        let xs: Vec<String> = xs.iter().map(|(n, x)| format!("{n} = {x:.4}")).collect();
         println!("  optimum     {}", xs.join(", "));
-        println!("  J           {:.6e}", o.objective);
+        println!("  J           {}", fmt_objective(o.objective, obj, &scan.metric_names));
         for (j, b) in &o.on_bound {
             let d = &scan.design_vars[*j];
             let v = if *b == "min" { d.min } else { d.max };
@@ -681,28 +690,70 @@ fn cmd_scan(
     if json_out {
         println!("{}", summary.to_json());
     } else {
-        print!("{}", scan_table(&summary, &backend));
+        print!("{}", scan_table(&scan, &summary, &backend));
         println!("  outputs in {}", out.display());
     }
     Ok(())
 }
 
+/// An objective's value for people: plain decimals (scientific only when very small or
+/// large), with the unit of its leading linear term where it has one (`t100_s + penalties`
+/// is in seconds).
+pub fn fmt_objective(j: f64, o: &crate::objective::Objective, names: &crate::metrics::MetricNames) -> String {
+    let a = j.abs();
+    let num = if a != 0.0 && !(1e-3..1e7).contains(&a) {
+        format!("{j:.3e}")
+    } else if a >= 100.0 {
+        format!("{j:.2}")
+    } else {
+        format!("{j:.4}")
+    };
+    let unit = match o.terms.first() {
+        Some(t) if matches!(t.kind, crate::objective::TermKind::Linear) && t.weight == 1.0 => {
+            let n = names.name_of(t.metric);
+            [
+                ("_wh_per_km", "Wh/km"),
+                ("_m_s", "m/s"),
+                ("_km", "km"),
+                ("_wh", "Wh"),
+                ("_kg", "kg"),
+                ("_nm", "Nm"),
+                ("_w", "W"),
+                ("_m", "m"),
+                ("_s", "s"),
+            ]
+            .iter()
+            .find(|(suffix, _)| n.ends_with(suffix))
+            .map(|(_, u)| *u)
+        }
+        _ => None,
+    };
+    match unit {
+        Some(u) => format!("{num} {u}"),
+        None => num,
+    }
+}
+
 /// The human summary of a scan: each objective's refined optimum (or why there is none).
-pub fn scan_table(s: &ScanSummary, backend: &Backend) -> String {
+pub fn scan_table(scan: &Scan, s: &ScanSummary, backend: &Backend) -> String {
+    let spec_of = |name: &str| {
+        scan.objectives.iter().find(|o| o.objective.name == name).expect("summary objectives are the scan's")
+    };
     let mut t = String::new();
     let _ = writeln!(t, "{} — scan on {}", s.scan, backend.describe());
+    let wd = s.objectives.keys().map(|k| k.len()).max().unwrap_or(10).max(10);
     for (name, o) in &s.objectives {
         let Some(best) = &o.best else {
             if o.cells_reaching_all_events == 0 {
                 let _ = writeln!(
                     t,
-                    "  {name:<10} no cell reaches every event the objective uses (see grid.csv); nothing refined"
+                    "  {name:<wd$} no cell reaches every event the objective uses (see grid.csv); nothing refined"
                 );
             } else {
                 let _ = writeln!(
                     t,
-                    "  {name:<10} J = {:<12.6e} at the best grid cell (not refined)",
-                    o.best_cell.objective
+                    "  {name:<wd$} J = {} at the best grid cell (not refined)",
+                    fmt_objective(o.best_cell.objective, &spec_of(name).objective, &scan.metric_names)
                 );
             }
             continue;
@@ -713,7 +764,8 @@ pub fn scan_table(s: &ScanSummary, backend: &Backend) -> String {
             notes.push("infeasible".into());
         }
         let notes = if notes.is_empty() { String::new() } else { format!(" ({})", notes.join(", ")) };
-        let _ = writeln!(t, "  {name:<10} J = {:<12.6e} at {}{notes}", best.objective, x.join(", "));
+        let j = fmt_objective(best.objective, &spec_of(name).objective, &scan.metric_names);
+        let _ = writeln!(t, "  {name:<wd$} J = {j} at {}{notes}", x.join(", "));
     }
     t
 }

@@ -228,3 +228,28 @@ fn bench_json_keys_and_devices() {
     let o = run(&["devices"]);
     assert!(o.status.success());
 }
+
+/// People read plain decimals with units, the same key order in `scan` and `optimize`, mph
+/// only where the file asks for a US metric, and no graphics-stack noise on stderr.
+#[test]
+fn human_output_is_plain_and_quiet() {
+    let out = tmpdir("plain");
+    let o = bin()
+        .args(["scan", "scans/mini-cooper-se-range.toml", "--backend", "cpu", "--starts", "1", "--out", out.to_str().unwrap()])
+        .args(["--set", "scan.axes=[{path=\"vehicle.gear_ratio\", min=4.0, max=14.0, points=16}, {path=\"motor.max_torque_nm\", min=150.0, max=500.0, points=12}]"])
+        .output()
+        .unwrap();
+    let text = String::from_utf8_lossy(&o.stdout);
+    assert!(o.status.success(), "{}", stderr(&o));
+    assert!(text.contains(" s at motor.max_torque_nm = ") && text.contains(" Wh/km at "), "{text}");
+    assert!(!text.contains("e0 ") && !text.contains("e1 ") && !text.contains("e2 "), "{text}");
+    assert!(!stderr(&o).contains("XDG_RUNTIME_DIR"), "{}", stderr(&o));
+    let o = run(&["optimize", "scans/mini-cooper-se.toml", "--objective", "j3"]);
+    let t = String::from_utf8_lossy(&o.stdout);
+    assert!(t.contains("optimum     motor.max_torque_nm = 383.5") && t.contains("J           3.955"), "{t}");
+    assert!(!t.contains("mph"), "no US metric asked for: {t}");
+    let t = String::from_utf8_lossy(&run(&["simulate", "scans/tesla-s-p85.toml"]).stdout).into_owned();
+    assert!(t.contains("mph"), "the Tesla file names t_60mph_s: {t}");
+    let o = run(&["devices"]);
+    assert!(!stderr(&o).contains("XDG_RUNTIME_DIR"));
+}
