@@ -148,6 +148,23 @@ pub enum Command {
         #[arg(long, value_name = "PNG")]
         out: PathBuf,
     },
+    /// Two or more variants of one car side by side: a table of metrics and, with `--plot`,
+    /// speed, distance, torque and power over time for every variant.
+    Compare {
+        #[command(flatten)]
+        file: FileArgs,
+        /// One variant: overrides like --set, several separated by `;` (e.g.
+        /// `--variant 'vehicle.gear_ratio=9; motor.max_torque_nm=300'`). Repeatable; the
+        /// file as it is comes first.
+        #[arg(long = "variant", value_name = "PATH=VALUE[; ...]")]
+        variants: Vec<String>,
+        /// Also drive these cycles.
+        #[arg(long = "cycle", value_name = "NAME|PATH")]
+        cycles: Vec<String>,
+        /// Overlay of the variants' traces (PNG).
+        #[arg(long, value_name = "PNG")]
+        plot: Option<PathBuf>,
+    },
     /// List the GPU adapters wgpu finds.
     Devices,
     /// Throughput of the reference workloads (acceleration, and WLTC 3b energy) on every
@@ -226,6 +243,7 @@ fn dispatch(cli: Cli) -> Result<()> {
         Command::Validate { file, json } => cmd_validate(&file, json),
         Command::Scan { file, out, backend, full, starts, json } => cmd_scan(&file, out, &backend, full, starts, json),
         Command::MotorMap { file, cycles, out } => cmd_motor_map(&file, &cycles, &out),
+        Command::Compare { file, variants, cycles, plot } => cmd_compare(&file, &variants, &cycles, plot.as_deref()),
         Command::Devices => cmd_devices(),
         Command::Bench { backend, points, steps, reps, json } => cmd_bench(&backend, points, steps, reps, json),
     }
@@ -853,6 +871,97 @@ fn cmd_motor_map(f: &FileArgs, extra_cycles: &[String], out: &std::path::Path) -
     println!("{}: motor map written to {}", scan.name, out.display());
     for l in &legend {
         println!("  {l}");
+    }
+    Ok(())
+}
+
+fn cmd_compare(f: &FileArgs, variants: &[String], cycles: &[String], plot: Option<&std::path::Path>) -> Result<()> {
+    use crate::plot::lines::{LinePlot, Panel, Series};
+    if variants.is_empty() {
+        return Err(Error::Argument {
+            arg: "--variant".into(),
+            message: "give at least one variant to compare with the file (e.g. --variant 'vehicle.gear_ratio=9')"
+                .into(),
+        });
+    }
+    // The file as it is, then each variant's overrides on top of the --sets.
+    let mut runs = Vec::new();
+    for (k, v) in std::iter::once("").chain(variants.iter().map(String::as_str)).enumerate() {
+        let mut sets = f.sets.clone();
+        sets.extend(v.split(';').map(str::trim).filter(|x| !x.is_empty()).map(str::to_string));
+        let scan = Scan::load_with_cycles(&f.file, &sets, cycles)?;
+        let cfg =
+            scan.nominal.resolve().map_err(|e| Error::Invalid { path: f.file.clone(), message: e.to_string() })?;
+        let (out, trace) = simulate_trace(&cfg, &scan.settings);
+        let m = Metrics::new(&cfg, &out).with_cycles(&crate::scan::evaluate::cycles_at(&scan, &cfg));
+        let label = if k == 0 { "file".to_string() } else { format!("variant {k}") };
+        runs.push((label, v.to_string(), scan, m, trace));
+    }
+    let names = &runs[0].2.metric_names;
+    println!("{} — {} variants", runs[0].2.name, runs.len());
+    for (label, v, ..) in &runs {
+        println!("  {label:<10} {}", if v.is_empty() { "(as the file gives it)" } else { v });
+    }
+    let head: Vec<String> = runs.iter().map(|r| format!("{:>14}", r.0)).collect();
+    println!("  {:<22}{}", "metric", head.join(""));
+    for (n, id, label) in &names.entries {
+        let unit = label.rsplit_once('[').map_or("", |(_, u)| u.trim_end_matches(']'));
+        let cells: Vec<String> = runs
+            .iter()
+            .map(|r| {
+                let x = r.3.value(*id);
+                match x {
+                    None if id.is_event() => format!("{:>14}", "not reached"),
+                    None => format!("{:>14}", "-"),
+                    Some(x) if unit == "m/s" => format!("{:>14}", format!("{:.1} km/h", x * 3.6)),
+                    Some(x) if unit == "W" => format!("{:>14}", format!("{:.1} kW", x / 1000.0)),
+                    Some(x) => format!("{:>14}", format!("{} {unit}", fmt_si(x))),
+                }
+            })
+            .collect();
+        println!("  {n:<22}{}", cells.join(""));
+    }
+    let by: Vec<String> = runs.iter().map(|r| format!("{:>14}", r.3.vmax_limited_by.as_str())).collect();
+    println!("  {:<22}{}", "vmax_limited_by", by.join(""));
+    if let Some(p) = plot {
+        let colors = [[31, 119, 180], [255, 127, 14], [44, 160, 44], [214, 39, 40], [148, 103, 189]];
+        let panel = |y_label: &str, f: &dyn Fn(&crate::sim::TracePoint) -> f64| Panel {
+            y_label: y_label.into(),
+            series: runs
+                .iter()
+                .enumerate()
+                .map(|(k, r)| Series {
+                    points: r.4.iter().map(|q| (q.t_s, Some(f(q)))).collect(),
+                    color: colors[k % colors.len()],
+                })
+                .collect(),
+            vlines: vec![],
+            markers: vec![],
+        };
+        let legend: Vec<String> = runs
+            .iter()
+            .enumerate()
+            .map(|(k, r)| {
+                let c = ["blue", "orange", "green", "red", "purple"][k % 5];
+                format!("{c}: {}", if r.1.is_empty() { "the file" } else { r.1.as_str() })
+            })
+            .collect();
+        let lp = LinePlot {
+            title: format!("Compare - {}", runs[0].2.name),
+            subtitle: legend.join("; "),
+            x_label: "time t [s]".into(),
+            panels: vec![
+                panel("speed [km/h]", &|q| q.v_m_s * 3.6),
+                panel("distance [m]", &|q| q.s_m),
+                panel("motor torque [Nm]", &|q| q.torque_nm),
+                panel("power [kW]", &|q| q.power_w / 1000.0),
+            ],
+        };
+        if let Some(dir) = p.parent().filter(|d| !d.as_os_str().is_empty()) {
+            std::fs::create_dir_all(dir).map_err(|e| Error::Write { path: p.to_path_buf(), source: e })?;
+        }
+        crate::plot::lines::render(&lp).0.save_png(p)?;
+        println!("  plot written to {}", p.display());
     }
     Ok(())
 }

@@ -253,3 +253,32 @@ fn human_output_is_plain_and_quiet() {
     let o = run(&["devices"]);
     assert!(!stderr(&o).contains("XDG_RUNTIME_DIR"));
 }
+
+/// `compare`: the file and each variant side by side, and the overlay plot.
+#[test]
+fn compare_variants_side_by_side() {
+    let out = tmpdir("compare");
+    let png = out.join("cmp.png");
+    let o = run(&[
+        "compare",
+        "scans/mini-cooper-se.toml",
+        "--variant",
+        "vehicle.gear_ratio=9",
+        "--variant",
+        "vehicle.gear_ratio=9; motor.max_torque_nm=300",
+        "--plot",
+        png.to_str().unwrap(),
+    ]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let t = String::from_utf8_lossy(&o.stdout);
+    let row = t.lines().find(|l| l.trim_start().starts_with("max_torque_nm")).unwrap();
+    assert!(row.contains("370.0 Nm") && row.contains("300.0 Nm"), "{row}");
+    let vmax = t.lines().find(|l| l.trim_start().starts_with("vmax_m_s")).unwrap();
+    assert!(vmax.contains("102.4 km/h") && vmax.contains("147.8 km/h"), "{vmax}");
+    assert!(image::open(&png).unwrap().height() > 600);
+    let o = run(&["compare", "scans/mini-cooper-se.toml"]);
+    assert_eq!(o.status.code(), Some(2));
+    let o = run(&["compare", "scans/mini-cooper-se.toml", "--variant", "vehicle.gear_ratio=-1"]);
+    assert_eq!(o.status.code(), Some(2));
+    std::fs::remove_dir_all(&out).ok();
+}
