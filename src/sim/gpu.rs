@@ -112,6 +112,33 @@ pub fn device_descriptor(adapter: &wgpu::Adapter) -> wgpu::DeviceDescriptor<'sta
     }
 }
 
+/// A bind-group layout of a uniform at binding 0 and storage buffers at 1.. (`read_only`
+/// per buffer), and its pipeline layout.
+fn compute_layout(
+    dev: &wgpu::Device,
+    label: &str,
+    read_only: &[bool],
+) -> (wgpu::BindGroupLayout, wgpu::PipelineLayout) {
+    let entry = |binding, ty| wgpu::BindGroupLayoutEntry {
+        binding,
+        visibility: wgpu::ShaderStages::COMPUTE,
+        ty: wgpu::BindingType::Buffer { ty, has_dynamic_offset: false, min_binding_size: None },
+        count: None,
+    };
+    let mut entries = vec![entry(0, wgpu::BufferBindingType::Uniform)];
+    for (j, &ro) in read_only.iter().enumerate() {
+        entries.push(entry(j as u32 + 1, wgpu::BufferBindingType::Storage { read_only: ro }));
+    }
+    let layout =
+        dev.create_bind_group_layout(&wgpu::BindGroupLayoutDescriptor { label: Some(label), entries: &entries });
+    let pl = dev.create_pipeline_layout(&wgpu::PipelineLayoutDescriptor {
+        label: Some(label),
+        bind_group_layouts: &[Some(&layout)],
+        immediate_size: 0,
+    });
+    (layout, pl)
+}
+
 /// The override constants of one pipeline specialisation (see `shaders/scan.wgsl`).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
 struct Spec {
@@ -232,28 +259,8 @@ impl GpuContext {
             label: Some("scan.wgsl"),
             source: wgpu::ShaderSource::Wgsl(Cow::Borrowed(SHADER)),
         });
-        let entry = |binding, ty| wgpu::BindGroupLayoutEntry {
-            binding,
-            visibility: wgpu::ShaderStages::COMPUTE,
-            ty: wgpu::BindingType::Buffer { ty, has_dynamic_offset: false, min_binding_size: None },
-            count: None,
-        };
-        let storage = |read_only| wgpu::BufferBindingType::Storage { read_only };
-        let layout = device.create_bind_group_layout(&wgpu::BindGroupLayoutDescriptor {
-            label: Some("scan"),
-            entries: &[
-                entry(0, wgpu::BufferBindingType::Uniform),
-                entry(1, storage(true)),
-                entry(2, storage(false)),
-                entry(3, storage(true)),
-                entry(4, storage(false)),
-            ],
-        });
-        let pl = device.create_pipeline_layout(&wgpu::PipelineLayoutDescriptor {
-            label: Some("scan"),
-            bind_group_layouts: &[Some(&layout)],
-            immediate_size: 0,
-        });
+        // Settings, params, states, table, active count.
+        let (layout, pl) = compute_layout(&device, "scan", &[true, false, true, false]);
         // Compile the common specialisation now, so a broken kernel fails at open.
         let pipeline = make_pipeline(
             &device,
@@ -315,28 +322,8 @@ impl GpuContext {
                 label: Some("cycle.wgsl"),
                 source: wgpu::ShaderSource::Wgsl(Cow::Borrowed(CYCLE_SHADER)),
             });
-            let entry = |binding, ty| wgpu::BindGroupLayoutEntry {
-                binding,
-                visibility: wgpu::ShaderStages::COMPUTE,
-                ty: wgpu::BindingType::Buffer { ty, has_dynamic_offset: false, min_binding_size: None },
-                count: None,
-            };
-            let storage = |read_only| wgpu::BufferBindingType::Storage { read_only };
-            let layout = dev.create_bind_group_layout(&wgpu::BindGroupLayoutDescriptor {
-                label: Some("cycle"),
-                entries: &[
-                    entry(0, wgpu::BufferBindingType::Uniform),
-                    entry(1, storage(true)),
-                    entry(2, storage(true)),
-                    entry(3, storage(true)),
-                    entry(4, storage(false)),
-                ],
-            });
-            let pl = dev.create_pipeline_layout(&wgpu::PipelineLayoutDescriptor {
-                label: Some("cycle"),
-                bind_group_layouts: &[Some(&layout)],
-                immediate_size: 0,
-            });
+            // Settings, params, trace, table, states.
+            let (layout, pl) = compute_layout(dev, "cycle", &[true, true, true, false]);
             let make = |curve: u32| {
                 dev.create_compute_pipeline(&wgpu::ComputePipelineDescriptor {
                     label: Some("cycle"),
