@@ -268,13 +268,23 @@ fn the_output_set_is_replaced_whole_and_locked() {
     std::os::unix::fs::symlink(&victim, out.join("heatmap_j9.png")).unwrap();
 
     // A second scan while one runs into the same folder fails at once (exit 2)...
-    let mut first = spawn_scan(&out, 160);
-    std::thread::sleep(Duration::from_millis(400));
+    let mut first = spawn_scan(&out, 400);
+    // Wait until it holds the folder (its staging folder appears), so the test does not
+    // depend on how fast the machine is.
+    let t = Instant::now();
+    while !std::fs::read_dir(&d).unwrap().any(|e| e.unwrap().file_name().to_string_lossy().contains(".staging-")) {
+        assert!(
+            t.elapsed() < Duration::from_secs(60) && first.try_wait().unwrap().is_none(),
+            "the first scan never started"
+        );
+        std::thread::sleep(Duration::from_millis(5));
+    }
     let t = Instant::now();
     let o = run(&["scan", MINI, "--backend", "cpu", "--out", s(&out), "--set", SMALL]);
     input_error(&o, "another drivespace scan is writing into this folder");
     assert!(t.elapsed() < Duration::from_secs(20));
     // ... and a run killed mid-way leaves the old set exactly as it was.
+    assert!(first.try_wait().unwrap().is_none(), "the first scan ended before it could be interrupted");
     // SAFETY: sending a signal to our own child.
     unsafe { libc::kill(first.id() as i32, libc::SIGTERM) };
     let _ = first.wait();
