@@ -302,10 +302,14 @@ pub fn metrics_table(scan: &Scan, m: &Metrics) -> String {
     }
     let _ = writeln!(
         s,
-        "  top speed   {:.1} km/h ({:.2} m/s, {}-limited)",
+        "  top speed   {:.1} km/h ({:.2} m/s, set by the {})",
         kmh(m.vmax_m_s),
         m.vmax_m_s,
-        m.vmax_limited_by.as_str()
+        match m.vmax_limited_by {
+            crate::model::TopSpeedLimit::Power => "power (drag balances the motor)",
+            crate::model::TopSpeedLimit::Speed => "motor's speed limit",
+            crate::model::TopSpeedLimit::Limiter => "top-speed limiter",
+        }
     );
     let _ = writeln!(s, "  v({:.0} s)    {:.1} km/h ({:.2} m/s)", scan.settings.t_end_s, kmh(m.v_end_m_s), m.v_end_m_s);
     for (spec, c) in scan.cycles.iter().zip(m.cycles.iter().flatten()) {

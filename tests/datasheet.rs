@@ -238,3 +238,25 @@ fn validate_shows_the_resolved_vehicle_and_the_defaults() {
     let t = String::from_utf8_lossy(&o.stdout);
     assert!(t.contains("corner speed w_N") && t.contains("(3820 rpm)") && t.contains("defaults applied:"), "{t}");
 }
+
+/// The real cars of `scans/cars/` simulate from datasheet inputs with no hand conversion,
+/// and land near their published figures: top speed within 5 km/h, 0-100 km/h within 15 %
+/// (the model is optimistic by design: no launch ramp, no battery power limit, no driver).
+#[test]
+fn real_cars_land_near_their_published_figures() {
+    let cars: [(&str, f64, f64); 5] = [
+        ("nissan-leaf-40", 7.9, 150.0),
+        ("hyundai-kona-64", 7.6, 167.0),
+        ("vw-id3-pro-performance", 7.3, 160.0),
+        ("bmw-i3-120ah", 7.3, 150.0),
+        ("tesla-model3-rwd", 6.1, 225.0),
+    ];
+    for (name, t100, vmax_kmh) in cars {
+        let scan = Scan::load(&repo(&format!("scans/cars/{name}.toml")), &[]).unwrap();
+        let cfg = scan.nominal.resolve().unwrap();
+        let m = Metrics::new(&cfg, &simulate(&cfg, &scan.settings, StopRule::RunToEnd));
+        let t = m.speed_time_s[0].unwrap();
+        assert!((t - t100).abs() <= 0.15 * t100, "{name}: 0-100 {t:.2} s vs published {t100}");
+        assert!((m.vmax_m_s * 3.6 - vmax_kmh).abs() <= 5.0, "{name}: vmax {:.1} vs {vmax_kmh}", m.vmax_m_s * 3.6);
+    }
+}
