@@ -187,7 +187,7 @@ fn accel(p: P4, v: vec4<f32>) -> vec4<f32> {
     return (ft - res) * p.inv_mass_1_kg;
 }
 
-// One crossing record, four lanes: first step with x[k+1] >= goal (SPEC §5).
+// One crossing record, four lanes: first step with x[k+1] >= goal (docs/model.md, section 4).
 struct Ev {
     k: vec4<u32>,
     x0: vec4<f32>,

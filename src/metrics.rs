@@ -1,4 +1,4 @@
-//! Performance indexes of one run (SPEC §4) and their names (SPEC §9 keys).
+//! Performance indexes of one run and their names (docs/model.md, sections 5 and 8).
 //!
 //! A metric is addressed by a [`MetricId`] resolved once from its name when a scan is
 //! validated; evaluation never looks names up. "Not reached" is `None`, never a number;

@@ -1,4 +1,4 @@
-//! Objectives: named, weighted sums of terms over metrics (SPEC §6).
+//! Objectives: named, weighted sums of terms over metrics (docs/model.md, section 5).
 //!
 //! A term is a squared deviation `w (x − target)²`, a linear penalty `w · x`, or a
 //! maximisation `−w · x`. Unreached events enter with [`Metrics::penalised`].

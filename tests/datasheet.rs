@@ -260,3 +260,34 @@ fn real_cars_land_near_their_published_figures() {
         assert!((m.vmax_m_s * 3.6 - vmax_kmh).abs() <= 5.0, "{name}: vmax {:.1} vs {vmax_kmh}", m.vmax_m_s * 3.6);
     }
 }
+
+/// An axis on the peak torque with `max_power_kw` keeps the power: every cell's corner
+/// speed follows from its own torque, and an axis on the power itself moves `P_N`.
+#[test]
+fn max_power_keeps_its_meaning_across_cells() {
+    let dir = common::tmp("datasheet-power-axis");
+    let text = std::fs::read_to_string(repo(MINI)).unwrap();
+    let f = dir.join("mini-power.toml");
+    std::fs::write(
+        &f,
+        text.replace(
+            "zone_ratio = 3.0               # w_N = w_max / 3 = 400 rad/s (zones 1:2)\n",
+            "max_power_kw = 120.0\n",
+        ),
+    )
+    .unwrap();
+    let axes = "scan.axes=[{path=\"motor.max_torque_nm\", min=150.0, max=400.0, points=6}, {path=\"motor.max_power_kw\", min=80.0, max=120.0, points=3}]";
+    let scan = Scan::load(&f, &[axes.to_string(), "design=[]".to_string()]).unwrap();
+    let grid =
+        drivespace::scan::evaluate::evaluate(&scan, &drivespace::sim::select::Backend::Cpu, false, false).unwrap();
+    for c in 0..grid.cells() {
+        let x = grid.point(c);
+        assert!(
+            (grid.metrics[c].p_n_w - x[1] * 1000.0).abs() < 1e-6,
+            "cell {c}: P_N {} at {x:?}",
+            grid.metrics[c].p_n_w
+        );
+        assert_eq!(grid.metrics[c].max_torque_nm, x[0]);
+    }
+    std::fs::remove_dir_all(&dir).ok();
+}

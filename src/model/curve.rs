@@ -1,4 +1,4 @@
-//! Full-throttle torque–speed envelopes `M_e(w)` of the motor (SPEC §2).
+//! Full-throttle torque–speed envelopes `M_e(w)` of the motor (docs/model.md, section 2).
 //!
 //! The two analytic families (two-zone PMSM, three-zone induction) are both written as one
 //! three-zone curve — constant torque to `w_1`, constant power `P = M_max w_1` to `w_2`,

@@ -1,4 +1,4 @@
-//! The longitudinal EV model of Sieklucki (2021), SPEC §1–3 and §8.
+//! The longitudinal EV model of Sieklucki (2021) (docs/model.md, sections 1–3).
 //!
 //! [`params`] holds the physical inputs as a scan file states them; [`Design::resolve`] turns
 //! them, once, into a [`Config`] — every derived quantity (`m1`, coupled `m2` and `J1`, `P_N`,
@@ -35,7 +35,7 @@ pub const V100_M_S: f64 = 100.0 / 3.6;
 /// 1 mph in m/s.
 pub const MPH_M_S: f64 = 0.44704;
 
-/// Tyre traction limit (SPEC §8), resolved to SI.
+/// Tyre traction limit (docs/model.md, section 1), resolved to SI.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Traction {
     pub friction_coefficient: f64,
@@ -110,7 +110,7 @@ impl Config {
     }
 }
 
-/// Which limit sets the top speed (SPEC §4).
+/// Which limit sets the top speed (docs/model.md, section 5).
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum TopSpeedLimit {
     /// Net force reaches zero below the motor speed limit.

@@ -1,5 +1,5 @@
 //! Physical inputs of one design, as a scan file states them ([`Design`]), and their
-//! validation and resolution into a [`Config`] (SPEC §1–3, §8).
+//! validation and resolution into a [`Config`] (docs/model.md, sections 1–3).
 //!
 //! Validation lives here, in one place: every number is checked (finite, in range) and
 //! every error names the key and the value. Numeric keys a grid axis, a design variable or a
@@ -211,7 +211,7 @@ pub struct VehicleParams {
     pub gravity_m_s2: f64,
 }
 
-/// Motor families (SPEC §2).
+/// Motor families (docs/model.md, section 2).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "lowercase")]
 pub enum MotorKind {
@@ -270,7 +270,7 @@ pub struct MotorParams {
     pub losses: LossParams,
 }
 
-/// `[couplings]`: motor-size rules (SPEC §3), as data.
+/// `[couplings]`: motor-size rules (docs/model.md, section 3), as data.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct Couplings {
@@ -293,7 +293,7 @@ pub enum DriveAxle {
     Rear,
 }
 
-/// `[traction]`: tyre limit with load transfer (SPEC §8), off unless `enabled`.
+/// `[traction]`: tyre limit with load transfer (docs/model.md, section 1), off unless `enabled`.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct TractionParams {

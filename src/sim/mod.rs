@@ -20,7 +20,7 @@ pub const MAX_CYCLES: usize = 4;
 /// Most distance targets (the quarter mile plus one a scan names).
 pub const MAX_DISTANCE_TARGETS: usize = 2;
 
-/// Time-stepping scheme (SPEC §5).
+/// Time-stepping scheme.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "lowercase")]
 pub enum Integrator {
@@ -30,7 +30,7 @@ pub enum Integrator {
     Rk4,
 }
 
-/// How an event's time is taken inside the step where it happens (SPEC §5).
+/// How an event's time is taken inside the step where it happens.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "lowercase")]
 pub enum EventMode {

@@ -1,5 +1,5 @@
 //! The scalar f64 reference simulator: one configuration, any curve, Euler or RK4, exactly
-//! as SPEC §5 states the scheme. The optimiser evaluates it, and the lockstep CPU and GPU
+//! as docs/model.md (section 4) states the scheme. The optimiser evaluates it, and the lockstep CPU and GPU
 //! scans are tested against it.
 
 use super::{EventMode, Integrator, MAX_DISTANCE_TARGETS, MAX_SPEED_TARGETS, SimSettings, StopRule};
@@ -38,7 +38,7 @@ fn accel(c: &Coeffs, cfg: &Config, v: f64) -> f64 {
     }
 }
 
-/// One step of the scheme (SPEC §5) for any acceleration function; returns `(v, s)` at
+/// One step of the scheme for any acceleration function; returns `(v, s)` at
 /// `t_{k+1}` before the speed clamp. The CPU lockstep inlines this same function per lane.
 #[inline(always)]
 pub fn step_with(accel: impl Fn(f64) -> f64, integrator: Integrator, dt: f64, v: f64, s: f64) -> (f64, f64) {
@@ -77,7 +77,7 @@ pub fn event_time(sample: bool, dt: f64, k: u32, x0: f64, x1: f64, target: f64) 
     }
 }
 
-/// Simulate one configuration from standstill (SPEC §5). Speed is clamped to `[0, v_cap]`
+/// Simulate one configuration from standstill. Speed is clamped to `[0, v_cap]`
 /// after every step (the drive's speed limit; and on a grade the model does not roll back).
 pub fn simulate(cfg: &Config, settings: &SimSettings, stop: StopRule) -> Outcome {
     run(cfg, settings, stop, |_, _, _| {})
