@@ -730,26 +730,7 @@ pub fn fmt_objective(j: f64, o: &crate::objective::Objective, names: &crate::met
     } else {
         format!("{j:.4}")
     };
-    let unit = match o.terms.first() {
-        Some(t) if matches!(t.kind, crate::objective::TermKind::Linear) && t.weight == 1.0 => {
-            let n = names.name_of(t.metric);
-            [
-                ("_wh_per_km", "Wh/km"),
-                ("_m_s", "m/s"),
-                ("_km", "km"),
-                ("_wh", "Wh"),
-                ("_kg", "kg"),
-                ("_nm", "Nm"),
-                ("_w", "W"),
-                ("_m", "m"),
-                ("_s", "s"),
-            ]
-            .iter()
-            .find(|(suffix, _)| n.ends_with(suffix))
-            .map(|(_, u)| *u)
-        }
-        _ => None,
-    };
+    let unit = o.unit(names);
     match unit {
         Some(u) => format!("{num} {u}"),
         None => num,
@@ -867,6 +848,7 @@ fn cmd_motor_map(f: &FileArgs, extra_cycles: &[String], out: &std::path::Path) -
         infeasible: vec![],
         dots,
         grey_label: "outside the envelope".into(),
+        color_range: None,
     };
     if let Some(dir) = out.parent().filter(|d| !d.as_os_str().is_empty()) {
         std::fs::create_dir_all(dir).map_err(|e| Error::Write { path: out.to_path_buf(), source: e })?;

@@ -67,6 +67,28 @@ impl Objective {
             .sum()
     }
 
+    /// The objective's unit, where it has one: that of its leading term when that is a
+    /// plain linear term of weight 1 (`t100_s + penalties` is in seconds).
+    pub fn unit(&self, names: &MetricNames) -> Option<&'static str> {
+        let t = self.terms.first()?;
+        if !matches!(t.kind, TermKind::Linear) || t.weight != 1.0 {
+            return None;
+        }
+        let n = names.name_of(t.metric);
+        const UNITS: [(&str, &str); 9] = [
+            ("_wh_per_km", "Wh/km"),
+            ("_m_s", "m/s"),
+            ("_km", "km"),
+            ("_wh", "Wh"),
+            ("_kg", "kg"),
+            ("_nm", "Nm"),
+            ("_w", "W"),
+            ("_m", "m"),
+            ("_s", "s"),
+        ];
+        UNITS.iter().find(|(suffix, _)| n.ends_with(suffix)).map(|(_, u)| *u)
+    }
+
     /// Whether every constraint term holds, within [`FEASIBILITY_TOLERANCE`] of its bound
     /// (a quadratic penalty's optimum lies just outside the bound; true without constraints).
     pub fn feasible(&self, m: &Metrics, settings: &SimSettings) -> bool {

@@ -44,6 +44,7 @@ fn spec(values: Vec<Option<f64>>, nx: usize, ny: usize, log: bool) -> HeatmapSpe
         infeasible: vec![],
         dots: vec![],
         grey_label: "not reached".into(),
+        color_range: None,
     }
 }
 
@@ -351,4 +352,59 @@ fn scan_with_nothing_reached_completes() {
     assert!(s["objectives"]["j3"].get("best").is_none());
     assert!(out.join("heatmap_j3.png").exists());
     std::fs::remove_dir_all(&out).ok();
+}
+
+/// The legend lists "not reached" only where grey cells are drawn; a colour range clips the
+/// scale (values beyond take the end colours); 1-D plots shade where a quantity is not
+/// reached; a bad `color_range` is an input error.
+#[test]
+fn legend_colour_range_and_unreached_ranges() {
+    let grey = |cv: &drivespace::plot::Canvas| {
+        let mut n = 0;
+        for y in 0..660 {
+            for x in 0..800 {
+                n += (cv.get(x, y) == NOT_REACHED) as usize;
+            }
+        }
+        n
+    };
+    let all: Vec<Option<f64>> = (0..100).map(|c| Some(c as f64)).collect();
+    assert_eq!(grey(&heatmap::render(&spec(all.clone(), 10, 10, false)).0), 0, "no grey anywhere, legend included");
+    let mut some = all.clone();
+    some[55] = None;
+    assert!(grey(&heatmap::render(&spec(some, 10, 10, false)).0) > 0);
+    // Colour range [0, 50]: cells above 50 take the top colour.
+    let mut s = spec(all, 10, 10, false);
+    s.color_range = Some((0.0, 50.0));
+    let (cv, g) = heatmap::render(&s);
+    let (px, py) = g.cell_px(9, 9, 10, 10);
+    assert_eq!(cv.get(px, py), viridis(1.0));
+    let (px, py) = g.cell_px(5, 2, 10, 10);
+    assert_eq!(cv.get(px, py), viridis(25.0 / 50.0));
+    // 1-D: a gap is shaded.
+    use drivespace::plot::lines::{self, LinePlot, Panel, Series};
+    let pts: Vec<(f64, Option<f64>)> =
+        (0..40).map(|k| (k as f64, if (15..25).contains(&k) { None } else { Some(k as f64) })).collect();
+    let lp = LinePlot {
+        title: "t".into(),
+        subtitle: String::new(),
+        x_label: "x".into(),
+        panels: vec![Panel {
+            y_label: "y".into(),
+            series: vec![Series { points: pts, color: [31, 119, 180] }],
+            vlines: vec![],
+            markers: vec![],
+        }],
+    };
+    let (cv, geo) = lines::render(&lp);
+    let g = geo[0];
+    let mid = g.x0 + g.w / 2;
+    assert_eq!(cv.get(mid, g.y0 + g.h - 10), NOT_REACHED, "the gap is shaded");
+    // A bad colour range.
+    let o = bin()
+        .args(["validate", "scans/mini-cooper-se.toml", "--set", "objectives.j3.color_range=[5.0, 1.0]"])
+        .output()
+        .unwrap();
+    assert_eq!(o.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&o.stderr).contains("objectives.j3.color_range = [5.0, 1.0]"));
 }

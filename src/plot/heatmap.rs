@@ -65,6 +65,9 @@ pub struct HeatmapSpec {
     pub infeasible: Vec<bool>,
     /// What the grey cells mean in the legend ("not reached").
     pub grey_label: String,
+    /// The colour scale's ends in value units (`None`: the whole range of the values);
+    /// values beyond are drawn in the end colours, and the bar says so.
+    pub color_range: Option<(f64, f64)>,
     /// Data points drawn as small dots `(x, y, colour)` (operating points of a motor map).
     pub dots: Vec<(f64, f64, Color)>,
 }
@@ -184,7 +187,12 @@ const H: u32 = 660;
 /// Render a heatmap. Returns the canvas and its geometry.
 pub fn render(spec: &HeatmapSpec) -> (Canvas, Geometry) {
     let mut cv = Canvas::new(W, H);
-    let (lo, hi) = color_range(&spec.values, spec.log_color);
+    let full = color_range(&spec.values, spec.log_color);
+    let (lo, hi) = match spec.color_range {
+        Some((a, b)) if spec.log_color && a > 0.0 && b > a => (a.log10(), b.log10()),
+        Some((a, b)) if !spec.log_color && b > a => (a, b),
+        _ => full,
+    };
     let g = Geometry { x0: 96, y0: 72, w: 480, h: 480, bar_x: 612, lo, hi, log: spec.log_color };
     let (nx, ny) = (spec.x.n, spec.y.n);
     // Cells.
@@ -253,6 +261,13 @@ pub fn render(spec: &HeatmapSpec) -> (Canvas, Geometry) {
         cv.line(g.bar_x + 21, py, g.bar_x + 25, py, BLACK, 1);
         cv.text(g.bar_x + 28, py - 4, &s, 1, BLACK);
     }
+    // Values beyond the scale's ends are drawn in the end colours: say so at the bar.
+    if full.1 > hi + 1e-12 * hi.abs().max(1.0) {
+        cv.text(g.bar_x - 4, g.y0 - 12, "more", 1, GREY);
+    }
+    if full.0 < lo - 1e-12 * lo.abs().max(1.0) {
+        cv.text(g.bar_x - 4, g.y0 + g.h + 4, "less", 1, GREY);
+    }
     let bl = if spec.log_color { format!("{} (log)", spec.bar_label) } else { spec.bar_label.clone() };
     cv.text_vertical(W as i32 - 26, g.y0 + g.h / 2 + text_width(&bl, 1) / 2, &bl, 1, BLACK);
     // Iso-lines with labels.
@@ -296,9 +311,12 @@ pub fn render(spec: &HeatmapSpec) -> (Canvas, Geometry) {
     // Legend.
     let ly = g.y0 + g.h + 48;
     let mut lx = g.x0;
-    cv.rect(lx, ly, lx + 14, ly + 10, NOT_REACHED);
-    cv.frame(lx, ly, lx + 14, ly + 10, BLACK);
-    lx += 20 + cv.text(lx + 20, ly + 1, &spec.grey_label, 1, BLACK) + 16;
+    // The grey entry only where grey cells are drawn.
+    if spec.values.iter().any(Option::is_none) {
+        cv.rect(lx, ly, lx + 14, ly + 10, NOT_REACHED);
+        cv.frame(lx, ly, lx + 14, ly + 10, BLACK);
+        lx += 20 + cv.text(lx + 20, ly + 1, &spec.grey_label, 1, BLACK) + 16;
+    }
     if !spec.paths.is_empty() {
         cv.rect(lx, ly - 3, lx + 14, ly + 13, GREY);
         cv.circle(lx + 7, ly + 5, 5, WHITE, false);

@@ -78,6 +78,33 @@ pub fn render(p: &LinePlot) -> (Canvas, Vec<PanelGeometry>) {
             let s = fmt_tick(v);
             cv.text(px - text_width(&s, 1) / 2, g.y0 + g.h + 7, &s, 1, BLACK);
         }
+        // Where the first series is not reached: shaded and labelled, instead of the line
+        // simply stopping.
+        if let Some(s0) = panel.series.first() {
+            let missing = |pt: &(f64, Option<f64>)| !pt.1.is_some_and(f64::is_finite);
+            let mut k = 0;
+            let pts = &s0.points;
+            let mut labelled = false;
+            while k < pts.len() {
+                if !missing(&pts[k]) {
+                    k += 1;
+                    continue;
+                }
+                let start = k;
+                while k < pts.len() && missing(&pts[k]) {
+                    k += 1;
+                }
+                // From halfway to the previous point to halfway to the next one.
+                let left = if start > 0 { 0.5 * (pts[start - 1].0 + pts[start].0) } else { pts[start].0 };
+                let right = if k < pts.len() { 0.5 * (pts[k - 1].0 + pts[k].0) } else { pts[k - 1].0 };
+                let (a, b) = (mx(left).max(g.x0), mx(right).min(g.x0 + g.w - 1));
+                cv.rect(a, g.y0, b.max(a + 1), g.y0 + g.h - 1, NOT_REACHED);
+                if !labelled && b - a > text_width("not reached", 1) + 4 {
+                    cv.text(a + 3, g.y0 + 4, "not reached", 1, GREY);
+                    labelled = true;
+                }
+            }
+        }
         cv.frame(g.x0 - 1, g.y0 - 1, g.x0 + g.w, g.y0 + g.h, BLACK);
         cv.text_vertical(12, g.y0 + g.h / 2 + text_width(&panel.y_label, 1) / 2, &panel.y_label, 1, BLACK);
         for s in &panel.series {

@@ -166,6 +166,10 @@ pub struct ObjectiveSection {
     /// Draw this objective's heatmap on a log colour scale.
     #[serde(default)]
     pub log_color: bool,
+    /// The heatmap's colour scale `[lo, hi]` (default: from the lowest value to the 95th
+    /// percentile, so that a few penalised cells do not wash out the region that matters).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub color_range: Option<Vec<f64>>,
 }
 
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]

@@ -48,6 +48,8 @@ pub struct DesignVar {
 pub struct ObjectiveSpec {
     pub objective: Objective,
     pub log_color: bool,
+    /// The heatmap's colour scale, where the file sets one.
+    pub color_range: Option<(f64, f64)>,
 }
 
 /// One grid axis.

@@ -24,6 +24,19 @@ fn axis_map(grid: &Grid, j: usize) -> AxisMap {
     AxisMap { first: a.min, last: a.max, n: a.points, log: a.spacing == Spacing::Log }
 }
 
+/// An objective's default colour scale: from its lowest reached value to its 95th
+/// percentile (in log space on a log scale), so that the penalised corners of a landscape do
+/// not wash out the region around the optimum. `None` where that is the full range anyway.
+fn robust_range(values: &[Option<f64>], log: bool) -> Option<(f64, f64)> {
+    let mut v: Vec<f64> = values.iter().flatten().copied().filter(|x| x.is_finite() && (!log || *x > 0.0)).collect();
+    if v.len() < 20 {
+        return None;
+    }
+    v.sort_by(f64::total_cmp);
+    let (lo, p95, hi) = (v[0], v[(v.len() - 1) * 95 / 100], v[v.len() - 1]);
+    (p95 > lo && p95 < hi).then_some((lo, p95))
+}
+
 /// Metrics worth an image: not an axis duplicate, not constant over the grid. Returns them
 /// and the constant ones as `name = value`.
 pub fn plotted_metrics(scan: &Scan, grid: &Grid) -> (Vec<(String, MetricId)>, Vec<String>) {
@@ -123,6 +136,7 @@ pub fn draw_2d(scan: &Scan, grid: &Grid, refs: &[Refinement], out: &Path, images
             .filter(|p| p.objective.as_ref().is_none_or(|n| n == name))
             .map(|p| (p.label.clone(), p.x[0], p.x[1]))
             .collect();
+        let color_range = spec.color_range.or_else(|| robust_range(&values, spec.log_color));
         let formula = spec.objective.formula(&scan.metric_names);
         specs.push((
             format!("heatmap_{name}.png"),
@@ -131,7 +145,7 @@ pub fn draw_2d(scan: &Scan, grid: &Grid, refs: &[Refinement], out: &Path, images
                 subtitle: format!("J = {formula}"),
                 x_label: xl.clone(),
                 y_label: yl.clone(),
-                bar_label: format!("{name} [-]"),
+                bar_label: format!("{name} [{}]", spec.objective.unit(&scan.metric_names).unwrap_or("-")),
                 x: xm,
                 y: ym,
                 values,
@@ -142,6 +156,7 @@ pub fn draw_2d(scan: &Scan, grid: &Grid, refs: &[Refinement], out: &Path, images
                 references,
                 dots: vec![],
                 grey_label: "not reached".into(),
+                color_range,
                 infeasible: if spec.objective.constraints().is_empty() {
                     vec![]
                 } else {
@@ -174,6 +189,7 @@ pub fn draw_2d(scan: &Scan, grid: &Grid, refs: &[Refinement], out: &Path, images
                 infeasible: vec![],
                 dots: vec![],
                 grey_label: "not reached".into(),
+                color_range: None,
             },
             format!("Metric {name}: {label}"),
         ));
@@ -228,7 +244,7 @@ pub fn draw_1d(scan: &Scan, grid: &Grid, refs: &[Refinement], out: &Path, images
                 subtitle: format!("J = {formula}"),
                 x_label: xl.clone(),
                 panels: vec![Panel {
-                    y_label: format!("{name} [-]"),
+                    y_label: format!("{name} [{}]", spec.objective.unit(&scan.metric_names).unwrap_or("-")),
                     series: vec![Series { points: pts, color: [31, 119, 180] }],
                     vlines,
                     markers,

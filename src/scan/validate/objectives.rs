@@ -67,9 +67,21 @@ pub(super) fn objectives(
             };
             terms.push(Term { metric, kind, weight });
         }
+        let color_range = match o.color_range.as_deref() {
+            None => None,
+            Some([lo, hi]) if lo.is_finite() && hi.is_finite() && lo < hi && (!o.log_color || *lo > 0.0) => {
+                Some((*lo, *hi))
+            }
+            Some(v) => {
+                return Err(inv(format!(
+                    "objectives.{name}.color_range = {v:?}: give [lo, hi] with lo < hi (both > 0 with log_color)"
+                )));
+            }
+        };
         objectives.push(ObjectiveSpec {
             objective: Objective { name: name.clone(), description: o.description.clone(), terms },
             log_color: o.log_color,
+            color_range,
         });
     }
     Ok(objectives)
