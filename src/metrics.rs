@@ -141,6 +141,25 @@ impl MetricNames {
         self.entries.iter().find(|e| e.1 == id).map(|e| e.2).unwrap_or("?")
     }
 
+    /// How a person reads the metric: its label in engineering units (km/h for m/s, kW for
+    /// W) and the factor from SI to them. Files and JSON stay in SI.
+    pub fn display_of(&self, id: MetricId) -> (String, f64) {
+        let label = self.label_of(id);
+        let (text, scale) = if let Some(l) = label.strip_suffix("[m/s]") {
+            (format!("{l}[km/h]"), 3.6)
+        } else if let Some(l) = label.strip_suffix("[W]") {
+            (format!("{l}[kW]"), 1e-3)
+        } else {
+            (label.to_string(), 1.0)
+        };
+        let mut c = text.chars();
+        let text = match c.next() {
+            Some(f) => f.to_uppercase().collect::<String>() + c.as_str(),
+            None => text,
+        };
+        (text, scale)
+    }
+
     pub fn names(&self) -> Vec<&str> {
         self.entries.iter().map(|e| e.0.as_str()).collect()
     }

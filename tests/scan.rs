@@ -408,3 +408,16 @@ fn legend_colour_range_and_unreached_ranges() {
     assert_eq!(o.status.code(), Some(2));
     assert!(String::from_utf8_lossy(&o.stderr).contains("objectives.j3.color_range = [5.0, 1.0]"));
 }
+
+/// Metric figures speak engineering units: km/h for speeds, kW for powers.
+#[test]
+fn metric_figures_use_engineering_units() {
+    let scan = common::load("scans/mini-cooper-se.toml", &[]);
+    let names = &scan.metric_names;
+    let (l, k) = names.display_of(names.find("vmax_m_s").unwrap());
+    assert_eq!((l.as_str(), k), ("Top speed vmax [km/h]", 3.6));
+    let (l, k) = names.display_of(names.find("p_n_w").unwrap());
+    assert_eq!((l.as_str(), k), ("Rated power P_N [kW]", 1e-3));
+    let (l, k) = names.display_of(names.find("t100_s").unwrap());
+    assert_eq!((l.as_str(), k), ("0-100 km/h time t100 [s]", 1.0));
+}

@@ -168,16 +168,17 @@ pub fn draw_2d(scan: &Scan, grid: &Grid, refs: &[Refinement], out: &Path, images
     }
     let (metrics, _) = plotted_metrics(scan, grid);
     for (name, id) in metrics {
-        let values: Vec<Option<f64>> = (0..grid.cells()).map(|c| grid.metric(c, id)).collect();
-        let label = scan.metric_names.label_of(id);
+        // Engineering units for people (km/h, kW); the iso-lines are computed in SI.
+        let (label, scale) = scan.metric_names.display_of(id);
+        let values: Vec<Option<f64>> = (0..grid.cells()).map(|c| grid.metric(c, id).map(|v| v * scale)).collect();
         specs.push((
             format!("heatmap_{name}.png"),
             HeatmapSpec {
-                title: format!("{name} - {}", scan.name),
-                subtitle: label.to_string(),
+                title: format!("{label} - {}", scan.name),
+                subtitle: format!("{name}, per cell"),
                 x_label: xl.clone(),
                 y_label: yl.clone(),
-                bar_label: label.to_string(),
+                bar_label: label.clone(),
                 x: xm,
                 y: ym,
                 values,
@@ -255,16 +256,16 @@ pub fn draw_1d(scan: &Scan, grid: &Grid, refs: &[Refinement], out: &Path, images
     }
     let (metrics, _) = plotted_metrics(scan, grid);
     for (name, id) in metrics {
-        let label = scan.metric_names.label_of(id);
-        let pts = (0..x.len()).map(|c| (x[c], grid.metric(c, id))).collect();
+        let (label, scale) = scan.metric_names.display_of(id);
+        let pts = (0..x.len()).map(|c| (x[c], grid.metric(c, id).map(|v| v * scale))).collect();
         plots.push((
             format!("line_{name}.png"),
             LinePlot {
-                title: format!("{name} - {}", scan.name),
-                subtitle: label.to_string(),
+                title: format!("{label} - {}", scan.name),
+                subtitle: name.clone(),
                 x_label: xl.clone(),
                 panels: vec![Panel {
-                    y_label: label.to_string(),
+                    y_label: label.clone(),
                     series: vec![Series { points: pts, color: [31, 119, 180] }],
                     vlines: refv.clone(),
                     markers: vec![],
@@ -292,13 +293,14 @@ pub fn draw_pareto(
     for f in fronts {
         let (pair, na, nb, raw, front) = (&f.pair, &f.name_a, &f.name_b, &f.raw, &f.front);
         let base = f.base();
+        let ((la, sa), (lb, sb)) = (scan.metric_names.display_of(pair.a.0), scan.metric_names.display_of(pair.b.0));
         let markers = refs
             .iter()
             .map(|r| {
                 let o = r.best();
                 (
-                    o.metrics.value(pair.a.0).unwrap_or(f64::NAN),
-                    o.metrics.value(pair.b.0).unwrap_or(f64::NAN),
+                    o.metrics.value(pair.a.0).unwrap_or(f64::NAN) * sa,
+                    o.metrics.value(pair.b.0).unwrap_or(f64::NAN) * sb,
                     scan.objectives[r.objective].objective.name.clone(),
                 )
             })
@@ -312,10 +314,13 @@ pub fn draw_pareto(
                 front.len(),
                 grid.cells()
             ),
-            x_label: scan.metric_names.label_of(pair.a.0).to_string(),
-            y_label: scan.metric_names.label_of(pair.b.0).to_string(),
-            cloud: raw.iter().map(|(a, b)| (a.unwrap_or(f64::NAN), b.unwrap_or(f64::NAN))).collect(),
-            front: front.iter().map(|&c| (raw[c].0.unwrap_or(f64::NAN), raw[c].1.unwrap_or(f64::NAN))).collect(),
+            x_label: la,
+            y_label: lb,
+            cloud: raw.iter().map(|(a, b)| (a.unwrap_or(f64::NAN) * sa, b.unwrap_or(f64::NAN) * sb)).collect(),
+            front: front
+                .iter()
+                .map(|&c| (raw[c].0.unwrap_or(f64::NAN) * sa, raw[c].1.unwrap_or(f64::NAN) * sb))
+                .collect(),
             markers,
         });
         cv.save_png(&out.join(format!("{base}.png")))?;
