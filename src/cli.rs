@@ -329,11 +329,18 @@ pub fn metrics_table(scan: &Scan, m: &Metrics) -> String {
     s
 }
 
+/// A single-file output (`--plot`, `--trace-csv`, `--out map.png`) may name a folder that
+/// does not exist yet: create it.
+fn ensure_parent(p: &std::path::Path) -> Result<()> {
+    match p.parent().filter(|d| !d.as_os_str().is_empty()) {
+        Some(dir) => std::fs::create_dir_all(dir).map_err(|e| Error::Write { path: p.to_path_buf(), source: e }),
+        None => Ok(()),
+    }
+}
+
 /// `simulate --cycle ... --trace-csv`: one row per interval of each cycle.
 fn write_cycle_trace_csv(scan: &Scan, cfg: &crate::model::Config, p: &std::path::Path) -> Result<()> {
-    if let Some(dir) = p.parent().filter(|d| !d.as_os_str().is_empty()) {
-        std::fs::create_dir_all(dir).map_err(|e| Error::Write { path: p.to_path_buf(), source: e })?;
-    }
+    ensure_parent(p)?;
     let cc = crate::model::energy::CycleCoeffs::new(cfg);
     let rows: Vec<_> = scan
         .cycles
@@ -404,9 +411,7 @@ fn cmd_simulate(
             )));
         }
         for p in plot.iter().chain(&trace_csv) {
-            if let Some(dir) = p.parent().filter(|d| !d.as_os_str().is_empty()) {
-                std::fs::create_dir_all(dir).map_err(|e| Error::Write { path: p.clone(), source: e })?;
-            }
+            ensure_parent(p)?;
         }
         let (out, trace) = simulate_trace(&cfg, &scan.settings);
         if let Some(p) = &trace_csv {
@@ -588,11 +593,6 @@ fn resolved(scan: &Scan, cfg: &crate::model::Config) -> Resolved {
             format!("{:.0} kW", e.regen_max_power_w / 1000.0),
         ));
     }
-    let tree: toml::Table =
-        toml::from_str(&std::fs::read_to_string(&scan.path).unwrap_or_default()).unwrap_or_default();
-    let mut defaults = crate::scan::file::defaults_applied(&tree);
-    // An override sets a key the file leaves out: it is not a default then.
-    defaults.retain(|(k, _)| !scan.overrides.iter().any(|o| o.split('=').next().is_some_and(|p| p.trim() == k)));
     Resolved {
         file: scan.path.display().to_string(),
         scan: scan.name.clone(),
@@ -606,7 +606,7 @@ fn resolved(scan: &Scan, cfg: &crate::model::Config) -> Resolved {
             .iter()
             .map(|c| format!("{} ({:.0} s, {:.3} km)", c.name, c.trace.duration_s(), c.distance_m / 1000.0))
             .collect(),
-        defaults_applied: defaults,
+        defaults_applied: scan.raw.defaults_applied.clone(),
     }
 }
 
@@ -850,9 +850,7 @@ fn cmd_motor_map(f: &FileArgs, extra_cycles: &[String], out: &std::path::Path) -
         grey_label: "outside the envelope".into(),
         color_range: None,
     };
-    if let Some(dir) = out.parent().filter(|d| !d.as_os_str().is_empty()) {
-        std::fs::create_dir_all(dir).map_err(|e| Error::Write { path: out.to_path_buf(), source: e })?;
-    }
+    ensure_parent(out)?;
     crate::plot::heatmap::render(&spec).0.save_png(out)?;
     println!("{}: motor map written to {}", scan.name, out.display());
     for l in &legend {
@@ -943,9 +941,7 @@ fn cmd_compare(f: &FileArgs, variants: &[String], cycles: &[String], plot: Optio
                 panel("power [kW]", &|q| q.power_w / 1000.0),
             ],
         };
-        if let Some(dir) = p.parent().filter(|d| !d.as_os_str().is_empty()) {
-            std::fs::create_dir_all(dir).map_err(|e| Error::Write { path: p.to_path_buf(), source: e })?;
-        }
+        ensure_parent(p)?;
         crate::plot::lines::render(&lp).0.save_png(p)?;
         println!("  plot written to {}", p.display());
     }

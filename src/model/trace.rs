@@ -51,6 +51,11 @@ pub struct Interval {
     pub sin_grade: f64,
 }
 
+/// Distance covered over `intervals`, `Σ v̄ Δt` [m].
+pub fn distance_m(intervals: &[Interval]) -> f64 {
+    intervals.iter().map(|i| i.v_mean_m_s * i.dt_s).sum()
+}
+
 /// A checked trace.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Trace {
@@ -146,7 +151,7 @@ impl Trace {
 
     /// Distance of the trace, `Σ v̄ Δt` [m].
     pub fn distance_m(&self) -> f64 {
-        self.intervals().iter().map(|i| i.v_mean_m_s * i.dt_s).sum()
+        distance_m(&self.intervals())
     }
 
     pub fn duration_s(&self) -> f64 {

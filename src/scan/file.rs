@@ -52,6 +52,10 @@ pub struct ScanFile {
     pub optimizer: Option<OptimizerSection>,
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub scan: Option<ScanSection>,
+    /// The optional keys the file (with its `--set`s) leaves out, with the value used
+    /// ([`defaults_applied`]); filled by [`parse`].
+    #[serde(skip)]
+    pub defaults_applied: Vec<(String, String)>,
 }
 
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -427,7 +431,8 @@ pub fn parse(path: &Path, text: String, sets: &[String]) -> Result<(ScanFile, St
     let mut tree: toml::Table = toml::from_str(&text).map_err(|e| parse_error(path, &text, &e))?;
     if sets.is_empty() {
         check_missing(path, &tree)?;
-        let file: ScanFile = toml::from_str(&text).map_err(|e| parse_error(path, &text, &e))?;
+        let mut file: ScanFile = toml::from_str(&text).map_err(|e| parse_error(path, &text, &e))?;
+        file.defaults_applied = defaults_applied(&tree);
         return Ok((file, text));
     }
     for s in sets {
@@ -437,6 +442,7 @@ pub fn parse(path: &Path, text: String, sets: &[String]) -> Result<(ScanFile, St
         })?;
     }
     check_missing(path, &tree)?;
+    let defaults = defaults_applied(&tree);
     // All overrides together (one may need another, as a new [traction] section needs all
     // its keys); an error names the override it mentions, else all of them.
     let file = ScanFile::deserialize(toml::Value::Table(tree)).map_err(|e| {
@@ -456,5 +462,6 @@ pub fn parse(path: &Path, text: String, sets: &[String]) -> Result<(ScanFile, St
         };
         Error::Argument { arg: format!("{}: {named}", path.display()), message }
     })?;
+    let file = ScanFile { defaults_applied: defaults, ..file };
     Ok((file, text))
 }

@@ -133,8 +133,7 @@ pub struct Scan {
 impl Scan {
     /// Load, override and validate a scan file (stages 1 and 2).
     pub fn load(path: &Path, sets: &[String]) -> Result<Scan> {
-        let (raw, text) = file::load(path, sets)?;
-        validate::scan(path, raw, &text, sets)
+        Self::load_with_cycles(path, sets, &[])
     }
 
     /// As [`Scan::load`], with more drive cycles than the file lists (`simulate --cycle`):

@@ -104,7 +104,7 @@ impl Backend {
                 Some(_) => cpu::run_scalar(configs, s, stop, progress),
             }),
             Backend::Gpu(g) => {
-                check_f32(configs, coeffs, table.as_deref())?;
+                check_f32(configs, |c| coeffs[c].named_values(), table.as_deref())?;
                 let params: Vec<GpuParams> =
                     configs.iter().zip(coeffs).map(|(c, k)| GpuParams::new(k, table_scale(c))).collect();
                 let points = table_points(table.as_deref());
@@ -130,7 +130,7 @@ impl Backend {
             Backend::Cpu => Ok(super::cycle::run_cycle(configs, coeffs, intervals, has_grade, progress)),
             Backend::Gpu(g) => {
                 let table = table_of(configs);
-                check_f32_cycle(coeffs)?;
+                check_f32(configs, |c| coeffs[c].named_values(), table.as_deref())?;
                 let params: Vec<GpuCycleParams> =
                     configs.iter().zip(coeffs).map(|(c, k)| GpuCycleParams::new(k, table_scale(c))).collect();
                 g.run_cycle(&params, &table_points(table.as_deref()), intervals, has_grade, progress)
@@ -160,26 +160,19 @@ fn table_points(table: Option<&TorqueTable>) -> Vec<[f32; 2]> {
         .unwrap_or_default()
 }
 
-fn check_f32_cycle(coeffs: &[CycleCoeffs]) -> Result<()> {
-    for (c, k) in coeffs.iter().enumerate() {
-        if let Some((name, x)) = k.named_values().into_iter().find(|(n, x)| *n != "regen_max_w" && !fits_f32(*x)) {
-            return Err(Error::Unrepresentable(format!(
-                "grid cell {c}: cycle coefficient {name} = {x:e} is outside the range of the GPU kernel's f32; run it with --backend cpu (f64)"
-            )));
-        }
-    }
-    Ok(())
-}
-
 /// Whether `x` survives the conversion to the kernel's f32: zero, or a normal f32 (not
 /// overflowing to infinity, not flushed towards zero).
 fn fits_f32(x: f64) -> bool {
     x == 0.0 || (x.abs() >= f32::MIN_POSITIVE as f64 && x.abs() <= f32::MAX as f64)
 }
 
-/// Refuse a batch the f32 kernel cannot represent, naming the first cell and coefficient
-/// (the f64 CPU backend runs it).
-fn check_f32(configs: &[Config], coeffs: &[Coeffs], table: Option<&TorqueTable>) -> Result<()> {
+/// Refuse a batch an f32 kernel cannot represent, naming the first cell and coefficient
+/// (the f64 CPU backend runs it). `values(c)` lists cell `c`'s coefficients.
+fn check_f32<I: IntoIterator<Item = (&'static str, f64)>>(
+    configs: &[Config],
+    values: impl Fn(usize) -> I,
+    table: Option<&TorqueTable>,
+) -> Result<()> {
     let bad = |what: String| {
         Err(Error::Unrepresentable(format!(
             "{what} is outside the range of the GPU kernel's f32 ({:e} to {:e}); run it with --backend cpu (f64)",
@@ -187,8 +180,8 @@ fn check_f32(configs: &[Config], coeffs: &[Coeffs], table: Option<&TorqueTable>)
             f32::MAX
         )))
     };
-    for (c, (cfg, k)) in configs.iter().zip(coeffs).enumerate() {
-        if let Some((name, x)) = k.named_values().into_iter().find(|(_, x)| !fits_f32(*x)) {
+    for (c, cfg) in configs.iter().enumerate() {
+        if let Some((name, x)) = values(c).into_iter().find(|(_, x)| !fits_f32(*x)) {
             return bad(format!("grid cell {c}: coefficient {name} = {x:e}"));
         }
         if let Curve::Table { scale, .. } = &cfg.curve

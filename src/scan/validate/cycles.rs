@@ -23,7 +23,7 @@ pub struct CycleSpec {
 impl CycleSpec {
     pub fn new(trace: Trace) -> Self {
         let intervals = trace.intervals();
-        let distance_m = intervals.iter().map(|i| i.v_mean_m_s * i.dt_s).sum();
+        let distance_m = crate::model::trace::distance_m(&intervals);
         CycleSpec { name: trace.name.clone(), trace: Arc::new(trace), intervals: Arc::new(intervals), distance_m }
     }
 }
