@@ -73,6 +73,39 @@ pub struct FileArgs {
     pub sets: Vec<String>,
 }
 
+/// Size of the figures.
+#[derive(Debug, Clone, clap::Args)]
+pub struct FigureArgs {
+    /// Width of PNG figures in pixels (default 800; 1600 or 2400 for slides). The layout is
+    /// the same at every width: text, lines and markers scale with it. SVG figures carry
+    /// the same size as their nominal width.
+    #[arg(long, value_name = "PX", default_value_t = 800)]
+    image_width: u32,
+}
+
+impl FigureArgs {
+    /// The scale factor from the figures' base width (800 px).
+    fn scale(&self) -> Result<f32> {
+        let w = self.image_width;
+        if !(200..=8000).contains(&w) {
+            return Err(Error::Argument {
+                arg: format!("--image-width {w}"),
+                message: "must be between 200 and 8000 pixels".into(),
+            });
+        }
+        Ok(w as f32 / crate::plot::heatmap::W as f32)
+    }
+}
+
+/// Write a single figure: SVG where the name ends in `.svg`, otherwise PNG at `scale`.
+fn save_figure(cv: &crate::plot::Canvas, path: &std::path::Path, scale: f32) -> Result<()> {
+    if path.extension().is_some_and(|e| e.eq_ignore_ascii_case("svg")) {
+        cv.save_svg(path, scale)
+    } else {
+        cv.save_png_scaled(path, scale)
+    }
+}
+
 #[derive(Debug, Subcommand)]
 pub enum Command {
     /// Simulate the file's nominal vehicle once.
@@ -82,8 +115,9 @@ pub enum Command {
         /// Print every metric as JSON, under its SI key.
         #[arg(long)]
         json: bool,
-        /// Draw speed, distance, motor torque and power against time (PNG).
-        #[arg(long, value_name = "PNG")]
+        /// Draw speed, distance, motor torque and power against time (PNG; SVG where the
+        /// name ends in .svg).
+        #[arg(long, value_name = "PNG|SVG")]
         plot: Option<PathBuf>,
         /// Write the trace, one row per step (t_s, v_m_s, s_m, torque_nm, power_w); with
         /// drive cycles, one row per interval of each cycle instead.
@@ -93,6 +127,8 @@ pub enum Command {
         /// named by its file stem). Repeatable; adds to the file's `[[cycles]]`.
         #[arg(long = "cycle", value_name = "NAME|PATH")]
         cycles: Vec<String>,
+        #[command(flatten)]
+        figure: FigureArgs,
     },
     /// Run Nelder–Mead (fminsearch defaults) on one objective of the file.
     Optimize {
@@ -135,6 +171,8 @@ pub enum Command {
         /// Print summary.json to stdout.
         #[arg(long)]
         json: bool,
+        #[command(flatten)]
+        figure: FigureArgs,
     },
     /// Draw the motor + inverter efficiency map (motor speed x torque) with the
     /// full-throttle envelope and each drive cycle's operating points.
@@ -144,9 +182,11 @@ pub enum Command {
         /// Drive cycles whose operating points to draw (adds to the file's `[[cycles]]`).
         #[arg(long = "cycle", value_name = "NAME|PATH")]
         cycles: Vec<String>,
-        /// The image to write (PNG).
-        #[arg(long, value_name = "PNG")]
+        /// The image to write (PNG; SVG where the name ends in .svg).
+        #[arg(long, value_name = "PNG|SVG")]
         out: PathBuf,
+        #[command(flatten)]
+        figure: FigureArgs,
     },
     /// Two or more variants of one car side by side: a table of metrics and, with `--plot`,
     /// speed, distance, torque and power over time for every variant.
@@ -161,9 +201,11 @@ pub enum Command {
         /// Also drive these cycles.
         #[arg(long = "cycle", value_name = "NAME|PATH")]
         cycles: Vec<String>,
-        /// Overlay of the variants' traces (PNG).
-        #[arg(long, value_name = "PNG")]
+        /// Overlay of the variants' traces (PNG; SVG where the name ends in .svg).
+        #[arg(long, value_name = "PNG|SVG")]
         plot: Option<PathBuf>,
+        #[command(flatten)]
+        figure: FigureArgs,
     },
     /// List the GPU adapters wgpu finds.
     Devices,
@@ -236,14 +278,18 @@ pub fn run(cli: Cli) -> Result<()> {
 
 fn dispatch(cli: Cli) -> Result<()> {
     match cli.command {
-        Command::Simulate { file, json, plot, trace_csv, cycles } => {
-            cmd_simulate(&file, json, plot, trace_csv, &cycles)
+        Command::Simulate { file, json, plot, trace_csv, cycles, figure } => {
+            cmd_simulate(&file, json, plot, trace_csv, &cycles, figure.scale()?)
         }
         Command::Optimize { file, objective, start, json } => cmd_optimize(&file, &objective, start, json),
         Command::Validate { file, json } => cmd_validate(&file, json),
-        Command::Scan { file, out, backend, full, starts, json } => cmd_scan(&file, out, &backend, full, starts, json),
-        Command::MotorMap { file, cycles, out } => cmd_motor_map(&file, &cycles, &out),
-        Command::Compare { file, variants, cycles, plot } => cmd_compare(&file, &variants, &cycles, plot.as_deref()),
+        Command::Scan { file, out, backend, full, starts, json, figure } => {
+            cmd_scan(&file, out, &backend, full, starts, json, figure.scale()?)
+        }
+        Command::MotorMap { file, cycles, out, figure } => cmd_motor_map(&file, &cycles, &out, figure.scale()?),
+        Command::Compare { file, variants, cycles, plot, figure } => {
+            cmd_compare(&file, &variants, &cycles, plot.as_deref(), figure.scale()?)
+        }
         Command::Devices => cmd_devices(),
         Command::Bench { backend, points, steps, reps, json } => cmd_bench(&backend, points, steps, reps, json),
     }
@@ -389,6 +435,7 @@ fn cmd_simulate(
     plot: Option<PathBuf>,
     trace_csv: Option<PathBuf>,
     extra_cycles: &[String],
+    image_scale: f32,
 ) -> Result<()> {
     let scan = Scan::load_with_cycles(&f.file, &f.sets, extra_cycles)?;
     let cfg = scan.nominal.resolve().map_err(|e| Error::Invalid { path: f.file.clone(), message: e.to_string() })?;
@@ -425,7 +472,7 @@ fn cmd_simulate(
         }
         if let Some(p) = &plot {
             let m = Metrics::new(&cfg, &out);
-            crate::plot::trace::render(&scan.name, &m, &trace).save_png(p)?;
+            save_figure(&crate::plot::trace::render(&scan.name, &m, &trace), p, image_scale)?;
         }
         out
     } else {
@@ -689,9 +736,11 @@ fn cmd_scan(
     full: bool,
     starts: Option<usize>,
     json_out: bool,
+    image_scale: f32,
 ) -> Result<()> {
     let t0 = std::time::Instant::now();
     let mut scan = load(f)?;
+    scan.image_scale = image_scale;
     let grid = scan.grid_spec_mut()?;
     if let Some(k) = starts {
         if k > 100 {
@@ -773,7 +822,7 @@ pub fn scan_table(scan: &Scan, s: &ScanSummary, backend: &Backend) -> String {
     t
 }
 
-fn cmd_motor_map(f: &FileArgs, extra_cycles: &[String], out: &std::path::Path) -> Result<()> {
+fn cmd_motor_map(f: &FileArgs, extra_cycles: &[String], out: &std::path::Path, image_scale: f32) -> Result<()> {
     use crate::plot::canvas::{CYAN, MAGENTA, ORANGE, RED, WHITE};
     use crate::plot::heatmap::{AxisMap, ContourOverlay, HeatmapSpec, contour_segments};
     let scan = Scan::load_with_cycles(&f.file, &f.sets, extra_cycles)?;
@@ -800,6 +849,7 @@ fn cmd_motor_map(f: &FileArgs, extra_cycles: &[String], out: &std::path::Path) -
             segments: contour_segments(&values, nx, ny, level),
             label: format!("{level} %"),
             color: WHITE,
+            family: "efficiency = 80, 85, 90, 93, 95 %".into(),
         })
         .collect();
     let colors = [RED, ORANGE, CYAN, MAGENTA];
@@ -851,7 +901,7 @@ fn cmd_motor_map(f: &FileArgs, extra_cycles: &[String], out: &std::path::Path) -
         color_range: None,
     };
     ensure_parent(out)?;
-    crate::plot::heatmap::render(&spec).0.save_png(out)?;
+    save_figure(&crate::plot::heatmap::render(&spec).0, out, image_scale)?;
     println!("{}: motor map written to {}", scan.name, out.display());
     for l in &legend {
         println!("  {l}");
@@ -859,7 +909,13 @@ fn cmd_motor_map(f: &FileArgs, extra_cycles: &[String], out: &std::path::Path) -
     Ok(())
 }
 
-fn cmd_compare(f: &FileArgs, variants: &[String], cycles: &[String], plot: Option<&std::path::Path>) -> Result<()> {
+fn cmd_compare(
+    f: &FileArgs,
+    variants: &[String],
+    cycles: &[String],
+    plot: Option<&std::path::Path>,
+    image_scale: f32,
+) -> Result<()> {
     use crate::plot::lines::{LinePlot, Panel, Series};
     if variants.is_empty() {
         return Err(Error::Argument {
@@ -942,7 +998,7 @@ fn cmd_compare(f: &FileArgs, variants: &[String], cycles: &[String], plot: Optio
             ],
         };
         ensure_parent(p)?;
-        crate::plot::lines::render(&lp).0.save_png(p)?;
+        save_figure(&crate::plot::lines::render(&lp).0, p, image_scale)?;
         println!("  plot written to {}", p.display());
     }
     Ok(())

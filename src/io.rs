@@ -105,8 +105,17 @@ pub fn write_atomic_with(path: &Path, fill: impl FnOnce(&mut dyn Write) -> std::
         Target::Absent | Target::Regular => {
             let dir = path.parent().filter(|p| !p.as_os_str().is_empty()).unwrap_or(Path::new("."));
             let name = path.file_name().map(|n| n.to_string_lossy().into_owned()).unwrap_or_default();
-            let tmp =
-                tempfile::Builder::new().prefix(&format!(".{name}.")).suffix(".tmp").tempfile_in(dir).map_err(&werr)?;
+            let prefix = format!(".{name}.");
+            let mut b = tempfile::Builder::new();
+            b.prefix(&prefix).suffix(".tmp");
+            // An ordinary file's mode (0666 less the umask), not tempfile's private 0600: the
+            // outputs are read by other users and by the jobs of a cluster.
+            #[cfg(unix)]
+            {
+                use std::os::unix::fs::PermissionsExt as _;
+                b.permissions(std::fs::Permissions::from_mode(0o666));
+            }
+            let tmp = b.tempfile_in(dir).map_err(&werr)?;
             let mut w = std::io::BufWriter::with_capacity(1 << 20, tmp);
             fill(&mut w).map_err(&werr)?;
             let tmp = w.into_inner().map_err(|e| werr(e.into_error()))?;

@@ -5,7 +5,7 @@ use std::path::PathBuf;
 use std::time::Instant;
 
 use drivespace::io::write_atomic;
-use drivespace::plot::canvas::{NOT_REACHED, WHITE, viridis};
+use drivespace::plot::canvas::{BoxKind, NOT_REACHED, WHITE, viridis};
 use drivespace::plot::heatmap::{self, AxisMap, HeatmapSpec, contour_segments};
 use drivespace::scan::Scan;
 use drivespace::sim::select::Backend;
@@ -359,20 +359,23 @@ fn scan_with_nothing_reached_completes() {
 /// reached; a bad `color_range` is an input error.
 #[test]
 fn legend_colour_range_and_unreached_ranges() {
-    let grey = |cv: &drivespace::plot::Canvas| {
+    // Grey cells in the plot, and the legend entry that names them.
+    let grey = |(cv, g): &(drivespace::plot::Canvas, heatmap::Geometry)| {
         let mut n = 0;
-        for y in 0..660 {
-            for x in 0..800 {
+        for y in g.y0..g.y0 + g.h {
+            for x in g.x0..g.x0 + g.w {
                 n += (cv.get(x, y) == NOT_REACHED) as usize;
             }
         }
-        n
+        let legend = cv.placed().iter().any(|p| p.kind == BoxKind::Legend && p.what == "not reached");
+        (n, legend)
     };
     let all: Vec<Option<f64>> = (0..100).map(|c| Some(c as f64)).collect();
-    assert_eq!(grey(&heatmap::render(&spec(all.clone(), 10, 10, false)).0), 0, "no grey anywhere, legend included");
+    assert_eq!(grey(&heatmap::render(&spec(all.clone(), 10, 10, false))), (0, false), "no grey, no entry");
     let mut some = all.clone();
     some[55] = None;
-    assert!(grey(&heatmap::render(&spec(some, 10, 10, false)).0) > 0);
+    let (n, legend) = grey(&heatmap::render(&spec(some, 10, 10, false)));
+    assert!(n > 0 && legend, "grey cells and their entry: {n} {legend}");
     // Colour range [0, 50]: cells above 50 take the top colour.
     let mut s = spec(all, 10, 10, false);
     s.color_range = Some((0.0, 50.0));

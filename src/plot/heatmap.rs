@@ -39,6 +39,9 @@ pub struct ContourOverlay {
     pub segments: Vec<((f64, f64), (f64, f64))>,
     pub label: String,
     pub color: Color,
+    /// The legend entry of the family this line belongs to ("t100 = 4, 6 s"); lines of one
+    /// family share it.
+    pub family: String,
 }
 
 /// A Nelder–Mead search to draw: its path (data coordinates) ends at its optimum.
@@ -181,39 +184,42 @@ pub fn log_ticks(lo: f64, hi: f64) -> Vec<(f64, String)> {
     pick
 }
 
-const W: u32 = 800;
-const H: u32 = 660;
+/// Base figure size in pixels (scale 1).
+pub const W: u32 = 800;
 
-/// Render a heatmap. Returns the canvas and its geometry.
+/// Preferred spots for an iso-line label, as fractions along its segment list.
+const LABEL_SPOTS: [f64; 9] = [0.66, 0.33, 0.5, 0.8, 0.2, 0.9, 0.1, 0.58, 0.42];
+
+/// Render a heatmap. Returns the canvas and its geometry. Markers are placed first, then
+/// the labels of reference points and iso-lines, each at the first candidate spot whose box
+/// is free of every placed box and inside the plot ([`Canvas::placed`] keeps them all); an
+/// iso-line label with no free spot is left out (its family is still in the legend).
 pub fn render(spec: &HeatmapSpec) -> (Canvas, Geometry) {
-    let mut cv = Canvas::new(W, H);
+    let mut cv = Canvas::new(W, 700);
     let full = color_range(&spec.values, spec.log_color);
     let (lo, hi) = match spec.color_range {
         Some((a, b)) if spec.log_color && a > 0.0 && b > a => (a.log10(), b.log10()),
         Some((a, b)) if !spec.log_color && b > a => (a, b),
         _ => full,
     };
-    let g = Geometry { x0: 96, y0: 72, w: 480, h: 480, bar_x: 612, lo, hi, log: spec.log_color };
+    let g = Geometry { x0: 104, y0: 84, w: 480, h: 480, bar_x: 612, lo, hi, log: spec.log_color };
     let (nx, ny) = (spec.x.n, spec.y.n);
+    let th = text_height(1);
     // Cells.
-    for py in 0..g.h {
-        let iy = ny - 1 - ((py as usize * ny) / g.h as usize).min(ny - 1);
-        for px in 0..g.w {
-            let ix = ((px as usize * nx) / g.w as usize).min(nx - 1);
-            let c = match spec.values[ix + nx * iy] {
-                Some(v) => viridis(g.t(v)),
-                None => NOT_REACHED,
-            };
-            // Infeasible cells: white diagonal hatching over the colour.
-            let hatch = spec.infeasible.get(ix + nx * iy).copied().unwrap_or(false) && (px + py) % 8 < 2;
-            cv.px(g.x0 + px, g.y0 + py, if hatch { WHITE } else { c });
-        }
-    }
+    let colors: Vec<Color> = spec
+        .values
+        .iter()
+        .map(|v| match v {
+            Some(v) => viridis(g.t(*v)),
+            None => NOT_REACHED,
+        })
+        .collect();
+    cv.cells((g.x0, g.y0, g.w, g.h), nx, ny, colors, spec.infeasible.clone());
     cv.frame(g.x0 - 1, g.y0 - 1, g.x0 + g.w, g.y0 + g.h, BLACK);
     // Titles.
     cv.title(g.x0, 10, &spec.title, W as i32 - g.x0 - 8);
-    for (k, line) in wrap(&spec.subtitle, ((W as i32 - g.x0 - 10) / 8) as usize).iter().take(3).enumerate() {
-        cv.text(g.x0, 32 + 11 * k as i32, line, 1, GREY);
+    for (k, line) in wrap_px(&spec.subtitle, W as i32 - g.x0 - 10, 1).iter().take(3).enumerate() {
+        cv.text(g.x0, 36 + (th + 1) * k as i32, line, 1, GREY);
     }
     // X axis ticks.
     let xt = ticks(spec.x.first.min(spec.x.last), spec.x.first.max(spec.x.last), 6);
@@ -225,12 +231,13 @@ pub fn render(spec: &HeatmapSpec) -> (Canvas, Geometry) {
         let (px, _) = g.frac_px(f, 0.0);
         cv.line(px, g.y0 + g.h, px, g.y0 + g.h + 5, BLACK, 1);
         let s = fmt_tick(v);
-        cv.text(px - text_width(&s, 1) / 2, g.y0 + g.h + 9, &s, 1, BLACK);
+        cv.text(px - text_width(&s, 1) / 2, g.y0 + g.h + 8, &s, 1, BLACK);
     }
     let xl = &spec.x_label;
-    cv.text(g.x0 + g.w / 2 - text_width(xl, 2) / 2, g.y0 + g.h + 24, xl, 2, BLACK);
+    cv.text(g.x0 + g.w / 2 - text_width(xl, 2) / 2, g.y0 + g.h + 26, xl, 2, BLACK);
     // Y axis ticks.
     let yt = ticks(spec.y.first.min(spec.y.last), spec.y.first.max(spec.y.last), 6);
+    let mut widest = 0;
     for v in yt {
         let f = spec.y.frac(v);
         if !(0.0..=1.0).contains(&f) {
@@ -239,15 +246,15 @@ pub fn render(spec: &HeatmapSpec) -> (Canvas, Geometry) {
         let (_, py) = g.frac_px(0.0, f);
         cv.line(g.x0 - 6, py, g.x0 - 1, py, BLACK, 1);
         let s = fmt_tick(v);
-        cv.text(g.x0 - 9 - text_width(&s, 1), py - 4, &s, 1, BLACK);
+        widest = widest.max(text_width(&s, 1));
+        cv.text(g.x0 - 9 - text_width(&s, 1), py - th / 2, &s, 1, BLACK);
     }
     let yl = &spec.y_label;
-    cv.text_vertical(14, g.y0 + g.h / 2 + text_width(yl, 2) / 2, yl, 2, BLACK);
+    let yl_x = (g.x0 - 9 - widest - 8 - text_height(2)).max(2);
+    cv.text_vertical(yl_x, g.y0 + g.h / 2 + text_width(yl, 2) / 2, yl, 2, BLACK);
     // Colour bar.
-    for py in 0..g.h {
-        let t = 1.0 - py as f64 / (g.h - 1) as f64;
-        cv.rect(g.bar_x, g.y0 + py, g.bar_x + 20, g.y0 + py, viridis(t));
-    }
+    let bar: Vec<Color> = (0..256).map(|k| viridis(k as f64 / 255.0)).collect();
+    cv.cells((g.bar_x, g.y0, 21, g.h), 1, 256, bar, vec![]);
     cv.frame(g.bar_x - 1, g.y0 - 1, g.bar_x + 21, g.y0 + g.h, BLACK);
     // Tick positions in colour-scale units (log10 for a log scale) and their labels.
     let bar_ticks: Vec<(f64, String)> = if spec.log_color {
@@ -255,33 +262,36 @@ pub fn render(spec: &HeatmapSpec) -> (Canvas, Geometry) {
     } else {
         ticks(lo, hi, 6).into_iter().map(|u| (u, fmt_tick(u))).collect()
     };
+    let mut bar_w = 0;
     for (u, s) in bar_ticks {
         let t = if hi > lo { (u - lo) / (hi - lo) } else { 0.5 };
         let py = g.y0 + g.h - 1 - (t * (g.h - 1) as f64).round() as i32;
         cv.line(g.bar_x + 21, py, g.bar_x + 25, py, BLACK, 1);
-        cv.text(g.bar_x + 28, py - 4, &s, 1, BLACK);
+        bar_w = bar_w.max(cv.text(g.bar_x + 28, py - th / 2, &s, 1, BLACK));
     }
     // Values beyond the scale's ends are drawn in the end colours: say so at the bar.
     if full.1 > hi + 1e-12 * hi.abs().max(1.0) {
-        cv.text(g.bar_x - 4, g.y0 - 12, "more", 1, GREY);
+        cv.text(g.bar_x - 2, g.y0 - th - 4, "more", 1, GREY);
     }
     if full.0 < lo - 1e-12 * lo.abs().max(1.0) {
-        cv.text(g.bar_x - 4, g.y0 + g.h + 4, "less", 1, GREY);
+        cv.text(g.bar_x - 2, g.y0 + g.h + 4, "less", 1, GREY);
     }
-    let bl = if spec.log_color { format!("{} (log)", spec.bar_label) } else { spec.bar_label.clone() };
-    cv.text_vertical(W as i32 - 26, g.y0 + g.h / 2 + text_width(&bl, 1) / 2, &bl, 1, BLACK);
-    // Iso-lines with labels.
+    // The bar's quantity and unit, beside its tick labels.
+    let bl = if spec.log_color { format!("{} (log scale)", spec.bar_label) } else { spec.bar_label.clone() };
+    let bl_x = (g.bar_x + 28 + bar_w + 8).min(W as i32 - text_height(2) - 2);
+    cv.text_vertical(bl_x, g.y0 + g.h / 2 + text_width(&bl, 2) / 2, &bl, 2, BLACK);
+
+    // Lines first (iso-lines, search paths, operating points), then markers, then labels.
     for c in &spec.contours {
-        let segs = &c.segments;
-        for (a, b) in segs {
-            let (p, q) = (g.frac_px(a.0, a.1), g.frac_px(b.0, b.1));
-            cv.line(p.0, p.1, q.0, q.1, c.color, 2);
-        }
-        if let Some((a, _)) = segs.get(segs.len() * 2 / 3) {
-            let (px, py) = g.frac_px(a.0, a.1);
-            let x = px.min(g.x0 + g.w - text_width(&c.label, 1) - 4).max(g.x0 + 2);
-            cv.label(x, (py - 12).max(g.y0 + 2), &c.label, 1, BLACK, WHITE);
-        }
+        let segs = c
+            .segments
+            .iter()
+            .map(|(a, b)| {
+                let (p, q) = (frac_f(&g, *a), frac_f(&g, *b));
+                [p.0, p.1, q.0, q.1]
+            })
+            .collect();
+        cv.segments(segs, c.color, 2.0);
     }
     for (x, y, c) in &spec.dots {
         let (fx, fy) = (spec.x.frac(*x), spec.y.frac(*y));
@@ -290,56 +300,141 @@ pub fn render(spec: &HeatmapSpec) -> (Canvas, Geometry) {
             cv.rect(px - 1, py - 1, px + 1, py + 1, *c);
         }
     }
-    // Searches: path in white, start circle, end cross.
+    let inside = |(x, y): (i32, i32)| x >= g.x0 - 12 && x <= g.x0 + g.w + 12 && y >= g.y0 - 12 && y <= g.y0 + g.h + 12;
     for s in &spec.paths {
         let pts: Vec<(i32, i32)> = s.points.iter().map(|p| g.frac_px(spec.x.frac(p.0), spec.y.frac(p.1))).collect();
         cv.lines(&pts, WHITE, 2);
         if let (Some(a), Some(b)) = (pts.first(), pts.last()) {
             cv.circle(a.0, a.1, 5, WHITE, false);
             cv.cross(b.0, b.1, 5, ORANGE, 2);
+            if inside(*a) {
+                cv.place(BoxKind::Marker, "start", (a.0 - 6, a.1 - 6, a.0 + 6, a.1 + 6));
+            }
+            if inside(*b) {
+                cv.place(BoxKind::Marker, "optimum", (b.0 - 6, b.1 - 6, b.0 + 6, b.1 + 6));
+            }
         }
     }
-    for (label, x, y) in &spec.references {
-        let (px, py) = g.frac_px(spec.x.frac(*x), spec.y.frac(*y));
-        cv.diamond(px, py, 7, MAGENTA, BLACK);
-        cv.label(px + 10, py - 4, label, 1, BLACK, WHITE);
+    let refs: Vec<(String, (i32, i32))> =
+        spec.references.iter().map(|(l, x, y)| (l.clone(), g.frac_px(spec.x.frac(*x), spec.y.frac(*y)))).collect();
+    for (_, (px, py)) in &refs {
+        cv.diamond(*px, *py, 7, MAGENTA, BLACK);
+        if inside((*px, *py)) {
+            cv.place(BoxKind::Marker, "reference", (px - 8, py - 8, px + 8, py + 8));
+        }
     }
-    if let Some((x, y)) = spec.best {
-        let (px, py) = g.frac_px(spec.x.frac(x), spec.y.frac(y));
-        cv.star(px, py, 9, RED, WHITE);
+    let best = spec.best.map(|(x, y)| g.frac_px(spec.x.frac(x), spec.y.frac(y)));
+    if let Some((px, py)) = best {
+        cv.place(BoxKind::Marker, "best", (px - 10, py - 10, px + 10, py + 10));
     }
-    // Legend.
-    let ly = g.y0 + g.h + 48;
-    let mut lx = g.x0;
-    // The grey entry only where grey cells are drawn.
+    let fits = |r: (i32, i32, i32, i32)| r.0 >= g.x0 && r.2 < g.x0 + g.w && r.1 >= g.y0 && r.3 < g.y0 + g.h;
+    for (label, p) in &refs {
+        cv.label_near(*p, 8, label, (g.x0, g.y0, g.x0 + g.w - 1, g.y0 + g.h - 1));
+    }
+    for c in &spec.contours {
+        let segs = &c.segments;
+        if segs.is_empty() {
+            continue;
+        }
+        let (w, h) = (text_width(&c.label, 1), th);
+        let mut spots: Vec<usize> =
+            LABEL_SPOTS.iter().map(|f| ((segs.len() - 1) as f64 * f).round() as usize).collect();
+        let step = (segs.len() / 24).max(1);
+        spots.extend((0..segs.len()).step_by(step));
+        for k in spots {
+            let (a, b) = segs[k];
+            let m = frac_f(&g, ((a.0 + b.0) / 2.0, (a.1 + b.1) / 2.0));
+            let (x, y) = (m.0.round() as i32 - w / 2, m.1.round() as i32 - h / 2);
+            let r = label_box(x, y, &c.label, 1);
+            if fits(r) && cv.is_free(r) {
+                let r = cv.label(x, y, &c.label, 1, BLACK, WHITE);
+                cv.place(BoxKind::Label, &c.label, r);
+                break;
+            }
+        }
+    }
+    if let Some((px, py)) = best {
+        cv.star(px, py, 10, RED, WHITE);
+    }
+
+    // Legend: exactly what is drawn, in rows.
+    let mut entries: Vec<(Swatch, String)> = Vec::new();
     if spec.values.iter().any(Option::is_none) {
-        cv.rect(lx, ly, lx + 14, ly + 10, NOT_REACHED);
-        cv.frame(lx, ly, lx + 14, ly + 10, BLACK);
-        lx += 20 + cv.text(lx + 20, ly + 1, &spec.grey_label, 1, BLACK) + 16;
-    }
-    if !spec.paths.is_empty() {
-        cv.rect(lx, ly - 3, lx + 14, ly + 13, GREY);
-        cv.circle(lx + 7, ly + 5, 5, WHITE, false);
-        lx += 20 + cv.text(lx + 20, ly + 1, "start", 1, BLACK) + 12;
-        cv.rect(lx, ly - 3, lx + 14, ly + 13, GREY);
-        cv.cross(lx + 7, ly + 5, 5, ORANGE, 2);
-        lx += 20 + cv.text(lx + 20, ly + 1, "Nelder-Mead optimum", 1, BLACK) + 12;
+        entries.push((Swatch::Grey, spec.grey_label.clone()));
     }
     if spec.infeasible.iter().any(|&b| b) {
-        cv.rect(lx, ly, lx + 14, ly + 10, GREY);
-        for k in [3, 7, 11] {
-            cv.line(lx + k - 2, ly + 8, lx + k + 2, ly + 2, WHITE, 1);
+        entries.push((Swatch::Hatch, "infeasible".into()));
+    }
+    for c in &spec.contours {
+        if !c.segments.is_empty() && !entries.iter().any(|(_, t)| *t == c.family) {
+            entries.push((Swatch::Line(c.color), c.family.clone()));
         }
-        cv.frame(lx, ly, lx + 14, ly + 10, BLACK);
-        lx += 20 + cv.text(lx + 20, ly + 1, "infeasible", 1, BLACK) + 12;
     }
-    if spec.best.is_some() {
-        cv.star(lx + 7, ly + 5, 7, RED, GREY);
-        lx += 20 + cv.text(lx + 20, ly + 1, "best", 1, BLACK) + 12;
+    if !spec.paths.is_empty() {
+        entries.push((Swatch::Start, "Nelder-Mead start".into()));
+        entries.push((Swatch::Optimum, "Nelder-Mead optimum".into()));
     }
-    if !spec.references.is_empty() {
-        cv.diamond(lx + 7, ly + 5, 6, MAGENTA, BLACK);
-        cv.text(lx + 20, ly + 1, "reference", 1, BLACK);
+    if best.is_some() {
+        entries.push((Swatch::Best, "best".into()));
     }
+    if !refs.is_empty() {
+        entries.push((Swatch::Reference, "reference".into()));
+    }
+    let mut ly = g.y0 + g.h + 54;
+    let mut lx = g.x0;
+    for (sw, text) in &entries {
+        let need = 22 + text_width(text, 1) + 16;
+        if lx > g.x0 && lx + need > W as i32 - 8 {
+            lx = g.x0;
+            ly += th + 8;
+        }
+        let (cx, cy) = (lx + 7, ly + th / 2);
+        match sw {
+            Swatch::Grey => {
+                cv.rect(lx, cy - 5, lx + 14, cy + 5, NOT_REACHED);
+                cv.frame(lx, cy - 5, lx + 14, cy + 5, BLACK);
+            }
+            Swatch::Hatch => {
+                cv.rect(lx, cy - 5, lx + 14, cy + 5, GREY);
+                for k in [3, 7, 11] {
+                    cv.line(lx + k - 2, cy + 3, lx + k + 2, cy - 3, WHITE, 1);
+                }
+                cv.frame(lx, cy - 5, lx + 14, cy + 5, BLACK);
+            }
+            Swatch::Line(c) => {
+                cv.rect(lx - 2, cy - 6, lx + 16, cy + 6, GREY);
+                cv.line(lx, cy, lx + 14, cy, *c, 2);
+            }
+            Swatch::Start => {
+                cv.rect(lx - 2, cy - 8, lx + 16, cy + 8, GREY);
+                cv.circle(cx, cy, 5, WHITE, false);
+            }
+            Swatch::Optimum => {
+                cv.rect(lx - 2, cy - 8, lx + 16, cy + 8, GREY);
+                cv.cross(cx, cy, 5, ORANGE, 2);
+            }
+            Swatch::Best => cv.star(cx, cy, 8, RED, GREY),
+            Swatch::Reference => cv.diamond(cx, cy, 6, MAGENTA, BLACK),
+        }
+        let tw = cv.text(lx + 22, ly, text, 1, BLACK);
+        cv.place(BoxKind::Legend, text, (lx - 2, ly - 2, lx + 22 + tw, ly + th + 1));
+        lx += 22 + tw + 16;
+    }
+    cv.set_height((ly + th + 14) as u32);
     (cv, g)
+}
+
+enum Swatch {
+    Grey,
+    Hatch,
+    Line(Color),
+    Start,
+    Optimum,
+    Best,
+    Reference,
+}
+
+/// A point in plot fractions to figure coordinates (not snapped).
+fn frac_f(g: &Geometry, (fx, fy): (f64, f64)) -> (f32, f32) {
+    ((g.x0 as f64 + fx * g.w as f64) as f32, (g.y0 as f64 + g.h as f64 - fy * g.h as f64) as f32)
 }

@@ -39,13 +39,14 @@ pub struct PanelGeometry {
 
 pub fn render(p: &LinePlot) -> (Canvas, Vec<PanelGeometry>) {
     let n = p.panels.len().max(1) as i32;
-    let top = 56;
+    let top = 64;
+    let th = text_height(1);
     let gap = 22;
     let h_total = top + n * PANEL_H + (n - 1) * gap + 70;
     let mut cv = Canvas::new(W as u32, h_total as u32);
     cv.title(90, 10, &p.title, W - 98);
-    for (k, line) in wrap(&p.subtitle, ((W - 100) / 8) as usize).iter().take(2).enumerate() {
-        cv.text(90, 32 + 11 * k as i32, line, 1, GREY);
+    for (k, line) in wrap_px(&p.subtitle, W - 100, 1).iter().take(2).enumerate() {
+        cv.text(90, 34 + (th + 1) * k as i32, line, 1, GREY);
     }
     let xs: Vec<f64> =
         p.panels.iter().flat_map(|q| q.series.iter().flat_map(|s| s.points.iter().map(|pt| pt.0))).collect();
@@ -69,14 +70,14 @@ pub fn render(p: &LinePlot) -> (Canvas, Vec<PanelGeometry>) {
             cv.line(g.x0, py, g.x0 + g.w - 1, py, LIGHT, 1);
             cv.line(g.x0 - 5, py, g.x0 - 1, py, BLACK, 1);
             let s = fmt_tick(v);
-            cv.text(g.x0 - 8 - text_width(&s, 1), py - 4, &s, 1, BLACK);
+            cv.text(g.x0 - 8 - text_width(&s, 1), py - th / 2, &s, 1, BLACK);
         }
         for v in ticks(xlo, xhi, 8) {
             let px = mx(v);
             cv.line(px, g.y0, px, g.y0 + g.h - 1, LIGHT, 1);
             cv.line(px, g.y0 + g.h, px, g.y0 + g.h + 4, BLACK, 1);
             let s = fmt_tick(v);
-            cv.text(px - text_width(&s, 1) / 2, g.y0 + g.h + 7, &s, 1, BLACK);
+            cv.text(px - text_width(&s, 1) / 2, g.y0 + g.h + 6, &s, 1, BLACK);
         }
         // Where the first series is not reached: shaded and labelled, instead of the line
         // simply stopping.
@@ -106,7 +107,7 @@ pub fn render(p: &LinePlot) -> (Canvas, Vec<PanelGeometry>) {
             }
         }
         cv.frame(g.x0 - 1, g.y0 - 1, g.x0 + g.w, g.y0 + g.h, BLACK);
-        cv.text_vertical(12, g.y0 + g.h / 2 + text_width(&panel.y_label, 1) / 2, &panel.y_label, 1, BLACK);
+        cv.text_vertical(8, g.y0 + g.h / 2 + text_width(&panel.y_label, 1) / 2, &panel.y_label, 1, BLACK);
         for s in &panel.series {
             let mut run: Vec<(i32, i32)> = Vec::new();
             for pt in &s.points {
@@ -129,20 +130,23 @@ pub fn render(p: &LinePlot) -> (Canvas, Vec<PanelGeometry>) {
             let px = mx(*x);
             if px >= g.x0 && px < g.x0 + g.w {
                 cv.line(px, g.y0, px, g.y0 + g.h - 1, *c, 1);
-                let ly = g.y0 + g.h - 16 - 13 * k as i32;
+                let ly = g.y0 + g.h - th - 6 - (th + 4) * k as i32;
                 cv.label((px + 4).min(g.x0 + g.w - text_width(label, 1) - 2), ly, label, 1, *c, WHITE);
             }
         }
-        for (x, y, label) in &panel.markers {
+        for (x, y, _) in &panel.markers {
             let (px, py) = (mx(*x), my(*y));
             cv.diamond(px, py, 6, MAGENTA, BLACK);
+            cv.place(BoxKind::Marker, "marker", (px - 7, py - 7, px + 7, py + 7));
+        }
+        for (x, y, label) in &panel.markers {
             if !label.is_empty() {
-                cv.label(px + 9, py - 12, label, 1, BLACK, WHITE);
+                cv.label_near((mx(*x), my(*y)), 7, label, (g.x0, g.y0, g.x0 + g.w - 1, g.y0 + g.h - 1));
             }
         }
         geos.push(g);
     }
     let last = geos.last().copied().unwrap_or(PanelGeometry { x0: 90, y0: top, w: W - 130, h: PANEL_H });
-    cv.text(last.x0 + last.w / 2 - text_width(&p.x_label, 2) / 2, last.y0 + last.h + 24, &p.x_label, 2, BLACK);
+    cv.text(last.x0 + last.w / 2 - text_width(&p.x_label, 2) / 2, last.y0 + last.h + 26, &p.x_label, 2, BLACK);
     (cv, geos)
 }

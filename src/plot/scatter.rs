@@ -16,7 +16,8 @@ pub struct Scatter {
 pub fn render(s: &Scatter) -> Canvas {
     let (w, h) = (800, 620);
     let mut cv = Canvas::new(w, h);
-    let (x0, y0, pw, ph) = (96, 64, 660, 470);
+    let (x0, y0, pw, ph) = (104, 64, 660, 470);
+    let th = text_height(1);
     cv.title(x0, 10, &s.title, w as i32 - x0 - 8);
     cv.text(x0, 34, &s.subtitle, 1, GREY);
     let all = s
@@ -45,18 +46,18 @@ pub fn render(s: &Scatter) -> Canvas {
         let px = mx(v);
         cv.line(px, y0, px, y0 + ph - 1, LIGHT, 1);
         let t = fmt_tick(v);
-        cv.text(px - text_width(&t, 1) / 2, y0 + ph + 7, &t, 1, BLACK);
+        cv.text(px - text_width(&t, 1) / 2, y0 + ph + 6, &t, 1, BLACK);
     }
     for v in ticks(ylo, yhi, 6) {
         let py = my(v);
         cv.line(x0, py, x0 + pw - 1, py, LIGHT, 1);
         let t = fmt_tick(v);
-        cv.text(x0 - 8 - text_width(&t, 1), py - 4, &t, 1, BLACK);
+        cv.text(x0 - 8 - text_width(&t, 1), py - th / 2, &t, 1, BLACK);
     }
     cv.frame(x0 - 1, y0 - 1, x0 + pw, y0 + ph, BLACK);
     for p in &s.cloud {
         if p.0.is_finite() && p.1.is_finite() {
-            cv.px(mx(p.0), my(p.1), [150, 150, 150]);
+            cv.circle(mx(p.0), my(p.1), 1, [150, 150, 150], true);
         }
     }
     let pts: Vec<(i32, i32)> = s.front.iter().map(|p| (mx(p.0), my(p.1))).collect();
@@ -64,18 +65,25 @@ pub fn render(s: &Scatter) -> Canvas {
     for p in &pts {
         cv.circle(p.0, p.1, 2, RED, true);
     }
-    for (x, y, l) in &s.markers {
+    for (x, y, _) in &s.markers {
         cv.diamond(mx(*x), my(*y), 6, MAGENTA, BLACK);
-        cv.label(mx(*x) + 9, my(*y) - 12, l, 1, BLACK, WHITE);
+        cv.place(BoxKind::Marker, "optimum", (mx(*x) - 7, my(*y) - 7, mx(*x) + 7, my(*y) + 7));
     }
-    cv.text(x0 + pw / 2 - text_width(&s.x_label, 2) / 2, y0 + ph + 24, &s.x_label, 2, BLACK);
-    cv.text_vertical(14, y0 + ph / 2 + text_width(&s.y_label, 2) / 2, &s.y_label, 2, BLACK);
+    // Labels beside their markers, at the first spot free of the others.
+    for (x, y, l) in &s.markers {
+        cv.label_near((mx(*x), my(*y)), 7, l, (x0, y0, x0 + pw - 1, y0 + ph - 1));
+    }
+    cv.text(x0 + pw / 2 - text_width(&s.x_label, 2) / 2, y0 + ph + 26, &s.x_label, 2, BLACK);
+    cv.text_vertical(12, y0 + ph / 2 + text_width(&s.y_label, 2) / 2, &s.y_label, 2, BLACK);
     let ly = y0 + ph + 50;
-    cv.rect(x0, ly + 4, x0 + 3, ly + 7, [150, 150, 150]);
-    let mut lx = x0 + 10 + cv.text(x0 + 10, ly + 1, "grid cells", 1, BLACK) + 16;
-    cv.line(lx, ly + 5, lx + 14, ly + 5, RED, 2);
-    lx += 20 + cv.text(lx + 20, ly + 1, "non-dominated (Pareto front)", 1, BLACK) + 16;
-    cv.diamond(lx + 7, ly + 5, 6, MAGENTA, BLACK);
-    cv.text(lx + 20, ly + 1, "refined optima", 1, BLACK);
+    let cy = ly + th / 2;
+    cv.circle(x0 + 2, cy, 2, [150, 150, 150], true);
+    let mut lx = x0 + 10 + cv.text(x0 + 10, ly, "grid cells", 1, BLACK) + 16;
+    cv.line(lx, cy, lx + 14, cy, RED, 2);
+    lx += 20 + cv.text(lx + 20, ly, "non-dominated (Pareto front)", 1, BLACK) + 16;
+    if !s.markers.is_empty() {
+        cv.diamond(lx + 7, cy, 6, MAGENTA, BLACK);
+        cv.text(lx + 20, ly, "refined optima", 1, BLACK);
+    }
     cv
 }

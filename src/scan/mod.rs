@@ -128,6 +128,8 @@ pub struct Scan {
     pub optimizer: NelderMead,
     pub grid: Option<GridSpec>,
     pub raw: ScanFile,
+    /// Scale of the PNG figures against their base width of 800 px (`--image-width`).
+    pub image_scale: f32,
 }
 
 impl Scan {

@@ -11,13 +11,19 @@ use super::files::ParetoFront;
 use crate::error::Result;
 use crate::metrics::MetricId;
 use crate::model::params::ParamPath;
-use crate::plot::canvas::{CYAN, Color, MAGENTA, ORANGE, RED, WHITE};
+use crate::plot::canvas::{CYAN, Canvas, Color, MAGENTA, ORANGE, RED, WHITE};
 use crate::plot::heatmap::{self, AxisMap, ContourOverlay, HeatmapSpec, SearchPath, contour_segments};
 use crate::plot::lines::{self, LinePlot, Panel, Series};
 use crate::plot::scatter::{self, Scatter};
 use crate::scan::evaluate::Grid;
 use crate::scan::refine::Refinement;
 use crate::scan::{Scan, Spacing};
+
+/// Write a figure as `file` (PNG at `scale`) and beside it as SVG.
+fn save(cv: &Canvas, out: &Path, file: &str, scale: f32) -> Result<()> {
+    cv.save_png_scaled(&out.join(file), scale)?;
+    cv.save_svg(&out.join(Path::new(file).with_extension("svg")), scale)
+}
 
 fn axis_map(grid: &Grid, j: usize) -> AxisMap {
     let a = &grid.axes[j];
@@ -72,13 +78,17 @@ fn contours(scan: &Scan, grid: &Grid) -> Vec<ContourOverlay> {
     let mut out = Vec::new();
     for (k, c) in g.contours.iter().enumerate() {
         let values: Vec<Option<f64>> = (0..grid.metrics.len()).map(|i| grid.metric(i, c.metric)).collect();
+        let shown = |level: f64| {
+            let v = level * c.label_scale;
+            if v.fract() == 0.0 { format!("{v:.0}") } else { format!("{v:.1}") }
+        };
+        let family = c.label.replace("{}", &c.values.iter().map(|v| shown(*v)).collect::<Vec<_>>().join(", "));
         for &level in &c.values {
-            let shown = level * c.label_scale;
-            let s = if shown.fract() == 0.0 { format!("{shown:.0}") } else { format!("{shown:.1}") };
             out.push(ContourOverlay {
                 segments: contour_segments(&values, nx, ny, level),
-                label: c.label.replace("{}", &s),
+                label: c.label.replace("{}", &shown(level)),
                 color: colors[k % colors.len()],
+                family: family.clone(),
             });
         }
     }
@@ -91,13 +101,15 @@ fn contours(scan: &Scan, grid: &Grid) -> Vec<ContourOverlay> {
             }
             seen.push((metric, value.to_bits()));
             let values: Vec<Option<f64>> = (0..grid.cells()).map(|i| grid.metric(i, metric)).collect();
+            let label = format!(
+                "{} {} {value} (constraint)",
+                scan.metric_names.name_of(metric),
+                if lower { ">=" } else { "<=" }
+            );
             out.push(ContourOverlay {
                 segments: contour_segments(&values, nx, ny, value),
-                label: format!(
-                    "{} {} {value} (constraint)",
-                    scan.metric_names.name_of(metric),
-                    if lower { ">=" } else { "<=" }
-                ),
+                family: label.clone(),
+                label,
                 color: RED,
             });
         }
@@ -107,6 +119,7 @@ fn contours(scan: &Scan, grid: &Grid) -> Vec<ContourOverlay> {
         out.push(ContourOverlay {
             segments: contour_segments(&values, nx, ny, 1.0),
             label: "traction limit at launch".into(),
+            family: "traction limit at launch".into(),
             color: RED,
         });
     }
@@ -196,7 +209,7 @@ pub fn draw_2d(scan: &Scan, grid: &Grid, refs: &[Refinement], out: &Path, images
         ));
     }
     let done: Vec<Result<()>> =
-        specs.par_iter().map(|(file, spec, _)| heatmap::render(spec).0.save_png(&out.join(file))).collect();
+        specs.par_iter().map(|(file, spec, _)| save(&heatmap::render(spec).0, out, file, scan.image_scale)).collect();
     for r in done {
         r?;
     }
@@ -275,7 +288,7 @@ pub fn draw_1d(scan: &Scan, grid: &Grid, refs: &[Refinement], out: &Path, images
         ));
     }
     for (f, p, _) in &plots {
-        lines::render(p).0.save_png(&out.join(f))?;
+        save(&lines::render(p).0, out, f, scan.image_scale)?;
     }
     images.extend(plots.into_iter().map(|(file, _, caption)| Image { file, caption }));
     Ok(())
@@ -323,7 +336,7 @@ pub fn draw_pareto(
                 .collect(),
             markers,
         });
-        cv.save_png(&out.join(format!("{base}.png")))?;
+        save(&cv, out, &format!("{base}.png"), scan.image_scale)?;
         images.push(Image {
             file: format!("{base}.png"),
             caption: format!("Pareto front of {na} vs {nb} ({} cells, data in {base}.csv)", front.len()),

@@ -86,6 +86,7 @@ pub fn scan(path: &Path, mut raw: ScanFile, text: &str, sets: &[String]) -> Resu
         optimizer,
         grid,
         raw,
+        image_scale: 1.0,
     })
 }
 
