@@ -12,6 +12,7 @@ use crate::io::write_atomic_with;
 use crate::metrics::{MetricId, Metrics};
 use crate::model::params::ParamPath;
 use crate::scan::Scan;
+use crate::scan::inputs::{fmt_si, resolved};
 use crate::scan::summary::{MetricsRecord, OptimumRecord, ScanSummary};
 use crate::sim::select::{Backend, BackendChoice, Purpose, select, select_for};
 use crate::sim::{StopRule, simulate, simulate_trace};
@@ -548,115 +549,6 @@ fn cmd_optimize(f: &FileArgs, objective: &str, start: Option<Vec<f64>>, json_out
     Ok(())
 }
 
-/// What `validate` prints: the resolved vehicle, every input and derived quantity.
-#[derive(Serialize)]
-struct Resolved {
-    file: String,
-    scan: String,
-    /// `(quantity, SI value, SI unit, datasheet form)`.
-    vehicle: Vec<(String, f64, &'static str, String)>,
-    motor: Vec<(String, f64, &'static str, String)>,
-    battery: Vec<(String, f64, &'static str, String)>,
-    speed_cap_m_s: f64,
-    speed_cap_set_by: &'static str,
-    cycles: Vec<String>,
-    defaults_applied: Vec<(String, String)>,
-}
-
-fn resolved(scan: &Scan, cfg: &crate::model::Config) -> Resolved {
-    let c = cfg.coeffs();
-    let rpm = 30.0 / std::f64::consts::PI;
-    let v = &scan.raw.vehicle;
-    let q = |name: &str, x: f64, unit: &'static str, alt: String| (name.to_string(), x, unit, alt);
-    let corner = crate::model::energy::CycleCoeffs::new(cfg);
-    let w_n = cfg.energy.corner_speed_rad_s;
-    let mut vehicle = vec![
-        q("gear ratio i", cfg.gear_ratio, "-", String::new()),
-        q(
-            "wheel diameter d_w",
-            cfg.wheel_diameter_m,
-            "m",
-            v.tyre.as_ref().map_or(String::new(), |t| format!("from tyre {t}")),
-        ),
-        q("body mass m2 (after couplings)", cfg.m2_kg, "kg", format!("base {} kg", v.body_mass_kg)),
-        q("rotating mass m3", cfg.m3_kg, "kg", String::new()),
-        q("rotor inertia J1", cfg.rotor_inertia_kg_m2, "kg m^2", String::new()),
-        q("rotor as mass m1 = J1 k^2", cfg.m1_kg, "kg", String::new()),
-        q("total mass m", cfg.m_total_kg, "kg", String::new()),
-        q("road load A (flat)", cfg.road_a_n, "N", format!("{:.2} lbf", cfg.road_a_n / crate::model::params::LBF_N)),
-        q(
-            "road load B",
-            cfg.road_b_n_s_m,
-            "N s/m",
-            format!("{:.4} lbf/mph", cfg.road_b_n_s_m * crate::model::MPH_M_S / crate::model::params::LBF_N),
-        ),
-        q(
-            "road load C",
-            cfg.road_c_kg_m,
-            "N s^2/m^2",
-            format!("{:.6} lbf/mph^2", cfg.road_c_kg_m * crate::model::MPH_M_S.powi(2) / crate::model::params::LBF_N),
-        ),
-        q("drive friction M_mu", cfg.friction_torque_nm, "Nm", String::new()),
-        q("drive efficiency on cycles eta_d", corner.drive_eff, "-", String::new()),
-        q("grade", cfg.grade_rad.tan() * 100.0, "%", String::new()),
-        q("wind (tailwind > 0)", cfg.wind_speed_m_s, "m/s", String::new()),
-    ];
-    if let Some(l) = cfg.speed_limit_m_s {
-        vehicle.push(q("top-speed limiter", l, "m/s", format!("{:.1} km/h", l * 3.6)));
-    }
-    if let Some(t) = cfg.traction {
-        let (a, b) = (c.traction_a_n, c.traction_b);
-        vehicle.push(q(
-            "tyre limit at standstill F <= A - B R",
-            a - b * c.resist0_n,
-            "N",
-            format!("mu {}", t.friction_coefficient),
-        ));
-    }
-    let motor = vec![
-        q("peak torque M_max", cfg.curve.peak_torque_nm(), "Nm", String::new()),
-        q("corner speed w_N", w_n, "rad/s", format!("{:.0} rpm", w_n * rpm)),
-        q(
-            "max speed w_max",
-            cfg.curve.max_speed_rad_s(),
-            "rad/s",
-            format!("{:.0} rpm", cfg.curve.max_speed_rad_s() * rpm),
-        ),
-        q("rated power P_N", cfg.p_n_w, "W", format!("{:.1} kW", cfg.p_n_w / 1000.0)),
-    ];
-    let e = &cfg.energy;
-    let mut battery = vec![
-        q("round-trip efficiency eta_b", e.round_trip_efficiency, "-", String::new()),
-        q("auxiliary power", e.aux_power_w, "W", String::new()),
-    ];
-    if let Some(u) = e.usable_j {
-        battery.insert(0, q("usable energy", u, "J", format!("{:.1} kWh", u / 3.6e6)));
-    }
-    if e.regen_max_power_w < crate::model::energy::NO_REGEN_LIMIT_W {
-        battery.push(q(
-            "regeneration limit",
-            e.regen_max_power_w,
-            "W",
-            format!("{:.0} kW", e.regen_max_power_w / 1000.0),
-        ));
-    }
-    Resolved {
-        file: scan.path.display().to_string(),
-        scan: scan.name.clone(),
-        vehicle,
-        motor,
-        battery,
-        speed_cap_m_s: cfg.speed_cap_m_s(),
-        speed_cap_set_by: if cfg.limiter_binds() { "limiter" } else { "motor speed" },
-        cycles: scan
-            .cycles
-            .iter()
-            .map(|c| format!("{} ({:.0} s, {:.3} km)", c.name, c.trace.duration_s(), c.distance_m / 1000.0))
-            .collect(),
-        defaults_applied: scan.raw.defaults_applied.clone(),
-    }
-}
-
 fn cmd_validate(f: &FileArgs, json_out: bool) -> Result<()> {
     let scan = load(f)?;
     let cfg = scan.nominal.resolve().map_err(|e| Error::Invalid { path: f.file.clone(), message: e.to_string() })?;
@@ -711,22 +603,6 @@ fn cmd_validate(f: &FileArgs, json_out: bool) -> Result<()> {
         println!("  defaults applied: {}", d.join(", "));
     }
     Ok(())
-}
-
-/// A number for a table: plain decimals, 4 significant digits past the point where useful.
-fn fmt_si(x: f64) -> String {
-    let a = x.abs();
-    if a == 0.0 {
-        "0".into()
-    } else if a >= 1e6 {
-        format!("{x:.0}")
-    } else if a >= 100.0 {
-        format!("{x:.1}")
-    } else if a >= 1.0 {
-        format!("{x:.3}")
-    } else {
-        format!("{x:.5}")
-    }
 }
 
 fn cmd_scan(

@@ -13,6 +13,7 @@
 
 pub mod evaluate;
 pub mod file;
+pub mod inputs;
 pub mod outputs;
 pub mod pareto;
 pub mod pipeline;

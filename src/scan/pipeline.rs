@@ -5,7 +5,7 @@ use std::time::Instant;
 
 use super::Scan;
 use super::evaluate::evaluate;
-use super::outputs::{Image, figures, files, report};
+use super::outputs::{Image, figures, files, html, report};
 use super::refine::refine;
 use super::summary::ScanSummary;
 use crate::error::Result;
@@ -40,18 +40,13 @@ pub fn run_scan(
     let t_refine = t.elapsed().as_secs_f64();
 
     let t = Instant::now();
-    let mut images: Vec<Image> = Vec::new();
-    if grid.axes.len() == 2 {
-        figures::draw_2d(scan, &grid, &refs, out, &mut images)?;
-    } else {
-        figures::draw_1d(scan, &grid, &refs, out, &mut images)?;
-    }
     let fronts = files::pareto_fronts(scan, &grid);
     let mut pareto = Vec::new();
     for f in &fronts {
         pareto.push(files::write_pareto_csv(&grid, f, out)?);
     }
-    figures::draw_pareto(scan, &grid, &fronts, &refs, out, &mut images)?;
+    let pngs = figures::write_figures(scan, figures::figures(scan, &grid, &refs, &fronts), out)?;
+    let images: Vec<Image> = pngs.iter().map(|(i, _)| i.clone()).collect();
     let t_images = t.elapsed().as_secs_f64();
 
     let mut s = ScanSummary::new(scan, &grid, &refs, backend, notice);
@@ -63,6 +58,8 @@ pub fn run_scan(
     s.timings_s.images = t_images;
     s.timings_s.total = t0.elapsed().as_secs_f64();
     report::write_report(scan, &s, &refs, &images, out)?;
+    let inputs = report::Inputs::of(scan);
+    html::write_report_html(scan, &s, &grid, &refs, &inputs, &pngs, out)?;
     files::write_summary(&s, out)?;
     set.commit()?;
     Ok(s)

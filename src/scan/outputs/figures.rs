@@ -19,10 +19,27 @@ use crate::scan::evaluate::Grid;
 use crate::scan::refine::Refinement;
 use crate::scan::{Scan, Spacing};
 
-/// Write a figure as `file` (PNG at `scale`) and beside it as SVG.
-fn save(cv: &Canvas, out: &Path, file: &str, scale: f32) -> Result<()> {
-    cv.save_png_scaled(&out.join(file), scale)?;
-    cv.save_svg(&out.join(Path::new(file).with_extension("svg")), scale)
+/// Write a figure as `file` (PNG at `scale`) and beside it as SVG; returns the PNG.
+fn save(cv: &Canvas, out: &Path, file: &str, scale: f32) -> Result<Vec<u8>> {
+    let path = out.join(file);
+    let png = cv.png_bytes(scale).map_err(|e| match e {
+        crate::error::Error::Write { source, .. } => crate::error::Error::Write { path: path.clone(), source },
+        e => e,
+    })?;
+    crate::io::write_atomic(&path, &png)?;
+    cv.save_svg(&path.with_extension("svg"), scale)?;
+    Ok(png)
+}
+
+/// An objective's colour scale in colour units (log10 where the scale is log): the file's
+/// `color_range`, else the robust default, else the whole range of its values.
+pub fn objective_color_range(spec: &crate::scan::ObjectiveSpec, values: &[Option<f64>]) -> (f64, f64) {
+    let full = heatmap::color_range(values, spec.log_color);
+    match spec.color_range.or_else(|| robust_range(values, spec.log_color)) {
+        Some((a, b)) if spec.log_color && a > 0.0 && b > a => (a.log10(), b.log10()),
+        Some((a, b)) if !spec.log_color && b > a => (a, b),
+        _ => full,
+    }
 }
 
 fn axis_map(grid: &Grid, j: usize) -> AxisMap {
@@ -126,7 +143,46 @@ fn contours(scan: &Scan, grid: &Grid) -> Vec<ContourOverlay> {
     out
 }
 
-pub fn draw_2d(scan: &Scan, grid: &Grid, refs: &[Refinement], out: &Path, images: &mut Vec<Image>) -> Result<()> {
+/// A figure of the scan: its file name and caption, and its drawing.
+pub struct Figure {
+    pub image: Image,
+    pub canvas: Canvas,
+}
+
+/// Every figure of a scan (heatmaps or line plots, and the Pareto plots), drawn in parallel
+/// (recording only: rasterising happens in [`write_figures`]).
+pub fn figures(scan: &Scan, grid: &Grid, refs: &[Refinement], fronts: &[ParetoFront]) -> Vec<Figure> {
+    let mut out: Vec<Figure> = if grid.axes.len() == 2 {
+        heatmap_specs(scan, grid, refs)
+            .into_par_iter()
+            .map(|(image, spec)| Figure { image, canvas: heatmap::render(&spec).0 })
+            .collect()
+    } else {
+        line_plots(scan, grid, refs)
+            .into_par_iter()
+            .map(|(image, p)| Figure { image, canvas: lines::render(&p).0 })
+            .collect()
+    };
+    out.extend(
+        pareto_plots(scan, grid, fronts, refs)
+            .into_iter()
+            .map(|(image, s)| Figure { image, canvas: scatter::render(&s) }),
+    );
+    out
+}
+
+/// Write every figure as PNG (at the scan's image scale) and SVG, in parallel; returns
+/// each image with its PNG bytes.
+pub fn write_figures(scan: &Scan, figs: Vec<Figure>, out: &Path) -> Result<Vec<(Image, Vec<u8>)>> {
+    let done: Vec<Result<(Image, Vec<u8>)>> = figs
+        .into_par_iter()
+        .map(|f| save(&f.canvas, out, &f.image.file, scan.image_scale).map(|png| (f.image, png)))
+        .collect();
+    done.into_iter().collect()
+}
+
+/// The heatmaps of a 2-D scan: every objective, then every metric that varies.
+pub fn heatmap_specs(scan: &Scan, grid: &Grid, refs: &[Refinement]) -> Vec<(Image, HeatmapSpec)> {
     let g = scan.grid.as_ref().expect("grid");
     let (xm, ym) = (axis_map(grid, 0), axis_map(grid, 1));
     let (xl, yl) = (grid.axes[0].path.label().to_string(), grid.axes[1].path.label().to_string());
@@ -208,16 +264,11 @@ pub fn draw_2d(scan: &Scan, grid: &Grid, refs: &[Refinement], out: &Path, images
             format!("Metric {name}: {label}"),
         ));
     }
-    let done: Vec<Result<()>> =
-        specs.par_iter().map(|(file, spec, _)| save(&heatmap::render(spec).0, out, file, scan.image_scale)).collect();
-    for r in done {
-        r?;
-    }
-    images.extend(specs.into_iter().map(|(file, _, caption)| Image { file, caption }));
-    Ok(())
+    specs.into_iter().map(|(file, spec, caption)| (Image { file, caption }, spec)).collect()
 }
 
-pub fn draw_1d(scan: &Scan, grid: &Grid, refs: &[Refinement], out: &Path, images: &mut Vec<Image>) -> Result<()> {
+/// The line plots of a 1-D scan: every objective, then every metric that varies.
+pub fn line_plots(scan: &Scan, grid: &Grid, refs: &[Refinement]) -> Vec<(Image, LinePlot)> {
     let g = scan.grid.as_ref().expect("grid");
     let x = &grid.values[0];
     let xl = grid.axes[0].path.label().to_string();
@@ -287,22 +338,12 @@ pub fn draw_1d(scan: &Scan, grid: &Grid, refs: &[Refinement], out: &Path, images
             format!("Metric {name}: {label}"),
         ));
     }
-    for (f, p, _) in &plots {
-        save(&lines::render(p).0, out, f, scan.image_scale)?;
-    }
-    images.extend(plots.into_iter().map(|(file, _, caption)| Image { file, caption }));
-    Ok(())
+    plots.into_iter().map(|(file, p, caption)| (Image { file, caption }, p)).collect()
 }
 
 /// A plot of each Pareto front: every cell, the front, and the refined optima.
-pub fn draw_pareto(
-    scan: &Scan,
-    grid: &Grid,
-    fronts: &[ParetoFront],
-    refs: &[Refinement],
-    out: &Path,
-    images: &mut Vec<Image>,
-) -> Result<()> {
+pub fn pareto_plots(scan: &Scan, grid: &Grid, fronts: &[ParetoFront], refs: &[Refinement]) -> Vec<(Image, Scatter)> {
+    let mut out = Vec::new();
     for f in fronts {
         let (pair, na, nb, raw, front) = (&f.pair, &f.name_a, &f.name_b, &f.raw, &f.front);
         let base = f.base();
@@ -318,7 +359,7 @@ pub fn draw_pareto(
                 )
             })
             .collect();
-        let cv = scatter::render(&Scatter {
+        let sc = Scatter {
             title: format!("Pareto front {na} vs {nb} - {}", scan.name),
             subtitle: format!(
                 "{} {na}, {} {nb}; {} non-dominated of {} cells",
@@ -335,12 +376,12 @@ pub fn draw_pareto(
                 .map(|&c| (raw[c].0.unwrap_or(f64::NAN) * sa, raw[c].1.unwrap_or(f64::NAN) * sb))
                 .collect(),
             markers,
-        });
-        save(&cv, out, &format!("{base}.png"), scan.image_scale)?;
-        images.push(Image {
+        };
+        let image = Image {
             file: format!("{base}.png"),
             caption: format!("Pareto front of {na} vs {nb} ({} cells, data in {base}.csv)", front.len()),
-        });
+        };
+        out.push((image, sc));
     }
-    Ok(())
+    out
 }

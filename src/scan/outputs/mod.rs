@@ -5,6 +5,7 @@
 
 pub mod figures;
 pub mod files;
+pub mod html;
 pub mod report;
 
 use std::path::PathBuf;

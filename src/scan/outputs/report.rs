@@ -8,8 +8,43 @@ use super::Image;
 use crate::error::Result;
 use crate::io::write_atomic;
 use crate::scan::Scan;
+use crate::scan::inputs::{Resolved, fmt_clean, fmt_sig, resolved};
 use crate::scan::refine::Refinement;
 use crate::scan::summary::ScanSummary;
+
+/// The nominal design's inputs as the reports tabulate them: titled sections of
+/// `[quantity, value, unit, datasheet form]`, and the defaults the file relied on.
+pub struct Inputs {
+    pub sections: Vec<(String, Vec<[String; 4]>)>,
+    pub defaults_applied: Vec<String>,
+}
+
+impl Inputs {
+    pub fn of(scan: &Scan) -> Inputs {
+        let Ok(cfg) = scan.nominal.resolve() else {
+            return Inputs { sections: vec![], defaults_applied: vec![] };
+        };
+        let r: Resolved = resolved(scan, &cfg);
+        let rows = |v: &[(String, f64, &'static str, String)]| -> Vec<[String; 4]> {
+            v.iter().map(|(n, x, u, alt)| [n.clone(), fmt_sig(*x, 6), u.to_string(), alt.clone()]).collect()
+        };
+        let mut sections = vec![("vehicle".to_string(), rows(&r.vehicle)), ("motor".to_string(), rows(&r.motor))];
+        if !scan.cycles.is_empty() {
+            sections.push(("battery".to_string(), rows(&r.battery)));
+        }
+        let mut other = vec![[
+            "speed cap v_cap".to_string(),
+            fmt_sig(r.speed_cap_m_s, 6),
+            "m/s".to_string(),
+            format!("{} km/h, set by the {}", fmt_sig(r.speed_cap_m_s * 3.6, 4), r.speed_cap_set_by),
+        ]];
+        for c in &r.cycles {
+            other.push(["drive cycle".to_string(), c.clone(), String::new(), String::new()]);
+        }
+        sections.push(("other".to_string(), other));
+        Inputs { sections, defaults_applied: r.defaults_applied.iter().map(|(k, v)| format!("{k} = {v}")).collect() }
+    }
+}
 
 /// The report's Markdown text.
 pub fn report_md(scan: &Scan, s: &ScanSummary, refs: &[Refinement], images: &[Image]) -> String {
@@ -32,14 +67,33 @@ pub fn report_md(scan: &Scan, s: &ScanSummary, refs: &[Refinement], images: &[Im
     let _ = writeln!(
         m,
         "- simulation: {:?}, dt {} s, t_end {} s, events {:?}",
-        st.integrator, st.dt_s, st.t_end_s, st.events
+        st.integrator,
+        fmt_clean(st.dt_s),
+        fmt_clean(st.t_end_s),
+        st.events
     );
     let parts: Vec<String> = s.timings_s.entries().iter().map(|(k, v)| format!("{k} {v:.3} s")).collect();
     let _ = writeln!(m, "- timings: {}", parts.join(", "));
     if !s.constant_metrics.is_empty() {
         let _ = writeln!(m, "- constant over the grid (not drawn): {}", s.constant_metrics.join(", "));
     }
-    let _ = writeln!(m, "\n## Refined optima\n");
+    let inputs = Inputs::of(scan);
+    if !inputs.defaults_applied.is_empty() {
+        let _ = writeln!(m, "- defaults applied: {}", inputs.defaults_applied.join(", "));
+    }
+    let _ = writeln!(
+        m,
+        "\n## Inputs as resolved\n\nThe nominal design; scanned axes and design variables vary around it.\n"
+    );
+    for (title, rows) in &inputs.sections {
+        let _ = writeln!(m, "| {title} | value | unit | datasheet form |\n|---|---|---|---|");
+        for r in rows {
+            let cells: Vec<String> = r.iter().map(|c| c.replace('|', "\\|")).collect();
+            let _ = writeln!(m, "| {} |", cells.join(" | "));
+        }
+        m.push('\n');
+    }
+    let _ = writeln!(m, "## Refined optima\n");
     let names: Vec<&str> =
         scan.grid.as_ref().map(|g| g.axes.iter().map(|a| a.path.name()).collect()).unwrap_or_default();
     let _ = writeln!(
@@ -51,7 +105,7 @@ pub fn report_md(scan: &Scan, s: &ScanSummary, refs: &[Refinement], images: &[Im
     let f = |x: Option<f64>, d: usize| x.map_or("not reached".to_string(), |v| format!("{v:.d$}"));
     for r in refs {
         let o = r.best();
-        let xs: Vec<String> = o.x.iter().map(|v| format!("{v:.4}")).collect();
+        let xs: Vec<String> = o.x.iter().map(|v| fmt_sig(*v, 6)).collect();
         let _ = writeln!(
             m,
             "| {} | {} | {:.6} | {} | {} | {:.1} | {:.1} | {} | {} |",
@@ -72,14 +126,24 @@ pub fn report_md(scan: &Scan, s: &ScanSummary, refs: &[Refinement], images: &[Im
         let _ = writeln!(
             m,
             "\nReference points drawn: {}.",
-            g.reference_points.iter().map(|p| format!("{} at {:?}", p.label, p.x)).collect::<Vec<_>>().join("; ")
+            g.reference_points
+                .iter()
+                .map(|p| {
+                    let x: Vec<String> = p.x.iter().map(|v| fmt_clean(*v)).collect();
+                    format!("{} at ({})", p.label, x.join(", "))
+                })
+                .collect::<Vec<_>>()
+                .join("; ")
         );
     }
     let _ = writeln!(m, "\n## Images\n");
     for Image { file, caption } in images {
         let _ = writeln!(m, "### {file}\n\n{caption}\n\n![{file}]({file})\n");
     }
-    let _ = writeln!(m, "Data: `grid.csv` (one row per cell), `summary.json` (every start, optimum and timing).");
+    let _ = writeln!(
+        m,
+        "Data: `grid.csv` (one row per cell), `summary.json` (every start, optimum and timing). Every figure is also written as SVG beside its PNG; `report.html` is this report with interactive maps."
+    );
     m
 }
 
