@@ -1,0 +1,203 @@
+//! Figures of the shipped scans: no label collides with another label, a marker or the
+//! legend (from the boxes the canvas records as it places them), and golden images with a
+//! perceptual tolerance.
+//!
+//! Golden images live in tests/golden/. A missing one is written (and the test says so);
+//! `DRIVESPACE_UPDATE_GOLDEN=1` rewrites them all. A mismatch saves the actual image and a
+//! difference image under target/tmp/golden-failures/.
+
+mod common;
+
+use std::path::{Path, PathBuf};
+
+use drivespace::plot::canvas::{BoxKind, Placed, rects_overlap};
+use drivespace::scan::evaluate::evaluate;
+use drivespace::scan::outputs::figures::{Figure, figures};
+use drivespace::scan::outputs::files::pareto_fronts;
+use drivespace::scan::refine::refine;
+use drivespace::sim::select::Backend;
+use image::{Rgb, RgbImage};
+
+const SHIPPED: [&str; 4] = [
+    "scans/mini-cooper-se.toml",
+    "scans/mini-cooper-se-paper.toml",
+    "scans/mini-cooper-se-range.toml",
+    "scans/tesla-s-p85.toml",
+];
+
+fn shipped_figures(file: &str) -> Vec<Figure> {
+    let scan = common::load(file, &[]);
+    let grid = evaluate(&scan, &Backend::Cpu, false, false).unwrap();
+    let refs = refine(&scan, &grid, scan.grid.as_ref().unwrap().starts);
+    let fronts = pareto_fronts(&scan, &grid);
+    figures(&scan, &grid, &refs, &fronts)
+}
+
+/// Pairs of recorded boxes that collide: a label with any other box, or two legend entries.
+fn collisions(placed: &[Placed]) -> Vec<String> {
+    let mut out = Vec::new();
+    for (i, a) in placed.iter().enumerate() {
+        for b in &placed[i + 1..] {
+            let relevant = a.kind == BoxKind::Label
+                || b.kind == BoxKind::Label
+                || (a.kind == BoxKind::Legend && b.kind == BoxKind::Legend);
+            if relevant && rects_overlap(a.rect, b.rect) {
+                out.push(format!(
+                    "{:?} {:?} {:?} overlaps {:?} {:?} {:?}",
+                    a.kind, a.what, a.rect, b.kind, b.what, b.rect
+                ));
+            }
+        }
+    }
+    out
+}
+
+#[test]
+fn labels_of_the_shipped_scans_do_not_collide() {
+    let mut labels = 0;
+    for file in SHIPPED {
+        for f in shipped_figures(file) {
+            let placed = f.canvas.placed();
+            let c = collisions(placed);
+            assert!(c.is_empty(), "{file} {}: {c:#?}", f.image.file);
+            for p in placed {
+                let r = p.rect;
+                assert!(
+                    r.0 >= 0 && r.1 >= 0 && r.2 < f.canvas.width() && r.3 < f.canvas.height(),
+                    "{file} {}: {:?} {:?} outside the image",
+                    f.image.file,
+                    p.what,
+                    p.rect
+                );
+            }
+            labels += placed.iter().filter(|p| p.kind == BoxKind::Label).count();
+        }
+    }
+    // The check has something to check: iso-line and reference labels are placed.
+    assert!(labels > 50, "only {labels} labels placed");
+}
+
+#[test]
+fn collision_check_sees_an_overlap() {
+    let a = Placed { kind: BoxKind::Label, what: "a".into(), rect: (0, 0, 10, 10) };
+    let b = Placed { kind: BoxKind::Marker, what: "b".into(), rect: (10, 10, 20, 20) };
+    let c = Placed { kind: BoxKind::Marker, what: "c".into(), rect: (11, 0, 20, 9) };
+    assert_eq!(collisions(&[a.clone(), b.clone()]).len(), 1, "touching boxes overlap");
+    assert!(collisions(&[a, c]).is_empty());
+    // Markers may overlap markers (several searches end at one optimum).
+    let d = Placed { kind: BoxKind::Marker, what: "d".into(), rect: (12, 12, 30, 30) };
+    assert!(collisions(&[b, d]).is_empty());
+}
+
+/// CIELAB of an sRGB colour (D65).
+fn lab(c: [u8; 3]) -> [f64; 3] {
+    let lin = |u: u8| {
+        let v = u as f64 / 255.0;
+        if v <= 0.04045 { v / 12.92 } else { ((v + 0.055) / 1.055).powf(2.4) }
+    };
+    let (r, g, b) = (lin(c[0]), lin(c[1]), lin(c[2]));
+    let x = (0.4124 * r + 0.3576 * g + 0.1805 * b) / 0.95047;
+    let y = 0.2126 * r + 0.7152 * g + 0.0722 * b;
+    let z = (0.0193 * r + 0.1192 * g + 0.9505 * b) / 1.08883;
+    let f = |t: f64| if t > 0.008856 { t.cbrt() } else { 7.787 * t + 16.0 / 116.0 };
+    let (fx, fy, fz) = (f(x), f(y), f(z));
+    [116.0 * fy - 16.0, 500.0 * (fx - fy), 200.0 * (fy - fz)]
+}
+
+/// Perceptual comparison: the share of pixels whose colour differs visibly (ΔE*76 > 10)
+/// and the mean ΔE, with a difference image (red where visibly different).
+fn compare(want: &RgbImage, got: &RgbImage) -> Result<(), (String, RgbImage)> {
+    if want.dimensions() != got.dimensions() {
+        return Err((format!("size {:?} instead of {:?}", got.dimensions(), want.dimensions()), got.clone()));
+    }
+    let mut diff = RgbImage::new(want.width(), want.height());
+    let (mut visible, mut total) = (0usize, 0.0f64);
+    for ((w, g), d) in want.pixels().zip(got.pixels()).zip(diff.pixels_mut()) {
+        let (a, b) = (lab(w.0), lab(g.0));
+        let de = ((a[0] - b[0]).powi(2) + (a[1] - b[1]).powi(2) + (a[2] - b[2]).powi(2)).sqrt();
+        total += de;
+        if de > 10.0 {
+            visible += 1;
+            *d = Rgb([255, 0, 0]);
+        } else {
+            let v = 255 - ((255 - w.0.iter().map(|&u| u as u32).sum::<u32>() / 3) / 4) as u8;
+            *d = Rgb([v, v, v]);
+        }
+    }
+    let n = (want.width() * want.height()) as f64;
+    let (share, mean) = (visible as f64 / n, total / n);
+    // Tolerance: 0.2 % of the pixels visibly different, mean ΔE 0.5 (antialiasing and
+    // rounding differences stay far below; a moved label or a changed colour scale does not).
+    if share > 0.002 || mean > 0.5 {
+        return Err((format!("{:.3} % of pixels differ visibly, mean dE {mean:.3}", 100.0 * share), diff));
+    }
+    Ok(())
+}
+
+fn check_golden(name: &str, img: &RgbImage) -> Option<String> {
+    let golden = common::repo("tests/golden").join(name);
+    let update = std::env::var("DRIVESPACE_UPDATE_GOLDEN").as_deref() == Ok("1");
+    if update || !golden.exists() {
+        std::fs::create_dir_all(golden.parent().unwrap()).unwrap();
+        img.save(&golden).unwrap();
+        eprintln!("notice: wrote golden image {}", golden.display());
+        return None;
+    }
+    let want = image::open(&golden).unwrap().to_rgb8();
+    let Err((why, diff)) = compare(&want, img) else { return None };
+    let dir: PathBuf = Path::new(env!("CARGO_TARGET_TMPDIR")).join("golden-failures");
+    std::fs::create_dir_all(&dir).unwrap();
+    let stem = name.replace('/', "_");
+    img.save(dir.join(format!("{stem}.actual.png"))).unwrap();
+    diff.save(dir.join(format!("{stem}.diff.png"))).unwrap();
+    Some(format!("{name}: {why} (actual and difference in {})", dir.display()))
+}
+
+#[test]
+fn golden_images_of_the_shipped_scans() {
+    let picks: [(&str, &[&str]); 4] = [
+        ("scans/mini-cooper-se.toml", &["heatmap_j1.png", "heatmap_vmax_m_s.png", "pareto_t100_s_vmax_m_s.png"]),
+        ("scans/mini-cooper-se-paper.toml", &["heatmap_j3.png"]),
+        ("scans/mini-cooper-se-range.toml", &["heatmap_frugal_8s.png", "heatmap_wltc3b_wh_per_km.png"]),
+        ("scans/tesla-s-p85.toml", &["line_t100_s.png"]),
+    ];
+    let mut failures = Vec::new();
+    for (file, wanted) in picks {
+        let stem = Path::new(file).file_stem().unwrap().to_string_lossy().into_owned();
+        let figs = shipped_figures(file);
+        for w in wanted {
+            let f = figs.iter().find(|f| f.image.file == *w).unwrap_or_else(|| panic!("{file} draws no {w}"));
+            let png = f.canvas.png_bytes(1.0).unwrap();
+            let img = image::load_from_memory(&png).unwrap().to_rgb8();
+            if let Some(e) = check_golden(&format!("{stem}/{w}"), &img) {
+                failures.push(e);
+            }
+        }
+    }
+    assert!(failures.is_empty(), "{failures:#?}");
+}
+
+#[test]
+fn the_perceptual_comparison_fails_on_a_visible_change() {
+    let mut a = RgbImage::from_pixel(200, 200, Rgb([255, 255, 255]));
+    for y in 50..150 {
+        for x in 50..150 {
+            a.put_pixel(x, y, Rgb([68, 1, 84]));
+        }
+    }
+    // Off by one everywhere: invisible.
+    let mut b = a.clone();
+    for p in b.pixels_mut() {
+        p.0 = p.0.map(|u| u.saturating_sub(1));
+    }
+    assert!(compare(&a, &b).is_ok());
+    // A 20 x 20 block in another colour (1 % of the image): visible.
+    let mut c = a.clone();
+    for y in 60..80 {
+        for x in 60..80 {
+            c.put_pixel(x, y, Rgb([253, 231, 37]));
+        }
+    }
+    assert!(compare(&a, &c).is_err());
+    assert!(compare(&a, &RgbImage::new(100, 100)).is_err(), "a size change fails");
+}
