@@ -325,6 +325,13 @@ pub fn metrics_table(scan: &Scan, m: &Metrics) -> String {
         "  masses      m1 = {:.2} kg, m2 = {:.1} kg, m3 = {:.1} kg, m = {:.2} kg",
         m.m1_kg, m.m2_kg, m.m3_kg, m.m_total_kg
     );
+    let ratios = scan.nominal.vehicle.gear_ratios.as_ref().filter(|r| r.len() > 1);
+    if let Some(r) = ratios {
+        let list: Vec<String> = r.iter().map(|i| crate::scan::inputs::fmt_clean(*i)).collect();
+        let shift =
+            m.shift_speed_m_s.map_or("no upshift".to_string(), |v| format!("first upshift at {:.1} km/h", kmh(v)));
+        let _ = writeln!(s, "  gearbox     ratios {} ({shift})", list.join(" / "));
+    }
     let _ = writeln!(s, "  0-100 km/h  {}", fmt_time(m.speed_time_s[0]));
     // mph beside km/h only where the file asks for a US metric (a target named in mph).
     let us = names.names().iter().any(|n| n.contains("mph"));
@@ -372,6 +379,16 @@ pub fn metrics_table(scan: &Scan, m: &Metrics) -> String {
             c.regen_wh / 1000.0,
             c.miss_s
         );
+        if ratios.is_some() {
+            let shares: Vec<String> = c
+                .gear_share
+                .iter()
+                .take(ratios.map_or(1, |r| r.len()))
+                .enumerate()
+                .map(|(k, x)| format!("gear {} {:.1} %", k + 1, 100.0 * x))
+                .collect();
+            let _ = writeln!(s, "  {:<11} distance by gear: {}", "", shares.join(", "));
+        }
     }
     s
 }
@@ -400,14 +417,16 @@ fn write_cycle_trace_csv(scan: &Scan, cfg: &crate::model::Config, p: &std::path:
     write_atomic_with(p, |w| {
         writeln!(
             w,
-            "cycle,t_start_s,dt_s,speed_m_s,accel_m_s2,torque_nm,motor_speed_rad_s,loss_w,battery_w,energy_wh,missed"
+            "cycle,t_start_s,dt_s,speed_m_s,accel_m_s2,torque_nm,motor_speed_rad_s,loss_w,battery_w,energy_wh,missed{}",
+            if cfg.gears() > 1 { ",gear" } else { "" }
         )?;
         for (spec, r) in &rows {
             let mut t = 0.0;
-            for (iv, o, e) in r {
+            for (iv, o, e, gear) in r {
+                let gear = if cfg.gears() > 1 { format!(",{}", gear + 1) } else { String::new() };
                 writeln!(
                     w,
-                    "{},{t},{},{},{},{},{},{},{},{},{}",
+                    "{},{t},{},{},{},{},{},{},{},{},{}{gear}",
                     spec.name,
                     iv.dt_s,
                     iv.v_mean_m_s,
@@ -735,7 +754,7 @@ fn cmd_motor_map(f: &FileArgs, extra_cycles: &[String], out: &std::path::Path, i
         let color = colors[k % colors.len()];
         let rows = crate::sim::cycle::cycle_trace(&cfg, &cc, &spec.intervals, spec.trace.has_grade());
         let (mut e_motor, mut e_loss) = (0.0, 0.0);
-        for (iv, o, _) in &rows {
+        for (iv, o, _, _) in &rows {
             if o.motor_speed_rad_s > 0.0 && o.torque_nm != 0.0 {
                 dots.push((o.motor_speed_rad_s, o.torque_nm, color));
             }

@@ -40,6 +40,8 @@ pub enum MetricId {
     MaxTorque,
     GearRatio,
     FrictionTorque,
+    /// Speed at the first upshift [m/s] (multi-speed gearboxes).
+    ShiftSpeed,
     /// A quantity of drive cycle j.
     Cycle(usize, CycleQuantity),
 }
@@ -57,6 +59,8 @@ pub enum CycleQuantity {
     Regen,
     /// Range on the usable battery energy [km] (`<cycle>_range_km`).
     Range,
+    /// Share of the cycle's distance driven in gear k+1 [-] (`<cycle>_gear<k+1>_share`).
+    GearShare(usize),
 }
 
 impl CycleQuantity {
@@ -129,6 +133,33 @@ impl MetricNames {
         MetricNames { entries: e }
     }
 
+    /// With the metrics of a gearbox of `gears` gears (none for one): the first upshift's
+    /// speed, and per cycle the share of its distance in each gear.
+    pub fn with_gears(mut self, gears: usize) -> Self {
+        if gears <= 1 {
+            return self;
+        }
+        let cycles: Vec<(usize, String)> = self
+            .entries
+            .iter()
+            .filter_map(|(n, id, _)| match id {
+                MetricId::Cycle(j, CycleQuantity::Energy) => Some((*j, n.trim_end_matches("_wh").to_string())),
+                _ => None,
+            })
+            .collect();
+        self.entries.push(("shift_speed_m_s".into(), MetricId::ShiftSpeed, "first upshift speed [m/s]"));
+        for (j, c) in cycles {
+            for k in 0..gears.min(crate::model::MAX_GEARS) {
+                self.entries.push((
+                    format!("{c}_gear{}_share", k + 1),
+                    MetricId::Cycle(j, CycleQuantity::GearShare(k)),
+                    "share of the cycle distance in this gear [-]",
+                ));
+            }
+        }
+        self
+    }
+
     pub fn find(&self, name: &str) -> Option<MetricId> {
         self.entries.iter().find(|e| e.0 == name).map(|e| e.1)
     }
@@ -185,6 +216,8 @@ pub struct Metrics {
     pub max_torque_nm: f64,
     pub friction_torque_nm: f64,
     pub gear_ratio: f64,
+    /// Speed at the first upshift [m/s] (`None`: one gear, or no shift).
+    pub shift_speed_m_s: Option<f64>,
     /// Per drive cycle of the scan, in its order (`None` past the last).
     pub cycles: [Option<CycleMetrics>; MAX_CYCLES],
 }
@@ -221,7 +254,7 @@ impl Metrics {
             v_end_m_s: out.v_end_m_s,
             s_end_m: out.s_end_m,
             v_peak_m_s: out.v_peak_m_s,
-            v_cap_m_s: cfg.speed_cap_m_s(),
+            v_cap_m_s: cfg.top_gear().speed_cap_m_s(),
             p_n_w: cfg.p_n_w,
             m1_kg: cfg.m1_kg,
             m2_kg: cfg.m2_kg,
@@ -230,6 +263,7 @@ impl Metrics {
             max_torque_nm: cfg.curve.peak_torque_nm(),
             friction_torque_nm: cfg.friction_torque_nm,
             gear_ratio: cfg.gear_ratio,
+            shift_speed_m_s: out.shift_speed_m_s,
             cycles: [None; MAX_CYCLES],
         }
     }
@@ -253,12 +287,14 @@ impl Metrics {
             MetricId::MaxTorque => Some(self.max_torque_nm),
             MetricId::FrictionTorque => Some(self.friction_torque_nm),
             MetricId::GearRatio => Some(self.gear_ratio),
+            MetricId::ShiftSpeed => self.shift_speed_m_s,
             MetricId::Cycle(j, q) => self.cycles[j].and_then(|c| match q {
                 CycleQuantity::Energy => Some(c.wh),
                 CycleQuantity::Consumption => Some(c.wh_per_km),
                 CycleQuantity::Missed => Some(c.miss_s),
                 CycleQuantity::Regen => Some(c.regen_wh),
                 CycleQuantity::Range => c.range_km,
+                CycleQuantity::GearShare(k) => c.gear_share.get(k).copied(),
             }),
         }
     }
@@ -283,6 +319,8 @@ impl Metrics {
             }
             // No range (no usable energy given, or no net consumption): none to count.
             MetricId::Cycle(..) => 0.0,
+            // No shift: the car stayed in first gear all the way (its cap is the first gear's).
+            MetricId::ShiftSpeed => self.v_peak_m_s,
             _ => self.v_end_m_s,
         }
     }

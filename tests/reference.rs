@@ -40,7 +40,10 @@ fn design(p: &Value) -> Design {
         max_power_kw: None,
     };
     let vehicle = VehicleParams {
-        gear_ratio: f(p, "i"),
+        gear_ratio: Some(f(p, "i")),
+        gear_ratios: None,
+        shift_time_s: 0.0,
+        gearbox_mass_kg_per_extra_gear: 0.0,
         body_mass_kg: f(p, "m2"),
         rotating_mass_kg: f(p, "m3"),
         rotor_inertia_kg_m2: Some(f(p, "J1")),
@@ -231,7 +234,10 @@ fn analytic_constant_force() {
         max_power_kw: None,
     };
     let vehicle = VehicleParams {
-        gear_ratio: 8.0,
+        gear_ratio: Some(8.0),
+        gear_ratios: None,
+        shift_time_s: 0.0,
+        gearbox_mass_kg_per_extra_gear: 0.0,
         body_mass_kg: 1500.0,
         rotating_mass_kg: 0.0,
         rotor_inertia_kg_m2: Some(0.0),

@@ -270,6 +270,8 @@ pub struct CycleSums {
     pub missed_s: f64,
     /// Number of missed intervals.
     pub missed: u32,
+    /// Distance driven in each gear [m] (multi-speed gearboxes; zero otherwise).
+    pub gear_m: [f64; super::MAX_GEARS],
 }
 
 impl CycleSums {
@@ -293,6 +295,8 @@ pub struct CycleMetrics {
     /// consumption is positive.
     pub range_km: Option<f64>,
     pub missed_intervals: u32,
+    /// Share of the distance driven in each gear (multi-speed gearboxes).
+    pub gear_share: [f64; super::MAX_GEARS],
 }
 
 impl CycleMetrics {
@@ -306,6 +310,7 @@ impl CycleMetrics {
             regen_wh: s.regen_j / 3600.0,
             range_km: usable_j.filter(|_| wh_per_km > 0.0).map(|j| j / 3600.0 / wh_per_km),
             missed_intervals: s.missed,
+            gear_share: s.gear_m.map(|d| if distance_m > 0.0 { d / distance_m } else { 0.0 }),
         }
     }
 }

@@ -48,7 +48,12 @@ pub struct Traction {
 /// One fully resolved vehicle configuration, SI units throughout.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Config {
+    /// The (first) gear's ratio `i`; `gear_ratios[0]`.
     pub gear_ratio: f64,
+    /// Every gear's ratio, first gear first (one entry for a single-speed drive).
+    pub gear_ratios: Vec<f64>,
+    /// Time of one upshift [s].
+    pub shift_time_s: f64,
     pub wheel_diameter_m: f64,
     /// Rotor inertia `J1` [kg·m²] (after couplings).
     pub rotor_inertia_kg_m2: f64,
@@ -108,7 +113,34 @@ impl Config {
     pub fn coeffs(&self) -> Coeffs {
         Coeffs::new(self)
     }
+
+    /// Number of gears.
+    pub fn gears(&self) -> usize {
+        self.gear_ratios.len()
+    }
+
+    /// This configuration with gear `g` (0 = first) engaged: its ratio, its rotor mass
+    /// `m1_g = J1 k_g²` and total mass. For `g = 0` of a single-speed drive, `self` exactly.
+    pub fn in_gear(&self, g: usize) -> Config {
+        let mut c = self.clone();
+        let i = self.gear_ratios[g.min(self.gear_ratios.len() - 1)];
+        if i != self.gear_ratio {
+            c.gear_ratio = i;
+            let k = c.speed_factor();
+            c.m1_kg = c.rotor_inertia_kg_m2 * k * k;
+            c.m_total_kg = c.m1_kg + c.m2_kg + c.m3_kg;
+        }
+        c
+    }
+
+    /// The top gear (the one that sets the speed cap).
+    pub fn top_gear(&self) -> Config {
+        self.in_gear(self.gear_ratios.len() - 1)
+    }
 }
+
+/// Most gears of a gearbox.
+pub const MAX_GEARS: usize = 4;
 
 /// Which limit sets the top speed (docs/model.md, section 5).
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -135,6 +167,16 @@ impl TopSpeedLimit {
 /// accelerates there. Bisection to 1e-12 m/s; where the envelope can rise with speed (a
 /// table), the first sign change is located on a 256-point scan before bisecting.
 pub fn steady_top_speed(cfg: &Config) -> (f64, TopSpeedLimit) {
+    if cfg.gears() > 1 {
+        // The fastest of the gears' steady speeds (normally the top gear's).
+        return (0..cfg.gears())
+            .map(|g| steady_top_speed_one(&cfg.in_gear(g)))
+            .fold((0.0, TopSpeedLimit::Power), |a, b| if b.0 > a.0 { b } else { a });
+    }
+    steady_top_speed_one(cfg)
+}
+
+fn steady_top_speed_one(cfg: &Config) -> (f64, TopSpeedLimit) {
     let c = cfg.coeffs();
     let v_cap = c.v_cap_m_s;
     let net = |v: f64| c.net_force_n(cfg, v);

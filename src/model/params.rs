@@ -11,7 +11,7 @@ use serde::{Deserialize, Serialize};
 
 use super::curve::TableError;
 use super::energy::{BatteryParams, Energy, LossParams, NO_REGEN_LIMIT_W};
-use super::{Config, Curve, TorqueTable, Traction, ZoneCurve};
+use super::{Config, Curve, MAX_GEARS, TorqueTable, Traction, ZoneCurve};
 
 /// A value that failed validation: which key, which value, why.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
@@ -156,8 +156,19 @@ pub fn tyre_diameter_m(size: &str) -> Result<f64, ParamError> {
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct VehicleParams {
-    /// Gear ratio `i` [-].
-    pub gear_ratio: f64,
+    /// Gear ratio `i` [-] of a single-speed drive (or give `gear_ratios`).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub gear_ratio: Option<f64>,
+    /// Ratios of a multi-speed gearbox, first gear first, strictly decreasing (at most
+    /// [`MAX_GEARS`]); replaces `gear_ratio`.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub gear_ratios: Option<Vec<f64>>,
+    /// Time of one upshift, during which no torque reaches the wheels [s].
+    #[serde(default)]
+    pub shift_time_s: f64,
+    /// Mass each gear beyond the first adds to the body mass `m2` [kg].
+    #[serde(default)]
+    pub gearbox_mass_kg_per_extra_gear: f64,
     /// Body + driver `m2` [kg]; the base mass `m_base` when a body-mass coupling is set.
     pub body_mass_kg: f64,
     /// Rotating parts as an equivalent mass `m3 = Σ m_i r_i² / r_w²` [kg].
@@ -323,6 +334,10 @@ pub struct Design {
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
 pub enum ParamPath {
     GearRatio,
+    /// `vehicle.gear_ratios[k]`.
+    GearRatioN(u8),
+    ShiftTime,
+    GearboxMass,
     BodyMass,
     RotatingMass,
     RotorInertia,
@@ -367,6 +382,12 @@ pub enum ParamPath {
 
 const PATHS: &[(&str, ParamPath, &str)] = &[
     ("vehicle.gear_ratio", ParamPath::GearRatio, "gear ratio i [-]"),
+    ("vehicle.gear_ratios[0]", ParamPath::GearRatioN(0), "first gear ratio i_1 [-]"),
+    ("vehicle.gear_ratios[1]", ParamPath::GearRatioN(1), "second gear ratio i_2 [-]"),
+    ("vehicle.gear_ratios[2]", ParamPath::GearRatioN(2), "third gear ratio i_3 [-]"),
+    ("vehicle.gear_ratios[3]", ParamPath::GearRatioN(3), "fourth gear ratio i_4 [-]"),
+    ("vehicle.shift_time_s", ParamPath::ShiftTime, "shift time [s]"),
+    ("vehicle.gearbox_mass_kg_per_extra_gear", ParamPath::GearboxMass, "gearbox mass per extra gear [kg]"),
     ("vehicle.body_mass_kg", ParamPath::BodyMass, "body mass m2 [kg]"),
     ("vehicle.rotating_mass_kg", ParamPath::RotatingMass, "rotating mass m3 [kg]"),
     ("vehicle.rotor_inertia_kg_m2", ParamPath::RotorInertia, "rotor inertia J1 [kg m^2]"),
@@ -439,7 +460,10 @@ impl Design {
         let m = &self.motor;
         let t = self.traction.as_ref();
         match p {
-            ParamPath::GearRatio => Some(v.gear_ratio),
+            ParamPath::GearRatio => v.gear_ratio,
+            ParamPath::GearRatioN(k) => v.gear_ratios.as_ref().and_then(|r| r.get(k as usize).copied()),
+            ParamPath::ShiftTime => Some(v.shift_time_s),
+            ParamPath::GearboxMass => Some(v.gearbox_mass_kg_per_extra_gear),
             ParamPath::BodyMass => Some(v.body_mass_kg),
             ParamPath::RotatingMass => Some(v.rotating_mass_kg),
             ParamPath::RotorInertia => v.rotor_inertia_kg_m2,
@@ -489,7 +513,16 @@ impl Design {
         let v = &mut self.vehicle;
         let m = &mut self.motor;
         match p {
-            ParamPath::GearRatio => v.gear_ratio = x,
+            ParamPath::GearRatio => v.gear_ratio = Some(x),
+            ParamPath::GearRatioN(k) => {
+                // An index past the list is refused where the path is validated; here it is
+                // left alone.
+                if let Some(r) = v.gear_ratios.as_mut().and_then(|r| r.get_mut(k as usize)) {
+                    *r = x;
+                }
+            }
+            ParamPath::ShiftTime => v.shift_time_s = x,
+            ParamPath::GearboxMass => v.gearbox_mass_kg_per_extra_gear = x,
             ParamPath::BodyMass => v.body_mass_kg = x,
             ParamPath::RotatingMass => v.rotating_mass_kg = x,
             ParamPath::RotorInertia => v.rotor_inertia_kg_m2 = Some(x),
@@ -720,7 +753,44 @@ impl Design {
     /// `M_mu` and the traction limit are computed.
     pub fn resolve(&self) -> Result<Config, ParamError> {
         let v = &self.vehicle;
-        let gear_ratio = positive("vehicle.gear_ratio", v.gear_ratio)?;
+        let gear_ratios = match (v.gear_ratio, &v.gear_ratios) {
+            (Some(_), Some(_)) => {
+                return Err(err("vehicle.gear_ratio", "and vehicle.gear_ratios", "both given; give one"));
+            }
+            (Some(i), None) => vec![positive("vehicle.gear_ratio", i)?],
+            (None, Some(r)) => {
+                if r.is_empty() || r.len() > MAX_GEARS {
+                    return Err(err(
+                        "vehicle.gear_ratios",
+                        format!("{r:?}"),
+                        &format!("must list 1 to {MAX_GEARS} ratios, first gear first"),
+                    ));
+                }
+                for (k, &i) in r.iter().enumerate() {
+                    positive(&format!("vehicle.gear_ratios[{k}]"), i)?;
+                    if k > 0 && i >= r[k - 1] {
+                        return Err(err(
+                            &format!("vehicle.gear_ratios[{k}]"),
+                            i,
+                            &format!(
+                                "must be below the ratio before it ({}): gears go from first (highest) to top",
+                                r[k - 1]
+                            ),
+                        ));
+                    }
+                }
+                r.clone()
+            }
+            (None, None) => {
+                return Err(err("vehicle.gear_ratio", "(missing)", "give vehicle.gear_ratio or vehicle.gear_ratios"));
+            }
+        };
+        let gear_ratio = gear_ratios[0];
+        let shift_time_s = non_negative("vehicle.shift_time_s", v.shift_time_s)?;
+        if shift_time_s > 10.0 {
+            return Err(err("vehicle.shift_time_s", shift_time_s, "must be at most 10 s"));
+        }
+        let gearbox_mass = non_negative("vehicle.gearbox_mass_kg_per_extra_gear", v.gearbox_mass_kg_per_extra_gear)?;
         let base_m2 = positive("vehicle.body_mass_kg", v.body_mass_kg)?;
         let m3 = non_negative("vehicle.rotating_mass_kg", v.rotating_mass_kg)?;
         let d_w = match (v.wheel_diameter_m, &v.tyre) {
@@ -798,7 +868,7 @@ impl Design {
                 m2
             }
             None => base_m2,
-        };
+        } + gearbox_mass * (gear_ratios.len() - 1) as f64;
         let j1 = match (coupling.and_then(|c| c.rotor_inertia_kg_m2_per_kw), v.rotor_inertia_kg_m2) {
             (Some(_), Some(j)) => {
                 return Err(err(
@@ -860,6 +930,8 @@ impl Design {
             road_c_kg_m,
             speed_limit_m_s: speed_limit,
             gear_ratio,
+            gear_ratios,
+            shift_time_s,
             wheel_diameter_m: d_w,
             rotor_inertia_kg_m2: j1,
             m1_kg: m1,

@@ -295,7 +295,20 @@ pub fn apply_set(root: &mut toml::Table, arg: &str) -> Result<()> {
         table = entry.as_table_mut().ok_or_else(|| bad(&format!("`{k}` is not a table")))?;
     }
     let value = parse_set_value(raw.trim()).map_err(|m| bad(&m))?;
-    table.insert(keys[keys.len() - 1].to_string(), value);
+    let last = keys[keys.len() - 1];
+    // `name[k]`: one element of an array the file gives (`vehicle.gear_ratios[1]=9.0`).
+    if let Some((name, idx)) = last.strip_suffix(']').and_then(|l| l.split_once('[')) {
+        let k: usize = idx.parse().map_err(|_| bad(&format!("`{idx}` is not an index")))?;
+        let arr = table
+            .get_mut(name)
+            .and_then(|v| v.as_array_mut())
+            .ok_or_else(|| bad(&format!("`{name}` is not a list in the file, so it has no element {k}")))?;
+        let n = arr.len();
+        let slot = arr.get_mut(k).ok_or_else(|| bad(&format!("`{name}` has {n} elements, so no index {k}")))?;
+        *slot = value;
+        return Ok(());
+    }
+    table.insert(last.to_string(), value);
     Ok(())
 }
 
@@ -322,7 +335,10 @@ pub fn missing_keys(tree: &toml::Table) -> Vec<String> {
         out.push("[motor]".into());
     }
     if v.is_some() {
-        for k in ["gear_ratio", "body_mass_kg", "rotating_mass_kg"] {
+        if !has(v, "gear_ratio") && !has(v, "gear_ratios") {
+            out.push("vehicle.gear_ratio (or vehicle.gear_ratios)".into());
+        }
+        for k in ["body_mass_kg", "rotating_mass_kg"] {
             if !has(v, k) {
                 out.push(format!("vehicle.{k}"));
             }

@@ -58,6 +58,22 @@ pub fn resolved(scan: &Scan, cfg: &crate::model::Config) -> Resolved {
         q("grade", cfg.grade_rad.tan() * 100.0, "%", String::new()),
         q("wind (tailwind > 0)", cfg.wind_speed_m_s, "m/s", String::new()),
     ];
+    if cfg.gears() > 1 {
+        vehicle.remove(0);
+        for g in (0..cfg.gears()).rev() {
+            let c = cfg.in_gear(g);
+            vehicle.insert(
+                0,
+                q(
+                    &format!("gear {} ratio i_{}", g + 1, g + 1),
+                    c.gear_ratio,
+                    "-",
+                    format!("m1 {:.1} kg, speed cap {:.1} km/h", c.m1_kg, c.speed_cap_m_s() * 3.6),
+                ),
+            );
+        }
+        vehicle.insert(cfg.gears(), q("shift time", cfg.shift_time_s, "s", String::new()));
+    }
     if let Some(l) = cfg.speed_limit_m_s {
         vehicle.push(q("top-speed limiter", l, "m/s", format!("{:.1} km/h", l * 3.6)));
     }
@@ -103,8 +119,8 @@ pub fn resolved(scan: &Scan, cfg: &crate::model::Config) -> Resolved {
         vehicle,
         motor,
         battery,
-        speed_cap_m_s: cfg.speed_cap_m_s(),
-        speed_cap_set_by: if cfg.limiter_binds() { "limiter" } else { "motor speed" },
+        speed_cap_m_s: cfg.top_gear().speed_cap_m_s(),
+        speed_cap_set_by: if cfg.top_gear().limiter_binds() { "limiter" } else { "motor speed" },
         cycles: scan
             .cycles
             .iter()

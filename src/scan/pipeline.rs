@@ -37,6 +37,7 @@ pub fn run_scan(
 
     let t = Instant::now();
     let refs = refine(scan, &grid, g.starts);
+    let single = super::refine::single_ratio_comparison(scan, &refs);
     let t_refine = t.elapsed().as_secs_f64();
 
     let t = Instant::now();
@@ -53,6 +54,7 @@ pub fn run_scan(
     s.images = images.iter().map(|i| i.file.clone()).collect();
     s.pareto = pareto;
     s.constant_metrics = figures::plotted_metrics(scan, &grid).1;
+    s.gearbox_gain = super::summary::GearboxGain::new(scan, &refs, &single);
     s.timings_s.write_csv = t_csv;
     s.timings_s.refine = t_refine;
     s.timings_s.images = t_images;

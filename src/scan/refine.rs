@@ -122,3 +122,62 @@ pub fn refine(scan: &Scan, grid: &Grid, k: usize) -> Vec<Refinement> {
         })
         .collect()
 }
+
+/// The best single-speed drive of a multi-speed scan's car, for one objective: the same car
+/// with one ratio (no extra gear mass, no shift), Nelder–Mead over that ratio from the best
+/// of a sweep.
+#[derive(Debug, Clone)]
+pub struct SingleRatio {
+    pub objective: usize,
+    /// The ratio range searched: from the lowest to the highest ratio the scan allows.
+    pub range: (f64, f64),
+    pub optimum: Optimum,
+}
+
+/// Points of the sweep that seeds the single-ratio search.
+const SINGLE_RATIO_SWEEP: usize = 96;
+
+/// For a scan of a multi-speed car, the best single ratio of each refined objective
+/// (empty for a single-speed car).
+pub fn single_ratio_comparison(scan: &Scan, refs: &[Refinement]) -> Vec<SingleRatio> {
+    let Some(ratios) = scan.nominal.vehicle.gear_ratios.as_ref().filter(|r| r.len() > 1) else { return vec![] };
+    // The range: every bound the scan puts on a ratio, and the file's ratios.
+    let mut lo = ratios.iter().copied().fold(f64::INFINITY, f64::min);
+    let mut hi = ratios.iter().copied().fold(0.0, f64::max);
+    let bounds = scan
+        .design_vars
+        .iter()
+        .map(|d| (d.path, d.min, d.max))
+        .chain(scan.grid.iter().flat_map(|g| g.axes.iter().map(|a| (a.path, a.min.min(a.max), a.min.max(a.max)))));
+    for (p, a, b) in bounds {
+        if matches!(p, ParamPath::GearRatioN(_)) {
+            lo = lo.min(a);
+            hi = hi.max(b);
+        }
+    }
+    let mut single = scan.clone();
+    single.nominal.vehicle.gear_ratio = Some(ratios[0]);
+    single.nominal.vehicle.gear_ratios = None;
+    let paths = [ParamPath::GearRatio];
+    refs.par_iter()
+        .map(|r| {
+            let o = r.objective;
+            let obj = &single.objectives[o].objective;
+            let stop = if obj.needs_full_run() { StopRule::RunToEnd } else { StopRule::AllEvents };
+            let sweep: Vec<(f64, f64)> = (0..SINGLE_RATIO_SWEEP)
+                .map(|k| {
+                    let i = lo + (hi - lo) * k as f64 / (SINGLE_RATIO_SWEEP - 1) as f64;
+                    let j = metrics_at(&single, &paths, &[i], stop)
+                        .map_or(f64::INFINITY, |m| obj.value(&m, &single.settings));
+                    (i, j)
+                })
+                .collect();
+            let start = sweep.iter().min_by(|a, b| a.1.total_cmp(&b.1)).map_or(ratios[0], |p| p.0);
+            SingleRatio {
+                objective: o,
+                range: (lo, hi),
+                optimum: optimize_over(&single, o, &paths, &[lo], &[hi], &[start]),
+            }
+        })
+        .collect()
+}

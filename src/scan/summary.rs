@@ -13,7 +13,7 @@ use serde::Serialize;
 use super::evaluate::Grid;
 use super::refine::{Optimum, Refinement};
 use super::{Axis, Scan};
-use crate::metrics::{MetricNames, Metrics};
+use crate::metrics::{MetricId, MetricNames, Metrics};
 use crate::model::params::ParamPath;
 use crate::sim::select::Backend;
 
@@ -238,6 +238,68 @@ pub struct ScanSummary {
     pub pareto: Vec<String>,
     /// Metrics constant over the grid, as `name = value` (not drawn).
     pub constant_metrics: Vec<String>,
+    /// Multi-speed cars: what the gearbox buys against the best single ratio, per refined
+    /// objective (absent for a single-speed car).
+    #[serde(skip_serializing_if = "Vec::is_empty")]
+    pub gearbox_gain: Vec<GearboxGain>,
+}
+
+/// One objective's refined gearbox optimum against the best single ratio of the same car
+/// (one gear, no extra gear mass, no shift). Deltas are gearbox minus single ratio, SI.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct GearboxGain {
+    pub objective: String,
+    pub gear_ratios: Vec<f64>,
+    pub objective_value: f64,
+    pub single_ratio: f64,
+    /// The single ratio was searched over this range (every ratio bound of the scan).
+    pub single_ratio_range: [f64; 2],
+    pub single_ratio_objective: f64,
+    /// `(metric, gearbox value, single-ratio value)` for t100, top speed and each cycle's
+    /// consumption.
+    pub compared: Vec<(String, MetricValue, MetricValue)>,
+}
+
+impl GearboxGain {
+    pub fn new(scan: &Scan, refs: &[Refinement], single: &[crate::scan::refine::SingleRatio]) -> Vec<GearboxGain> {
+        single
+            .iter()
+            .filter_map(|sr| {
+                let r = refs.iter().find(|r| r.objective == sr.objective)?;
+                let best = r.best();
+                let mut compared = Vec::new();
+                for (name, id, _) in &scan.metric_names.entries {
+                    let keep = matches!(id, MetricId::SpeedTime(0) | MetricId::Vmax | MetricId::DistanceTime(0))
+                        || matches!(id, MetricId::Cycle(_, crate::metrics::CycleQuantity::Consumption));
+                    if keep {
+                        compared.push((
+                            name.clone(),
+                            MetricValue(best.metrics.value(*id)),
+                            MetricValue(sr.optimum.metrics.value(*id)),
+                        ));
+                    }
+                }
+                let paths: Vec<ParamPath> = scan.grid.as_ref().map(|g| g.paths()).unwrap_or_default();
+                let mut ratios = scan.nominal.vehicle.gear_ratios.clone().unwrap_or_default();
+                for (p, x) in paths.iter().zip(&best.x) {
+                    if let ParamPath::GearRatioN(k) = p
+                        && let Some(slot) = ratios.get_mut(*k as usize)
+                    {
+                        *slot = *x;
+                    }
+                }
+                Some(GearboxGain {
+                    objective: scan.objectives[sr.objective].objective.name.clone(),
+                    gear_ratios: ratios,
+                    objective_value: best.objective,
+                    single_ratio: sr.optimum.x[0],
+                    single_ratio_range: [sr.range.0, sr.range.1],
+                    single_ratio_objective: sr.optimum.objective,
+                    compared,
+                })
+            })
+            .collect()
+    }
 }
 
 impl ScanSummary {
@@ -299,6 +361,7 @@ impl ScanSummary {
                 driver: a.driver.clone(),
             }),
             notice: notice.map(str::to_string),
+            gearbox_gain: Vec::new(),
             grid: GridRecord {
                 shape: grid.shape(),
                 cells: grid.cells(),

@@ -30,6 +30,9 @@ fn grade(iv: &Interval, has_grade: bool) -> Option<f64> {
 
 /// The sums of one configuration over the intervals (any curve).
 pub fn simulate_cycle(cfg: &Config, c: &CycleCoeffs, intervals: &[Interval], has_grade: bool) -> CycleSums {
+    if cfg.gears() > 1 {
+        return simulate_cycle_gears(cfg, intervals, has_grade);
+    }
     let mut s = CycleSums::default();
     let env = envelope_of(cfg);
     for iv in intervals {
@@ -39,21 +42,79 @@ pub fn simulate_cycle(cfg: &Config, c: &CycleCoeffs, intervals: &[Interval], has
     s
 }
 
-/// One row per interval: the interval, its result and the cumulative battery energy [J].
+/// The ideal economy choice of a multi-speed gearbox in one interval: of the gears that
+/// follow the trace, the one that needs the least battery power; where none can, the one
+/// that delivers the most tractive force (the interval is missed). Ties go to the lower
+/// gear. Returns the gear (0 = first) and its result.
+#[inline]
+pub fn choose_gear(
+    gears: &[CycleCoeffs],
+    iv: &Interval,
+    g: Option<f64>,
+    env: impl Fn(f64) -> f64,
+) -> (usize, IntervalOut) {
+    let mut best: Option<(usize, IntervalOut)> = None;
+    let mut strongest: Option<(usize, IntervalOut, f64)> = None;
+    for (k, c) in gears.iter().enumerate() {
+        let o = interval(c, iv, g, &env);
+        if !o.missed {
+            if best.as_ref().is_none_or(|b| o.battery_w < b.1.battery_w) {
+                best = Some((k, o));
+            }
+        } else {
+            let force = o.torque_nm * c.speed_factor;
+            if strongest.as_ref().is_none_or(|s| force > s.2) {
+                strongest = Some((k, o, force));
+            }
+        }
+    }
+    match (best, strongest) {
+        (Some(b), _) => b,
+        (None, Some((k, o, _))) => (k, o),
+        (None, None) => (0, interval(&gears[0], iv, g, &env)),
+    }
+}
+
+/// The cycle coefficients of every gear of `cfg`.
+pub fn gear_coeffs(cfg: &Config) -> Vec<CycleCoeffs> {
+    (0..cfg.gears()).map(|g| CycleCoeffs::new(&cfg.in_gear(g))).collect()
+}
+
+/// The sums of a multi-speed configuration (any curve), with [`choose_gear`] per interval
+/// and the distance driven in each gear.
+pub fn simulate_cycle_gears(cfg: &Config, intervals: &[Interval], has_grade: bool) -> CycleSums {
+    let gears = gear_coeffs(cfg);
+    let env = envelope_of(cfg);
+    let mut s = CycleSums::default();
+    for iv in intervals {
+        let (k, o) = choose_gear(&gears, iv, grade(iv, has_grade), &env);
+        s.add(iv, &o);
+        s.gear_m[k] += iv.v_mean_m_s * iv.dt_s;
+    }
+    s
+}
+
+/// One row per interval: the interval, its result, the cumulative battery energy [J] and
+/// the gear (0 = first; always 0 for a single-speed drive).
 pub fn cycle_trace(
     cfg: &Config,
     c: &CycleCoeffs,
     intervals: &[Interval],
     has_grade: bool,
-) -> Vec<(Interval, IntervalOut, f64)> {
+) -> Vec<(Interval, IntervalOut, f64, usize)> {
     let env = envelope_of(cfg);
+    let gears = if cfg.gears() > 1 { gear_coeffs(cfg) } else { vec![*c] };
     let mut e = 0.0;
     intervals
         .iter()
         .map(|iv| {
-            let o = interval(c, iv, grade(iv, has_grade), &env);
+            let (k, o) = if gears.len() > 1 {
+                choose_gear(&gears, iv, grade(iv, has_grade), &env)
+            } else {
+                (0, interval(c, iv, grade(iv, has_grade), &env))
+            };
             e += o.energy_j;
-            (*iv, o, e)
+            (*iv, o, e, k)
         })
         .collect()
 }
@@ -83,6 +144,7 @@ fn block<const GRADE: bool, const WIND: bool>(c: &CycleSoa, intervals: &[Interva
         regen_j: regen[l],
         missed_s: missed_s[l],
         missed: missed[l],
+        ..CycleSums::default()
     })
 }
 
@@ -136,6 +198,14 @@ pub fn run_cycle(
     has_grade: bool,
     progress: &(dyn Fn(u64) + Sync),
 ) -> Vec<CycleSums> {
+    if configs.first().is_some_and(|c| c.gears() > 1) {
+        return configs
+            .par_iter()
+            .with_min_len(16)
+            .zip(coeffs)
+            .map(|(cfg, c)| simulate_cycle(cfg, c, intervals, has_grade))
+            .collect();
+    }
     if configs.first().is_some_and(|c| matches!(c.curve, Curve::Table { .. })) {
         return configs
             .par_iter()

@@ -145,6 +145,7 @@ impl GpuCycleState {
             regen_j: self.regen_j as f64 - self.regen_comp as f64,
             missed_s: self.missed_s as f64 - self.missed_comp as f64,
             missed: self.missed,
+            ..CycleSums::default()
         }
     }
 }
@@ -225,6 +226,7 @@ impl RawRun {
             s_end_m: self.s_end_m,
             v_peak_m_s: self.v_peak_m_s,
             steps_run: self.steps,
+            shift_speed_m_s: None,
         };
         for (j, target) in s.speed_targets_m_s.iter().enumerate().take(MAX_SPEED_TARGETS) {
             if self.ev_k[j] != NONE {

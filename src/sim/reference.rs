@@ -3,7 +3,8 @@
 //! scans are tested against it.
 
 use super::{EventMode, Integrator, MAX_DISTANCE_TARGETS, MAX_SPEED_TARGETS, SimSettings, StopRule};
-use crate::model::{Coeffs, Config, Curve, fmax, fmin};
+use crate::model::dynamics::NO_TRACTION_LIMIT_N;
+use crate::model::{Coeffs, Config, Curve, MAX_GEARS, fmax, fmin};
 
 /// Events and end state of one run. `None` = not reached within `t_end`.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -16,6 +17,8 @@ pub struct Outcome {
     pub s_end_m: f64,
     pub v_peak_m_s: f64,
     pub steps_run: u32,
+    /// Speed at the first upshift [m/s] (`None`: one gear, or no shift).
+    pub shift_speed_m_s: Option<f64>,
 }
 
 /// One sample of a trace (for `simulate --plot`).
@@ -26,6 +29,96 @@ pub struct TracePoint {
     pub s_m: f64,
     pub torque_nm: f64,
     pub power_w: f64,
+    /// The gear engaged (1 = first), or being shifted into.
+    pub gear: u8,
+    /// Whether a shift is under way (no torque reaches the wheels).
+    pub shifting: bool,
+}
+
+/// A configuration's gearbox as the simulators step it: the coefficients in each gear, and
+/// while shifting into each gear (no torque, no friction, the rotor decoupled: mass
+/// `m2 + m3`; the speed cap that of the gear being engaged).
+#[derive(Debug, Clone)]
+pub struct Gearbox {
+    pub n: usize,
+    pub gear: [Coeffs; MAX_GEARS],
+    pub neutral: [Coeffs; MAX_GEARS],
+    /// Steps a shift lasts, `round(shift_time_s / dt)`.
+    pub shift_steps: u32,
+}
+
+impl Gearbox {
+    pub fn new(cfg: &Config, dt: f64) -> Gearbox {
+        let n = cfg.gears().clamp(1, MAX_GEARS);
+        let first = cfg.coeffs();
+        let mut gear = [first; MAX_GEARS];
+        for (g, slot) in gear.iter_mut().enumerate().take(n).skip(1) {
+            *slot = cfg.in_gear(g).coeffs();
+        }
+        let inv_decoupled = 1.0 / (cfg.m2_kg + cfg.m3_kg);
+        let neutral = gear.map(|c| Coeffs {
+            max_torque_nm: 0.0,
+            power_w: 0.0,
+            power_w2: 0.0,
+            friction_force_n: 0.0,
+            inv_mass_1_kg: inv_decoupled,
+            traction_a_n: NO_TRACTION_LIMIT_N,
+            traction_b: 0.0,
+            ..c
+        });
+        Gearbox { n, gear, neutral, shift_steps: (cfg.shift_time_s / dt).round() as u32 }
+    }
+
+    /// The gear to be in at speed `v`, coming from gear `g` at full throttle: up while the
+    /// next gear accelerates at least as hard, or the current one is at its speed cap
+    /// (several gears at once where the rule still holds; never down).
+    #[inline]
+    pub fn target(&self, g: usize, v: f64, accel: impl Fn(&Coeffs, f64) -> f64) -> usize {
+        let mut t = g;
+        while t + 1 < self.n && (v >= self.gear[t].v_cap_m_s || accel(&self.gear[t + 1], v) >= accel(&self.gear[t], v))
+        {
+            t += 1;
+        }
+        t
+    }
+}
+
+/// Gear state of one run: the gear engaged (or being engaged) and the steps of the shift
+/// still to go.
+#[derive(Debug, Clone, Copy, Default)]
+pub struct GearState {
+    pub gear: usize,
+    pub shift_left: u32,
+}
+
+impl GearState {
+    /// Before step k: apply the shift rule (not during a shift). Returns whether an upshift
+    /// began.
+    #[inline]
+    pub fn before_step(&mut self, gb: &Gearbox, v: f64, accel: impl Fn(&Coeffs, f64) -> f64) -> bool {
+        if gb.n <= 1 || self.shift_left > 0 {
+            return false;
+        }
+        let t = gb.target(self.gear, v, accel);
+        if t > self.gear {
+            self.gear = t;
+            self.shift_left = gb.shift_steps;
+            return true;
+        }
+        false
+    }
+
+    /// The coefficients of this step, and whether it is a shift step.
+    #[inline]
+    pub fn coeffs<'a>(&self, gb: &'a Gearbox) -> (&'a Coeffs, bool) {
+        if self.shift_left > 0 { (&gb.neutral[self.gear], true) } else { (&gb.gear[self.gear], false) }
+    }
+
+    /// After the step.
+    #[inline]
+    pub fn after_step(&mut self) {
+        self.shift_left = self.shift_left.saturating_sub(1);
+    }
 }
 
 /// Acceleration for any curve: the analytic path is [`crate::model::dynamics::accel_zones`];
@@ -80,32 +173,47 @@ pub fn event_time(sample: bool, dt: f64, k: u32, x0: f64, x1: f64, target: f64) 
 /// Simulate one configuration from standstill. Speed is clamped to `[0, v_cap]`
 /// after every step (the drive's speed limit; and on a grade the model does not roll back).
 pub fn simulate(cfg: &Config, settings: &SimSettings, stop: StopRule) -> Outcome {
-    run(cfg, settings, stop, |_, _, _| {})
+    run(cfg, settings, stop, |_, _, _, _| {})
 }
 
-/// Simulate to `t_end` and record every step (t, v, s, motor torque and power).
+/// Simulate to `t_end` and record every step (t, v, s, motor torque and power, gear).
 pub fn simulate_trace(cfg: &Config, settings: &SimSettings) -> (Outcome, Vec<TracePoint>) {
     let mut pts = Vec::with_capacity(settings.n_steps() as usize + 1);
-    let c = cfg.coeffs();
-    let k = c.speed_factor;
     // The torque the motor delivers: the envelope, cut by the tyre limit where it binds; held
     // at the speed cap (the clamp), only what holds the speed there: resistance and friction.
-    let point = |t: f64, v: f64, s: f64| {
+    // While shifting, none.
+    let point = |t: f64, v: f64, s: f64, c: &Coeffs, st: &GearState| {
+        let k = c.speed_factor;
+        let shifting = st.shift_left > 0;
         let w = fmin(k * v, c.max_speed_rad_s);
-        let envelope = if v <= c.v_cap_m_s { cfg.curve.torque_nm(w) } else { 0.0 };
-        let fric = if v > 0.0 { cfg.friction_torque_nm } else { 0.0 };
+        let envelope = if v <= c.v_cap_m_s && !shifting { cfg.curve.torque_nm(w) } else { 0.0 };
+        let fric = if v > 0.0 && !shifting { cfg.friction_torque_nm } else { 0.0 };
         let res = c.resistance_n(v);
         let m = fmin(envelope, (c.traction_n(envelope, v, res) / k) + fric);
-        let m = if v >= c.v_cap_m_s { fmin(m, res / k + fric) } else { m };
-        TracePoint { t_s: t, v_m_s: v, s_m: s, torque_nm: m, power_w: m * k * v }
+        let m = if v >= c.v_cap_m_s && !shifting { fmin(m, res / k + fric) } else { m };
+        TracePoint { t_s: t, v_m_s: v, s_m: s, torque_nm: m, power_w: m * k * v, gear: st.gear as u8 + 1, shifting }
     };
-    pts.push(point(0.0, 0.0, 0.0));
-    let out = run(cfg, settings, StopRule::RunToEnd, |t, v, s| pts.push(point(t, v, s)));
+    let gb = Gearbox::new(cfg, settings.dt_s);
+    pts.push(point(0.0, 0.0, 0.0, &gb.gear[0], &GearState::default()));
+    // Each point shows the state the step ending there was taken in.
+    let out = run(cfg, settings, StopRule::RunToEnd, |t, v, s, st| {
+        let (c, _) = st.coeffs(&gb);
+        pts.push(point(t, v, s, c, st))
+    });
     (out, pts)
 }
 
-fn run(cfg: &Config, settings: &SimSettings, stop: StopRule, mut on_step: impl FnMut(f64, f64, f64)) -> Outcome {
-    let c = cfg.coeffs();
+/// The scheme with the gearbox: before each step the shift rule (more than one gear), then
+/// the step in the engaged gear (or in neutral during a shift) and the clamp to that gear's
+/// speed cap. With one gear this is exactly the single-ratio scheme.
+fn run(
+    cfg: &Config,
+    settings: &SimSettings,
+    stop: StopRule,
+    mut on_step: impl FnMut(f64, f64, f64, &GearState),
+) -> Outcome {
+    let gb = Gearbox::new(cfg, settings.dt_s);
+    let mut gs = GearState::default();
     let dt = settings.dt_s;
     let n = settings.n_steps();
     let ns = settings.speed_targets_m_s.len().min(MAX_SPEED_TARGETS);
@@ -117,13 +225,24 @@ fn run(cfg: &Config, settings: &SimSettings, stop: StopRule, mut on_step: impl F
         s_end_m: 0.0,
         v_peak_m_s: 0.0,
         steps_run: 0,
+        shift_speed_m_s: None,
     };
     let sample = settings.events == EventMode::Sample;
     let (mut v, mut s) = (0.0f64, 0.0f64);
     let mut pending = ns + nd;
     for k in 0..n {
-        let (vn, sn) = step_with(|x| accel(&c, cfg, x), settings.integrator, dt, v, s);
+        if gs.before_step(&gb, v, |c, x| accel(c, cfg, x)) && out.shift_speed_m_s.is_none() {
+            out.shift_speed_m_s = Some(v);
+        }
+        let (c, shifting) = gs.coeffs(&gb);
+        let (vn, sn) = if shifting {
+            step_with(|x| -c.resistance_n(x) * c.inv_mass_1_kg, settings.integrator, dt, v, s)
+        } else {
+            step_with(|x| accel(c, cfg, x), settings.integrator, dt, v, s)
+        };
         let vn = clamp_speed(vn, c.v_cap_m_s);
+        let step_state = gs;
+        gs.after_step();
         let t_next = (k + 1) as f64 * dt;
         for (j, &target) in settings.speed_targets_m_s[..ns].iter().enumerate() {
             if out.speed_event_s[j].is_none() && vn >= target {
@@ -142,7 +261,7 @@ fn run(cfg: &Config, settings: &SimSettings, stop: StopRule, mut on_step: impl F
         s = sn;
         out.v_peak_m_s = out.v_peak_m_s.max(v);
         out.steps_run = k + 1;
-        on_step(t_next, v, s);
+        on_step(t_next, v, s, &step_state);
         if pending == 0 && stop == StopRule::AllEvents {
             break;
         }

@@ -98,6 +98,11 @@ impl Backend {
         progress: &(dyn Fn(u64) + Sync),
     ) -> Result<Vec<Outcome>> {
         let table = table_of(configs);
+        // Multi-speed gearboxes run the f64 reference per configuration on every backend:
+        // neither the lockstep nor the WGSL kernel carries the shift rule yet.
+        if configs.first().is_some_and(|c| c.gears() > 1) {
+            return Ok(cpu::run_scalar(configs, s, stop, progress));
+        }
         match self {
             Backend::Cpu => Ok(match table {
                 None => cpu::run_lockstep(coeffs, s, stop, progress),
@@ -126,6 +131,9 @@ impl Backend {
         has_grade: bool,
         progress: &(dyn Fn(u64) + Sync),
     ) -> Result<Vec<CycleSums>> {
+        if configs.first().is_some_and(|c| c.gears() > 1) {
+            return Ok(super::cycle::run_cycle(configs, coeffs, intervals, has_grade, progress));
+        }
         match self {
             Backend::Cpu => Ok(super::cycle::run_cycle(configs, coeffs, intervals, has_grade, progress)),
             Backend::Gpu(g) => {

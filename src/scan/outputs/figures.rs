@@ -66,7 +66,8 @@ pub fn plotted_metrics(scan: &Scan, grid: &Grid) -> (Vec<(String, MetricId)>, Ve
     let mut out = Vec::new();
     let mut constant = Vec::new();
     for (name, id, _) in &scan.metric_names.entries {
-        let dup = matches!(id, MetricId::GearRatio) && grid.axes.iter().any(|a| a.path == ParamPath::GearRatio)
+        let dup = matches!(id, MetricId::GearRatio)
+            && grid.axes.iter().any(|a| matches!(a.path, ParamPath::GearRatio | ParamPath::GearRatioN(0)))
             || matches!(id, MetricId::MaxTorque) && grid.axes.iter().any(|a| a.path == ParamPath::MaxTorque);
         if dup {
             continue;

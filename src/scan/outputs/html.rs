@@ -236,6 +236,15 @@ pub fn report_html(
         })
         .collect();
     table(&mut h, &head, &rows);
+    let gain = super::report::gearbox_gain_rows(scan, s);
+    if !gain.is_empty() {
+        h.push_str("<h2>What the gearbox buys</h2>\n<p>Each refined optimum against the best single ratio of the same car (one gear: no extra gear mass, no shift). Differences are gearbox minus single ratio.</p>\n");
+        for (head_line, rows) in &gain {
+            let _ = writeln!(h, "<p>{}</p>", esc(head_line));
+            let rows: Vec<Vec<String>> = rows.iter().map(|r| r.to_vec()).collect();
+            table(&mut h, &["quantity", "gearbox", "single ratio", "difference"], &rows);
+        }
+    }
     h.push_str("<h2>Interactive maps</h2>\n<p>Hover over a cell to read its design values, objective and metrics; click to pin a cell (click it again to unpin).");
     let sampled = grid.axes.iter().any(|a| a.points > MAX_MAP_CELLS_PER_AXIS);
     if sampled {

@@ -46,6 +46,51 @@ impl Inputs {
     }
 }
 
+/// "What the gearbox buys": per objective, a heading line and rows of
+/// `[quantity, gearbox, single ratio, difference]` in engineering units.
+pub fn gearbox_gain_rows(scan: &Scan, s: &ScanSummary) -> Vec<(String, Vec<[String; 4]>)> {
+    s.gearbox_gain
+        .iter()
+        .map(|g| {
+            let ratios: Vec<String> = g.gear_ratios.iter().map(|i| fmt_sig(*i, 4)).collect();
+            let head = format!(
+                "{}: gears {} (J = {}) against the best single ratio {} (J = {}, searched from {} to {})",
+                g.objective,
+                ratios.join(" / "),
+                fmt_sig(g.objective_value, 5),
+                fmt_sig(g.single_ratio, 4),
+                fmt_sig(g.single_ratio_objective, 5),
+                fmt_sig(g.single_ratio_range[0], 3),
+                fmt_sig(g.single_ratio_range[1], 3)
+            );
+            let rows = g
+                .compared
+                .iter()
+                .map(|(name, a, b)| {
+                    let id = scan.metric_names.find(name);
+                    let (label, scale) = id.map_or((name.clone(), 1.0), |id| scan.metric_names.display_of(id));
+                    // Cycle metrics share a label: name the cycle.
+                    let label = if matches!(id, Some(crate::metrics::MetricId::Cycle(..))) {
+                        format!("{name} [Wh/km]")
+                    } else {
+                        label
+                    };
+                    let f = |v: Option<f64>| v.map_or("not reached".to_string(), |x| fmt_sig(x * scale, 4));
+                    let d = match (a.0, b.0) {
+                        (Some(x), Some(y)) => {
+                            let d = (x - y) * scale;
+                            format!("{}{}", if d > 0.0 { "+" } else { "" }, fmt_sig(d, 3))
+                        }
+                        _ => "-".to_string(),
+                    };
+                    [label, f(a.0), f(b.0), d]
+                })
+                .collect();
+            (head, rows)
+        })
+        .collect()
+}
+
 /// The report's Markdown text.
 pub fn report_md(scan: &Scan, s: &ScanSummary, refs: &[Refinement], images: &[Image]) -> String {
     let mut m = String::new();
@@ -119,6 +164,20 @@ pub fn report_md(scan: &Scan, s: &ScanSummary, refs: &[Refinement], images: &[Im
             r.optima.len(),
             o.termination.as_str()
         );
+    }
+    let gain = gearbox_gain_rows(scan, s);
+    if !gain.is_empty() {
+        let _ = writeln!(
+            m,
+            "\n## What the gearbox buys\n\nEach refined optimum against the best single ratio of the same car (one gear: no extra gear mass, no shift), found by Nelder–Mead from the best of a sweep over every ratio the scan allows. Differences are gearbox minus single ratio.\n"
+        );
+        for (head, rows) in &gain {
+            let _ = writeln!(m, "{head}\n\n| quantity | gearbox | single ratio | difference |\n|---|---|---|---|");
+            for r in rows {
+                let _ = writeln!(m, "| {} |", r.join(" | "));
+            }
+            m.push('\n');
+        }
     }
     if let Some(g) = &scan.grid
         && !g.reference_points.is_empty()

@@ -46,7 +46,8 @@ pub fn scan(path: &Path, mut raw: ScanFile, text: &str, sets: &[String]) -> Resu
     };
     nominal.resolve().map_err(|e| invalid(path, e.to_string()))?;
     let cycles = cycles::cycles(path, &raw.cycles)?;
-    let (settings, metric_names) = simulation::settings(path, &raw.simulation, &cycles)?;
+    let (settings, metric_names) =
+        simulation::settings(path, &raw.simulation, &cycles, raw.vehicle.gear_ratios.as_ref().map_or(1, |r| r.len()))?;
     let design_vars = design::variables(path, &raw.design, &nominal)?;
     let objectives = objectives::objectives(path, &raw.objectives, &metric_names)?;
     if raw.battery.usable_kwh.is_none() {
@@ -148,6 +149,25 @@ pub(crate) fn check_paths_usable(
         let name = p.name();
         if name.starts_with("traction.") && nominal.traction.is_none() {
             return Err(invalid(path, format!("{name}: varied, but the file has no [traction] section")));
+        }
+        let ratios = nominal.vehicle.gear_ratios.as_ref();
+        match p {
+            ParamPath::GearRatioN(k) if ratios.is_none_or(|r| *k as usize >= r.len()) => {
+                let has = ratios.map_or("no vehicle.gear_ratios".to_string(), |r| format!("{} gear ratios", r.len()));
+                return Err(invalid(
+                    path,
+                    format!("{name}: varied, but the file gives {has}, so there is no index {k}"),
+                ));
+            }
+            ParamPath::GearRatio if ratios.is_some() => {
+                return Err(invalid(
+                    path,
+                    format!(
+                        "{name}: varied, but the file gives vehicle.gear_ratios; vary vehicle.gear_ratios[0] and so on"
+                    ),
+                ));
+            }
+            _ => {}
         }
     }
     let n = vars.len();

@@ -10,7 +10,12 @@ use crate::model::{QUARTER_MILE_M, V100_M_S};
 use crate::scan::file::SimulationSection;
 use crate::sim::{MAX_DISTANCE_TARGETS, MAX_SPEED_TARGETS, SimSettings};
 
-pub(super) fn settings(path: &Path, s: &SimulationSection, cycles: &[CycleSpec]) -> Result<(SimSettings, MetricNames)> {
+pub(super) fn settings(
+    path: &Path,
+    s: &SimulationSection,
+    cycles: &[CycleSpec],
+    gears: usize,
+) -> Result<(SimSettings, MetricNames)> {
     let inv = |m: String| invalid(path, m);
     let dt = check_finite(path, "simulation.dt_s", s.dt_s)?;
     let t_end = check_finite(path, "simulation.t_end_s", s.t_end_s)?;
@@ -71,7 +76,7 @@ pub(super) fn settings(path: &Path, s: &SimulationSection, cycles: &[CycleSpec])
     let dist_names: Vec<(String, Option<String>)> =
         s.distance_targets.iter().map(|t| (t.name.clone(), t.speed_name.clone())).collect();
     let cycle_names: Vec<String> = cycles.iter().map(|c| c.name.clone()).collect();
-    let metric_names = MetricNames::new(&speed_names, &dist_names, &cycle_names);
+    let metric_names = MetricNames::new(&speed_names, &dist_names, &cycle_names).with_gears(gears);
     let mut seen = std::collections::HashSet::new();
     for n in metric_names.names() {
         check_identifier(path, "simulation: metric name", n)?;
