@@ -276,3 +276,72 @@ fn bad_gearbox_input_is_one_line_exit_2() {
     }
     let _ = SimSettings::paper(1.0);
 }
+
+#[test]
+fn the_lockstep_reproduces_the_reference_with_gears() {
+    use drivespace::model::params::ParamPath;
+    use drivespace::sim::cpu::run_lockstep_gears;
+    use drivespace::sim::reference::Gearbox;
+    let variants: [&[&str]; 4] = [
+        &[],
+        &["simulation.integrator=\"rk4\""],
+        &["vehicle.wind_speed_m_s=-3.0"],
+        &["vehicle.shift_time_s=0.0", "vehicle.gear_ratios=[18.0, 6.0, 2.5]"],
+    ];
+    for sets in variants {
+        let sets: Vec<String> = sets.iter().map(|s| s.to_string()).collect();
+        let scan = Scan::load(&repo("scans/two-speed.toml"), &sets).unwrap();
+        // 130 configurations (two blocks and a part) over the first and second ratio.
+        let configs: Vec<Config> = (0..130)
+            .map(|c| {
+                let mut d = scan.nominal.clone();
+                d.set(ParamPath::GearRatioN(0), 12.0 + 0.1 * (c % 13) as f64 * 10.0);
+                d.set(ParamPath::GearRatioN(1), 3.0 + 0.4 * (c / 13) as f64);
+                d.resolve().unwrap()
+            })
+            .collect();
+        let gb: Vec<Gearbox> = configs.iter().map(|c| Gearbox::new(c, scan.settings.dt_s)).collect();
+        for stop in [StopRule::RunToEnd, StopRule::AllEvents] {
+            let lock = run_lockstep_gears(&gb, &scan.settings, stop, &|_| {});
+            let mut shifted = 0;
+            for (k, (c, o)) in configs.iter().zip(&lock).enumerate() {
+                let want = simulate(c, &scan.settings, stop);
+                // Bit for bit, with the stop step rounded to the lockstep's exit checks.
+                assert_eq!(o.speed_event_s, want.speed_event_s, "{sets:?} cell {k}");
+                assert_eq!(o.distance_event, want.distance_event, "{sets:?} cell {k}");
+                assert_eq!(o.shift_speed_m_s, want.shift_speed_m_s, "{sets:?} cell {k}");
+                if stop == StopRule::RunToEnd {
+                    assert_eq!(*o, want, "{sets:?} cell {k}");
+                }
+                shifted += o.shift_speed_m_s.is_some() as usize;
+            }
+            assert!(shifted > 100, "{sets:?}: most cars shift ({shifted})");
+        }
+    }
+}
+
+#[test]
+fn the_cycle_lockstep_reproduces_the_reference_with_gears() {
+    use drivespace::model::params::ParamPath;
+    use drivespace::sim::cycle::run_cycle_lockstep_gears;
+    for sets in [&[][..], &["vehicle.wind_speed_m_s=2.0"][..]] {
+        let sets: Vec<String> = sets.iter().map(|s| s.to_string()).collect();
+        let scan = Scan::load(&repo("scans/two-speed.toml"), &sets).unwrap();
+        let configs: Vec<Config> = (0..21)
+            .map(|c| {
+                let mut d = scan.nominal.clone();
+                d.set(ParamPath::GearRatioN(0), 11.0 + 0.7 * c as f64);
+                d.set(ParamPath::GearRatioN(1), 3.0 + 0.3 * c as f64);
+                d.resolve().unwrap()
+            })
+            .collect();
+        for name in ["wltc3b", "us06"] {
+            let t = Trace::built_in(name).unwrap();
+            let ivs = t.intervals();
+            let lock = run_cycle_lockstep_gears(&configs, &ivs, false);
+            for (c, got) in configs.iter().zip(&lock) {
+                assert_eq!(*got, simulate_cycle(c, &CycleCoeffs::new(c), &ivs, false), "{sets:?} {name}");
+            }
+        }
+    }
+}

@@ -14,6 +14,17 @@ pub fn render(name: &str, m: &Metrics, trace: &[TracePoint]) -> Canvas {
     if let Some(t) = m.distance_time_s[0] {
         marks.push((t, format!("1/4 mile {t:.2} s"), [31, 119, 180]));
     }
+    // Upshifts: where the gear changes, with the speed they begin at.
+    let multi = trace.iter().any(|p| p.gear > 1);
+    for w in trace.windows(2) {
+        if w[1].gear > w[0].gear {
+            marks.push((
+                w[0].t_s,
+                format!("shift {}-{} at {:.0} km/h", w[0].gear, w[1].gear, w[0].v_m_s * 3.6),
+                [90, 90, 90],
+            ));
+        }
+    }
     let series = |f: &dyn Fn(&TracePoint) -> f64, color| Series {
         points: trace.iter().map(|p| (p.t_s, Some(f(p)))).collect(),
         color,
@@ -43,5 +54,11 @@ pub fn render(name: &str, m: &Metrics, trace: &[TracePoint]) -> Canvas {
             panel("motor power [kW]", series(&|p| p.power_w / 1000.0, [148, 103, 189])),
         ],
     };
+    let mut plot = plot;
+    if multi {
+        // The gear engaged (0 while shifting: no torque reaches the wheels).
+        plot.panels
+            .push(panel("gear (0: shifting)", series(&|p| if p.shifting { 0.0 } else { p.gear as f64 }, [40, 40, 40])));
+    }
     render_lines(&plot).0
 }

@@ -12,7 +12,7 @@
 use rayon::prelude::*;
 
 use super::params::{EVENT_SLOTS, RawRun};
-use super::reference::{clamp_speed, step_with};
+use super::reference::{GearState, Gearbox, clamp_speed, step_with};
 use super::{Integrator, MAX_DISTANCE_TARGETS, MAX_SPEED_TARGETS, Outcome, SimSettings, StopRule, simulate};
 use crate::model::dynamics::{accel_zones, accel_zones_with, all_simple, for_each_coeff};
 use crate::model::{Coeffs, Config, fmax};
@@ -62,10 +62,13 @@ struct BlockSettings {
 }
 
 /// Integrate one block of LANES configurations (analytic curves). `NS`/`ND`: number of
-/// speed/distance targets, as constants so the event loops unroll.
+/// speed/distance targets, as constants so the event loops unroll. `GEARS`: the lanes have
+/// multi-speed gearboxes (`gb`, one per lane); each lane then takes its coefficients from
+/// its gear state, with the reference's shift rule before every step.
 #[inline(always)]
-fn block<const RK4: bool, const NS: usize, const ND: usize, const SIMPLE: bool>(
+fn block<const RK4: bool, const NS: usize, const ND: usize, const SIMPLE: bool, const GEARS: bool>(
     c: &Soa,
+    gb: &[Gearbox],
     b: &BlockSettings,
 ) -> [RawRun; LANES] {
     const NOT: f64 = -1.0;
@@ -77,21 +80,32 @@ fn block<const RK4: bool, const NS: usize, const ND: usize, const SIMPLE: bool>(
     let mut ex1 = [[0.0f64; LANES]; EVENT_SLOTS];
     let mut dv0 = [[0.0f64; LANES]; MAX_DISTANCE_TARGETS];
     let mut dv1 = [[0.0f64; LANES]; MAX_DISTANCE_TARGETS];
+    let mut gs = [GearState::default(); LANES];
+    let mut shift_v = [NOT; LANES];
     let integ = if RK4 { Integrator::Rk4 } else { Integrator::Euler };
     let dt = b.dt;
     let mut steps = b.n_steps;
+    let acc = |c: &Coeffs, x: f64| if SIMPLE { accel_zones_with::<false, false>(c, x) } else { accel_zones(c, x) };
     for k in 0..b.n_steps {
         let kf = k as f64;
         for l in 0..LANES {
-            let cl = c.lane(l);
             let (v0, s0) = (v[l], s[l]);
-            let (vn, sn) = step_with(
-                |x| if SIMPLE { accel_zones_with::<false, false>(&cl, x) } else { accel_zones(&cl, x) },
-                integ,
-                dt,
-                v0,
-                s0,
-            );
+            let (cl, shifting) = if GEARS {
+                let g = &gb[l.min(gb.len() - 1)];
+                if gs[l].before_step(g, v0, acc) && shift_v[l] == NOT {
+                    shift_v[l] = v0;
+                }
+                let (c, sh) = gs[l].coeffs(g);
+                gs[l].after_step();
+                (*c, sh)
+            } else {
+                (c.lane(l), false)
+            };
+            let (vn, sn) = if GEARS && shifting {
+                step_with(|x| -cl.resistance_n(x) * cl.inv_mass_1_kg, integ, dt, v0, s0)
+            } else {
+                step_with(|x| acc(&cl, x), integ, dt, v0, s0)
+            };
             let vn = clamp_speed(vn, cl.v_cap_m_s);
             for j in 0..NS {
                 let hit = ek[j][l] == NOT && vn >= b.speed[j];
@@ -125,6 +139,9 @@ fn block<const RK4: bool, const NS: usize, const ND: usize, const SIMPLE: bool>(
     }
     std::array::from_fn(|l| {
         let mut r = RawRun::empty(v[l], s[l], peak[l], steps);
+        if GEARS && shift_v[l] != NOT {
+            r.shift_v = Some(shift_v[l]);
+        }
         for e in 0..EVENT_SLOTS {
             if ek[e][l] != NOT {
                 r.ev_k[e] = ek[e][l] as u32;
@@ -140,18 +157,34 @@ fn block<const RK4: bool, const NS: usize, const ND: usize, const SIMPLE: bool>(
     })
 }
 
-/// Integrate a run of blocks with a chosen monomorphisation.
+/// Integrate a run of blocks with a chosen monomorphisation. `gb`: the gearboxes of
+/// multi-speed configurations (one per configuration), or empty.
 #[inline(always)]
-fn blocks_generic(coeffs: &[Coeffs], b: &BlockSettings, rk4: bool, ns: usize, nd: usize, out: &mut Vec<RawRun>) {
+fn blocks_generic(
+    coeffs: &[Coeffs],
+    gb: &[Gearbox],
+    b: &BlockSettings,
+    rk4: bool,
+    ns: usize,
+    nd: usize,
+    out: &mut Vec<RawRun>,
+) {
     macro_rules! go {
         ($rk:literal, $ns:literal, $nd:literal) => {
-            for chunk in coeffs.chunks(LANES) {
+            for (j, chunk) in coeffs.chunks(LANES).enumerate() {
                 let soa = Soa::new(chunk);
-                // No wind and no tyre limit in any lane: the leaner, bit-identical body.
-                let r = if all_simple(chunk) {
-                    block::<$rk, $ns, $nd, true>(&soa, b)
+                // No wind and no tyre limit in any lane (any gear): the leaner, bit-identical body.
+                let r = if !gb.is_empty() {
+                    let g = &gb[j * LANES..(j * LANES + chunk.len())];
+                    if g.iter().all(|g| all_simple(&g.gear[..g.n])) {
+                        block::<$rk, $ns, $nd, true, true>(&soa, g, b)
+                    } else {
+                        block::<$rk, $ns, $nd, false, true>(&soa, g, b)
+                    }
+                } else if all_simple(chunk) {
+                    block::<$rk, $ns, $nd, true, false>(&soa, &[], b)
                 } else {
-                    block::<$rk, $ns, $nd, false>(&soa, b)
+                    block::<$rk, $ns, $nd, false, false>(&soa, &[], b)
                 };
                 out.extend_from_slice(&r[..chunk.len()]);
             }
@@ -176,14 +209,30 @@ fn blocks_generic(coeffs: &[Coeffs], b: &BlockSettings, rk4: bool, ns: usize, nd
 
 #[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "avx512f,avx512dq,avx512vl,avx2,fma")]
-unsafe fn blocks_avx512(coeffs: &[Coeffs], b: &BlockSettings, rk4: bool, ns: usize, nd: usize, out: &mut Vec<RawRun>) {
-    blocks_generic(coeffs, b, rk4, ns, nd, out)
+unsafe fn blocks_avx512(
+    coeffs: &[Coeffs],
+    gb: &[Gearbox],
+    b: &BlockSettings,
+    rk4: bool,
+    ns: usize,
+    nd: usize,
+    out: &mut Vec<RawRun>,
+) {
+    blocks_generic(coeffs, gb, b, rk4, ns, nd, out)
 }
 
 #[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "avx2,fma")]
-unsafe fn blocks_avx2(coeffs: &[Coeffs], b: &BlockSettings, rk4: bool, ns: usize, nd: usize, out: &mut Vec<RawRun>) {
-    blocks_generic(coeffs, b, rk4, ns, nd, out)
+unsafe fn blocks_avx2(
+    coeffs: &[Coeffs],
+    gb: &[Gearbox],
+    b: &BlockSettings,
+    rk4: bool,
+    ns: usize,
+    nd: usize,
+    out: &mut Vec<RawRun>,
+) {
+    blocks_generic(coeffs, gb, b, rk4, ns, nd, out)
 }
 
 /// The instruction set the lockstep kernel runs with on this machine.
@@ -203,21 +252,21 @@ pub fn simd_level() -> &'static str {
     "baseline"
 }
 
-fn run_blocks(coeffs: &[Coeffs], b: &BlockSettings, rk4: bool, ns: usize, nd: usize) -> Vec<RawRun> {
+fn run_blocks(coeffs: &[Coeffs], gb: &[Gearbox], b: &BlockSettings, rk4: bool, ns: usize, nd: usize) -> Vec<RawRun> {
     let mut out = Vec::with_capacity(coeffs.len());
     #[cfg(target_arch = "x86_64")]
     {
         match simd_level() {
             // SAFETY: the features these functions are compiled for were detected above.
-            "avx512" => unsafe { blocks_avx512(coeffs, b, rk4, ns, nd, &mut out) },
-            "avx2" => unsafe { blocks_avx2(coeffs, b, rk4, ns, nd, &mut out) },
-            _ => blocks_generic(coeffs, b, rk4, ns, nd, &mut out),
+            "avx512" => unsafe { blocks_avx512(coeffs, gb, b, rk4, ns, nd, &mut out) },
+            "avx2" => unsafe { blocks_avx2(coeffs, gb, b, rk4, ns, nd, &mut out) },
+            _ => blocks_generic(coeffs, gb, b, rk4, ns, nd, &mut out),
         }
         out
     }
     #[cfg(not(target_arch = "x86_64"))]
     {
-        blocks_generic(coeffs, b, rk4, ns, nd, &mut out);
+        blocks_generic(coeffs, gb, b, rk4, ns, nd, &mut out);
         out
     }
 }
@@ -226,6 +275,27 @@ fn run_blocks(coeffs: &[Coeffs], b: &BlockSettings, rk4: bool, ns: usize, nd: us
 /// configurations done after each task.
 pub fn run_lockstep(
     coeffs: &[Coeffs],
+    s: &SimSettings,
+    stop: StopRule,
+    progress: &(dyn Fn(u64) + Sync),
+) -> Vec<Outcome> {
+    run_lockstep_with(coeffs, &[], s, stop, progress)
+}
+
+/// [`run_lockstep`] for multi-speed configurations: one [`Gearbox`] per configuration.
+pub fn run_lockstep_gears(
+    gearboxes: &[Gearbox],
+    s: &SimSettings,
+    stop: StopRule,
+    progress: &(dyn Fn(u64) + Sync),
+) -> Vec<Outcome> {
+    let coeffs: Vec<Coeffs> = gearboxes.iter().map(|g| g.gear[0]).collect();
+    run_lockstep_with(&coeffs, gearboxes, s, stop, progress)
+}
+
+fn run_lockstep_with(
+    coeffs: &[Coeffs],
+    gearboxes: &[Gearbox],
     s: &SimSettings,
     stop: StopRule,
     progress: &(dyn Fn(u64) + Sync),
@@ -241,10 +311,13 @@ pub fn run_lockstep(
     let b = BlockSettings { dt: s.dt_s, n_steps: s.n_steps(), stop_early: stop == StopRule::AllEvents, speed, dist };
     let rk4 = s.integrator == Integrator::Rk4;
     // Each task finishes its own crossing records (event times in f64), in parallel.
+    let task = LANES * BLOCKS_PER_TASK;
     coeffs
-        .par_chunks(LANES * BLOCKS_PER_TASK)
-        .flat_map_iter(|chunk| {
-            let r = run_blocks(chunk, &b, rk4, ns, nd);
+        .par_chunks(task)
+        .enumerate()
+        .flat_map_iter(|(j, chunk)| {
+            let gb = if gearboxes.is_empty() { &[][..] } else { &gearboxes[j * task..j * task + chunk.len()] };
+            let r = run_blocks(chunk, gb, &b, rk4, ns, nd);
             progress(chunk.len() as u64);
             r.into_iter().map(|r| r.finish(s))
         })

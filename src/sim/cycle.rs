@@ -53,10 +53,21 @@ pub fn choose_gear(
     g: Option<f64>,
     env: impl Fn(f64) -> f64,
 ) -> (usize, IntervalOut) {
+    choose_gear_with::<true>(gears, iv, g, env)
+}
+
+/// [`choose_gear`] with the wind term compiled in or out (see [`interval_with`]).
+#[inline(always)]
+pub fn choose_gear_with<const WIND: bool>(
+    gears: &[CycleCoeffs],
+    iv: &Interval,
+    g: Option<f64>,
+    env: impl Fn(f64) -> f64,
+) -> (usize, IntervalOut) {
     let mut best: Option<(usize, IntervalOut)> = None;
     let mut strongest: Option<(usize, IntervalOut, f64)> = None;
     for (k, c) in gears.iter().enumerate() {
-        let o = interval(c, iv, g, &env);
+        let o = interval_with::<WIND>(c, iv, g, &env);
         if !o.missed {
             if best.as_ref().is_none_or(|b| o.battery_w < b.1.battery_w) {
                 best = Some((k, o));
@@ -71,8 +82,47 @@ pub fn choose_gear(
     match (best, strongest) {
         (Some(b), _) => b,
         (None, Some((k, o, _))) => (k, o),
-        (None, None) => (0, interval(&gears[0], iv, g, &env)),
+        (None, None) => (0, interval_with::<WIND>(&gears[0], iv, g, &env)),
     }
+}
+
+/// A block of multi-speed analytic-curve configurations over every interval: per lane the
+/// gear choice of [`choose_gear`] (bit for bit the reference's).
+#[inline(always)]
+fn block_gears<const GRADE: bool, const WIND: bool>(
+    gears: &[Vec<CycleCoeffs>],
+    intervals: &[Interval],
+) -> Vec<CycleSums> {
+    let mut sums = vec![CycleSums::default(); gears.len()];
+    for iv in intervals {
+        let g = if GRADE { Some(iv.sin_grade) } else { None };
+        for (l, gl) in gears.iter().enumerate() {
+            let c0 = &gl[0];
+            let (k, o) =
+                choose_gear_with::<WIND>(gl, iv, g, |w| zone_torque(c0.max_torque_nm, c0.power_w, c0.power_w2, w));
+            sums[l].add(iv, &o);
+            sums[l].gear_m[k] += iv.v_mean_m_s * iv.dt_s;
+        }
+    }
+    sums
+}
+
+/// Multi-speed analytic-curve configurations in blocks of [`LANES`], parallel.
+pub fn run_cycle_lockstep_gears(configs: &[Config], intervals: &[Interval], has_grade: bool) -> Vec<CycleSums> {
+    configs
+        .par_chunks(LANES)
+        .with_min_len(4)
+        .flat_map_iter(|chunk| {
+            let gears: Vec<Vec<CycleCoeffs>> = chunk.iter().map(gear_coeffs).collect();
+            let wind = gears.iter().flatten().any(|c| c.wind_speed_m_s != 0.0);
+            match (has_grade, wind) {
+                (true, true) => block_gears::<true, true>(&gears, intervals),
+                (true, false) => block_gears::<true, false>(&gears, intervals),
+                (false, true) => block_gears::<false, true>(&gears, intervals),
+                (false, false) => block_gears::<false, false>(&gears, intervals),
+            }
+        })
+        .collect()
 }
 
 /// The cycle coefficients of every gear of `cfg`.
@@ -198,6 +248,9 @@ pub fn run_cycle(
     has_grade: bool,
     progress: &(dyn Fn(u64) + Sync),
 ) -> Vec<CycleSums> {
+    if configs.first().is_some_and(|c| c.gears() > 1 && matches!(c.curve, Curve::Zones(_))) {
+        return run_cycle_lockstep_gears(configs, intervals, has_grade);
+    }
     if configs.first().is_some_and(|c| c.gears() > 1) {
         return configs
             .par_iter()

@@ -198,6 +198,8 @@ pub struct RawRun {
     pub s_end_m: f64,
     pub v_peak_m_s: f64,
     pub steps: u32,
+    /// Speed at the first upshift (multi-speed gearboxes).
+    pub shift_v: Option<f64>,
 }
 
 impl RawRun {
@@ -213,6 +215,7 @@ impl RawRun {
             s_end_m,
             v_peak_m_s,
             steps,
+            shift_v: None,
         }
     }
 
@@ -226,7 +229,7 @@ impl RawRun {
             s_end_m: self.s_end_m,
             v_peak_m_s: self.v_peak_m_s,
             steps_run: self.steps,
-            shift_speed_m_s: None,
+            shift_speed_m_s: self.shift_v,
         };
         for (j, target) in s.speed_targets_m_s.iter().enumerate().take(MAX_SPEED_TARGETS) {
             if self.ev_k[j] != NONE {

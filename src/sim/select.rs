@@ -15,6 +15,7 @@ use super::cpu;
 use super::gpu::{AdapterSummary, GpuContext};
 use super::params::GpuCycleParams;
 use super::params::GpuParams;
+use super::reference::Gearbox;
 use super::{Outcome, SimSettings, StopRule};
 use crate::error::{Error, Result};
 use crate::model::dynamics::all_simple;
@@ -98,8 +99,15 @@ impl Backend {
         progress: &(dyn Fn(u64) + Sync),
     ) -> Result<Vec<Outcome>> {
         let table = table_of(configs);
-        // Multi-speed gearboxes run the f64 reference per configuration on every backend:
-        // neither the lockstep nor the WGSL kernel carries the shift rule yet.
+        // Multi-speed gearboxes on the CPU: the lockstep with per-lane gear state (tables:
+        // the reference per configuration).
+        if configs.first().is_some_and(|c| c.gears() > 1) && matches!(self, Backend::Cpu) {
+            if table.is_some() {
+                return Ok(cpu::run_scalar(configs, s, stop, progress));
+            }
+            let gb: Vec<Gearbox> = configs.par_iter().map(|c| Gearbox::new(c, s.dt_s)).collect();
+            return Ok(cpu::run_lockstep_gears(&gb, s, stop, progress));
+        }
         if configs.first().is_some_and(|c| c.gears() > 1) {
             return Ok(cpu::run_scalar(configs, s, stop, progress));
         }
