@@ -26,6 +26,7 @@ override N_DIST: u32 = 1u;       // distance targets, 1..2
 override STOP_EARLY: bool = false;
 override SIMPLE: bool = false;  // no wind and no tyre limit in any configuration
 override SETS: u32 = 2u;         // sets of four configurations per invocation, 1 or 2
+override GEARS: bool = false;    // multi-speed gearboxes (binding 5 holds their gears)
 
 struct Settings {
     dt_s: f32,
@@ -77,6 +78,25 @@ struct State {
     ev_x1: array<f32, 6>, // value after
     dv0: array<f32, 2>,   // speed before/after at distance crossings
     dv1: array<f32, 2>,
+    gear: u32,            // gear engaged or being engaged (0 = first)
+    shift_left: u32,      // steps of the shift still to go
+    shift_k: u32,         // step + 1 of the first upshift (0: none)
+    shift_v_m_s: f32,     // speed at the first upshift
+}
+
+// A multi-speed configuration's gear-dependent coefficients, gear g in component g; the
+// rest are its Params (first gear's). reference.rs: Gearbox.
+struct GearParams {
+    n: u32,
+    shift_steps: u32,
+    inv_mass_neutral: f32, // 1 / (m2 + m3): the rotor decoupled while shifting
+    _pad: u32,
+    speed_factor: vec4<f32>,
+    friction_force_n: vec4<f32>,
+    inv_mass_1_kg: vec4<f32>,
+    v_cap_m_s: vec4<f32>,
+    traction_a_n: vec4<f32>,
+    traction_b: vec4<f32>,
 }
 
 @group(0) @binding(0) var<uniform> cfg: Settings;
@@ -84,6 +104,7 @@ struct State {
 @group(0) @binding(2) var<storage, read_write> states: array<State>;
 @group(0) @binding(3) var<storage, read> table: array<vec2<f32>>;
 @group(0) @binding(4) var<storage, read_write> unfinished: atomic<u32>;
+@group(0) @binding(5) var<storage, read> gears: array<GearParams>;
 
 // Four configurations' constants as vec4 lanes.
 struct P4 {
@@ -252,7 +273,7 @@ fn load4(i: u32) -> S4 {
 }
 
 // Write four states back; returns how many still have events to find.
-fn store4(i: u32, q: S4, steps: u32) -> u32 {
+fn store4(i: u32, q: S4, gq: GS4, steps: u32) -> u32 {
     var unfinished_here = 0u;
     for (var lane = 0u; lane < 4u; lane = lane + 1u) {
         var st: State;
@@ -273,6 +294,10 @@ fn store4(i: u32, q: S4, steps: u32) -> u32 {
         st.dv1[0] = q.dw0[lane];
         st.dv0[1] = q.dv1[lane];
         st.dv1[1] = q.dw1[lane];
+        st.gear = gq.g[lane];
+        st.shift_left = gq.left[lane];
+        st.shift_k = gq.shift_k[lane];
+        st.shift_v_m_s = gq.shift_v[lane];
         states[i + lane] = st;
         unfinished_here += select(0u, 1u, q.pending[lane] != 0u);
     }
@@ -290,6 +315,109 @@ fn remaining(q: S4) -> vec4<u32> {
     if (N_SPEED > 3u) { r += select(zero, one, q.e3.k == none); }
     if (N_DIST > 1u) { r += select(zero, one, q.d1.k == none); }
     return r;
+}
+
+// The gearboxes of four lanes.
+struct G4 {
+    a: GearParams,
+    b: GearParams,
+    c: GearParams,
+    d: GearParams,
+}
+
+// Gear state of four lanes (reference.rs: GearState, plus the first upshift).
+struct GS4 {
+    g: vec4<u32>,
+    left: vec4<u32>,
+    shift_k: vec4<u32>,
+    shift_v: vec4<f32>,
+}
+
+fn gload4(i: u32) -> GS4 {
+    let s0 = states[i];
+    let s1 = states[i + 1u];
+    let s2 = states[i + 2u];
+    let s3 = states[i + 3u];
+    return GS4(vec4(s0.gear, s1.gear, s2.gear, s3.gear),
+               vec4(s0.shift_left, s1.shift_left, s2.shift_left, s3.shift_left),
+               vec4(s0.shift_k, s1.shift_k, s2.shift_k, s3.shift_k),
+               vec4(s0.shift_v_m_s, s1.shift_v_m_s, s2.shift_v_m_s, s3.shift_v_m_s));
+}
+
+// Lane by lane, the coefficients of gear g[lane] (Coeffs of Config::in_gear).
+fn in_gear(p: P4, q: G4, g: vec4<u32>) -> P4 {
+    var r = p;
+    r.speed_factor = vec4(q.a.speed_factor[g.x], q.b.speed_factor[g.y], q.c.speed_factor[g.z], q.d.speed_factor[g.w]);
+    r.friction_force_n = vec4(q.a.friction_force_n[g.x], q.b.friction_force_n[g.y], q.c.friction_force_n[g.z], q.d.friction_force_n[g.w]);
+    r.inv_mass_1_kg = vec4(q.a.inv_mass_1_kg[g.x], q.b.inv_mass_1_kg[g.y], q.c.inv_mass_1_kg[g.z], q.d.inv_mass_1_kg[g.w]);
+    r.v_cap_m_s = vec4(q.a.v_cap_m_s[g.x], q.b.v_cap_m_s[g.y], q.c.v_cap_m_s[g.z], q.d.v_cap_m_s[g.w]);
+    r.traction_a_n = vec4(q.a.traction_a_n[g.x], q.b.traction_a_n[g.y], q.c.traction_a_n[g.z], q.d.traction_a_n[g.w]);
+    r.traction_b = vec4(q.a.traction_b[g.x], q.b.traction_b[g.y], q.c.traction_b[g.z], q.d.traction_b[g.w]);
+    return r;
+}
+
+// Lanes that shift: no torque, no friction, no tyre limit, the rotor decoupled (the
+// speed cap stays the gear being engaged's). accel() then gives -R / (m2 + m3).
+fn neutral(p: P4, q: G4, sh: vec4<bool>) -> P4 {
+    var r = p;
+    let z = vec4(0.0);
+    r.max_torque_nm = select(p.max_torque_nm, z, sh);
+    r.power_w = select(p.power_w, z, sh);
+    r.power_w2 = select(p.power_w2, z, sh);
+    r.table_scale = select(p.table_scale, z, sh);
+    r.friction_force_n = select(p.friction_force_n, z, sh);
+    let inv_n = vec4(q.a.inv_mass_neutral, q.b.inv_mass_neutral, q.c.inv_mass_neutral, q.d.inv_mass_neutral);
+    r.inv_mass_1_kg = select(p.inv_mass_1_kg, inv_n, sh);
+    r.traction_a_n = select(p.traction_a_n, vec4(1e30), sh);
+    r.traction_b = select(p.traction_b, z, sh);
+    return r;
+}
+
+// Before step k (reference.rs: Gearbox::target, GearState::before_step): lanes not
+// shifting go up while the next gear pulls at least as hard or the current one is at its
+// cap; a lane that goes up starts a shift (and records its first upshift).
+fn shift_rule(p: P4, q: G4, st: ptr<function, GS4>, v: vec4<f32>, k: u32) {
+    let n = vec4(q.a.n, q.b.n, q.c.n, q.d.n);
+    let idle = (*st).left == vec4(0u);
+    var t = (*st).g;
+    for (var it = 0u; it < 3u; it = it + 1u) {
+        let can = idle & (t + vec4(1u) < n);
+        if (!any(can)) {
+            break;
+        }
+        let tn = min(t + vec4(1u), n - vec4(1u));
+        let pt = in_gear(p, q, t);
+        let pn = in_gear(p, q, tn);
+        let up = can & ((v >= pt.v_cap_m_s) | (accel(pn, v) >= accel(pt, v)));
+        if (!any(up)) {
+            break;
+        }
+        t = select(t, tn, up);
+    }
+    let started = t > (*st).g;
+    let first = started & ((*st).shift_k == vec4(NONE));
+    (*st).shift_k = select((*st).shift_k, vec4(k + 1u), first);
+    (*st).shift_v = select((*st).shift_v, v, first);
+    let steps = vec4(q.a.shift_steps, q.b.shift_steps, q.c.shift_steps, q.d.shift_steps);
+    (*st).left = select((*st).left, steps, started);
+    (*st).g = t;
+}
+
+// With gearboxes the first upshift is an event too (an early stop waits for it).
+fn shift_pending(st: GS4) -> vec4<u32> {
+    if (!GEARS) {
+        return vec4(0u);
+    }
+    return select(vec4(0u), vec4(1u), st.shift_k == vec4(NONE));
+}
+
+// One step of four multi-speed configurations: the rule, the step in the gear (or in
+// neutral), then one shift step fewer to go.
+fn advance_gears(p: P4, q: G4, st: ptr<function, GS4>, s4: ptr<function, S4>, k: u32) {
+    shift_rule(p, q, st, (*s4).v, k);
+    let sh = (*st).left > vec4(0u);
+    advance(neutral(in_gear(p, q, (*st).g), q, sh), s4, k);
+    (*st).left = select((*st).left, (*st).left - vec4(1u), sh);
 }
 
 // One step of four configurations (reference.rs: step_with, clamp_speed, event detection).
@@ -375,7 +503,21 @@ fn main(@builtin(global_invocation_id) gid: vec3<u32>) {
     if (SETS > 1u) {
         b = load4(i + 4u);
     }
-    if (STOP_EARLY && all(remaining(a) == vec4(0u)) && (SETS == 1u || all(remaining(b) == vec4(0u)))) {
+    // Gear state and gearboxes (left at zero without GEARS).
+    var ga: GS4;
+    var gb: GS4;
+    var qa: G4;
+    var qb: G4;
+    if (GEARS) {
+        ga = gload4(i);
+        qa = G4(gears[i], gears[i + 1u], gears[i + 2u], gears[i + 3u]);
+        if (SETS > 1u) {
+            gb = gload4(i + 4u);
+            qb = G4(gears[i + 4u], gears[i + 5u], gears[i + 6u], gears[i + 7u]);
+        }
+    }
+    if (STOP_EARLY && all(remaining(a) + shift_pending(ga) == vec4(0u))
+        && (SETS == 1u || all(remaining(b) + shift_pending(gb) == vec4(0u)))) {
         return;
     }
     let pa = pack(params[i], params[i + 1u], params[i + 2u], params[i + 3u]);
@@ -386,20 +528,28 @@ fn main(@builtin(global_invocation_id) gid: vec3<u32>) {
     var steps = states[i].steps;
     for (var j = 0u; j < cfg.step_count; j = j + 1u) {
         let k = cfg.step_begin + j;
-        advance(pa, &a, k);
-        if (SETS > 1u) {
-            advance(pb, &b, k);
+        if (GEARS) {
+            advance_gears(pa, qa, &ga, &a, k);
+            if (SETS > 1u) {
+                advance_gears(pb, qb, &gb, &b, k);
+            }
+        } else {
+            advance(pa, &a, k);
+            if (SETS > 1u) {
+                advance(pb, &b, k);
+            }
         }
         steps = k + 1u;
-        if (STOP_EARLY && all(remaining(a) == vec4(0u)) && (SETS == 1u || all(remaining(b) == vec4(0u)))) {
+        if (STOP_EARLY && all(remaining(a) + shift_pending(ga) == vec4(0u))
+            && (SETS == 1u || all(remaining(b) + shift_pending(gb) == vec4(0u)))) {
             break;
         }
     }
-    a.pending = remaining(a);
-    var unfinished_here = store4(i, a, steps);
+    a.pending = remaining(a) + shift_pending(ga);
+    var unfinished_here = store4(i, a, ga, steps);
     if (SETS > 1u) {
-        b.pending = remaining(b);
-        unfinished_here += store4(i + 4u, b, steps);
+        b.pending = remaining(b) + shift_pending(gb);
+        unfinished_here += store4(i + 4u, b, gb, steps);
     }
     if (unfinished_here != 0u) {
         atomicAdd(&unfinished, unfinished_here);

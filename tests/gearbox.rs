@@ -345,3 +345,95 @@ fn the_cycle_lockstep_reproduces_the_reference_with_gears() {
         }
     }
 }
+
+/// The WGSL kernel with gearboxes against the f64 reference: events within the GPU
+/// parity tolerances; a shift is an event, so where the f32 speed sits within rounding of
+/// the rule's threshold the shift (and what follows) may come one step apart.
+#[test]
+fn gpu_gearboxes_match_the_reference() {
+    use drivespace::model::params::ParamPath;
+    let Some(g) = gpu() else { return };
+    let b = Backend::Gpu(g);
+    for sets in [&[][..], &["simulation.integrator=\"rk4\"", "vehicle.wind_speed_m_s=-2.0"][..]] {
+        let sets: Vec<String> = sets.iter().map(|s| s.to_string()).collect();
+        let scan = Scan::load(&repo("scans/two-speed.toml"), &sets).unwrap();
+        let configs: Vec<Config> = (0..400)
+            .map(|c| {
+                let mut d = scan.nominal.clone();
+                d.set(ParamPath::GearRatioN(0), 10.0 + 0.8 * (c % 20) as f64);
+                d.set(ParamPath::GearRatioN(1), 3.0 + 0.32 * (c / 20) as f64);
+                d.resolve().unwrap()
+            })
+            .collect();
+        let coeffs: Vec<_> = configs.iter().map(|c| c.coeffs()).collect();
+        for stop in [StopRule::RunToEnd, StopRule::AllEvents] {
+            let got = b.run(&configs, &coeffs, &scan.settings, stop, &|_| {}).unwrap();
+            let dt = scan.settings.dt_s;
+            let (mut worst_t, mut one_step) = (0.0f64, 0);
+            for (k, (c, o)) in configs.iter().zip(&got).enumerate() {
+                let want = simulate(c, &scan.settings, stop);
+                let (a, w) = (o.shift_speed_m_s, want.shift_speed_m_s);
+                assert_eq!(a.is_some(), w.is_some(), "{sets:?} cell {k}: shifts");
+                if let (Some(a), Some(w)) = (a, w) {
+                    assert!((a - w).abs() <= 1e-4 * w + 0.1 * dt * 30.0, "{sets:?} cell {k}: shift speed {a} vs {w}");
+                }
+                for (x, y) in o.speed_event_s.iter().zip(&want.speed_event_s) {
+                    match (x, y) {
+                        (Some(x), Some(y)) => {
+                            let d = (x - y).abs();
+                            if d > 1e-4 * y.max(1.0) {
+                                // A shift one step apart: the event moves by at most a step.
+                                assert!(d <= 1.01 * dt, "{sets:?} cell {k}: {x} vs {y}");
+                                one_step += 1;
+                            }
+                            worst_t = worst_t.max(d / y.max(1.0));
+                        }
+                        (None, None) => {}
+                        _ => panic!("{sets:?} cell {k}: event reached on one side only: {x:?} {y:?}"),
+                    }
+                }
+            }
+            assert!(one_step * 50 <= configs.len(), "{sets:?}: {one_step} cells a step apart");
+            eprintln!("{sets:?} {stop:?}: worst relative event difference {worst_t:.2e}, {one_step} a step apart");
+        }
+    }
+}
+
+/// The drive-cycle kernel with gearboxes against the f64 reference: energy within the
+/// cycle parity tolerance, the same gear choices (distance by gear) except where two gears
+/// need the same power within f32 rounding.
+#[test]
+fn gpu_cycle_gear_choice_matches_the_reference() {
+    use drivespace::model::params::ParamPath;
+    let Some(g) = gpu() else { return };
+    let b = Backend::Gpu(g);
+    let scan = Scan::load(&repo("scans/two-speed.toml"), &[]).unwrap();
+    let configs: Vec<Config> = (0..300)
+        .map(|c| {
+            let mut d = scan.nominal.clone();
+            d.set(ParamPath::GearRatioN(0), 10.0 + 0.8 * (c % 20) as f64);
+            d.set(ParamPath::GearRatioN(1), 3.0 + 0.4 * (c / 20) as f64);
+            d.resolve().unwrap()
+        })
+        .collect();
+    let coeffs: Vec<CycleCoeffs> = configs.iter().map(CycleCoeffs::new).collect();
+    for name in ["wltc3b", "us06"] {
+        let t = Trace::built_in(name).unwrap();
+        let ivs = t.intervals();
+        let got = b.run_cycle(&configs, &coeffs, &ivs, false, &|_| {}).unwrap();
+        let (mut worst_e, mut worst_share) = (0.0f64, 0.0f64);
+        for (k, (c, o)) in configs.iter().zip(&got).enumerate() {
+            let want = simulate_cycle(c, &CycleCoeffs::new(c), &ivs, false);
+            let e = (o.energy_j - want.energy_j).abs() / want.energy_j.abs().max(1.0);
+            assert!(e < 1e-4, "{name} cell {k}: energy {} vs {}", o.energy_j, want.energy_j);
+            let d = t.distance_m();
+            for (a, w) in o.gear_m.iter().zip(&want.gear_m) {
+                worst_share = worst_share.max((a - w).abs() / d);
+            }
+            assert_eq!(o.missed, want.missed, "{name} cell {k}: missed intervals");
+            worst_e = worst_e.max(e);
+        }
+        assert!(worst_share < 1e-3, "{name}: distance by gear differs by {worst_share}");
+        eprintln!("{name}: worst energy {worst_e:.2e}, worst share {worst_share:.2e}");
+    }
+}

@@ -11,7 +11,9 @@ use drivespace::model::energy::CycleCoeffs;
 use drivespace::model::{Coeffs, Config, V100_M_S};
 use drivespace::scan::Scan;
 use drivespace::sim::gpu::{CYCLE_SHADER, GpuContext, SHADER};
-use drivespace::sim::params::{GpuCycleParams, GpuCycleSettings, GpuCycleState, GpuParams, GpuSettings, GpuState};
+use drivespace::sim::params::{
+    GpuCycleParams, GpuCycleSettings, GpuCycleState, GpuGearParams, GpuParams, GpuSettings, GpuState,
+};
 use drivespace::sim::select::Backend;
 use drivespace::sim::{EventMode, StopRule};
 use wgpu::naga;
@@ -100,7 +102,40 @@ fn struct_layouts_match_wgsl() {
         m,
         "State",
         GpuState,
-        [v_m_s, s_m, s_comp_m, v_peak_m_s, steps, pending, v_comp_m_s, ev_k, ev_x0, ev_x1, dv0, dv1]
+        [
+            v_m_s,
+            s_m,
+            s_comp_m,
+            v_peak_m_s,
+            steps,
+            pending,
+            v_comp_m_s,
+            ev_k,
+            ev_x0,
+            ev_x1,
+            dv0,
+            dv1,
+            gear,
+            shift_left,
+            shift_k,
+            shift_v_m_s
+        ]
+    );
+    check_layout!(
+        m,
+        "GearParams",
+        GpuGearParams,
+        [
+            n,
+            shift_steps,
+            inv_mass_neutral,
+            speed_factor,
+            friction_force_n,
+            inv_mass_1_kg,
+            v_cap_m_s,
+            traction_a_n,
+            traction_b
+        ]
     );
 }
 
@@ -129,7 +164,7 @@ fn cycle_struct_layouts_match_wgsl() {
         m,
         "CycleState",
         GpuCycleState,
-        [energy_j, energy_comp, regen_j, regen_comp, missed_s, missed_comp, missed]
+        [energy_j, energy_comp, regen_j, regen_comp, missed_s, missed_comp, missed, gear_m]
     );
 }
 

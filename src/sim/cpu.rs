@@ -131,6 +131,10 @@ fn block<const RK4: bool, const NS: usize, const ND: usize, const SIMPLE: bool, 
             for j in (0..NS).chain(MAX_SPEED_TARGETS..MAX_SPEED_TARGETS + ND) {
                 done &= ek[j].iter().all(|&x| x != NOT);
             }
+            // With gearboxes, the first upshift is an event too.
+            if GEARS {
+                done &= shift_v.iter().all(|&x| x != NOT);
+            }
             if done {
                 steps = k + 1;
                 break;

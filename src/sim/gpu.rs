@@ -16,7 +16,9 @@ use std::time::Instant;
 
 use wgpu::util::DeviceExt;
 
-use super::params::{GpuCycleParams, GpuCycleSettings, GpuCycleState, GpuParams, GpuSettings, GpuState, RawRun};
+use super::params::{
+    GpuCycleParams, GpuCycleSettings, GpuCycleState, GpuGearParams, GpuParams, GpuSettings, GpuState, RawRun,
+};
 use super::{SimSettings, StopRule};
 use crate::error::{Error, Result};
 
@@ -149,6 +151,8 @@ struct Spec {
     stop_early: bool,
     /// No wind and no tyre limit in any configuration of the run.
     simple: bool,
+    /// Multi-speed gearboxes (binding 5).
+    gears: bool,
 }
 
 impl Spec {
@@ -173,6 +177,7 @@ fn make_pipeline(
         ("STOP_EARLY", s.stop_early as u32 as f64),
         ("SETS", s.sets() as f64),
         ("SIMPLE", s.simple as u32 as f64),
+        ("GEARS", s.gears as u32 as f64),
     ];
     dev.create_compute_pipeline(&wgpu::ComputePipelineDescriptor {
         label: Some("scan"),
@@ -182,6 +187,18 @@ fn make_pipeline(
         compilation_options: wgpu::PipelineCompilationOptions { constants: &constants, ..Default::default() },
         cache: None,
     })
+}
+
+/// What [`GpuContext::run`] integrates: one `params` per configuration, their gearboxes
+/// (one per configuration, or empty for single-speed drives), the points of a table curve
+/// shared by all (empty for analytic curves), and whether no configuration has wind or a
+/// tyre limit ([`crate::model::dynamics::all_simple`]).
+#[derive(Clone, Copy)]
+pub struct GpuBatch<'a> {
+    pub params: &'a [GpuParams],
+    pub gears: &'a [GpuGearParams],
+    pub table: &'a [[f32; 2]],
+    pub simple: bool,
 }
 
 /// A device with the kernel's pipelines, built once and reused for every chunk.
@@ -213,7 +230,10 @@ pub struct GpuContext {
 
 struct CycleKernel {
     layout: wgpu::BindGroupLayout,
-    pipelines: [wgpu::ComputePipeline; 2],
+    pl: wgpu::PipelineLayout,
+    module: wgpu::ShaderModule,
+    /// By (table curve, gears per configuration), built on first use.
+    pipelines: HashMap<(bool, u32), wgpu::ComputePipeline>,
 }
 
 impl GpuContext {
@@ -259,14 +279,14 @@ impl GpuContext {
             label: Some("scan.wgsl"),
             source: wgpu::ShaderSource::Wgsl(Cow::Borrowed(SHADER)),
         });
-        // Settings, params, states, table, active count.
-        let (layout, pl) = compute_layout(&device, "scan", &[true, false, true, false]);
+        // Settings, params, states, table, active count, gearboxes.
+        let (layout, pl) = compute_layout(&device, "scan", &[true, false, true, false, true]);
         // Compile the common specialisation now, so a broken kernel fails at open.
         let pipeline = make_pipeline(
             &device,
             &pl,
             &module,
-            Spec { rk4: false, table: false, n_speed: 1, n_dist: 1, stop_early: true, simple: true },
+            Spec { rk4: false, table: false, n_speed: 1, n_dist: 1, stop_early: true, simple: true, gears: false },
         );
         if let Some(e) = pollster::block_on(scope.pop()) {
             return Err(Error::Gpu(format!(
@@ -288,7 +308,7 @@ impl GpuContext {
             is_software: info.device_type == wgpu::DeviceType::Cpu,
             info: summary(&info),
             pipelines: Mutex::new(HashMap::from([(
-                Spec { rk4: false, table: false, n_speed: 1, n_dist: 1, stop_early: true, simple: true },
+                Spec { rk4: false, table: false, n_speed: 1, n_dist: 1, stop_early: true, simple: true, gears: false },
                 pipeline,
             )])),
             device,
@@ -313,31 +333,32 @@ impl GpuContext {
         self
     }
 
-    fn cycle_kernel(&self) -> Result<(wgpu::BindGroupLayout, [wgpu::ComputePipeline; 2])> {
+    fn cycle_kernel(&self, table: bool, gears: u32) -> Result<(wgpu::BindGroupLayout, wgpu::ComputePipeline)> {
         let mut k = self.cycle.lock().expect("cycle kernel");
+        let dev = &self.device;
         if k.is_none() {
-            let dev = &self.device;
-            let scope = dev.push_error_scope(wgpu::ErrorFilter::Validation);
             let module = dev.create_shader_module(wgpu::ShaderModuleDescriptor {
                 label: Some("cycle.wgsl"),
                 source: wgpu::ShaderSource::Wgsl(Cow::Borrowed(CYCLE_SHADER)),
             });
             // Settings, params, trace, table, states.
             let (layout, pl) = compute_layout(dev, "cycle", &[true, true, true, false]);
-            let make = |curve: u32| {
-                dev.create_compute_pipeline(&wgpu::ComputePipelineDescriptor {
-                    label: Some("cycle"),
-                    layout: Some(&pl),
-                    module: &module,
-                    entry_point: Some("main"),
-                    compilation_options: wgpu::PipelineCompilationOptions {
-                        constants: &[("CURVE", curve as f64)],
-                        ..Default::default()
-                    },
-                    cache: None,
-                })
-            };
-            let pipelines = [make(0), make(1)];
+            *k = Some(CycleKernel { layout, pl, module, pipelines: HashMap::new() });
+        }
+        let kernel = k.as_mut().expect("built above");
+        if !kernel.pipelines.contains_key(&(table, gears)) {
+            let scope = dev.push_error_scope(wgpu::ErrorFilter::Validation);
+            let p = dev.create_compute_pipeline(&wgpu::ComputePipelineDescriptor {
+                label: Some("cycle"),
+                layout: Some(&kernel.pl),
+                module: &kernel.module,
+                entry_point: Some("main"),
+                compilation_options: wgpu::PipelineCompilationOptions {
+                    constants: &[("CURVE", table as u32 as f64), ("N_GEARS", gears as f64)],
+                    ..Default::default()
+                },
+                cache: None,
+            });
             if let Some(e) = pollster::block_on(scope.pop()) {
                 return Err(Error::Gpu(format!(
                     "{}: the drive-cycle kernel does not compile: {}",
@@ -345,17 +366,19 @@ impl GpuContext {
                     one_line(&e.to_string())
                 )));
             }
-            *k = Some(CycleKernel { layout, pipelines });
+            kernel.pipelines.insert((table, gears), p);
         }
-        let k = k.as_ref().expect("built above");
-        Ok((k.layout.clone(), k.pipelines.clone()))
+        Ok((kernel.layout.clone(), kernel.pipelines[&(table, gears)].clone()))
     }
 
-    /// Every configuration (`params`) over the shared `intervals`; `table` holds a table
-    /// curve's points (empty for analytic curves). `progress(n)` is told configurations done.
+    /// Every configuration over the shared `intervals`: `params` holds `gears` entries per
+    /// configuration (each gear's coefficients, first gear first; one for a single-speed
+    /// drive). `table` holds a table curve's points (empty for analytic curves).
+    /// `progress(n)` is told configurations done.
     pub fn run_cycle(
         &self,
         params: &[GpuCycleParams],
+        gears: usize,
         table: &[[f32; 2]],
         intervals: &[crate::model::trace::Interval],
         has_grade: bool,
@@ -364,19 +387,21 @@ impl GpuContext {
         if params.is_empty() {
             return Ok(vec![]);
         }
-        let (layout, pipelines) = self.cycle_kernel()?;
-        let pipeline = &pipelines[!table.is_empty() as usize];
+        let gears = gears.clamp(1, crate::model::MAX_GEARS);
+        let (layout, pipeline) = self.cycle_kernel(!table.is_empty(), gears as u32)?;
+        let pipeline = &pipeline;
+        let n_cfg = params.len() / gears;
         let dev = &self.device;
         use wgpu::BufferUsages as U;
         let state_size = std::mem::size_of::<GpuCycleState>() as u64;
         let param_size = std::mem::size_of::<GpuCycleParams>() as u64;
-        let chunk = self.max_chunk.min(params.len().div_ceil(WORKGROUP as usize) * WORKGROUP as usize);
+        let chunk = self.max_chunk.min(n_cfg.div_ceil(WORKGROUP as usize) * WORKGROUP as usize);
         let mk = |label, size: u64, usage| {
             dev.create_buffer(&wgpu::BufferDescriptor { label: Some(label), size, usage, mapped_at_creation: false })
         };
         let settings_buf =
             mk("cycle-settings", std::mem::size_of::<GpuCycleSettings>() as u64, U::UNIFORM | U::COPY_DST);
-        let params_buf = mk("cycle-params", chunk as u64 * param_size, U::STORAGE | U::COPY_DST);
+        let params_buf = mk("cycle-params", (chunk * gears) as u64 * param_size, U::STORAGE | U::COPY_DST);
         let states_buf = mk("cycle-states", chunk as u64 * state_size, U::STORAGE | U::COPY_DST | U::COPY_SRC);
         let staging = mk("cycle-staging", chunk as u64 * state_size, U::MAP_READ | U::COPY_DST);
         let trace: Vec<[f32; 4]> = intervals
@@ -407,9 +432,9 @@ impl GpuContext {
         });
         self.check_errors()?;
         let n_iv = intervals.len() as u32;
-        let mut out = Vec::with_capacity(params.len());
-        for part in params.chunks(chunk) {
-            let n = part.len();
+        let mut out = Vec::with_capacity(n_cfg);
+        for part in params.chunks(chunk * gears) {
+            let n = part.len() / gears;
             self.queue.write_buffer(&params_buf, 0, bytemuck::cast_slice(part));
             let mut enc = dev.create_command_encoder(&wgpu::CommandEncoderDescriptor { label: Some("cycle-init") });
             enc.clear_buffer(&states_buf, 0, Some(n as u64 * state_size));
@@ -507,20 +532,16 @@ impl GpuContext {
         Ok(data)
     }
 
-    /// Integrate `params` (one per configuration) and return their crossing records.
-    /// `table` holds the points of a table curve shared by all configurations (empty for
-    /// analytic curves). `simple`: no configuration has wind or a tyre limit, as
-    /// [`crate::model::dynamics::all_simple`] decides it. `progress(n)` is told
-    /// configuration-steps done.
+    /// Integrate a batch ([`GpuBatch`]) and return the crossing records. `progress(n)` is
+    /// told configuration-steps done.
     pub fn run(
         &self,
-        params: &[GpuParams],
-        table: &[[f32; 2]],
-        simple: bool,
+        batch: GpuBatch<'_>,
         s: &SimSettings,
         stop: StopRule,
         progress: &dyn Fn(u64),
     ) -> Result<Vec<RawRun>> {
+        let GpuBatch { params, gears, table, simple } = batch;
         let n_steps = s.n_steps();
         // A multiple of GROUP_CELLS, so the padded tail of the last chunk still fits.
         let chunk = self.max_chunk.min(params.len().div_ceil(GROUP_CELLS) * GROUP_CELLS);
@@ -542,6 +563,10 @@ impl GpuContext {
             contents: bytemuck::cast_slice(&table_data),
             usage: U::STORAGE,
         });
+        // Gearboxes: one per configuration, or one unused entry without them.
+        let gear_size = std::mem::size_of::<GpuGearParams>() as u64;
+        let gears_buf =
+            mk("gears", if gears.is_empty() { gear_size } else { chunk as u64 * gear_size }, U::STORAGE | U::COPY_DST);
         let bind = dev.create_bind_group(&wgpu::BindGroupDescriptor {
             label: Some("scan"),
             layout: &self.layout,
@@ -551,6 +576,7 @@ impl GpuContext {
                 wgpu::BindGroupEntry { binding: 2, resource: states_buf.as_entire_binding() },
                 wgpu::BindGroupEntry { binding: 3, resource: table_buf.as_entire_binding() },
                 wgpu::BindGroupEntry { binding: 4, resource: active_buf.as_entire_binding() },
+                wgpu::BindGroupEntry { binding: 5, resource: gears_buf.as_entire_binding() },
             ],
         });
         let spec = Spec {
@@ -560,6 +586,7 @@ impl GpuContext {
             n_dist: s.distance_targets_m.len().clamp(1, super::MAX_DISTANCE_TARGETS) as u32,
             stop_early: stop == StopRule::AllEvents,
             simple,
+            gears: !gears.is_empty(),
         };
         let pipeline = {
             let mut cache = self.pipelines.lock().expect("pipeline cache");
@@ -571,12 +598,17 @@ impl GpuContext {
         let trace = self.trace;
         let target_s = if self.is_software { SEGMENT_TARGET_SOFTWARE_S } else { SEGMENT_TARGET_S };
         let t_run = Instant::now();
-        for part in params.chunks(chunk) {
+        for (ci, part) in params.chunks(chunk).enumerate() {
             let n = part.len();
             // The kernel takes configurations four at a time: pad with copies of the last.
             let n_pad = n.div_ceil(PER_INVOCATION) * PER_INVOCATION;
             let mut padded = part.to_vec();
             padded.resize(n_pad, part[n - 1]);
+            if !gears.is_empty() {
+                let mut g = gears[ci * chunk..ci * chunk + n].to_vec();
+                g.resize(n_pad, g[n - 1]);
+                self.queue.write_buffer(&gears_buf, 0, bytemuck::cast_slice(&g));
+            }
             let mut gs = GpuSettings::new(s, n_pad as u32, table.len() as u32, stop == StopRule::AllEvents);
             self.queue.write_buffer(&params_buf, 0, bytemuck::cast_slice(&padded));
             // Standstill is the all-zero state (the kernel stores step + 1 of a crossing, 0 for

@@ -136,6 +136,8 @@ pub struct GpuCycleState {
     pub missed_comp: f32,
     pub missed: u32,
     pub _pad: u32,
+    /// Distance driven in each gear (multi-speed gearboxes).
+    pub gear_m: [f32; 4],
 }
 
 impl GpuCycleState {
@@ -145,7 +147,7 @@ impl GpuCycleState {
             regen_j: self.regen_j as f64 - self.regen_comp as f64,
             missed_s: self.missed_s as f64 - self.missed_comp as f64,
             missed: self.missed,
-            ..CycleSums::default()
+            gear_m: self.gear_m.map(|d| d as f64),
         }
     }
 }
@@ -167,6 +169,49 @@ pub struct GpuState {
     pub ev_x1: [f32; EVENT_SLOTS],
     pub dv0: [f32; MAX_DISTANCE_TARGETS],
     pub dv1: [f32; MAX_DISTANCE_TARGETS],
+    /// Gear engaged or being engaged (0 = first).
+    pub gear: u32,
+    /// Steps of the shift still to go.
+    pub shift_left: u32,
+    /// Step + 1 of the first upshift; 0: none.
+    pub shift_k: u32,
+    /// Speed at the first upshift.
+    pub shift_v_m_s: f32,
+}
+
+/// WGSL `GearParams`: a multi-speed configuration's gear-dependent coefficients (the rest
+/// are its `Params`, those of first gear), in f32.
+#[repr(C)]
+#[derive(Debug, Clone, Copy, PartialEq, Pod, Zeroable)]
+pub struct GpuGearParams {
+    pub n: u32,
+    pub shift_steps: u32,
+    pub inv_mass_neutral: f32,
+    pub _pad: u32,
+    pub speed_factor: [f32; 4],
+    pub friction_force_n: [f32; 4],
+    pub inv_mass_1_kg: [f32; 4],
+    pub v_cap_m_s: [f32; 4],
+    pub traction_a_n: [f32; 4],
+    pub traction_b: [f32; 4],
+}
+
+impl GpuGearParams {
+    pub fn new(g: &super::reference::Gearbox) -> Self {
+        let f = |x: fn(&crate::model::Coeffs) -> f64| std::array::from_fn(|k| x(&g.gear[k.min(g.n - 1)]) as f32);
+        GpuGearParams {
+            n: g.n as u32,
+            shift_steps: g.shift_steps,
+            inv_mass_neutral: g.neutral[0].inv_mass_1_kg as f32,
+            _pad: 0,
+            speed_factor: f(|c| c.speed_factor),
+            friction_force_n: f(|c| c.friction_force_n),
+            inv_mass_1_kg: f(|c| c.inv_mass_1_kg),
+            v_cap_m_s: f(|c| c.v_cap_m_s),
+            traction_a_n: f(|c| c.traction_a_n),
+            traction_b: f(|c| c.traction_b),
+        }
+    }
 }
 
 impl GpuState {
@@ -181,6 +226,9 @@ impl GpuState {
         for e in 0..MAX_DISTANCE_TARGETS {
             r.dv0[e] = self.dv0[e] as f64;
             r.dv1[e] = self.dv1[e] as f64;
+        }
+        if self.shift_k != 0 {
+            r.shift_v = Some(self.shift_v_m_s as f64);
         }
         r
     }

@@ -229,10 +229,12 @@ fn run(
     };
     let sample = settings.events == EventMode::Sample;
     let (mut v, mut s) = (0.0f64, 0.0f64);
-    let mut pending = ns + nd;
+    // With a gearbox the first upshift is an event too: an early stop waits for it.
+    let mut pending = ns + nd + (gb.n > 1) as usize;
     for k in 0..n {
         if gs.before_step(&gb, v, |c, x| accel(c, cfg, x)) && out.shift_speed_m_s.is_none() {
             out.shift_speed_m_s = Some(v);
+            pending -= 1;
         }
         let (c, shifting) = gs.coeffs(&gb);
         let (vn, sn) = if shifting {

@@ -12,9 +12,9 @@ use std::sync::Arc;
 use rayon::prelude::*;
 
 use super::cpu;
-use super::gpu::{AdapterSummary, GpuContext};
+use super::gpu::{AdapterSummary, GpuBatch, GpuContext};
 use super::params::GpuCycleParams;
-use super::params::GpuParams;
+use super::params::{GpuGearParams, GpuParams};
 use super::reference::Gearbox;
 use super::{Outcome, SimSettings, StopRule};
 use crate::error::{Error, Result};
@@ -108,8 +108,28 @@ impl Backend {
             let gb: Vec<Gearbox> = configs.par_iter().map(|c| Gearbox::new(c, s.dt_s)).collect();
             return Ok(cpu::run_lockstep_gears(&gb, s, stop, progress));
         }
-        if configs.first().is_some_and(|c| c.gears() > 1) {
-            return Ok(cpu::run_scalar(configs, s, stop, progress));
+        if let (Some(true), Backend::Gpu(g)) = (configs.first().map(|c| c.gears() > 1), self) {
+            let gb: Vec<Gearbox> = configs.par_iter().map(|c| Gearbox::new(c, s.dt_s)).collect();
+            check_f32(configs, |c| coeffs[c].named_values(), table.as_deref())?;
+            check_f32(
+                configs,
+                |c| {
+                    let mut v = Vec::new();
+                    for k in 0..gb[c].n {
+                        v.extend(gb[c].gear[k].named_values());
+                    }
+                    v
+                },
+                None,
+            )?;
+            let params: Vec<GpuParams> =
+                configs.iter().zip(&gb).map(|(c, g)| GpuParams::new(&g.gear[0], table_scale(c))).collect();
+            let gears: Vec<GpuGearParams> = gb.iter().map(GpuGearParams::new).collect();
+            let simple = gb.iter().all(|g| all_simple(&g.gear[..g.n]));
+            let points = table_points(table.as_deref());
+            let batch = GpuBatch { params: &params, gears: &gears, table: &points, simple };
+            let raw = g.run(batch, s, stop, progress)?;
+            return Ok(raw.par_iter().map(|r| r.finish(s)).collect());
         }
         match self {
             Backend::Cpu => Ok(match table {
@@ -121,7 +141,8 @@ impl Backend {
                 let params: Vec<GpuParams> =
                     configs.iter().zip(coeffs).map(|(c, k)| GpuParams::new(k, table_scale(c))).collect();
                 let points = table_points(table.as_deref());
-                let raw = g.run(&params, &points, all_simple(coeffs), s, stop, progress)?;
+                let batch = GpuBatch { params: &params, gears: &[], table: &points, simple: all_simple(coeffs) };
+                let raw = g.run(batch, s, stop, progress)?;
                 Ok(raw.par_iter().map(|r| r.finish(s)).collect())
             }
         }
@@ -139,8 +160,27 @@ impl Backend {
         has_grade: bool,
         progress: &(dyn Fn(u64) + Sync),
     ) -> Result<Vec<CycleSums>> {
-        if configs.first().is_some_and(|c| c.gears() > 1) {
-            return Ok(super::cycle::run_cycle(configs, coeffs, intervals, has_grade, progress));
+        if let (Some(true), Backend::Gpu(g)) = (configs.first().map(|c| c.gears() > 1), self) {
+            let table = table_of(configs);
+            let n = configs[0].gears();
+            let per_gear: Vec<(usize, CycleCoeffs)> = configs
+                .par_iter()
+                .enumerate()
+                .flat_map_iter(|(c, cfg)| super::cycle::gear_coeffs(cfg).into_iter().map(move |k| (c, k)))
+                .collect();
+            if per_gear.len() != n * configs.len() {
+                return Err(Error::Gpu(
+                    "multi-speed configurations of one run must have the same number of gears".into(),
+                ));
+            }
+            check_f32(
+                configs,
+                |c| (0..n).flat_map(|g| per_gear[c * n + g].1.named_values()).collect::<Vec<_>>(),
+                table.as_deref(),
+            )?;
+            let params: Vec<GpuCycleParams> =
+                per_gear.iter().map(|(c, k)| GpuCycleParams::new(k, table_scale(&configs[*c]))).collect();
+            return g.run_cycle(&params, n, &table_points(table.as_deref()), intervals, has_grade, progress);
         }
         match self {
             Backend::Cpu => Ok(super::cycle::run_cycle(configs, coeffs, intervals, has_grade, progress)),
@@ -149,7 +189,7 @@ impl Backend {
                 check_f32(configs, |c| coeffs[c].named_values(), table.as_deref())?;
                 let params: Vec<GpuCycleParams> =
                     configs.iter().zip(coeffs).map(|(c, k)| GpuCycleParams::new(k, table_scale(c))).collect();
-                g.run_cycle(&params, &table_points(table.as_deref()), intervals, has_grade, progress)
+                g.run_cycle(&params, 1, &table_points(table.as_deref()), intervals, has_grade, progress)
             }
         }
     }
