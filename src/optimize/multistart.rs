@@ -11,40 +11,50 @@ use crate::grid::GridShape;
 /// `valid[c] == false` are never seeds.
 pub fn select_starts(values: &[f64], valid: &[bool], shape: &[usize], k: usize) -> Vec<usize> {
     let grid = GridShape::new(shape);
-    let (nx, ny) = grid.nx_ny();
+    let n_ax = shape.len();
     let mut order: Vec<usize> = (0..values.len()).filter(|&c| valid[c] && values[c].is_finite()).collect();
     order.sort_by(|&a, &b| values[a].total_cmp(&values[b]).then(a.cmp(&b)));
-    let xy = |c: usize| {
-        let (x, y) = grid.xy(c);
-        (x as i64, y as i64)
+    // Neighbour offsets: every cell around (3^N − 1) up to three axes; beyond, the 2N cells
+    // along the axes (3^6 − 1 = 728 per cell would make seeding a scan of its own).
+    let offsets: Vec<Vec<i64>> = if n_ax <= 3 {
+        (0..3usize.pow(n_ax as u32))
+            .map(|m| (0..n_ax).map(|j| (m / 3usize.pow(j as u32) % 3) as i64 - 1).collect::<Vec<i64>>())
+            .filter(|o| o.iter().any(|&d| d != 0))
+            .collect()
+    } else {
+        (0..n_ax)
+            .flat_map(|j| [-1i64, 1].map(|d| (0..n_ax).map(|i| if i == j { d } else { 0 }).collect::<Vec<i64>>()))
+            .collect()
     };
     let is_local_min = |c: usize| {
-        let (x, y) = xy(c);
-        for dy in -1..=1i64 {
-            for dx in -1..=1i64 {
-                let (u, v) = (x + dx, y + dy);
-                if (dx, dy) == (0, 0) || u < 0 || v < 0 || u >= nx as i64 || v >= ny as i64 {
-                    continue;
+        let idx = grid.indices(c);
+        let mut nb = vec![0usize; n_ax];
+        'next: for off in &offsets {
+            for j in 0..n_ax {
+                let u = idx[j] as i64 + off[j];
+                if u < 0 || u >= shape[j] as i64 {
+                    continue 'next;
                 }
-                let o = grid.cell(&[u as usize, v as usize]);
-                if valid[o] && (values[o] < values[c] || (values[o] == values[c] && o < c)) {
-                    return false;
-                }
+                nb[j] = u as usize;
+            }
+            let o = grid.cell(&nb);
+            if valid[o] && (values[o] < values[c] || (values[o] == values[c] && o < c)) {
+                return false;
             }
         }
         true
     };
     let mut seeds: Vec<usize> = order.iter().copied().filter(|&c| is_local_min(c)).take(k).collect();
-    let r = 2.max(nx.max(ny) as i64 / 20);
+    let r = 2.max(shape.iter().copied().max().unwrap_or(1) as i64 / 20);
+    let far = |a: usize, b: usize| {
+        let (p, q) = (grid.indices(a), grid.indices(b));
+        p.iter().zip(&q).map(|(x, y)| (*x as i64 - *y as i64).abs()).max().unwrap_or(0) >= r
+    };
     for &c in &order {
         if seeds.len() >= k {
             break;
         }
-        let (x, y) = xy(c);
-        if seeds.iter().all(|&s| {
-            let (u, v) = xy(s);
-            (u - x).abs().max((v - y).abs()) >= r
-        }) {
+        if seeds.iter().all(|&s| far(s, c)) {
             seeds.push(c);
         }
     }
@@ -75,5 +85,21 @@ mod tests {
         ok[0] = false;
         let s = select_starts(&v, &ok, &[3, 3], 1);
         assert_eq!(s, vec![8]);
+    }
+
+    #[test]
+    fn four_axes_find_both_basins() {
+        // 5^4 cells, minima at (1,1,1,1) (value 0) and (4,3,2,0) (value 1).
+        let shape = [5, 5, 5, 5];
+        let g = GridShape::new(&shape);
+        let v: Vec<f64> = (0..g.cells())
+            .map(|c| {
+                let i = g.indices(c);
+                let d = |p: [usize; 4]| i.iter().zip(p).map(|(a, b)| (*a as f64 - b as f64).powi(2)).sum::<f64>();
+                d([1, 1, 1, 1]).min(1.0 + d([4, 3, 2, 0]))
+            })
+            .collect();
+        let s = select_starts(&v, &vec![true; v.len()], &shape, 2);
+        assert_eq!(s, vec![g.cell(&[1, 1, 1, 1]), g.cell(&[4, 3, 2, 0])]);
     }
 }

@@ -233,8 +233,12 @@ pub struct ReferencePoint {
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct ScanSection {
-    /// One or two axes over numeric keys.
+    /// One to six axes over numeric keys.
     pub axes: Vec<AxisSection>,
+    /// Scans of more than two axes: the axis pairs (by path) whose 2-D slices through each
+    /// objective's best cell are drawn (default: the first two axes).
+    #[serde(default)]
+    pub views: Vec<Vec<String>>,
     /// Nelder–Mead starts per objective from the best distinct cells (default 5).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub starts: Option<usize>,

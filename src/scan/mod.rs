@@ -96,7 +96,12 @@ pub struct GridSpec {
     pub contours: Vec<Contour>,
     pub pareto: Vec<ParetoPair>,
     pub reference_points: Vec<file::ReferencePoint>,
+    /// Axis pairs drawn as 2-D slices (scans of more than two axes).
+    pub views: Vec<(usize, usize)>,
 }
+
+/// Most axes a scan has.
+pub const MAX_AXES: usize = 6;
 
 impl GridSpec {
     pub fn shape(&self) -> GridShape {

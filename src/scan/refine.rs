@@ -30,6 +30,7 @@ pub struct Optimum {
 }
 
 /// Refinement of one objective: every start's optimum and the best of them.
+#[derive(Debug, Clone)]
 pub struct Refinement {
     pub objective: usize,
     /// The grid cells the searches started from.

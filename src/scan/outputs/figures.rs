@@ -158,6 +158,11 @@ pub fn figures(scan: &Scan, grid: &Grid, refs: &[Refinement], fronts: &[ParetoFr
             .into_par_iter()
             .map(|(image, spec)| Figure { image, canvas: heatmap::render(&spec).0 })
             .collect()
+    } else if grid.axes.len() > 2 {
+        slice_specs(scan, grid, refs)
+            .into_par_iter()
+            .map(|(image, spec)| Figure { image, canvas: heatmap::render(&spec).0 })
+            .collect()
     } else {
         line_plots(scan, grid, refs)
             .into_par_iter()
@@ -180,6 +185,92 @@ pub fn write_figures(scan: &Scan, figs: Vec<Figure>, out: &Path) -> Result<Vec<(
         .map(|f| save(&f.canvas, out, &f.image.file, scan.image_scale).map(|png| (f.image, png)))
         .collect();
     done.into_iter().collect()
+}
+
+/// A short file-name form of an axis path (`vehicle.gear_ratios[1]` → `gear_ratios1`).
+fn axis_tag(p: ParamPath) -> String {
+    p.name().rsplit('.').next().unwrap_or("axis").chars().filter(|c| c.is_ascii_alphanumeric() || *c == '_').collect()
+}
+
+/// The 2-D slice of an N-D grid through cell `through`, over axes `a` (x) and `b` (y): a
+/// grid of its own, and its cells' numbers in the full grid.
+pub fn slice_grid(grid: &Grid, a: usize, b: usize, through: usize) -> (Grid, Vec<usize>) {
+    let shape = grid.grid_shape();
+    let fixed = shape.indices(through);
+    let mut cells = Vec::with_capacity(grid.axes[a].points * grid.axes[b].points);
+    let mut idx = fixed.clone();
+    for j in 0..grid.axes[b].points {
+        for i in 0..grid.axes[a].points {
+            idx[a] = i;
+            idx[b] = j;
+            cells.push(shape.cell(&idx));
+        }
+    }
+    let slice = Grid {
+        axes: vec![grid.axes[a].clone(), grid.axes[b].clone()],
+        values: vec![grid.values[a].clone(), grid.values[b].clone()],
+        metrics: cells.iter().map(|&c| grid.metrics[c]).collect(),
+        objectives: grid.objectives.iter().map(|v| cells.iter().map(|&c| v[c]).collect()).collect(),
+        full_run: grid.full_run,
+        traction_ratio: grid.traction_ratio.as_ref().map(|t| cells.iter().map(|&c| t[c]).collect()),
+        timings: grid.timings,
+    };
+    (slice, cells)
+}
+
+/// The heatmaps of a scan of more than two axes: for each view (axis pair) and objective,
+/// the 2-D slice through that objective's best cell, named
+/// `heatmap_<objective>_<x>-<y>.png`; and the metrics on the slice through the first
+/// objective's best cell, `heatmap_<metric>_<x>-<y>.png`. Paths and reference points are
+/// projected onto the slice.
+pub fn slice_specs(scan: &Scan, grid: &Grid, refs: &[Refinement]) -> Vec<(Image, HeatmapSpec)> {
+    let Some(g) = scan.grid.as_ref() else { return vec![] };
+    let mut out = Vec::new();
+    for &(a, b) in &g.views {
+        let tag = format!("{}-{}", axis_tag(grid.axes[a].path), axis_tag(grid.axes[b].path));
+        for (o, spec) in scan.objectives.iter().enumerate() {
+            let through = grid.best_cell(o);
+            let (slice, _) = slice_grid(grid, a, b, through);
+            let at = grid.point(through);
+            let fixed: Vec<String> = (0..grid.axes.len())
+                .filter(|&j| j != a && j != b)
+                .map(|j| format!("{} = {}", grid.axes[j].path.name(), crate::scan::inputs::fmt_sig(at[j], 5)))
+                .collect();
+            // The scan as seen on the slice: two axes, reference points and searches projected.
+            let mut s2 = scan.clone();
+            if let Some(g2) = s2.grid.as_mut() {
+                g2.axes = vec![g.axes[a].clone(), g.axes[b].clone()];
+                for r in &mut g2.reference_points {
+                    r.x = vec![r.x[a], r.x[b]];
+                }
+            }
+            let proj: Vec<Refinement> = refs
+                .iter()
+                .map(|r| {
+                    let mut r = r.clone();
+                    for p in &mut r.optima {
+                        p.x = vec![p.x[a], p.x[b]];
+                        p.path = p.path.iter().map(|q| vec![q[a], q[b]]).collect();
+                    }
+                    r
+                })
+                .collect();
+            let n_obj = scan.objectives.len();
+            for (k, (mut img, mut h)) in heatmap_specs(&s2, &slice, &proj).into_iter().enumerate() {
+                // Objective o's own map; the metrics only on the first objective's slice.
+                if (k < n_obj && k != o) || (k >= n_obj && o != 0) {
+                    continue;
+                }
+                let stem = img.file.trim_end_matches(".png").to_string();
+                img.file = format!("{stem}_{tag}.png");
+                let note = format!("slice at {} (the best cell of {})", fixed.join(", "), spec.objective.name);
+                h.subtitle = format!("{}; {note}", h.subtitle);
+                img.caption = format!("{}; {note}", img.caption);
+                out.push((img, h));
+            }
+        }
+    }
+    out
 }
 
 /// The heatmaps of a 2-D scan: every objective, then every metric that varies.

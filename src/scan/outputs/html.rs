@@ -69,14 +69,31 @@ fn sample_axis(n: usize) -> Vec<usize> {
 
 /// The data of the interactive maps (2-D scans: x × y; 1-D scans: one row).
 fn map_data(scan: &Scan, grid: &Grid) -> serde_json::Value {
-    let nx = grid.axes[0].points;
-    let ny = grid.axes.get(1).map_or(1, |a| a.points);
+    // More than two axes: the first view's slice through the first objective's best cell.
+    let (ax, bx) = scan.grid.as_ref().and_then(|g| g.views.first().copied()).unwrap_or((0, 1));
+    let shape = grid.grid_shape();
+    let through = shape.indices(if grid.axes.len() > 2 { grid.best_cell(0) } else { 0 });
+    let nx = grid.axes[ax].points;
+    let ny = grid.axes.get(bx).map_or(1, |a| a.points);
     let (sx, sy) = (sample_axis(nx), sample_axis(ny));
-    let cells: Vec<usize> = sy.iter().flat_map(|&iy| sx.iter().map(move |&ix| ix + nx * iy)).collect();
-    let axes: Vec<serde_json::Value> = grid
-        .axes
+    let cells: Vec<usize> = sy
         .iter()
-        .zip(&grid.values)
+        .flat_map(|&iy| {
+            let (shape, through) = (&shape, &through);
+            sx.iter().map(move |&ix| {
+                let mut idx = through.clone();
+                idx[ax] = ix;
+                if let Some(slot) = idx.get_mut(bx) {
+                    *slot = iy;
+                }
+                shape.cell(&idx)
+            })
+        })
+        .collect();
+    let view: Vec<usize> = if grid.axes.len() > 1 { vec![ax, bx] } else { vec![0] };
+    let axes: Vec<serde_json::Value> = view
+        .iter()
+        .map(|&j| (&grid.axes[j], &grid.values[j]))
         .zip([&sx, &sy])
         .map(|((a, v), s)| {
             serde_json::json!({

@@ -21,8 +21,8 @@ pub(crate) fn validate(
     objectives: &[ObjectiveSpec],
 ) -> Result<GridSpec> {
     let inv = |m: String| invalid(path, m);
-    if g.axes.is_empty() || g.axes.len() > 2 {
-        return Err(inv(format!("scan.axes: {} given; a scan has one or two axes", g.axes.len())));
+    if g.axes.is_empty() || g.axes.len() > crate::scan::MAX_AXES {
+        return Err(inv(format!("scan.axes: {} given; a scan has 1 to {} axes", g.axes.len(), crate::scan::MAX_AXES)));
     }
     let mut axes = Vec::new();
     for (j, a) in g.axes.iter().enumerate() {
@@ -146,5 +146,28 @@ pub(crate) fn validate(
             return Err(inv(format!("scan.reference_points[{j}].objective = {o:?}: unknown objective")));
         }
     }
-    Ok(GridSpec { axes, starts, refine, contours, pareto, reference_points: g.reference_points.clone() })
+    let mut views = Vec::new();
+    for (j, v) in g.views.iter().enumerate() {
+        let find = |n: &String| {
+            axes.iter().position(|a| a.path.name() == n).ok_or_else(|| {
+                let names: Vec<&str> = axes.iter().map(|a| a.path.name()).collect();
+                inv(format!("scan.views[{j}]: {n:?} is not an axis of the scan; one of {}", names.join(", ")))
+            })
+        };
+        let [a, b] = v.as_slice() else {
+            return Err(inv(format!("scan.views[{j}] = {v:?}: a view is two axis paths, [x, y]")));
+        };
+        let (a, b) = (find(a)?, find(b)?);
+        if a == b {
+            return Err(inv(format!("scan.views[{j}] = {v:?}: two different axes")));
+        }
+        views.push((a, b));
+    }
+    if !g.views.is_empty() && axes.len() <= 2 {
+        return Err(inv(format!("scan.views: only for scans of more than two axes (this one has {})", axes.len())));
+    }
+    if views.is_empty() && axes.len() > 2 {
+        views.push((0, 1));
+    }
+    Ok(GridSpec { axes, starts, refine, contours, pareto, reference_points: g.reference_points.clone(), views })
 }
