@@ -174,6 +174,34 @@ pub enum Command {
         json: bool,
         #[command(flatten)]
         figure: FigureArgs,
+        /// Evaluate shard I of N only (cells ⌊I·cells/N⌋ up to ⌊(I+1)·cells/N⌋) and write
+        /// OUT/parts/part-I-of-N.parquet and its manifest; `drivespace merge OUT` then makes
+        /// the outputs. Defaults to the job array's task (SLURM_ARRAY_TASK_ID and
+        /// SLURM_ARRAY_TASK_COUNT) or a Kubernetes Indexed Job's index (JOB_COMPLETION_INDEX
+        /// with DRIVESPACE_SHARDS). A part that is already there and verifies is kept.
+        #[arg(long, value_name = "I/N")]
+        shard: Option<String>,
+        /// Write grid.csv also for grids of more than 10^6 cells (grid.parquet is always
+        /// written).
+        #[arg(long)]
+        csv: bool,
+    },
+    /// Merge the parts of a sharded scan (OUT/parts/) into the outputs an unsharded scan
+    /// writes: grid, refinement, figures and reports, in OUT. Every part must be there and
+    /// belong to the same scan.
+    Merge {
+        /// The sharded scan's output folder.
+        dir: PathBuf,
+        /// Nelder–Mead starts per objective (overrides `scan.starts`).
+        #[arg(long, value_name = "K")]
+        starts: Option<usize>,
+        /// Print summary.json to stdout.
+        #[arg(long)]
+        json: bool,
+        #[command(flatten)]
+        figure: FigureArgs,
+        #[arg(long)]
+        csv: bool,
     },
     /// Draw the motor + inverter efficiency map (motor speed x torque) with the
     /// full-throttle envelope and each drive cycle's operating points.
@@ -284,9 +312,11 @@ fn dispatch(cli: Cli) -> Result<()> {
         }
         Command::Optimize { file, objective, start, json } => cmd_optimize(&file, &objective, start, json),
         Command::Validate { file, json } => cmd_validate(&file, json),
-        Command::Scan { file, out, backend, full, starts, json, figure } => {
-            cmd_scan(&file, out, &backend, full, starts, json, figure.scale()?)
+        Command::Scan { file, out, backend, full, starts, json, figure, shard, csv } => {
+            let opts = ScanOpts { full, starts, json_out: json, image_scale: figure.scale()?, shard, csv };
+            cmd_scan(&file, out, &backend, opts)
         }
+        Command::Merge { dir, starts, json, figure, csv } => cmd_merge(&dir, starts, json, figure.scale()?, csv),
         Command::MotorMap { file, cycles, out, figure } => cmd_motor_map(&file, &cycles, &out, figure.scale()?),
         Command::Compare { file, variants, cycles, plot, figure } => {
             cmd_compare(&file, &variants, &cycles, plot.as_deref(), figure.scale()?)
@@ -624,18 +654,17 @@ fn cmd_validate(f: &FileArgs, json_out: bool) -> Result<()> {
     Ok(())
 }
 
-fn cmd_scan(
-    f: &FileArgs,
-    out: Option<PathBuf>,
-    b: &BackendArgs,
+/// Options of `scan` beyond the file, the folder and the backend.
+struct ScanOpts {
     full: bool,
     starts: Option<usize>,
     json_out: bool,
     image_scale: f32,
-) -> Result<()> {
-    let t0 = std::time::Instant::now();
-    let mut scan = load(f)?;
-    scan.image_scale = image_scale;
+    shard: Option<String>,
+    csv: bool,
+}
+
+fn set_starts(scan: &mut Scan, starts: Option<usize>) -> Result<()> {
     let grid = scan.grid_spec_mut()?;
     if let Some(k) = starts {
         if k > 100 {
@@ -646,13 +675,48 @@ fn cmd_scan(
         }
         grid.starts = k;
     }
+    Ok(())
+}
+
+fn cmd_scan(f: &FileArgs, out: Option<PathBuf>, b: &BackendArgs, o: ScanOpts) -> Result<()> {
+    let t0 = std::time::Instant::now();
+    let mut scan = load(f)?;
+    scan.image_scale = o.image_scale;
+    scan.write_csv = o.csv;
+    set_starts(&mut scan, o.starts)?;
+    let shard = match &o.shard {
+        Some(s) => Some(crate::scan::shard::Shard::parse(s)?),
+        None => crate::scan::shard::Shard::from_env(|k| std::env::var(k).ok())?,
+    };
     warn_ignored_adapter(b);
     let (backend, notice) = select(b.backend.into(), b.adapter.as_deref())?;
     if let Some(n) = &notice {
         eprintln!("{n}");
     }
     let out = out.unwrap_or_else(|| crate::scan::outputs::default_out_dir(&scan));
-    let summary = crate::scan::pipeline::run_scan(&scan, &backend, notice.as_deref(), &out, full, t0)?;
+    if let Some(sh) = shard {
+        crate::io::mark_output_folder(&out)?;
+        let cells = scan.grid_spec()?.shape().cells();
+        let r = sh.range(cells);
+        match crate::scan::shard::run_shard(&scan, &backend, sh, &out, o.full)? {
+            Some(_) => println!(
+                "{}: shard {} of {}, cells {}..{} of {cells}, written to {}",
+                scan.name,
+                sh.index,
+                sh.count,
+                r.start,
+                r.end,
+                crate::scan::shard::parts_dir(&out).join(format!("{}.parquet", sh.file_stem())).display()
+            ),
+            None => println!(
+                "{}: shard {} of {} is already there and verifies; kept (cells {}..{})",
+                scan.name, sh.index, sh.count, r.start, r.end
+            ),
+        }
+        return Ok(());
+    }
+    let summary = crate::scan::pipeline::run_scan(&scan, &backend, notice.as_deref(), &out, o.full, t0)?;
+    let json_out = o.json_out;
     if json_out {
         println!("{}", summary.to_json());
     } else {
@@ -715,6 +779,38 @@ pub fn scan_table(scan: &Scan, s: &ScanSummary, backend: &Backend) -> String {
         let _ = writeln!(t, "  {name:<wd$} J = {j} at {}{notes}", x.join(", "));
     }
     t
+}
+
+fn cmd_merge(dir: &std::path::Path, starts: Option<usize>, json_out: bool, image_scale: f32, csv: bool) -> Result<()> {
+    let t0 = std::time::Instant::now();
+    let manifests = crate::scan::shard::check_parts(dir)?;
+    let m = &manifests[0];
+    let mut scan = Scan::from_text(std::path::Path::new(&m.scan_file), &m.scan_text, &m.overrides)?;
+    scan.image_scale = image_scale;
+    scan.write_csv = csv;
+    set_starts(&mut scan, starts)?;
+    let grid = crate::scan::shard::grid_from_parts(&scan, dir, &manifests)?;
+    let set = crate::io::OutputSet::prepare(dir)?;
+    let parts = crate::scan::shard::parts_dir(dir);
+    let carry: Vec<(PathBuf, String)> = manifests
+        .iter()
+        .flat_map(|m| {
+            let stem = m.part_file.trim_end_matches(".parquet").to_string();
+            [format!("{stem}.parquet"), format!("{stem}.json")]
+        })
+        .map(|f| (parts.join(&f), format!("parts/{f}")))
+        .collect();
+    let notice = format!("merged from {} parts, evaluated on {}", manifests.len(), m.backend);
+    let backend = crate::sim::select::Backend::Cpu;
+    let summary = crate::scan::pipeline::finish_scan(&scan, &grid, &backend, Some(&notice), set, &carry, t0)?;
+    if json_out {
+        println!("{}", summary.to_json());
+    } else {
+        println!("{notice}");
+        print!("{}", scan_table(&scan, &summary, &backend));
+        println!("  outputs in {}", dir.display());
+    }
+    Ok(())
 }
 
 fn cmd_motor_map(f: &FileArgs, extra_cycles: &[String], out: &std::path::Path, image_scale: f32) -> Result<()> {

@@ -130,6 +130,30 @@ pub fn write_atomic_with(path: &Path, fill: impl FnOnce(&mut dyn Write) -> std::
 /// The marker a scan leaves in its output folder: a folder with it may be replaced whole.
 pub const OUTPUT_MARKER: &str = ".drivespace-output";
 
+/// Make `out` a drivespace output folder (create it and its marker) without replacing
+/// anything in it: the shards of a scan write their parts into it side by side, and
+/// `merge` later replaces it whole. A non-empty folder without the marker is refused.
+pub fn mark_output_folder(out: &Path) -> Result<()> {
+    let werr = |e| Error::Write { path: out.to_path_buf(), source: e };
+    if out.exists() && !out.join(OUTPUT_MARKER).exists() {
+        let empty = std::fs::read_dir(out).map_err(werr)?.next().is_none();
+        if !empty {
+            return Err(Error::Invalid {
+                path: out.to_path_buf(),
+                message: "is not empty and is not a drivespace output folder; choose another --out".into(),
+            });
+        }
+    }
+    std::fs::create_dir_all(out).map_err(werr)?;
+    if !out.join(OUTPUT_MARKER).exists() {
+        write_atomic(
+            &out.join(OUTPUT_MARKER),
+            b"drivespace scan output: the next scan into this folder replaces it whole\n",
+        )?;
+    }
+    Ok(())
+}
+
 /// Whether a file name is one a scan writes (so a folder holding only such files, from a
 /// version before the marker, may be replaced).
 fn is_scan_output(name: &str) -> bool {

@@ -9,6 +9,7 @@
 
 pub mod bench;
 pub mod cli;
+pub mod columnar;
 pub mod error;
 pub mod grid;
 pub mod io;

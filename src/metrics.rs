@@ -268,6 +268,66 @@ impl Metrics {
         }
     }
 
+    /// Metrics with nothing reached and every quantity 0 (filled in with [`Metrics::set`]).
+    pub fn blank() -> Self {
+        Metrics {
+            speed_time_s: [None; MAX_SPEED_TARGETS],
+            distance_time_s: [None; MAX_DISTANCE_TARGETS],
+            distance_speed_m_s: [None; MAX_DISTANCE_TARGETS],
+            vmax_m_s: 0.0,
+            vmax_limited_by: TopSpeedLimit::Power,
+            v_end_m_s: 0.0,
+            s_end_m: 0.0,
+            v_peak_m_s: 0.0,
+            v_cap_m_s: 0.0,
+            p_n_w: 0.0,
+            m1_kg: 0.0,
+            m2_kg: 0.0,
+            m3_kg: 0.0,
+            m_total_kg: 0.0,
+            max_torque_nm: 0.0,
+            friction_torque_nm: 0.0,
+            gear_ratio: 0.0,
+            shift_speed_m_s: None,
+            cycles: [None; MAX_CYCLES],
+        }
+    }
+
+    /// Set a value (the inverse of [`Metrics::value`]; a cycle metric creates its cycle).
+    pub fn set(&mut self, id: MetricId, x: Option<f64>) {
+        let f = x.unwrap_or(f64::NAN);
+        match id {
+            MetricId::SpeedTime(j) => self.speed_time_s[j] = x,
+            MetricId::DistanceTime(j) => self.distance_time_s[j] = x,
+            MetricId::DistanceSpeed(j) => self.distance_speed_m_s[j] = x,
+            MetricId::Vmax => self.vmax_m_s = f,
+            MetricId::VEnd => self.v_end_m_s = f,
+            MetricId::SEnd => self.s_end_m = f,
+            MetricId::VPeak => self.v_peak_m_s = f,
+            MetricId::VCap => self.v_cap_m_s = f,
+            MetricId::PN => self.p_n_w = f,
+            MetricId::M1 => self.m1_kg = f,
+            MetricId::M2 => self.m2_kg = f,
+            MetricId::M3 => self.m3_kg = f,
+            MetricId::MTotal => self.m_total_kg = f,
+            MetricId::MaxTorque => self.max_torque_nm = f,
+            MetricId::FrictionTorque => self.friction_torque_nm = f,
+            MetricId::GearRatio => self.gear_ratio = f,
+            MetricId::ShiftSpeed => self.shift_speed_m_s = x,
+            MetricId::Cycle(j, q) => {
+                let c = self.cycles[j].get_or_insert_with(CycleMetrics::default);
+                match q {
+                    CycleQuantity::Energy => c.wh = f,
+                    CycleQuantity::Consumption => c.wh_per_km = f,
+                    CycleQuantity::Missed => c.miss_s = f,
+                    CycleQuantity::Regen => c.regen_wh = f,
+                    CycleQuantity::Range => c.range_km = x,
+                    CycleQuantity::GearShare(k) => c.gear_share[k] = f,
+                }
+            }
+        }
+    }
+
     /// The value, or `None` where an event was not reached.
     pub fn value(&self, id: MetricId) -> Option<f64> {
         match id {

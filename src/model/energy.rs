@@ -285,7 +285,7 @@ impl CycleSums {
 }
 
 /// The metrics of one cycle, SI (what `<cycle>_…` names).
-#[derive(Debug, Clone, Copy, PartialEq)]
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
 pub struct CycleMetrics {
     pub wh: f64,
     pub wh_per_km: f64,

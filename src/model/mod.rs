@@ -154,6 +154,11 @@ pub enum TopSpeedLimit {
 }
 
 impl TopSpeedLimit {
+    /// The inverse of [`TopSpeedLimit::as_str`].
+    pub fn parse(s: &str) -> Option<TopSpeedLimit> {
+        [TopSpeedLimit::Power, TopSpeedLimit::Speed, TopSpeedLimit::Limiter].into_iter().find(|l| l.as_str() == s)
+    }
+
     pub fn as_str(self) -> &'static str {
         match self {
             TopSpeedLimit::Power => "power",

@@ -131,15 +131,29 @@ impl Grid {
 
 /// Evaluate the scan's grid on `backend`. `full` forces every cell to run to `t_end`.
 pub fn evaluate(scan: &Scan, backend: &Backend, full: bool, show_progress: bool) -> Result<Grid> {
+    let cells = scan.grid_spec()?.shape().cells();
+    evaluate_cells(scan, backend, full, show_progress, 0..cells)
+}
+
+/// [`evaluate`] for the cells `range` of the grid only (a shard): the returned grid has the
+/// full grid's axes, and `metrics`, `objectives` and `traction_ratio` for those cells, in
+/// order (index 0 is cell `range.start`).
+pub fn evaluate_cells(
+    scan: &Scan,
+    backend: &Backend,
+    full: bool,
+    show_progress: bool,
+    range: std::ops::Range<usize>,
+) -> Result<Grid> {
     let g = scan.grid_spec()?;
     let t0 = Instant::now();
     let values: Vec<Vec<f64>> = g.axes.iter().map(|a| a.values()).collect();
     let shape = g.shape();
-    let cells = shape.cells();
+    let cells = range.len();
     check_memory(scan, cells)?;
     let paths: Vec<ParamPath> = g.paths();
     let point = |c: usize| cell_point(&shape, &values, c);
-    let configs: Vec<Config> = (0..cells)
+    let configs: Vec<Config> = range
         .into_par_iter()
         .map(|c| {
             scan.design_at(&paths, &point(c)).resolve().map_err(|e| Error::Invalid {

@@ -18,6 +18,7 @@ pub mod outputs;
 pub mod pareto;
 pub mod pipeline;
 pub mod refine;
+pub mod shard;
 pub mod summary;
 pub mod validate;
 
@@ -136,6 +137,10 @@ pub struct Scan {
     pub raw: ScanFile,
     /// Scale of the PNG figures against their base width of 800 px (`--image-width`).
     pub image_scale: f32,
+    /// Write `grid.csv` whatever the grid's size (`--csv`).
+    pub write_csv: bool,
+    /// The scan file's text as read (the parts of a sharded scan carry it).
+    pub raw_text: String,
 }
 
 impl Scan {

@@ -88,6 +88,8 @@ pub fn scan(path: &Path, mut raw: ScanFile, text: &str, sets: &[String]) -> Resu
         grid,
         raw,
         image_scale: 1.0,
+        write_csv: false,
+        raw_text: text.to_string(),
     })
 }
 

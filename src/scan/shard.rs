@@ -1,0 +1,441 @@
+//! Columnar grids and sharded scans.
+//!
+//! * `grid.parquet`: the grid as typed columns (`cell`, the axes, every metric, the
+//!   limit of the top speed, every objective), nulls where a quantity was not reached.
+//! * A shard `i/n` evaluates cells `⌊iN/n⌋ … ⌊(i+1)N/n⌋ − 1` (axis 0 fastest) and writes
+//!   `DIR/parts/part-<i>-of-<n>.parquet` (the same columns for its cells, plus what an exact
+//!   merge needs) and then its manifest `part-<i>-of-<n>.json`: the scan file's text and
+//!   hash, the `--set`s, the grid shape, the range, and the part's SHA-256. A part whose
+//!   manifest exists and matches (same scan, same range, file hash verified) is kept, so a
+//!   preempted array job can be resubmitted as it is.
+//! * `merge DIR` checks that the parts are all there, belong to one scan and tile its grid,
+//!   rebuilds the grid from them, and writes everything an unsharded scan writes.
+
+use std::ops::Range;
+use std::path::{Path, PathBuf};
+
+use serde::{Deserialize, Serialize};
+use sha2::{Digest, Sha256};
+
+use super::Scan;
+use super::evaluate::{EvalTimings, Grid, cell_point};
+use crate::columnar::{self, Column, Data};
+use crate::error::{Error, Result};
+use crate::io::write_atomic;
+use crate::metrics::Metrics;
+use crate::model::TopSpeedLimit;
+
+/// Shard `index` of `count` (0-based).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct Shard {
+    pub index: usize,
+    pub count: usize,
+}
+
+fn arg(a: &str, m: impl Into<String>) -> Error {
+    Error::Argument { arg: a.to_string(), message: m.into() }
+}
+
+impl Shard {
+    /// `i/n`, `0 <= i < n`.
+    pub fn parse(s: &str) -> Result<Shard> {
+        let a = format!("--shard {s}");
+        let (i, n) = s.split_once('/').ok_or_else(|| arg(&a, "expected i/n, e.g. 0/4"))?;
+        let (i, n): (usize, usize) = (
+            i.trim().parse().map_err(|_| arg(&a, format!("{i:?} is not a shard index")))?,
+            n.trim().parse().map_err(|_| arg(&a, format!("{n:?} is not a shard count")))?,
+        );
+        Shard::new(i, n).map_err(|m| arg(&a, m))
+    }
+
+    fn new(index: usize, count: usize) -> std::result::Result<Shard, String> {
+        if count == 0 || count > 1_000_000 {
+            return Err(format!("the shard count must be 1 to 1000000, got {count}"));
+        }
+        if index >= count {
+            return Err(format!("the shard index must be below the count ({index} of {count})"));
+        }
+        Ok(Shard { index, count })
+    }
+
+    /// The shard the environment asks for: a Slurm job array (`SLURM_ARRAY_TASK_ID`, less
+    /// `SLURM_ARRAY_TASK_MIN` where the array does not start at 0, of
+    /// `SLURM_ARRAY_TASK_COUNT`), or a Kubernetes Indexed Job (`JOB_COMPLETION_INDEX` of
+    /// `DRIVESPACE_SHARDS`). `None` when neither is set.
+    pub fn from_env(get: impl Fn(&str) -> Option<String>) -> Result<Option<Shard>> {
+        let num = |k: &str| -> Result<Option<usize>> {
+            match get(k) {
+                None => Ok(None),
+                Some(v) => v
+                    .trim()
+                    .parse()
+                    .map(Some)
+                    .map_err(|_| arg(&format!("environment {k}={v}"), "not a non-negative integer")),
+            }
+        };
+        if let (Some(id), Some(count)) = (num("SLURM_ARRAY_TASK_ID")?, num("SLURM_ARRAY_TASK_COUNT")?) {
+            let min = num("SLURM_ARRAY_TASK_MIN")?.unwrap_or(0);
+            let what = format!("environment SLURM_ARRAY_TASK_ID={id}, SLURM_ARRAY_TASK_COUNT={count}");
+            let index = id.checked_sub(min).ok_or_else(|| arg(&what, "task id below SLURM_ARRAY_TASK_MIN"))?;
+            return Shard::new(index, count).map(Some).map_err(|m| {
+                arg(&what, format!("{m} (drivespace needs a contiguous array, e.g. --array=0-{})", count - 1))
+            });
+        }
+        match (num("JOB_COMPLETION_INDEX")?, num("DRIVESPACE_SHARDS")?) {
+            (Some(i), Some(n)) => Shard::new(i, n)
+                .map(Some)
+                .map_err(|m| arg(&format!("environment JOB_COMPLETION_INDEX={i}, DRIVESPACE_SHARDS={n}"), m)),
+            (Some(i), None) => Err(arg(
+                &format!("environment JOB_COMPLETION_INDEX={i}"),
+                "set DRIVESPACE_SHARDS to the Job's completions (the number of shards)",
+            )),
+            _ => Ok(None),
+        }
+    }
+
+    /// The cells of this shard in a grid of `cells`: `⌊iN/n⌋ … ⌊(i+1)N/n⌋ − 1`.
+    pub fn range(&self, cells: usize) -> Range<usize> {
+        let at = |i: usize| ((i as u128 * cells as u128) / self.count as u128) as usize;
+        at(self.index)..at(self.index + 1)
+    }
+
+    pub fn file_stem(&self) -> String {
+        format!("part-{}-of-{}", self.index, self.count)
+    }
+}
+
+/// The grid's columns for cells `cells` (metrics and objectives indexed from
+/// `cells.start`): `cell`, the axes, every metric, `vmax_limited_by`, every objective.
+/// `raw`: metrics as simulated (a part, for an exact merge), else as published (quantities
+/// that need a run to `t_end` are null when the cells stopped early, as in grid.csv).
+fn grid_columns(scan: &Scan, grid: &Grid, cells: Range<usize>, raw: bool) -> Vec<Column> {
+    let shape = grid.grid_shape();
+    let first = cells.start;
+    let local = |c: usize| c - first;
+    let mut cols = vec![Column { name: "cell".into(), data: Data::I64(cells.clone().map(|c| c as i64).collect()) }];
+    let points: Vec<Vec<f64>> = cells.clone().map(|c| cell_point(&shape, &grid.values, c)).collect();
+    for (j, a) in grid.axes.iter().enumerate() {
+        cols.push(Column { name: a.path.name().into(), data: Data::F64(points.iter().map(|p| Some(p[j])).collect()) });
+    }
+    for (n, id, _) in &scan.metric_names.entries {
+        let v = cells
+            .clone()
+            .map(|c| if raw { grid.metrics[local(c)].value(*id) } else { grid.metric(local(c), *id) })
+            .collect();
+        cols.push(Column { name: n.clone(), data: Data::F64(v) });
+    }
+    cols.push(Column {
+        name: "vmax_limited_by".into(),
+        data: Data::Str(cells.clone().map(|c| grid.metrics[local(c)].vmax_limited_by.as_str().to_string()).collect()),
+    });
+    for (o, spec) in scan.objectives.iter().enumerate() {
+        let v = cells.clone().map(|c| Some(grid.objectives[o][local(c)])).collect();
+        cols.push(Column { name: spec.objective.name.clone(), data: Data::F64(v) });
+    }
+    cols
+}
+
+/// Write `grid.parquet` (every cell; pandas, polars and DuckDB read it).
+pub fn write_grid_parquet(scan: &Scan, grid: &Grid, path: &Path) -> Result<()> {
+    let cols = grid_columns(scan, grid, 0..grid.cells(), false);
+    columnar::write(path, &cols, &[("drivespace.scan".into(), scan.name.clone())])
+}
+
+/// What a part records about itself (`part-<i>-of-<n>.json`).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Manifest {
+    pub scan: String,
+    /// SHA-256 of the scan file's text and the `--set`s: parts of one scan share it.
+    pub scan_hash: String,
+    pub scan_file: String,
+    pub scan_text: String,
+    pub overrides: Vec<String>,
+    pub shape: Vec<usize>,
+    pub shard: [usize; 2],
+    pub cells: [usize; 2],
+    pub full_run: bool,
+    pub backend: String,
+    pub part_file: String,
+    pub part_sha256: String,
+}
+
+/// The hash that identifies one scan across its parts.
+pub fn scan_hash(scan: &Scan) -> String {
+    let mut h = Sha256::new();
+    h.update(scan.raw_text.as_bytes());
+    for o in &scan.overrides {
+        h.update(b"\\0--set\\0");
+        h.update(o.as_bytes());
+    }
+    h.finalize().iter().map(|b| format!("{b:02x}")).collect()
+}
+
+fn sha256_file(p: &Path) -> Result<String> {
+    let bytes = std::fs::read(p).map_err(|e| Error::Read { path: p.to_path_buf(), source: e })?;
+    Ok(Sha256::digest(&bytes).iter().map(|b| format!("{b:02x}")).collect())
+}
+
+/// The parts folder of a scan's output folder.
+pub fn parts_dir(out: &Path) -> PathBuf {
+    out.join("parts")
+}
+
+/// Whether the part for `shard` already exists and verifies (same scan, same range, the
+/// file's hash as its manifest says).
+pub fn part_is_done(scan: &Scan, shard: Shard, out: &Path) -> Result<bool> {
+    let dir = parts_dir(out);
+    let mpath = dir.join(format!("{}.json", shard.file_stem()));
+    let Ok(text) = std::fs::read_to_string(&mpath) else { return Ok(false) };
+    let Ok(m) = serde_json::from_str::<Manifest>(&text) else { return Ok(false) };
+    let cells = scan.grid_spec()?.shape().cells();
+    let r = shard.range(cells);
+    let same = m.scan_hash == scan_hash(scan) && m.cells == [r.start, r.end] && m.shard == [shard.index, shard.count];
+    let verified = same && sha256_file(&dir.join(&m.part_file)).is_ok_and(|h| h == m.part_sha256);
+    Ok(verified)
+}
+
+/// Evaluate one shard and write its part and manifest (atomically, part first). Returns
+/// the manifest, or `None` when a verified part was already there.
+pub fn run_shard(
+    scan: &Scan,
+    backend: &crate::sim::select::Backend,
+    shard: Shard,
+    out: &Path,
+    full: bool,
+) -> Result<Option<Manifest>> {
+    if part_is_done(scan, shard, out)? {
+        return Ok(None);
+    }
+    let g = scan.grid_spec()?;
+    let shape = g.shape();
+    let range = shard.range(shape.cells());
+    let grid = super::evaluate::evaluate_cells(scan, backend, full, true, range.clone())?;
+    let dir = parts_dir(out);
+    std::fs::create_dir_all(&dir).map_err(|e| Error::Write { path: dir.clone(), source: e })?;
+    let mut cols = grid_columns(scan, &grid, range.clone(), true);
+    // What an exact merge needs beyond the public columns.
+    for (j, c) in scan.cycles.iter().enumerate() {
+        let v = grid.metrics.iter().map(|m| m.cycles[j].map(|x| x.missed_intervals as f64)).collect();
+        cols.push(Column { name: format!("_{}_missed_intervals", c.name), data: Data::F64(v) });
+    }
+    if let Some(t) = &grid.traction_ratio {
+        cols.push(Column { name: "_traction_ratio".into(), data: Data::F64(t.iter().map(|x| Some(*x)).collect()) });
+    }
+    let part = dir.join(format!("{}.parquet", shard.file_stem()));
+    let bytes = columnar::to_bytes(&cols, &[("drivespace.part".into(), shard.file_stem())])
+        .map_err(|e| Error::Write { path: part.clone(), source: std::io::Error::other(e) })?;
+    write_atomic(&part, &bytes)?;
+    let m = Manifest {
+        scan: scan.name.clone(),
+        scan_hash: scan_hash(scan),
+        scan_file: scan.path.display().to_string(),
+        scan_text: scan.raw_text.clone(),
+        overrides: scan.overrides.clone(),
+        shape: shape.dims.clone(),
+        shard: [shard.index, shard.count],
+        cells: [range.start, range.end],
+        full_run: grid.full_run,
+        backend: backend.describe(),
+        part_file: format!("{}.parquet", shard.file_stem()),
+        part_sha256: Sha256::digest(&bytes).iter().map(|b| format!("{b:02x}")).collect(),
+    };
+    let json = serde_json::to_string_pretty(&m).map_err(|e| Error::Write { path: part.clone(), source: e.into() })?;
+    write_atomic(&dir.join(format!("{}.json", shard.file_stem())), json.as_bytes())?;
+    Ok(Some(m))
+}
+
+fn bad_set(dir: &Path, m: impl Into<String>) -> Error {
+    Error::Invalid { path: dir.to_path_buf(), message: m.into() }
+}
+
+/// The parts of `out` checked as one complete set: every manifest readable, one scan, one
+/// shard count, every part present and verified, ranges tiling the grid. Returns the
+/// manifests in shard order.
+pub fn check_parts(out: &Path) -> Result<Vec<Manifest>> {
+    let dir = parts_dir(out);
+    let entries = std::fs::read_dir(&dir).map_err(|e| Error::Read { path: dir.clone(), source: e })?;
+    let mut manifests = Vec::new();
+    for e in entries.flatten() {
+        let name = e.file_name().to_string_lossy().into_owned();
+        if !(name.starts_with("part-") && name.ends_with(".json")) {
+            continue;
+        }
+        let text = std::fs::read_to_string(e.path()).map_err(|x| Error::Read { path: e.path(), source: x })?;
+        let m: Manifest = serde_json::from_str(&text)
+            .map_err(|x| bad_set(&e.path(), format!("not a drivespace part manifest: {x}")))?;
+        manifests.push(m);
+    }
+    if manifests.is_empty() {
+        return Err(bad_set(&dir, "no parts (part-<i>-of-<n>.json) in this folder"));
+    }
+    manifests.sort_by_key(|m| (m.shard[1], m.shard[0]));
+    let first = manifests[0].clone();
+    for m in &manifests {
+        if m.scan_hash != first.scan_hash {
+            return Err(bad_set(
+                &dir.join(&m.part_file),
+                format!(
+                    "belongs to another scan ({} with hash {}…) than {} ({} with hash {}…)",
+                    m.scan,
+                    &m.scan_hash[..12],
+                    first.part_file,
+                    first.scan,
+                    &first.scan_hash[..12]
+                ),
+            ));
+        }
+        if m.shard[1] != first.shard[1] {
+            return Err(bad_set(
+                &dir.join(&m.part_file),
+                format!("is one of {} shards, {} is one of {}", m.shard[1], first.part_file, first.shard[1]),
+            ));
+        }
+    }
+    let n = first.shard[1];
+    let cells: usize = first.shape.iter().product();
+    for i in 0..n {
+        let shard = Shard { index: i, count: n };
+        let Some(m) = manifests.iter().find(|m| m.shard[0] == i) else {
+            return Err(bad_set(
+                &dir,
+                format!("{}.parquet is missing ({} of {n} parts present)", shard.file_stem(), manifests.len()),
+            ));
+        };
+        let r = shard.range(cells);
+        if m.cells != [r.start, r.end] || m.shape != first.shape {
+            return Err(bad_set(
+                &dir.join(&m.part_file),
+                format!("covers cells {:?}, not {:?} of the grid", m.cells, r),
+            ));
+        }
+        let p = dir.join(&m.part_file);
+        let h = sha256_file(&p).map_err(|_| bad_set(&p, "is missing (its manifest is there)"))?;
+        if h != m.part_sha256 {
+            return Err(bad_set(&p, "does not match its manifest's SHA-256 (damaged or from another run)"));
+        }
+    }
+    Ok(manifests)
+}
+
+/// Rebuild the whole grid from a checked set of parts.
+pub fn grid_from_parts(scan: &Scan, out: &Path, manifests: &[Manifest]) -> Result<Grid> {
+    let g = scan.grid_spec()?;
+    let cells = g.shape().cells();
+    let names = &scan.metric_names;
+    let mut metrics: Vec<Metrics> = Vec::with_capacity(cells);
+    let mut traction: Vec<f64> = Vec::new();
+    let dir = parts_dir(out);
+    for m in manifests {
+        let p = dir.join(&m.part_file);
+        let (cols, _) = columnar::read(&p)?;
+        let col = |name: &str| cols.iter().find(|c| c.name == name);
+        let f64s = |name: &str| -> Result<&Vec<Option<f64>>> {
+            match col(name).map(|c| &c.data) {
+                Some(Data::F64(v)) => Ok(v),
+                _ => Err(bad_set(&p, format!("has no column {name:?}"))),
+            }
+        };
+        let n = m.cells[1] - m.cells[0];
+        let lim = match col("vmax_limited_by").map(|c| &c.data) {
+            Some(Data::Str(v)) if v.len() == n => v,
+            _ => return Err(bad_set(&p, "has no column \"vmax_limited_by\" of its length")),
+        };
+        let mut part: Vec<Metrics> = (0..n).map(|_| Metrics::blank()).collect();
+        for (name, id, _) in &names.entries {
+            let v = f64s(name)?;
+            if v.len() != n {
+                return Err(bad_set(&p, format!("column {name:?} has {} rows, not {n}", v.len())));
+            }
+            for (k, x) in v.iter().enumerate() {
+                part[k].set(*id, *x);
+            }
+        }
+        for (j, c) in scan.cycles.iter().enumerate() {
+            let v = f64s(&format!("_{}_missed_intervals", c.name))?;
+            for (k, x) in v.iter().enumerate() {
+                if let Some(cm) = part[k].cycles[j].as_mut() {
+                    cm.missed_intervals = x.unwrap_or(0.0) as u32;
+                }
+            }
+        }
+        for (k, l) in lim.iter().enumerate() {
+            part[k].vmax_limited_by =
+                TopSpeedLimit::parse(l).ok_or_else(|| bad_set(&p, format!("vmax_limited_by {l:?} in row {k}")))?;
+        }
+        if let Ok(t) = f64s("_traction_ratio") {
+            traction.extend(t.iter().map(|x| x.unwrap_or(f64::NAN)));
+        }
+        metrics.extend(part);
+    }
+    // Quantities that a run to t_end only gives stay absent, as in the unsharded grid.
+    let full_run = manifests[0].full_run;
+    let objectives: Vec<Vec<f64>> = scan
+        .objectives
+        .iter()
+        .map(|o| metrics.iter().map(|m| o.objective.value(m, &scan.settings)).collect())
+        .collect();
+    Ok(Grid {
+        axes: g.axes.clone(),
+        values: g.axes.iter().map(|a| a.values()).collect(),
+        metrics,
+        objectives,
+        full_run,
+        traction_ratio: (!traction.is_empty()).then_some(traction),
+        timings: EvalTimings { setup: 0.0, simulate: 0.0, cycles: 0.0, metrics_objectives: 0.0 },
+    })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn shards_tile_the_grid_exactly_once() {
+        for cells in [0usize, 1, 2, 7, 100, 1031] {
+            for n in 1..=(cells + 3).min(40) {
+                let mut next = 0;
+                for i in 0..n {
+                    let r = Shard { index: i, count: n }.range(cells);
+                    assert_eq!(r.start, next, "cells {cells}, {i}/{n}");
+                    assert!(r.end >= r.start);
+                    next = r.end;
+                }
+                assert_eq!(next, cells, "cells {cells}, n {n}");
+            }
+        }
+        // Huge grids do not overflow: 32^6 cells over 100 shards.
+        let r = Shard { index: 99, count: 100 }.range(1 << 30);
+        assert_eq!(r.end, 1 << 30);
+    }
+
+    #[test]
+    fn shard_arguments_and_environment() {
+        assert_eq!(Shard::parse("2/4").unwrap(), Shard { index: 2, count: 4 });
+        for bad in ["4/4", "1", "a/2", "0/0", "-1/3"] {
+            assert!(Shard::parse(bad).is_err(), "{bad}");
+        }
+        let env = |pairs: &'static [(&'static str, &'static str)]| {
+            move |k: &str| pairs.iter().find(|p| p.0 == k).map(|p| p.1.to_string())
+        };
+        assert_eq!(Shard::from_env(env(&[])).unwrap(), None);
+        assert_eq!(
+            Shard::from_env(env(&[("SLURM_ARRAY_TASK_ID", "3"), ("SLURM_ARRAY_TASK_COUNT", "4")])).unwrap(),
+            Some(Shard { index: 3, count: 4 })
+        );
+        assert_eq!(
+            Shard::from_env(env(&[
+                ("SLURM_ARRAY_TASK_ID", "5"),
+                ("SLURM_ARRAY_TASK_COUNT", "4"),
+                ("SLURM_ARRAY_TASK_MIN", "2")
+            ]))
+            .unwrap(),
+            Some(Shard { index: 3, count: 4 })
+        );
+        assert_eq!(
+            Shard::from_env(env(&[("JOB_COMPLETION_INDEX", "0"), ("DRIVESPACE_SHARDS", "8")])).unwrap(),
+            Some(Shard { index: 0, count: 8 })
+        );
+        assert!(Shard::from_env(env(&[("JOB_COMPLETION_INDEX", "0")])).is_err());
+        assert!(Shard::from_env(env(&[("SLURM_ARRAY_TASK_ID", "4"), ("SLURM_ARRAY_TASK_COUNT", "4")])).is_err());
+    }
+}
