@@ -43,6 +43,9 @@ impl Data {
     }
 }
 
+/// Key-value metadata of a file.
+pub type Metadata = Vec<(String, String)>;
+
 #[derive(Debug, Clone, PartialEq)]
 pub struct Column {
     pub name: String,
@@ -136,7 +139,7 @@ pub fn write(path: &Path, columns: &[Column], metadata: &[(String, String)]) -> 
 }
 
 /// Read a Parquet file written by [`write`]: its columns and key-value metadata.
-pub fn read(path: &Path) -> Result<(Vec<Column>, Vec<(String, String)>)> {
+pub fn read(path: &Path) -> Result<(Vec<Column>, Metadata)> {
     let file = std::fs::File::open(path).map_err(|e| Error::Read { path: path.to_path_buf(), source: e })?;
     let reader = SerializedFileReader::new(file).map_err(|e| rerr(path, e))?;
     let meta = reader.metadata();
