@@ -1,0 +1,206 @@
+//! Sharded scans through the binary: the merged outputs equal the unsharded ones (grid.csv,
+//! grid.parquet, images, optima), for several shard counts and from the Slurm and
+//! Kubernetes environment variables; a resubmitted shard is kept when it verifies and
+//! redone when it does not; merge refuses an incomplete or mixed set, naming the part.
+
+mod common;
+
+use std::path::{Path, PathBuf};
+
+use common::{bin, repo, tmp};
+
+/// The 4-axis Mini at a size a test runs in a second (8 x 6 x 3 x 2 = 288 cells).
+fn small_4d(dir: &Path) -> PathBuf {
+    let text = std::fs::read_to_string(repo("scans/mini-cooper-se-4d.toml")).unwrap();
+    let text = text
+        .replace("max = 16.0, points = 48 }", "max = 16.0, points = 8 }")
+        .replace("max = 700.0, points = 48 }", "max = 700.0, points = 6 }")
+        .replace("max = 1650.0, points = 8 }", "max = 1650.0, points = 3 }")
+        .replace("max = 0.35, points = 6 }", "max = 0.35, points = 2 }");
+    assert!(text.contains("points = 2 }"), "the 4-axis file's axes changed");
+    std::fs::create_dir_all(dir).unwrap();
+    let f = dir.join("small-4d.toml");
+    std::fs::write(&f, text).unwrap();
+    f
+}
+
+fn run(args: &[&str], envs: &[(&str, &str)]) -> (i32, String, String) {
+    let mut c = bin();
+    c.args(args);
+    for k in [
+        "SLURM_ARRAY_TASK_ID",
+        "SLURM_ARRAY_TASK_COUNT",
+        "SLURM_ARRAY_TASK_MIN",
+        "JOB_COMPLETION_INDEX",
+        "DRIVESPACE_SHARDS",
+    ] {
+        c.env_remove(k);
+    }
+    for (k, v) in envs {
+        c.env(k, v);
+    }
+    let o = c.output().unwrap();
+    (
+        o.status.code().unwrap_or(-1),
+        String::from_utf8_lossy(&o.stdout).into_owned(),
+        String::from_utf8_lossy(&o.stderr).into_owned(),
+    )
+}
+
+fn summary_optima(dir: &Path) -> serde_json::Value {
+    let s: serde_json::Value = serde_json::from_slice(&std::fs::read(dir.join("summary.json")).unwrap()).unwrap();
+    let mut out = serde_json::Map::new();
+    for (k, v) in s["objectives"].as_object().unwrap() {
+        out.insert(k.clone(), serde_json::json!([v["best_cell"], v["best"]["x"], v["best"]["objective"]]));
+    }
+    serde_json::Value::Object(out)
+}
+
+fn assert_same_outputs(a: &Path, b: &Path) {
+    for f in [
+        "grid.csv",
+        "grid.parquet",
+        "heatmap_j1_gear_ratio-max_torque_nm.png",
+        "heatmap_j3_body_mass_kg-drag_coefficient.png",
+    ] {
+        assert_eq!(std::fs::read(a.join(f)).unwrap(), std::fs::read(b.join(f)).unwrap(), "{f} differs");
+    }
+    assert_eq!(summary_optima(a), summary_optima(b), "optima differ");
+}
+
+#[test]
+fn merged_shards_equal_the_unsharded_scan() {
+    let d = tmp("shard-equal");
+    let f = small_4d(&d);
+    let f = f.to_str().unwrap();
+    let whole = d.join("whole");
+    let (rc, _, err) = run(&["scan", f, "--backend", "cpu", "--out", whole.to_str().unwrap()], &[]);
+    assert_eq!(rc, 0, "{err}");
+    // Parquet: the magic bytes, and the columns read back.
+    let pq = std::fs::read(whole.join("grid.parquet")).unwrap();
+    assert!(pq.starts_with(b"PAR1") && pq.ends_with(b"PAR1"));
+    let (cols, _) = drivespace::columnar::read(&whole.join("grid.parquet")).unwrap();
+    assert_eq!(cols[0].name, "cell");
+    assert_eq!(cols[0].data.len(), 288);
+    for n in [1usize, 3, 7] {
+        let out = d.join(format!("sharded-{n}"));
+        for i in 0..n {
+            let (rc, _, err) = run(
+                &["scan", f, "--backend", "cpu", "--shard", &format!("{i}/{n}"), "--out", out.to_str().unwrap()],
+                &[],
+            );
+            assert_eq!(rc, 0, "{err}");
+        }
+        let (rc, _, err) = run(&["merge", out.to_str().unwrap()], &[]);
+        assert_eq!(rc, 0, "{err}");
+        assert_same_outputs(&out, &whole);
+        // The parts stay (merge can run again), and merging again gives the same.
+        assert!(out.join(format!("parts/part-0-of-{n}.parquet")).exists());
+        let (rc, _, err) = run(&["merge", out.to_str().unwrap()], &[]);
+        assert_eq!(rc, 0, "{err}");
+        assert_same_outputs(&out, &whole);
+    }
+    // The shard from the environment: Slurm job arrays and Kubernetes Indexed Jobs.
+    for (tag, envs) in [("slurm", vec![("SLURM_ARRAY_TASK_COUNT", "2")]), ("k8s", vec![("DRIVESPACE_SHARDS", "2")])] {
+        let out = d.join(tag);
+        for i in ["0", "1"] {
+            let mut e = envs.clone();
+            e.push(if tag == "slurm" { ("SLURM_ARRAY_TASK_ID", i) } else { ("JOB_COMPLETION_INDEX", i) });
+            let (rc, stdout, err) = run(&["scan", f, "--backend", "cpu", "--out", out.to_str().unwrap()], &e);
+            assert_eq!(rc, 0, "{err}");
+            assert!(stdout.contains(&format!("shard {i} of 2")), "{stdout}");
+        }
+        let (rc, _, err) = run(&["merge", out.to_str().unwrap()], &[]);
+        assert_eq!(rc, 0, "{err}");
+        assert_same_outputs(&out, &whole);
+    }
+}
+
+#[test]
+fn a_resubmitted_shard_is_kept_or_redone() {
+    let d = tmp("shard-resubmit");
+    let f = small_4d(&d);
+    let f = f.to_str().unwrap();
+    let out = d.join("out");
+    let o = out.to_str().unwrap();
+    let (rc, first, err) = run(&["scan", f, "--backend", "cpu", "--shard", "1/3", "--out", o], &[]);
+    assert_eq!(rc, 0, "{err}");
+    assert!(first.contains("written"), "{first}");
+    let part = out.join("parts/part-1-of-3.parquet");
+    let before = std::fs::metadata(&part).unwrap().modified().unwrap();
+    let (rc, again, _) = run(&["scan", f, "--backend", "cpu", "--shard", "1/3", "--out", o], &[]);
+    assert_eq!(rc, 0);
+    assert!(again.contains("already there and verifies"), "{again}");
+    assert_eq!(std::fs::metadata(&part).unwrap().modified().unwrap(), before, "kept, not rewritten");
+    // A damaged part is redone.
+    let mut bytes = std::fs::read(&part).unwrap();
+    let k = bytes.len() / 2;
+    bytes[k] ^= 0xff;
+    std::fs::write(&part, &bytes).unwrap();
+    let (rc, redo, _) = run(&["scan", f, "--backend", "cpu", "--shard", "1/3", "--out", o], &[]);
+    assert_eq!(rc, 0);
+    assert!(redo.contains("written"), "{redo}");
+    // The same shard of a changed scan (another --set) is redone too.
+    let (rc, changed, _) = run(
+        &["scan", f, "--backend", "cpu", "--shard", "1/3", "--out", o, "--set", "vehicle.rotating_mass_kg=70"],
+        &[],
+    );
+    assert_eq!(rc, 0);
+    assert!(changed.contains("written"), "{changed}");
+}
+
+#[test]
+fn merge_refuses_an_incomplete_or_mixed_set() {
+    let d = tmp("shard-refuse");
+    let f = small_4d(&d);
+    let f = f.to_str().unwrap();
+    let out = d.join("out");
+    let o = out.to_str().unwrap();
+    for i in 0..3 {
+        let (rc, _, err) = run(&["scan", f, "--backend", "cpu", "--shard", &format!("{i}/3"), "--out", o], &[]);
+        assert_eq!(rc, 0, "{err}");
+    }
+    let one_line = |err: &str, want: &str| {
+        assert!(err.contains(want), "{err}");
+        assert_eq!(err.trim().lines().count(), 1, "{err}");
+    };
+    // Missing: a part and its manifest.
+    std::fs::rename(out.join("parts/part-2-of-3.json"), d.join("saved.json")).unwrap();
+    std::fs::rename(out.join("parts/part-2-of-3.parquet"), d.join("saved.parquet")).unwrap();
+    let (rc, _, err) = run(&["merge", o], &[]);
+    assert_eq!(rc, 2);
+    one_line(&err, "part-2-of-3.parquet is missing");
+    // A part of another scan.
+    let (rc, _, _) = run(
+        &["scan", f, "--backend", "cpu", "--shard", "2/3", "--out", o, "--set", "vehicle.rotating_mass_kg=70"],
+        &[],
+    );
+    assert_eq!(rc, 0);
+    let (rc, _, err) = run(&["merge", o], &[]);
+    assert_eq!(rc, 2);
+    one_line(&err, "part-2-of-3.parquet: belongs to another scan");
+    // A part of another shard count.
+    std::fs::rename(d.join("saved.json"), out.join("parts/part-2-of-3.json")).unwrap();
+    std::fs::rename(d.join("saved.parquet"), out.join("parts/part-2-of-3.parquet")).unwrap();
+    let (rc, _, _) = run(&["scan", f, "--backend", "cpu", "--shard", "0/2", "--out", o], &[]);
+    assert_eq!(rc, 0);
+    let (rc, _, err) = run(&["merge", o], &[]);
+    assert_eq!(rc, 2);
+    one_line(&err, "shards");
+    std::fs::remove_file(out.join("parts/part-0-of-2.json")).unwrap();
+    std::fs::remove_file(out.join("parts/part-0-of-2.parquet")).unwrap();
+    // A damaged part.
+    let p = out.join("parts/part-1-of-3.parquet");
+    let mut bytes = std::fs::read(&p).unwrap();
+    bytes[10] ^= 1;
+    std::fs::write(&p, &bytes).unwrap();
+    let (rc, _, err) = run(&["merge", o], &[]);
+    assert_eq!(rc, 2);
+    one_line(&err, "part-1-of-3.parquet: does not match its manifest");
+    // No parts at all; a bad --shard.
+    let (rc, _, err) = run(&["merge", d.to_str().unwrap()], &[]);
+    assert_eq!(rc, 2, "{err}");
+    let (rc, _, err) = run(&["scan", f, "--shard", "3/3", "--out", o], &[]);
+    assert_eq!(rc, 2);
+    one_line(&err, "--shard 3/3");
+}
