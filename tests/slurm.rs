@@ -82,6 +82,13 @@ impl Cluster {
         }
         let host = sh("hostname -s").1.trim().to_string();
         let cpus = std::thread::available_parallelism().map_or(1, |n| n.get());
+        // The node's memory as Slurm should see it: MemTotal less a tenth, in MB (the
+        // deployment file asks for 4 GB per task and 8 GB for the merge).
+        let mem_mb = std::fs::read_to_string("/proc/meminfo")
+            .ok()
+            .and_then(|m| m.lines().find(|l| l.starts_with("MemTotal:")).map(str::to_string))
+            .and_then(|l| l.split_whitespace().nth(1).and_then(|k| k.parse::<u64>().ok()))
+            .map_or(8192, |kb| kb / 1024 * 9 / 10);
         let d = dir.display();
         let conf = dir.join("slurm.conf");
         for sub in ["state", "spool"] {
@@ -95,7 +102,7 @@ impl Cluster {
              SlurmctldLogFile={d}/slurmctld.log\nSlurmdLogFile={d}/slurmd.log\n\
              ProctrackType=proctrack/linuxproc\nTaskPlugin=task/none\nSelectType=select/cons_tres\n\
              ReturnToService=2\nMpiDefault=none\nJobAcctGatherType=jobacct_gather/none\n\
-             NodeName={host} CPUs={cpus} RealMemory=1024 State=UNKNOWN\n\
+             NodeName={host} CPUs={cpus} RealMemory={mem_mb} State=UNKNOWN\n\
              PartitionName=test Nodes={host} Default=YES MaxTime=INFINITE State=UP\n"
         );
         std::fs::write(&conf, text).map_err(|e| e.to_string())?;
@@ -148,35 +155,36 @@ fn a_slurm_job_array_and_merge_reproduce_the_unsharded_scan() {
     let bin = env!("CARGO_BIN_EXE_drivespace");
     let repo = common::repo("");
     let out = dir.join("out");
-    let array = dir.join("array.sh");
-    std::fs::write(
-        &array,
-        format!("#!/bin/bash\nexec {bin} scan scans/mini-cooper-se.toml --backend cpu --out {}\n", out.display()),
-    )
-    .unwrap();
-    let merge = dir.join("merge.sh");
-    std::fs::write(&merge, format!("#!/bin/bash\nexec {bin} merge {}\n", out.display())).unwrap();
+    // The shipped deployment file, as a user submits it: a 4-task array whose first task
+    // submits the merge job with a dependency on the array.
     let (ok, id) = cluster.sbatch(&format!(
-        "--array=0-3 --chdir={} --output={}/task-%a.log {}",
-        repo.display(),
-        dir.display(),
-        array.display()
+        "--wait --array=0-3 --chdir={repo} --output={d}/task-%a.log \
+         --export=ALL,SCAN=scans/mini-cooper-se.toml,OUT={out},DRIVESPACE={bin},BACKEND=cpu,LOGDIR={d} \
+         {repo}/deploy/slurm/scan-array.sbatch",
+        repo = repo.display(),
+        d = dir.display(),
+        out = out.display(),
     ));
-    assert!(ok, "sbatch array: {id}");
-    let id = id.trim().split(';').next().unwrap().to_string();
-    let (ok, msg) = cluster.sbatch(&format!(
-        "--wait --dependency=afterok:{id} --chdir={} --output={}/merge.log {}",
-        repo.display(),
-        dir.display(),
-        merge.display()
-    ));
-    let logs: String = std::fs::read_dir(&dir)
-        .unwrap()
-        .flatten()
-        .filter(|e| e.file_name().to_string_lossy().ends_with(".log"))
-        .map(|e| format!("--- {}\n{}", e.path().display(), std::fs::read_to_string(e.path()).unwrap_or_default()))
-        .collect();
-    assert!(ok, "merge job: {msg}\n{logs}");
+    let logs = || -> String {
+        std::fs::read_dir(&dir)
+            .unwrap()
+            .flatten()
+            .filter(|e| e.file_name().to_string_lossy().ends_with(".log"))
+            .map(|e| format!("--- {}\n{}", e.path().display(), std::fs::read_to_string(e.path()).unwrap_or_default()))
+            .collect()
+    };
+    assert!(ok, "sbatch array: {id}\n{}", logs());
+    // The merge job runs after the array: wait until the queue is empty.
+    let t0 = Instant::now();
+    loop {
+        let (_, q) = sh(&format!("SLURM_CONF={} squeue -h", cluster.conf.display()));
+        if q.trim().is_empty() {
+            break;
+        }
+        assert!(t0.elapsed() < Duration::from_secs(300), "jobs still queued: {q}\n{}", logs());
+        std::thread::sleep(Duration::from_millis(500));
+    }
+    assert!(out.join("summary.json").exists(), "the merge job wrote no summary\n{}", logs());
     for i in 0..4 {
         let log = std::fs::read_to_string(dir.join(format!("task-{i}.log"))).unwrap_or_default();
         assert!(log.contains(&format!("shard {i} of 4")), "task {i}: {log}");
