@@ -321,6 +321,8 @@ pub fn check_parts(out: &Path) -> Result<Vec<Manifest>> {
 pub fn grid_from_parts(scan: &Scan, out: &Path, manifests: &[Manifest]) -> Result<Grid> {
     let g = scan.grid_spec()?;
     let cells = g.shape().cells();
+    // The merge holds the whole grid: refuse one that does not fit, as a scan does.
+    super::evaluate::check_memory(scan, cells)?;
     let names = &scan.metric_names;
     let mut metrics: Vec<Metrics> = Vec::with_capacity(cells);
     let mut traction: Vec<f64> = Vec::new();
