@@ -44,12 +44,19 @@ pub fn available_memory_bytes() -> Option<u64> {
 
 /// Refuse a grid that would not fit in memory (80 % of what is available).
 pub fn check_memory(scan: &Scan, cells: usize) -> Result<()> {
+    if cells > crate::scan::validate::grid::MAX_CELLS {
+        return Err(Error::TooLarge(format!(
+            "{}: scan.axes: {cells} cells in one run, more than the {} one run may hold; run it as shards (scan --shard I/N on each node, then merge)",
+            scan.path.display(),
+            crate::scan::validate::grid::MAX_CELLS
+        )));
+    }
     let need = cells as u64 * bytes_per_cell(scan.objectives.len()) as u64;
     if let Some(avail) = available_memory_bytes()
         && need > avail / 10 * 8
     {
         return Err(Error::TooLarge(format!(
-            "{}: scan.axes: {cells} cells need about {:.1} GiB of memory, more than the {:.1} GiB this machine has available; use fewer points",
+            "{}: scan.axes: {cells} cells need about {:.1} GiB of memory, more than the {:.1} GiB this machine has available; use fewer points, or run it as shards (scan --shard I/N, then merge)",
             scan.path.display(),
             need as f64 / (1u64 << 30) as f64,
             avail as f64 / (1u64 << 30) as f64

@@ -10,8 +10,12 @@ use crate::model::params::ParamPath;
 use crate::scan::file::{ScanSection, Spacing};
 use crate::scan::{Axis, Contour, GridSpec, ObjectiveSpec, ParetoPair};
 
-/// Most cells a grid may have (the memory estimate refuses larger grids sooner where needed).
+/// Most points an axis may have, and most cells one run may hold (the memory estimate
+/// refuses larger runs sooner where needed).
 pub const MAX_CELLS: usize = 1 << 26;
+/// Most cells a grid may have in all: a grid beyond [`MAX_CELLS`] runs as shards (each
+/// within the memory estimate), so the whole only has to keep the cell arithmetic exact.
+pub const MAX_GRID_CELLS: usize = 1 << 40;
 
 pub(crate) fn validate(
     path: &Path,
@@ -43,7 +47,7 @@ pub(crate) fn validate(
             return Err(inv(format!("{key}.min = {}: log spacing needs min > 0", a.min)));
         }
         if axes.iter().any(|x: &Axis| x.path == p) {
-            return Err(inv(format!("{key}.path = {:?}: used by both axes", a.path)));
+            return Err(inv(format!("{key}.path = {:?}: used by two axes", a.path)));
         }
         if a.points > MAX_CELLS {
             return Err(inv(format!("{key}.points = {}: more than the {MAX_CELLS} cells a scan may have", a.points)));
@@ -71,10 +75,10 @@ pub(crate) fn validate(
     }
     let cells = axes.iter().try_fold(1usize, |acc, a| acc.checked_mul(a.points));
     match cells {
-        Some(c) if c <= MAX_CELLS => {}
+        Some(c) if c <= MAX_GRID_CELLS => {}
         _ => {
             return Err(inv(format!(
-                "scan.axes: {} cells is more than the {MAX_CELLS} a scan may have",
+                "scan.axes: {} cells is more than the {MAX_GRID_CELLS} a scan may have",
                 axes.iter().map(|a| a.points.to_string()).collect::<Vec<_>>().join(" x ")
             )));
         }
