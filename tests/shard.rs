@@ -204,3 +204,23 @@ fn merge_refuses_an_incomplete_or_mixed_set() {
     assert_eq!(rc, 2);
     one_line(&err, "--shard 3/3");
 }
+
+#[test]
+fn the_shipped_four_axis_scan_runs_sharded_and_unsharded_to_identical_results() {
+    let d = tmp("shard-4d");
+    let (whole, parts) = (d.join("whole"), d.join("parts"));
+    let f = "scans/mini-cooper-se-4d.toml";
+    let (rc, _, err) = run(&["scan", f, "--backend", "cpu", "--out", whole.to_str().unwrap()], &[]);
+    assert_eq!(rc, 0, "{err}");
+    for i in 0..2 {
+        let (rc, _, err) =
+            run(&["scan", f, "--backend", "cpu", "--shard", &format!("{i}/2"), "--out", parts.to_str().unwrap()], &[]);
+        assert_eq!(rc, 0, "{err}");
+    }
+    let (rc, _, err) = run(&["merge", parts.to_str().unwrap()], &[]);
+    assert_eq!(rc, 0, "{err}");
+    assert_same_outputs(&parts, &whole);
+    // Refinement over all four axes.
+    let s: serde_json::Value = serde_json::from_slice(&std::fs::read(whole.join("summary.json")).unwrap()).unwrap();
+    assert_eq!(s["objectives"]["j3"]["best"]["x"].as_object().unwrap().len(), 4, "{}", s["objectives"]["j3"]["best"]);
+}
