@@ -15,7 +15,7 @@ use std::path::{Path, PathBuf};
 use std::process::{Child, Command, Stdio};
 use std::time::{Duration, Instant};
 
-use drivespace::scan::outputs::html::MAX_MAP_CELLS_PER_AXIS;
+use drivespace::scan::outputs::html::sample_axis;
 use drivespace::sim::select::Backend;
 use serde_json::{Value, json};
 use tungstenite::{Message, WebSocket};
@@ -172,19 +172,6 @@ impl Cdp {
             .map(|e| e.to_string())
             .collect()
     }
-}
-
-/// The sampled indices of an axis, as the report carries them.
-fn sample_axis(n: usize) -> Vec<usize> {
-    if n <= MAX_MAP_CELLS_PER_AXIS {
-        return (0..n).collect();
-    }
-    let step = n.div_ceil(MAX_MAP_CELLS_PER_AXIS);
-    let mut v: Vec<usize> = (0..n).step_by(step).collect();
-    if v.last() != Some(&(n - 1)) {
-        v.push(n - 1);
-    }
-    v
 }
 
 #[test]

@@ -55,7 +55,7 @@ fn f32_b64(values: impl Iterator<Item = f64>) -> String {
 }
 
 /// Indices of an axis of `n` points to carry: all, or every k-th (the last one included).
-fn sample_axis(n: usize) -> Vec<usize> {
+pub fn sample_axis(n: usize) -> Vec<usize> {
     if n <= MAX_MAP_CELLS_PER_AXIS {
         return (0..n).collect();
     }
@@ -281,7 +281,7 @@ pub fn report_html(
     for (o, spec) in scan.objectives.iter().enumerate() {
         let _ = writeln!(
             h,
-            "<section class=\"map\" id=\"map-{o}\"><h3>{name}</h3><p class=\"axes\">{axes}; colours as in heatmap_{name}.png, grey: not reached</p><div class=\"row\"><canvas class=\"cells\" id=\"canvas-{o}\" width=\"480\" height=\"{ch}\"></canvas>\
+            "<section class=\"map\" id=\"map-{o}\"><h3>{name}</h3><p class=\"axes\">{axes}; colours as in the objective's heatmap, grey: not reached</p><div class=\"row\"><canvas class=\"cells\" id=\"canvas-{o}\" width=\"480\" height=\"{ch}\"></canvas>\
              <div class=\"panels\"><div class=\"info\" id=\"hover-{o}\"><b>hover</b>: move over the map</div><div class=\"info pinned\" id=\"pinned-{o}\"><b>pinned</b>: none</div></div></div></section>",
             name = esc(&spec.objective.name),
             axes = esc(&axes_note),
