@@ -487,7 +487,7 @@ fn cmd_simulate(
     extra_cycles: &[String],
     image_scale: f32,
 ) -> Result<()> {
-    let scan = Scan::load_with_cycles(&f.file, &f.sets, extra_cycles)?;
+    let scan = Scan::load_nominal(&f.file, &f.sets, extra_cycles)?;
     let cfg = scan.nominal.resolve().map_err(|e| Error::Invalid { path: f.file.clone(), message: e.to_string() })?;
     let cycle_metrics = crate::scan::evaluate::cycles_at(&scan, &cfg);
     if let (Some(p), false) = (&trace_csv, scan.cycles.is_empty()) {
@@ -920,7 +920,7 @@ fn cmd_compare(
     for (k, v) in std::iter::once("").chain(variants.iter().map(String::as_str)).enumerate() {
         let mut sets = f.sets.clone();
         sets.extend(v.split(';').map(str::trim).filter(|x| !x.is_empty()).map(str::to_string));
-        let scan = Scan::load_with_cycles(&f.file, &sets, cycles)?;
+        let scan = Scan::load_nominal(&f.file, &sets, cycles)?;
         let cfg =
             scan.nominal.resolve().map_err(|e| Error::Invalid { path: f.file.clone(), message: e.to_string() })?;
         let (out, trace) = simulate_trace(&cfg, &scan.settings);

@@ -437,3 +437,24 @@ fn gpu_cycle_gear_choice_matches_the_reference() {
         eprintln!("{name}: worst energy {worst_e:.2e}, worst share {worst_share:.2e}");
     }
 }
+
+#[test]
+fn compare_and_simulate_take_a_single_ratio_variant_of_a_gearbox_file() {
+    // The file's design box varies two ratios; a one-ratio variant leaves it meaningless,
+    // and the commands that run the nominal design only do not check it.
+    let o =
+        bin().args(["compare", "scans/two-speed.toml", "--variant", "vehicle.gear_ratios=[8.88]"]).output().unwrap();
+    let out = String::from_utf8_lossy(&o.stdout);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    assert!(out.contains("variant 1") && out.contains("t100_s"), "{out}");
+    let o = bin().args(["simulate", "scans/two-speed.toml", "--set", "vehicle.gear_ratios=[8.88]"]).output().unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    assert!(!String::from_utf8_lossy(&o.stdout).contains("gearbox"), "one ratio: no gearbox line");
+    // A scan still checks the box.
+    let o = bin()
+        .args(["scan", "scans/two-speed.toml", "--set", "vehicle.gear_ratios=[8.88]", "--out"])
+        .arg(tmp("two-speed-single").join("out"))
+        .output()
+        .unwrap();
+    assert_eq!(o.status.code(), Some(2));
+}

@@ -153,7 +153,23 @@ impl Scan {
     /// each a built-in name, or a CSV path (relative to the working folder) whose cycle is
     /// named by its file stem.
     pub fn load_with_cycles(path: &Path, sets: &[String], cycles: &[String]) -> Result<Scan> {
+        Self::load_inner(path, sets, cycles, false)
+    }
+
+    /// As [`Scan::load_with_cycles`] for commands that run the nominal design only
+    /// (`simulate`, `compare`): the file's design box and grid are left out, so an override
+    /// that changes what they vary (a single ratio for a gearbox's two, a start outside the
+    /// box) is not refused for a search that will not run.
+    pub fn load_nominal(path: &Path, sets: &[String], cycles: &[String]) -> Result<Scan> {
+        Self::load_inner(path, sets, cycles, true)
+    }
+
+    fn load_inner(path: &Path, sets: &[String], cycles: &[String], nominal_only: bool) -> Result<Scan> {
         let (mut raw, text) = file::load(path, sets)?;
+        if nominal_only {
+            raw.design.clear();
+            raw.scan = None;
+        }
         for c in cycles {
             let builtin = crate::model::trace::built_in_names().contains(&c.as_str());
             raw.cycles.push(if builtin {
