@@ -130,6 +130,13 @@ impl Coeffs {
         self.resist0_n + self.resist1_n_s_m * v + self.drag_kg_m * rel * rel.abs()
     }
 
+    /// Acceleration with no drive force (during a shift the motor is decoupled):
+    /// `−(F_D + F_r + F_g) / m`, `m` being this set's mass (`m2 + m3` in neutral).
+    #[inline(always)]
+    pub fn coast_accel(&self, v: f64) -> f64 {
+        -self.resistance_n(v) * self.inv_mass_1_kg
+    }
+
     /// Tractive force from a motor torque `m_e` at body speed `v`, friction and tyre limit
     /// applied, given the resistance `res` [N].
     #[inline(always)]

@@ -102,7 +102,7 @@ fn block<const RK4: bool, const NS: usize, const ND: usize, const SIMPLE: bool, 
                 (c.lane(l), false)
             };
             let (vn, sn) = if GEARS && shifting {
-                step_with(|x| -cl.resistance_n(x) * cl.inv_mass_1_kg, integ, dt, v0, s0)
+                step_with(|x| cl.coast_accel(x), integ, dt, v0, s0)
             } else {
                 step_with(|x| acc(&cl, x), integ, dt, v0, s0)
             };

@@ -238,7 +238,7 @@ fn run(
         }
         let (c, shifting) = gs.coeffs(&gb);
         let (vn, sn) = if shifting {
-            step_with(|x| -c.resistance_n(x) * c.inv_mass_1_kg, settings.integrator, dt, v, s)
+            step_with(|x| c.coast_accel(x), settings.integrator, dt, v, s)
         } else {
             step_with(|x| accel(c, cfg, x), settings.integrator, dt, v, s)
         };

@@ -99,50 +99,38 @@ impl Backend {
         progress: &(dyn Fn(u64) + Sync),
     ) -> Result<Vec<Outcome>> {
         let table = table_of(configs);
-        // Multi-speed gearboxes on the CPU: the lockstep with per-lane gear state (tables:
-        // the reference per configuration).
-        if configs.first().is_some_and(|c| c.gears() > 1) && matches!(self, Backend::Cpu) {
-            if table.is_some() {
-                return Ok(cpu::run_scalar(configs, s, stop, progress));
-            }
-            let gb: Vec<Gearbox> = configs.par_iter().map(|c| Gearbox::new(c, s.dt_s)).collect();
-            return Ok(cpu::run_lockstep_gears(&gb, s, stop, progress));
-        }
-        if let (Some(true), Backend::Gpu(g)) = (configs.first().map(|c| c.gears() > 1), self) {
-            let gb: Vec<Gearbox> = configs.par_iter().map(|c| Gearbox::new(c, s.dt_s)).collect();
-            check_f32(configs, |c| coeffs[c].named_values(), table.as_deref())?;
-            check_f32(
-                configs,
-                |c| {
-                    let mut v = Vec::new();
-                    for k in 0..gb[c].n {
-                        v.extend(gb[c].gear[k].named_values());
-                    }
-                    v
-                },
-                None,
-            )?;
-            let params: Vec<GpuParams> =
-                configs.iter().zip(&gb).map(|(c, g)| GpuParams::new(&g.gear[0], table_scale(c))).collect();
-            let gears: Vec<GpuGearParams> = gb.iter().map(GpuGearParams::new).collect();
-            let simple = gb.iter().all(|g| all_simple(&g.gear[..g.n]));
-            let points = table_points(table.as_deref());
-            let batch = GpuBatch { params: &params, gears: &gears, table: &points, simple };
-            let raw = g.run(batch, s, stop, progress)?;
-            return Ok(raw.par_iter().map(|r| r.finish(s)).collect());
-        }
+        // Multi-speed gearboxes: each configuration's coefficients in every gear (gear 0's are
+        // `coeffs`); none for single-speed drives.
+        let gearboxes: Vec<Gearbox> = if configs.first().is_some_and(|c| c.gears() > 1) {
+            configs.par_iter().map(|c| Gearbox::new(c, s.dt_s)).collect()
+        } else {
+            Vec::new()
+        };
         match self {
-            Backend::Cpu => Ok(match table {
-                None => cpu::run_lockstep(coeffs, s, stop, progress),
-                Some(_) => cpu::run_scalar(configs, s, stop, progress),
+            Backend::Cpu => Ok(match (&table, gearboxes.is_empty()) {
+                (Some(_), _) => cpu::run_scalar(configs, s, stop, progress),
+                (None, true) => cpu::run_lockstep(coeffs, s, stop, progress),
+                (None, false) => cpu::run_lockstep_gears(&gearboxes, s, stop, progress),
             }),
             Backend::Gpu(g) => {
-                check_f32(configs, |c| coeffs[c].named_values(), table.as_deref())?;
+                let every_gear = |c: usize| -> Vec<(&'static str, f64)> {
+                    match gearboxes.get(c) {
+                        Some(gb) => gb.gear[..gb.n].iter().flat_map(|k| k.named_values()).collect(),
+                        None => coeffs[c].named_values().to_vec(),
+                    }
+                };
+                check_f32(configs, every_gear, table.as_deref())?;
                 let params: Vec<GpuParams> =
                     configs.iter().zip(coeffs).map(|(c, k)| GpuParams::new(k, table_scale(c))).collect();
+                let gears: Vec<GpuGearParams> = gearboxes.iter().map(GpuGearParams::new).collect();
+                let simple = if gearboxes.is_empty() {
+                    all_simple(coeffs)
+                } else {
+                    gearboxes.iter().all(|g| all_simple(&g.gear[..g.n]))
+                };
                 let points = table_points(table.as_deref());
-                let batch = GpuBatch { params: &params, gears: &[], table: &points, simple: all_simple(coeffs) };
-                let raw = g.run(batch, s, stop, progress)?;
+                let raw =
+                    g.run(GpuBatch { params: &params, gears: &gears, table: &points, simple }, s, stop, progress)?;
                 Ok(raw.par_iter().map(|r| r.finish(s)).collect())
             }
         }
@@ -160,36 +148,33 @@ impl Backend {
         has_grade: bool,
         progress: &(dyn Fn(u64) + Sync),
     ) -> Result<Vec<CycleSums>> {
-        if let (Some(true), Backend::Gpu(g)) = (configs.first().map(|c| c.gears() > 1), self) {
-            let table = table_of(configs);
-            let n = configs[0].gears();
-            let per_gear: Vec<(usize, CycleCoeffs)> = configs
-                .par_iter()
-                .enumerate()
-                .flat_map_iter(|(c, cfg)| super::cycle::gear_coeffs(cfg).into_iter().map(move |k| (c, k)))
-                .collect();
-            if per_gear.len() != n * configs.len() {
-                return Err(Error::Gpu(
-                    "multi-speed configurations of one run must have the same number of gears".into(),
-                ));
-            }
-            check_f32(
-                configs,
-                |c| (0..n).flat_map(|g| per_gear[c * n + g].1.named_values()).collect::<Vec<_>>(),
-                table.as_deref(),
-            )?;
-            let params: Vec<GpuCycleParams> =
-                per_gear.iter().map(|(c, k)| GpuCycleParams::new(k, table_scale(&configs[*c]))).collect();
-            return g.run_cycle(&params, n, &table_points(table.as_deref()), intervals, has_grade, progress);
-        }
         match self {
             Backend::Cpu => Ok(super::cycle::run_cycle(configs, coeffs, intervals, has_grade, progress)),
             Backend::Gpu(g) => {
                 let table = table_of(configs);
-                check_f32(configs, |c| coeffs[c].named_values(), table.as_deref())?;
-                let params: Vec<GpuCycleParams> =
-                    configs.iter().zip(coeffs).map(|(c, k)| GpuCycleParams::new(k, table_scale(c))).collect();
-                g.run_cycle(&params, 1, &table_points(table.as_deref()), intervals, has_grade, progress)
+                // One entry per gear and configuration (multi-speed: every gear's coefficients).
+                let n = configs.first().map_or(1, |c| c.gears());
+                let per_gear: Vec<CycleCoeffs> = if n > 1 {
+                    configs.par_iter().flat_map_iter(super::cycle::gear_coeffs).collect()
+                } else {
+                    coeffs.to_vec()
+                };
+                if per_gear.len() != n * configs.len() {
+                    return Err(Error::Gpu(
+                        "multi-speed configurations of one run must have the same number of gears".into(),
+                    ));
+                }
+                check_f32(
+                    configs,
+                    |c| per_gear[c * n..(c + 1) * n].iter().flat_map(|k| k.named_values()).collect::<Vec<_>>(),
+                    table.as_deref(),
+                )?;
+                let params: Vec<GpuCycleParams> = per_gear
+                    .iter()
+                    .enumerate()
+                    .map(|(j, k)| GpuCycleParams::new(k, table_scale(&configs[j / n])))
+                    .collect();
+                g.run_cycle(&params, n, &table_points(table.as_deref()), intervals, has_grade, progress)
             }
         }
     }
