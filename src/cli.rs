@@ -103,7 +103,7 @@ fn save_figure(cv: &crate::plot::Canvas, path: &std::path::Path, scale: f32) -> 
     if path.extension().is_some_and(|e| e.eq_ignore_ascii_case("svg")) {
         cv.save_svg(path, scale)
     } else {
-        cv.save_png_scaled(path, scale)
+        cv.save_png(path, scale).map(|_| ())
     }
 }
 

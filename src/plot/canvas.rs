@@ -246,11 +246,6 @@ impl Canvas {
         b
     }
 
-    /// A filled pixel.
-    pub fn px(&mut self, x: i32, y: i32, c: Color) {
-        self.rect(x, y, x, y, c);
-    }
-
     /// Filled rectangle covering pixels `x0..=x1`, `y0..=y1`.
     pub fn rect(&mut self, x0: i32, y0: i32, x1: i32, y1: i32, c: Color) {
         let (a, b) = (x0.min(x1) as f32, x0.max(x1) as f32 + 1.0);
@@ -272,14 +267,9 @@ impl Canvas {
 
     /// A polyline through pixel centres (round joins).
     pub fn lines(&mut self, pts: &[(i32, i32)], c: Color, width: i32) {
-        let pts: Vec<(f32, f32)> = pts.iter().map(|&(x, y)| (x as f32 + 0.5, y as f32 + 0.5)).collect();
-        self.polyline_f(pts, c, width as f32);
-    }
-
-    /// A polyline in figure coordinates (not snapped to pixels).
-    pub fn polyline_f(&mut self, pts: Vec<(f32, f32)>, c: Color, width: f32) {
         if pts.len() >= 2 {
-            self.push(Op::Path { pts, closed: false, fill: None, stroke: Some((c, width.max(0.5))) });
+            let pts: Vec<(f32, f32)> = pts.iter().map(|&(x, y)| (x as f32 + 0.5, y as f32 + 0.5)).collect();
+            self.push(Op::Path { pts, closed: false, fill: None, stroke: Some((c, (width as f32).max(0.5))) });
         }
     }
 
@@ -443,26 +433,25 @@ impl Canvas {
     }
 
     /// PNG bytes at `scale` (1: the figure's own size in pixels).
-    pub fn png_bytes(&self, scale: f32) -> Result<Vec<u8>> {
+    pub fn png_bytes(&self, scale: f32) -> std::result::Result<Vec<u8>, image::ImageError> {
         let img = self.to_rgb(scale);
         let mut bytes = Vec::new();
-        image::codecs::png::PngEncoder::new(&mut bytes)
-            .write_image(img.as_raw(), img.width(), img.height(), image::ExtendedColorType::Rgb8)
-            .map_err(|e| Error::Write { path: "<png>".into(), source: std::io::Error::other(e.to_string()) })?;
+        image::codecs::png::PngEncoder::new(&mut bytes).write_image(
+            img.as_raw(),
+            img.width(),
+            img.height(),
+            image::ExtendedColorType::Rgb8,
+        )?;
         Ok(bytes)
     }
 
-    /// Encode as PNG at scale 1 and write atomically.
-    pub fn save_png(&self, path: &Path) -> Result<()> {
-        self.save_png_scaled(path, 1.0)
-    }
-
-    pub fn save_png_scaled(&self, path: &Path, scale: f32) -> Result<()> {
-        let bytes = self.png_bytes(scale).map_err(|e| match e {
-            Error::Write { source, .. } => Error::Write { path: path.to_path_buf(), source },
-            e => e,
-        })?;
-        write_atomic(path, &bytes)
+    /// Encode as PNG at `scale` and write atomically; returns the bytes written.
+    pub fn save_png(&self, path: &Path, scale: f32) -> Result<Vec<u8>> {
+        let bytes = self
+            .png_bytes(scale)
+            .map_err(|e| Error::Write { path: path.to_path_buf(), source: std::io::Error::other(e.to_string()) })?;
+        write_atomic(path, &bytes)?;
+        Ok(bytes)
     }
 
     /// The figure as SVG: the same operations, text as glyph outlines, heatmap cells as one

@@ -22,11 +22,7 @@ use crate::scan::{Scan, Spacing};
 /// Write a figure as `file` (PNG at `scale`) and beside it as SVG; returns the PNG.
 fn save(cv: &Canvas, out: &Path, file: &str, scale: f32) -> Result<Vec<u8>> {
     let path = out.join(file);
-    let png = cv.png_bytes(scale).map_err(|e| match e {
-        crate::error::Error::Write { source, .. } => crate::error::Error::Write { path: path.clone(), source },
-        e => e,
-    })?;
-    crate::io::write_atomic(&path, &png)?;
+    let png = cv.save_png(&path, scale)?;
     cv.save_svg(&path.with_extension("svg"), scale)?;
     Ok(png)
 }
