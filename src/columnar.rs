@@ -140,8 +140,13 @@ pub fn write(path: &Path, columns: &[Column], metadata: &[(String, String)]) -> 
 
 /// Read a Parquet file written by [`write`]: its columns and key-value metadata.
 pub fn read(path: &Path) -> Result<(Vec<Column>, Metadata)> {
-    let file = std::fs::File::open(path).map_err(|e| Error::Read { path: path.to_path_buf(), source: e })?;
-    let reader = SerializedFileReader::new(file).map_err(|e| rerr(path, e))?;
+    let data = std::fs::read(path).map_err(|e| Error::Read { path: path.to_path_buf(), source: e })?;
+    read_bytes(path, data)
+}
+
+/// [`read`] from the file's bytes already in memory (`path` names it in errors).
+pub fn read_bytes(path: &Path, data: Vec<u8>) -> Result<(Vec<Column>, Metadata)> {
+    let reader = SerializedFileReader::new(bytes::Bytes::from(data)).map_err(|e| rerr(path, e))?;
     let meta = reader.metadata();
     let kv: Vec<(String, String)> = meta
         .file_metadata()

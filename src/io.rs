@@ -306,3 +306,9 @@ fn exchange(a: &Path, b: &Path) -> std::io::Result<()> {
 fn exchange(_: &Path, _: &Path) -> std::io::Result<()> {
     Err(std::io::Error::from(std::io::ErrorKind::Unsupported))
 }
+
+/// SHA-256 of `bytes` as lowercase hex (the scan-file hash, parts and their manifests).
+pub fn sha256_hex(bytes: &[u8]) -> String {
+    use sha2::Digest;
+    sha2::Sha256::digest(bytes).iter().map(|b| format!("{b:02x}")).collect()
+}

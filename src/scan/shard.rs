@@ -21,7 +21,7 @@ use super::Scan;
 use super::evaluate::{EvalTimings, Grid, cell_point};
 use crate::columnar::{self, Column, Data};
 use crate::error::{Error, Result};
-use crate::io::write_atomic;
+use crate::io::{sha256_hex, write_atomic};
 use crate::metrics::Metrics;
 use crate::model::TopSpeedLimit;
 
@@ -172,7 +172,7 @@ pub fn scan_hash(scan: &Scan) -> String {
 
 fn sha256_file(p: &Path) -> Result<String> {
     let bytes = std::fs::read(p).map_err(|e| Error::Read { path: p.to_path_buf(), source: e })?;
-    Ok(Sha256::digest(&bytes).iter().map(|b| format!("{b:02x}")).collect())
+    Ok(sha256_hex(&bytes))
 }
 
 /// The parts folder of a scan's output folder.
@@ -237,7 +237,7 @@ pub fn run_shard(
         full_run: grid.full_run,
         backend: backend.describe(),
         part_file: format!("{}.parquet", shard.file_stem()),
-        part_sha256: Sha256::digest(&bytes).iter().map(|b| format!("{b:02x}")).collect(),
+        part_sha256: sha256_hex(&bytes),
     };
     let json = serde_json::to_string_pretty(&m).map_err(|e| Error::Write { path: part.clone(), source: e.into() })?;
     write_atomic(&dir.join(format!("{}.json", shard.file_stem())), json.as_bytes())?;
@@ -249,8 +249,8 @@ fn bad_set(dir: &Path, m: impl Into<String>) -> Error {
 }
 
 /// The parts of `out` checked as one complete set: every manifest readable, one scan, one
-/// shard count, every part present and verified, ranges tiling the grid. Returns the
-/// manifests in shard order.
+/// shard count, every part present, ranges tiling the grid. Returns the manifests in shard
+/// order. Each part's hash is verified as [`grid_from_parts`] reads it (one read per part).
 pub fn check_parts(out: &Path) -> Result<Vec<Manifest>> {
     let dir = parts_dir(out);
     let entries = std::fs::read_dir(&dir).map_err(|e| Error::Read { path: dir.clone(), source: e })?;
@@ -309,15 +309,14 @@ pub fn check_parts(out: &Path) -> Result<Vec<Manifest>> {
             ));
         }
         let p = dir.join(&m.part_file);
-        let h = sha256_file(&p).map_err(|_| bad_set(&p, "is missing (its manifest is there)"))?;
-        if h != m.part_sha256 {
-            return Err(bad_set(&p, "does not match its manifest's SHA-256 (damaged or from another run)"));
+        if !p.is_file() {
+            return Err(bad_set(&p, "is missing (its manifest is there)"));
         }
     }
     Ok(manifests)
 }
 
-/// Rebuild the whole grid from a checked set of parts.
+/// Rebuild the whole grid from a checked set of parts, verifying each part's hash.
 pub fn grid_from_parts(scan: &Scan, out: &Path, manifests: &[Manifest]) -> Result<Grid> {
     let g = scan.grid_spec()?;
     let cells = g.shape().cells();
@@ -329,7 +328,11 @@ pub fn grid_from_parts(scan: &Scan, out: &Path, manifests: &[Manifest]) -> Resul
     let dir = parts_dir(out);
     for m in manifests {
         let p = dir.join(&m.part_file);
-        let (cols, _) = columnar::read(&p)?;
+        let data = std::fs::read(&p).map_err(|e| Error::Read { path: p.clone(), source: e })?;
+        if sha256_hex(&data) != m.part_sha256 {
+            return Err(bad_set(&p, "does not match its manifest's SHA-256 (damaged or from another run)"));
+        }
+        let (cols, _) = columnar::read_bytes(&p, data)?;
         let col = |name: &str| cols.iter().find(|c| c.name == name);
         let f64s = |name: &str| -> Result<&Vec<Option<f64>>> {
             match col(name).map(|c| &c.data) {

@@ -12,8 +12,6 @@ mod simulation;
 
 use std::path::Path;
 
-use sha2::{Digest, Sha256};
-
 use super::{Scan, ScanFile};
 use crate::error::{Error, Result};
 use crate::metrics::{CycleQuantity, MetricId};
@@ -71,7 +69,7 @@ pub fn scan(path: &Path, mut raw: ScanFile, text: &str, sets: &[String]) -> Resu
         None => None,
         Some(g) => Some(grid::validate(path, g, &nominal, &metric_names, &objectives)?),
     };
-    let file_sha256 = Sha256::digest(text.as_bytes()).iter().map(|b| format!("{b:02x}")).collect();
+    let file_sha256 = crate::io::sha256_hex(text.as_bytes());
     Ok(Scan {
         path: path.to_path_buf(),
         name: raw.name.clone(),
