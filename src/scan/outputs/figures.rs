@@ -251,12 +251,8 @@ pub fn slice_specs(scan: &Scan, grid: &Grid, refs: &[Refinement]) -> Vec<(Image,
                     r
                 })
                 .collect();
-            let n_obj = scan.objectives.len();
-            for (k, (mut img, mut h)) in heatmap_specs(&s2, &slice, &proj).into_iter().enumerate() {
-                // Objective o's own map; the metrics only on the first objective's slice.
-                if (k < n_obj && k != o) || (k >= n_obj && o != 0) {
-                    continue;
-                }
+            // Objective o's own map; the metrics only on the first objective's slice.
+            for (mut img, mut h) in specs_of(&s2, &slice, &proj, Some(o), o == 0) {
                 let stem = img.file.trim_end_matches(".png").to_string();
                 img.file = format!("{stem}_{tag}.png");
                 let note = format!("slice at {} (the best cell of {})", fixed.join(", "), spec.objective.name);
@@ -271,12 +267,24 @@ pub fn slice_specs(scan: &Scan, grid: &Grid, refs: &[Refinement]) -> Vec<(Image,
 
 /// The heatmaps of a 2-D scan: every objective, then every metric that varies.
 pub fn heatmap_specs(scan: &Scan, grid: &Grid, refs: &[Refinement]) -> Vec<(Image, HeatmapSpec)> {
+    specs_of(scan, grid, refs, None, true)
+}
+
+/// The heatmaps of a 2-D grid: of objective `only` (every objective where `None`), then,
+/// with `metrics`, of every metric that varies.
+fn specs_of(
+    scan: &Scan,
+    grid: &Grid,
+    refs: &[Refinement],
+    only: Option<usize>,
+    metrics: bool,
+) -> Vec<(Image, HeatmapSpec)> {
     let g = scan.grid.as_ref().expect("grid");
     let (xm, ym) = (axis_map(grid, 0), axis_map(grid, 1));
     let (xl, yl) = (grid.axes[0].path.label().to_string(), grid.axes[1].path.label().to_string());
     let overlays = contours(scan, grid);
     let mut specs: Vec<(String, HeatmapSpec, String)> = Vec::new();
-    for (o, spec) in scan.objectives.iter().enumerate() {
+    for (o, spec) in scan.objectives.iter().enumerate().filter(|(o, _)| only.is_none_or(|k| k == *o)) {
         let name = &spec.objective.name;
         let values: Vec<Option<f64>> =
             (0..grid.cells()).map(|c| grid.objective_valid(scan, o, c).then_some(grid.objectives[o][c])).collect();
@@ -323,8 +331,8 @@ pub fn heatmap_specs(scan: &Scan, grid: &Grid, refs: &[Refinement]) -> Vec<(Imag
             format!("Objective {name}: J = {formula}; Nelder-Mead paths from the best distinct cells, the overall best (star) and reference points"),
         ));
     }
-    let (metrics, _) = plotted_metrics(scan, grid);
-    for (name, id) in metrics {
+    let plotted = if metrics { plotted_metrics(scan, grid).0 } else { Vec::new() };
+    for (name, id) in plotted {
         // Engineering units for people (km/h, kW); the iso-lines are computed in SI.
         let (label, scale) = scan.metric_names.display_of(id);
         let values: Vec<Option<f64>> = (0..grid.cells()).map(|c| grid.metric(c, id).map(|v| v * scale)).collect();
