@@ -91,8 +91,8 @@ pub fn finish_scan(
     s.timings_s.refine = t_refine;
     s.timings_s.images = t_images;
     s.timings_s.total = t0.elapsed().as_secs_f64();
-    report::write_report(scan, &s, &refs, &images, out)?;
     let inputs = report::Inputs::of(scan);
+    report::write_report(scan, &s, &refs, &inputs, &images, out)?;
     html::write_report_html(scan, &s, grid, &refs, &inputs, &pngs, out)?;
     files::write_summary(&s, out)?;
     set.commit()?;

@@ -92,7 +92,7 @@ pub fn gearbox_gain_rows(scan: &Scan, s: &ScanSummary) -> Vec<(String, Vec<[Stri
 }
 
 /// The report's Markdown text.
-pub fn report_md(scan: &Scan, s: &ScanSummary, refs: &[Refinement], images: &[Image]) -> String {
+pub fn report_md(scan: &Scan, s: &ScanSummary, refs: &[Refinement], inputs: &Inputs, images: &[Image]) -> String {
     let mut m = String::new();
     let _ = writeln!(m, "# Scan report: {}\n", scan.name);
     if !scan.description.is_empty() {
@@ -122,7 +122,6 @@ pub fn report_md(scan: &Scan, s: &ScanSummary, refs: &[Refinement], images: &[Im
     if !s.constant_metrics.is_empty() {
         let _ = writeln!(m, "- constant over the grid (not drawn): {}", s.constant_metrics.join(", "));
     }
-    let inputs = Inputs::of(scan);
     if !inputs.defaults_applied.is_empty() {
         let _ = writeln!(m, "- defaults applied: {}", inputs.defaults_applied.join(", "));
     }
@@ -207,6 +206,13 @@ pub fn report_md(scan: &Scan, s: &ScanSummary, refs: &[Refinement], images: &[Im
 }
 
 /// Write `report.md`.
-pub fn write_report(scan: &Scan, s: &ScanSummary, refs: &[Refinement], images: &[Image], out: &Path) -> Result<()> {
-    write_atomic(&out.join("report.md"), report_md(scan, s, refs, images).as_bytes())
+pub fn write_report(
+    scan: &Scan,
+    s: &ScanSummary,
+    refs: &[Refinement],
+    inputs: &Inputs,
+    images: &[Image],
+    out: &Path,
+) -> Result<()> {
+    write_atomic(&out.join("report.md"), report_md(scan, s, refs, inputs, images).as_bytes())
 }
