@@ -5,10 +5,10 @@
 // dispatch, state kept on the device between dispatches. `n_cells` is a multiple of 8 (the
 // host pads).
 //
-// Mirrors src/model/dynamics.rs (accel_zones, Coeffs::resistance_n, Coeffs::traction_n),
-// src/model/curve.rs (zone_torque, TorqueTable::torque_nm) and src/sim/reference.rs (step,
-// clamp, event detection) line by line, in f32. The structs mirror src/sim/params.rs
-// (#[repr(C)] bytemuck); tests/gpu.rs checks sizes and offsets with naga.
+// Composed with the generated structs (Settings, Params, State, GearParams, P4, pack,
+// in_gear: src/sim/params.rs) and shaders/common.wgsl (zone_torque, table_torque, kahan) by
+// src/sim/gpu/shader.rs. Mirrors src/model/dynamics.rs (accel_zones) and
+// src/sim/reference.rs (step, clamp, event detection, the shift rule) in f32.
 // Event times are finished on the CPU in f64 from the raw crossing record (step index and
 // the values either side), with the same code the CPU simulators use.
 
@@ -28,163 +28,23 @@ override SIMPLE: bool = false;  // no wind and no tyre limit in any configuratio
 override SETS: u32 = 2u;         // sets of four configurations per invocation, 1 or 2
 override GEARS: bool = false;    // multi-speed gearboxes (binding 5 holds their gears)
 
-struct Settings {
-    dt_s: f32,
-    step_begin: u32,
-    step_count: u32,
-    n_cells: u32,
-    integrator: u32,      // informational: the kernel uses the INTEGRATOR override
-    stop_early: u32,      // informational: the kernel uses the STOP_EARLY override
-    n_table: u32,         // points in `table` (0: analytic curves only)
-    n_speed: u32,         // informational: N_SPEED override
-    n_dist: u32,          // informational: N_DIST override
-    one: f32,             // 1.0, opaque to the compiler: keeps the Kahan sums from being
-                          // simplified away ((s + y) - s -> y is legal for inexact floats)
-    _pad1: u32,
-    _pad2: u32,
-    speed_targets_m_s: vec4<f32>,
-    dist_targets_m: vec4<f32>,
-}
-
-struct Params {
-    speed_factor: f32,    // k = 2 i / d_w
-    max_torque_nm: f32,
-    power_w: f32,         // P
-    power_w2: f32,        // P w_2
-    max_speed_rad_s: f32,
-    friction_force_n: f32,
-    resist0_n: f32,
-    resist1_n_s_m: f32,
-    drag_kg_m: f32,
-    wind_speed_m_s: f32,
-    inv_mass_1_kg: f32,
-    v_cap_m_s: f32,
-    traction_a_n: f32,
-    traction_b: f32,
-    table_scale: f32,
-    curve_kind: u32,      // 0 zones, 1 table (informational: the CURVE override decides)
-}
-
-struct State {
-    v_m_s: f32,
-    s_m: f32,
-    s_comp_m: f32,        // Kahan compensation of s (f32 sums of ~1e3 small steps)
-    v_peak_m_s: f32,
-    steps: u32,
-    pending: u32,
-    v_comp_m_s: f32,      // Kahan compensation of v
-    ev_k: array<u32, 6>,  // step + 1 of each crossing (0: none): speed targets 0..4, distances 4..6
-    ev_x0: array<f32, 6>, // value before (v or s)
-    ev_x1: array<f32, 6>, // value after
-    dv0: array<f32, 2>,   // speed before/after at distance crossings
-    dv1: array<f32, 2>,
-    gear: u32,            // gear engaged or being engaged (0 = first)
-    shift_left: u32,      // steps of the shift still to go
-    shift_k: u32,         // step + 1 of the first upshift (0: none)
-    shift_v_m_s: f32,     // speed at the first upshift
-}
-
-// A multi-speed configuration's gear-dependent coefficients, gear g in component g; the
-// rest are its Params (first gear's). reference.rs: Gearbox.
-struct GearParams {
-    n: u32,
-    shift_steps: u32,
-    inv_mass_neutral: f32, // 1 / (m2 + m3): the rotor decoupled while shifting
-    _pad: u32,
-    speed_factor: vec4<f32>,
-    friction_force_n: vec4<f32>,
-    inv_mass_1_kg: vec4<f32>,
-    v_cap_m_s: vec4<f32>,
-    traction_a_n: vec4<f32>,
-    traction_b: vec4<f32>,
-}
-
 @group(0) @binding(0) var<uniform> cfg: Settings;
 @group(0) @binding(1) var<storage, read> params: array<Params>;
 @group(0) @binding(2) var<storage, read_write> states: array<State>;
-@group(0) @binding(3) var<storage, read> table: array<vec2<f32>>;
 @group(0) @binding(4) var<storage, read_write> unfinished: atomic<u32>;
 @group(0) @binding(5) var<storage, read> gears: array<GearParams>;
 
-// Four configurations' constants as vec4 lanes.
-struct P4 {
-    speed_factor: vec4<f32>,
-    max_torque_nm: vec4<f32>,
-    power_w: vec4<f32>,
-    power_w2: vec4<f32>,
-    max_speed_rad_s: vec4<f32>,
-    friction_force_n: vec4<f32>,
-    resist0_n: vec4<f32>,
-    resist1_n_s_m: vec4<f32>,
-    drag_kg_m: vec4<f32>,
-    wind_speed_m_s: vec4<f32>,
-    inv_mass_1_kg: vec4<f32>,
-    v_cap_m_s: vec4<f32>,
-    traction_a_n: vec4<f32>,
-    traction_b: vec4<f32>,
-    table_scale: vec4<f32>,
-}
-
-fn pack(a: Params, b: Params, c: Params, d: Params) -> P4 {
-    var q: P4;
-    q.speed_factor = vec4(a.speed_factor, b.speed_factor, c.speed_factor, d.speed_factor);
-    q.max_torque_nm = vec4(a.max_torque_nm, b.max_torque_nm, c.max_torque_nm, d.max_torque_nm);
-    q.power_w = vec4(a.power_w, b.power_w, c.power_w, d.power_w);
-    q.power_w2 = vec4(a.power_w2, b.power_w2, c.power_w2, d.power_w2);
-    q.max_speed_rad_s = vec4(a.max_speed_rad_s, b.max_speed_rad_s, c.max_speed_rad_s, d.max_speed_rad_s);
-    q.friction_force_n = vec4(a.friction_force_n, b.friction_force_n, c.friction_force_n, d.friction_force_n);
-    q.resist0_n = vec4(a.resist0_n, b.resist0_n, c.resist0_n, d.resist0_n);
-    q.resist1_n_s_m = vec4(a.resist1_n_s_m, b.resist1_n_s_m, c.resist1_n_s_m, d.resist1_n_s_m);
-    q.drag_kg_m = vec4(a.drag_kg_m, b.drag_kg_m, c.drag_kg_m, d.drag_kg_m);
-    q.wind_speed_m_s = vec4(a.wind_speed_m_s, b.wind_speed_m_s, c.wind_speed_m_s, d.wind_speed_m_s);
-    q.inv_mass_1_kg = vec4(a.inv_mass_1_kg, b.inv_mass_1_kg, c.inv_mass_1_kg, d.inv_mass_1_kg);
-    q.v_cap_m_s = vec4(a.v_cap_m_s, b.v_cap_m_s, c.v_cap_m_s, d.v_cap_m_s);
-    q.traction_a_n = vec4(a.traction_a_n, b.traction_a_n, c.traction_a_n, d.traction_a_n);
-    q.traction_b = vec4(a.traction_b, b.traction_b, c.traction_b, d.traction_b);
-    q.table_scale = vec4(a.table_scale, b.table_scale, c.table_scale, d.table_scale);
-    return q;
-}
-
-// curve.rs: TorqueTable::torque_nm, one lane (dynamics.rs: net_force_n holds w in the table)
-fn table_torque(scale: f32, w_max: f32, w_in: f32) -> f32 {
-    let n = cfg.n_table;
-    let w = min(w_in, w_max);
-    if (w <= table[0].x) {
-        return scale * table[0].y;
-    }
-    if (w > table[n - 1u].x) {
-        return 0.0;
-    }
-    // Binary search for the first point at or above w (as curve.rs does): lo ends in
-    // [1, n - 1]; at most 32 halvings of a u32 range, so the loop is bounded.
-    var lo = 1u;
-    var hi = n - 1u;
-    while (lo < hi) {
-        let mid = (lo + hi) / 2u;
-        if (table[mid].x < w) {
-            lo = mid + 1u;
-        } else {
-            hi = mid;
-        }
-    }
-    let k = lo;
-    let a = table[k - 1u];
-    let b = table[k];
-    let f = (w - a.x) / (b.x - a.x);
-    return scale * (a.y + f * (b.y - a.y));
-}
-
-// curve.rs: zone_torque (below w_max; the caller applies the cap)
+// The full-throttle torque of four lanes (below w_max; the caller applies the cap).
 fn torque_nm(p: P4, w: vec4<f32>) -> vec4<f32> {
     if (CURVE == 0u) {
-        let inv_w = 1.0 / max(w, vec4(1e-6));
-        return min(min(p.max_torque_nm, p.power_w * inv_w), p.power_w2 * inv_w * inv_w);
+        return zone_torque4(p.max_torque_nm, p.power_w, p.power_w2, w);
     }
+    let n = cfg.n_table;
     return vec4(
-        table_torque(p.table_scale.x, p.max_speed_rad_s.x, w.x),
-        table_torque(p.table_scale.y, p.max_speed_rad_s.y, w.y),
-        table_torque(p.table_scale.z, p.max_speed_rad_s.z, w.z),
-        table_torque(p.table_scale.w, p.max_speed_rad_s.w, w.w),
+        table_torque(n, p.table_scale.x, p.max_speed_rad_s.x, w.x),
+        table_torque(n, p.table_scale.y, p.max_speed_rad_s.y, w.y),
+        table_torque(n, p.table_scale.z, p.max_speed_rad_s.z, w.z),
+        table_torque(n, p.table_scale.w, p.max_speed_rad_s.w, w.w),
     );
 }
 
@@ -344,18 +204,6 @@ fn gload4(i: u32) -> GS4 {
                vec4(s0.shift_v_m_s, s1.shift_v_m_s, s2.shift_v_m_s, s3.shift_v_m_s));
 }
 
-// Lane by lane, the coefficients of gear g[lane] (Coeffs of Config::in_gear).
-fn in_gear(p: P4, q: G4, g: vec4<u32>) -> P4 {
-    var r = p;
-    r.speed_factor = vec4(q.a.speed_factor[g.x], q.b.speed_factor[g.y], q.c.speed_factor[g.z], q.d.speed_factor[g.w]);
-    r.friction_force_n = vec4(q.a.friction_force_n[g.x], q.b.friction_force_n[g.y], q.c.friction_force_n[g.z], q.d.friction_force_n[g.w]);
-    r.inv_mass_1_kg = vec4(q.a.inv_mass_1_kg[g.x], q.b.inv_mass_1_kg[g.y], q.c.inv_mass_1_kg[g.z], q.d.inv_mass_1_kg[g.w]);
-    r.v_cap_m_s = vec4(q.a.v_cap_m_s[g.x], q.b.v_cap_m_s[g.y], q.c.v_cap_m_s[g.z], q.d.v_cap_m_s[g.w]);
-    r.traction_a_n = vec4(q.a.traction_a_n[g.x], q.b.traction_a_n[g.y], q.c.traction_a_n[g.z], q.d.traction_a_n[g.w]);
-    r.traction_b = vec4(q.a.traction_b[g.x], q.b.traction_b[g.y], q.c.traction_b[g.z], q.d.traction_b[g.w]);
-    return r;
-}
-
 // Lanes that shift: no torque, no friction, no tyre limit, the rotor decoupled (the
 // speed cap stays the gear being engaged's). accel() then gives -R / (m2 + m3).
 fn neutral(p: P4, q: G4, sh: vec4<bool>) -> P4 {
@@ -446,18 +294,16 @@ fn advance(p: P4, q: ptr<function, S4>, k: u32) {
         ds = dt / 6.0 * (v + 2.0 * v2 + 2.0 * v3 + v4);
     }
     // v += dv and s += ds, compensated (Kahan): in f32, a rounding bias of half an ulp per
-    // step adds up over thousands of steps (mm/s in v, cm in s); the compensation keeps both
-    // within an ulp or so of the f64 sums. `cfg.one` keeps the compiler from simplifying
-    // (a + b) - a to b.
-    let yv = dv - (*q).v_comp;
-    let vs = v + yv;
-    (*q).v_comp = (vs * cfg.one - v) - yv;
+    // step adds up over thousands of steps (mm/s in v, cm in s).
+    let cv = kahan4(v, (*q).v_comp, dv, cfg.one);
+    let vs = cv.sum;
+    (*q).v_comp = cv.comp;
     // reference.rs: clamp_speed. (The compensation left over when the speed is clamped is an
     // ulp-sized remainder of the unclamped sum; carrying it is harmless.)
     let vn = max(min(vs, p.v_cap_m_s), vec4(0.0));
-    let y = ds - (*q).s_comp;
-    let sn = s + y;
-    (*q).s_comp = (sn * cfg.one - s) - y;
+    let ks = kahan4(s, (*q).s_comp, ds, cfg.one);
+    let sn = ks.sum;
+    (*q).s_comp = ks.comp;
     // events: first step with x[k+1] >= target
     var h = ((*q).e0.k == none) & (vn >= vec4(tg.x));
     (*q).e0 = Ev(select((*q).e0.k, kv, h), select((*q).e0.x0, v, h), select((*q).e0.x1, vn, h));

@@ -58,3 +58,43 @@ fn lockstep_equals_reference_rk4_sampled_with_options() {
     compare(&s, StopRule::RunToEnd);
     compare(&s, StopRule::AllEvents);
 }
+
+/// Every SIMD level this CPU supports (`DRIVESPACE_SIMD`) gives the same grid, byte for
+/// byte, for the acceleration lockstep, the drive-cycle lockstep and the gearbox blocks;
+/// the tests above show the detected level equals the reference. `bench` names the level
+/// it ran, so the override is seen to take effect.
+#[test]
+fn every_simd_level_gives_the_same_grid() {
+    use drivespace::sim::simd::{SimdLevel, detected};
+    let levels: Vec<SimdLevel> =
+        [SimdLevel::Baseline, SimdLevel::Avx2, SimdLevel::Avx512].into_iter().filter(|l| *l <= detected()).collect();
+    let d = common::tmp("simd-levels");
+    for file in ["scans/mini-cooper-se-range.toml", "scans/two-speed.toml"] {
+        let mut first: Option<(SimdLevel, Vec<u8>)> = None;
+        for &l in &levels {
+            let out = d.join(format!("{}-{}", l.name(), file.replace('/', "_")));
+            let o = common::bin()
+                .env("DRIVESPACE_SIMD", l.name())
+                .args(["scan", file, "--backend", "cpu", "--out"])
+                .arg(&out)
+                .output()
+                .unwrap();
+            assert!(o.status.success(), "{file} at {}: {}", l.name(), String::from_utf8_lossy(&o.stderr));
+            let csv = std::fs::read(out.join("grid.csv")).unwrap();
+            match &first {
+                None => first = Some((l, csv)),
+                Some((l0, c0)) => assert!(*c0 == csv, "{file}: grid.csv at {} differs from {}", l.name(), l0.name()),
+            }
+        }
+    }
+    for &l in &levels {
+        let o = common::bin()
+            .env("DRIVESPACE_SIMD", l.name())
+            .args(["bench", "--backend", "cpu", "--points", "64", "--steps", "100", "--reps", "1", "--json"])
+            .output()
+            .unwrap();
+        let text = String::from_utf8_lossy(&o.stdout);
+        assert!(o.status.success() && text.contains(&format!(", {}, ", l.name())), "bench at {}: {text}", l.name());
+    }
+    std::fs::remove_dir_all(&d).ok();
+}

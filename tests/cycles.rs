@@ -168,6 +168,10 @@ fn gpu_parity_on_wltc() {
             g.info.name
         );
         assert!(edge * 100 <= configs.len(), "{tag}: {edge} cells differ in missed intervals");
+        // The compensated sums work: without them (or with a compensation the shader compiler
+        // simplified away, as the kernel's earlier `((t - s) * one) - y` form allowed on
+        // lavapipe) the worst cell is 3.9e-6 off; with them, 2.1e-7.
+        assert!(worst < 1e-6, "{tag}: worst energy rel {worst:.1e}: are the compensated sums intact?");
     }
     std::fs::remove_dir_all(&table_dir).ok();
 }

@@ -4,16 +4,13 @@
 //! GPU tests print `SKIP: no GPU adapter` where none exists and fail instead when
 //! `DRIVESPACE_REQUIRE_GPU=1` (CI sets it and installs Mesa's lavapipe).
 
-use std::mem::{offset_of, size_of};
 use std::sync::Arc;
 
 use drivespace::model::energy::CycleCoeffs;
 use drivespace::model::{Coeffs, Config, V100_M_S};
 use drivespace::scan::Scan;
-use drivespace::sim::gpu::{CYCLE_SHADER, GpuContext, SHADER};
-use drivespace::sim::params::{
-    GpuCycleParams, GpuCycleSettings, GpuCycleState, GpuGearParams, GpuParams, GpuSettings, GpuState,
-};
+use drivespace::sim::gpu::{GpuContext, shader};
+use drivespace::sim::params::{GpuCycleParams, GpuParams};
 use drivespace::sim::select::Backend;
 use drivespace::sim::{EventMode, StopRule};
 use wgpu::naga;
@@ -21,18 +18,21 @@ use wgpu::naga;
 mod common;
 use common::{FRONT_TRACTION, gpu, grid, load, mini_with_table, repo, tmp};
 
+fn parse(name: &str, src: &str) -> naga::Module {
+    naga::front::wgsl::parse_str(src).unwrap_or_else(|e| panic!("{name}: {}", e.emit_to_string(src)))
+}
+
 fn module() -> naga::Module {
-    naga::front::wgsl::parse_str(SHADER).unwrap_or_else(|e| panic!("scan.wgsl: {}", e.emit_to_string(SHADER)))
+    parse("scan kernel", shader::scan_source())
 }
 
 fn cycle_module() -> naga::Module {
-    naga::front::wgsl::parse_str(CYCLE_SHADER)
-        .unwrap_or_else(|e| panic!("cycle.wgsl: {}", e.emit_to_string(CYCLE_SHADER)))
+    parse("cycle kernel", shader::cycle_source())
 }
 
 #[test]
 fn shader_validates_with_naga() {
-    for (name, m) in [("scan.wgsl", module()), ("cycle.wgsl", cycle_module())] {
+    for (name, m) in [("scan kernel", module()), ("cycle kernel", cycle_module())] {
         naga::valid::Validator::new(naga::valid::ValidationFlags::all(), naga::valid::Capabilities::all())
             .validate(&m)
             .unwrap_or_else(|e| panic!("{name} does not validate: {e:?}"));
@@ -40,132 +40,57 @@ fn shader_validates_with_naga() {
 }
 
 /// (name, offset) of every member of the WGSL struct `name`, and its size.
-fn wgsl_layout(m: &naga::Module, name: &str) -> (Vec<(String, u32)>, u32) {
+fn wgsl_layout(m: &naga::Module, name: &str) -> (Vec<(String, usize)>, usize) {
     for (_, t) in m.types.iter() {
         if t.name.as_deref() == Some(name)
             && let naga::TypeInner::Struct { members, span } = &t.inner
         {
-            return (members.iter().map(|x| (x.name.clone().unwrap_or_default(), x.offset)).collect(), *span);
+            return (
+                members.iter().map(|x| (x.name.clone().unwrap_or_default(), x.offset as usize)).collect(),
+                *span as usize,
+            );
         }
     }
-    panic!("struct {name} not in scan.wgsl");
+    panic!("struct {name} not in the kernel");
 }
 
-macro_rules! check_layout {
-    ($m:expr, $wgsl:literal, $ty:ty, [$($field:ident),* $(,)?]) => {{
-        let (members, span) = wgsl_layout(&$m, $wgsl);
-        assert_eq!(span as usize, size_of::<$ty>(), "size of {} vs {}", $wgsl, stringify!($ty));
-        let rust: Vec<(&str, usize)> = vec![$((stringify!($field), offset_of!($ty, $field))),*];
-        // Every named (non-padding) WGSL member has a Rust field at the same offset.
-        let named: Vec<&(String, u32)> = members.iter().filter(|(n, _)| !n.starts_with('_')).collect();
-        assert_eq!(named.len(), rust.len(), "{}: member count", $wgsl);
-        for ((wn, wo), (rn, ro)) in named.iter().zip(&rust) {
-            assert_eq!(wn, rn, "{}: member order", $wgsl);
-            assert_eq!(*wo as usize, *ro, "{}.{}: offset", $wgsl, wn);
-        }
-    }};
+/// Every struct the kernel shares with Rust, as naga lays it out from the composed source,
+/// against the `#[repr(C)]` twin: same members in the same order at the same offsets, same
+/// size (WGSL's alignment rules differ from C's: a vec4 member aligns to 16 bytes).
+fn check_layouts(m: &naga::Module, layouts: Vec<shader::StructLayout>) {
+    for (name, rust, size) in layouts {
+        let (members, span) = wgsl_layout(m, name);
+        assert_eq!(span, size, "size of WGSL {name} vs its Rust twin");
+        let rust: Vec<(String, usize)> = rust.into_iter().map(|(n, o)| (n.to_string(), o)).collect();
+        assert_eq!(members, rust, "WGSL {name} members (name, offset) vs its Rust twin");
+    }
 }
 
 #[test]
 fn struct_layouts_match_wgsl() {
-    let m = module();
-    check_layout!(
-        m,
-        "Settings",
-        GpuSettings,
-        [
-            dt_s,
-            step_begin,
-            step_count,
-            n_cells,
-            integrator,
-            stop_early,
-            n_table,
-            n_speed,
-            n_dist,
-            one,
-            speed_targets_m_s,
-            dist_targets_m
-        ]
-    );
-    // Params is generated from the one coefficient list: compare every generated field
-    // with the WGSL struct, so a coefficient added to the list fails here until the shader
-    // declares it.
-    let (members, span) = wgsl_layout(&m, "Params");
-    assert_eq!(span as usize, size_of::<GpuParams>(), "size of Params vs GpuParams");
-    let wgsl: Vec<(String, usize)> =
-        members.iter().filter(|(n, _)| !n.starts_with('_')).map(|(n, o)| (n.clone(), *o as usize)).collect();
-    let rust: Vec<(String, usize)> = GpuParams::layout().into_iter().map(|(n, o)| (n.to_string(), o)).collect();
-    assert_eq!(wgsl, rust, "Params members (name, offset) vs GpuParams");
-    assert_eq!(&rust[..Coeffs::NAMES.len()].iter().map(|r| r.0.as_str()).collect::<Vec<_>>()[..], Coeffs::NAMES);
-    check_layout!(
-        m,
-        "State",
-        GpuState,
-        [
-            v_m_s,
-            s_m,
-            s_comp_m,
-            v_peak_m_s,
-            steps,
-            pending,
-            v_comp_m_s,
-            ev_k,
-            ev_x0,
-            ev_x1,
-            dv0,
-            dv1,
-            gear,
-            shift_left,
-            shift_k,
-            shift_v_m_s
-        ]
-    );
-    check_layout!(
-        m,
-        "GearParams",
-        GpuGearParams,
-        [
-            n,
-            shift_steps,
-            inv_mass_neutral,
-            speed_factor,
-            friction_force_n,
-            inv_mass_1_kg,
-            v_cap_m_s,
-            traction_a_n,
-            traction_b
-        ]
-    );
+    check_layouts(&module(), shader::scan_layouts());
+    // Params is generated from the one coefficient list, in its order.
+    let names: Vec<&str> = GpuParams::layout().iter().map(|r| r.0).collect();
+    assert_eq!(&names[..Coeffs::NAMES.len()], Coeffs::NAMES);
 }
 
-/// The drive-cycle kernel's structs: `CycleParams` is generated from the cycle coefficient
-/// list, the others are checked field by field.
 #[test]
 fn cycle_struct_layouts_match_wgsl() {
-    let m = cycle_module();
-    let (members, span) = wgsl_layout(&m, "CycleParams");
-    assert_eq!(span as usize, size_of::<GpuCycleParams>());
-    let wgsl: Vec<(String, usize)> =
-        members.iter().filter(|(n, _)| !n.starts_with('_')).map(|(n, o)| (n.clone(), *o as usize)).collect();
-    let rust: Vec<(String, usize)> = GpuCycleParams::layout().into_iter().map(|(n, o)| (n.to_string(), o)).collect();
-    assert_eq!(wgsl, rust, "CycleParams (name, offset) vs GpuCycleParams");
-    assert_eq!(
-        &rust[..CycleCoeffs::NAMES.len()].iter().map(|r| r.0.as_str()).collect::<Vec<_>>()[..],
-        CycleCoeffs::NAMES
+    check_layouts(&cycle_module(), shader::cycle_layouts());
+    let names: Vec<&str> = GpuCycleParams::layout().iter().map(|r| r.0).collect();
+    assert_eq!(&names[..CycleCoeffs::NAMES.len()], CycleCoeffs::NAMES);
+}
+
+/// A struct whose WGSL declaration disagrees with its Rust twin fails the check: the test
+/// above can fail (a `vec4` after three `f32`s moves to offset 16 in WGSL, 12 in C).
+#[test]
+#[should_panic(expected = "size of WGSL Bad")]
+fn a_misaligned_struct_fails_the_layout_check() {
+    let m = parse(
+        "bad",
+        "struct Bad { a: f32, b: f32, c: f32, d: vec4<f32> }\n@group(0) @binding(0) var<uniform> u: Bad;\n",
     );
-    check_layout!(
-        m,
-        "CycleSettings",
-        GpuCycleSettings,
-        [n_cells, n_table, interval_begin, interval_count, has_grade, one]
-    );
-    check_layout!(
-        m,
-        "CycleState",
-        GpuCycleState,
-        [energy_j, energy_comp, regen_j, regen_comp, missed_s, missed_comp, missed, gear_m]
-    );
+    check_layouts(&m, vec![("Bad", vec![("a", 0), ("b", 4), ("c", 8), ("d", 12)], 28)]);
 }
 
 /// Parity of the f32 kernel with the f64 lockstep over `configs`.

@@ -18,7 +18,7 @@ pub const NO_TRACTION_LIMIT_N: f64 = 1e30;
 /// coefficient added here is a compile error until the places that construct a `Coeffs` set
 /// it, and a layout-test failure until `shaders/scan.wgsl` declares it (tests/gpu.rs).
 macro_rules! for_each_coeff {
-    ($m:ident $(, $a:ident)*) => {
+    ($m:ident $(, $a:tt)*) => {
         $m! { $($a),* ;
             /// `k = 2 i / d_w` [rad/m].
             speed_factor,

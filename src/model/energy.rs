@@ -105,7 +105,7 @@ pub struct Energy {
 /// [`super::dynamics::for_each_coeff`] lists the acceleration's): the struct, the CPU
 /// lockstep's arrays and the GPU twin are generated from this list.
 macro_rules! for_each_cycle_coeff {
-    ($m:ident $(, $a:ident)*) => {
+    ($m:ident $(, $a:tt)*) => {
         $m! { $($a),* ;
             /// `k = 2 i / d_w` [rad/m].
             speed_factor,
@@ -193,6 +193,15 @@ impl CycleCoeffs {
     }
 }
 
+impl CycleCoeffs {
+    /// Motor + inverter loss [W] at torque `m` [Nm] and speed `w` [rad/s]: the one loss
+    /// formula (the WGSL twin is `loss_w` in `shaders/common.wgsl`); none at standstill.
+    #[inline(always)]
+    pub fn loss_w(&self, m: f64, w: f64) -> f64 {
+        if w > 0.0 { self.loss_cu * m * m + self.loss_fe * w + self.loss_ed * w * w + self.loss_0 } else { 0.0 }
+    }
+}
+
 /// One interval's result.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct IntervalOut {
@@ -235,7 +244,7 @@ pub fn interval_with<const WIND: bool>(
     let over_cap = v > c.v_cap_m_s;
     let missed = over_cap || m_demand > e;
     let m = if over_cap { 0.0 } else { fmin(fmax(m_demand, -e), e) };
-    let loss = if w > 0.0 { c.loss_cu * m * m + c.loss_fe * w + c.loss_ed * w * w + c.loss_0 } else { 0.0 };
+    let loss = c.loss_w(m, w);
     let p_m = fmax(m * w + loss, -c.regen_max_w);
     let p_b = p_m + c.aux_power_w;
     let energy = p_b * iv.dt_s * if p_b >= 0.0 { c.inv_sqrt_eta_b } else { c.sqrt_eta_b };
@@ -323,6 +332,6 @@ pub fn efficiency(c: &CycleCoeffs, m: f64, w: f64) -> Option<f64> {
     if w <= 0.0 || p == 0.0 {
         return None;
     }
-    let loss = c.loss_cu * m * m + c.loss_fe * w + c.loss_ed * w * w + c.loss_0;
+    let loss = c.loss_w(m, w);
     Some(if p > 0.0 { p / (p + loss) } else { (-p - loss) / -p })
 }

@@ -13,6 +13,7 @@ use rayon::prelude::*;
 
 use super::params::{EVENT_SLOTS, RawRun};
 use super::reference::{GearState, Gearbox, clamp_speed, step_with};
+use super::simd::{Kernel, dispatch};
 use super::{Integrator, MAX_DISTANCE_TARGETS, MAX_SPEED_TARGETS, Outcome, SimSettings, StopRule, simulate};
 use crate::model::dynamics::{accel_zones, accel_zones_with, all_simple, for_each_coeff};
 use crate::model::{Coeffs, Config, fmax};
@@ -211,68 +212,33 @@ fn blocks_generic(
     if rk4 { by_targets!(true) } else { by_targets!(false) }
 }
 
-#[cfg(target_arch = "x86_64")]
-#[target_feature(enable = "avx512f,avx512dq,avx512vl,avx2,fma")]
-unsafe fn blocks_avx512(
-    coeffs: &[Coeffs],
-    gb: &[Gearbox],
-    b: &BlockSettings,
+/// One rayon task's blocks, as a [`Kernel`] for the one SIMD dispatch.
+struct Blocks<'a> {
+    coeffs: &'a [Coeffs],
+    gb: &'a [Gearbox],
+    b: &'a BlockSettings,
     rk4: bool,
     ns: usize,
     nd: usize,
-    out: &mut Vec<RawRun>,
-) {
-    blocks_generic(coeffs, gb, b, rk4, ns, nd, out)
 }
 
-#[cfg(target_arch = "x86_64")]
-#[target_feature(enable = "avx2,fma")]
-unsafe fn blocks_avx2(
-    coeffs: &[Coeffs],
-    gb: &[Gearbox],
-    b: &BlockSettings,
-    rk4: bool,
-    ns: usize,
-    nd: usize,
-    out: &mut Vec<RawRun>,
-) {
-    blocks_generic(coeffs, gb, b, rk4, ns, nd, out)
-}
-
-/// The instruction set the lockstep kernel runs with on this machine.
-pub fn simd_level() -> &'static str {
-    #[cfg(target_arch = "x86_64")]
-    {
-        if is_x86_feature_detected!("avx512f")
-            && is_x86_feature_detected!("avx512dq")
-            && is_x86_feature_detected!("avx512vl")
-        {
-            return "avx512";
-        }
-        if is_x86_feature_detected!("avx2") && is_x86_feature_detected!("fma") {
-            return "avx2";
-        }
+impl Kernel for Blocks<'_> {
+    type Out = Vec<RawRun>;
+    #[inline(always)]
+    fn run(self) -> Vec<RawRun> {
+        let mut out = Vec::with_capacity(self.coeffs.len());
+        blocks_generic(self.coeffs, self.gb, self.b, self.rk4, self.ns, self.nd, &mut out);
+        out
     }
-    "baseline"
+}
+
+/// The instruction set the lockstep kernels run with ([`super::simd::level`]).
+pub fn simd_level() -> &'static str {
+    super::simd::level().name()
 }
 
 fn run_blocks(coeffs: &[Coeffs], gb: &[Gearbox], b: &BlockSettings, rk4: bool, ns: usize, nd: usize) -> Vec<RawRun> {
-    let mut out = Vec::with_capacity(coeffs.len());
-    #[cfg(target_arch = "x86_64")]
-    {
-        match simd_level() {
-            // SAFETY: the features these functions are compiled for were detected above.
-            "avx512" => unsafe { blocks_avx512(coeffs, gb, b, rk4, ns, nd, &mut out) },
-            "avx2" => unsafe { blocks_avx2(coeffs, gb, b, rk4, ns, nd, &mut out) },
-            _ => blocks_generic(coeffs, gb, b, rk4, ns, nd, &mut out),
-        }
-        out
-    }
-    #[cfg(not(target_arch = "x86_64"))]
-    {
-        blocks_generic(coeffs, gb, b, rk4, ns, nd, &mut out);
-        out
-    }
+    dispatch(Blocks { coeffs, gb, b, rk4, ns, nd })
 }
 
 /// Integrate analytic-curve configurations in lockstep; `progress` is told the number of

@@ -7,7 +7,8 @@
 
 use rayon::prelude::*;
 
-use super::cpu::{define_soa, simd_level};
+use super::cpu::define_soa;
+use super::simd::{Kernel, dispatch};
 use crate::model::curve::zone_torque;
 use crate::model::energy::{
     CycleCoeffs, CycleSums, IntervalOut, envelope_of, for_each_cycle_coeff, interval, interval_with,
@@ -114,15 +115,31 @@ pub fn run_cycle_lockstep_gears(configs: &[Config], intervals: &[Interval], has_
         .with_min_len(4)
         .flat_map_iter(|chunk| {
             let gears: Vec<Vec<CycleCoeffs>> = chunk.iter().map(gear_coeffs).collect();
-            let wind = gears.iter().flatten().any(|c| c.wind_speed_m_s != 0.0);
-            match (has_grade, wind) {
-                (true, true) => block_gears::<true, true>(&gears, intervals),
-                (true, false) => block_gears::<true, false>(&gears, intervals),
-                (false, true) => block_gears::<false, true>(&gears, intervals),
-                (false, false) => block_gears::<false, false>(&gears, intervals),
-            }
+            dispatch(GearBlocks { gears: &gears, intervals, has_grade })
         })
         .collect()
+}
+
+/// A block of multi-speed configurations, as a [`Kernel`] for the one SIMD dispatch.
+struct GearBlocks<'a> {
+    gears: &'a [Vec<CycleCoeffs>],
+    intervals: &'a [Interval],
+    has_grade: bool,
+}
+
+impl Kernel for GearBlocks<'_> {
+    type Out = Vec<CycleSums>;
+    #[inline(always)]
+    fn run(self) -> Vec<CycleSums> {
+        let (gears, intervals) = (self.gears, self.intervals);
+        let wind = gears.iter().flatten().any(|c| c.wind_speed_m_s != 0.0);
+        match (self.has_grade, wind) {
+            (true, true) => block_gears::<true, true>(gears, intervals),
+            (true, false) => block_gears::<true, false>(gears, intervals),
+            (false, true) => block_gears::<false, true>(gears, intervals),
+            (false, false) => block_gears::<false, false>(gears, intervals),
+        }
+    }
 }
 
 /// The cycle coefficients of every gear of `cfg`.
@@ -213,30 +230,25 @@ fn blocks_generic(c: &[CycleCoeffs], intervals: &[Interval], has_grade: bool, ou
     }
 }
 
-#[cfg(target_arch = "x86_64")]
-#[target_feature(enable = "avx512f,avx512dq,avx512vl,avx2,fma")]
-unsafe fn blocks_avx512(c: &[CycleCoeffs], intervals: &[Interval], has_grade: bool, out: &mut Vec<CycleSums>) {
-    blocks_generic(c, intervals, has_grade, out)
+/// One rayon task's blocks, as a [`Kernel`] for the one SIMD dispatch.
+struct Blocks<'a> {
+    c: &'a [CycleCoeffs],
+    intervals: &'a [Interval],
+    has_grade: bool,
 }
 
-#[cfg(target_arch = "x86_64")]
-#[target_feature(enable = "avx2,fma")]
-unsafe fn blocks_avx2(c: &[CycleCoeffs], intervals: &[Interval], has_grade: bool, out: &mut Vec<CycleSums>) {
-    blocks_generic(c, intervals, has_grade, out)
+impl Kernel for Blocks<'_> {
+    type Out = Vec<CycleSums>;
+    #[inline(always)]
+    fn run(self) -> Vec<CycleSums> {
+        let mut out = Vec::with_capacity(self.c.len());
+        blocks_generic(self.c, self.intervals, self.has_grade, &mut out);
+        out
+    }
 }
 
 fn run_blocks(c: &[CycleCoeffs], intervals: &[Interval], has_grade: bool) -> Vec<CycleSums> {
-    let mut out = Vec::with_capacity(c.len());
-    #[cfg(target_arch = "x86_64")]
-    match simd_level() {
-        // SAFETY: the features these functions are compiled for were detected.
-        "avx512" => unsafe { blocks_avx512(c, intervals, has_grade, &mut out) },
-        "avx2" => unsafe { blocks_avx2(c, intervals, has_grade, &mut out) },
-        _ => blocks_generic(c, intervals, has_grade, &mut out),
-    }
-    #[cfg(not(target_arch = "x86_64"))]
-    blocks_generic(c, intervals, has_grade, &mut out);
-    out
+    dispatch(Blocks { c, intervals, has_grade })
 }
 
 /// Every configuration over the intervals: the lockstep for analytic curves, the reference

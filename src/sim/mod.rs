@@ -8,6 +8,7 @@ pub mod gpu;
 pub mod params;
 pub mod reference;
 pub mod select;
+pub mod simd;
 
 use serde::{Deserialize, Serialize};
 

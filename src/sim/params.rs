@@ -7,7 +7,7 @@
 use bytemuck::{Pod, Zeroable};
 
 use super::reference::event_time;
-use super::{EventMode, Integrator, MAX_DISTANCE_TARGETS, MAX_SPEED_TARGETS, Outcome, SimSettings};
+use super::{EventMode, MAX_DISTANCE_TARGETS, MAX_SPEED_TARGETS, Outcome, SimSettings};
 use crate::model::Coeffs;
 use crate::model::dynamics::for_each_coeff;
 use crate::model::energy::{CycleCoeffs, CycleSums, for_each_cycle_coeff};
@@ -17,28 +17,59 @@ pub const NONE: u32 = u32::MAX;
 /// Event slots: speed targets `0..MAX_SPEED_TARGETS`, distances after them.
 pub const EVENT_SLOTS: usize = MAX_SPEED_TARGETS + MAX_DISTANCE_TARGETS;
 
-/// WGSL `Settings` (uniform).
-#[repr(C)]
-#[derive(Debug, Clone, Copy, PartialEq, Pod, Zeroable)]
-pub struct GpuSettings {
-    pub dt_s: f32,
-    pub step_begin: u32,
-    pub step_count: u32,
-    pub n_cells: u32,
-    pub integrator: u32,
-    pub stop_early: u32,
-    pub n_table: u32,
-    pub n_speed: u32,
-    pub n_dist: u32,
-    /// Always 1.0; see the shader (keeps compensated sums intact).
-    pub one: f32,
-    pub _pad: [u32; 2],
-    pub speed_targets_m_s: [f32; 4],
-    pub dist_targets_m: [f32; 4],
+/// Declare a `#[repr(C)]` bytemuck struct shared with the WGSL kernels, each field with its
+/// WGSL type: the Rust struct, and the WGSL declaration composed into the kernels'
+/// source ([`super::gpu::shader`]), come from this one list. `layout()` gives
+/// `(field, byte offset)` for the test that compares it with naga's reading of the WGSL.
+macro_rules! gpu_struct {
+    ($(#[$sdoc:meta])* $name:ident as $wgsl:literal {
+        $($(#[$doc:meta])* $f:ident : $t:ty => $wt:expr),* $(,)?
+    }) => {
+        $(#[$sdoc])*
+        #[repr(C)]
+        #[derive(Debug, Clone, Copy, PartialEq, Pod, Zeroable)]
+        pub struct $name {
+            $($(#[$doc])* pub $f: $t,)*
+        }
+
+        impl $name {
+            /// The WGSL struct's name.
+            pub const WGSL_NAME: &'static str = $wgsl;
+
+            /// `(field, WGSL type)` in order.
+            pub fn wgsl_fields() -> Vec<(&'static str, String)> {
+                vec![$((stringify!($f), ($wt).to_string())),*]
+            }
+
+            /// `(field, byte offset)` in order.
+            pub fn layout() -> Vec<(&'static str, usize)> {
+                vec![$((stringify!($f), std::mem::offset_of!($name, $f))),*]
+            }
+        }
+    };
+}
+
+gpu_struct! {
+    /// WGSL `Settings` (uniform) of the acceleration kernel.
+    GpuSettings as "Settings" {
+        dt_s: f32 => "f32",
+        step_begin: u32 => "u32",
+        step_count: u32 => "u32",
+        n_cells: u32 => "u32",
+        /// Points in the torque table (0: analytic curves only).
+        n_table: u32 => "u32",
+        /// Always 1.0, opaque to the compiler: keeps the compensated sums from being
+        /// simplified away (`(s + y) - s -> y` is legal for inexact floats).
+        one: f32 => "f32",
+        _pad0: u32 => "u32",
+        _pad1: u32 => "u32",
+        speed_targets_m_s: [f32; 4] => "vec4<f32>",
+        dist_targets_m: [f32; 4] => "vec4<f32>",
+    }
 }
 
 impl GpuSettings {
-    pub fn new(s: &SimSettings, n_cells: u32, n_table: u32, stop_early: bool) -> Self {
+    pub fn new(s: &SimSettings, n_cells: u32, n_table: u32) -> Self {
         let mut st = [0.0f32; 4];
         let mut dt = [0.0f32; 4];
         for (o, v) in st.iter_mut().zip(&s.speed_targets_m_s) {
@@ -52,16 +83,10 @@ impl GpuSettings {
             step_begin: 0,
             step_count: 0,
             n_cells,
-            integrator: match s.integrator {
-                Integrator::Euler => 0,
-                Integrator::Rk4 => 1,
-            },
-            stop_early: stop_early as u32,
             n_table,
-            n_speed: s.speed_targets_m_s.len().min(MAX_SPEED_TARGETS) as u32,
-            n_dist: s.distance_targets_m.len().min(MAX_DISTANCE_TARGETS) as u32,
             one: 1.0,
-            _pad: [0; 2],
+            _pad0: 0,
+            _pad1: 0,
             speed_targets_m_s: st,
             dist_targets_m: dt,
         }
@@ -69,9 +94,10 @@ impl GpuSettings {
 }
 
 /// Generate `$gpu`, the f32 `#[repr(C)]` twin of a coefficient struct `$c` for a WGSL
-/// struct: every coefficient in list order, then the table scale and the curve selector.
+/// struct named `$wgsl`: every coefficient in list order, then the table scale. The WGSL
+/// struct is generated from the same list ([`super::gpu::shader`]).
 macro_rules! define_gpu_params {
-    ($(#[$sdoc:meta])* $gpu:ident, $c:ident ; $($(#[$doc:meta])* $name:ident),* $(,)?) => {
+    ($(#[$sdoc:meta])* $gpu:ident, $c:ident, $wgsl:literal ; $($(#[$doc:meta])* $name:ident),* $(,)?) => {
         $(#[$sdoc])*
         #[repr(C)]
         #[derive(Debug, Clone, Copy, PartialEq, Pod, Zeroable)]
@@ -79,19 +105,24 @@ macro_rules! define_gpu_params {
             $($(#[$doc])* pub $name: f32,)*
             /// Scale of the shared torque table (1 for analytic curves).
             pub table_scale: f32,
-            /// 0: analytic zones, 1: table.
-            pub curve_kind: u32,
         }
 
         impl $gpu {
+            /// The WGSL struct's name.
+            pub const WGSL_NAME: &'static str = $wgsl;
+
             /// Pack; `table_scale` is `Some` for a table curve.
             pub fn new(c: &$c, table_scale: Option<f64>) -> Self {
                 let $c { $($name),* } = *c;
                 $gpu {
                     $($name: $name as f32,)*
                     table_scale: table_scale.unwrap_or(1.0) as f32,
-                    curve_kind: table_scale.is_some() as u32,
                 }
+            }
+
+            /// `(field, WGSL type)` in order: all `f32`.
+            pub fn wgsl_fields() -> Vec<(&'static str, String)> {
+                vec![$((stringify!($name), "f32".to_string()),)* ("table_scale", "f32".to_string())]
             }
 
             /// `(field, byte offset)` of every field, in order (the layout test compares it
@@ -100,44 +131,46 @@ macro_rules! define_gpu_params {
                 vec![
                     $((stringify!($name), std::mem::offset_of!($gpu, $name)),)*
                     ("table_scale", std::mem::offset_of!($gpu, table_scale)),
-                    ("curve_kind", std::mem::offset_of!($gpu, curve_kind)),
                 ]
             }
         }
     };
 }
-for_each_coeff!(define_gpu_params, GpuParams, Coeffs);
-for_each_cycle_coeff!(define_gpu_params, GpuCycleParams, CycleCoeffs);
+for_each_coeff!(define_gpu_params, GpuParams, Coeffs, "Params");
+for_each_cycle_coeff!(define_gpu_params, GpuCycleParams, CycleCoeffs, "CycleParams");
 
-/// WGSL `CycleSettings` (uniform) of the drive-cycle kernel (`shaders/cycle.wgsl`).
-#[repr(C)]
-#[derive(Debug, Clone, Copy, PartialEq, Pod, Zeroable)]
-pub struct GpuCycleSettings {
-    pub n_cells: u32,
-    pub n_table: u32,
-    pub interval_begin: u32,
-    pub interval_count: u32,
-    pub has_grade: u32,
-    /// Always 1.0 (keeps the compensated sums intact; see the shader).
-    pub one: f32,
-    pub _pad: [u32; 2],
+gpu_struct! {
+    /// WGSL `CycleSettings` (uniform) of the drive-cycle kernel (`shaders/cycle.wgsl`).
+    GpuCycleSettings as "CycleSettings" {
+        n_cells: u32 => "u32",
+        /// Points in the torque table (0: analytic curves).
+        n_table: u32 => "u32",
+        interval_begin: u32 => "u32",
+        interval_count: u32 => "u32",
+        /// 1: the trace's grade, 0: each configuration's own.
+        has_grade: u32 => "u32",
+        /// Always 1.0 (keeps the compensated sums intact; see [`GpuSettings::one`]).
+        one: f32 => "f32",
+        _pad0: u32 => "u32",
+        _pad1: u32 => "u32",
+    }
 }
 
-/// WGSL `CycleState`: one configuration's compensated sums, kept on the device between
-/// segments of intervals.
-#[repr(C)]
-#[derive(Debug, Clone, Copy, PartialEq, Pod, Zeroable)]
-pub struct GpuCycleState {
-    pub energy_j: f32,
-    pub energy_comp: f32,
-    pub regen_j: f32,
-    pub regen_comp: f32,
-    pub missed_s: f32,
-    pub missed_comp: f32,
-    pub missed: u32,
-    pub _pad: u32,
-    /// Distance driven in each gear (multi-speed gearboxes).
-    pub gear_m: [f32; 4],
+gpu_struct! {
+    /// WGSL `CycleState`: one configuration's compensated sums (value, compensation), kept on
+    /// the device between segments of intervals.
+    GpuCycleState as "CycleState" {
+        energy_j: f32 => "f32",
+        energy_comp: f32 => "f32",
+        regen_j: f32 => "f32",
+        regen_comp: f32 => "f32",
+        missed_s: f32 => "f32",
+        missed_comp: f32 => "f32",
+        missed: u32 => "u32",
+        _pad: u32 => "u32",
+        /// Distance driven in each gear (multi-speed gearboxes).
+        gear_m: [f32; 4] => "vec4<f32>",
+    }
 }
 
 impl GpuCycleState {
@@ -152,67 +185,74 @@ impl GpuCycleState {
     }
 }
 
-/// WGSL `State`: one configuration's integration state and crossing record.
-#[repr(C)]
-#[derive(Debug, Clone, Copy, PartialEq, Pod, Zeroable)]
-pub struct GpuState {
-    pub v_m_s: f32,
-    pub s_m: f32,
-    pub s_comp_m: f32,
-    pub v_peak_m_s: f32,
-    pub steps: u32,
-    pub pending: u32,
-    pub v_comp_m_s: f32,
-    /// Step + 1 of each crossing; 0: not reached.
-    pub ev_k: [u32; EVENT_SLOTS],
-    pub ev_x0: [f32; EVENT_SLOTS],
-    pub ev_x1: [f32; EVENT_SLOTS],
-    pub dv0: [f32; MAX_DISTANCE_TARGETS],
-    pub dv1: [f32; MAX_DISTANCE_TARGETS],
-    /// Gear engaged or being engaged (0 = first).
-    pub gear: u32,
-    /// Steps of the shift still to go.
-    pub shift_left: u32,
-    /// Step + 1 of the first upshift; 0: none.
-    pub shift_k: u32,
-    /// Speed at the first upshift.
-    pub shift_v_m_s: f32,
-}
-
-/// WGSL `GearParams`: a multi-speed configuration's gear-dependent coefficients (the rest
-/// are its `Params`, those of first gear), in f32.
-#[repr(C)]
-#[derive(Debug, Clone, Copy, PartialEq, Pod, Zeroable)]
-pub struct GpuGearParams {
-    pub n: u32,
-    pub shift_steps: u32,
-    pub inv_mass_neutral: f32,
-    pub _pad: u32,
-    pub speed_factor: [f32; 4],
-    pub friction_force_n: [f32; 4],
-    pub inv_mass_1_kg: [f32; 4],
-    pub v_cap_m_s: [f32; 4],
-    pub traction_a_n: [f32; 4],
-    pub traction_b: [f32; 4],
-}
-
-impl GpuGearParams {
-    pub fn new(g: &super::reference::Gearbox) -> Self {
-        let f = |x: fn(&crate::model::Coeffs) -> f64| std::array::from_fn(|k| x(&g.gear[k.min(g.n - 1)]) as f32);
-        GpuGearParams {
-            n: g.n as u32,
-            shift_steps: g.shift_steps,
-            inv_mass_neutral: g.neutral[0].inv_mass_1_kg as f32,
-            _pad: 0,
-            speed_factor: f(|c| c.speed_factor),
-            friction_force_n: f(|c| c.friction_force_n),
-            inv_mass_1_kg: f(|c| c.inv_mass_1_kg),
-            v_cap_m_s: f(|c| c.v_cap_m_s),
-            traction_a_n: f(|c| c.traction_a_n),
-            traction_b: f(|c| c.traction_b),
-        }
+gpu_struct! {
+    /// WGSL `State`: one configuration's integration state and crossing record.
+    GpuState as "State" {
+        v_m_s: f32 => "f32",
+        s_m: f32 => "f32",
+        /// Kahan compensation of `s_m`.
+        s_comp_m: f32 => "f32",
+        v_peak_m_s: f32 => "f32",
+        steps: u32 => "u32",
+        pending: u32 => "u32",
+        /// Kahan compensation of `v_m_s`.
+        v_comp_m_s: f32 => "f32",
+        /// Step + 1 of each crossing (0: not reached): speed targets, then distances.
+        ev_k: [u32; EVENT_SLOTS] => format!("array<u32, {EVENT_SLOTS}>"),
+        /// Value before the crossing (v or s).
+        ev_x0: [f32; EVENT_SLOTS] => format!("array<f32, {EVENT_SLOTS}>"),
+        /// Value after.
+        ev_x1: [f32; EVENT_SLOTS] => format!("array<f32, {EVENT_SLOTS}>"),
+        /// Speed before and after each distance crossing.
+        dv0: [f32; MAX_DISTANCE_TARGETS] => format!("array<f32, {MAX_DISTANCE_TARGETS}>"),
+        dv1: [f32; MAX_DISTANCE_TARGETS] => format!("array<f32, {MAX_DISTANCE_TARGETS}>"),
+        /// Gear engaged or being engaged (0 = first).
+        gear: u32 => "u32",
+        /// Steps of the shift still to go.
+        shift_left: u32 => "u32",
+        /// Step + 1 of the first upshift; 0: none.
+        shift_k: u32 => "u32",
+        /// Speed at the first upshift.
+        shift_v_m_s: f32 => "f32",
     }
 }
+
+/// `GpuGearParams` from the list of gear-dependent coefficients (fields of [`Coeffs`] that
+/// differ between the gears of one configuration): the Rust struct, its packing from a
+/// [`super::reference::Gearbox`], the WGSL struct and the shader's `in_gear`
+/// ([`super::gpu::shader`]) all follow the list.
+macro_rules! gear_params {
+    ($($name:ident),* $(,)?) => {
+        gpu_struct! {
+            /// WGSL `GearParams`: a multi-speed configuration's gear-dependent coefficients,
+            /// gear g in component g (the rest are its `Params`, those of first gear), in f32.
+            GpuGearParams as "GearParams" {
+                n: u32 => "u32",
+                shift_steps: u32 => "u32",
+                /// `1 / (m2 + m3)`: the rotor decoupled while shifting.
+                inv_mass_neutral: f32 => "f32",
+                _pad: u32 => "u32",
+                $($name: [f32; 4] => "vec4<f32>",)*
+            }
+        }
+
+        impl GpuGearParams {
+            /// The gear-dependent coefficients, in order.
+            pub const GEAR_COEFFS: &'static [&'static str] = &[$(stringify!($name)),*];
+
+            pub fn new(g: &super::reference::Gearbox) -> Self {
+                GpuGearParams {
+                    n: g.n as u32,
+                    shift_steps: g.shift_steps,
+                    inv_mass_neutral: g.neutral[0].inv_mass_1_kg as f32,
+                    _pad: 0,
+                    $($name: std::array::from_fn(|k| g.gear[k.min(g.n - 1)].$name as f32),)*
+                }
+            }
+        }
+    };
+}
+gear_params!(speed_factor, friction_force_n, inv_mass_1_kg, v_cap_m_s, traction_a_n, traction_b);
 
 impl GpuState {
     /// The crossing record in f64, with "step + 1, 0 for none" mapped back to step / NONE.

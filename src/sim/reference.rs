@@ -72,7 +72,7 @@ impl Gearbox {
     /// The gear to be in at speed `v`, coming from gear `g` at full throttle: up while the
     /// next gear accelerates at least as hard, or the current one is at its speed cap
     /// (several gears at once where the rule still holds; never down).
-    #[inline]
+    #[inline(always)]
     pub fn target(&self, g: usize, v: f64, accel: impl Fn(&Coeffs, f64) -> f64) -> usize {
         let mut t = g;
         while t + 1 < self.n && (v >= self.gear[t].v_cap_m_s || accel(&self.gear[t + 1], v) >= accel(&self.gear[t], v))
@@ -94,7 +94,7 @@ pub struct GearState {
 impl GearState {
     /// Before step k: apply the shift rule (not during a shift). Returns whether an upshift
     /// began.
-    #[inline]
+    #[inline(always)]
     pub fn before_step(&mut self, gb: &Gearbox, v: f64, accel: impl Fn(&Coeffs, f64) -> f64) -> bool {
         if gb.n <= 1 || self.shift_left > 0 {
             return false;
@@ -109,13 +109,13 @@ impl GearState {
     }
 
     /// The coefficients of this step, and whether it is a shift step.
-    #[inline]
+    #[inline(always)]
     pub fn coeffs<'a>(&self, gb: &'a Gearbox) -> (&'a Coeffs, bool) {
         if self.shift_left > 0 { (&gb.neutral[self.gear], true) } else { (&gb.gear[self.gear], false) }
     }
 
     /// After the step.
-    #[inline]
+    #[inline(always)]
     pub fn after_step(&mut self) {
         self.shift_left = self.shift_left.saturating_sub(1);
     }

@@ -22,10 +22,8 @@ use super::params::{
 use super::{SimSettings, StopRule};
 use crate::error::{Error, Result};
 
-/// The kernel source, compiled into the binary.
-pub const SHADER: &str = include_str!("../../shaders/scan.wgsl");
-/// The drive-cycle kernel's source.
-pub const CYCLE_SHADER: &str = include_str!("../../shaders/cycle.wgsl");
+pub mod shader;
+
 /// Most interval evaluations (cells × intervals) per drive-cycle dispatch: well under a
 /// second on any adapter, so no driver watchdog trips on a long trace.
 const CYCLE_SEGMENT_EVALS: u64 = 1 << 27;
@@ -277,7 +275,7 @@ impl GpuContext {
         let scope = device.push_error_scope(wgpu::ErrorFilter::Validation);
         let module = device.create_shader_module(wgpu::ShaderModuleDescriptor {
             label: Some("scan.wgsl"),
-            source: wgpu::ShaderSource::Wgsl(Cow::Borrowed(SHADER)),
+            source: wgpu::ShaderSource::Wgsl(Cow::Borrowed(shader::scan_source())),
         });
         // Settings, params, states, table, active count, gearboxes.
         let (layout, pl) = compute_layout(&device, "scan", &[true, false, true, false, true]);
@@ -339,7 +337,7 @@ impl GpuContext {
         if k.is_none() {
             let module = dev.create_shader_module(wgpu::ShaderModuleDescriptor {
                 label: Some("cycle.wgsl"),
-                source: wgpu::ShaderSource::Wgsl(Cow::Borrowed(CYCLE_SHADER)),
+                source: wgpu::ShaderSource::Wgsl(Cow::Borrowed(shader::cycle_source())),
             });
             // Settings, params, trace, table, states.
             let (layout, pl) = compute_layout(dev, "cycle", &[true, true, true, false]);
@@ -450,7 +448,8 @@ impl GpuContext {
                     interval_count: count,
                     has_grade: has_grade as u32,
                     one: 1.0,
-                    _pad: [0; 2],
+                    _pad0: 0,
+                    _pad1: 0,
                 };
                 self.queue.write_buffer(&settings_buf, 0, bytemuck::bytes_of(&st));
                 let mut enc = dev.create_command_encoder(&wgpu::CommandEncoderDescriptor { label: Some("cycle") });
@@ -609,7 +608,7 @@ impl GpuContext {
                 g.resize(n_pad, g[n - 1]);
                 self.queue.write_buffer(&gears_buf, 0, bytemuck::cast_slice(&g));
             }
-            let mut gs = GpuSettings::new(s, n_pad as u32, table.len() as u32, stop == StopRule::AllEvents);
+            let mut gs = GpuSettings::new(s, n_pad as u32, table.len() as u32);
             self.queue.write_buffer(&params_buf, 0, bytemuck::cast_slice(&padded));
             // Standstill is the all-zero state (the kernel stores step + 1 of a crossing, 0 for
             // none), so the device clears the buffer instead of the host uploading it.
