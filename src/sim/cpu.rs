@@ -11,7 +11,7 @@
 
 use rayon::prelude::*;
 
-use super::params::{EVENT_SLOTS, RawRun};
+use super::params::{EVENT_SLOTS, NOT_REACHED, RawRun, cross};
 use super::reference::{GearState, Gearbox, clamp_speed, step_with};
 use super::simd::{Kernel, dispatch};
 use super::{Integrator, MAX_DISTANCE_TARGETS, MAX_SPEED_TARGETS, Outcome, SimSettings, StopRule, simulate};
@@ -72,7 +72,7 @@ fn block<const RK4: bool, const NS: usize, const ND: usize, const SIMPLE: bool, 
     gb: &[Gearbox],
     b: &BlockSettings,
 ) -> [RawRun; LANES] {
-    const NOT: f64 = -1.0;
+    const NOT: f64 = NOT_REACHED;
     let mut v = [0.0f64; LANES];
     let mut s = [0.0f64; LANES];
     let mut peak = [0.0f64; LANES];
@@ -109,17 +109,11 @@ fn block<const RK4: bool, const NS: usize, const ND: usize, const SIMPLE: bool, 
             };
             let vn = clamp_speed(vn, cl.v_cap_m_s);
             for j in 0..NS {
-                let hit = ek[j][l] == NOT && vn >= b.speed[j];
-                ek[j][l] = if hit { kf } else { ek[j][l] };
-                ex0[j][l] = if hit { v0 } else { ex0[j][l] };
-                ex1[j][l] = if hit { vn } else { ex1[j][l] };
+                cross((&mut ek[j][l], &mut ex0[j][l], &mut ex1[j][l]), kf, v0, vn, b.speed[j]);
             }
             for j in 0..ND {
                 let e = MAX_SPEED_TARGETS + j;
-                let hit = ek[e][l] == NOT && sn >= b.dist[j];
-                ek[e][l] = if hit { kf } else { ek[e][l] };
-                ex0[e][l] = if hit { s0 } else { ex0[e][l] };
-                ex1[e][l] = if hit { sn } else { ex1[e][l] };
+                let hit = cross((&mut ek[e][l], &mut ex0[e][l], &mut ex1[e][l]), kf, s0, sn, b.dist[j]);
                 dv0[j][l] = if hit { v0 } else { dv0[j][l] };
                 dv1[j][l] = if hit { vn } else { dv1[j][l] };
             }

@@ -274,6 +274,24 @@ impl GpuState {
     }
 }
 
+/// "Not reached" in the step slot of a crossing record kept in f64 (the lockstep's lanes and
+/// the reference keep their records this way; [`RawRun`] holds the step as a `u32`).
+pub const NOT_REACHED: f64 = -1.0;
+
+/// The one event-crossing rule of the CPU simulators: the first step `step` whose value
+/// after it, `after`, reaches `goal` records the step and the values either side (`before`,
+/// `after`), once. Branch-free, so that the lockstep's lane loop vectorises; returns whether
+/// this step crossed. The WGSL kernel's twin is `advance` in `shaders/scan.wgsl`.
+#[inline(always)]
+pub fn cross(slot: (&mut f64, &mut f64, &mut f64), step: f64, before: f64, after: f64, goal: f64) -> bool {
+    let (k, x0, x1) = slot;
+    let hit = *k == NOT_REACHED && after >= goal;
+    *k = if hit { step } else { *k };
+    *x0 = if hit { before } else { *x0 };
+    *x1 = if hit { after } else { *x1 };
+    hit
+}
+
 /// A run as a crossing record, before event times are taken.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct RawRun {

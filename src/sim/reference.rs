@@ -2,7 +2,8 @@
 //! as docs/model.md (section 4) states the scheme. The optimiser evaluates it, and the lockstep CPU and GPU
 //! scans are tested against it.
 
-use super::{EventMode, Integrator, MAX_DISTANCE_TARGETS, MAX_SPEED_TARGETS, SimSettings, StopRule};
+use super::params::{EVENT_SLOTS, NOT_REACHED, RawRun, cross};
+use super::{Integrator, MAX_DISTANCE_TARGETS, MAX_SPEED_TARGETS, SimSettings, StopRule};
 use crate::model::dynamics::NO_TRACTION_LIMIT_N;
 use crate::model::{Coeffs, Config, Curve, MAX_GEARS, fmax, fmin};
 
@@ -218,22 +219,18 @@ fn run(
     let n = settings.n_steps();
     let ns = settings.speed_targets_m_s.len().min(MAX_SPEED_TARGETS);
     let nd = settings.distance_targets_m.len().min(MAX_DISTANCE_TARGETS);
-    let mut out = Outcome {
-        speed_event_s: [None; MAX_SPEED_TARGETS],
-        distance_event: [None; MAX_DISTANCE_TARGETS],
-        v_end_m_s: 0.0,
-        s_end_m: 0.0,
-        v_peak_m_s: 0.0,
-        steps_run: 0,
-        shift_speed_m_s: None,
-    };
-    let sample = settings.events == EventMode::Sample;
-    let (mut v, mut s) = (0.0f64, 0.0f64);
+    // The crossing record, finished into event times by the same RawRun::finish as the
+    // lockstep's and the GPU's.
+    let mut ek = [NOT_REACHED; EVENT_SLOTS];
+    let (mut ex0, mut ex1) = ([0.0; EVENT_SLOTS], [0.0; EVENT_SLOTS]);
+    let (mut dv0, mut dv1) = ([0.0; MAX_DISTANCE_TARGETS], [0.0; MAX_DISTANCE_TARGETS]);
+    let (mut v, mut s, mut v_peak, mut steps) = (0.0f64, 0.0f64, 0.0f64, 0u32);
+    let mut shift_v = None;
     // With a gearbox the first upshift is an event too: an early stop waits for it.
     let mut pending = ns + nd + (gb.n > 1) as usize;
     for k in 0..n {
-        if gs.before_step(&gb, v, |c, x| accel(c, cfg, x)) && out.shift_speed_m_s.is_none() {
-            out.shift_speed_m_s = Some(v);
+        if gs.before_step(&gb, v, |c, x| accel(c, cfg, x)) && shift_v.is_none() {
+            shift_v = Some(v);
             pending -= 1;
         }
         let (c, shifting) = gs.coeffs(&gb);
@@ -246,29 +243,32 @@ fn run(
         let step_state = gs;
         gs.after_step();
         let t_next = (k + 1) as f64 * dt;
+        let kf = k as f64;
         for (j, &target) in settings.speed_targets_m_s[..ns].iter().enumerate() {
-            if out.speed_event_s[j].is_none() && vn >= target {
-                out.speed_event_s[j] = Some(event_time(sample, dt, k, v, vn, target).0);
-                pending -= 1;
-            }
+            pending -= cross((&mut ek[j], &mut ex0[j], &mut ex1[j]), kf, v, vn, target) as usize;
         }
         for (j, &d) in settings.distance_targets_m[..nd].iter().enumerate() {
-            if out.distance_event[j].is_none() && sn >= d {
-                let (t, f) = event_time(sample, dt, k, s, sn, d);
-                out.distance_event[j] = Some((t, v + f * (vn - v)));
+            let e = MAX_SPEED_TARGETS + j;
+            if cross((&mut ek[e], &mut ex0[e], &mut ex1[e]), kf, s, sn, d) {
+                (dv0[j], dv1[j]) = (v, vn);
                 pending -= 1;
             }
         }
         v = vn;
         s = sn;
-        out.v_peak_m_s = out.v_peak_m_s.max(v);
-        out.steps_run = k + 1;
+        v_peak = v_peak.max(v);
+        steps = k + 1;
         on_step(t_next, v, s, &step_state);
         if pending == 0 && stop == StopRule::AllEvents {
             break;
         }
     }
-    out.v_end_m_s = v;
-    out.s_end_m = s;
-    out
+    let mut r = RawRun::empty(v, s, v_peak, steps);
+    for e in 0..EVENT_SLOTS {
+        if ek[e] != NOT_REACHED {
+            (r.ev_k[e], r.ev_x0[e], r.ev_x1[e]) = (ek[e] as u32, ex0[e], ex1[e]);
+        }
+    }
+    (r.dv0, r.dv1, r.shift_v) = (dv0, dv1, shift_v);
+    r.finish(settings)
 }
