@@ -355,7 +355,7 @@ pub fn metrics_table(scan: &Scan, m: &Metrics) -> String {
         "  masses      m1 = {:.2} kg, m2 = {:.1} kg, m3 = {:.1} kg, m = {:.2} kg",
         m.m1_kg, m.m2_kg, m.m3_kg, m.m_total_kg
     );
-    let ratios = scan.nominal.vehicle.gear_ratios.as_ref().filter(|r| r.len() > 1);
+    let ratios = scan.nominal.gear_ratios().filter(|r| r.len() > 1);
     if let Some(r) = ratios {
         let list: Vec<String> = r.iter().map(|i| crate::scan::inputs::fmt_clean(*i)).collect();
         let shift =

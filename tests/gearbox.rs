@@ -295,8 +295,8 @@ fn the_lockstep_reproduces_the_reference_with_gears() {
         let configs: Vec<Config> = (0..130)
             .map(|c| {
                 let mut d = scan.nominal.clone();
-                d.set(ParamPath::GearRatioN(0), 12.0 + 0.1 * (c % 13) as f64 * 10.0);
-                d.set(ParamPath::GearRatioN(1), 3.0 + 0.4 * (c / 13) as f64);
+                d.set(ParamPath::GearRatio0, 12.0 + 0.1 * (c % 13) as f64 * 10.0);
+                d.set(ParamPath::GearRatio1, 3.0 + 0.4 * (c / 13) as f64);
                 d.resolve().unwrap()
             })
             .collect();
@@ -330,8 +330,8 @@ fn the_cycle_lockstep_reproduces_the_reference_with_gears() {
         let configs: Vec<Config> = (0..21)
             .map(|c| {
                 let mut d = scan.nominal.clone();
-                d.set(ParamPath::GearRatioN(0), 11.0 + 0.7 * c as f64);
-                d.set(ParamPath::GearRatioN(1), 3.0 + 0.3 * c as f64);
+                d.set(ParamPath::GearRatio0, 11.0 + 0.7 * c as f64);
+                d.set(ParamPath::GearRatio1, 3.0 + 0.3 * c as f64);
                 d.resolve().unwrap()
             })
             .collect();
@@ -360,8 +360,8 @@ fn gpu_gearboxes_match_the_reference() {
         let configs: Vec<Config> = (0..400)
             .map(|c| {
                 let mut d = scan.nominal.clone();
-                d.set(ParamPath::GearRatioN(0), 10.0 + 0.8 * (c % 20) as f64);
-                d.set(ParamPath::GearRatioN(1), 3.0 + 0.32 * (c / 20) as f64);
+                d.set(ParamPath::GearRatio0, 10.0 + 0.8 * (c % 20) as f64);
+                d.set(ParamPath::GearRatio1, 3.0 + 0.32 * (c / 20) as f64);
                 d.resolve().unwrap()
             })
             .collect();
@@ -411,8 +411,8 @@ fn gpu_cycle_gear_choice_matches_the_reference() {
     let configs: Vec<Config> = (0..300)
         .map(|c| {
             let mut d = scan.nominal.clone();
-            d.set(ParamPath::GearRatioN(0), 10.0 + 0.8 * (c % 20) as f64);
-            d.set(ParamPath::GearRatioN(1), 3.0 + 0.4 * (c / 20) as f64);
+            d.set(ParamPath::GearRatio0, 10.0 + 0.8 * (c % 20) as f64);
+            d.set(ParamPath::GearRatio1, 3.0 + 0.4 * (c / 20) as f64);
             d.resolve().unwrap()
         })
         .collect();

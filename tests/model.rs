@@ -5,7 +5,7 @@ use std::path::Path;
 
 use drivespace::model::dynamics::Coeffs;
 use drivespace::model::params::ParamPath;
-use drivespace::model::{Config, DriveAxle, TractionParams, steady_top_speed};
+use drivespace::model::{Config, DriveAxle, steady_top_speed};
 use drivespace::scan::Scan;
 
 mod common;
@@ -90,15 +90,8 @@ fn with_traction(scan: &Scan, drive: DriveAxle) -> Config {
     let mut d = scan.nominal.clone();
     d.set(ParamPath::MaxTorque, 500.0);
     d.set(ParamPath::GearRatio, 10.0);
-    d.traction = Some(TractionParams {
-        enabled: true,
-        friction_coefficient: 1.0,
-        static_drive_axle_fraction: 0.6,
-        cg_height_m: 0.55,
-        wheelbase_m: 2.5,
-        drive,
-    });
-    d.resolve().unwrap()
+    let drive = if drive == DriveAxle::Rear { "rear" } else { "front" };
+    d.with_traction(1.0, 0.6, 0.55, 2.5, drive).resolve().unwrap()
 }
 
 /// At the clip, the force equals mu times the axle load implied by the resulting

@@ -5,7 +5,8 @@
 use std::path::Path;
 
 use drivespace::metrics::Metrics;
-use drivespace::model::{Config, Curve, Design, MotorKind, MotorParams, VehicleParams, ZoneCurve};
+use drivespace::model::params::ParamPath;
+use drivespace::model::{Config, Curve, Design, ZoneCurve};
 use drivespace::scan::Scan;
 use drivespace::sim::{EventMode, Integrator, SimSettings, StopRule, simulate, simulate_trace};
 use serde_json::Value;
@@ -22,47 +23,32 @@ fn f(v: &Value, k: &str) -> f64 {
 
 /// Build a design from a reference case's parameter set.
 fn design(p: &Value) -> Design {
+    use ParamPath as P;
     let c = &p["curve"];
-    let kind = c["kind"].as_str().unwrap();
-    let motor = MotorParams {
-        kind: if kind == "im3" { MotorKind::Induction } else { MotorKind::Pmsm },
-        max_torque_nm: Some(f(c, "M_max")),
-        base_speed_rad_s: Some(if kind == "im3" { f(c, "w1") } else { f(c, "w_N") }),
-        zone_ratio: None,
-        constant_power_end_rad_s: if kind == "im3" { Some(f(c, "w2")) } else { None },
-        max_speed_rad_s: Some(f(c, "w_max")),
-        points: None,
-        file: None,
-        table: None,
-        losses: Default::default(),
-        max_speed_rpm: None,
-        base_speed_rpm: None,
-        max_power_kw: None,
-    };
-    let vehicle = VehicleParams {
-        gear_ratio: Some(f(p, "i")),
-        gear_ratios: None,
-        shift_time_s: 0.0,
-        gearbox_mass_kg_per_extra_gear: 0.0,
-        body_mass_kg: f(p, "m2"),
-        rotating_mass_kg: f(p, "m3"),
-        rotor_inertia_kg_m2: Some(f(p, "J1")),
-        drag_coefficient: Some(f(p, "Cd")),
-        frontal_area_m2: Some(f(p, "A")),
-        wheel_diameter_m: Some(f(p, "d_w")),
-        rolling_coefficient: Some(f(p, "f0")),
-        tyre: None,
-        rolling_speed_coefficient_per_kmh: 1.0 / 161.0,
-        road_load: None,
-        top_speed_kmh: None,
-        drive_efficiency: p["eta"].as_f64().unwrap_or(0.97),
-        friction_torque_nm: p["M_mu"].as_f64(),
-        air_density_kg_m3: 1.225,
-        wind_speed_m_s: 0.0,
-        grade_percent: 0.0,
-        gravity_m_s2: 9.81,
-    };
-    Design { vehicle, motor, couplings: None, traction: None, battery: Default::default() }
+    let im = c["kind"].as_str().unwrap() == "im3";
+    let mut keys = vec![
+        (P::MaxTorque, f(c, "M_max")),
+        (P::BaseSpeed, if im { f(c, "w1") } else { f(c, "w_N") }),
+        (P::MaxSpeed, f(c, "w_max")),
+        (P::GearRatio, f(p, "i")),
+        (P::BodyMass, f(p, "m2")),
+        (P::RotatingMass, f(p, "m3")),
+        (P::RotorInertia, f(p, "J1")),
+        (P::DragCoefficient, f(p, "Cd")),
+        (P::FrontalArea, f(p, "A")),
+        (P::WheelDiameter, f(p, "d_w")),
+        (P::RollingCoefficient, f(p, "f0")),
+    ];
+    if im {
+        keys.push((P::ConstantPowerEnd, f(c, "w2")));
+    }
+    if let Some(eta) = p["eta"].as_f64() {
+        keys.push((P::DriveEfficiency, eta));
+    }
+    if let Some(m) = p["M_mu"].as_f64() {
+        keys.push((P::FrictionTorque, m));
+    }
+    Design::of(if im { "induction" } else { "pmsm" }, &keys)
 }
 
 fn settings(integrator: Integrator, dt: f64, t_end: f64) -> SimSettings {
@@ -218,46 +204,26 @@ fn mini_paper_variant_reproduces_j1_row() {
 /// Closed form: constant tractive force, no drag, rolling, friction or rotor: a = F/m.
 #[test]
 fn analytic_constant_force() {
-    let motor = MotorParams {
-        kind: MotorKind::Pmsm,
-        max_torque_nm: Some(400.0),
-        base_speed_rad_s: Some(1e6),
-        zone_ratio: None,
-        constant_power_end_rad_s: None,
-        max_speed_rad_s: Some(1e6),
-        points: None,
-        file: None,
-        table: None,
-        losses: Default::default(),
-        max_speed_rpm: None,
-        base_speed_rpm: None,
-        max_power_kw: None,
-    };
-    let vehicle = VehicleParams {
-        gear_ratio: Some(8.0),
-        gear_ratios: None,
-        shift_time_s: 0.0,
-        gearbox_mass_kg_per_extra_gear: 0.0,
-        body_mass_kg: 1500.0,
-        rotating_mass_kg: 0.0,
-        rotor_inertia_kg_m2: Some(0.0),
-        drag_coefficient: Some(0.0),
-        frontal_area_m2: Some(2.0),
-        wheel_diameter_m: Some(0.64),
-        rolling_coefficient: Some(0.0),
-        tyre: None,
-        rolling_speed_coefficient_per_kmh: 1.0 / 161.0,
-        road_load: None,
-        top_speed_kmh: None,
-        drive_efficiency: 1.0,
-        friction_torque_nm: None,
-        air_density_kg_m3: 1.225,
-        wind_speed_m_s: 0.0,
-        grade_percent: 0.0,
-        gravity_m_s2: 9.81,
-    };
-    let cfg =
-        Design { vehicle, motor, couplings: None, traction: None, battery: Default::default() }.resolve().unwrap();
+    use ParamPath as P;
+    let cfg = Design::of(
+        "pmsm",
+        &[
+            (P::MaxTorque, 400.0),
+            (P::BaseSpeed, 1e6),
+            (P::MaxSpeed, 1e6),
+            (P::GearRatio, 8.0),
+            (P::BodyMass, 1500.0),
+            (P::RotatingMass, 0.0),
+            (P::RotorInertia, 0.0),
+            (P::DragCoefficient, 0.0),
+            (P::FrontalArea, 2.0),
+            (P::WheelDiameter, 0.64),
+            (P::RollingCoefficient, 0.0),
+            (P::DriveEfficiency, 1.0),
+        ],
+    )
+    .resolve()
+    .unwrap();
     assert!(matches!(cfg.curve, Curve::Zones(ZoneCurve { .. })));
     let a = 400.0 * cfg.speed_factor() / cfg.m_total_kg;
     let t100 = (100.0 / 3.6) / a;

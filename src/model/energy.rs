@@ -10,81 +10,9 @@
 //! all compute; [`CycleCoeffs`] are its per-configuration constants, listed once in
 //! [`for_each_cycle_coeff`].
 
-use serde::{Deserialize, Serialize};
-
 use super::dynamics::define_coeffs;
 use super::trace::Interval;
 use super::{Config, Curve, fmax, fmin};
-
-fn default_round_trip() -> f64 {
-    0.95
-}
-fn default_aux() -> f64 {
-    300.0
-}
-
-/// `[battery]`.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-#[serde(deny_unknown_fields)]
-pub struct BatteryParams {
-    /// Usable energy [kWh]; gives the range per cycle.
-    #[serde(default, skip_serializing_if = "Option::is_none")]
-    pub usable_kwh: Option<f64>,
-    /// Round-trip efficiency `eta_b` (charge and discharge each `√eta_b`).
-    #[serde(default = "default_round_trip")]
-    pub round_trip_efficiency: f64,
-    /// Auxiliary load, always on [W].
-    #[serde(default = "default_aux")]
-    pub aux_power_w: f64,
-    /// Most electrical power the motor may return while braking [W] (none when left out).
-    #[serde(default, skip_serializing_if = "Option::is_none")]
-    pub regen_max_power_w: Option<f64>,
-}
-
-impl Default for BatteryParams {
-    fn default() -> Self {
-        BatteryParams {
-            usable_kwh: None,
-            round_trip_efficiency: default_round_trip(),
-            aux_power_w: default_aux(),
-            regen_max_power_w: None,
-        }
-    }
-}
-
-fn c_cu() -> f64 {
-    0.035
-}
-fn c_fe() -> f64 {
-    0.004
-}
-fn c_ed() -> f64 {
-    0.001
-}
-fn c_0() -> f64 {
-    0.002
-}
-
-/// `[motor.losses]`: motor + inverter losses per unit of rated power,
-/// `P_loss = P_N (copper (M/M_max)² + iron (w/w_N) + eddy (w/w_N)² + constant)` for `w > 0`.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-#[serde(deny_unknown_fields)]
-pub struct LossParams {
-    #[serde(default = "c_cu")]
-    pub copper: f64,
-    #[serde(default = "c_fe")]
-    pub iron: f64,
-    #[serde(default = "c_ed")]
-    pub eddy: f64,
-    #[serde(default = "c_0")]
-    pub constant: f64,
-}
-
-impl Default for LossParams {
-    fn default() -> Self {
-        LossParams { copper: c_cu(), iron: c_fe(), eddy: c_ed(), constant: c_0() }
-    }
-}
 
 /// A regeneration limit that never binds.
 pub const NO_REGEN_LIMIT_W: f64 = 1e30;

@@ -9,11 +9,12 @@ pub mod curve;
 pub mod dynamics;
 pub mod energy;
 pub mod params;
+pub mod registry;
 pub mod trace;
 
 pub use curve::{Curve, TableError, TorqueTable, ZoneCurve};
 pub use dynamics::Coeffs;
-pub use params::{Couplings, Design, DriveAxle, MotorKind, MotorParams, TractionParams, VehicleParams};
+pub use params::{Design, DriveAxle, MotorKind};
 
 /// `min` for numbers known not to be NaN: one instruction (`f64::min` also handles NaN,
 /// which costs a compare and a blend per call in the vectorised hot loop).

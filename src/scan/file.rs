@@ -8,36 +8,42 @@ use std::path::Path;
 use serde::{Deserialize, Serialize};
 
 use crate::error::{Error, Result};
-use crate::model::energy::BatteryParams;
-use crate::model::{Couplings, MotorParams, TractionParams, VehicleParams};
+use crate::model::Design;
+use crate::model::registry;
 use crate::sim::{EventMode, Integrator};
 
 fn default_dt() -> f64 {
-    0.01
+    registry::ParamPath::SimDt.default_value().unwrap_or(0.01)
 }
 fn default_t_end() -> f64 {
-    30.0
+    registry::ParamPath::SimTEnd.default_value().unwrap_or(30.0)
 }
 fn default_weight() -> f64 {
     1.0
 }
 
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct ScanFile {
     /// Short name; outputs go to `out/<name>/`.
     pub name: String,
     #[serde(default)]
     pub description: String,
-    pub vehicle: VehicleParams,
-    pub motor: MotorParams,
-    #[serde(default, skip_serializing_if = "Option::is_none")]
-    pub couplings: Option<Couplings>,
-    #[serde(default, skip_serializing_if = "Option::is_none")]
-    pub traction: Option<TractionParams>,
-    /// Battery and auxiliaries (drive cycles).
+    /// The physical sections (`[vehicle]`, `[motor]`, `[couplings]`, `[traction]`,
+    /// `[battery]`), read through the parameter registry by [`parse`].
+    #[serde(skip)]
+    pub physical: Design,
+    // The same sections as written: accepted here, read by the registry.
     #[serde(default)]
-    pub battery: BatteryParams,
+    vehicle: Option<toml::Value>,
+    #[serde(default)]
+    motor: Option<toml::Value>,
+    #[serde(default)]
+    couplings: Option<toml::Value>,
+    #[serde(default)]
+    traction: Option<toml::Value>,
+    #[serde(default)]
+    battery: Option<toml::Value>,
     /// Drive cycles to evaluate every configuration on.
     #[serde(default)]
     pub cycles: Vec<CycleSection>,
@@ -322,121 +328,7 @@ pub fn load(path: &Path, sets: &[String]) -> Result<(ScanFile, String)> {
     parse(path, text, sets)
 }
 
-/// Every required key the tree lacks, as `key` or `key (or other)`: reported all at once,
-/// before serde would report the first.
-pub fn missing_keys(tree: &toml::Table) -> Vec<String> {
-    let mut out = Vec::new();
-    let table = |k: &str| tree.get(k).and_then(|v| v.as_table());
-    let has = |t: Option<&toml::Table>, k: &str| t.is_some_and(|t| t.contains_key(k));
-    if !tree.contains_key("name") {
-        out.push("name".to_string());
-    }
-    let (v, m, c) = (table("vehicle"), table("motor"), table("couplings"));
-    if v.is_none() {
-        out.push("[vehicle]".into());
-    }
-    if m.is_none() {
-        out.push("[motor]".into());
-    }
-    if v.is_some() {
-        if !has(v, "gear_ratio") && !has(v, "gear_ratios") {
-            out.push("vehicle.gear_ratio (or vehicle.gear_ratios)".into());
-        }
-        for k in ["body_mass_kg", "rotating_mass_kg"] {
-            if !has(v, k) {
-                out.push(format!("vehicle.{k}"));
-            }
-        }
-        if !has(v, "wheel_diameter_m") && !has(v, "tyre") {
-            out.push("vehicle.wheel_diameter_m (or vehicle.tyre)".into());
-        }
-        if !has(v, "road_load") {
-            for k in ["drag_coefficient", "frontal_area_m2", "rolling_coefficient"] {
-                if !has(v, k) {
-                    out.push(format!("vehicle.{k} (or [vehicle.road_load])"));
-                }
-            }
-        }
-        if !has(v, "rotor_inertia_kg_m2") && !has(c, "rotor_inertia_kg_m2_per_kw") {
-            out.push("vehicle.rotor_inertia_kg_m2 (or couplings.rotor_inertia_kg_m2_per_kw)".into());
-        }
-    }
-    if let Some(mt) = m {
-        match mt.get("kind").and_then(|k| k.as_str()) {
-            None => out.push("motor.kind".into()),
-            Some(kind @ ("pmsm" | "induction")) => {
-                if !has(m, "max_torque_nm") {
-                    out.push("motor.max_torque_nm".into());
-                }
-                if !has(m, "max_speed_rad_s") && !has(m, "max_speed_rpm") {
-                    out.push("motor.max_speed_rad_s (or motor.max_speed_rpm)".into());
-                }
-                let corner = ["base_speed_rad_s", "base_speed_rpm", "max_power_kw", "zone_ratio"];
-                if !corner.iter().any(|k| has(m, k)) {
-                    out.push(format!(
-                        "motor.base_speed_rad_s (or base_speed_rpm, max_power_kw{})",
-                        if kind == "pmsm" { ", zone_ratio" } else { "" }
-                    ));
-                }
-                if kind == "induction" && !has(m, "constant_power_end_rad_s") {
-                    out.push("motor.constant_power_end_rad_s".into());
-                }
-            }
-            Some("table") => {
-                if !has(m, "points") && !has(m, "file") {
-                    out.push("motor.points (or motor.file)".into());
-                }
-            }
-            Some(_) => {}
-        }
-    }
-    out
-}
-
-/// The defaults a file relies on: every optional key it leaves out, with the value used.
-pub fn defaults_applied(tree: &toml::Table) -> Vec<(String, String)> {
-    let get = |sec: &str| tree.get(sec).and_then(|v| v.as_table());
-    let has = |sec: &str, k: &str| get(sec).is_some_and(|t| t.contains_key(k));
-    let mut out = Vec::new();
-    let mut check = |sec: &str, k: &str, v: &str| {
-        if !has(sec, k) {
-            out.push((format!("{sec}.{k}"), v.to_string()));
-        }
-    };
-    let vehicle_friction = has("vehicle", "friction_torque_nm");
-    if !vehicle_friction {
-        check("vehicle", "drive_efficiency", "0.97 (M_mu = M_max (1 - eta))");
-    }
-    check("vehicle", "air_density_kg_m3", "1.225");
-    check("vehicle", "gravity_m_s2", "9.81");
-    check("vehicle", "wind_speed_m_s", "0");
-    check("vehicle", "grade_percent", "0");
-    if !has("vehicle", "road_load") {
-        check("vehicle", "rolling_speed_coefficient_per_kmh", "1/161 (the paper's)");
-    }
-    check("simulation", "integrator", "euler");
-    check("simulation", "dt_s", "0.01");
-    check("simulation", "t_end_s", "30");
-    check("simulation", "events", "interpolate");
-    let cycles = tree.get("cycles").and_then(|c| c.as_array()).is_some_and(|a| !a.is_empty());
-    if cycles {
-        check("battery", "round_trip_efficiency", "0.95");
-        check("battery", "aux_power_w", "300");
-        check("battery", "regen_max_power_w", "no limit");
-    }
-    if get("scan").is_some() {
-        check("scan", "starts", "5");
-    }
-    if cycles {
-        let losses = tree.get("motor").and_then(|m| m.get("losses")).and_then(|l| l.as_table());
-        for (k, v) in [("copper", "0.035"), ("iron", "0.004"), ("eddy", "0.001"), ("constant", "0.002")] {
-            if !losses.is_some_and(|l| l.contains_key(k)) {
-                out.push((format!("motor.losses.{k}"), v.to_string()));
-            }
-        }
-    }
-    out
-}
+pub use registry::{defaults_applied, missing_keys};
 
 fn check_missing(path: &Path, tree: &toml::Table) -> Result<()> {
     let missing = missing_keys(tree);
@@ -446,15 +338,56 @@ fn check_missing(path: &Path, tree: &toml::Table) -> Result<()> {
     Err(Error::Invalid { path: path.to_path_buf(), message: format!("missing required keys: {}", missing.join(", ")) })
 }
 
+/// The line of `key = ...` inside `section` (`[section]` or a dotted key), where the text
+/// has it: physical sections are read from the tree, which keeps no positions.
+fn locate(text: &str, key_path: &str) -> Option<(usize, String)> {
+    let (section, key) = key_path.rsplit_once('.')?;
+    let mut current = String::new();
+    for (n, line) in text.lines().enumerate() {
+        let t = line.trim();
+        if let Some(h) = t.strip_prefix('[').and_then(|h| h.strip_suffix(']')) {
+            current = h.trim().to_string();
+            continue;
+        }
+        let Some((k, _)) = t.split_once('=') else { continue };
+        let k = k.trim();
+        let full = if current.is_empty() { k.to_string() } else { format!("{current}.{k}") };
+        if full == key_path || (current == section && k == key) {
+            return Some((n + 1, t.to_string()));
+        }
+    }
+    None
+}
+
+/// Split the physical sections off the tree and read them through the registry; the rest
+/// is left for serde.
+fn read_design(path: &Path, text: &str, tree: &toml::Table, sets: &[String]) -> Result<Design> {
+    let design = Design::from_tree(tree).map_err(|e| {
+        // A key a --set wrote names that --set; one of the file, its line.
+        let from_set = sets.iter().find(|s| {
+            let k = s.split_once('=').map_or(s.as_str(), |x| x.0).trim();
+            k == e.path || e.path.starts_with(&format!("{k}.")) || k.starts_with(&format!("{}.", e.path))
+        });
+        match from_set {
+            Some(s) => Error::Argument { arg: format!("{}: --set {s}", path.display()), message: e.message },
+            None => match locate(text, &e.path) {
+                Some((line, at)) => Error::Parse {
+                    path: path.to_path_buf(),
+                    line: Some(line),
+                    message: format!("{} (at `{at}`)", e.message),
+                },
+                None => {
+                    Error::Parse { path: path.to_path_buf(), line: None, message: format!("{}: {}", e.path, e.message) }
+                }
+            },
+        }
+    })?;
+    Ok(design)
+}
+
 /// Parse scan-file text (`path` names it in errors and anchors relative table files).
 pub fn parse(path: &Path, text: String, sets: &[String]) -> Result<(ScanFile, String)> {
     let mut tree: toml::Table = toml::from_str(&text).map_err(|e| parse_error(path, &text, &e))?;
-    if sets.is_empty() {
-        check_missing(path, &tree)?;
-        let mut file: ScanFile = toml::from_str(&text).map_err(|e| parse_error(path, &text, &e))?;
-        file.defaults_applied = defaults_applied(&tree);
-        return Ok((file, text));
-    }
     for s in sets {
         apply_set(&mut tree, s).map_err(|e| match e {
             Error::Argument { arg, message } => Error::Argument { arg: format!("{}: {arg}", path.display()), message },
@@ -463,6 +396,14 @@ pub fn parse(path: &Path, text: String, sets: &[String]) -> Result<(ScanFile, St
     }
     check_missing(path, &tree)?;
     let defaults = defaults_applied(&tree);
+    let design = read_design(path, &text, &tree, sets)?;
+    if sets.is_empty() {
+        // From the text, so that serde's errors in the settings sections carry their line.
+        let mut file: ScanFile = toml::from_str(&text).map_err(|e| parse_error(path, &text, &e))?;
+        file.physical = design;
+        file.defaults_applied = defaults;
+        return Ok((file, text));
+    }
     // All overrides together (one may need another, as a new [traction] section needs all
     // its keys); an error names the override it mentions, else all of them.
     let file = ScanFile::deserialize(toml::Value::Table(tree)).map_err(|e| {
@@ -482,6 +423,6 @@ pub fn parse(path: &Path, text: String, sets: &[String]) -> Result<(ScanFile, St
         };
         Error::Argument { arg: format!("{}: {named}", path.display()), message }
     })?;
-    let file = ScanFile { defaults_applied: defaults, ..file };
+    let file = ScanFile { physical: design, defaults_applied: defaults, ..file };
     Ok((file, text))
 }

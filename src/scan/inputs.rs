@@ -23,19 +23,19 @@ pub struct Resolved {
 pub fn resolved(scan: &Scan, cfg: &crate::model::Config) -> Resolved {
     let c = cfg.coeffs();
     let rpm = 30.0 / std::f64::consts::PI;
-    let v = &scan.raw.vehicle;
+    let tyre = scan.nominal.inputs.text(crate::model::params::ParamPath::Tyre);
     let q = |name: &str, x: f64, unit: &'static str, alt: String| (name.to_string(), x, unit, alt);
     let corner = crate::model::energy::CycleCoeffs::new(cfg);
     let w_n = cfg.energy.corner_speed_rad_s;
     let mut vehicle = vec![
         q("gear ratio i", cfg.gear_ratio, "-", String::new()),
+        q("wheel diameter d_w", cfg.wheel_diameter_m, "m", tyre.map_or(String::new(), |t| format!("from tyre {t}"))),
         q(
-            "wheel diameter d_w",
-            cfg.wheel_diameter_m,
-            "m",
-            v.tyre.as_ref().map_or(String::new(), |t| format!("from tyre {t}")),
+            "body mass m2 (after couplings)",
+            cfg.m2_kg,
+            "kg",
+            format!("base {} kg", scan.nominal.get(crate::model::params::ParamPath::BodyMass).unwrap_or(f64::NAN)),
         ),
-        q("body mass m2 (after couplings)", cfg.m2_kg, "kg", format!("base {} kg", v.body_mass_kg)),
         q("rotating mass m3", cfg.m3_kg, "kg", String::new()),
         q("rotor inertia J1", cfg.rotor_inertia_kg_m2, "kg m^2", String::new()),
         q("rotor as mass m1 = J1 k^2", cfg.m1_kg, "kg", String::new()),

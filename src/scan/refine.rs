@@ -141,7 +141,7 @@ const SINGLE_RATIO_SWEEP: usize = 96;
 /// For a scan of a multi-speed car, the best single ratio of each refined objective
 /// (empty for a single-speed car).
 pub fn single_ratio_comparison(scan: &Scan, refs: &[Refinement]) -> Vec<SingleRatio> {
-    let Some(ratios) = scan.nominal.vehicle.gear_ratios.as_ref().filter(|r| r.len() > 1) else { return vec![] };
+    let Some(ratios) = scan.nominal.gear_ratios().filter(|r| r.len() > 1) else { return vec![] };
     // The range: every bound the scan puts on a ratio, and the file's ratios.
     let mut lo = ratios.iter().copied().fold(f64::INFINITY, f64::min);
     let mut hi = ratios.iter().copied().fold(0.0, f64::max);
@@ -151,14 +151,15 @@ pub fn single_ratio_comparison(scan: &Scan, refs: &[Refinement]) -> Vec<SingleRa
         .map(|d| (d.path, d.min, d.max))
         .chain(scan.grid.iter().flat_map(|g| g.axes.iter().map(|a| (a.path, a.min.min(a.max), a.min.max(a.max)))));
     for (p, a, b) in bounds {
-        if matches!(p, ParamPath::GearRatioN(_)) {
+        if p.gear_index().is_some() {
             lo = lo.min(a);
             hi = hi.max(b);
         }
     }
+    let first = ratios[0];
     let mut single = scan.clone();
-    single.nominal.vehicle.gear_ratio = Some(ratios[0]);
-    single.nominal.vehicle.gear_ratios = None;
+    single.nominal.inputs.clear(ParamPath::GearRatios);
+    single.nominal.set(ParamPath::GearRatio, first);
     let paths = [ParamPath::GearRatio];
     refs.par_iter()
         .map(|r| {

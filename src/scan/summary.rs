@@ -280,10 +280,10 @@ impl GearboxGain {
                     }
                 }
                 let paths: Vec<ParamPath> = scan.grid.as_ref().map(|g| g.paths()).unwrap_or_default();
-                let mut ratios = scan.nominal.vehicle.gear_ratios.clone().unwrap_or_default();
+                let mut ratios = scan.nominal.gear_ratios().map(<[f64]>::to_vec).unwrap_or_default();
                 for (p, x) in paths.iter().zip(&best.x) {
-                    if let ParamPath::GearRatioN(k) = p
-                        && let Some(slot) = ratios.get_mut(*k as usize)
+                    if let Some(k) = p.gear_index()
+                        && let Some(slot) = ratios.get_mut(k)
                     {
                         *slot = *x;
                     }

@@ -63,7 +63,7 @@ pub fn plotted_metrics(scan: &Scan, grid: &Grid) -> (Vec<(String, MetricId)>, Ve
     let mut constant = Vec::new();
     for (name, id, _) in &scan.metric_names.entries {
         let dup = matches!(id, MetricId::GearRatio)
-            && grid.axes.iter().any(|a| matches!(a.path, ParamPath::GearRatio | ParamPath::GearRatioN(0)))
+            && grid.axes.iter().any(|a| matches!(a.path, ParamPath::GearRatio | ParamPath::GearRatio0))
             || matches!(id, MetricId::MaxTorque) && grid.axes.iter().any(|a| a.path == ParamPath::MaxTorque);
         if dup {
             continue;

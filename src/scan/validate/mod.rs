@@ -30,25 +30,15 @@ pub(crate) fn check_finite(path: &Path, key: &str, v: f64) -> Result<f64> {
 /// `sets` the overrides applied to it, recorded).
 pub fn scan(path: &Path, mut raw: ScanFile, text: &str, sets: &[String]) -> Result<Scan> {
     name(path, &raw.name)?;
-    motor::load_table(path, &mut raw.motor)?;
-    // The loaded table carries the points; the design needs no copy of them (designs are
-    // cloned per evaluation).
-    let mut motor = raw.motor.clone();
-    motor.points = None;
-    let nominal = Design {
-        vehicle: raw.vehicle.clone(),
-        motor,
-        couplings: raw.couplings.clone(),
-        traction: raw.traction.clone(),
-        battery: raw.battery.clone(),
-    };
+    motor::load_table(path, &mut raw.physical)?;
+    let nominal = raw.physical.clone();
     nominal.resolve().map_err(|e| invalid(path, e.to_string()))?;
     let cycles = cycles::cycles(path, &raw.cycles)?;
     let (settings, metric_names) =
-        simulation::settings(path, &raw.simulation, &cycles, raw.vehicle.gear_ratios.as_ref().map_or(1, |r| r.len()))?;
+        simulation::settings(path, &raw.simulation, &cycles, nominal.gear_ratios().map_or(1, |r| r.len()))?;
     let design_vars = design::variables(path, &raw.design, &nominal)?;
     let objectives = objectives::objectives(path, &raw.objectives, &metric_names)?;
-    if raw.battery.usable_kwh.is_none() {
+    if nominal.get(ParamPath::BatteryUsable).is_none() {
         for o in &objectives {
             if let Some(t) =
                 o.objective.terms.iter().find(|t| matches!(t.metric, MetricId::Cycle(_, CycleQuantity::Range)))
@@ -147,19 +137,19 @@ pub(crate) fn check_paths_usable(
     let vars: Vec<(ParamPath, f64, f64)> = vars.collect();
     for (p, _, _) in &vars {
         let name = p.name();
-        if name.starts_with("traction.") && nominal.traction.is_none() {
+        if name.starts_with("traction.") && !nominal.has_traction() {
             return Err(invalid(path, format!("{name}: varied, but the file has no [traction] section")));
         }
-        let ratios = nominal.vehicle.gear_ratios.as_ref();
-        match p {
-            ParamPath::GearRatioN(k) if ratios.is_none_or(|r| *k as usize >= r.len()) => {
+        let ratios = nominal.gear_ratios();
+        match (p, p.gear_index()) {
+            (_, Some(k)) if ratios.is_none_or(|r| k >= r.len()) => {
                 let has = ratios.map_or("no vehicle.gear_ratios".to_string(), |r| format!("{} gear ratios", r.len()));
                 return Err(invalid(
                     path,
                     format!("{name}: varied, but the file gives {has}, so there is no index {k}"),
                 ));
             }
-            ParamPath::GearRatio if ratios.is_some() => {
+            (ParamPath::GearRatio, _) if ratios.is_some() => {
                 return Err(invalid(
                     path,
                     format!(

@@ -5,14 +5,18 @@ use std::sync::Arc;
 
 use super::invalid;
 use crate::error::Result;
-use crate::model::params::parse_table_csv;
-use crate::model::{MotorKind, MotorParams, TorqueTable};
+use crate::model::params::{ParamPath, parse_table_csv};
+use crate::model::{Design, MotorKind, TorqueTable};
 
-/// Load a table motor's points into `motor.table`; refuse points on other kinds.
-pub(super) fn load_table(path: &Path, motor: &mut MotorParams) -> Result<()> {
+/// Load a table motor's points into `design.table` (and drop the points: the design, cloned
+/// per evaluation, needs no copy of them); refuse points on other kinds.
+pub(super) fn load_table(path: &Path, design: &mut Design) -> Result<()> {
     let inv = |m: String| invalid(path, m);
-    if motor.kind == MotorKind::Table {
-        let table = match (&motor.points, &motor.file) {
+    let i = &design.inputs;
+    let (points, file) = (i.points(ParamPath::Points), i.text(ParamPath::TableFile));
+    let kind = design.motor_kind();
+    if kind == MotorKind::Table {
+        let table = match (points, file) {
             (Some(_), Some(f)) => {
                 return Err(inv(format!("motor.file = {f:?}: give motor.points or motor.file, not both")));
             }
@@ -34,10 +38,11 @@ pub(super) fn load_table(path: &Path, motor: &mut MotorParams) -> Result<()> {
                 return Err(inv("motor.points: (missing): a table motor needs motor.points or motor.file".into()));
             }
         };
-        motor.table = Some(Arc::new(table));
-    } else if motor.points.is_some() || motor.file.is_some() {
+        design.table = Some(Arc::new(table));
+        design.inputs.clear(ParamPath::Points);
+    } else if points.is_some() || file.is_some() {
         return Err(inv(
-            format!("motor.points/motor.file: only for motor.kind = \"table\", not {:?}", motor.kind).to_lowercase()
+            format!("motor.points/motor.file: only for motor.kind = \"table\", not {kind:?}").to_lowercase()
         ));
     }
     Ok(())

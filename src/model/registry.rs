@@ -1,0 +1,655 @@
+//! The parameter registry: every input key of a scan file's physical sections (`[vehicle]`,
+//! `[vehicle.road_load]`, `[motor]`, `[motor.losses]`, `[couplings]`, `[traction]`,
+//! `[battery]`) declared once, with its kind, label and unit, its default and when it is
+//! required. The settings keys whose defaults `validate` reports (`[simulation]`, `[scan]`)
+//! are rows too.
+//!
+//! Derived from the rows, with no second list anywhere: [`ParamPath`] (one variant per row),
+//! the numeric paths that `--set`, axes, design variables and couplings name, the parse of the
+//! physical sections into a [`Design`]'s [`Inputs`] (unknown keys and wrong types refused),
+//! [`Inputs::get`] / [`Inputs::set`], the missing-key report ([`missing_keys`]) and the
+//! defaults a file relies on ([`defaults_applied`]). A new parameter is one row here and its
+//! use in the resolution ([`super::params`]).
+//!
+//! [`Design`]: super::Design
+
+use std::sync::Arc;
+
+/// What a key holds.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Kind {
+    /// A number: a `--set` path, a grid axis, a design variable.
+    Number,
+    /// Element `k` of the number list `list` (`vehicle.gear_ratios[k]`): numeric like
+    /// [`Kind::Number`], stored in the list.
+    Element { list: ParamPath, index: usize },
+    /// A string (a tyre size, a file name).
+    Text,
+    /// `true` / `false`.
+    Flag,
+    /// A list of numbers.
+    List,
+    /// A list of `[x, y]` points.
+    Points,
+    /// One of these words.
+    Choice(&'static [&'static str]),
+}
+
+impl Kind {
+    /// Whether the key is numeric (a `--set` path, axis or design variable).
+    pub const fn is_numeric(self) -> bool {
+        matches!(self, Kind::Number | Kind::Element { .. })
+    }
+}
+
+/// When a default counts as applied (and is reported by `validate`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum When {
+    Always,
+    /// The file evaluates drive cycles.
+    Cycles,
+    /// The file has this section.
+    With(&'static str),
+    /// The file lacks this key or section.
+    Without(&'static str),
+}
+
+/// A key's default: its value where numeric, the text `validate` prints, and when it counts.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Fallback {
+    pub value: Option<f64>,
+    pub text: &'static str,
+    pub when: When,
+}
+
+/// When a key is required (checked in its section, where the section is given).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Need {
+    Optional,
+    Always,
+    /// Unless one of these keys or sections is given.
+    Unless(&'static [&'static str]),
+    /// For these `motor.kind`s, unless one of these keys is given.
+    ForKinds(&'static [&'static str], &'static [&'static str]),
+    /// Whenever its section is given.
+    InSection,
+}
+
+/// One input key.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Key {
+    pub path: &'static str,
+    pub kind: Kind,
+    /// Label with unit, for axes and tables (`body mass m2 [kg]`).
+    pub label: &'static str,
+    pub unit: &'static str,
+    pub default: Option<Fallback>,
+    pub need: Need,
+    /// The `motor.kind`s the key is for (empty: any).
+    pub for_kinds: &'static [&'static str],
+}
+
+const fn key(path: &'static str, kind: Kind, label: &'static str, unit: &'static str) -> Key {
+    Key { path, kind, label, unit, default: None, need: Need::Optional, for_kinds: &[] }
+}
+const fn num(path: &'static str, label: &'static str, unit: &'static str) -> Key {
+    key(path, Kind::Number, label, unit)
+}
+const fn gear(index: usize, label: &'static str, path: &'static str) -> Key {
+    key(path, Kind::Element { list: ParamPath::GearRatios, index }, label, "-")
+}
+
+impl Key {
+    const fn default(mut self, value: f64, text: &'static str) -> Key {
+        self.default = Some(Fallback { value: Some(value), text, when: When::Always });
+        self
+    }
+    const fn default_text(mut self, text: &'static str) -> Key {
+        self.default = Some(Fallback { value: None, text, when: When::Always });
+        self
+    }
+    const fn when(mut self, when: When) -> Key {
+        if let Some(f) = &mut self.default {
+            f.when = when;
+        }
+        self
+    }
+    const fn need(mut self, need: Need) -> Key {
+        self.need = need;
+        self
+    }
+    const fn for_kinds(mut self, kinds: &'static [&'static str]) -> Key {
+        self.for_kinds = kinds;
+        self
+    }
+
+    /// The section the key is in (`vehicle.road_load` for `vehicle.road_load.a_n`).
+    pub fn section(&self) -> &'static str {
+        self.path.rsplit_once('.').map_or("", |(s, _)| s)
+    }
+}
+
+const ZONES: &[&str] = &["pmsm", "induction"];
+
+macro_rules! registry {
+    ($($(#[$doc:meta])* $id:ident = $row:expr;)*) => {
+        /// Every key of the registry, in its order ([`KEYS`] holds the rows).
+        #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, PartialOrd, Ord)]
+        pub enum ParamPath {
+            $($(#[$doc])* $id,)*
+        }
+
+        /// The rows, in [`ParamPath`]'s order.
+        pub const KEYS: &[Key] = &[$($row,)*];
+
+        impl ParamPath {
+            /// Every key, in order.
+            pub const ALL: &'static [ParamPath] = &[$(ParamPath::$id,)*];
+        }
+    };
+}
+
+// The order is the order of `validate`'s "defaults applied" and of the missing-key report:
+// physical sections first, settings rows where their defaults are reported, the loss
+// coefficients last.
+registry! {
+    GearRatio = num("vehicle.gear_ratio", "gear ratio i [-]", "-").need(Need::Unless(&["vehicle.gear_ratios"]));
+    /// A multi-speed gearbox's ratios, first gear first, strictly decreasing.
+    GearRatios = key("vehicle.gear_ratios", Kind::List, "gear ratios [-]", "-");
+    GearRatio0 = gear(0, "first gear ratio i_1 [-]", "vehicle.gear_ratios[0]");
+    GearRatio1 = gear(1, "second gear ratio i_2 [-]", "vehicle.gear_ratios[1]");
+    GearRatio2 = gear(2, "third gear ratio i_3 [-]", "vehicle.gear_ratios[2]");
+    GearRatio3 = gear(3, "fourth gear ratio i_4 [-]", "vehicle.gear_ratios[3]");
+    ShiftTime = num("vehicle.shift_time_s", "shift time [s]", "s").default(0.0, "0").when(When::With("vehicle.gear_ratios"));
+    GearboxMass = num("vehicle.gearbox_mass_kg_per_extra_gear", "gearbox mass per extra gear [kg]", "kg")
+        .default(0.0, "0").when(When::With("vehicle.gear_ratios"));
+    BodyMass = num("vehicle.body_mass_kg", "body mass m2 [kg]", "kg").need(Need::Always);
+    RotatingMass = num("vehicle.rotating_mass_kg", "rotating mass m3 [kg]", "kg").need(Need::Always);
+    DragCoefficient = num("vehicle.drag_coefficient", "drag coefficient Cd [-]", "-")
+        .need(Need::Unless(&["vehicle.road_load"]));
+    FrontalArea = num("vehicle.frontal_area_m2", "frontal area A [m^2]", "m^2").need(Need::Unless(&["vehicle.road_load"]));
+    WheelDiameter = num("vehicle.wheel_diameter_m", "wheel diameter d_w [m]", "m").need(Need::Unless(&["vehicle.tyre"]));
+    /// ISO metric tyre size (`215/55R17`): the wheel diameter.
+    Tyre = key("vehicle.tyre", Kind::Text, "tyre size", "");
+    RollingCoefficient = num("vehicle.rolling_coefficient", "rolling coefficient f0 [-]", "-")
+        .need(Need::Unless(&["vehicle.road_load"]));
+    RotorInertia = num("vehicle.rotor_inertia_kg_m2", "rotor inertia J1 [kg m^2]", "kg m^2")
+        .need(Need::Unless(&["couplings.rotor_inertia_kg_m2_per_kw"]));
+    DriveEfficiency = num("vehicle.drive_efficiency", "drive efficiency eta [-]", "-")
+        .default(0.97, "0.97 (M_mu = M_max (1 - eta))").when(When::Without("vehicle.friction_torque_nm"));
+    FrictionTorque = num("vehicle.friction_torque_nm", "friction torque M_mu [Nm]", "Nm");
+    AirDensity = num("vehicle.air_density_kg_m3", "air density rho [kg/m^3]", "kg/m^3").default(1.225, "1.225");
+    Gravity = num("vehicle.gravity_m_s2", "gravity g [m/s^2]", "m/s^2").default(9.81, "9.81");
+    WindSpeed = num("vehicle.wind_speed_m_s", "wind speed v_w [m/s]", "m/s").default(0.0, "0");
+    GradePercent = num("vehicle.grade_percent", "grade [%]", "%").default(0.0, "0");
+    TopSpeedKmh = num("vehicle.top_speed_kmh", "top-speed limiter [km/h]", "km/h");
+    /// `F_r = f0 (1 + c v_kmh) m2 g`: the paper's 1/161; 0 gives a constant coefficient.
+    RollingSpeedCoefficient = num("vehicle.rolling_speed_coefficient_per_kmh", "rolling speed coefficient [1/(km/h)]", "1/(km/h)")
+        .default(1.0 / 161.0, "1/161 (the paper's)").when(When::Without("vehicle.road_load"));
+    RoadA = num("vehicle.road_load.a_n", "road load A [N]", "N");
+    RoadB = num("vehicle.road_load.b_n_per_m_s", "road load B [N s/m]", "N s/m");
+    RoadC = num("vehicle.road_load.c_n_per_m2_s2", "road load C [N s^2/m^2]", "N s^2/m^2");
+    RoadALbf = num("vehicle.road_load.a_lbf", "road load A [lbf]", "lbf");
+    RoadBLbf = num("vehicle.road_load.b_lbf_per_mph", "road load B [lbf/mph]", "lbf/mph");
+    RoadCLbf = num("vehicle.road_load.c_lbf_per_mph2", "road load C [lbf/mph^2]", "lbf/mph^2");
+    MotorKind = key("motor.kind", Kind::Choice(&["pmsm", "induction", "table"]), "motor kind", "").need(Need::Always);
+    MaxTorque = num("motor.max_torque_nm", "peak torque M_max [Nm]", "Nm").need(Need::ForKinds(ZONES, &[]));
+    MaxSpeed = num("motor.max_speed_rad_s", "max motor speed w_max [rad/s]", "rad/s")
+        .need(Need::ForKinds(ZONES, &["motor.max_speed_rpm"]));
+    MaxSpeedRpm = num("motor.max_speed_rpm", "max motor speed [rpm]", "rpm");
+    BaseSpeed = num("motor.base_speed_rad_s", "base speed w_N [rad/s]", "rad/s")
+        .need(Need::ForKinds(ZONES, &["motor.base_speed_rpm", "motor.max_power_kw", "motor.zone_ratio"]));
+    BaseSpeedRpm = num("motor.base_speed_rpm", "base speed [rpm]", "rpm");
+    MaxPowerKw = num("motor.max_power_kw", "peak power [kW]", "kW");
+    ZoneRatio = num("motor.zone_ratio", "zone ratio w_max/w_N [-]", "-").for_kinds(&["pmsm"]);
+    ConstantPowerEnd = num("motor.constant_power_end_rad_s", "constant-power end w_2 [rad/s]", "rad/s")
+        .need(Need::ForKinds(&["induction"], &[])).for_kinds(&["induction"]);
+    /// Table points `[[w_rad_s, torque_nm], ...]`.
+    Points = key("motor.points", Kind::Points, "torque table points", "").need(Need::ForKinds(&["table"], &["motor.file"]))
+        .for_kinds(&["table"]);
+    /// Table points from a CSV file beside the scan file.
+    TableFile = key("motor.file", Kind::Text, "torque table file", "").for_kinds(&["table"]);
+    CouplingReferencePower = num("couplings.reference_power_w", "coupling reference power [W]", "W");
+    CouplingBodyMass = num("couplings.body_mass_kg_per_kw", "body mass per kW [kg/kW]", "kg/kW");
+    CouplingRotorInertia = num("couplings.rotor_inertia_kg_m2_per_kw", "rotor inertia per kW [kg m^2/kW]", "kg m^2/kW");
+    TractionEnabled = key("traction.enabled", Kind::Flag, "tyre limit on", "");
+    TractionFriction = num("traction.friction_coefficient", "tyre friction mu [-]", "-").need(Need::InSection);
+    TractionStaticFraction = num("traction.static_drive_axle_fraction", "driven-axle load share [-]", "-").need(Need::InSection);
+    TractionCgHeight = num("traction.cg_height_m", "CG height h [m]", "m").need(Need::InSection);
+    TractionWheelbase = num("traction.wheelbase_m", "wheelbase L [m]", "m").need(Need::InSection);
+    TractionDrive = key("traction.drive", Kind::Choice(&["front", "rear"]), "driven axle", "").need(Need::InSection);
+    SimIntegrator = key("simulation.integrator", Kind::Choice(&["euler", "rk4"]), "integrator", "").default_text("euler");
+    SimDt = num("simulation.dt_s", "time step [s]", "s").default(0.01, "0.01");
+    SimTEnd = num("simulation.t_end_s", "simulated time [s]", "s").default(30.0, "30");
+    SimEvents = key("simulation.events", Kind::Choice(&["interpolate", "sample"]), "event times", "").default_text("interpolate");
+    BatteryUsable = num("battery.usable_kwh", "usable battery energy [kWh]", "kWh");
+    BatteryRoundTrip = num("battery.round_trip_efficiency", "battery round-trip efficiency [-]", "-")
+        .default(0.95, "0.95").when(When::Cycles);
+    BatteryAux = num("battery.aux_power_w", "auxiliary power [W]", "W").default(300.0, "300").when(When::Cycles);
+    BatteryRegenMax = num("battery.regen_max_power_w", "regeneration limit [W]", "W").default_text("no limit").when(When::Cycles);
+    ScanStarts = num("scan.starts", "Nelder-Mead starts per objective", "").default(5.0, "5").when(When::With("scan"));
+    LossCopper = num("motor.losses.copper", "copper loss coefficient [-]", "-").default(0.035, "0.035").when(When::Cycles);
+    LossIron = num("motor.losses.iron", "iron loss coefficient [-]", "-").default(0.004, "0.004").when(When::Cycles);
+    LossEddy = num("motor.losses.eddy", "eddy loss coefficient [-]", "-").default(0.001, "0.001").when(When::Cycles);
+    LossConstant = num("motor.losses.constant", "constant loss coefficient [-]", "-").default(0.002, "0.002").when(When::Cycles);
+}
+
+/// The sections a [`Design`](super::Design) is read from (the rest of a scan file is
+/// settings, read by `scan::file`).
+pub const DESIGN_SECTIONS: [&str; 5] = ["vehicle", "motor", "couplings", "traction", "battery"];
+/// Tables inside design sections.
+const SUBSECTIONS: [&str; 2] = ["vehicle.road_load", "motor.losses"];
+
+impl ParamPath {
+    /// The key's row.
+    pub fn key(self) -> &'static Key {
+        &KEYS[self as usize]
+    }
+
+    /// The key of a path (any kind).
+    pub fn find(path: &str) -> Option<ParamPath> {
+        ParamPath::ALL.iter().copied().find(|p| p.key().path == path)
+    }
+
+    /// A numeric key of a design section (what `--set`, axes and design variables name).
+    pub fn parse(path: &str) -> Option<ParamPath> {
+        ParamPath::find(path).filter(|p| p.is_numeric() && p.is_design())
+    }
+
+    /// Every numeric design path, in order.
+    pub fn all_names() -> Vec<&'static str> {
+        ParamPath::ALL.iter().filter(|p| p.is_numeric() && p.is_design()).map(|p| p.key().path).collect()
+    }
+
+    pub fn name(self) -> &'static str {
+        self.key().path
+    }
+
+    /// Axis label with units, for plots.
+    pub fn label(self) -> &'static str {
+        self.key().label
+    }
+
+    pub fn is_numeric(self) -> bool {
+        self.key().kind.is_numeric()
+    }
+
+    /// Whether the key is in a design section (not a settings row).
+    pub fn is_design(self) -> bool {
+        let s = self.key().path;
+        DESIGN_SECTIONS.iter().any(|d| s.starts_with(d) && s.as_bytes().get(d.len()) == Some(&b'.'))
+    }
+
+    /// `vehicle.gear_ratios[k]`, for `k` below [`super::MAX_GEARS`].
+    pub fn gear_ratio_n(k: usize) -> Option<ParamPath> {
+        [ParamPath::GearRatio0, ParamPath::GearRatio1, ParamPath::GearRatio2, ParamPath::GearRatio3].get(k).copied()
+    }
+
+    /// `Some(k)` for `vehicle.gear_ratios[k]`.
+    pub fn gear_index(self) -> Option<usize> {
+        match self.key().kind {
+            Kind::Element { list: ParamPath::GearRatios, index } => Some(index),
+            _ => None,
+        }
+    }
+
+    /// The default value of a numeric key (the registry's).
+    pub fn default_value(self) -> Option<f64> {
+        self.key().default.and_then(|f| f.value)
+    }
+}
+
+/// A value of a non-numeric key.
+#[derive(Debug, Clone, PartialEq)]
+pub enum Value {
+    Text(String),
+    Flag(bool),
+    List(Vec<f64>),
+    Points(Vec<Vec<f64>>),
+}
+
+/// The physical inputs of one design as a file gives them: a number or nothing per numeric
+/// key (copied per evaluation without allocating), and the few non-numeric values shared
+/// until one changes.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Inputs {
+    numbers: [Option<f64>; KEYS.len()],
+    others: Arc<Vec<(ParamPath, Value)>>,
+}
+
+impl Default for Inputs {
+    fn default() -> Self {
+        Inputs { numbers: [None; KEYS.len()], others: Arc::new(Vec::new()) }
+    }
+}
+
+impl Inputs {
+    /// A numeric key as given (`None` where the file leaves it out).
+    pub fn get(&self, p: ParamPath) -> Option<f64> {
+        match p.key().kind {
+            Kind::Element { list, index } => match self.value(list) {
+                Some(Value::List(v)) => v.get(index).copied(),
+                _ => None,
+            },
+            _ => self.numbers[p as usize],
+        }
+    }
+
+    /// A numeric key, or its registry default.
+    pub fn num(&self, p: ParamPath) -> Option<f64> {
+        self.get(p).or_else(|| p.default_value())
+    }
+
+    /// Set a numeric key. An element past the end of its list (or of a list the file does not
+    /// give) is left alone: such a path is refused where it is validated.
+    pub fn set(&mut self, p: ParamPath, x: f64) {
+        match p.key().kind {
+            Kind::Element { list, index } => {
+                let others = Arc::make_mut(&mut self.others);
+                if let Some((_, Value::List(v))) = others.iter_mut().find(|(q, _)| *q == list)
+                    && let Some(slot) = v.get_mut(index)
+                {
+                    *slot = x;
+                }
+            }
+            _ => self.numbers[p as usize] = Some(x),
+        }
+    }
+
+    /// Clear a key of any kind.
+    pub fn clear(&mut self, p: ParamPath) {
+        self.numbers[p as usize] = None;
+        if self.others.iter().any(|(q, _)| *q == p) {
+            Arc::make_mut(&mut self.others).retain(|(q, _)| *q != p);
+        }
+    }
+
+    /// The value of a non-numeric key.
+    pub fn value(&self, p: ParamPath) -> Option<&Value> {
+        self.others.iter().find(|(q, _)| *q == p).map(|(_, v)| v)
+    }
+
+    /// Set a non-numeric key.
+    pub fn set_value(&mut self, p: ParamPath, v: Value) {
+        let others = Arc::make_mut(&mut self.others);
+        match others.iter_mut().find(|(q, _)| *q == p) {
+            Some(slot) => slot.1 = v,
+            None => others.push((p, v)),
+        }
+    }
+
+    pub fn text(&self, p: ParamPath) -> Option<&str> {
+        match self.value(p) {
+            Some(Value::Text(s)) => Some(s),
+            _ => None,
+        }
+    }
+
+    pub fn list(&self, p: ParamPath) -> Option<&[f64]> {
+        match self.value(p) {
+            Some(Value::List(v)) => Some(v),
+            _ => None,
+        }
+    }
+
+    pub fn points(&self, p: ParamPath) -> Option<&[Vec<f64>]> {
+        match self.value(p) {
+            Some(Value::Points(v)) => Some(v),
+            _ => None,
+        }
+    }
+
+    pub fn flag(&self, p: ParamPath) -> Option<bool> {
+        match self.value(p) {
+            Some(Value::Flag(b)) => Some(*b),
+            _ => None,
+        }
+    }
+
+    /// Whether the key is given (any kind).
+    pub fn has(&self, p: ParamPath) -> bool {
+        self.numbers[p as usize].is_some() || self.value(p).is_some()
+    }
+
+    /// Whether any key of `section` (or of a table inside it) is given.
+    pub fn has_section(&self, section: &str) -> bool {
+        ParamPath::ALL.iter().any(|p| {
+            let path = p.key().path;
+            path.starts_with(section) && path.as_bytes().get(section.len()) == Some(&b'.') && self.has(*p)
+        })
+    }
+}
+
+/// Why a physical section could not be read: the key's path and the problem.
+#[derive(Debug, Clone, PartialEq)]
+pub struct ReadError {
+    pub path: String,
+    pub message: String,
+}
+
+fn type_name(v: &toml::Value) -> &'static str {
+    match v {
+        toml::Value::String(_) => "a string",
+        toml::Value::Integer(_) => "an integer",
+        toml::Value::Float(_) => "a number",
+        toml::Value::Boolean(_) => "a boolean",
+        toml::Value::Datetime(_) => "a date",
+        toml::Value::Array(_) => "a list",
+        toml::Value::Table(_) => "a table",
+    }
+}
+
+fn as_number(v: &toml::Value) -> Option<f64> {
+    match v {
+        toml::Value::Integer(i) => Some(*i as f64),
+        toml::Value::Float(x) => Some(*x),
+        _ => None,
+    }
+}
+
+fn read_value(p: ParamPath, v: &toml::Value) -> Result<Option<Value>, String> {
+    let k = p.key();
+    let wrong = |want: &str| format!("invalid type: {}, expected {want}", type_name(v));
+    let numbers = |a: &Vec<toml::Value>| a.iter().map(as_number).collect::<Option<Vec<f64>>>();
+    match k.kind {
+        Kind::Number | Kind::Element { .. } => as_number(v).map(|_| None).ok_or_else(|| wrong("a number")),
+        Kind::Text => v.as_str().map(|s| Some(Value::Text(s.to_string()))).ok_or_else(|| wrong("a string")),
+        Kind::Flag => v.as_bool().map(|b| Some(Value::Flag(b))).ok_or_else(|| wrong("true or false")),
+        Kind::List => {
+            v.as_array().and_then(numbers).map(|l| Some(Value::List(l))).ok_or_else(|| wrong("a list of numbers"))
+        }
+        Kind::Points => v
+            .as_array()
+            .and_then(|a| a.iter().map(|q| q.as_array().and_then(numbers)).collect::<Option<Vec<_>>>())
+            .map(|l| Some(Value::Points(l)))
+            .ok_or_else(|| wrong("a list of [x, y] points")),
+        Kind::Choice(words) => match v.as_str() {
+            Some(s) if words.contains(&s) => Ok(Some(Value::Text(s.to_string()))),
+            Some(s) => Err(format!(
+                "unknown variant `{s}`, expected one of {}",
+                words.iter().map(|w| format!("`{w}`")).collect::<Vec<_>>().join(", ")
+            )),
+            None => Err(wrong("a string")),
+        },
+    }
+}
+
+fn read_table(section: &str, t: &toml::Table, out: &mut Inputs) -> Result<(), ReadError> {
+    for (name, v) in t {
+        let path = format!("{section}.{name}");
+        if let (Some(sub), true) = (v.as_table(), SUBSECTIONS.contains(&path.as_str())) {
+            read_table(&path, sub, out)?;
+            continue;
+        }
+        let Some(p) = ParamPath::find(&path).filter(|p| p.is_design() && p.gear_index().is_none()) else {
+            let known: Vec<String> = KEYS
+                .iter()
+                .filter(|k| k.section() == section && !matches!(k.kind, Kind::Element { .. }))
+                .map(|k| format!("`{}`", &k.path[section.len() + 1..]))
+                .chain(
+                    SUBSECTIONS
+                        .iter()
+                        .filter(|s| s.starts_with(section) && s.len() > section.len())
+                        .map(|s| format!("`{}`", &s[section.len() + 1..])),
+                )
+                .collect();
+            return Err(ReadError {
+                path,
+                message: format!("unknown field `{name}`, expected one of {}", known.join(", ")),
+            });
+        };
+        match read_value(p, v).map_err(|message| ReadError { path: path.clone(), message })? {
+            None => out.set(p, as_number(v).unwrap_or(f64::NAN)),
+            Some(val) => out.set_value(p, val),
+        }
+    }
+    Ok(())
+}
+
+/// Read the design sections of a scan file's tree (the other sections are left alone).
+pub fn read(tree: &toml::Table) -> Result<Inputs, ReadError> {
+    let mut out = Inputs::default();
+    for section in DESIGN_SECTIONS {
+        match tree.get(section) {
+            None => {}
+            Some(toml::Value::Table(t)) => read_table(section, t, &mut out)?,
+            Some(v) => {
+                return Err(ReadError {
+                    path: section.to_string(),
+                    message: format!("invalid type: {}, expected a table", type_name(v)),
+                });
+            }
+        }
+    }
+    Ok(out)
+}
+
+/// Whether the tree gives a key or section (a dotted path).
+fn tree_has(tree: &toml::Table, path: &str) -> bool {
+    let mut t = tree;
+    let mut parts = path.split('.').peekable();
+    while let Some(k) = parts.next() {
+        match t.get(k) {
+            None => return false,
+            Some(_) if parts.peek().is_none() => return true,
+            Some(toml::Value::Table(x)) => t = x,
+            Some(_) => return false,
+        }
+    }
+    true
+}
+
+/// How a missing key is reported: `key`, or `key (or other, [section])`.
+fn missing_text(k: &Key, alternatives: &[&str], kind: Option<&str>) -> String {
+    let shown: Vec<String> = alternatives
+        .iter()
+        .filter(|a| {
+            ParamPath::find(a).is_none_or(|p| {
+                let f = p.key().for_kinds;
+                f.is_empty() || kind.is_some_and(|m| f.contains(&m))
+            })
+        })
+        .map(|a| if SUBSECTIONS.contains(a) { format!("[{a}]") } else { a.to_string() })
+        .collect();
+    if shown.is_empty() { k.path.to_string() } else { format!("{} (or {})", k.path, shown.join(", ")) }
+}
+
+/// Every required key the tree lacks, as `key` or `key (or other)`: reported all at once.
+pub fn missing_keys(tree: &toml::Table) -> Vec<String> {
+    let mut out = Vec::new();
+    if !tree.contains_key("name") {
+        out.push("name".to_string());
+    }
+    for s in ["vehicle", "motor"] {
+        if !tree.get(s).is_some_and(|v| v.is_table()) {
+            out.push(format!("[{s}]"));
+        }
+    }
+    let kind = tree.get("motor").and_then(|m| m.get("kind")).and_then(|k| k.as_str());
+    for k in KEYS {
+        let section = k.section();
+        let top = section.split('.').next().unwrap_or(section);
+        if !tree.get(top).is_some_and(|v| v.is_table()) || tree_has(tree, k.path) {
+            continue;
+        }
+        let alternatives: &[&str] = match k.need {
+            Need::Optional => continue,
+            Need::Always | Need::InSection => &[],
+            Need::Unless(a) => a,
+            Need::ForKinds(kinds, a) => match kind {
+                Some(m) if kinds.contains(&m) => a,
+                _ => continue,
+            },
+        };
+        if alternatives.iter().any(|a| tree_has(tree, a)) {
+            continue;
+        }
+        out.push(missing_text(k, alternatives, kind));
+    }
+    out
+}
+
+/// The defaults a file relies on: every optional key with a default that it leaves out, and
+/// the value used.
+pub fn defaults_applied(tree: &toml::Table) -> Vec<(String, String)> {
+    let cycles = tree.get("cycles").and_then(|c| c.as_array()).is_some_and(|a| !a.is_empty());
+    KEYS.iter()
+        .filter_map(|k| {
+            let f = k.default?;
+            let applies = match f.when {
+                When::Always => true,
+                When::Cycles => cycles,
+                When::With(p) => tree_has(tree, p),
+                When::Without(p) => !tree_has(tree, p),
+            };
+            (applies && !tree_has(tree, k.path)).then(|| (k.path.to_string(), f.text.to_string()))
+        })
+        .collect()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn rows_are_consistent() {
+        for (j, p) in ParamPath::ALL.iter().enumerate() {
+            assert_eq!(*p as usize, j);
+            let k = p.key();
+            assert_eq!(ParamPath::find(k.path), Some(*p), "{} is declared twice", k.path);
+            if let Some(f) = k.default {
+                assert!(f.value.is_none() || k.kind.is_numeric(), "{}: a numeric default on a non-numeric key", k.path);
+            }
+            for a in match k.need {
+                Need::Unless(a) | Need::ForKinds(_, a) => a,
+                _ => &[],
+            } {
+                assert!(ParamPath::find(a).is_some() || SUBSECTIONS.contains(a), "{}: alternative {a}", k.path);
+            }
+        }
+        assert_eq!(ParamPath::gear_ratio_n(2).map(|p| p.name()), Some("vehicle.gear_ratios[2]"));
+        assert_eq!(ParamPath::gear_ratio_n(super::super::MAX_GEARS), None);
+        assert!(ParamPath::parse("simulation.dt_s").is_none(), "settings rows are not design paths");
+        assert!(ParamPath::parse("vehicle.tyre").is_none(), "text keys are not numeric paths");
+    }
+
+    #[test]
+    fn inputs_get_set_and_sections() {
+        let tree: toml::Table =
+            toml::from_str("[vehicle]\nbody_mass_kg = 1000\ngear_ratios = [9, 5]\n[vehicle.road_load]\na_n = 1\n")
+                .unwrap();
+        let mut i = read(&tree).unwrap();
+        assert_eq!(i.get(ParamPath::BodyMass), Some(1000.0));
+        assert_eq!(i.get(ParamPath::GearRatio1), Some(5.0));
+        assert_eq!(i.get(ParamPath::GearRatio2), None);
+        i.set(ParamPath::GearRatio1, 4.0);
+        i.set(ParamPath::GearRatio2, 3.0);
+        assert_eq!(i.list(ParamPath::GearRatios), Some(&[9.0, 4.0][..]));
+        assert!(i.has_section("vehicle.road_load") && !i.has_section("traction"));
+        assert_eq!(i.num(ParamPath::AirDensity), Some(1.225));
+        let bad: toml::Table = toml::from_str("[vehicle]\nbody_mas_kg = 1\n").unwrap();
+        let e = read(&bad).unwrap_err();
+        assert_eq!(e.path, "vehicle.body_mas_kg");
+        assert!(e.message.starts_with("unknown field `body_mas_kg`, expected one of `gear_ratio`"), "{}", e.message);
+    }
+}
