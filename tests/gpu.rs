@@ -309,3 +309,36 @@ fn coefficients_outside_f32_are_refused_on_the_gpu() {
     let cpu = Backend::Cpu.run(&configs, &coeffs, &scan.settings, StopRule::AllEvents, &|_| {}).unwrap();
     assert!(cpu.iter().all(|o| o.speed_event_s[0].is_none()), "a 1e40 kg car does not reach 100 km/h");
 }
+
+/// Both kernels keep their buffers, bind groups and pipelines between calls (as wgpu's
+/// repeated-compute example does): a second run of the same batch makes no device buffer,
+/// gives the same results bit for bit, and a smaller batch reuses the larger one's buffers.
+#[test]
+fn kernels_reuse_their_buffers_across_calls() {
+    use drivespace::model::trace::Trace;
+    let Some(g) = gpu() else { return };
+    let scan = load("scans/mini-cooper-se.toml", &[]);
+    let configs = grid(&scan, (4.0, 16.0, 40), (150.0, 700.0, 30));
+    let coeffs: Vec<Coeffs> = configs.iter().map(Coeffs::new).collect();
+    let cc: Vec<CycleCoeffs> = configs.iter().map(CycleCoeffs::new).collect();
+    let iv = Trace::built_in("wltc3b").unwrap().intervals();
+    let b = Backend::Gpu(g.clone());
+    let run = |n: usize| {
+        let a = b.run(&configs[..n], &coeffs[..n], &scan.settings, StopRule::AllEvents, &|_| {}).unwrap();
+        let c = b.run_cycle(&configs[..n], &cc[..n], &iv, false, &|_| {}).unwrap();
+        (a, c)
+    };
+    let first = run(configs.len());
+    let made = g.buffers_made();
+    assert!(made > 0);
+    let again = run(configs.len());
+    assert_eq!(g.buffers_made(), made, "a repeated run made new buffers");
+    assert_eq!(first.0, again.0, "acceleration results differ between calls");
+    assert_eq!(first.1, again.1, "cycle results differ between calls");
+    // 496: a multiple of the kernel's 8 configurations per invocation, so that every lane
+    // shares its invocation (and its early stop) with the same neighbours as before.
+    let smaller = run(496);
+    assert_eq!(g.buffers_made(), made, "a smaller run made new buffers");
+    assert_eq!(&first.0[..496], &smaller.0[..], "a smaller run's results differ");
+    assert_eq!(&first.1[..496], &smaller.1[..], "a smaller cycle run's results differ");
+}

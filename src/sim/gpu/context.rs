@@ -1,0 +1,262 @@
+//! The device: adapters, opening one (or taking a device the caller opened), error capture,
+//! waiting and reading back. Kernels ([`super::scan_kernel`], [`super::cycle_kernel`]) keep
+//! their pipelines and buffers in the context, built on first use and reused.
+
+use std::sync::{Arc, Mutex};
+
+use super::cycle_kernel::CycleKernel;
+use super::dispatch::MAX_CHUNK;
+use super::scan_kernel::ScanKernel;
+use crate::error::{Error, Result};
+use crate::sim::params::GpuState;
+
+/// wgpu's messages span lines; errors here are one line.
+pub(super) fn one_line(s: &str) -> String {
+    s.split_whitespace().collect::<Vec<_>>().join(" ")
+}
+
+/// What `drivespace devices` prints of an adapter.
+#[derive(Debug, Clone, PartialEq)]
+pub struct AdapterSummary {
+    pub name: String,
+    pub device_type: String,
+    pub backend: String,
+    pub driver: String,
+    /// A rasteriser running on the CPU (lavapipe, SwiftShader).
+    pub is_software: bool,
+}
+
+fn summary(i: &wgpu::AdapterInfo) -> AdapterSummary {
+    AdapterSummary {
+        name: i.name.clone(),
+        device_type: format!("{:?}", i.device_type),
+        backend: format!("{:?}", i.backend),
+        driver: format!("{} {}", i.driver, i.driver_info).trim().to_string(),
+        is_software: i.device_type == wgpu::DeviceType::Cpu,
+    }
+}
+
+fn instance() -> wgpu::Instance {
+    let mut desc = wgpu::InstanceDescriptor::new_without_display_handle();
+    desc.backends = wgpu::Backends::PRIMARY;
+    wgpu::Instance::new(desc.with_env())
+}
+
+fn rank(t: wgpu::DeviceType) -> u8 {
+    match t {
+        wgpu::DeviceType::DiscreteGpu => 0,
+        wgpu::DeviceType::IntegratedGpu => 1,
+        wgpu::DeviceType::VirtualGpu => 2,
+        wgpu::DeviceType::Other => 3,
+        wgpu::DeviceType::Cpu => 4,
+    }
+}
+
+/// Every adapter wgpu finds, hardware first.
+pub fn adapters() -> Vec<AdapterSummary> {
+    let mut a = pollster::block_on(instance().enumerate_adapters(wgpu::Backends::PRIMARY));
+    a.sort_by_key(|x| rank(x.get_info().device_type));
+    a.iter().map(|x| summary(&x.get_info())).collect()
+}
+
+/// The best adapter whose name contains `filter` (case-insensitive), hardware GPUs before
+/// software ones; `None` where no adapter exists or matches.
+pub fn find_adapter(filter: Option<&str>) -> Option<wgpu::Adapter> {
+    let mut list = pollster::block_on(instance().enumerate_adapters(wgpu::Backends::PRIMARY));
+    list.sort_by_key(|x| rank(x.get_info().device_type));
+    let want = filter.map(str::to_lowercase);
+    list.into_iter().find(|a| want.as_ref().is_none_or(|w| a.get_info().name.to_lowercase().contains(w)))
+}
+
+/// The device the kernel needs on `adapter`: no features, the adapter's own limits (the
+/// chunk size follows them).
+pub fn device_descriptor(adapter: &wgpu::Adapter) -> wgpu::DeviceDescriptor<'static> {
+    wgpu::DeviceDescriptor {
+        label: Some("drivespace"),
+        required_features: wgpu::Features::empty(),
+        required_limits: adapter.limits(),
+        experimental_features: wgpu::ExperimentalFeatures::disabled(),
+        memory_hints: wgpu::MemoryHints::Performance,
+        trace: wgpu::Trace::Off,
+    }
+}
+
+/// A device with the kernels' pipelines and buffers, built once and reused for every chunk
+/// and every call.
+pub struct GpuContext {
+    pub info: AdapterSummary,
+    /// Whether the adapter is a software rasteriser on the CPU (lavapipe, SwiftShader).
+    pub is_software: bool,
+    pub(super) device: wgpu::Device,
+    pub(super) queue: wgpu::Queue,
+    pub(super) max_chunk: usize,
+    errors: Arc<Mutex<Vec<String>>>,
+    /// Measured configuration-steps per second of the last segment, to size the first
+    /// segment of the next run.
+    pub(super) rate: Mutex<Option<f64>>,
+    /// `DRIVESPACE_GPU_TRACE` set when the context was built: print per-chunk and
+    /// per-segment timings on stderr.
+    pub(super) trace: bool,
+    /// Test seam: destroy the device after the first segment of a run (only
+    /// [`GpuContext::losing_device_after_first_segment`] sets it; no normal run can).
+    pub(super) lose_device: bool,
+    /// The acceleration kernel (built when the context is, so a broken kernel fails at open).
+    pub(super) scan: Mutex<ScanKernel>,
+    /// The drive-cycle kernel, built on first use.
+    pub(super) cycle: Mutex<Option<CycleKernel>>,
+    /// Device buffers made so far (kernels reuse theirs across calls; see [`Self::buffers_made`]).
+    pub(super) buffers_made: std::sync::atomic::AtomicUsize,
+}
+
+impl GpuContext {
+    /// Open the best adapter whose name contains `filter` (case-insensitive), hardware GPUs
+    /// before software ones. `None` where no adapter exists or matches.
+    pub fn open(filter: Option<&str>) -> Result<Option<GpuContext>> {
+        match find_adapter(filter) {
+            Some(adapter) => Self::with_adapter(adapter).map(Some),
+            None => Ok(None),
+        }
+    }
+
+    fn with_adapter(adapter: wgpu::Adapter) -> Result<GpuContext> {
+        let info = adapter.get_info();
+        let (device, queue) = pollster::block_on(adapter.request_device(&device_descriptor(&adapter)))
+            .map_err(|e| Error::Gpu(format!("{}: cannot open a device: {e}", info.name)))?;
+        Self::on_device(&info, device, queue)
+    }
+
+    /// Build the context on a device and queue the caller opened on the adapter described
+    /// by `info` (for instance with [`device_descriptor`]), as wgpu's compute examples hand
+    /// theirs in. The context installs the device's uncaptured-error and device-lost
+    /// handlers, so that failures come back as errors of the runs; give it a device of its
+    /// own, or one whose handlers the caller does not need.
+    pub fn on_device(info: &wgpu::AdapterInfo, device: wgpu::Device, queue: wgpu::Queue) -> Result<GpuContext> {
+        let info = info.clone();
+        let limits = device.limits();
+        let errors = Arc::new(Mutex::new(Vec::new()));
+        {
+            let errs = errors.clone();
+            device.on_uncaptured_error(Arc::new(move |e: wgpu::Error| {
+                errs.lock().expect("error list").push(one_line(&e.to_string()));
+            }));
+            let errs = errors.clone();
+            device.set_device_lost_callback(move |reason, msg| {
+                let msg = one_line(&msg);
+                let detail = if msg.is_empty() { String::new() } else { format!(": {msg}") };
+                errs.lock().expect("error list").push(format!("device lost ({reason:?}){detail}"));
+            });
+        }
+        let scan = ScanKernel::new(&device, &info.name)?;
+        let state_size = std::mem::size_of::<GpuState>() as u64;
+        let binding = limits.max_storage_buffer_binding_size.min(limits.max_buffer_size);
+        let group = super::dispatch::GROUP_CELLS;
+        let max_chunk = ((binding / state_size) as usize)
+            .min(limits.max_compute_workgroups_per_dimension as usize * group)
+            .min(MAX_CHUNK);
+        let max_chunk = max_chunk / group * group;
+        if max_chunk == 0 {
+            return Err(Error::Gpu(format!("{}: storage buffers too small for one workgroup", info.name)));
+        }
+        Ok(GpuContext {
+            is_software: info.device_type == wgpu::DeviceType::Cpu,
+            info: summary(&info),
+            device,
+            queue,
+            max_chunk,
+            errors,
+            rate: Mutex::new(None),
+            trace: std::env::var_os("DRIVESPACE_GPU_TRACE").is_some(),
+            lose_device: false,
+            scan: Mutex::new(scan),
+            cycle: Mutex::new(None),
+            buffers_made: std::sync::atomic::AtomicUsize::new(0),
+        })
+    }
+
+    /// Test seam: the same context, which destroys its device for real after the first
+    /// segment of a run, to exercise the device-lost path end to end (tests/gpu.rs).
+    #[doc(hidden)]
+    pub fn losing_device_after_first_segment(mut self) -> Self {
+        self.lose_device = true;
+        self
+    }
+
+    /// How many device buffers the kernels have made so far: a repeated run of the same size
+    /// makes none (buffers, bind groups and pipelines are reused).
+    pub fn buffers_made(&self) -> usize {
+        self.buffers_made.load(std::sync::atomic::Ordering::Relaxed)
+    }
+
+    /// Configurations per chunk on this device.
+    pub fn max_chunk(&self) -> usize {
+        self.max_chunk
+    }
+
+    pub(super) fn check_errors(&self) -> Result<()> {
+        let mut e = self.errors.lock().expect("error list");
+        if e.is_empty() {
+            return Ok(());
+        }
+        let msg = format!("{}: {}", self.info.name, e.join("; "));
+        e.clear();
+        Err(Error::Gpu(msg))
+    }
+
+    pub(super) fn wait(&self) -> Result<()> {
+        self.device
+            .poll(wgpu::PollType::wait_indefinitely())
+            .map_err(|e| Error::Gpu(format!("{}: waiting for the device failed: {e}", self.info.name)))?;
+        self.check_errors()
+    }
+
+    /// Map a MAP_READ buffer and hand its first `bytes` bytes to `f` (no intermediate copy).
+    pub(super) fn read_with<T>(&self, buf: &wgpu::Buffer, bytes: u64, f: impl FnOnce(&[u8]) -> T) -> Result<T> {
+        let slot: Arc<Mutex<Option<std::result::Result<(), wgpu::BufferAsyncError>>>> = Arc::new(Mutex::new(None));
+        let s2 = slot.clone();
+        buf.map_async(wgpu::MapMode::Read, 0..bytes, move |r| {
+            *s2.lock().expect("map slot") = Some(r);
+        });
+        self.wait()?;
+        match slot.lock().expect("map slot").take() {
+            Some(Ok(())) => {}
+            Some(Err(e)) => return Err(Error::Gpu(format!("{}: reading results failed: {e}", self.info.name))),
+            None => return Err(Error::Gpu(format!("{}: the device never returned the results", self.info.name))),
+        }
+        let data = {
+            let view = buf
+                .get_mapped_range(0..bytes)
+                .map_err(|e| Error::Gpu(format!("{}: reading results failed: {e}", self.info.name)))?;
+            f(&view)
+        };
+        buf.unmap();
+        Ok(data)
+    }
+
+    /// A pipeline of `module`'s `main` with these override constants, its compile errors
+    /// returned (one line) rather than left to the uncaptured-error handler.
+    pub(super) fn pipeline(
+        device: &wgpu::Device,
+        adapter: &str,
+        kernel: &str,
+        layout: &wgpu::PipelineLayout,
+        module: &wgpu::ShaderModule,
+        constants: &[(&str, f64)],
+    ) -> Result<wgpu::ComputePipeline> {
+        let scope = device.push_error_scope(wgpu::ErrorFilter::Validation);
+        let p = device.create_compute_pipeline(&wgpu::ComputePipelineDescriptor {
+            label: Some(kernel),
+            layout: Some(layout),
+            module,
+            entry_point: Some("main"),
+            compilation_options: wgpu::PipelineCompilationOptions { constants, ..Default::default() },
+            cache: None,
+        });
+        match pollster::block_on(scope.pop()) {
+            Some(e) => Err(Error::Gpu(format!(
+                "{adapter}: the {kernel} kernel does not compile: {}",
+                one_line(&e.to_string())
+            ))),
+            None => Ok(p),
+        }
+    }
+}

@@ -1,0 +1,139 @@
+//! The drive-cycle kernel (`shaders/cycle.wgsl`): its bindings, its pipeline
+//! specialisations and [`GpuContext::run_cycle`].
+
+use std::borrow::Cow;
+use std::collections::HashMap;
+
+use super::context::GpuContext;
+use super::dispatch::{Buffers, Plan, Progress, Segments, WORKGROUP, compute_layout};
+use crate::error::Result;
+use crate::model::energy::CycleSums;
+use crate::model::trace::Interval;
+use crate::sim::params::{GpuCycleParams, GpuCycleSettings, GpuCycleState};
+
+// Bindings (shaders/cycle.wgsl; 0 is the settings uniform).
+const PARAMS: usize = 1;
+const TRACE: usize = 2;
+const TABLE: usize = 3;
+const STATES: usize = 4;
+
+/// Most interval evaluations (cells × intervals) per dispatch: well under a second on any
+/// adapter, so no driver watchdog trips on a long trace.
+const SEGMENT_EVALS: u64 = 1 << 27;
+
+/// The kernel's module, layouts, pipelines by (table curve, gears per configuration) and
+/// buffers, kept in the context.
+pub(super) struct CycleKernel {
+    module: wgpu::ShaderModule,
+    pipeline_layout: wgpu::PipelineLayout,
+    pipelines: HashMap<(bool, u32), wgpu::ComputePipeline>,
+    buffers: Buffers,
+}
+
+impl CycleKernel {
+    fn new(device: &wgpu::Device) -> CycleKernel {
+        use wgpu::BufferUsages as U;
+        let module = device.create_shader_module(wgpu::ShaderModuleDescriptor {
+            label: Some("cycle kernel"),
+            source: wgpu::ShaderSource::Wgsl(Cow::Borrowed(super::shader::cycle_source())),
+        });
+        // Settings, params, trace, table, states.
+        let (layout, pipeline_layout) = compute_layout(device, "cycle", &[true, true, true, false]);
+        let buffers = Buffers::new(
+            "cycle",
+            layout,
+            &[
+                ("cycle-settings", U::UNIFORM | U::COPY_DST),
+                ("cycle-params", U::STORAGE | U::COPY_DST),
+                ("cycle-trace", U::STORAGE | U::COPY_DST),
+                ("cycle-table", U::STORAGE | U::COPY_DST),
+                ("cycle-states", U::STORAGE | U::COPY_DST | U::COPY_SRC),
+            ],
+        );
+        CycleKernel { module, pipeline_layout, pipelines: HashMap::new(), buffers }
+    }
+}
+
+impl GpuContext {
+    /// Every configuration over the shared `intervals`: `params` holds `gears` entries per
+    /// configuration (each gear's coefficients, first gear first; one for a single-speed
+    /// drive). `table` holds a table curve's points (empty for analytic curves).
+    /// `progress(n)` is told configurations done.
+    pub fn run_cycle(
+        &self,
+        params: &[GpuCycleParams],
+        gears: usize,
+        table: &[[f32; 2]],
+        intervals: &[Interval],
+        has_grade: bool,
+        progress: &(dyn Fn(u64) + Sync),
+    ) -> Result<Vec<CycleSums>> {
+        if params.is_empty() {
+            return Ok(vec![]);
+        }
+        let gears = gears.clamp(1, crate::model::MAX_GEARS);
+        let mut guard = self.cycle.lock().expect("cycle kernel");
+        let k = guard.get_or_insert_with(|| CycleKernel::new(&self.device));
+        let key = (!table.is_empty(), gears as u32);
+        if !k.pipelines.contains_key(&key) {
+            let constants = [("CURVE", key.0 as u32 as f64), ("N_GEARS", gears as f64)];
+            let p = Self::pipeline(
+                &self.device,
+                &self.info.name,
+                "drive-cycle",
+                &k.pipeline_layout,
+                &k.module,
+                &constants,
+            )?;
+            k.pipelines.insert(key, p);
+        }
+        let pipeline = k.pipelines[&key].clone();
+        let trace: Vec<[f32; 4]> = intervals
+            .iter()
+            .map(|i| [i.dt_s as f32, i.v_mean_m_s as f32, i.accel_m_s2 as f32, i.sin_grade as f32])
+            .collect();
+        k.buffers.write(self, TRACE, bytemuck::cast_slice(&trace));
+        let points: &[[f32; 2]] = if table.is_empty() { &[[0.0, 0.0]] } else { table };
+        k.buffers.write(self, TABLE, bytemuck::cast_slice(points));
+        self.check_errors()?;
+        let n_cfg = params.len() / gears;
+        let upload = |b: &mut Buffers, start: usize, n: usize, _n_pad: usize| {
+            b.write(self, PARAMS, bytemuck::cast_slice(&params[start * gears..(start + n) * gears]));
+        };
+        let settings = |n: usize, begin: u32, count: u32| {
+            let st = GpuCycleSettings {
+                n_cells: n as u32,
+                n_table: table.len() as u32,
+                interval_begin: begin,
+                interval_count: count,
+                has_grade: has_grade as u32,
+                one: 1.0,
+                _pad0: 0,
+                _pad1: 0,
+            };
+            bytemuck::bytes_of(&st).to_vec()
+        };
+        let decode = |bytes: &[u8]| {
+            bytemuck::pod_collect_to_vec::<u8, GpuCycleState>(bytes).iter().map(GpuCycleState::sums).collect::<Vec<_>>()
+        };
+        let plan = Plan {
+            kernel: "cycle",
+            pipeline: &pipeline,
+            n: n_cfg,
+            chunk: self.max_chunk.min(n_cfg.div_ceil(WORKGROUP as usize) * WORKGROUP as usize),
+            pad: 1,
+            per_group: WORKGROUP as usize,
+            steps: intervals.len() as u32,
+            segments: Segments::Evals(SEGMENT_EVALS),
+            counter: None,
+            stop_when_done: false,
+            state_binding: STATES,
+            state_size: std::mem::size_of::<GpuCycleState>() as u64,
+            upload: &upload,
+            settings: &settings,
+            decode: &decode,
+            progress: Progress::Configs,
+        };
+        self.run_plan(&mut k.buffers, &plan, progress)
+    }
+}

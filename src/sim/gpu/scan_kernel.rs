@@ -1,0 +1,207 @@
+//! The acceleration kernel (`shaders/scan.wgsl`): its bindings, its pipeline
+//! specialisations and [`GpuContext::run`].
+
+use std::borrow::Cow;
+use std::collections::HashMap;
+
+use super::context::GpuContext;
+use super::dispatch::{Buffers, GROUP_CELLS, PER_INVOCATION, Plan, Progress, Segments, WORKGROUP, compute_layout};
+use crate::error::{Error, Result};
+use crate::sim::params::{GpuGearParams, GpuParams, GpuSettings, GpuState, RawRun};
+use crate::sim::{SimSettings, StopRule};
+
+// Bindings (shaders/scan.wgsl; 0 is the settings uniform).
+const PARAMS: usize = 1;
+const STATES: usize = 2;
+const TABLE: usize = 3;
+const UNFINISHED: usize = 4;
+const GEARS: usize = 5;
+
+/// The override constants of one pipeline specialisation (see `shaders/scan.wgsl`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
+struct Spec {
+    rk4: bool,
+    table: bool,
+    n_speed: u32,
+    n_dist: u32,
+    stop_early: bool,
+    /// No wind and no tyre limit in any configuration of the run.
+    simple: bool,
+    /// Multi-speed gearboxes (binding 5).
+    gears: bool,
+}
+
+impl Spec {
+    /// The specialisation compiled when the context is built (a broken kernel fails there).
+    const COMMON: Spec =
+        Spec { rk4: false, table: false, n_speed: 1, n_dist: 1, stop_early: true, simple: true, gears: false };
+
+    /// Sets of four configurations per invocation: two, except for table curves, which
+    /// lavapipe (Mesa 22.3, LLVM 15) miscompiles with two (wrong speeds; tests/gpu.rs).
+    fn sets(self) -> u32 {
+        if self.table { 1 } else { 2 }
+    }
+
+    fn constants(self) -> [(&'static str, f64); 8] {
+        [
+            ("INTEGRATOR", self.rk4 as u32 as f64),
+            ("CURVE", self.table as u32 as f64),
+            ("N_SPEED", self.n_speed as f64),
+            ("N_DIST", self.n_dist as f64),
+            ("STOP_EARLY", self.stop_early as u32 as f64),
+            ("SETS", self.sets() as f64),
+            ("SIMPLE", self.simple as u32 as f64),
+            ("GEARS", self.gears as u32 as f64),
+        ]
+    }
+}
+
+/// The kernel's module, layouts, pipelines (one per specialisation, built on first use) and
+/// buffers, kept in the context.
+pub(super) struct ScanKernel {
+    module: wgpu::ShaderModule,
+    pipeline_layout: wgpu::PipelineLayout,
+    pipelines: HashMap<Spec, wgpu::ComputePipeline>,
+    buffers: Buffers,
+}
+
+impl ScanKernel {
+    pub(super) fn new(device: &wgpu::Device, adapter: &str) -> Result<ScanKernel> {
+        use wgpu::BufferUsages as U;
+        let scope = device.push_error_scope(wgpu::ErrorFilter::Validation);
+        let module = device.create_shader_module(wgpu::ShaderModuleDescriptor {
+            label: Some("scan kernel"),
+            source: wgpu::ShaderSource::Wgsl(Cow::Borrowed(super::shader::scan_source())),
+        });
+        if let Some(e) = pollster::block_on(scope.pop()) {
+            return Err(Error::Gpu(format!(
+                "{adapter}: the kernel does not compile: {}",
+                super::context::one_line(&e.to_string())
+            )));
+        }
+        // Settings, params, states, table, unfinished count, gearboxes.
+        let (layout, pipeline_layout) = compute_layout(device, "scan", &[true, false, true, false, true]);
+        let common =
+            GpuContext::pipeline(device, adapter, "scan", &pipeline_layout, &module, &Spec::COMMON.constants())?;
+        let buffers = Buffers::new(
+            "scan",
+            layout,
+            &[
+                ("settings", U::UNIFORM | U::COPY_DST),
+                ("params", U::STORAGE | U::COPY_DST),
+                ("states", U::STORAGE | U::COPY_DST | U::COPY_SRC),
+                ("table", U::STORAGE | U::COPY_DST),
+                ("unfinished", U::STORAGE | U::COPY_DST | U::COPY_SRC),
+                ("gears", U::STORAGE | U::COPY_DST),
+            ],
+        );
+        Ok(ScanKernel { module, pipeline_layout, pipelines: HashMap::from([(Spec::COMMON, common)]), buffers })
+    }
+}
+
+/// What [`GpuContext::run`] integrates: one `params` per configuration, their gearboxes
+/// (one per configuration, or empty for single-speed drives), the points of a table curve
+/// shared by all (empty for analytic curves), and whether no configuration has wind or a
+/// tyre limit ([`crate::model::dynamics::all_simple`]).
+#[derive(Clone, Copy)]
+pub struct GpuBatch<'a> {
+    pub params: &'a [GpuParams],
+    pub gears: &'a [GpuGearParams],
+    pub table: &'a [[f32; 2]],
+    pub simple: bool,
+}
+
+/// The first `n_pad` entries of `part` (its last entry repeated past its end).
+fn padded<T: bytemuck::Pod>(part: &[T], n_pad: usize) -> Vec<T> {
+    let mut v = part.to_vec();
+    v.resize(n_pad, part[part.len() - 1]);
+    v
+}
+
+impl GpuContext {
+    /// Integrate a batch ([`GpuBatch`]) and return the crossing records. `progress(n)` is
+    /// told configuration-steps done.
+    pub fn run(
+        &self,
+        batch: GpuBatch<'_>,
+        s: &SimSettings,
+        stop: StopRule,
+        progress: &dyn Fn(u64),
+    ) -> Result<Vec<RawRun>> {
+        let GpuBatch { params, gears, table, simple } = batch;
+        if params.is_empty() {
+            return Ok(vec![]);
+        }
+        let spec = Spec {
+            rk4: s.integrator == crate::sim::Integrator::Rk4,
+            table: !table.is_empty(),
+            n_speed: s.speed_targets_m_s.len().clamp(1, crate::sim::MAX_SPEED_TARGETS) as u32,
+            n_dist: s.distance_targets_m.len().clamp(1, crate::sim::MAX_DISTANCE_TARGETS) as u32,
+            stop_early: stop == StopRule::AllEvents,
+            simple,
+            gears: !gears.is_empty(),
+        };
+        let mut guard = self.scan.lock().expect("scan kernel");
+        let k = &mut *guard;
+        if !k.pipelines.contains_key(&spec) {
+            let p = Self::pipeline(
+                &self.device,
+                &self.info.name,
+                "scan",
+                &k.pipeline_layout,
+                &k.module,
+                &spec.constants(),
+            )?;
+            k.pipelines.insert(spec, p);
+        }
+        let pipeline = k.pipelines[&spec].clone();
+        // The table is shared by every chunk; a gearless run binds one unused gearbox entry.
+        let points: &[[f32; 2]] = if table.is_empty() { &[[0.0, 0.0]] } else { table };
+        k.buffers.write(self, TABLE, bytemuck::cast_slice(points));
+        if gears.is_empty() {
+            k.buffers.ensure(self, GEARS, std::mem::size_of::<GpuGearParams>() as u64);
+        }
+        self.check_errors()?;
+        let upload = |b: &mut Buffers, start: usize, n: usize, n_pad: usize| {
+            b.write(self, PARAMS, bytemuck::cast_slice(&padded(&params[start..start + n], n_pad)));
+            if !gears.is_empty() {
+                b.write(self, GEARS, bytemuck::cast_slice(&padded(&gears[start..start + n], n_pad)));
+            }
+        };
+        let base = GpuSettings::new(s, 0, table.len() as u32);
+        let settings = |n_pad: usize, begin: u32, count: u32| {
+            let st = GpuSettings { n_cells: n_pad as u32, step_begin: begin, step_count: count, ..base };
+            bytemuck::bytes_of(&st).to_vec()
+        };
+        let decode = |bytes: &[u8]| {
+            use rayon::prelude::*;
+            match bytemuck::try_cast_slice::<u8, GpuState>(bytes) {
+                Ok(states) => states.par_iter().map(GpuState::to_raw).collect::<Vec<_>>(),
+                // A mapping without the struct's alignment: copy into an aligned Vec first.
+                Err(_) => {
+                    bytemuck::pod_collect_to_vec::<u8, GpuState>(bytes).par_iter().map(GpuState::to_raw).collect()
+                }
+            }
+        };
+        let plan = Plan {
+            kernel: "scan",
+            pipeline: &pipeline,
+            n: params.len(),
+            // A multiple of GROUP_CELLS, so the padded tail of the last chunk still fits.
+            chunk: self.max_chunk.min(params.len().div_ceil(GROUP_CELLS) * GROUP_CELLS),
+            pad: PER_INVOCATION,
+            per_group: WORKGROUP as usize * 4 * spec.sets() as usize,
+            steps: s.n_steps(),
+            segments: Segments::Timed,
+            counter: Some(UNFINISHED),
+            stop_when_done: stop == StopRule::AllEvents,
+            state_binding: STATES,
+            state_size: std::mem::size_of::<GpuState>() as u64,
+            upload: &upload,
+            settings: &settings,
+            decode: &decode,
+            progress: Progress::ConfigSteps,
+        };
+        self.run_plan(&mut k.buffers, &plan, progress)
+    }
+}
