@@ -13,6 +13,8 @@ use crate::metrics::{MetricId, Metrics};
 use crate::model::params::ParamPath;
 use crate::scan::Scan;
 use crate::scan::inputs::{fmt_si, resolved};
+use crate::scan::outputs::OutputOptions;
+use crate::scan::pipeline::RunOptions;
 use crate::scan::summary::{MetricsRecord, OptimumRecord, ScanSummary};
 use crate::sim::select::{Backend, BackendChoice, Purpose, select, select_for};
 use crate::sim::{StopRule, simulate, simulate_trace};
@@ -680,9 +682,8 @@ fn set_starts(scan: &mut Scan, starts: Option<usize>) -> Result<()> {
 
 fn cmd_scan(f: &FileArgs, out: Option<PathBuf>, b: &BackendArgs, o: ScanOpts) -> Result<()> {
     let t0 = std::time::Instant::now();
-    let mut scan = load(f)?;
-    scan.image_scale = o.image_scale;
-    scan.write_csv = o.csv;
+    let src = crate::scan::ScanSource::read(&f.file, &f.sets)?;
+    let mut scan = Scan::from_source(&src)?;
     set_starts(&mut scan, o.starts)?;
     let shard = match &o.shard {
         Some(s) => Some(crate::scan::shard::Shard::parse(s)?),
@@ -698,7 +699,7 @@ fn cmd_scan(f: &FileArgs, out: Option<PathBuf>, b: &BackendArgs, o: ScanOpts) ->
         crate::io::mark_output_folder(&out)?;
         let cells = scan.grid_spec()?.shape().cells();
         let r = sh.range(cells);
-        match crate::scan::shard::run_shard(&scan, &backend, sh, &out, o.full)? {
+        match crate::scan::shard::run_shard(&scan, &src, &backend, sh, &out, o.full)? {
             Some(_) => println!(
                 "{}: shard {} of {}, cells {}..{} of {cells}, written to {}",
                 scan.name,
@@ -715,7 +716,14 @@ fn cmd_scan(f: &FileArgs, out: Option<PathBuf>, b: &BackendArgs, o: ScanOpts) ->
         }
         return Ok(());
     }
-    let summary = crate::scan::pipeline::run_scan(&scan, &backend, notice.as_deref(), &out, o.full, t0)?;
+    let opts = RunOptions {
+        backend: &backend,
+        notice: notice.as_deref(),
+        full: o.full,
+        outputs: OutputOptions { image_scale: o.image_scale, write_csv: o.csv },
+        t0,
+    };
+    let summary = crate::scan::pipeline::run_scan(&scan, &opts, &out)?;
     let json_out = o.json_out;
     if json_out {
         println!("{}", summary.to_json());
@@ -786,8 +794,6 @@ fn cmd_merge(dir: &std::path::Path, starts: Option<usize>, json_out: bool, image
     let manifests = crate::scan::shard::check_parts(dir)?;
     let m = &manifests[0];
     let mut scan = Scan::from_text(std::path::Path::new(&m.scan_file), &m.scan_text, &m.overrides)?;
-    scan.image_scale = image_scale;
-    scan.write_csv = csv;
     set_starts(&mut scan, starts)?;
     let grid = crate::scan::shard::grid_from_parts(&scan, dir, &manifests)?;
     let set = crate::io::OutputSet::prepare(dir)?;
@@ -802,7 +808,14 @@ fn cmd_merge(dir: &std::path::Path, starts: Option<usize>, json_out: bool, image
         .collect();
     let notice = format!("merged from {} parts, evaluated on {}", manifests.len(), m.backend);
     let backend = crate::sim::select::Backend::Cpu;
-    let summary = crate::scan::pipeline::finish_scan(&scan, &grid, &backend, Some(&notice), set, &carry, t0)?;
+    let opts = RunOptions {
+        backend: &backend,
+        notice: Some(&notice),
+        full: false,
+        outputs: OutputOptions { image_scale, write_csv: csv },
+        t0,
+    };
+    let summary = crate::scan::pipeline::finish_scan(&scan, &grid, &opts, set, &carry)?;
     if json_out {
         println!("{}", summary.to_json());
     } else {
@@ -814,87 +827,12 @@ fn cmd_merge(dir: &std::path::Path, starts: Option<usize>, json_out: bool, image
 }
 
 fn cmd_motor_map(f: &FileArgs, extra_cycles: &[String], out: &std::path::Path, image_scale: f32) -> Result<()> {
-    use crate::plot::canvas::{CYAN, MAGENTA, ORANGE, RED, WHITE};
-    use crate::plot::heatmap::{AxisMap, ContourOverlay, HeatmapSpec, contour_segments};
     let scan = Scan::load_with_cycles(&f.file, &f.sets, extra_cycles)?;
-    let cfg = scan.nominal.resolve().map_err(|e| Error::Invalid { path: f.file.clone(), message: e.to_string() })?;
-    let cc = crate::model::energy::CycleCoeffs::new(&cfg);
-    let (w_max, m_max) = (cfg.curve.max_speed_rad_s(), cfg.curve.peak_torque_nm());
-    let (nx, ny) = (240usize, 240usize);
-    let w_at = |i: usize| w_max * (i as f64 + 0.5) / nx as f64;
-    let m_at = |j: usize| -m_max + 2.0 * m_max * (j as f64 + 0.5) / ny as f64;
-    // Efficiency inside the envelope (both quadrants: motoring above 0, braking below).
-    let values: Vec<Option<f64>> = (0..nx * ny)
-        .map(|c| {
-            let (w, m) = (w_at(c % nx), m_at(c / nx));
-            if m.abs() > cfg.curve.torque_nm(w) {
-                return None;
-            }
-            // Below 70 % drawn as 70 %, so that the colours resolve the region that matters.
-            crate::model::energy::efficiency(&cc, m, w).map(|e| (100.0 * e).clamp(70.0, 100.0))
-        })
-        .collect();
-    let contours = [80.0, 85.0, 90.0, 93.0, 95.0]
-        .iter()
-        .map(|&level| ContourOverlay {
-            segments: contour_segments(&values, nx, ny, level),
-            label: format!("{level} %"),
-            color: WHITE,
-            family: "efficiency = 80, 85, 90, 93, 95 %".into(),
-        })
-        .collect();
-    let colors = [RED, ORANGE, CYAN, MAGENTA];
-    let mut dots = Vec::new();
-    let mut legend = Vec::new();
-    for (k, spec) in scan.cycles.iter().enumerate() {
-        let color = colors[k % colors.len()];
-        let rows = crate::sim::cycle::cycle_trace(&cfg, &cc, &spec.intervals, spec.trace.has_grade());
-        let (mut e_motor, mut e_loss) = (0.0, 0.0);
-        for (iv, o, _, _) in &rows {
-            if o.motor_speed_rad_s > 0.0 && o.torque_nm != 0.0 {
-                dots.push((o.motor_speed_rad_s, o.torque_nm, color));
-            }
-            if o.torque_nm > 0.0 {
-                e_motor += o.torque_nm * o.motor_speed_rad_s * iv.dt_s;
-            }
-            e_loss += o.loss_w * iv.dt_s;
-        }
-        legend.push(format!(
-            "{} ({}; losses {:.0} Wh, {:.1} % of the traction energy)",
-            spec.name,
-            ["red", "orange", "cyan", "magenta"][k % 4],
-            e_loss / 3600.0,
-            100.0 * e_loss / e_motor.max(1e-9)
-        ));
-    }
-    let subtitle = if legend.is_empty() {
-        "motor + inverter efficiency inside the full-throttle envelope".to_string()
-    } else {
-        format!("operating points: {}", legend.join("; "))
-    };
-    let spec = HeatmapSpec {
-        title: format!("Motor efficiency map - {}", scan.name),
-        subtitle,
-        x_label: "motor speed w [rad/s]".into(),
-        y_label: "motor torque M [Nm]".into(),
-        bar_label: "efficiency [%] (70 % and below in one colour)".into(),
-        x: AxisMap { first: w_at(0), last: w_at(nx - 1), n: nx, log: false },
-        y: AxisMap { first: m_at(0), last: m_at(ny - 1), n: ny, log: false },
-        values,
-        log_color: false,
-        contours,
-        paths: vec![],
-        best: None,
-        references: vec![],
-        infeasible: vec![],
-        dots,
-        grey_label: "outside the envelope".into(),
-        color_range: None,
-    };
+    let map = crate::scan::motor_map::motor_map(&scan)?;
     ensure_parent(out)?;
-    save_figure(&crate::plot::heatmap::render(&spec).0, out, image_scale)?;
+    save_figure(&crate::plot::heatmap::render(&map.spec).0, out, image_scale)?;
     println!("{}: motor map written to {}", scan.name, out.display());
-    for l in &legend {
+    for l in &map.legend {
         println!("  {l}");
     }
     Ok(())
@@ -907,89 +845,12 @@ fn cmd_compare(
     plot: Option<&std::path::Path>,
     image_scale: f32,
 ) -> Result<()> {
-    use crate::plot::lines::{LinePlot, Panel, Series};
-    if variants.is_empty() {
-        return Err(Error::Argument {
-            arg: "--variant".into(),
-            message: "give at least one variant to compare with the file (e.g. --variant 'vehicle.gear_ratio=9')"
-                .into(),
-        });
-    }
-    // The file as it is, then each variant's overrides on top of the --sets.
-    let mut runs = Vec::new();
-    for (k, v) in std::iter::once("").chain(variants.iter().map(String::as_str)).enumerate() {
-        let mut sets = f.sets.clone();
-        sets.extend(v.split(';').map(str::trim).filter(|x| !x.is_empty()).map(str::to_string));
-        let scan = Scan::load_nominal(&f.file, &sets, cycles)?;
-        let cfg =
-            scan.nominal.resolve().map_err(|e| Error::Invalid { path: f.file.clone(), message: e.to_string() })?;
-        let (out, trace) = simulate_trace(&cfg, &scan.settings);
-        let m = Metrics::new(&cfg, &out).with_cycles(&crate::scan::evaluate::cycles_at(&scan, &cfg));
-        let label = if k == 0 { "file".to_string() } else { format!("variant {k}") };
-        runs.push((label, v.to_string(), scan, m, trace));
-    }
-    let names = &runs[0].2.metric_names;
-    println!("{} — {} variants", runs[0].2.name, runs.len());
-    for (label, v, ..) in &runs {
-        println!("  {label:<10} {}", if v.is_empty() { "(as the file gives it)" } else { v });
-    }
-    let head: Vec<String> = runs.iter().map(|r| format!("{:>14}", r.0)).collect();
-    println!("  {:<22}{}", "metric", head.join(""));
-    for (n, id, label) in &names.entries {
-        let unit = label.rsplit_once('[').map_or("", |(_, u)| u.trim_end_matches(']'));
-        let cells: Vec<String> = runs
-            .iter()
-            .map(|r| {
-                let x = r.3.value(*id);
-                match x {
-                    None if id.is_event() => format!("{:>14}", "not reached"),
-                    None => format!("{:>14}", "-"),
-                    Some(x) if unit == "m/s" => format!("{:>14}", format!("{:.1} km/h", x * 3.6)),
-                    Some(x) if unit == "W" => format!("{:>14}", format!("{:.1} kW", x / 1000.0)),
-                    Some(x) => format!("{:>14}", format!("{} {unit}", fmt_si(x))),
-                }
-            })
-            .collect();
-        println!("  {n:<22}{}", cells.join(""));
-    }
-    let by: Vec<String> = runs.iter().map(|r| format!("{:>14}", r.3.vmax_limited_by.as_str())).collect();
-    println!("  {:<22}{}", "vmax_limited_by", by.join(""));
+    use crate::scan::compare;
+    let runs = compare::compare(&f.file, &f.sets, variants, cycles)?;
+    print!("{}", compare::table(&runs));
     if let Some(p) = plot {
-        let colors = [[31, 119, 180], [255, 127, 14], [44, 160, 44], [214, 39, 40], [148, 103, 189]];
-        let panel = |y_label: &str, f: &dyn Fn(&crate::sim::TracePoint) -> f64| Panel {
-            y_label: y_label.into(),
-            series: runs
-                .iter()
-                .enumerate()
-                .map(|(k, r)| Series {
-                    points: r.4.iter().map(|q| (q.t_s, Some(f(q)))).collect(),
-                    color: colors[k % colors.len()],
-                })
-                .collect(),
-            vlines: vec![],
-            markers: vec![],
-        };
-        let legend: Vec<String> = runs
-            .iter()
-            .enumerate()
-            .map(|(k, r)| {
-                let c = ["blue", "orange", "green", "red", "purple"][k % 5];
-                format!("{c}: {}", if r.1.is_empty() { "the file" } else { r.1.as_str() })
-            })
-            .collect();
-        let lp = LinePlot {
-            title: format!("Compare - {}", runs[0].2.name),
-            subtitle: legend.join("; "),
-            x_label: "time t [s]".into(),
-            panels: vec![
-                panel("speed [km/h]", &|q| q.v_m_s * 3.6),
-                panel("distance [m]", &|q| q.s_m),
-                panel("motor torque [Nm]", &|q| q.torque_nm),
-                panel("power [kW]", &|q| q.power_w / 1000.0),
-            ],
-        };
         ensure_parent(p)?;
-        save_figure(&crate::plot::lines::render(&lp).0, p, image_scale)?;
+        save_figure(&crate::plot::lines::render(&compare::plot(&runs)).0, p, image_scale)?;
         println!("  plot written to {}", p.display());
     }
     Ok(())

@@ -265,8 +265,9 @@ fn simulate_prints_the_cycle_keys() {
 fn range_scan_finds_a_feasible_constrained_optimum() {
     let scan = load("scans/mini-cooper-se-range.toml", &[]);
     let out = tmp("cycles-range");
-    let s = drivespace::scan::pipeline::run_scan(&scan, &Backend::Cpu, None, &out, false, std::time::Instant::now())
-        .unwrap();
+    let s =
+        drivespace::scan::pipeline::run_scan(&scan, &drivespace::scan::pipeline::RunOptions::new(&Backend::Cpu), &out)
+            .unwrap();
     let q = s.objectives["quickest_200km"].best.as_ref().unwrap();
     assert!(q.feasible, "quickest_200km infeasible");
     let get = |k: &str| q.top.values[k].0.unwrap();

@@ -173,7 +173,7 @@ fn check(file: &str, text: &str, sets: &[String]) {
     RAN.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
     let out = std::env::temp_dir().join(format!("drivespace-fuzz-{}", std::process::id())).join("out");
     let r = catch_unwind(AssertUnwindSafe(|| {
-        drivespace::scan::pipeline::run_scan(&scan, &Backend::Cpu, None, &out, false, std::time::Instant::now())
+        drivespace::scan::pipeline::run_scan(&scan, &drivespace::scan::pipeline::RunOptions::new(&Backend::Cpu), &out)
     }));
     assert!(r.is_ok(), "the pipeline panicked on:\n{text}\nsets {sets:?}");
     let _ = std::fs::remove_dir_all(out.parent().unwrap_or(Path::new("/nonexistent")));

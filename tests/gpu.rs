@@ -241,7 +241,8 @@ fn scan_matches_on_both_backends() {
     let dir = tmp("gpu-scan");
     let run = |b: &Backend, tag: &str| {
         let out = dir.join(tag);
-        let s = drivespace::scan::pipeline::run_scan(&scan, b, None, &out, false, std::time::Instant::now()).unwrap();
+        let s =
+            drivespace::scan::pipeline::run_scan(&scan, &drivespace::scan::pipeline::RunOptions::new(b), &out).unwrap();
         (serde_json::to_value(&s).unwrap(), std::fs::read_to_string(out.join("grid.csv")).unwrap())
     };
     let (sg, cg) = run(&Backend::Gpu(g), "gpu");
@@ -284,7 +285,7 @@ fn device_lost_mid_scan_is_an_error_and_writes_nothing() {
     let backend = Backend::Gpu(Arc::new(ctx));
     let scan = load("scans/mini-cooper-se.toml", &[]);
     let out = tmp("gpu-lost");
-    let err = drivespace::scan::pipeline::run_scan(&scan, &backend, None, &out, false, std::time::Instant::now())
+    let err = drivespace::scan::pipeline::run_scan(&scan, &drivespace::scan::pipeline::RunOptions::new(&backend), &out)
         .expect_err("a lost device is an error");
     let msg = err.to_string();
     assert!(!err.is_input(), "{msg}");

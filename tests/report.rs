@@ -186,7 +186,8 @@ fn report_html_renders_and_hover_shows_the_cell() {
     };
     let out = common::tmp("report-html").join("out");
     let scan = common::load("scans/mini-cooper-se.toml", &[]);
-    drivespace::scan::pipeline::run_scan(&scan, &Backend::Cpu, None, &out, false, Instant::now()).unwrap();
+    drivespace::scan::pipeline::run_scan(&scan, &drivespace::scan::pipeline::RunOptions::new(&Backend::Cpu), &out)
+        .unwrap();
     let html = std::fs::read_to_string(out.join("report.html")).unwrap();
     // Self-contained: no external resource is referenced.
     for bad in ["src=\"http", "href=\"http", "src=\"//", "<link", "@import", "url(http"] {

@@ -2,7 +2,6 @@
 //! images; plus the plotting primitives on synthetic data.
 
 use std::path::PathBuf;
-use std::time::Instant;
 
 use drivespace::io::write_atomic;
 use drivespace::plot::canvas::{BoxKind, NOT_REACHED, WHITE, viridis};
@@ -22,7 +21,9 @@ fn run_scan(file: &str, sets: &[&str], tag: &str) -> (PathBuf, Value) {
     let sets: Vec<String> = sets.iter().map(|s| s.to_string()).collect();
     let scan = Scan::load(&repo(file), &sets).unwrap();
     let out = tmp(tag);
-    let s = drivespace::scan::pipeline::run_scan(&scan, &Backend::Cpu, None, &out, false, Instant::now()).unwrap();
+    let s =
+        drivespace::scan::pipeline::run_scan(&scan, &drivespace::scan::pipeline::RunOptions::new(&Backend::Cpu), &out)
+            .unwrap();
     (out, serde_json::to_value(&s).unwrap())
 }
 

@@ -126,7 +126,7 @@ pub fn resolved(scan: &Scan, cfg: &crate::model::Config) -> Resolved {
             .iter()
             .map(|c| format!("{} ({:.0} s, {:.3} km)", c.name, c.trace.duration_s(), c.distance_m / 1000.0))
             .collect(),
-        defaults_applied: scan.raw.defaults_applied.clone(),
+        defaults_applied: scan.defaults_applied.clone(),
     }
 }
 

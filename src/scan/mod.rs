@@ -11,9 +11,11 @@
 //!
 //! [`pipeline::run_scan`] runs 3 → 5 for the `scan` command.
 
+pub mod compare;
 pub mod evaluate;
 pub mod file;
 pub mod inputs;
+pub mod motor_map;
 pub mod outputs;
 pub mod pareto;
 pub mod pipeline;
@@ -134,13 +136,25 @@ pub struct Scan {
     pub objectives: Vec<ObjectiveSpec>,
     pub optimizer: NelderMead,
     pub grid: Option<GridSpec>,
-    pub raw: ScanFile,
-    /// Scale of the PNG figures against their base width of 800 px (`--image-width`).
-    pub image_scale: f32,
-    /// Write `grid.csv` whatever the grid's size (`--csv`).
-    pub write_csv: bool,
-    /// The scan file's text as read (the parts of a sharded scan carry it).
-    pub raw_text: String,
+    /// The optional keys the file (with its `--set`s) leaves out, with the value used.
+    pub defaults_applied: Vec<(String, String)>,
+}
+
+/// A scan file as read: its path, text and the `--set` overrides on top (what the parts of a
+/// sharded scan carry, and hash, so that `merge` rebuilds the same scan).
+#[derive(Debug, Clone, PartialEq)]
+pub struct ScanSource {
+    pub path: PathBuf,
+    pub text: String,
+    pub sets: Vec<String>,
+}
+
+impl ScanSource {
+    /// Read a scan file (size-capped).
+    pub fn read(path: &Path, sets: &[String]) -> Result<ScanSource> {
+        let text = crate::io::read_text_limited(path, crate::io::MAX_SCAN_FILE_BYTES)?;
+        Ok(ScanSource { path: path.to_path_buf(), text, sets: sets.to_vec() })
+    }
 }
 
 impl Scan {
@@ -188,6 +202,11 @@ impl Scan {
     pub fn from_text(path: &Path, text: &str, sets: &[String]) -> Result<Scan> {
         let (raw, text) = file::parse(path, text.to_string(), sets)?;
         validate::scan(path, raw, &text, sets)
+    }
+
+    /// As [`Scan::load`], from a source already read.
+    pub fn from_source(src: &ScanSource) -> Result<Scan> {
+        Self::from_text(&src.path, &src.text, &src.sets)
     }
 
     /// The `[scan]` section, or the one error for a file that has none.

@@ -5,9 +5,9 @@ use std::time::Instant;
 
 use super::Scan;
 use super::evaluate::evaluate;
-use super::outputs::{Image, figures, files, html, report};
+use super::outputs::{OutputOptions, Written, figures, files, html, report};
 use super::refine::refine;
-use super::summary::ScanSummary;
+use super::summary::{ScanSummary, SummaryParts};
 use crate::error::Result;
 use crate::io::OutputSet;
 use crate::sim::select::Backend;
@@ -15,25 +15,36 @@ use crate::sim::select::Backend;
 /// Largest grid written as `grid.csv` without `--csv` (`grid.parquet` is always written).
 pub const CSV_MAX_CELLS: usize = 1_000_000;
 
-/// Run the scan on `backend` and write every output into `out`; returns the summary that
-/// `summary.json` holds. `full` runs every cell to `t_end`; `t0` is when the command
-/// started (for the total time).
+/// How a scan runs and writes, beyond the scan itself: the backend (and the notice its
+/// choice printed), whether every cell runs to `t_end`, the output options, and when the
+/// command started (for the total time).
+#[derive(Clone, Copy)]
+pub struct RunOptions<'a> {
+    pub backend: &'a Backend,
+    pub notice: Option<&'a str>,
+    pub full: bool,
+    pub outputs: OutputOptions,
+    pub t0: Instant,
+}
+
+impl<'a> RunOptions<'a> {
+    /// Defaults on `backend`: no notice, early exit, default outputs, started now.
+    pub fn new(backend: &'a Backend) -> Self {
+        RunOptions { backend, notice: None, full: false, outputs: OutputOptions::default(), t0: Instant::now() }
+    }
+}
+
+/// Run the scan and write every output into `out`; returns the summary that
+/// `summary.json` holds.
 ///
 /// The output folder is checked and locked before anything runs, the files are written
 /// into a staging folder beside it, and the whole set replaces `out` at the end
 /// ([`OutputSet`]): a failed or interrupted scan leaves `out` as it was.
-pub fn run_scan(
-    scan: &Scan,
-    backend: &Backend,
-    notice: Option<&str>,
-    out: &Path,
-    full: bool,
-    t0: Instant,
-) -> Result<ScanSummary> {
+pub fn run_scan(scan: &Scan, opts: &RunOptions<'_>, out: &Path) -> Result<ScanSummary> {
     scan.grid_spec()?;
     let set = OutputSet::prepare(out)?;
-    let grid = evaluate(scan, backend, full, true)?;
-    finish_scan(scan, &grid, backend, notice, set, &[], t0)
+    let grid = evaluate(scan, opts.backend, opts.full, true)?;
+    finish_scan(scan, &grid, opts, set, &[])
 }
 
 /// Everything after the evaluation, shared by `scan` and `merge`: the data files, the
@@ -43,11 +54,9 @@ pub fn run_scan(
 pub fn finish_scan(
     scan: &Scan,
     grid: &super::evaluate::Grid,
-    backend: &Backend,
-    notice: Option<&str>,
+    opts: &RunOptions<'_>,
     set: OutputSet,
     carry: &[(std::path::PathBuf, String)],
-    t0: Instant,
 ) -> Result<ScanSummary> {
     let g = scan.grid_spec()?;
     let out = set.dir();
@@ -62,15 +71,15 @@ pub fn finish_scan(
     }
     let t = Instant::now();
     super::shard::write_grid_parquet(scan, grid, &out.join("grid.parquet"))?;
-    if grid.cells() <= CSV_MAX_CELLS || scan.write_csv {
+    if grid.cells() <= CSV_MAX_CELLS || opts.outputs.write_csv {
         files::write_grid_csv(scan, grid, &out.join("grid.csv"))?;
     }
-    let t_csv = t.elapsed().as_secs_f64();
+    let write_csv_s = t.elapsed().as_secs_f64();
 
     let t = Instant::now();
     let refs = refine(scan, grid, g.starts);
     let single = super::refine::single_ratio_comparison(scan, &refs);
-    let t_refine = t.elapsed().as_secs_f64();
+    let refine_s = t.elapsed().as_secs_f64();
 
     let t = Instant::now();
     let fronts = files::pareto_fronts(scan, grid);
@@ -78,23 +87,29 @@ pub fn finish_scan(
     for f in &fronts {
         pareto.push(files::write_pareto_csv(grid, f, out)?);
     }
-    let pngs = figures::write_figures(scan, figures::figures(scan, grid, &refs, &fronts), out)?;
-    let images: Vec<Image> = pngs.iter().map(|(i, _)| i.clone()).collect();
-    let t_images = t.elapsed().as_secs_f64();
+    let images = figures::write_figures(figures::figures(scan, grid, &refs, &fronts), out, opts.outputs.image_scale)?;
+    let images_s = t.elapsed().as_secs_f64();
 
-    let mut s = ScanSummary::new(scan, grid, &refs, backend, notice);
-    s.images = images.iter().map(|i| i.file.clone()).collect();
-    s.pareto = pareto;
-    s.constant_metrics = figures::plotted_metrics(scan, grid).1;
-    s.gearbox_gain = super::summary::GearboxGain::new(scan, &refs, &single);
-    s.timings_s.write_csv = t_csv;
-    s.timings_s.refine = t_refine;
-    s.timings_s.images = t_images;
-    s.timings_s.total = t0.elapsed().as_secs_f64();
+    let summary = ScanSummary::new(SummaryParts {
+        scan,
+        grid,
+        refs: &refs,
+        backend: opts.backend,
+        notice: opts.notice,
+        images: images.iter().map(|(i, _)| i.file.clone()).collect(),
+        pareto,
+        constant_metrics: figures::plotted_metrics(scan, grid).1,
+        gearbox_gain: super::summary::GearboxGain::new(scan, &refs, &single),
+        write_csv_s,
+        refine_s,
+        images_s,
+        total_s: opts.t0.elapsed().as_secs_f64(),
+    });
     let inputs = report::Inputs::of(scan);
-    report::write_report(scan, &s, &refs, &inputs, &images, out)?;
-    html::write_report_html(scan, &s, grid, &refs, &inputs, &pngs, out)?;
-    files::write_summary(&s, out)?;
+    let w = Written { scan, grid, refs: &refs, summary: &summary, inputs: &inputs, images: &images };
+    report::write_report(&w, out)?;
+    html::write_report_html(&w, out)?;
+    files::write_summary(&summary, out)?;
     set.commit()?;
-    Ok(s)
+    Ok(summary)
 }

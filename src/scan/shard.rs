@@ -17,8 +17,8 @@ use std::path::{Path, PathBuf};
 use serde::{Deserialize, Serialize};
 use sha2::{Digest, Sha256};
 
-use super::Scan;
 use super::evaluate::{EvalTimings, Grid, cell_point};
+use super::{Scan, ScanSource};
 use crate::columnar::{self, Column, Data};
 use crate::error::{Error, Result};
 use crate::io::{sha256_hex, write_atomic};
@@ -160,10 +160,10 @@ pub struct Manifest {
 }
 
 /// The hash that identifies one scan across its parts.
-pub fn scan_hash(scan: &Scan) -> String {
+pub fn scan_hash(src: &ScanSource) -> String {
     let mut h = Sha256::new();
-    h.update(scan.raw_text.as_bytes());
-    for o in &scan.overrides {
+    h.update(src.text.as_bytes());
+    for o in &src.sets {
         h.update(b"\\0--set\\0");
         h.update(o.as_bytes());
     }
@@ -182,14 +182,14 @@ pub fn parts_dir(out: &Path) -> PathBuf {
 
 /// Whether the part for `shard` already exists and verifies (same scan, same range, the
 /// file's hash as its manifest says).
-pub fn part_is_done(scan: &Scan, shard: Shard, out: &Path) -> Result<bool> {
+pub fn part_is_done(scan: &Scan, src: &ScanSource, shard: Shard, out: &Path) -> Result<bool> {
     let dir = parts_dir(out);
     let mpath = dir.join(format!("{}.json", shard.file_stem()));
     let Ok(text) = std::fs::read_to_string(&mpath) else { return Ok(false) };
     let Ok(m) = serde_json::from_str::<Manifest>(&text) else { return Ok(false) };
     let cells = scan.grid_spec()?.shape().cells();
     let r = shard.range(cells);
-    let same = m.scan_hash == scan_hash(scan) && m.cells == [r.start, r.end] && m.shard == [shard.index, shard.count];
+    let same = m.scan_hash == scan_hash(src) && m.cells == [r.start, r.end] && m.shard == [shard.index, shard.count];
     let verified = same && sha256_file(&dir.join(&m.part_file)).is_ok_and(|h| h == m.part_sha256);
     Ok(verified)
 }
@@ -198,12 +198,13 @@ pub fn part_is_done(scan: &Scan, shard: Shard, out: &Path) -> Result<bool> {
 /// the manifest, or `None` when a verified part was already there.
 pub fn run_shard(
     scan: &Scan,
+    src: &ScanSource,
     backend: &crate::sim::select::Backend,
     shard: Shard,
     out: &Path,
     full: bool,
 ) -> Result<Option<Manifest>> {
-    if part_is_done(scan, shard, out)? {
+    if part_is_done(scan, src, shard, out)? {
         return Ok(None);
     }
     let g = scan.grid_spec()?;
@@ -227,10 +228,10 @@ pub fn run_shard(
     write_atomic(&part, &bytes)?;
     let m = Manifest {
         scan: scan.name.clone(),
-        scan_hash: scan_hash(scan),
+        scan_hash: scan_hash(src),
         scan_file: scan.path.display().to_string(),
-        scan_text: scan.raw_text.clone(),
-        overrides: scan.overrides.clone(),
+        scan_text: src.text.clone(),
+        overrides: src.sets.clone(),
         shape: shape.dims.clone(),
         shard: [shard.index, shard.count],
         cells: [range.start, range.end],

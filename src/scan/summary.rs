@@ -302,10 +302,33 @@ impl GearboxGain {
     }
 }
 
+/// Everything a [`ScanSummary`] is made of: the evaluated grid and its refinement, the run,
+/// and what the outputs stage wrote.
+pub struct SummaryParts<'a> {
+    pub scan: &'a Scan,
+    pub grid: &'a Grid,
+    pub refs: &'a [Refinement],
+    pub backend: &'a Backend,
+    pub notice: Option<&'a str>,
+    /// Image files written.
+    pub images: Vec<String>,
+    /// Pareto CSV files written.
+    pub pareto: Vec<String>,
+    /// Metrics constant over the grid, as `name = value`.
+    pub constant_metrics: Vec<String>,
+    pub gearbox_gain: Vec<GearboxGain>,
+    /// The outputs stage's wall times [s]: writing the grid, refining, the images, and the
+    /// whole command up to the summary.
+    pub write_csv_s: f64,
+    pub refine_s: f64,
+    pub images_s: f64,
+    pub total_s: f64,
+}
+
 impl ScanSummary {
-    /// The summary of an evaluated and refined grid; files and the output timings are
-    /// added by the outputs stage.
-    pub fn new(scan: &Scan, grid: &Grid, refs: &[Refinement], backend: &Backend, notice: Option<&str>) -> Self {
+    /// The complete summary, in one step.
+    pub fn new(p: SummaryParts<'_>) -> Self {
+        let SummaryParts { scan, grid, refs, backend, notice, .. } = p;
         let paths: Vec<ParamPath> = grid.axes.iter().map(|a| a.path).collect();
         let mut objectives = BTreeMap::new();
         for (o, spec) in scan.objectives.iter().enumerate() {
@@ -361,7 +384,7 @@ impl ScanSummary {
                 driver: a.driver.clone(),
             }),
             notice: notice.map(str::to_string),
-            gearbox_gain: Vec::new(),
+            gearbox_gain: p.gearbox_gain,
             grid: GridRecord {
                 shape: grid.shape(),
                 cells: grid.cells(),
@@ -386,12 +409,15 @@ impl ScanSummary {
                 simulate: grid.timings.simulate,
                 cycles: grid.timings.cycles,
                 metrics_objectives: grid.timings.metrics_objectives,
-                ..Timings::default()
+                write_csv: p.write_csv_s,
+                refine: p.refine_s,
+                images: p.images_s,
+                total: p.total_s,
             },
             objectives,
-            images: vec![],
-            pareto: vec![],
-            constant_metrics: vec![],
+            images: p.images,
+            pareto: p.pareto,
+            constant_metrics: p.constant_metrics,
         }
     }
 

@@ -173,12 +173,12 @@ pub fn figures(scan: &Scan, grid: &Grid, refs: &[Refinement], fronts: &[ParetoFr
     out
 }
 
-/// Write every figure as PNG (at the scan's image scale) and SVG, in parallel; returns
-/// each image with its PNG bytes.
-pub fn write_figures(scan: &Scan, figs: Vec<Figure>, out: &Path) -> Result<Vec<(Image, Vec<u8>)>> {
+/// Write every figure as PNG (at `image_scale`) and SVG, in parallel; returns each image
+/// with its PNG bytes.
+pub fn write_figures(figs: Vec<Figure>, out: &Path, image_scale: f32) -> Result<Vec<(Image, Vec<u8>)>> {
     let done: Vec<Result<(Image, Vec<u8>)>> = figs
         .into_par_iter()
-        .map(|f| save(&f.canvas, out, &f.image.file, scan.image_scale).map(|png| (f.image, png)))
+        .map(|f| save(&f.canvas, out, &f.image.file, image_scale).map(|png| (f.image, png)))
         .collect();
     done.into_iter().collect()
 }

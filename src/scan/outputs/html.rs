@@ -12,15 +12,12 @@ use std::path::Path;
 
 use base64::Engine as _;
 
-use super::Image;
-use super::report::Inputs;
+use super::Written;
 use crate::error::Result;
 use crate::io::write_atomic;
 use crate::scan::Scan;
 use crate::scan::evaluate::Grid;
 use crate::scan::inputs::{fmt_clean, fmt_sig};
-use crate::scan::refine::Refinement;
-use crate::scan::summary::ScanSummary;
 
 /// Largest number of cells per axis the interactive maps carry.
 pub const MAX_MAP_CELLS_PER_AXIS: usize = 160;
@@ -158,14 +155,8 @@ fn table(h: &mut String, head: &[&str], rows: &[Vec<String>]) {
 }
 
 /// The report's HTML text. `pngs` are the figures' bytes, in the order of `images`.
-pub fn report_html(
-    scan: &Scan,
-    s: &ScanSummary,
-    grid: &Grid,
-    refs: &[Refinement],
-    inputs: &Inputs,
-    images: &[(Image, Vec<u8>)],
-) -> String {
+pub fn report_html(w: &Written<'_>) -> String {
+    let (scan, s, grid, refs, inputs, images) = (w.scan, w.summary, w.grid, w.refs, w.inputs, w.images);
     let mut h = String::with_capacity(1 << 20);
     let _ = write!(
         h,
@@ -308,16 +299,8 @@ pub fn report_html(
 }
 
 /// Write `report.html`.
-pub fn write_report_html(
-    scan: &Scan,
-    s: &ScanSummary,
-    grid: &Grid,
-    refs: &[Refinement],
-    inputs: &Inputs,
-    images: &[(Image, Vec<u8>)],
-    out: &Path,
-) -> Result<()> {
-    write_atomic(&out.join("report.html"), report_html(scan, s, grid, refs, inputs, images).as_bytes())
+pub fn write_report_html(w: &Written<'_>, out: &Path) -> Result<()> {
+    write_atomic(&out.join("report.html"), report_html(w).as_bytes())
 }
 
 const STYLE: &str = "body{font-family:system-ui,-apple-system,'Segoe UI',sans-serif;margin:24px auto;max-width:1100px;padding:0 16px;color:#222}\

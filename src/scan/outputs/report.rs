@@ -4,12 +4,11 @@
 use std::fmt::Write as _;
 use std::path::Path;
 
-use super::Image;
+use super::{Image, Written};
 use crate::error::Result;
 use crate::io::write_atomic;
 use crate::scan::Scan;
 use crate::scan::inputs::{Resolved, fmt_clean, fmt_sig, resolved};
-use crate::scan::refine::Refinement;
 use crate::scan::summary::ScanSummary;
 
 /// The nominal design's inputs as the reports tabulate them: titled sections of
@@ -92,7 +91,9 @@ pub fn gearbox_gain_rows(scan: &Scan, s: &ScanSummary) -> Vec<(String, Vec<[Stri
 }
 
 /// The report's Markdown text.
-pub fn report_md(scan: &Scan, s: &ScanSummary, refs: &[Refinement], inputs: &Inputs, images: &[Image]) -> String {
+pub fn report_md(w: &Written<'_>) -> String {
+    let (scan, s, refs, inputs) = (w.scan, w.summary, w.refs, w.inputs);
+    let images: Vec<&Image> = w.images.iter().map(|(i, _)| i).collect();
     let mut m = String::new();
     let _ = writeln!(m, "# Scan report: {}\n", scan.name);
     if !scan.description.is_empty() {
@@ -206,13 +207,6 @@ pub fn report_md(scan: &Scan, s: &ScanSummary, refs: &[Refinement], inputs: &Inp
 }
 
 /// Write `report.md`.
-pub fn write_report(
-    scan: &Scan,
-    s: &ScanSummary,
-    refs: &[Refinement],
-    inputs: &Inputs,
-    images: &[Image],
-    out: &Path,
-) -> Result<()> {
-    write_atomic(&out.join("report.md"), report_md(scan, s, refs, inputs, images).as_bytes())
+pub fn write_report(w: &Written<'_>, out: &Path) -> Result<()> {
+    write_atomic(&out.join("report.md"), report_md(w).as_bytes())
 }

@@ -74,10 +74,7 @@ pub fn scan(path: &Path, mut raw: ScanFile, text: &str, sets: &[String]) -> Resu
         objectives,
         optimizer,
         grid,
-        raw,
-        image_scale: 1.0,
-        write_csv: false,
-        raw_text: text.to_string(),
+        defaults_applied: raw.defaults_applied,
     })
 }
 
