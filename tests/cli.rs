@@ -3,8 +3,7 @@
 use std::path::{Path, PathBuf};
 use std::process::Output;
 
-mod common;
-use common::bin;
+use crate::common::bin;
 
 fn run(args: &[&str]) -> Output {
     bin().args(args).output().expect("run drivespace")

@@ -5,8 +5,8 @@ use drivespace::model::{Coeffs, Config};
 use drivespace::scan::Scan;
 use drivespace::sim::{EventMode, Integrator, StopRule, cpu, simulate};
 
-mod common;
-use common::{FRONT_TRACTION, load};
+use crate::common;
+use crate::common::{FRONT_TRACTION, load};
 
 fn grid(scan: &Scan, n: usize) -> Vec<Config> {
     common::grid(scan, (2.0, 30.0, n), (150.0, 900.0, n))

@@ -9,8 +9,8 @@ use drivespace::model::{Config, Curve};
 use drivespace::sim::cycle::{run_cycle_lockstep, simulate_cycle};
 use drivespace::sim::select::Backend;
 
-mod common;
-use common::{bin, gpu, grid, load, tmp};
+use crate::common;
+use crate::common::{bin, gpu, grid, load, tmp};
 
 const MINI: &str = "scans/mini-cooper-se.toml";
 

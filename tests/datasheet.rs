@@ -7,8 +7,8 @@ use drivespace::metrics::Metrics;
 use drivespace::scan::Scan;
 use drivespace::sim::{StopRule, simulate};
 
-mod common;
-use common::{bin, repo};
+use crate::common;
+use crate::common::{bin, repo};
 
 const MINI: &str = "scans/mini-cooper-se.toml";
 

@@ -6,7 +6,7 @@
 //! `DRIVESPACE_UPDATE_GOLDEN=1` rewrites them all. A mismatch saves the actual image and a
 //! difference image under target/tmp/golden-failures/.
 
-mod common;
+use crate::common;
 
 use std::path::{Path, PathBuf};
 

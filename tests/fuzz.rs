@@ -12,7 +12,7 @@ use drivespace::sim::select::Backend;
 use proptest::prelude::*;
 use toml::Value;
 
-mod common;
+use crate::common;
 
 const FILES: [&str; 3] = ["scans/mini-cooper-se.toml", "scans/tesla-s-p85.toml", "scans/mini-cooper-se-paper.toml"];
 

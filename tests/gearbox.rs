@@ -3,8 +3,6 @@
 //! (bit for bit, on every backend), the economy gear choice on drive cycles, the two-speed
 //! scan and its comparison with a single ratio, and bad input.
 
-mod common;
-
 use drivespace::model::energy::CycleCoeffs;
 use drivespace::model::trace::Trace;
 use drivespace::model::{Config, V100_M_S};
@@ -14,7 +12,7 @@ use drivespace::sim::cycle::{choose_gear, gear_coeffs, simulate_cycle};
 use drivespace::sim::select::Backend;
 use drivespace::sim::{SimSettings, StopRule, simulate, simulate_trace};
 
-use common::{bin, gpu, repo, tmp};
+use crate::common::{bin, gpu, grid_of, repo, tmp};
 
 /// A car whose gears each give a constant force: constant-torque motor (base speed at
 /// w_max), no drag, rolling resistance, friction or rotor inertia, so the acceleration in
@@ -292,14 +290,7 @@ fn the_lockstep_reproduces_the_reference_with_gears() {
         let sets: Vec<String> = sets.iter().map(|s| s.to_string()).collect();
         let scan = Scan::load(&repo("scans/two-speed.toml"), &sets).unwrap();
         // 130 configurations (two blocks and a part) over the first and second ratio.
-        let configs: Vec<Config> = (0..130)
-            .map(|c| {
-                let mut d = scan.nominal.clone();
-                d.set(ParamPath::GearRatio0, 12.0 + 0.1 * (c % 13) as f64 * 10.0);
-                d.set(ParamPath::GearRatio1, 3.0 + 0.4 * (c / 13) as f64);
-                d.resolve().unwrap()
-            })
-            .collect();
+        let configs = grid_of(&scan, (ParamPath::GearRatio0, 12.0, 24.0, 13), (ParamPath::GearRatio1, 3.0, 6.6, 10));
         let gb: Vec<Gearbox> = configs.iter().map(|c| Gearbox::new(c, scan.settings.dt_s)).collect();
         for stop in [StopRule::RunToEnd, StopRule::AllEvents] {
             let lock = run_lockstep_gears(&gb, &scan.settings, stop, &|_| {});
@@ -357,14 +348,7 @@ fn gpu_gearboxes_match_the_reference() {
     for sets in [&[][..], &["simulation.integrator=\"rk4\"", "vehicle.wind_speed_m_s=-2.0"][..]] {
         let sets: Vec<String> = sets.iter().map(|s| s.to_string()).collect();
         let scan = Scan::load(&repo("scans/two-speed.toml"), &sets).unwrap();
-        let configs: Vec<Config> = (0..400)
-            .map(|c| {
-                let mut d = scan.nominal.clone();
-                d.set(ParamPath::GearRatio0, 10.0 + 0.8 * (c % 20) as f64);
-                d.set(ParamPath::GearRatio1, 3.0 + 0.32 * (c / 20) as f64);
-                d.resolve().unwrap()
-            })
-            .collect();
+        let configs = grid_of(&scan, (ParamPath::GearRatio0, 10.0, 25.2, 20), (ParamPath::GearRatio1, 3.0, 9.08, 20));
         let coeffs: Vec<_> = configs.iter().map(|c| c.coeffs()).collect();
         for stop in [StopRule::RunToEnd, StopRule::AllEvents] {
             let got = b.run(&configs, &coeffs, &scan.settings, stop, &|_| {}).unwrap();
@@ -408,14 +392,7 @@ fn gpu_cycle_gear_choice_matches_the_reference() {
     let Some(g) = gpu() else { return };
     let b = Backend::Gpu(g);
     let scan = Scan::load(&repo("scans/two-speed.toml"), &[]).unwrap();
-    let configs: Vec<Config> = (0..300)
-        .map(|c| {
-            let mut d = scan.nominal.clone();
-            d.set(ParamPath::GearRatio0, 10.0 + 0.8 * (c % 20) as f64);
-            d.set(ParamPath::GearRatio1, 3.0 + 0.4 * (c / 20) as f64);
-            d.resolve().unwrap()
-        })
-        .collect();
+    let configs = grid_of(&scan, (ParamPath::GearRatio0, 10.0, 25.2, 20), (ParamPath::GearRatio1, 3.0, 8.6, 15));
     let coeffs: Vec<CycleCoeffs> = configs.iter().map(CycleCoeffs::new).collect();
     for name in ["wltc3b", "us06"] {
         let t = Trace::built_in(name).unwrap();

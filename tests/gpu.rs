@@ -15,8 +15,7 @@ use drivespace::sim::select::Backend;
 use drivespace::sim::{EventMode, StopRule};
 use wgpu::naga;
 
-mod common;
-use common::{FRONT_TRACTION, gpu, grid, load, mini_with_table, repo, tmp};
+use crate::common::{FRONT_TRACTION, gpu, grid, load, mini_with_table, repo, tmp};
 
 fn parse(name: &str, src: &str) -> naga::Module {
     naga::front::wgsl::parse_str(src).unwrap_or_else(|e| panic!("{name}: {}", e.emit_to_string(src)))

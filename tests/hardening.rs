@@ -5,8 +5,7 @@ use std::path::{Path, PathBuf};
 use std::process::{Child, Output, Stdio};
 use std::time::{Duration, Instant};
 
-mod common;
-use common::{bin, repo, tmp};
+use crate::common::{bin, repo, tmp};
 
 const MINI: &str = "scans/mini-cooper-se.toml";
 /// A small grid so that scans finish quickly.

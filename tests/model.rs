@@ -8,7 +8,7 @@ use drivespace::model::params::ParamPath;
 use drivespace::model::{Config, DriveAxle, steady_top_speed};
 use drivespace::scan::Scan;
 
-mod common;
+use crate::common;
 use drivespace::sim::{SimSettings, StopRule, simulate, simulate_trace};
 
 fn mini() -> Scan {

@@ -110,8 +110,7 @@ fn all_reference_cases_match_to_1e9() {
     assert_eq!(checked, 18);
 }
 
-mod common;
-use common::repo;
+use crate::common::repo;
 
 /// SPEC §7, Tesla at the catalog ratio: 0–60 mph, 0–100 km/h, quarter mile, top speed.
 #[test]

@@ -7,7 +7,7 @@
 //! Without a browser the test prints a notice and passes, unless
 //! `DRIVESPACE_REQUIRE_BROWSER=1` (CI sets it), where a missing browser fails it.
 
-mod common;
+use crate::common;
 
 use std::io::{BufRead, BufReader, Read, Write};
 use std::net::TcpStream;

@@ -10,8 +10,8 @@ use drivespace::scan::Scan;
 use drivespace::sim::select::Backend;
 use serde_json::Value;
 
-mod common;
-use common::{bin, repo};
+use crate::common;
+use crate::common::{bin, repo};
 
 fn tmp(tag: &str) -> PathBuf {
     common::tmp(&format!("scan-{tag}"))
@@ -34,18 +34,12 @@ fn spec(values: Vec<Option<f64>>, nx: usize, ny: usize, log: bool) -> HeatmapSpe
         x_label: "gear ratio i [-]".into(),
         y_label: "peak torque M_max [Nm]".into(),
         bar_label: "J [-]".into(),
-        x: AxisMap { first: 1.0, last: nx as f64, n: nx, log: false },
-        y: AxisMap { first: 10.0, last: 10.0 * ny as f64, n: ny, log: false },
-        values,
         log_color: log,
-        contours: vec![],
-        paths: vec![],
-        best: None,
-        references: vec![],
-        infeasible: vec![],
-        dots: vec![],
-        grey_label: "not reached".into(),
-        color_range: None,
+        ..HeatmapSpec::new(
+            AxisMap { first: 1.0, last: nx as f64, n: nx, log: false },
+            AxisMap { first: 10.0, last: 10.0 * ny as f64, n: ny, log: false },
+            values,
+        )
     }
 }
 

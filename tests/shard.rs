@@ -3,11 +3,9 @@
 //! Kubernetes environment variables; a resubmitted shard is kept when it verifies and
 //! redone when it does not; merge refuses an incomplete or mixed set, naming the part.
 
-mod common;
-
 use std::path::{Path, PathBuf};
 
-use common::{bin, repo, tmp};
+use crate::common::{bin, repo, tmp};
 
 /// The 4-axis Mini at a size a test runs in a second (8 x 6 x 3 x 2 = 288 cells).
 fn small_4d(dir: &Path) -> PathBuf {

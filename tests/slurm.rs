@@ -5,7 +5,7 @@
 //! Without Slurm (or not as root) the test prints a notice and passes, unless
 //! `DRIVESPACE_REQUIRE_SLURM=1` (CI sets it, and `.ci/run` installs the packages).
 
-mod common;
+use crate::common;
 
 use std::path::{Path, PathBuf};
 use std::process::Command;

@@ -126,7 +126,14 @@ impl Coeffs {
     /// Resistance `F_D + F_r + F_g` [N] at body speed `v`.
     #[inline(always)]
     pub fn resistance_n(&self, v: f64) -> f64 {
-        let rel = v - self.wind_speed_m_s;
+        self.resistance_with::<true>(v)
+    }
+
+    /// [`Coeffs::resistance_n`] with the wind term compiled in or out (`WIND = false` is bit
+    /// for bit the same where the wind is 0: `v - 0.0 == v`): the one resistance formula.
+    #[inline(always)]
+    pub fn resistance_with<const WIND: bool>(&self, v: f64) -> f64 {
+        let rel = if WIND { v - self.wind_speed_m_s } else { v };
         self.resist0_n + self.resist1_n_s_m * v + self.drag_kg_m * rel * rel.abs()
     }
 
@@ -189,8 +196,7 @@ pub fn accel_zones_with<const WIND: bool, const TRACTION: bool>(c: &Coeffs, v: f
     let w = c.speed_factor * v;
     let m_e = super::curve::zone_torque(c.max_torque_nm, c.power_w, c.power_w2, w);
     let m_e = if v <= c.v_cap_m_s { m_e } else { 0.0 };
-    let rel = if WIND { v - c.wind_speed_m_s } else { v };
-    let res = c.resist0_n + c.resist1_n_s_m * v + c.drag_kg_m * rel * rel.abs();
+    let res = c.resistance_with::<WIND>(v);
     let fric = if v > 0.0 { c.friction_force_n } else { 0.0 };
     let ft = m_e * c.speed_factor - fric;
     let ft = if TRACTION { super::fmin(ft, c.traction_a_n - c.traction_b * res) } else { ft };

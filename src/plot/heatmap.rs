@@ -75,6 +75,33 @@ pub struct HeatmapSpec {
     pub dots: Vec<(f64, f64, Color)>,
 }
 
+impl HeatmapSpec {
+    /// A map of `values` over the axes `x` and `y` with nothing else: no titles or labels, no
+    /// overlays, a linear colour scale over the whole range, grey cells "not reached". Set
+    /// the rest with struct update syntax (`HeatmapSpec { title, ..HeatmapSpec::new(x, y, v) }`).
+    pub fn new(x: AxisMap, y: AxisMap, values: Vec<Option<f64>>) -> HeatmapSpec {
+        HeatmapSpec {
+            title: String::new(),
+            subtitle: String::new(),
+            x_label: String::new(),
+            y_label: String::new(),
+            bar_label: String::new(),
+            x,
+            y,
+            values,
+            log_color: false,
+            contours: vec![],
+            paths: vec![],
+            best: None,
+            references: vec![],
+            infeasible: vec![],
+            grey_label: "not reached".into(),
+            color_range: None,
+            dots: vec![],
+        }
+    }
+}
+
 /// Where things are on the image (for overlays and tests).
 #[derive(Debug, Clone, Copy)]
 pub struct Geometry {

@@ -81,18 +81,14 @@ pub fn motor_map(scan: &Scan) -> Result<MotorMap> {
         x_label: "motor speed w [rad/s]".into(),
         y_label: "motor torque M [Nm]".into(),
         bar_label: "efficiency [%] (70 % and below in one colour)".into(),
-        x: AxisMap { first: w_at(0), last: w_at(nx - 1), n: nx, log: false },
-        y: AxisMap { first: m_at(0), last: m_at(ny - 1), n: ny, log: false },
-        values,
-        log_color: false,
         contours,
-        paths: vec![],
-        best: None,
-        references: vec![],
-        infeasible: vec![],
         dots,
         grey_label: "outside the envelope".into(),
-        color_range: None,
+        ..HeatmapSpec::new(
+            AxisMap { first: w_at(0), last: w_at(nx - 1), n: nx, log: false },
+            AxisMap { first: m_at(0), last: m_at(ny - 1), n: ny, log: false },
+            values,
+        )
     };
     Ok(MotorMap { spec, legend })
 }

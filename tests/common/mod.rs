@@ -1,7 +1,6 @@
 //! Fixtures shared by the integration tests: repository paths, scan loading, the built
 //! binary, grids of configurations, a table-curve scan file, and the GPU adapter (or the
 //! skip notice).
-#![allow(dead_code)]
 
 use std::path::{Path, PathBuf};
 use std::process::Command;
@@ -43,12 +42,18 @@ pub fn tmp(tag: &str) -> PathBuf {
 /// The nominal design of `scan` over gear ratio `i = (lo, hi, n)` × peak torque
 /// `m = (lo, hi, n)`, gear ratio fastest.
 pub fn grid(scan: &Scan, i: (f64, f64, usize), m: (f64, f64, usize)) -> Vec<Config> {
+    grid_of(scan, (ParamPath::GearRatio, i.0, i.1, i.2), (ParamPath::MaxTorque, m.0, m.1, m.2))
+}
+
+/// The nominal design of `scan` over two keys, each `(path, lo, hi, n)`, the first fastest.
+pub fn grid_of(scan: &Scan, x: (ParamPath, f64, f64, usize), y: (ParamPath, f64, f64, usize)) -> Vec<Config> {
+    let at = |(_, lo, hi, n): (ParamPath, f64, f64, usize), j: usize| lo + (hi - lo) * j as f64 / (n - 1) as f64;
     let mut out = Vec::new();
-    for a in 0..m.2 {
-        for b in 0..i.2 {
+    for a in 0..y.3 {
+        for b in 0..x.3 {
             let mut d = scan.nominal.clone();
-            d.set(ParamPath::GearRatio, i.0 + (i.1 - i.0) * b as f64 / (i.2 - 1) as f64);
-            d.set(ParamPath::MaxTorque, m.0 + (m.1 - m.0) * a as f64 / (m.2 - 1) as f64);
+            d.set(x.0, at(x, b));
+            d.set(y.0, at(y, a));
             out.push(d.resolve().unwrap());
         }
     }

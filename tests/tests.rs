@@ -1,0 +1,21 @@
+//! The integration tests: one binary (as ripgrep's `tests/tests.rs`), one module per area,
+//! so that the library and its dependencies are linked once rather than once per file.
+//! Shared fixtures are in `common/`.
+
+mod common;
+
+mod cli;
+mod cpu_lockstep;
+mod cycles;
+mod datasheet;
+mod figures;
+mod fuzz;
+mod gearbox;
+mod gpu;
+mod hardening;
+mod model;
+mod reference;
+mod report;
+mod scan;
+mod shard;
+mod slurm;
