@@ -192,6 +192,17 @@ impl Design {
         self.inputs.get(p).ok_or_else(|| err(p, "(missing)", "required"))
     }
 
+    /// At most one of `base` and its datasheet forms (the registry's `form_of`): the one
+    /// given, if any; two given is an error with `reason`.
+    fn one_form(&self, base: P, reason: &str) -> Result<Option<P>, ParamError> {
+        let given = self.inputs.given_forms(base);
+        if given.len() > 1 {
+            let rest: Vec<&str> = given[1..].iter().map(|p| p.name()).collect();
+            return Err(err(given[0], format!("and {}", rest.join(", ")), reason));
+        }
+        Ok(given.first().copied())
+    }
+
     /// `motor.kind` (the parse refuses any other word, and a file without it).
     pub fn motor_kind(&self) -> MotorKind {
         match self.inputs.text(P::MotorKind) {
@@ -252,28 +263,14 @@ impl Design {
             MotorKind::Pmsm | MotorKind::Induction => {
                 let m_max = positive(P::MaxTorque, need(P::MaxTorque, i.get(P::MaxTorque))?)?;
                 let rpm = std::f64::consts::PI / 30.0;
-                let w_max = match (i.get(P::MaxSpeed), i.get(P::MaxSpeedRpm)) {
-                    (Some(_), Some(_)) => {
-                        return Err(err(P::MaxSpeed, "and motor.max_speed_rpm", "both given; give one"));
-                    }
-                    (Some(w), None) => positive(P::MaxSpeed, w)?,
-                    (None, Some(n)) => positive(P::MaxSpeedRpm, n)? * rpm,
-                    (None, None) => {
+                let w_max = match self.one_form(P::MaxSpeed, "both given; give one")? {
+                    Some(P::MaxSpeedRpm) => positive(P::MaxSpeedRpm, self.required(P::MaxSpeedRpm)?)? * rpm,
+                    Some(_) => positive(P::MaxSpeed, self.required(P::MaxSpeed)?)?,
+                    None => {
                         return Err(err(P::MaxSpeed, "(missing)", "give motor.max_speed_rad_s or motor.max_speed_rpm"));
                     }
                 };
-                let given: Vec<P> = [P::BaseSpeed, P::BaseSpeedRpm, P::ZoneRatio, P::MaxPowerKw]
-                    .into_iter()
-                    .filter(|p| i.get(*p).is_some())
-                    .collect();
-                if given.len() > 1 {
-                    let rest: Vec<&str> = given[1..].iter().map(|p| p.name()).collect();
-                    return Err(err(
-                        given[0],
-                        format!("and {}", rest.join(", ")),
-                        "each sets the corner speed; give one",
-                    ));
-                }
+                let corner = self.one_form(P::BaseSpeed, "each sets the corner speed; give one")?;
                 let w_1 = if let Some(w) = i.get(P::BaseSpeed) {
                     positive(P::BaseSpeed, w)?
                 } else if let Some(n) = i.get(P::BaseSpeedRpm) {
@@ -301,7 +298,7 @@ impl Design {
                     ));
                 };
                 if w_1 > w_max {
-                    let key = given.first().copied().unwrap_or(P::BaseSpeed);
+                    let key = corner.unwrap_or(P::BaseSpeed);
                     return Err(err(
                         key,
                         format!("(corner speed {w_1} rad/s)"),
@@ -440,13 +437,10 @@ impl Design {
         let gearbox_mass = non_negative(P::GearboxMass, self.num(P::GearboxMass))?;
         let base_m2 = positive(P::BodyMass, self.required(P::BodyMass)?)?;
         let m3 = non_negative(P::RotatingMass, self.required(P::RotatingMass)?)?;
-        let d_w = match (i.get(P::WheelDiameter), i.text(P::Tyre)) {
-            (Some(_), Some(_)) => {
-                return Err(err(P::WheelDiameter, "and vehicle.tyre", "both given; give one"));
-            }
-            (Some(d), None) => positive(P::WheelDiameter, d)?,
-            (None, Some(t)) => tyre_diameter_m(t)?,
-            (None, None) => {
+        let d_w = match (self.one_form(P::WheelDiameter, "both given; give one")?, i.text(P::Tyre)) {
+            (Some(P::Tyre), Some(t)) => tyre_diameter_m(t)?,
+            (Some(_), _) => positive(P::WheelDiameter, self.required(P::WheelDiameter)?)?,
+            (None, _) => {
                 return Err(err(P::WheelDiameter, "(missing)", "give vehicle.wheel_diameter_m or vehicle.tyre"));
             }
         };

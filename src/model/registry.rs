@@ -87,10 +87,13 @@ pub struct Key {
     pub need: Need,
     /// The `motor.kind`s the key is for (empty: any).
     pub for_kinds: &'static [&'static str],
+    /// The key this one is a datasheet form of (`motor.max_speed_rpm` of
+    /// `motor.max_speed_rad_s`): a file gives one of them, and either satisfies a requirement.
+    pub form_of: Option<ParamPath>,
 }
 
 const fn key(path: &'static str, kind: Kind, label: &'static str, unit: &'static str) -> Key {
-    Key { path, kind, label, unit, default: None, need: Need::Optional, for_kinds: &[] }
+    Key { path, kind, label, unit, default: None, need: Need::Optional, for_kinds: &[], form_of: None }
 }
 const fn num(path: &'static str, label: &'static str, unit: &'static str) -> Key {
     key(path, Kind::Number, label, unit)
@@ -120,6 +123,10 @@ impl Key {
     }
     const fn for_kinds(mut self, kinds: &'static [&'static str]) -> Key {
         self.for_kinds = kinds;
+        self
+    }
+    const fn form_of(mut self, base: ParamPath) -> Key {
+        self.form_of = Some(base);
         self
     }
 
@@ -168,9 +175,9 @@ registry! {
     DragCoefficient = num("vehicle.drag_coefficient", "drag coefficient Cd [-]", "-")
         .need(Need::Unless(&["vehicle.road_load"]));
     FrontalArea = num("vehicle.frontal_area_m2", "frontal area A [m^2]", "m^2").need(Need::Unless(&["vehicle.road_load"]));
-    WheelDiameter = num("vehicle.wheel_diameter_m", "wheel diameter d_w [m]", "m").need(Need::Unless(&["vehicle.tyre"]));
+    WheelDiameter = num("vehicle.wheel_diameter_m", "wheel diameter d_w [m]", "m").need(Need::Always);
     /// ISO metric tyre size (`215/55R17`): the wheel diameter.
-    Tyre = key("vehicle.tyre", Kind::Text, "tyre size", "");
+    Tyre = key("vehicle.tyre", Kind::Text, "tyre size", "").form_of(ParamPath::WheelDiameter);
     RollingCoefficient = num("vehicle.rolling_coefficient", "rolling coefficient f0 [-]", "-")
         .need(Need::Unless(&["vehicle.road_load"]));
     RotorInertia = num("vehicle.rotor_inertia_kg_m2", "rotor inertia J1 [kg m^2]", "kg m^2")
@@ -189,26 +196,26 @@ registry! {
     RoadA = num("vehicle.road_load.a_n", "road load A [N]", "N");
     RoadB = num("vehicle.road_load.b_n_per_m_s", "road load B [N s/m]", "N s/m");
     RoadC = num("vehicle.road_load.c_n_per_m2_s2", "road load C [N s^2/m^2]", "N s^2/m^2");
-    RoadALbf = num("vehicle.road_load.a_lbf", "road load A [lbf]", "lbf");
-    RoadBLbf = num("vehicle.road_load.b_lbf_per_mph", "road load B [lbf/mph]", "lbf/mph");
-    RoadCLbf = num("vehicle.road_load.c_lbf_per_mph2", "road load C [lbf/mph^2]", "lbf/mph^2");
+    RoadALbf = num("vehicle.road_load.a_lbf", "road load A [lbf]", "lbf").form_of(ParamPath::RoadA);
+    RoadBLbf = num("vehicle.road_load.b_lbf_per_mph", "road load B [lbf/mph]", "lbf/mph").form_of(ParamPath::RoadB);
+    RoadCLbf = num("vehicle.road_load.c_lbf_per_mph2", "road load C [lbf/mph^2]", "lbf/mph^2").form_of(ParamPath::RoadC);
     MotorKind = key("motor.kind", Kind::Choice(&["pmsm", "induction", "table"]), "motor kind", "").need(Need::Always);
     MaxTorque = num("motor.max_torque_nm", "peak torque M_max [Nm]", "Nm").need(Need::ForKinds(ZONES, &[]));
-    MaxSpeed = num("motor.max_speed_rad_s", "max motor speed w_max [rad/s]", "rad/s")
-        .need(Need::ForKinds(ZONES, &["motor.max_speed_rpm"]));
-    MaxSpeedRpm = num("motor.max_speed_rpm", "max motor speed [rpm]", "rpm");
-    BaseSpeed = num("motor.base_speed_rad_s", "base speed w_N [rad/s]", "rad/s")
-        .need(Need::ForKinds(ZONES, &["motor.base_speed_rpm", "motor.max_power_kw", "motor.zone_ratio"]));
-    BaseSpeedRpm = num("motor.base_speed_rpm", "base speed [rpm]", "rpm");
-    MaxPowerKw = num("motor.max_power_kw", "peak power [kW]", "kW");
-    ZoneRatio = num("motor.zone_ratio", "zone ratio w_max/w_N [-]", "-").for_kinds(&["pmsm"]);
+    MaxSpeed = num("motor.max_speed_rad_s", "max motor speed w_max [rad/s]", "rad/s").need(Need::ForKinds(ZONES, &[]));
+    MaxSpeedRpm = num("motor.max_speed_rpm", "max motor speed [rpm]", "rpm").form_of(ParamPath::MaxSpeed);
+    /// The corner speed `w_N` (`w_1` of an induction motor), or one of its three forms.
+    BaseSpeed = num("motor.base_speed_rad_s", "base speed w_N [rad/s]", "rad/s").need(Need::ForKinds(ZONES, &[]));
+    BaseSpeedRpm = num("motor.base_speed_rpm", "base speed [rpm]", "rpm").form_of(ParamPath::BaseSpeed);
+    ZoneRatio = num("motor.zone_ratio", "zone ratio w_max/w_N [-]", "-").for_kinds(&["pmsm"]).form_of(ParamPath::BaseSpeed);
+    /// With the peak torque, the corner speed `w_N = P / M_max`.
+    MaxPowerKw = num("motor.max_power_kw", "peak power [kW]", "kW").form_of(ParamPath::BaseSpeed);
     ConstantPowerEnd = num("motor.constant_power_end_rad_s", "constant-power end w_2 [rad/s]", "rad/s")
         .need(Need::ForKinds(&["induction"], &[])).for_kinds(&["induction"]);
     /// Table points `[[w_rad_s, torque_nm], ...]`.
-    Points = key("motor.points", Kind::Points, "torque table points", "").need(Need::ForKinds(&["table"], &["motor.file"]))
+    Points = key("motor.points", Kind::Points, "torque table points", "").need(Need::ForKinds(&["table"], &[]))
         .for_kinds(&["table"]);
     /// Table points from a CSV file beside the scan file.
-    TableFile = key("motor.file", Kind::Text, "torque table file", "").for_kinds(&["table"]);
+    TableFile = key("motor.file", Kind::Text, "torque table file", "").for_kinds(&["table"]).form_of(ParamPath::Points);
     CouplingReferencePower = num("couplings.reference_power_w", "coupling reference power [W]", "W");
     CouplingBodyMass = num("couplings.body_mass_kg_per_kw", "body mass per kW [kg/kW]", "kg/kW");
     CouplingRotorInertia = num("couplings.rotor_inertia_kg_m2_per_kw", "rotor inertia per kW [kg m^2/kW]", "kg m^2/kW");
@@ -291,6 +298,11 @@ impl ParamPath {
             Kind::Element { list: ParamPath::GearRatios, index } => Some(index),
             _ => None,
         }
+    }
+
+    /// The key and its datasheet forms, the key first, then its forms in registry order.
+    pub fn with_forms(self) -> Vec<ParamPath> {
+        std::iter::once(self).chain(ParamPath::ALL.iter().copied().filter(|p| p.key().form_of == Some(self))).collect()
     }
 
     /// The default value of a numeric key (the registry's).
@@ -409,6 +421,11 @@ impl Inputs {
     /// Whether the key is given (any kind).
     pub fn has(&self, p: ParamPath) -> bool {
         self.numbers[p as usize].is_some() || self.value(p).is_some()
+    }
+
+    /// Which of `base` and its datasheet forms are given, `base` first.
+    pub fn given_forms(&self, base: ParamPath) -> Vec<ParamPath> {
+        base.with_forms().into_iter().filter(|p| self.has(*p)).collect()
     }
 
     /// Whether any key of `section` (or of a table inside it) is given.
@@ -581,10 +598,13 @@ pub fn missing_keys(tree: &toml::Table) -> Vec<String> {
                 _ => continue,
             },
         };
+        let p = ParamPath::find(k.path).expect("a row's own path");
+        let forms: Vec<&str> = p.with_forms()[1..].iter().map(|f| f.key().path).collect();
+        let alternatives: Vec<&str> = forms.iter().chain(alternatives).copied().collect();
         if alternatives.iter().any(|a| tree_has(tree, a)) {
             continue;
         }
-        out.push(missing_text(k, alternatives, kind));
+        out.push(missing_text(k, &alternatives, kind));
     }
     out
 }
@@ -627,6 +647,11 @@ mod tests {
                 assert!(ParamPath::find(a).is_some() || SUBSECTIONS.contains(a), "{}: alternative {a}", k.path);
             }
         }
+        assert_eq!(
+            ParamPath::BaseSpeed.with_forms(),
+            [ParamPath::BaseSpeed, ParamPath::BaseSpeedRpm, ParamPath::ZoneRatio, ParamPath::MaxPowerKw]
+        );
+        assert_eq!(ParamPath::WheelDiameter.with_forms(), [ParamPath::WheelDiameter, ParamPath::Tyre]);
         assert_eq!(ParamPath::gear_ratio_n(2).map(|p| p.name()), Some("vehicle.gear_ratios[2]"));
         assert_eq!(ParamPath::gear_ratio_n(super::super::MAX_GEARS), None);
         assert!(ParamPath::parse("simulation.dt_s").is_none(), "settings rows are not design paths");
