@@ -696,6 +696,7 @@ fn cmd_scan(f: &FileArgs, out: Option<PathBuf>, b: &BackendArgs, o: ScanOpts) ->
     }
     let out = out.unwrap_or_else(|| crate::scan::outputs::default_out_dir(&scan));
     if let Some(sh) = shard {
+        let _lock = crate::io::share_output(&out)?;
         crate::io::mark_output_folder(&out)?;
         let cells = scan.grid_spec()?.shape().cells();
         let r = sh.range(cells);

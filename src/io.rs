@@ -163,6 +163,47 @@ fn is_scan_output(name: &str) -> bool {
             && (name.ends_with(".png") || name.ends_with(".csv")))
 }
 
+/// Open (never through a symbolic link) and lock `parent/.<name>.lock`: exclusively for a
+/// writer that replaces the folder (a scan, a merge), shared for the shards of a sharded scan,
+/// which write their parts side by side. Fails at once when the other kind holds it.
+fn take_lock(out: &Path, parent: &Path, name: &str, shared: bool) -> Result<File> {
+    let lock_path = parent.join(format!(".{name}.lock"));
+    let mut opts = std::fs::OpenOptions::new();
+    opts.create(true).truncate(false).write(true);
+    #[cfg(target_os = "linux")]
+    {
+        use std::os::unix::fs::OpenOptionsExt;
+        opts.custom_flags(libc::O_NOFOLLOW);
+    }
+    let lock = opts.open(&lock_path).map_err(|e| match e.raw_os_error() {
+        #[cfg(target_os = "linux")]
+        Some(libc::ELOOP) => refuse(&lock_path, "is a symbolic link; remove it (a lock file is never followed)"),
+        _ => werr(&lock_path)(e),
+    })?;
+    let taken = if shared { lock.try_lock_shared() } else { lock.try_lock() };
+    match taken {
+        Ok(()) => Ok(lock),
+        Err(std::fs::TryLockError::WouldBlock) => Err(refuse(
+            out,
+            format!("another drivespace scan is writing into this folder (it holds {})", lock_path.display()),
+        )),
+        Err(std::fs::TryLockError::Error(e)) => Err(werr(&lock_path)(e)),
+    }
+}
+
+/// Hold the output folder `out` for one shard of a sharded scan: a shared lock, which other
+/// shards may hold at once, and which a scan or merge into the same folder (an exclusive
+/// lock) waits out by refusing to start. Keep the file open while the part is written.
+pub fn share_output(out: &Path) -> Result<File> {
+    let name = match out.file_name() {
+        Some(n) => n.to_string_lossy().into_owned(),
+        None => return Err(refuse(out, "--out needs a folder name (not `/`, `.` or `..`)")),
+    };
+    let parent = out.parent().filter(|p| !p.as_os_str().is_empty()).unwrap_or(Path::new(".")).to_path_buf();
+    std::fs::create_dir_all(&parent).map_err(werr(&parent))?;
+    take_lock(out, &parent, &name, true)
+}
+
 /// A scan's output folder while it is being written (see the module documentation).
 pub struct OutputSet {
     target: PathBuf,
@@ -211,23 +252,7 @@ impl OutputSet {
         }
         let parent = out.parent().filter(|p| !p.as_os_str().is_empty()).unwrap_or(Path::new(".")).to_path_buf();
         std::fs::create_dir_all(&parent).map_err(werr(&parent))?;
-        let lock_path = parent.join(format!(".{name}.lock"));
-        let lock = std::fs::OpenOptions::new()
-            .create(true)
-            .truncate(false)
-            .write(true)
-            .open(&lock_path)
-            .map_err(werr(&lock_path))?;
-        match lock.try_lock() {
-            Ok(()) => {}
-            Err(std::fs::TryLockError::WouldBlock) => {
-                return Err(refuse(
-                    &out,
-                    format!("another drivespace scan is writing into this folder (it holds {})", lock_path.display()),
-                ));
-            }
-            Err(std::fs::TryLockError::Error(e)) => return Err(werr(&lock_path)(e)),
-        }
+        let lock = take_lock(&out, &parent, &name, false)?;
         // Holding the lock, any staging folder beside the target is a dead run's.
         let prefix = format!(".{name}.staging-");
         if let Ok(entries) = std::fs::read_dir(&parent) {

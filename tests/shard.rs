@@ -222,3 +222,133 @@ fn the_shipped_four_axis_scan_runs_sharded_and_unsharded_to_identical_results() 
     let s: serde_json::Value = serde_json::from_slice(&std::fs::read(whole.join("summary.json")).unwrap()).unwrap();
     assert_eq!(s["objectives"]["j3"]["best"]["x"].as_object().unwrap().len(), 4, "{}", s["objectives"]["j3"]["best"]);
 }
+
+/// A complete 3-shard set of the small 4-axis scan in a fresh folder: (scan file, output).
+fn three_parts(tag: &str, full: &[bool; 3]) -> (PathBuf, PathBuf, PathBuf) {
+    let d = tmp(tag);
+    let f = small_4d(&d);
+    let out = d.join("out");
+    for (i, full) in full.iter().enumerate() {
+        let sh = format!("{i}/3");
+        let mut args = vec!["scan", f.to_str().unwrap(), "--backend", "cpu", "--shard", &sh, "--out"];
+        args.push(out.to_str().unwrap());
+        if *full {
+            args.push("--full");
+        }
+        let (rc, _, err) = run(&args, &[]);
+        assert_eq!(rc, 0, "{err}");
+    }
+    (d, f, out)
+}
+
+fn edit_manifest(out: &Path, stem: &str, edit: impl FnOnce(&mut serde_json::Value)) {
+    let p = out.join(format!("parts/{stem}.json"));
+    let mut m: serde_json::Value = serde_json::from_slice(&std::fs::read(&p).unwrap()).unwrap();
+    edit(&mut m);
+    std::fs::write(&p, serde_json::to_vec_pretty(&m).unwrap()).unwrap();
+}
+
+/// Exit 2 with one line naming `want`, never a panic, and no merged outputs.
+fn merge_refused(out: &Path, want: &str) {
+    let (rc, _, err) = run(&["merge", out.to_str().unwrap()], &[]);
+    assert_eq!(rc, 2, "{want}: {err}");
+    assert!(err.contains(want), "{want:?} in {err}");
+    assert_eq!(err.trim().lines().count(), 1, "{err}");
+    assert!(!out.join("grid.csv").exists(), "{want}: outputs written");
+}
+
+/// Hardening of the shard and merge path, one regression per finding: a manifest cannot make
+/// merge touch files outside `parts/`, overlapping or mislabelled parts and manifests that
+/// disagree with the scan they carry are refused (exit 2, no panic), `--full` is part of a
+/// part's identity, parts of another build do not merge, shards respect the output lock, the
+/// lock file is never followed through a link, and the scan hash is unambiguous.
+#[test]
+fn merge_and_shards_refuse_what_would_corrupt_the_grid() {
+    // A manifest pointing outside parts/ (a valid part placed there): refused, the files
+    // there untouched.
+    let (d, _, out) = three_parts("shard-harden-escape", &[false; 3]);
+    let victim = d.join("victim");
+    std::fs::create_dir_all(&victim).unwrap();
+    std::fs::copy(out.join("parts/part-1-of-3.parquet"), victim.join("v.parquet")).unwrap();
+    std::fs::copy(out.join("parts/part-1-of-3.json"), victim.join("v.json")).unwrap();
+    let sizes = || {
+        (
+            std::fs::metadata(victim.join("v.parquet")).unwrap().len(),
+            std::fs::metadata(victim.join("v.json")).unwrap().len(),
+        )
+    };
+    let before = sizes();
+    edit_manifest(&out, "part-1-of-3", |m| m["part_file"] = "../../victim/v.parquet".into());
+    merge_refused(&out, "names the part");
+    assert_eq!(sizes(), before, "files outside the folder changed");
+
+    // A copy of a manifest under another name: an overlapping part.
+    let (_, _, out) = three_parts("shard-harden-overlap", &[false; 3]);
+    std::fs::copy(out.join("parts/part-0-of-3.json"), out.join("parts/part-0-of-3.bak.json")).unwrap();
+    merge_refused(&out, "part-0-of-3.bak.json: is not a part manifest name");
+
+    // Manifests that would have panicked: a short hash, shard [0, 0], a shape that is not
+    // the scan's, a scan text that is not the one hashed.
+    let (_, _, out) = three_parts("shard-harden-panics", &[false; 3]);
+    edit_manifest(&out, "part-2-of-3", |m| m["scan_hash"] = "abc".into());
+    merge_refused(&out, "hash is not its scan_hash");
+    let (_, _, out) = three_parts("shard-harden-zero", &[false; 3]);
+    edit_manifest(&out, "part-0-of-3", |m| m["shard"] = serde_json::json!([0, 0]));
+    merge_refused(&out, "says it is shard [0, 0]");
+    let (_, _, out) = three_parts("shard-harden-shape", &[false; 3]);
+    for i in 0..3 {
+        edit_manifest(&out, &format!("part-{i}-of-3"), |m| m["shape"] = serde_json::json!([16, 6, 3]));
+    }
+    merge_refused(&out, "has grid shape [16, 6, 3]");
+    let (_, _, out) = three_parts("shard-harden-text", &[false; 3]);
+    edit_manifest(&out, "part-1-of-3", |m| {
+        let t = m["scan_text"].as_str().unwrap().replace("points = 8 }", "points = 9 }");
+        m["scan_text"] = t.into();
+    });
+    merge_refused(&out, "hash is not its scan_hash");
+
+    // Parts run with and without --full do not merge; a --full resubmission redoes a part.
+    let (_, f, out) = three_parts("shard-harden-full", &[true, false, false]);
+    merge_refused(&out, "was run without --full and part-0-of-3.parquet with --full");
+    let (rc, redo, err) = run(
+        &["scan", f.to_str().unwrap(), "--backend", "cpu", "--shard", "1/3", "--full", "--out", out.to_str().unwrap()],
+        &[],
+    );
+    assert_eq!(rc, 0, "{err}");
+    assert!(redo.contains("written"), "a --full resubmission kept a part run without it: {redo}");
+
+    // Parts of another build.
+    let (_, _, out) = three_parts("shard-harden-tool", &[false; 3]);
+    edit_manifest(&out, "part-2-of-3", |m| m["tool"] = "drivespace 0.0.1".into());
+    merge_refused(&out, "was written by drivespace 0.0.1");
+
+    // A shard while a scan holds the folder: refused, and the scan's commit keeps its parts.
+    let d = tmp("shard-harden-lock");
+    let f = small_4d(&d);
+    let out = d.join("out");
+    std::fs::create_dir_all(&out).unwrap();
+    let lock = std::fs::OpenOptions::new().create(true).truncate(false).write(true).open(d.join(".out.lock")).unwrap();
+    lock.try_lock().unwrap();
+    let (rc, _, err) =
+        run(&["scan", f.to_str().unwrap(), "--backend", "cpu", "--shard", "0/1", "--out", out.to_str().unwrap()], &[]);
+    assert_eq!(rc, 2, "a shard ran while a scan held the folder: {err}");
+    assert!(err.contains("another drivespace scan is writing"), "{err}");
+    drop(lock);
+
+    // A planted lock symlink is not followed (its target is not created).
+    let d = tmp("shard-harden-link");
+    let f = small_4d(&d);
+    std::os::unix::fs::symlink(d.join("created-through-link"), d.join(".out.lock")).unwrap();
+    let (rc, _, err) =
+        run(&["scan", f.to_str().unwrap(), "--backend", "cpu", "--out", d.join("out").to_str().unwrap()], &[]);
+    assert_eq!(rc, 2, "{err}");
+    assert!(err.contains("symbolic link"), "{err}");
+    assert!(!d.join("created-through-link").exists(), "the lock link was followed");
+
+    // Two different scans whose text and --sets ran together would have hashed alike.
+    use drivespace::scan::ScanSource;
+    use drivespace::scan::shard::scan_hash;
+    let a = ScanSource { path: "a".into(), text: "x\0--set\0y".into(), sets: vec![] };
+    let b = ScanSource { path: "a".into(), text: "x".into(), sets: vec!["y".into()] };
+    assert_ne!(scan_hash(&a), scan_hash(&b));
+}

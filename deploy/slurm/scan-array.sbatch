@@ -8,7 +8,13 @@
 # SLURM_ARRAY_TASK_COUNT) and writes OUT/parts/part-<i>-of-<n>.parquet. The first task to
 # start submits the merge job with a dependency on the whole array. OUT must be on a file
 # system every node sees. A preempted or failed task can be resubmitted as it is: a part
-# that is already there and verifies is kept. Run `drivespace merge OUT` by hand if the
+# that is already there and verifies is kept. To resubmit one task alone, give the number of
+# shards, which a one-task array cannot tell:
+#
+#   sbatch --export=ALL,SCAN=...,OUT=...,DRIVESPACE_SHARDS=16 --array=3 deploy/slurm/scan-array.sbatch
+#
+# (with DRIVESPACE_SHARDS set, task i is shard i of that many; being the first task of its own
+# array, the resubmitted task submits a merge job that runs once it ends well). Run `drivespace merge OUT` by hand if the
 # merge job was cancelled. Optional: DRIVESPACE (the binary, default `drivespace` on PATH),
 # BACKEND (auto, cpu or gpu), LOGDIR (where the merge job logs, default the working folder).
 #SBATCH --job-name=drivespace-scan

@@ -61,11 +61,16 @@ impl Shard {
     /// The shard the environment asks for: a Slurm job array (`SLURM_ARRAY_TASK_ID`, less
     /// `SLURM_ARRAY_TASK_MIN` where the array does not start at 0, of
     /// `SLURM_ARRAY_TASK_COUNT`), or a Kubernetes Indexed Job (`JOB_COMPLETION_INDEX` of
-    /// `DRIVESPACE_SHARDS`). `None` when neither is set.
+    /// `DRIVESPACE_SHARDS`). With `DRIVESPACE_SHARDS` set, a Slurm task is shard
+    /// `SLURM_ARRAY_TASK_ID` of that many, whatever the array: so one failed task can be
+    /// resubmitted alone (`sbatch --array=3`). `None` when none of these is set; a partial
+    /// set (a task id without its count, a count without an index) is an error, never the
+    /// whole grid.
     pub fn from_env(get: impl Fn(&str) -> Option<String>) -> Result<Option<Shard>> {
         let num = |k: &str| -> Result<Option<usize>> {
             match get(k) {
                 None => Ok(None),
+                Some(v) if v.trim().is_empty() => Ok(None),
                 Some(v) => v
                     .trim()
                     .parse()
@@ -73,15 +78,39 @@ impl Shard {
                     .map_err(|_| arg(&format!("environment {k}={v}"), "not a non-negative integer")),
             }
         };
-        if let (Some(id), Some(count)) = (num("SLURM_ARRAY_TASK_ID")?, num("SLURM_ARRAY_TASK_COUNT")?) {
-            let min = num("SLURM_ARRAY_TASK_MIN")?.unwrap_or(0);
-            let what = format!("environment SLURM_ARRAY_TASK_ID={id}, SLURM_ARRAY_TASK_COUNT={count}");
+        let (id, count, min) =
+            (num("SLURM_ARRAY_TASK_ID")?, num("SLURM_ARRAY_TASK_COUNT")?, num("SLURM_ARRAY_TASK_MIN")?);
+        let (index, shards) = (num("JOB_COMPLETION_INDEX")?, num("DRIVESPACE_SHARDS")?);
+        if let Some(id) = id {
+            let what = format!("environment SLURM_ARRAY_TASK_ID={id}");
+            if let Some(n) = shards {
+                return Shard::new(id, n).map(Some).map_err(|m| arg(&format!("{what}, DRIVESPACE_SHARDS={n}"), m));
+            }
+            let Some(count) = count else {
+                return Err(arg(
+                    &what,
+                    "SLURM_ARRAY_TASK_COUNT is not set (set DRIVESPACE_SHARDS to the number of shards)",
+                ));
+            };
+            let min = min.unwrap_or(0);
+            let what = format!("{what}, SLURM_ARRAY_TASK_COUNT={count}");
+            if count == 1 && id != 0 {
+                return Err(arg(
+                    &what,
+                    format!(
+                        "a one-task array of task {id} looks like a resubmitted task: set DRIVESPACE_SHARDS to the scan's number of shards"
+                    ),
+                ));
+            }
             let index = id.checked_sub(min).ok_or_else(|| arg(&what, "task id below SLURM_ARRAY_TASK_MIN"))?;
             return Shard::new(index, count).map(Some).map_err(|m| {
                 arg(&what, format!("{m} (drivespace needs a contiguous array, e.g. --array=0-{})", count - 1))
             });
         }
-        match (num("JOB_COMPLETION_INDEX")?, num("DRIVESPACE_SHARDS")?) {
+        if count.is_some() {
+            return Err(arg("environment SLURM_ARRAY_TASK_COUNT", "is set without SLURM_ARRAY_TASK_ID"));
+        }
+        match (index, shards) {
             (Some(i), Some(n)) => Shard::new(i, n)
                 .map(Some)
                 .map_err(|m| arg(&format!("environment JOB_COMPLETION_INDEX={i}, DRIVESPACE_SHARDS={n}"), m)),
@@ -89,7 +118,11 @@ impl Shard {
                 &format!("environment JOB_COMPLETION_INDEX={i}"),
                 "set DRIVESPACE_SHARDS to the Job's completions (the number of shards)",
             )),
-            _ => Ok(None),
+            (None, Some(n)) => Err(arg(
+                &format!("environment DRIVESPACE_SHARDS={n}"),
+                "is set, but neither JOB_COMPLETION_INDEX nor SLURM_ARRAY_TASK_ID says which shard this is",
+            )),
+            (None, None) => Ok(None),
         }
     }
 
@@ -101,6 +134,19 @@ impl Shard {
 
     pub fn file_stem(&self) -> String {
         format!("part-{}-of-{}", self.index, self.count)
+    }
+
+    /// The shard of a file stem that is exactly `part-<i>-of-<n>` in plain decimals (no sign,
+    /// no leading zeros), so that each shard has one name.
+    pub fn from_stem(stem: &str) -> Option<Shard> {
+        let (i, n) = stem.strip_prefix("part-")?.split_once("-of-")?;
+        let plain = |s: &str| {
+            !s.is_empty() && s.bytes().all(|b| b.is_ascii_digit()) && (s == "0" || !s.starts_with('0')) && s.len() <= 7
+        };
+        if !plain(i) || !plain(n) {
+            return None;
+        }
+        Shard::new(i.parse().ok()?, n.parse().ok()?).ok()
     }
 }
 
@@ -157,15 +203,30 @@ pub struct Manifest {
     pub backend: String,
     pub part_file: String,
     pub part_sha256: String,
+    /// The build that wrote the part (`drivespace <version>`): parts of different builds
+    /// do not merge.
+    #[serde(default)]
+    pub tool: String,
 }
 
-/// The hash that identifies one scan across its parts.
+/// What [`Manifest::tool`] holds for this build.
+pub fn tool_version() -> String {
+    format!("drivespace {}", env!("CARGO_PKG_VERSION"))
+}
+
+/// The hash that identifies one scan across its parts: of the scan file's text and each
+/// `--set`, every piece preceded by its length (so that no two different scans share the
+/// input the hash is taken of).
 pub fn scan_hash(src: &ScanSource) -> String {
+    scan_hash_of(&src.text, &src.sets)
+}
+
+fn scan_hash_of(text: &str, sets: &[String]) -> String {
     let mut h = Sha256::new();
-    h.update(src.text.as_bytes());
-    for o in &src.sets {
-        h.update(b"\\0--set\\0");
-        h.update(o.as_bytes());
+    h.update(b"drivespace scan v2\0");
+    for piece in std::iter::once(text).chain(sets.iter().map(String::as_str)) {
+        h.update((piece.len() as u64).to_le_bytes());
+        h.update(piece.as_bytes());
     }
     h.finalize().iter().map(|b| format!("{b:02x}")).collect()
 }
@@ -182,14 +243,20 @@ pub fn parts_dir(out: &Path) -> PathBuf {
 
 /// Whether the part for `shard` already exists and verifies (same scan, same range, the
 /// file's hash as its manifest says).
-pub fn part_is_done(scan: &Scan, src: &ScanSource, shard: Shard, out: &Path) -> Result<bool> {
+pub fn part_is_done(scan: &Scan, src: &ScanSource, shard: Shard, out: &Path, full: bool) -> Result<bool> {
     let dir = parts_dir(out);
     let mpath = dir.join(format!("{}.json", shard.file_stem()));
     let Ok(text) = std::fs::read_to_string(&mpath) else { return Ok(false) };
     let Ok(m) = serde_json::from_str::<Manifest>(&text) else { return Ok(false) };
     let cells = scan.grid_spec()?.shape().cells();
     let r = shard.range(cells);
-    let same = m.scan_hash == scan_hash(src) && m.cells == [r.start, r.end] && m.shard == [shard.index, shard.count];
+    // Everything that changes a part's numbers is part of its identity.
+    let same = m.scan_hash == scan_hash(src)
+        && m.cells == [r.start, r.end]
+        && m.shard == [shard.index, shard.count]
+        && m.full_run == full
+        && m.tool == tool_version()
+        && m.part_file == format!("{}.parquet", shard.file_stem());
     let verified = same && sha256_file(&dir.join(&m.part_file)).is_ok_and(|h| h == m.part_sha256);
     Ok(verified)
 }
@@ -204,7 +271,7 @@ pub fn run_shard(
     out: &Path,
     full: bool,
 ) -> Result<Option<Manifest>> {
-    if part_is_done(scan, src, shard, out)? {
+    if part_is_done(scan, src, shard, out, full)? {
         return Ok(None);
     }
     let g = scan.grid_spec()?;
@@ -239,6 +306,7 @@ pub fn run_shard(
         backend: backend.describe(),
         part_file: format!("{}.parquet", shard.file_stem()),
         part_sha256: sha256_hex(&bytes),
+        tool: tool_version(),
     };
     let json = serde_json::to_string_pretty(&m).map_err(|e| Error::Write { path: part.clone(), source: e.into() })?;
     write_atomic(&dir.join(format!("{}.json", shard.file_stem())), json.as_bytes())?;
@@ -249,21 +317,50 @@ fn bad_set(dir: &Path, m: impl Into<String>) -> Error {
     Error::Invalid { path: dir.to_path_buf(), message: m.into() }
 }
 
-/// The parts of `out` checked as one complete set: every manifest readable, one scan, one
-/// shard count, every part present, ranges tiling the grid. Returns the manifests in shard
-/// order. Each part's hash is verified as [`grid_from_parts`] reads it (one read per part).
+/// The first characters of a hash, for messages.
+fn short(h: &str) -> String {
+    h.chars().take(12).collect()
+}
+
+/// The parts of `out` checked as one complete set, before any part is read: `out` is a
+/// drivespace output folder; every `part-*.json` in `parts/` is a regular file named exactly
+/// `part-<i>-of-<n>.json` whose manifest says that shard and names `part-<i>-of-<n>.parquet`
+/// beside it; one scan (its hash the hash of the text and `--set`s it carries), one build,
+/// one shard count, one `--full` setting; every shard exactly once. Returns the manifests in
+/// shard order. Each part's hash is verified as [`grid_from_parts`] reads it.
 pub fn check_parts(out: &Path) -> Result<Vec<Manifest>> {
+    if !out.join(crate::io::OUTPUT_MARKER).is_file() {
+        return Err(bad_set(out, "is not a drivespace output folder (no .drivespace-output): nothing to merge"));
+    }
     let dir = parts_dir(out);
     let entries = std::fs::read_dir(&dir).map_err(|e| Error::Read { path: dir.clone(), source: e })?;
-    let mut manifests = Vec::new();
-    for e in entries.flatten() {
+    let mut manifests: Vec<Manifest> = Vec::new();
+    for e in entries {
+        let e = e.map_err(|x| Error::Read { path: dir.clone(), source: x })?;
         let name = e.file_name().to_string_lossy().into_owned();
         if !(name.starts_with("part-") && name.ends_with(".json")) {
             continue;
         }
-        let text = std::fs::read_to_string(e.path()).map_err(|x| Error::Read { path: e.path(), source: x })?;
-        let m: Manifest = serde_json::from_str(&text)
-            .map_err(|x| bad_set(&e.path(), format!("not a drivespace part manifest: {x}")))?;
+        let path = e.path();
+        let stem = &name[..name.len() - ".json".len()];
+        let Some(shard) = Shard::from_stem(stem) else {
+            return Err(bad_set(&path, "is not a part manifest name (part-<i>-of-<n>.json); move it out of parts/"));
+        };
+        if !e.file_type().map_err(|x| Error::Read { path: path.clone(), source: x })?.is_file() {
+            return Err(bad_set(&path, "is not a regular file"));
+        }
+        let text = crate::io::read_text_limited(&path, crate::io::MAX_SCAN_FILE_BYTES + (1 << 20))?;
+        let m: Manifest =
+            serde_json::from_str(&text).map_err(|x| bad_set(&path, format!("not a drivespace part manifest: {x}")))?;
+        if m.shard != [shard.index, shard.count] {
+            return Err(bad_set(&path, format!("says it is shard {:?}, but is named {stem}", m.shard)));
+        }
+        if m.part_file != format!("{stem}.parquet") {
+            return Err(bad_set(&path, format!("names the part {:?}, not {stem}.parquet beside it", m.part_file)));
+        }
+        if m.scan_hash != scan_hash_of(&m.scan_text, &m.overrides) {
+            return Err(bad_set(&path, "carries a scan whose hash is not its scan_hash (edited or damaged)"));
+        }
         manifests.push(m);
     }
     if manifests.is_empty() {
@@ -278,10 +375,10 @@ pub fn check_parts(out: &Path) -> Result<Vec<Manifest>> {
                 format!(
                     "belongs to another scan ({} with hash {}…) than {} ({} with hash {}…)",
                     m.scan,
-                    &m.scan_hash[..12],
+                    short(&m.scan_hash),
                     first.part_file,
                     first.scan,
-                    &first.scan_hash[..12]
+                    short(&first.scan_hash)
                 ),
             ));
         }
@@ -291,9 +388,32 @@ pub fn check_parts(out: &Path) -> Result<Vec<Manifest>> {
                 format!("is one of {} shards, {} is one of {}", m.shard[1], first.part_file, first.shard[1]),
             ));
         }
+        if m.tool != tool_version() {
+            let by = if m.tool.is_empty() { "an older build".to_string() } else { m.tool.clone() };
+            return Err(bad_set(
+                &dir.join(&m.part_file),
+                format!("was written by {by}, not this {}: run the shards again", tool_version()),
+            ));
+        }
+        if m.full_run != first.full_run {
+            return Err(bad_set(
+                &dir.join(&m.part_file),
+                format!(
+                    "was run {} --full and {} {} --full: run the shards again the same way",
+                    if m.full_run { "with" } else { "without" },
+                    first.part_file,
+                    if first.full_run { "with" } else { "without" }
+                ),
+            ));
+        }
     }
     let n = first.shard[1];
     let cells: usize = first.shape.iter().product();
+    if manifests.len() != n {
+        // File names are unique per shard, so more manifests than shards cannot happen; fewer
+        // is a missing part, named below.
+        debug_assert!(manifests.len() < n);
+    }
     for i in 0..n {
         let shard = Shard { index: i, count: n };
         let Some(m) = manifests.iter().find(|m| m.shard[0] == i) else {
@@ -310,8 +430,10 @@ pub fn check_parts(out: &Path) -> Result<Vec<Manifest>> {
             ));
         }
         let p = dir.join(&m.part_file);
-        if !p.is_file() {
-            return Err(bad_set(&p, "is missing (its manifest is there)"));
+        match std::fs::symlink_metadata(&p) {
+            Ok(md) if md.file_type().is_file() => {}
+            Ok(_) => return Err(bad_set(&p, "is not a regular file")),
+            Err(_) => return Err(bad_set(&p, "is missing (its manifest is there)")),
         }
     }
     Ok(manifests)
@@ -321,6 +443,12 @@ pub fn check_parts(out: &Path) -> Result<Vec<Manifest>> {
 pub fn grid_from_parts(scan: &Scan, out: &Path, manifests: &[Manifest]) -> Result<Grid> {
     let g = scan.grid_spec()?;
     let cells = g.shape().cells();
+    if let Some(m) = manifests.iter().find(|m| m.shape != g.shape().dims) {
+        return Err(bad_set(
+            &parts_dir(out).join(&m.part_file),
+            format!("has grid shape {:?}, but the scan it carries has {:?}", m.shape, g.shape().dims),
+        ));
+    }
     // The merge holds the whole grid: refuse one that does not fit, as a scan does.
     super::evaluate::check_memory(scan, cells)?;
     let names = &scan.metric_names;
@@ -443,5 +571,28 @@ mod tests {
         );
         assert!(Shard::from_env(env(&[("JOB_COMPLETION_INDEX", "0")])).is_err());
         assert!(Shard::from_env(env(&[("SLURM_ARRAY_TASK_ID", "4"), ("SLURM_ARRAY_TASK_COUNT", "4")])).is_err());
+        // A resubmitted task (`sbatch --array=3`) without the shard count: refused, not the
+        // whole grid as part-0-of-1; with DRIVESPACE_SHARDS, shard 3 of that many.
+        const RESUBMITTED: [(&str, &str); 3] =
+            [("SLURM_ARRAY_TASK_ID", "3"), ("SLURM_ARRAY_TASK_COUNT", "1"), ("SLURM_ARRAY_TASK_MIN", "3")];
+        assert!(Shard::from_env(env(&RESUBMITTED)).is_err());
+        const WITH_COUNT: [(&str, &str); 4] = [
+            ("SLURM_ARRAY_TASK_ID", "3"),
+            ("SLURM_ARRAY_TASK_COUNT", "1"),
+            ("SLURM_ARRAY_TASK_MIN", "3"),
+            ("DRIVESPACE_SHARDS", "4"),
+        ];
+        assert_eq!(Shard::from_env(env(&WITH_COUNT)).unwrap(), Some(Shard { index: 3, count: 4 }));
+        // A partial scheduler environment is an error.
+        assert!(Shard::from_env(env(&[("SLURM_ARRAY_TASK_ID", "1")])).is_err());
+        assert!(Shard::from_env(env(&[("SLURM_ARRAY_TASK_COUNT", "4")])).is_err());
+        assert!(Shard::from_env(env(&[("DRIVESPACE_SHARDS", "4")])).is_err());
+        // One shard named one way only.
+        assert_eq!(Shard::from_stem("part-2-of-7"), Some(Shard { index: 2, count: 7 }));
+        for bad in
+            ["part-02-of-7", "part-0-of-3.bak", "part-3-of-3", "part-0-of-0", "part--1-of-2", "../x", "part-1-of-2x"]
+        {
+            assert_eq!(Shard::from_stem(bad), None, "{bad}");
+        }
     }
 }
