@@ -32,6 +32,18 @@ fn refuse(path: &Path, message: impl Into<String>) -> Error {
 pub fn read_text_limited(path: &Path, limit: u64) -> Result<String> {
     use std::io::Read;
     let rerr = |e| Error::Read { path: path.to_path_buf(), source: e };
+    // Only a regular file (a link to one is fine): a FIFO or a device would block or never end.
+    let meta = std::fs::metadata(path).map_err(rerr)?;
+    if !meta.is_file() {
+        return Err(Error::Invalid {
+            path: path.to_path_buf(),
+            message: if meta.is_dir() {
+                "is a folder, not a file".into()
+            } else {
+                "is not a regular file (a pipe or a device); give a file".into()
+            },
+        });
+    }
     let f = File::open(path).map_err(rerr)?;
     let mut buf = Vec::new();
     f.take(limit + 1).read_to_end(&mut buf).map_err(rerr)?;
@@ -75,6 +87,17 @@ fn target_kind(path: &Path) -> Result<Target> {
                 return Ok(Target::Regular);
             }
             if t.is_symlink() {
+                // A link to a terminal, a pipe or another stream (`/dev/stdout`) is written
+                // through: nothing is replaced. A link to anything else is refused.
+                #[cfg(unix)]
+                {
+                    use std::os::unix::fs::FileTypeExt;
+                    if let Ok(m) = std::fs::metadata(path)
+                        && (m.file_type().is_char_device() || m.file_type().is_fifo())
+                    {
+                        return Ok(Target::Stream);
+                    }
+                }
                 return Err(refuse(path, "is a symbolic link; refusing to replace it or write through it"));
             }
             if t.is_dir() {
@@ -154,13 +177,14 @@ pub fn mark_output_folder(out: &Path) -> Result<()> {
     Ok(())
 }
 
-/// Whether a file name is one a scan writes (so a folder holding only such files, from a
-/// version before the marker, may be replaced).
+/// Whether a file name is one a scan or a merge writes: a folder holding anything else is
+/// not replaced (it would delete the user's files), marker or not.
 fn is_scan_output(name: &str) -> bool {
-    const FIXED: [&str; 4] = ["grid.csv", "summary.json", "report.md", OUTPUT_MARKER];
+    const FIXED: [&str; 7] =
+        ["grid.csv", "grid.parquet", "summary.json", "report.md", "report.html", "parts", OUTPUT_MARKER];
     FIXED.contains(&name)
         || ((name.starts_with("heatmap_") || name.starts_with("line_") || name.starts_with("pareto_"))
-            && (name.ends_with(".png") || name.ends_with(".csv")))
+            && (name.ends_with(".png") || name.ends_with(".svg") || name.ends_with(".csv")))
 }
 
 /// Open (never through a symbolic link) and lock `parent/.<name>.lock`: exclusively for a
@@ -231,20 +255,19 @@ impl OutputSet {
             Ok(_) => {
                 let entries = std::fs::read_dir(&out).map_err(werr(&out))?;
                 let mut foreign = None;
-                let mut marked = false;
                 for e in entries {
                     let e = e.map_err(werr(&out))?;
                     let n = e.file_name().to_string_lossy().into_owned();
-                    marked |= n == OUTPUT_MARKER;
                     if !is_scan_output(&n) && foreign.is_none() {
                         foreign = Some(n);
                     }
                 }
-                if let (false, Some(f)) = (marked, foreign) {
+                // Marked or not: the user's own files in the folder would go with it.
+                if let Some(f) = foreign {
                     return Err(refuse(
                         &out,
                         format!(
-                            "--out is a folder that holds other files ({f:?}, ...); a scan replaces its output folder whole, so give a new or empty folder"
+                            "--out is a folder that holds other files ({f:?}, ...); a scan replaces its output folder whole, so give a new or empty folder (or move them out)"
                         ),
                     ));
                 }

@@ -173,15 +173,15 @@ fn huge_requests_are_refused_before_allocating() {
     ]);
     input_error(&o, "a trace of 100000000 steps");
     assert!(!d.join("t.csv").exists());
-    // An endless input (a device) as a scan file or a table file is capped, not read whole.
-    input_error(&run(&["validate", "/dev/zero"]), "larger than 4 MiB");
+    // An endless input (a device) as a scan file or a table file is refused, not read whole.
+    input_error(&run(&["validate", "/dev/zero"]), "not a regular file");
     std::fs::remove_dir_all(&d).ok();
 }
 
 #[test]
 fn table_file_errors_do_not_echo_the_file() {
     let d = tmp("hard-echo");
-    std::fs::write(d.join("secret.csv"), "w,t\n0,300\nthe-secret-line\n").unwrap();
+    std::fs::write(d.join("secret.csv"), "w_rad_s,torque_nm\n0,300\nthe-secret-line\n").unwrap();
     let f = mini_edited(&d, |t| {
         t.replace(
             "kind = \"pmsm\"\nmax_torque_nm = 370.0\nmax_speed_rad_s = 1200.0\nzone_ratio = 3.0",
@@ -387,5 +387,84 @@ fn long_torque_tables_scan_in_bounded_time() {
         }
         std::thread::sleep(Duration::from_millis(100));
     }
+    std::fs::remove_dir_all(&d).ok();
+}
+
+/// Run with a deadline: an input that blocks (a FIFO nobody writes) must not hang the run.
+fn run_within(args: &[&str], secs: u64) -> Output {
+    let mut child: Child = bin().args(args).stdout(Stdio::piped()).stderr(Stdio::piped()).spawn().unwrap();
+    let t0 = Instant::now();
+    while child.try_wait().unwrap().is_none() {
+        if t0.elapsed() > Duration::from_secs(secs) {
+            child.kill().ok();
+            panic!("{args:?} still running after {secs} s");
+        }
+        std::thread::sleep(Duration::from_millis(50));
+    }
+    child.wait_with_output().unwrap()
+}
+
+/// The second hardening round's input findings, one regression each: overflowing wind,
+/// non-physical cycle traces, two speed columns, a torque table read by its header, a FIFO as
+/// an input, `--trace-csv /dev/stdout`, and a user's files in an earlier output folder.
+#[test]
+fn second_round_inputs_are_refused_or_read_as_named() {
+    // A headwind that overflows the drag term (gave t100 = 0.0068 s).
+    input_error(
+        &run(&["simulate", MINI, "--set", "vehicle.wind_speed_m_s=-1e160"]),
+        "vehicle.wind_speed_m_s = -1e160: must be within ±100 m/s",
+    );
+    // Non-physical traces (gave inf and -8e26 Wh), and two speed columns (the last was used).
+    let d = tmp("harden-round2");
+    for (name, text, needle) in [
+        ("huge.csv", "time_s,speed_m_s\n0,0\n1,1e300\n", "above 540 km/h"),
+        ("max.csv", "time_s,speed_m_s\n0,0\n1,1.7e308\n", "above 540 km/h"),
+        ("tiny_step.csv", "time_s,speed_m_s\n0,0\n5e-324,1\n", "under 1 ms"),
+        ("jump.csv", "time_s,speed_m_s\n0,0\n1,50\n", "faster than 30 m/s"),
+        (
+            "two_speeds.csv",
+            "time_s,speed_m_s,speed_kmh\n0,0,0\n1,1,3.6\n",
+            "speed_m_s and speed_kmh columns give the speed",
+        ),
+        ("two_times.csv", "time_s,time_s,speed_m_s\n0,0,0\n1,1,1\n", "columns give the time"),
+    ] {
+        let p = d.join(name);
+        std::fs::write(&p, text).unwrap();
+        input_error(&run(&["simulate", MINI, "--cycle", p.to_str().unwrap()]), needle);
+    }
+    // A torque table whose header puts the torque first is read by name (w_max 1200 rad/s,
+    // not 300 from reading it by position).
+    std::fs::write(d.join("t.csv"), "torque_nm,w_rad_s\n300,0\n290,400\n200,600\n95,1200\n").unwrap();
+    let table = mini_edited(&d, |t| {
+        t.replace(
+            "kind = \"pmsm\"\nmax_torque_nm = 370.0\nmax_speed_rad_s = 1200.0\nzone_ratio = 3.0",
+            "kind = \"table\"\nmax_torque_nm = 370.0\nfile = \"t.csv\"",
+        )
+    });
+    let o = run(&["validate", table.to_str().unwrap(), "--json"]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let v: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
+    let w_max = v["motor"].as_array().unwrap().iter().find(|r| r[0] == "max speed w_max").unwrap()[1].as_f64();
+    assert_eq!(w_max, Some(1200.0), "{}", v["motor"]);
+    std::fs::write(d.join("t.csv"), "torque,w_rad_s\n300,0\n95,1200\n").unwrap();
+    input_error(&run(&["validate", table.to_str().unwrap()]), "the header must name");
+    // A FIFO as a cycle file: refused at once instead of blocking forever.
+    let fifo = d.join("pipe.csv");
+    assert!(std::process::Command::new("mkfifo").arg(&fifo).status().unwrap().success());
+    input_error(&run_within(&["simulate", MINI, "--cycle", fifo.to_str().unwrap()], 20), "not a regular file");
+    // --trace-csv /dev/stdout, the README's own example, writes to the standard output.
+    let o = run(&["simulate", MINI, "--trace-csv", "/dev/stdout"]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    assert!(String::from_utf8_lossy(&o.stdout).lines().any(|l| l.starts_with("t_s,")), "no trace on stdout");
+    // A user's files in an earlier output folder are never deleted with it.
+    let own = d.join("own");
+    let o = run(&["scan", MINI, "--set", SMALL, "--backend", "cpu", "--out", own.to_str().unwrap()]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    std::fs::copy(repo(MINI), own.join("s.toml")).unwrap();
+    std::fs::write(own.join("NOTES.txt"), "mine").unwrap();
+    let s = own.join("s.toml");
+    let o = run(&["scan", s.to_str().unwrap(), "--set", SMALL, "--backend", "cpu", "--out", own.to_str().unwrap()]);
+    input_error(&o, "holds other files");
+    assert!(own.join("s.toml").is_file() && own.join("NOTES.txt").is_file(), "the user's files were deleted");
     std::fs::remove_dir_all(&d).ok();
 }

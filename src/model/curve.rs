@@ -63,6 +63,9 @@ pub enum TableError {
     /// readable file).
     #[error("line {line}: expected two numbers `w_rad_s,torque_nm`")]
     CsvLine { line: usize },
+    /// A header that does not name the two columns.
+    #[error("line {line}: the header must name a speed column (w_rad_s or speed_rpm) and torque_nm, and nothing else")]
+    CsvHeader { line: usize },
 }
 
 /// A measured curve: points `(w [rad/s], M [Nm])`, linear between points, zero above the last

@@ -51,29 +51,36 @@ fn err(key: impl Into<ErrKey>, value: impl std::fmt::Display, reason: &str) -> P
     ParamError { key: key.into(), value: value.to_string(), reason: reason.to_string() }
 }
 
+/// A number as an error shows it: plain, or in exponent form beyond 1e15 (or below 1e-5), so
+/// that `-1e160` does not print as 161 digits.
+fn shown(v: f64) -> String {
+    let a = v.abs();
+    if v.is_finite() && a != 0.0 && !(1e-5..1e15).contains(&a) { format!("{v:e}") } else { v.to_string() }
+}
+
 fn positive(key: P, v: f64) -> Result<f64, ParamError> {
     if !v.is_finite() {
-        return Err(err(key, v, "must be a finite number"));
+        return Err(err(key, shown(v), "must be a finite number"));
     }
     if v <= 0.0 {
-        return Err(err(key, v, "must be > 0"));
+        return Err(err(key, shown(v), "must be > 0"));
     }
     Ok(v)
 }
 
 fn non_negative(key: P, v: f64) -> Result<f64, ParamError> {
     if !v.is_finite() {
-        return Err(err(key, v, "must be a finite number"));
+        return Err(err(key, shown(v), "must be a finite number"));
     }
     if v < 0.0 {
-        return Err(err(key, v, "must be >= 0"));
+        return Err(err(key, shown(v), "must be >= 0"));
     }
     Ok(v)
 }
 
 fn finite(key: P, v: f64) -> Result<f64, ParamError> {
     if !v.is_finite() {
-        return Err(err(key, v, "must be a finite number"));
+        return Err(err(key, shown(v), "must be a finite number"));
     }
     Ok(v)
 }
@@ -481,6 +488,11 @@ impl Design {
             None => None,
         };
         let wind = finite(P::WindSpeed, self.num(P::WindSpeed))?;
+        // The drag goes with the square of the relative speed: a wind beyond any storm's
+        // overflows it (and gives nonsense long before).
+        if wind.abs() > 100.0 {
+            return Err(err(P::WindSpeed, shown(wind), "must be within ±100 m/s"));
+        }
         let grade = finite(P::GradePercent, self.num(P::GradePercent))?;
         let g = positive(P::Gravity, self.num(P::Gravity))?;
         let curve = self.curve()?;
@@ -619,22 +631,44 @@ impl Design {
     }
 }
 
-/// Read a torque table from CSV text: `w_rad_s,torque_nm` per line; blank lines, `#`
-/// comments and one header line are skipped. Errors name the line.
+/// Read a torque table from CSV text: blank lines and `#` comments skipped; an optional
+/// header names the columns (`w_rad_s` or `speed_rpm`, and `torque_nm`, in either order),
+/// without one the columns are `w_rad_s,torque_nm`. Errors name the line.
 pub fn parse_table_csv(text: &str) -> Result<TorqueTable, TableError> {
     let mut pts = Vec::new();
+    // (speed column, its scale to rad/s, torque column)
+    let mut cols: Option<(usize, f64, usize)> = None;
     for (n, line) in text.lines().enumerate() {
-        let line = line.trim();
+        let line = line.trim().trim_start_matches('\u{feff}');
         if line.is_empty() || line.starts_with('#') {
             continue;
         }
-        let mut it = line.split(',').map(str::trim);
-        let (a, b) = (it.next().unwrap_or(""), it.next().unwrap_or(""));
-        match (a.parse::<f64>(), b.parse::<f64>()) {
-            (Ok(w), Ok(m)) => pts.push((w, m)),
-            _ if pts.is_empty() && n == 0 => continue, // header
-            _ => return Err(TableError::CsvLine { line: n + 1 }),
+        let cells: Vec<&str> = line.split(',').map(str::trim).collect();
+        let numbers: Option<Vec<f64>> = cells.iter().map(|c| c.parse::<f64>().ok()).collect();
+        let Some(numbers) = numbers else {
+            if pts.is_empty() && cols.is_none() {
+                // The header: read the columns by name.
+                let find = |names: &[&str]| cells.iter().position(|c| names.contains(c));
+                let bad = || TableError::CsvHeader { line: n + 1 };
+                let (w, scale) = match (find(&["w_rad_s"]), find(&["speed_rpm"])) {
+                    (Some(j), None) => (j, 1.0),
+                    (None, Some(j)) => (j, std::f64::consts::PI / 30.0),
+                    _ => return Err(bad()),
+                };
+                let m = find(&["torque_nm"]).ok_or_else(bad)?;
+                if cells.len() != 2 {
+                    return Err(bad());
+                }
+                cols = Some((w, scale, m));
+                continue;
+            }
+            return Err(TableError::CsvLine { line: n + 1 });
+        };
+        let (w, scale, m) = cols.unwrap_or((0, 1.0, 1));
+        if numbers.len() != 2 {
+            return Err(TableError::CsvLine { line: n + 1 });
         }
+        pts.push((numbers[w] * scale, numbers[m]));
     }
     TorqueTable::new(&pts)
 }

@@ -37,7 +37,18 @@ pub enum TraceError {
     TooShort(usize),
     #[error("not UTF-8 text")]
     NotUtf8,
+    #[error("line 1: {0} columns give the {1}; give one")]
+    Duplicate(String, &'static str),
 }
+
+/// Highest speed a trace may ask for [m/s] (540 km/h): beyond it a row is a unit mistake or
+/// garbage, not a road-vehicle cycle.
+pub const MAX_TRACE_SPEED_M_S: f64 = 150.0;
+/// Shortest time step of a trace [s].
+pub const MIN_TRACE_STEP_S: f64 = 1e-3;
+/// Largest acceleration a trace may ask for [m/s²] (3 g; the steepest standard cycle, US06,
+/// asks for 3.8).
+pub const MAX_TRACE_ACCEL_M_S2: f64 = 30.0;
 
 /// One interval of a trace, from point `j` to `j + 1`.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -79,15 +90,32 @@ impl Trace {
         let (_, header) = lines.by_ref().find(|(_, l)| !l.is_empty()).ok_or(TraceError::Header)?;
         let cols: Vec<&str> = header.split(',').map(str::trim).collect();
         let (mut t_col, mut v_col, mut g_col) = (None, None, None);
+        let mut seen: Vec<(&str, &'static str)> = Vec::new();
         for (j, c) in cols.iter().enumerate() {
-            match *c {
-                "time_s" => t_col = Some(j),
-                "speed_m_s" => v_col = Some((j, 1.0)),
-                "speed_kmh" => v_col = Some((j, 1.0 / 3.6)),
-                "speed_mph" => v_col = Some((j, 0.44704)),
-                "grade_percent" => g_col = Some(j),
+            let what = match *c {
+                "time_s" => {
+                    t_col = Some(j);
+                    "time"
+                }
+                "speed_m_s" | "speed_kmh" | "speed_mph" => {
+                    let scale = match *c {
+                        "speed_m_s" => 1.0,
+                        "speed_kmh" => 1.0 / 3.6,
+                        _ => 0.44704,
+                    };
+                    v_col = Some((j, scale));
+                    "speed"
+                }
+                "grade_percent" => {
+                    g_col = Some(j);
+                    "grade"
+                }
                 other => return Err(TraceError::UnknownColumn(other.to_string())),
+            };
+            if let Some((first, _)) = seen.iter().find(|s| s.1 == what) {
+                return Err(TraceError::Duplicate(format!("{first} and {c}"), what));
             }
+            seen.push((c, what));
         }
         let (Some(t_col), Some((v_col, v_scale))) = (t_col, v_col) else { return Err(TraceError::Header) };
         let mut tr = Trace {
@@ -113,10 +141,22 @@ impl Trace {
             match tr.time_s.last() {
                 None if t != 0.0 => return bad("time_s", t, "a trace starts at 0"),
                 Some(&prev) if t <= prev => return bad("time_s", t, "time must increase strictly"),
+                Some(&prev) if t - prev < MIN_TRACE_STEP_S => {
+                    return bad("time_s", t, "steps under 1 ms are not a drive cycle's");
+                }
                 _ => {}
             }
             if !v.is_finite() || v < 0.0 {
                 return bad("speed", v, "must be a finite number >= 0");
+            }
+            let v_si = v * v_scale;
+            if v_si > MAX_TRACE_SPEED_M_S {
+                return bad("speed", v, "is above 540 km/h (150 m/s): not a road-vehicle trace (check the unit)");
+            }
+            if let (Some(&t0), Some(&v0)) = (tr.time_s.last(), tr.speed_m_s.last())
+                && ((v_si - v0) / (t - t0)).abs() > MAX_TRACE_ACCEL_M_S2
+            {
+                return bad("speed", v, "changes faster than 30 m/s² from the row before: not a drive cycle");
             }
             if let (Some(g), Some(j)) = (tr.grade_percent.as_mut(), g_col) {
                 let x = get(j);
