@@ -468,3 +468,48 @@ fn second_round_inputs_are_refused_or_read_as_named() {
     assert!(own.join("s.toml").is_file() && own.join("NOTES.txt").is_file(), "the user's files were deleted");
     std::fs::remove_dir_all(&d).ok();
 }
+
+/// report.md passes nothing of the scan file through as markup: a description, a reference
+/// label and a `--set` value with HTML, links, headings and backticks stay text.
+#[test]
+fn report_md_escapes_what_the_file_says() {
+    let d = tmp("harden-report");
+    let f = mini_edited(&d, |t| {
+        t.replacen(
+            "description = ",
+            "description = \"<script>alert(1)</script> [click](javascript:alert(1)) <img src=x onerror=alert(1)>\"\nx_description = ",
+            1,
+        )
+        .replace("x_description = ", "# ")
+    });
+    let out = d.join("out");
+    let o = run(&[
+        "scan",
+        f.to_str().unwrap(),
+        "--set",
+        SMALL,
+        "--set",
+        "scan.reference_points=[{label=\"<b>ref</b> `x` # h\", x=[9.0, 300.0]}]",
+        "--backend",
+        "cpu",
+        "--out",
+        out.to_str().unwrap(),
+    ]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let md = std::fs::read_to_string(out.join("report.md")).unwrap();
+    // Outside code spans (where CommonMark shows HTML as text) nothing is markup; the --set
+    // with backticks is one code span with a longer fence.
+    let (overrides, text): (Vec<&str>, Vec<&str>) = md.lines().partition(|l| l.starts_with("- overrides:"));
+    let text = text.join("\n");
+    for bad in ["<script>", "<img", "[click](", "<b>"] {
+        assert!(!text.contains(bad), "{bad:?} passed into report.md");
+    }
+    assert!(overrides[0].contains("`` --set scan.reference_points=[{label=\"<b>ref</b> `x` # h\""), "{}", overrides[0]);
+    assert!(md.contains("&lt;script&gt;") && md.contains("&lt;b&gt;ref&lt;/b&gt;"), "escaped text is kept");
+    assert!(md.contains("\\[click\\](javascript:"), "the link is text");
+    // Only the report's own headings start a line with '#'.
+    for l in md.lines().filter(|l| l.starts_with('#')) {
+        assert!(l.starts_with("# Scan report") || l.starts_with("## ") || l.starts_with("### "), "{l}");
+    }
+    std::fs::remove_dir_all(&d).ok();
+}

@@ -90,6 +90,40 @@ pub fn gearbox_gain_rows(scan: &Scan, s: &ScanSummary) -> Vec<(String, Vec<[Stri
         .collect()
 }
 
+/// User text (a description, a label) as plain Markdown text: one paragraph, every
+/// character that could start markup or HTML escaped, so that nothing in a scan file becomes
+/// a heading, a link, an image or a tag in the report.
+pub fn md_text(s: &str) -> String {
+    let one_line = s.split_whitespace().collect::<Vec<_>>().join(" ");
+    let mut out = String::with_capacity(one_line.len());
+    for (j, c) in one_line.chars().enumerate() {
+        match c {
+            '<' => out.push_str("&lt;"),
+            '>' => out.push_str("&gt;"),
+            '&' => out.push_str("&amp;"),
+            '\\' | '`' | '*' | '_' | '[' | ']' | '#' | '|' | '!' | '~' => {
+                out.push('\\');
+                out.push(c);
+            }
+            '-' | '+' | '=' if j == 0 => {
+                out.push('\\');
+                out.push(c);
+            }
+            _ => out.push(c),
+        }
+    }
+    out
+}
+
+/// Text as a Markdown code span that no backtick in it can end early (CommonMark: a fence
+/// longer than any run of backticks inside, padded with spaces).
+pub fn md_code(s: &str) -> String {
+    let one_line = s.replace(['\n', '\r'], " ");
+    let longest = one_line.split(|c| c != '`').map(str::len).max().unwrap_or(0);
+    let fence = "`".repeat(longest + 1);
+    if longest == 0 { format!("{fence}{one_line}{fence}") } else { format!("{fence} {one_line} {fence}") }
+}
+
 /// The report's Markdown text.
 pub fn report_md(w: &Written<'_>) -> String {
     let (scan, s, refs, inputs) = (w.scan, w.summary, w.refs, w.inputs);
@@ -97,13 +131,13 @@ pub fn report_md(w: &Written<'_>) -> String {
     let mut m = String::new();
     let _ = writeln!(m, "# Scan report: {}\n", scan.name);
     if !scan.description.is_empty() {
-        let _ = writeln!(m, "{}\n", scan.description);
+        let _ = writeln!(m, "{}\n", md_text(&scan.description));
     }
-    let _ = writeln!(m, "- scan file: `{}` (sha256 `{}`)", scan.path.display(), scan.file_sha256);
+    let _ = writeln!(m, "- scan file: {} (sha256 `{}`)", md_code(&scan.path.display().to_string()), scan.file_sha256);
     if s.overrides.is_empty() {
         let _ = writeln!(m, "- overrides: none");
     } else {
-        let sets: Vec<String> = s.overrides.iter().map(|o| format!("`--set {}`", o.escape_default())).collect();
+        let sets: Vec<String> = s.overrides.iter().map(|o| md_code(&format!("--set {o}"))).collect();
         let _ = writeln!(m, "- overrides: {}", sets.join(", "));
     }
     let _ = writeln!(m, "- backend: {}", s.backend_detail);
@@ -189,7 +223,7 @@ pub fn report_md(w: &Written<'_>) -> String {
                 .iter()
                 .map(|p| {
                     let x: Vec<String> = p.x.iter().map(|v| fmt_clean(*v)).collect();
-                    format!("{} at ({})", p.label, x.join(", "))
+                    format!("{} at ({})", md_text(&p.label), x.join(", "))
                 })
                 .collect::<Vec<_>>()
                 .join("; ")
@@ -209,4 +243,22 @@ pub fn report_md(w: &Written<'_>) -> String {
 /// Write `report.md`.
 pub fn write_report(w: &Written<'_>, out: &Path) -> Result<()> {
     write_atomic(&out.join("report.md"), report_md(w).as_bytes())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn user_text_cannot_become_markup() {
+        let t = md_text("<script>x</script> [a](javascript:alert(1)) ![i](y)\n# heading `code` *b*");
+        assert!(!t.contains('<') && !t.contains('\n'), "{t}");
+        assert!(
+            t.contains("\\[a\\](javascript:alert(1))") && t.contains("\\# heading") && t.contains("\\`code\\`"),
+            "{t}"
+        );
+        assert_eq!(md_text("- item"), "\\- item");
+        assert_eq!(md_code("a"), "`a`");
+        assert_eq!(md_code("a`b``c"), "``` a`b``c ```");
+    }
 }
