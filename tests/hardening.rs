@@ -513,3 +513,32 @@ fn report_md_escapes_what_the_file_says() {
     }
     std::fs::remove_dir_all(&d).ok();
 }
+
+/// The memory check honours the limits a scheduler sets, not only the machine's free memory:
+/// a 4e6-cell scan and a 4000-point bench under a 1.5 GB address-space limit (`prlimit --as`,
+/// as `ulimit -v` or a job's limit would) are refused with exit 2 instead of aborting.
+#[test]
+fn memory_limits_of_the_process_are_honoured() {
+    if std::process::Command::new("prlimit").arg("--version").output().is_err() {
+        eprintln!("SKIP: no prlimit");
+        return;
+    }
+    let exe = std::env::var_os("DRIVESPACE_TEST_BIN").unwrap_or_else(|| env!("CARGO_BIN_EXE_drivespace").into());
+    let d = tmp("harden-rlimit");
+    let big = "scan.axes=[{path=\"vehicle.gear_ratio\", min=4.0, max=16.0, points=2000}, {path=\"motor.max_torque_nm\", min=150.0, max=700.0, points=2000}]";
+    let out = d.join("out");
+    let scan: Vec<&str> = vec!["scan", MINI, "--backend", "cpu", "--set", big, "--out", out.to_str().unwrap()];
+    let bench: Vec<&str> = vec!["bench", "--backend", "cpu", "--points", "4000"];
+    for args in [scan, bench] {
+        let o = std::process::Command::new("prlimit")
+            .arg("--as=1500000000")
+            .arg(&exe)
+            .args(&args)
+            .current_dir(env!("CARGO_MANIFEST_DIR"))
+            .output()
+            .unwrap();
+        input_error(&o, "GiB");
+    }
+    assert!(!out.exists(), "nothing written");
+    std::fs::remove_dir_all(&d).ok();
+}

@@ -34,12 +34,69 @@ pub fn bytes_per_cell(n_objectives: usize) -> usize {
         + 2 * std::mem::size_of::<GpuState>()
 }
 
-/// Memory this machine can give, from /proc/meminfo (`None` where unknown).
+/// Memory this process can still take (`None` where nothing is known): the least of what
+/// the machine has available (`MemAvailable`), what its cgroup allows beyond what the group
+/// uses (`memory.max` of cgroup v2, `memory.limit_in_bytes` of v1: a Slurm `--mem` or a
+/// Kubernetes memory limit), and its address-space limit (`RLIMIT_AS`, as `ulimit -v` or
+/// `prlimit --as` set it) beyond the address space it already has.
 pub fn available_memory_bytes() -> Option<u64> {
+    [meminfo_available(), cgroup_available(), address_space_available()].into_iter().flatten().min()
+}
+
+fn meminfo_available() -> Option<u64> {
     let text = std::fs::read_to_string("/proc/meminfo").ok()?;
     let line = text.lines().find(|l| l.starts_with("MemAvailable:"))?;
     let kb: u64 = line.split_whitespace().nth(1)?.parse().ok()?;
     Some(kb * 1024)
+}
+
+/// A number in a cgroup file (`max` and the v1 "no limit" values give `None`).
+fn cgroup_number(p: &std::path::Path) -> Option<u64> {
+    let t = std::fs::read_to_string(p).ok()?;
+    let v: u64 = t.trim().parse().ok()?;
+    // cgroup v1 writes "no limit" as a page-rounded i64::MAX.
+    (v < (1u64 << 62)).then_some(v)
+}
+
+fn cgroup_available() -> Option<u64> {
+    let groups = std::fs::read_to_string("/proc/self/cgroup").ok()?;
+    let root = std::path::Path::new("/sys/fs/cgroup");
+    let mut best: Option<u64> = None;
+    for line in groups.lines() {
+        let mut f = line.splitn(3, ':');
+        let (_, controllers, path) = (f.next()?, f.next()?, f.next()?);
+        let rel = path.trim_start_matches('/');
+        let (limit, usage) = if controllers.is_empty() {
+            let d = root.join(rel);
+            (cgroup_number(&d.join("memory.max")), cgroup_number(&d.join("memory.current")))
+        } else if controllers.split(',').any(|c| c == "memory") {
+            let d = root.join("memory").join(rel);
+            (cgroup_number(&d.join("memory.limit_in_bytes")), cgroup_number(&d.join("memory.usage_in_bytes")))
+        } else {
+            continue;
+        };
+        if let Some(l) = limit {
+            let free = l.saturating_sub(usage.unwrap_or(0));
+            best = Some(best.map_or(free, |b| b.min(free)));
+        }
+    }
+    best
+}
+
+fn address_space_available() -> Option<u64> {
+    #[cfg(target_os = "linux")]
+    {
+        let mut r = libc::rlimit { rlim_cur: 0, rlim_max: 0 };
+        // SAFETY: getrlimit writes the limit into `r`, a valid rlimit.
+        if unsafe { libc::getrlimit(libc::RLIMIT_AS, &mut r) } != 0 || r.rlim_cur == libc::RLIM_INFINITY {
+            return None;
+        }
+        let status = std::fs::read_to_string("/proc/self/status").ok()?;
+        let kb: u64 = status.lines().find(|l| l.starts_with("VmSize:"))?.split_whitespace().nth(1)?.parse().ok()?;
+        Some(r.rlim_cur.saturating_sub(kb * 1024))
+    }
+    #[cfg(not(target_os = "linux"))]
+    None
 }
 
 /// Refuse a grid that would not fit in memory (80 % of what is available).
@@ -56,7 +113,7 @@ pub fn check_memory(scan: &Scan, cells: usize) -> Result<()> {
         && need > avail / 10 * 8
     {
         return Err(Error::TooLarge(format!(
-            "{}: scan.axes: {cells} cells need about {:.1} GiB of memory, more than the {:.1} GiB this machine has available; use fewer points, or run it as shards (scan --shard I/N, then merge)",
+            "{}: scan.axes: {cells} cells need about {:.1} GiB of memory, more than the {:.1} GiB this process may still use (free memory, its cgroup's limit and its address-space limit); use fewer points, or run it as shards (scan --shard I/N, then merge)",
             scan.path.display(),
             need as f64 / (1u64 << 30) as f64,
             avail as f64 / (1u64 << 30) as f64
