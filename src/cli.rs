@@ -794,7 +794,7 @@ fn cmd_merge(dir: &std::path::Path, starts: Option<usize>, json_out: bool, image
     let t0 = std::time::Instant::now();
     let manifests = crate::scan::shard::check_parts(dir)?;
     let m = &manifests[0];
-    let mut scan = Scan::from_text(std::path::Path::new(&m.scan_file), &m.scan_text, &m.overrides)?;
+    let mut scan = crate::scan::shard::scan_of(m, dir)?;
     set_starts(&mut scan, starts)?;
     let grid = crate::scan::shard::grid_from_parts(&scan, dir, &manifests)?;
     let set = crate::io::OutputSet::prepare(dir)?;

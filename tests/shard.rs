@@ -291,7 +291,7 @@ fn merge_and_shards_refuse_what_would_corrupt_the_grid() {
     // the scan's, a scan text that is not the one hashed.
     let (_, _, out) = three_parts("shard-harden-panics", &[false; 3]);
     edit_manifest(&out, "part-2-of-3", |m| m["scan_hash"] = "abc".into());
-    merge_refused(&out, "hash is not its scan_hash");
+    merge_refused(&out, "has no SHA-256 scan_hash");
     let (_, _, out) = three_parts("shard-harden-zero", &[false; 3]);
     edit_manifest(&out, "part-0-of-3", |m| m["shard"] = serde_json::json!([0, 0]));
     merge_refused(&out, "says it is shard [0, 0]");
@@ -305,7 +305,7 @@ fn merge_and_shards_refuse_what_would_corrupt_the_grid() {
         let t = m["scan_text"].as_str().unwrap().replace("points = 8 }", "points = 9 }");
         m["scan_text"] = t.into();
     });
-    merge_refused(&out, "hash is not its scan_hash");
+    merge_refused(&out, "does not hash to its scan_hash");
 
     // Parts run with and without --full do not merge; a --full resubmission redoes a part.
     let (_, f, out) = three_parts("shard-harden-full", &[true, false, false]);
@@ -350,5 +350,56 @@ fn merge_and_shards_refuse_what_would_corrupt_the_grid() {
     use drivespace::scan::shard::scan_hash;
     let a = ScanSource { path: "a".into(), text: "x\0--set\0y".into(), sets: vec![] };
     let b = ScanSource { path: "a".into(), text: "x".into(), sets: vec!["y".into()] };
-    assert_ne!(scan_hash(&a), scan_hash(&b));
+    let scan = drivespace::scan::Scan::load(&repo("scans/mini-cooper-se.toml"), &[]).unwrap();
+    assert_ne!(scan_hash(&a, &scan), scan_hash(&b, &scan));
+}
+
+/// A scan hashes what it reads from other files too: a cycle file changed between shards
+/// makes parts of two scans (refused), and the manifests name the scan file absolutely, so
+/// merge finds its cycle file from any working folder.
+#[test]
+fn parts_carry_the_files_their_scan_reads() {
+    let d = tmp("shard-files");
+    let f = small_4d(&d);
+    let text = std::fs::read_to_string(&f).unwrap() + "\n[[cycles]]\nname = \"commute\"\nfile = \"commute.csv\"\n";
+    std::fs::write(&f, text).unwrap();
+    let trace = |v: f64| format!("time_s,speed_kmh\n0,0\n10,{v}\n20,{v}\n30,0\n");
+    std::fs::write(d.join("commute.csv"), trace(50.0)).unwrap();
+    let shard = |i: usize| {
+        // Run from the scan's folder with relative paths, as a job script would.
+        let mut c = bin();
+        c.current_dir(&d).args([
+            "scan",
+            "small-4d.toml",
+            "--backend",
+            "cpu",
+            "--shard",
+            &format!("{i}/3"),
+            "--out",
+            "out",
+        ]);
+        for k in [
+            "SLURM_ARRAY_TASK_ID",
+            "SLURM_ARRAY_TASK_COUNT",
+            "SLURM_ARRAY_TASK_MIN",
+            "JOB_COMPLETION_INDEX",
+            "DRIVESPACE_SHARDS",
+        ] {
+            c.env_remove(k);
+        }
+        let o = c.output().unwrap();
+        assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    };
+    shard(0);
+    std::fs::write(d.join("commute.csv"), trace(60.0)).unwrap();
+    shard(1);
+    shard(2);
+    let out = d.join("out");
+    merge_refused(&out, "belongs to another scan");
+    // Redo shard 0 with the trace as it is now: the set merges, from the repository folder.
+    std::fs::remove_file(out.join("parts/part-0-of-3.json")).unwrap();
+    shard(0);
+    let (rc, _, err) = run(&["merge", out.to_str().unwrap()], &[]);
+    assert_eq!(rc, 0, "{err}");
+    assert!(out.join("grid.csv").is_file());
 }

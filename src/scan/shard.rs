@@ -214,21 +214,48 @@ pub fn tool_version() -> String {
     format!("drivespace {}", env!("CARGO_PKG_VERSION"))
 }
 
-/// The hash that identifies one scan across its parts: of the scan file's text and each
-/// `--set`, every piece preceded by its length (so that no two different scans share the
-/// input the hash is taken of).
-pub fn scan_hash(src: &ScanSource) -> String {
-    scan_hash_of(&src.text, &src.sets)
-}
-
-fn scan_hash_of(text: &str, sets: &[String]) -> String {
+/// The hash that identifies one scan across its parts: of the scan file's text, each
+/// `--set`, and what the scan read from other files (each cycle trace's points, a torque
+/// table's points), every piece preceded by its length, so that no two different scans —
+/// nor one scan whose cycle file changed between two shards — share it.
+pub fn scan_hash(src: &ScanSource, scan: &Scan) -> String {
     let mut h = Sha256::new();
-    h.update(b"drivespace scan v2\0");
-    for piece in std::iter::once(text).chain(sets.iter().map(String::as_str)) {
-        h.update((piece.len() as u64).to_le_bytes());
-        h.update(piece.as_bytes());
+    h.update(b"drivespace scan v3\0");
+    let mut piece = |bytes: &[u8]| {
+        h.update((bytes.len() as u64).to_le_bytes());
+        h.update(bytes);
+    };
+    piece(src.text.as_bytes());
+    for s in &src.sets {
+        piece(s.as_bytes());
+    }
+    let floats = |v: &[f64]| v.iter().flat_map(|x| x.to_le_bytes()).collect::<Vec<u8>>();
+    for c in &scan.cycles {
+        piece(c.name.as_bytes());
+        piece(&floats(&c.trace.time_s));
+        piece(&floats(&c.trace.speed_m_s));
+        piece(&floats(c.trace.grade_percent.as_deref().unwrap_or(&[])));
+    }
+    if let Some(t) = &scan.nominal.table {
+        piece(&floats(&t.speeds_rad_s));
+        piece(&floats(&t.torques_nm));
     }
     h.finalize().iter().map(|b| format!("{b:02x}")).collect()
+}
+
+/// The scan a part's manifest carries, as `merge` rebuilds it (its file path, absolute in
+/// the manifest, anchors the files the scan reads), checked against the manifest's hash: a
+/// file it reads changed since the shards ran, or an edited manifest, is refused.
+pub fn scan_of(m: &Manifest, out: &Path) -> Result<Scan> {
+    let src = ScanSource { path: PathBuf::from(&m.scan_file), text: m.scan_text.clone(), sets: m.overrides.clone() };
+    let scan = Scan::from_source(&src)?;
+    if scan_hash(&src, &scan) != m.scan_hash {
+        return Err(bad_set(
+            &parts_dir(out).join(&m.part_file),
+            "carries a scan that does not hash to its scan_hash with the files it reads now (a cycle or table file changed since the shards ran, or the manifest was edited)",
+        ));
+    }
+    Ok(scan)
 }
 
 fn sha256_file(p: &Path) -> Result<String> {
@@ -251,7 +278,7 @@ pub fn part_is_done(scan: &Scan, src: &ScanSource, shard: Shard, out: &Path, ful
     let cells = scan.grid_spec()?.shape().cells();
     let r = shard.range(cells);
     // Everything that changes a part's numbers is part of its identity.
-    let same = m.scan_hash == scan_hash(src)
+    let same = m.scan_hash == scan_hash(src, scan)
         && m.cells == [r.start, r.end]
         && m.shard == [shard.index, shard.count]
         && m.full_run == full
@@ -295,8 +322,9 @@ pub fn run_shard(
     write_atomic(&part, &bytes)?;
     let m = Manifest {
         scan: scan.name.clone(),
-        scan_hash: scan_hash(src),
-        scan_file: scan.path.display().to_string(),
+        scan_hash: scan_hash(src, scan),
+        // Absolute, so that merge finds the files the scan reads from any folder.
+        scan_file: std::path::absolute(&scan.path).unwrap_or_else(|_| scan.path.clone()).display().to_string(),
         scan_text: src.text.clone(),
         overrides: src.sets.clone(),
         shape: shape.dims.clone(),
@@ -358,8 +386,8 @@ pub fn check_parts(out: &Path) -> Result<Vec<Manifest>> {
         if m.part_file != format!("{stem}.parquet") {
             return Err(bad_set(&path, format!("names the part {:?}, not {stem}.parquet beside it", m.part_file)));
         }
-        if m.scan_hash != scan_hash_of(&m.scan_text, &m.overrides) {
-            return Err(bad_set(&path, "carries a scan whose hash is not its scan_hash (edited or damaged)"));
+        if m.scan_hash.len() != 64 || !m.scan_hash.bytes().all(|b| b.is_ascii_hexdigit()) {
+            return Err(bad_set(&path, format!("has no SHA-256 scan_hash ({:?})", short(&m.scan_hash))));
         }
         manifests.push(m);
     }
@@ -379,6 +407,15 @@ pub fn check_parts(out: &Path) -> Result<Vec<Manifest>> {
                     first.part_file,
                     first.scan,
                     short(&first.scan_hash)
+                ),
+            ));
+        }
+        if (&m.scan_text, &m.overrides, &m.scan_file) != (&first.scan_text, &first.overrides, &first.scan_file) {
+            return Err(bad_set(
+                &dir.join(&m.part_file),
+                format!(
+                    "carries another scan than {} under the same scan_hash (edited): it does not hash to its scan_hash",
+                    first.part_file
                 ),
             ));
         }
