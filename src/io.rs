@@ -240,8 +240,16 @@ impl OutputSet {
     /// symlink to a folder is followed). Fails at once, before any work, when another
     /// writer holds it. Removes staging folders that interrupted runs left beside it.
     pub fn prepare(out: &Path) -> Result<OutputSet> {
-        let out = match std::fs::symlink_metadata(out) {
-            Ok(m) if m.file_type().is_symlink() => std::fs::canonicalize(out).map_err(werr(out))?,
+        // `dir/.` and `lnk/` (tab completion's trailing slash) name the folder itself: drop the
+        // trailing components, so that a link is seen as a link and the commit renames the
+        // folder, not `dir/.`.
+        let given = out;
+        let out: PathBuf = out.components().collect();
+        if out.as_os_str().is_empty() || matches!(out.components().next_back(), Some(std::path::Component::CurDir)) {
+            return Err(refuse(given, "--out needs a folder name (not `/`, `.` or `..`)"));
+        }
+        let out = match std::fs::symlink_metadata(&out) {
+            Ok(m) if m.file_type().is_symlink() => std::fs::canonicalize(&out).map_err(werr(&out))?,
             _ => out.to_path_buf(),
         };
         let name = match out.file_name() {
@@ -275,6 +283,20 @@ impl OutputSet {
         }
         let parent = out.parent().filter(|p| !p.as_os_str().is_empty()).unwrap_or(Path::new(".")).to_path_buf();
         std::fs::create_dir_all(&parent).map_err(werr(&parent))?;
+        // A mount point cannot be swapped for the staging folder: refuse it now, not after
+        // all the work.
+        #[cfg(unix)]
+        {
+            use std::os::unix::fs::MetadataExt;
+            if let (Ok(o), Ok(p)) = (std::fs::metadata(&out), std::fs::metadata(&parent))
+                && o.dev() != p.dev()
+            {
+                return Err(refuse(
+                    &out,
+                    "--out is a mount point, which a scan cannot replace; give a folder inside it (e.g. --out /out/scan)",
+                ));
+            }
+        }
         let lock = take_lock(&out, &parent, &name, false)?;
         // Holding the lock, any staging folder beside the target is a dead run's.
         let prefix = format!(".{name}.staging-");

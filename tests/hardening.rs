@@ -542,3 +542,51 @@ fn memory_limits_of_the_process_are_honoured() {
     assert!(!out.exists(), "nothing written");
     std::fs::remove_dir_all(&d).ok();
 }
+
+/// `--out` forms that used to fail only at the commit, after all the work: a link to a folder
+/// written with a trailing slash, `dir/.`, and a mount point (refused before any work; the
+/// shipped Kubernetes Job writes into a folder inside its volume).
+#[test]
+fn out_paths_that_cannot_be_committed_are_handled_before_the_work() {
+    let d = tmp("harden-outpaths");
+    let real = d.join("real");
+    let o = run(&["scan", MINI, "--set", SMALL, "--backend", "cpu", "--out", real.to_str().unwrap()]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    std::os::unix::fs::symlink(&real, d.join("lnk")).unwrap();
+    let with_slash = format!("{}/", d.join("lnk").display());
+    let o = run(&["scan", MINI, "--set", SMALL, "--backend", "cpu", "--out", &with_slash]);
+    assert!(o.status.success(), "lnk/: {}", stderr(&o));
+    assert!(real.join("grid.csv").is_file() && std::fs::symlink_metadata(d.join("lnk")).unwrap().is_symlink());
+    let dot = format!("{}/.", d.join("o2").display());
+    let o = run(&["scan", MINI, "--set", SMALL, "--backend", "cpu", "--out", &dot]);
+    assert!(o.status.success(), "o2/.: {}", stderr(&o));
+    assert!(d.join("o2/grid.csv").is_file());
+    let leftovers: Vec<String> = std::fs::read_dir(&d)
+        .unwrap()
+        .map(|e| e.unwrap().file_name().to_string_lossy().into_owned())
+        .filter(|n| n.contains("staging"))
+        .collect();
+    assert!(leftovers.is_empty(), "staging folders left: {leftovers:?}");
+    let k8s = std::fs::read_to_string(repo("deploy/k8s/scan-indexed-job.yaml")).unwrap();
+    assert!(
+        !k8s.contains("\"--out\", \"/out\"]") && !k8s.contains("\"merge\", \"/out\"]"),
+        "the Job writes to its mount point"
+    );
+    // A mount point (where the machine has one to try: /dev/shm is one in most containers).
+    let shm = Path::new("/dev/shm");
+    let is_mount = |p: &Path| {
+        use std::os::unix::fs::MetadataExt;
+        match (std::fs::metadata(p), std::fs::metadata(p.parent().unwrap())) {
+            (Ok(a), Ok(b)) => a.is_dir() && a.dev() != b.dev(),
+            _ => false,
+        }
+    };
+    if is_mount(shm) && std::fs::read_dir(shm).is_ok_and(|mut e| e.next().is_none()) {
+        let t0 = Instant::now();
+        input_error(&run(&["scan", MINI, "--backend", "cpu", "--out", "/dev/shm"]), "mount point");
+        assert!(t0.elapsed() < Duration::from_secs(5), "refused only after the work");
+    } else {
+        eprintln!("SKIP: no empty mount point to try");
+    }
+    std::fs::remove_dir_all(&d).ok();
+}

@@ -6,8 +6,10 @@
 #
 # (the volume and the scan Job first, the merge Job once the scan Job completes). Each pod evaluates the shard of its
 # JOB_COMPLETION_INDEX out of DRIVESPACE_SHARDS (keep it equal to `completions`) and writes
-# /out/parts/part-<i>-of-<n>.parquet; a retried pod keeps a part that is already there and
-# verifies. The merge Job writes every output into /out. The image must hold the drivespace
+# /out/mini-4d/parts/part-<i>-of-<n>.parquet; a retried pod keeps a part that is already there
+# and verifies. The merge Job writes every output into /out/mini-4d: a folder inside the
+# volume, since a scan replaces its output folder whole and a mount point cannot be replaced
+# (drivespace refuses an --out that is one, before any work). The image must hold the drivespace
 # binary and the scan files (e.g. a Debian image with `cargo install --path .` and scans/).
 apiVersion: v1
 kind: PersistentVolumeClaim
@@ -37,7 +39,7 @@ spec:
       containers:
         - name: scan
           image: registry.example.com/drivespace:latest
-          command: ["drivespace", "scan", "scans/mini-cooper-se-4d.toml", "--out", "/out"]
+          command: ["drivespace", "scan", "scans/mini-cooper-se-4d.toml", "--out", "/out/mini-4d"]
           env:
             - name: DRIVESPACE_SHARDS   # = completions
               value: "16"
@@ -65,7 +67,7 @@ spec:
       containers:
         - name: merge
           image: registry.example.com/drivespace:latest
-          command: ["drivespace", "merge", "/out"]
+          command: ["drivespace", "merge", "/out/mini-4d"]
           resources:
             requests: { cpu: "2", memory: 8Gi }
           volumeMounts:

@@ -34,7 +34,7 @@ pub fn compare(file: &Path, sets: &[String], variants: &[String], cycles: &[Stri
     let mut runs = Vec::new();
     for (k, v) in std::iter::once("").chain(variants.iter().map(String::as_str)).enumerate() {
         let mut all = sets.to_vec();
-        all.extend(v.split(';').map(str::trim).filter(|x| !x.is_empty()).map(str::to_string));
+        all.extend(split_variant(v));
         let scan = Scan::load_nominal(file, &all, cycles)?;
         let cfg =
             scan.nominal.resolve().map_err(|e| Error::Invalid { path: file.to_path_buf(), message: e.to_string() })?;
@@ -44,6 +44,28 @@ pub fn compare(file: &Path, sets: &[String], variants: &[String], cycles: &[Stri
         runs.push(Run { label, variant: v.to_string(), scan, metrics, trace });
     }
     Ok(runs)
+}
+
+/// A variant's overrides: split at `;` outside quotes (`description="a;b"` is one), trimmed,
+/// empty ones dropped.
+pub fn split_variant(v: &str) -> Vec<String> {
+    let (mut out, mut cur, mut quote) = (Vec::new(), String::new(), None::<char>);
+    for c in v.chars() {
+        match (c, quote) {
+            ('"' | '\'', None) => {
+                quote = Some(c);
+                cur.push(c);
+            }
+            (q, Some(open)) if q == open => {
+                quote = None;
+                cur.push(c);
+            }
+            (';', None) => out.push(std::mem::take(&mut cur)),
+            _ => cur.push(c),
+        }
+    }
+    out.push(cur);
+    out.into_iter().map(|s| s.trim().to_string()).filter(|s| !s.is_empty()).collect()
 }
 
 /// The table `compare` prints: the runs, then every metric per run.
@@ -145,5 +167,10 @@ mod tests {
         assert_eq!(p.panels.len(), 4);
         assert!(p.panels.iter().all(|q| q.series.len() == 3));
         assert!(compare(&file, &[], &[], &[]).is_err(), "no variant: an argument error");
+        assert_eq!(
+            split_variant("description=\"a;b\"; vehicle.gear_ratio=9;"),
+            ["description=\"a;b\"", "vehicle.gear_ratio=9"]
+        );
+        assert_eq!(split_variant("x='p;q';y=1"), ["x='p;q'", "y=1"]);
     }
 }
