@@ -207,3 +207,152 @@ fn scan_files_never_panic() {
     eprintln!("fuzz: {cases} cases, {v} generated files validated, {r} ran the pipeline");
     assert!(v * 10 >= cases as usize && r * 20 >= cases as usize, "only {v} files validated and {r} ran");
 }
+
+/// A hostile number, string or nothing as CSV cell text.
+fn hostile_cell() -> impl Strategy<Value = String> {
+    prop_oneof![
+        Just(String::new()),
+        Just("nan".to_string()),
+        Just("inf".to_string()),
+        Just("-0".to_string()),
+        Just("1e300".to_string()),
+        Just("5e-324".to_string()),
+        Just("1.7e308".to_string()),
+        Just("\u{feff}".to_string()),
+        (-1e4..1e4f64).prop_map(|x| x.to_string()),
+        (0u32..2000).prop_map(|x| x.to_string()),
+        "[a-z_]{1,10}",
+    ]
+}
+
+/// Cycle traces and torque tables from hostile CSV text (a header from the known and unknown
+/// column names, rows of hostile cells): parsed into a trace or a table, or refused with a
+/// message, never a panic; a trace that parses has finite, bounded intervals.
+#[test]
+fn csv_inputs_never_panic() {
+    let cases = std::env::var("PROPTEST_CASES").ok().and_then(|v| v.parse().ok()).unwrap_or(400);
+    let config = ProptestConfig { cases, failure_persistence: None, ..ProptestConfig::default() };
+    let mut runner = proptest::test_runner::TestRunner::new(config);
+    let column = prop_oneof![
+        Just("time_s"),
+        Just("speed_m_s"),
+        Just("speed_kmh"),
+        Just("speed_mph"),
+        Just("grade_percent"),
+        Just("w_rad_s"),
+        Just("speed_rpm"),
+        Just("torque_nm"),
+        Just("x"),
+    ];
+    let strategy = (
+        prop::collection::vec(column, 0..4),
+        prop::collection::vec(prop::collection::vec(hostile_cell(), 0..4), 0..12),
+    );
+    let result = runner.run(&strategy, |(header, rows)| {
+        let mut text = header.join(",");
+        for r in &rows {
+            text.push('\n');
+            text.push_str(&r.join(","));
+        }
+        let r = catch_unwind(AssertUnwindSafe(|| {
+            if let Ok(t) = drivespace::model::trace::Trace::parse("fuzz", &text) {
+                for iv in t.intervals() {
+                    assert!(
+                        iv.dt_s >= 1e-3 && iv.v_mean_m_s.is_finite() && iv.accel_m_s2.abs() <= 30.0 + 1e-9,
+                        "{iv:?}"
+                    );
+                }
+            }
+            let _ = drivespace::model::params::parse_table_csv(&text);
+        }));
+        assert!(r.is_ok(), "a CSV input panicked:\n{text}");
+        Ok(())
+    });
+    if let Err(e) = result {
+        panic!("{e}");
+    }
+}
+
+/// Part manifests with one field replaced by a hostile JSON value (a real 2-shard set of the
+/// Mini scan otherwise): `check_parts` and the scan rebuild accept or refuse, never panic.
+#[test]
+fn part_manifests_never_panic() {
+    let d = common::tmp("fuzz-manifests");
+    let out = d.join("out");
+    let small = "scan.axes=[{path=\"vehicle.gear_ratio\", min=4.0, max=16.0, points=4}, {path=\"motor.max_torque_nm\", min=150.0, max=700.0, points=3}]";
+    for i in 0..2 {
+        let o = common::bin()
+            .args([
+                "scan",
+                "scans/mini-cooper-se.toml",
+                "--backend",
+                "cpu",
+                "--set",
+                small,
+                "--shard",
+                &format!("{i}/2"),
+                "--out",
+            ])
+            .arg(&out)
+            .env_remove("SLURM_ARRAY_TASK_ID")
+            .env_remove("JOB_COMPLETION_INDEX")
+            .env_remove("DRIVESPACE_SHARDS")
+            .output()
+            .unwrap();
+        assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    }
+    let manifest = out.join("parts/part-1-of-2.json");
+    let original = std::fs::read_to_string(&manifest).unwrap();
+    let fields = [
+        "scan",
+        "scan_hash",
+        "scan_file",
+        "scan_text",
+        "overrides",
+        "shape",
+        "shard",
+        "cells",
+        "full_run",
+        "tool",
+        "part_file",
+        "part_sha256",
+    ];
+    let value = prop_oneof![
+        Just(serde_json::json!(null)),
+        Just(serde_json::json!("")),
+        Just(serde_json::json!("../../x.parquet")),
+        Just(serde_json::json!("abc")),
+        Just(serde_json::json!([0, 0])),
+        Just(serde_json::json!([1, 0])),
+        Just(serde_json::json!([2, 1])),
+        Just(serde_json::json!([usize::MAX, 3])),
+        Just(serde_json::json!([])),
+        Just(serde_json::json!([4, 3, 0])),
+        Just(serde_json::json!(-1)),
+        Just(serde_json::json!(1e300)),
+        Just(serde_json::json!(true)),
+        Just(serde_json::json!({"a": 1})),
+        "[a-z/._-]{0,20}".prop_map(serde_json::Value::String),
+    ];
+    let cases = std::env::var("PROPTEST_CASES").ok().and_then(|v| v.parse::<u32>().ok()).unwrap_or(400).min(200);
+    let config = ProptestConfig { cases, failure_persistence: None, ..ProptestConfig::default() };
+    let mut runner = proptest::test_runner::TestRunner::new(config);
+    let result = runner.run(&(0..fields.len(), value), |(f, v)| {
+        let mut m: serde_json::Value = serde_json::from_str(&original).unwrap();
+        m[fields[f]] = v.clone();
+        std::fs::write(&manifest, serde_json::to_vec(&m).unwrap()).unwrap();
+        let r = catch_unwind(AssertUnwindSafe(|| {
+            if let Ok(ms) = drivespace::scan::shard::check_parts(&out) {
+                let _ = drivespace::scan::shard::scan_of(&ms[0], &out)
+                    .and_then(|scan| drivespace::scan::shard::grid_from_parts(&scan, &out, &ms));
+            }
+        }));
+        assert!(r.is_ok(), "merge's checks panicked with {} = {v}", fields[f]);
+        Ok(())
+    });
+    std::fs::write(&manifest, original).unwrap();
+    if let Err(e) = result {
+        panic!("{e}");
+    }
+    std::fs::remove_dir_all(&d).ok();
+}

@@ -590,3 +590,27 @@ fn out_paths_that_cannot_be_committed_are_handled_before_the_work() {
     }
     std::fs::remove_dir_all(&d).ok();
 }
+
+/// A scan whose standard output cannot be written (`> /dev/full`) has already committed a
+/// complete output set: it exits 1 (the command failed to report, not an input error) with
+/// one line naming the standard output, and the set is whole.
+#[test]
+fn a_full_stdout_after_the_commit_exits_1_with_the_set_whole() {
+    let d = tmp("harden-devfull");
+    let out = d.join("out");
+    let full = std::fs::OpenOptions::new().write(true).open("/dev/full").unwrap();
+    let o = bin()
+        .args(["scan", MINI, "--set", SMALL, "--backend", "cpu", "--out", out.to_str().unwrap()])
+        .stdout(Stdio::from(full))
+        .output()
+        .unwrap();
+    let e = stderr(&o);
+    assert_eq!(o.status.code(), Some(1), "{e}");
+    assert!(e.contains("standard output") && e.trim().lines().count() == 1, "{e}");
+    let s: serde_json::Value = serde_json::from_slice(&std::fs::read(out.join("summary.json")).unwrap()).unwrap();
+    for f in s["images"].as_array().unwrap() {
+        assert!(out.join(f.as_str().unwrap()).is_file(), "{f}");
+    }
+    assert!(out.join("report.html").is_file() && out.join("grid.parquet").is_file());
+    std::fs::remove_dir_all(&d).ok();
+}
