@@ -22,9 +22,9 @@ fn small_4d(dir: &Path) -> PathBuf {
     f
 }
 
-fn run(args: &[&str], envs: &[(&str, &str)]) -> (i32, String, String) {
+/// The binary without any scheduler variable of the test's own environment.
+fn bin_clean() -> std::process::Command {
     let mut c = bin();
-    c.args(args);
     for k in [
         "SLURM_ARRAY_TASK_ID",
         "SLURM_ARRAY_TASK_COUNT",
@@ -34,6 +34,12 @@ fn run(args: &[&str], envs: &[(&str, &str)]) -> (i32, String, String) {
     ] {
         c.env_remove(k);
     }
+    c
+}
+
+fn run(args: &[&str], envs: &[(&str, &str)]) -> (i32, String, String) {
+    let mut c = bin_clean();
+    c.args(args);
     for (k, v) in envs {
         c.env(k, v);
     }
@@ -367,7 +373,7 @@ fn parts_carry_the_files_their_scan_reads() {
     std::fs::write(d.join("commute.csv"), trace(50.0)).unwrap();
     let shard = |i: usize| {
         // Run from the scan's folder with relative paths, as a job script would.
-        let mut c = bin();
+        let mut c = bin_clean();
         c.current_dir(&d).args([
             "scan",
             "small-4d.toml",
@@ -378,15 +384,6 @@ fn parts_carry_the_files_their_scan_reads() {
             "--out",
             "out",
         ]);
-        for k in [
-            "SLURM_ARRAY_TASK_ID",
-            "SLURM_ARRAY_TASK_COUNT",
-            "SLURM_ARRAY_TASK_MIN",
-            "JOB_COMPLETION_INDEX",
-            "DRIVESPACE_SHARDS",
-        ] {
-            c.env_remove(k);
-        }
         let o = c.output().unwrap();
         assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
     };
