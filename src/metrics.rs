@@ -13,6 +13,15 @@ pub const PENALTY_S_PER_M_S: f64 = 10.0;
 /// Seconds of penalty per metre by which a distance target was missed.
 pub const PENALTY_S_PER_M: f64 = 0.1;
 
+/// What an objective counts for a cycle the car did not follow (some interval missed): at
+/// least this consumption [Wh/km] — several times any production car's, so a missed cycle
+/// never scores better than a driven one — plus [`PENALTY_WH_PER_KM_PER_MISSED_S`] per second
+/// missed (so that the search is steered towards following it). `grid.csv` keeps the
+/// computed values; only objectives see these.
+pub const MISSED_CYCLE_WH_PER_KM: f64 = 1000.0;
+/// See [`MISSED_CYCLE_WH_PER_KM`].
+pub const PENALTY_WH_PER_KM_PER_MISSED_S: f64 = 10.0;
+
 /// Which quantity a metric name refers to.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
 pub enum MetricId {
@@ -364,7 +373,23 @@ impl Metrics {
     /// distance `t_end + 0.1 s per m` short of it; the speed at a missed distance is the
     /// speed at `t_end`. Finite, and growing with the shortfall, so Nelder–Mead is steered
     /// back towards designs that reach it.
+    ///
+    /// A cycle the car did not follow never looks better than one it did: its consumption
+    /// and energy count as at least [`MISSED_CYCLE_WH_PER_KM`] (plus a term in the missed
+    /// time), its range as at most 0 km (less the missed time).
     pub fn penalised(&self, id: MetricId, settings: &SimSettings) -> f64 {
+        if let MetricId::Cycle(j, q) = id
+            && let Some(c) = self.cycles[j].filter(|c| c.miss_s > 0.0)
+        {
+            let km = if c.wh_per_km != 0.0 { c.wh / c.wh_per_km } else { 0.0 };
+            let floor = MISSED_CYCLE_WH_PER_KM + PENALTY_WH_PER_KM_PER_MISSED_S * c.miss_s;
+            match q {
+                CycleQuantity::Consumption => return c.wh_per_km.max(floor),
+                CycleQuantity::Energy => return c.wh.max(floor * km),
+                CycleQuantity::Range => return -c.miss_s,
+                _ => {}
+            }
+        }
         if let Some(x) = self.value(id) {
             return x;
         }
@@ -383,5 +408,39 @@ impl Metrics {
             MetricId::ShiftSpeed => self.v_peak_m_s,
             _ => self.v_end_m_s,
         }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::model::energy::CycleMetrics;
+
+    fn with_cycle(wh_per_km: f64, miss_s: f64, range_km: Option<f64>) -> Metrics {
+        let mut m = Metrics::blank();
+        m.cycles[0] =
+            Some(CycleMetrics { wh: wh_per_km * 23.0, wh_per_km, miss_s, range_km, ..CycleMetrics::default() });
+        m
+    }
+
+    /// A cycle the car cannot follow (here one that comes out at −29 Wh/km, as a car too weak
+    /// for the trace's climbs does) never scores better than any driven one, and more missed
+    /// time scores worse.
+    #[test]
+    fn a_missed_cycle_never_scores_better_than_a_driven_one() {
+        let s = SimSettings::paper(30.0);
+        let c = |q| MetricId::Cycle(0, q);
+        let driven = with_cycle(400.0, 0.0, Some(70.0));
+        let missed = with_cycle(-29.0, 0.5, None);
+        let missed_more = with_cycle(-29.0, 50.0, None);
+        for q in [CycleQuantity::Consumption, CycleQuantity::Energy] {
+            assert!(missed.penalised(c(q), &s) > driven.penalised(c(q), &s), "{q:?}");
+            assert!(missed_more.penalised(c(q), &s) > missed.penalised(c(q), &s), "{q:?}");
+        }
+        assert!(missed.penalised(c(CycleQuantity::Range), &s) < 0.0);
+        assert!(missed_more.penalised(c(CycleQuantity::Range), &s) < missed.penalised(c(CycleQuantity::Range), &s));
+        // The grid's value stays what the model computed.
+        assert_eq!(missed.value(c(CycleQuantity::Consumption)), Some(-29.0));
+        assert_eq!(driven.penalised(c(CycleQuantity::Consumption), &s), 400.0);
     }
 }
