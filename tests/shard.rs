@@ -323,6 +323,11 @@ fn merge_and_shards_refuse_what_would_corrupt_the_grid() {
     assert_eq!(rc, 0, "{err}");
     assert!(redo.contains("written"), "a --full resubmission kept a part run without it: {redo}");
 
+    // A folder with parts but without the output marker: refused before any part is read.
+    let (_, _, out) = three_parts("shard-harden-marker", &[false; 3]);
+    std::fs::remove_file(out.join(".drivespace-output")).unwrap();
+    merge_refused(&out, "is not a drivespace output folder");
+
     // Parts of another build.
     let (_, _, out) = three_parts("shard-harden-tool", &[false; 3]);
     edit_manifest(&out, "part-2-of-3", |m| m["tool"] = "drivespace 0.0.1".into());
