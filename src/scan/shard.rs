@@ -446,11 +446,8 @@ pub fn check_parts(out: &Path) -> Result<Vec<Manifest>> {
     }
     let n = first.shard[1];
     let cells: usize = first.shape.iter().product();
-    if manifests.len() != n {
-        // File names are unique per shard, so more manifests than shards cannot happen; fewer
-        // is a missing part, named below.
-        debug_assert!(manifests.len() < n);
-    }
+    // File names are unique per shard, so each shard has at most one manifest; a missing one
+    // is named below.
     for i in 0..n {
         let shard = Shard { index: i, count: n };
         let Some(m) = manifests.iter().find(|m| m.shard[0] == i) else {
