@@ -215,16 +215,28 @@ fn take_lock(out: &Path, parent: &Path, name: &str, shared: bool) -> Result<File
     }
 }
 
+/// The output folder's own name (refused for `/`, `.` and `..`).
+fn folder_name(out: &Path) -> Result<String> {
+    match out.file_name() {
+        Some(n) => Ok(n.to_string_lossy().into_owned()),
+        None => Err(refuse(out, "--out needs a folder name (not `/`, `.` or `..`)")),
+    }
+}
+
+/// The folder `out` is in (the working folder for a bare name), created where missing: its
+/// lock and the staging folder live there.
+fn make_parent(out: &Path) -> Result<PathBuf> {
+    let parent = out.parent().filter(|p| !p.as_os_str().is_empty()).unwrap_or(Path::new(".")).to_path_buf();
+    std::fs::create_dir_all(&parent).map_err(werr(&parent))?;
+    Ok(parent)
+}
+
 /// Hold the output folder `out` for one shard of a sharded scan: a shared lock, which other
 /// shards may hold at once, and which a scan or merge into the same folder (an exclusive
 /// lock) waits out by refusing to start. Keep the file open while the part is written.
 pub fn share_output(out: &Path) -> Result<File> {
-    let name = match out.file_name() {
-        Some(n) => n.to_string_lossy().into_owned(),
-        None => return Err(refuse(out, "--out needs a folder name (not `/`, `.` or `..`)")),
-    };
-    let parent = out.parent().filter(|p| !p.as_os_str().is_empty()).unwrap_or(Path::new(".")).to_path_buf();
-    std::fs::create_dir_all(&parent).map_err(werr(&parent))?;
+    let name = folder_name(out)?;
+    let parent = make_parent(out)?;
     take_lock(out, &parent, &name, true)
 }
 
@@ -252,10 +264,7 @@ impl OutputSet {
             Ok(m) if m.file_type().is_symlink() => std::fs::canonicalize(&out).map_err(werr(&out))?,
             _ => out.to_path_buf(),
         };
-        let name = match out.file_name() {
-            Some(n) => n.to_string_lossy().into_owned(),
-            None => return Err(refuse(&out, "--out needs a folder name (not `/`, `.` or `..`)")),
-        };
+        let name = folder_name(&out)?;
         match std::fs::metadata(&out) {
             Err(e) if e.kind() == std::io::ErrorKind::NotFound => {}
             Err(e) => return Err(werr(&out)(e)),
@@ -281,8 +290,7 @@ impl OutputSet {
                 }
             }
         }
-        let parent = out.parent().filter(|p| !p.as_os_str().is_empty()).unwrap_or(Path::new(".")).to_path_buf();
-        std::fs::create_dir_all(&parent).map_err(werr(&parent))?;
+        let parent = make_parent(&out)?;
         // A mount point cannot be swapped for the staging folder: refuse it now, not after
         // all the work.
         #[cfg(unix)]
