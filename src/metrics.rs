@@ -129,6 +129,28 @@ impl CycleQuantity {
 }
 
 impl MetricId {
+    /// Whether a scan draws the metric's map by default (`scan.maps` left out): the
+    /// performance indexes, the rated power and total mass the couplings give, grades,
+    /// shift speed and the cycles' consumption, range, misses, currents, voltages and gear
+    /// shares. Left out: the masses and friction the couplings derive (the total mass shows
+    /// them), the speed cap, the axes' own values, and the cycle quantities another map
+    /// repeats (energy is consumption times a fixed distance, the wall consumption a fixed
+    /// factor of it, the range estimate a proxy of the range).
+    pub fn drawn_by_default(self) -> bool {
+        use CycleQuantity as Q;
+        match self {
+            MetricId::M1
+            | MetricId::M2
+            | MetricId::M3
+            | MetricId::MaxTorque
+            | MetricId::GearRatio
+            | MetricId::FrictionTorque
+            | MetricId::VCap => false,
+            MetricId::Cycle(_, q) => !matches!(q, Q::Energy | Q::Regen | Q::WallConsumption | Q::RangeEstimate),
+            _ => true,
+        }
+    }
+
     /// Whether the metric needs the run to go on to `t_end`.
     pub fn needs_full_run(self) -> bool {
         matches!(self, MetricId::VEnd | MetricId::SEnd | MetricId::VPeak)

@@ -194,6 +194,9 @@ fn optima_say_what_they_found() {
     }
     let html = std::fs::read_to_string(out.join("report.html")).unwrap();
     assert!(html.contains("what it is") && html.contains("wltc3b_range_km "), "report.html lists the optima's metrics");
+    let md = std::fs::read_to_string(out.join("report.md")).unwrap();
+    let row = md.lines().find(|l| l.starts_with("| quickest\\_200km |")).unwrap_or_else(|| panic!("{md}"));
+    assert!(row.contains("wltc3b\\_range\\_km ") && row.contains(" km, ") && row.contains("| yes |"), "{row}");
     let (code, stdout, e) = run(&["optimize", RANGE, "--objective", "frugal_8s"]);
     assert_eq!(code, Some(0), "{e}");
     assert!(
@@ -249,6 +252,10 @@ fn constrained_maps_colour_the_feasible_cells() {
         "its t100 <= 8 is the file's t100 = 8 s line: {frugal:?}"
     );
     assert!(!labels("heatmap_t100_s.png").iter().any(|l| l.contains("(constraint)")));
+    // The legend's hatching names every constraint, also those no line shows (a miss that
+    // is zero on one side has no iso-line).
+    let hatch = &specs.iter().find(|(i, _)| i.file == "heatmap_frugal_8s.png").unwrap().1.hatch_label;
+    assert_eq!(hatch, "infeasible: fails t100_s <= 8 or wltc3b_miss_s <= 0 or us06_miss_s <= 0");
     let wh = specs.iter().find(|(i, _)| i.file == "heatmap_wltc3b_wh_per_km.png").unwrap();
     assert!(wh.1.title.starts_with("WLTC3B: "), "{}", wh.1.title);
 }
@@ -328,4 +335,56 @@ fn pareto_fronts_subject_to_constraints() {
     let (code, _, e) = run(&["validate", RANGE, "--set", bad]);
     assert_eq!(code, Some(2));
     assert!(e.contains("scan.pareto[0].subject_to = \"nope\": no such objective") && e.contains("frugal_8s"), "{e}");
+}
+
+/// A reference point is drawn on an N-D slice only where it lies on it: its coordinates on
+/// the axes the slice holds fixed are nearest the slice's grid values there.
+#[test]
+fn reference_points_only_on_the_slices_they_lie_on() {
+    let axes = r#"scan.axes=[{path="vehicle.gear_ratio",min=4,max=16,points=12},{path="motor.max_torque_nm",min=150,max=700,points=12},{path="vehicle.body_mass_kg",min=1250,max=1650,points=3},{path="vehicle.drag_coefficient",min=0.25,max=0.35,points=3}]"#;
+    let mut scan = crate::common::load("scans/mini-cooper-se-4d.toml", &[axes]);
+    let grid =
+        drivespace::scan::evaluate::evaluate(&scan, &drivespace::sim::select::Backend::Cpu, false, false).unwrap();
+    let at = grid.point(grid.best_cell(0));
+    let (on, off) = (vec![9.0, 400.0, at[2], at[3]], vec![9.0, 400.0, at[2], if at[3] > 0.3 { 0.25 } else { 0.35 }]);
+    let g = scan.grid.as_mut().unwrap();
+    g.reference_points =
+        serde_json::from_value(serde_json::json!([{"label": "on", "x": on}, {"label": "off", "x": off}])).unwrap();
+    let specs = drivespace::scan::outputs::figures::slice_specs(&scan, &grid, &[]);
+    let (_, s) = specs.iter().find(|(i, _)| i.file == "heatmap_j1_gear_ratio-max_torque_nm.png").unwrap();
+    let labels: Vec<&str> = s.references.iter().map(|r| r.0.as_str()).collect();
+    assert_eq!(labels, ["on"], "{}", s.subtitle);
+    assert!(s.subtitle.contains("1 reference point(s) off this slice not drawn"), "{}", s.subtitle);
+}
+
+/// The file chooses the metric maps: by default the performance indexes, power, total mass
+/// and the cycles' consumption, range and misses, not the derived masses and friction;
+/// `"all"` for every metric that varies, or a list, drawn in its order. Objectives always
+/// get their maps. A misspelt name is an error with a did-you-mean.
+#[test]
+fn the_file_chooses_the_metric_maps() {
+    let files = |sets: &[&str]| -> Vec<String> {
+        let scan = crate::common::load(RANGE, sets);
+        let grid =
+            drivespace::scan::evaluate::evaluate(&scan, &drivespace::sim::select::Backend::Cpu, false, false).unwrap();
+        drivespace::scan::outputs::figures::heatmap_specs(&scan, &grid, &[]).into_iter().map(|(i, _)| i.file).collect()
+    };
+    let small = r#"scan.axes=[{path="vehicle.gear_ratio",min=4,max=14,points=8},{path="motor.max_torque_nm",min=150,max=500,points=8}]"#;
+    let default = files(&[small]);
+    for want in
+        ["heatmap_frugal_8s.png", "heatmap_t100_s.png", "heatmap_wltc3b_wh_per_km.png", "heatmap_wltc3b_range_km.png"]
+    {
+        assert!(default.iter().any(|f| f == want), "{want} in {default:?}");
+    }
+    for not in ["heatmap_m1_kg.png", "heatmap_friction_torque_nm.png", "heatmap_m2_kg.png", "heatmap_wltc3b_wh.png"] {
+        assert!(!default.iter().any(|f| f == not), "{not} in {default:?}");
+    }
+    let all = files(&[small, "scan.maps=\"all\""]);
+    assert!(all.iter().any(|f| f == "heatmap_m1_kg.png") && all.len() > default.len());
+    let two = files(&[small, r#"scan.maps=["wltc3b_range_km","t100_s"]"#]);
+    assert_eq!(two[two.len() - 2..], ["heatmap_wltc3b_range_km.png", "heatmap_t100_s.png"]);
+    assert_eq!(two.len(), 4, "two objectives and the two metrics: {two:?}");
+    let (code, _, e) = run(&["validate", RANGE, "--set", r#"scan.maps=["t100s"]"#]);
+    assert_eq!(code, Some(2));
+    assert!(e.contains("scan.maps[0] = \"t100s\": unknown metric (did you mean t100_s?)"), "{e}");
 }

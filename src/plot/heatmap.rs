@@ -66,13 +66,18 @@ pub struct HeatmapSpec {
     pub references: Vec<(String, f64, f64)>,
     /// Cells that violate a constraint of the objective, hatched (empty: none).
     pub infeasible: Vec<bool>,
+    /// What the hatching means in the legend: the constraints the hatched cells fail
+    /// (every one, also those whose boundary is no line on the map: a speed the cells never
+    /// reach, a miss that is zero on one side).
+    pub hatch_label: String,
     /// What the grey cells mean in the legend ("not reached").
     pub grey_label: String,
     /// The colour scale's ends in value units (`None`: the whole range of the values);
     /// values beyond are drawn in the end colours, and the bar says so.
     pub color_range: Option<(f64, f64)>,
-    /// Data points drawn as small dots `(x, y, colour)` (operating points of a motor map).
-    pub dots: Vec<(f64, f64, Color)>,
+    /// Data points drawn as squares `(x, y, colour, half side in px)` (operating points of a
+    /// motor map, sized by the energy through them).
+    pub dots: Vec<(f64, f64, Color, i32)>,
 }
 
 impl HeatmapSpec {
@@ -95,6 +100,7 @@ impl HeatmapSpec {
             best: None,
             references: vec![],
             infeasible: vec![],
+            hatch_label: "infeasible".into(),
             grey_label: "not reached".into(),
             color_range: None,
             dots: vec![],
@@ -326,11 +332,16 @@ pub fn render(spec: &HeatmapSpec) -> (Canvas, Geometry) {
             .collect();
         cv.segments(segs, c.color, 2.0);
     }
-    for (x, y, c) in &spec.dots {
+    for (x, y, c, r) in &spec.dots {
         let (fx, fy) = (spec.x.frac(*x), spec.y.frac(*y));
         if (0.0..=1.0).contains(&fx) && (0.0..=1.0).contains(&fy) {
             let (px, py) = g.frac_px(fx, fy);
-            cv.rect(px - 1, py - 1, px + 1, py + 1, *c);
+            // The larger ones outlined, so that they read on any colour of the map.
+            if *r > 2 {
+                cv.rect(px - r, py - r, px + r, py + r, BLACK);
+            }
+            let q = if *r > 2 { r - 1 } else { *r };
+            cv.rect(px - q, py - q, px + q, py + q, *c);
         }
     }
     let inside = |(x, y): (i32, i32)| x >= g.x0 - 12 && x <= g.x0 + g.w + 12 && y >= g.y0 - 12 && y <= g.y0 + g.h + 12;
@@ -396,7 +407,7 @@ pub fn render(spec: &HeatmapSpec) -> (Canvas, Geometry) {
         entries.push((Swatch::Grey, spec.grey_label.clone()));
     }
     if spec.infeasible.iter().any(|&b| b) {
-        entries.push((Swatch::Hatch, "infeasible".into()));
+        entries.push((Swatch::Hatch, spec.hatch_label.clone()));
     }
     for c in &spec.contours {
         if !c.segments.is_empty() && !entries.iter().any(|(_, t)| *t == c.family) {

@@ -65,7 +65,11 @@ pub fn render(p: &LinePlot) -> (Canvas, Vec<PanelGeometry>) {
         let (ylo, yhi) = (ylo - pad, yhi + pad);
         let mx = |x: f64| g.x0 + ((x - xlo) / (xhi - xlo) * (g.w - 1) as f64).round() as i32;
         let my = |y: f64| g.y0 + g.h - 1 - ((y - ylo) / (yhi - ylo) * (g.h - 1) as f64).round() as i32;
-        for v in ticks(ylo, yhi, 4) {
+        // Six steps asked: at least four ticks on any range (four asked gave 0 and 100
+        // only on a 0-200 km/h speed axis).
+        // Whole numbers only where every value is one (the gear panel).
+        let whole = ys.iter().all(|v| v.fract() == 0.0);
+        for v in ticks(ylo, yhi, 6).into_iter().filter(|v| !whole || v.fract() == 0.0) {
             let py = my(v);
             cv.line(g.x0, py, g.x0 + g.w - 1, py, LIGHT, 1);
             cv.line(g.x0 - 5, py, g.x0 - 1, py, BLACK, 1);
@@ -126,12 +130,18 @@ pub fn render(p: &LinePlot) -> (Canvas, Vec<PanelGeometry>) {
                 }
             }
         }
-        for (k, (x, label, c)) in panel.vlines.iter().enumerate() {
+        // A marker line shared by several panels is labelled in the first of them only.
+        let mut row = 0;
+        for (x, label, c) in &panel.vlines {
             let px = mx(*x);
             if px >= g.x0 && px < g.x0 + g.w {
                 cv.line(px, g.y0, px, g.y0 + g.h - 1, *c, 1);
-                let ly = g.y0 + g.h - th - 6 - (th + 4) * k as i32;
-                cv.label((px + 4).min(g.x0 + g.w - text_width(label, 1) - 2), ly, label, 1, *c, WHITE);
+                let shown_above = p.panels[..k].iter().any(|q| q.vlines.iter().any(|v| v.0 == *x && &v.1 == label));
+                if !shown_above {
+                    let ly = g.y0 + g.h - th - 6 - (th + 4) * row;
+                    cv.label((px + 4).min(g.x0 + g.w - text_width(label, 1) - 2), ly, label, 1, *c, WHITE);
+                    row += 1;
+                }
             }
         }
         for (x, y, _) in &panel.markers {

@@ -268,6 +268,19 @@ pub struct ScanSection {
     pub pareto: Vec<ParetoEntry>,
     #[serde(default)]
     pub reference_points: Vec<ReferencePoint>,
+    /// Which metrics get a map (heatmap, slice or line plot): a list of metric names, or
+    /// "all" for every metric that varies; left out, a default set (see
+    /// `MetricId::drawn_by_default`). Objectives always get theirs.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub maps: Option<MapsEntry>,
+}
+
+/// `scan.maps`: `"all"` or a list of metric names.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(untagged)]
+pub enum MapsEntry {
+    Word(String),
+    List(Vec<String>),
 }
 
 /// One `scan.pareto` entry: a pair of metric names, or a pair subject to an objective's

@@ -103,6 +103,31 @@ pub struct GridSpec {
     pub reference_points: Vec<file::ReferencePoint>,
     /// Axis pairs drawn as 2-D slices (scans of more than two axes).
     pub views: Vec<(usize, usize)>,
+    /// Which metrics get a map.
+    pub maps: MapChoice,
+}
+
+/// `scan.maps` resolved.
+#[derive(Debug, Clone, PartialEq, Default)]
+pub enum MapChoice {
+    /// The metrics [`MetricId::drawn_by_default`] names.
+    #[default]
+    Default,
+    /// Every metric.
+    All,
+    /// These, in this order.
+    Only(Vec<MetricId>),
+}
+
+impl MapChoice {
+    /// Whether metric `id` gets a map (where it varies).
+    pub fn draws(&self, id: MetricId) -> bool {
+        match self {
+            MapChoice::Default => id.drawn_by_default(),
+            MapChoice::All => true,
+            MapChoice::Only(ids) => ids.contains(&id),
+        }
+    }
 }
 
 /// Most axes a scan has.

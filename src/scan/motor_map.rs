@@ -11,6 +11,15 @@ use crate::plot::heatmap::{AxisMap, ContourOverlay, HeatmapSpec, contour_segment
 /// Cells of the map along each axis.
 pub const MAP_CELLS: usize = 240;
 
+/// Operating points are gathered on a `BINS` x `BINS` raster of the map: each occupied bin
+/// is drawn once, at the energy-weighted mean of its points, larger the more energy
+/// (|M w| dt, traction and braking alike) passes through it, so that the points that carry
+/// a cycle stand out from the many that carry little.
+pub const BINS: usize = 48;
+
+/// The map's speed axis is in rpm, as datasheets and test benches give it.
+const RPM_PER_RAD_S: f64 = 60.0 / std::f64::consts::TAU;
+
 /// The map and one line per cycle (its colour, losses and their share of the traction
 /// energy).
 pub struct MotorMap {
@@ -47,46 +56,76 @@ pub fn motor_map(scan: &Scan) -> Result<MotorMap> {
         })
         .collect();
     let colors = [RED, ORANGE, CYAN, MAGENTA];
-    let mut dots = Vec::new();
+    let color_names = ["red", "orange", "cyan", "magenta"];
+    // With a gearbox the points are coloured by the gear engaged, otherwise by cycle.
+    let by_gear = cfg.gear_ratios.len() > 1;
+    let keys = if by_gear { cfg.gear_ratios.len() } else { scan.cycles.len().max(1) };
+    // (energy, energy x speed, energy x torque) per colour and bin.
+    let mut bins = vec![(0.0f64, 0.0f64, 0.0f64); keys * BINS * BINS];
+    let bin = |w: f64, m: f64| {
+        let i = ((w / w_max * BINS as f64) as usize).min(BINS - 1);
+        let j = (((m + m_max) / (2.0 * m_max) * BINS as f64).max(0.0) as usize).min(BINS - 1);
+        j * BINS + i
+    };
     let mut legend = Vec::new();
     for (k, spec) in scan.cycles.iter().enumerate() {
-        let color = colors[k % colors.len()];
         let rows = crate::sim::cycle::cycle_trace(&cfg, &cc, &spec.intervals, spec.trace.has_grade());
         let (mut e_motor, mut e_loss) = (0.0, 0.0);
         for r in &rows {
             let (iv, o) = (&r.iv, &r.out);
-            if o.motor_speed_rad_s > 0.0 && o.torque_nm != 0.0 {
-                dots.push((o.motor_speed_rad_s, o.torque_nm, color));
+            let e = (o.torque_nm * o.motor_speed_rad_s).abs() * iv.dt_s;
+            if o.motor_speed_rad_s > 0.0 && e > 0.0 {
+                let key = if by_gear { r.gear.min(keys - 1) } else { k };
+                let b = &mut bins[key * BINS * BINS + bin(o.motor_speed_rad_s, o.torque_nm)];
+                b.0 += e;
+                b.1 += e * o.motor_speed_rad_s;
+                b.2 += e * o.torque_nm;
             }
             if o.torque_nm > 0.0 {
                 e_motor += o.torque_nm * o.motor_speed_rad_s * iv.dt_s;
             }
             e_loss += o.loss_w * iv.dt_s;
         }
-        legend.push(format!(
-            "{} ({}; losses {:.0} Wh, {:.1} % of the traction energy)",
-            spec.name,
-            ["red", "orange", "cyan", "magenta"][k % 4],
+        let losses = format!(
+            "losses {:.0} Wh, {:.1} % of the traction energy",
             e_loss / 3600.0,
             100.0 * e_loss / e_motor.max(1e-9)
-        ));
+        );
+        legend.push(match by_gear {
+            true => format!("{} ({losses})", spec.name),
+            false => format!("{} ({}; {losses})", spec.name, color_names[k % 4]),
+        });
     }
+    if by_gear && !legend.is_empty() {
+        let gears: Vec<String> = (0..keys).map(|g| format!("gear {} {}", g + 1, color_names[g % 4])).collect();
+        legend.push(format!("colour: {}", gears.join(", ")));
+    }
+    let e_most = bins.iter().map(|b| b.0).fold(0.0, f64::max);
+    let dots = bins
+        .iter()
+        .enumerate()
+        .filter(|(_, b)| b.0 > 0.0)
+        .map(|(c, b)| {
+            let half = 1 + (3.0 * (b.0 / e_most).sqrt()).round() as i32;
+            (b.1 / b.0 * RPM_PER_RAD_S, b.2 / b.0, colors[(c / (BINS * BINS)) % colors.len()], half)
+        })
+        .collect();
     let subtitle = if legend.is_empty() {
         "motor + inverter efficiency inside the full-throttle envelope".to_string()
     } else {
-        format!("operating points: {}", legend.join("; "))
+        format!("operating points, sized by the energy through them: {}", legend.join("; "))
     };
     let spec = HeatmapSpec {
         title: format!("Motor efficiency map - {}", scan.name),
         subtitle,
-        x_label: "motor speed w [rad/s]".into(),
+        x_label: "motor speed n [rpm]".into(),
         y_label: "motor torque M [Nm]".into(),
         bar_label: "efficiency [%] (70 % and below in one colour)".into(),
         contours,
         dots,
         grey_label: "outside the envelope".into(),
         ..HeatmapSpec::new(
-            AxisMap { first: w_at(0), last: w_at(nx - 1), n: nx, log: false },
+            AxisMap { first: w_at(0) * RPM_PER_RAD_S, last: w_at(nx - 1) * RPM_PER_RAD_S, n: nx, log: false },
             AxisMap { first: m_at(0), last: m_at(ny - 1), n: ny, log: false },
             values,
         )
@@ -124,10 +163,21 @@ mod tests {
             }
         }
         assert!(!s.dots.is_empty() && m.legend.len() == 1 && m.legend[0].starts_with("wltc3b (red; losses"));
-        for (w, t, _) in &s.dots {
-            assert!(t.abs() <= cfg.curve.torque_nm(*w) * (1.0 + 1e-12), "point ({w}, {t}) outside the envelope");
+        for (n, t, _, half) in &s.dots {
+            let w = n / RPM_PER_RAD_S;
+            // An energy-weighted mean of points inside the envelope, within one bin of them.
+            let slack = 2.0 * cfg.curve.peak_torque_nm() / BINS as f64;
+            assert!(t.abs() <= cfg.curve.torque_nm(w) + slack, "point ({n} rpm, {t} Nm) outside the envelope");
+            assert!((1..=4).contains(half));
         }
+        assert!(s.dots.iter().any(|d| d.3 == 4) && s.dots.iter().any(|d| d.3 == 1), "sizes by energy");
+        assert!(s.x_label.contains("[rpm]") && (s.x.last - cfg.curve.max_speed_rad_s() * RPM_PER_RAD_S).abs() < 100.0);
         assert_eq!(s.contours.len(), 5);
         assert!(motor_map(&mini(&[])).unwrap().legend.is_empty());
+        // A gearbox: the points coloured by gear, the legend saying which.
+        let p = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("scans/two-speed.toml");
+        let two = motor_map(&Scan::load_with_cycles(&p, &[], &["wltc3b".into()]).unwrap()).unwrap();
+        assert!(two.legend.last().unwrap().starts_with("colour: gear 1 red, gear 2 orange"), "{:?}", two.legend);
+        assert!([RED, ORANGE].iter().all(|c| two.spec.dots.iter().any(|d| d.2 == *c)), "both gears drive WLTC");
     }
 }

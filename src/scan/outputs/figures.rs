@@ -16,6 +16,7 @@ use crate::plot::heatmap::{self, AxisMap, ContourOverlay, HeatmapSpec, SearchPat
 use crate::plot::lines::{self, LinePlot, Panel, Series};
 use crate::plot::scatter::{self, Scatter};
 use crate::scan::evaluate::Grid;
+use crate::scan::inputs::fmt_sig;
 use crate::scan::refine::Refinement;
 use crate::scan::{Scan, Spacing};
 
@@ -76,12 +77,18 @@ fn robust_range(values: &[Option<f64>], log: bool) -> Option<(f64, f64)> {
     (p95 > lo && p95 < hi).then_some((lo, p95))
 }
 
-/// Metrics worth an image: not an axis duplicate, not constant over the grid. Returns them
-/// and the constant ones as `name = value`.
+/// Metrics worth an image: those `scan.maps` chooses, not an axis duplicate, not constant
+/// over the grid. Returns them and the constant ones (of all metrics) as `name = value`.
 pub fn plotted_metrics(scan: &Scan, grid: &Grid) -> (Vec<(String, MetricId)>, Vec<String>) {
     let mut out = Vec::new();
     let mut constant = Vec::new();
-    for (name, id, _) in &scan.metric_names.entries {
+    let choice = scan.grid.as_ref().map(|g| g.maps.clone()).unwrap_or_default();
+    // A list is drawn in its own order.
+    let mut entries: Vec<&(String, MetricId, &'static str)> = scan.metric_names.entries.iter().collect();
+    if let crate::scan::MapChoice::Only(ids) = &choice {
+        entries.sort_by_key(|e| ids.iter().position(|i| *i == e.1).unwrap_or(usize::MAX));
+    }
+    for (name, id, _) in entries {
         let dup = matches!(id, MetricId::GearRatio)
             && grid.axes.iter().any(|a| matches!(a.path, ParamPath::GearRatio | ParamPath::GearRatio0))
             || matches!(id, MetricId::MaxTorque) && grid.axes.iter().any(|a| a.path == ParamPath::MaxTorque);
@@ -97,7 +104,9 @@ pub fn plotted_metrics(scan: &Scan, grid: &Grid) -> (Vec<(String, MetricId)>, Ve
             constant.push(format!("{name} = {}", crate::scan::inputs::fmt_sig(lo, 6)));
             continue;
         }
-        out.push((name.clone(), *id));
+        if choice.draws(*id) {
+            out.push((name.clone(), *id));
+        }
     }
     (out, constant)
 }
@@ -264,8 +273,19 @@ pub fn slice_specs(scan: &Scan, grid: &Grid, refs: &[Refinement]) -> Vec<(Image,
                 .collect();
             // The scan as seen on the slice: two axes, reference points and searches projected.
             let mut s2 = scan.clone();
+            let mut off_slice = 0;
             if let Some(g2) = s2.grid.as_mut() {
                 g2.axes = vec![g.axes[a].clone(), g.axes[b].clone()];
+                // A reference point lies on the slice where each of its other coordinates
+                // is nearest the slice's grid value on that axis; the others are not drawn.
+                let fixed_idx = grid.grid_shape().indices(through);
+                let all = g2.reference_points.len();
+                g2.reference_points.retain(|r| {
+                    (0..grid.axes.len())
+                        .filter(|&j| j != a && j != b)
+                        .all(|j| nearest_index(&grid.values[j], r.x[j]) == fixed_idx[j])
+                });
+                off_slice = all - g2.reference_points.len();
                 for r in &mut g2.reference_points {
                     r.x = vec![r.x[a], r.x[b]];
                 }
@@ -285,7 +305,10 @@ pub fn slice_specs(scan: &Scan, grid: &Grid, refs: &[Refinement]) -> Vec<(Image,
             for (mut img, mut h) in specs_of(&s2, &slice, &proj, Some(o), o == 0) {
                 let stem = img.file.trim_end_matches(".png").to_string();
                 img.file = format!("{stem}_{tag}.png");
-                let note = format!("slice at {} (the best cell of {})", fixed.join(", "), spec.objective.name);
+                let mut note = format!("slice at {} (the best cell of {})", fixed.join(", "), spec.objective.name);
+                if off_slice > 0 {
+                    note.push_str(&format!("; {off_slice} reference point(s) off this slice not drawn"));
+                }
                 h.subtitle = format!("{}; {note}", h.subtitle);
                 img.caption = format!("{}; {note}", img.caption);
                 out.push((img, h));
@@ -293,6 +316,17 @@ pub fn slice_specs(scan: &Scan, grid: &Grid, refs: &[Refinement]) -> Vec<(Image,
         }
     }
     out
+}
+
+/// The index of the grid value nearest `x` (the first of equals).
+fn nearest_index(values: &[f64], x: f64) -> usize {
+    let mut best = 0;
+    for (k, v) in values.iter().enumerate() {
+        if (v - x).abs() < (values[best] - x).abs() {
+            best = k;
+        }
+    }
+    best
 }
 
 /// The heatmaps of a 2-D scan: every objective, then every metric that varies.
@@ -338,6 +372,17 @@ fn specs_of(
             "not reached".to_string()
         };
         let color_range = spec.color_range.or_else(|| robust_range(&values, spec.log_color));
+        let hatch_label = {
+            let failed: Vec<String> = spec
+                .objective
+                .constraints()
+                .iter()
+                .map(|(m, v, lower)| {
+                    format!("{} {} {}", scan.metric_names.name_of(*m), if *lower { ">=" } else { "<=" }, fmt_sig(*v, 6))
+                })
+                .collect();
+            format!("infeasible: fails {}", failed.join(" or "))
+        };
         let formula = spec.objective.formula(&scan.metric_names);
         specs.push((
             format!("heatmap_{name}.png"),
@@ -359,6 +404,7 @@ fn specs_of(
                 grey_label,
                 color_range,
                 infeasible,
+                hatch_label,
             },
             format!("Objective {name}: J = {formula}; Nelder-Mead paths from the best distinct cells, the overall best (star) and reference points"),
         ));
@@ -385,6 +431,7 @@ fn specs_of(
                 best: None,
                 references: vec![],
                 infeasible: vec![],
+                hatch_label: String::new(),
                 dots: vec![],
                 grey_label: "not reached".into(),
                 color_range: None,

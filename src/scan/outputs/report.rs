@@ -175,26 +175,21 @@ pub fn report_md(w: &Written<'_>) -> String {
     let _ = writeln!(m, "## Refined optima\n");
     let names: Vec<&str> =
         scan.grid.as_ref().map(|g| g.axes.iter().map(|a| a.path.name()).collect()).unwrap_or_default();
-    let _ = writeln!(
-        m,
-        "| objective | {} | J | t100 [s] | t 1/4 [s] | P_N [kW] | vmax [km/h] | starts | termination |",
-        names.join(" | ")
-    );
-    let _ = writeln!(m, "|---|{}---|---|---|---|---|---|---|", "---|".repeat(names.len()));
-    let f = |x: Option<f64>, d: usize| x.map_or("not reached".to_string(), |v| format!("{v:.d$}"));
+    let _ = writeln!(m, "| objective | {} | J | what it is | feasible | starts | termination |", names.join(" | "));
+    let _ = writeln!(m, "|---|{}---|---|---|---|---|", "---|".repeat(names.len()));
     for r in refs {
         let o = r.best();
+        let obj = &scan.objectives[r.objective].objective;
         let xs: Vec<String> = o.x.iter().map(|v| fmt_sig(*v, 6)).collect();
+        let key = crate::scan::summary::key_metrics(scan, obj, |id| o.metrics.value(id));
+        let feasible = if obj.feasible(&o.metrics, &scan.settings) { "yes" } else { "no" };
         let _ = writeln!(
             m,
-            "| {} | {} | {:.6} | {} | {} | {:.1} | {:.1} | {} | {} |",
-            scan.objectives[r.objective].objective.name,
+            "| {} | {} | {} | {} | {feasible} | {} | {} |",
+            md_text(&obj.name),
             xs.join(" | "),
-            o.objective,
-            f(o.metrics.speed_time_s[0], 3),
-            f(o.metrics.distance_time_s[0], 3),
-            o.metrics.p_n_w / 1000.0,
-            o.metrics.vmax_m_s * 3.6,
+            fmt_sig(o.objective, 6),
+            md_text(&key.join(", ")),
             r.optima.len(),
             o.termination.as_str()
         );

@@ -7,8 +7,9 @@ use crate::error::Result;
 use crate::metrics::MetricNames;
 use crate::model::Design;
 use crate::model::params::ParamPath;
+use crate::scan::file;
 use crate::scan::file::{ScanSection, Spacing};
-use crate::scan::{Axis, Contour, GridSpec, ObjectiveSpec, ParetoPair};
+use crate::scan::{Axis, Contour, GridSpec, MapChoice, ObjectiveSpec, ParetoPair};
 
 /// Most points an axis may have, and most cells one run may hold (the memory estimate
 /// refuses larger runs sooner where needed).
@@ -187,5 +188,25 @@ pub(crate) fn validate(
     if views.is_empty() && axes.len() > 2 {
         views.push((0, 1));
     }
-    Ok(GridSpec { axes, starts, refine, contours, pareto, reference_points: g.reference_points.clone(), views })
+    let maps = match &g.maps {
+        None => MapChoice::Default,
+        Some(file::MapsEntry::Word(w)) if w == "all" => MapChoice::All,
+        Some(file::MapsEntry::Word(w)) if w == "default" => MapChoice::Default,
+        Some(file::MapsEntry::Word(w)) => {
+            return Err(inv(format!("scan.maps = {w:?}: \"all\", \"default\" or a list of metric names")));
+        }
+        Some(file::MapsEntry::List(list)) => {
+            let mut ids = Vec::new();
+            for (j, n) in list.iter().enumerate() {
+                let id = names.find(n).ok_or_else(|| {
+                    let hint = crate::text::did_you_mean(n, names.names())
+                        .map_or(String::new(), |m| format!(" (did you mean {m}?)"));
+                    inv(format!("scan.maps[{j}] = {n:?}: unknown metric{hint}; one of {}", names.names().join(", ")))
+                })?;
+                ids.push(id);
+            }
+            MapChoice::Only(ids)
+        }
+    };
+    Ok(GridSpec { axes, starts, refine, contours, pareto, reference_points: g.reference_points.clone(), views, maps })
 }
