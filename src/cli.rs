@@ -239,6 +239,26 @@ pub enum Command {
         #[command(flatten)]
         figure: FigureArgs,
     },
+    /// Overlay the Pareto fronts of several scans in one plot, from their output folders
+    /// (each folder's pareto_<a>_<b>[_subject_to_<objective>].csv, which its scan writes
+    /// for a scan.pareto entry).
+    Fronts {
+        /// The scans' output folders.
+        #[arg(required = true, value_name = "DIR")]
+        dirs: Vec<PathBuf>,
+        /// The metric pair, as in scan.pareto: `a,b`.
+        #[arg(long, value_name = "A,B")]
+        pair: String,
+        /// The fronts subject to this objective's constraints (each scan's file names it).
+        #[arg(long, value_name = "OBJECTIVE")]
+        subject_to: Option<String>,
+        /// The image to write (PNG; SVG where the name ends in .svg; default
+        /// out/fronts_<a>_<b>[_subject_to_<objective>].png).
+        #[arg(long, value_name = "PNG|SVG")]
+        out: Option<PathBuf>,
+        #[command(flatten)]
+        figure: FigureArgs,
+    },
     /// List the GPU adapters wgpu finds.
     Devices,
     /// Throughput of the reference workloads (acceleration, and WLTC 3b energy) on every
@@ -323,6 +343,9 @@ fn dispatch(cli: Cli) -> Result<()> {
         Command::MotorMap { file, cycles, out, figure } => cmd_motor_map(&file, &cycles, &out, figure.scale()?),
         Command::Compare { file, variants, cycles, plot, figure } => {
             cmd_compare(&file, &variants, &cycles, plot.as_deref(), figure.scale()?)
+        }
+        Command::Fronts { dirs, pair, subject_to, out, figure } => {
+            cmd_fronts(&dirs, &pair, subject_to.as_deref(), out.as_deref(), figure.scale()?)
         }
         Command::Devices => cmd_devices(),
         Command::Bench { backend, points, steps, reps, json } => cmd_bench(&backend, points, steps, reps, json),
@@ -937,6 +960,32 @@ fn cmd_compare(
         ensure_parent(p)?;
         save_figure(&crate::plot::lines::render(&compare::plot(&runs)).0, p, image_scale)?;
         println!("  plot written to {}", p.display());
+    }
+    Ok(())
+}
+
+fn cmd_fronts(
+    dirs: &[PathBuf],
+    pair: &str,
+    subject_to: Option<&str>,
+    out: Option<&std::path::Path>,
+    image_scale: f32,
+) -> Result<()> {
+    use crate::scan::fronts;
+    let (a, b) = fronts::parse_pair(pair)?;
+    let (plot, read) = fronts::overlay(dirs, &a, &b, subject_to)?;
+    let out = out.map_or_else(
+        || {
+            PathBuf::from("out")
+                .join(format!("{}.png", fronts::base(&a, &b, subject_to).replacen("pareto", "fronts", 1)))
+        },
+        std::path::Path::to_path_buf,
+    );
+    ensure_parent(&out)?;
+    save_figure(&crate::plot::scatter::render(&plot), &out, image_scale)?;
+    println!("fronts of {a} vs {b} written to {}", out.display());
+    for f in &read {
+        println!("  {}: {} points", f.label, f.points.len());
     }
     Ok(())
 }

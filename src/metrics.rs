@@ -86,6 +86,27 @@ pub const EPA_CITY_SHARE: f64 = 0.55;
 /// (consumption divided by it, range multiplied by it).
 pub const EPA_ADJUSTMENT: f64 = 0.7;
 
+/// The unit a metric's name ends in, as people read it: `(suffix, factor from SI, decimals,
+/// unit)`; speeds in km/h and powers in kW. The first suffix that matches applies.
+pub const NAME_UNITS: [(&str, f64, usize, &str); 11] = [
+    ("_wh_per_km", 1.0, 1, "Wh/km"),
+    ("_m_s", 3.6, 1, "km/h"),
+    ("_km", 1.0, 1, "km"),
+    ("_wh", 1.0, 0, "Wh"),
+    ("_percent", 1.0, 1, "%"),
+    ("_kg", 1.0, 0, "kg"),
+    ("_nm", 1.0, 0, "Nm"),
+    ("_w", 1e-3, 1, "kW"),
+    ("_a", 1.0, 0, "A"),
+    ("_v", 1.0, 1, "V"),
+    ("_s", 1.0, 2, "s"),
+];
+
+/// A metric's display unit from its name alone: `(factor from SI, decimals, unit)`.
+pub fn unit_of_name(name: &str) -> Option<(f64, usize, &'static str)> {
+    NAME_UNITS.iter().find(|u| name.ends_with(u.0)).map(|&(_, f, d, u)| (f, d, u))
+}
+
 /// What a drive-cycle metric measures.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
 pub enum CycleQuantity {

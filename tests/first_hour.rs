@@ -194,6 +194,19 @@ fn optima_say_what_they_found() {
     }
     let html = std::fs::read_to_string(out.join("report.html")).unwrap();
     assert!(html.contains("what it is") && html.contains("wltc3b_range_km "), "report.html lists the optima's metrics");
+    // Its interactive maps carry the hatching of the constrained objectives and where their
+    // optimum lies (the browser test draws them).
+    let data = html.split("<script type=\"application/json\" id=\"scan-data\">").nth(1).unwrap();
+    let data: serde_json::Value = serde_json::from_str(data.split("</script>").next().unwrap()).unwrap();
+    for o in data["objectives"].as_array().unwrap() {
+        assert!(
+            !o["infeasible"].as_str().unwrap().is_empty()
+                && o["hatch"].as_str().unwrap().starts_with("infeasible: fails "),
+            "{}",
+            o["name"]
+        );
+        assert_eq!(o["best"].as_array().map(|b| b.len()), Some(2), "{}", o["name"]);
+    }
     let md = std::fs::read_to_string(out.join("report.md")).unwrap();
     let row = md.lines().find(|l| l.starts_with("| quickest\\_200km |")).unwrap_or_else(|| panic!("{md}"));
     assert!(row.contains("wltc3b\\_range\\_km ") && row.contains(" km, ") && row.contains("| yes |"), "{row}");
@@ -387,4 +400,52 @@ fn the_file_chooses_the_metric_maps() {
     let (code, _, e) = run(&["validate", RANGE, "--set", r#"scan.maps=["t100s"]"#]);
     assert_eq!(code, Some(2));
     assert!(e.contains("scan.maps[0] = \"t100s\": unknown metric (did you mean t100_s?)"), "{e}");
+}
+
+/// `fronts` overlays the Pareto fronts of several scans' output folders (here the Mini and a
+/// lighter Mini, each subject to frugal_8s's constraints): each front as its scan wrote it,
+/// named by its scan (and folder, where two scans share a name). A folder without that
+/// front is an error that lists the fronts it has.
+#[test]
+fn fronts_of_several_scans_in_one_plot() {
+    let d = tmp("first-hour-fronts");
+    let axes = r#"scan.axes=[{path="vehicle.gear_ratio",min=4,max=14,points=24},{path="motor.max_torque_nm",min=150,max=500,points=24}]"#;
+    let pareto = r#"scan.pareto=[{pair=["t100_s","wltc3b_wh_per_km"], subject_to="frugal_8s"}]"#;
+    let (a, b) = (d.join("a"), d.join("b"));
+    for (out, mass) in [(&a, "1450"), (&b, "1300")] {
+        let m = format!("vehicle.body_mass_kg={mass}");
+        let args = ["scan", RANGE, "--backend", "cpu", "--starts", "0", "--out", out.to_str().unwrap()];
+        let (code, _, e) = run(&[&args[..], &["--set", axes, "--set", pareto, "--set", &m]].concat());
+        assert_eq!(code, Some(0), "{e}");
+    }
+    let png = d.join("fronts.png");
+    let (code, out, e) = run(&[
+        "fronts",
+        a.to_str().unwrap(),
+        b.to_str().unwrap(),
+        "--pair",
+        "t100_s,wltc3b_wh_per_km",
+        "--subject-to",
+        "frugal_8s",
+        "--out",
+        png.to_str().unwrap(),
+    ]);
+    assert_eq!(code, Some(0), "{e}");
+    assert!(image::open(&png).is_ok() && out.matches("mini-cooper-se-range (").count() == 2, "{out}");
+    let (plot, fronts) =
+        drivespace::scan::fronts::overlay(&[a.clone(), b.clone()], "t100_s", "wltc3b_wh_per_km", Some("frugal_8s"))
+            .unwrap();
+    let csv = std::fs::read_to_string(a.join("pareto_t100_s_wltc3b_wh_per_km_subject_to_frugal_8s.csv")).unwrap();
+    assert_eq!(fronts[0].points.len(), csv.lines().count() - 1);
+    assert_eq!(plot.overlay.len(), 2);
+    // The lighter car's front lies below: less consumption at every t100 both reach.
+    let best = |f: &drivespace::scan::fronts::Front| f.points.iter().map(|p| p.1).fold(f64::INFINITY, f64::min);
+    assert!(best(&fronts[1]) < best(&fronts[0]));
+    let (code, _, e) = run(&["fronts", a.to_str().unwrap(), "--pair", "t100_s,vmax_m_s"]);
+    assert_eq!(code, Some(2));
+    assert!(
+        e.contains("no pareto_t100_s_vmax_m_s.csv")
+            && e.contains("pareto_t100_s_wltc3b_wh_per_km_subject_to_frugal_8s.csv"),
+        "{e}"
+    );
 }

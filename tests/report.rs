@@ -185,7 +185,11 @@ fn report_html_renders_and_hover_shows_the_cell() {
         return;
     };
     let out = common::tmp("report-html").join("out");
-    let scan = common::load("scans/mini-cooper-se.toml", &[]);
+    // The file in a folder of a long name: a long unbroken path in the settings table.
+    let long = common::tmp("report-html").join("a".repeat(160));
+    std::fs::create_dir_all(&long).unwrap();
+    std::fs::copy(common::repo("scans/mini-cooper-se.toml"), long.join("mini.toml")).unwrap();
+    let scan = drivespace::scan::Scan::load(&long.join("mini.toml"), &[]).unwrap();
     drivespace::scan::pipeline::run_scan(&scan, &drivespace::scan::pipeline::RunOptions::new(&Backend::Cpu), &out)
         .unwrap();
     let html = std::fs::read_to_string(out.join("report.html")).unwrap();
@@ -205,7 +209,7 @@ fn report_html_renders_and_hover_shows_the_cell() {
     cdp.call("Page.enable", json!({}));
     cdp.call(
         "Emulation.setDeviceMetricsOverride",
-        json!({"width": 1200, "height": 900, "deviceScaleFactor": 1, "mobile": false}),
+        json!({"width": 1100, "height": 900, "deviceScaleFactor": 1, "mobile": false}),
     );
     let url = format!("file://{}", out.join("report.html").display());
     cdp.call("Page.navigate", json!({ "url": url }));
@@ -216,6 +220,35 @@ fn report_html_renders_and_hover_shows_the_cell() {
     let n_imgs =
         cdp.eval("[...document.images].filter(i => i.complete && i.naturalWidth > 0).length").as_u64().unwrap();
     assert!(n_imgs >= 10, "embedded figures decode: {n_imgs}");
+    // Nothing is wider than the page at 1100 px (the settings table's hash and path wrap).
+    let fits = cdp.eval(
+        "(() => { const b = document.body.getBoundingClientRect().right + 1; \
+         return [document.documentElement.scrollWidth, [...document.querySelectorAll('table')].filter(t => t.getBoundingClientRect().right > b).length]; })()",
+    );
+    assert!(fits[0].as_f64().unwrap() <= 1100.0 && fits[1] == json!(0), "the page fits 1100 px: {fits}");
+    // Each map has its axis ticks, a colour bar and the refined optimum marked, where the
+    // refinement put it.
+    let deco = cdp.eval(
+        "(() => { const t = (id) => Number(document.getElementById(id).dataset.ticks || 0); \
+         return [t('xaxis-0'), t('yaxis-0'), t('bar-0'), document.getElementById('canvas-0').dataset.optimum || '', document.getElementById('key-0').textContent]; })()",
+    );
+    for k in 0..3 {
+        assert!(deco[k].as_u64().unwrap() >= 3, "ticks on the axes and the colour bar: {deco}");
+    }
+    let summary: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(out.join("summary.json")).unwrap()).unwrap();
+    let best = &summary["objectives"][&scan.objectives[0].objective.name]["best"]["x"];
+    let g0 = scan.grid.as_ref().unwrap();
+    let (a0, a1) = (&g0.axes[0], &g0.axes[1]);
+    let (bx, by) = (best[a0.path.name()].as_f64().unwrap(), best[a1.path.name()].as_f64().unwrap());
+    let want_x = (bx - a0.min) / (a0.max - a0.min) * 480.0;
+    let want_y = (1.0 - (by - a1.min) / (a1.max - a1.min)) * 480.0;
+    let at: Vec<f64> = deco[3].as_str().unwrap().split(',').map(|v| v.parse().unwrap()).collect();
+    assert!(
+        (at[0] - want_x).abs() < 4.0 && (at[1] - want_y).abs() < 4.0,
+        "optimum at {at:?}, want ({want_x}, {want_y})"
+    );
+    assert!(deco[4].as_str().unwrap().contains("star: the refined optimum"), "{deco}");
 
     // Hover one cell of the first map (a sampled cell away from the edges).
     let g = scan.grid.as_ref().unwrap();

@@ -11,7 +11,15 @@ pub struct Scatter {
     pub cloud: Vec<(f64, f64)>,
     pub front: Vec<(f64, f64)>,
     pub markers: Vec<(f64, f64, String)>,
+    /// Fronts of other scans, each drawn in its own colour and named in the legend
+    /// (`drivespace fronts`); where there are any, the legend lists them instead of the
+    /// cells and the one front.
+    pub overlay: Vec<(String, Vec<(f64, f64)>)>,
 }
+
+/// The overlay's colours (tab10), one per front.
+pub const OVERLAY_COLORS: [Color; 6] =
+    [[31, 119, 180], [255, 127, 14], [44, 160, 44], [214, 39, 40], [148, 103, 189], [140, 86, 75]];
 
 pub fn render(s: &Scatter) -> Canvas {
     let (w, h) = (800, 620);
@@ -24,6 +32,7 @@ pub fn render(s: &Scatter) -> Canvas {
         .cloud
         .iter()
         .chain(&s.front)
+        .chain(s.overlay.iter().flat_map(|o| o.1.iter()))
         .chain(s.markers.iter().map(|m| (m.0, m.1)).collect::<Vec<_>>().iter())
         .copied()
         .collect::<Vec<_>>();
@@ -65,6 +74,15 @@ pub fn render(s: &Scatter) -> Canvas {
     for p in &pts {
         cv.circle(p.0, p.1, 2, RED, true);
     }
+    for (k, (_, pts)) in s.overlay.iter().enumerate() {
+        let color = OVERLAY_COLORS[k % OVERLAY_COLORS.len()];
+        let px: Vec<(i32, i32)> =
+            pts.iter().filter(|p| p.0.is_finite() && p.1.is_finite()).map(|p| (mx(p.0), my(p.1))).collect();
+        cv.lines(&px, color, 2);
+        for p in &px {
+            cv.circle(p.0, p.1, 3, color, true);
+        }
+    }
     for (x, y, _) in &s.markers {
         cv.diamond(mx(*x), my(*y), 6, MAGENTA, BLACK);
         cv.place(BoxKind::Marker, "optimum", (mx(*x) - 7, my(*y) - 7, mx(*x) + 7, my(*y) + 7));
@@ -76,6 +94,23 @@ pub fn render(s: &Scatter) -> Canvas {
     cv.text(x0 + pw / 2 - text_width(&s.x_label, 2) / 2, y0 + ph + 26, &s.x_label, 2, BLACK);
     cv.text_vertical(12, y0 + ph / 2 + text_width(&s.y_label, 2) / 2, &s.y_label, 2, BLACK);
     let ly = y0 + ph + 50;
+    if !s.overlay.is_empty() {
+        // One entry per front, in rows.
+        let (mut lx, mut ly) = (x0, ly);
+        for (k, (label, _)) in s.overlay.iter().enumerate() {
+            let need = 26 + text_width(label, 1) + 16;
+            if lx > x0 && lx + need > w as i32 - 8 {
+                lx = x0;
+                ly += th + 8;
+            }
+            let (cy, color) = (ly + th / 2, OVERLAY_COLORS[k % OVERLAY_COLORS.len()]);
+            cv.line(lx, cy, lx + 18, cy, color, 2);
+            cv.circle(lx + 9, cy, 3, color, true);
+            lx += 26 + cv.text(lx + 26, ly, label, 1, BLACK) + 16;
+        }
+        cv.set_height((ly + th + 14).max(h as i32) as u32);
+        return cv;
+    }
     let cy = ly + th / 2;
     cv.circle(x0 + 2, cy, 2, [150, 150, 150], true);
     let mut lx = x0 + 10 + cv.text(x0 + 10, ly, "grid cells", 1, BLACK) + 16;

@@ -14,6 +14,7 @@
 pub mod compare;
 pub mod evaluate;
 pub mod file;
+pub mod fronts;
 pub mod inputs;
 pub mod motor_map;
 pub mod outputs;

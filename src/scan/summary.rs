@@ -469,21 +469,8 @@ pub fn key_metrics(
 
 /// A metric's value with the unit its name ends in.
 fn with_unit(name: &str, x: f64) -> String {
-    let units: [(&str, f64, usize, &str); 11] = [
-        ("_wh_per_km", 1.0, 1, "Wh/km"),
-        ("_m_s", 3.6, 1, "km/h"),
-        ("_km", 1.0, 1, "km"),
-        ("_wh", 1.0, 0, "Wh"),
-        ("_percent", 1.0, 1, "%"),
-        ("_kg", 1.0, 0, "kg"),
-        ("_nm", 1.0, 0, "Nm"),
-        ("_w", 1e-3, 1, "kW"),
-        ("_a", 1.0, 0, "A"),
-        ("_v", 1.0, 1, "V"),
-        ("_s", 1.0, 2, "s"),
-    ];
-    match units.iter().find(|u| name.ends_with(u.0)) {
-        Some(&(_, f, d, u)) => format!("{:.d$} {u}", x * f),
+    match crate::metrics::unit_of_name(name) {
+        Some((f, d, u)) => format!("{:.d$} {u}", x * f),
         None => format!("{x:.4}"),
     }
 }

@@ -48,6 +48,19 @@ pub fn objective_values(scan: &Scan, grid: &Grid, o: usize) -> (Vec<Option<f64>>
     (values, infeasible)
 }
 
+/// What an objective's hatching stands for: every constraint a hatched cell fails.
+pub fn hatch_label(scan: &Scan, o: usize) -> String {
+    let failed: Vec<String> = scan.objectives[o]
+        .objective
+        .constraints()
+        .iter()
+        .map(|(m, v, lower)| {
+            format!("{} {} {}", scan.metric_names.name_of(*m), if *lower { ">=" } else { "<=" }, fmt_sig(*v, 6))
+        })
+        .collect();
+    format!("infeasible: fails {}", failed.join(" or "))
+}
+
 /// An objective's colour scale in colour units (log10 where the scale is log): the file's
 /// `color_range`, else the robust default, else the whole range of its values.
 pub fn objective_color_range(spec: &crate::scan::ObjectiveSpec, values: &[Option<f64>]) -> (f64, f64) {
@@ -372,17 +385,7 @@ fn specs_of(
             "not reached".to_string()
         };
         let color_range = spec.color_range.or_else(|| robust_range(&values, spec.log_color));
-        let hatch_label = {
-            let failed: Vec<String> = spec
-                .objective
-                .constraints()
-                .iter()
-                .map(|(m, v, lower)| {
-                    format!("{} {} {}", scan.metric_names.name_of(*m), if *lower { ">=" } else { "<=" }, fmt_sig(*v, 6))
-                })
-                .collect();
-            format!("infeasible: fails {}", failed.join(" or "))
-        };
+        let hatch_label = hatch_label(scan, o);
         let formula = spec.objective.formula(&scan.metric_names);
         specs.push((
             format!("heatmap_{name}.png"),
@@ -555,6 +558,7 @@ pub fn pareto_plots(scan: &Scan, grid: &Grid, fronts: &[ParetoFront], refs: &[Re
                 .map(|&c| (raw[c].0.unwrap_or(f64::NAN) * sa, raw[c].1.unwrap_or(f64::NAN) * sb))
                 .collect(),
             markers,
+            overlay: vec![],
         };
         let image = Image {
             file: format!("{base}.png"),

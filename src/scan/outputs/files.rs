@@ -109,10 +109,7 @@ impl ParetoFront {
 
     /// File name stem: `pareto_<a>_<b>`, with `_subject_to_<objective>` for a constrained front.
     pub fn base(&self) -> String {
-        match &self.subject_to {
-            Some(o) => format!("pareto_{}_{}_subject_to_{o}", self.name_a, self.name_b),
-            None => format!("pareto_{}_{}", self.name_a, self.name_b),
-        }
+        crate::scan::fronts::base(&self.name_a, &self.name_b, self.subject_to.as_deref())
     }
 }
 
