@@ -314,6 +314,20 @@ fn compare_adds_a_gearbox_and_shows_it() {
     let (code, _, e) = run(&["compare", MINI, "--variant", "vehicle.gear_ratio=9", "--plot", png.to_str().unwrap()]);
     assert_eq!(code, Some(0), "{e}");
     assert!(five > image::open(&png).unwrap().height(), "the gear panel adds height");
+    // The plot's legend names every run by its colour; the table's name column fits the
+    // longest metric name.
+    use drivespace::scan::compare;
+    let runs =
+        compare::compare(&crate::common::repo(MINI), &[], &["vehicle.gear_ratios=[14,8]".into()], &["wltc3b".into()])
+            .unwrap();
+    let p = compare::plot(&runs);
+    let names: Vec<&str> = p.legend.iter().map(|l| l.0.as_str()).collect();
+    assert_eq!(names, ["file: the file", "variant 1: vehicle.gear_ratios=[14,8]"]);
+    assert_ne!(p.legend[0].1, p.legend[1].1);
+    let t = compare::table(&runs);
+    let line = |name: &str| t.lines().find(|l| l.trim_start().starts_with(name)).unwrap();
+    let (head, row) = (line("metric "), line("wltc3b_range_estimate_km "));
+    assert_eq!(head.find(" file").unwrap() + 5, row.find('-').unwrap() + 1, "columns align:\n{t}");
 }
 
 /// A Pareto front may be subject to an objective's constraints: only the cells that meet

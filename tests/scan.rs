@@ -386,6 +386,7 @@ fn legend_colour_range_and_unreached_ranges() {
     let lp = LinePlot {
         title: "t".into(),
         subtitle: String::new(),
+        legend: vec![],
         x_label: "x".into(),
         panels: vec![Panel {
             y_label: "y".into(),

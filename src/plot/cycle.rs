@@ -7,7 +7,6 @@ use super::lines::{LinePlot, Panel, Series, render as render_lines};
 use crate::sim::cycle::TraceRow;
 
 const COLORS: [[u8; 3]; 4] = [[31, 119, 180], [255, 127, 14], [44, 160, 44], [214, 39, 40]];
-const COLOR_NAMES: [&str; 4] = ["blue", "orange", "green", "red"];
 
 /// `cycles`: each cycle's name and rows; `circuit`: the battery has a circuit (currents).
 pub fn render(name: &str, cycles: &[(String, Vec<TraceRow>)], circuit: bool) -> Canvas {
@@ -43,11 +42,11 @@ pub fn render(name: &str, cycles: &[(String, Vec<TraceRow>)], circuit: bool) -> 
     if circuit {
         panels.push(panel("battery current [A]", series(&|r| r.out.current_a)));
     }
-    let legend: Vec<String> =
-        cycles.iter().enumerate().map(|(k, (n, _))| format!("{}: {n}", COLOR_NAMES[k % COLOR_NAMES.len()])).collect();
+    let legend = cycles.iter().enumerate().map(|(k, (n, _))| (n.clone(), COLORS[k % COLORS.len()])).collect();
     let plot = LinePlot {
         title: format!("{name} - drive cycles from a full battery"),
-        subtitle: legend.join("; "),
+        subtitle: String::new(),
+        legend,
         x_label: "time t [s]".into(),
         panels,
     };

@@ -21,6 +21,8 @@ pub struct Panel {
 pub struct LinePlot {
     pub title: String,
     pub subtitle: String,
+    /// Series named by colour (a line swatch and its name), under the title, wrapped in rows.
+    pub legend: Vec<(String, Color)>,
     pub x_label: String,
     pub panels: Vec<Panel>,
 }
@@ -39,14 +41,36 @@ pub struct PanelGeometry {
 
 pub fn render(p: &LinePlot) -> (Canvas, Vec<PanelGeometry>) {
     let n = p.panels.len().max(1) as i32;
-    let top = 64;
     let th = text_height(1);
+    // The legend's rows, below the subtitle's lines.
+    let sub_lines = wrap_px(&p.subtitle, W - 100, 1).into_iter().take(2).collect::<Vec<_>>();
+    let mut rows: Vec<Vec<usize>> = Vec::new();
+    let mut used = W;
+    for (k, (label, _)) in p.legend.iter().enumerate() {
+        let need = 30 + text_width(label, 1) + 14;
+        if used + need > W - 98 || rows.is_empty() {
+            rows.push(Vec::new());
+            used = 0;
+        }
+        used += need;
+        rows.last_mut().expect("a row").push(k);
+    }
+    let legend_y = 34 + (th + 1) * sub_lines.len() as i32 + 2;
+    let top = if rows.is_empty() { 64 } else { (legend_y + rows.len() as i32 * (th + 6) + 10).max(64) };
     let gap = 22;
     let h_total = top + n * PANEL_H + (n - 1) * gap + 70;
     let mut cv = Canvas::new(W as u32, h_total as u32);
     cv.title(90, 10, &p.title, W - 98);
-    for (k, line) in wrap_px(&p.subtitle, W - 100, 1).iter().take(2).enumerate() {
+    for (k, line) in sub_lines.iter().enumerate() {
         cv.text(90, 34 + (th + 1) * k as i32, line, 1, GREY);
+    }
+    for (r, row) in rows.iter().enumerate() {
+        let (mut lx, ly) = (90, legend_y + r as i32 * (th + 6));
+        for &k in row {
+            let (label, color) = &p.legend[k];
+            cv.line(lx, ly + th / 2, lx + 22, ly + th / 2, *color, 3);
+            lx += 30 + cv.text(lx + 30, ly, label, 1, BLACK) + 14;
+        }
     }
     let xs: Vec<f64> =
         p.panels.iter().flat_map(|q| q.series.iter().flat_map(|s| s.points.iter().map(|pt| pt.0))).collect();
@@ -67,9 +91,15 @@ pub fn render(p: &LinePlot) -> (Canvas, Vec<PanelGeometry>) {
         let my = |y: f64| g.y0 + g.h - 1 - ((y - ylo) / (yhi - ylo) * (g.h - 1) as f64).round() as i32;
         // Six steps asked: at least four ticks on any range (four asked gave 0 and 100
         // only on a 0-200 km/h speed axis).
-        // Whole numbers only where every value is one (the gear panel).
+        // Whole numbers only where every value is one (the gear panel); a tick is whole
+        // within the rounding of its sum of steps.
         let whole = ys.iter().all(|v| v.fract() == 0.0);
-        for v in ticks(ylo, yhi, 6).into_iter().filter(|v| !whole || v.fract() == 0.0) {
+        let near_whole = |v: &f64| (v - v.round()).abs() < 1e-9;
+        for v in ticks(ylo, yhi, 6)
+            .into_iter()
+            .filter(|v| !whole || near_whole(v))
+            .map(|v| if whole { v.round() } else { v })
+        {
             let py = my(v);
             cv.line(g.x0, py, g.x0 + g.w - 1, py, LIGHT, 1);
             cv.line(g.x0 - 5, py, g.x0 - 1, py, BLACK, 1);

@@ -46,6 +46,7 @@ pub fn render(name: &str, m: &Metrics, trace: &[TracePoint]) -> Canvas {
             m.vmax_m_s * 3.6,
             m.vmax_limited_by.as_str()
         ),
+        legend: vec![],
         x_label: "time t [s]".into(),
         panels: vec![
             panel("speed v [km/h]", series(&|p| p.v_m_s * 3.6, [31, 119, 180])),

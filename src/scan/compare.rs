@@ -8,6 +8,7 @@ use super::Scan;
 use super::inputs::fmt_si;
 use crate::error::{Error, Result};
 use crate::metrics::Metrics;
+use crate::plot::canvas::Color;
 use crate::plot::lines::{LinePlot, Panel, Series};
 use crate::sim::{TracePoint, simulate_trace};
 
@@ -81,7 +82,6 @@ pub fn table(runs: &[Run]) -> String {
         );
     }
     let head: Vec<String> = runs.iter().map(|r| format!("{:>14}", r.label)).collect();
-    let _ = writeln!(t, "  {:<22}{}", "metric", head.join(""));
     // Every run's metrics, the file's first: a variant may add some (a gearbox: its shift
     // speed and gear shares; a battery limit), shown as `-` for the runs without them.
     let mut entries: Vec<(String, &'static str)> = Vec::new();
@@ -92,6 +92,9 @@ pub fn table(runs: &[Run]) -> String {
             }
         }
     }
+    // The name column as wide as the longest name.
+    let w = entries.iter().map(|e| e.0.len() + 2).chain([22]).max().unwrap_or(22);
+    let _ = writeln!(t, "  {:<w$}{}", "metric", head.join(""));
     for (n, label) in &entries {
         let unit = label.rsplit_once('[').map_or("", |(_, u)| u.trim_end_matches(']'));
         let cells: Vec<String> = runs
@@ -108,10 +111,10 @@ pub fn table(runs: &[Run]) -> String {
                 Some(x) => format!("{:>14}", format!("{} {unit}", fmt_si(x))),
             })
             .collect();
-        let _ = writeln!(t, "  {n:<22}{}", cells.join(""));
+        let _ = writeln!(t, "  {n:<w$}{}", cells.join(""));
     }
     let by: Vec<String> = runs.iter().map(|r| format!("{:>14}", r.metrics.vmax_limited_by.as_str())).collect();
-    let _ = writeln!(t, "  {:<22}{}", "vmax_limited_by", by.join(""));
+    let _ = writeln!(t, "  {:<w$}{}", "vmax_limited_by", by.join(""));
     t
 }
 
@@ -131,17 +134,18 @@ pub fn plot(runs: &[Run]) -> LinePlot {
         vlines: vec![],
         markers: vec![],
     };
-    let legend: Vec<String> = runs
+    let legend: Vec<(String, Color)> = runs
         .iter()
         .enumerate()
         .map(|(k, r)| {
-            let c = ["blue", "orange", "green", "red", "purple"][k % 5];
-            format!("{c}: {}", if r.variant.is_empty() { "the file" } else { r.variant.as_str() })
+            let what = if r.variant.is_empty() { "the file" } else { r.variant.as_str() };
+            (format!("{}: {what}", r.label), colors[k % colors.len()])
         })
         .collect();
     LinePlot {
         title: format!("Compare - {}", runs[0].scan.name),
-        subtitle: legend.join("; "),
+        subtitle: String::new(),
+        legend,
         x_label: "time t [s]".into(),
         panels: {
             let mut p = vec![

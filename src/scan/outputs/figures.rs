@@ -485,6 +485,7 @@ pub fn line_plots(scan: &Scan, grid: &Grid, refs: &[Refinement]) -> Vec<(Image, 
             LinePlot {
                 title: format!("{name} - {}", scan.name),
                 subtitle: format!("J = {formula}"),
+                legend: vec![],
                 x_label: xl.clone(),
                 panels: vec![Panel {
                     y_label: format!("{name} [{}]", spec.objective.unit(&scan.metric_names).unwrap_or("-")),
@@ -505,6 +506,7 @@ pub fn line_plots(scan: &Scan, grid: &Grid, refs: &[Refinement]) -> Vec<(Image, 
             LinePlot {
                 title: format!("{label} - {}", scan.name),
                 subtitle: name.clone(),
+                legend: vec![],
                 x_label: xl.clone(),
                 panels: vec![Panel {
                     y_label: label.clone(),
