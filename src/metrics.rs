@@ -356,6 +356,11 @@ impl MetricNames {
             Some(f) => f.to_uppercase().collect::<String>() + c.as_str(),
             None => text,
         };
+        // A gear's share says which gear.
+        let text = match id {
+            MetricId::Cycle(_, CycleQuantity::GearShare(k)) => text.replace("this gear", &format!("gear {}", k + 1)),
+            _ => text,
+        };
         // A cycle's metric says which cycle ("WLTC3B: cycle consumption [Wh/km]").
         let text = match id {
             MetricId::Cycle(j, _) => match self.cycle_name(j) {

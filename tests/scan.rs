@@ -419,4 +419,9 @@ fn metric_figures_use_engineering_units() {
     assert_eq!((l.as_str(), k), ("Rated power P_N [kW]", 1e-3));
     let (l, k) = names.display_of(names.find("t100_s").unwrap());
     assert_eq!((l.as_str(), k), ("0-100 km/h time t100 [s]", 1.0));
+    // A cycle's metric names its cycle, a gear share its gear.
+    let two = common::load("scans/two-speed.toml", &[]);
+    let names = &two.metric_names;
+    let (l, _) = names.display_of(names.find("wltc3b_gear2_share").unwrap());
+    assert_eq!(l, "WLTC3B: Share of the cycle distance in gear 2 [-]");
 }
