@@ -10,12 +10,11 @@ use serde::Serialize;
 use crate::error::{Error, Result};
 use crate::io::write_atomic_with;
 use crate::metrics::{MetricId, Metrics};
-use crate::model::params::ParamPath;
 use crate::scan::Scan;
 use crate::scan::inputs::{fmt_si, resolved};
 use crate::scan::outputs::OutputOptions;
 use crate::scan::pipeline::RunOptions;
-use crate::scan::summary::{MetricsRecord, OptimumRecord, ScanSummary};
+use crate::scan::summary::ScanSummary;
 use crate::sim::select::{Backend, BackendChoice, Purpose, select, select_for};
 use crate::sim::{StopRule, simulate, simulate_trace};
 
@@ -621,13 +620,7 @@ fn cmd_simulate(
     };
     let m = Metrics::new(&cfg, &out).with_cycles(&cycle_metrics);
     if json_out {
-        #[derive(Serialize)]
-        struct SimulateJson {
-            #[serde(flatten)]
-            metrics: MetricsRecord,
-            scan: String,
-        }
-        print_json(&SimulateJson { metrics: MetricsRecord::new(&m, &scan.metric_names), scan: scan.name.clone() });
+        print_json(&crate::scan::api::simulate_json(&scan, &m));
     } else {
         println!(
             "{} — nominal vehicle ({:?}, dt {} s, t_end {} s)",
@@ -640,27 +633,9 @@ fn cmd_simulate(
 
 fn cmd_optimize(f: &FileArgs, objective: &str, start: Option<Vec<f64>>, json_out: bool) -> Result<()> {
     let scan = load(f)?;
-    let k = scan.objective_index(objective)?;
-    if scan.design_vars.is_empty() {
-        return Err(Error::Invalid {
-            path: f.file.clone(),
-            message: "design: no design variables to optimise ([[design]])".into(),
-        });
-    }
-    let start = match start {
-        Some(s) => {
-            scan.check_start(&s)?;
-            s
-        }
-        None => scan.design_vars.iter().map(|d| d.start).collect(),
-    };
-    let o = crate::scan::refine::optimize(&scan, k, &start);
+    let (k, o) = crate::scan::api::optimize(&scan, objective, start)?;
     if json_out {
-        let paths: Vec<ParamPath> = scan.design_vars.iter().map(|d| d.path).collect();
-        print_json(
-            &OptimumRecord { objective_name: Some(objective.to_string()), ..OptimumRecord::new(&scan, &paths, &o) }
-                .with_feasibility(&scan, k, &o),
-        );
+        print_json(&crate::scan::api::optimum_json(&scan, k, &o));
     } else {
         let obj = &scan.objectives[k].objective;
         println!("{} — objective {objective}: J = {}", scan.name, obj.formula(&scan.metric_names));

@@ -425,3 +425,29 @@ fn metric_figures_use_engineering_units() {
     let (l, _) = names.display_of(names.find("wltc3b_gear2_share").unwrap());
     assert_eq!(l, "WLTC3B: Share of the cycle distance in gear 2 [-]");
 }
+
+/// The batch evaluator (the Python binding's `evaluate`) gives each point what the grid gives
+/// its cell, bit for bit, in any order; a point that does not resolve is an error naming its
+/// row.
+#[test]
+fn evaluate_points_equals_the_grid() {
+    use drivespace::scan::evaluate::{evaluate, evaluate_points};
+    let axes = r#"scan.axes=[{path="vehicle.gear_ratio",min=4,max=14,points=7},{path="motor.max_torque_nm",min=150,max=500,points=5}]"#;
+    let scan = common::load("scans/mini-cooper-se-range.toml", &[axes]);
+    let grid = evaluate(&scan, &Backend::Cpu, false, false).unwrap();
+    let paths: Vec<_> = grid.axes.iter().map(|a| a.path).collect();
+    // The cells in reverse order: lanes are independent of their neighbours.
+    let order: Vec<usize> = (0..grid.cells()).rev().collect();
+    let xs: Vec<Vec<f64>> = order.iter().map(|&c| grid.point(c)).collect();
+    let e = evaluate_points(&scan, &Backend::Cpu, &paths, &xs, false).unwrap();
+    for (k, &c) in order.iter().enumerate() {
+        assert_eq!(e.metrics[k], grid.metrics[c], "cell {c}");
+        for o in 0..scan.objectives.len() {
+            assert_eq!(e.objectives[o][k].to_bits(), grid.objectives[o][c].to_bits());
+        }
+    }
+    let Err(bad) = evaluate_points(&scan, &Backend::Cpu, &[paths[0]], &[vec![9.0], vec![-1.0]], false) else {
+        panic!("a negative ratio resolves")
+    };
+    assert!(bad.is_input() && bad.to_string().contains("point 1 ([\"vehicle.gear_ratio\"] = [-1.0])"), "{bad}");
+}

@@ -226,6 +226,66 @@ pub fn evaluate_cells(
             })
         })
         .collect::<Result<_>>()?;
+    let e = evaluate_configs(scan, backend, full, show_progress, &configs, t0)?;
+    Ok(Grid {
+        traction_ratio: e.traction_ratio,
+        axes: g.axes.clone(),
+        values,
+        metrics: e.metrics,
+        objectives: e.objectives,
+        full_run: e.full_run,
+        timings: e.timings,
+    })
+}
+
+/// What [`evaluate_configs`] gives: per configuration, its metrics, each objective and,
+/// with the traction limit on, the launch force over the tyre limit.
+pub struct Evaluated {
+    pub metrics: Vec<Metrics>,
+    /// `objectives[o][k]`: objective `o` of configuration `k`.
+    pub objectives: Vec<Vec<f64>>,
+    pub full_run: bool,
+    pub traction_ratio: Option<Vec<f64>>,
+    pub timings: EvalTimings,
+}
+
+/// Design points (one row of `xs` per point, a value per path of `paths`) in one lockstep
+/// run on `backend`: the batch evaluator behind the Python binding. A point that does not
+/// resolve is an error naming its row.
+pub fn evaluate_points(
+    scan: &Scan,
+    backend: &Backend,
+    paths: &[ParamPath],
+    xs: &[Vec<f64>],
+    full: bool,
+) -> Result<Evaluated> {
+    let t0 = Instant::now();
+    check_memory(scan, xs.len())?;
+    let names: Vec<&str> = paths.iter().map(|p| p.name()).collect();
+    let configs: Vec<Config> = xs
+        .par_iter()
+        .enumerate()
+        .map(|(k, x)| {
+            scan.design_at(paths, x).resolve().map_err(|e| Error::Invalid {
+                path: scan.path.clone(),
+                message: format!("point {k} ({names:?} = {x:?}): {e}"),
+            })
+        })
+        .collect::<Result<_>>()?;
+    evaluate_configs(scan, backend, full, false, &configs, t0)
+}
+
+/// Simulate resolved configurations on `backend` (the full-throttle run, then each drive
+/// cycle) and compute their metrics and objectives; `t0` is when the set-up began.
+pub fn evaluate_configs(
+    scan: &Scan,
+    backend: &Backend,
+    full: bool,
+    show_progress: bool,
+    configs: &[Config],
+    t0: Instant,
+) -> Result<Evaluated> {
+    let cells = configs.len();
     let coeffs: Vec<Coeffs> = configs.par_iter().map(Coeffs::new).collect();
     let tops: Vec<_> = configs.par_iter().map(steady_top_speed).collect();
     let t_setup = t0.elapsed().as_secs_f64();
@@ -247,7 +307,7 @@ pub fn evaluate_cells(
     };
     let t1 = Instant::now();
     let progress = |n: u64| bar.inc(n);
-    let outcomes = backend.run(&configs, &coeffs, &scan.settings, stop, &progress)?;
+    let outcomes = backend.run(configs, &coeffs, &scan.settings, stop, &progress)?;
     bar.finish_and_clear();
     let t_sim = t1.elapsed().as_secs_f64();
 
@@ -257,8 +317,8 @@ pub fn evaluate_cells(
     if !scan.cycles.is_empty() {
         let cc: Vec<CycleCoeffs> = configs.par_iter().map(CycleCoeffs::new).collect();
         for spec in &scan.cycles {
-            let sums = backend.run_cycle(&configs, &cc, &spec.intervals, spec.trace.has_grade(), &|_| {})?;
-            let ranges = backend.run_range(&configs, &cc, &spec.intervals, spec.trace.has_grade())?;
+            let sums = backend.run_cycle(configs, &cc, &spec.intervals, spec.trace.has_grade(), &|_| {})?;
+            let ranges = backend.run_range(configs, &cc, &spec.intervals, spec.trace.has_grade())?;
             for (c, (s, r)) in sums.iter().zip(ranges).enumerate() {
                 cycle_metrics[c].push(CycleMetrics::new(s, spec.distance_m, &configs[c].energy, r));
             }
@@ -286,10 +346,8 @@ pub fn evaluate_cells(
             .map(|(cfg, k)| cfg.curve.torque_nm(0.0) * k.speed_factor / (k.traction_a_n - k.traction_b * k.resist0_n))
             .collect()
     });
-    Ok(Grid {
+    Ok(Evaluated {
         traction_ratio,
-        axes: g.axes.clone(),
-        values,
         metrics,
         objectives,
         full_run,

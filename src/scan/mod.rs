@@ -11,6 +11,7 @@
 //!
 //! [`pipeline::run_scan`] runs 3 → 5 for the `scan` command.
 
+pub mod api;
 pub mod compare;
 pub mod evaluate;
 pub mod file;

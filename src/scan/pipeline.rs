@@ -41,10 +41,46 @@ impl<'a> RunOptions<'a> {
 /// into a staging folder beside it, and the whole set replaces `out` at the end
 /// ([`OutputSet`]): a failed or interrupted scan leaves `out` as it was.
 pub fn run_scan(scan: &Scan, opts: &RunOptions<'_>, out: &Path) -> Result<ScanSummary> {
+    run_scan_grid(scan, opts, out).map(|(s, _)| s)
+}
+
+/// [`run_scan`], returning the evaluated grid too.
+pub fn run_scan_grid(scan: &Scan, opts: &RunOptions<'_>, out: &Path) -> Result<(ScanSummary, super::evaluate::Grid)> {
     scan.grid_spec()?;
     let set = OutputSet::prepare(out)?;
     let grid = evaluate(scan, opts.backend, opts.full, true)?;
-    finish_scan(scan, &grid, opts, set, &[])
+    finish_scan(scan, &grid, opts, set, &[]).map(|s| (s, grid))
+}
+
+/// The scan without files: the grid evaluated, refined, and the summary that `summary.json`
+/// would hold (without images or Pareto files, none being drawn). The Python binding's
+/// `scan()`.
+pub fn scan_in_memory(
+    scan: &Scan,
+    opts: &RunOptions<'_>,
+) -> Result<(super::evaluate::Grid, Vec<super::refine::Refinement>, ScanSummary)> {
+    let g = scan.grid_spec()?;
+    let grid = evaluate(scan, opts.backend, opts.full, false)?;
+    let t = Instant::now();
+    let refs = refine(scan, &grid, g.starts);
+    let single = super::refine::single_ratio_comparison(scan, &refs);
+    let refine_s = t.elapsed().as_secs_f64();
+    let summary = ScanSummary::new(SummaryParts {
+        scan,
+        grid: &grid,
+        refs: &refs,
+        backend: opts.backend,
+        notice: opts.notice,
+        images: vec![],
+        pareto: vec![],
+        constant_metrics: figures::plotted_metrics(scan, &grid).1,
+        gearbox_gain: super::summary::GearboxGain::new(scan, &refs, &single),
+        write_csv_s: 0.0,
+        refine_s,
+        images_s: 0.0,
+        total_s: opts.t0.elapsed().as_secs_f64(),
+    });
+    Ok((grid, refs, summary))
 }
 
 /// Everything after the evaluation, shared by `scan` and `merge`: the data files, the

@@ -154,7 +154,7 @@ impl Shard {
 /// `cells.start`): `cell`, the axes, every metric, `vmax_limited_by`, every objective.
 /// `raw`: metrics as simulated (a part, for an exact merge), else as published (quantities
 /// that need a run to `t_end` are null when the cells stopped early, as in grid.csv).
-fn grid_columns(scan: &Scan, grid: &Grid, cells: Range<usize>, raw: bool) -> Vec<Column> {
+pub fn grid_columns(scan: &Scan, grid: &Grid, cells: Range<usize>, raw: bool) -> Vec<Column> {
     let shape = grid.grid_shape();
     let first = cells.start;
     let local = |c: usize| c - first;
