@@ -30,7 +30,7 @@ fn shipped_figures(file: &str) -> Vec<Figure> {
     let grid = evaluate(&scan, &Backend::Cpu, false, false).unwrap();
     let refs = refine(&scan, &grid, scan.grid.as_ref().unwrap().starts);
     let fronts = pareto_fronts(&scan, &grid);
-    figures(&scan, &grid, &refs, &fronts)
+    figures(&scan, &grid, &refs, &fronts, drivespace::plot::heatmap::PLOT_PX)
 }
 
 /// Pairs of recorded boxes that collide: a label with any other box, or two legend entries.
@@ -200,4 +200,71 @@ fn the_perceptual_comparison_fails_on_a_visible_change() {
     }
     assert!(compare(&a, &c).is_err());
     assert!(compare(&a, &RgbImage::new(100, 100)).is_err(), "a size change fails");
+}
+
+/// Elements of an SVG (its start tags).
+fn svg_elements(svg: &str) -> usize {
+    svg.matches('<').count() - svg.matches("</").count()
+}
+
+/// A heatmap of a grid larger than its plot is drawn from the cells the plot shows, one per
+/// pixel: its raster equals the drawing of every cell, pixel for pixel, at scale 1 and at
+/// the scale of --image-width 1600; its SVG embeds the raster, not the grid.
+#[test]
+fn a_large_grid_is_drawn_from_its_pixel_raster() {
+    use drivespace::plot::heatmap::{AxisMap, HeatmapSpec, PLOT_PX, raster_indices, render};
+    let (nx, ny) = (1500, 1100);
+    let values: Vec<Option<f64>> = (0..nx * ny)
+        .map(|c| {
+            let (i, j) = ((c % nx) as f64, (c / nx) as f64);
+            ((i - 700.0).powi(2) + (j - 400.0).powi(2) > 90_000.0).then(|| (i * 0.013).sin() + (j * 0.021).cos())
+        })
+        .collect();
+    let spec = |values: Vec<Option<f64>>, raster: Option<(usize, usize)>| HeatmapSpec {
+        raster,
+        color_range: Some((-2.0, 2.0)),
+        ..HeatmapSpec::new(
+            AxisMap { first: 1.0, last: 2.0, n: nx, log: false },
+            AxisMap { first: 0.0, last: 5.0, n: ny, log: false },
+            values,
+        )
+    };
+    for scale in [1.0f32, 2.0] {
+        let px = (PLOT_PX as f32 * scale).round() as usize;
+        let (ix, iy) = (raster_indices(nx, px, false).unwrap(), raster_indices(ny, px, true).unwrap());
+        let small: Vec<Option<f64>> =
+            iy.iter().flat_map(|&j| ix.iter().map(move |&i| (i, j))).map(|(i, j)| values[i + nx * j]).collect();
+        let (full, g) = render(&spec(values.clone(), None));
+        let (reduced, _) = render(&spec(small, Some((px, px))));
+        let (a, b) = (
+            image::load_from_memory(&full.png_bytes(scale).unwrap()).unwrap().to_rgb8(),
+            image::load_from_memory(&reduced.png_bytes(scale).unwrap()).unwrap().to_rgb8(),
+        );
+        let s = |v: i32| (v as f32 * scale).round() as u32;
+        let mut differ = 0;
+        for y in s(g.y0)..s(g.y0 + g.h) {
+            for x in s(g.x0)..s(g.x0 + g.w) {
+                differ += usize::from(a.get_pixel(x, y) != b.get_pixel(x, y));
+            }
+        }
+        assert_eq!(differ, 0, "scale {scale}: the raster is the drawing of every cell");
+    }
+    // Grids that fit are not reduced.
+    assert!(raster_indices(480, 480, false).is_none() && raster_indices(2, 480, true).is_none());
+}
+
+/// No SVG of the shipped Mini scan (512 x 512 cells) carries more elements than its image
+/// has pixels: the Pareto cloud of 262,144 cells is a density raster (it was a circle per
+/// cell, 10.8 MB), the front stays a line through every non-dominated cell.
+#[test]
+fn svg_figures_are_bounded_by_their_pixels() {
+    let dir = common::tmp("svg-bounded");
+    for f in shipped_figures("scans/mini-cooper-se.toml") {
+        let path = dir.join(f.image.file.replace(".png", ".svg"));
+        f.canvas.save_svg(&path, 1.0).unwrap();
+        let svg = std::fs::read_to_string(&path).unwrap();
+        let (w, h) = (f.canvas.width() as usize, f.canvas.height() as usize);
+        assert!(svg_elements(&svg) <= w * h, "{}: {} elements", f.image.file, svg_elements(&svg));
+        assert!(svg.len() < 2_000_000, "{}: {} bytes", f.image.file, svg.len());
+    }
 }

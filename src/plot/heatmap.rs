@@ -78,6 +78,9 @@ pub struct HeatmapSpec {
     /// Data points drawn as squares `(x, y, colour, half side in px)` (operating points of a
     /// motor map, sized by the energy through them).
     pub dots: Vec<(f64, f64, Color, i32)>,
+    /// The size of `values` (and `infeasible`) where it is not the axes' `n`: a grid larger
+    /// than the plot reduced to its pixel raster ([`raster_indices`]).
+    pub raster: Option<(usize, usize)>,
 }
 
 impl HeatmapSpec {
@@ -104,8 +107,32 @@ impl HeatmapSpec {
             grey_label: "not reached".into(),
             color_range: None,
             dots: vec![],
+            raster: None,
         }
     }
+}
+
+/// Pixels of the plot area per axis at scale 1 (the cells' raster is this many pixels
+/// across and up).
+pub const PLOT_PX: usize = 480;
+
+/// The cells of an axis of `n` that a plot `px` pixels across shows, one per pixel: the
+/// cell that the nearest-cell drawing of all `n` puts at pixel `k` (`floor(k n / px)`
+/// across; rows counted from the top, as the raster is drawn). Drawing these `px` cells one
+/// per pixel gives the same raster as drawing all `n`. `None` where `n <= px`.
+pub fn raster_indices(n: usize, px: usize, rows: bool) -> Option<Vec<usize>> {
+    if n <= px || px == 0 {
+        return None;
+    }
+    Some(
+        (0..px)
+            .map(|k| match rows {
+                false => k * n / px,
+                // Raster row r' = px - 1 - py shows full row n - 1 - floor(py n / px).
+                true => n - 1 - ((px - 1 - k) * n / px),
+            })
+            .collect(),
+    )
 }
 
 /// Where things are on the image (for overlays and tests).
@@ -241,8 +268,8 @@ pub fn render(spec: &HeatmapSpec) -> (Canvas, Geometry) {
         Some((a, b)) if !spec.log_color && b > a => (a, b),
         _ => full,
     };
-    let g = Geometry { x0: 104, y0: 84, w: 480, h: 480, bar_x: 612, lo, hi, log: spec.log_color };
-    let (nx, ny) = (spec.x.n, spec.y.n);
+    let g = Geometry { x0: 104, y0: 84, w: PLOT_PX as i32, h: PLOT_PX as i32, bar_x: 612, lo, hi, log: spec.log_color };
+    let (nx, ny) = spec.raster.unwrap_or((spec.x.n, spec.y.n));
     let th = text_height(1);
     // Cells.
     let colors: Vec<Color> = spec

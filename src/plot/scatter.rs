@@ -17,6 +17,12 @@ pub struct Scatter {
     pub overlay: Vec<(String, Vec<(f64, f64)>)>,
 }
 
+/// Clouds of more points than this are drawn as a density raster, one cell per pixel of
+/// the plot (grey, darker the more cells fall on the pixel), so that a figure costs what its
+/// pixels cost: a circle per cell made the SVG of a 512 x 512 scan 10.8 MB. The front is
+/// drawn exactly either way.
+pub const CLOUD_POINTS_MAX: usize = 20_000;
+
 /// The overlay's colours (tab10), one per front.
 pub const OVERLAY_COLORS: [Color; 6] =
     [[31, 119, 180], [255, 127, 14], [44, 160, 44], [214, 39, 40], [148, 103, 189], [140, 86, 75]];
@@ -51,6 +57,31 @@ pub fn render(s: &Scatter) -> Canvas {
     let (ylo, yhi) = range(&|p| p.1);
     let mx = |x: f64| x0 + ((x - xlo) / (xhi - xlo) * (pw - 1) as f64).round() as i32;
     let my = |y: f64| y0 + ph - 1 - ((y - ylo) / (yhi - ylo) * (ph - 1) as f64).round() as i32;
+    let dense = s.cloud.len() > CLOUD_POINTS_MAX;
+    if dense {
+        let (w_px, h_px) = (pw as usize, ph as usize);
+        let mut count = vec![0u32; w_px * h_px];
+        for p in s.cloud.iter().filter(|p| p.0.is_finite() && p.1.is_finite()) {
+            let (i, j) = ((mx(p.0) - x0) as usize, (y0 + ph - 1 - my(p.1)) as usize);
+            if i < w_px && j < h_px {
+                count[i + w_px * j] += 1;
+            }
+        }
+        let most = count.iter().copied().max().unwrap_or(1).max(1) as f64;
+        let colors = count
+            .iter()
+            .map(|&n| match n {
+                0 => WHITE,
+                n => {
+                    // 190 (one cell) to 80 (the densest pixel), on a log scale of the count.
+                    let t = (n as f64).ln() / most.ln().max(1e-9);
+                    let g = (190.0 - 110.0 * t.clamp(0.0, 1.0)).round() as u8;
+                    [g, g, g]
+                }
+            })
+            .collect();
+        cv.cells((x0, y0, pw, ph), w_px, h_px, colors, vec![]);
+    }
     for v in ticks(xlo, xhi, 8) {
         let px = mx(v);
         cv.line(px, y0, px, y0 + ph - 1, LIGHT, 1);
@@ -64,7 +95,7 @@ pub fn render(s: &Scatter) -> Canvas {
         cv.text(x0 - 8 - text_width(&t, 1), py - th / 2, &t, 1, BLACK);
     }
     cv.frame(x0 - 1, y0 - 1, x0 + pw, y0 + ph, BLACK);
-    for p in &s.cloud {
+    for p in s.cloud.iter().filter(|_| !dense) {
         if p.0.is_finite() && p.1.is_finite() {
             cv.circle(mx(p.0), my(p.1), 1, [150, 150, 150], true);
         }
@@ -113,7 +144,8 @@ pub fn render(s: &Scatter) -> Canvas {
     }
     let cy = ly + th / 2;
     cv.circle(x0 + 2, cy, 2, [150, 150, 150], true);
-    let mut lx = x0 + 10 + cv.text(x0 + 10, ly, "grid cells", 1, BLACK) + 16;
+    let cells = if dense { "grid cells (density)" } else { "grid cells" };
+    let mut lx = x0 + 10 + cv.text(x0 + 10, ly, cells, 1, BLACK) + 16;
     cv.line(lx, cy, lx + 14, cy, RED, 2);
     lx += 20 + cv.text(lx + 20, ly, "non-dominated (Pareto front)", 1, BLACK) + 16;
     if !s.markers.is_empty() {

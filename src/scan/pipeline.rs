@@ -123,7 +123,9 @@ pub fn finish_scan(
     for f in &fronts {
         pareto.push(files::write_pareto_csv(grid, f, out)?);
     }
-    let images = figures::write_figures(figures::figures(scan, grid, &refs, &fronts), out, opts.outputs.image_scale)?;
+    let raster_px = (crate::plot::heatmap::PLOT_PX as f32 * opts.outputs.image_scale).round() as usize;
+    let figs = figures::figures(scan, grid, &refs, &fronts, raster_px);
+    let images = figures::write_figures(figs, out, opts.outputs.image_scale)?;
     let images_s = t.elapsed().as_secs_f64();
 
     let summary = ScanSummary::new(SummaryParts {

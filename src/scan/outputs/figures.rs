@@ -85,9 +85,18 @@ fn robust_range(values: &[Option<f64>], log: bool) -> Option<(f64, f64)> {
     if v.len() < 20 {
         return None;
     }
-    v.sort_by(f64::total_cmp);
-    let (lo, p95, hi) = (v[0], v[(v.len() - 1) * 95 / 100], v[v.len() - 1]);
+    // The 95th percentile by selection (linear: a grid of millions of cells is not sorted).
+    let (lo, hi) = v.iter().fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), x| (a.min(*x), b.max(*x)));
+    let k = (v.len() - 1) * 95 / 100;
+    let p95 = *v.select_nth_unstable_by(k, f64::total_cmp).1;
     (p95 > lo && p95 < hi).then_some((lo, p95))
+}
+
+/// The colour range a map of the whole grid would have (in the values' units), for a map
+/// drawn from a reduced raster: the raster leaves out cells, among them perhaps the lowest.
+fn full_range(values: &[Option<f64>], log: bool) -> Option<(f64, f64)> {
+    let (lo, hi) = heatmap::color_range(values, log);
+    Some(if log { (10f64.powf(lo), 10f64.powf(hi)) } else { (lo, hi) })
 }
 
 /// Metrics worth an image: those `scan.maps` chooses, not an axis duplicate, not constant
@@ -200,14 +209,16 @@ pub struct Figure {
 
 /// Every figure of a scan (heatmaps or line plots, and the Pareto plots), drawn in parallel
 /// (recording only: rasterising happens in [`write_figures`]).
-pub fn figures(scan: &Scan, grid: &Grid, refs: &[Refinement], fronts: &[ParetoFront]) -> Vec<Figure> {
+/// `raster_px`: the heatmaps' plot width in pixels at the output scale (grids with more
+/// points are drawn from the cells the plot shows: [`reduce_to_raster`]).
+pub fn figures(scan: &Scan, grid: &Grid, refs: &[Refinement], fronts: &[ParetoFront], raster_px: usize) -> Vec<Figure> {
     let mut out: Vec<Figure> = if grid.axes.len() == 2 {
-        heatmap_specs(scan, grid, refs)
+        specs_of(scan, grid, refs, None, true, raster_px)
             .into_par_iter()
             .map(|(image, spec)| Figure { image, canvas: heatmap::render(&spec).0 })
             .collect()
     } else if grid.axes.len() > 2 {
-        slice_specs(scan, grid, refs)
+        slice_specs_px(scan, grid, refs, raster_px)
             .into_par_iter()
             .map(|(image, spec)| Figure { image, canvas: heatmap::render(&spec).0 })
             .collect()
@@ -272,6 +283,11 @@ pub fn slice_grid(grid: &Grid, a: usize, b: usize, through: usize) -> (Grid, Vec
 /// objective's best cell, `heatmap_<metric>_<x>-<y>.png`. Paths and reference points are
 /// projected onto the slice.
 pub fn slice_specs(scan: &Scan, grid: &Grid, refs: &[Refinement]) -> Vec<(Image, HeatmapSpec)> {
+    slice_specs_px(scan, grid, refs, heatmap::PLOT_PX)
+}
+
+/// [`slice_specs`] for a plot `raster_px` pixels across.
+fn slice_specs_px(scan: &Scan, grid: &Grid, refs: &[Refinement], raster_px: usize) -> Vec<(Image, HeatmapSpec)> {
     let Some(g) = scan.grid.as_ref() else { return vec![] };
     let mut out = Vec::new();
     for &(a, b) in &g.views {
@@ -315,7 +331,7 @@ pub fn slice_specs(scan: &Scan, grid: &Grid, refs: &[Refinement]) -> Vec<(Image,
                 })
                 .collect();
             // Objective o's own map; the metrics only on the first objective's slice.
-            for (mut img, mut h) in specs_of(&s2, &slice, &proj, Some(o), o == 0) {
+            for (mut img, mut h) in specs_of(&s2, &slice, &proj, Some(o), o == 0, raster_px) {
                 let stem = img.file.trim_end_matches(".png").to_string();
                 img.file = format!("{stem}_{tag}.png");
                 let mut note = format!("slice at {} (the best cell of {})", fixed.join(", "), spec.objective.name);
@@ -344,7 +360,52 @@ fn nearest_index(values: &[f64], x: f64) -> usize {
 
 /// The heatmaps of a 2-D scan: every objective, then every metric that varies.
 pub fn heatmap_specs(scan: &Scan, grid: &Grid, refs: &[Refinement]) -> Vec<(Image, HeatmapSpec)> {
-    specs_of(scan, grid, refs, None, true)
+    specs_of(scan, grid, refs, None, true, heatmap::PLOT_PX)
+}
+
+/// A fraction of a raster's plot (cell centres at `(k + ½)/p`) to the fraction of the full
+/// axis of `n` cells at the same place between the cells the raster shows (the identity
+/// where the axis is not reduced).
+fn raster_map(n: usize, px: usize, rows: bool) -> impl Fn(f64) -> f64 {
+    let idx = heatmap::raster_indices(n, px, rows);
+    move |f: f64| match &idx {
+        None => f,
+        Some(idx) => {
+            let p = idx.len();
+            let u = (f * p as f64 - 0.5).clamp(0.0, (p - 1) as f64);
+            let k = (u.floor() as usize).min(p - 2);
+            let t = u - k as f64;
+            let full = idx[k] as f64 + t * (idx[k + 1] as f64 - idx[k] as f64);
+            (full + 0.5) / n as f64
+        }
+    }
+}
+
+/// A 2-D grid with more points on an axis than the plot has pixels, reduced to the cells the
+/// plot shows, one per pixel ([`heatmap::raster_indices`]: the raster is the one drawing
+/// every cell gives); `None` where the grid fits. Colour scales and iso-lines come from
+/// this raster, so that a heatmap costs what its pixels cost, not its cells.
+pub fn reduce_to_raster(grid: &Grid, px: usize) -> Option<Grid> {
+    let (nx, ny) = (grid.axes[0].points, grid.axes[1].points);
+    let (ix, iy) = (heatmap::raster_indices(nx, px, false), heatmap::raster_indices(ny, px, true));
+    if ix.is_none() && iy.is_none() {
+        return None;
+    }
+    let ix = ix.unwrap_or_else(|| (0..nx).collect());
+    let iy = iy.unwrap_or_else(|| (0..ny).collect());
+    let cells: Vec<usize> = iy.iter().flat_map(|&j| ix.iter().map(move |&i| i + nx * j)).collect();
+    let mut axes = grid.axes.clone();
+    axes[0].points = ix.len();
+    axes[1].points = iy.len();
+    Some(Grid {
+        axes,
+        values: vec![ix.iter().map(|&i| grid.values[0][i]).collect(), iy.iter().map(|&j| grid.values[1][j]).collect()],
+        metrics: cells.iter().map(|&c| grid.metrics[c]).collect(),
+        objectives: grid.objectives.iter().map(|v| cells.iter().map(|&c| v[c]).collect()).collect(),
+        full_run: grid.full_run,
+        traction_ratio: grid.traction_ratio.as_ref().map(|t| cells.iter().map(|&c| t[c]).collect()),
+        timings: grid.timings,
+    })
 }
 
 /// The heatmaps of a 2-D grid: of objective `only` (every objective where `None`), then,
@@ -355,11 +416,34 @@ fn specs_of(
     refs: &[Refinement],
     only: Option<usize>,
     metrics: bool,
+    raster_px: usize,
 ) -> Vec<(Image, HeatmapSpec)> {
     let g = scan.grid.as_ref().expect("grid");
+    // Values are placed by the full grid's axes; they are drawn from the raster.
     let (xm, ym) = (axis_map(grid, 0), axis_map(grid, 1));
     let (xl, yl) = (grid.axes[0].path.label().to_string(), grid.axes[1].path.label().to_string());
-    let overlays = contours(scan, grid, None);
+    let reduced = reduce_to_raster(grid, raster_px);
+    let raster = reduced.as_ref().map(|r| (r.axes[0].points, r.axes[1].points));
+    // Colour scales come from every cell, the drawing from the raster.
+    let whole = grid;
+    let grid = reduced.as_ref().unwrap_or(grid);
+    // Iso-lines are found on the raster and placed where they cross the full grid (between
+    // the cells the raster samples, interpolated along each axis).
+    let place = |mut c: Vec<ContourOverlay>| {
+        if reduced.is_some() {
+            let (nx, ny) = (whole.axes[0].points, whole.axes[1].points);
+            let (ix, iy) = (raster_map(nx, raster_px, false), raster_map(ny, raster_px, true));
+            for o in &mut c {
+                for (a, b) in &mut o.segments {
+                    for p in [a, b] {
+                        *p = (ix(p.0), iy(p.1));
+                    }
+                }
+            }
+        }
+        c
+    };
+    let overlays = place(contours(scan, grid, None));
     let mut specs: Vec<(String, HeatmapSpec, String)> = Vec::new();
     for (o, spec) in scan.objectives.iter().enumerate().filter(|(o, _)| only.is_none_or(|k| k == *o)) {
         let name = &spec.objective.name;
@@ -384,7 +468,15 @@ fn specs_of(
         } else {
             "not reached".to_string()
         };
-        let color_range = spec.color_range.or_else(|| robust_range(&values, spec.log_color));
+        let color_range = match &reduced {
+            None => spec.color_range.or_else(|| robust_range(&values, spec.log_color)),
+            Some(_) => {
+                let all = objective_values(scan, whole, o).0;
+                spec.color_range
+                    .or_else(|| robust_range(&all, spec.log_color))
+                    .or_else(|| full_range(&all, spec.log_color))
+            }
+        };
         let hatch_label = hatch_label(scan, o);
         let formula = spec.objective.formula(&scan.metric_names);
         specs.push((
@@ -399,7 +491,7 @@ fn specs_of(
                 y: ym,
                 values,
                 log_color: spec.log_color,
-                contours: contours(scan, grid, Some(o)),
+                contours: place(contours(scan, grid, Some(o))),
                 paths,
                 best,
                 references,
@@ -408,6 +500,7 @@ fn specs_of(
                 color_range,
                 infeasible,
                 hatch_label,
+                raster,
             },
             format!("Objective {name}: J = {formula}; Nelder-Mead paths from the best distinct cells, the overall best (star) and reference points"),
         ));
@@ -417,6 +510,10 @@ fn specs_of(
         // Engineering units for people (km/h, kW); the iso-lines are computed in SI.
         let (label, scale) = scan.metric_names.display_of(id);
         let values: Vec<Option<f64>> = (0..grid.cells()).map(|c| grid.metric(c, id).map(|v| v * scale)).collect();
+        let color_range = reduced.as_ref().and_then(|_| {
+            let all: Vec<Option<f64>> = (0..whole.cells()).map(|c| whole.metric(c, id).map(|v| v * scale)).collect();
+            full_range(&all, false)
+        });
         specs.push((
             format!("heatmap_{name}.png"),
             HeatmapSpec {
@@ -437,7 +534,8 @@ fn specs_of(
                 hatch_label: String::new(),
                 dots: vec![],
                 grey_label: "not reached".into(),
-                color_range: None,
+                color_range,
+                raster,
             },
             format!("Metric {name}: {label}"),
         ));
