@@ -156,3 +156,36 @@ def test_the_examples_run(tmp_path):
                            capture_output=True, text=True, env=env, cwd=tmp_path)
         assert r.returncode == 0, ex + "\n" + r.stdout + r.stderr
     assert (tmp_path / "nsga2_front.png").stat().st_size > 10_000
+
+
+def test_sharded_parts_are_ready_to_query(tmp_path):
+    """The parts of a sharded scan read as one dataset, with row-group statistics (min, max,
+    null count) on every column for predicate pushdown: what DuckDB and polars use."""
+    import pyarrow.dataset as ds
+    import pyarrow.parquet as pq
+
+    small = {"scan.axes": [
+        {"path": "vehicle.gear_ratio", "min": 4.0, "max": 16.0, "points": 12},
+        {"path": "motor.max_torque_nm", "min": 150.0, "max": 700.0, "points": 10},
+        {"path": "vehicle.body_mass_kg", "min": 1250.0, "max": 1650.0, "points": 3},
+    ]}
+    four = str(ROOT / "scans" / "mini-cooper-se-4d.toml")
+    views = {"scan.views": [["vehicle.gear_ratio", "motor.max_torque_nm"]]}
+    for i in range(3):
+        code, _, err = cli("scan", four, "--backend", "cpu", "--shard", f"{i}/3", "--out", str(tmp_path / "o"),
+                           *sets({**small, **views}))
+        assert code == 0, err
+    parts = sorted((tmp_path / "o" / "parts").glob("*.parquet"))
+    assert len(parts) == 3
+    table = ds.dataset([str(p) for p in parts], format="parquet").to_table()
+    assert table.num_rows == 12 * 10 * 3
+    assert sorted(table.column("cell").to_pylist()) == list(range(360))
+    for p in parts:
+        md = pq.ParquetFile(p).metadata
+        for g in range(md.num_row_groups):
+            for c in range(md.num_columns):
+                st = md.row_group(g).column(c).statistics
+                assert st is not None and st.has_min_max, (p.name, md.row_group(g).column(c).path_in_schema)
+    quick = ds.dataset([str(p) for p in parts], format="parquet").to_table(filter=ds.field("t100_s") <= 6.0)
+    t100 = np.array(table.column("t100_s").to_pylist(), dtype=float)
+    assert quick.num_rows == int(np.sum(t100 <= 6.0)) > 0
