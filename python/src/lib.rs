@@ -263,25 +263,18 @@ impl NativeScan {
         let (b, _) = self::backend(py, backend, adapter)?;
         let r = py.detach(|| drivespace::scan::evaluate::evaluate_points(scan, &b, &paths, &xs, full));
         let e = r.map_err(|e| py_err(py, e))?;
-        let mut out = Vec::new();
-        for (j, p) in paths.iter().enumerate() {
-            let v: Vec<f64> = xs.iter().map(|x| x[j]).collect();
-            out.push((p.name().to_string(), "f64", f64_bytes(py, &v)));
-        }
-        for (name, id, _) in &scan.metric_names.entries {
-            let v: Vec<f64> = e
-                .metrics
-                .iter()
-                .map(|m| if !e.full_run && id.needs_full_run() { None } else { m.value(*id) }.unwrap_or(f64::NAN))
-                .collect();
-            out.push((name.clone(), "f64", f64_bytes(py, &v)));
-        }
-        let limited: Vec<&str> = e.metrics.iter().map(|m| m.vmax_limited_by.as_str()).collect();
-        out.push(("vmax_limited_by".into(), "str", PyList::new(py, limited)?.into_any()));
-        for (o, spec) in scan.objectives.iter().enumerate() {
-            out.push((spec.objective.name.clone(), "f64", f64_bytes(py, &e.objectives[o])));
-        }
-        Ok(out)
+        // The points' own columns, then the grid's result columns.
+        let mut cols: Vec<drivespace::columnar::Column> = paths
+            .iter()
+            .enumerate()
+            .map(|(j, p)| drivespace::columnar::Column {
+                name: p.name().to_string(),
+                data: Data::F64(xs.iter().map(|x| Some(x[j])).collect()),
+            })
+            .collect();
+        let objectives: Vec<&[f64]> = e.objectives.iter().map(Vec::as_slice).collect();
+        cols.extend(drivespace::scan::shard::result_columns(scan, &e.metrics, &objectives, Some(e.full_run)));
+        columns(py, cols)
     }
 }
 

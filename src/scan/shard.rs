@@ -163,19 +163,34 @@ pub fn grid_columns(scan: &Scan, grid: &Grid, cells: Range<usize>, raw: bool) ->
     for (j, a) in grid.axes.iter().enumerate() {
         cols.push(Column { name: a.path.name().into(), data: Data::F64(points.iter().map(|p| Some(p[j])).collect()) });
     }
+    let (a, b) = (local(cells.start), local(cells.end));
+    let objectives: Vec<&[f64]> = grid.objectives.iter().map(|v| &v[a..b]).collect();
+    cols.extend(result_columns(scan, &grid.metrics[a..b], &objectives, (!raw).then_some(grid.full_run)));
+    cols
+}
+
+/// The result columns of evaluated configurations: every metric, `vmax_limited_by`, every
+/// objective (`objectives[o][k]`). `published`: where given, whether every run went on to
+/// `t_end` (if not, the quantities that need it are null, as in grid.csv); `None` keeps the
+/// metrics as simulated. The grid's columns and the Python binding's `evaluate` share it.
+pub fn result_columns(
+    scan: &Scan,
+    metrics: &[crate::metrics::Metrics],
+    objectives: &[&[f64]],
+    published: Option<bool>,
+) -> Vec<Column> {
+    let mut cols = Vec::new();
     for (n, id, _) in &scan.metric_names.entries {
-        let v = cells
-            .clone()
-            .map(|c| if raw { grid.metrics[local(c)].value(*id) } else { grid.metric(local(c), *id) })
-            .collect();
+        let hidden = published.is_some_and(|full| !full && id.needs_full_run());
+        let v = metrics.iter().map(|m| if hidden { None } else { m.value(*id) }).collect();
         cols.push(Column { name: n.clone(), data: Data::F64(v) });
     }
     cols.push(Column {
         name: "vmax_limited_by".into(),
-        data: Data::Str(cells.clone().map(|c| grid.metrics[local(c)].vmax_limited_by.as_str().to_string()).collect()),
+        data: Data::Str(metrics.iter().map(|m| m.vmax_limited_by.as_str().to_string()).collect()),
     });
     for (o, spec) in scan.objectives.iter().enumerate() {
-        let v = cells.clone().map(|c| Some(grid.objectives[o][local(c)])).collect();
+        let v = objectives[o].iter().map(|x| Some(*x)).collect();
         cols.push(Column { name: spec.objective.name.clone(), data: Data::F64(v) });
     }
     cols
