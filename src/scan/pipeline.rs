@@ -65,22 +65,36 @@ pub fn scan_in_memory(
     let refs = refine(scan, &grid, g.starts);
     let single = super::refine::single_ratio_comparison(scan, &refs);
     let refine_s = t.elapsed().as_secs_f64();
-    let summary = ScanSummary::new(SummaryParts {
+    let summary = summarise(scan, &grid, &refs, &single, opts, (vec![], vec![]), [0.0, refine_s, 0.0]);
+    Ok((grid, refs, summary))
+}
+
+/// The summary of a refined grid: `files` are the images and Pareto files written (none
+/// in memory), `stage_s` the write, refine and image times [s].
+fn summarise(
+    scan: &Scan,
+    grid: &super::evaluate::Grid,
+    refs: &[super::refine::Refinement],
+    single: &[super::refine::SingleRatio],
+    opts: &RunOptions<'_>,
+    (images, pareto): (Vec<String>, Vec<String>),
+    [write_csv_s, refine_s, images_s]: [f64; 3],
+) -> ScanSummary {
+    ScanSummary::new(SummaryParts {
         scan,
-        grid: &grid,
-        refs: &refs,
+        grid,
+        refs,
         backend: opts.backend,
         notice: opts.notice,
-        images: vec![],
-        pareto: vec![],
-        constant_metrics: figures::plotted_metrics(scan, &grid).1,
-        gearbox_gain: super::summary::GearboxGain::new(scan, &refs, &single),
-        write_csv_s: 0.0,
+        images,
+        pareto,
+        constant_metrics: figures::plotted_metrics(scan, grid).1,
+        gearbox_gain: super::summary::GearboxGain::new(scan, refs, single),
+        write_csv_s,
         refine_s,
-        images_s: 0.0,
+        images_s,
         total_s: opts.t0.elapsed().as_secs_f64(),
-    });
-    Ok((grid, refs, summary))
+    })
 }
 
 /// Everything after the evaluation, shared by `scan` and `merge`: the data files, the
@@ -128,21 +142,8 @@ pub fn finish_scan(
     let images = figures::write_figures(figs, out, opts.outputs.image_scale)?;
     let images_s = t.elapsed().as_secs_f64();
 
-    let summary = ScanSummary::new(SummaryParts {
-        scan,
-        grid,
-        refs: &refs,
-        backend: opts.backend,
-        notice: opts.notice,
-        images: images.iter().map(|(i, _)| i.file.clone()).collect(),
-        pareto,
-        constant_metrics: figures::plotted_metrics(scan, grid).1,
-        gearbox_gain: super::summary::GearboxGain::new(scan, &refs, &single),
-        write_csv_s,
-        refine_s,
-        images_s,
-        total_s: opts.t0.elapsed().as_secs_f64(),
-    });
+    let files = (images.iter().map(|(i, _)| i.file.clone()).collect(), pareto);
+    let summary = summarise(scan, grid, &refs, &single, opts, files, [write_csv_s, refine_s, images_s]);
     let inputs = report::Inputs::of(scan);
     let w = Written { scan, grid, refs: &refs, summary: &summary, inputs: &inputs, images: &images };
     report::write_report(&w, out)?;

@@ -94,9 +94,9 @@ fn robust_range(values: &[Option<f64>], log: bool) -> Option<(f64, f64)> {
 
 /// The colour range a map of the whole grid would have (in the values' units), for a map
 /// drawn from a reduced raster: the raster leaves out cells, among them perhaps the lowest.
-fn full_range(values: &[Option<f64>], log: bool) -> Option<(f64, f64)> {
+fn full_range(values: &[Option<f64>], log: bool) -> (f64, f64) {
     let (lo, hi) = heatmap::color_range(values, log);
-    Some(if log { (10f64.powf(lo), 10f64.powf(hi)) } else { (lo, hi) })
+    if log { (10f64.powf(lo), 10f64.powf(hi)) } else { (lo, hi) }
 }
 
 /// Metrics worth an image: those `scan.maps` chooses, not an axis duplicate, not constant
@@ -383,8 +383,9 @@ fn raster_map(n: usize, px: usize, rows: bool) -> impl Fn(f64) -> f64 {
 
 /// A 2-D grid with more points on an axis than the plot has pixels, reduced to the cells the
 /// plot shows, one per pixel ([`heatmap::raster_indices`]: the raster is the one drawing
-/// every cell gives); `None` where the grid fits. Colour scales and iso-lines come from
-/// this raster, so that a heatmap costs what its pixels cost, not its cells.
+/// every cell gives); `None` where the grid fits. The drawing and its iso-lines come from
+/// this raster (colour scales from every cell), so that a heatmap's drawing costs what its
+/// pixels cost, not its cells.
 pub fn reduce_to_raster(grid: &Grid, px: usize) -> Option<Grid> {
     let (nx, ny) = (grid.axes[0].points, grid.axes[1].points);
     let (ix, iy) = (heatmap::raster_indices(nx, px, false), heatmap::raster_indices(ny, px, true));
@@ -474,7 +475,7 @@ fn specs_of(
                 let all = objective_values(scan, whole, o).0;
                 spec.color_range
                     .or_else(|| robust_range(&all, spec.log_color))
-                    .or_else(|| full_range(&all, spec.log_color))
+                    .or_else(|| Some(full_range(&all, spec.log_color)))
             }
         };
         let hatch_label = hatch_label(scan, o);
@@ -510,7 +511,7 @@ fn specs_of(
         // Engineering units for people (km/h, kW); the iso-lines are computed in SI.
         let (label, scale) = scan.metric_names.display_of(id);
         let values: Vec<Option<f64>> = (0..grid.cells()).map(|c| grid.metric(c, id).map(|v| v * scale)).collect();
-        let color_range = reduced.as_ref().and_then(|_| {
+        let color_range = reduced.as_ref().map(|_| {
             let all: Vec<Option<f64>> = (0..whole.cells()).map(|c| whole.metric(c, id).map(|v| v * scale)).collect();
             full_range(&all, false)
         });
