@@ -14,6 +14,7 @@ override BATTERY: bool = false;  // some configuration has a battery discharge l
 override MAP: u32 = 0u;          // an efficiency map: 0 none (the loss model), 1 both quadrants, 2 mirrored
 override CIRCUIT: u32 = 0u;      // the battery's circuit: 0 none, 1 constant voltage, 2 OCV table
 override RANGE: bool = false;    // the range run: the cycle again and again to the reserve
+override TWO: bool = false;      // two motors, one per axle (the b_* fields of CycleParams)
 
 @group(0) @binding(0) var<uniform> cs: CycleSettings;
 @group(0) @binding(1) var<storage, read> params: array<CycleParams>;
@@ -162,14 +163,101 @@ fn interval(p: CycleParams, iv: vec4<f32>) -> vec4<f32> {
     return vec4(de, p_b, m, select(0.0, 1.0, missed));
 }
 
+// energy.rs: interval_two_with — the least-power split of the wheel force between two motors
+// (both turning at the clamped optimum of the quadratic, motor 0 alone, motor 1 alone,
+// both idle while coasting). Returns the interval as `interval` does, and the traction
+// energy at the wheels in total and on the front axle.
+struct TwoOut {
+    o: vec4<f32>,
+    traction: f32,
+    front: f32,
+}
+
+fn interval_two(p: CycleParams, iv: vec4<f32>) -> TwoOut {
+    let v = iv.y;
+    let rel = v - p.wind_speed_m_s;
+    var resist = p.resist0_n;
+    if (cs.has_grade == 1u) {
+        resist = p.rolling0_n + p.m2g_n * iv.w;
+    }
+    let force = p.mass_kg * iv.z + p.drag_kg_m * rel * abs(rel) + (resist + p.rolling1_n_s_m * v);
+    let w_a = p.speed_factor * v;
+    let w_b = p.b_speed_factor * v;
+    let e_a = zone_torque1(p.max_torque_nm, p.power_w, p.power_w2, w_a);
+    let e_b = zone_torque1(p.b_max_torque_nm, p.b_power_w, p.b_power_w2, w_b);
+    let driving = force > 0.0;
+    let sgn = select(-1.0, 1.0, driving);
+    let inv_kb = 1.0 / p.b_speed_factor;
+    let g_a = select(p.inv_speed_factor * p.drive_eff, p.inv_speed_factor * p.inv_drive_eff, driving);
+    let g_b = select(inv_kb * p.b_drive_eff, inv_kb * p.b_inv_drive_eff, driving);
+    let cap_a = e_a / g_a;
+    let cap_b = e_b / g_b;
+    let over_cap = v > p.v_cap_m_s;
+    var missed = over_cap || (driving && abs(force) > cap_a + cap_b);
+    var u = min(abs(force), cap_a + cap_b);
+    if (over_cap) {
+        u = 0.0;
+    }
+    let moving = v > 0.0;
+    let spin_a = select(0.0, p.loss_fe * w_a + p.loss_ed * w_a * w_a + p.loss_0, moving);
+    let spin_b = select(0.0, p.b_loss_fe * w_b + p.b_loss_ed * w_b * w_b + p.b_loss_0, moving);
+    let q_a = p.loss_cu * g_a * g_a;
+    let q_b = p.b_loss_cu * g_b * g_b;
+    let l_a = sgn * g_a * w_a + p.loss_inv * g_a;
+    let l_b = sgn * g_b * w_b + p.b_loss_inv * g_b;
+    let lo = max(0.0, u - cap_b);
+    let hi = min(u, cap_a);
+    let star = (2.0 * q_b * u + l_b - l_a) / max(2.0 * (q_a + q_b), 1e-30);
+    let u_both = min(max(star, lo), hi);
+    let ub = u - u_both;
+    var best = q_a * u_both * u_both + l_a * u_both + q_b * ub * ub + l_b * ub + spin_a + spin_b;
+    var u_a = u_both;
+    let idle_a = p.a_idle_spin * spin_a;
+    let idle_b = p.b_idle_spin * spin_b;
+    let only_a = q_a * u * u + l_a * u + spin_a + idle_b;
+    if (u <= cap_a && only_a < best) {
+        best = only_a;
+        u_a = u;
+    }
+    let only_b = q_b * u * u + l_b * u + spin_b + idle_a;
+    if (u <= cap_b && only_b < best) {
+        best = only_b;
+        u_a = 0.0;
+    }
+    if (u == 0.0 && idle_a + idle_b < best) {
+        best = idle_a + idle_b;
+        u_a = 0.0;
+    }
+    var p_m = max(best, -p.regen_max_w);
+    if (BATTERY) {
+        missed = missed || p_m > p.battery_q0_w + p.loss_0;
+        p_m = min(p_m, p.battery_q0_w + p.loss_0);
+    }
+    let p_b = p_m + p.aux_power_w;
+    var de = p_b * iv.x * p.sqrt_eta_b;
+    if (p_b >= 0.0) {
+        de = p_b * iv.x * p.inv_sqrt_eta_b;
+    }
+    let wheel_j = select(0.0, v * iv.x, driving);
+    let u_front = select(u - u_a, u_a, p.a_front > 0.0);
+    return TwoOut(vec4(de, p_b, sgn * g_a * u_a, select(0.0, 1.0, missed)), u * wheel_j, u_front * wheel_j);
+}
+
 // One interval of the configuration in cell i (its gear chosen where it has several):
-// (battery energy, battery power, motor torque, 1 if missed else 0) and the gear.
+// (battery energy, battery power, motor torque, 1 if missed else 0), the gear, and with two
+// motors the traction energy in total and on the front axle.
 struct Step {
     o: vec4<f32>,
     gear: u32,
+    traction: f32,
+    front: f32,
 }
 
 fn step(i: u32, iv: vec4<f32>) -> Step {
+    if (TWO) {
+        let t = interval_two(params[i], iv);
+        return Step(t.o, 0u, t.traction, t.front);
+    }
     var o = interval(params[i * N_GEARS], iv);
     var k = 0u;
     if (N_GEARS > 1u) {
@@ -206,7 +294,7 @@ fn step(i: u32, iv: vec4<f32>) -> Step {
             o = bo;
         }
     }
-    return Step(o, k);
+    return Step(o, k, 0.0, 0.0);
 }
 
 @compute @workgroup_size(64)
@@ -228,6 +316,8 @@ fn main(@builtin(global_invocation_id) gid: vec3<u32>) {
     var q_start = st.charge_start_c;
     var range_m = st.range_m;
     var done = st.done;
+    var traction = st.traction_j;
+    var front = st.front_traction_j;
     let p0 = params[i * N_GEARS];
     let end = cs.interval_begin + cs.interval_count;
     for (var k = cs.interval_begin; k < end; k = k + 1u) {
@@ -278,6 +368,10 @@ fn main(@builtin(global_invocation_id) gid: vec3<u32>) {
             continue;
         }
         q = kahan1(q.sum, q.comp, dq, cs.one);
+        if (TWO) {
+            traction = traction + sp.traction;
+            front = front + sp.front;
+        }
         let de = o.x;
         e = kahan1(e.sum, e.comp, de, cs.one);
         if (de < 0.0) {
@@ -293,6 +387,6 @@ fn main(@builtin(global_invocation_id) gid: vec3<u32>) {
     }
     states[i] = CycleState(
         e.sum, e.comp, r.sum, r.comp, ms.sum, ms.comp, mn, 0u, gear_m,
-        q.sum, q.comp, peak_i, min_v, dist.sum, dist.comp, q_start, range_m, done, 0u, 0u, 0u,
+        q.sum, q.comp, peak_i, min_v, dist.sum, dist.comp, q_start, range_m, done, traction, front, 0u,
     );
 }

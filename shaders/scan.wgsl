@@ -27,6 +27,7 @@ override STOP_EARLY: bool = false;
 override SIMPLE: bool = false;  // no wind, no tyre or battery limit, no launch ramp anywhere
 override SETS: u32 = 2u;         // sets of four configurations per invocation, 1 or 2
 override GEARS: bool = false;    // multi-speed gearboxes (binding 5 holds their gears)
+override TWO: bool = false;      // two motors, one per axle (the b_* and grip fields of Params)
 
 @group(0) @binding(0) var<uniform> cfg: Settings;
 @group(0) @binding(1) var<storage, read> params: array<Params>;
@@ -56,8 +57,54 @@ fn launch4(p: P4, k: u32) -> vec4<f32> {
     return select(vec4(1.0), min(vec4(1.0), t_mid * inv), inv > vec4(0.0));
 }
 
+// dynamics.rs: battery_share, the factor on both motors' torques that keeps their electrical
+// power within the battery's discharge limit (1 at standstill and without a limit).
+fn battery_share4(p: P4, w_a: vec4<f32>, m_a: vec4<f32>, w_b: vec4<f32>, m_b: vec4<f32>) -> vec4<f32> {
+    let q = max(p.battery_q0_w - (p.battery_fe * w_a + p.battery_ed * w_a * w_a)
+        - (p.b_battery_fe * w_b + p.b_battery_ed * w_b * w_b), vec4(0.0));
+    let b = m_a * (w_a + p.battery_inv) + m_b * (w_b + p.b_battery_inv);
+    let a4 = p.battery_cu4 * m_a * m_a + p.b_battery_cu4 * m_b * m_b;
+    let l = 2.0 * q / (b + sqrt(b * b + a4 * q));
+    return select(vec4(1.0), min(l, vec4(1.0)), w_a > vec4(0.0));
+}
+
+// dynamics.rs: accel_two_with, both motors on their envelopes and, with the tyre limit, the
+// least root of the four linear pieces (neither axle slipping, either alone, both).
+fn accel_two(p: P4, v: vec4<f32>, ramp: vec4<f32>) -> vec4<f32> {
+    let w_a = p.speed_factor * v;
+    let w_b = p.b_speed_factor * v;
+    let m_a0 = zone_torque4(p.max_torque_nm, p.power_w, p.power_w2, w_a);
+    let m_b0 = zone_torque4(p.b_max_torque_nm, p.b_power_w, p.b_power_w2, w_b);
+    var l = vec4(1.0);
+    if (!SIMPLE) {
+        l = battery_share4(p, w_a, m_a0, w_b, m_b0) * ramp;
+    }
+    let on = v <= p.v_cap_m_s;
+    let m_a = select(vec4(0.0), m_a0 * l, on);
+    let m_b = select(vec4(0.0), m_b0 * l, on);
+    var rel = v;
+    if (!SIMPLE) {
+        rel = v - p.wind_speed_m_s;
+    }
+    let res = p.resist0_n + p.resist1_n_s_m * v + p.drag_kg_m * rel * abs(rel);
+    let moving = v > vec4(0.0);
+    let d_a = m_a * p.speed_factor - select(vec4(0.0), p.friction_force_n, moving);
+    let d_b = m_b * p.b_speed_factor - select(vec4(0.0), p.b_friction_force_n, moving);
+    var a = (d_a + d_b - res) * p.inv_mass_1_kg;
+    if (!SIMPLE) {
+        let a_slips = (p.grip_a_n + d_b - res) * p.inv_mass_a_slip_1_kg;
+        let b_slips = (d_a + p.grip_b_n - res) * p.inv_mass_b_slip_1_kg;
+        let both = (p.grip_a_n + p.grip_b_n - res) * p.inv_mass_1_kg;
+        a = min(min(a, a_slips), min(b_slips, both));
+    }
+    return a;
+}
+
 // dynamics.rs: accel_zones_with (resistance_n, traction_n); `ramp` is the launch factor.
 fn accel(p: P4, v: vec4<f32>, ramp: vec4<f32>) -> vec4<f32> {
+    if (TWO) {
+        return accel_two(p, v, ramp);
+    }
     let w = p.speed_factor * v;
     // The speed cap in the body frame, on the number the clamp uses (see zone_torque).
     var m_t = torque_nm(p, w);

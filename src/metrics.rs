@@ -130,6 +130,9 @@ pub enum CycleQuantity {
     WallConsumption,
     /// Share of the cycle's distance driven in gear k+1 [-] (`<cycle>_gear<k+1>_share`).
     GearShare(usize),
+    /// Two motors: the front axle's share of the traction energy at the wheels [-]
+    /// (`<cycle>_front_share`).
+    FrontShare,
 }
 
 impl CycleQuantity {
@@ -275,6 +278,21 @@ impl MetricNames {
                     "share of the cycle distance in this gear [-]",
                 ));
             }
+        }
+        self
+    }
+
+    /// With the metric of two motors: per cycle the front axle's share of the traction energy.
+    pub fn with_two_motors(mut self, two: bool) -> Self {
+        if !two {
+            return self;
+        }
+        for (j, c) in self.cycles() {
+            self.entries.push((
+                format!("{c}_front_share"),
+                MetricId::Cycle(j, CycleQuantity::FrontShare),
+                "front axle's share of the traction energy [-]",
+            ));
         }
         self
     }
@@ -452,7 +470,7 @@ impl Metrics {
             s_end_m: out.s_end_m,
             v_peak_m_s: out.v_peak_m_s,
             v_cap_m_s: cfg.top_gear().speed_cap_m_s(),
-            p_n_w: cfg.p_n_w,
+            p_n_w: cfg.total_power_w(),
             m1_kg: cfg.m1_kg,
             m2_kg: cfg.m2_kg,
             m3_kg: cfg.m3_kg,
@@ -538,6 +556,7 @@ impl Metrics {
                     CycleQuantity::MinVoltage => c.min_voltage_v = x,
                     CycleQuantity::WallConsumption => c.wall_wh_per_km = f,
                     CycleQuantity::GearShare(k) => c.gear_share[k] = f,
+                    CycleQuantity::FrontShare => c.front_share = f,
                 }
             }
         }
@@ -587,6 +606,7 @@ impl Metrics {
                 CycleQuantity::MinVoltage => c.min_voltage_v,
                 CycleQuantity::WallConsumption => Some(c.wall_wh_per_km),
                 CycleQuantity::GearShare(k) => c.gear_share.get(k).copied(),
+                CycleQuantity::FrontShare => Some(c.front_share),
             }),
         }
     }

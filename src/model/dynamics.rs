@@ -62,6 +62,27 @@ macro_rules! for_each_coeff {
             /// `1 / launch_ramp_s` [1/s]: the torque ramps in linearly over the first
             /// `launch_ramp_s` of a full-throttle run; 0 when there is no ramp.
             inv_launch_ramp_1_s,
+            /// The second motor of a two-motor configuration ([`accel_two_with`]): its
+            /// `k_b = 2 i_b / d_w` [rad/m] (0: one motor), envelope (`M_max`, `P`, `P w_2`),
+            /// friction as a force `M_mu,b k_b` [N] and its terms of the battery limit
+            /// (`a_fe`, `a_ed`, `4 a_cu`, `a_inv`; 0 without a limit).
+            b_speed_factor,
+            b_max_torque_nm,
+            b_power_w,
+            b_power_w2,
+            b_friction_force_n,
+            b_battery_fe,
+            b_battery_ed,
+            b_battery_cu4,
+            b_battery_inv,
+            /// Two driven axles with the tyre limit: the grip of motor 0's and motor 1's
+            /// axle at rest, `mu m2 g x` [N] ([`NO_TRACTION_LIMIT_N`] when off), and
+            /// `1 / (m - s beta)` for each axle slipping alone (`s` = +1 rear, −1 front,
+            /// `beta = mu m2 h / L`) [1/kg].
+            grip_a_n,
+            grip_b_n,
+            inv_mass_a_slip_1_kg,
+            inv_mass_b_slip_1_kg,
         }
     };
 }
@@ -97,12 +118,8 @@ impl Coeffs {
         let g = cfg.gravity_m_s2;
         let m2 = cfg.m2_kg;
         let m = cfg.m_total_kg;
-        let (max_torque_nm, power_w, power_w2, max_speed_rad_s) = match &cfg.curve {
-            Curve::Zones(z) => {
-                (z.max_torque_nm, z.power_w(), z.power_w() * z.constant_power_end_rad_s, z.max_speed_rad_s)
-            }
-            Curve::Table { .. } => (0.0, 0.0, 0.0, cfg.curve.max_speed_rad_s()),
-        };
+        let [max_torque_nm, power_w, power_w2] = zone_coeffs(&cfg.curve);
+        let max_speed_rad_s = cfg.curve.max_speed_rad_s();
         // Load transfer: N = m2 g x + s m2 h a / L with a = (F − R)/m and s = +1 (rear drive)
         // or −1 (front). Setting F = mu N and solving for F gives F = (A − B R) with
         // A = mu m2 g x / (1 − s mu m2 h/(L m)) and B = s mu m2 h/(L m) / (1 − s mu m2 h/(L m)).
@@ -120,6 +137,30 @@ impl Coeffs {
         };
         let [a_cu, a_inv, a_fe, a_ed, a_0] = cfg.energy.loss_coeffs(cfg.p_n_w, cfg.curve.peak_torque_nm());
         let limited = cfg.energy.has_discharge_limit();
+        let second = cfg.second();
+        let [b_cu, b_inv, b_fe, b_ed, b_0] = second.map_or([0.0; 5], |b| b.loss_coeffs(&cfg.energy));
+        let (b_speed_factor, b_zone) = match second {
+            Some(b) => (b.speed_factor(cfg.wheel_diameter_m), zone_coeffs(&b.curve)),
+            None => (0.0, [0.0; 3]),
+        };
+        // Two driven axles: each axle's grip mu N with N = m2 g x + s m2 h a / L.
+        let (mut traction_a_n, mut traction_b) = (traction_a_n, traction_b);
+        let (grip_a_n, grip_b_n, inv_mass_a_slip_1_kg, inv_mass_b_slip_1_kg) = match (second, cfg.traction) {
+            (Some(_), Some(t)) => {
+                (traction_a_n, traction_b) = (NO_TRACTION_LIMIT_N, 0.0);
+                let s = match t.drive {
+                    DriveAxle::Rear => 1.0,
+                    DriveAxle::Front => -1.0,
+                };
+                let beta = t.friction_coefficient * m2 * t.cg_height_m / t.wheelbase_m;
+                let grip = t.friction_coefficient * m2 * g;
+                let x = t.static_drive_axle_fraction;
+                (grip * x, grip * (1.0 - x), 1.0 / (m - s * beta), 1.0 / (m + s * beta))
+            }
+            _ => (NO_TRACTION_LIMIT_N, NO_TRACTION_LIMIT_N, 1.0 / m, 1.0 / m),
+        };
+        // The battery limit's share of the spin losses: both motors' constant terms.
+        let a_0 = a_0 + if limited { b_0 } else { 0.0 };
         Coeffs {
             speed_factor: k,
             max_torque_nm,
@@ -141,7 +182,26 @@ impl Coeffs {
             battery_cu4: if limited { 4.0 * a_cu } else { 0.0 },
             battery_inv: if limited { a_inv } else { 0.0 },
             inv_launch_ramp_1_s: if cfg.launch_ramp_s > 0.0 { 1.0 / cfg.launch_ramp_s } else { 0.0 },
+            b_speed_factor,
+            b_max_torque_nm: b_zone[0],
+            b_power_w: b_zone[1],
+            b_power_w2: b_zone[2],
+            b_friction_force_n: second.map_or(0.0, |b| b.friction_torque_nm * b_speed_factor),
+            b_battery_fe: if limited { b_fe } else { 0.0 },
+            b_battery_ed: if limited { b_ed } else { 0.0 },
+            b_battery_cu4: if limited { 4.0 * b_cu } else { 0.0 },
+            b_battery_inv: if limited { b_inv } else { 0.0 },
+            grip_a_n,
+            grip_b_n,
+            inv_mass_a_slip_1_kg,
+            inv_mass_b_slip_1_kg,
         }
+    }
+
+    /// Whether this is a two-motor configuration.
+    #[inline(always)]
+    pub fn two_motors(&self) -> bool {
+        self.b_speed_factor > 0.0
     }
 
     /// The launch ramp's torque factor for the step `[t_k, t_k + dt]`, given its midpoint
@@ -150,6 +210,40 @@ impl Coeffs {
     #[inline(always)]
     pub fn launch_factor(&self, t_mid: f64) -> f64 {
         if self.inv_launch_ramp_1_s > 0.0 { super::fmin(1.0, t_mid * self.inv_launch_ramp_1_s) } else { 1.0 }
+    }
+
+    /// Whether the battery's discharge limit, not the envelope, sets the full-throttle torque
+    /// at body speed `v` (of either motor: the shared factor of [`battery_share`]).
+    pub fn battery_binds(&self, cfg: &Config, v: f64) -> bool {
+        let w = self.speed_factor * v;
+        if !self.two_motors() {
+            return w > 0.0 && self.battery_torque_nm(w) < cfg.curve.torque_nm(w);
+        }
+        let w_b = self.b_speed_factor * v;
+        let m_a = super::curve::zone_torque(self.max_torque_nm, self.power_w, self.power_w2, w);
+        let m_b = super::curve::zone_torque(self.b_max_torque_nm, self.b_power_w, self.b_power_w2, w_b);
+        w > 0.0 && battery_share(self, w, m_a, w_b, m_b) < 1.0
+    }
+
+    /// The drive force [N] at full throttle at speed `v` holding a steady speed (`a = 0`):
+    /// each motor's force less its friction, within its axle's grip at rest (the tyre limit
+    /// of the load-transfer form at `F = R`, `a_t / (1 + b_t)`, for one driven axle).
+    pub fn steady_drive_force_n(&self, cfg: &Config, v: f64) -> f64 {
+        let w = super::fmin(self.speed_factor * v, self.max_speed_rad_s);
+        if !self.two_motors() {
+            let m = self.full_torque_nm(cfg, w);
+            return super::fmin(
+                m * self.speed_factor - self.friction_force_n,
+                self.traction_a_n / (1.0 + self.traction_b),
+            );
+        }
+        let w_b = self.b_speed_factor * v;
+        let m_a = super::curve::zone_torque(self.max_torque_nm, self.power_w, self.power_w2, w);
+        let m_b = super::curve::zone_torque(self.b_max_torque_nm, self.b_power_w, self.b_power_w2, w_b);
+        let l = battery_share(self, w, m_a, w_b, m_b);
+        let d_a = m_a * l * self.speed_factor - self.friction_force_n;
+        let d_b = m_b * l * self.b_speed_factor - self.b_friction_force_n;
+        super::fmin(d_a, self.grip_a_n) + super::fmin(d_b, self.grip_b_n)
     }
 
     /// The torque the battery's discharge limit allows at motor speed `w`.
@@ -201,6 +295,9 @@ impl Coeffs {
 
     /// [`Coeffs::net_force_n`] with the torque times the launch factor `ramp`.
     pub fn net_force_ramped_n(&self, cfg: &Config, v: f64, ramp: f64) -> f64 {
+        if self.two_motors() {
+            return accel_two_with::<true, true>(self, v, ramp) / self.inv_mass_1_kg;
+        }
         let res = self.resistance_n(v);
         let w = super::fmin(self.speed_factor * v, self.max_speed_rad_s);
         let m_e = self.full_torque_nm(cfg, w) * ramp;
@@ -224,6 +321,64 @@ impl Coeffs {
         let sign = if w > 0.0 { 1.0 } else { 0.0 };
         let load = cfg.friction_torque_nm * sign + c.resistance_n(v) / k;
         (cfg.curve.torque_nm(w) - load) / j
+    }
+}
+
+/// `[M_max, P, P w_2]` of an analytic curve (zeros for a table, which is evaluated apart).
+fn zone_coeffs(curve: &Curve) -> [f64; 3] {
+    match curve {
+        Curve::Zones(z) => [z.max_torque_nm, z.power_w(), z.power_w() * z.constant_power_end_rad_s],
+        Curve::Table { .. } => [0.0; 3],
+    }
+}
+
+/// The factor `λ ≤ 1` on both motors' torques `m_a`, `m_b` (at motor speeds `w_a`, `w_b`) that
+/// keeps their electrical power within the battery's discharge limit: the `λ` with
+/// `Σ (a_cu λ² M² + (w + a_inv) λ M + a_fe w + a_ed w²) = P_max − P_aux − Σ a_0`, in the form
+/// without cancellation (as [`super::curve::battery_torque`] for one motor, which it equals
+/// there: `λ M = M_b`). 1 at standstill and without a limit.
+#[inline(always)]
+pub fn battery_share(c: &Coeffs, w_a: f64, m_a: f64, w_b: f64, m_b: f64) -> f64 {
+    let q = super::fmax(
+        c.battery_q0_w
+            - (c.battery_fe * w_a + c.battery_ed * w_a * w_a)
+            - (c.b_battery_fe * w_b + c.b_battery_ed * w_b * w_b),
+        0.0,
+    );
+    let b = m_a * (w_a + c.battery_inv) + m_b * (w_b + c.b_battery_inv);
+    let a4 = c.battery_cu4 * m_a * m_a + c.b_battery_cu4 * m_b * m_b;
+    let l = 2.0 * q / (b + (b * b + a4 * q).sqrt());
+    if w_a > 0.0 { super::fmin(l, 1.0) } else { 1.0 }
+}
+
+/// Body acceleration of a two-motor configuration (analytic curves), the twin of
+/// [`accel_zones_with`]: both motors on their envelopes (`λ` of [`battery_share`] and the
+/// launch ramp on both), friction of each, and with the tyre limit each axle's force
+/// `F_k = min(D_k, grip_k + s_k beta a)` under load transfer. The acceleration then solves
+/// `m a = F_a(a) + F_b(a) − R`: the right side less `m a` is concave and decreasing in `a`,
+/// so its root is the least of the roots of its four linear pieces (neither axle slipping,
+/// either alone, both) — closed form, no iteration.
+#[inline(always)]
+pub fn accel_two_with<const WIND: bool, const LIMITS: bool>(c: &Coeffs, v: f64, ramp: f64) -> f64 {
+    let (w_a, w_b) = (c.speed_factor * v, c.b_speed_factor * v);
+    let m_a = super::curve::zone_torque(c.max_torque_nm, c.power_w, c.power_w2, w_a);
+    let m_b = super::curve::zone_torque(c.b_max_torque_nm, c.b_power_w, c.b_power_w2, w_b);
+    let l = if LIMITS { battery_share(c, w_a, m_a, w_b, m_b) * ramp } else { 1.0 };
+    let on = v <= c.v_cap_m_s;
+    let m_a = if on { m_a * l } else { 0.0 };
+    let m_b = if on { m_b * l } else { 0.0 };
+    let res = c.resistance_with::<WIND>(v);
+    let moving = v > 0.0;
+    let d_a = m_a * c.speed_factor - if moving { c.friction_force_n } else { 0.0 };
+    let d_b = m_b * c.b_speed_factor - if moving { c.b_friction_force_n } else { 0.0 };
+    let free = (d_a + d_b - res) * c.inv_mass_1_kg;
+    if LIMITS {
+        let a_slips = (c.grip_a_n + d_b - res) * c.inv_mass_a_slip_1_kg;
+        let b_slips = (d_a + c.grip_b_n - res) * c.inv_mass_b_slip_1_kg;
+        let both = (c.grip_a_n + c.grip_b_n - res) * c.inv_mass_1_kg;
+        super::fmin(super::fmin(free, a_slips), super::fmin(b_slips, both))
+    } else {
+        free
     }
 }
 
@@ -260,6 +415,8 @@ impl Coeffs {
     /// [`all_simple`]) both ask here.
     pub fn is_simple(&self) -> bool {
         self.wind_speed_m_s == 0.0
+            && self.grip_a_n == NO_TRACTION_LIMIT_N
+            && self.grip_b_n == NO_TRACTION_LIMIT_N
             && self.traction_b == 0.0
             && self.traction_a_n == NO_TRACTION_LIMIT_N
             && self.battery_q0_w == NO_BATTERY_LIMIT_W

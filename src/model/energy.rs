@@ -149,6 +149,26 @@ macro_rules! for_each_cycle_coeff {
             ocv_scale_v,
             inv_charge_c,
             range_charge_c,
+            /// The second motor of a two-motor configuration ([`interval_two_with`]): `k_b`
+            /// (0: one motor), `eta_d` and its inverse, envelope (`M_max`, `P`, `P w_2`) and
+            /// loss model (`a_cu`, `a_fe`, `a_ed`, `a_0`, `a_inv`).
+            b_speed_factor,
+            b_drive_eff,
+            b_inv_drive_eff,
+            b_max_torque_nm,
+            b_power_w,
+            b_power_w2,
+            b_loss_cu,
+            b_loss_fe,
+            b_loss_ed,
+            b_loss_0,
+            b_loss_inv,
+            /// What an idle motor costs, as a factor on its spin losses: 1 where it keeps
+            /// turning with the wheels, 0 where a clutch disconnects it.
+            a_idle_spin,
+            b_idle_spin,
+            /// 1 where motor 0 drives the front axle (the front share's numerator), else 0.
+            a_front,
         }
     };
 }
@@ -204,7 +224,48 @@ impl CycleCoeffs {
             ocv_scale_v: e.ocv_scale_v,
             inv_charge_c: e.usable_j.map_or(0.0, |u| e.ocv_mean_v / u),
             range_charge_c: e.usable_j.map_or(0.0, |u| (1.0 - e.reserve_soc) * u / e.ocv_mean_v),
+            b_speed_factor: 0.0,
+            b_drive_eff: 1.0,
+            b_inv_drive_eff: 1.0,
+            b_max_torque_nm: 0.0,
+            b_power_w: 0.0,
+            b_power_w2: 0.0,
+            b_loss_cu: 0.0,
+            b_loss_fe: 0.0,
+            b_loss_ed: 0.0,
+            b_loss_0: 0.0,
+            b_loss_inv: 0.0,
+            a_idle_spin: 1.0,
+            b_idle_spin: 1.0,
+            a_front: 0.0,
         }
+        .with_motors(cfg)
+    }
+
+    /// The second motor's constants, the clutches and the axle of a `[[motors]]`
+    /// configuration (unchanged for a `[motor]` one).
+    fn with_motors(mut self, cfg: &Config) -> Self {
+        let Some(m) = &cfg.motors else { return self };
+        self.a_front = (m.axles[0] == super::DriveAxle::Front) as u8 as f64;
+        self.a_idle_spin = if m.disconnect[0] { 0.0 } else { 1.0 };
+        self.b_idle_spin = if m.disconnect[1] { 0.0 } else { 1.0 };
+        if let Some(b) = &m.second {
+            let c = cfg.coeffs();
+            let eta = 1.0 - b.friction_torque_nm / b.curve.peak_torque_nm();
+            let [cu, inv, fe, ed, c0] = b.loss_coeffs(&cfg.energy);
+            self.b_speed_factor = c.b_speed_factor;
+            self.b_drive_eff = eta;
+            self.b_inv_drive_eff = 1.0 / eta;
+            (self.b_max_torque_nm, self.b_power_w, self.b_power_w2) = (c.b_max_torque_nm, c.b_power_w, c.b_power_w2);
+            (self.b_loss_cu, self.b_loss_fe, self.b_loss_ed, self.b_loss_0, self.b_loss_inv) = (cu, fe, ed, c0, inv);
+        }
+        self
+    }
+
+    /// Whether this is a two-motor configuration.
+    #[inline(always)]
+    pub fn two_motors(&self) -> bool {
+        self.b_speed_factor > 0.0
     }
 }
 
@@ -260,6 +321,12 @@ pub struct IntervalOut {
     /// Battery current [A] and terminal voltage [V] (with a circuit; 0 without).
     pub current_a: f64,
     pub voltage_v: f64,
+    /// Two motors: the second motor's torque [Nm] and speed [rad/s], and the traction energy
+    /// at the wheels [J] in total and on the front axle (0 while braking; 0 for one motor).
+    pub torque_b_nm: f64,
+    pub motor_speed_b_rad_s: f64,
+    pub traction_j: f64,
+    pub front_traction_j: f64,
 }
 
 /// One interval of the backward-facing model. `grade` is the trace's `sin(grade)` where it
@@ -307,6 +374,124 @@ pub fn interval_with<const WIND: bool, const BATTERY: bool>(
         missed,
         current_a: 0.0,
         voltage_v: 0.0,
+        torque_b_nm: 0.0,
+        motor_speed_b_rad_s: 0.0,
+        traction_j: 0.0,
+        front_traction_j: 0.0,
+    }
+}
+
+/// One interval of a two-motor configuration (analytic curves, the loss model): the demand
+/// as [`interval_with`] computes it, then the split of the wheel force between the axles that
+/// draws the least electrical power. In magnitudes `u = |F|`, motor `k` carrying `u_k` draws
+/// `P_k = A_k u_k² + c_k u_k + spin_k(w_k)` (torque `M_k = g_k u_k`, `g_k = 1/(k_k eta_k)`
+/// driving and `eta_k/k_k` braking; `A_k = a_cu g_k²`, `c_k = ± g_k w_k + a_inv g_k`). The
+/// least of three candidates is taken, exact for this model (no split grid): the optimum of
+/// the convex quadratic with both motors turning, clamped to what each envelope allows;
+/// motor 0 alone (motor 1 idle: its spin losses, or none where its clutch disconnects it);
+/// motor 1 alone. Coasting, both idle. Driving beyond both envelopes is missed (both at
+/// their envelopes); braking beyond them goes to the friction brakes. The battery limit:
+/// missed where the least power exceeds `P_max − P_aux`.
+#[inline(always)]
+pub fn interval_two_with<const WIND: bool, const BATTERY: bool>(
+    c: &CycleCoeffs,
+    iv: &Interval,
+    grade: Option<f64>,
+) -> IntervalOut {
+    let v = iv.v_mean_m_s;
+    let rel = if WIND { v - c.wind_speed_m_s } else { v };
+    let resist = match grade {
+        Some(sg) => c.rolling0_n + c.m2g_n * sg,
+        None => c.resist0_n,
+    };
+    let force = c.mass_kg * iv.accel_m_s2 + c.drag_kg_m * rel * rel.abs() + (resist + c.rolling1_n_s_m * v);
+    let (w_a, w_b) = (c.speed_factor * v, c.b_speed_factor * v);
+    let e_a = super::curve::zone_torque(c.max_torque_nm, c.power_w, c.power_w2, w_a);
+    let e_b = super::curve::zone_torque(c.b_max_torque_nm, c.b_power_w, c.b_power_w2, w_b);
+    let driving = force > 0.0;
+    let sign = if driving { 1.0 } else { -1.0 };
+    // Torque per newton at the wheels, each motor.
+    let g_a = if driving { c.inv_speed_factor * c.inv_drive_eff } else { c.inv_speed_factor * c.drive_eff };
+    let inv_kb = 1.0 / c.b_speed_factor;
+    let g_b = if driving { inv_kb * c.b_inv_drive_eff } else { inv_kb * c.b_drive_eff };
+    let (cap_a, cap_b) = (e_a / g_a, e_b / g_b);
+    let u = force.abs();
+    let over_cap = v > c.v_cap_m_s;
+    let missed = over_cap || (driving && u > cap_a + cap_b);
+    let u = if over_cap { 0.0 } else { fmin(u, cap_a + cap_b) };
+    let moving = v > 0.0;
+    let spin_a = if moving { c.loss_fe * w_a + c.loss_ed * w_a * w_a + c.loss_0 } else { 0.0 };
+    let spin_b = if moving { c.b_loss_fe * w_b + c.b_loss_ed * w_b * w_b + c.b_loss_0 } else { 0.0 };
+    let (q_a, q_b) = (c.loss_cu * g_a * g_a, c.b_loss_cu * g_b * g_b);
+    let (l_a, l_b) = (sign * g_a * w_a + c.loss_inv * g_a, sign * g_b * w_b + c.b_loss_inv * g_b);
+    let p_a = |x: f64| q_a * x * x + l_a * x;
+    let p_b = |x: f64| q_b * x * x + l_b * x;
+    // Both turning: the quadratic's optimum, clamped to [u − cap_b, cap_a] within [0, u].
+    let lo = fmax(0.0, u - cap_b);
+    let hi = fmin(u, cap_a);
+    let star = (2.0 * q_b * u + l_b - l_a) / fmax(2.0 * (q_a + q_b), 1e-300);
+    let u_both = fmin(fmax(star, lo), hi);
+    let both = p_a(u_both) + p_b(u - u_both) + spin_a + spin_b;
+    let idle_a = c.a_idle_spin * spin_a;
+    let idle_b = c.b_idle_spin * spin_b;
+    let only_a = if u <= cap_a { p_a(u) + spin_a + idle_b } else { f64::INFINITY };
+    let only_b = if u <= cap_b { p_b(u) + spin_b + idle_a } else { f64::INFINITY };
+    let none = if u == 0.0 { idle_a + idle_b } else { f64::INFINITY };
+    // The least; ties go to both turning, then motor 0 alone.
+    let (mut best, mut u_a) = (both, u_both);
+    if only_a < best {
+        (best, u_a) = (only_a, u);
+    }
+    if only_b < best {
+        (best, u_a) = (only_b, 0.0);
+    }
+    if none < best {
+        (best, u_a) = (none, 0.0);
+    }
+    let u_b = u - u_a;
+    let p_m = fmax(best, -c.regen_max_w);
+    // The battery limit at the terminals, `P_max − P_aux = q0 + a_0`: missed beyond it, and
+    // no more drawn than it allows.
+    let missed = missed || (BATTERY && p_m > c.battery_q0_w + c.loss_0);
+    let p_m = if BATTERY { fmin(p_m, c.battery_q0_w + c.loss_0) } else { p_m };
+    let p_b = p_m + c.aux_power_w;
+    let energy = p_b * iv.dt_s * if p_b >= 0.0 { c.inv_sqrt_eta_b } else { c.sqrt_eta_b };
+    let wheel_j = if driving { v * iv.dt_s } else { 0.0 };
+    let u_front = if c.a_front > 0.0 { u_a } else { u_b };
+    IntervalOut {
+        torque_nm: sign * g_a * u_a,
+        motor_speed_rad_s: w_a,
+        loss_w: best - sign * (g_a * u_a * w_a + g_b * u_b * w_b),
+        battery_w: p_b,
+        energy_j: energy,
+        missed,
+        current_a: 0.0,
+        voltage_v: 0.0,
+        torque_b_nm: sign * g_b * u_b,
+        motor_speed_b_rad_s: w_b,
+        traction_j: u * wheel_j,
+        front_traction_j: u_front * wheel_j,
+    }
+}
+
+/// [`interval_with`] or, for a two-motor configuration (`TWO`), [`interval_two_with`]: the one
+/// interval function of the lockstep, with its envelope for analytic curves.
+#[inline(always)]
+pub fn interval_zones<const WIND: bool, const BATTERY: bool, const TWO: bool>(
+    c: &CycleCoeffs,
+    iv: &Interval,
+    grade: Option<f64>,
+) -> IntervalOut {
+    if TWO {
+        interval_two_with::<WIND, BATTERY>(c, iv, grade)
+    } else {
+        interval_with::<WIND, BATTERY>(
+            c,
+            iv,
+            grade,
+            |w| super::curve::zone_torque(c.max_torque_nm, c.power_w, c.power_w2, w),
+            None,
+        )
     }
 }
 
@@ -376,6 +561,9 @@ pub struct CycleSums {
     /// [V] (0: none seen).
     pub peak_current_a: f64,
     pub min_voltage_v: f64,
+    /// Two motors: traction energy at the wheels [J], in total and on the front axle.
+    pub traction_j: f64,
+    pub front_traction_j: f64,
 }
 
 impl CycleSums {
@@ -385,6 +573,8 @@ impl CycleSums {
         self.regen_j += if o.energy_j < 0.0 { -o.energy_j } else { 0.0 };
         self.missed_s += if o.missed { iv.dt_s } else { 0.0 };
         self.missed += o.missed as u32;
+        self.traction_j += o.traction_j;
+        self.front_traction_j += o.front_traction_j;
     }
 
     /// Record an interval's current and terminal voltage (configurations with a circuit).
@@ -421,6 +611,9 @@ pub struct CycleMetrics {
     pub missed_intervals: u32,
     /// Share of the distance driven in each gear (multi-speed gearboxes).
     pub gear_share: [f64; super::MAX_GEARS],
+    /// Two motors: the front axle's share of the traction energy at the wheels (0 where the
+    /// cycle asks for none).
+    pub front_share: f64,
 }
 
 impl CycleMetrics {
@@ -442,6 +635,7 @@ impl CycleMetrics {
             min_voltage_v: e.circuit.then_some(s.min_voltage_v),
             missed_intervals: s.missed,
             gear_share: s.gear_m.map(|d| if distance_m > 0.0 { d / distance_m } else { 0.0 }),
+            front_share: if s.traction_j > 0.0 { s.front_traction_j / s.traction_j } else { 0.0 },
         }
     }
 }

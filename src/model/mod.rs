@@ -101,6 +101,57 @@ pub struct Config {
     pub loss_map: Option<std::sync::Arc<lossmap::LossMap>>,
     /// The battery's open-circuit voltage table, where given (docs/model.md, section 7).
     pub ocv: Option<std::sync::Arc<battery::OcvTable>>,
+    /// The motors of a `[[motors]]` file (their axles, clutches and the second motor); `None`
+    /// for a `[motor]` file. The fields above describe motor 0 (`m1_kg` and the masses hold
+    /// both rotors).
+    pub motors: Option<std::sync::Arc<Motors>>,
+}
+
+/// The axles and clutches of a `[[motors]]` file's motors, and its second motor.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Motors {
+    /// Motor 0's axle, and motor 1's (the other axle).
+    pub axles: [DriveAxle; 2],
+    /// Whether each motor has a clutch that disconnects it when idle in a drive cycle.
+    pub disconnect: [bool; 2],
+    /// Motor 1, where the file gives two.
+    pub second: Option<SecondMotor>,
+}
+
+/// Motor 1 of a two-motor (all-wheel-drive) configuration, resolved, SI.
+#[derive(Debug, Clone, PartialEq)]
+pub struct SecondMotor {
+    pub gear_ratio: f64,
+    pub rotor_inertia_kg_m2: f64,
+    /// Its rotor seen on the body, `J k²` [kg] (included in the configuration's `m1_kg`).
+    pub m1_kg: f64,
+    /// Rated (peak) power `P_N` [W].
+    pub p_n_w: f64,
+    pub friction_torque_nm: f64,
+    /// Its envelope (an analytic curve).
+    pub curve: Curve,
+    /// Its loss coefficients, spin-loss size and corner speed ([`energy::Energy`]'s for motor 0).
+    pub losses: [f64; 5],
+    pub spin_power_w: f64,
+    pub corner_speed_rad_s: f64,
+}
+
+impl SecondMotor {
+    /// `2 i / d_w` [rad/m].
+    pub fn speed_factor(&self, wheel_diameter_m: f64) -> f64 {
+        2.0 * self.gear_ratio / wheel_diameter_m
+    }
+
+    /// Its loss model folded into constants (as [`energy::Energy::loss_coeffs`] folds motor 0's).
+    pub fn loss_coeffs(&self, e: &energy::Energy) -> [f64; 5] {
+        energy::Energy {
+            losses: self.losses,
+            spin_power_w: self.spin_power_w,
+            corner_speed_rad_s: self.corner_speed_rad_s,
+            ..*e
+        }
+        .loss_coeffs(self.p_n_w, self.curve.peak_torque_nm())
+    }
 }
 
 impl Config {
@@ -109,18 +160,38 @@ impl Config {
         2.0 * self.gear_ratio / self.wheel_diameter_m
     }
 
-    /// The speed cap: the drive's `w_max d_w / (2 i)` [m/s], or the limiter where lower.
+    /// The speed cap: the drive's `w_max d_w / (2 i)` [m/s] (the lower of both motors'), or
+    /// the limiter where lower.
     pub fn speed_cap_m_s(&self) -> f64 {
-        let motor = self.curve.max_speed_rad_s() / self.speed_factor();
+        let motor = self.motor_speed_cap_m_s();
         match self.speed_limit_m_s {
             Some(l) if l < motor => l,
             _ => motor,
         }
     }
 
+    /// The motors' own speed cap [m/s]: the lower of each motor's `w_max / k`.
+    fn motor_speed_cap_m_s(&self) -> f64 {
+        let a = self.curve.max_speed_rad_s() / self.speed_factor();
+        match self.second() {
+            Some(b) => a.min(b.curve.max_speed_rad_s() / b.speed_factor(self.wheel_diameter_m)),
+            None => a,
+        }
+    }
+
     /// Whether the limiter, not the motor's speed, sets the speed cap.
     pub fn limiter_binds(&self) -> bool {
-        self.speed_limit_m_s.is_some_and(|l| l < self.curve.max_speed_rad_s() / self.speed_factor())
+        self.speed_limit_m_s.is_some_and(|l| l < self.motor_speed_cap_m_s())
+    }
+
+    /// The second motor of a two-motor configuration.
+    pub fn second(&self) -> Option<&SecondMotor> {
+        self.motors.as_ref().and_then(|m| m.second.as_ref())
+    }
+
+    /// The rated power of every motor together [W].
+    pub fn total_power_w(&self) -> f64 {
+        self.p_n_w + self.second().map_or(0.0, |b| b.p_n_w)
     }
 
     pub fn coeffs(&self) -> Coeffs {
@@ -208,8 +279,7 @@ fn steady_top_speed_one(cfg: &Config) -> (f64, TopSpeedLimit) {
         return (v_cap, if cfg.limiter_binds() { TopSpeedLimit::Limiter } else { TopSpeedLimit::Speed });
     }
     let v = top_speed_of(net, v_cap, !cfg.curve.is_non_increasing());
-    let w = c.speed_factor * v;
-    let battery = c.battery_torque_nm(w) < cfg.curve.torque_nm(w);
+    let battery = c.battery_binds(cfg, v);
     (v, if battery { TopSpeedLimit::Battery } else { TopSpeedLimit::Power })
 }
 
@@ -230,10 +300,7 @@ pub fn max_grade_percent(cfg: &Config, v: f64) -> Option<f64> {
             if v > c.v_cap_m_s {
                 return None;
             }
-            let w = c.speed_factor * v;
-            let m = c.full_torque_nm(cg, fmin(w, c.max_speed_rad_s));
-            let f_motor = m * c.speed_factor - c.friction_force_n;
-            let f = fmin(f_motor, c.traction_a_n / (1.0 + c.traction_b));
+            let f = c.steady_drive_force_n(cg, v);
             let rel = v - c.wind_speed_m_s;
             let r0 = cg.road_a_n + c.resist1_n_s_m * v + c.drag_kg_m * rel * rel.abs();
             Some((f - r0) / (cg.m2_kg * cg.gravity_m_s2))
@@ -317,10 +384,7 @@ pub fn battery_limited_from(cfg: &Config) -> Option<f64> {
         .filter_map(|cg| {
             let cg = &*cg;
             let c = cg.coeffs();
-            let binds = |v: f64| {
-                let w = c.speed_factor * v;
-                w > 0.0 && c.battery_torque_nm(w) < cg.curve.torque_nm(w)
-            };
+            let binds = |v: f64| c.battery_binds(cg, v);
             let n = 128;
             let v_cap = c.v_cap_m_s;
             let j = (1..=n).find(|&j| binds(v_cap * j as f64 / n as f64))?;

@@ -142,11 +142,135 @@ pub enum MotorKind {
     Table,
 }
 
+/// The registry keys of one motor: a `[motor]` file's (with its per-motor `[vehicle]` keys),
+/// or entry `k` of a `[[motors]]` file's. The resolution reads every motor through these.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct MotorKeys {
+    pub kind: P,
+    pub gear_ratio: P,
+    pub gear_ratios: P,
+    pub rotor_inertia: P,
+    pub drive_efficiency: P,
+    pub friction: P,
+    pub max_torque: P,
+    pub max_speed: P,
+    pub max_speed_rpm: P,
+    pub base_speed: P,
+    pub base_speed_rpm: P,
+    pub zone_ratio: P,
+    pub max_power_kw: P,
+    pub constant_power_end: P,
+    /// copper, inverter, iron, eddy, constant.
+    pub losses: [P; 5],
+    pub spin_scaling: P,
+    pub map_file: P,
+    /// `[[motors]]` only.
+    pub axle: Option<P>,
+    pub disconnect: Option<P>,
+}
+
+/// The motor of a `[motor]` file.
+pub const SINGLE_MOTOR: MotorKeys = MotorKeys {
+    kind: P::MotorKind,
+    gear_ratio: P::GearRatio,
+    gear_ratios: P::GearRatios,
+    rotor_inertia: P::RotorInertia,
+    drive_efficiency: P::DriveEfficiency,
+    friction: P::FrictionTorque,
+    max_torque: P::MaxTorque,
+    max_speed: P::MaxSpeed,
+    max_speed_rpm: P::MaxSpeedRpm,
+    base_speed: P::BaseSpeed,
+    base_speed_rpm: P::BaseSpeedRpm,
+    zone_ratio: P::ZoneRatio,
+    max_power_kw: P::MaxPowerKw,
+    constant_power_end: P::ConstantPowerEnd,
+    losses: [P::LossCopper, P::LossInverter, P::LossIron, P::LossEddy, P::LossConstant],
+    spin_scaling: P::LossSpinScaling,
+    map_file: P::MapFile,
+    axle: None,
+    disconnect: None,
+};
+
+/// The motors of a `[[motors]]` file, entry 0 and 1.
+pub const MOTORS: [MotorKeys; 2] = [
+    MotorKeys {
+        kind: P::M0Kind,
+        gear_ratio: P::M0GearRatio,
+        gear_ratios: P::M0GearRatios,
+        rotor_inertia: P::M0RotorInertia,
+        drive_efficiency: P::M0DriveEfficiency,
+        friction: P::M0FrictionTorque,
+        max_torque: P::M0MaxTorque,
+        max_speed: P::M0MaxSpeed,
+        max_speed_rpm: P::M0MaxSpeedRpm,
+        base_speed: P::M0BaseSpeed,
+        base_speed_rpm: P::M0BaseSpeedRpm,
+        zone_ratio: P::M0ZoneRatio,
+        max_power_kw: P::M0MaxPowerKw,
+        constant_power_end: P::M0ConstantPowerEnd,
+        losses: [P::M0LossCopper, P::M0LossInverter, P::M0LossIron, P::M0LossEddy, P::M0LossConstant],
+        spin_scaling: P::M0LossSpinScaling,
+        map_file: P::M0MapFile,
+        axle: Some(P::M0Axle),
+        disconnect: Some(P::M0Disconnect),
+    },
+    MotorKeys {
+        kind: P::M1Kind,
+        gear_ratio: P::M1GearRatio,
+        gear_ratios: P::M1GearRatios,
+        rotor_inertia: P::M1RotorInertia,
+        drive_efficiency: P::M1DriveEfficiency,
+        friction: P::M1FrictionTorque,
+        max_torque: P::M1MaxTorque,
+        max_speed: P::M1MaxSpeed,
+        max_speed_rpm: P::M1MaxSpeedRpm,
+        base_speed: P::M1BaseSpeed,
+        base_speed_rpm: P::M1BaseSpeedRpm,
+        zone_ratio: P::M1ZoneRatio,
+        max_power_kw: P::M1MaxPowerKw,
+        constant_power_end: P::M1ConstantPowerEnd,
+        losses: [P::M1LossCopper, P::M1LossInverter, P::M1LossIron, P::M1LossEddy, P::M1LossConstant],
+        spin_scaling: P::M1LossSpinScaling,
+        map_file: P::M1MapFile,
+        axle: Some(P::M1Axle),
+        disconnect: Some(P::M1Disconnect),
+    },
+];
+
+/// One motor's own resolved quantities ([`Design::motor_parts`]).
+struct MotorParts {
+    curve: Curve,
+    p_n_w: f64,
+    rotor_inertia_kg_m2: f64,
+    friction_nm: f64,
+    losses: [f64; 5],
+    spin_power_w: f64,
+    corner_speed_rad_s: f64,
+}
+
 /// Driven axle for the traction limit.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum DriveAxle {
     Front,
     Rear,
+}
+
+impl DriveAxle {
+    /// The other axle.
+    pub fn other(self) -> DriveAxle {
+        match self {
+            DriveAxle::Front => DriveAxle::Rear,
+            DriveAxle::Rear => DriveAxle::Front,
+        }
+    }
+
+    pub fn as_str(self) -> &'static str {
+        match self {
+            DriveAxle::Front => "front",
+            DriveAxle::Rear => "rear",
+        }
+    }
 }
 
 /// Everything physical about one design: the inputs of [`Design::resolve`].
@@ -252,7 +376,12 @@ impl Design {
 
     /// `motor.kind` (the parse refuses any other word, and a file without it).
     pub fn motor_kind(&self) -> MotorKind {
-        match self.inputs.text(P::MotorKind) {
+        self.motor_kind_of(&SINGLE_MOTOR)
+    }
+
+    /// The kind of the motor of keys `k`.
+    pub fn motor_kind_of(&self, k: &MotorKeys) -> MotorKind {
+        match self.inputs.text(k.kind) {
             Some("induction") => MotorKind::Induction,
             Some("table") => MotorKind::Table,
             _ => MotorKind::Pmsm,
@@ -300,53 +429,62 @@ impl Design {
         }
     }
 
-    fn curve(&self) -> Result<Curve, ParamError> {
+    fn curve_of(&self, k: &MotorKeys) -> Result<Curve, ParamError> {
         let i = &self.inputs;
-        let kind = self.motor_kind();
+        let kind = self.motor_kind_of(k);
         let need = |key: P, v: Option<f64>| {
-            v.ok_or_else(|| err(key, "(missing)", &format!("required for motor.kind = {:?}", kind).to_lowercase()))
+            v.ok_or_else(|| {
+                err(key, "(missing)", &format!("required for {} = {:?}", k.kind.name(), kind).to_lowercase())
+            })
         };
         match kind {
             MotorKind::Pmsm | MotorKind::Induction => {
-                let m_max = positive(P::MaxTorque, need(P::MaxTorque, i.get(P::MaxTorque))?)?;
+                let m_max = positive(k.max_torque, need(k.max_torque, i.get(k.max_torque))?)?;
                 let rpm = std::f64::consts::PI / 30.0;
-                let w_max = match self.one_form(P::MaxSpeed, "both given; give one")? {
-                    Some(P::MaxSpeedRpm) => positive(P::MaxSpeedRpm, self.required(P::MaxSpeedRpm)?)? * rpm,
-                    Some(_) => positive(P::MaxSpeed, self.required(P::MaxSpeed)?)?,
+                let w_max = match self.one_form(k.max_speed, "both given; give one")? {
+                    Some(f) if f == k.max_speed_rpm => positive(f, self.required(f)?)? * rpm,
+                    Some(_) => positive(k.max_speed, self.required(k.max_speed)?)?,
                     None => {
-                        return Err(err(P::MaxSpeed, "(missing)", "give motor.max_speed_rad_s or motor.max_speed_rpm"));
-                    }
-                };
-                let corner = self.one_form(P::BaseSpeed, "each sets the corner speed; give one")?;
-                let w_1 = if let Some(w) = i.get(P::BaseSpeed) {
-                    positive(P::BaseSpeed, w)?
-                } else if let Some(n) = i.get(P::BaseSpeedRpm) {
-                    positive(P::BaseSpeedRpm, n)? * rpm
-                } else if let Some(p_kw) = i.get(P::MaxPowerKw) {
-                    positive(P::MaxPowerKw, p_kw)? * 1000.0 / m_max
-                } else if let Some(r) = i.get(P::ZoneRatio) {
-                    if kind != MotorKind::Pmsm {
                         return Err(err(
-                            P::ZoneRatio,
-                            r,
-                            "is for a pmsm; an induction motor takes motor.base_speed_rad_s",
+                            k.max_speed,
+                            "(missing)",
+                            &format!("give {} or {}", k.max_speed.name(), k.max_speed_rpm.name()),
                         ));
                     }
-                    let r = positive(P::ZoneRatio, r)?;
+                };
+                let corner = self.one_form(k.base_speed, "each sets the corner speed; give one")?;
+                let w_1 = if let Some(w) = i.get(k.base_speed) {
+                    positive(k.base_speed, w)?
+                } else if let Some(n) = i.get(k.base_speed_rpm) {
+                    positive(k.base_speed_rpm, n)? * rpm
+                } else if let Some(p_kw) = i.get(k.max_power_kw) {
+                    positive(k.max_power_kw, p_kw)? * 1000.0 / m_max
+                } else if let Some(r) = i.get(k.zone_ratio) {
+                    if kind != MotorKind::Pmsm {
+                        return Err(err(
+                            k.zone_ratio,
+                            r,
+                            &format!("is for a pmsm; an induction motor takes {}", k.base_speed.name()),
+                        ));
+                    }
+                    let r = positive(k.zone_ratio, r)?;
                     if r < 1.0 {
-                        return Err(err(P::ZoneRatio, r, "must be >= 1 (w_N <= w_max)"));
+                        return Err(err(k.zone_ratio, r, "must be >= 1 (w_N <= w_max)"));
                     }
                     w_max / r
                 } else {
                     return Err(err(
-                        P::BaseSpeed,
+                        k.base_speed,
                         "(missing)",
-                        "give motor.base_speed_rad_s, base_speed_rpm, max_power_kw (or zone_ratio for a pmsm)",
+                        &format!(
+                            "give {}, base_speed_rpm, max_power_kw (or zone_ratio for a pmsm)",
+                            k.base_speed.name()
+                        ),
                     ));
                 };
                 if w_1 > w_max {
-                    let key = corner.unwrap_or(P::BaseSpeed);
-                    let at = if key == P::MaxPowerKw { format!(" at {} Nm", shown(m_max)) } else { String::new() };
+                    let key = corner.unwrap_or(k.base_speed);
+                    let at = if key == k.max_power_kw { format!(" at {} Nm", shown(m_max)) } else { String::new() };
                     return Err(err(
                         key,
                         format!("{} (corner speed {:.0} rad/s{at})", self.given_text(key), w_1),
@@ -354,18 +492,18 @@ impl Design {
                     ));
                 }
                 let w_2 = if kind == MotorKind::Induction {
-                    let w_2 = positive(P::ConstantPowerEnd, need(P::ConstantPowerEnd, i.get(P::ConstantPowerEnd))?)?;
+                    let w_2 = positive(k.constant_power_end, need(k.constant_power_end, i.get(k.constant_power_end))?)?;
                     if w_2 < w_1 || w_2 > w_max {
                         return Err(err(
-                            P::ConstantPowerEnd,
+                            k.constant_power_end,
                             w_2,
                             &format!("must lie between the base speed {w_1} and the max speed {w_max} rad/s"),
                         ));
                     }
                     w_2
                 } else {
-                    if let Some(w2) = i.get(P::ConstantPowerEnd) {
-                        return Err(err(P::ConstantPowerEnd, w2, "is for an induction motor, not a pmsm"));
+                    if let Some(w2) = i.get(k.constant_power_end) {
+                        return Err(err(k.constant_power_end, w2, "is for an induction motor, not a pmsm"));
                     }
                     w_max
                 };
@@ -385,8 +523,8 @@ impl Design {
                 if peak <= 0.0 {
                     return Err(err(P::Points, "all zero", "the table's peak torque must be > 0"));
                 }
-                let scale = match i.get(P::MaxTorque) {
-                    Some(t) => positive(P::MaxTorque, t)? / peak,
+                let scale = match i.get(k.max_torque) {
+                    Some(t) => positive(k.max_torque, t)? / peak,
                     None => 1.0,
                 };
                 Ok(Curve::Table { table, scale })
@@ -395,7 +533,7 @@ impl Design {
     }
 
     /// The battery, auxiliaries and losses of drive cycles, checked.
-    fn energy(&self, curve: &Curve, friction_nm: f64) -> Result<Energy, ParamError> {
+    fn energy(&self, m: &MotorParts) -> Result<Energy, ParamError> {
         let i = &self.inputs;
         let usable_j = match i.get(P::BatteryUsable) {
             Some(k) => Some(positive(P::BatteryUsable, k)? * 3.6e6),
@@ -475,51 +613,16 @@ impl Design {
             }
             None => NO_BATTERY_LIMIT_W,
         };
-        // With coast-down coefficients the motor's and driveline's spin losses are inside
-        // A/B/C (the car coasts with the motor turning): the speed terms default to 0 there.
-        let spin = |p: P| match i.get(p) {
-            Some(x) => non_negative(p, x),
-            None if i.has_section("vehicle.road_load") => Ok(0.0),
-            None => non_negative(p, self.num(p)),
-        };
-        let losses = [
-            non_negative(P::LossCopper, self.num(P::LossCopper))?,
-            non_negative(P::LossInverter, self.num(P::LossInverter))?,
-            spin(P::LossIron)?,
-            spin(P::LossEddy)?,
-            spin(P::LossConstant)?,
-        ];
-        // The size the spin losses scale with: sqrt(P_N · 100 kW) (a 100 kW motor keeps its
-        // coefficients, a 400 kW one has twice its spin loss, not four times), or P_N itself.
-        let p_n = curve.power_w();
-        let spin_power_w = match i.text(P::LossSpinScaling) {
-            Some("rated_power") => p_n,
-            _ => (p_n * SPIN_REFERENCE_POWER_W).sqrt(),
-        };
-        if friction_nm >= curve.peak_torque_nm() {
-            return Err(err(
-                P::FrictionTorque,
-                friction_nm,
-                &format!(
-                    "must be less than the peak torque {} Nm (the drive could not move the car)",
-                    curve.peak_torque_nm()
-                ),
-            ));
-        }
-        let corner_speed_rad_s = match curve {
-            Curve::Zones(z) => z.base_speed_rad_s,
-            Curve::Table { table, .. } => table.peak_power_speed_rad_s(),
-        };
         Ok(Energy {
             usable_j,
             round_trip_efficiency: eta_b,
             aux_power_w: aux,
             regen_max_power_w: regen,
-            losses,
-            corner_speed_rad_s,
+            losses: m.losses,
+            corner_speed_rad_s: m.corner_speed_rad_s,
             discharge_max_w,
             charger_efficiency: eta_c,
-            spin_power_w,
+            spin_power_w: m.spin_power_w,
             circuit: nominal_v.is_some() || self.ocv.is_some(),
             internal_resistance_ohm: resistance.unwrap_or(0.0),
             ocv_scale_v,
@@ -528,11 +631,153 @@ impl Design {
         })
     }
 
-    /// Validate and derive: the single place where `m1`, coupled `m2` and `J1`, `P_N`,
-    /// `M_mu` and the traction limit are computed.
-    pub fn resolve(&self) -> Result<Config, ParamError> {
+    /// One motor's own quantities through its keys `k`: the curve, the rotor inertia (given,
+    /// or from the coupling on its own `P_N`), the friction and the loss model.
+    fn motor_parts(&self, k: &MotorKeys) -> Result<MotorParts, ParamError> {
         let i = &self.inputs;
-        let gear_ratios = match (i.get(P::GearRatio), i.list(P::GearRatios)) {
+        let curve = self.curve_of(k)?;
+        let p_n = curve.power_w();
+        let rotor_inertia_kg_m2 = match (i.get(P::CouplingRotorInertia), i.get(k.rotor_inertia)) {
+            (Some(_), Some(j)) => {
+                return Err(err(
+                    k.rotor_inertia,
+                    j,
+                    "conflicts with couplings.rotor_inertia_kg_m2_per_kw (which sets J1 from P_N); give one",
+                ));
+            }
+            (Some(rate), None) => non_negative(P::CouplingRotorInertia, rate)? * p_n / 1000.0,
+            (None, Some(j)) => non_negative(k.rotor_inertia, j)?,
+            (None, None) => ROTOR_INERTIA_KG_M2_PER_KW * p_n / 1000.0,
+        };
+        let friction_nm = match i.get(k.friction) {
+            Some(t) => non_negative(k.friction, t)?,
+            None => {
+                let eta = finite(k.drive_efficiency, self.num(k.drive_efficiency))?;
+                if !(eta > 0.0 && eta <= 1.0) {
+                    return Err(err(k.drive_efficiency, eta, "must be in (0, 1]"));
+                }
+                curve.peak_torque_nm() * (1.0 - eta)
+            }
+        };
+        if friction_nm >= curve.peak_torque_nm() {
+            return Err(err(
+                k.friction,
+                friction_nm,
+                &format!(
+                    "must be less than the peak torque {} Nm (the drive could not move the car)",
+                    curve.peak_torque_nm()
+                ),
+            ));
+        }
+        // With coast-down coefficients the motor's and driveline's spin losses are inside
+        // A/B/C (the car coasts with the motor turning): the speed terms default to 0 there.
+        let spin = |p: P| match i.get(p) {
+            Some(x) => non_negative(p, x),
+            None if i.has_section("vehicle.road_load") => Ok(0.0),
+            None => non_negative(p, self.num(p)),
+        };
+        let [cu, inv, fe, ed, c0] = k.losses;
+        let losses =
+            [non_negative(cu, self.num(cu))?, non_negative(inv, self.num(inv))?, spin(fe)?, spin(ed)?, spin(c0)?];
+        // The size the spin losses scale with: sqrt(P_N · 100 kW) (a 100 kW motor keeps its
+        // coefficients, a 400 kW one has twice its spin loss, not four times), or P_N itself.
+        let spin_power_w = match i.text(k.spin_scaling) {
+            Some("rated_power") => p_n,
+            _ => (p_n * SPIN_REFERENCE_POWER_W).sqrt(),
+        };
+        let corner_speed_rad_s = match &curve {
+            Curve::Zones(z) => z.base_speed_rad_s,
+            Curve::Table { table, .. } => table.peak_power_speed_rad_s(),
+        };
+        Ok(MotorParts { curve, p_n_w: p_n, rotor_inertia_kg_m2, friction_nm, losses, spin_power_w, corner_speed_rad_s })
+    }
+
+    /// `Some(n)` for a `[[motors]]` file of `n` motors, checked: no `[motor]` section, none of
+    /// the per-motor `[vehicle]` keys, one motor per axle, and refused what is not modelled
+    /// for two motors yet (a gearbox per motor, an efficiency map per motor); `None` for a
+    /// `[motor]` file.
+    fn motor_entries(&self) -> Result<Option<usize>, ParamError> {
+        let i = &self.inputs;
+        if !i.has_section("motors[0]") {
+            if i.has(P::TractionFrontFraction) {
+                return Err(err(
+                    P::TractionFrontFraction,
+                    self.given_text(P::TractionFrontFraction),
+                    "is for [[motors]] files (both axles driven); a [motor] file gives traction.static_drive_axle_fraction",
+                ));
+            }
+            return Ok(None);
+        }
+        if i.has_section("motor") {
+            return Err(err(
+                ErrKey::Section("motor"),
+                "(given)",
+                "a [[motors]] file gives each motor in its own entry; remove [motor]",
+            ));
+        }
+        let per_motor = [
+            P::GearRatio,
+            P::GearRatios,
+            P::ShiftTime,
+            P::GearboxMass,
+            P::RotorInertia,
+            P::DriveEfficiency,
+            P::FrictionTorque,
+            P::ContinuousPowerKw,
+        ];
+        if let Some(p) = per_motor.into_iter().find(|p| i.has(*p)) {
+            return Err(err(
+                p,
+                self.given_text(p),
+                "in a [[motors]] file this is given per motor, in its [[motors]] entry (motors[k].…)",
+            ));
+        }
+        let n = if i.has_section("motors[1]") { 2 } else { 1 };
+        for k in &MOTORS[..n] {
+            if i.has(k.gear_ratios) {
+                return Err(err(
+                    k.gear_ratios,
+                    self.given_text(k.gear_ratios),
+                    &format!(
+                        "a gearbox per motor is not modelled yet: give {} (one ratio per motor)",
+                        k.gear_ratio.name()
+                    ),
+                ));
+            }
+            if i.has(k.map_file) {
+                return Err(err(
+                    k.map_file,
+                    self.given_text(k.map_file),
+                    "efficiency maps are not modelled for [[motors]] yet: give the loss coefficients [motors.losses]",
+                ));
+            }
+            self.axle_of(k)?;
+        }
+        if n == 2 && self.axle_of(&MOTORS[0])? == self.axle_of(&MOTORS[1])? {
+            let p = P::M1Axle;
+            return Err(err(
+                p,
+                self.given_text(p),
+                "both motors on one axle: two motors on one axle are not modelled (give one motor per axle)",
+            ));
+        }
+        Ok(Some(n))
+    }
+
+    /// The axle of the `[[motors]]` entry of keys `k`.
+    fn axle_of(&self, k: &MotorKeys) -> Result<DriveAxle, ParamError> {
+        let p = k.axle.unwrap_or(P::TractionDrive);
+        match self.inputs.text(p) {
+            Some("front") => Ok(DriveAxle::Front),
+            Some("rear") => Ok(DriveAxle::Rear),
+            _ => Err(err(p, "(missing)", "give \"front\" or \"rear\"")),
+        }
+    }
+
+    /// `vehicle.gear_ratio` or `vehicle.gear_ratios`, checked (a `[motor]` file).
+    fn gear_ratios_given(&self) -> Result<Vec<f64>, ParamError> {
+        let i = &self.inputs;
+        Ok(match (i.get(P::GearRatio), i.list(P::GearRatios)) {
             (Some(_), Some(_)) => {
                 return Err(self.conflict(&[P::GearRatio, P::GearRatios], "both given; give one"));
             }
@@ -564,6 +809,18 @@ impl Design {
             (None, None) => {
                 return Err(err(P::GearRatio, "(missing)", "give vehicle.gear_ratio or vehicle.gear_ratios"));
             }
+        })
+    }
+
+    /// Validate and derive: the single place where `m1`, coupled `m2` and `J1`, `P_N`,
+    /// `M_mu` and the traction limit are computed.
+    pub fn resolve(&self) -> Result<Config, ParamError> {
+        let i = &self.inputs;
+        let awd = self.motor_entries()?;
+        let gear_ratios = match awd {
+            // Each motor's own single ratio (a gearbox per motor is refused in motor_entries).
+            Some(_) => vec![positive(MOTORS[0].gear_ratio, self.required(MOTORS[0].gear_ratio)?)?],
+            None => self.gear_ratios_given()?,
         };
         let gear_ratio = gear_ratios[0];
         let shift_time_s = non_negative(P::ShiftTime, self.num(P::ShiftTime))?;
@@ -632,8 +889,16 @@ impl Design {
         }
         let grade = finite(P::GradePercent, self.num(P::GradePercent))?;
         let g = positive(P::Gravity, self.num(P::Gravity))?;
-        let curve = self.curve()?;
-        let p_n = curve.power_w();
+        let k0 = if awd.is_some() { &MOTORS[0] } else { &SINGLE_MOTOR };
+        let motor0 = self.motor_parts(k0)?;
+        let second = match awd {
+            Some(2) => Some(self.motor_parts(&MOTORS[1])?),
+            _ => None,
+        };
+        let curve = motor0.curve.clone();
+        let p_n = motor0.p_n_w;
+        // The couplings' body mass follows the installed power: both motors'.
+        let p_n_all = p_n + second.as_ref().map_or(0.0, |m| m.p_n_w);
         let continuous_power_w = match i.get(P::ContinuousPowerKw) {
             // Above the envelope's power it changes nothing (the envelope binds first): a scan
             // that varies the motor's size may pass through such cells.
@@ -645,7 +910,7 @@ impl Design {
             Some(rate) => {
                 let rate = finite(P::CouplingBodyMass, rate)?;
                 let p_ref = finite(P::CouplingReferencePower, i.get(P::CouplingReferencePower).unwrap_or(0.0))?;
-                let m2 = base_m2 + rate * (p_n - p_ref) / 1000.0;
+                let m2 = base_m2 + rate * (p_n_all - p_ref) / 1000.0;
                 if m2 <= 0.0 {
                     return Err(err(P::BodyMass, m2, "coupled body mass m2 must be > 0"));
                 }
@@ -653,40 +918,49 @@ impl Design {
             }
             None => base_m2,
         } + gearbox_mass * (gear_ratios.len() - 1) as f64;
-        let j1 = match (i.get(P::CouplingRotorInertia), i.get(P::RotorInertia)) {
-            (Some(_), Some(j)) => {
-                return Err(err(
-                    P::RotorInertia,
-                    j,
-                    "conflicts with couplings.rotor_inertia_kg_m2_per_kw (which sets J1 from P_N); give one",
-                ));
-            }
-            (Some(rate), None) => non_negative(P::CouplingRotorInertia, rate)? * p_n / 1000.0,
-            (None, Some(j)) => non_negative(P::RotorInertia, j)?,
-            (None, None) => ROTOR_INERTIA_KG_M2_PER_KW * p_n / 1000.0,
-        };
-        let friction = match i.get(P::FrictionTorque) {
-            Some(t) => non_negative(P::FrictionTorque, t)?,
-            None => {
-                let eta = finite(P::DriveEfficiency, self.num(P::DriveEfficiency))?;
-                if !(eta > 0.0 && eta <= 1.0) {
-                    return Err(err(P::DriveEfficiency, eta, "must be in (0, 1]"));
-                }
-                curve.peak_torque_nm() * (1.0 - eta)
-            }
-        };
+        let j1 = motor0.rotor_inertia_kg_m2;
+        let friction = motor0.friction_nm;
         let traction = if i.flag(P::TractionEnabled) == Some(true) {
             let mu = positive(P::TractionFriction, self.required(P::TractionFriction)?)?;
-            let x = finite(P::TractionStaticFraction, self.required(P::TractionStaticFraction)?)?;
-            if !(x > 0.0 && x <= 1.0) {
-                return Err(err(P::TractionStaticFraction, x, "must be in (0, 1]"));
-            }
             let h = non_negative(P::TractionCgHeight, self.required(P::TractionCgHeight)?)?;
             let l = positive(P::TractionWheelbase, self.required(P::TractionWheelbase)?)?;
-            let drive = match i.text(P::TractionDrive) {
-                Some("front") => DriveAxle::Front,
-                Some("rear") => DriveAxle::Rear,
-                _ => return Err(err(P::TractionDrive, "(missing)", "give \"front\" or \"rear\"")),
+            let (x, drive) = match awd {
+                None => {
+                    let x = finite(P::TractionStaticFraction, self.required(P::TractionStaticFraction)?)?;
+                    if !(x > 0.0 && x <= 1.0) {
+                        return Err(err(P::TractionStaticFraction, x, "must be in (0, 1]"));
+                    }
+                    let drive = match i.text(P::TractionDrive) {
+                        Some("front") => DriveAxle::Front,
+                        Some("rear") => DriveAxle::Rear,
+                        _ => return Err(err(P::TractionDrive, "(missing)", "give \"front\" or \"rear\"")),
+                    };
+                    (x, drive)
+                }
+                Some(_) => {
+                    // The motors' axles say which axles are driven; the weight split is the
+                    // front axle's share.
+                    for p in [P::TractionStaticFraction, P::TractionDrive] {
+                        if i.has(p) {
+                            return Err(err(
+                                p,
+                                self.given_text(p),
+                                "not in a [[motors]] file: each motor's axle says what is driven; give traction.front_axle_load_fraction",
+                            ));
+                        }
+                    }
+                    let xf = finite(
+                        P::TractionFrontFraction,
+                        i.get(P::TractionFrontFraction).ok_or_else(|| {
+                            err(P::TractionFrontFraction, "(missing)", "required with [[motors]] and [traction]")
+                        })?,
+                    )?;
+                    if !(xf > 0.0 && xf < 1.0) {
+                        return Err(err(P::TractionFrontFraction, xf, "must be in (0, 1)"));
+                    }
+                    let axle0 = self.axle_of(&MOTORS[0])?;
+                    (if axle0 == DriveAxle::Front { xf } else { 1.0 - xf }, axle0)
+                }
             };
             Some(Traction {
                 friction_coefficient: mu,
@@ -698,7 +972,7 @@ impl Design {
         } else {
             None
         };
-        let energy = self.energy(&curve, friction)?;
+        let energy = self.energy(&motor0)?;
         if self.map.is_some() {
             // Not yet combined: the discharge limit's closed form uses the loss model.
             if energy.has_discharge_limit() {
@@ -709,7 +983,40 @@ impl Design {
             }
         }
         let k = 2.0 * gear_ratio / d_w;
-        let m1 = j1 * k * k;
+        let motors = match awd {
+            None => None,
+            Some(_) => {
+                let axle0 = self.axle_of(&MOTORS[0])?;
+                let flag = |k: &MotorKeys| k.disconnect.and_then(|p| i.flag(p)).unwrap_or(false);
+                let second = match second {
+                    None => None,
+                    Some(m) => {
+                        let key = MOTORS[1].gear_ratio;
+                        let ratio = positive(key, self.required(key)?)?;
+                        let kb = 2.0 * ratio / d_w;
+                        Some(super::SecondMotor {
+                            gear_ratio: ratio,
+                            rotor_inertia_kg_m2: m.rotor_inertia_kg_m2,
+                            m1_kg: m.rotor_inertia_kg_m2 * kb * kb,
+                            p_n_w: m.p_n_w,
+                            friction_torque_nm: m.friction_nm,
+                            curve: m.curve,
+                            losses: m.losses,
+                            spin_power_w: m.spin_power_w,
+                            corner_speed_rad_s: m.corner_speed_rad_s,
+                        })
+                    }
+                };
+                let axle1 = if second.is_some() { self.axle_of(&MOTORS[1])? } else { axle0.other() };
+                Some(Arc::new(super::Motors {
+                    axles: [axle0, axle1],
+                    disconnect: [flag(&MOTORS[0]), flag(&MOTORS[1])],
+                    second,
+                }))
+            }
+        };
+        // Both rotors as masses on the body (m1 = sum of J_k k_k^2).
+        let m1 = j1 * k * k + motors.as_ref().and_then(|m| m.second.as_ref()).map_or(0.0, |b| b.m1_kg);
         let (road_a_n, road_b_n_s_m, road_c_kg_m) = match road {
             Some(abc) => abc,
             None => {
@@ -749,6 +1056,7 @@ impl Design {
             energy,
             loss_map: self.map.clone(),
             ocv: self.ocv.clone(),
+            motors,
         };
         // Inputs that are each finite can still overflow together (a mass of 1e308 times g):
         // every derived quantity and every coefficient the simulators use must be finite.
@@ -773,7 +1081,7 @@ impl Design {
             // With rear drive, load transfer adds load as the car accelerates; the closed form
             // needs 1 − mu m2 h / (L m) > 0 (otherwise the tyres could never slip).
             let q = t.friction_coefficient * cfg.m2_kg * t.cg_height_m / (t.wheelbase_m * cfg.m_total_kg);
-            if t.drive == DriveAxle::Rear && q >= 1.0 {
+            if (t.drive == DriveAxle::Rear || cfg.second().is_some()) && q >= 1.0 {
                 return Err(err(
                     P::TractionCgHeight,
                     t.cg_height_m,

@@ -140,6 +140,13 @@ impl Key {
 
 const ZONES: &[&str] = &["pmsm", "induction"];
 
+/// A key of motor `k` of a `[[motors]]` file, `motors[k].<name>`, labelled `motor k …`.
+macro_rules! mkey {
+    ($k:literal, $name:literal, $kind:expr, $label:literal, $unit:literal) => {
+        key(concat!("motors[", $k, "].", $name), $kind, concat!("motor ", $k, " ", $label), $unit)
+    };
+}
+
 macro_rules! registry {
     ($($(#[$doc:meta])* $id:ident = $row:expr;)*) => {
         /// Every key of the registry, in its order ([`KEYS`] holds the rows).
@@ -162,7 +169,7 @@ macro_rules! registry {
 // physical sections first, settings rows where their defaults are reported, the loss
 // coefficients last.
 registry! {
-    GearRatio = num("vehicle.gear_ratio", "gear ratio i [-]", "-").need(Need::Unless(&["vehicle.gear_ratios"]));
+    GearRatio = num("vehicle.gear_ratio", "gear ratio i [-]", "-").need(Need::Unless(&["vehicle.gear_ratios", "motors[0]"]));
     /// A multi-speed gearbox's ratios, first gear first, strictly decreasing.
     GearRatios = key("vehicle.gear_ratios", Kind::List, "gear ratios [-]", "-");
     GearRatio0 = gear(0, "first gear ratio i_1 [-]", "vehicle.gear_ratios[0]");
@@ -227,10 +234,13 @@ registry! {
     CouplingRotorInertia = num("couplings.rotor_inertia_kg_m2_per_kw", "rotor inertia per kW [kg m^2/kW]", "kg m^2/kW");
     TractionEnabled = key("traction.enabled", Kind::Flag, "tyre limit on", "");
     TractionFriction = num("traction.friction_coefficient", "tyre friction mu [-]", "-").need(Need::InSection);
-    TractionStaticFraction = num("traction.static_drive_axle_fraction", "driven-axle load share [-]", "-").need(Need::InSection);
+    TractionStaticFraction = num("traction.static_drive_axle_fraction", "driven-axle load share [-]", "-")
+        .need(Need::Unless(&["motors[0]"]));
+    /// With two motors (both axles driven): the front axle's static share of the weight.
+    TractionFrontFraction = num("traction.front_axle_load_fraction", "front-axle load share [-]", "-");
     TractionCgHeight = num("traction.cg_height_m", "CG height h [m]", "m").need(Need::InSection);
     TractionWheelbase = num("traction.wheelbase_m", "wheelbase L [m]", "m").need(Need::InSection);
-    TractionDrive = key("traction.drive", Kind::Choice(&["front", "rear"]), "driven axle", "").need(Need::InSection);
+    TractionDrive = key("traction.drive", Kind::Choice(&["front", "rear"]), "driven axle", "").need(Need::Unless(&["motors[0]"]));
     SimIntegrator = key("simulation.integrator", Kind::Choice(&["euler", "rk4"]), "integrator", "").default_text("euler");
     SimDt = num("simulation.dt_s", "time step [s]", "s").default(0.01, "0.01");
     SimTEnd = num("simulation.t_end_s", "simulated time [s]", "s").default(30.0, "30");
@@ -260,13 +270,109 @@ registry! {
     MapFile = key("motor.efficiency_map.file", Kind::Text, "efficiency map file", "");
     LossSpinScaling = key("motor.losses.spin_scaling", Kind::Choice(&["sqrt", "rated_power"]), "spin-loss size", "")
         .default_text("sqrt (sqrt(P_N 100 kW))").when(When::CyclesOr("battery.max_discharge_power_kw"));
+    // The motors of a `[[motors]]` file (all-wheel drive): `motors[k].<key>`, each the twin of
+    // a `[motor]` or per-motor `[vehicle]` key above.
+    M0Kind = mkey!(0, "kind", Kind::Choice(ZONES), "kind", "").need(Need::InSection);
+    M0Axle = mkey!(0, "axle", Kind::Choice(&["front", "rear"]), "axle", "").need(Need::InSection);
+    M0Disconnect = mkey!(0, "disconnect", Kind::Flag, "disconnect clutch", "");
+    M0GearRatio = mkey!(0, "gear_ratio", Kind::Number, "gear ratio i [-]", "-").need(Need::InSection);
+    M0GearRatios = mkey!(0, "gear_ratios", Kind::List, "gear ratios [-]", "-");
+    M0RotorInertia = mkey!(0, "rotor_inertia_kg_m2", Kind::Number, "rotor inertia J [kg m^2]", "kg m^2")
+        .default_text("0.05 kg m^2 per 100 kW of the motor's P_N (the paper's coupling)")
+        .when(When::Without("couplings.rotor_inertia_kg_m2_per_kw"));
+    M0DriveEfficiency = mkey!(0, "drive_efficiency", Kind::Number, "drive efficiency eta [-]", "-")
+        .default(0.97, "0.97 (M_mu = M_max (1 - eta))").when(When::Without("motors[0].friction_torque_nm"));
+    M0FrictionTorque = mkey!(0, "friction_torque_nm", Kind::Number, "friction torque M_mu [Nm]", "Nm");
+    M0MaxTorque = mkey!(0, "max_torque_nm", Kind::Number, "peak torque M_max [Nm]", "Nm").need(Need::InSection);
+    M0MaxSpeed = mkey!(0, "max_speed_rad_s", Kind::Number, "max speed w_max [rad/s]", "rad/s").need(Need::InSection);
+    M0MaxSpeedRpm = mkey!(0, "max_speed_rpm", Kind::Number, "max speed [rpm]", "rpm").form_of(ParamPath::M0MaxSpeed);
+    M0BaseSpeed = mkey!(0, "base_speed_rad_s", Kind::Number, "base speed w_N [rad/s]", "rad/s").need(Need::InSection);
+    M0BaseSpeedRpm = mkey!(0, "base_speed_rpm", Kind::Number, "base speed [rpm]", "rpm").form_of(ParamPath::M0BaseSpeed);
+    M0ZoneRatio = mkey!(0, "zone_ratio", Kind::Number, "zone ratio w_max/w_N [-]", "-").for_kinds(&["pmsm"]).form_of(ParamPath::M0BaseSpeed);
+    M0MaxPowerKw = mkey!(0, "max_power_kw", Kind::Number, "peak power [kW]", "kW").form_of(ParamPath::M0BaseSpeed);
+    M0ConstantPowerEnd = mkey!(0, "constant_power_end_rad_s", Kind::Number, "constant-power end w_2 [rad/s]", "rad/s")
+        .need(Need::ForKinds(&["induction"], &[])).for_kinds(&["induction"]);
+    M0MapFile = mkey!(0, "efficiency_map.file", Kind::Text, "efficiency map file", "");
+    M0LossCopper = mkey!(0, "losses.copper", Kind::Number, "copper loss coefficient [-]", "-").default(0.035, "0.035").when(When::CyclesOr("battery.max_discharge_power_kw"));
+    M0LossInverter = mkey!(0, "losses.inverter", Kind::Number, "inverter loss coefficient [-]", "-").default(0.01, "0.01").when(When::CyclesOr("battery.max_discharge_power_kw"));
+    M0LossIron = mkey!(0, "losses.iron", Kind::Number, "iron loss coefficient [-]", "-").default(0.003, "0.003 (0 with [vehicle.road_load]: inside A/B/C)").when(When::CyclesOr("battery.max_discharge_power_kw"));
+    M0LossEddy = mkey!(0, "losses.eddy", Kind::Number, "eddy loss coefficient [-]", "-").default(0.0003, "0.0003 (0 with [vehicle.road_load]: inside A/B/C)").when(When::CyclesOr("battery.max_discharge_power_kw"));
+    M0LossConstant = mkey!(0, "losses.constant", Kind::Number, "constant loss coefficient [-]", "-").default(0.0, "0").when(When::CyclesOr("battery.max_discharge_power_kw"));
+    M0LossSpinScaling = mkey!(0, "losses.spin_scaling", Kind::Choice(&["sqrt", "rated_power"]), "spin-loss size", "")
+        .default_text("sqrt (sqrt(P_N 100 kW))").when(When::CyclesOr("battery.max_discharge_power_kw"));
+    M1Kind = mkey!(1, "kind", Kind::Choice(ZONES), "kind", "").need(Need::InSection);
+    M1Axle = mkey!(1, "axle", Kind::Choice(&["front", "rear"]), "axle", "").need(Need::InSection);
+    M1Disconnect = mkey!(1, "disconnect", Kind::Flag, "disconnect clutch", "");
+    M1GearRatio = mkey!(1, "gear_ratio", Kind::Number, "gear ratio i [-]", "-").need(Need::InSection);
+    M1GearRatios = mkey!(1, "gear_ratios", Kind::List, "gear ratios [-]", "-");
+    M1RotorInertia = mkey!(1, "rotor_inertia_kg_m2", Kind::Number, "rotor inertia J [kg m^2]", "kg m^2")
+        .default_text("0.05 kg m^2 per 100 kW of the motor's P_N (the paper's coupling)")
+        .when(When::Without("couplings.rotor_inertia_kg_m2_per_kw"));
+    M1DriveEfficiency = mkey!(1, "drive_efficiency", Kind::Number, "drive efficiency eta [-]", "-")
+        .default(0.97, "0.97 (M_mu = M_max (1 - eta))").when(When::Without("motors[1].friction_torque_nm"));
+    M1FrictionTorque = mkey!(1, "friction_torque_nm", Kind::Number, "friction torque M_mu [Nm]", "Nm");
+    M1MaxTorque = mkey!(1, "max_torque_nm", Kind::Number, "peak torque M_max [Nm]", "Nm").need(Need::InSection);
+    M1MaxSpeed = mkey!(1, "max_speed_rad_s", Kind::Number, "max speed w_max [rad/s]", "rad/s").need(Need::InSection);
+    M1MaxSpeedRpm = mkey!(1, "max_speed_rpm", Kind::Number, "max speed [rpm]", "rpm").form_of(ParamPath::M1MaxSpeed);
+    M1BaseSpeed = mkey!(1, "base_speed_rad_s", Kind::Number, "base speed w_N [rad/s]", "rad/s").need(Need::InSection);
+    M1BaseSpeedRpm = mkey!(1, "base_speed_rpm", Kind::Number, "base speed [rpm]", "rpm").form_of(ParamPath::M1BaseSpeed);
+    M1ZoneRatio = mkey!(1, "zone_ratio", Kind::Number, "zone ratio w_max/w_N [-]", "-").for_kinds(&["pmsm"]).form_of(ParamPath::M1BaseSpeed);
+    M1MaxPowerKw = mkey!(1, "max_power_kw", Kind::Number, "peak power [kW]", "kW").form_of(ParamPath::M1BaseSpeed);
+    M1ConstantPowerEnd = mkey!(1, "constant_power_end_rad_s", Kind::Number, "constant-power end w_2 [rad/s]", "rad/s")
+        .need(Need::ForKinds(&["induction"], &[])).for_kinds(&["induction"]);
+    M1MapFile = mkey!(1, "efficiency_map.file", Kind::Text, "efficiency map file", "");
+    M1LossCopper = mkey!(1, "losses.copper", Kind::Number, "copper loss coefficient [-]", "-").default(0.035, "0.035").when(When::CyclesOr("battery.max_discharge_power_kw"));
+    M1LossInverter = mkey!(1, "losses.inverter", Kind::Number, "inverter loss coefficient [-]", "-").default(0.01, "0.01").when(When::CyclesOr("battery.max_discharge_power_kw"));
+    M1LossIron = mkey!(1, "losses.iron", Kind::Number, "iron loss coefficient [-]", "-").default(0.003, "0.003 (0 with [vehicle.road_load]: inside A/B/C)").when(When::CyclesOr("battery.max_discharge_power_kw"));
+    M1LossEddy = mkey!(1, "losses.eddy", Kind::Number, "eddy loss coefficient [-]", "-").default(0.0003, "0.0003 (0 with [vehicle.road_load]: inside A/B/C)").when(When::CyclesOr("battery.max_discharge_power_kw"));
+    M1LossConstant = mkey!(1, "losses.constant", Kind::Number, "constant loss coefficient [-]", "-").default(0.0, "0").when(When::CyclesOr("battery.max_discharge_power_kw"));
+    M1LossSpinScaling = mkey!(1, "losses.spin_scaling", Kind::Choice(&["sqrt", "rated_power"]), "spin-loss size", "")
+        .default_text("sqrt (sqrt(P_N 100 kW))").when(When::CyclesOr("battery.max_discharge_power_kw"));
 }
 
 /// The sections a [`Design`](super::Design) is read from (the rest of a scan file is
 /// settings, read by `scan::file`).
-pub const DESIGN_SECTIONS: [&str; 6] = ["vehicle", "motor", "couplings", "traction", "battery", "charger"];
+/// `motors[k]` is entry `k` of a `[[motors]]` array ([`split_motors`] names it so in the tree).
+pub const DESIGN_SECTIONS: [&str; 8] =
+    ["vehicle", "motor", "couplings", "traction", "battery", "charger", "motors[0]", "motors[1]"];
 /// Tables inside design sections.
-const SUBSECTIONS: [&str; 4] = ["vehicle.road_load", "motor.losses", "motor.efficiency_map", "battery.ocv"];
+const SUBSECTIONS: [&str; 8] = [
+    "vehicle.road_load",
+    "motor.losses",
+    "motor.efficiency_map",
+    "battery.ocv",
+    "motors[0].losses",
+    "motors[0].efficiency_map",
+    "motors[1].losses",
+    "motors[1].efficiency_map",
+];
+
+/// Most motors of a `[[motors]]` file.
+pub const MAX_MOTORS: usize = 2;
+
+/// Name the entries of a `[[motors]]` array `motors[0]`, `motors[1]` in the tree (the paths
+/// `--set`, axes and design variables use), so that the registry reads each entry as a
+/// section. Errors: not an array of tables, or more than [`MAX_MOTORS`] entries.
+pub fn split_motors(tree: &mut toml::Table) -> Result<(), ReadError> {
+    let Some(v) = tree.remove("motors") else { return Ok(()) };
+    let bad = |m: String| ReadError { path: "motors".into(), message: m };
+    let toml::Value::Array(entries) = v else {
+        return Err(bad(format!("invalid type: {}, expected an array of tables [[motors]]", type_name(&v))));
+    };
+    if entries.is_empty() || entries.len() > MAX_MOTORS {
+        return Err(bad(format!(
+            "{} entries: give one or two [[motors]] (one per axle; two motors on one axle are not modelled)",
+            entries.len()
+        )));
+    }
+    for (k, e) in entries.into_iter().enumerate() {
+        let toml::Value::Table(t) = e else {
+            return Err(bad(format!("entry {k}: invalid type: {}, expected a table", type_name(&e))));
+        };
+        tree.insert(format!("motors[{k}]"), toml::Value::Table(t));
+    }
+    Ok(())
+}
 
 impl ParamPath {
     /// The key's row.
@@ -620,15 +726,23 @@ pub fn missing_keys(tree: &toml::Table) -> Vec<String> {
     if !tree.contains_key("name") {
         out.push("name".to_string());
     }
+    let motors = tree.contains_key("motors[0]");
     for s in ["vehicle", "motor"] {
+        if s == "motor" && motors {
+            continue;
+        }
         if !tree.get(s).is_some_and(|v| v.is_table()) {
             out.push(format!("[{s}]"));
         }
     }
-    let kind = tree.get("motor").and_then(|m| m.get("kind")).and_then(|k| k.as_str());
     for k in KEYS {
         let section = k.section();
         let top = section.split('.').next().unwrap_or(section);
+        // The kind of the motor the key is of (`[motor]`, or a `[[motors]]` entry).
+        let kind = tree
+            .get(if top.starts_with("motors[") { top } else { "motor" })
+            .and_then(|m| m.get("kind"))
+            .and_then(|k| k.as_str());
         if !tree.get(top).is_some_and(|v| v.is_table()) || tree_has(tree, k.path) {
             continue;
         }
@@ -688,7 +802,11 @@ mod tests {
                 Need::Unless(a) | Need::ForKinds(_, a) => a,
                 _ => &[],
             } {
-                assert!(ParamPath::find(a).is_some() || SUBSECTIONS.contains(a), "{}: alternative {a}", k.path);
+                assert!(
+                    ParamPath::find(a).is_some() || SUBSECTIONS.contains(a) || DESIGN_SECTIONS.contains(a),
+                    "{}: alternative {a}",
+                    k.path
+                );
             }
         }
         assert_eq!(

@@ -46,6 +46,13 @@ pub struct ScanFile {
     battery: Option<toml::Value>,
     #[serde(default)]
     charger: Option<toml::Value>,
+    /// `[[motors]]` (all-wheel drive), as written or split into its entries.
+    #[serde(default)]
+    motors: Option<toml::Value>,
+    #[serde(default, rename = "motors[0]")]
+    motors0: Option<toml::Value>,
+    #[serde(default, rename = "motors[1]")]
+    motors1: Option<toml::Value>,
     /// Drive cycles to evaluate every configuration on.
     #[serde(default)]
     pub cycles: Vec<CycleSection>,
@@ -463,6 +470,12 @@ fn read_design(path: &Path, text: &str, tree: &toml::Table, sets: &[String]) -> 
 /// Parse scan-file text (`path` names it in errors and anchors relative table files).
 pub fn parse(path: &Path, text: String, sets: &[String]) -> Result<(ScanFile, String)> {
     let mut tree: toml::Table = toml::from_str(&text).map_err(|e| parse_error(path, &text, &e))?;
+    // `[[motors]]` entries become the sections `motors[0]`, `motors[1]` (the paths `--set` names).
+    registry::split_motors(&mut tree).map_err(|e| Error::Parse {
+        path: path.to_path_buf(),
+        line: None,
+        message: format!("{}: {}", e.path, e.message),
+    })?;
     for s in sets {
         apply_set(&mut tree, s).map_err(|e| match e {
             Error::Argument { arg, message } => Error::Argument { arg: format!("{}: {arg}", path.display()), message },

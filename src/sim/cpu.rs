@@ -15,7 +15,7 @@ use super::params::{EVENT_SLOTS, NOT_REACHED, RawRun, cross};
 use super::reference::{GearState, Gearbox, clamp_speed, step_with};
 use super::simd::{Kernel, dispatch};
 use super::{Integrator, MAX_DISTANCE_TARGETS, MAX_SPEED_TARGETS, Outcome, SimSettings, StopRule, simulate};
-use crate::model::dynamics::{accel_zones_with, all_simple, for_each_coeff};
+use crate::model::dynamics::{accel_two_with, accel_zones_with, all_simple, for_each_coeff};
 use crate::model::{Coeffs, Config, fmax};
 
 /// Configurations per block: eight AVX-512 vectors of f64, enough independent chains to hide
@@ -67,7 +67,7 @@ struct BlockSettings {
 /// multi-speed gearboxes (`gb`, one per lane); each lane then takes its coefficients from
 /// its gear state, with the reference's shift rule before every step.
 #[inline(always)]
-fn block<const RK4: bool, const NS: usize, const ND: usize, const SIMPLE: bool, const GEARS: bool>(
+fn block<const RK4: bool, const NS: usize, const ND: usize, const SIMPLE: bool, const GEARS: bool, const TWO: bool>(
     c: &Soa,
     gb: &[Gearbox],
     b: &BlockSettings,
@@ -86,8 +86,11 @@ fn block<const RK4: bool, const NS: usize, const ND: usize, const SIMPLE: bool, 
     let integ = if RK4 { Integrator::Rk4 } else { Integrator::Euler };
     let dt = b.dt;
     let mut steps = b.n_steps;
-    let acc = |c: &Coeffs, x: f64, ramp: f64| {
-        if SIMPLE { accel_zones_with::<false, false>(c, x, 1.0) } else { accel_zones_with::<true, true>(c, x, ramp) }
+    let acc = |c: &Coeffs, x: f64, ramp: f64| match (TWO, SIMPLE) {
+        (true, true) => accel_two_with::<false, false>(c, x, 1.0),
+        (true, false) => accel_two_with::<true, true>(c, x, ramp),
+        (false, true) => accel_zones_with::<false, false>(c, x, 1.0),
+        (false, false) => accel_zones_with::<true, true>(c, x, ramp),
     };
     for k in 0..b.n_steps {
         let kf = k as f64;
@@ -181,14 +184,21 @@ fn blocks_generic(
                 let r = if !gb.is_empty() {
                     let g = &gb[j * LANES..(j * LANES + chunk.len())];
                     if g.iter().all(|g| all_simple(&g.gear[..g.n])) {
-                        block::<$rk, $ns, $nd, true, true>(&soa, g, b)
+                        block::<$rk, $ns, $nd, true, true, false>(&soa, g, b)
                     } else {
-                        block::<$rk, $ns, $nd, false, true>(&soa, g, b)
+                        block::<$rk, $ns, $nd, false, true, false>(&soa, g, b)
+                    }
+                } else if chunk[0].two_motors() {
+                    // Two motors (a scan's configurations all have one or all two).
+                    if all_simple(chunk) {
+                        block::<$rk, $ns, $nd, true, false, true>(&soa, &[], b)
+                    } else {
+                        block::<$rk, $ns, $nd, false, false, true>(&soa, &[], b)
                     }
                 } else if all_simple(chunk) {
-                    block::<$rk, $ns, $nd, true, false>(&soa, &[], b)
+                    block::<$rk, $ns, $nd, true, false, false>(&soa, &[], b)
                 } else {
-                    block::<$rk, $ns, $nd, false, false>(&soa, &[], b)
+                    block::<$rk, $ns, $nd, false, false, false>(&soa, &[], b)
                 };
                 out.extend_from_slice(&r[..chunk.len()]);
             }

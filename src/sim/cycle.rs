@@ -11,8 +11,8 @@ use super::cpu::define_soa;
 use super::simd::{Kernel, dispatch};
 use crate::model::curve::zone_torque;
 use crate::model::energy::{
-    CycleCoeffs, CycleSums, IntervalOut, envelope_of, for_each_cycle_coeff, interval_mapped, interval_with,
-    through_circuit,
+    CycleCoeffs, CycleSums, IntervalOut, envelope_of, for_each_cycle_coeff, interval_mapped, interval_two_with,
+    interval_with, interval_zones, through_circuit,
 };
 use crate::model::lossmap::LossMap;
 use crate::model::trace::Interval;
@@ -20,19 +20,28 @@ use crate::model::{Config, Curve, fmax};
 
 for_each_cycle_coeff!(define_soa, CycleSoa, CycleCoeffs);
 
-/// Call `$f::<GRADE, WIND, BATTERY>(args)` with the three flags known at run time, so that
-/// each combination compiles its own body (the terms a block does not need drop out).
+/// Call `$f::<GRADE, WIND, BATTERY, TWO>(args)` with the four flags known at run time, so
+/// that each combination compiles its own body (the terms a block does not need drop out;
+/// `TWO`: two motors).
 macro_rules! by_flags {
-    ($f:ident, ($g:expr, $w:expr, $b:expr), $($arg:expr),*) => {
-        match ($g, $w, $b) {
-            (true, true, true) => $f::<true, true, true>($($arg),*),
-            (true, true, false) => $f::<true, true, false>($($arg),*),
-            (true, false, true) => $f::<true, false, true>($($arg),*),
-            (true, false, false) => $f::<true, false, false>($($arg),*),
-            (false, true, true) => $f::<false, true, true>($($arg),*),
-            (false, true, false) => $f::<false, true, false>($($arg),*),
-            (false, false, true) => $f::<false, false, true>($($arg),*),
-            (false, false, false) => $f::<false, false, false>($($arg),*),
+    ($f:ident, ($g:expr, $w:expr, $b:expr, $t:expr), $($arg:expr),*) => {
+        match ($g, $w, $b, $t) {
+            (true, true, true, true) => $f::<true, true, true, true>($($arg),*),
+            (true, true, true, false) => $f::<true, true, true, false>($($arg),*),
+            (true, true, false, true) => $f::<true, true, false, true>($($arg),*),
+            (true, true, false, false) => $f::<true, true, false, false>($($arg),*),
+            (true, false, true, true) => $f::<true, false, true, true>($($arg),*),
+            (true, false, true, false) => $f::<true, false, true, false>($($arg),*),
+            (true, false, false, true) => $f::<true, false, false, true>($($arg),*),
+            (true, false, false, false) => $f::<true, false, false, false>($($arg),*),
+            (false, true, true, true) => $f::<false, true, true, true>($($arg),*),
+            (false, true, true, false) => $f::<false, true, true, false>($($arg),*),
+            (false, true, false, true) => $f::<false, true, false, true>($($arg),*),
+            (false, true, false, false) => $f::<false, true, false, false>($($arg),*),
+            (false, false, true, true) => $f::<false, false, true, true>($($arg),*),
+            (false, false, true, false) => $f::<false, false, true, false>($($arg),*),
+            (false, false, false, true) => $f::<false, false, false, true>($($arg),*),
+            (false, false, false, false) => $f::<false, false, false, false>($($arg),*),
         }
     };
 }
@@ -82,7 +91,9 @@ impl<'a> Stepper<'a> {
     pub fn step(&self, iv: &Interval, drawn_c: f64) -> (usize, IntervalOut, f64) {
         let env = envelope_of(self.cfg);
         let g = grade(iv, self.has_grade);
-        let (k, mut o) = if self.gears.len() > 1 {
+        let (k, mut o) = if self.c.two_motors() {
+            (0, interval_two_with::<true, true>(self.c, iv, g))
+        } else if self.gears.len() > 1 {
             choose_gear(&self.gears, iv, g, &env, self.cfg.loss_map.as_deref())
         } else {
             (0, interval_mapped(self.c, iv, g, &env, self.cfg.loss_map.as_deref()))
@@ -316,7 +327,16 @@ impl Kernel for GearBlocks<'_> {
         let (gears, intervals) = (self.gears, self.intervals);
         let wind = gears.iter().flatten().any(|c| c.wind_speed_m_s != 0.0);
         let battery = gears.iter().flatten().any(CycleCoeffs::has_battery_limit);
-        by_flags!(block_gears, (self.has_grade, wind, battery), gears, intervals)
+        match (self.has_grade, wind, battery) {
+            (true, true, true) => block_gears::<true, true, true>(gears, intervals),
+            (true, true, false) => block_gears::<true, true, false>(gears, intervals),
+            (true, false, true) => block_gears::<true, false, true>(gears, intervals),
+            (true, false, false) => block_gears::<true, false, false>(gears, intervals),
+            (false, true, true) => block_gears::<false, true, true>(gears, intervals),
+            (false, true, false) => block_gears::<false, true, false>(gears, intervals),
+            (false, false, true) => block_gears::<false, false, true>(gears, intervals),
+            (false, false, false) => block_gears::<false, false, false>(gears, intervals),
+        }
     }
 }
 
@@ -359,7 +379,7 @@ pub fn cycle_trace(cfg: &Config, c: &CycleCoeffs, intervals: &[Interval], has_gr
 /// lane has wind, `BATTERY = false` where none has a discharge limit (bit-identical, see
 /// [`interval_with`]).
 #[inline(always)]
-fn block<const GRADE: bool, const WIND: bool, const BATTERY: bool>(
+fn block<const GRADE: bool, const WIND: bool, const BATTERY: bool, const TWO: bool>(
     c: &CycleSoa,
     intervals: &[Interval],
 ) -> [CycleSums; LANES] {
@@ -367,22 +387,22 @@ fn block<const GRADE: bool, const WIND: bool, const BATTERY: bool>(
     let mut regen = [0.0f64; LANES];
     let mut missed_s = [0.0f64; LANES];
     let mut missed = [0u32; LANES];
+    let mut traction = [0.0f64; LANES];
+    let mut front = [0.0f64; LANES];
     for iv in intervals {
         let g = if GRADE { Some(iv.sin_grade) } else { None };
         for l in 0..LANES {
             let cl = c.lane(l);
-            let o = interval_with::<WIND, BATTERY>(
-                &cl,
-                iv,
-                g,
-                |w| zone_torque(cl.max_torque_nm, cl.power_w, cl.power_w2, w),
-                None,
-            );
+            let o = interval_zones::<WIND, BATTERY, TWO>(&cl, iv, g);
             // As CycleSums::add, lane by lane.
             energy[l] += o.energy_j;
             regen[l] += if o.energy_j < 0.0 { -o.energy_j } else { 0.0 };
             missed_s[l] += if o.missed { iv.dt_s } else { 0.0 };
             missed[l] += o.missed as u32;
+            if TWO {
+                traction[l] += o.traction_j;
+                front[l] += o.front_traction_j;
+            }
         }
     }
     std::array::from_fn(|l| CycleSums {
@@ -390,6 +410,8 @@ fn block<const GRADE: bool, const WIND: bool, const BATTERY: bool>(
         regen_j: regen[l],
         missed_s: missed_s[l],
         missed: missed[l],
+        traction_j: if TWO { traction[l] } else { 0.0 },
+        front_traction_j: if TWO { front[l] } else { 0.0 },
         ..CycleSums::default()
     })
 }
@@ -400,7 +422,8 @@ fn blocks_generic(c: &[CycleCoeffs], intervals: &[Interval], has_grade: bool, ou
         let soa = CycleSoa::new(chunk);
         let wind = chunk.iter().any(|c| c.wind_speed_m_s != 0.0);
         let battery = chunk.iter().any(CycleCoeffs::has_battery_limit);
-        let r = by_flags!(block, (has_grade, wind, battery), &soa, intervals);
+        let two = chunk[0].two_motors();
+        let r = by_flags!(block, (has_grade, wind, battery, two), &soa, intervals);
         out.extend_from_slice(&r[..chunk.len()]);
     }
 }
@@ -494,7 +517,8 @@ impl Kernel for RangeBlocks<'_> {
             let soa = CycleSoa::new(chunk);
             let wind = chunk.iter().any(|c| c.wind_speed_m_s != 0.0);
             let battery = chunk.iter().any(CycleCoeffs::has_battery_limit);
-            let r = by_flags!(block_range, (self.has_grade, wind, battery), &soa, self.intervals);
+            let two = chunk[0].two_motors();
+            let r = by_flags!(block_range, (self.has_grade, wind, battery, two), &soa, self.intervals);
             out.extend_from_slice(&r[..chunk.len()]);
         }
         out
@@ -504,19 +528,18 @@ impl Kernel for RangeBlocks<'_> {
 /// The charge of one interval in every lane of a block (the lockstep's interval, as
 /// [`block`] computes it).
 #[inline(always)]
-fn lane_charges<const GRADE: bool, const WIND: bool, const BATTERY: bool>(c: &CycleSoa, iv: &Interval) -> [f64; LANES] {
+fn lane_charges<const GRADE: bool, const WIND: bool, const BATTERY: bool, const TWO: bool>(
+    c: &CycleSoa,
+    iv: &Interval,
+) -> [f64; LANES] {
     let g = if GRADE { Some(iv.sin_grade) } else { None };
-    std::array::from_fn(|l| {
-        let cl = c.lane(l);
-        interval_with::<WIND, BATTERY>(&cl, iv, g, |w| zone_torque(cl.max_torque_nm, cl.power_w, cl.power_w2, w), None)
-            .energy_j
-    })
+    std::array::from_fn(|l| interval_zones::<WIND, BATTERY, TWO>(&c.lane(l), iv, g).energy_j)
 }
 
 /// A block's range run: [`range_two_pass`] lane by lane (bit for bit), the second pass
 /// stopping once every lane has crossed.
 #[inline(always)]
-fn block_range<const GRADE: bool, const WIND: bool, const BATTERY: bool>(
+fn block_range<const GRADE: bool, const WIND: bool, const BATTERY: bool, const TWO: bool>(
     c: &CycleSoa,
     intervals: &[Interval],
 ) -> [Option<f64>; LANES] {
@@ -524,7 +547,7 @@ fn block_range<const GRADE: bool, const WIND: bool, const BATTERY: bool>(
     let mut peak = [f64::NEG_INFINITY; LANES];
     let mut dist = 0.0f64;
     for iv in intervals {
-        let dq = lane_charges::<GRADE, WIND, BATTERY>(c, iv);
+        let dq = lane_charges::<GRADE, WIND, BATTERY, TWO>(c, iv);
         for l in 0..LANES {
             q[l] += dq[l];
             peak[l] = fmax(peak[l], q[l]);
@@ -550,7 +573,7 @@ fn block_range<const GRADE: bool, const WIND: bool, const BATTERY: bool>(
                 break;
             }
             let dd = iv.v_mean_m_s * iv.dt_s;
-            let dq = lane_charges::<GRADE, WIND, BATTERY>(c, iv);
+            let dq = lane_charges::<GRADE, WIND, BATTERY, TWO>(c, iv);
             // Branch-free across the lanes (as walk_to, lane by lane).
             for l in 0..LANES {
                 let q1 = q_k[l] + dq[l];

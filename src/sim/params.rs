@@ -194,8 +194,9 @@ gpu_struct! {
         charge_start_c: f32 => "f32",
         range_m: f32 => "f32",
         done: u32 => "u32",
-        _pad1: u32 => "u32",
-        _pad2: u32 => "u32",
+        /// Two motors: traction energy at the wheels [J], in total and on the front axle.
+        traction_j: f32 => "f32",
+        front_traction_j: f32 => "f32",
         _pad3: u32 => "u32",
     }
 }
@@ -210,6 +211,8 @@ impl GpuCycleState {
             gear_m: self.gear_m.map(|d| d as f64),
             peak_current_a: self.peak_current_a as f64,
             min_voltage_v: self.min_voltage_v as f64,
+            traction_j: self.traction_j as f64,
+            front_traction_j: self.front_traction_j as f64,
         }
     }
 

@@ -129,7 +129,14 @@ impl GearState {
 /// as in the lockstep).
 #[inline(always)]
 fn accel(c: &Coeffs, cfg: &Config, v: f64, ramp: f64, simple: bool) -> f64 {
-    use crate::model::dynamics::accel_zones_with;
+    use crate::model::dynamics::{accel_two_with, accel_zones_with};
+    if c.two_motors() {
+        return if simple {
+            accel_two_with::<false, false>(c, v, 1.0)
+        } else {
+            accel_two_with::<true, true>(c, v, ramp)
+        };
+    }
     match cfg.curve {
         Curve::Zones(_) if simple => accel_zones_with::<false, false>(c, v, 1.0),
         Curve::Zones(_) => accel_zones_with::<true, true>(c, v, ramp),

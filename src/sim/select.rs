@@ -129,8 +129,9 @@ impl Backend {
                     gearboxes.iter().all(|g| all_simple(&g.gear[..g.n]))
                 };
                 let points = table_points(table.as_deref());
+                let two = coeffs.first().is_some_and(Coeffs::two_motors);
                 let raw =
-                    g.run(GpuBatch { params: &params, gears: &gears, table: &points, simple }, s, stop, progress)?;
+                    g.run(GpuBatch { params: &params, gears: &gears, table: &points, simple, two }, s, stop, progress)?;
                 Ok(raw.par_iter().map(|r| r.finish(s)).collect())
             }
         }

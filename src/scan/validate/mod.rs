@@ -48,10 +48,13 @@ pub fn scan(path: &Path, mut raw: ScanFile, text: &str, sets: &[String]) -> Resu
         path,
         &raw.simulation,
         &cycles,
-        nominal.gear_ratios().map_or(1, |r| r.len()),
-        battery_limit,
-        given(ParamPath::ContinuousPowerKw),
-        given(ParamPath::BatteryNominalVoltage) || nominal.ocv.is_some(),
+        simulation::Features {
+            gears: nominal.gear_ratios().map_or(1, |r| r.len()),
+            battery_limit,
+            continuous_rating: given(ParamPath::ContinuousPowerKw),
+            circuit: given(ParamPath::BatteryNominalVoltage) || nominal.ocv.is_some(),
+            two_motors: nominal.inputs.has_section("motors[1]"),
+        },
     )?;
     let design_vars = design::variables(path, &raw.design, &nominal)?;
     let objectives = objectives::objectives(path, &raw.objectives, &metric_names)?;

@@ -29,7 +29,7 @@ const SEGMENT_EVALS: u64 = 1 << 27;
 pub(super) struct CycleKernel {
     module: wgpu::ShaderModule,
     pipeline_layout: wgpu::PipelineLayout,
-    pipelines: HashMap<(bool, u32, bool, u32, u32, bool), wgpu::ComputePipeline>,
+    pipelines: HashMap<PipelineKey, wgpu::ComputePipeline>,
     buffers: Buffers,
 }
 
@@ -59,6 +59,10 @@ impl CycleKernel {
         CycleKernel { module, pipeline_layout, pipelines: HashMap::new(), buffers }
     }
 }
+
+/// A cycle pipeline's specialisation: table curve, gears, battery limit, map mode, circuit,
+/// range run, two motors (the override constants of `shaders/cycle.wgsl`).
+type PipelineKey = (bool, u32, bool, u32, u32, bool, bool);
 
 /// What a cycle run computes besides the configurations and the trace.
 pub struct CycleRun<'a> {
@@ -121,7 +125,9 @@ impl GpuContext {
         let no_limit = crate::model::curve::NO_BATTERY_LIMIT_W as f32;
         let battery = params.iter().any(|p| p.battery_q0_w != no_limit);
         let map_mode = map.map_or(0, |m| if m.mirrored { 2 } else { 1 });
-        let key = (!table.is_empty(), gears as u32, battery, map_mode, run.circuit, range);
+        // Two motors (every configuration of a run has one or two).
+        let two = params.first().is_some_and(|p| p.b_speed_factor > 0.0);
+        let key = (!table.is_empty(), gears as u32, battery, map_mode, run.circuit, range, two);
         if !k.pipelines.contains_key(&key) {
             let constants = [
                 ("CURVE", key.0 as u32 as f64),
@@ -130,6 +136,7 @@ impl GpuContext {
                 ("MAP", map_mode as f64),
                 ("CIRCUIT", run.circuit as f64),
                 ("RANGE", range as u32 as f64),
+                ("TWO", two as u32 as f64),
             ];
             let p = Self::pipeline(
                 &self.device,

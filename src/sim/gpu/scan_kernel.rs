@@ -31,12 +31,22 @@ struct Spec {
     simple: bool,
     /// Multi-speed gearboxes (binding 5).
     gears: bool,
+    /// Two motors (one per axle).
+    two: bool,
 }
 
 impl Spec {
     /// The specialisation compiled when the context is built (a broken kernel fails there).
-    const COMMON: Spec =
-        Spec { rk4: false, table: false, n_speed: 1, n_dist: 1, stop_early: true, simple: true, gears: false };
+    const COMMON: Spec = Spec {
+        rk4: false,
+        table: false,
+        n_speed: 1,
+        n_dist: 1,
+        stop_early: true,
+        simple: true,
+        gears: false,
+        two: false,
+    };
 
     /// Sets of four configurations per invocation: two, except for table curves, which
     /// lavapipe (Mesa 22.3, LLVM 15) miscompiles with two (wrong speeds; tests/gpu.rs).
@@ -44,7 +54,7 @@ impl Spec {
         if self.table { 1 } else { 2 }
     }
 
-    fn constants(self) -> [(&'static str, f64); 8] {
+    fn constants(self) -> [(&'static str, f64); 9] {
         [
             ("INTEGRATOR", self.rk4 as u32 as f64),
             ("CURVE", self.table as u32 as f64),
@@ -54,6 +64,7 @@ impl Spec {
             ("SETS", self.sets() as f64),
             ("SIMPLE", self.simple as u32 as f64),
             ("GEARS", self.gears as u32 as f64),
+            ("TWO", self.two as u32 as f64),
         ]
     }
 }
@@ -111,6 +122,8 @@ pub struct GpuBatch<'a> {
     pub gears: &'a [GpuGearParams],
     pub table: &'a [[f32; 2]],
     pub simple: bool,
+    /// Two motors in every configuration.
+    pub two: bool,
 }
 
 /// The first `n_pad` entries of `part` (its last entry repeated past its end).
@@ -130,7 +143,7 @@ impl GpuContext {
         stop: StopRule,
         progress: &dyn Fn(u64),
     ) -> Result<Vec<RawRun>> {
-        let GpuBatch { params, gears, table, simple } = batch;
+        let GpuBatch { params, gears, table, simple, two } = batch;
         if params.is_empty() {
             return Ok(vec![]);
         }
@@ -142,6 +155,7 @@ impl GpuContext {
             stop_early: stop == StopRule::AllEvents,
             simple,
             gears: !gears.is_empty(),
+            two,
         };
         let mut guard = self.scan.lock().expect("scan kernel");
         let k = &mut *guard;
