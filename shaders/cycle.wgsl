@@ -201,10 +201,12 @@ fn interval_two(p: CycleParams, iv: vec4<f32>) -> TwoOut {
     let moving = v > 0.0;
     let spin_a = select(0.0, p.loss_fe * w_a + p.loss_ed * w_a * w_a + p.loss_0, moving);
     let spin_b = select(0.0, p.b_loss_fe * w_b + p.b_loss_ed * w_b * w_b + p.b_loss_0, moving);
-    let q_a = p.loss_cu * g_a * g_a;
-    let q_b = p.b_loss_cu * g_b * g_b;
-    let l_a = sgn * g_a * w_a + p.loss_inv * g_a;
-    let l_b = sgn * g_b * w_b + p.b_loss_inv * g_b;
+    // No power and no loss at standstill (as loss_w).
+    let on = select(0.0, 1.0, moving);
+    let q_a = on * p.loss_cu * g_a * g_a;
+    let q_b = on * p.b_loss_cu * g_b * g_b;
+    let l_a = on * (sgn * g_a * w_a + p.loss_inv * g_a);
+    let l_b = on * (sgn * g_b * w_b + p.b_loss_inv * g_b);
     let lo = max(0.0, u - cap_b);
     let hi = min(u, cap_a);
     let star = (2.0 * q_b * u + l_b - l_a) / max(2.0 * (q_a + q_b), 1e-30);

@@ -372,17 +372,51 @@ fn fmt_time(t: Option<f64>) -> String {
 }
 
 /// A short human table of one configuration's metrics.
-pub fn metrics_table(scan: &Scan, m: &Metrics) -> String {
+/// `cfg`, where given, is the configuration of `m`: with two motors, each is shown.
+pub fn metrics_table(scan: &Scan, m: &Metrics, cfg: Option<&crate::model::Config>) -> String {
     let mut s = String::new();
     let names = &scan.metric_names;
-    let _ = writeln!(
-        s,
-        "  design      i = {:.4}, M_max = {:.1} Nm, P_N = {:.1} kW, M_mu = {:.2} Nm",
-        m.gear_ratio,
-        m.max_torque_nm,
-        m.p_n_w / 1000.0,
-        m.friction_torque_nm
-    );
+    match cfg.and_then(|c| c.motors.as_ref().map(|k| (c, k))) {
+        Some((c, k)) => {
+            let kind = |j: usize| scan.nominal.inputs.text(crate::model::params::MOTORS[j].kind).unwrap_or("");
+            let clutch = |j: usize| if k.disconnect[j] { ", disconnects when idle" } else { "" };
+            let _ = writeln!(
+                s,
+                "  motor 0     {} axle, {}: i = {:.4}, M_max = {:.1} Nm, P_N = {:.1} kW, M_mu = {:.2} Nm{}",
+                k.axles[0].as_str(),
+                kind(0),
+                c.gear_ratio,
+                c.curve.peak_torque_nm(),
+                c.p_n_w / 1000.0,
+                c.friction_torque_nm,
+                clutch(0)
+            );
+            if let Some(b) = &k.second {
+                let _ = writeln!(
+                    s,
+                    "  motor 1     {} axle, {}: i = {:.4}, M_max = {:.1} Nm, P_N = {:.1} kW, M_mu = {:.2} Nm{}",
+                    k.axles[1].as_str(),
+                    kind(1),
+                    b.gear_ratio,
+                    b.curve.peak_torque_nm(),
+                    b.p_n_w / 1000.0,
+                    b.friction_torque_nm,
+                    clutch(1)
+                );
+                let _ = writeln!(s, "  power       {:.1} kW from both motors", m.p_n_w / 1000.0);
+            }
+        }
+        None => {
+            let _ = writeln!(
+                s,
+                "  design      i = {:.4}, M_max = {:.1} Nm, P_N = {:.1} kW, M_mu = {:.2} Nm",
+                m.gear_ratio,
+                m.max_torque_nm,
+                m.p_n_w / 1000.0,
+                m.friction_torque_nm
+            );
+        }
+    }
     let _ = writeln!(
         s,
         "  masses      m1 = {:.2} kg, m2 = {:.1} kg, m3 = {:.1} kg, m = {:.2} kg",
@@ -626,7 +660,7 @@ fn cmd_simulate(
             "{} — nominal vehicle ({:?}, dt {} s, t_end {} s)",
             scan.name, scan.settings.integrator, scan.settings.dt_s, scan.settings.t_end_s
         );
-        print!("{}", metrics_table(&scan, &m));
+        print!("{}", metrics_table(&scan, &m, Some(&cfg)));
     }
     Ok(())
 }
@@ -665,7 +699,11 @@ fn cmd_optimize(f: &FileArgs, objective: &str, start: Option<Vec<f64>>, json_out
             o.evaluations,
             o.termination.as_str()
         );
-        print!("{}", metrics_table(&scan, &o.metrics));
+        let mut d = scan.nominal.clone();
+        for (v, x) in scan.design_vars.iter().zip(&o.x) {
+            d.set(v.path, *x);
+        }
+        print!("{}", metrics_table(&scan, &o.metrics, d.resolve().ok().as_ref()));
     }
     Ok(())
 }

@@ -25,3 +25,4 @@ mod report;
 mod scan;
 mod shard;
 mod slurm;
+mod two_motors;

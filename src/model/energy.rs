@@ -422,8 +422,10 @@ pub fn interval_two_with<const WIND: bool, const BATTERY: bool>(
     let moving = v > 0.0;
     let spin_a = if moving { c.loss_fe * w_a + c.loss_ed * w_a * w_a + c.loss_0 } else { 0.0 };
     let spin_b = if moving { c.b_loss_fe * w_b + c.b_loss_ed * w_b * w_b + c.b_loss_0 } else { 0.0 };
-    let (q_a, q_b) = (c.loss_cu * g_a * g_a, c.b_loss_cu * g_b * g_b);
-    let (l_a, l_b) = (sign * g_a * w_a + c.loss_inv * g_a, sign * g_b * w_b + c.b_loss_inv * g_b);
+    // No power and no loss at standstill (as [`CycleCoeffs::loss_w`]).
+    let on = if moving { 1.0 } else { 0.0 };
+    let (q_a, q_b) = (on * c.loss_cu * g_a * g_a, on * c.b_loss_cu * g_b * g_b);
+    let (l_a, l_b) = (on * (sign * g_a * w_a + c.loss_inv * g_a), on * (sign * g_b * w_b + c.b_loss_inv * g_b));
     let p_a = |x: f64| q_a * x * x + l_a * x;
     let p_b = |x: f64| q_b * x * x + l_b * x;
     // Both turning: the quadratic's optimum, clamped to [u − cap_b, cap_a] within [0, u].

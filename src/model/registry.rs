@@ -738,6 +738,10 @@ pub fn missing_keys(tree: &toml::Table) -> Vec<String> {
     for k in KEYS {
         let section = k.section();
         let top = section.split('.').next().unwrap_or(section);
+        // A `[motor]` beside `[[motors]]` is refused as a whole where the file is resolved.
+        if motors && top == "motor" {
+            continue;
+        }
         // The kind of the motor the key is of (`[motor]`, or a `[[motors]]` entry).
         let kind = tree
             .get(if top.starts_with("motors[") { top } else { "motor" })
