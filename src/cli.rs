@@ -522,6 +522,14 @@ pub fn metrics_table(scan: &Scan, m: &Metrics, cfg: Option<&crate::model::Config
                 .collect();
             let _ = writeln!(s, "  {:<11} distance by gear: {}", "", shares.join(", "));
         }
+        if m.motor1.is_some() {
+            let _ = writeln!(
+                s,
+                "  {:<11} front axle {:.1} % of the traction energy (least-power split)",
+                "",
+                100.0 * c.front_share
+            );
+        }
     }
     s
 }
@@ -549,13 +557,15 @@ fn write_cycle_trace_csv(scan: &Scan, cfg: &crate::model::Config, p: &std::path:
         .collect();
     let soc = cfg.energy.usable_j.is_some();
     let circuit = cfg.energy.circuit;
+    let two = cfg.second().is_some();
     write_atomic_with(p, |w| {
         writeln!(
             w,
-            "cycle,t_start_s,dt_s,speed_m_s,accel_m_s2,torque_nm,motor_speed_rad_s,loss_w,battery_w,energy_wh,missed{}{}{}",
+            "cycle,t_start_s,dt_s,speed_m_s,accel_m_s2,torque_nm,motor_speed_rad_s,loss_w,battery_w,energy_wh,missed{}{}{}{}",
             if cfg.gears() > 1 { ",gear" } else { "" },
             if soc { ",soc" } else { "" },
             if circuit { ",current_a,terminal_voltage_v" } else { "" },
+            if two { ",motor1_torque_nm,motor1_speed_rad_s,front_traction_j" } else { "" },
         )?;
         for (spec, r) in &rows {
             let mut t = 0.0;
@@ -564,9 +574,14 @@ fn write_cycle_trace_csv(scan: &Scan, cfg: &crate::model::Config, p: &std::path:
                 let gear = if cfg.gears() > 1 { format!(",{}", row.gear + 1) } else { String::new() };
                 let soc = row.soc.map_or(String::new(), |s| format!(",{s}"));
                 let circuit = if circuit { format!(",{},{}", o.current_a, o.voltage_v) } else { String::new() };
+                let second = if two {
+                    format!(",{},{},{}", o.torque_b_nm, o.motor_speed_b_rad_s, o.front_traction_j)
+                } else {
+                    String::new()
+                };
                 writeln!(
                     w,
-                    "{},{t},{},{},{},{},{},{},{},{},{}{gear}{soc}{circuit}",
+                    "{},{t},{},{},{},{},{},{},{},{},{}{gear}{soc}{circuit}{second}",
                     spec.name,
                     iv.dt_s,
                     iv.v_mean_m_s,
@@ -949,12 +964,24 @@ fn cmd_merge(dir: &std::path::Path, starts: Option<usize>, json_out: bool, image
 
 fn cmd_motor_map(f: &FileArgs, extra_cycles: &[String], out: &std::path::Path, image_scale: f32) -> Result<()> {
     let scan = warned(Scan::load_with_cycles(&f.file, &f.sets, extra_cycles)?);
-    let map = crate::scan::motor_map::motor_map(&scan)?;
     ensure_parent(out)?;
-    save_figure(&crate::plot::heatmap::render(&map.spec).0, out, image_scale)?;
-    println!("{}: motor map written to {}", scan.name, out.display());
-    for l in &map.legend {
-        println!("  {l}");
+    // With two motors, motor 1's map beside the given path: `<stem>-motor1.<ext>`.
+    let two = scan.nominal.inputs.has_section("motors[1]");
+    for k in 0..if two { 2 } else { 1 } {
+        let map = crate::scan::motor_map::motor_map_of(&scan, k)?;
+        let path = if k == 0 {
+            out.to_path_buf()
+        } else {
+            let stem = out.file_stem().map_or("motor-map".into(), |s| s.to_string_lossy().into_owned());
+            let ext = out.extension().map_or("png".into(), |e| e.to_string_lossy().into_owned());
+            out.with_file_name(format!("{stem}-motor1.{ext}"))
+        };
+        save_figure(&crate::plot::heatmap::render(&map.spec).0, &path, image_scale)?;
+        let which = if two { format!("motor {k} map") } else { "motor map".into() };
+        println!("{}: {which} written to {}", scan.name, path.display());
+        for l in &map.legend {
+            println!("  {l}");
+        }
     }
     Ok(())
 }

@@ -59,6 +59,11 @@ pub enum MetricId {
     MaxGrade100,
     /// Sustained top speed on the motor's continuous rating [m/s].
     VmaxContinuous,
+    /// Two motors: the second motor's ratio, peak torque [Nm] and rated power [W] (the
+    /// first motor's are `gear_ratio`, `max_torque_nm`; `p_n_w` is both motors').
+    Motor1GearRatio,
+    Motor1MaxTorque,
+    Motor1Power,
     /// 80–120 km/h elasticity [s]: the times of speed targets `hi` (120 km/h) and `lo`
     /// (80 km/h) of the full-throttle run, apart.
     Elasticity {
@@ -169,6 +174,9 @@ impl MetricId {
             | MetricId::MaxTorque
             | MetricId::GearRatio
             | MetricId::FrictionTorque
+            | MetricId::Motor1GearRatio
+            | MetricId::Motor1MaxTorque
+            | MetricId::Motor1Power
             | MetricId::VCap => false,
             MetricId::Cycle(_, q) => !matches!(q, Q::Energy | Q::Regen | Q::WallConsumption | Q::RangeEstimate),
             _ => true,
@@ -282,10 +290,18 @@ impl MetricNames {
         self
     }
 
-    /// With the metric of two motors: per cycle the front axle's share of the traction energy.
+    /// With the metrics of two motors: the second motor's ratio, peak torque and rated
+    /// power, and per cycle the front axle's share of the traction energy.
     pub fn with_two_motors(mut self, two: bool) -> Self {
         if !two {
             return self;
+        }
+        for (n, id, l) in [
+            ("motor1_gear_ratio", MetricId::Motor1GearRatio, "motor 1 gear ratio [-]"),
+            ("motor1_max_torque_nm", MetricId::Motor1MaxTorque, "motor 1 peak torque [Nm]"),
+            ("motor1_p_n_w", MetricId::Motor1Power, "motor 1 rated power [W]"),
+        ] {
+            self.entries.push((n.into(), id, l));
         }
         for (j, c) in self.cycles() {
             self.entries.push((
@@ -433,6 +449,8 @@ pub struct Metrics {
     pub max_grade_100kmh_percent: Option<f64>,
     /// Sustained top speed on the continuous rating [m/s] (`None`: no rating given).
     pub vmax_continuous_m_s: Option<f64>,
+    /// Two motors: the second motor's ratio, peak torque [Nm] and rated power [W].
+    pub motor1: Option<[f64; 3]>,
     /// Per drive cycle of the scan, in its order (`None` past the last).
     pub cycles: [Option<CycleMetrics>; MAX_CYCLES],
 }
@@ -483,6 +501,7 @@ impl Metrics {
             max_grade_percent: crate::model::max_grade_percent(cfg, 0.0),
             max_grade_100kmh_percent: crate::model::max_grade_percent(cfg, crate::model::V100_M_S),
             vmax_continuous_m_s: cfg.continuous_power_w.map(|p| crate::model::sustained_top_speed(cfg, p)),
+            motor1: cfg.second().map(|b| [b.gear_ratio, b.curve.peak_torque_nm(), b.p_n_w]),
             cycles: [None; MAX_CYCLES],
         }
     }
@@ -512,6 +531,7 @@ impl Metrics {
             max_grade_percent: None,
             max_grade_100kmh_percent: None,
             vmax_continuous_m_s: None,
+            motor1: None,
             cycles: [None; MAX_CYCLES],
         }
     }
@@ -541,6 +561,17 @@ impl Metrics {
             MetricId::MaxGrade => self.max_grade_percent = x,
             MetricId::MaxGrade100 => self.max_grade_100kmh_percent = x,
             MetricId::VmaxContinuous => self.vmax_continuous_m_s = x,
+            MetricId::Motor1GearRatio | MetricId::Motor1MaxTorque | MetricId::Motor1Power => {
+                let j = match id {
+                    MetricId::Motor1GearRatio => 0,
+                    MetricId::Motor1MaxTorque => 1,
+                    _ => 2,
+                };
+                match x {
+                    Some(v) => self.motor1.get_or_insert([f64::NAN; 3])[j] = v,
+                    None => self.motor1 = None,
+                }
+            }
             // Derived from the cycles' own metrics, which are set on their own.
             MetricId::EpaCombinedWall { .. } | MetricId::EpaLabelRange { .. } | MetricId::Elasticity { .. } => {}
             MetricId::Cycle(j, q) => {
@@ -586,6 +617,9 @@ impl Metrics {
             MetricId::MaxGrade => self.max_grade_percent,
             MetricId::MaxGrade100 => self.max_grade_100kmh_percent,
             MetricId::VmaxContinuous => self.vmax_continuous_m_s,
+            MetricId::Motor1GearRatio => self.motor1.map(|m| m[0]),
+            MetricId::Motor1MaxTorque => self.motor1.map(|m| m[1]),
+            MetricId::Motor1Power => self.motor1.map(|m| m[2]),
             MetricId::Elasticity { lo, hi } => Some(self.speed_time_s[hi]? - self.speed_time_s[lo]?),
             MetricId::EpaCombinedWall { udds, hwfet } => {
                 let (u, h) = (self.cycles[udds]?, self.cycles[hwfet]?);

@@ -142,8 +142,7 @@ fn zero_second() -> (Config, Config) {
     b.m1_kg = 0.0;
     b.rotor_inertia_kg_m2 = 0.0;
     cfg.motors = Some(std::sync::Arc::new(motors));
-    let mut alone = cfg.clone();
-    alone.motors = None;
+    let alone = cfg.motor_alone(0);
     (cfg, alone)
 }
 
@@ -304,25 +303,6 @@ fn gpu_parity_of_both_kernels_with_two_motors() {
     }
 }
 
-/// Motor `k` of a two-motor configuration as a one-motor car of the same masses (the
-/// other motor disconnected and idle: it costs nothing).
-fn alone(cfg: &Config, k: usize) -> Config {
-    let mut c = cfg.clone();
-    c.motors = None;
-    if k == 1 {
-        let b = cfg.second().unwrap();
-        c.gear_ratio = b.gear_ratio;
-        c.gear_ratios = vec![b.gear_ratio];
-        c.curve = b.curve.clone();
-        c.friction_torque_nm = b.friction_torque_nm;
-        c.p_n_w = b.p_n_w;
-        c.energy.losses = b.losses;
-        c.energy.spin_power_w = b.spin_power_w;
-        c.energy.corner_speed_rad_s = b.corner_speed_rad_s;
-    }
-    c
-}
-
 #[test]
 fn the_economy_split_is_never_worse_than_either_motor_alone() {
     // The shipped car's two different motors, both with a clutch; different ratios.
@@ -333,7 +313,7 @@ fn the_economy_split_is_never_worse_than_either_motor_alone() {
     .unwrap();
     let cfg = s.nominal.resolve().unwrap();
     let c2 = CycleCoeffs::new(&cfg);
-    let (a, b) = (alone(&cfg, 0), alone(&cfg, 1));
+    let (a, b) = (cfg.motor_alone(0), cfg.motor_alone(1));
     let (ca, cb) = (CycleCoeffs::new(&a), CycleCoeffs::new(&b));
     use drivespace::model::energy::envelope_of;
     let (ea, eb) = (envelope_of(&a), envelope_of(&b));
@@ -450,5 +430,52 @@ fn bad_two_motor_input_is_one_line_exit_2() {
         assert_eq!(o.status.code(), Some(2), "{name}: {err}");
         assert!(err.contains(want) && err.trim().lines().count() == 1, "{name}: {err}");
     }
+    std::fs::remove_dir_all(&dir).ok();
+}
+
+#[test]
+fn simulate_compare_and_motor_map_show_both_motors() {
+    let car = "scans/cars/tesla-model3-lr-awd.toml";
+    let dir = tmp("two-motor-views");
+    // motor-map: one map per motor, each with its own operating points.
+    let map = dir.join("map.png");
+    let o = bin().args(["motor-map", car, "--cycle", "wltc3b", "--out"]).arg(&map).output().unwrap();
+    let text = String::from_utf8_lossy(&o.stdout);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    assert!(map.exists() && dir.join("map-motor1.png").exists(), "{text}");
+    assert!(text.contains("motor 0 map") && text.contains("motor 1 map"), "{text}");
+    let s = Scan::load_with_cycles(&repo(car), &[], &["wltc3b".into()]).unwrap();
+    for k in 0..2 {
+        let m = drivespace::scan::motor_map::motor_map_of(&s, k).unwrap();
+        assert!(!m.spec.dots.is_empty(), "motor {k} drives part of WLTC");
+        assert!(m.spec.title.starts_with(&format!("Motor {k} (")), "{}", m.spec.title);
+    }
+    // compare: motor 1's ratio, torque and power as rows; the plot has a panel per motor.
+    let plot = dir.join("compare.png");
+    let o = bin().args(["compare", car, "--variant", "motors[1].gear_ratio=11", "--plot"]).arg(&plot).output().unwrap();
+    let text = String::from_utf8_lossy(&o.stdout);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let row = text.lines().find(|l| l.trim_start().starts_with("motor1_gear_ratio")).unwrap_or_default();
+    assert!(row.contains("9.030") && row.contains("11.000"), "{text}");
+    assert!(plot.exists());
+    let run = drivespace::scan::compare::compare(&repo(car), &[], &["motors[1].gear_ratio=11".into()], &[]).unwrap();
+    let p = drivespace::scan::compare::plot(&run);
+    assert!(p.panels.iter().any(|q| q.y_label == "motor 1 torque [Nm]"));
+    // The trace: both torques within their envelopes, and together the power.
+    let cfg = s.nominal.resolve().unwrap();
+    let (_, pts) = simulate_trace(&cfg, &s.settings);
+    let c = Coeffs::new(&cfg);
+    for q in &pts[1..] {
+        assert!(q.torque_nm <= 250.0 + 1e-9 && q.torque_b_nm <= 420.0 + 1e-9, "{q:?}");
+        let p = (q.torque_nm * c.speed_factor + q.torque_b_nm * c.b_speed_factor) * q.v_m_s;
+        assert!((p - q.power_w).abs() <= 1e-6 * p.abs().max(1.0));
+    }
+    // simulate with cycles: the front share and the trace CSV's motor-1 columns.
+    let csv = dir.join("trace.csv");
+    let o = bin().args(["simulate", car, "--cycle", "wltc3b", "--trace-csv"]).arg(&csv).output().unwrap();
+    let text = String::from_utf8_lossy(&o.stdout);
+    assert!(text.contains("front axle") && text.contains("% of the traction energy"), "{text}");
+    let head = std::fs::read_to_string(&csv).unwrap();
+    assert!(head.lines().next().unwrap().ends_with("motor1_torque_nm,motor1_speed_rad_s,front_traction_j"));
     std::fs::remove_dir_all(&dir).ok();
 }

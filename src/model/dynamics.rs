@@ -246,6 +246,39 @@ impl Coeffs {
         super::fmin(d_a, self.grip_a_n) + super::fmin(d_b, self.grip_b_n)
     }
 
+    /// The torques [Nm] both motors of a two-motor configuration deliver at full throttle at
+    /// speed `v` (no launch ramp): their envelopes under the battery factor, each cut where
+    /// its axle's tyres slip (the axle force `min(D_k, grip_k + s_k beta a)` at the
+    /// acceleration [`accel_two_with`] gives, friction added back), and at the speed cap only
+    /// what holds the speed, shared in proportion. For traces and plots.
+    pub fn two_torques_nm(&self, v: f64) -> (f64, f64) {
+        let a = accel_two_with::<true, true>(self, v, 1.0);
+        let (w_a, w_b) = (self.speed_factor * v, self.b_speed_factor * v);
+        let m_a = super::curve::zone_torque(self.max_torque_nm, self.power_w, self.power_w2, w_a);
+        let m_b = super::curve::zone_torque(self.b_max_torque_nm, self.b_power_w, self.b_power_w2, w_b);
+        let l = battery_share(self, w_a, m_a, w_b, m_b);
+        let (m_a, m_b) = if v <= self.v_cap_m_s { (m_a * l, m_b * l) } else { (0.0, 0.0) };
+        let moving = v > 0.0;
+        let fric_a = if moving { self.friction_force_n } else { 0.0 };
+        let fric_b = if moving { self.b_friction_force_n } else { 0.0 };
+        let m = 1.0 / self.inv_mass_1_kg;
+        // grip_k + s_k beta a, with s_k beta = m − 1/inv_mass_k_slip.
+        let f_a =
+            super::fmin(m_a * self.speed_factor - fric_a, self.grip_a_n + (m - 1.0 / self.inv_mass_a_slip_1_kg) * a);
+        let f_b =
+            super::fmin(m_b * self.b_speed_factor - fric_b, self.grip_b_n + (m - 1.0 / self.inv_mass_b_slip_1_kg) * a);
+        let (mut t_a, mut t_b) = ((f_a + fric_a) / self.speed_factor, (f_b + fric_b) / self.b_speed_factor);
+        if v >= self.v_cap_m_s {
+            let res = self.resistance_n(v);
+            let drive = t_a * self.speed_factor + t_b * self.b_speed_factor;
+            let hold = res + fric_a + fric_b;
+            if drive > hold && drive > 0.0 {
+                (t_a, t_b) = (t_a * hold / drive, t_b * hold / drive);
+            }
+        }
+        (t_a, t_b)
+    }
+
     /// The torque the battery's discharge limit allows at motor speed `w`.
     #[inline(always)]
     pub fn battery_torque_nm(&self, w: f64) -> f64 {

@@ -189,6 +189,28 @@ impl Config {
         self.motors.as_ref().and_then(|m| m.second.as_ref())
     }
 
+    /// Motor `k` of a two-motor configuration as a one-motor car of the same masses and road
+    /// load (the other motor carried along, disconnected: no torque, no loss): its curve,
+    /// ratio, friction and loss model. For a one-motor configuration (or `k = 0`) the
+    /// configuration without its second motor. What the motor map of motor `k` and the
+    /// "either motor alone" comparisons draw on.
+    pub fn motor_alone(&self, k: usize) -> Config {
+        let mut c = self.clone();
+        c.motors = None;
+        if let (1, Some(b)) = (k, self.second()) {
+            c.gear_ratio = b.gear_ratio;
+            c.gear_ratios = vec![b.gear_ratio];
+            c.curve = b.curve.clone();
+            c.rotor_inertia_kg_m2 = b.rotor_inertia_kg_m2;
+            c.friction_torque_nm = b.friction_torque_nm;
+            c.p_n_w = b.p_n_w;
+            c.energy.losses = b.losses;
+            c.energy.spin_power_w = b.spin_power_w;
+            c.energy.corner_speed_rad_s = b.corner_speed_rad_s;
+        }
+        c
+    }
+
     /// The rated power of every motor together [W].
     pub fn total_power_w(&self) -> f64 {
         self.p_n_w + self.second().map_or(0.0, |b| b.p_n_w)

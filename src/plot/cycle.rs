@@ -42,6 +42,11 @@ pub fn render(name: &str, cycles: &[(String, Vec<TraceRow>)], circuit: bool) -> 
     if circuit {
         panels.push(panel("battery current [A]", series(&|r| r.out.current_a)));
     }
+    // Two motors: each one's torque, as the least-power split gives it.
+    if cycles.iter().any(|(_, rows)| rows.iter().any(|r| r.out.torque_b_nm != 0.0)) {
+        panels.push(panel("motor 0 torque [Nm]", series(&|r| r.out.torque_nm)));
+        panels.push(panel("motor 1 torque [Nm]", series(&|r| r.out.torque_b_nm)));
+    }
     let legend = cycles.iter().enumerate().map(|(k, (n, _))| (n.clone(), COLORS[k % COLORS.len()])).collect();
     let plot = LinePlot {
         title: format!("{name} - drive cycles from a full battery"),

@@ -56,6 +56,12 @@ pub fn render(name: &str, m: &Metrics, trace: &[TracePoint]) -> Canvas {
         ],
     };
     let mut plot = plot;
+    if trace.iter().any(|p| p.torque_b_nm != 0.0) {
+        // Two motors: motor 0's torque above, motor 1's in its own panel.
+        plot.panels[2].y_label = "motor 0 torque [Nm]".into();
+        plot.panels.insert(3, panel("motor 1 torque [Nm]", series(&|p| p.torque_b_nm, [255, 127, 14])));
+        plot.panels[4].y_label = "power, both motors [kW]".into();
+    }
     if multi {
         // The gear engaged (0 while shifting: no torque reaches the wheels).
         plot.panels

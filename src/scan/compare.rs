@@ -154,6 +154,11 @@ pub fn plot(runs: &[Run]) -> LinePlot {
                 panel("motor torque [Nm]", &|q| q.torque_nm),
                 panel("power [kW]", &|q| q.power_w / 1000.0),
             ];
+            // Where a run has two motors: the second one's torque beside the first one's.
+            if runs.iter().any(|r| r.trace.iter().any(|q| q.torque_b_nm != 0.0)) {
+                p[2].y_label = "motor 0 torque [Nm]".into();
+                p.insert(3, panel("motor 1 torque [Nm]", &|q| q.torque_b_nm));
+            }
             // Where a run has a gearbox: the gear engaged (0 while shifting).
             if runs.iter().any(|r| r.trace.iter().any(|q| q.gear > 1)) {
                 p.push(panel("gear (0: shifting)", &|q| if q.shifting { 0.0 } else { q.gear as f64 }));

@@ -29,8 +29,21 @@ pub struct MotorMap {
 
 /// The nominal design's motor map with the scan's cycles' operating points.
 pub fn motor_map(scan: &Scan) -> Result<MotorMap> {
-    let cfg = scan.nominal.resolve().map_err(|e| Error::Invalid { path: scan.path.clone(), message: e.to_string() })?;
+    motor_map_of(scan, 0)
+}
+
+/// The map of motor `k` (0, or 1 of a two-motor design): its efficiency over its own
+/// envelope, with the operating points the cycles' split gives it.
+pub fn motor_map_of(scan: &Scan, k: usize) -> Result<MotorMap> {
+    let full =
+        scan.nominal.resolve().map_err(|e| Error::Invalid { path: scan.path.clone(), message: e.to_string() })?;
+    let cfg = full.motor_alone(k);
     let cc = CycleCoeffs::new(&cfg);
+    let full_cc = CycleCoeffs::new(&full);
+    // (torque, speed) of this motor in an interval.
+    let point = |o: &crate::model::energy::IntervalOut| {
+        if k == 1 { (o.torque_b_nm, o.motor_speed_b_rad_s) } else { (o.torque_nm, o.motor_speed_rad_s) }
+    };
     let (w_max, m_max) = (cfg.curve.max_speed_rad_s(), cfg.curve.peak_torque_nm());
     let (nx, ny) = (MAP_CELLS, MAP_CELLS);
     let w_at = |i: usize| w_max * (i as f64 + 0.5) / nx as f64;
@@ -68,23 +81,26 @@ pub fn motor_map(scan: &Scan) -> Result<MotorMap> {
         j * BINS + i
     };
     let mut legend = Vec::new();
-    for (k, spec) in scan.cycles.iter().enumerate() {
-        let rows = crate::sim::cycle::cycle_trace(&cfg, &cc, &spec.intervals, spec.trace.has_grade());
+    for (c_k, spec) in scan.cycles.iter().enumerate() {
+        let rows = crate::sim::cycle::cycle_trace(&full, &full_cc, &spec.intervals, spec.trace.has_grade());
         let (mut e_motor, mut e_loss) = (0.0, 0.0);
+        let two = full.second().is_some();
         for r in &rows {
-            let (iv, o) = (&r.iv, &r.out);
-            let e = (o.torque_nm * o.motor_speed_rad_s).abs() * iv.dt_s;
-            if o.motor_speed_rad_s > 0.0 && e > 0.0 {
-                let key = if by_gear { r.gear.min(keys - 1) } else { k };
-                let b = &mut bins[key * BINS * BINS + bin(o.motor_speed_rad_s, o.torque_nm)];
+            let iv = &r.iv;
+            let (torque, w) = point(&r.out);
+            let e = (torque * w).abs() * iv.dt_s;
+            if w > 0.0 && e > 0.0 {
+                let key = if by_gear { r.gear.min(keys - 1) } else { c_k };
+                let b = &mut bins[key * BINS * BINS + bin(w, torque)];
                 b.0 += e;
-                b.1 += e * o.motor_speed_rad_s;
-                b.2 += e * o.torque_nm;
+                b.1 += e * w;
+                b.2 += e * torque;
             }
-            if o.torque_nm > 0.0 {
-                e_motor += o.torque_nm * o.motor_speed_rad_s * iv.dt_s;
+            if torque > 0.0 {
+                e_motor += torque * w * iv.dt_s;
             }
-            e_loss += o.loss_w * iv.dt_s;
+            // This motor's own losses (with two motors, the interval's are both motors').
+            e_loss += if two { if w > 0.0 { cc.loss_w(torque, w) } else { 0.0 } } else { r.out.loss_w } * iv.dt_s;
         }
         let losses = format!(
             "losses {:.0} Wh, {:.1} % of the traction energy",
@@ -93,7 +109,7 @@ pub fn motor_map(scan: &Scan) -> Result<MotorMap> {
         );
         legend.push(match by_gear {
             true => format!("{} ({losses})", spec.name),
-            false => format!("{} ({}; {losses})", spec.name, color_names[k % 4]),
+            false => format!("{} ({}; {losses})", spec.name, color_names[c_k % 4]),
         });
     }
     if by_gear && !legend.is_empty() {
@@ -115,8 +131,12 @@ pub fn motor_map(scan: &Scan) -> Result<MotorMap> {
     } else {
         format!("operating points, sized by the energy through them: {}", legend.join("; "))
     };
+    let title = match full.motors.as_ref().filter(|m| m.second.is_some()) {
+        Some(m) => format!("Motor {k} ({} axle) efficiency map - {}", m.axles[k].as_str(), scan.name),
+        None => format!("Motor efficiency map - {}", scan.name),
+    };
     let spec = HeatmapSpec {
-        title: format!("Motor efficiency map - {}", scan.name),
+        title,
         subtitle,
         x_label: "motor speed n [rpm]".into(),
         y_label: "motor torque M [Nm]".into(),

@@ -29,6 +29,9 @@ pub struct TracePoint {
     pub v_m_s: f64,
     pub s_m: f64,
     pub torque_nm: f64,
+    /// Two motors: the second motor's torque [Nm] (0 with one motor).
+    pub torque_b_nm: f64,
+    /// Mechanical power of the motors [W].
     pub power_w: f64,
     /// The gear engaged (1 = first), or being shifted into.
     pub gear: u8,
@@ -197,6 +200,20 @@ pub fn simulate_trace(cfg: &Config, settings: &SimSettings) -> (Outcome, Vec<Tra
     // While shifting, none.
     let point = |t: f64, v: f64, s: f64, c: &Coeffs, st: &GearState| {
         let k = c.speed_factor;
+        if c.two_motors() {
+            let (m_a, m_b) = c.two_torques_nm(v);
+            let power_w = (m_a * k + m_b * c.b_speed_factor) * v;
+            return TracePoint {
+                t_s: t,
+                v_m_s: v,
+                s_m: s,
+                torque_nm: m_a,
+                torque_b_nm: m_b,
+                power_w,
+                gear: 1,
+                shifting: false,
+            };
+        }
         let shifting = st.shift_left > 0;
         let w = fmin(k * v, c.max_speed_rad_s);
         let envelope = if v <= c.v_cap_m_s && !shifting { cfg.curve.torque_nm(w) } else { 0.0 };
@@ -204,7 +221,16 @@ pub fn simulate_trace(cfg: &Config, settings: &SimSettings) -> (Outcome, Vec<Tra
         let res = c.resistance_n(v);
         let m = fmin(envelope, (c.traction_n(envelope, v, res) / k) + fric);
         let m = if v >= c.v_cap_m_s && !shifting { fmin(m, res / k + fric) } else { m };
-        TracePoint { t_s: t, v_m_s: v, s_m: s, torque_nm: m, power_w: m * k * v, gear: st.gear as u8 + 1, shifting }
+        TracePoint {
+            t_s: t,
+            v_m_s: v,
+            s_m: s,
+            torque_nm: m,
+            torque_b_nm: 0.0,
+            power_w: m * k * v,
+            gear: st.gear as u8 + 1,
+            shifting,
+        }
     };
     let gb = Gearbox::new(cfg, settings.dt_s);
     pts.push(point(0.0, 0.0, 0.0, &gb.gear[0], &GearState::default()));
