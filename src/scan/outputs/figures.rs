@@ -246,9 +246,13 @@ pub fn write_figures(figs: Vec<Figure>, out: &Path, image_scale: f32) -> Result<
     done.into_iter().collect()
 }
 
-/// A short file-name form of an axis path (`vehicle.gear_ratios[1]` → `gear_ratios1`).
+/// A short file-name form of an axis path (`vehicle.gear_ratios[1]` → `gear_ratios1`,
+/// `motors[1].gear_ratio` → `motor1_gear_ratio`: the motor stays in the name).
 fn axis_tag(p: ParamPath) -> String {
-    p.name().rsplit('.').next().unwrap_or("axis").chars().filter(|c| c.is_ascii_alphanumeric() || *c == '_').collect()
+    let name = p.name();
+    let motor = name.strip_prefix("motors[").and_then(|r| r.split_once(']')).map(|(k, _)| format!("motor{k}_"));
+    let last = name.rsplit('.').next().unwrap_or("axis");
+    motor.unwrap_or_default() + &last.chars().filter(|c| c.is_ascii_alphanumeric() || *c == '_').collect::<String>()
 }
 
 /// The 2-D slice of an N-D grid through cell `through`, over axes `a` (x) and `b` (y): a
