@@ -470,6 +470,19 @@ fn simulate_compare_and_motor_map_show_both_motors() {
         let p = (q.torque_nm * c.speed_factor + q.torque_b_nm * c.b_speed_factor) * q.v_m_s;
         assert!((p - q.power_w).abs() <= 1e-6 * p.abs().max(1.0));
     }
+    // validate: motor 1's rows, and only the defaults that apply (no [motor] file's keys in a
+    // [[motors]] file, no [[motors]] keys in a [motor] file).
+    let o = bin().args(["validate", car]).output().unwrap();
+    let text = String::from_utf8_lossy(&o.stdout);
+    assert!(text.contains("motor 1 peak torque M_max") && text.contains("rear axle grip at rest"), "{text}");
+    let defaults = text.lines().find(|l| l.contains("defaults applied")).unwrap();
+    assert!(
+        defaults.contains("motors[1].drive_efficiency") && !defaults.contains("vehicle.drive_efficiency"),
+        "{defaults}"
+    );
+    let o = bin().args(["validate", "scans/mini-cooper-se.toml"]).output().unwrap();
+    let text = String::from_utf8_lossy(&o.stdout);
+    assert!(!text.contains("motors[") && !text.contains("motor 1"), "{text}");
     // simulate with cycles: the front share and the trace CSV's motor-1 columns.
     let csv = dir.join("trace.csv");
     let o = bin().args(["simulate", car, "--cycle", "wltc3b", "--trace-csv"]).arg(&csv).output().unwrap();

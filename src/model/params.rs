@@ -715,16 +715,7 @@ impl Design {
                 "a [[motors]] file gives each motor in its own entry; remove [motor]",
             ));
         }
-        let per_motor = [
-            P::GearRatio,
-            P::GearRatios,
-            P::ShiftTime,
-            P::GearboxMass,
-            P::RotorInertia,
-            P::DriveEfficiency,
-            P::FrictionTorque,
-            P::ContinuousPowerKw,
-        ];
+        let per_motor = super::registry::PER_MOTOR_VEHICLE_KEYS;
         if let Some(p) = per_motor.into_iter().find(|p| i.has(*p)) {
             return Err(err(
                 p,

@@ -347,6 +347,31 @@ const SUBSECTIONS: [&str; 8] = [
     "motors[1].efficiency_map",
 ];
 
+/// The `[vehicle]` keys a `[motor]` file gives for its one motor, which a `[[motors]]` file
+/// gives per motor (in each entry) instead.
+pub const PER_MOTOR_VEHICLE_KEYS: [ParamPath; 8] = [
+    ParamPath::GearRatio,
+    ParamPath::GearRatios,
+    ParamPath::ShiftTime,
+    ParamPath::GearboxMass,
+    ParamPath::RotorInertia,
+    ParamPath::DriveEfficiency,
+    ParamPath::FrictionTorque,
+    ParamPath::ContinuousPowerKw,
+];
+
+/// Whether a key applies to a tree: a `[[motors]]` entry's keys only where the tree has that
+/// entry, a `[motor]` file's motor keys (its `[motor]` section and
+/// [`PER_MOTOR_VEHICLE_KEYS`]) only where it has no `[[motors]]`.
+fn applies_to(tree: &toml::Table, k: &Key) -> bool {
+    let top = k.section().split('.').next().unwrap_or("");
+    let motors = tree.contains_key("motors[0]");
+    if top.starts_with("motors[") {
+        return tree.contains_key(top);
+    }
+    !(motors && (top == "motor" || PER_MOTOR_VEHICLE_KEYS.iter().any(|p| p.key().path == k.path)))
+}
+
 /// Most motors of a `[[motors]]` file.
 pub const MAX_MOTORS: usize = 2;
 
@@ -775,6 +800,7 @@ pub fn missing_keys(tree: &toml::Table) -> Vec<String> {
 pub fn defaults_applied(tree: &toml::Table) -> Vec<(String, String)> {
     let cycles = tree.get("cycles").and_then(|c| c.as_array()).is_some_and(|a| !a.is_empty());
     KEYS.iter()
+        .filter(|k| applies_to(tree, k))
         .filter_map(|k| {
             let f = k.default?;
             let applies = match f.when {

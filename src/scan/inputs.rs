@@ -84,7 +84,16 @@ pub fn resolved(scan: &Scan, cfg: &crate::model::Config) -> Resolved {
     if let Some(l) = cfg.speed_limit_m_s {
         vehicle.push(q("top-speed limiter", l, "m/s", format!("{:.1} km/h", l * 3.6)));
     }
-    if let Some(t) = cfg.traction {
+    if let (Some(t), Some(m)) = (cfg.traction, cfg.motors.as_ref().filter(|m| m.second.is_some())) {
+        for (grip, axle) in [(c.grip_a_n, m.axles[0]), (c.grip_b_n, m.axles[1])] {
+            vehicle.push(q(
+                &format!("{} axle grip at rest mu m2 g x", axle.as_str()),
+                grip,
+                "N",
+                format!("mu {}; load moves rearwards as the car accelerates", t.friction_coefficient),
+            ));
+        }
+    } else if let Some(t) = cfg.traction {
         let (a, b) = (c.traction_a_n, c.traction_b);
         vehicle.push(q(
             "tyre limit at standstill F <= A - B R",
@@ -125,6 +134,27 @@ pub fn resolved(scan: &Scan, cfg: &crate::model::Config) -> Resolved {
             e.losses[4]
         ),
     ));
+    if let Some((b, m)) = cfg.second().zip(cfg.motors.as_ref()) {
+        // Motor 0's rows above; motor 1's after them, each named.
+        let axle = |k: usize| m.axles[k].as_str();
+        motor.insert(0, q("motor 0 axle, ratio", cfg.gear_ratio, "-", format!("{} axle", axle(0))));
+        let w_n = b.corner_speed_rad_s;
+        motor.extend([
+            q("motor 1 axle, ratio", b.gear_ratio, "-", format!("{} axle", axle(1))),
+            q("motor 1 peak torque M_max", b.curve.peak_torque_nm(), "Nm", String::new()),
+            q("motor 1 corner speed w_N", w_n, "rad/s", format!("{:.0} rpm", w_n * rpm)),
+            q(
+                "motor 1 max speed w_max",
+                b.curve.max_speed_rad_s(),
+                "rad/s",
+                format!("{:.0} rpm", b.curve.max_speed_rad_s() * rpm),
+            ),
+            q("motor 1 rated power P_N", b.p_n_w, "W", format!("{:.1} kW", b.p_n_w / 1000.0)),
+            q("motor 1 rotor inertia", b.rotor_inertia_kg_m2, "kg m^2", format!("as mass {:.1} kg", b.m1_kg)),
+            q("motor 1 drive friction M_mu", b.friction_torque_nm, "Nm", String::new()),
+            q("motor 1 spin-loss size P_s", b.spin_power_w, "W", format!("{:.1} kW", b.spin_power_w / 1000.0)),
+        ]);
+    }
     let mut battery = vec![
         q("round-trip efficiency eta_b", e.round_trip_efficiency, "-", String::new()),
         q("auxiliary power", e.aux_power_w, "W", String::new()),
