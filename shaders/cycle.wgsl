@@ -123,16 +123,22 @@ fn envelope(p: CycleParams, w: f32) -> f32 {
     return table_torque(cs.n_table, p.table_scale, p.max_speed_rad_s, w);
 }
 
-// One interval of energy.rs `interval`: (battery energy, battery power, motor torque,
-// 1 if missed else 0).
-fn interval(p: CycleParams, iv: vec4<f32>) -> vec4<f32> {
+// energy.rs: demand_n, the wheel force the interval asks for.
+fn demand(p: CycleParams, iv: vec4<f32>) -> f32 {
     let v = iv.y;
     let rel = v - p.wind_speed_m_s;
     var resist = p.resist0_n;
     if (cs.has_grade == 1u) {
         resist = p.rolling0_n + p.m2g_n * iv.w;
     }
-    let force = p.mass_kg * iv.z + p.drag_kg_m * rel * abs(rel) + (resist + p.rolling1_n_s_m * v);
+    return p.mass_kg * iv.z + p.drag_kg_m * rel * abs(rel) + (resist + p.rolling1_n_s_m * v);
+}
+
+// One interval of energy.rs `interval`: (battery energy, battery power, motor torque,
+// 1 if missed else 0).
+fn interval(p: CycleParams, iv: vec4<f32>) -> vec4<f32> {
+    let v = iv.y;
+    let force = demand(p, iv);
     let w = p.speed_factor * v;
     let m_net = force * p.inv_speed_factor;
     var m_demand = m_net * p.drive_eff;
@@ -175,12 +181,7 @@ struct TwoOut {
 
 fn interval_two(p: CycleParams, iv: vec4<f32>) -> TwoOut {
     let v = iv.y;
-    let rel = v - p.wind_speed_m_s;
-    var resist = p.resist0_n;
-    if (cs.has_grade == 1u) {
-        resist = p.rolling0_n + p.m2g_n * iv.w;
-    }
-    let force = p.mass_kg * iv.z + p.drag_kg_m * rel * abs(rel) + (resist + p.rolling1_n_s_m * v);
+    let force = demand(p, iv);
     let w_a = p.speed_factor * v;
     let w_b = p.b_speed_factor * v;
     let e_a = zone_torque1(p.max_torque_nm, p.power_w, p.power_w2, w_a);

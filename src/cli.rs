@@ -380,29 +380,20 @@ pub fn metrics_table(scan: &Scan, m: &Metrics, cfg: Option<&crate::model::Config
         Some((c, k)) => {
             let kind = |j: usize| scan.nominal.inputs.text(crate::model::params::MOTORS[j].kind).unwrap_or("");
             let clutch = |j: usize| if k.disconnect[j] { ", disconnects when idle" } else { "" };
-            let _ = writeln!(
-                s,
-                "  motor 0     {} axle, {}: i = {:.4}, M_max = {:.1} Nm, P_N = {:.1} kW, M_mu = {:.2} Nm{}",
-                k.axles[0].as_str(),
-                kind(0),
-                c.gear_ratio,
-                c.curve.peak_torque_nm(),
-                c.p_n_w / 1000.0,
-                c.friction_torque_nm,
-                clutch(0)
-            );
-            if let Some(b) = &k.second {
+            let mut line = |j: usize, ratio: f64, curve: &crate::model::Curve, p_n_w: f64, friction: f64| {
                 let _ = writeln!(
                     s,
-                    "  motor 1     {} axle, {}: i = {:.4}, M_max = {:.1} Nm, P_N = {:.1} kW, M_mu = {:.2} Nm{}",
-                    k.axles[1].as_str(),
-                    kind(1),
-                    b.gear_ratio,
-                    b.curve.peak_torque_nm(),
-                    b.p_n_w / 1000.0,
-                    b.friction_torque_nm,
-                    clutch(1)
+                    "  motor {j}     {} axle, {}: i = {ratio:.4}, M_max = {:.1} Nm, P_N = {:.1} kW, M_mu = {friction:.2} Nm{}",
+                    k.axles[j].as_str(),
+                    kind(j),
+                    curve.peak_torque_nm(),
+                    p_n_w / 1000.0,
+                    clutch(j)
                 );
+            };
+            line(0, c.gear_ratio, &c.curve, c.p_n_w, c.friction_torque_nm);
+            if let Some(b) = &k.second {
+                line(1, b.gear_ratio, &b.curve, b.p_n_w, b.friction_torque_nm);
                 let _ = writeln!(s, "  power       {:.1} kW from both motors", m.p_n_w / 1000.0);
             }
         }

@@ -329,6 +329,19 @@ pub struct IntervalOut {
     pub front_traction_j: f64,
 }
 
+/// The wheel force an interval asks for [N]: inertia, drag (with the wind where `WIND`),
+/// rolling resistance and grade (the trace's `sin(grade)` where given, else the vehicle's).
+#[inline(always)]
+pub fn demand_n<const WIND: bool>(c: &CycleCoeffs, iv: &Interval, grade: Option<f64>) -> f64 {
+    let v = iv.v_mean_m_s;
+    let rel = if WIND { v - c.wind_speed_m_s } else { v };
+    let resist = match grade {
+        Some(sg) => c.rolling0_n + c.m2g_n * sg,
+        None => c.resist0_n,
+    };
+    c.mass_kg * iv.accel_m_s2 + c.drag_kg_m * rel * rel.abs() + (resist + c.rolling1_n_s_m * v)
+}
+
 /// One interval of the backward-facing model. `grade` is the trace's `sin(grade)` where it
 /// has one (`None`: the vehicle's own grade, folded into `resist0_n`). `envelope(w)` is the
 /// full-throttle torque (the caller passes [`super::curve::zone_torque`] for analytic
@@ -348,12 +361,7 @@ pub fn interval_with<const WIND: bool, const BATTERY: bool>(
     map: Option<&LossMap>,
 ) -> IntervalOut {
     let v = iv.v_mean_m_s;
-    let rel = if WIND { v - c.wind_speed_m_s } else { v };
-    let resist = match grade {
-        Some(sg) => c.rolling0_n + c.m2g_n * sg,
-        None => c.resist0_n,
-    };
-    let force = c.mass_kg * iv.accel_m_s2 + c.drag_kg_m * rel * rel.abs() + (resist + c.rolling1_n_s_m * v);
+    let force = demand_n::<WIND>(c, iv, grade);
     let w = c.speed_factor * v;
     let m_net = force * c.inv_speed_factor;
     let m_demand = m_net * if m_net > 0.0 { c.inv_drive_eff } else { c.drive_eff };
@@ -399,12 +407,7 @@ pub fn interval_two_with<const WIND: bool, const BATTERY: bool>(
     grade: Option<f64>,
 ) -> IntervalOut {
     let v = iv.v_mean_m_s;
-    let rel = if WIND { v - c.wind_speed_m_s } else { v };
-    let resist = match grade {
-        Some(sg) => c.rolling0_n + c.m2g_n * sg,
-        None => c.resist0_n,
-    };
-    let force = c.mass_kg * iv.accel_m_s2 + c.drag_kg_m * rel * rel.abs() + (resist + c.rolling1_n_s_m * v);
+    let force = demand_n::<WIND>(c, iv, grade);
     let (w_a, w_b) = (c.speed_factor * v, c.b_speed_factor * v);
     let e_a = super::curve::zone_torque(c.max_torque_nm, c.power_w, c.power_w2, w_a);
     let e_b = super::curve::zone_torque(c.b_max_torque_nm, c.b_power_w, c.b_power_w2, w_b);
