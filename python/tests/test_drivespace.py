@@ -189,3 +189,18 @@ def test_sharded_parts_are_ready_to_query(tmp_path):
     quick = ds.dataset([str(p) for p in parts], format="parquet").to_table(filter=ds.field("t100_s") <= 6.0)
     t100 = np.array(table.column("t100_s").to_pylist(), dtype=float)
     assert quick.num_rows == int(np.sum(t100 <= 6.0)) > 0
+
+
+def test_two_motor_files_and_their_paths():
+    awd = str(ROOT / "scans" / "cars" / "tesla-model3-lr-awd.toml")
+    scan = drivespace.load(awd, set={"motors[1].gear_ratio": 10.0})
+    got = scan.simulate(cycles=["wltc3b"])
+    code, out, err = cli("simulate", awd, "--set", "motors[1].gear_ratio=10.0", "--cycle", "wltc3b", "--json")
+    assert code == 0, err
+    assert got == json.loads(out)
+    assert got["motor1_gear_ratio"] == 10.0 and 0.0 < got["wltc3b_front_share"] < 1.0
+    # Both motors' ratios as evaluate's paths: a point equals its simulate().
+    r = scan.evaluate([[9.03, 10.0], [7.0, 12.0]], paths=["motors[0].gear_ratio", "motors[1].gear_ratio"],
+                      backend="cpu")
+    assert r["t100_s"][0] == got["t100_s"]
+    assert r["motor1_gear_ratio"][1] == 12.0
