@@ -492,3 +492,29 @@ fn simulate_compare_and_motor_map_show_both_motors() {
     assert!(head.lines().next().unwrap().ends_with("motor1_torque_nm,motor1_speed_rad_s,front_traction_j"));
     std::fs::remove_dir_all(&dir).ok();
 }
+
+#[test]
+fn one_motors_entry_is_the_motor_file_bit_for_bit() {
+    // The Model 3 RWD file rewritten with its motor as the one [[motors]] entry.
+    let s = std::fs::read_to_string(repo("scans/cars/tesla-model3-rwd.toml")).unwrap();
+    for k in
+        ["gear_ratio = 9.0                 # [R]\n", "rotor_inertia_kg_m2 = 0.104      # [E] 0.05 kg m^2 per 100 kW\n"]
+    {
+        assert!(s.contains(k), "the RWD file changed: {k}");
+    }
+    let t = s
+        .replace("gear_ratio = 9.0                 # [R]\n", "")
+        .replace("rotor_inertia_kg_m2 = 0.104      # [E] 0.05 kg m^2 per 100 kW\n", "")
+        .replace("[motor]\nkind", "[[motors]]\naxle = \"rear\"\ngear_ratio = 9.0\nrotor_inertia_kg_m2 = 0.104\nkind")
+        .replace("static_drive_axle_fraction = 0.52", "front_axle_load_fraction = 0.48")
+        .replace("drive = \"rear\"\n", "");
+    let one = Scan::from_text(&repo("one.toml"), &t, &[]).unwrap();
+    let file = Scan::load(&repo("scans/cars/tesla-model3-rwd.toml"), &[]).unwrap();
+    let (a, b) = (one.nominal.resolve().unwrap(), file.nominal.resolve().unwrap());
+    assert!(a.motors.is_some() && a.second().is_none());
+    assert_eq!(Coeffs::new(&a), Coeffs::new(&b));
+    assert_eq!(simulate_trace(&a, &one.settings), simulate_trace(&b, &file.settings));
+    let iv = Trace::built_in("wltc3b").unwrap().intervals();
+    let (ca, cb) = (CycleCoeffs::new(&a), CycleCoeffs::new(&b));
+    assert_eq!(simulate_cycle(&a, &ca, &iv, false), simulate_cycle(&b, &cb, &iv, false));
+}

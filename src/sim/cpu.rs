@@ -52,6 +52,32 @@ macro_rules! define_soa {
 pub(crate) use define_soa;
 for_each_coeff!(define_soa, Soa, Coeffs);
 
+/// A lane's acceleration: the lean body where `SIMPLE`, the two-motor one where `TWO`. A
+/// function, forced inline, rather than a closure: a closure holding the two-motor body was
+/// not inlined (one call per lane and step, the loop left scalar).
+#[inline(always)]
+fn lane_accel<const SIMPLE: bool, const TWO: bool>(c: &Coeffs, x: f64, ramp: f64) -> f64 {
+    match (TWO, SIMPLE) {
+        (true, true) => accel_two_with::<false, false>(c, x, 1.0),
+        (true, false) => accel_two_with::<true, true>(c, x, ramp),
+        (false, true) => accel_zones_with::<false, false>(c, x, 1.0),
+        (false, false) => accel_zones_with::<true, true>(c, x, ramp),
+    }
+}
+
+/// A lane's [`lane_accel`] for [`step_with`], its `at` forced inline.
+struct Lane<'a, const SIMPLE: bool, const TWO: bool> {
+    c: &'a Coeffs,
+    ramp: f64,
+}
+
+impl<const SIMPLE: bool, const TWO: bool> super::reference::AccelFn for Lane<'_, SIMPLE, TWO> {
+    #[inline(always)]
+    fn at(&self, v: f64) -> f64 {
+        lane_accel::<SIMPLE, TWO>(self.c, v, self.ramp)
+    }
+}
+
 /// Block-independent settings.
 #[derive(Clone, Copy)]
 struct BlockSettings {
@@ -86,12 +112,7 @@ fn block<const RK4: bool, const NS: usize, const ND: usize, const SIMPLE: bool, 
     let integ = if RK4 { Integrator::Rk4 } else { Integrator::Euler };
     let dt = b.dt;
     let mut steps = b.n_steps;
-    let acc = |c: &Coeffs, x: f64, ramp: f64| match (TWO, SIMPLE) {
-        (true, true) => accel_two_with::<false, false>(c, x, 1.0),
-        (true, false) => accel_two_with::<true, true>(c, x, ramp),
-        (false, true) => accel_zones_with::<false, false>(c, x, 1.0),
-        (false, false) => accel_zones_with::<true, true>(c, x, ramp),
-    };
+    let acc = |c: &Coeffs, x: f64, ramp: f64| lane_accel::<SIMPLE, TWO>(c, x, ramp);
     for k in 0..b.n_steps {
         let kf = k as f64;
         let t_mid = (kf + 0.5) * dt;
@@ -113,7 +134,7 @@ fn block<const RK4: bool, const NS: usize, const ND: usize, const SIMPLE: bool, 
             let (vn, sn) = if GEARS && shifting {
                 step_with(|x| cl.coast_accel(x), integ, dt, v0, s0)
             } else {
-                step_with(|x| acc(&cl, x, ramp), integ, dt, v0, s0)
+                step_with(Lane::<SIMPLE, TWO> { c: &cl, ramp }, integ, dt, v0, s0)
             };
             let vn = clamp_speed(vn, cl.v_cap_m_s);
             for j in 0..NS {

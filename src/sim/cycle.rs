@@ -533,7 +533,13 @@ fn lane_charges<const GRADE: bool, const WIND: bool, const BATTERY: bool, const 
     iv: &Interval,
 ) -> [f64; LANES] {
     let g = if GRADE { Some(iv.sin_grade) } else { None };
-    std::array::from_fn(|l| interval_zones::<WIND, BATTERY, TWO>(&c.lane(l), iv, g).energy_j)
+    // A loop, not `array::from_fn`: its closure is not inlined for the two-motor interval
+    // (measured: the range run then took 48 % of a two-motor scan, one call per lane).
+    let mut out = [0.0f64; LANES];
+    for (l, o) in out.iter_mut().enumerate() {
+        *o = interval_zones::<WIND, BATTERY, TWO>(&c.lane(l), iv, g).energy_j;
+    }
+    out
 }
 
 /// A block's range run: [`range_two_pass`] lane by lane (bit for bit), the second pass

@@ -147,20 +147,34 @@ fn accel(c: &Coeffs, cfg: &Config, v: f64, ramp: f64, simple: bool) -> f64 {
     }
 }
 
+/// An acceleration as a function of speed, for [`step_with`]: any closure, or a type whose
+/// `at` is forced inline (the lockstep's two-motor lanes: a closure holding that body was
+/// not inlined, which left the lane loop scalar).
+pub trait AccelFn {
+    fn at(&self, v: f64) -> f64;
+}
+
+impl<F: Fn(f64) -> f64> AccelFn for F {
+    #[inline(always)]
+    fn at(&self, v: f64) -> f64 {
+        self(v)
+    }
+}
+
 /// One step of the scheme for any acceleration function; returns `(v, s)` at
 /// `t_{k+1}` before the speed clamp. The CPU lockstep inlines this same function per lane.
 #[inline(always)]
-pub fn step_with(accel: impl Fn(f64) -> f64, integrator: Integrator, dt: f64, v: f64, s: f64) -> (f64, f64) {
+pub fn step_with(accel: impl AccelFn, integrator: Integrator, dt: f64, v: f64, s: f64) -> (f64, f64) {
     match integrator {
-        Integrator::Euler => (v + dt * accel(v), s + dt * v),
+        Integrator::Euler => (v + dt * accel.at(v), s + dt * v),
         Integrator::Rk4 => {
-            let k1 = accel(v);
+            let k1 = accel.at(v);
             let v2 = v + 0.5 * dt * k1;
-            let k2 = accel(v2);
+            let k2 = accel.at(v2);
             let v3 = v + 0.5 * dt * k2;
-            let k3 = accel(v3);
+            let k3 = accel.at(v3);
             let v4 = v + dt * k3;
-            let k4 = accel(v4);
+            let k4 = accel.at(v4);
             (v + dt / 6.0 * (k1 + 2.0 * k2 + 2.0 * k3 + k4), s + dt / 6.0 * (v + 2.0 * v2 + 2.0 * v3 + v4))
         }
     }
