@@ -470,6 +470,11 @@ fn simulate_compare_and_motor_map_show_both_motors() {
         let p = (q.torque_nm * c.speed_factor + q.torque_b_nm * c.b_speed_factor) * q.v_m_s;
         assert!((p - q.power_w).abs() <= 1e-6 * p.abs().max(1.0));
     }
+    // Plausibility warnings check each motor under its own path.
+    let o = bin().args(["simulate", car, "--set", "motors[1].max_torque_nm=4000"]).output().unwrap();
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(err.contains("warning") && err.contains("motors[1].max_torque_nm (at the motor shaft) = 4000"), "{err}");
+    assert!(!err.contains("motors[0]."), "motor 0 is in range: {err}");
     // validate: motor 1's rows, and only the defaults that apply (no [motor] file's keys in a
     // [[motors]] file, no [[motors]] keys in a [motor] file).
     let o = bin().args(["validate", car]).output().unwrap();
