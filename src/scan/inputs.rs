@@ -65,6 +65,20 @@ pub fn resolved(scan: &Scan, cfg: &crate::model::Config) -> Resolved {
         q("grade", cfg.grade_rad.tan() * 100.0, "%", String::new()),
         q("wind (tailwind > 0)", cfg.wind_speed_m_s, "m/s", String::new()),
     ];
+    if cfg.second().is_some() {
+        // Two motors: the ratio is in the motor rows; the rest of motor 0's rows say so, and
+        // the rotor mass is both rotors'.
+        vehicle.remove(0);
+        for row in vehicle.iter_mut() {
+            row.0 = match row.0.as_str() {
+                "rotor inertia J1" => "motor 0 rotor inertia J1".into(),
+                "rotor as mass m1 = J1 k^2" => "both rotors as mass m1 = sum J k^2".into(),
+                "drive friction M_mu" => "motor 0 drive friction M_mu".into(),
+                "drive efficiency on cycles eta_d" => "motor 0 eta_d on cycles".into(),
+                _ => std::mem::take(&mut row.0),
+            };
+        }
+    }
     if cfg.gears() > 1 {
         vehicle.remove(0);
         for g in (0..cfg.gears()).rev() {
