@@ -523,3 +523,18 @@ fn one_motors_entry_is_the_motor_file_bit_for_bit() {
     let (ca, cb) = (CycleCoeffs::new(&a), CycleCoeffs::new(&b));
     assert_eq!(simulate_cycle(&a, &ca, &iv, false), simulate_cycle(&b, &cb, &iv, false));
 }
+
+#[test]
+fn motor_alone_drives_its_own_axle() {
+    let s = Scan::load(&repo("scans/cars/tesla-model3-lr-awd.toml"), &[]).unwrap();
+    let cfg = s.nominal.resolve().unwrap();
+    let (a, b) = (cfg.motor_alone(0), cfg.motor_alone(1));
+    let (ta, tb) = (a.traction.unwrap(), b.traction.unwrap());
+    assert_eq!((ta.drive, tb.drive), (drivespace::model::DriveAxle::Front, drivespace::model::DriveAxle::Rear));
+    assert!(
+        (ta.static_drive_axle_fraction - 0.48).abs() < 1e-12 && (tb.static_drive_axle_fraction - 0.52).abs() < 1e-12
+    );
+    assert_eq!((a.gear_ratio, b.curve.peak_torque_nm()), (9.03, 420.0));
+    assert_eq!(a.m_total_kg, cfg.m_total_kg);
+    assert!(a.motors.is_none() && b.motors.is_none());
+}

@@ -191,7 +191,7 @@ impl Config {
 
     /// Motor `k` of a two-motor configuration as a one-motor car of the same masses and road
     /// load (the other motor carried along, disconnected: no torque, no loss): its curve,
-    /// ratio, friction and loss model. For a one-motor configuration (or `k = 0`) the
+    /// ratio, friction, loss model and, with a tyre limit, its own axle. For a one-motor configuration (or `k = 0`) the
     /// configuration without its second motor. What the motor map of motor `k` and the
     /// "either motor alone" comparisons draw on.
     pub fn motor_alone(&self, k: usize) -> Config {
@@ -207,6 +207,11 @@ impl Config {
             c.energy.losses = b.losses;
             c.energy.spin_power_w = b.spin_power_w;
             c.energy.corner_speed_rad_s = b.corner_speed_rad_s;
+            // Driving its own axle: the other axle's share of the weight.
+            if let (Some(t), Some(m)) = (&mut c.traction, &self.motors) {
+                t.drive = m.axles[1];
+                t.static_drive_axle_fraction = 1.0 - t.static_drive_axle_fraction;
+            }
         }
         c
     }
