@@ -119,17 +119,17 @@ pub fn resolved(scan: &Scan, cfg: &crate::model::Config) -> Resolved {
     if cfg.launch_ramp_s > 0.0 {
         vehicle.push(q("launch torque ramp", cfg.launch_ramp_s, "s", String::new()));
     }
-    let mut motor = vec![
-        q("peak torque M_max", cfg.curve.peak_torque_nm(), "Nm", String::new()),
-        q("corner speed w_N", w_n, "rad/s", format!("{:.0} rpm", w_n * rpm)),
-        q(
-            "max speed w_max",
-            cfg.curve.max_speed_rad_s(),
-            "rad/s",
-            format!("{:.0} rpm", cfg.curve.max_speed_rad_s() * rpm),
-        ),
-        q("rated power P_N", cfg.p_n_w, "W", format!("{:.1} kW", cfg.p_n_w / 1000.0)),
-    ];
+    // A motor's curve rows, named with `prefix` ("" for motor 0, "motor 1 " for motor 1).
+    let curve_rows = |prefix: &str, curve: &crate::model::Curve, w_n: f64, p_n_w: f64| {
+        let w_max = curve.max_speed_rad_s();
+        [
+            q(&format!("{prefix}peak torque M_max"), curve.peak_torque_nm(), "Nm", String::new()),
+            q(&format!("{prefix}corner speed w_N"), w_n, "rad/s", format!("{:.0} rpm", w_n * rpm)),
+            q(&format!("{prefix}max speed w_max"), w_max, "rad/s", format!("{:.0} rpm", w_max * rpm)),
+            q(&format!("{prefix}rated power P_N"), p_n_w, "W", format!("{:.1} kW", p_n_w / 1000.0)),
+        ]
+    };
+    let mut motor = curve_rows("", &cfg.curve, w_n, cfg.p_n_w).to_vec();
     if let Some(p) = cfg.continuous_power_w {
         motor.push(q("continuous rating", p, "W", format!("{:.1} kW", p / 1000.0)));
     }
@@ -152,18 +152,9 @@ pub fn resolved(scan: &Scan, cfg: &crate::model::Config) -> Resolved {
         // Motor 0's rows above; motor 1's after them, each named.
         let axle = |k: usize| m.axles[k].as_str();
         motor.insert(0, q("motor 0 axle, ratio", cfg.gear_ratio, "-", format!("{} axle", axle(0))));
-        let w_n = b.corner_speed_rad_s;
+        motor.push(q("motor 1 axle, ratio", b.gear_ratio, "-", format!("{} axle", axle(1))));
+        motor.extend(curve_rows("motor 1 ", &b.curve, b.corner_speed_rad_s, b.p_n_w));
         motor.extend([
-            q("motor 1 axle, ratio", b.gear_ratio, "-", format!("{} axle", axle(1))),
-            q("motor 1 peak torque M_max", b.curve.peak_torque_nm(), "Nm", String::new()),
-            q("motor 1 corner speed w_N", w_n, "rad/s", format!("{:.0} rpm", w_n * rpm)),
-            q(
-                "motor 1 max speed w_max",
-                b.curve.max_speed_rad_s(),
-                "rad/s",
-                format!("{:.0} rpm", b.curve.max_speed_rad_s() * rpm),
-            ),
-            q("motor 1 rated power P_N", b.p_n_w, "W", format!("{:.1} kW", b.p_n_w / 1000.0)),
             q("motor 1 rotor inertia", b.rotor_inertia_kg_m2, "kg m^2", format!("as mass {:.1} kg", b.m1_kg)),
             q("motor 1 drive friction M_mu", b.friction_torque_nm, "Nm", String::new()),
             q("motor 1 spin-loss size P_s", b.spin_power_w, "W", format!("{:.1} kW", b.spin_power_w / 1000.0)),
