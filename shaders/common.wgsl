@@ -7,11 +7,17 @@
 
 // curve.rs: TorqueTable::torque_nm at min(w, w_max), times `scale`; `n` points in `table`.
 fn table_torque(n: u32, scale: f32, w_max: f32, w_in: f32) -> f32 {
+    return table_torque_at(0u, n, scale, w_max, w_in);
+}
+
+// table_torque of the table of `n` points at `base` in `table` (two motors: motor 1's table
+// follows motor 0's).
+fn table_torque_at(base: u32, n: u32, scale: f32, w_max: f32, w_in: f32) -> f32 {
     let w = min(w_in, w_max);
-    if (w <= table[0].x) {
-        return scale * table[0].y;
+    if (w <= table[base].x) {
+        return scale * table[base].y;
     }
-    if (w > table[n - 1u].x) {
+    if (w > table[base + n - 1u].x) {
         return 0.0;
     }
     // Binary search for the first point at or above w (as curve.rs does): lo ends in
@@ -20,14 +26,14 @@ fn table_torque(n: u32, scale: f32, w_max: f32, w_in: f32) -> f32 {
     var hi = n - 1u;
     while (lo < hi) {
         let mid = (lo + hi) / 2u;
-        if (table[mid].x < w) {
+        if (table[base + mid].x < w) {
             lo = mid + 1u;
         } else {
             hi = mid;
         }
     }
-    let a = table[lo - 1u];
-    let b = table[lo];
+    let a = table[base + lo - 1u];
+    let b = table[base + lo];
     let f = (w - a.x) / (b.x - a.x);
     return scale * (a.y + f * (b.y - a.y));
 }

@@ -15,6 +15,7 @@ override MAP: u32 = 0u;          // an efficiency map: 0 none (the loss model), 
 override CIRCUIT: u32 = 0u;      // the battery's circuit: 0 none, 1 constant voltage, 2 OCV table
 override RANGE: bool = false;    // the range run: the cycle again and again to the reserve
 override TWO: bool = false;      // two motors, one per axle (the b_* fields of CycleParams)
+override CURVE_B: u32 = 0u;      // two motors: motor 1's curve, 0 analytic zones, 1 table
 
 @group(0) @binding(0) var<uniform> cs: CycleSettings;
 @group(0) @binding(1) var<storage, read> params: array<CycleParams>;
@@ -123,6 +124,17 @@ fn envelope(p: CycleParams, w: f32) -> f32 {
     return table_torque(cs.n_table, p.table_scale, p.max_speed_rad_s, w);
 }
 
+// Motor 1's envelope (two motors): its zones, or its table (after motor 0's in the binding)
+// read at most at its last point.
+fn envelope_b(p: CycleParams, w: f32) -> f32 {
+    if (CURVE_B == 0u) {
+        return zone_torque1(p.b_max_torque_nm, p.b_power_w, p.b_power_w2, w);
+    }
+    let base = cs.table_b_start;
+    let n = cs.n_table_b;
+    return table_torque_at(base, n, p.b_table_scale, table[base + n - 1u].x, w);
+}
+
 // energy.rs: demand_n, the wheel force the interval asks for.
 fn demand(p: CycleParams, iv: vec4<f32>) -> f32 {
     let v = iv.y;
@@ -184,8 +196,8 @@ fn interval_two(p: CycleParams, iv: vec4<f32>) -> TwoOut {
     let force = demand(p, iv);
     let w_a = p.speed_factor * v;
     let w_b = p.b_speed_factor * v;
-    let e_a = zone_torque1(p.max_torque_nm, p.power_w, p.power_w2, w_a);
-    let e_b = zone_torque1(p.b_max_torque_nm, p.b_power_w, p.b_power_w2, w_b);
+    let e_a = envelope(p, w_a);
+    let e_b = envelope_b(p, w_b);
     let driving = force > 0.0;
     let sgn = select(-1.0, 1.0, driving);
     let inv_kb = 1.0 / p.b_speed_factor;

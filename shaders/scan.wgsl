@@ -28,6 +28,7 @@ override SIMPLE: bool = false;  // no wind, no tyre or battery limit, no launch 
 override SETS: u32 = 2u;         // sets of four configurations per invocation, 1 or 2
 override GEARS: bool = false;    // multi-speed gearboxes (binding 5 holds their gears)
 override TWO: bool = false;      // two motors, one per axle (the b_* and grip fields of Params)
+override CURVE_B: u32 = 0u;      // two motors: motor 1's curve, 0 analytic zones, 1 table
 
 @group(0) @binding(0) var<uniform> cfg: Settings;
 @group(0) @binding(1) var<storage, read> params: array<Params>;
@@ -46,6 +47,23 @@ fn torque_nm(p: P4, w: vec4<f32>) -> vec4<f32> {
         table_torque(n, p.table_scale.y, p.max_speed_rad_s.y, w.y),
         table_torque(n, p.table_scale.z, p.max_speed_rad_s.z, w.z),
         table_torque(n, p.table_scale.w, p.max_speed_rad_s.w, w.w),
+    );
+}
+
+// Motor 1's full-throttle torque of four lanes (dynamics.rs: Coeffs::two_envelopes_nm): its
+// zones, or its table (after motor 0's in the binding) read at most at its last point.
+fn torque_b_nm(p: P4, w: vec4<f32>) -> vec4<f32> {
+    if (CURVE_B == 0u) {
+        return zone_torque4(p.b_max_torque_nm, p.b_power_w, p.b_power_w2, w);
+    }
+    let base = cfg.table_b_start;
+    let n = cfg.n_table_b;
+    let w_max = table[base + n - 1u].x;
+    return vec4(
+        table_torque_at(base, n, p.b_table_scale.x, w_max, w.x),
+        table_torque_at(base, n, p.b_table_scale.y, w_max, w.y),
+        table_torque_at(base, n, p.b_table_scale.z, w_max, w.z),
+        table_torque_at(base, n, p.b_table_scale.w, w_max, w.w),
     );
 }
 
@@ -73,8 +91,8 @@ fn battery_share4(p: P4, w_a: vec4<f32>, m_a: vec4<f32>, w_b: vec4<f32>, m_b: ve
 fn accel_two(p: P4, v: vec4<f32>, ramp: vec4<f32>) -> vec4<f32> {
     let w_a = p.speed_factor * v;
     let w_b = p.b_speed_factor * v;
-    let m_a0 = zone_torque4(p.max_torque_nm, p.power_w, p.power_w2, w_a);
-    let m_b0 = zone_torque4(p.b_max_torque_nm, p.b_power_w, p.b_power_w2, w_b);
+    let m_a0 = torque_nm(p, w_a);
+    let m_b0 = torque_b_nm(p, w_b);
     var l = vec4(1.0);
     if (!SIMPLE) {
         l = battery_share4(p, w_a, m_a0, w_b, m_b0) * ramp;

@@ -25,4 +25,5 @@ mod report;
 mod scan;
 mod shard;
 mod slurm;
+mod two_motor_parts;
 mod two_motors;

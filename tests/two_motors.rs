@@ -321,7 +321,7 @@ fn the_economy_split_is_never_worse_than_either_motor_alone() {
     for name in ["wltc3b", "udds", "hwfet", "us06"] {
         let ivs = Trace::built_in(name).unwrap().intervals();
         for (n, iv) in ivs.iter().enumerate() {
-            let o = interval_two_with::<true, true>(&c2, iv, None);
+            let o = interval_two_with::<true, true>(&c2, iv, None, &ea, &eb);
             for (x, who) in [
                 (interval_with::<true, true>(&ca, iv, None, &ea, None), 0),
                 (interval_with::<true, true>(&cb, iv, None, &eb, None), 1),

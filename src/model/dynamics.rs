@@ -220,8 +220,7 @@ impl Coeffs {
             return w > 0.0 && self.battery_torque_nm(w) < cfg.curve.torque_nm(w);
         }
         let w_b = self.b_speed_factor * v;
-        let m_a = super::curve::zone_torque(self.max_torque_nm, self.power_w, self.power_w2, w);
-        let m_b = super::curve::zone_torque(self.b_max_torque_nm, self.b_power_w, self.b_power_w2, w_b);
+        let (m_a, m_b) = self.two_envelopes_nm(cfg, v);
         w > 0.0 && battery_share(self, w, m_a, w_b, m_b) < 1.0
     }
 
@@ -238,8 +237,7 @@ impl Coeffs {
             );
         }
         let w_b = self.b_speed_factor * v;
-        let m_a = super::curve::zone_torque(self.max_torque_nm, self.power_w, self.power_w2, w);
-        let m_b = super::curve::zone_torque(self.b_max_torque_nm, self.b_power_w, self.b_power_w2, w_b);
+        let (m_a, m_b) = self.two_envelopes_nm(cfg, v);
         let l = battery_share(self, w, m_a, w_b, m_b);
         let d_a = m_a * l * self.speed_factor - self.friction_force_n;
         let d_b = m_b * l * self.b_speed_factor - self.b_friction_force_n;
@@ -251,11 +249,10 @@ impl Coeffs {
     /// its axle's tyres slip (the axle force `min(D_k, grip_k + s_k beta a)` at the
     /// acceleration [`accel_two_with`] gives, friction added back), and at the speed cap only
     /// what holds the speed, shared in proportion. For traces and plots.
-    pub fn two_torques_nm(&self, v: f64) -> (f64, f64) {
-        let a = accel_two_with::<true, true>(self, v, 1.0);
+    pub fn two_torques_nm(&self, cfg: &Config, v: f64) -> (f64, f64) {
+        let (m_a, m_b) = self.two_envelopes_nm(cfg, v);
+        let a = accel_two_from::<true, true>(self, v, 1.0, m_a, m_b);
         let (w_a, w_b) = (self.speed_factor * v, self.b_speed_factor * v);
-        let m_a = super::curve::zone_torque(self.max_torque_nm, self.power_w, self.power_w2, w_a);
-        let m_b = super::curve::zone_torque(self.b_max_torque_nm, self.b_power_w, self.b_power_w2, w_b);
         let l = battery_share(self, w_a, m_a, w_b, m_b);
         let (m_a, m_b) = if v <= self.v_cap_m_s { (m_a * l, m_b * l) } else { (0.0, 0.0) };
         let moving = v > 0.0;
@@ -277,6 +274,24 @@ impl Coeffs {
             }
         }
         (t_a, t_b)
+    }
+
+    /// Both motors' full-throttle envelopes [Nm] at body speed `v` of a two-motor
+    /// configuration, for any curves: an analytic curve through the zone formula on these
+    /// coefficients (what the lockstep inlines, so bit for bit the same), a table through
+    /// `cfg`, read at most at its last point (as the kernels do). Neither battery limit nor ramp.
+    #[inline]
+    pub fn two_envelopes_nm(&self, cfg: &Config, v: f64) -> (f64, f64) {
+        let (w_a, w_b) = (self.speed_factor * v, self.b_speed_factor * v);
+        let m_a = match &cfg.curve {
+            t @ Curve::Table { .. } => t.torque_nm(super::fmin(w_a, t.max_speed_rad_s())),
+            Curve::Zones(_) => super::curve::zone_torque(self.max_torque_nm, self.power_w, self.power_w2, w_a),
+        };
+        let m_b = match cfg.second().map(|b| &b.curve) {
+            Some(t @ Curve::Table { .. }) => t.torque_nm(super::fmin(w_b, t.max_speed_rad_s())),
+            _ => super::curve::zone_torque(self.b_max_torque_nm, self.b_power_w, self.b_power_w2, w_b),
+        };
+        (m_a, m_b)
     }
 
     /// The torque the battery's discharge limit allows at motor speed `w`.
@@ -329,7 +344,8 @@ impl Coeffs {
     /// [`Coeffs::net_force_n`] with the torque times the launch factor `ramp`.
     pub fn net_force_ramped_n(&self, cfg: &Config, v: f64, ramp: f64) -> f64 {
         if self.two_motors() {
-            return accel_two_with::<true, true>(self, v, ramp) / self.inv_mass_1_kg;
+            let (m_a, m_b) = self.two_envelopes_nm(cfg, v);
+            return accel_two_from::<true, true>(self, v, ramp, m_a, m_b) / self.inv_mass_1_kg;
         }
         let res = self.resistance_n(v);
         let w = super::fmin(self.speed_factor * v, self.max_speed_rad_s);
@@ -396,6 +412,14 @@ pub fn accel_two_with<const WIND: bool, const LIMITS: bool>(c: &Coeffs, v: f64, 
     let (w_a, w_b) = (c.speed_factor * v, c.b_speed_factor * v);
     let m_a = super::curve::zone_torque(c.max_torque_nm, c.power_w, c.power_w2, w_a);
     let m_b = super::curve::zone_torque(c.b_max_torque_nm, c.b_power_w, c.b_power_w2, w_b);
+    accel_two_from::<WIND, LIMITS>(c, v, ramp, m_a, m_b)
+}
+
+/// [`accel_two_with`] for envelopes `m_a`, `m_b` [Nm] given at speed `v` (any curves: the
+/// reference passes [`Coeffs::two_envelopes_nm`]).
+#[inline(always)]
+pub fn accel_two_from<const WIND: bool, const LIMITS: bool>(c: &Coeffs, v: f64, ramp: f64, m_a: f64, m_b: f64) -> f64 {
+    let (w_a, w_b) = (c.speed_factor * v, c.b_speed_factor * v);
     let l = if LIMITS { battery_share(c, w_a, m_a, w_b, m_b) * ramp } else { 1.0 };
     let on = v <= c.v_cap_m_s;
     let m_a = if on { m_a * l } else { 0.0 };

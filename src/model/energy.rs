@@ -405,12 +405,13 @@ pub fn interval_two_with<const WIND: bool, const BATTERY: bool>(
     c: &CycleCoeffs,
     iv: &Interval,
     grade: Option<f64>,
+    envelope_a: impl Fn(f64) -> f64,
+    envelope_b: impl Fn(f64) -> f64,
 ) -> IntervalOut {
     let v = iv.v_mean_m_s;
     let force = demand_n::<WIND>(c, iv, grade);
     let (w_a, w_b) = (c.speed_factor * v, c.b_speed_factor * v);
-    let e_a = super::curve::zone_torque(c.max_torque_nm, c.power_w, c.power_w2, w_a);
-    let e_b = super::curve::zone_torque(c.b_max_torque_nm, c.b_power_w, c.b_power_w2, w_b);
+    let (e_a, e_b) = (envelope_a(w_a), envelope_b(w_b));
     let driving = force > 0.0;
     let sign = if driving { 1.0 } else { -1.0 };
     // Torque per newton at the wheels, each motor.
@@ -488,7 +489,13 @@ pub fn interval_zones<const WIND: bool, const BATTERY: bool, const TWO: bool>(
     grade: Option<f64>,
 ) -> IntervalOut {
     if TWO {
-        interval_two_with::<WIND, BATTERY>(c, iv, grade)
+        interval_two_with::<WIND, BATTERY>(
+            c,
+            iv,
+            grade,
+            |w| super::curve::zone_torque(c.max_torque_nm, c.power_w, c.power_w2, w),
+            |w| super::curve::zone_torque(c.b_max_torque_nm, c.b_power_w, c.b_power_w2, w),
+        )
     } else {
         interval_with::<WIND, BATTERY>(
             c,
@@ -541,7 +548,12 @@ pub fn interval_mapped(
 /// The envelope of `cfg`'s curve at `w ≤ w_max`, for [`interval`] (any curve; the lockstep
 /// inlines the zone formula instead).
 pub fn envelope_of(cfg: &Config) -> impl Fn(f64) -> f64 + '_ {
-    move |w| match &cfg.curve {
+    envelope_of_curve(&cfg.curve)
+}
+
+/// The envelope of `curve` at `w ≤ w_max` (see [`envelope_of`]; motor 1's, for two motors).
+pub fn envelope_of_curve(curve: &Curve) -> impl Fn(f64) -> f64 + '_ {
+    move |w| match curve {
         Curve::Zones(z) => {
             super::curve::zone_torque(z.max_torque_nm, z.power_w(), z.power_w() * z.constant_power_end_rad_s, w)
         }

@@ -184,6 +184,13 @@ impl Config {
         self.speed_limit_m_s.is_some_and(|l| l < self.motor_speed_cap_m_s())
     }
 
+    /// Whether either motor's envelope is a table (then the simulators take the reference's
+    /// general path on the CPU).
+    pub fn has_table(&self) -> bool {
+        matches!(self.curve, Curve::Table { .. })
+            || self.second().is_some_and(|b| matches!(b.curve, Curve::Table { .. }))
+    }
+
     /// The second motor of a two-motor configuration.
     pub fn second(&self) -> Option<&SecondMotor> {
         self.motors.as_ref().and_then(|m| m.second.as_ref())

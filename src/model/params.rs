@@ -164,6 +164,9 @@ pub struct MotorKeys {
     pub losses: [P; 5],
     pub spin_scaling: P,
     pub map_file: P,
+    /// A table motor's points, inline or from a CSV file.
+    pub points: P,
+    pub table_file: P,
     /// `[[motors]]` only.
     pub axle: Option<P>,
     pub disconnect: Option<P>,
@@ -188,6 +191,8 @@ pub const SINGLE_MOTOR: MotorKeys = MotorKeys {
     losses: [P::LossCopper, P::LossInverter, P::LossIron, P::LossEddy, P::LossConstant],
     spin_scaling: P::LossSpinScaling,
     map_file: P::MapFile,
+    points: P::Points,
+    table_file: P::TableFile,
     axle: None,
     disconnect: None,
 };
@@ -212,6 +217,8 @@ pub const MOTORS: [MotorKeys; 2] = [
         losses: [P::M0LossCopper, P::M0LossInverter, P::M0LossIron, P::M0LossEddy, P::M0LossConstant],
         spin_scaling: P::M0LossSpinScaling,
         map_file: P::M0MapFile,
+        points: P::M0Points,
+        table_file: P::M0TableFile,
         axle: Some(P::M0Axle),
         disconnect: Some(P::M0Disconnect),
     },
@@ -233,6 +240,8 @@ pub const MOTORS: [MotorKeys; 2] = [
         losses: [P::M1LossCopper, P::M1LossInverter, P::M1LossIron, P::M1LossEddy, P::M1LossConstant],
         spin_scaling: P::M1LossSpinScaling,
         map_file: P::M1MapFile,
+        points: P::M1Points,
+        table_file: P::M1TableFile,
         axle: Some(P::M1Axle),
         disconnect: Some(P::M1Disconnect),
     },
@@ -282,6 +291,9 @@ pub struct Design {
     pub table: Option<Arc<TorqueTable>>,
     /// An efficiency map once loaded (from `motor.efficiency_map.file`).
     pub map: Option<Arc<super::lossmap::LossMap>>,
+    /// Motor 1's table and map in a `[[motors]]` file (`table` and `map` are motor 0's).
+    pub table_b: Option<Arc<TorqueTable>>,
+    pub map_b: Option<Arc<super::lossmap::LossMap>>,
     /// An open-circuit voltage table once loaded (from `battery.ocv.file`).
     pub ocv: Option<Arc<super::battery::OcvTable>>,
 }
@@ -289,7 +301,7 @@ pub struct Design {
 impl Design {
     /// Read the physical sections of a scan file's tree (see [`super::registry::read`]).
     pub fn from_tree(tree: &toml::Table) -> Result<Design, super::registry::ReadError> {
-        Ok(Design { inputs: super::registry::read(tree)?, table: None, map: None, ocv: None })
+        Ok(Design { inputs: super::registry::read(tree)?, ..Design::default() })
     }
 
     /// A design of `motor.kind = kind` with these numeric keys set, every other key left
@@ -515,13 +527,17 @@ impl Design {
                 }))
             }
             MotorKind::Table => {
-                let table = self
-                    .table
-                    .clone()
-                    .ok_or_else(|| err(P::Points, "(missing)", "a table motor needs motor.points or motor.file"))?;
+                let table = if *k == MOTORS[1] { &self.table_b } else { &self.table };
+                let table = table.clone().ok_or_else(|| {
+                    err(
+                        k.points,
+                        "(missing)",
+                        &format!("a table motor needs {} or {}", k.points.name(), k.table_file.name()),
+                    )
+                })?;
                 let peak = table.peak_torque_nm();
                 if peak <= 0.0 {
-                    return Err(err(P::Points, "all zero", "the table's peak torque must be > 0"));
+                    return Err(err(k.points, "all zero", "the table's peak torque must be > 0"));
                 }
                 let scale = match i.get(k.max_torque) {
                     Some(t) => positive(k.max_torque, t)? / peak,

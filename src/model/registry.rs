@@ -272,7 +272,7 @@ registry! {
         .default_text("sqrt (sqrt(P_N 100 kW))").when(When::CyclesOr("battery.max_discharge_power_kw"));
     // The motors of a `[[motors]]` file (all-wheel drive): `motors[k].<key>`, each the twin of
     // a `[motor]` or per-motor `[vehicle]` key above.
-    M0Kind = mkey!(0, "kind", Kind::Choice(ZONES), "kind", "").need(Need::InSection);
+    M0Kind = mkey!(0, "kind", Kind::Choice(&["pmsm", "induction", "table"]), "kind", "").need(Need::InSection);
     M0Axle = mkey!(0, "axle", Kind::Choice(&["front", "rear"]), "axle", "").need(Need::InSection);
     M0Disconnect = mkey!(0, "disconnect", Kind::Flag, "disconnect clutch", "");
     M0GearRatio = mkey!(0, "gear_ratio", Kind::Number, "gear ratio i [-]", "-").need(Need::InSection);
@@ -283,15 +283,18 @@ registry! {
     M0DriveEfficiency = mkey!(0, "drive_efficiency", Kind::Number, "drive efficiency eta [-]", "-")
         .default(0.97, "0.97 (M_mu = M_max (1 - eta))").when(When::Without("motors[0].friction_torque_nm"));
     M0FrictionTorque = mkey!(0, "friction_torque_nm", Kind::Number, "friction torque M_mu [Nm]", "Nm");
-    M0MaxTorque = mkey!(0, "max_torque_nm", Kind::Number, "peak torque M_max [Nm]", "Nm").need(Need::InSection);
-    M0MaxSpeed = mkey!(0, "max_speed_rad_s", Kind::Number, "max speed w_max [rad/s]", "rad/s").need(Need::InSection);
+    M0MaxTorque = mkey!(0, "max_torque_nm", Kind::Number, "peak torque M_max [Nm]", "Nm").need(Need::ForKinds(ZONES, &[]));
+    M0MaxSpeed = mkey!(0, "max_speed_rad_s", Kind::Number, "max speed w_max [rad/s]", "rad/s").need(Need::ForKinds(ZONES, &[]));
     M0MaxSpeedRpm = mkey!(0, "max_speed_rpm", Kind::Number, "max speed [rpm]", "rpm").form_of(ParamPath::M0MaxSpeed);
-    M0BaseSpeed = mkey!(0, "base_speed_rad_s", Kind::Number, "base speed w_N [rad/s]", "rad/s").need(Need::InSection);
+    M0BaseSpeed = mkey!(0, "base_speed_rad_s", Kind::Number, "base speed w_N [rad/s]", "rad/s").need(Need::ForKinds(ZONES, &[]));
     M0BaseSpeedRpm = mkey!(0, "base_speed_rpm", Kind::Number, "base speed [rpm]", "rpm").form_of(ParamPath::M0BaseSpeed);
     M0ZoneRatio = mkey!(0, "zone_ratio", Kind::Number, "zone ratio w_max/w_N [-]", "-").for_kinds(&["pmsm"]).form_of(ParamPath::M0BaseSpeed);
     M0MaxPowerKw = mkey!(0, "max_power_kw", Kind::Number, "peak power [kW]", "kW").form_of(ParamPath::M0BaseSpeed);
     M0ConstantPowerEnd = mkey!(0, "constant_power_end_rad_s", Kind::Number, "constant-power end w_2 [rad/s]", "rad/s")
         .need(Need::ForKinds(&["induction"], &[])).for_kinds(&["induction"]);
+    M0Points = mkey!(0, "points", Kind::Points, "torque table points", "").need(Need::ForKinds(&["table"], &[]))
+        .for_kinds(&["table"]);
+    M0TableFile = mkey!(0, "file", Kind::Text, "torque table file", "").for_kinds(&["table"]).form_of(ParamPath::M0Points);
     M0MapFile = mkey!(0, "efficiency_map.file", Kind::Text, "efficiency map file", "");
     M0LossCopper = mkey!(0, "losses.copper", Kind::Number, "copper loss coefficient [-]", "-").default(0.035, "0.035").when(When::CyclesOr("battery.max_discharge_power_kw"));
     M0LossInverter = mkey!(0, "losses.inverter", Kind::Number, "inverter loss coefficient [-]", "-").default(0.01, "0.01").when(When::CyclesOr("battery.max_discharge_power_kw"));
@@ -300,7 +303,7 @@ registry! {
     M0LossConstant = mkey!(0, "losses.constant", Kind::Number, "constant loss coefficient [-]", "-").default(0.0, "0").when(When::CyclesOr("battery.max_discharge_power_kw"));
     M0LossSpinScaling = mkey!(0, "losses.spin_scaling", Kind::Choice(&["sqrt", "rated_power"]), "spin-loss size", "")
         .default_text("sqrt (sqrt(P_N 100 kW))").when(When::CyclesOr("battery.max_discharge_power_kw"));
-    M1Kind = mkey!(1, "kind", Kind::Choice(ZONES), "kind", "").need(Need::InSection);
+    M1Kind = mkey!(1, "kind", Kind::Choice(&["pmsm", "induction", "table"]), "kind", "").need(Need::InSection);
     M1Axle = mkey!(1, "axle", Kind::Choice(&["front", "rear"]), "axle", "").need(Need::InSection);
     M1Disconnect = mkey!(1, "disconnect", Kind::Flag, "disconnect clutch", "");
     M1GearRatio = mkey!(1, "gear_ratio", Kind::Number, "gear ratio i [-]", "-").need(Need::InSection);
@@ -311,15 +314,18 @@ registry! {
     M1DriveEfficiency = mkey!(1, "drive_efficiency", Kind::Number, "drive efficiency eta [-]", "-")
         .default(0.97, "0.97 (M_mu = M_max (1 - eta))").when(When::Without("motors[1].friction_torque_nm"));
     M1FrictionTorque = mkey!(1, "friction_torque_nm", Kind::Number, "friction torque M_mu [Nm]", "Nm");
-    M1MaxTorque = mkey!(1, "max_torque_nm", Kind::Number, "peak torque M_max [Nm]", "Nm").need(Need::InSection);
-    M1MaxSpeed = mkey!(1, "max_speed_rad_s", Kind::Number, "max speed w_max [rad/s]", "rad/s").need(Need::InSection);
+    M1MaxTorque = mkey!(1, "max_torque_nm", Kind::Number, "peak torque M_max [Nm]", "Nm").need(Need::ForKinds(ZONES, &[]));
+    M1MaxSpeed = mkey!(1, "max_speed_rad_s", Kind::Number, "max speed w_max [rad/s]", "rad/s").need(Need::ForKinds(ZONES, &[]));
     M1MaxSpeedRpm = mkey!(1, "max_speed_rpm", Kind::Number, "max speed [rpm]", "rpm").form_of(ParamPath::M1MaxSpeed);
-    M1BaseSpeed = mkey!(1, "base_speed_rad_s", Kind::Number, "base speed w_N [rad/s]", "rad/s").need(Need::InSection);
+    M1BaseSpeed = mkey!(1, "base_speed_rad_s", Kind::Number, "base speed w_N [rad/s]", "rad/s").need(Need::ForKinds(ZONES, &[]));
     M1BaseSpeedRpm = mkey!(1, "base_speed_rpm", Kind::Number, "base speed [rpm]", "rpm").form_of(ParamPath::M1BaseSpeed);
     M1ZoneRatio = mkey!(1, "zone_ratio", Kind::Number, "zone ratio w_max/w_N [-]", "-").for_kinds(&["pmsm"]).form_of(ParamPath::M1BaseSpeed);
     M1MaxPowerKw = mkey!(1, "max_power_kw", Kind::Number, "peak power [kW]", "kW").form_of(ParamPath::M1BaseSpeed);
     M1ConstantPowerEnd = mkey!(1, "constant_power_end_rad_s", Kind::Number, "constant-power end w_2 [rad/s]", "rad/s")
         .need(Need::ForKinds(&["induction"], &[])).for_kinds(&["induction"]);
+    M1Points = mkey!(1, "points", Kind::Points, "torque table points", "").need(Need::ForKinds(&["table"], &[]))
+        .for_kinds(&["table"]);
+    M1TableFile = mkey!(1, "file", Kind::Text, "torque table file", "").for_kinds(&["table"]).form_of(ParamPath::M1Points);
     M1MapFile = mkey!(1, "efficiency_map.file", Kind::Text, "efficiency map file", "");
     M1LossCopper = mkey!(1, "losses.copper", Kind::Number, "copper loss coefficient [-]", "-").default(0.035, "0.035").when(When::CyclesOr("battery.max_discharge_power_kw"));
     M1LossInverter = mkey!(1, "losses.inverter", Kind::Number, "inverter loss coefficient [-]", "-").default(0.01, "0.01").when(When::CyclesOr("battery.max_discharge_power_kw"));

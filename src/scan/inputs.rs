@@ -123,7 +123,17 @@ pub fn resolved(scan: &Scan, cfg: &crate::model::Config) -> Resolved {
     let curve_rows = |prefix: &str, curve: &crate::model::Curve, w_n: f64, p_n_w: f64| {
         let w_max = curve.max_speed_rad_s();
         [
-            q(&format!("{prefix}peak torque M_max"), curve.peak_torque_nm(), "Nm", String::new()),
+            q(
+                &format!("{prefix}peak torque M_max"),
+                curve.peak_torque_nm(),
+                "Nm",
+                match curve {
+                    crate::model::Curve::Table { table, scale } => {
+                        format!("a table of {} points, torque x{:.4}", table.speeds_rad_s.len(), scale)
+                    }
+                    crate::model::Curve::Zones(_) => String::new(),
+                },
+            ),
             q(&format!("{prefix}corner speed w_N"), w_n, "rad/s", format!("{:.0} rpm", w_n * rpm)),
             q(&format!("{prefix}max speed w_max"), w_max, "rad/s", format!("{:.0} rpm", w_max * rpm)),
             q(&format!("{prefix}rated power P_N"), p_n_w, "W", format!("{:.1} kW", p_n_w / 1000.0)),

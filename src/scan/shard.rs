@@ -251,7 +251,7 @@ pub fn scan_hash(src: &ScanSource, scan: &Scan) -> String {
         piece(&floats(&c.trace.speed_m_s));
         piece(&floats(c.trace.grade_percent.as_deref().unwrap_or(&[])));
     }
-    if let Some(t) = &scan.nominal.table {
+    for t in [&scan.nominal.table, &scan.nominal.table_b].into_iter().flatten() {
         piece(&floats(&t.speeds_rad_s));
         piece(&floats(&t.torques_nm));
     }

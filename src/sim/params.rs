@@ -61,8 +61,10 @@ gpu_struct! {
         /// Always 1.0, opaque to the compiler: keeps the compensated sums from being
         /// simplified away (`(s + y) - s -> y` is legal for inexact floats).
         one: f32 => "f32",
-        _pad0: u32 => "u32",
-        _pad1: u32 => "u32",
+        /// Two motors: motor 1's table, at `table_b_start` in the table binding (after motor
+        /// 0's), of `n_table_b` points (0: analytic).
+        table_b_start: u32 => "u32",
+        n_table_b: u32 => "u32",
         speed_targets_m_s: [f32; 4] => "vec4<f32>",
         dist_targets_m: [f32; 4] => "vec4<f32>",
         /// Speed targets 4 and 5 (the rest 0).
@@ -71,7 +73,9 @@ gpu_struct! {
 }
 
 impl GpuSettings {
-    pub fn new(s: &SimSettings, n_cells: u32, n_table: u32) -> Self {
+    /// `n_table`, `n_table_b`: points of motor 0's and motor 1's tables (held one after the
+    /// other in the table binding).
+    pub fn new(s: &SimSettings, n_cells: u32, n_table: u32, n_table_b: u32) -> Self {
         let mut st = [0.0f32; 4];
         let mut hi = [0.0f32; 4];
         let mut dt = [0.0f32; 4];
@@ -88,8 +92,8 @@ impl GpuSettings {
             n_cells,
             n_table,
             one: 1.0,
-            _pad0: 0,
-            _pad1: 0,
+            table_b_start: n_table,
+            n_table_b,
             speed_targets_m_s: st,
             dist_targets_m: dt,
             speed_targets_hi_m_s: hi,
@@ -109,24 +113,31 @@ macro_rules! define_gpu_params {
             $($(#[$doc])* pub $name: f32,)*
             /// Scale of the shared torque table (1 for analytic curves).
             pub table_scale: f32,
+            /// Scale of motor 1's table (two motors; 1 for an analytic curve).
+            pub b_table_scale: f32,
         }
 
         impl $gpu {
             /// The WGSL struct's name.
             pub const WGSL_NAME: &'static str = $wgsl;
 
-            /// Pack; `table_scale` is `Some` for a table curve.
-            pub fn new(c: &$c, table_scale: Option<f64>) -> Self {
+            /// Pack; each table scale (motor 0's, motor 1's) is `Some` for a table curve.
+            pub fn new(c: &$c, [table_scale, b_table_scale]: [Option<f64>; 2]) -> Self {
                 let $c { $($name),* } = *c;
                 $gpu {
                     $($name: $name as f32,)*
                     table_scale: table_scale.unwrap_or(1.0) as f32,
+                    b_table_scale: b_table_scale.unwrap_or(1.0) as f32,
                 }
             }
 
             /// `(field, WGSL type)` in order: all `f32`.
             pub fn wgsl_fields() -> Vec<(&'static str, String)> {
-                vec![$((stringify!($name), "f32".to_string()),)* ("table_scale", "f32".to_string())]
+                vec![
+                    $((stringify!($name), "f32".to_string()),)*
+                    ("table_scale", "f32".to_string()),
+                    ("b_table_scale", "f32".to_string()),
+                ]
             }
 
             /// `(field, byte offset)` of every field, in order (the layout test compares it
@@ -135,6 +146,7 @@ macro_rules! define_gpu_params {
                 vec![
                     $((stringify!($name), std::mem::offset_of!($gpu, $name)),)*
                     ("table_scale", std::mem::offset_of!($gpu, table_scale)),
+                    ("b_table_scale", std::mem::offset_of!($gpu, b_table_scale)),
                 ]
             }
         }
@@ -162,6 +174,10 @@ gpu_struct! {
         n_ocv: u32 => "u32",
         /// Intervals of one cycle (the range run's step k reads interval k mod n_intervals).
         n_intervals: u32 => "u32",
+        /// Two motors: motor 1's table, after motor 0's in the table binding (see
+        /// [`GpuSettings::table_b_start`]).
+        table_b_start: u32 => "u32",
+        n_table_b: u32 => "u32",
     }
 }
 

@@ -132,8 +132,12 @@ impl GearState {
 /// as in the lockstep).
 #[inline(always)]
 fn accel(c: &Coeffs, cfg: &Config, v: f64, ramp: f64, simple: bool) -> f64 {
-    use crate::model::dynamics::{accel_two_with, accel_zones_with};
+    use crate::model::dynamics::{accel_two_from, accel_two_with, accel_zones_with};
     if c.two_motors() {
+        if cfg.has_table() {
+            let (m_a, m_b) = c.two_envelopes_nm(cfg, v);
+            return accel_two_from::<true, true>(c, v, ramp, m_a, m_b);
+        }
         return if simple {
             accel_two_with::<false, false>(c, v, 1.0)
         } else {
@@ -215,7 +219,7 @@ pub fn simulate_trace(cfg: &Config, settings: &SimSettings) -> (Outcome, Vec<Tra
     let point = |t: f64, v: f64, s: f64, c: &Coeffs, st: &GearState| {
         let k = c.speed_factor;
         if c.two_motors() {
-            let (m_a, m_b) = c.two_torques_nm(v);
+            let (m_a, m_b) = c.two_torques_nm(cfg, v);
             let power_w = (m_a * k + m_b * c.b_speed_factor) * v;
             return TracePoint {
                 t_s: t,

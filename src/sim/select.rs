@@ -98,7 +98,7 @@ impl Backend {
         stop: StopRule,
         progress: &(dyn Fn(u64) + Sync),
     ) -> Result<Vec<Outcome>> {
-        let table = table_of(configs);
+        let [table, table_b] = tables_of(configs);
         // Multi-speed gearboxes: each configuration's coefficients in every gear (gear 0's are
         // `coeffs`); none for single-speed drives.
         let gearboxes: Vec<Gearbox> = if configs.first().is_some_and(|c| c.gears() > 1) {
@@ -107,10 +107,14 @@ impl Backend {
             Vec::new()
         };
         match self {
-            Backend::Cpu => Ok(match (&table, gearboxes.is_empty()) {
-                (Some(_), _) => cpu::run_scalar(configs, s, stop, progress),
-                (None, true) => cpu::run_lockstep(coeffs, s, stop, progress),
-                (None, false) => cpu::run_lockstep_gears(&gearboxes, s, stop, progress),
+            // A table on either motor: the reference, configuration by configuration (its
+            // interpolation search does not vectorise).
+            Backend::Cpu => Ok(if configs.first().is_some_and(Config::has_table) {
+                cpu::run_scalar(configs, s, stop, progress)
+            } else if gearboxes.is_empty() {
+                cpu::run_lockstep(coeffs, s, stop, progress)
+            } else {
+                cpu::run_lockstep_gears(&gearboxes, s, stop, progress)
             }),
             Backend::Gpu(g) => {
                 let every_gear = |c: usize| -> Vec<(&'static str, f64)> {
@@ -119,9 +123,9 @@ impl Backend {
                         None => coeffs[c].named_values().to_vec(),
                     }
                 };
-                check_f32(configs, every_gear, table.as_deref())?;
+                check_f32(configs, every_gear, [table.as_deref(), table_b.as_deref()])?;
                 let params: Vec<GpuParams> =
-                    configs.iter().zip(coeffs).map(|(c, k)| GpuParams::new(k, table_scale(c))).collect();
+                    configs.iter().zip(coeffs).map(|(c, k)| GpuParams::new(k, table_scales(c))).collect();
                 let gears: Vec<GpuGearParams> = gearboxes.iter().map(GpuGearParams::new).collect();
                 let simple = if gearboxes.is_empty() {
                     all_simple(coeffs)
@@ -129,9 +133,11 @@ impl Backend {
                     gearboxes.iter().all(|g| all_simple(&g.gear[..g.n]))
                 };
                 let points = table_points(table.as_deref());
+                let points_b = table_points(table_b.as_deref());
                 let two = coeffs.first().is_some_and(Coeffs::two_motors);
-                let raw =
-                    g.run(GpuBatch { params: &params, gears: &gears, table: &points, simple, two }, s, stop, progress)?;
+                let batch =
+                    GpuBatch { params: &params, gears: &gears, table: &points, table_b: &points_b, simple, two };
+                let raw = g.run(batch, s, stop, progress)?;
                 Ok(raw.par_iter().map(|r| r.finish(s)).collect())
             }
         }
@@ -194,6 +200,7 @@ struct GpuCycleInputs {
     params: Vec<GpuCycleParams>,
     gears: usize,
     table: Vec<[f32; 2]>,
+    table_b: Vec<[f32; 2]>,
     map: Option<super::gpu::GpuMap>,
     circuit: u32,
     ocv: Vec<f32>,
@@ -201,7 +208,7 @@ struct GpuCycleInputs {
 
 impl GpuCycleInputs {
     fn new(configs: &[Config], coeffs: &[CycleCoeffs]) -> Result<GpuCycleInputs> {
-        let table = table_of(configs);
+        let [table, table_b] = tables_of(configs);
         // One entry per gear and configuration (multi-speed: every gear's coefficients).
         let n = configs.first().map_or(1, |c| c.gears());
         let per_gear: Vec<CycleCoeffs> =
@@ -212,10 +219,10 @@ impl GpuCycleInputs {
         check_f32(
             configs,
             |c| per_gear[c * n..(c + 1) * n].iter().flat_map(|k| k.named_values()).collect::<Vec<_>>(),
-            table.as_deref(),
+            [table.as_deref(), table_b.as_deref()],
         )?;
         let params: Vec<GpuCycleParams> =
-            per_gear.iter().enumerate().map(|(j, k)| GpuCycleParams::new(k, table_scale(&configs[j / n]))).collect();
+            per_gear.iter().enumerate().map(|(j, k)| GpuCycleParams::new(k, table_scales(&configs[j / n]))).collect();
         let map = match configs.first().and_then(|c| c.loss_map.clone()) {
             Some(m) => {
                 if !configs.iter().all(|c| c.loss_map.as_ref().is_some_and(|x| Arc::ptr_eq(x, &m))) {
@@ -239,13 +246,22 @@ impl GpuCycleInputs {
         if configs.iter().any(|c| c.energy.circuit != (circuit != 0)) {
             return Err(Error::Gpu("the configurations of one run must all have a battery circuit, or none".into()));
         }
-        Ok(GpuCycleInputs { params, gears: n, table: table_points(table.as_deref()), map, circuit, ocv })
+        Ok(GpuCycleInputs {
+            params,
+            gears: n,
+            table: table_points(table.as_deref()),
+            table_b: table_points(table_b.as_deref()),
+            map,
+            circuit,
+            ocv,
+        })
     }
 
     fn run(&self, has_grade: bool) -> super::gpu::CycleRun<'_> {
         super::gpu::CycleRun {
             gears: self.gears,
             table: &self.table,
+            table_b: &self.table_b,
             map: self.map.as_ref(),
             circuit: self.circuit,
             ocv: &self.ocv,
@@ -254,18 +270,24 @@ impl GpuCycleInputs {
     }
 }
 
-fn table_of(configs: &[Config]) -> Option<Arc<TorqueTable>> {
-    match configs.first().map(|c| &c.curve) {
+/// The tables of a batch's motors (motor 0's, motor 1's), shared by every configuration
+/// (only their scales vary, as in a scan); `None` for an analytic curve.
+fn tables_of(configs: &[Config]) -> [Option<Arc<TorqueTable>>; 2] {
+    let table = |c: Option<&Curve>| match c {
         Some(Curve::Table { table, .. }) => Some(table.clone()),
         _ => None,
-    }
+    };
+    let first = configs.first();
+    [table(first.map(|c| &c.curve)), table(first.and_then(|c| c.second()).map(|b| &b.curve))]
 }
 
-fn table_scale(c: &Config) -> Option<f64> {
-    match &c.curve {
-        Curve::Table { scale, .. } => Some(*scale),
-        Curve::Zones(_) => None,
-    }
+/// The table scales of a configuration's motors (`None`: an analytic curve, or no motor 1).
+fn table_scales(c: &Config) -> [Option<f64>; 2] {
+    let scale = |c: Option<&Curve>| match c {
+        Some(Curve::Table { scale, .. }) => Some(*scale),
+        _ => None,
+    };
+    [scale(Some(&c.curve)), scale(c.second().map(|b| &b.curve))]
 }
 
 /// A table's points in f32 for a kernel (empty for analytic curves).
@@ -286,7 +308,7 @@ fn fits_f32(x: f64) -> bool {
 fn check_f32<I: IntoIterator<Item = (&'static str, f64)>>(
     configs: &[Config],
     values: impl Fn(usize) -> I,
-    table: Option<&TorqueTable>,
+    tables: [Option<&TorqueTable>; 2],
 ) -> Result<()> {
     let bad = |what: String| {
         Err(Error::Unrepresentable(format!(
@@ -299,16 +321,14 @@ fn check_f32<I: IntoIterator<Item = (&'static str, f64)>>(
         if let Some((name, x)) = values(c).into_iter().find(|(_, x)| !fits_f32(*x)) {
             return bad(format!("grid cell {c}: coefficient {name} = {x:e}"));
         }
-        if let Curve::Table { scale, .. } = &cfg.curve
-            && !fits_f32(*scale)
-        {
+        if let Some(scale) = table_scales(cfg).into_iter().flatten().find(|x| !fits_f32(*x)) {
             return bad(format!("grid cell {c}: table scale = {scale:e}"));
         }
     }
-    if let Some(t) = table
-        && let Some(x) = t.speeds_rad_s.iter().chain(&t.torques_nm).find(|x| !fits_f32(**x))
-    {
-        return bad(format!("torque table value {x:e}"));
+    for t in tables.into_iter().flatten() {
+        if let Some(x) = t.speeds_rad_s.iter().chain(&t.torques_nm).find(|x| !fits_f32(**x)) {
+            return bad(format!("torque table value {x:e}"));
+        }
     }
     Ok(())
 }

@@ -7,47 +7,60 @@ use std::sync::Arc;
 use super::invalid;
 use crate::error::Result;
 use crate::model::lossmap::parse_map_csv;
-use crate::model::params::{ParamPath, parse_table_csv};
+use crate::model::params::{MOTORS, MotorKeys, ParamPath, SINGLE_MOTOR, parse_table_csv};
 use crate::model::{Design, MotorKind, TorqueTable};
 
-/// Load a table motor's points into `design.table` (and drop the points: the design, cloned
-/// per evaluation, needs no copy of them); refuse points on other kinds.
+/// Load each table motor's points (a `[motor]` file's, or each `[[motors]]` entry's) into
+/// `design.table` (motor 1's into `design.table_b`) and drop the points: the design, cloned
+/// per evaluation, needs no copy of them. Points on other kinds are refused.
 pub(super) fn load_table(path: &Path, design: &mut Design) -> Result<()> {
-    let inv = |m: String| invalid(path, m);
-    let i = &design.inputs;
-    let (points, file) = (i.points(ParamPath::Points), i.text(ParamPath::TableFile));
-    let kind = design.motor_kind();
-    if kind == MotorKind::Table {
-        let table = match (points, file) {
-            (Some(_), Some(f)) => {
-                return Err(inv(format!("motor.file = {f:?}: give motor.points or motor.file, not both")));
-            }
-            (Some(p), None) => {
-                if let Some((k, q)) = p.iter().enumerate().find(|(_, q)| q.len() != 2) {
-                    return Err(inv(format!(
-                        "motor.points[{k}] = {q:?}: a point is [w_rad_s, torque_nm], two numbers"
-                    )));
-                }
-                let pts: Vec<(f64, f64)> = p.iter().map(|q| (q[0], q[1])).collect();
-                TorqueTable::new(&pts).map_err(|e| inv(format!("motor.points: {e}")))?
-            }
-            (None, Some(f)) => {
-                let csv = path.parent().unwrap_or(Path::new(".")).join(f);
-                let t = crate::io::read_text_limited(&csv, crate::io::MAX_TABLE_FILE_BYTES)?;
-                parse_table_csv(&t).map_err(|e| invalid(&csv, format!("motor.file: {e}")))?
-            }
-            (None, None) => {
-                return Err(inv("motor.points: (missing): a table motor needs motor.points or motor.file".into()));
-            }
-        };
-        design.table = Some(Arc::new(table));
-        design.inputs.clear(ParamPath::Points);
-    } else if points.is_some() || file.is_some() {
-        return Err(inv(
-            format!("motor.points/motor.file: only for motor.kind = \"table\", not {kind:?}").to_lowercase()
-        ));
+    if !design.inputs.has_section("motors[0]") {
+        design.table = load_table_of(path, design, &SINGLE_MOTOR)?;
+        return Ok(());
+    }
+    design.table = load_table_of(path, design, &MOTORS[0])?;
+    if design.inputs.has_section("motors[1]") {
+        design.table_b = load_table_of(path, design, &MOTORS[1])?;
     }
     Ok(())
+}
+
+/// The table of the motor of keys `k`, where it is a table motor (its points then cleared).
+fn load_table_of(path: &Path, design: &mut Design, k: &MotorKeys) -> Result<Option<Arc<TorqueTable>>> {
+    let inv = |m: String| invalid(path, m);
+    let i = &design.inputs;
+    let (points, file) = (i.points(k.points), i.text(k.table_file));
+    let (pk, fk) = (k.points.name(), k.table_file.name());
+    let kind = design.motor_kind_of(k);
+    if kind != MotorKind::Table {
+        if points.is_some() || file.is_some() {
+            let kind_key = k.kind.name();
+            return Err(inv(format!("{pk}/{fk}: only for {kind_key} = \"table\", not {kind:?}").to_lowercase()));
+        }
+        return Ok(None);
+    }
+    let table = match (points, file) {
+        (Some(_), Some(f)) => {
+            return Err(inv(format!("{fk} = {f:?}: give {pk} or {fk}, not both")));
+        }
+        (Some(p), None) => {
+            if let Some((j, q)) = p.iter().enumerate().find(|(_, q)| q.len() != 2) {
+                return Err(inv(format!("{pk}[{j}] = {q:?}: a point is [w_rad_s, torque_nm], two numbers")));
+            }
+            let pts: Vec<(f64, f64)> = p.iter().map(|q| (q[0], q[1])).collect();
+            TorqueTable::new(&pts).map_err(|e| inv(format!("{pk}: {e}")))?
+        }
+        (None, Some(f)) => {
+            let csv = path.parent().unwrap_or(Path::new(".")).join(f);
+            let t = crate::io::read_text_limited(&csv, crate::io::MAX_TABLE_FILE_BYTES)?;
+            parse_table_csv(&t).map_err(|e| invalid(&csv, format!("{fk}: {e}")))?
+        }
+        (None, None) => {
+            return Err(inv(format!("{pk}: (missing): a table motor needs {pk} or {fk}")));
+        }
+    };
+    design.inputs.clear(k.points);
+    Ok(Some(Arc::new(table)))
 }
 
 /// Load `motor.efficiency_map.file` (a CSV beside the scan file) into `design.map`, for the

@@ -61,8 +61,9 @@ impl CycleKernel {
 }
 
 /// A cycle pipeline's specialisation: table curve, gears, battery limit, map mode, circuit,
-/// range run, two motors (the override constants of `shaders/cycle.wgsl`).
-type PipelineKey = (bool, u32, bool, u32, u32, bool, bool);
+/// range run, two motors, motor 1's table curve (the override constants of
+/// `shaders/cycle.wgsl`).
+type PipelineKey = (bool, u32, bool, u32, u32, bool, bool, bool);
 
 /// What a cycle run computes besides the configurations and the trace.
 pub struct CycleRun<'a> {
@@ -71,6 +72,8 @@ pub struct CycleRun<'a> {
     pub gears: usize,
     /// A table curve's points (empty for analytic curves).
     pub table: &'a [[f32; 2]],
+    /// Two motors: motor 1's table curve (empty for an analytic curve).
+    pub table_b: &'a [[f32; 2]],
     /// An efficiency map's grid (`None`: the loss model).
     pub map: Option<&'a GpuMap>,
     /// The battery's circuit: 0 none, 1 constant voltage, 2 the OCV table `ocv` (its states
@@ -117,7 +120,7 @@ impl GpuContext {
         if params.is_empty() || intervals.is_empty() {
             return Ok(vec![]);
         }
-        let (table, map) = (run.table, run.map);
+        let (table, table_b, map) = (run.table, run.table_b, run.map);
         let gears = run.gears.clamp(1, crate::model::MAX_GEARS);
         let mut guard = self.cycle.lock().expect("cycle kernel");
         let k = guard.get_or_insert_with(|| CycleKernel::new(&self.device));
@@ -127,7 +130,7 @@ impl GpuContext {
         let map_mode = map.map_or(0, |m| if m.mirrored { 2 } else { 1 });
         // Two motors (every configuration of a run has one or two).
         let two = params.first().is_some_and(|p| p.b_speed_factor > 0.0);
-        let key = (!table.is_empty(), gears as u32, battery, map_mode, run.circuit, range, two);
+        let key = (!table.is_empty(), gears as u32, battery, map_mode, run.circuit, range, two, !table_b.is_empty());
         if !k.pipelines.contains_key(&key) {
             let constants = [
                 ("CURVE", key.0 as u32 as f64),
@@ -137,6 +140,7 @@ impl GpuContext {
                 ("CIRCUIT", run.circuit as f64),
                 ("RANGE", range as u32 as f64),
                 ("TWO", two as u32 as f64),
+                ("CURVE_B", key.7 as u32 as f64),
             ];
             let p = Self::pipeline(
                 &self.device,
@@ -154,8 +158,10 @@ impl GpuContext {
             .map(|i| [i.dt_s as f32, i.v_mean_m_s as f32, i.accel_m_s2 as f32, i.sin_grade as f32])
             .collect();
         k.buffers.write(self, TRACE, bytemuck::cast_slice(&trace));
-        let points: &[[f32; 2]] = if table.is_empty() { &[[0.0, 0.0]] } else { table };
-        k.buffers.write(self, TABLE, bytemuck::cast_slice(points));
+        // Motor 0's table, then motor 1's.
+        let points: Vec<[f32; 2]> =
+            if table.is_empty() && table_b.is_empty() { vec![[0.0, 0.0]] } else { [table, table_b].concat() };
+        k.buffers.write(self, TABLE, bytemuck::cast_slice(&points));
         let grid: &[f32] = map.map_or(&[0.0; 4][..], |m| &m.values);
         k.buffers.write(self, MAP, bytemuck::cast_slice(grid));
         let ocv: &[f32] = if run.ocv.is_empty() { &[0.0; 4] } else { run.ocv };
@@ -180,6 +186,8 @@ impl GpuContext {
                 n_map_torques,
                 n_ocv: (run.ocv.len() / 2) as u32,
                 n_intervals,
+                table_b_start: table.len() as u32,
+                n_table_b: table_b.len() as u32,
             };
             bytemuck::bytes_of(&st).to_vec()
         };
@@ -195,8 +203,9 @@ impl GpuContext {
         };
         // Per interval: the step loop, the other gears, and in each gear the table's and the
         // map's searches; the OCV table's walk.
-        let per_gear = if table.is_empty() { 0 } else { search_loops(table.len()) }
-            + map.map_or(0, |m| search_loops(m.n_speeds as usize) + search_loops(m.n_torques as usize));
+        let per_gear =
+            [table, table_b].iter().map(|t| if t.is_empty() { 0 } else { search_loops(t.len()) }).sum::<u32>()
+                + map.map_or(0, |m| search_loops(m.n_speeds as usize) + search_loops(m.n_torques as usize));
         let loops_per_step = 1 + gears as u32 * (1 + per_gear) + (run.ocv.len() / 2) as u32;
         let plan = Plan {
             kernel: if range { "range" } else { "cycle" },

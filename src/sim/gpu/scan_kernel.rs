@@ -24,6 +24,8 @@ const GEARS: usize = 5;
 struct Spec {
     rk4: bool,
     table: bool,
+    /// Motor 1's curve is a table (two motors).
+    table_b: bool,
     n_speed: u32,
     n_dist: u32,
     stop_early: bool,
@@ -40,6 +42,7 @@ impl Spec {
     const COMMON: Spec = Spec {
         rk4: false,
         table: false,
+        table_b: false,
         n_speed: 1,
         n_dist: 1,
         stop_early: true,
@@ -51,13 +54,14 @@ impl Spec {
     /// Sets of four configurations per invocation: two, except for table curves, which
     /// lavapipe (Mesa 22.3, LLVM 15) miscompiles with two (wrong speeds; tests/gpu.rs).
     fn sets(self) -> u32 {
-        if self.table { 1 } else { 2 }
+        if self.table || self.table_b { 1 } else { 2 }
     }
 
-    fn constants(self) -> [(&'static str, f64); 9] {
+    fn constants(self) -> [(&'static str, f64); 10] {
         [
             ("INTEGRATOR", self.rk4 as u32 as f64),
             ("CURVE", self.table as u32 as f64),
+            ("CURVE_B", self.table_b as u32 as f64),
             ("N_SPEED", self.n_speed as f64),
             ("N_DIST", self.n_dist as f64),
             ("STOP_EARLY", self.stop_early as u32 as f64),
@@ -121,6 +125,8 @@ pub struct GpuBatch<'a> {
     pub params: &'a [GpuParams],
     pub gears: &'a [GpuGearParams],
     pub table: &'a [[f32; 2]],
+    /// Two motors: motor 1's table (empty for an analytic curve), held after `table`.
+    pub table_b: &'a [[f32; 2]],
     pub simple: bool,
     /// Two motors in every configuration.
     pub two: bool,
@@ -143,13 +149,14 @@ impl GpuContext {
         stop: StopRule,
         progress: &dyn Fn(u64),
     ) -> Result<Vec<RawRun>> {
-        let GpuBatch { params, gears, table, simple, two } = batch;
+        let GpuBatch { params, gears, table, table_b, simple, two } = batch;
         if params.is_empty() {
             return Ok(vec![]);
         }
         let spec = Spec {
             rk4: s.integrator == crate::sim::Integrator::Rk4,
             table: !table.is_empty(),
+            table_b: !table_b.is_empty(),
             n_speed: s.speed_targets_m_s.len().clamp(1, crate::sim::MAX_SPEED_TARGETS) as u32,
             n_dist: s.distance_targets_m.len().clamp(1, crate::sim::MAX_DISTANCE_TARGETS) as u32,
             stop_early: stop == StopRule::AllEvents,
@@ -172,8 +179,10 @@ impl GpuContext {
         }
         let pipeline = k.pipelines[&spec].clone();
         // The table is shared by every chunk; a gearless run binds one unused gearbox entry.
-        let points: &[[f32; 2]] = if table.is_empty() { &[[0.0, 0.0]] } else { table };
-        k.buffers.write(self, TABLE, bytemuck::cast_slice(points));
+        // Motor 0's table, then motor 1's.
+        let points: Vec<[f32; 2]> =
+            if table.is_empty() && table_b.is_empty() { vec![[0.0, 0.0]] } else { [table, table_b].concat() };
+        k.buffers.write(self, TABLE, bytemuck::cast_slice(&points));
         if gears.is_empty() {
             k.buffers.ensure(self, GEARS, std::mem::size_of::<GpuGearParams>() as u64);
         }
@@ -184,7 +193,7 @@ impl GpuContext {
                 b.write(self, GEARS, bytemuck::cast_slice(&padded(&gears[start..start + n], n_pad)));
             }
         };
-        let base = GpuSettings::new(s, 0, table.len() as u32);
+        let base = GpuSettings::new(s, 0, table.len() as u32, table_b.len() as u32);
         let settings = |n_pad: usize, begin: u32, count: u32| {
             let st = GpuSettings { n_cells: n_pad as u32, step_begin: begin, step_count: count, ..base };
             bytemuck::bytes_of(&st).to_vec()
@@ -202,7 +211,8 @@ impl GpuContext {
         // Per step: the step loop, the shift rule's (up to 3 tries), and the table's search in
         // every acceleration of every lane (2 sets of 4, RK4's 4 stages and the shift rule's 2
         // per try).
-        let loops_per_step = 4 + if table.is_empty() { 0 } else { 2 * 4 * (4 + 6) * search_loops(table.len()) };
+        let searches: u32 = [table, table_b].iter().map(|t| if t.is_empty() { 0 } else { search_loops(t.len()) }).sum();
+        let loops_per_step = 4 + 2 * 4 * (4 + 6) * searches;
         let plan = Plan {
             kernel: "scan",
             loops_per_step,

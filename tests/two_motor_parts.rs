@@ -1,0 +1,233 @@
+//! Two motors with measured parts: a table curve per motor (either motor, or both), checked
+//! against the analytic curve it samples on the reference, the lockstep path and both GPU
+//! kernels, and its bad input.
+
+use drivespace::model::energy::CycleCoeffs;
+use drivespace::model::params::ParamPath;
+use drivespace::model::trace::Trace;
+use drivespace::model::{Coeffs, Config, Curve, ZoneCurve};
+use drivespace::scan::Scan;
+use drivespace::sim::cycle::simulate_cycle;
+use drivespace::sim::select::Backend;
+use drivespace::sim::{StopRule, simulate};
+
+use crate::common::{bin, gpu, repo, tmp};
+
+/// The front induction motor and the rear PMSM of the test car.
+const FRONT: ZoneCurve = ZoneCurve {
+    max_torque_nm: 250.0,
+    base_speed_rad_s: 600.0,
+    constant_power_end_rad_s: 1300.0,
+    max_speed_rad_s: 1885.0,
+};
+const REAR: ZoneCurve = ZoneCurve {
+    max_torque_nm: 420.0,
+    base_speed_rad_s: 502.0,
+    constant_power_end_rad_s: 1885.0,
+    max_speed_rad_s: 1885.0,
+};
+
+/// A `[[motors]]` entry on `axle` with the curve `z`: analytic, or (`table`) a table of its
+/// points sampled on every zone (the corners included, 120 points per zone) and no
+/// `max_torque_nm` (scale 1). Rotor inertia and losses are given, so that neither depends on
+/// the curve's form (a table's corner speed is its peak-power speed).
+fn entry(axle: &str, z: ZoneCurve, table: bool) -> String {
+    let head = format!(
+        "[[motors]]\naxle = \"{axle}\"\ngear_ratio = 9.0\nrotor_inertia_kg_m2 = 0.1\nfriction_torque_nm = 5.0\n"
+    );
+    let losses = "[motors.losses]\niron = 0.0\neddy = 0.0\n";
+    if !table {
+        let kind = if z.constant_power_end_rad_s < z.max_speed_rad_s { "induction" } else { "pmsm" };
+        let w2 = if kind == "induction" {
+            format!("constant_power_end_rad_s = {:?}\n", z.constant_power_end_rad_s)
+        } else {
+            String::new()
+        };
+        return format!(
+            "{head}kind = \"{kind}\"\nmax_torque_nm = {:?}\nbase_speed_rad_s = {:?}\nmax_speed_rad_s = {:?}\n{w2}{losses}",
+            z.max_torque_nm, z.base_speed_rad_s, z.max_speed_rad_s
+        );
+    }
+    let corners = [0.0, z.base_speed_rad_s, z.constant_power_end_rad_s, z.max_speed_rad_s];
+    let mut pts = Vec::new();
+    for w in corners.windows(2).filter(|w| w[1] > w[0]) {
+        for j in 0..120 {
+            pts.push(w[0] + (w[1] - w[0]) * j as f64 / 120.0);
+        }
+    }
+    pts.push(z.max_speed_rad_s);
+    let points: Vec<String> = pts.iter().map(|w| format!("[{w:?}, {:?}]", z.torque_nm(*w))).collect();
+    format!("{head}kind = \"table\"\npoints = [{}]\n{losses}", points.join(", "))
+}
+
+/// The car with its front and rear motor, each analytic or a table.
+fn car(front_table: bool, rear_table: bool, extra: &str) -> String {
+    format!(
+        r#"name = "awd-parts"
+[vehicle]
+body_mass_kg = 1900.0
+rotating_mass_kg = 75.0
+drag_coefficient = 0.23
+frontal_area_m2 = 2.22
+wheel_diameter_m = 0.7
+rolling_coefficient = 0.01
+launch_ramp_s = 0.3
+{}{}[battery]
+usable_kwh = 75.0
+{extra}"#,
+        entry("front", FRONT, front_table),
+        entry("rear", REAR, rear_table)
+    )
+}
+
+fn scan(text: &str) -> Scan {
+    Scan::from_text(&repo("awd-parts.toml"), text, &[]).unwrap_or_else(|e| panic!("{e}"))
+}
+
+/// A grid over both ratios.
+fn configs(s: &Scan, n: usize) -> Vec<Config> {
+    let mut out = Vec::new();
+    for i in 0..n {
+        for j in 0..n {
+            let mut d = s.nominal.clone();
+            d.set(ParamPath::M0GearRatio, 5.0 + 8.0 * i as f64 / (n - 1) as f64);
+            d.set(ParamPath::M1GearRatio, 6.0 + 7.0 * j as f64 / (n - 1) as f64);
+            out.push(d.resolve().unwrap());
+        }
+    }
+    out
+}
+
+const TRACTION: &str = "[traction]\nenabled = true\nfriction_coefficient = 1.0\nfront_axle_load_fraction = 0.48\ncg_height_m = 0.55\nwheelbase_m = 2.875\n";
+
+#[test]
+fn a_table_motor_is_the_curve_it_samples() {
+    let cycles = ["wltc3b", "us06"].map(|c| Trace::built_in(c).unwrap().intervals());
+    for extra in ["", TRACTION] {
+        let zones = scan(&car(false, false, extra));
+        let want = zones.nominal.resolve().unwrap();
+        for (front, rear) in [(true, false), (false, true), (true, true)] {
+            let s = scan(&car(front, rear, extra));
+            let cfg = s.nominal.resolve().unwrap();
+            assert_eq!(matches!(cfg.curve, Curve::Table { .. }), front);
+            assert_eq!(matches!(cfg.second().unwrap().curve, Curve::Table { .. }), rear);
+            let (a, b) =
+                (simulate(&cfg, &s.settings, StopRule::RunToEnd), simulate(&want, &s.settings, StopRule::RunToEnd));
+            let tag = format!("front table {front}, rear table {rear}, traction {}", !extra.is_empty());
+            // 120 points per zone: the interpolation of P/w is within ~1e-5 of the curve.
+            let (x, y) = (a.speed_event_s[0].unwrap(), b.speed_event_s[0].unwrap());
+            assert!((x - y).abs() <= 1e-3, "{tag}: t100 {x} against the analytic {y}");
+            let (x, y) = (a.distance_event[0].unwrap().0, b.distance_event[0].unwrap().0);
+            assert!((x - y).abs() <= 1e-3, "{tag}: quarter mile {x} against {y}");
+            assert!((a.v_end_m_s - b.v_end_m_s).abs() <= 1e-4 * b.v_end_m_s, "{tag}: v_end");
+            for iv in &cycles {
+                let (x, y) = (
+                    simulate_cycle(&cfg, &CycleCoeffs::new(&cfg), iv, false),
+                    simulate_cycle(&want, &CycleCoeffs::new(&want), iv, false),
+                );
+                assert_eq!(x.missed_s, y.missed_s, "{tag}: missed time");
+                let rel = (x.energy_j - y.energy_j).abs() / y.energy_j;
+                assert!(rel < 1e-5, "{tag}: cycle energy {} against {}", x.energy_j, y.energy_j);
+                let share = |c: &drivespace::model::energy::CycleSums| c.front_traction_j / c.traction_j;
+                assert!((share(&x) - share(&y)).abs() < 1e-4, "{tag}: front share");
+            }
+            // The CPU backend takes the reference for tables: the same numbers.
+            let cfgs = configs(&s, 3);
+            let coeffs: Vec<Coeffs> = cfgs.iter().map(Coeffs::new).collect();
+            let cpu = Backend::Cpu.run(&cfgs, &coeffs, &s.settings, StopRule::AllEvents, &|_| {}).unwrap();
+            for (c, o) in cfgs.iter().zip(&cpu) {
+                let r = simulate(c, &s.settings, StopRule::AllEvents);
+                assert_eq!(o.speed_event_s, r.speed_event_s, "{tag}");
+            }
+        }
+    }
+}
+
+#[test]
+fn gpu_parity_with_table_motors() {
+    let Some(g) = gpu() else { return };
+    let iv = Trace::built_in("wltc3b").unwrap().intervals();
+    for (front, rear, extra) in [(false, true, ""), (true, true, TRACTION), (true, false, TRACTION)] {
+        let tag = format!("front table {front}, rear table {rear}, traction {}", !extra.is_empty());
+        let s = scan(&car(front, rear, extra));
+        let mut cfgs = configs(&s, 8);
+        // A torque scale per configuration on each table.
+        for (k, c) in cfgs.iter_mut().enumerate() {
+            let mut d = s.nominal.clone();
+            d.set(ParamPath::M0GearRatio, c.gear_ratio);
+            d.set(ParamPath::M1GearRatio, c.second().unwrap().gear_ratio);
+            d.set(ParamPath::M0MaxTorque, 200.0 + (k % 5) as f64 * 20.0);
+            d.set(ParamPath::M1MaxTorque, 380.0 + (k % 7) as f64 * 15.0);
+            *c = d.resolve().unwrap();
+        }
+        let coeffs: Vec<Coeffs> = cfgs.iter().map(Coeffs::new).collect();
+        let cpu = Backend::Cpu.run(&cfgs, &coeffs, &s.settings, StopRule::RunToEnd, &|_| {}).unwrap();
+        let gpu = Backend::Gpu(g.clone()).run(&cfgs, &coeffs, &s.settings, StopRule::RunToEnd, &|_| {}).unwrap();
+        let mut worst: f64 = 0.0;
+        for (k, (a, b)) in cpu.iter().zip(&gpu).enumerate() {
+            let (x, y) = (a.speed_event_s[0].unwrap(), b.speed_event_s[0].unwrap());
+            worst = worst.max((x - y).abs());
+            assert!((x - y).abs() <= 0.002, "{tag} cell {k}: t100 cpu {x} gpu {y}");
+            let (x, y) = (a.distance_event[0].unwrap().0, b.distance_event[0].unwrap().0);
+            assert!((x - y).abs() <= 0.002, "{tag} cell {k}: quarter mile cpu {x} gpu {y}");
+            assert!((a.v_end_m_s - b.v_end_m_s).abs() <= 1e-3 * a.v_end_m_s, "{tag} cell {k}: v_end");
+        }
+        let cc: Vec<CycleCoeffs> = cfgs.iter().map(CycleCoeffs::new).collect();
+        let cpu = Backend::Cpu.run_cycle(&cfgs, &cc, &iv, false, &|_| {}).unwrap();
+        let gpu = Backend::Gpu(g.clone()).run_cycle(&cfgs, &cc, &iv, false, &|_| {}).unwrap();
+        let mut worst_e: f64 = 0.0;
+        for (k, (a, b)) in cpu.iter().zip(&gpu).enumerate() {
+            assert_eq!(a.missed, b.missed, "{tag} cell {k}: missed intervals");
+            let rel = (a.energy_j - b.energy_j).abs() / a.energy_j.abs();
+            worst_e = worst_e.max(rel);
+            assert!(rel < 1e-4, "{tag} cell {k}: energy cpu {} gpu {}", a.energy_j, b.energy_j);
+        }
+        eprintln!("table motors, {tag} on {}: worst t100 {worst:.1e} s, cycle energy rel {worst_e:.1e}", g.info.name);
+    }
+}
+
+#[test]
+fn bad_table_motor_input_is_one_line_exit_2() {
+    let dir = tmp("two-motor-parts-bad");
+    let good = car(false, true, "");
+    let start = good.find("points = [").unwrap();
+    let end = start + good[start..].find('\n').unwrap();
+    let no_points = format!("{}{}", &good[..start], &good[end + 1..]);
+    let points_on_pmsm =
+        car(false, false, "").replace("kind = \"pmsm\"", "kind = \"pmsm\"\npoints = [[0.0, 400.0], [1000.0, 100.0]]");
+    let both = good.replace("kind = \"table\"", "kind = \"table\"\nfile = \"rear.csv\"");
+    let descending = car(false, false, "").replace(
+        "kind = \"pmsm\"\nmax_torque_nm = 420.0",
+        "kind = \"table\"\npoints = [[0.0, 400.0], [500.0, 300.0], [400.0, 100.0]]\nmax_torque_nm = 420.0",
+    );
+    for (name, t, want) in [
+        ("no-points.toml", no_points, "missing required keys: motors[1].points (or motors[1].file)"),
+        ("points-on-pmsm.toml", points_on_pmsm, "motors[1].points/motors[1].file: only for motors[1].kind = \"table\""),
+        ("both.toml", both, "motors[1].file = \"rear.csv\": give motors[1].points or motors[1].file, not both"),
+        ("descending.toml", descending, "motors[1].points: point 2: speeds must increase strictly"),
+    ] {
+        let f = dir.join(name);
+        std::fs::write(&f, t).unwrap();
+        let o = bin().arg("validate").arg(&f).output().unwrap();
+        let err = String::from_utf8_lossy(&o.stderr);
+        assert_eq!(o.status.code(), Some(2), "{name}: {err}");
+        assert!(err.contains(want) && err.trim().lines().count() == 1, "{name}: {err}");
+    }
+    // A table from a CSV file beside the scan file, equal to the same points inline.
+    let inline = scan(&good).nominal.resolve().unwrap();
+    let csv: String = match &inline.second().unwrap().curve {
+        Curve::Table { table, .. } => {
+            table.speeds_rad_s.iter().zip(&table.torques_nm).map(|(w, m)| format!("{w:?},{m:?}\n")).collect()
+        }
+        Curve::Zones(_) => unreachable!("motor 1 is a table"),
+    };
+    std::fs::write(dir.join("rear.csv"), format!("w_rad_s,torque_nm\n{csv}")).unwrap();
+    let from_file = format!("{}file = \"rear.csv\"{}", &good[..start], &good[end..]);
+    let f = dir.join("from-file.toml");
+    std::fs::write(&f, from_file).unwrap();
+    let loaded = Scan::load(&f, &[]).unwrap_or_else(|e| panic!("{e}")).nominal.resolve().unwrap();
+    assert_eq!(loaded, inline);
+    let o = bin().arg("validate").arg(&f).output().unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    std::fs::remove_dir_all(&dir).ok();
+}
