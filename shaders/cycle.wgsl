@@ -16,6 +16,7 @@ override CIRCUIT: u32 = 0u;      // the battery's circuit: 0 none, 1 constant vo
 override RANGE: bool = false;    // the range run: the cycle again and again to the reserve
 override TWO: bool = false;      // two motors, one per axle (the b_* fields of CycleParams)
 override CURVE_B: u32 = 0u;      // two motors: motor 1's curve, 0 analytic zones, 1 table
+override MAP_B: u32 = 0u;        // two motors: motor 1's efficiency map, as MAP
 
 @group(0) @binding(0) var<uniform> cs: CycleSettings;
 @group(0) @binding(1) var<storage, read> params: array<CycleParams>;
@@ -94,19 +95,22 @@ fn map_locate(base: u32, n: u32, x_in: f32) -> vec2<f32> {
     return vec2(f32(lo - 1u), (x - a) / (b - a));
 }
 
-// lossmap.rs: LossMap::at — bilinear in the map's own coordinates.
+// lossmap.rs: LossMap::at — bilinear in the map's own coordinates (motor 0's map).
 fn map_at(m_in: f32, w: f32) -> f32 {
-    let ns = cs.n_map_speeds;
-    let nt = cs.n_map_torques;
+    return map_at_in(0u, cs.n_map_speeds, cs.n_map_torques, MAP == 2u, m_in, w);
+}
+
+// LossMap::at of the map at `start` in the binding, `ns` speeds × `nt` torques.
+fn map_at_in(start: u32, ns: u32, nt: u32, mirrored: bool, m_in: f32, w: f32) -> f32 {
     var m = m_in;
-    if (MAP == 2u) {
+    if (mirrored) {
         m = abs(m_in);
     }
-    let cw = map_locate(0u, ns, w);
-    let ct = map_locate(ns, nt, m);
+    let cw = map_locate(start, ns, w);
+    let ct = map_locate(start + ns, nt, m);
     let i = u32(cw.x);
     let j = u32(ct.x);
-    let base = ns + nt;
+    let base = start + ns + nt;
     let l00 = lossmap[base + i * nt + j];
     let l01 = lossmap[base + i * nt + j + 1u];
     let l10 = lossmap[base + (i + 1u) * nt + j];
@@ -114,6 +118,33 @@ fn map_at(m_in: f32, w: f32) -> f32 {
     let lo = l00 + ct.y * (l01 - l00);
     let hi = l10 + ct.y * (l11 - l10);
     return lo + cw.y * (hi - lo);
+}
+
+// energy.rs: CycleCoeffs::loss_with and b_loss_with, each motor's loss: its map read scaled,
+// or its loss model; none at standstill.
+fn loss_a(p: CycleParams, m: f32, w: f32) -> f32 {
+    if (MAP != 0u) {
+        return select(0.0, p.map_p_scale * map_at(m * p.map_m_scale, w * p.map_w_scale), w > 0.0);
+    }
+    return loss_w1(p.loss_cu, p.loss_fe, p.loss_ed, p.loss_0, p.loss_inv, m, w);
+}
+
+// Each motor's electrical power at torque m and speed w: mechanical plus loss.
+fn power_a(p: CycleParams, m: f32, w: f32) -> f32 {
+    return m * w + loss_a(p, m, w);
+}
+
+fn power_b(p: CycleParams, m: f32, w: f32) -> f32 {
+    return m * w + loss_b(p, m, w);
+}
+
+fn loss_b(p: CycleParams, m: f32, w: f32) -> f32 {
+    if (MAP_B != 0u) {
+        let l = map_at_in(cs.map_b_start, cs.n_map_b_speeds, cs.n_map_b_torques, MAP_B == 2u,
+            m * p.b_map_m_scale, w * p.b_map_w_scale);
+        return select(0.0, p.b_map_p_scale * l, w > 0.0);
+    }
+    return loss_w1(p.b_loss_cu, p.b_loss_fe, p.b_loss_ed, p.b_loss_0, p.b_loss_inv, m, w);
 }
 
 // The full-throttle envelope (a table is read at min(w, w_max)).
@@ -222,19 +253,58 @@ fn interval_two(p: CycleParams, iv: vec4<f32>) -> TwoOut {
     let l_b = on * (sgn * g_b * w_b + p.b_loss_inv * g_b);
     let lo = max(0.0, u - cap_b);
     let hi = min(u, cap_a);
-    let star = (2.0 * q_b * u + l_b - l_a) / max(2.0 * (q_a + q_b), 1e-30);
-    let u_both = min(max(star, lo), hi);
-    let ub = u - u_both;
-    var best = q_a * u_both * u_both + l_a * u_both + q_b * ub * ub + l_b * ub + spin_a + spin_b;
-    var u_a = u_both;
-    let idle_a = p.a_idle_spin * spin_a;
-    let idle_b = p.b_idle_spin * spin_b;
-    let only_a = q_a * u * u + l_a * u + spin_a + idle_b;
+    var best: f32;
+    var u_a: f32;
+    var idle_a: f32;
+    var idle_b: f32;
+    var only_a: f32;
+    var only_b: f32;
+    if (MAP == 0u && MAP_B == 0u) {
+        let star = (2.0 * q_b * u + l_b - l_a) / max(2.0 * (q_a + q_b), 1e-30);
+        let u_both = min(max(star, lo), hi);
+        let ub = u - u_both;
+        best = q_a * u_both * u_both + l_a * u_both + q_b * ub * ub + l_b * ub + spin_a + spin_b;
+        u_a = u_both;
+        idle_a = p.a_idle_spin * spin_a;
+        idle_b = p.b_idle_spin * spin_b;
+        only_a = q_a * u * u + l_a * u + spin_a + idle_b;
+        only_b = q_b * u * u + l_b * u + spin_b + idle_a;
+    } else {
+        // energy.rs: interval_two_mapped — the split grid (32 coarse cells, then 16 fine
+        // points over the two cells around the best), and each motor alone.
+        var step = (hi - lo) / 32.0;
+        best = 1e30;
+        u_a = lo;
+        for (var j = 0u; j <= 32u; j = j + 1u) {
+            let x = min(lo + step * f32(j), hi);
+            let pw = power_a(p, sgn * g_a * x, w_a) + power_b(p, sgn * g_b * (u - x), w_b);
+            if (pw < best) {
+                best = pw;
+                u_a = x;
+            }
+        }
+        let lo_f = max(lo, u_a - step);
+        let hi_f = min(hi, u_a + step);
+        step = (hi_f - lo_f) / 16.0;
+        best = 1e30;
+        u_a = lo_f;
+        for (var j = 0u; j <= 16u; j = j + 1u) {
+            let x = min(lo_f + step * f32(j), hi_f);
+            let pw = power_a(p, sgn * g_a * x, w_a) + power_b(p, sgn * g_b * (u - x), w_b);
+            if (pw < best) {
+                best = pw;
+                u_a = x;
+            }
+        }
+        idle_a = p.a_idle_spin * loss_a(p, 0.0, w_a);
+        idle_b = p.b_idle_spin * loss_b(p, 0.0, w_b);
+        only_a = power_a(p, sgn * g_a * u, w_a) + idle_b;
+        only_b = power_b(p, sgn * g_b * u, w_b) + idle_a;
+    }
     if (u <= cap_a && only_a < best) {
         best = only_a;
         u_a = u;
     }
-    let only_b = q_b * u * u + l_b * u + spin_b + idle_a;
     if (u <= cap_b && only_b < best) {
         best = only_b;
         u_a = 0.0;

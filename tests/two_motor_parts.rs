@@ -1,6 +1,7 @@
 //! Two motors with measured parts: a table curve per motor (either motor, or both), checked
 //! against the analytic curve it samples on the reference, the lockstep path and both GPU
-//! kernels, and its bad input.
+//! kernels; an efficiency map per motor, against the loss model it tabulates (the split
+//! grid against the exact split) and on the GPU; and their bad input.
 
 use drivespace::model::energy::CycleCoeffs;
 use drivespace::model::params::ParamPath;
@@ -32,10 +33,14 @@ const REAR: ZoneCurve = ZoneCurve {
 /// `max_torque_nm` (scale 1). Rotor inertia and losses are given, so that neither depends on
 /// the curve's form (a table's corner speed is its peak-power speed).
 fn entry(axle: &str, z: ZoneCurve, table: bool) -> String {
+    entry_with(axle, z, table, "[motors.losses]\niron = 0.0\neddy = 0.0\n")
+}
+
+/// [`entry`] with its own `[motors.losses]` and `[motors.efficiency_map]` text.
+fn entry_with(axle: &str, z: ZoneCurve, table: bool, losses: &str) -> String {
     let head = format!(
         "[[motors]]\naxle = \"{axle}\"\ngear_ratio = 9.0\nrotor_inertia_kg_m2 = 0.1\nfriction_torque_nm = 5.0\n"
     );
-    let losses = "[motors.losses]\niron = 0.0\neddy = 0.0\n";
     if !table {
         let kind = if z.constant_power_end_rad_s < z.max_speed_rad_s { "induction" } else { "pmsm" };
         let w2 = if kind == "induction" {
@@ -62,6 +67,11 @@ fn entry(axle: &str, z: ZoneCurve, table: bool) -> String {
 
 /// The car with its front and rear motor, each analytic or a table.
 fn car(front_table: bool, rear_table: bool, extra: &str) -> String {
+    car_of(&entry("front", FRONT, front_table), &entry("rear", REAR, rear_table), extra)
+}
+
+/// The car of these two `[[motors]]` entries.
+fn car_of(front: &str, rear: &str, extra: &str) -> String {
     format!(
         r#"name = "awd-parts"
 [vehicle]
@@ -72,11 +82,9 @@ frontal_area_m2 = 2.22
 wheel_diameter_m = 0.7
 rolling_coefficient = 0.01
 launch_ramp_s = 0.3
-{}{}[battery]
+{front}{rear}[battery]
 usable_kwh = 75.0
-{extra}"#,
-        entry("front", FRONT, front_table),
-        entry("rear", REAR, rear_table)
+{extra}"#
     )
 }
 
@@ -229,5 +237,134 @@ fn bad_table_motor_input_is_one_line_exit_2() {
     assert_eq!(loaded, inline);
     let o = bin().arg("validate").arg(&f).output().unwrap();
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    std::fs::remove_dir_all(&dir).ok();
+}
+
+/// Each motor's default loss model tabulated as a map (speed × torque, 0 on the grid), as CSV.
+fn model_maps(cfg: &Config) -> [String; 2] {
+    let c = CycleCoeffs::new(cfg);
+    let b = cfg.second().unwrap();
+    let grid = |w_max: f64, m_max: f64, loss: &dyn Fn(f64, f64) -> f64| {
+        let mut s = String::from("speed_rad_s,torque_nm,loss_w\n");
+        for i in 0..=64 {
+            let w = w_max * i as f64 / 64.0;
+            for j in -24..=24 {
+                let m = m_max * j as f64 / 24.0;
+                s.push_str(&format!("{w:?},{m:?},{:?}\n", loss(m, w).max(0.0)));
+            }
+        }
+        s
+    };
+    [
+        grid(cfg.curve.max_speed_rad_s(), cfg.curve.peak_torque_nm(), &|m, w| c.loss_w(m, w.max(1e-9))),
+        grid(b.curve.max_speed_rad_s(), b.curve.peak_torque_nm(), &|m, w| c.b_loss_with(None, m, w.max(1e-9))),
+    ]
+}
+
+/// The car with default losses (spin losses on: idling costs), motor `k`'s map where
+/// `maps[k]`, written with its map files into `dir`.
+fn mapped_car(dir: &std::path::Path, maps: [bool; 2], sets: &[&str]) -> Scan {
+    let extra = "";
+    let plain = car_of(&entry_with("front", FRONT, false, ""), &entry_with("rear", REAR, false, ""), extra);
+    let csv = model_maps(&scan(&plain).nominal.resolve().unwrap());
+    let map = |k: usize| {
+        if maps[k] {
+            std::fs::write(dir.join(format!("m{k}.csv")), &csv[k]).unwrap();
+            format!("[motors.efficiency_map]\nfile = \"m{k}.csv\"\n")
+        } else {
+            String::new()
+        }
+    };
+    let text = car_of(&entry_with("front", FRONT, false, &map(0)), &entry_with("rear", REAR, false, &map(1)), extra);
+    let path = dir.join("mapped.toml");
+    std::fs::write(&path, text).unwrap();
+    let sets: Vec<String> = sets.iter().map(|s| s.to_string()).collect();
+    Scan::load(&path, &sets).unwrap_or_else(|e| panic!("{e}"))
+}
+
+#[test]
+fn a_map_per_motor_reproduces_the_loss_model_it_tabulates() {
+    let dir = tmp("two-motor-maps");
+    let model = mapped_car(&dir, [false, false], &[]).nominal.resolve().unwrap();
+    let cm = CycleCoeffs::new(&model);
+    for maps in [[true, false], [false, true], [true, true]] {
+        let cfg = mapped_car(&dir, maps, &[]).nominal.resolve().unwrap();
+        assert_eq!([cfg.loss_map.is_some(), cfg.second().unwrap().loss_map.is_some()], maps);
+        let cc = CycleCoeffs::new(&cfg);
+        for name in ["wltc3b", "us06", "hwfet"] {
+            let iv = Trace::built_in(name).unwrap().intervals();
+            let (x, y) = (simulate_cycle(&cfg, &cc, &iv, false), simulate_cycle(&model, &cm, &iv, false));
+            // The map's bilinear error (a_cu M² on 1/24 of the peak torque) and the split grid
+            // (1/256 of its range): within 0.2 % of the exact split on the loss model.
+            let rel = (x.energy_j - y.energy_j).abs() / y.energy_j;
+            eprintln!(
+                "maps {maps:?} {name}: energy {:.6e} against the loss model {:.6e} ({rel:.1e})",
+                x.energy_j, y.energy_j
+            );
+            assert!(rel < 2e-3, "maps {maps:?} {name}: {} against {}", x.energy_j, y.energy_j);
+            assert_eq!(x.missed_s, y.missed_s);
+            let share = |c: &drivespace::model::energy::CycleSums| c.front_traction_j / c.traction_j;
+            assert!(
+                (share(&x) - share(&y)).abs() < 0.02,
+                "maps {maps:?} {name}: front share {} vs {}",
+                share(&x),
+                share(&y)
+            );
+        }
+        // The split is never worse than either motor alone on its own map (both with a
+        // clutch, as the motor alone carries the other without drag).
+        let clutches = ["motors[0].disconnect=true", "motors[1].disconnect=true"];
+        let cfg = mapped_car(&dir, maps, &clutches).nominal.resolve().unwrap();
+        let cc = CycleCoeffs::new(&cfg);
+        let b = cfg.motor_alone(1);
+        let a = cfg.motor_alone(0);
+        let (ca, cb) = (CycleCoeffs::new(&a), CycleCoeffs::new(&b));
+        use drivespace::model::energy::{envelope_of, interval_two_mapped, interval_with};
+        let (ea, eb) = (envelope_of(&a), envelope_of(&b));
+        let mp = [cfg.loss_map.as_deref(), cfg.second().unwrap().loss_map.as_deref()];
+        for iv in Trace::built_in("wltc3b").unwrap().intervals() {
+            let o = interval_two_mapped(&cc, &iv, None, &ea, &eb, mp);
+            for x in [
+                interval_with::<true, true>(&ca, &iv, None, &ea, a.loss_map.as_deref()),
+                interval_with::<true, true>(&cb, &iv, None, &eb, b.loss_map.as_deref()),
+            ] {
+                if !x.missed {
+                    assert!(!o.missed && o.battery_w <= x.battery_w + 1e-9 * x.battery_w.abs().max(1.0));
+                }
+            }
+        }
+    }
+    // A map with a battery discharge limit is refused, naming the map's key.
+    let path = dir.join("mapped.toml");
+    let o = bin()
+        .args(["validate", path.to_str().unwrap(), "--set", "battery.max_discharge_power_kw=150"])
+        .output()
+        .unwrap();
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert_eq!(o.status.code(), Some(2), "{err}");
+    assert!(err.contains("motors[0].efficiency_map.file") && err.contains("battery.max_discharge_power_kw"), "{err}");
+    std::fs::remove_dir_all(&dir).ok();
+}
+
+#[test]
+fn gpu_parity_with_a_map_per_motor() {
+    let Some(g) = gpu() else { return };
+    let dir = tmp("two-motor-maps-gpu");
+    let iv = Trace::built_in("wltc3b").unwrap().intervals();
+    for maps in [[true, false], [false, true], [true, true]] {
+        let s = mapped_car(&dir, maps, &[]);
+        let cfgs = configs(&s, 6);
+        let cc: Vec<CycleCoeffs> = cfgs.iter().map(CycleCoeffs::new).collect();
+        let cpu = Backend::Cpu.run_cycle(&cfgs, &cc, &iv, false, &|_| {}).unwrap();
+        let gpu = Backend::Gpu(g.clone()).run_cycle(&cfgs, &cc, &iv, false, &|_| {}).unwrap();
+        let mut worst: f64 = 0.0;
+        for (k, (a, b)) in cpu.iter().zip(&gpu).enumerate() {
+            assert_eq!(a.missed, b.missed, "maps {maps:?} cell {k}: missed intervals");
+            let rel = (a.energy_j - b.energy_j).abs() / a.energy_j.abs();
+            worst = worst.max(rel);
+            assert!(rel < 1e-4, "maps {maps:?} cell {k}: energy cpu {} gpu {}", a.energy_j, b.energy_j);
+        }
+        eprintln!("maps {maps:?} on {}: worst cycle energy rel {worst:.1e}", g.info.name);
+    }
     std::fs::remove_dir_all(&dir).ok();
 }

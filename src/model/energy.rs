@@ -163,6 +163,11 @@ macro_rules! for_each_cycle_coeff {
             b_loss_ed,
             b_loss_0,
             b_loss_inv,
+            /// Motor 1's efficiency map's scale (as `map_w_scale`, `map_m_scale`, `map_p_scale`
+            /// for motor 0; unused without one).
+            b_map_w_scale,
+            b_map_m_scale,
+            b_map_p_scale,
             /// What an idle motor costs, as a factor on its spin losses: 1 where it keeps
             /// turning with the wheels, 0 where a clutch disconnects it.
             a_idle_spin,
@@ -235,6 +240,9 @@ impl CycleCoeffs {
             b_loss_ed: 0.0,
             b_loss_0: 0.0,
             b_loss_inv: 0.0,
+            b_map_w_scale: 0.0,
+            b_map_m_scale: 0.0,
+            b_map_p_scale: 0.0,
             a_idle_spin: 1.0,
             b_idle_spin: 1.0,
             a_front: 0.0,
@@ -258,6 +266,10 @@ impl CycleCoeffs {
             self.b_inv_drive_eff = 1.0 / eta;
             (self.b_max_torque_nm, self.b_power_w, self.b_power_w2) = (c.b_max_torque_nm, c.b_power_w, c.b_power_w2);
             (self.b_loss_cu, self.b_loss_fe, self.b_loss_ed, self.b_loss_0, self.b_loss_inv) = (cu, fe, ed, c0, inv);
+            if let Some(map) = &b.loss_map {
+                [self.b_map_w_scale, self.b_map_m_scale, self.b_map_p_scale] =
+                    map.scale(b.curve.peak_torque_nm(), b.corner_speed_rad_s, b.p_n_w);
+            }
         }
         self
     }
@@ -290,6 +302,23 @@ impl CycleCoeffs {
             None => self.loss_w(m, w),
             Some(map) if w > 0.0 => self.map_p_scale * map.at(m * self.map_m_scale, w * self.map_w_scale),
             Some(_) => 0.0,
+        }
+    }
+
+    /// Motor 1's loss [W] at `(m, w)` (two motors): [`CycleCoeffs::loss_with`] with its own
+    /// loss model or map.
+    #[inline(always)]
+    pub fn b_loss_with(&self, map: Option<&LossMap>, m: f64, w: f64) -> f64 {
+        match map {
+            None if w > 0.0 => {
+                self.b_loss_cu * m * m
+                    + self.b_loss_fe * w
+                    + self.b_loss_ed * w * w
+                    + self.b_loss_0
+                    + self.b_loss_inv * m.abs()
+            }
+            Some(map) if w > 0.0 => self.b_map_p_scale * map.at(m * self.b_map_m_scale, w * self.b_map_w_scale),
+            _ => 0.0,
         }
     }
 
@@ -408,6 +437,45 @@ pub fn interval_two_with<const WIND: bool, const BATTERY: bool>(
     envelope_a: impl Fn(f64) -> f64,
     envelope_b: impl Fn(f64) -> f64,
 ) -> IntervalOut {
+    interval_two_core::<WIND, BATTERY>(c, iv, grade, envelope_a, envelope_b, None)
+}
+
+/// Coarse points of the split grid a two-motor interval with an efficiency map searches
+/// ([`interval_two_mapped`]), and the fine points around the coarse best.
+pub const SPLIT_COARSE: u32 = 32;
+pub const SPLIT_FINE: u32 = 16;
+
+/// [`interval_two_with`] where either motor has an efficiency map (`maps`: motor 0's, motor
+/// 1's; `None` for the loss model). The loss is then no quadratic, and the split with both
+/// motors turning is searched on a grid: motor 0's share of the wheel force over its feasible
+/// range `[lo, hi]` at [`SPLIT_COARSE`] + 1 points, then [`SPLIT_FINE`] + 1 points over the two
+/// coarse cells around the best: a resolution of `(hi − lo) / 256`. Each motor alone (the
+/// other idle: its map at zero torque, or nothing with a clutch) and both idle are compared
+/// as without a map.
+#[inline(always)]
+pub fn interval_two_mapped(
+    c: &CycleCoeffs,
+    iv: &Interval,
+    grade: Option<f64>,
+    envelope_a: impl Fn(f64) -> f64,
+    envelope_b: impl Fn(f64) -> f64,
+    maps: [Option<&LossMap>; 2],
+) -> IntervalOut {
+    match maps {
+        [None, None] => interval_two_core::<true, true>(c, iv, grade, envelope_a, envelope_b, None),
+        m => interval_two_core::<true, true>(c, iv, grade, envelope_a, envelope_b, Some(m)),
+    }
+}
+
+#[inline(always)]
+fn interval_two_core<const WIND: bool, const BATTERY: bool>(
+    c: &CycleCoeffs,
+    iv: &Interval,
+    grade: Option<f64>,
+    envelope_a: impl Fn(f64) -> f64,
+    envelope_b: impl Fn(f64) -> f64,
+    maps: Option<[Option<&LossMap>; 2]>,
+) -> IntervalOut {
     let v = iv.v_mean_m_s;
     let force = demand_n::<WIND>(c, iv, grade);
     let (w_a, w_b) = (c.speed_factor * v, c.b_speed_factor * v);
@@ -443,6 +511,41 @@ pub fn interval_two_with<const WIND: bool, const BATTERY: bool>(
     let only_a = if u <= cap_a { p_a(u) + spin_a + idle_b } else { f64::INFINITY };
     let only_b = if u <= cap_b { p_b(u) + spin_b + idle_a } else { f64::INFINITY };
     let none = if u == 0.0 { idle_a + idle_b } else { f64::INFINITY };
+    // With a map: the general power of each motor, searched on the split grid.
+    let (both, u_both, only_a, only_b, none) = match maps {
+        None => (both, u_both, only_a, only_b, none),
+        Some([map_a, map_b]) => {
+            let power_a = |x: f64| {
+                let m = sign * g_a * x;
+                m * w_a + c.loss_with(map_a, m, w_a)
+            };
+            let power_b = |x: f64| {
+                let m = sign * g_b * x;
+                m * w_b + c.b_loss_with(map_b, m, w_b)
+            };
+            let both_at = |x: f64| power_a(x) + power_b(u - x);
+            let search = |from: f64, to: f64, n: u32| {
+                let step = (to - from) / n as f64;
+                let (mut best, mut at) = (f64::INFINITY, from);
+                for j in 0..=n {
+                    let x = fmin(from + step * j as f64, to);
+                    let p = both_at(x);
+                    if p < best {
+                        (best, at) = (p, x);
+                    }
+                }
+                (best, at, step)
+            };
+            let (_, x0, step) = search(lo, hi, SPLIT_COARSE);
+            let (both, u_both, _) = search(fmax(lo, x0 - step), fmin(hi, x0 + step), SPLIT_FINE);
+            let idle_a = c.a_idle_spin * c.loss_with(map_a, 0.0, w_a);
+            let idle_b = c.b_idle_spin * c.b_loss_with(map_b, 0.0, w_b);
+            let only_a = if u <= cap_a { power_a(u) + idle_b } else { f64::INFINITY };
+            let only_b = if u <= cap_b { power_b(u) + idle_a } else { f64::INFINITY };
+            let none = if u == 0.0 { idle_a + idle_b } else { f64::INFINITY };
+            (both, u_both, only_a, only_b, none)
+        }
+    };
     // The least; ties go to both turning, then motor 0 alone.
     let (mut best, mut u_a) = (both, u_both);
     if only_a < best {

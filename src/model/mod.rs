@@ -134,6 +134,8 @@ pub struct SecondMotor {
     pub losses: [f64; 5],
     pub spin_power_w: f64,
     pub corner_speed_rad_s: f64,
+    /// Its measured efficiency map, in place of its loss model (cycles).
+    pub loss_map: Option<std::sync::Arc<lossmap::LossMap>>,
 }
 
 impl SecondMotor {
@@ -191,6 +193,11 @@ impl Config {
             || self.second().is_some_and(|b| matches!(b.curve, Curve::Table { .. }))
     }
 
+    /// Whether either motor has an efficiency map (then cycles take the reference on the CPU).
+    pub fn has_map(&self) -> bool {
+        self.loss_map.is_some() || self.second().is_some_and(|b| b.loss_map.is_some())
+    }
+
     /// The second motor of a two-motor configuration.
     pub fn second(&self) -> Option<&SecondMotor> {
         self.motors.as_ref().and_then(|m| m.second.as_ref())
@@ -214,6 +221,7 @@ impl Config {
             c.energy.losses = b.losses;
             c.energy.spin_power_w = b.spin_power_w;
             c.energy.corner_speed_rad_s = b.corner_speed_rad_s;
+            c.loss_map = b.loss_map.clone();
             // Driving its own axle: the other axle's share of the weight.
             if let (Some(t), Some(m)) = (&mut c.traction, &self.motors) {
                 t.drive = m.axles[1];

@@ -751,13 +751,6 @@ impl Design {
                     ),
                 ));
             }
-            if i.has(k.map_file) {
-                return Err(err(
-                    k.map_file,
-                    self.given_text(k.map_file),
-                    "efficiency maps are not modelled for [[motors]] yet: give the loss coefficients [motors.losses]",
-                ));
-            }
             self.axle_of(k)?;
         }
         if n == 2 && self.axle_of(&MOTORS[0])? == self.axle_of(&MOTORS[1])? {
@@ -980,11 +973,13 @@ impl Design {
             None
         };
         let energy = self.energy(&motor0)?;
-        if self.map.is_some() {
+        if let Some(key) =
+            [(&self.map, k0.map_file), (&self.map_b, P::M1MapFile)].iter().find_map(|(m, k)| m.as_ref().map(|_| *k))
+        {
             // Not yet combined: the discharge limit's closed form uses the loss model.
             if energy.has_discharge_limit() {
                 return Err(self.conflict(
-                    &[P::MapFile, P::BatteryDischargeMax],
+                    &[key, P::BatteryDischargeMax],
                     "an efficiency map with a battery discharge limit is not supported yet; give one",
                 ));
             }
@@ -1011,6 +1006,7 @@ impl Design {
                             losses: m.losses,
                             spin_power_w: m.spin_power_w,
                             corner_speed_rad_s: m.corner_speed_rad_s,
+                            loss_map: self.map_b.clone(),
                         })
                     }
                 };

@@ -158,6 +158,20 @@ pub fn resolved(scan: &Scan, cfg: &crate::model::Config) -> Resolved {
             e.losses[4]
         ),
     ));
+    // An efficiency map replaces the loss model on cycles.
+    let map_row = |prefix: &str, map: &crate::model::lossmap::LossMap| {
+        let n = (map.speeds_rad_s.len() * map.torques_nm.len()) as f64;
+        let note = format!(
+            "{} speeds x {} torques{}, read scaled to this motor; in place of the loss model on cycles",
+            map.speeds_rad_s.len(),
+            map.torques_nm.len(),
+            if map.mirrored { ", motoring only (mirrored)" } else { "" }
+        );
+        q(&format!("{prefix}efficiency map points"), n, "-", note)
+    };
+    if let Some(map) = &cfg.loss_map {
+        motor.push(map_row(if cfg.second().is_some() { "motor 0 " } else { "" }, map));
+    }
     if let Some((b, m)) = cfg.second().zip(cfg.motors.as_ref()) {
         // Motor 0's rows above; motor 1's after them, each named.
         let axle = |k: usize| m.axles[k].as_str();
@@ -169,6 +183,9 @@ pub fn resolved(scan: &Scan, cfg: &crate::model::Config) -> Resolved {
             q("motor 1 drive friction M_mu", b.friction_torque_nm, "Nm", String::new()),
             q("motor 1 spin-loss size P_s", b.spin_power_w, "W", format!("{:.1} kW", b.spin_power_w / 1000.0)),
         ]);
+        if let Some(map) = &b.loss_map {
+            motor.push(map_row("motor 1 ", map));
+        }
     }
     let mut battery = vec![
         q("round-trip efficiency eta_b", e.round_trip_efficiency, "-", String::new()),

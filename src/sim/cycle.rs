@@ -12,7 +12,7 @@ use super::simd::{Kernel, dispatch};
 use crate::model::curve::zone_torque;
 use crate::model::energy::{
     CycleCoeffs, CycleSums, IntervalOut, envelope_of, envelope_of_curve, for_each_cycle_coeff, interval_mapped,
-    interval_two_with, interval_with, interval_zones, through_circuit,
+    interval_two_mapped, interval_with, interval_zones, through_circuit,
 };
 use crate::model::lossmap::LossMap;
 use crate::model::trace::Interval;
@@ -92,8 +92,9 @@ impl<'a> Stepper<'a> {
         let env = envelope_of(self.cfg);
         let g = grade(iv, self.has_grade);
         let (k, mut o) = if self.c.two_motors() {
-            let b = self.cfg.second().map(|b| &b.curve).unwrap_or(&self.cfg.curve);
-            (0, interval_two_with::<true, true>(self.c, iv, g, &env, envelope_of_curve(b)))
+            let b = self.cfg.second().expect("a two-motor configuration");
+            let maps = [self.cfg.loss_map.as_deref(), b.loss_map.as_deref()];
+            (0, interval_two_mapped(self.c, iv, g, &env, envelope_of_curve(&b.curve), maps))
         } else if self.gears.len() > 1 {
             choose_gear(&self.gears, iv, g, &env, self.cfg.loss_map.as_deref())
         } else {
@@ -476,7 +477,7 @@ pub fn run_cycle(
 /// Whether the CPU backend runs `cfg` on the f64 reference, one configuration per task
 /// (table curves, efficiency maps, battery circuits), rather than in the lockstep.
 fn per_configuration(cfg: &Config) -> bool {
-    cfg.has_table() || cfg.loss_map.is_some() || cfg.energy.circuit
+    cfg.has_table() || cfg.has_map() || cfg.energy.circuit
 }
 
 /// The range run ([`range_to_reserve`]) of every configuration [m]: the lockstep for

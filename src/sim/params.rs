@@ -178,6 +178,11 @@ gpu_struct! {
         /// [`GpuSettings::table_b_start`]).
         table_b_start: u32 => "u32",
         n_table_b: u32 => "u32",
+        /// Two motors: motor 1's map, at `map_b_start` in the map binding (after motor 0's),
+        /// speeds × torques (0: none).
+        map_b_start: u32 => "u32",
+        n_map_b_speeds: u32 => "u32",
+        n_map_b_torques: u32 => "u32",
     }
 }
 

@@ -20,6 +20,7 @@ use super::{Outcome, SimSettings, StopRule};
 use crate::error::{Error, Result};
 use crate::model::dynamics::all_simple;
 use crate::model::energy::{CycleCoeffs, CycleSums};
+use crate::model::lossmap::LossMap;
 use crate::model::trace::Interval;
 use crate::model::{Coeffs, Config, Curve, TorqueTable};
 
@@ -202,6 +203,7 @@ struct GpuCycleInputs {
     table: Vec<[f32; 2]>,
     table_b: Vec<[f32; 2]>,
     map: Option<super::gpu::GpuMap>,
+    map_b: Option<super::gpu::GpuMap>,
     circuit: u32,
     ocv: Vec<f32>,
 }
@@ -223,15 +225,18 @@ impl GpuCycleInputs {
         )?;
         let params: Vec<GpuCycleParams> =
             per_gear.iter().enumerate().map(|(j, k)| GpuCycleParams::new(k, table_scales(&configs[j / n]))).collect();
-        let map = match configs.first().and_then(|c| c.loss_map.clone()) {
+        // Each motor's map, shared by every configuration of the run.
+        let shared_map = |of: &dyn Fn(&Config) -> Option<&Arc<LossMap>>| match configs.first().and_then(of) {
             Some(m) => {
-                if !configs.iter().all(|c| c.loss_map.as_ref().is_some_and(|x| Arc::ptr_eq(x, &m))) {
+                if !configs.iter().all(|c| of(c).is_some_and(|x| Arc::ptr_eq(x, m))) {
                     return Err(Error::Gpu("the configurations of one run must share one efficiency map".into()));
                 }
-                Some(super::gpu::GpuMap::new(&m))
+                Ok(Some(super::gpu::GpuMap::new(m)))
             }
-            None => None,
+            None => Ok(None),
         };
+        let map = shared_map(&|c| c.loss_map.as_ref())?;
+        let map_b = shared_map(&|c| c.second().and_then(|b| b.loss_map.as_ref()))?;
         let first = configs.first();
         let (circuit, ocv) = match first.and_then(|c| c.ocv.clone()) {
             Some(t) => {
@@ -252,6 +257,7 @@ impl GpuCycleInputs {
             table: table_points(table.as_deref()),
             table_b: table_points(table_b.as_deref()),
             map,
+            map_b,
             circuit,
             ocv,
         })
@@ -263,6 +269,7 @@ impl GpuCycleInputs {
             table: &self.table,
             table_b: &self.table_b,
             map: self.map.as_ref(),
+            map_b: self.map_b.as_ref(),
             circuit: self.circuit,
             ocv: &self.ocv,
             has_grade,

@@ -6,7 +6,7 @@ use std::sync::Arc;
 
 use super::invalid;
 use crate::error::Result;
-use crate::model::lossmap::parse_map_csv;
+use crate::model::lossmap::{LossMap, parse_map_csv};
 use crate::model::params::{MOTORS, MotorKeys, ParamPath, SINGLE_MOTOR, parse_table_csv};
 use crate::model::{Design, MotorKind, TorqueTable};
 
@@ -63,22 +63,48 @@ fn load_table_of(path: &Path, design: &mut Design, k: &MotorKeys) -> Result<Opti
     Ok(Some(Arc::new(table)))
 }
 
-/// Load `motor.efficiency_map.file` (a CSV beside the scan file) into `design.map`, for the
-/// file's own motor: its nominal peak torque, corner speed and rated power are the map's
-/// reference, against which every configuration of a scan reads it scaled.
+/// Load each motor's efficiency map (`motor.efficiency_map.file`, or each `[[motors]]`
+/// entry's; a CSV beside the scan file) into `design.map` (motor 1's into `design.map_b`),
+/// for the file's own motor: its nominal peak torque, corner speed and rated power are the
+/// map's reference, against which every configuration of a scan reads it scaled.
 pub(super) fn load_map(path: &Path, design: &mut Design) -> Result<()> {
-    let Some(file) = design.inputs.text(ParamPath::MapFile).map(str::to_string) else {
+    let two = design.inputs.has_section("motors[0]");
+    let keys = if two { MOTORS[0] } else { SINGLE_MOTOR };
+    let a = read_map(path, design, &keys)?;
+    let b = if design.inputs.has_section("motors[1]") { read_map(path, design, &MOTORS[1])? } else { None };
+    if a.is_none() && b.is_none() {
         return Ok(());
+    }
+    // The reference motors: the nominal design's (resolved without the maps, which the
+    // resolution checks against the battery limit the same way).
+    let mut probe = design.clone();
+    probe.map = a.clone().map(Arc::new);
+    probe.map_b = b.clone().map(Arc::new);
+    let nominal = probe.resolve().map_err(|e| invalid(path, e.to_string()))?;
+    let reference = |mut map: LossMap, curve: &crate::model::Curve, w_n: f64, p_n: f64| {
+        map.ref_torque_nm = curve.peak_torque_nm();
+        map.ref_speed_rad_s = w_n;
+        map.ref_power_w = p_n;
+        Arc::new(map)
     };
-    let csv = path.parent().unwrap_or(Path::new(".")).join(&file);
-    let text = crate::io::read_text_limited(&csv, crate::io::MAX_TABLE_FILE_BYTES)?;
-    let mut map = parse_map_csv(&text).map_err(|e| invalid(&csv, format!("motor.efficiency_map.file: {e}")))?;
-    let nominal = design.resolve().map_err(|e| invalid(path, e.to_string()))?;
-    map.ref_torque_nm = nominal.curve.peak_torque_nm();
-    map.ref_speed_rad_s = nominal.energy.corner_speed_rad_s;
-    map.ref_power_w = nominal.p_n_w;
-    design.map = Some(Arc::new(map));
+    if let Some(map) = a {
+        design.map = Some(reference(map, &nominal.curve, nominal.energy.corner_speed_rad_s, nominal.p_n_w));
+    }
+    if let (Some(map), Some(m)) = (b, nominal.second()) {
+        design.map_b = Some(reference(map, &m.curve, m.corner_speed_rad_s, m.p_n_w));
+    }
     Ok(())
+}
+
+/// The map file of the motor of keys `k`, parsed (its reference motor not set yet).
+fn read_map(path: &Path, design: &Design, k: &MotorKeys) -> Result<Option<LossMap>> {
+    let Some(file) = design.inputs.text(k.map_file) else {
+        return Ok(None);
+    };
+    let csv = path.parent().unwrap_or(Path::new(".")).join(file);
+    let text = crate::io::read_text_limited(&csv, crate::io::MAX_TABLE_FILE_BYTES)?;
+    let map = parse_map_csv(&text).map_err(|e| invalid(&csv, format!("{}: {e}", k.map_file.name())))?;
+    Ok(Some(map))
 }
 
 /// Load the battery's open-circuit voltage table (`battery.ocv.file`, relative to the scan

@@ -61,9 +61,9 @@ impl CycleKernel {
 }
 
 /// A cycle pipeline's specialisation: table curve, gears, battery limit, map mode, circuit,
-/// range run, two motors, motor 1's table curve (the override constants of
+/// range run, two motors, motor 1's table curve and map mode (the override constants of
 /// `shaders/cycle.wgsl`).
-type PipelineKey = (bool, u32, bool, u32, u32, bool, bool, bool);
+type PipelineKey = (bool, u32, bool, u32, u32, bool, bool, bool, u32);
 
 /// What a cycle run computes besides the configurations and the trace.
 pub struct CycleRun<'a> {
@@ -76,6 +76,8 @@ pub struct CycleRun<'a> {
     pub table_b: &'a [[f32; 2]],
     /// An efficiency map's grid (`None`: the loss model).
     pub map: Option<&'a GpuMap>,
+    /// Two motors: motor 1's map (held after motor 0's in the map binding).
+    pub map_b: Option<&'a GpuMap>,
     /// The battery's circuit: 0 none, 1 constant voltage, 2 the OCV table `ocv` (its states
     /// of charge, then its voltages).
     pub circuit: u32,
@@ -120,17 +122,28 @@ impl GpuContext {
         if params.is_empty() || intervals.is_empty() {
             return Ok(vec![]);
         }
-        let (table, table_b, map) = (run.table, run.table_b, run.map);
+        let (table, table_b, map, map_b) = (run.table, run.table_b, run.map, run.map_b);
         let gears = run.gears.clamp(1, crate::model::MAX_GEARS);
         let mut guard = self.cycle.lock().expect("cycle kernel");
         let k = guard.get_or_insert_with(|| CycleKernel::new(&self.device));
         // The battery's discharge limit is compiled in only where some configuration has one.
         let no_limit = crate::model::curve::NO_BATTERY_LIMIT_W as f32;
         let battery = params.iter().any(|p| p.battery_q0_w != no_limit);
-        let map_mode = map.map_or(0, |m| if m.mirrored { 2 } else { 1 });
+        let mode = |m: Option<&GpuMap>| m.map_or(0, |m| if m.mirrored { 2 } else { 1 });
+        let map_mode = mode(map);
         // Two motors (every configuration of a run has one or two).
         let two = params.first().is_some_and(|p| p.b_speed_factor > 0.0);
-        let key = (!table.is_empty(), gears as u32, battery, map_mode, run.circuit, range, two, !table_b.is_empty());
+        let key = (
+            !table.is_empty(),
+            gears as u32,
+            battery,
+            map_mode,
+            run.circuit,
+            range,
+            two,
+            !table_b.is_empty(),
+            mode(map_b),
+        );
         if !k.pipelines.contains_key(&key) {
             let constants = [
                 ("CURVE", key.0 as u32 as f64),
@@ -141,6 +154,7 @@ impl GpuContext {
                 ("RANGE", range as u32 as f64),
                 ("TWO", two as u32 as f64),
                 ("CURVE_B", key.7 as u32 as f64),
+                ("MAP_B", key.8 as f64),
             ];
             let p = Self::pipeline(
                 &self.device,
@@ -162,12 +176,16 @@ impl GpuContext {
         let points: Vec<[f32; 2]> =
             if table.is_empty() && table_b.is_empty() { vec![[0.0, 0.0]] } else { [table, table_b].concat() };
         k.buffers.write(self, TABLE, bytemuck::cast_slice(&points));
-        let grid: &[f32] = map.map_or(&[0.0; 4][..], |m| &m.values);
-        k.buffers.write(self, MAP, bytemuck::cast_slice(grid));
+        // Motor 0's map, then motor 1's.
+        let (grid_a, grid_b) = (map.map_or(&[][..], |m| &m.values), map_b.map_or(&[][..], |m| &m.values));
+        let grid: Vec<f32> =
+            if grid_a.is_empty() && grid_b.is_empty() { vec![0.0; 4] } else { [grid_a, grid_b].concat() };
+        k.buffers.write(self, MAP, bytemuck::cast_slice(&grid));
         let ocv: &[f32] = if run.ocv.is_empty() { &[0.0; 4] } else { run.ocv };
         k.buffers.write(self, OCV, bytemuck::cast_slice(ocv));
         k.buffers.ensure(self, COUNTER, 4);
         let (n_map_speeds, n_map_torques) = map.map_or((0, 0), |m| (m.n_speeds, m.n_torques));
+        let (n_map_b_speeds, n_map_b_torques) = map_b.map_or((0, 0), |m| (m.n_speeds, m.n_torques));
         self.check_errors()?;
         let n_cfg = params.len() / gears;
         let upload = |b: &mut Buffers, start: usize, n: usize, _n_pad: usize| {
@@ -188,6 +206,9 @@ impl GpuContext {
                 n_intervals,
                 table_b_start: table.len() as u32,
                 n_table_b: table_b.len() as u32,
+                map_b_start: grid_a.len() as u32,
+                n_map_b_speeds,
+                n_map_b_torques,
             };
             bytemuck::bytes_of(&st).to_vec()
         };
@@ -205,7 +226,17 @@ impl GpuContext {
         // map's searches; the OCV table's walk.
         let per_gear =
             [table, table_b].iter().map(|t| if t.is_empty() { 0 } else { search_loops(t.len()) }).sum::<u32>()
-                + map.map_or(0, |m| search_loops(m.n_speeds as usize) + search_loops(m.n_torques as usize));
+                + [map, map_b]
+                .iter()
+                .flatten()
+                .map(|m| search_loops(m.n_speeds as usize) + search_loops(m.n_torques as usize))
+                .sum::<u32>()
+                // Two motors with a map: the split grid's points, each reading both maps.
+                * if two && (map.is_some() || map_b.is_some()) {
+                    crate::model::energy::SPLIT_COARSE + crate::model::energy::SPLIT_FINE + 4
+                } else {
+                    1
+                };
         let loops_per_step = 1 + gears as u32 * (1 + per_gear) + (run.ocv.len() / 2) as u32;
         let plan = Plan {
             kernel: if range { "range" } else { "cycle" },
