@@ -220,6 +220,8 @@ struct TwoOut {
     o: vec4<f32>,
     traction: f32,
     front: f32,
+    // Both motors' tractive force, M_0 k_0 + M_1 k_1 (the gear choice's when none follows).
+    force: f32,
 }
 
 fn interval_two(p: CycleParams, iv: vec4<f32>) -> TwoOut {
@@ -325,7 +327,10 @@ fn interval_two(p: CycleParams, iv: vec4<f32>) -> TwoOut {
     }
     let wheel_j = select(0.0, v * iv.x, driving);
     let u_front = select(u - u_a, u_a, p.a_front > 0.0);
-    return TwoOut(vec4(de, p_b, sgn * g_a * u_a, select(0.0, 1.0, missed)), u * wheel_j, u_front * wheel_j);
+    let m_a = sgn * g_a * u_a;
+    let m_b = sgn * g_b * (u - u_a);
+    let tractive = m_a * p.speed_factor + m_b * p.b_speed_factor;
+    return TwoOut(vec4(de, p_b, m_a, select(0.0, 1.0, missed)), u * wheel_j, u_front * wheel_j, tractive);
 }
 
 // One interval of the configuration in cell i (its gear chosen where it has several):
@@ -340,7 +345,30 @@ struct Step {
 
 fn step(i: u32, iv: vec4<f32>) -> Step {
     if (TWO) {
-        let t = interval_two(params[i], iv);
+        var t = interval_two(params[i * N_GEARS], iv);
+        if (N_GEARS > 1u) {
+            // sim/cycle.rs: choose_gears_two — the least battery power of the gear pairs that
+            // follow the trace; if none does, the most tractive force. Ties: the first pair.
+            var have_best = t.o.w == 0.0;
+            var best = t;
+            var strong = t;
+            for (var g = 1u; g < N_GEARS; g = g + 1u) {
+                let tg = interval_two(params[i * N_GEARS + g], iv);
+                if (tg.o.w == 0.0) {
+                    if (!have_best || tg.o.y < best.o.y) {
+                        best = tg;
+                        have_best = true;
+                    }
+                } else if (strong.o.w == 0.0 || tg.force > strong.force) {
+                    strong = tg;
+                }
+            }
+            if (have_best) {
+                t = best;
+            } else {
+                t = strong;
+            }
+        }
         return Step(t.o, 0u, t.traction, t.front);
     }
     var o = interval(params[i * N_GEARS], iv);

@@ -239,6 +239,8 @@ fn store4(i: u32, q: S4, gq: GS4, steps: u32) -> u32 {
         st.dv1[1] = q.dw1[lane];
         st.gear = gq.g[lane];
         st.shift_left = gq.left[lane];
+        st.gear_b = gq.g_b[lane];
+        st.shift_left_b = gq.left_b[lane];
         st.shift_k = gq.shift_k[lane];
         st.shift_v_m_s = gq.shift_v[lane];
         states[i + lane] = st;
@@ -276,6 +278,9 @@ struct GS4 {
     left: vec4<u32>,
     shift_k: vec4<u32>,
     shift_v: vec4<f32>,
+    // Two motors: motor 1's gear and shift (g, left are motor 0's).
+    g_b: vec4<u32>,
+    left_b: vec4<u32>,
 }
 
 fn gload4(i: u32) -> GS4 {
@@ -286,7 +291,9 @@ fn gload4(i: u32) -> GS4 {
     return GS4(vec4(s0.gear, s1.gear, s2.gear, s3.gear),
                vec4(s0.shift_left, s1.shift_left, s2.shift_left, s3.shift_left),
                vec4(s0.shift_k, s1.shift_k, s2.shift_k, s3.shift_k),
-               vec4(s0.shift_v_m_s, s1.shift_v_m_s, s2.shift_v_m_s, s3.shift_v_m_s));
+               vec4(s0.shift_v_m_s, s1.shift_v_m_s, s2.shift_v_m_s, s3.shift_v_m_s),
+               vec4(s0.gear_b, s1.gear_b, s2.gear_b, s3.gear_b),
+               vec4(s0.shift_left_b, s1.shift_left_b, s2.shift_left_b, s3.shift_left_b));
 }
 
 // Lanes that shift: no torque, no friction, no tyre limit, the rotor decoupled (the
@@ -352,6 +359,98 @@ fn advance_gears(p: P4, q: G4, st: ptr<function, GS4>, s4: ptr<function, S4>, k:
     let sh = (*st).left > vec4(0u);
     advance(neutral(in_gear(p, q, (*st).g), q, sh), s4, k);
     (*st).left = select((*st).left, (*st).left - vec4(1u), sh);
+}
+
+// Two motors with gearboxes (reference.rs: two_state): lane by lane motor 0 in gear ga and
+// motor 1 in gear gb; a shifting motor (sa, sb) gives no torque and no friction, and its
+// rotor leaves the mass.
+fn in_gears2(p: P4, q: G4, ga: vec4<u32>, gb: vec4<u32>, sa: vec4<bool>, sb: vec4<bool>) -> P4 {
+    var r = p;
+    let z = vec4(0.0);
+    r.speed_factor = vec4(q.a.speed_factor[ga.x], q.b.speed_factor[ga.y], q.c.speed_factor[ga.z], q.d.speed_factor[ga.w]);
+    let fa = vec4(q.a.friction_force_n[ga.x], q.b.friction_force_n[ga.y], q.c.friction_force_n[ga.z], q.d.friction_force_n[ga.w]);
+    r.friction_force_n = select(fa, z, sa);
+    r.b_speed_factor = vec4(q.a.b_speed_factor_g[gb.x], q.b.b_speed_factor_g[gb.y], q.c.b_speed_factor_g[gb.z], q.d.b_speed_factor_g[gb.w]);
+    let fb = vec4(q.a.b_friction_force_g_n[gb.x], q.b.b_friction_force_g_n[gb.y], q.c.b_friction_force_g_n[gb.z], q.d.b_friction_force_g_n[gb.w]);
+    r.b_friction_force_n = select(fb, z, sb);
+    r.max_torque_nm = select(p.max_torque_nm, z, sa);
+    r.power_w = select(p.power_w, z, sa);
+    r.power_w2 = select(p.power_w2, z, sa);
+    r.table_scale = select(p.table_scale, z, sa);
+    r.b_max_torque_nm = select(p.b_max_torque_nm, z, sb);
+    r.b_power_w = select(p.b_power_w, z, sb);
+    r.b_power_w2 = select(p.b_power_w2, z, sb);
+    r.b_table_scale = select(p.b_table_scale, z, sb);
+    let m1a = vec4(q.a.m1_a_kg[ga.x], q.b.m1_a_kg[ga.y], q.c.m1_a_kg[ga.z], q.d.m1_a_kg[ga.w]);
+    let m1b = vec4(q.a.m1_b_kg[gb.x], q.b.m1_b_kg[gb.y], q.c.m1_b_kg[gb.z], q.d.m1_b_kg[gb.w]);
+    let m = vec4(q.a.m_rest_kg, q.b.m_rest_kg, q.c.m_rest_kg, q.d.m_rest_kg) + select(m1a, z, sa) + select(m1b, z, sb);
+    let sbeta = vec4(q.a.s_beta_kg, q.b.s_beta_kg, q.c.s_beta_kg, q.d.s_beta_kg);
+    r.inv_mass_1_kg = 1.0 / m;
+    r.inv_mass_a_slip_1_kg = 1.0 / (m - sbeta);
+    r.inv_mass_b_slip_1_kg = 1.0 / (m + sbeta);
+    let cap_a = vec4(q.a.cap_a_m_s[ga.x], q.b.cap_a_m_s[ga.y], q.c.cap_a_m_s[ga.z], q.d.cap_a_m_s[ga.w]);
+    let cap_b = vec4(q.a.cap_b_m_s[gb.x], q.b.cap_b_m_s[gb.y], q.c.cap_b_m_s[gb.z], q.d.cap_b_m_s[gb.w]);
+    let lim = vec4(q.a.v_limit_m_s, q.b.v_limit_m_s, q.c.v_limit_m_s, q.d.v_limit_m_s);
+    r.v_cap_m_s = min(min(cap_a, cap_b), lim);
+    return r;
+}
+
+// One motor's gear of four lanes in the two-motor rule: from gear t (lanes `can`), up while
+// the next gear pulls at least as hard or the motor is at its own cap in gear t (`cap` per
+// gear); the other motor held in its gear and state (reference.rs: TwoDrive::target).
+fn two_target(p: P4, q: G4, st: GS4, motor: u32, can: vec4<bool>, v: vec4<f32>, ramp: vec4<f32>) -> vec4<u32> {
+    let sa = st.left > vec4(0u);
+    let sb = st.left_b > vec4(0u);
+    var t = select(st.g_b, st.g, motor == 0u);
+    let n = select(vec4(q.a.n_b, q.b.n_b, q.c.n_b, q.d.n_b), vec4(q.a.n, q.b.n, q.c.n, q.d.n), motor == 0u);
+    var go = can & (t + vec4(1u) < n);
+    for (var it = 0u; it < 3u; it = it + 1u) {
+        if (!any(go)) {
+            break;
+        }
+        let tn = min(t + vec4(1u), n - vec4(1u));
+        var here: P4;
+        var up: P4;
+        var cap: vec4<f32>;
+        if (motor == 0u) {
+            here = in_gears2(p, q, t, st.g_b, sa, sb);
+            up = in_gears2(p, q, tn, st.g_b, sa, sb);
+            cap = vec4(q.a.cap_a_m_s[t.x], q.b.cap_a_m_s[t.y], q.c.cap_a_m_s[t.z], q.d.cap_a_m_s[t.w]);
+        } else {
+            here = in_gears2(p, q, st.g, t, sa, sb);
+            up = in_gears2(p, q, st.g, tn, sa, sb);
+            cap = vec4(q.a.cap_b_m_s[t.x], q.b.cap_b_m_s[t.y], q.c.cap_b_m_s[t.z], q.d.cap_b_m_s[t.w]);
+        }
+        go = go & ((v >= cap) | (accel(up, v, ramp) >= accel(here, v, ramp)));
+        t = select(t, tn, go);
+        go = go & (t + vec4(1u) < n);
+    }
+    return t;
+}
+
+// Before step k: both motors' rules on the state at the start of the step (a motor that goes
+// up starts its shift; the first upshift of either is recorded), then the step in the state,
+// then one shift step fewer to go for each shifting motor.
+fn advance_two_gears(p: P4, q: G4, st: ptr<function, GS4>, s4: ptr<function, S4>, k: u32) {
+    let v = (*s4).v;
+    let ramp = launch4(p, k);
+    let s0 = *st;
+    let ta = two_target(p, q, s0, 0u, s0.left == vec4(0u), v, ramp);
+    let tb = two_target(p, q, s0, 1u, s0.left_b == vec4(0u), v, ramp);
+    let up_a = ta > s0.g;
+    let up_b = tb > s0.g_b;
+    let first = (up_a | up_b) & (s0.shift_k == vec4(NONE));
+    (*st).shift_k = select(s0.shift_k, vec4(k + 1u), first);
+    (*st).shift_v = select(s0.shift_v, v, first);
+    (*st).left = select(s0.left, vec4(q.a.shift_steps, q.b.shift_steps, q.c.shift_steps, q.d.shift_steps), up_a);
+    (*st).left_b = select(s0.left_b, vec4(q.a.shift_steps_b, q.b.shift_steps_b, q.c.shift_steps_b, q.d.shift_steps_b), up_b);
+    (*st).g = ta;
+    (*st).g_b = tb;
+    let sa = (*st).left > vec4(0u);
+    let sb = (*st).left_b > vec4(0u);
+    advance(in_gears2(p, q, ta, tb, sa, sb), s4, k);
+    (*st).left = select((*st).left, (*st).left - vec4(1u), sa);
+    (*st).left_b = select((*st).left_b, (*st).left_b - vec4(1u), sb);
 }
 
 // One step of four configurations (reference.rs: step_with, clamp_speed, event detection).
@@ -469,7 +568,12 @@ fn main(@builtin(global_invocation_id) gid: vec3<u32>) {
     var steps = states[i].steps;
     for (var j = 0u; j < cfg.step_count; j = j + 1u) {
         let k = cfg.step_begin + j;
-        if (GEARS) {
+        if (GEARS && TWO) {
+            advance_two_gears(pa, qa, &ga, &a, k);
+            if (SETS > 1u) {
+                advance_two_gears(pb, qb, &gb, &b, k);
+            }
+        } else if (GEARS) {
             advance_gears(pa, qa, &ga, &a, k);
             if (SETS > 1u) {
                 advance_gears(pb, qb, &gb, &b, k);

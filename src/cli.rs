@@ -380,20 +380,36 @@ pub fn metrics_table(scan: &Scan, m: &Metrics, cfg: Option<&crate::model::Config
         Some((c, k)) => {
             let kind = |j: usize| scan.nominal.inputs.text(crate::model::params::MOTORS[j].kind).unwrap_or("");
             let clutch = |j: usize| if k.disconnect[j] { ", disconnects when idle" } else { "" };
-            let mut line = |j: usize, ratio: f64, curve: &crate::model::Curve, p_n_w: f64, friction: f64| {
+            // A gearbox's ratios, first gear first.
+            let ratio_text = |r: &[f64]| {
+                if r.len() == 1 {
+                    format!("i = {:.4}", r[0])
+                } else {
+                    let list: Vec<String> = r.iter().map(|i| crate::scan::inputs::fmt_clean(*i)).collect();
+                    format!("gears {}", list.join(" / "))
+                }
+            };
+            let mut line = |j: usize, ratios: &[f64], curve: &crate::model::Curve, p_n_w: f64, friction: f64| {
                 let _ = writeln!(
                     s,
-                    "  motor {j}     {} axle, {}: i = {ratio:.4}, M_max = {:.1} Nm, P_N = {:.1} kW, M_mu = {friction:.2} Nm{}",
+                    "  motor {j}     {} axle, {}: {}, M_max = {:.1} Nm, P_N = {:.1} kW, M_mu = {friction:.2} Nm{}",
                     k.axles[j].as_str(),
                     kind(j),
+                    ratio_text(ratios),
                     curve.peak_torque_nm(),
                     p_n_w / 1000.0,
                     clutch(j)
                 );
             };
-            line(0, c.gear_ratio, &c.curve, c.p_n_w, c.friction_torque_nm);
+            line(0, &c.gear_ratios, &c.curve, c.p_n_w, c.friction_torque_nm);
             if let Some(b) = &k.second {
-                line(1, b.gear_ratio, &b.curve, b.p_n_w, b.friction_torque_nm);
+                line(1, &b.gear_ratios, &b.curve, b.p_n_w, b.friction_torque_nm);
+                if c.has_two_motor_gearbox() {
+                    let shift = m
+                        .shift_speed_m_s
+                        .map_or("no upshift".to_string(), |v| format!("first upshift at {:.1} km/h", kmh(v)));
+                    let _ = writeln!(s, "  gearboxes   {shift} (either motor)");
+                }
                 let _ = writeln!(s, "  power       {:.1} kW from both motors", m.p_n_w / 1000.0);
             }
         }
@@ -553,7 +569,11 @@ fn write_cycle_trace_csv(scan: &Scan, cfg: &crate::model::Config, p: &std::path:
         writeln!(
             w,
             "cycle,t_start_s,dt_s,speed_m_s,accel_m_s2,torque_nm,motor_speed_rad_s,loss_w,battery_w,energy_wh,missed{}{}{}{}",
-            if cfg.gears() > 1 { ",gear" } else { "" },
+            match (two, cfg.gear_states() > 1) {
+                (false, true) => ",gear",
+                (true, true) => ",gear,motor1_gear",
+                _ => "",
+            },
             if soc { ",soc" } else { "" },
             if circuit { ",current_a,terminal_voltage_v" } else { "" },
             if two { ",motor1_torque_nm,motor1_speed_rad_s,front_traction_j" } else { "" },
@@ -562,7 +582,13 @@ fn write_cycle_trace_csv(scan: &Scan, cfg: &crate::model::Config, p: &std::path:
             let mut t = 0.0;
             for row in r {
                 let (iv, o) = (&row.iv, &row.out);
-                let gear = if cfg.gears() > 1 { format!(",{}", row.gear + 1) } else { String::new() };
+                // Two motors: the gear pair (motor 0's major), each motor's gear from 1.
+                let [_, nb] = cfg.motor_gears();
+                let gear = match (two, cfg.gear_states() > 1) {
+                    (false, true) => format!(",{}", row.gear + 1),
+                    (true, true) => format!(",{},{}", row.gear / nb + 1, row.gear % nb + 1),
+                    _ => String::new(),
+                };
                 let soc = row.soc.map_or(String::new(), |s| format!(",{s}"));
                 let circuit = if circuit { format!(",{},{}", o.current_a, o.voltage_v) } else { String::new() };
                 let second = if two {

@@ -290,6 +290,15 @@ impl MetricNames {
         self
     }
 
+    /// With the first upshift's speed alone (two motors with a gearbox; see
+    /// [`MetricNames::with_gears`] for one motor's, which adds the gear shares).
+    pub fn with_shift_speed(mut self, on: bool) -> Self {
+        if on && !self.entries.iter().any(|e| e.1 == MetricId::ShiftSpeed) {
+            self.entries.push(("shift_speed_m_s".into(), MetricId::ShiftSpeed, "first upshift speed [m/s]"));
+        }
+        self
+    }
+
     /// With the metrics of two motors: the second motor's ratio, peak torque and rated
     /// power, and per cycle the front axle's share of the traction energy.
     pub fn with_two_motors(mut self, two: bool) -> Self {

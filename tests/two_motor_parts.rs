@@ -368,3 +368,183 @@ fn gpu_parity_with_a_map_per_motor() {
     }
     std::fs::remove_dir_all(&dir).ok();
 }
+
+/// A one-motor car with a two-speed gearbox, and the same car as two motors: the geared one on
+/// `geared` (0 or 1: its entry's place) and a negligible second motor (1e-6 Nm, no rotor,
+/// no friction, no loss, disconnected) on the other axle.
+fn gearbox_pair(geared: usize) -> (String, String) {
+    let body = "[vehicle]\nbody_mass_kg = 1800.0\nrotating_mass_kg = 70.0\ndrag_coefficient = 0.25\nfrontal_area_m2 = 2.3\nwheel_diameter_m = 0.68\nrolling_coefficient = 0.01\n";
+    let one = format!(
+        "name = \"one\"\n{body}gear_ratios = [12.0, 7.0]\nshift_time_s = 0.3\nrotor_inertia_kg_m2 = 0.1\nfriction_torque_nm = 6.0\n\
+         [motor]\nkind = \"pmsm\"\nmax_torque_nm = 400.0\nbase_speed_rad_s = 500.0\nmax_speed_rad_s = 1600.0\n\
+         [battery]\nusable_kwh = 60.0\n[simulation]\nt_end_s = 40.0\n"
+    );
+    let real = |axle: &str| {
+        format!(
+            "[[motors]]\naxle = \"{axle}\"\nkind = \"pmsm\"\ngear_ratios = [12.0, 7.0]\nshift_time_s = 0.3\nrotor_inertia_kg_m2 = 0.1\nfriction_torque_nm = 6.0\nmax_torque_nm = 400.0\nbase_speed_rad_s = 500.0\nmax_speed_rad_s = 1600.0\n"
+        )
+    };
+    let tiny = |axle: &str| {
+        format!(
+            "[[motors]]\naxle = \"{axle}\"\nkind = \"pmsm\"\ngear_ratio = 9.0\nrotor_inertia_kg_m2 = 0.0\nfriction_torque_nm = 0.0\nmax_torque_nm = 1e-6\nbase_speed_rad_s = 500.0\nmax_speed_rad_s = 1e6\ndisconnect = true\n\
+             [motors.losses]\ncopper = 0.0\ninverter = 0.0\niron = 0.0\neddy = 0.0\n"
+        )
+    };
+    let entries = if geared == 0 { real("rear") + &tiny("front") } else { tiny("front") + &real("rear") };
+    let two = format!("name = \"two\"\n{body}{entries}[battery]\nusable_kwh = 60.0\n[simulation]\nt_end_s = 40.0\n");
+    (one, two)
+}
+
+#[test]
+fn a_gearbox_on_either_motor_is_the_one_motor_gearbox() {
+    let cycles = ["wltc3b", "us06"].map(|c| Trace::built_in(c).unwrap().intervals());
+    for geared in [0, 1] {
+        let (one, two) = gearbox_pair(geared);
+        let (s1, s2) = (scan(&one), scan(&two));
+        let (c1, c2) = (s1.nominal.resolve().unwrap(), s2.nominal.resolve().unwrap());
+        assert!(c2.has_two_motor_gearbox() && c2.motor_gears()[geared] == 2);
+        let (a, b) = (simulate(&c1, &s1.settings, StopRule::RunToEnd), simulate(&c2, &s2.settings, StopRule::RunToEnd));
+        let close = |x: Option<f64>, y: Option<f64>, what: &str| {
+            let (x, y) = (x.unwrap(), y.unwrap());
+            assert!((x - y).abs() < 1e-5, "geared motor {geared}: {what} one motor {x}, two {y}");
+        };
+        close(a.speed_event_s[0], b.speed_event_s[0], "t100");
+        close(a.distance_event[0].map(|d| d.0), b.distance_event[0].map(|d| d.0), "quarter mile");
+        close(a.shift_speed_m_s, b.shift_speed_m_s, "shift speed");
+        close(Some(a.v_end_m_s), Some(b.v_end_m_s), "v_end");
+        assert!(b.shift_speed_m_s.unwrap() > 5.0, "it shifts on the way");
+        for iv in &cycles {
+            let (x, y) = (
+                simulate_cycle(&c1, &CycleCoeffs::new(&c1), iv, false),
+                simulate_cycle(&c2, &CycleCoeffs::new(&c2), iv, false),
+            );
+            let rel = (x.energy_j - y.energy_j).abs() / x.energy_j;
+            assert!(rel < 1e-6, "geared motor {geared}: cycle energy one motor {} two {}", x.energy_j, y.energy_j);
+            assert_eq!(x.missed_s, y.missed_s);
+        }
+        // The CPU backend runs the reference for a two-motor gearbox: the same outcome.
+        let coeffs = [c2.coeffs()];
+        let cpu =
+            Backend::Cpu.run(std::slice::from_ref(&c2), &coeffs, &s2.settings, StopRule::RunToEnd, &|_| {}).unwrap();
+        assert_eq!(cpu[0], b);
+    }
+}
+
+/// A car like the Porsche Taycan's layout: a single-speed front motor and a two-speed rear.
+fn taycan_like(extra: &str) -> String {
+    format!(
+        r#"name = "awd-gearbox"
+[vehicle]
+body_mass_kg = 2300.0
+rotating_mass_kg = 90.0
+drag_coefficient = 0.22
+frontal_area_m2 = 2.33
+wheel_diameter_m = 0.71
+rolling_coefficient = 0.01
+launch_ramp_s = 0.2
+[[motors]]
+axle = "front"
+kind = "pmsm"
+gear_ratio = 8.05
+max_torque_nm = 300.0
+max_power_kw = 175.0
+max_speed_rpm = 16000.0
+[[motors]]
+axle = "rear"
+kind = "pmsm"
+gear_ratios = [15.5, 8.05]
+shift_time_s = 0.25
+max_torque_nm = 550.0
+max_power_kw = 335.0
+max_speed_rpm = 16000.0
+[battery]
+usable_kwh = 83.7
+[simulation]
+t_end_s = 40.0
+{extra}"#
+    )
+}
+
+#[test]
+fn gpu_parity_with_a_gearbox_per_motor() {
+    let Some(g) = gpu() else { return };
+    let iv = Trace::built_in("wltc3b").unwrap().intervals();
+    let both = taycan_like(TRACTION).replace("gear_ratio = 8.05\n", "gear_ratios = [12.0, 8.05]\nshift_time_s = 0.2\n");
+    for (tag, text) in [("rear two-speed", taycan_like("")), ("both geared, traction", both)] {
+        let s = Scan::from_text(&repo("awd-gearbox.toml"), &text, &[]).unwrap_or_else(|e| panic!("{e}"));
+        assert!(s.nominal.resolve().unwrap().has_two_motor_gearbox());
+        let mut cfgs = Vec::new();
+        for i in 0..6 {
+            for j in 0..6 {
+                let mut d = s.nominal.clone();
+                d.set(ParamPath::M0MaxTorque, 200.0 + 40.0 * i as f64);
+                d.set(ParamPath::M1MaxTorque, 400.0 + 60.0 * j as f64);
+                cfgs.push(d.resolve().unwrap());
+            }
+        }
+        let coeffs: Vec<Coeffs> = cfgs.iter().map(Coeffs::new).collect();
+        let cpu = Backend::Cpu.run(&cfgs, &coeffs, &s.settings, StopRule::RunToEnd, &|_| {}).unwrap();
+        let gpu = Backend::Gpu(g.clone()).run(&cfgs, &coeffs, &s.settings, StopRule::RunToEnd, &|_| {}).unwrap();
+        let mut worst: f64 = 0.0;
+        for (k, (a, b)) in cpu.iter().zip(&gpu).enumerate() {
+            let (x, y) = (a.speed_event_s[0].unwrap(), b.speed_event_s[0].unwrap());
+            worst = worst.max((x - y).abs());
+            assert!((x - y).abs() <= 0.002, "{tag} cell {k}: t100 cpu {x} gpu {y}");
+            let (x, y) = (a.distance_event[0].unwrap().0, b.distance_event[0].unwrap().0);
+            assert!((x - y).abs() <= 0.002, "{tag} cell {k}: quarter mile cpu {x} gpu {y}");
+            let (x, y) = (a.shift_speed_m_s.unwrap(), b.shift_speed_m_s.unwrap());
+            assert!((x - y).abs() <= 0.05, "{tag} cell {k}: shift speed cpu {x} gpu {y}");
+            assert!((a.v_end_m_s - b.v_end_m_s).abs() <= 1e-3 * a.v_end_m_s, "{tag} cell {k}: v_end");
+        }
+        let cc: Vec<CycleCoeffs> = cfgs.iter().map(CycleCoeffs::new).collect();
+        let cpu = Backend::Cpu.run_cycle(&cfgs, &cc, &iv, false, &|_| {}).unwrap();
+        let gpu = Backend::Gpu(g.clone()).run_cycle(&cfgs, &cc, &iv, false, &|_| {}).unwrap();
+        let mut worst_e: f64 = 0.0;
+        for (k, (a, b)) in cpu.iter().zip(&gpu).enumerate() {
+            assert_eq!(a.missed, b.missed, "{tag} cell {k}: missed intervals");
+            let rel = (a.energy_j - b.energy_j).abs() / a.energy_j.abs();
+            worst_e = worst_e.max(rel);
+            assert!(rel < 1e-4, "{tag} cell {k}: energy cpu {} gpu {}", a.energy_j, b.energy_j);
+        }
+        eprintln!(
+            "gearbox per motor, {tag} on {}: worst t100 {worst:.1e} s, cycle energy rel {worst_e:.1e}",
+            g.info.name
+        );
+    }
+}
+
+#[test]
+fn bad_gearbox_per_motor_input_is_one_line_exit_2() {
+    let dir = tmp("two-motor-gearbox-bad");
+    let f = dir.join("awd-gearbox.toml");
+    std::fs::write(&f, taycan_like("")).unwrap();
+    for (set, want) in [
+        ("motors[1].gear_ratios=[8.0, 12.0]", "motors[1].gear_ratios = 12: must be below the ratio before it (8)"),
+        ("motors[1].shift_time_s=20", "motors[1].shift_time_s = 20: must be at most 10 s"),
+        ("motors[1].gear_ratios=[12.0, 8.0, 6.0, 5.0, 4.0]", "must list 1 to 4 ratios, first gear first"),
+        (
+            "motors[0].gear_ratios=[12.0, 8.0]",
+            "motors[0].gear_ratio = 8.05 and motors[0].gear_ratios = [12.0, 8.0]: both given",
+        ),
+        ("motors[1].gearbox_mass_kg_per_extra_gear=-3", "motors[1].gearbox_mass_kg_per_extra_gear = -3: must be >= 0"),
+    ] {
+        let o = bin().arg("validate").arg(&f).args(["--set", set]).output().unwrap();
+        let err = String::from_utf8_lossy(&o.stderr);
+        assert_eq!(o.status.code(), Some(2), "{set}: {err}");
+        assert!(err.contains(want) && err.trim().lines().count() == 1, "{set}: {err}");
+    }
+    // The views name each motor's gearbox, the first upshift and, in the cycle trace, each
+    // motor's gear.
+    let cyc = f.with_extension("cyc.toml");
+    std::fs::write(&cyc, taycan_like("[[cycles]]\nname = \"wltc3b\"\n")).unwrap();
+    let csv = dir.join("trace.csv");
+    let o = bin().arg("simulate").arg(&cyc).arg("--trace-csv").arg(&csv).output().unwrap();
+    let out = String::from_utf8_lossy(&o.stdout);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    assert!(out.contains("rear axle, pmsm: gears 15.5 / 8.05") && out.contains("first upshift at"), "{out}");
+    let text = std::fs::read_to_string(&csv).unwrap();
+    assert!(text.lines().next().unwrap().contains(",gear,motor1_gear,"), "{text:.200}");
+    let o = bin().arg("validate").arg(&f).output().unwrap();
+    assert!(String::from_utf8_lossy(&o.stdout).contains("gears 15.5 / 8.05, shift 0.25 s"));
+    std::fs::remove_dir_all(&dir).ok();
+}

@@ -391,7 +391,10 @@ fn bad_two_motor_input_is_one_line_exit_2() {
     let cases: [(&[&str], &str); 8] = [
         (&["motors[1].axle=\"front\""], "two motors on one axle are not modelled"),
         (&["vehicle.gear_ratio=9.0"], "vehicle.gear_ratio = 9: in a [[motors]] file this is given per motor"),
-        (&["motors[0].gear_ratios=[12.0, 8.0]"], "a gearbox per motor is not modelled yet"),
+        (
+            &["motors[0].gear_ratios=[12.0, 8.0]"],
+            "motors[0].gear_ratio = 9.03 and motors[0].gear_ratios = [12.0, 8.0]: both given; give one",
+        ),
         (&["motors[1].max_torque_nm=-5"], "motors[1].max_torque_nm = -5: must be > 0"),
         (&["traction.drive=\"rear\""], "traction.drive = \"rear\": not in a [[motors]] file"),
         (&["traction.front_axle_load_fraction=1.5"], "traction.front_axle_load_fraction = 1.5: must be in (0, 1)"),

@@ -148,14 +148,10 @@ impl Coeffs {
         let (grip_a_n, grip_b_n, inv_mass_a_slip_1_kg, inv_mass_b_slip_1_kg) = match (second, cfg.traction) {
             (Some(_), Some(t)) => {
                 (traction_a_n, traction_b) = (NO_TRACTION_LIMIT_N, 0.0);
-                let s = match t.drive {
-                    DriveAxle::Rear => 1.0,
-                    DriveAxle::Front => -1.0,
-                };
-                let beta = t.friction_coefficient * m2 * t.cg_height_m / t.wheelbase_m;
                 let grip = t.friction_coefficient * m2 * g;
                 let x = t.static_drive_axle_fraction;
-                (grip * x, grip * (1.0 - x), 1.0 / (m - s * beta), 1.0 / (m + s * beta))
+                let sb = slip_beta(cfg);
+                (grip * x, grip * (1.0 - x), 1.0 / (m - sb), 1.0 / (m + sb))
             }
             _ => (NO_TRACTION_LIMIT_N, NO_TRACTION_LIMIT_N, 1.0 / m, 1.0 / m),
         };
@@ -370,6 +366,22 @@ impl Coeffs {
         let sign = if w > 0.0 { 1.0 } else { 0.0 };
         let load = cfg.friction_torque_nm * sign + c.resistance_n(v) / k;
         (cfg.curve.torque_nm(w) - load) / j
+    }
+}
+
+/// `s beta` of a two-motor configuration with the tyre limit (`beta = mu m2 h / L`, `s` = +1
+/// where motor 0 drives the rear axle, −1 the front): an axle slipping alone moves the mass
+/// its load transfer acts on to `m ∓ s beta`. 0 without the limit or a second motor.
+pub fn slip_beta(cfg: &Config) -> f64 {
+    match (cfg.second(), cfg.traction) {
+        (Some(_), Some(t)) => {
+            let s = match t.drive {
+                DriveAxle::Rear => 1.0,
+                DriveAxle::Front => -1.0,
+            };
+            s * (t.friction_coefficient * cfg.m2_kg * t.cg_height_m / t.wheelbase_m)
+        }
+        _ => 0.0,
     }
 }
 

@@ -121,7 +121,11 @@ pub struct Motors {
 /// Motor 1 of a two-motor (all-wheel-drive) configuration, resolved, SI.
 #[derive(Debug, Clone, PartialEq)]
 pub struct SecondMotor {
+    /// Its (first) gear's ratio, `gear_ratios[0]`.
     pub gear_ratio: f64,
+    /// Its gearbox's ratios, first gear first (one for a single-speed drive), and shift time.
+    pub gear_ratios: Vec<f64>,
+    pub shift_time_s: f64,
     pub rotor_inertia_kg_m2: f64,
     /// Its rotor seen on the body, `J k²` [kg] (included in the configuration's `m1_kg`).
     pub m1_kg: f64,
@@ -245,9 +249,63 @@ impl Config {
         self.gear_ratios.len()
     }
 
+    /// Each motor's number of gears: motor 0's, motor 1's (1 without a second motor).
+    pub fn motor_gears(&self) -> [usize; 2] {
+        [self.gear_ratios.len(), self.second().map_or(1, |b| b.gear_ratios.len())]
+    }
+
+    /// The gear states a drive cycle chooses from and the top speed and gradeability range
+    /// over: each gear of a one-motor car; each pair of gears of two motors (motor 0's gear
+    /// major, see [`Config::in_state`]).
+    pub fn gear_states(&self) -> usize {
+        let [a, b] = self.motor_gears();
+        a * b
+    }
+
+    /// Gear state `j` (see [`Config::gear_states`]).
+    pub fn in_state(&self, j: usize) -> Config {
+        match self.second() {
+            None => self.in_gear(j),
+            Some(b) => self.in_gears(j / b.gear_ratios.len(), j % b.gear_ratios.len()),
+        }
+    }
+
+    /// Whether this is a two-motor configuration with a gearbox on either motor.
+    pub fn has_two_motor_gearbox(&self) -> bool {
+        self.second().is_some() && self.gear_states() > 1
+    }
+
+    /// A two-motor configuration with motor 0 in gear `ga` and motor 1 in gear `gb` (0 =
+    /// first): both ratios, both rotors' masses `J_k k_k²` and the total mass. `self` exactly
+    /// for `(0, 0)`.
+    pub fn in_gears(&self, ga: usize, gb: usize) -> Config {
+        let Some(b) = self.second() else { return self.in_gear(ga) };
+        let (ia, ib) =
+            (self.gear_ratios[ga.min(self.gear_ratios.len() - 1)], b.gear_ratios[gb.min(b.gear_ratios.len() - 1)]);
+        if ia == self.gear_ratio && ib == b.gear_ratio {
+            return self.clone();
+        }
+        let mut c = self.clone();
+        c.gear_ratio = ia;
+        let k = c.speed_factor();
+        let mut motors = (**self.motors.as_ref().expect("two motors")).clone();
+        let second = motors.second.as_mut().expect("two motors");
+        second.gear_ratio = ib;
+        let kb = second.speed_factor(c.wheel_diameter_m);
+        second.m1_kg = second.rotor_inertia_kg_m2 * kb * kb;
+        c.m1_kg = c.rotor_inertia_kg_m2 * k * k + second.m1_kg;
+        c.m_total_kg = c.m1_kg + c.m2_kg + c.m3_kg;
+        c.motors = Some(std::sync::Arc::new(motors));
+        c
+    }
+
     /// This configuration with gear `g` (0 = first) engaged: its ratio, its rotor mass
     /// `m1_g = J1 k_g²` and total mass. For `g = 0` of a single-speed drive, `self` exactly.
+    /// (Two motors: motor 0 in gear `g`, motor 1 in its first; see [`Config::in_gears`].)
     pub fn in_gear(&self, g: usize) -> Config {
+        if self.second().is_some() {
+            return self.in_gears(g, 0);
+        }
         let mut c = self.clone();
         let i = self.gear_ratios[g.min(self.gear_ratios.len() - 1)];
         if i != self.gear_ratio {
@@ -259,9 +317,9 @@ impl Config {
         c
     }
 
-    /// The top gear (the one that sets the speed cap).
+    /// The top gear (the one that sets the speed cap; both motors' top gears for two).
     pub fn top_gear(&self) -> Config {
-        self.in_gear(self.gear_ratios.len() - 1)
+        self.in_state(self.gear_states() - 1)
     }
 }
 
@@ -304,10 +362,10 @@ impl TopSpeedLimit {
 /// accelerates there. Bisection to 1e-12 m/s; where the envelope can rise with speed (a
 /// table), the first sign change is located on a 256-point scan before bisecting.
 pub fn steady_top_speed(cfg: &Config) -> (f64, TopSpeedLimit) {
-    if cfg.gears() > 1 {
+    if cfg.gear_states() > 1 {
         // The fastest of the gears' steady speeds (normally the top gear's).
-        return (0..cfg.gears())
-            .map(|g| steady_top_speed_one(&cfg.in_gear(g)))
+        return (0..cfg.gear_states())
+            .map(|g| steady_top_speed_one(&cfg.in_state(g)))
             .fold((0.0, TopSpeedLimit::Power), |a, b| if b.0 > a.0 { b } else { a });
     }
     steady_top_speed_one(cfg)
@@ -377,8 +435,8 @@ pub fn sustained_top_speed(cfg: &Config, continuous_w: f64) -> f64 {
 /// `cfg` in each of its gears: itself (not a copy) for a single-speed drive, so that the
 /// metrics computed per configuration allocate nothing.
 fn gears_of(cfg: &Config) -> impl Iterator<Item = std::borrow::Cow<'_, Config>> {
-    let n = cfg.gears();
-    (0..n).map(move |g| if n == 1 { std::borrow::Cow::Borrowed(cfg) } else { std::borrow::Cow::Owned(cfg.in_gear(g)) })
+    let n = cfg.gear_states();
+    (0..n).map(move |g| if n == 1 { std::borrow::Cow::Borrowed(cfg) } else { std::borrow::Cow::Owned(cfg.in_state(g)) })
 }
 
 /// The first speed in `[0, v_cap]` where `net` turns negative (`v_cap` if it never does, 0

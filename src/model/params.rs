@@ -149,6 +149,8 @@ pub struct MotorKeys {
     pub kind: P,
     pub gear_ratio: P,
     pub gear_ratios: P,
+    pub shift_time: P,
+    pub gearbox_mass: P,
     pub rotor_inertia: P,
     pub drive_efficiency: P,
     pub friction: P,
@@ -177,6 +179,8 @@ pub const SINGLE_MOTOR: MotorKeys = MotorKeys {
     kind: P::MotorKind,
     gear_ratio: P::GearRatio,
     gear_ratios: P::GearRatios,
+    shift_time: P::ShiftTime,
+    gearbox_mass: P::GearboxMass,
     rotor_inertia: P::RotorInertia,
     drive_efficiency: P::DriveEfficiency,
     friction: P::FrictionTorque,
@@ -203,6 +207,8 @@ pub const MOTORS: [MotorKeys; 2] = [
         kind: P::M0Kind,
         gear_ratio: P::M0GearRatio,
         gear_ratios: P::M0GearRatios,
+        shift_time: P::M0ShiftTime,
+        gearbox_mass: P::M0GearboxMass,
         rotor_inertia: P::M0RotorInertia,
         drive_efficiency: P::M0DriveEfficiency,
         friction: P::M0FrictionTorque,
@@ -226,6 +232,8 @@ pub const MOTORS: [MotorKeys; 2] = [
         kind: P::M1Kind,
         gear_ratio: P::M1GearRatio,
         gear_ratios: P::M1GearRatios,
+        shift_time: P::M1ShiftTime,
+        gearbox_mass: P::M1GearboxMass,
         rotor_inertia: P::M1RotorInertia,
         drive_efficiency: P::M1DriveEfficiency,
         friction: P::M1FrictionTorque,
@@ -741,16 +749,6 @@ impl Design {
         }
         let n = if i.has_section("motors[1]") { 2 } else { 1 };
         for k in &MOTORS[..n] {
-            if i.has(k.gear_ratios) {
-                return Err(err(
-                    k.gear_ratios,
-                    self.given_text(k.gear_ratios),
-                    &format!(
-                        "a gearbox per motor is not modelled yet: give {} (one ratio per motor)",
-                        k.gear_ratio.name()
-                    ),
-                ));
-            }
             self.axle_of(k)?;
         }
         if n == 2 && self.axle_of(&MOTORS[0])? == self.axle_of(&MOTORS[1])? {
@@ -774,24 +772,26 @@ impl Design {
         }
     }
 
-    /// `vehicle.gear_ratio` or `vehicle.gear_ratios`, checked (a `[motor]` file).
-    fn gear_ratios_given(&self) -> Result<Vec<f64>, ParamError> {
+    /// The motor of keys `k`'s `gear_ratio` or `gear_ratios`, checked (`vehicle.*` for a
+    /// `[motor]` file).
+    fn gear_ratios_of(&self, keys: &MotorKeys) -> Result<Vec<f64>, ParamError> {
         let i = &self.inputs;
-        Ok(match (i.get(P::GearRatio), i.list(P::GearRatios)) {
+        let (one, list) = (keys.gear_ratio, keys.gear_ratios);
+        Ok(match (i.get(one), i.list(list)) {
             (Some(_), Some(_)) => {
-                return Err(self.conflict(&[P::GearRatio, P::GearRatios], "both given; give one"));
+                return Err(self.conflict(&[one, list], "both given; give one"));
             }
-            (Some(g), None) => vec![positive(P::GearRatio, g)?],
+            (Some(g), None) => vec![positive(one, g)?],
             (None, Some(r)) => {
                 if r.is_empty() || r.len() > MAX_GEARS {
                     return Err(err(
-                        P::GearRatios,
+                        list,
                         format!("{r:?}"),
                         &format!("must list 1 to {MAX_GEARS} ratios, first gear first"),
                     ));
                 }
                 for (k, &g) in r.iter().enumerate() {
-                    let key = P::gear_ratio_n(k).unwrap_or(P::GearRatios);
+                    let key = if list == P::GearRatios { P::gear_ratio_n(k).unwrap_or(list) } else { list };
                     positive(key, g)?;
                     if k > 0 && g >= r[k - 1] {
                         return Err(err(
@@ -807,9 +807,18 @@ impl Design {
                 r.to_vec()
             }
             (None, None) => {
-                return Err(err(P::GearRatio, "(missing)", "give vehicle.gear_ratio or vehicle.gear_ratios"));
+                return Err(err(one, "(missing)", &format!("give {} or {}", one.name(), list.name())));
             }
         })
+    }
+
+    /// The shift time and the gearbox mass per extra gear of the motor of keys `k`, checked.
+    fn shift_keys_of(&self, k: &MotorKeys) -> Result<(f64, f64), ParamError> {
+        let shift_time_s = non_negative(k.shift_time, self.num(k.shift_time))?;
+        if shift_time_s > 10.0 {
+            return Err(err(k.shift_time, shift_time_s, "must be at most 10 s"));
+        }
+        Ok((shift_time_s, non_negative(k.gearbox_mass, self.num(k.gearbox_mass))?))
     }
 
     /// Validate and derive: the single place where `m1`, coupled `m2` and `J1`, `P_N`,
@@ -817,17 +826,17 @@ impl Design {
     pub fn resolve(&self) -> Result<Config, ParamError> {
         let i = &self.inputs;
         let awd = self.motor_entries()?;
-        let gear_ratios = match awd {
-            // Each motor's own single ratio (a gearbox per motor is refused in motor_entries).
-            Some(_) => vec![positive(MOTORS[0].gear_ratio, self.required(MOTORS[0].gear_ratio)?)?],
-            None => self.gear_ratios_given()?,
-        };
+        let keys0 = if awd.is_some() { &MOTORS[0] } else { &SINGLE_MOTOR };
+        let gear_ratios = self.gear_ratios_of(keys0)?;
         let gear_ratio = gear_ratios[0];
-        let shift_time_s = non_negative(P::ShiftTime, self.num(P::ShiftTime))?;
-        if shift_time_s > 10.0 {
-            return Err(err(P::ShiftTime, shift_time_s, "must be at most 10 s"));
-        }
-        let gearbox_mass = non_negative(P::GearboxMass, self.num(P::GearboxMass))?;
+        let (shift_time_s, gearbox_mass) = self.shift_keys_of(keys0)?;
+        // Motor 1's gearbox (two motors): its ratios, shift time and extra mass.
+        let gearbox_b = match awd {
+            Some(2) => Some((self.gear_ratios_of(&MOTORS[1])?, self.shift_keys_of(&MOTORS[1])?)),
+            _ => None,
+        };
+        let extra_gear_mass = gearbox_mass * (gear_ratios.len() - 1) as f64
+            + gearbox_b.as_ref().map_or(0.0, |(r, (_, mass))| mass * (r.len() - 1) as f64);
         let base_m2 = positive(P::BodyMass, self.required(P::BodyMass)?)?;
         // Unpublished for production cars: the documented estimates where the file gives none.
         let m3 = match i.get(P::RotatingMass) {
@@ -917,7 +926,7 @@ impl Design {
                 m2
             }
             None => base_m2,
-        } + gearbox_mass * (gear_ratios.len() - 1) as f64;
+        } + extra_gear_mass;
         let j1 = motor0.rotor_inertia_kg_m2;
         let friction = motor0.friction_nm;
         let traction = if i.flag(P::TractionEnabled) == Some(true) {
@@ -993,11 +1002,13 @@ impl Design {
                 let second = match second {
                     None => None,
                     Some(m) => {
-                        let key = MOTORS[1].gear_ratio;
-                        let ratio = positive(key, self.required(key)?)?;
+                        let (gear_ratios_b, (shift_time_b, _)) = gearbox_b.clone().expect("motor 1's gearbox");
+                        let ratio = gear_ratios_b[0];
                         let kb = 2.0 * ratio / d_w;
                         Some(super::SecondMotor {
                             gear_ratio: ratio,
+                            gear_ratios: gear_ratios_b,
+                            shift_time_s: shift_time_b,
                             rotor_inertia_kg_m2: m.rotor_inertia_kg_m2,
                             m1_kg: m.rotor_inertia_kg_m2 * kb * kb,
                             p_n_w: m.p_n_w,

@@ -275,8 +275,11 @@ registry! {
     M0Kind = mkey!(0, "kind", Kind::Choice(&["pmsm", "induction", "table"]), "kind", "").need(Need::InSection);
     M0Axle = mkey!(0, "axle", Kind::Choice(&["front", "rear"]), "axle", "").need(Need::InSection);
     M0Disconnect = mkey!(0, "disconnect", Kind::Flag, "disconnect clutch", "");
-    M0GearRatio = mkey!(0, "gear_ratio", Kind::Number, "gear ratio i [-]", "-").need(Need::InSection);
+    M0GearRatio = mkey!(0, "gear_ratio", Kind::Number, "gear ratio i [-]", "-").need(Need::Unless(&["motors[0].gear_ratios"]));
     M0GearRatios = mkey!(0, "gear_ratios", Kind::List, "gear ratios [-]", "-");
+    M0ShiftTime = mkey!(0, "shift_time_s", Kind::Number, "shift time [s]", "s").default(0.0, "0").when(When::With("motors[0].gear_ratios"));
+    M0GearboxMass = mkey!(0, "gearbox_mass_kg_per_extra_gear", Kind::Number, "gearbox mass per extra gear [kg]", "kg")
+        .default(0.0, "0").when(When::With("motors[0].gear_ratios"));
     M0RotorInertia = mkey!(0, "rotor_inertia_kg_m2", Kind::Number, "rotor inertia J [kg m^2]", "kg m^2")
         .default_text("0.05 kg m^2 per 100 kW of the motor's P_N (the paper's coupling)")
         .when(When::Without("couplings.rotor_inertia_kg_m2_per_kw"));
@@ -306,8 +309,11 @@ registry! {
     M1Kind = mkey!(1, "kind", Kind::Choice(&["pmsm", "induction", "table"]), "kind", "").need(Need::InSection);
     M1Axle = mkey!(1, "axle", Kind::Choice(&["front", "rear"]), "axle", "").need(Need::InSection);
     M1Disconnect = mkey!(1, "disconnect", Kind::Flag, "disconnect clutch", "");
-    M1GearRatio = mkey!(1, "gear_ratio", Kind::Number, "gear ratio i [-]", "-").need(Need::InSection);
+    M1GearRatio = mkey!(1, "gear_ratio", Kind::Number, "gear ratio i [-]", "-").need(Need::Unless(&["motors[1].gear_ratios"]));
     M1GearRatios = mkey!(1, "gear_ratios", Kind::List, "gear ratios [-]", "-");
+    M1ShiftTime = mkey!(1, "shift_time_s", Kind::Number, "shift time [s]", "s").default(0.0, "0").when(When::With("motors[1].gear_ratios"));
+    M1GearboxMass = mkey!(1, "gearbox_mass_kg_per_extra_gear", Kind::Number, "gearbox mass per extra gear [kg]", "kg")
+        .default(0.0, "0").when(When::With("motors[1].gear_ratios"));
     M1RotorInertia = mkey!(1, "rotor_inertia_kg_m2", Kind::Number, "rotor inertia J [kg m^2]", "kg m^2")
         .default_text("0.05 kg m^2 per 100 kW of the motor's P_N (the paper's coupling)")
         .when(When::Without("couplings.rotor_inertia_kg_m2_per_kw"));

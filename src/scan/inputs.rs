@@ -79,7 +79,7 @@ pub fn resolved(scan: &Scan, cfg: &crate::model::Config) -> Resolved {
             };
         }
     }
-    if cfg.gears() > 1 {
+    if cfg.gears() > 1 && cfg.second().is_none() {
         vehicle.remove(0);
         for g in (0..cfg.gears()).rev() {
             let c = cfg.in_gear(g);
@@ -175,8 +175,19 @@ pub fn resolved(scan: &Scan, cfg: &crate::model::Config) -> Resolved {
     if let Some((b, m)) = cfg.second().zip(cfg.motors.as_ref()) {
         // Motor 0's rows above; motor 1's after them, each named.
         let axle = |k: usize| m.axles[k].as_str();
-        motor.insert(0, q("motor 0 axle, ratio", cfg.gear_ratio, "-", format!("{} axle", axle(0))));
-        motor.push(q("motor 1 axle, ratio", b.gear_ratio, "-", format!("{} axle", axle(1))));
+        // A motor's gearbox: its ratios and shift time beside its first gear.
+        let gears = |r: &[f64], shift_s: f64| {
+            if r.len() == 1 {
+                String::new()
+            } else {
+                let list: Vec<String> = r.iter().map(|i| fmt_clean(*i)).collect();
+                format!("; gears {}, shift {} s", list.join(" / "), fmt_clean(shift_s))
+            }
+        };
+        let note0 = format!("{} axle{}", axle(0), gears(&cfg.gear_ratios, cfg.shift_time_s));
+        let note1 = format!("{} axle{}", axle(1), gears(&b.gear_ratios, b.shift_time_s));
+        motor.insert(0, q("motor 0 axle, ratio", cfg.gear_ratio, "-", note0));
+        motor.push(q("motor 1 axle, ratio", b.gear_ratio, "-", note1));
         motor.extend(curve_rows("motor 1 ", &b.curve, b.corner_speed_rad_s, b.p_n_w));
         motor.extend([
             q("motor 1 rotor inertia", b.rotor_inertia_kg_m2, "kg m^2", format!("as mass {:.1} kg", b.m1_kg)),

@@ -80,7 +80,7 @@ pub struct Stepper<'a> {
 
 impl<'a> Stepper<'a> {
     pub fn new(cfg: &'a Config, c: &'a CycleCoeffs, has_grade: bool) -> Self {
-        let gears = if cfg.gears() > 1 { gear_coeffs(cfg) } else { Vec::new() };
+        let gears = if cfg.gear_states() > 1 { gear_coeffs(cfg) } else { Vec::new() };
         Stepper { cfg, c, gears, has_grade }
     }
 
@@ -94,7 +94,12 @@ impl<'a> Stepper<'a> {
         let (k, mut o) = if self.c.two_motors() {
             let b = self.cfg.second().expect("a two-motor configuration");
             let maps = [self.cfg.loss_map.as_deref(), b.loss_map.as_deref()];
-            (0, interval_two_mapped(self.c, iv, g, &env, envelope_of_curve(&b.curve), maps))
+            let env_b = envelope_of_curve(&b.curve);
+            if self.gears.len() > 1 {
+                choose_gears_two(&self.gears, |c| interval_two_mapped(c, iv, g, &env, &env_b, maps))
+            } else {
+                (0, interval_two_mapped(self.c, iv, g, &env, &env_b, maps))
+            }
         } else if self.gears.len() > 1 {
             choose_gear(&self.gears, iv, g, &env, self.cfg.loss_map.as_deref())
         } else {
@@ -120,7 +125,8 @@ pub fn simulate_cycle(cfg: &Config, c: &CycleCoeffs, intervals: &[Interval], has
         if cfg.energy.circuit {
             s.add_circuit(&o);
         }
-        if cfg.gears() > 1 {
+        // The distance by gear of a one-motor gearbox (two motors' gear pairs are not counted).
+        if cfg.gears() > 1 && cfg.second().is_none() {
             s.gear_m[k] += iv.v_mean_m_s * iv.dt_s;
         }
         drawn += q;
@@ -342,9 +348,37 @@ impl Kernel for GearBlocks<'_> {
     }
 }
 
-/// The cycle coefficients of every gear of `cfg`.
+/// The cycle coefficients of every gear state of `cfg` (each gear of one motor; each pair of
+/// gears of two motors, motor 0's gear major: [`Config::in_state`]).
 pub fn gear_coeffs(cfg: &Config) -> Vec<CycleCoeffs> {
-    (0..cfg.gears()).map(|g| CycleCoeffs::new(&cfg.in_gear(g))).collect()
+    (0..cfg.gear_states()).map(|g| CycleCoeffs::new(&cfg.in_state(g))).collect()
+}
+
+/// The gear pair of a two-motor interval (as [`choose_gear`] for one motor): the least
+/// battery power of the pairs that follow the trace (each with its best split); if none does,
+/// the most tractive force. Ties: the first pair. `interval(c)` is the interval in a pair.
+#[inline]
+pub fn choose_gears_two(gears: &[CycleCoeffs], interval: impl Fn(&CycleCoeffs) -> IntervalOut) -> (usize, IntervalOut) {
+    let mut best: Option<(usize, IntervalOut)> = None;
+    let mut strongest: Option<(usize, IntervalOut, f64)> = None;
+    for (k, c) in gears.iter().enumerate() {
+        let o = interval(c);
+        if !o.missed {
+            if best.as_ref().is_none_or(|b| o.battery_w < b.1.battery_w) {
+                best = Some((k, o));
+            }
+        } else {
+            let force = o.torque_nm * c.speed_factor + o.torque_b_nm * c.b_speed_factor;
+            if strongest.as_ref().is_none_or(|s| force > s.2) {
+                strongest = Some((k, o, force));
+            }
+        }
+    }
+    match (best, strongest) {
+        (Some(b), _) => b,
+        (None, Some((k, o, _))) => (k, o),
+        (None, None) => (0, interval(&gears[0])),
+    }
 }
 
 /// One interval of a cycle as [`cycle_trace`] records it.
@@ -477,7 +511,7 @@ pub fn run_cycle(
 /// Whether the CPU backend runs `cfg` on the f64 reference, one configuration per task
 /// (table curves, efficiency maps, battery circuits), rather than in the lockstep.
 fn per_configuration(cfg: &Config) -> bool {
-    cfg.has_table() || cfg.has_map() || cfg.energy.circuit
+    cfg.has_table() || cfg.has_map() || cfg.energy.circuit || cfg.has_two_motor_gearbox()
 }
 
 /// The range run ([`range_to_reserve`]) of every configuration [m]: the lockstep for

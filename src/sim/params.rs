@@ -269,6 +269,10 @@ gpu_struct! {
         gear: u32 => "u32",
         /// Steps of the shift still to go.
         shift_left: u32 => "u32",
+        /// Two motors with gearboxes: motor 1's gear and shift (`gear`, `shift_left` are
+        /// motor 0's).
+        gear_b: u32 => "u32",
+        shift_left_b: u32 => "u32",
         /// Step + 1 of the first upshift; 0: none.
         shift_k: u32 => "u32",
         /// Speed at the first upshift.
@@ -292,6 +296,26 @@ macro_rules! gear_params {
                 inv_mass_neutral: f32 => "f32",
                 _pad: u32 => "u32",
                 $($name: [f32; 4] => "vec4<f32>",)*
+                /// Two motors with gearboxes (`in_gears2`; `n`, `shift_steps` and the list's
+                /// `speed_factor`, `friction_force_n` are motor 0's): motor 1's gears and
+                /// shift steps, the mass without rotors `m2 + m3` [kg], `s beta` of the slip
+                /// masses ([`crate::model::dynamics::slip_beta`]), the speed limiter [m/s]
+                /// (1e30 for none), and per gear each motor's rotor mass `J k²` [kg] and own
+                /// speed cap `w_max / k` [m/s], and motor 1's `k_b` and friction force.
+                n_b: u32 => "u32",
+                shift_steps_b: u32 => "u32",
+                m_rest_kg: f32 => "f32",
+                s_beta_kg: f32 => "f32",
+                v_limit_m_s: f32 => "f32",
+                _pad1: u32 => "u32",
+                _pad2: u32 => "u32",
+                _pad3: u32 => "u32",
+                m1_a_kg: [f32; 4] => "vec4<f32>",
+                cap_a_m_s: [f32; 4] => "vec4<f32>",
+                b_speed_factor_g: [f32; 4] => "vec4<f32>",
+                b_friction_force_g_n: [f32; 4] => "vec4<f32>",
+                m1_b_kg: [f32; 4] => "vec4<f32>",
+                cap_b_m_s: [f32; 4] => "vec4<f32>",
             }
         }
 
@@ -306,6 +330,49 @@ macro_rules! gear_params {
                     inv_mass_neutral: g.neutral[0].inv_mass_1_kg as f32,
                     _pad: 0,
                     $($name: std::array::from_fn(|k| g.gear[k.min(g.n - 1)].$name as f32),)*
+                    ..Zeroable::zeroed()
+                }
+            }
+
+            /// A two-motor configuration's gearboxes (either may have one gear).
+            pub fn new_two(cfg: &crate::model::Config, dt: f64) -> Self {
+                let b = cfg.second().expect("two motors");
+                let [na, nb] = cfg.motor_gears();
+                let a_in = |g: usize| cfg.in_gears(g.min(na - 1), 0);
+                let b_in = |g: usize| cfg.in_gears(0, g.min(nb - 1));
+                let gear: Vec<crate::model::Coeffs> = (0..4).map(|g| a_in(g).coeffs()).collect();
+                let steps = |t: f64| (t / dt).round() as u32;
+                let a_cap = |c: &crate::model::Config| c.curve.max_speed_rad_s() / c.speed_factor();
+                let b_of = |c: &crate::model::Config| c.second().cloned().expect("two motors");
+                GpuGearParams {
+                    n: na as u32,
+                    shift_steps: steps(cfg.shift_time_s),
+                    inv_mass_neutral: 0.0,
+                    _pad: 0,
+                    $($name: std::array::from_fn(|k| gear[k].$name as f32),)*
+                    n_b: nb as u32,
+                    shift_steps_b: steps(b.shift_time_s),
+                    m_rest_kg: (cfg.m2_kg + cfg.m3_kg) as f32,
+                    s_beta_kg: crate::model::dynamics::slip_beta(cfg) as f32,
+                    v_limit_m_s: cfg.speed_limit_m_s.unwrap_or(1e30) as f32,
+                    _pad1: 0,
+                    _pad2: 0,
+                    _pad3: 0,
+                    m1_a_kg: std::array::from_fn(|g| {
+                        let c = a_in(g);
+                        (c.rotor_inertia_kg_m2 * c.speed_factor() * c.speed_factor()) as f32
+                    }),
+                    cap_a_m_s: std::array::from_fn(|g| a_cap(&a_in(g)) as f32),
+                    b_speed_factor_g: std::array::from_fn(|g| b_of(&b_in(g)).speed_factor(cfg.wheel_diameter_m) as f32),
+                    b_friction_force_g_n: std::array::from_fn(|g| {
+                        let m = b_of(&b_in(g));
+                        (m.friction_torque_nm * m.speed_factor(cfg.wheel_diameter_m)) as f32
+                    }),
+                    m1_b_kg: std::array::from_fn(|g| b_of(&b_in(g)).m1_kg as f32),
+                    cap_b_m_s: std::array::from_fn(|g| {
+                        let m = b_of(&b_in(g));
+                        (m.curve.max_speed_rad_s() / m.speed_factor(cfg.wheel_diameter_m)) as f32
+                    }),
                 }
             }
         }

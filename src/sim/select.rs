@@ -102,7 +102,8 @@ impl Backend {
         let [table, table_b] = tables_of(configs);
         // Multi-speed gearboxes: each configuration's coefficients in every gear (gear 0's are
         // `coeffs`); none for single-speed drives.
-        let gearboxes: Vec<Gearbox> = if configs.first().is_some_and(|c| c.gears() > 1) {
+        let two_gears = configs.first().is_some_and(Config::has_two_motor_gearbox);
+        let gearboxes: Vec<Gearbox> = if !two_gears && configs.first().is_some_and(|c| c.gears() > 1) {
             configs.par_iter().map(|c| Gearbox::new(c, s.dt_s)).collect()
         } else {
             Vec::new()
@@ -110,7 +111,8 @@ impl Backend {
         match self {
             // A table on either motor: the reference, configuration by configuration (its
             // interpolation search does not vectorise).
-            Backend::Cpu => Ok(if configs.first().is_some_and(Config::has_table) {
+            // Likewise two motors with a gearbox (each motor's own shift state).
+            Backend::Cpu => Ok(if configs.first().is_some_and(|c| c.has_table() || c.has_two_motor_gearbox()) {
                 cpu::run_scalar(configs, s, stop, progress)
             } else if gearboxes.is_empty() {
                 cpu::run_lockstep(coeffs, s, stop, progress)
@@ -127,8 +129,15 @@ impl Backend {
                 check_f32(configs, every_gear, [table.as_deref(), table_b.as_deref()])?;
                 let params: Vec<GpuParams> =
                     configs.iter().zip(coeffs).map(|(c, k)| GpuParams::new(k, table_scales(c))).collect();
-                let gears: Vec<GpuGearParams> = gearboxes.iter().map(GpuGearParams::new).collect();
-                let simple = if gearboxes.is_empty() {
+                let gears: Vec<GpuGearParams> = if two_gears {
+                    configs.par_iter().map(|c| GpuGearParams::new_two(c, s.dt_s)).collect()
+                } else {
+                    gearboxes.iter().map(GpuGearParams::new).collect()
+                };
+                // Two motors with gearboxes take the general body (as the reference does).
+                let simple = if two_gears {
+                    false
+                } else if gearboxes.is_empty() {
                     all_simple(coeffs)
                 } else {
                     gearboxes.iter().all(|g| all_simple(&g.gear[..g.n]))
@@ -212,7 +221,7 @@ impl GpuCycleInputs {
     fn new(configs: &[Config], coeffs: &[CycleCoeffs]) -> Result<GpuCycleInputs> {
         let [table, table_b] = tables_of(configs);
         // One entry per gear and configuration (multi-speed: every gear's coefficients).
-        let n = configs.first().map_or(1, |c| c.gears());
+        let n = configs.first().map_or(1, |c| c.gear_states());
         let per_gear: Vec<CycleCoeffs> =
             if n > 1 { configs.par_iter().flat_map_iter(super::cycle::gear_coeffs).collect() } else { coeffs.to_vec() };
         if per_gear.len() != n * configs.len() {

@@ -54,6 +54,7 @@ pub fn scan(path: &Path, mut raw: ScanFile, text: &str, sets: &[String]) -> Resu
             continuous_rating: given(ParamPath::ContinuousPowerKw),
             circuit: given(ParamPath::BatteryNominalVoltage) || nominal.ocv.is_some(),
             two_motors: nominal.inputs.has_section("motors[1]"),
+            two_motor_gears: nominal.resolve().is_ok_and(|c| c.has_two_motor_gearbox()),
         },
     )?;
     let design_vars = design::variables(path, &raw.design, &nominal)?;

@@ -18,6 +18,9 @@ pub(super) struct Features {
     pub continuous_rating: bool,
     pub circuit: bool,
     pub two_motors: bool,
+    /// Two motors with a gearbox on either: the first upshift (no gear shares: the cycles
+    /// choose gear pairs).
+    pub two_motor_gears: bool,
 }
 
 pub(super) fn settings(
@@ -93,6 +96,7 @@ pub(super) fn settings(
     let cycle_names: Vec<String> = cycles.iter().map(|c| c.name.clone()).collect();
     let metric_names = MetricNames::new(&speed_names, &dist_names, &cycle_names)
         .with_gears(f.gears)
+        .with_shift_speed(f.two_motor_gears)
         .with_battery_limit(f.battery_limit)
         .with_circuit(f.circuit)
         .with_two_motors(f.two_motors)
