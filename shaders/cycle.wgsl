@@ -129,6 +129,23 @@ fn loss_a(p: CycleParams, m: f32, w: f32) -> f32 {
     return loss_w1(p.loss_cu, p.loss_fe, p.loss_ed, p.loss_0, p.loss_inv, m, w);
 }
 
+// energy.rs: interval_two_mapped's search — motor 0's share x of the wheel force u at n + 1
+// points of [x0, x1] (torque per newton ga, gb): (the least power of both, its x).
+fn split_search(p: CycleParams, x0: f32, x1: f32, n: u32, u: f32, ga: f32, gb: f32, w_a: f32, w_b: f32) -> vec2<f32> {
+    let step = (x1 - x0) / f32(n);
+    var best = 1e30;
+    var at = x0;
+    for (var j = 0u; j <= n; j = j + 1u) {
+        let x = min(x0 + step * f32(j), x1);
+        let pw = power_a(p, ga * x, w_a) + power_b(p, gb * (u - x), w_b);
+        if (pw < best) {
+            best = pw;
+            at = x;
+        }
+    }
+    return vec2(best, at);
+}
+
 // Each motor's electrical power at torque m and speed w: mechanical plus loss.
 fn power_a(p: CycleParams, m: f32, w: f32) -> f32 {
     return m * w + loss_a(p, m, w);
@@ -274,30 +291,12 @@ fn interval_two(p: CycleParams, iv: vec4<f32>) -> TwoOut {
     } else {
         // energy.rs: interval_two_mapped — the split grid (32 coarse cells, then 16 fine
         // points over the two cells around the best), and each motor alone.
-        var step = (hi - lo) / 32.0;
-        best = 1e30;
-        u_a = lo;
-        for (var j = 0u; j <= 32u; j = j + 1u) {
-            let x = min(lo + step * f32(j), hi);
-            let pw = power_a(p, sgn * g_a * x, w_a) + power_b(p, sgn * g_b * (u - x), w_b);
-            if (pw < best) {
-                best = pw;
-                u_a = x;
-            }
-        }
-        let lo_f = max(lo, u_a - step);
-        let hi_f = min(hi, u_a + step);
-        step = (hi_f - lo_f) / 16.0;
-        best = 1e30;
-        u_a = lo_f;
-        for (var j = 0u; j <= 16u; j = j + 1u) {
-            let x = min(lo_f + step * f32(j), hi_f);
-            let pw = power_a(p, sgn * g_a * x, w_a) + power_b(p, sgn * g_b * (u - x), w_b);
-            if (pw < best) {
-                best = pw;
-                u_a = x;
-            }
-        }
+        let coarse = split_search(p, lo, hi, 32u, u, sgn * g_a, sgn * g_b, w_a, w_b);
+        let step = (hi - lo) / 32.0;
+        let fine = split_search(p, max(lo, coarse.y - step), min(hi, coarse.y + step), 16u, u, sgn * g_a, sgn * g_b,
+            w_a, w_b);
+        best = fine.x;
+        u_a = fine.y;
         idle_a = p.a_idle_spin * loss_a(p, 0.0, w_a);
         idle_b = p.b_idle_spin * loss_b(p, 0.0, w_b);
         only_a = power_a(p, sgn * g_a * u, w_a) + idle_b;

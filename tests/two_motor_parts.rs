@@ -9,8 +9,10 @@ use drivespace::model::trace::Trace;
 use drivespace::model::{Coeffs, Config, Curve, ZoneCurve};
 use drivespace::scan::Scan;
 use drivespace::sim::cycle::simulate_cycle;
+use drivespace::sim::gpu::GpuContext;
 use drivespace::sim::select::Backend;
-use drivespace::sim::{StopRule, simulate};
+use drivespace::sim::{SimSettings, StopRule, simulate};
+use std::sync::Arc;
 
 use crate::common::{bin, gpu, repo, tmp};
 
@@ -151,10 +153,43 @@ fn a_table_motor_is_the_curve_it_samples() {
     }
 }
 
+/// Both kernels against the CPU backend (the reference) on `cfgs`: full-throttle event times
+/// within 2 ms (the first upshift within 0.05 m/s where there is one) and cycle energy within
+/// 1e-4, the missed intervals alike. Prints the worst differences.
+fn assert_gpu_parity(g: &Arc<GpuContext>, tag: &str, cfgs: &[Config], s: &SimSettings) {
+    let iv = Trace::built_in("wltc3b").unwrap().intervals();
+    let coeffs: Vec<Coeffs> = cfgs.iter().map(Coeffs::new).collect();
+    let cpu = Backend::Cpu.run(cfgs, &coeffs, s, StopRule::RunToEnd, &|_| {}).unwrap();
+    let gpu = Backend::Gpu(g.clone()).run(cfgs, &coeffs, s, StopRule::RunToEnd, &|_| {}).unwrap();
+    let mut worst: f64 = 0.0;
+    for (k, (a, b)) in cpu.iter().zip(&gpu).enumerate() {
+        let (x, y) = (a.speed_event_s[0].unwrap(), b.speed_event_s[0].unwrap());
+        worst = worst.max((x - y).abs());
+        assert!((x - y).abs() <= 0.002, "{tag} cell {k}: t100 cpu {x} gpu {y}");
+        let (x, y) = (a.distance_event[0].unwrap().0, b.distance_event[0].unwrap().0);
+        assert!((x - y).abs() <= 0.002, "{tag} cell {k}: quarter mile cpu {x} gpu {y}");
+        assert!((a.v_end_m_s - b.v_end_m_s).abs() <= 1e-3 * a.v_end_m_s, "{tag} cell {k}: v_end");
+        assert_eq!(a.shift_speed_m_s.is_some(), b.shift_speed_m_s.is_some(), "{tag} cell {k}: an upshift on one only");
+        if let (Some(x), Some(y)) = (a.shift_speed_m_s, b.shift_speed_m_s) {
+            assert!((x - y).abs() <= 0.05, "{tag} cell {k}: shift speed cpu {x} gpu {y}");
+        }
+    }
+    let cc: Vec<CycleCoeffs> = cfgs.iter().map(CycleCoeffs::new).collect();
+    let cpu = Backend::Cpu.run_cycle(cfgs, &cc, &iv, false, &|_| {}).unwrap();
+    let gpu = Backend::Gpu(g.clone()).run_cycle(cfgs, &cc, &iv, false, &|_| {}).unwrap();
+    let mut worst_e: f64 = 0.0;
+    for (k, (a, b)) in cpu.iter().zip(&gpu).enumerate() {
+        assert_eq!(a.missed, b.missed, "{tag} cell {k}: missed intervals");
+        let rel = (a.energy_j - b.energy_j).abs() / a.energy_j.abs();
+        worst_e = worst_e.max(rel);
+        assert!(rel < 1e-4, "{tag} cell {k}: energy cpu {} gpu {}", a.energy_j, b.energy_j);
+    }
+    eprintln!("{tag} on {}: worst t100 {worst:.1e} s, cycle energy rel {worst_e:.1e}", g.info.name);
+}
+
 #[test]
 fn gpu_parity_with_table_motors() {
     let Some(g) = gpu() else { return };
-    let iv = Trace::built_in("wltc3b").unwrap().intervals();
     for (front, rear, extra) in [(false, true, ""), (true, true, TRACTION), (true, false, TRACTION)] {
         let tag = format!("front table {front}, rear table {rear}, traction {}", !extra.is_empty());
         let s = scan(&car(front, rear, extra));
@@ -168,29 +203,7 @@ fn gpu_parity_with_table_motors() {
             d.set(ParamPath::M1MaxTorque, 380.0 + (k % 7) as f64 * 15.0);
             *c = d.resolve().unwrap();
         }
-        let coeffs: Vec<Coeffs> = cfgs.iter().map(Coeffs::new).collect();
-        let cpu = Backend::Cpu.run(&cfgs, &coeffs, &s.settings, StopRule::RunToEnd, &|_| {}).unwrap();
-        let gpu = Backend::Gpu(g.clone()).run(&cfgs, &coeffs, &s.settings, StopRule::RunToEnd, &|_| {}).unwrap();
-        let mut worst: f64 = 0.0;
-        for (k, (a, b)) in cpu.iter().zip(&gpu).enumerate() {
-            let (x, y) = (a.speed_event_s[0].unwrap(), b.speed_event_s[0].unwrap());
-            worst = worst.max((x - y).abs());
-            assert!((x - y).abs() <= 0.002, "{tag} cell {k}: t100 cpu {x} gpu {y}");
-            let (x, y) = (a.distance_event[0].unwrap().0, b.distance_event[0].unwrap().0);
-            assert!((x - y).abs() <= 0.002, "{tag} cell {k}: quarter mile cpu {x} gpu {y}");
-            assert!((a.v_end_m_s - b.v_end_m_s).abs() <= 1e-3 * a.v_end_m_s, "{tag} cell {k}: v_end");
-        }
-        let cc: Vec<CycleCoeffs> = cfgs.iter().map(CycleCoeffs::new).collect();
-        let cpu = Backend::Cpu.run_cycle(&cfgs, &cc, &iv, false, &|_| {}).unwrap();
-        let gpu = Backend::Gpu(g.clone()).run_cycle(&cfgs, &cc, &iv, false, &|_| {}).unwrap();
-        let mut worst_e: f64 = 0.0;
-        for (k, (a, b)) in cpu.iter().zip(&gpu).enumerate() {
-            assert_eq!(a.missed, b.missed, "{tag} cell {k}: missed intervals");
-            let rel = (a.energy_j - b.energy_j).abs() / a.energy_j.abs();
-            worst_e = worst_e.max(rel);
-            assert!(rel < 1e-4, "{tag} cell {k}: energy cpu {} gpu {}", a.energy_j, b.energy_j);
-        }
-        eprintln!("table motors, {tag} on {}: worst t100 {worst:.1e} s, cycle energy rel {worst_e:.1e}", g.info.name);
+        assert_gpu_parity(&g, &format!("table motors, {tag}"), &cfgs, &s.settings);
     }
 }
 
@@ -468,7 +481,6 @@ t_end_s = 40.0
 #[test]
 fn gpu_parity_with_a_gearbox_per_motor() {
     let Some(g) = gpu() else { return };
-    let iv = Trace::built_in("wltc3b").unwrap().intervals();
     let both = taycan_like(TRACTION).replace("gear_ratio = 8.05\n", "gear_ratios = [12.0, 8.05]\nshift_time_s = 0.2\n");
     for (tag, text) in [("rear two-speed", taycan_like("")), ("both geared, traction", both)] {
         let s = Scan::from_text(&repo("awd-gearbox.toml"), &text, &[]).unwrap_or_else(|e| panic!("{e}"));
@@ -482,34 +494,7 @@ fn gpu_parity_with_a_gearbox_per_motor() {
                 cfgs.push(d.resolve().unwrap());
             }
         }
-        let coeffs: Vec<Coeffs> = cfgs.iter().map(Coeffs::new).collect();
-        let cpu = Backend::Cpu.run(&cfgs, &coeffs, &s.settings, StopRule::RunToEnd, &|_| {}).unwrap();
-        let gpu = Backend::Gpu(g.clone()).run(&cfgs, &coeffs, &s.settings, StopRule::RunToEnd, &|_| {}).unwrap();
-        let mut worst: f64 = 0.0;
-        for (k, (a, b)) in cpu.iter().zip(&gpu).enumerate() {
-            let (x, y) = (a.speed_event_s[0].unwrap(), b.speed_event_s[0].unwrap());
-            worst = worst.max((x - y).abs());
-            assert!((x - y).abs() <= 0.002, "{tag} cell {k}: t100 cpu {x} gpu {y}");
-            let (x, y) = (a.distance_event[0].unwrap().0, b.distance_event[0].unwrap().0);
-            assert!((x - y).abs() <= 0.002, "{tag} cell {k}: quarter mile cpu {x} gpu {y}");
-            let (x, y) = (a.shift_speed_m_s.unwrap(), b.shift_speed_m_s.unwrap());
-            assert!((x - y).abs() <= 0.05, "{tag} cell {k}: shift speed cpu {x} gpu {y}");
-            assert!((a.v_end_m_s - b.v_end_m_s).abs() <= 1e-3 * a.v_end_m_s, "{tag} cell {k}: v_end");
-        }
-        let cc: Vec<CycleCoeffs> = cfgs.iter().map(CycleCoeffs::new).collect();
-        let cpu = Backend::Cpu.run_cycle(&cfgs, &cc, &iv, false, &|_| {}).unwrap();
-        let gpu = Backend::Gpu(g.clone()).run_cycle(&cfgs, &cc, &iv, false, &|_| {}).unwrap();
-        let mut worst_e: f64 = 0.0;
-        for (k, (a, b)) in cpu.iter().zip(&gpu).enumerate() {
-            assert_eq!(a.missed, b.missed, "{tag} cell {k}: missed intervals");
-            let rel = (a.energy_j - b.energy_j).abs() / a.energy_j.abs();
-            worst_e = worst_e.max(rel);
-            assert!(rel < 1e-4, "{tag} cell {k}: energy cpu {} gpu {}", a.energy_j, b.energy_j);
-        }
-        eprintln!(
-            "gearbox per motor, {tag} on {}: worst t100 {worst:.1e} s, cycle energy rel {worst_e:.1e}",
-            g.info.name
-        );
+        assert_gpu_parity(&g, &format!("gearbox per motor, {tag}"), &cfgs, &s.settings);
     }
 }
 
