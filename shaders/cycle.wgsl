@@ -342,35 +342,69 @@ struct Step {
     front: f32,
 }
 
-fn step(i: u32, iv: vec4<f32>) -> Step {
+// energy.rs: sync_power_w and with_sync — a change of gear state at the interval's start
+// speed v0 spins each rotor up (drawn through its drive) or down (recovered through it): the
+// interval's battery power and energy `o` with it.
+fn with_sync(o: vec4<f32>, was: CycleParams, now: CycleParams, iv: vec4<f32>) -> vec4<f32> {
+    let v0 = iv.y - 0.5 * iv.z * iv.x;
+    let de_a = 0.5 * (now.rotor_mass_kg - was.rotor_mass_kg) * v0 * v0;
+    let de_b = 0.5 * (now.b_rotor_mass_kg - was.b_rotor_mass_kg) * v0 * v0;
+    let e_a = de_a * select(now.drive_eff, now.inv_drive_eff, de_a > 0.0);
+    let e_b = de_b * select(now.b_drive_eff, now.b_inv_drive_eff, de_b > 0.0);
+    var r = o;
+    r.y = o.y + (e_a + e_b) / iv.x;
+    r.x = r.y * iv.x * select(now.sqrt_eta_b, now.inv_sqrt_eta_b, r.y >= 0.0);
+    return r;
+}
+
+// A two-motor interval in gear pair g, coming from pair prev.
+fn interval_two_from(i: u32, g: u32, prev: u32, iv: vec4<f32>) -> TwoOut {
+    var t = interval_two(params[i * N_GEARS + g], iv);
+    if (g != prev) {
+        t.o = with_sync(t.o, params[i * N_GEARS + prev], params[i * N_GEARS + g], iv);
+    }
+    return t;
+}
+
+fn step(i: u32, iv: vec4<f32>, prev: u32) -> Step {
     if (TWO) {
-        var t = interval_two(params[i * N_GEARS], iv);
+        var t = interval_two_from(i, 0u, prev, iv);
+        var k = 0u;
         if (N_GEARS > 1u) {
             // sim/cycle.rs: choose_gears_two — the least battery power of the gear pairs that
             // follow the trace; if none does, the most tractive force. Ties: the first pair.
             var have_best = t.o.w == 0.0;
             var best = t;
             var strong = t;
+            var kb = 0u;
+            var ks = 0u;
             for (var g = 1u; g < N_GEARS; g = g + 1u) {
-                let tg = interval_two(params[i * N_GEARS + g], iv);
+                let tg = interval_two_from(i, g, prev, iv);
                 if (tg.o.w == 0.0) {
                     if (!have_best || tg.o.y < best.o.y) {
                         best = tg;
+                        kb = g;
                         have_best = true;
                     }
                 } else if (strong.o.w == 0.0 || tg.force > strong.force) {
                     strong = tg;
+                    ks = g;
                 }
             }
             if (have_best) {
                 t = best;
+                k = kb;
             } else {
                 t = strong;
+                k = ks;
             }
         }
-        return Step(t.o, 0u, t.traction, t.front);
+        return Step(t.o, k, t.traction, t.front);
     }
     var o = interval(params[i * N_GEARS], iv);
+    if (N_GEARS > 1u && prev != 0u) {
+        o = with_sync(o, params[i * N_GEARS + prev], params[i * N_GEARS], iv);
+    }
     var k = 0u;
     if (N_GEARS > 1u) {
         // sim/cycle.rs: choose_gear — the least battery power of the gears that follow
@@ -383,7 +417,10 @@ fn step(i: u32, iv: vec4<f32>) -> Step {
         var bo = o;
         for (var g = 1u; g < N_GEARS; g = g + 1u) {
             let pg = params[i * N_GEARS + g];
-            let og = interval(pg, iv);
+            var og = interval(pg, iv);
+            if (g != prev) {
+                og = with_sync(og, params[i * N_GEARS + prev], pg, iv);
+            }
             if (og.w == 0.0) {
                 if (!found || og.y < bo.y) {
                     best = g;
@@ -430,6 +467,7 @@ fn main(@builtin(global_invocation_id) gid: vec3<u32>) {
     var done = st.done;
     var traction = st.traction_j;
     var front = st.front_traction_j;
+    var prev = st.prev_gear;
     let p0 = params[i * N_GEARS];
     let end = cs.interval_begin + cs.interval_count;
     for (var k = cs.interval_begin; k < end; k = k + 1u) {
@@ -441,9 +479,10 @@ fn main(@builtin(global_invocation_id) gid: vec3<u32>) {
             j = k % cs.n_intervals;
         }
         let iv = trace[j];
-        let sp = step(i, iv);
+        let sp = step(i, iv, prev);
+        prev = sp.gear;
         var o = sp.o;
-        if (N_GEARS > 1u && !RANGE) {
+        if (N_GEARS > 1u && !RANGE && !TWO) {
             let d = iv.y * iv.x;
             gear_m = gear_m + select(vec4(0.0), vec4(d), vec4(sp.gear) == vec4(0u, 1u, 2u, 3u));
         }
@@ -499,6 +538,6 @@ fn main(@builtin(global_invocation_id) gid: vec3<u32>) {
     }
     states[i] = CycleState(
         e.sum, e.comp, r.sum, r.comp, ms.sum, ms.comp, mn, 0u, gear_m,
-        q.sum, q.comp, peak_i, min_v, dist.sum, dist.comp, q_start, range_m, done, traction, front, 0u,
+        q.sum, q.comp, peak_i, min_v, dist.sum, dist.comp, q_start, range_m, done, traction, front, prev,
     );
 }

@@ -3,7 +3,7 @@
 //! (bit for bit, on every backend), the economy gear choice on drive cycles, the two-speed
 //! scan and its comparison with a single ratio, and bad input.
 
-use drivespace::model::energy::CycleCoeffs;
+use drivespace::model::energy::{CycleCoeffs, sync_power_w, with_sync};
 use drivespace::model::trace::Trace;
 use drivespace::model::{Config, V100_M_S};
 use drivespace::scan::Scan;
@@ -169,30 +169,33 @@ fn the_economy_choice_never_costs_more_than_either_gear() {
         let ivs = t.intervals();
         let gears = gear_coeffs(&cfg);
         let env = drivespace::model::energy::envelope_of(&cfg);
-        // Per interval: no gear that follows the trace needs less battery power.
+        // Per interval: no gear that follows the trace needs less battery power (a change of
+        // gear from the one before with its rotor's spin-up or down).
+        let mut prev = 0;
         for iv in &ivs {
-            let (k, o) = choose_gear(&gears, iv, None, &env, None);
+            let (k, o) = choose_gear(&gears, iv, None, &env, None, prev);
             for (j, c) in gears.iter().enumerate() {
                 let alone = drivespace::model::energy::interval(c, iv, None, &env);
+                let alone =
+                    if j == prev { alone } else { with_sync(c, alone, sync_power_w(&gears[prev], c, iv), iv.dt_s) };
                 if !alone.missed {
                     assert!(!o.missed, "{name}: a gear follows, so the choice does");
                     assert!(o.battery_w <= alone.battery_w, "{name}: gear {} chosen over {j}", k + 1);
                 }
             }
+            prev = k;
         }
-        // Over the trace: the choice against each gear alone, where that gear follows all of it.
+        // Over the trace the choice is greedy (interval by interval, each shift's rotor energy
+        // included), not the optimum of the whole cycle: it may cost a little more than a gear
+        // held throughout. Shown, and bounded loosely (docs/model.md, section 7a).
         let both = simulate_cycle(&cfg, &CycleCoeffs::new(&cfg), &ivs, false);
         for g in 0..cfg.gears() {
             let c = locked(&cfg, g);
             let alone = simulate_cycle(&c, &CycleCoeffs::new(&c), &ivs, false);
             if alone.missed == 0 {
-                assert!(
-                    both.energy_j <= alone.energy_j,
-                    "{name}: {} J against gear {} alone {} J",
-                    both.energy_j,
-                    g + 1,
-                    alone.energy_j
-                );
+                let excess = both.energy_j / alone.energy_j - 1.0;
+                eprintln!("{name}: the choice against gear {} held: {:+.2} %", g + 1, 100.0 * excess);
+                assert!(excess < 0.02, "{name}: {} J against gear {} alone {} J", both.energy_j, g + 1, alone.energy_j);
             }
         }
         let share: f64 = both.gear_m.iter().sum();

@@ -533,3 +533,76 @@ fn bad_gearbox_per_motor_input_is_one_line_exit_2() {
     assert!(String::from_utf8_lossy(&o.stdout).contains("gears 15.5 / 8.05, shift 0.25 s"));
     std::fs::remove_dir_all(&dir).ok();
 }
+
+/// A lossless car (no motor or inverter loss, no friction, a perfect battery, no auxiliaries)
+/// with heavy rotors on short first gears: one motor with a two-speed gearbox, or two motors
+/// with a gearbox each.
+fn lossless_geared(two: bool) -> String {
+    let body = "[vehicle]\nbody_mass_kg = 1800.0\nrotating_mass_kg = 70.0\ndrag_coefficient = 0.25\nfrontal_area_m2 = 2.3\nwheel_diameter_m = 0.68\nrolling_coefficient = 0.01\n";
+    let motor = "kind = \"pmsm\"\nmax_torque_nm = 500.0\nbase_speed_rad_s = 500.0\nmax_speed_rad_s = 2000.0\n";
+    let losses = "copper = 0.0\ninverter = 0.0\niron = 0.0\neddy = 0.0\n";
+    let battery = "[battery]\nusable_kwh = 60.0\nround_trip_efficiency = 1.0\naux_power_w = 0.0\n";
+    if two {
+        let entry = |axle: &str, ratios: &str| {
+            format!(
+                "[[motors]]\naxle = \"{axle}\"\n{motor}gear_ratios = {ratios}\nrotor_inertia_kg_m2 = 0.12\nfriction_torque_nm = 0.0\n[motors.losses]\n{losses}"
+            )
+        };
+        format!(
+            "name = \"lossless-two\"\n{body}{}{}{battery}",
+            entry("front", "[14.0, 7.0]"),
+            entry("rear", "[18.0, 9.0]")
+        )
+    } else {
+        format!(
+            "name = \"lossless-one\"\n{body}gear_ratios = [18.0, 8.0]\nrotor_inertia_kg_m2 = 0.12\nfriction_torque_nm = 0.0\n[motor]\n{motor}[motor.losses]\n{losses}{battery}"
+        )
+    }
+}
+
+#[test]
+fn a_change_of_gear_pays_for_the_rotors_energy() {
+    // Without losses the battery gives exactly the road load's work over a cycle from rest
+    // to rest, whatever the gears chosen: the kinetic energy of body and rotors returns, a
+    // shift's spin-up is paid and its spin-down recovered. (Without that accounting the
+    // economy choice braked in the heavy first gear and drove in the light top gear, and
+    // the battery came out ahead of the road load.)
+    for two in [false, true] {
+        let s = scan(&lossless_geared(two));
+        let cfg = s.nominal.resolve().unwrap();
+        assert!(cfg.gear_states() > 1);
+        let cc = CycleCoeffs::new(&cfg);
+        for name in ["wltc3b", "us06", "udds"] {
+            let iv = Trace::built_in(name).unwrap().intervals();
+            let road: f64 = iv
+                .iter()
+                .map(|i| {
+                    let v = i.v_mean_m_s;
+                    (cc.resist0_n + cc.rolling1_n_s_m * v + cc.drag_kg_m * v * v.abs()) * v * i.dt_s
+                })
+                .sum();
+            let sums = simulate_cycle(&cfg, &cc, &iv, false);
+            assert_eq!(sums.missed, 0, "{name}: the drive follows the trace");
+            let rel = (sums.energy_j - road).abs() / road;
+            assert!(
+                rel < 1e-9,
+                "two motors {two}, {name}: battery {} J against the road load's {road} J",
+                sums.energy_j
+            );
+            // The choice does change gear on the way (else the test would not test it).
+            let t = drivespace::sim::cycle::cycle_trace(&cfg, &cc, &iv, false);
+            let changes = t.windows(2).filter(|w| w[0].gear != w[1].gear).count();
+            assert!(changes > 4, "two motors {two}, {name}: {changes} changes of gear");
+            // The lockstep and the GPU agree (the lockstep takes one motor's gearbox).
+            if !two {
+                let lock = drivespace::sim::cycle::run_cycle(std::slice::from_ref(&cfg), &[cc], &iv, false, &|_| {});
+                assert_eq!(lock[0], sums, "{name}: lockstep against the reference");
+            }
+            if let Some(g) = gpu() {
+                let got = Backend::Gpu(g).run_cycle(std::slice::from_ref(&cfg), &[cc], &iv, false, &|_| {}).unwrap();
+                let rel = (got[0].energy_j - sums.energy_j).abs() / sums.energy_j;
+                assert!(rel < 1e-4, "two motors {two}, {name}: gpu {} against {}", got[0].energy_j, sums.energy_j);
+            }
+        }
+    }
+}

@@ -168,6 +168,10 @@ macro_rules! for_each_cycle_coeff {
             b_map_w_scale,
             b_map_m_scale,
             b_map_p_scale,
+            /// Each motor's rotor as a mass on the body, `J k²` [kg] (motor 0's, motor 1's; 0
+            /// without): what a change of gear spins up or down ([`sync_power_w`]).
+            rotor_mass_kg,
+            b_rotor_mass_kg,
             /// What an idle motor costs, as a factor on its spin losses: 1 where it keeps
             /// turning with the wheels, 0 where a clutch disconnects it.
             a_idle_spin,
@@ -243,6 +247,8 @@ impl CycleCoeffs {
             b_map_w_scale: 0.0,
             b_map_m_scale: 0.0,
             b_map_p_scale: 0.0,
+            rotor_mass_kg: cfg.rotor_inertia_kg_m2 * c.speed_factor * c.speed_factor,
+            b_rotor_mass_kg: 0.0,
             a_idle_spin: 1.0,
             b_idle_spin: 1.0,
             a_front: 0.0,
@@ -266,6 +272,7 @@ impl CycleCoeffs {
             self.b_inv_drive_eff = 1.0 / eta;
             (self.b_max_torque_nm, self.b_power_w, self.b_power_w2) = (c.b_max_torque_nm, c.b_power_w, c.b_power_w2);
             (self.b_loss_cu, self.b_loss_fe, self.b_loss_ed, self.b_loss_0, self.b_loss_inv) = (cu, fe, ed, c0, inv);
+            self.b_rotor_mass_kg = b.m1_kg;
             if let Some(map) = &b.loss_map {
                 [self.b_map_w_scale, self.b_map_m_scale, self.b_map_p_scale] =
                     map.scale(b.curve.peak_torque_nm(), b.corner_speed_rad_s, b.p_n_w);
@@ -662,6 +669,32 @@ pub fn envelope_of_curve(curve: &Curve) -> impl Fn(f64) -> f64 + '_ {
         }
         Curve::Table { table, scale } => scale * table.torque_nm(fmin(w, table.max_speed_rad_s())),
     }
+}
+
+/// The electrical power [W] that a change of gear state from `from` to `to` at the start of
+/// interval `iv` costs, spread over the interval (docs/model.md, section 7a): each rotor's
+/// kinetic energy changes by `½ (J k_to² − J k_from²) v0²` at the interval's start speed `v0`,
+/// which the motor supplies (through its drive, `/ eta_d`) or recovers (`· eta_d`): a
+/// motor-synchronised shift. 0 where the state does not change.
+#[inline(always)]
+pub fn sync_power_w(from: &CycleCoeffs, to: &CycleCoeffs, iv: &Interval) -> f64 {
+    let v0 = iv.v_mean_m_s - 0.5 * iv.accel_m_s2 * iv.dt_s;
+    let e = |dm: f64, eta: f64, inv_eta: f64| {
+        let de = 0.5 * dm * v0 * v0;
+        de * if de > 0.0 { inv_eta } else { eta }
+    };
+    let e_a = e(to.rotor_mass_kg - from.rotor_mass_kg, to.drive_eff, to.inv_drive_eff);
+    let e_b = e(to.b_rotor_mass_kg - from.b_rotor_mass_kg, to.b_drive_eff, to.b_inv_drive_eff);
+    (e_a + e_b) / iv.dt_s
+}
+
+/// `o` with the power `p_w` [W] of a change of gear ([`sync_power_w`]) drawn too: its battery
+/// power and energy.
+#[inline(always)]
+pub fn with_sync(c: &CycleCoeffs, mut o: IntervalOut, p_w: f64, dt_s: f64) -> IntervalOut {
+    o.battery_w += p_w;
+    o.energy_j = o.battery_w * dt_s * if o.battery_w >= 0.0 { c.inv_sqrt_eta_b } else { c.sqrt_eta_b };
+    o
 }
 
 /// The sums over a cycle.

@@ -12,7 +12,7 @@ use super::simd::{Kernel, dispatch};
 use crate::model::curve::zone_torque;
 use crate::model::energy::{
     CycleCoeffs, CycleSums, IntervalOut, envelope_of, envelope_of_curve, for_each_cycle_coeff, interval_mapped,
-    interval_two_mapped, interval_with, interval_zones, through_circuit,
+    interval_two_mapped, interval_with, interval_zones, sync_power_w, through_circuit, with_sync,
 };
 use crate::model::lossmap::LossMap;
 use crate::model::trace::Interval;
@@ -76,12 +76,14 @@ pub struct Stepper<'a> {
     /// Every gear's coefficients (multi-speed gearboxes; empty for one speed).
     gears: Vec<CycleCoeffs>,
     has_grade: bool,
+    /// The gear state of the interval before (a change of gear spins the rotors).
+    prev: std::cell::Cell<usize>,
 }
 
 impl<'a> Stepper<'a> {
     pub fn new(cfg: &'a Config, c: &'a CycleCoeffs, has_grade: bool) -> Self {
         let gears = if cfg.gear_states() > 1 { gear_coeffs(cfg) } else { Vec::new() };
-        Stepper { cfg, c, gears, has_grade }
+        Stepper { cfg, c, gears, has_grade, prev: std::cell::Cell::new(0) }
     }
 
     /// Interval `iv` with `drawn_c` drawn from the battery before it: the gear (0 = first),
@@ -96,15 +98,18 @@ impl<'a> Stepper<'a> {
             let maps = [self.cfg.loss_map.as_deref(), b.loss_map.as_deref()];
             let env_b = envelope_of_curve(&b.curve);
             if self.gears.len() > 1 {
-                choose_gears_two(&self.gears, |c| interval_two_mapped(c, iv, g, &env, &env_b, maps))
+                choose_gears_two(&self.gears, iv, self.prev.get(), |c| {
+                    interval_two_mapped(c, iv, g, &env, &env_b, maps)
+                })
             } else {
                 (0, interval_two_mapped(self.c, iv, g, &env, &env_b, maps))
             }
         } else if self.gears.len() > 1 {
-            choose_gear(&self.gears, iv, g, &env, self.cfg.loss_map.as_deref())
+            choose_gear(&self.gears, iv, g, &env, self.cfg.loss_map.as_deref(), self.prev.get())
         } else {
             (0, interval_mapped(self.c, iv, g, &env, self.cfg.loss_map.as_deref()))
         };
+        self.prev.set(k);
         let q = if self.cfg.energy.circuit {
             through_circuit(self.c, self.cfg.ocv.as_deref(), &mut o, iv.dt_s, drawn_c)
         } else {
@@ -246,8 +251,9 @@ pub fn choose_gear(
     g: Option<f64>,
     env: impl Fn(f64) -> f64,
     map: Option<&LossMap>,
+    prev: usize,
 ) -> (usize, IntervalOut) {
-    choose_gear_with::<true, true>(gears, iv, g, env, map)
+    choose_gear_with::<true, true>(gears, iv, g, env, map, prev)
 }
 
 /// [`choose_gear`] with the wind term and the battery limit compiled in or out (see
@@ -260,11 +266,14 @@ pub fn choose_gear_with<const WIND: bool, const BATTERY: bool>(
     g: Option<f64>,
     env: impl Fn(f64) -> f64,
     map: Option<&LossMap>,
+    prev: usize,
 ) -> (usize, IntervalOut) {
     let mut best: Option<(usize, IntervalOut)> = None;
     let mut strongest: Option<(usize, IntervalOut, f64)> = None;
     for (k, c) in gears.iter().enumerate() {
         let o = interval_with::<WIND, BATTERY>(c, iv, g, &env, map);
+        // A change of gear also spins the rotor up or down.
+        let o = if k == prev { o } else { with_sync(c, o, sync_power_w(&gears[prev], c, iv), iv.dt_s) };
         if !o.missed {
             if best.as_ref().is_none_or(|b| o.battery_w < b.1.battery_w) {
                 best = Some((k, o));
@@ -279,7 +288,7 @@ pub fn choose_gear_with<const WIND: bool, const BATTERY: bool>(
     match (best, strongest) {
         (Some(b), _) => b,
         (None, Some((k, o, _))) => (k, o),
-        (None, None) => (0, interval_with::<WIND, BATTERY>(&gears[0], iv, g, &env, map)),
+        (None, None) => (prev, interval_with::<WIND, BATTERY>(&gears[prev], iv, g, &env, map)),
     }
 }
 
@@ -291,6 +300,8 @@ fn block_gears<const GRADE: bool, const WIND: bool, const BATTERY: bool>(
     intervals: &[Interval],
 ) -> Vec<CycleSums> {
     let mut sums = vec![CycleSums::default(); gears.len()];
+    // Each lane's gear in the interval before.
+    let mut prev = vec![0usize; gears.len()];
     for iv in intervals {
         let g = if GRADE { Some(iv.sin_grade) } else { None };
         for (l, gl) in gears.iter().enumerate() {
@@ -301,7 +312,9 @@ fn block_gears<const GRADE: bool, const WIND: bool, const BATTERY: bool>(
                 g,
                 |w| zone_torque(c0.max_torque_nm, c0.power_w, c0.power_w2, w),
                 None,
+                prev[l],
             );
+            prev[l] = k;
             sums[l].add(iv, &o);
             sums[l].gear_m[k] += iv.v_mean_m_s * iv.dt_s;
         }
@@ -355,14 +368,21 @@ pub fn gear_coeffs(cfg: &Config) -> Vec<CycleCoeffs> {
 }
 
 /// The gear pair of a two-motor interval (as [`choose_gear`] for one motor): the least
-/// battery power of the pairs that follow the trace (each with its best split); if none does,
-/// the most tractive force. Ties: the first pair. `interval(c)` is the interval in a pair.
+/// battery power of the pairs that follow the trace (each with its best split, and the
+/// rotors' spin-up or down from the pair `prev` of the interval before); if none does, the
+/// most tractive force. Ties: the first pair. `interval(c)` is the interval in a pair.
 #[inline]
-pub fn choose_gears_two(gears: &[CycleCoeffs], interval: impl Fn(&CycleCoeffs) -> IntervalOut) -> (usize, IntervalOut) {
+pub fn choose_gears_two(
+    gears: &[CycleCoeffs],
+    iv: &Interval,
+    prev: usize,
+    interval: impl Fn(&CycleCoeffs) -> IntervalOut,
+) -> (usize, IntervalOut) {
     let mut best: Option<(usize, IntervalOut)> = None;
     let mut strongest: Option<(usize, IntervalOut, f64)> = None;
     for (k, c) in gears.iter().enumerate() {
         let o = interval(c);
+        let o = if k == prev { o } else { with_sync(c, o, sync_power_w(&gears[prev], c, iv), iv.dt_s) };
         if !o.missed {
             if best.as_ref().is_none_or(|b| o.battery_w < b.1.battery_w) {
                 best = Some((k, o));
@@ -377,7 +397,7 @@ pub fn choose_gears_two(gears: &[CycleCoeffs], interval: impl Fn(&CycleCoeffs) -
     match (best, strongest) {
         (Some(b), _) => b,
         (None, Some((k, o, _))) => (k, o),
-        (None, None) => (0, interval(&gears[0])),
+        (None, None) => (prev, interval(&gears[prev])),
     }
 }
 

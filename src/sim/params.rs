@@ -218,7 +218,8 @@ gpu_struct! {
         /// Two motors: traction energy at the wheels [J], in total and on the front axle.
         traction_j: f32 => "f32",
         front_traction_j: f32 => "f32",
-        _pad3: u32 => "u32",
+        /// The gear state of the last interval (a change of gear spins the rotors).
+        prev_gear: u32 => "u32",
     }
 }
 
