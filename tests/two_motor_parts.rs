@@ -606,3 +606,40 @@ fn a_change_of_gear_pays_for_the_rotors_energy() {
         }
     }
 }
+
+#[test]
+fn a_motors_gear_is_a_path_like_any_other() {
+    // motors[1].gear_ratios[j] as a design path: the design at (14, 7.5) is the file with
+    // those ratios.
+    let s = Scan::from_text(&repo("awd-gearbox.toml"), &taycan_like(""), &[]).unwrap();
+    let paths = [ParamPath::M1GearRatio0, ParamPath::M1GearRatio1];
+    assert_eq!(ParamPath::parse("motors[1].gear_ratios[1]"), Some(ParamPath::M1GearRatio1));
+    let at = s.design_at(&paths, &[14.0, 7.5]).resolve().unwrap();
+    let sets = vec!["motors[1].gear_ratios=[14.0, 7.5]".to_string()];
+    let want = Scan::from_text(&repo("awd-gearbox.toml"), &taycan_like(""), &sets).unwrap().nominal.resolve().unwrap();
+    assert_eq!(at, want);
+    assert_eq!(at.second().unwrap().gear_ratios, vec![14.0, 7.5]);
+    // Bad axes: an index the gearbox lacks, a gear of a motor without a gearbox, the single
+    // ratio of a motor with one.
+    let dir = tmp("two-motor-gear-paths");
+    let f = dir.join("awd-gearbox.toml");
+    std::fs::write(&f, taycan_like("")).unwrap();
+    for (path, want) in [
+        (
+            "motors[1].gear_ratios[2]",
+            "motors[1].gear_ratios[2]: varied, but the file gives 2 gear ratios, so there is no index 2",
+        ),
+        ("motors[0].gear_ratios[0]", "motors[0].gear_ratios[0]: varied, but the file gives no motors[0].gear_ratios"),
+        (
+            "motors[1].gear_ratio",
+            "motors[1].gear_ratio: varied, but the file gives motors[1].gear_ratios; vary motors[1].gear_ratios[0]",
+        ),
+    ] {
+        let axes = format!("scan.axes=[{{ path = \"{path}\", min = 5.0, max = 9.0, points = 2 }}]");
+        let o = bin().arg("validate").arg(&f).args(["--set", &axes]).output().unwrap();
+        let err = String::from_utf8_lossy(&o.stderr);
+        assert_eq!(o.status.code(), Some(2), "{path}: {err}");
+        assert!(err.contains(want) && err.trim().lines().count() == 1, "{path}: {err}");
+    }
+    std::fs::remove_dir_all(&dir).ok();
+}

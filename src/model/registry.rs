@@ -104,6 +104,11 @@ const fn gear(index: usize, label: &'static str, path: &'static str) -> Key {
     key(path, Kind::Element { list: ParamPath::GearRatios, index }, label, "-")
 }
 
+/// Element `index` of motor `k`'s `motors[k].gear_ratios` (a `[[motors]]` entry's gearbox).
+const fn motor_gear(list: ParamPath, index: usize, label: &'static str, path: &'static str) -> Key {
+    key(path, Kind::Element { list, index }, label, "-")
+}
+
 impl Key {
     const fn default(mut self, value: f64, text: &'static str) -> Key {
         self.default = Some(Fallback { value: Some(value), text, when: When::Always });
@@ -277,6 +282,10 @@ registry! {
     M0Disconnect = mkey!(0, "disconnect", Kind::Flag, "disconnect clutch", "");
     M0GearRatio = mkey!(0, "gear_ratio", Kind::Number, "gear ratio i [-]", "-").need(Need::Unless(&["motors[0].gear_ratios"]));
     M0GearRatios = mkey!(0, "gear_ratios", Kind::List, "gear ratios [-]", "-");
+    M0GearRatio0 = motor_gear(ParamPath::M0GearRatios, 0, "motor 0 first gear ratio [-]", "motors[0].gear_ratios[0]");
+    M0GearRatio1 = motor_gear(ParamPath::M0GearRatios, 1, "motor 0 second gear ratio [-]", "motors[0].gear_ratios[1]");
+    M0GearRatio2 = motor_gear(ParamPath::M0GearRatios, 2, "motor 0 third gear ratio [-]", "motors[0].gear_ratios[2]");
+    M0GearRatio3 = motor_gear(ParamPath::M0GearRatios, 3, "motor 0 fourth gear ratio [-]", "motors[0].gear_ratios[3]");
     M0ShiftTime = mkey!(0, "shift_time_s", Kind::Number, "shift time [s]", "s").default(0.0, "0").when(When::With("motors[0].gear_ratios"));
     M0GearboxMass = mkey!(0, "gearbox_mass_kg_per_extra_gear", Kind::Number, "gearbox mass per extra gear [kg]", "kg")
         .default(0.0, "0").when(When::With("motors[0].gear_ratios"));
@@ -311,6 +320,10 @@ registry! {
     M1Disconnect = mkey!(1, "disconnect", Kind::Flag, "disconnect clutch", "");
     M1GearRatio = mkey!(1, "gear_ratio", Kind::Number, "gear ratio i [-]", "-").need(Need::Unless(&["motors[1].gear_ratios"]));
     M1GearRatios = mkey!(1, "gear_ratios", Kind::List, "gear ratios [-]", "-");
+    M1GearRatio0 = motor_gear(ParamPath::M1GearRatios, 0, "motor 1 first gear ratio [-]", "motors[1].gear_ratios[0]");
+    M1GearRatio1 = motor_gear(ParamPath::M1GearRatios, 1, "motor 1 second gear ratio [-]", "motors[1].gear_ratios[1]");
+    M1GearRatio2 = motor_gear(ParamPath::M1GearRatios, 2, "motor 1 third gear ratio [-]", "motors[1].gear_ratios[2]");
+    M1GearRatio3 = motor_gear(ParamPath::M1GearRatios, 3, "motor 1 fourth gear ratio [-]", "motors[1].gear_ratios[3]");
     M1ShiftTime = mkey!(1, "shift_time_s", Kind::Number, "shift time [s]", "s").default(0.0, "0").when(When::With("motors[1].gear_ratios"));
     M1GearboxMass = mkey!(1, "gearbox_mass_kg_per_extra_gear", Kind::Number, "gearbox mass per extra gear [kg]", "kg")
         .default(0.0, "0").when(When::With("motors[1].gear_ratios"));
@@ -456,10 +469,19 @@ impl ParamPath {
         [ParamPath::GearRatio0, ParamPath::GearRatio1, ParamPath::GearRatio2, ParamPath::GearRatio3].get(k).copied()
     }
 
-    /// `Some(k)` for `vehicle.gear_ratios[k]`.
+    /// `Some(k)` for `vehicle.gear_ratios[k]` (a `[motor]` file's gearbox).
     pub fn gear_index(self) -> Option<usize> {
         match self.key().kind {
             Kind::Element { list: ParamPath::GearRatios, index } => Some(index),
+            _ => None,
+        }
+    }
+
+    /// `Some((list, k))` for element `k` of any gearbox's ratio list (`vehicle.gear_ratios[k]`,
+    /// `motors[m].gear_ratios[k]`).
+    pub fn list_element(self) -> Option<(ParamPath, usize)> {
+        match self.key().kind {
+            Kind::Element { list, index } => Some((list, index)),
             _ => None,
         }
     }

@@ -163,24 +163,28 @@ pub(crate) fn check_paths_usable(
         if name.starts_with("traction.") && !nominal.has_traction() {
             return Err(invalid(path, format!("{name}: varied, but the file has no [traction] section")));
         }
-        let ratios = nominal.gear_ratios();
-        match (p, p.gear_index()) {
-            (_, Some(k)) if ratios.is_none_or(|r| k >= r.len()) => {
-                let has = ratios.map_or("no vehicle.gear_ratios".to_string(), |r| format!("{} gear ratios", r.len()));
+        // A gear's element needs its gearbox's list, and a single ratio no list beside it
+        // (`vehicle.*` for a `[motor]` file, `motors[k].*` for an entry).
+        if let Some((list, k)) = p.list_element() {
+            let ratios = nominal.inputs.list(list);
+            if ratios.is_none_or(|r| k >= r.len()) {
+                let has = ratios.map_or(format!("no {}", list.name()), |r| format!("{} gear ratios", r.len()));
                 return Err(invalid(
                     path,
                     format!("{name}: varied, but the file gives {has}, so there is no index {k}"),
                 ));
             }
-            (ParamPath::GearRatio, _) if ratios.is_some() => {
-                return Err(invalid(
-                    path,
-                    format!(
-                        "{name}: varied, but the file gives vehicle.gear_ratios; vary vehicle.gear_ratios[0] and so on"
-                    ),
-                ));
-            }
-            _ => {}
+        }
+        let lists = [
+            (ParamPath::GearRatio, ParamPath::GearRatios),
+            (ParamPath::M0GearRatio, ParamPath::M0GearRatios),
+            (ParamPath::M1GearRatio, ParamPath::M1GearRatios),
+        ];
+        if let Some((_, list)) = lists.iter().find(|(one, list)| one == p && nominal.inputs.list(*list).is_some()) {
+            return Err(invalid(
+                path,
+                format!("{name}: varied, but the file gives {}; vary {}[0] and so on", list.name(), list.name()),
+            ));
         }
     }
     let n = vars.len();
