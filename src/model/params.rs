@@ -717,8 +717,7 @@ impl Design {
     }
 
     /// `Some(n)` for a `[[motors]]` file of `n` motors, checked: no `[motor]` section, none of
-    /// the per-motor `[vehicle]` keys, one motor per axle, and refused what is not modelled
-    /// for two motors yet (a gearbox per motor, an efficiency map per motor); `None` for a
+    /// the per-motor `[vehicle]` keys, one motor per axle; `None` for a
     /// `[motor]` file.
     fn motor_entries(&self) -> Result<Option<usize>, ParamError> {
         let i = &self.inputs;
@@ -826,10 +825,11 @@ impl Design {
     pub fn resolve(&self) -> Result<Config, ParamError> {
         let i = &self.inputs;
         let awd = self.motor_entries()?;
-        let keys0 = if awd.is_some() { &MOTORS[0] } else { &SINGLE_MOTOR };
-        let gear_ratios = self.gear_ratios_of(keys0)?;
+        // Motor 0's keys: a `[motor]` file's, or the first `[[motors]]` entry's.
+        let k0 = if awd.is_some() { &MOTORS[0] } else { &SINGLE_MOTOR };
+        let gear_ratios = self.gear_ratios_of(k0)?;
         let gear_ratio = gear_ratios[0];
-        let (shift_time_s, gearbox_mass) = self.shift_keys_of(keys0)?;
+        let (shift_time_s, gearbox_mass) = self.shift_keys_of(k0)?;
         // Motor 1's gearbox (two motors): its ratios, shift time and extra mass.
         let gearbox_b = match awd {
             Some(2) => Some((self.gear_ratios_of(&MOTORS[1])?, self.shift_keys_of(&MOTORS[1])?)),
@@ -898,7 +898,6 @@ impl Design {
         }
         let grade = finite(P::GradePercent, self.num(P::GradePercent))?;
         let g = positive(P::Gravity, self.num(P::Gravity))?;
-        let k0 = if awd.is_some() { &MOTORS[0] } else { &SINGLE_MOTOR };
         let motor0 = self.motor_parts(k0)?;
         let second = match awd {
             Some(2) => Some(self.motor_parts(&MOTORS[1])?),
