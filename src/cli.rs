@@ -948,7 +948,6 @@ fn cmd_merge(dir: &std::path::Path, starts: Option<usize>, json_out: bool, image
     let m = &manifests[0];
     let mut scan = crate::scan::shard::scan_of(m, dir)?;
     set_starts(&mut scan, starts)?;
-    let grid = crate::scan::shard::grid_from_parts(&scan, dir, &manifests)?;
     let set = crate::io::OutputSet::prepare(dir)?;
     let parts = crate::scan::shard::parts_dir(dir);
     let carry: Vec<(PathBuf, String)> = manifests
@@ -968,7 +967,7 @@ fn cmd_merge(dir: &std::path::Path, starts: Option<usize>, json_out: bool, image
         outputs: OutputOptions { image_scale, write_csv: csv },
         t0,
     };
-    let summary = crate::scan::pipeline::finish_scan(&scan, &grid, &opts, set, &carry)?;
+    let summary = crate::scan::pipeline::merge_parts(&scan, dir, &manifests, &opts, set, &carry)?;
     if json_out {
         println!("{}", summary.to_json());
     } else {

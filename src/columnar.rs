@@ -1,6 +1,8 @@
 //! Columnar files: Parquet with typed, Snappy-compressed columns (nullable doubles, 64-bit
 //! integers, UTF-8 strings) and key-value metadata, through the parquet crate's column API.
-//! Written in memory, then atomically ([`crate::io::write_atomic`]); read back whole.
+//! Written a row group at a time ([`GroupWriter`]) or from memory at once ([`write`],
+//! atomically through [`crate::io::write_atomic`]); read a row group at a time
+//! ([`GroupReader`]) or whole ([`read`]).
 
 use std::path::Path;
 use std::sync::Arc;
@@ -17,8 +19,9 @@ use parquet::schema::types::Type;
 use crate::error::{Error, Result};
 use crate::io::write_atomic;
 
-/// Rows per row group (bounded memory for readers; a grid of 10⁶ cells is one group).
-const ROW_GROUP: usize = 1 << 20;
+/// Most rows per row group (a streamed grid writes one group per evaluated chunk, which is
+/// smaller).
+pub const ROW_GROUP: usize = 1 << 20;
 
 /// One column's values.
 #[derive(Debug, Clone, PartialEq)]
@@ -30,6 +33,25 @@ pub enum Data {
 }
 
 impl Data {
+    /// Append `other`'s values (of the same type).
+    pub fn append(&mut self, other: Data) {
+        match (self, other) {
+            (Data::F64(a), Data::F64(b)) => a.extend(b),
+            (Data::I64(a), Data::I64(b)) => a.extend(b),
+            (Data::Str(a), Data::Str(b)) => a.extend(b),
+            (a, _) => debug_assert!(false, "appending another type to {a:?}"),
+        }
+    }
+
+    /// The values from `at` on, removed.
+    pub fn split_off(&mut self, at: usize) -> Data {
+        match self {
+            Data::F64(v) => Data::F64(v.split_off(at)),
+            Data::I64(v) => Data::I64(v.split_off(at)),
+            Data::Str(v) => Data::Str(v.split_off(at)),
+        }
+    }
+
     pub fn len(&self) -> usize {
         match self {
             Data::F64(v) => v.len(),
@@ -60,12 +82,8 @@ fn rerr(path: &Path, e: impl std::fmt::Display) -> Error {
     Error::Invalid { path: path.to_path_buf(), message: format!("not a readable Parquet file: {e}") }
 }
 
-/// Parquet bytes of `columns` (all of one length) with `metadata` as key-value pairs.
-pub fn to_bytes(columns: &[Column], metadata: &[(String, String)]) -> std::result::Result<Vec<u8>, String> {
-    let rows = columns.first().map_or(0, |c| c.data.len());
-    if columns.iter().any(|c| c.data.len() != rows) {
-        return Err("columns of different lengths".into());
-    }
+/// The schema of `columns` (the same for every row group a [`GroupWriter`] writes).
+fn schema_of(columns: &[Column]) -> std::result::Result<Arc<Type>, String> {
     let fields = columns
         .iter()
         .map(|c| {
@@ -84,52 +102,104 @@ pub fn to_bytes(columns: &[Column], metadata: &[(String, String)]) -> std::resul
         })
         .collect::<std::result::Result<Vec<_>, _>>()
         .map_err(|e| e.to_string())?;
-    let schema = Arc::new(Type::group_type_builder("grid").with_fields(fields).build().map_err(|e| e.to_string())?);
-    let kv: Vec<KeyValue> = metadata.iter().map(|(k, v)| KeyValue::new(k.clone(), v.clone())).collect();
-    let props = Arc::new(
-        WriterProperties::builder()
-            .set_compression(Compression::SNAPPY)
-            .set_key_value_metadata(Some(kv))
-            .set_created_by(format!("drivespace {}", env!("CARGO_PKG_VERSION")))
-            .build(),
-    );
-    let mut buf = Vec::new();
-    {
-        let mut w = SerializedFileWriter::new(&mut buf, schema, props).map_err(|e| e.to_string())?;
+    Ok(Arc::new(Type::group_type_builder("grid").with_fields(fields).build().map_err(|e| e.to_string())?))
+}
+
+/// A Parquet file written a row group at a time (each group's columns carry min/max
+/// statistics, so readers skip the groups a predicate excludes): the streaming form of
+/// [`to_bytes`]. Every group has the columns of the first, in the same order and types.
+pub struct GroupWriter<W: std::io::Write + Send> {
+    w: SerializedFileWriter<W>,
+    names: Vec<String>,
+    rows: usize,
+}
+
+impl<W: std::io::Write + Send> GroupWriter<W> {
+    /// A writer for columns shaped like `template` (its data is not written).
+    pub fn new(out: W, template: &[Column], metadata: &[(String, String)]) -> std::result::Result<Self, String> {
+        let schema = schema_of(template)?;
+        let kv: Vec<KeyValue> = metadata.iter().map(|(k, v)| KeyValue::new(k.clone(), v.clone())).collect();
+        let props = Arc::new(
+            WriterProperties::builder()
+                .set_compression(Compression::SNAPPY)
+                .set_key_value_metadata(Some(kv))
+                .set_created_by(format!("drivespace {}", env!("CARGO_PKG_VERSION")))
+                .build(),
+        );
+        let w = SerializedFileWriter::new(out, schema, props).map_err(|e| e.to_string())?;
+        Ok(GroupWriter { w, names: template.iter().map(|c| c.name.clone()).collect(), rows: 0 })
+    }
+
+    /// Write `columns` (all of one length) as row groups of at most [`ROW_GROUP`] rows.
+    pub fn write(&mut self, columns: &[Column]) -> std::result::Result<(), String> {
+        let rows = columns.first().map_or(0, |c| c.data.len());
+        if columns.iter().any(|c| c.data.len() != rows) {
+            return Err("columns of different lengths".into());
+        }
+        if columns.len() != self.names.len() || columns.iter().zip(&self.names).any(|(c, n)| &c.name != n) {
+            return Err("a row group with other columns than the file's".into());
+        }
         let mut start = 0;
-        while start < rows || (rows == 0 && start == 0) {
+        while start < rows {
             let end = (start + ROW_GROUP).min(rows);
-            let mut rg = w.next_row_group().map_err(|e| e.to_string())?;
-            let mut k = 0;
-            while let Some(mut col) = rg.next_column().map_err(|e| e.to_string())? {
-                match &columns[k].data {
-                    Data::F64(v) => {
-                        let part = &v[start..end];
-                        let values: Vec<f64> = part.iter().flatten().copied().collect();
-                        let def: Vec<i16> = part.iter().map(|x| x.is_some() as i16).collect();
-                        col.typed::<DoubleType>().write_batch(&values, Some(&def), None).map_err(|e| e.to_string())?;
-                    }
-                    Data::I64(v) => {
-                        col.typed::<Int64Type>().write_batch(&v[start..end], None, None).map_err(|e| e.to_string())?;
-                    }
-                    Data::Str(v) => {
-                        let values: Vec<ByteArray> =
-                            v[start..end].iter().map(|s| ByteArray::from(s.as_str())).collect();
-                        col.typed::<ByteArrayType>().write_batch(&values, None, None).map_err(|e| e.to_string())?;
-                    }
-                }
-                col.close().map_err(|e| e.to_string())?;
-                k += 1;
-            }
-            rg.close().map_err(|e| e.to_string())?;
-            if rows == 0 {
-                break;
-            }
+            self.group(columns, start..end)?;
             start = end;
         }
-        w.close().map_err(|e| e.to_string())?;
+        Ok(())
     }
-    Ok(buf)
+
+    fn group(&mut self, columns: &[Column], r: std::ops::Range<usize>) -> std::result::Result<(), String> {
+        let mut rg = self.w.next_row_group().map_err(|e| e.to_string())?;
+        let mut k = 0;
+        while let Some(mut col) = rg.next_column().map_err(|e| e.to_string())? {
+            match &columns[k].data {
+                Data::F64(v) => {
+                    let part = &v[r.clone()];
+                    let values: Vec<f64> = part.iter().flatten().copied().collect();
+                    let def: Vec<i16> = part.iter().map(|x| x.is_some() as i16).collect();
+                    col.typed::<DoubleType>().write_batch(&values, Some(&def), None).map_err(|e| e.to_string())?;
+                }
+                Data::I64(v) => {
+                    col.typed::<Int64Type>().write_batch(&v[r.clone()], None, None).map_err(|e| e.to_string())?;
+                }
+                Data::Str(v) => {
+                    let values: Vec<ByteArray> = v[r.clone()].iter().map(|s| ByteArray::from(s.as_str())).collect();
+                    col.typed::<ByteArrayType>().write_batch(&values, None, None).map_err(|e| e.to_string())?;
+                }
+            }
+            col.close().map_err(|e| e.to_string())?;
+            k += 1;
+        }
+        rg.close().map_err(|e| e.to_string())?;
+        self.rows += r.len();
+        Ok(())
+    }
+
+    /// Close the file (an empty file gets one empty row group); returns the writer.
+    pub fn finish(mut self, template: &[Column]) -> std::result::Result<W, String> {
+        if self.rows == 0 {
+            let empty: Vec<Column> = template
+                .iter()
+                .map(|c| Column {
+                    name: c.name.clone(),
+                    data: match c.data {
+                        Data::F64(_) => Data::F64(vec![]),
+                        Data::I64(_) => Data::I64(vec![]),
+                        Data::Str(_) => Data::Str(vec![]),
+                    },
+                })
+                .collect();
+            self.group(&empty, 0..0)?;
+        }
+        self.w.into_inner().map_err(|e| e.to_string())
+    }
+}
+
+/// Parquet bytes of `columns` (all of one length) with `metadata` as key-value pairs.
+pub fn to_bytes(columns: &[Column], metadata: &[(String, String)]) -> std::result::Result<Vec<u8>, String> {
+    let mut w = GroupWriter::new(Vec::new(), columns, metadata)?;
+    w.write(columns)?;
+    w.finish(columns)
 }
 
 /// Write `columns` as a Parquet file, atomically.
@@ -146,28 +216,81 @@ pub fn read(path: &Path) -> Result<(Vec<Column>, Metadata)> {
 
 /// [`read`] from the file's bytes already in memory (`path` names it in errors).
 pub fn read_bytes(path: &Path, data: Vec<u8>) -> Result<(Vec<Column>, Metadata)> {
-    let reader = SerializedFileReader::new(bytes::Bytes::from(data)).map_err(|e| rerr(path, e))?;
-    let meta = reader.metadata();
-    let kv: Vec<(String, String)> = meta
-        .file_metadata()
-        .key_value_metadata()
-        .map(|v| v.iter().map(|k| (k.key.clone(), k.value.clone().unwrap_or_default())).collect())
-        .unwrap_or_default();
-    let schema = meta.file_metadata().schema_descr();
-    let mut cols: Vec<Column> = (0..schema.num_columns())
-        .map(|j| {
-            let c = schema.column(j);
-            let data = match c.physical_type() {
-                PhysicalType::DOUBLE => Data::F64(Vec::new()),
-                PhysicalType::INT64 => Data::I64(Vec::new()),
-                _ => Data::Str(Vec::new()),
-            };
-            Column { name: c.name().to_string(), data }
-        })
-        .collect();
-    for g in 0..reader.num_row_groups() {
-        let rg = reader.get_row_group(g).map_err(|e| rerr(path, e))?;
+    let r = GroupReader::new(path, bytes::Bytes::from(data))?;
+    let mut cols = r.empty_columns();
+    for g in 0..r.groups() {
+        for (col, part) in cols.iter_mut().zip(r.group(g)?) {
+            match (&mut col.data, part.data) {
+                (Data::F64(a), Data::F64(b)) => a.extend(b),
+                (Data::I64(a), Data::I64(b)) => a.extend(b),
+                (Data::Str(a), Data::Str(b)) => a.extend(b),
+                _ => unreachable!("one schema"),
+            }
+        }
+    }
+    Ok((cols, r.metadata()))
+}
+
+/// A Parquet file read a row group at a time (memory set by a group, not the file).
+pub struct GroupReader<R: parquet::file::reader::ChunkReader + 'static> {
+    reader: SerializedFileReader<R>,
+    path: std::path::PathBuf,
+}
+
+impl GroupReader<std::fs::File> {
+    /// Open a file.
+    pub fn open(path: &Path) -> Result<Self> {
+        let f = std::fs::File::open(path).map_err(|e| Error::Read { path: path.to_path_buf(), source: e })?;
+        GroupReader::new(path, f)
+    }
+}
+
+impl<R: parquet::file::reader::ChunkReader + 'static> GroupReader<R> {
+    pub fn new(path: &Path, data: R) -> Result<Self> {
+        let reader = SerializedFileReader::new(data).map_err(|e| rerr(path, e))?;
+        Ok(GroupReader { reader, path: path.to_path_buf() })
+    }
+
+    pub fn metadata(&self) -> Metadata {
+        self.reader
+            .metadata()
+            .file_metadata()
+            .key_value_metadata()
+            .map(|v| v.iter().map(|k| (k.key.clone(), k.value.clone().unwrap_or_default())).collect())
+            .unwrap_or_default()
+    }
+
+    pub fn groups(&self) -> usize {
+        self.reader.num_row_groups()
+    }
+
+    /// Rows of group `g`.
+    pub fn group_rows(&self, g: usize) -> usize {
+        self.reader.metadata().row_group(g).num_rows() as usize
+    }
+
+    /// The file's columns, empty.
+    pub fn empty_columns(&self) -> Vec<Column> {
+        let schema = self.reader.metadata().file_metadata().schema_descr();
+        (0..schema.num_columns())
+            .map(|j| {
+                let c = schema.column(j);
+                let data = match c.physical_type() {
+                    PhysicalType::DOUBLE => Data::F64(Vec::new()),
+                    PhysicalType::INT64 => Data::I64(Vec::new()),
+                    _ => Data::Str(Vec::new()),
+                };
+                Column { name: c.name().to_string(), data }
+            })
+            .collect()
+    }
+
+    /// Every column of row group `g`.
+    pub fn group(&self, g: usize) -> Result<Vec<Column>> {
+        let path = &self.path;
+        let rg = self.reader.get_row_group(g).map_err(|e| rerr(path, e))?;
         let rows = rg.metadata().num_rows() as usize;
+        let mut cols = self.empty_columns();
         for (j, col) in cols.iter_mut().enumerate() {
             let cr = rg.get_column_reader(j).map_err(|e| rerr(path, e))?;
             match &mut col.data {
@@ -176,15 +299,14 @@ pub fn read_bytes(path: &Path, data: Vec<u8>) -> Result<(Vec<Column>, Metadata)>
                     let (mut vals, mut def) = (Vec::with_capacity(rows), Vec::with_capacity(rows));
                     r.read_records(rows, Some(&mut def), None, &mut vals).map_err(|e| rerr(path, e))?;
                     let mut it = vals.into_iter();
+                    out.reserve(rows);
                     for d in def {
                         out.push(if d > 0 { it.next() } else { None });
                     }
                 }
                 Data::I64(out) => {
                     let mut r = get_typed_column_reader::<Int64Type>(cr);
-                    let mut vals = Vec::with_capacity(rows);
-                    r.read_records(rows, None, None, &mut vals).map_err(|e| rerr(path, e))?;
-                    out.extend(vals);
+                    r.read_records(rows, None, None, out).map_err(|e| rerr(path, e))?;
                 }
                 Data::Str(out) => {
                     let mut r = get_typed_column_reader::<ByteArrayType>(cr);
@@ -193,9 +315,15 @@ pub fn read_bytes(path: &Path, data: Vec<u8>) -> Result<(Vec<Column>, Metadata)>
                     out.extend(vals.iter().map(|b| String::from_utf8_lossy(b.data()).into_owned()));
                 }
             }
+            if col.data.len() != rows {
+                return Err(rerr(
+                    path,
+                    format!("row group {g}: column {:?} has {} of {rows} rows", col.name, col.data.len()),
+                ));
+            }
         }
+        Ok(cols)
     }
-    Ok((cols, kv))
 }
 
 #[cfg(test)]

@@ -30,7 +30,9 @@ fn shipped_figures(file: &str) -> Vec<Figure> {
     let grid = evaluate(&scan, &Backend::Cpu, false, false).unwrap();
     let refs = refine(&scan, &grid, scan.grid.as_ref().unwrap().starts);
     let fronts = pareto_fronts(&scan, &grid);
-    figures(&scan, &grid, &refs, &fronts, drivespace::plot::heatmap::PLOT_PX)
+    let px = drivespace::plot::heatmap::PLOT_PX;
+    let res = drivespace::scan::stream::Results::of_grid(&scan, &grid, px).unwrap();
+    figures(&scan, &res, &refs, &fronts, px)
 }
 
 /// Pairs of recorded boxes that collide: a label with any other box, or two legend entries.

@@ -515,8 +515,10 @@ fn report_md_escapes_what_the_file_says() {
 }
 
 /// The memory check honours the limits a scheduler sets, not only the machine's free memory:
-/// a 4e6-cell scan and a 4000-point bench under a 1.5 GB address-space limit (`prlimit --as`,
-/// as `ulimit -v` or a job's limit would) are refused with exit 2 instead of aborting.
+/// under an address-space limit (`prlimit --as`, as `ulimit -v` or a job's limit would), a
+/// scan whose evaluation chunk does not fit (250 MB) and a 4000-point bench (1.5 GB, which
+/// holds every point) are refused with exit 2 instead of aborting. (A scan that fits its
+/// chunk runs at any size: `stream::a_scan_and_a_merge_run_on_bounded_memory`.)
 #[test]
 fn memory_limits_of_the_process_are_honoured() {
     if std::process::Command::new("prlimit").arg("--version").output().is_err() {
@@ -529,9 +531,9 @@ fn memory_limits_of_the_process_are_honoured() {
     let out = d.join("out");
     let scan: Vec<&str> = vec!["scan", MINI, "--backend", "cpu", "--set", big, "--out", out.to_str().unwrap()];
     let bench: Vec<&str> = vec!["bench", "--backend", "cpu", "--points", "4000"];
-    for args in [scan, bench] {
+    for (limit, args) in [("250000000", scan), ("1500000000", bench)] {
         let o = std::process::Command::new("prlimit")
-            .arg("--as=1500000000")
+            .arg(format!("--as={limit}"))
             .arg(&exe)
             .args(&args)
             .current_dir(env!("CARGO_MANIFEST_DIR"))

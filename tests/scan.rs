@@ -268,14 +268,15 @@ fn cli_scan_backends_and_failures() {
         bin().args(["scan", "scans/mini-cooper-se.toml", "--adapter", "no-such-gpu", "--set", SMALL]).output().unwrap();
     assert_eq!(o.status.code(), Some(2));
     assert!(String::from_utf8_lossy(&o.stderr).contains("no-such-gpu"));
-    // A grid too large for memory is refused before anything runs.
-    let huge = "scan.axes=[{path=\"vehicle.gear_ratio\", min=4.0, max=16.0, points=8192}, {path=\"motor.max_torque_nm\", min=150.0, max=700.0, points=8192}]";
+    // A grid larger than one run may evaluate (2^26 cells) is refused before anything runs,
+    // pointing to shards.
+    let huge = "scan.axes=[{path=\"vehicle.gear_ratio\", min=4.0, max=16.0, points=8192}, {path=\"motor.max_torque_nm\", min=150.0, max=700.0, points=8193}]";
     let o = bin()
         .args(["scan", "scans/mini-cooper-se.toml", "--backend", "cpu", "--set", huge, "--out", out.to_str().unwrap()])
         .output()
         .unwrap();
     assert_eq!(o.status.code(), Some(2), "{}", String::from_utf8_lossy(&o.stderr));
-    assert!(String::from_utf8_lossy(&o.stderr).contains("GiB"), "{}", String::from_utf8_lossy(&o.stderr));
+    assert!(String::from_utf8_lossy(&o.stderr).contains("as shards"), "{}", String::from_utf8_lossy(&o.stderr));
     let o = bin().args(["scan", "scans/mini-cooper-se.toml", "--set", "scan.axes=[{path=\"vehicle.gear_ratio\", min=4.0, max=16.0, points=100000}, {path=\"motor.max_torque_nm\", min=150.0, max=700.0, points=100000}]"]).output().unwrap();
     assert_eq!(o.status.code(), Some(2));
     // Axis errors name the key.

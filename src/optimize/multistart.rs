@@ -10,47 +10,72 @@ use crate::grid::GridShape;
 /// Up to `k` seed cells of `values` (grid of `shape`, cell `ix + nx * iy`); cells with
 /// `valid[c] == false` are never seeds.
 pub fn select_starts(values: &[f64], valid: &[bool], shape: &[usize], k: usize) -> Vec<usize> {
-    let grid = GridShape::new(shape);
-    let n_ax = shape.len();
-    let mut order: Vec<usize> = (0..values.len()).filter(|&c| valid[c] && values[c].is_finite()).collect();
-    order.sort_by(|&a, &b| values[a].total_cmp(&values[b]).then(a.cmp(&b)));
-    // Neighbour offsets: every cell around (3^N − 1) up to three axes; beyond, the 2N cells
-    // along the axes (3^6 − 1 = 728 per cell would make seeding a scan of its own).
-    let offsets: Vec<Vec<i64>> = if n_ax <= 3 {
-        (0..3usize.pow(n_ax as u32))
-            .map(|m| (0..n_ax).map(|j| (m / 3usize.pow(j as u32) % 3) as i64 - 1).collect::<Vec<i64>>())
-            .filter(|o| o.iter().any(|&d| d != 0))
-            .collect()
-    } else {
-        (0..n_ax)
-            .flat_map(|j| [-1i64, 1].map(|d| (0..n_ax).map(|i| if i == j { d } else { 0 }).collect::<Vec<i64>>()))
-            .collect()
-    };
-    let is_local_min = |c: usize| {
-        let idx = grid.indices(c);
-        let mut nb = vec![0usize; n_ax];
-        'next: for off in &offsets {
-            for j in 0..n_ax {
+    let mut order: Vec<(f64, usize)> =
+        (0..values.len()).filter(|&c| valid[c] && values[c].is_finite()).map(|c| (values[c], c)).collect();
+    order.sort_by(|a, b| a.0.total_cmp(&b.0).then(a.1.cmp(&b.1)));
+    select_starts_among(&order, |c| valid[c].then_some(values[c]), shape, k)
+}
+
+/// The neighbours a seed must not be worse than: every cell around it (3^N − 1) up to
+/// three axes; beyond, the 2N cells along the axes (3^6 − 1 = 728 per cell would make
+/// seeding a scan of its own).
+pub struct Neighbours {
+    shape: GridShape,
+    offsets: Vec<Vec<i64>>,
+}
+
+impl Neighbours {
+    pub fn new(shape: &[usize]) -> Self {
+        let n_ax = shape.len();
+        let offsets: Vec<Vec<i64>> = if n_ax <= 3 {
+            (0..3usize.pow(n_ax as u32))
+                .map(|m| (0..n_ax).map(|j| (m / 3usize.pow(j as u32) % 3) as i64 - 1).collect::<Vec<i64>>())
+                .filter(|o| o.iter().any(|&d| d != 0))
+                .collect()
+        } else {
+            (0..n_ax)
+                .flat_map(|j| [-1i64, 1].map(|d| (0..n_ax).map(|i| if i == j { d } else { 0 }).collect::<Vec<i64>>()))
+                .collect()
+        };
+        Neighbours { shape: GridShape::new(shape), offsets }
+    }
+
+    /// The neighbours of cell `c` inside the grid.
+    pub fn of(&self, c: usize) -> impl Iterator<Item = usize> + '_ {
+        let idx = self.shape.indices(c);
+        let mut nb = idx.clone();
+        self.offsets.iter().filter_map(move |off| {
+            for j in 0..idx.len() {
                 let u = idx[j] as i64 + off[j];
-                if u < 0 || u >= shape[j] as i64 {
-                    continue 'next;
+                if u < 0 || u >= self.shape.dims[j] as i64 {
+                    return None;
                 }
                 nb[j] = u as usize;
             }
-            let o = grid.cell(&nb);
-            if valid[o] && (values[o] < values[c] || (values[o] == values[c] && o < c)) {
-                return false;
-            }
-        }
-        true
-    };
-    let mut seeds: Vec<usize> = order.iter().copied().filter(|&c| is_local_min(c)).take(k).collect();
+            Some(self.shape.cell(&nb))
+        })
+    }
+}
+
+/// [`select_starts`] among `order`, the best valid cells as `(value, cell)` ascending (all
+/// of them, or the best of them: then the seeds are the local minima among these, filled
+/// from these). `value_of(c)` is the value of any cell, `None` where it is not valid.
+pub fn select_starts_among(
+    order: &[(f64, usize)],
+    value_of: impl Fn(usize) -> Option<f64>,
+    shape: &[usize],
+    k: usize,
+) -> Vec<usize> {
+    let grid = GridShape::new(shape);
+    let nbs = Neighbours::new(shape);
+    let is_local_min = |v: f64, c: usize| nbs.of(c).all(|o| !value_of(o).is_some_and(|w| w < v || (w == v && o < c)));
+    let mut seeds: Vec<usize> = order.iter().filter(|&&(v, c)| is_local_min(v, c)).map(|p| p.1).take(k).collect();
     let r = 2.max(shape.iter().copied().max().unwrap_or(1) as i64 / 20);
     let far = |a: usize, b: usize| {
         let (p, q) = (grid.indices(a), grid.indices(b));
         p.iter().zip(&q).map(|(x, y)| (*x as i64 - *y as i64).abs()).max().unwrap_or(0) >= r
     };
-    for &c in &order {
+    for &(_, c) in order {
         if seeds.len() >= k {
             break;
         }

@@ -99,15 +99,24 @@ fn address_space_available() -> Option<u64> {
     None
 }
 
-/// Refuse a grid that would not fit in memory (80 % of what is available).
-pub fn check_memory(scan: &Scan, cells: usize) -> Result<()> {
+/// Refuse a grid of more cells than one run evaluates
+/// ([`crate::scan::validate::grid::MAX_CELLS`]: memory is bounded, but at about 1 µs a cell
+/// on two cores such a run takes hours, and shards spread it over nodes).
+pub fn check_one_run(scan: &Scan, cells: usize) -> Result<()> {
     if cells > crate::scan::validate::grid::MAX_CELLS {
         return Err(Error::TooLarge(format!(
-            "{}: scan.axes: {cells} cells in one run, more than the {} one run may hold; run it as shards (scan --shard I/N on each node, then merge)",
+            "{}: scan.axes: {cells} cells in one run, more than the {} one run evaluates; run it as shards (scan --shard I/N on each node, then merge)",
             scan.path.display(),
             crate::scan::validate::grid::MAX_CELLS
         )));
     }
+    Ok(())
+}
+
+/// Refuse `cells` cells held at once that would not fit in memory (80 % of what is
+/// available), or more than one run evaluates.
+pub fn check_memory(scan: &Scan, cells: usize) -> Result<()> {
+    check_one_run(scan, cells)?;
     let need = cells as u64 * bytes_per_cell(scan.objectives.len()) as u64;
     if let Some(avail) = available_memory_bytes()
         && need > avail / 10 * 8
@@ -339,13 +348,10 @@ pub fn evaluate_configs(
         .map(|o| metrics.par_iter().map(|m| o.objective.value(m, &scan.settings)).collect())
         .collect();
     let t_obj = t2.elapsed().as_secs_f64();
-    let traction_ratio = configs.first().and_then(|c| c.traction).map(|_| {
-        configs
-            .par_iter()
-            .zip(&coeffs)
-            .map(|(cfg, k)| cfg.curve.torque_nm(0.0) * k.speed_factor / (k.traction_a_n - k.traction_b * k.resist0_n))
-            .collect()
-    });
+    let traction_ratio = configs
+        .first()
+        .and_then(|c| c.traction)
+        .map(|_| configs.par_iter().zip(&coeffs).map(|(cfg, k)| traction_ratio(cfg, k)).collect());
     Ok(Evaluated {
         traction_ratio,
         metrics,
@@ -353,6 +359,33 @@ pub fn evaluate_configs(
         full_run,
         timings: EvalTimings { setup: t_setup, simulate: t_sim, cycles: t_cycles, metrics_objectives: t_obj },
     })
+}
+
+/// Launch force of the motor over the tyre limit (> 1 where the tyres limit the launch).
+fn traction_ratio(cfg: &Config, k: &Coeffs) -> f64 {
+    cfg.curve.torque_nm(0.0) * k.speed_factor / (k.traction_a_n - k.traction_b * k.resist0_n)
+}
+
+/// [`Grid::traction_ratio`] of the grid's cells `cells`, from their configurations (`None`
+/// without the traction limit).
+pub fn traction_ratios(scan: &Scan, cells: std::ops::Range<usize>) -> Result<Option<Vec<f64>>> {
+    let g = scan.grid_spec()?;
+    let (shape, paths) = (g.shape(), g.paths());
+    let values: Vec<Vec<f64>> = g.axes.iter().map(|a| a.values()).collect();
+    let resolve = |c: usize| {
+        let x = cell_point(&shape, &values, c);
+        scan.design_at(&paths, &x)
+            .resolve()
+            .map_err(|e| Error::Invalid { path: scan.path.clone(), message: format!("grid cell {c} at {x:?}: {e}") })
+    };
+    if cells.is_empty() || resolve(cells.start)?.traction.is_none() {
+        return Ok(None);
+    }
+    cells
+        .into_par_iter()
+        .map(|c| resolve(c).map(|cfg| traction_ratio(&cfg, &Coeffs::new(&cfg))))
+        .collect::<Result<Vec<f64>>>()
+        .map(Some)
 }
 
 /// Metrics of the design with `paths = x` on the f64 reference; `None` if the design does

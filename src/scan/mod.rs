@@ -21,8 +21,10 @@ pub mod motor_map;
 pub mod outputs;
 pub mod pareto;
 pub mod pipeline;
+pub mod reduce;
 pub mod refine;
 pub mod shard;
+pub mod stream;
 pub mod summary;
 pub mod validate;
 

@@ -6,7 +6,8 @@ use std::time::Instant;
 use super::Scan;
 use super::evaluate::evaluate;
 use super::outputs::{OutputOptions, Written, figures, files, html, report};
-use super::refine::refine;
+use super::refine::refine_from;
+use super::stream::{CHUNK_CELLS, Collector, GridFiles, MemorySource, ParquetSource, Results};
 use super::summary::{ScanSummary, SummaryParts};
 use crate::error::Result;
 use crate::io::OutputSet;
@@ -39,17 +40,85 @@ impl<'a> RunOptions<'a> {
 ///
 /// The output folder is checked and locked before anything runs, the files are written
 /// into a staging folder beside it, and the whole set replaces `out` at the end
-/// ([`OutputSet`]): a failed or interrupted scan leaves `out` as it was.
+/// ([`OutputSet`]): a failed or interrupted scan leaves `out` as it was. The grid is
+/// evaluated in chunks of [`CHUNK_CELLS`] cells, each written to `grid.parquet` (and
+/// `grid.csv`) and folded into the reductions as it comes ([`super::stream`]): memory is set
+/// by a chunk and the figures' pixels, not by the grid.
 pub fn run_scan(scan: &Scan, opts: &RunOptions<'_>, out: &Path) -> Result<ScanSummary> {
-    run_scan_grid(scan, opts, out).map(|(s, _)| s)
+    let total = scan.grid_spec()?.shape().cells();
+    super::evaluate::check_one_run(scan, total)?;
+    // The first chunk's memory is checked before the output folder is touched.
+    super::evaluate::check_memory(scan, total.min(CHUNK_CELLS))?;
+    let set = OutputSet::prepare(out)?;
+    let dir = set.dir().to_path_buf();
+    let mut files = GridFiles::create(scan, &dir, total <= CSV_MAX_CELLS || opts.outputs.write_csv)?;
+    let mut collect = Collector::new(scan, raster_px(opts))?;
+    let mut write_s = 0.0;
+    let results = if total <= CHUNK_CELLS {
+        let grid = super::evaluate::evaluate_cells(scan, opts.backend, opts.full, true, 0..total)?;
+        let t = Instant::now();
+        files.write(scan, 0, &grid)?;
+        files.finish()?;
+        write_s += t.elapsed().as_secs_f64();
+        collect.take(scan, 0, &grid);
+        collect.finish(scan, &mut MemorySource(&grid))?
+    } else {
+        let bar = progress_bar(total as u64);
+        for start in (0..total).step_by(CHUNK_CELLS) {
+            let end = (start + CHUNK_CELLS).min(total);
+            let chunk = super::evaluate::evaluate_cells(scan, opts.backend, opts.full, false, start..end)?;
+            let t = Instant::now();
+            files.write(scan, start, &chunk)?;
+            write_s += t.elapsed().as_secs_f64();
+            collect.take(scan, start, &chunk);
+            bar.inc((end - start) as u64);
+        }
+        bar.finish_and_clear();
+        let t = Instant::now();
+        files.finish()?;
+        write_s += t.elapsed().as_secs_f64();
+        let full_run = collect.full_run();
+        let mut src = ParquetSource { scan, files: vec![(dir.join("grid.parquet"), 0)], full_run };
+        collect.finish(scan, &mut src)?
+    };
+    finish_outputs(scan, &results, opts, set, &[], write_s)
 }
 
-/// [`run_scan`], returning the evaluated grid too.
+/// A progress bar over the cells of a chunked evaluation (hidden off a terminal).
+pub fn progress_bar(cells: u64) -> indicatif::ProgressBar {
+    use std::io::IsTerminal;
+    if !std::io::stderr().is_terminal() {
+        return indicatif::ProgressBar::hidden();
+    }
+    let b = indicatif::ProgressBar::new(cells);
+    b.set_style(
+        indicatif::ProgressStyle::with_template(
+            "{spinner} evaluating [{bar:40}] {percent}% {per_sec} cells, eta {eta}",
+        )
+        .unwrap_or_else(|_| indicatif::ProgressStyle::default_bar()),
+    );
+    b
+}
+
+/// The heatmaps' plot width in pixels at the output scale.
+fn raster_px(opts: &RunOptions<'_>) -> usize {
+    (crate::plot::heatmap::PLOT_PX as f32 * opts.outputs.image_scale).round() as usize
+}
+
+/// [`run_scan`] holding the whole grid in memory, which it returns too (the Python
+/// binding's `scan(out=...)`, whose arrays are the grid).
 pub fn run_scan_grid(scan: &Scan, opts: &RunOptions<'_>, out: &Path) -> Result<(ScanSummary, super::evaluate::Grid)> {
     scan.grid_spec()?;
     let set = OutputSet::prepare(out)?;
     let grid = evaluate(scan, opts.backend, opts.full, true)?;
-    finish_scan(scan, &grid, opts, set, &[]).map(|s| (s, grid))
+    let t = Instant::now();
+    let dir = set.dir().to_path_buf();
+    let mut files = GridFiles::create(scan, &dir, grid.cells() <= CSV_MAX_CELLS || opts.outputs.write_csv)?;
+    files.write(scan, 0, &grid)?;
+    files.finish()?;
+    let write_s = t.elapsed().as_secs_f64();
+    let results = Results::of_grid(scan, &grid, raster_px(opts))?;
+    finish_outputs(scan, &results, opts, set, &[], write_s).map(|s| (s, grid))
 }
 
 /// The scan without files: the grid evaluated, refined, and the summary that `summary.json`
@@ -59,13 +128,14 @@ pub fn scan_in_memory(
     scan: &Scan,
     opts: &RunOptions<'_>,
 ) -> Result<(super::evaluate::Grid, Vec<super::refine::Refinement>, ScanSummary)> {
-    let g = scan.grid_spec()?;
+    scan.grid_spec()?;
     let grid = evaluate(scan, opts.backend, opts.full, false)?;
+    let results = Results::of_grid(scan, &grid, raster_px(opts))?;
     let t = Instant::now();
-    let refs = refine(scan, &grid, g.starts);
+    let refs = refine_from(scan, &results.seeds, |c| results.point(c));
     let single = super::refine::single_ratio_comparison(scan, &refs);
     let refine_s = t.elapsed().as_secs_f64();
-    let summary = summarise(scan, &grid, &refs, &single, opts, (vec![], vec![]), [0.0, refine_s, 0.0]);
+    let summary = summarise(scan, &results, &refs, &single, opts, (vec![], vec![]), [0.0, refine_s, 0.0]);
     Ok((grid, refs, summary))
 }
 
@@ -73,7 +143,7 @@ pub fn scan_in_memory(
 /// in memory), `stage_s` the write, refine and image times [s].
 fn summarise(
     scan: &Scan,
-    grid: &super::evaluate::Grid,
+    grid: &Results,
     refs: &[super::refine::Refinement],
     single: &[super::refine::SingleRatio],
     opts: &RunOptions<'_>,
@@ -88,7 +158,7 @@ fn summarise(
         notice: opts.notice,
         images,
         pareto,
-        constant_metrics: figures::plotted_metrics(scan, grid).1,
+        constant_metrics: figures::plotted_metrics_of(scan, &grid.axes, &grid.stats).1,
         gearbox_gain: super::summary::GearboxGain::new(scan, refs, single),
         write_csv_s,
         refine_s,
@@ -97,18 +167,47 @@ fn summarise(
     })
 }
 
-/// Everything after the evaluation, shared by `scan` and `merge`: the data files, the
-/// refinement, the figures and both reports, written into the prepared output set and
-/// committed. `carry` lists files to hard-link into the new set (the parts of a merged
-/// scan, as `(source, name inside the set)`).
-pub fn finish_scan(
+/// A sharded scan's parts merged: read a row group at a time (each part's SHA-256 verified
+/// first), written as one `grid.parquet` (and `grid.csv`), reduced, and finished as a scan
+/// is. Memory does not grow with the grid. `carry` as for [`finish_outputs`].
+pub fn merge_parts(
     scan: &Scan,
-    grid: &super::evaluate::Grid,
+    out: &Path,
+    manifests: &[super::shard::Manifest],
     opts: &RunOptions<'_>,
     set: OutputSet,
     carry: &[(std::path::PathBuf, String)],
 ) -> Result<ScanSummary> {
-    let g = scan.grid_spec()?;
+    let files_in = super::shard::verified_parts(scan, out, manifests)?;
+    let total = scan.grid_spec()?.shape().cells();
+    let dir = set.dir().to_path_buf();
+    let t = Instant::now();
+    let mut files = GridFiles::create(scan, &dir, total <= CSV_MAX_CELLS || opts.outputs.write_csv)?;
+    let mut collect = Collector::new(scan, raster_px(opts))?;
+    let mut src = ParquetSource { scan, files: files_in, full_run: manifests[0].full_run };
+    src.each(None, &mut |first, chunk| {
+        files.write(scan, first, chunk)?;
+        collect.take(scan, first, chunk);
+        Ok(())
+    })?;
+    files.finish()?;
+    let results = collect.finish(scan, &mut src)?;
+    let write_s = t.elapsed().as_secs_f64();
+    finish_outputs(scan, &results, opts, set, carry, write_s)
+}
+
+/// Everything after the evaluation, shared by `scan` and `merge`: the refinement, the
+/// figures and both reports, written into the prepared output set beside the grid files,
+/// and committed. `carry` lists files to hard-link into the new set (the parts of a merged
+/// scan, as `(source, name inside the set)`).
+pub fn finish_outputs(
+    scan: &Scan,
+    res: &Results,
+    opts: &RunOptions<'_>,
+    set: OutputSet,
+    carry: &[(std::path::PathBuf, String)],
+    write_csv_s: f64,
+) -> Result<ScanSummary> {
     let out = set.dir();
     for (src, name) in carry {
         let dst = out.join(name);
@@ -120,32 +219,24 @@ pub fn finish_scan(
         }
     }
     let t = Instant::now();
-    super::shard::write_grid_parquet(scan, grid, &out.join("grid.parquet"))?;
-    if grid.cells() <= CSV_MAX_CELLS || opts.outputs.write_csv {
-        files::write_grid_csv(scan, grid, &out.join("grid.csv"))?;
-    }
-    let write_csv_s = t.elapsed().as_secs_f64();
-
-    let t = Instant::now();
-    let refs = refine(scan, grid, g.starts);
+    let refs = refine_from(scan, &res.seeds, |c| res.point(c));
     let single = super::refine::single_ratio_comparison(scan, &refs);
     let refine_s = t.elapsed().as_secs_f64();
 
     let t = Instant::now();
-    let fronts = files::pareto_fronts(scan, grid);
+    let fronts = files::pareto_fronts_of(scan, &res.stats);
     let mut pareto = Vec::new();
     for f in &fronts {
-        pareto.push(files::write_pareto_csv(grid, f, out)?);
+        pareto.push(files::write_pareto_csv(res, f, out)?);
     }
-    let raster_px = (crate::plot::heatmap::PLOT_PX as f32 * opts.outputs.image_scale).round() as usize;
-    let figs = figures::figures(scan, grid, &refs, &fronts, raster_px);
+    let figs = figures::figures(scan, res, &refs, &fronts, raster_px(opts));
     let images = figures::write_figures(figs, out, opts.outputs.image_scale)?;
     let images_s = t.elapsed().as_secs_f64();
 
     let files = (images.iter().map(|(i, _)| i.file.clone()).collect(), pareto);
-    let summary = summarise(scan, grid, &refs, &single, opts, files, [write_csv_s, refine_s, images_s]);
+    let summary = summarise(scan, res, &refs, &single, opts, files, [write_csv_s, refine_s, images_s]);
     let inputs = report::Inputs::of(scan);
-    let w = Written { scan, grid, refs: &refs, summary: &summary, inputs: &inputs, images: &images };
+    let w = Written { scan, grid: res, refs: &refs, summary: &summary, inputs: &inputs, images: &images };
     report::write_report(&w, out)?;
     html::write_report_html(&w, out)?;
     files::write_summary(&summary, out)?;

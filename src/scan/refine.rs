@@ -104,19 +104,38 @@ pub fn optimize_over(
 /// (every event it needs missed) is not refined.
 pub fn refine(scan: &Scan, grid: &Grid, k: usize) -> Vec<Refinement> {
     let Some(g) = &scan.grid else { return vec![] };
+    let seeds: Vec<(usize, Vec<usize>)> = g
+        .refine
+        .iter()
+        .map(|&o| {
+            let valid: Vec<bool> = (0..grid.cells()).map(|c| grid.objective_valid(scan, o, c)).collect();
+            (o, select_starts(&grid.objectives[o], &valid, &grid.shape(), k))
+        })
+        .collect();
+    refine_from(scan, &seeds, |c| grid.point(c))
+}
+
+/// [`refine`] from seeds already chosen (per refined objective, its start cells; `point(c)`
+/// the axis values of cell `c`): what a streamed grid's [`crate::scan::stream::Results`]
+/// hold.
+pub fn refine_from(
+    scan: &Scan,
+    seeds: &[(usize, Vec<usize>)],
+    point: impl Fn(usize) -> Vec<f64> + Sync,
+) -> Vec<Refinement> {
+    let Some(g) = &scan.grid else { return vec![] };
     let paths = g.paths();
     let lo: Vec<f64> = g.axes.iter().map(|a| a.min).collect();
     let hi: Vec<f64> = g.axes.iter().map(|a| a.max).collect();
-    g.refine
+    seeds
         .iter()
-        .filter_map(|&o| {
-            let valid: Vec<bool> = (0..grid.cells()).map(|c| grid.objective_valid(scan, o, c)).collect();
-            let starts = select_starts(&grid.objectives[o], &valid, &grid.shape(), k);
+        .filter_map(|(o, starts)| {
+            let (o, starts) = (*o, starts.clone());
             if starts.is_empty() {
                 return None;
             }
             let optima: Vec<Optimum> =
-                starts.par_iter().map(|&c| optimize_over(scan, o, &paths, &lo, &hi, &grid.point(c))).collect();
+                starts.par_iter().map(|&c| optimize_over(scan, o, &paths, &lo, &hi, &point(c))).collect();
             let best =
                 (0..optima.len()).min_by(|&a, &b| optima[a].objective.total_cmp(&optima[b].objective)).unwrap_or(0);
             Some(Refinement { objective: o, starts, optima, best })

@@ -19,11 +19,9 @@ use sha2::{Digest, Sha256};
 
 use super::evaluate::{EvalTimings, Grid, cell_point};
 use super::{Scan, ScanSource};
-use crate::columnar::{self, Column, Data};
+use crate::columnar::{Column, Data};
 use crate::error::{Error, Result};
 use crate::io::{sha256_hex, write_atomic};
-use crate::metrics::Metrics;
-use crate::model::TopSpeedLimit;
 
 /// Shard `index` of `count` (0-based).
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -196,12 +194,6 @@ pub fn result_columns(
     cols
 }
 
-/// Write `grid.parquet` (every cell; pandas, polars and DuckDB read it).
-pub fn write_grid_parquet(scan: &Scan, grid: &Grid, path: &Path) -> Result<()> {
-    let cols = grid_columns(scan, grid, 0..grid.cells(), false);
-    columnar::write(path, &cols, &[("drivespace.scan".into(), scan.name.clone())])
-}
-
 /// What a part records about itself (`part-<i>-of-<n>.json`).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct Manifest {
@@ -309,6 +301,20 @@ pub fn part_is_done(scan: &Scan, src: &ScanSource, shard: Shard, out: &Path, ful
     Ok(verified)
 }
 
+/// A part's columns for the chunk of cells `cells`: the grid's columns as simulated, and
+/// what an exact merge needs beyond them.
+fn part_columns(scan: &Scan, chunk: &Grid, cells: Range<usize>) -> Vec<Column> {
+    let mut cols = grid_columns(scan, chunk, cells, true);
+    for (j, c) in scan.cycles.iter().enumerate() {
+        let v = chunk.metrics.iter().map(|m| m.cycles[j].map(|x| x.missed_intervals as f64)).collect();
+        cols.push(Column { name: format!("_{}_missed_intervals", c.name), data: Data::F64(v) });
+    }
+    if let Some(t) = &chunk.traction_ratio {
+        cols.push(Column { name: "_traction_ratio".into(), data: Data::F64(t.iter().map(|x| Some(*x)).collect()) });
+    }
+    cols
+}
+
 /// Evaluate one shard and write its part and manifest (atomically, part first). Returns
 /// the manifest, or `None` when a verified part was already there.
 pub fn run_shard(
@@ -325,22 +331,36 @@ pub fn run_shard(
     let g = scan.grid_spec()?;
     let shape = g.shape();
     let range = shard.range(shape.cells());
-    let grid = super::evaluate::evaluate_cells(scan, backend, full, true, range.clone())?;
     let dir = parts_dir(out);
     std::fs::create_dir_all(&dir).map_err(|e| Error::Write { path: dir.clone(), source: e })?;
-    let mut cols = grid_columns(scan, &grid, range.clone(), true);
-    // What an exact merge needs beyond the public columns.
-    for (j, c) in scan.cycles.iter().enumerate() {
-        let v = grid.metrics.iter().map(|m| m.cycles[j].map(|x| x.missed_intervals as f64)).collect();
-        cols.push(Column { name: format!("_{}_missed_intervals", c.name), data: Data::F64(v) });
-    }
-    if let Some(t) = &grid.traction_ratio {
-        cols.push(Column { name: "_traction_ratio".into(), data: Data::F64(t.iter().map(|x| Some(*x)).collect()) });
-    }
     let part = dir.join(format!("{}.parquet", shard.file_stem()));
-    let bytes = columnar::to_bytes(&cols, &[("drivespace.part".into(), shard.file_stem())])
-        .map_err(|e| Error::Write { path: part.clone(), source: std::io::Error::other(e) })?;
-    write_atomic(&part, &bytes)?;
+    // Evaluated and written a chunk at a time into a temporary file beside the part, which
+    // replaces the part once complete.
+    let tmp = tempfile::Builder::new()
+        .prefix(&format!(".{}.parquet.", shard.file_stem()))
+        .tempfile_in(&dir)
+        .map_err(|e| Error::Write { path: part.clone(), source: e })?
+        .into_temp_path();
+    let mut w =
+        super::stream::ParquetStream::new(tmp.to_path_buf(), vec![("drivespace.part".into(), shard.file_stem())]);
+    let bar = super::pipeline::progress_bar(range.len() as u64);
+    let mut full_run = full;
+    let mut start = range.start;
+    while start < range.end || start == range.start {
+        let end = (start + super::stream::CHUNK_CELLS).min(range.end);
+        let chunk = super::evaluate::evaluate_cells(scan, backend, full, false, start..end)?;
+        full_run = chunk.full_run;
+        w.write(part_columns(scan, &chunk, start..end))?;
+        bar.inc((end - start) as u64);
+        if end >= range.end {
+            break;
+        }
+        start = end;
+    }
+    bar.finish_and_clear();
+    w.finish()?;
+    let part_sha256 = sha256_file(&tmp)?;
+    tmp.persist(&part).map_err(|e| Error::Write { path: part.clone(), source: e.error })?;
     let m = Manifest {
         scan: scan.name.clone(),
         scan_hash: scan_hash(src, scan),
@@ -351,10 +371,10 @@ pub fn run_shard(
         shape: shape.dims.clone(),
         shard: [shard.index, shard.count],
         cells: [range.start, range.end],
-        full_run: grid.full_run,
+        full_run,
         backend: backend.describe(),
         part_file: format!("{}.parquet", shard.file_stem()),
-        part_sha256: sha256_hex(&bytes),
+        part_sha256,
         tool: tool_version(),
     };
     let json = serde_json::to_string_pretty(&m).map_err(|e| Error::Write { path: part.clone(), source: e.into() })?;
@@ -494,84 +514,57 @@ pub fn check_parts(out: &Path) -> Result<Vec<Manifest>> {
     Ok(manifests)
 }
 
-/// Rebuild the whole grid from a checked set of parts, verifying each part's hash.
+/// The parts of a checked set as `(file, first cell)`, each part's SHA-256 verified and its
+/// grid shape the scan's.
+pub fn verified_parts(scan: &Scan, out: &Path, manifests: &[Manifest]) -> Result<Vec<(PathBuf, usize)>> {
+    let g = scan.grid_spec()?;
+    let dir = parts_dir(out);
+    let mut files = Vec::with_capacity(manifests.len());
+    for m in manifests {
+        let p = dir.join(&m.part_file);
+        if m.shape != g.shape().dims {
+            return Err(bad_set(
+                &p,
+                format!("has grid shape {:?}, but the scan it carries has {:?}", m.shape, g.shape().dims),
+            ));
+        }
+        if sha256_file(&p)? != m.part_sha256 {
+            return Err(bad_set(&p, "does not match its manifest's SHA-256 (damaged or from another run)"));
+        }
+        files.push((p, m.cells[0]));
+    }
+    Ok(files)
+}
+
+/// Rebuild the whole grid in memory from a checked set of parts, verifying each part's
+/// hash (`merge` streams them instead: [`crate::scan::pipeline::merge_parts`]).
 pub fn grid_from_parts(scan: &Scan, out: &Path, manifests: &[Manifest]) -> Result<Grid> {
     let g = scan.grid_spec()?;
     let cells = g.shape().cells();
-    if let Some(m) = manifests.iter().find(|m| m.shape != g.shape().dims) {
-        return Err(bad_set(
-            &parts_dir(out).join(&m.part_file),
-            format!("has grid shape {:?}, but the scan it carries has {:?}", m.shape, g.shape().dims),
-        ));
-    }
-    // The merge holds the whole grid: refuse one that does not fit, as a scan does.
     super::evaluate::check_memory(scan, cells)?;
-    let names = &scan.metric_names;
-    let mut metrics: Vec<Metrics> = Vec::with_capacity(cells);
-    let mut traction: Vec<f64> = Vec::new();
-    let dir = parts_dir(out);
-    for m in manifests {
-        let p = dir.join(&m.part_file);
-        let data = std::fs::read(&p).map_err(|e| Error::Read { path: p.clone(), source: e })?;
-        if sha256_hex(&data) != m.part_sha256 {
-            return Err(bad_set(&p, "does not match its manifest's SHA-256 (damaged or from another run)"));
-        }
-        let (cols, _) = columnar::read_bytes(&p, data)?;
-        let col = |name: &str| cols.iter().find(|c| c.name == name);
-        let f64s = |name: &str| -> Result<&Vec<Option<f64>>> {
-            match col(name).map(|c| &c.data) {
-                Some(Data::F64(v)) => Ok(v),
-                _ => Err(bad_set(&p, format!("has no column {name:?}"))),
-            }
-        };
-        let n = m.cells[1] - m.cells[0];
-        let lim = match col("vmax_limited_by").map(|c| &c.data) {
-            Some(Data::Str(v)) if v.len() == n => v,
-            _ => return Err(bad_set(&p, "has no column \"vmax_limited_by\" of its length")),
-        };
-        let mut part: Vec<Metrics> = (0..n).map(|_| Metrics::blank()).collect();
-        for (name, id, _) in &names.entries {
-            let v = f64s(name)?;
-            if v.len() != n {
-                return Err(bad_set(&p, format!("column {name:?} has {} rows, not {n}", v.len())));
-            }
-            for (k, x) in v.iter().enumerate() {
-                part[k].set(*id, *x);
-            }
-        }
-        for (j, c) in scan.cycles.iter().enumerate() {
-            let v = f64s(&format!("_{}_missed_intervals", c.name))?;
-            for (k, x) in v.iter().enumerate() {
-                if let Some(cm) = part[k].cycles[j].as_mut() {
-                    cm.missed_intervals = x.unwrap_or(0.0) as u32;
-                }
-            }
-        }
-        for (k, l) in lim.iter().enumerate() {
-            part[k].vmax_limited_by =
-                TopSpeedLimit::parse(l).ok_or_else(|| bad_set(&p, format!("vmax_limited_by {l:?} in row {k}")))?;
-        }
-        if let Ok(t) = f64s("_traction_ratio") {
-            traction.extend(t.iter().map(|x| x.unwrap_or(f64::NAN)));
-        }
-        metrics.extend(part);
-    }
-    // Quantities that a run to t_end only gives stay absent, as in the unsharded grid.
+    let files = verified_parts(scan, out, manifests)?;
     let full_run = manifests[0].full_run;
-    let objectives: Vec<Vec<f64>> = scan
-        .objectives
-        .iter()
-        .map(|o| metrics.iter().map(|m| o.objective.value(m, &scan.settings)).collect())
-        .collect();
-    Ok(Grid {
+    let src = super::stream::ParquetSource { scan, files, full_run };
+    let mut grid = Grid {
         axes: g.axes.clone(),
         values: g.axes.iter().map(|a| a.values()).collect(),
-        metrics,
-        objectives,
+        metrics: Vec::with_capacity(cells),
+        objectives: vec![Vec::with_capacity(cells); scan.objectives.len()],
         full_run,
-        traction_ratio: (!traction.is_empty()).then_some(traction),
+        traction_ratio: None,
         timings: EvalTimings { setup: 0.0, simulate: 0.0, cycles: 0.0, metrics_objectives: 0.0 },
-    })
+    };
+    src.each(None, &mut |_, chunk| {
+        grid.metrics.extend_from_slice(&chunk.metrics);
+        for (a, b) in grid.objectives.iter_mut().zip(&chunk.objectives) {
+            a.extend_from_slice(b);
+        }
+        if let Some(t) = &chunk.traction_ratio {
+            grid.traction_ratio.get_or_insert_with(Vec::new).extend_from_slice(t);
+        }
+        Ok(())
+    })?;
+    Ok(grid)
 }
 
 #[cfg(test)]

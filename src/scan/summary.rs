@@ -10,8 +10,8 @@ use std::collections::BTreeMap;
 
 use serde::Serialize;
 
-use super::evaluate::Grid;
 use super::refine::{Optimum, Refinement};
+use super::stream::Results;
 use super::{Axis, Scan};
 use crate::metrics::{MetricId, MetricNames, Metrics};
 use crate::model::params::ParamPath;
@@ -308,7 +308,7 @@ impl GearboxGain {
 /// and what the outputs stage wrote.
 pub struct SummaryParts<'a> {
     pub scan: &'a Scan,
-    pub grid: &'a Grid,
+    pub grid: &'a Results,
     pub refs: &'a [Refinement],
     pub backend: &'a Backend,
     pub notice: Option<&'a str>,
@@ -334,8 +334,12 @@ impl ScanSummary {
         let paths: Vec<ParamPath> = grid.axes.iter().map(|a| a.path).collect();
         let mut objectives = BTreeMap::new();
         for (o, spec) in scan.objectives.iter().enumerate() {
-            let c = grid.best_cell(o);
-            let mut metrics = MetricsRecord::new(&grid.metrics[c], &scan.metric_names);
+            let stats = &grid.stats.objectives[o];
+            let (c, value, best_metrics) = match &stats.best {
+                Some(b) => (b.cell, b.value, b.metrics),
+                None => (0, f64::NAN, crate::metrics::Metrics::blank()),
+            };
+            let mut metrics = MetricsRecord::new(&best_metrics, &scan.metric_names);
             if !grid.full_run {
                 for (n, id, _) in &scan.metric_names.entries {
                     if id.needs_full_run() {
@@ -359,13 +363,8 @@ impl ScanSummary {
                 ObjectiveRecord {
                     formula: spec.objective.formula(&scan.metric_names),
                     description: spec.objective.description.clone(),
-                    best_cell: BestCell {
-                        index: c,
-                        x: point(&paths, &grid.point(c)),
-                        objective: grid.objectives[o][c],
-                        metrics,
-                    },
-                    cells_reaching_all_events: (0..grid.cells()).filter(|&c| grid.objective_valid(scan, o, c)).count(),
+                    best_cell: BestCell { index: c, x: point(&paths, &grid.point(c)), objective: value, metrics },
+                    cells_reaching_all_events: stats.reaching,
                     starts,
                     best: r.map(|r| OptimumRecord::new(scan, &paths, r.best()).with_feasibility(scan, o, r.best())),
                 },

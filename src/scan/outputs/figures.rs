@@ -17,7 +17,9 @@ use crate::plot::lines::{self, LinePlot, Panel, Series};
 use crate::plot::scatter::{self, Scatter};
 use crate::scan::evaluate::Grid;
 use crate::scan::inputs::fmt_sig;
+use crate::scan::reduce::{Reductions, Sketch};
 use crate::scan::refine::Refinement;
+use crate::scan::stream::Results;
 use crate::scan::{Scan, Spacing};
 
 /// Write a figure as `file` (PNG at `scale`) and beside it as SVG; returns the PNG.
@@ -64,7 +66,12 @@ pub fn hatch_label(scan: &Scan, o: usize) -> String {
 /// An objective's colour scale in colour units (log10 where the scale is log): the file's
 /// `color_range`, else the robust default, else the whole range of its values.
 pub fn objective_color_range(spec: &crate::scan::ObjectiveSpec, values: &[Option<f64>]) -> (f64, f64) {
-    let full = heatmap::color_range(values, spec.log_color);
+    objective_color_range_of(spec, &Sketch::of(values))
+}
+
+/// [`objective_color_range`] of the values a sketch holds.
+pub fn objective_color_range_of(spec: &crate::scan::ObjectiveSpec, values: &Sketch) -> (f64, f64) {
+    let full = color_range_of(values, spec.log_color);
     match spec.color_range.or_else(|| robust_range(values, spec.log_color)) {
         Some((a, b)) if spec.log_color && a > 0.0 && b > a => (a.log10(), b.log10()),
         Some((a, b)) if !spec.log_color && b > a => (a, b),
@@ -72,57 +79,73 @@ pub fn objective_color_range(spec: &crate::scan::ObjectiveSpec, values: &[Option
     }
 }
 
-fn axis_map(grid: &Grid, j: usize) -> AxisMap {
-    let a = &grid.axes[j];
+fn axis_map(a: &crate::scan::Axis) -> AxisMap {
     AxisMap { first: a.min, last: a.max, n: a.points, log: a.spacing == Spacing::Log }
 }
 
 /// An objective's default colour scale: from its lowest reached value to its 95th
 /// percentile (in log space on a log scale), so that the penalised corners of a landscape do
 /// not wash out the region around the optimum. `None` where that is the full range anyway.
-fn robust_range(values: &[Option<f64>], log: bool) -> Option<(f64, f64)> {
-    let mut v: Vec<f64> = values.iter().flatten().copied().filter(|x| x.is_finite() && (!log || *x > 0.0)).collect();
-    if v.len() < 20 {
+/// (The 95th percentile of the sketch: exact while it holds every value, else within its
+/// bucket width, 0.1 %.)
+fn robust_range(values: &Sketch, log: bool) -> Option<(f64, f64)> {
+    let n = values.len(log);
+    if n < 20 {
         return None;
     }
-    // The 95th percentile by selection (linear: a grid of millions of cells is not sorted).
-    let (lo, hi) = v.iter().fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), x| (a.min(*x), b.max(*x)));
-    let k = (v.len() - 1) * 95 / 100;
-    let p95 = *v.select_nth_unstable_by(k, f64::total_cmp).1;
+    let (lo, hi) = values.range(log)?;
+    let p95 = values.rank((n - 1) * 95 / 100, log)?;
     (p95 > lo && p95 < hi).then_some((lo, p95))
+}
+
+/// [`heatmap::color_range`] of the values a sketch holds (log10 units when `log`).
+fn color_range_of(values: &Sketch, log: bool) -> (f64, f64) {
+    let r = values.range(log).map(|(a, b)| (Some(a), Some(b)));
+    let (a, b) = r.unwrap_or((None, None));
+    heatmap::color_range(&[a, b], log)
 }
 
 /// The colour range a map of the whole grid would have (in the values' units), for a map
 /// drawn from a reduced raster: the raster leaves out cells, among them perhaps the lowest.
-fn full_range(values: &[Option<f64>], log: bool) -> (f64, f64) {
-    let (lo, hi) = heatmap::color_range(values, log);
+fn full_range(values: &Sketch, log: bool) -> (f64, f64) {
+    let (lo, hi) = color_range_of(values, log);
     if log { (10f64.powf(lo), 10f64.powf(hi)) } else { (lo, hi) }
 }
 
 /// Metrics worth an image: those `scan.maps` chooses, not an axis duplicate, not constant
 /// over the grid. Returns them and the constant ones (of all metrics) as `name = value`.
 pub fn plotted_metrics(scan: &Scan, grid: &Grid) -> (Vec<(String, MetricId)>, Vec<String>) {
+    plotted_metrics_of(scan, &grid.axes, &Reductions::of_grid(scan, grid))
+}
+
+/// [`plotted_metrics`] of a grid over `axes` from its reductions.
+pub fn plotted_metrics_of(
+    scan: &Scan,
+    axes: &[crate::scan::Axis],
+    stats: &Reductions,
+) -> (Vec<(String, MetricId)>, Vec<String>) {
     let mut out = Vec::new();
     let mut constant = Vec::new();
     let choice = scan.grid.as_ref().map(|g| g.maps.clone()).unwrap_or_default();
     // A list is drawn in its own order.
-    let mut entries: Vec<&(String, MetricId, &'static str)> = scan.metric_names.entries.iter().collect();
+    let mut entries: Vec<(usize, &(String, MetricId, &'static str))> =
+        scan.metric_names.entries.iter().enumerate().collect();
     if let crate::scan::MapChoice::Only(ids) = &choice {
-        entries.sort_by_key(|e| ids.iter().position(|i| *i == e.1).unwrap_or(usize::MAX));
+        entries.sort_by_key(|e| ids.iter().position(|i| *i == e.1.1).unwrap_or(usize::MAX));
     }
-    for (name, id, _) in entries {
+    for (k, (name, id, _)) in entries {
         let dup = matches!(id, MetricId::GearRatio)
-            && grid.axes.iter().any(|a| matches!(a.path, ParamPath::GearRatio | ParamPath::GearRatio0))
-            || matches!(id, MetricId::MaxTorque) && grid.axes.iter().any(|a| a.path == ParamPath::MaxTorque);
+            && axes.iter().any(|a| matches!(a.path, ParamPath::GearRatio | ParamPath::GearRatio0))
+            || matches!(id, MetricId::MaxTorque) && axes.iter().any(|a| a.path == ParamPath::MaxTorque);
         if dup {
             continue;
         }
-        let vals: Vec<f64> = (0..grid.cells()).filter_map(|c| grid.metric(c, *id)).collect();
-        if vals.is_empty() && id.needs_full_run() {
+        let span = stats.metrics[k];
+        if span.n == 0 && id.needs_full_run() {
             continue; // not simulated (early exit)
         }
-        let (lo, hi) = vals.iter().fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), v| (a.min(*v), b.max(*v)));
-        if !vals.is_empty() && hi - lo <= 1e-12 * lo.abs().max(1.0) && vals.len() == grid.cells() {
+        let (lo, hi) = (span.lo, span.hi);
+        if span.n > 0 && hi - lo <= 1e-12 * lo.abs().max(1.0) && span.n == stats.cells {
             constant.push(format!("{name} = {}", crate::scan::inputs::fmt_sig(lo, 6)));
             continue;
         }
@@ -211,25 +234,36 @@ pub struct Figure {
 /// (recording only: rasterising happens in [`write_figures`]).
 /// `raster_px`: the heatmaps' plot width in pixels at the output scale (grids with more
 /// points are drawn from the cells the plot shows: [`reduce_to_raster`]).
-pub fn figures(scan: &Scan, grid: &Grid, refs: &[Refinement], fronts: &[ParetoFront], raster_px: usize) -> Vec<Figure> {
-    let mut out: Vec<Figure> = if grid.axes.len() == 2 {
-        specs_of(scan, grid, refs, None, true, raster_px)
-            .into_par_iter()
-            .map(|(image, spec)| Figure { image, canvas: heatmap::render(&spec).0 })
-            .collect()
-    } else if grid.axes.len() > 2 {
-        slice_specs_px(scan, grid, refs, raster_px)
-            .into_par_iter()
-            .map(|(image, spec)| Figure { image, canvas: heatmap::render(&spec).0 })
-            .collect()
-    } else {
-        line_plots(scan, grid, refs)
+pub fn figures(
+    scan: &Scan,
+    res: &Results,
+    refs: &[Refinement],
+    fronts: &[ParetoFront],
+    raster_px: usize,
+) -> Vec<Figure> {
+    let mut out: Vec<Figure> = match (&res.plane, res.axes.len()) {
+        (Some(plane), 2) => specs_of(
+            scan,
+            Drawn { grid: plane, axes: &res.axes, reduced: res.plane_reduced, stats: &res.stats },
+            refs,
+            None,
+            true,
+            raster_px,
+        )
+        .into_par_iter()
+        .map(|(image, spec)| Figure { image, canvas: heatmap::render(&spec).0 })
+        .collect(),
+        (Some(plane), _) => line_plots(scan, plane, refs)
             .into_par_iter()
             .map(|(image, p)| Figure { image, canvas: lines::render(&p).0 })
-            .collect()
+            .collect(),
+        (None, _) => slice_specs_px(scan, res, refs, raster_px)
+            .into_par_iter()
+            .map(|(image, spec)| Figure { image, canvas: heatmap::render(&spec).0 })
+            .collect(),
     };
     out.extend(
-        pareto_plots(scan, grid, fronts, refs)
+        pareto_plots(scan, res.cells(), fronts, refs)
             .into_iter()
             .map(|(image, s)| Figure { image, canvas: scatter::render(&s) }),
     );
@@ -287,22 +321,26 @@ pub fn slice_grid(grid: &Grid, a: usize, b: usize, through: usize) -> (Grid, Vec
 /// objective's best cell, `heatmap_<metric>_<x>-<y>.png`. Paths and reference points are
 /// projected onto the slice.
 pub fn slice_specs(scan: &Scan, grid: &Grid, refs: &[Refinement]) -> Vec<(Image, HeatmapSpec)> {
-    slice_specs_px(scan, grid, refs, heatmap::PLOT_PX)
+    match Results::of_grid(scan, grid, heatmap::PLOT_PX) {
+        Ok(res) => slice_specs_px(scan, &res, refs, heatmap::PLOT_PX),
+        Err(_) => vec![],
+    }
 }
 
 /// [`slice_specs`] for a plot `raster_px` pixels across.
-fn slice_specs_px(scan: &Scan, grid: &Grid, refs: &[Refinement], raster_px: usize) -> Vec<(Image, HeatmapSpec)> {
+fn slice_specs_px(scan: &Scan, res: &Results, refs: &[Refinement], raster_px: usize) -> Vec<(Image, HeatmapSpec)> {
     let Some(g) = scan.grid.as_ref() else { return vec![] };
     let mut out = Vec::new();
-    for &(a, b) in &g.views {
-        let tag = format!("{}-{}", axis_tag(grid.axes[a].path), axis_tag(grid.axes[b].path));
-        for (o, spec) in scan.objectives.iter().enumerate() {
-            let through = grid.best_cell(o);
-            let (slice, _) = slice_grid(grid, a, b, through);
-            let at = grid.point(through);
-            let fixed: Vec<String> = (0..grid.axes.len())
+    for view in &res.slices {
+        let (a, b, o, through) = (view.a, view.b, view.objective, view.through);
+        let spec = &scan.objectives[o];
+        let tag = format!("{}-{}", axis_tag(res.axes[a].path), axis_tag(res.axes[b].path));
+        {
+            let slice = &view.grid;
+            let at = res.point(through);
+            let fixed: Vec<String> = (0..res.axes.len())
                 .filter(|&j| j != a && j != b)
-                .map(|j| format!("{} = {}", grid.axes[j].path.name(), crate::scan::inputs::fmt_sig(at[j], 5)))
+                .map(|j| format!("{} = {}", res.axes[j].path.name(), crate::scan::inputs::fmt_sig(at[j], 5)))
                 .collect();
             // The scan as seen on the slice: two axes, reference points and searches projected.
             let mut s2 = scan.clone();
@@ -311,12 +349,12 @@ fn slice_specs_px(scan: &Scan, grid: &Grid, refs: &[Refinement], raster_px: usiz
                 g2.axes = vec![g.axes[a].clone(), g.axes[b].clone()];
                 // A reference point lies on the slice where each of its other coordinates
                 // is nearest the slice's grid value on that axis; the others are not drawn.
-                let fixed_idx = grid.grid_shape().indices(through);
+                let fixed_idx = res.grid_shape().indices(through);
                 let all = g2.reference_points.len();
                 g2.reference_points.retain(|r| {
-                    (0..grid.axes.len())
+                    (0..res.axes.len())
                         .filter(|&j| j != a && j != b)
-                        .all(|j| nearest_index(&grid.values[j], r.x[j]) == fixed_idx[j])
+                        .all(|j| nearest_index(&res.values[j], r.x[j]) == fixed_idx[j])
                 });
                 off_slice = all - g2.reference_points.len();
                 for r in &mut g2.reference_points {
@@ -335,7 +373,7 @@ fn slice_specs_px(scan: &Scan, grid: &Grid, refs: &[Refinement], raster_px: usiz
                 })
                 .collect();
             // Objective o's own map; the metrics only on the first objective's slice.
-            for (mut img, mut h) in specs_of(&s2, &slice, &proj, Some(o), o == 0, raster_px) {
+            for (mut img, mut h) in specs_of_grid(&s2, slice, &proj, Some(o), o == 0, raster_px) {
                 let stem = img.file.trim_end_matches(".png").to_string();
                 img.file = format!("{stem}_{tag}.png");
                 let mut note = format!("slice at {} (the best cell of {})", fixed.join(", "), spec.objective.name);
@@ -364,7 +402,34 @@ fn nearest_index(values: &[f64], x: f64) -> usize {
 
 /// The heatmaps of a 2-D scan: every objective, then every metric that varies.
 pub fn heatmap_specs(scan: &Scan, grid: &Grid, refs: &[Refinement]) -> Vec<(Image, HeatmapSpec)> {
-    specs_of(scan, grid, refs, None, true, heatmap::PLOT_PX)
+    specs_of_grid(scan, grid, refs, None, true, heatmap::PLOT_PX)
+}
+
+/// A 2-D grid as its maps draw it: the cells drawn (`grid`: every cell, or one per pixel
+/// where `reduced`), the full grid's `axes`, and the reductions over every cell (the
+/// colour scales and which metrics vary come from these).
+#[derive(Clone, Copy)]
+pub struct Drawn<'a> {
+    pub grid: &'a Grid,
+    pub axes: &'a [crate::scan::Axis],
+    pub reduced: bool,
+    pub stats: &'a Reductions,
+}
+
+/// [`specs_of`] of a whole 2-D grid in memory (reduced to the raster here where larger).
+fn specs_of_grid(
+    scan: &Scan,
+    grid: &Grid,
+    refs: &[Refinement],
+    only: Option<usize>,
+    metrics: bool,
+    raster_px: usize,
+) -> Vec<(Image, HeatmapSpec)> {
+    let stats = Reductions::of_grid(scan, grid);
+    let reduced = reduce_to_raster(grid, raster_px);
+    let d =
+        Drawn { grid: reduced.as_ref().unwrap_or(grid), axes: &grid.axes, reduced: reduced.is_some(), stats: &stats };
+    specs_of(scan, d, refs, only, metrics, raster_px)
 }
 
 /// A fraction of a raster's plot (cell centres at `(k + ½)/p`) to the fraction of the full
@@ -417,26 +482,23 @@ pub fn reduce_to_raster(grid: &Grid, px: usize) -> Option<Grid> {
 /// with `metrics`, of every metric that varies.
 fn specs_of(
     scan: &Scan,
-    grid: &Grid,
+    drawn: Drawn<'_>,
     refs: &[Refinement],
     only: Option<usize>,
     metrics: bool,
     raster_px: usize,
 ) -> Vec<(Image, HeatmapSpec)> {
     let g = scan.grid.as_ref().expect("grid");
+    let Drawn { grid, axes, reduced, stats } = drawn;
     // Values are placed by the full grid's axes; they are drawn from the raster.
-    let (xm, ym) = (axis_map(grid, 0), axis_map(grid, 1));
-    let (xl, yl) = (grid.axes[0].path.label().to_string(), grid.axes[1].path.label().to_string());
-    let reduced = reduce_to_raster(grid, raster_px);
-    let raster = reduced.as_ref().map(|r| (r.axes[0].points, r.axes[1].points));
-    // Colour scales come from every cell, the drawing from the raster.
-    let whole = grid;
-    let grid = reduced.as_ref().unwrap_or(grid);
+    let (xm, ym) = (axis_map(&axes[0]), axis_map(&axes[1]));
+    let (xl, yl) = (axes[0].path.label().to_string(), axes[1].path.label().to_string());
+    let raster = reduced.then(|| (grid.axes[0].points, grid.axes[1].points));
     // Iso-lines are found on the raster and placed where they cross the full grid (between
     // the cells the raster samples, interpolated along each axis).
     let place = |mut c: Vec<ContourOverlay>| {
-        if reduced.is_some() {
-            let (nx, ny) = (whole.axes[0].points, whole.axes[1].points);
+        if reduced {
+            let (nx, ny) = (axes[0].points, axes[1].points);
             let (ix, iy) = (raster_map(nx, raster_px, false), raster_map(ny, raster_px, true));
             for o in &mut c {
                 for (a, b) in &mut o.segments {
@@ -473,14 +535,13 @@ fn specs_of(
         } else {
             "not reached".to_string()
         };
-        let color_range = match &reduced {
-            None => spec.color_range.or_else(|| robust_range(&values, spec.log_color)),
-            Some(_) => {
-                let all = objective_values(scan, whole, o).0;
-                spec.color_range
-                    .or_else(|| robust_range(&all, spec.log_color))
-                    .or_else(|| Some(full_range(&all, spec.log_color)))
-            }
+        let all = &stats.objectives[o].colour;
+        let color_range = match reduced {
+            false => spec.color_range.or_else(|| robust_range(all, spec.log_color)),
+            true => spec
+                .color_range
+                .or_else(|| robust_range(all, spec.log_color))
+                .or_else(|| Some(full_range(all, spec.log_color))),
         };
         let hatch_label = hatch_label(scan, o);
         let formula = spec.objective.formula(&scan.metric_names);
@@ -510,14 +571,16 @@ fn specs_of(
             format!("Objective {name}: J = {formula}; Nelder-Mead paths from the best distinct cells, the overall best (star) and reference points"),
         ));
     }
-    let plotted = if metrics { plotted_metrics(scan, grid).0 } else { Vec::new() };
+    let plotted = if metrics { plotted_metrics_of(scan, axes, stats).0 } else { Vec::new() };
     for (name, id) in plotted {
         // Engineering units for people (km/h, kW); the iso-lines are computed in SI.
         let (label, scale) = scan.metric_names.display_of(id);
         let values: Vec<Option<f64>> = (0..grid.cells()).map(|c| grid.metric(c, id).map(|v| v * scale)).collect();
-        let color_range = reduced.as_ref().map(|_| {
-            let all: Vec<Option<f64>> = (0..whole.cells()).map(|c| whole.metric(c, id).map(|v| v * scale)).collect();
-            full_range(&all, false)
+        let color_range = reduced.then(|| {
+            let k = scan.metric_names.entries.iter().position(|e| e.1 == id).unwrap_or(0);
+            let span = stats.metrics[k];
+            let ends = if span.n > 0 { [Some(span.lo * scale), Some(span.hi * scale)] } else { [None, None] };
+            heatmap::color_range(&ends, false)
         });
         specs.push((
             format!("heatmap_{name}.png"),
@@ -625,10 +688,10 @@ pub fn line_plots(scan: &Scan, grid: &Grid, refs: &[Refinement]) -> Vec<(Image, 
 }
 
 /// A plot of each Pareto front: every cell, the front, and the refined optima.
-pub fn pareto_plots(scan: &Scan, grid: &Grid, fronts: &[ParetoFront], refs: &[Refinement]) -> Vec<(Image, Scatter)> {
+pub fn pareto_plots(scan: &Scan, cells: usize, fronts: &[ParetoFront], refs: &[Refinement]) -> Vec<(Image, Scatter)> {
     let mut out = Vec::new();
     for f in fronts {
-        let (pair, na, nb, raw, front) = (&f.pair, &f.name_a, &f.name_b, &f.raw, &f.front);
+        let (pair, na, nb, front) = (&f.pair, &f.name_a, &f.name_b, &f.front);
         let base = f.base();
         let ((la, sa), (lb, sb)) = (scan.metric_names.display_of(pair.a.0), scan.metric_names.display_of(pair.b.0));
         let markers = refs
@@ -649,7 +712,7 @@ pub fn pareto_plots(scan: &Scan, grid: &Grid, fronts: &[ParetoFront], refs: &[Re
                 if pair.a.1 { "max" } else { "min" },
                 if pair.b.1 { "max" } else { "min" },
                 front.len(),
-                grid.cells(),
+                cells,
                 pair.subject_to.map_or(String::new(), |o| format!(
                     ", among those meeting {}'s constraints",
                     scan.objectives[o].objective.name
@@ -657,11 +720,8 @@ pub fn pareto_plots(scan: &Scan, grid: &Grid, fronts: &[ParetoFront], refs: &[Re
             ),
             x_label: la,
             y_label: lb,
-            cloud: raw.iter().map(|(a, b)| (a.unwrap_or(f64::NAN) * sa, b.unwrap_or(f64::NAN) * sb)).collect(),
-            front: front
-                .iter()
-                .map(|&c| (raw[c].0.unwrap_or(f64::NAN) * sa, raw[c].1.unwrap_or(f64::NAN) * sb))
-                .collect(),
+            cloud: f.cloud.iter().map(|(a, b)| (a.unwrap_or(f64::NAN) * sa, b.unwrap_or(f64::NAN) * sb)).collect(),
+            front: front.iter().map(|p| (p.a * sa, p.b * sb)).collect(),
             markers,
             overlay: vec![],
         };

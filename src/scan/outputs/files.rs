@@ -6,16 +6,17 @@ use std::path::Path;
 use rayon::prelude::*;
 
 use crate::error::Result;
-use crate::io::{write_atomic, write_atomic_with};
-use crate::metrics::MetricId;
+use crate::io::write_atomic;
 use crate::scan::evaluate::{Grid, cell_point};
+use crate::scan::reduce::{FrontPoint, FrontSet, Reductions};
+use crate::scan::stream::Results;
 use crate::scan::summary::ScanSummary;
-use crate::scan::{ParetoPair, Scan, pareto};
+use crate::scan::{ParetoPair, Scan};
 
-/// Write `grid.csv`: axis columns (named by path), every metric, `vmax_limited_by`, every
-/// objective; unreached (or not simulated) values are empty fields.
-pub fn write_grid_csv(scan: &Scan, grid: &Grid, path: &Path) -> Result<()> {
-    let mut header: Vec<String> = grid.axes.iter().map(|a| a.path.name().to_string()).collect();
+/// The header of `grid.csv`: axis columns (named by path), every metric,
+/// `vmax_limited_by`, every objective.
+pub fn grid_csv_header(scan: &Scan, axes: &[crate::scan::Axis]) -> String {
+    let mut header: Vec<String> = axes.iter().map(|a| a.path.name().to_string()).collect();
     for (n, _, _) in &scan.metric_names.entries {
         header.push(n.clone());
     }
@@ -23,49 +24,56 @@ pub fn write_grid_csv(scan: &Scan, grid: &Grid, path: &Path) -> Result<()> {
     for o in &scan.objectives {
         header.push(o.objective.name.clone());
     }
-    let shape = grid.grid_shape();
-    // Rows are formatted in parallel, a batch at a time, and streamed in order.
-    let row = |c: usize, buf: &mut Vec<u8>| -> std::io::Result<()> {
+    header.join(",") + "\n"
+}
+
+/// The rows of `grid.csv` for a chunk holding cells `first ..` (unreached, or not simulated,
+/// values are empty fields), formatted in parallel and written in order.
+pub fn write_grid_csv_rows(
+    scan: &Scan,
+    chunk: &Grid,
+    first: usize,
+    out: &mut dyn std::io::Write,
+) -> std::io::Result<()> {
+    let shape = chunk.grid_shape();
+    let row = |k: usize, buf: &mut Vec<u8>| -> std::io::Result<()> {
         use std::io::Write;
-        for (j, v) in cell_point(&shape, &grid.values, c).iter().enumerate() {
+        for (j, v) in cell_point(&shape, &chunk.values, first + k).iter().enumerate() {
             if j == 0 { write!(buf, "{v}")? } else { write!(buf, ",{v}")? }
         }
         for (_, id, _) in &scan.metric_names.entries {
-            match grid.metric(c, *id) {
+            match chunk.metric(k, *id) {
                 Some(v) => write!(buf, ",{v}")?,
                 None => buf.push(b','),
             }
         }
-        write!(buf, ",{}", grid.metrics[c].vmax_limited_by.as_str())?;
-        for o in &grid.objectives {
-            write!(buf, ",{}", o[c])?;
+        write!(buf, ",{}", chunk.metrics[k].vmax_limited_by.as_str())?;
+        for o in &chunk.objectives {
+            write!(buf, ",{}", o[k])?;
         }
         buf.push(b'\n');
         Ok(())
     };
     const BATCH: usize = 1 << 16;
-    write_atomic_with(path, |out| {
-        writeln!(out, "{}", header.join(","))?;
-        let n = grid.cells();
-        for start in (0..n).step_by(BATCH) {
-            let end = (start + BATCH).min(n);
-            let parts: Vec<Vec<u8>> = (start..end)
-                .into_par_iter()
-                .chunks(4096)
-                .map(|cells| {
-                    let mut buf = Vec::with_capacity(cells.len() * 400);
-                    for c in cells {
-                        row(c, &mut buf)?;
-                    }
-                    Ok(buf)
-                })
-                .collect::<std::io::Result<_>>()?;
-            for p in parts {
-                out.write_all(&p)?;
-            }
+    let n = chunk.cells();
+    for start in (0..n).step_by(BATCH) {
+        let end = (start + BATCH).min(n);
+        let parts: Vec<Vec<u8>> = (start..end)
+            .into_par_iter()
+            .chunks(4096)
+            .map(|cells| {
+                let mut buf = Vec::with_capacity(cells.len() * 400);
+                for k in cells {
+                    row(k, &mut buf)?;
+                }
+                Ok(buf)
+            })
+            .collect::<std::io::Result<_>>()?;
+        for p in parts {
+            out.write_all(&p)?;
         }
-        Ok(())
-    })
+    }
+    Ok(())
 }
 
 /// The Pareto front of one metric pair over the grid.
@@ -73,38 +81,26 @@ pub struct ParetoFront {
     pub pair: ParetoPair,
     pub name_a: String,
     pub name_b: String,
-    /// `(a, b)` per cell, `None` where not reached.
-    pub raw: Vec<(Option<f64>, Option<f64>)>,
-    /// Non-dominated cells, by increasing (signed) `a`.
-    pub front: Vec<usize>,
+    /// `(a, b)` of the cells the plot's cloud shows (every cell, or every k-th of a grid of
+    /// more than [`crate::scan::reduce::CLOUD_POINTS`]), `None` where not reached.
+    pub cloud: Vec<(Option<f64>, Option<f64>)>,
+    /// Non-dominated cells, by increasing (signed) `a`, then cell.
+    pub front: Vec<FrontPoint>,
     /// The objective whose constraints the front's cells meet, where it is subject to one.
     pub subject_to: Option<String>,
 }
 
 impl ParetoFront {
-    pub fn new(scan: &Scan, grid: &Grid, pair: &ParetoPair) -> Self {
+    /// Front `k` of the scan file from its reduction.
+    pub fn new(scan: &Scan, pair: &ParetoPair, set: &FrontSet) -> Self {
         let name_a = scan.metric_names.name_of(pair.a.0).to_string();
         let name_b = scan.metric_names.name_of(pair.b.0).to_string();
-        let sign = |max: bool| if max { -1.0 } else { 1.0 };
-        let get = |c: usize, id: MetricId| grid.metric(c, id);
-        let raw: Vec<(Option<f64>, Option<f64>)> =
-            (0..grid.cells()).map(|c| (get(c, pair.a.0), get(c, pair.b.0))).collect();
-        // Subject to an objective: only the cells that meet its constraints compete.
-        let meets = |c: usize| {
-            pair.subject_to.is_none_or(|o| scan.objectives[o].objective.feasible(&grid.metrics[c], &scan.settings))
-        };
-        let pts: Vec<(f64, f64)> = raw
-            .iter()
-            .enumerate()
-            .map(|(c, (a, b))| match meets(c) {
-                true => (a.map_or(f64::NAN, |v| sign(pair.a.1) * v), b.map_or(f64::NAN, |v| sign(pair.b.1) * v)),
-                false => (f64::NAN, f64::NAN),
-            })
-            .collect();
-        let mut front = pareto::front(&pts);
-        front.sort_by(|&i, &j| pts[i].0.total_cmp(&pts[j].0));
+        let sign = |max: bool, v: f64| if max { -v } else { v };
+        let mut front = set.front.clone();
+        front.sort_by(|p, q| sign(pair.a.1, p.a).total_cmp(&sign(pair.a.1, q.a)).then(p.cell.cmp(&q.cell)));
         let subject_to = pair.subject_to.map(|o| scan.objectives[o].objective.name.clone());
-        ParetoFront { pair: pair.clone(), name_a, name_b, raw, front, subject_to }
+        let cloud = set.cloud.iter().map(|&(_, a, b)| (a, b)).collect();
+        ParetoFront { pair: pair.clone(), name_a, name_b, cloud, front, subject_to }
     }
 
     /// File name stem: `pareto_<a>_<b>`, with `_subject_to_<objective>` for a constrained front.
@@ -113,19 +109,27 @@ impl ParetoFront {
     }
 }
 
-/// Every front the scan file asks for.
+/// Every front the scan file asks for, from the reductions.
+pub fn pareto_fronts_of(scan: &Scan, stats: &Reductions) -> Vec<ParetoFront> {
+    scan.grid
+        .as_ref()
+        .map(|g| g.pareto.iter().zip(&stats.fronts).map(|(p, set)| ParetoFront::new(scan, p, set)).collect())
+        .unwrap_or_default()
+}
+
+/// Every front the scan file asks for, over a whole grid in memory.
 pub fn pareto_fronts(scan: &Scan, grid: &Grid) -> Vec<ParetoFront> {
-    scan.grid.as_ref().map(|g| g.pareto.iter().map(|p| ParetoFront::new(scan, grid, p)).collect()).unwrap_or_default()
+    pareto_fronts_of(scan, &Reductions::of_grid(scan, grid))
 }
 
 /// Write `<base>.csv`: the front's cells (axis values, then both metrics); returns the name.
-pub fn write_pareto_csv(grid: &Grid, f: &ParetoFront, out: &Path) -> Result<String> {
+pub fn write_pareto_csv(res: &Results, f: &ParetoFront, out: &Path) -> Result<String> {
     let mut csv = String::new();
-    let axes: Vec<&str> = grid.axes.iter().map(|a| a.path.name()).collect();
+    let axes: Vec<&str> = res.axes.iter().map(|a| a.path.name()).collect();
     let _ = writeln!(csv, "{},{},{}", axes.join(","), f.name_a, f.name_b);
-    for &c in &f.front {
-        let x: Vec<String> = grid.point(c).iter().map(|v| format!("{v}")).collect();
-        let _ = writeln!(csv, "{},{},{}", x.join(","), f.raw[c].0.unwrap_or(f64::NAN), f.raw[c].1.unwrap_or(f64::NAN));
+    for p in &f.front {
+        let x: Vec<String> = res.point(p.cell).iter().map(|v| format!("{v}")).collect();
+        let _ = writeln!(csv, "{},{},{}", x.join(","), p.a, p.b);
     }
     let name = format!("{}.csv", f.base());
     write_atomic(&out.join(&name), csv.as_bytes())?;

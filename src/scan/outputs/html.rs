@@ -16,9 +16,9 @@ use super::Written;
 use crate::error::Result;
 use crate::io::write_atomic;
 use crate::scan::Scan;
-use crate::scan::evaluate::Grid;
 use crate::scan::inputs::{fmt_clean, fmt_sig};
 use crate::scan::refine::Refinement;
+use crate::scan::stream::{MapView, Results};
 
 /// Largest number of cells per axis the interactive maps carry.
 pub const MAX_MAP_CELLS_PER_AXIS: usize = 160;
@@ -66,33 +66,16 @@ pub fn sample_axis(n: usize) -> Vec<usize> {
 }
 
 /// The data of the interactive maps (2-D scans: x × y; 1-D scans: one row).
-fn map_data(scan: &Scan, grid: &Grid, refs: &[Refinement]) -> serde_json::Value {
+fn map_data(scan: &Scan, res: &Results, refs: &[Refinement]) -> serde_json::Value {
     // More than two axes: the first view's slice through the first objective's best cell.
-    let (ax, bx) = scan.grid.as_ref().and_then(|g| g.views.first().copied()).unwrap_or((0, 1));
-    let shape = grid.grid_shape();
-    let through = shape.indices(if grid.axes.len() > 2 { grid.best_cell(0) } else { 0 });
-    let nx = grid.axes[ax].points;
-    let ny = grid.axes.get(bx).map_or(1, |a| a.points);
-    let (sx, sy) = (sample_axis(nx), sample_axis(ny));
-    let cells: Vec<usize> = sy
-        .iter()
-        .flat_map(|&iy| {
-            let (shape, through) = (&shape, &through);
-            sx.iter().map(move |&ix| {
-                let mut idx = through.clone();
-                idx[ax] = ix;
-                if let Some(slot) = idx.get_mut(bx) {
-                    *slot = iy;
-                }
-                shape.cell(&idx)
-            })
-        })
-        .collect();
+    let MapView { ax, bx, sx, sy, grid: cells_grid, .. } = &res.map;
+    let (ax, bx, grid) = (*ax, *bx, res);
+    let n = cells_grid.cells();
     let view: Vec<usize> = if grid.axes.len() > 1 { vec![ax, bx] } else { vec![0] };
     let axes: Vec<serde_json::Value> = view
         .iter()
         .map(|&j| (&grid.axes[j], &grid.values[j]))
-        .zip([&sx, &sy])
+        .zip([sx, sy])
         .map(|((a, v), s)| {
             serde_json::json!({
                 "name": a.path.name(),
@@ -109,8 +92,8 @@ fn map_data(scan: &Scan, grid: &Grid, refs: &[Refinement]) -> serde_json::Value 
         .iter()
         .enumerate()
         .map(|(o, spec)| {
-            let (all, infeasible) = super::figures::objective_values(scan, grid, o);
-            let (lo, hi) = super::figures::objective_color_range(spec, &all);
+            let (all, infeasible) = super::figures::objective_values(scan, cells_grid, o);
+            let (lo, hi) = super::figures::objective_color_range_of(spec, &res.stats.objectives[o].colour);
             // The refined optimum, where the map is the whole grid (an N-D scan's map is one
             // slice, which the optimum need not lie on).
             let best = refs
@@ -119,7 +102,7 @@ fn map_data(scan: &Scan, grid: &Grid, refs: &[Refinement]) -> serde_json::Value 
                 .filter(|_| grid.axes.len() <= 2)
                 .map(|r| r.best().x.clone());
             let hatched = infeasible.iter().any(|&b| b);
-            let mask: Vec<u8> = cells.iter().map(|&c| u8::from(infeasible.get(c).copied().unwrap_or(false))).collect();
+            let mask: Vec<u8> = (0..n).map(|k| u8::from(infeasible.get(k).copied().unwrap_or(false))).collect();
             serde_json::json!({
                 "best": best,
                 "infeasible": if hatched { base64::engine::general_purpose::STANDARD.encode(mask) } else { String::new() },
@@ -130,7 +113,7 @@ fn map_data(scan: &Scan, grid: &Grid, refs: &[Refinement]) -> serde_json::Value 
                 "log": spec.log_color,
                 "lo": lo,
                 "hi": hi,
-                "values": f32_b64(cells.iter().map(|&c| all[c].unwrap_or(f64::NAN))),
+                "values": f32_b64(all.iter().map(|v| v.unwrap_or(f64::NAN))),
             })
         })
         .collect();
@@ -144,7 +127,7 @@ fn map_data(scan: &Scan, grid: &Grid, refs: &[Refinement]) -> serde_json::Value 
             serde_json::json!({
                 "name": name,
                 "label": label,
-                "values": f32_b64(cells.iter().map(|&c| grid.metric(c, *id).map_or(f64::NAN, |v| v * scale))),
+                "values": f32_b64((0..n).map(|k| cells_grid.metric(k, *id).map_or(f64::NAN, |v| v * scale))),
             })
         })
         .collect();

@@ -10,9 +10,9 @@ pub mod report;
 
 use std::path::PathBuf;
 
+use super::Scan;
 use super::refine::Refinement;
 use super::summary::ScanSummary;
-use super::{Grid, Scan};
 
 /// How outputs are written (command-line options, not part of the scan).
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -33,7 +33,7 @@ impl Default for OutputOptions {
 /// refinements, the finished summary, the inputs table and the figures with their PNG bytes.
 pub struct Written<'a> {
     pub scan: &'a Scan,
-    pub grid: &'a Grid,
+    pub grid: &'a crate::scan::stream::Results,
     pub refs: &'a [Refinement],
     pub summary: &'a ScanSummary,
     pub inputs: &'a report::Inputs,

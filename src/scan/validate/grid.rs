@@ -11,11 +11,11 @@ use crate::scan::file;
 use crate::scan::file::{ScanSection, Spacing};
 use crate::scan::{Axis, Contour, GridSpec, MapChoice, ObjectiveSpec, ParetoPair};
 
-/// Most points an axis may have, and most cells one run may hold (the memory estimate
-/// refuses larger runs sooner where needed).
+/// Most points an axis may have, and most cells one run evaluates (memory is bounded by the
+/// chunk, not the grid; beyond this a run takes hours on two cores, and shards spread it).
 pub const MAX_CELLS: usize = 1 << 26;
-/// Most cells a grid may have in all: a grid beyond [`MAX_CELLS`] runs as shards (each
-/// within the memory estimate), so the whole only has to keep the cell arithmetic exact.
+/// Most cells a grid may have in all: a grid beyond [`MAX_CELLS`] runs as shards, so the
+/// whole only has to keep the cell arithmetic exact.
 pub const MAX_GRID_CELLS: usize = 1 << 40;
 
 pub(crate) fn validate(

@@ -1,0 +1,416 @@
+//! Mergeable reductions of an evaluated grid: what the outputs need to know about every cell,
+//! folded chunk by chunk ([`Reductions::of_chunk`]) and combined associatively
+//! ([`Reductions::merge`]), so that a scan's chunks and a sharded scan's parts give the same
+//! result in any grouping.
+//!
+//! * per objective: the best cell (with its metrics), how many cells reach every event it
+//!   needs, the best [`SEED_CANDIDATES`] valid cells (the refinement's seeds are chosen among
+//!   them), and its colour-scale values ([`Sketch`]);
+//! * per metric: its lowest and highest value and how many cells have one;
+//! * per Pareto pair: the non-dominated cells and a thinned cloud of every cell.
+
+use std::collections::BTreeMap;
+
+use super::evaluate::Grid;
+use super::{ParetoPair, Scan};
+use crate::metrics::Metrics;
+
+/// Seed candidates kept per refined objective: the refinement's seeds are the distinct
+/// cells among these (exactly those of the whole grid while the grid has no more valid
+/// cells, or these hold enough local minima).
+pub const SEED_CANDIDATES: usize = 1 << 18;
+
+/// Colour-scale values kept exactly per objective; beyond, a relative-error sketch.
+pub const EXACT_VALUES: usize = 1 << 20;
+
+/// Cloud points per Pareto plot: grids with more cells show every k-th cell.
+pub const CLOUD_POINTS: usize = 1 << 18;
+
+/// Relative width of a sketch bucket (values within 0.1 % share one).
+const GAMMA: f64 = 1.002;
+
+/// The finite values of a series: exact up to [`EXACT_VALUES`], then counts in buckets of
+/// relative width 0.1 % (separately for negative and positive values), with the exact lowest
+/// and highest values of each sign. Quantiles of an exact sketch are exact; of a bucketed
+/// one within 0.1 % of the value (clamped into the exact range).
+#[derive(Debug, Clone, PartialEq, Default)]
+pub struct Sketch {
+    exact: Option<Vec<f64>>,
+    pos: BTreeMap<i32, u64>,
+    neg: BTreeMap<i32, u64>,
+    zeros: u64,
+    /// Lowest and highest of all values, and of the positive ones.
+    all: (f64, f64),
+    positive: (f64, f64),
+    n: u64,
+    n_pos: u64,
+}
+
+fn bucket(x: f64) -> i32 {
+    (x.abs().ln() / GAMMA.ln()).floor() as i32
+}
+
+fn widen(r: (f64, f64), x: f64) -> (f64, f64) {
+    (r.0.min(x), r.1.max(x))
+}
+
+impl Sketch {
+    pub fn new() -> Self {
+        Sketch {
+            exact: Some(Vec::new()),
+            all: (f64::INFINITY, f64::NEG_INFINITY),
+            positive: (f64::INFINITY, f64::NEG_INFINITY),
+            ..Default::default()
+        }
+    }
+
+    /// The sketch of the reached values of a series.
+    pub fn of(values: &[Option<f64>]) -> Self {
+        let mut s = Sketch::new();
+        for v in values.iter().flatten() {
+            s.add(*v);
+        }
+        s
+    }
+
+    fn count(&mut self, x: f64) {
+        if x > 0.0 {
+            *self.pos.entry(bucket(x)).or_default() += 1;
+        } else if x < 0.0 {
+            *self.neg.entry(bucket(x)).or_default() += 1;
+        } else {
+            self.zeros += 1;
+        }
+    }
+
+    /// Add a value (non-finite values are left out).
+    pub fn add(&mut self, x: f64) {
+        if !x.is_finite() {
+            return;
+        }
+        self.n += 1;
+        self.all = widen(self.all, x);
+        if x > 0.0 {
+            self.n_pos += 1;
+            self.positive = widen(self.positive, x);
+        }
+        match &mut self.exact {
+            Some(v) if v.len() < EXACT_VALUES => v.push(x),
+            Some(_) => {
+                let v = self.exact.take().unwrap_or_default();
+                for y in v {
+                    self.count(y);
+                }
+                self.count(x);
+            }
+            None => self.count(x),
+        }
+    }
+
+    pub fn merge(&mut self, other: Sketch) {
+        self.n += other.n;
+        self.n_pos += other.n_pos;
+        self.all = widen(widen(self.all, other.all.0), other.all.1);
+        self.positive = widen(widen(self.positive, other.positive.0), other.positive.1);
+        match (self.exact.take(), other.exact) {
+            (Some(mut a), Some(b)) if a.len() + b.len() <= EXACT_VALUES => {
+                a.extend(b);
+                self.exact = Some(a);
+            }
+            (a, b) => {
+                for y in a.into_iter().flatten().chain(b.into_iter().flatten()) {
+                    self.count(y);
+                }
+                for (k, n) in other.pos {
+                    *self.pos.entry(k).or_default() += n;
+                }
+                for (k, n) in other.neg {
+                    *self.neg.entry(k).or_default() += n;
+                }
+                self.zeros += other.zeros;
+            }
+        }
+    }
+
+    /// How many values (`positive`: only those above zero).
+    pub fn len(&self, positive: bool) -> u64 {
+        if positive { self.n_pos } else { self.n }
+    }
+
+    pub fn is_empty(&self) -> bool {
+        self.n == 0
+    }
+
+    /// Lowest and highest value (`positive`: of those above zero); `None` without any.
+    pub fn range(&self, positive: bool) -> Option<(f64, f64)> {
+        let r = if positive { self.positive } else { self.all };
+        (r.0 <= r.1).then_some(r)
+    }
+
+    /// Whether the values are held exactly.
+    pub fn is_exact(&self) -> bool {
+        self.exact.is_some()
+    }
+
+    /// The value of rank `k` (0-based, ascending) among the values (`positive`: those above
+    /// zero).
+    pub fn rank(&self, k: u64, positive: bool) -> Option<f64> {
+        let (lo, hi) = self.range(positive)?;
+        if let Some(v) = &self.exact {
+            let mut v: Vec<f64> = v.iter().copied().filter(|x| !positive || *x > 0.0).collect();
+            let k = (k as usize).min(v.len().checked_sub(1)?);
+            return Some(*v.select_nth_unstable_by(k, f64::total_cmp).1);
+        }
+        let mid = |b: i32| GAMMA.powf(b as f64 + 0.5);
+        let mut seen = 0u64;
+        let mut found = None;
+        if !positive {
+            for (&b, &n) in self.neg.iter().rev() {
+                seen += n;
+                if seen > k {
+                    found = Some(-mid(b));
+                    break;
+                }
+            }
+            if found.is_none() {
+                seen += self.zeros;
+                if seen > k {
+                    found = Some(0.0);
+                }
+            }
+        }
+        if found.is_none() {
+            for (&b, &n) in &self.pos {
+                seen += n;
+                if seen > k {
+                    found = Some(mid(b));
+                    break;
+                }
+            }
+        }
+        Some(found.unwrap_or(hi).clamp(lo, hi))
+    }
+}
+
+/// Lowest and highest value of a metric over the cells that have one, and their number.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Span {
+    pub lo: f64,
+    pub hi: f64,
+    pub n: usize,
+}
+
+impl Default for Span {
+    fn default() -> Self {
+        Span { lo: f64::INFINITY, hi: f64::NEG_INFINITY, n: 0 }
+    }
+}
+
+impl Span {
+    fn add(&mut self, x: f64) {
+        self.lo = self.lo.min(x);
+        self.hi = self.hi.max(x);
+        self.n += 1;
+    }
+
+    fn merge(&mut self, o: Span) {
+        self.lo = self.lo.min(o.lo);
+        self.hi = self.hi.max(o.hi);
+        self.n += o.n;
+    }
+}
+
+/// The best cell of an objective: lowest value, the lower cell number among equals.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Best {
+    pub cell: usize,
+    pub value: f64,
+    pub metrics: Metrics,
+}
+
+/// What is known of one objective over every cell.
+#[derive(Debug, Clone, PartialEq)]
+pub struct ObjectiveStats {
+    pub best: Option<Best>,
+    /// Cells that reach every event the objective needs.
+    pub reaching: usize,
+    /// The best valid cells, as `(value, cell)`, ascending (at most [`SEED_CANDIDATES`]).
+    pub candidates: Vec<(f64, usize)>,
+    /// The values its maps colour: cells that reach its events and meet its constraints.
+    pub colour: Sketch,
+}
+
+/// One point of a Pareto front: the cell and both metrics as published.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct FrontPoint {
+    pub cell: usize,
+    pub a: f64,
+    pub b: f64,
+}
+
+/// A Pareto pair's non-dominated cells and its cloud.
+#[derive(Debug, Clone, PartialEq, Default)]
+pub struct FrontSet {
+    /// Non-dominated cells, by cell number.
+    pub front: Vec<FrontPoint>,
+    /// `(cell, a, b)` of every `stride`-th cell (`None`: not reached), by cell number.
+    pub cloud: Vec<(usize, Option<f64>, Option<f64>)>,
+}
+
+/// Every reduction of a grid (or of a part of it).
+#[derive(Debug, Clone, PartialEq)]
+pub struct Reductions {
+    pub cells: usize,
+    pub objectives: Vec<ObjectiveStats>,
+    /// Per entry of the scan's metric names, in their order.
+    pub metrics: Vec<Span>,
+    /// Per Pareto pair of the scan, in its order.
+    pub fronts: Vec<FrontSet>,
+}
+
+fn signed(x: Option<f64>, max: bool) -> f64 {
+    x.map_or(f64::NAN, |v| if max { -v } else { v })
+}
+
+/// The non-dominated points of a set (both minimised after `pair`'s signs), by cell.
+fn non_dominated(points: Vec<FrontPoint>, pair: &ParetoPair) -> Vec<FrontPoint> {
+    let pts: Vec<(f64, f64)> =
+        points.iter().map(|p| (signed(Some(p.a), pair.a.1), signed(Some(p.b), pair.b.1))).collect();
+    let mut keep: Vec<FrontPoint> = super::pareto::front(&pts).into_iter().map(|i| points[i]).collect();
+    keep.sort_by_key(|p| p.cell);
+    keep
+}
+
+/// Keep the `n` smallest `(value, cell)` pairs, ascending.
+fn smallest(mut v: Vec<(f64, usize)>, n: usize) -> Vec<(f64, usize)> {
+    let cmp = |a: &(f64, usize), b: &(f64, usize)| a.0.total_cmp(&b.0).then(a.1.cmp(&b.1));
+    if v.len() > n {
+        v.select_nth_unstable_by(n, cmp);
+        v.truncate(n);
+    }
+    v.sort_by(cmp);
+    v
+}
+
+/// Every `stride`-th cell is in a Pareto plot's cloud.
+pub fn cloud_stride(cells: usize) -> usize {
+    cells.div_ceil(CLOUD_POINTS).max(1)
+}
+
+impl Reductions {
+    /// The reductions of nothing (the identity of [`Reductions::merge`]).
+    pub fn empty(scan: &Scan) -> Self {
+        Reductions {
+            cells: 0,
+            objectives: scan
+                .objectives
+                .iter()
+                .map(|_| ObjectiveStats { best: None, reaching: 0, candidates: vec![], colour: Sketch::new() })
+                .collect(),
+            metrics: vec![Span::default(); scan.metric_names.entries.len()],
+            fronts: scan.grid.iter().flat_map(|g| g.pareto.iter().map(|_| FrontSet::default())).collect(),
+        }
+    }
+
+    /// The reductions of a chunk: `chunk` holds cells `first ..` of a grid of `total` cells.
+    pub fn of_chunk(scan: &Scan, chunk: &Grid, first: usize, total: usize) -> Self {
+        let n = chunk.cells();
+        let mut r = Reductions::empty(scan);
+        r.cells = n;
+        for (o, st) in r.objectives.iter_mut().enumerate() {
+            let obj = &scan.objectives[o].objective;
+            let values = &chunk.objectives[o];
+            let mut best: Option<usize> = None;
+            let mut cand = Vec::new();
+            let constrained = !obj.constraints().is_empty();
+            for k in 0..n {
+                if best.is_none_or(|b| values[k].total_cmp(&values[b]).is_lt()) {
+                    best = Some(k);
+                }
+                if !chunk.objective_valid(scan, o, k) {
+                    continue;
+                }
+                st.reaching += 1;
+                if values[k].is_finite() {
+                    cand.push((values[k], first + k));
+                }
+                if !constrained || obj.feasible(&chunk.metrics[k], &scan.settings) {
+                    st.colour.add(values[k]);
+                }
+            }
+            st.best = best.map(|k| Best { cell: first + k, value: values[k], metrics: chunk.metrics[k] });
+            st.candidates = smallest(cand, SEED_CANDIDATES);
+        }
+        for (span, (_, id, _)) in r.metrics.iter_mut().zip(&scan.metric_names.entries) {
+            for k in 0..n {
+                if let Some(v) = chunk.metric(k, *id) {
+                    span.add(v);
+                }
+            }
+        }
+        let stride = cloud_stride(total);
+        let pairs: Vec<ParetoPair> = scan.grid.iter().flat_map(|g| g.pareto.iter().cloned()).collect();
+        for (set, pair) in r.fronts.iter_mut().zip(&pairs) {
+            let mut pts = Vec::new();
+            for k in 0..n {
+                let (a, b) = (chunk.metric(k, pair.a.0), chunk.metric(k, pair.b.0));
+                let c = first + k;
+                if c.is_multiple_of(stride) {
+                    set.cloud.push((c, a, b));
+                }
+                let meets = pair
+                    .subject_to
+                    .is_none_or(|o| scan.objectives[o].objective.feasible(&chunk.metrics[k], &scan.settings));
+                if let (true, Some(a), Some(b)) = (meets, a, b)
+                    && a.is_finite()
+                    && b.is_finite()
+                {
+                    pts.push(FrontPoint { cell: c, a, b });
+                }
+            }
+            set.front = non_dominated(pts, pair);
+        }
+        r
+    }
+
+    /// The reductions of every cell of a whole grid in memory.
+    pub fn of_grid(scan: &Scan, grid: &Grid) -> Self {
+        Reductions::of_chunk(scan, grid, 0, grid.cells())
+    }
+
+    /// Combine with the reductions of other cells (associative: any grouping of the same
+    /// cells gives the same result).
+    pub fn merge(&mut self, other: Reductions, scan: &Scan) {
+        self.cells += other.cells;
+        for (a, b) in self.objectives.iter_mut().zip(other.objectives) {
+            a.reaching += b.reaching;
+            a.best = match (a.best.take(), b.best) {
+                (Some(x), Some(y)) => {
+                    let y_first = y.value.total_cmp(&x.value).then(y.cell.cmp(&x.cell)).is_lt();
+                    Some(if y_first { y } else { x })
+                }
+                (x, y) => x.or(y),
+            };
+            let mut c = std::mem::take(&mut a.candidates);
+            c.extend(b.candidates);
+            a.candidates = smallest(c, SEED_CANDIDATES);
+            a.colour.merge(b.colour);
+        }
+        for (a, b) in self.metrics.iter_mut().zip(other.metrics) {
+            a.merge(b);
+        }
+        let pairs: Vec<ParetoPair> = scan.grid.iter().flat_map(|g| g.pareto.iter().cloned()).collect();
+        for ((a, b), pair) in self.fronts.iter_mut().zip(other.fronts).zip(&pairs) {
+            let mut f = std::mem::take(&mut a.front);
+            f.extend(b.front);
+            a.front = non_dominated(f, pair);
+            a.cloud.extend(b.cloud);
+            a.cloud.sort_by_key(|p| p.0);
+        }
+    }
+
+    /// The best cell of objective `o` (cell 0 of an empty grid).
+    pub fn best_cell(&self, o: usize) -> usize {
+        self.objectives[o].best.as_ref().map_or(0, |b| b.cell)
+    }
+}

@@ -1,0 +1,655 @@
+//! Streaming evaluation: a grid of any size on bounded memory.
+//!
+//! Cells are evaluated in chunks of [`CHUNK_CELLS`] (a shard's, a scan's) or read a row group
+//! at a time (a merge's parts). Each chunk's rows go straight to `grid.parquet` (one row
+//! group per chunk) and `grid.csv`, are folded into the mergeable [`Reductions`], and the
+//! cells the figures draw are copied out ([`Results`]). Nothing holds every cell.
+//!
+//! Two passes: the first sees every cell; what it cannot know before the end (the 2-D
+//! slices through each objective's best cell of an N-D grid, the neighbours of the seed
+//! candidates) is read back in a second pass over the row groups that hold those cells
+//! (the grid file just written, or the parts), skipping the others by their cell range.
+
+use std::path::{Path, PathBuf};
+
+use super::evaluate::{EvalTimings, Grid};
+use super::reduce::Reductions;
+use super::{Axis, Scan};
+use crate::columnar::{Column, Data, GroupReader};
+use crate::error::{Error, Result};
+use crate::grid::GridShape;
+use crate::metrics::Metrics;
+use crate::model::TopSpeedLimit;
+
+/// Cells evaluated at once (about 3 kB each while they run: 190 MB).
+pub const CHUNK_CELLS: usize = 1 << 16;
+
+/// Cells copied out of the stream into one view, in the view's order.
+struct Gather {
+    /// `(cell, position in the view)`, by cell.
+    order: Vec<(usize, usize)>,
+    metrics: Vec<Metrics>,
+    objectives: Vec<Vec<f64>>,
+    traction: Option<Vec<f64>>,
+}
+
+impl Gather {
+    fn new(cells: &[usize], n_objectives: usize) -> Self {
+        let mut order: Vec<(usize, usize)> = cells.iter().copied().enumerate().map(|(p, c)| (c, p)).collect();
+        order.sort_unstable();
+        Gather {
+            order,
+            metrics: vec![Metrics::blank(); cells.len()],
+            objectives: vec![vec![f64::NAN; cells.len()]; n_objectives],
+            traction: None,
+        }
+    }
+
+    fn take(&mut self, first: usize, chunk: &Grid) {
+        let end = first + chunk.cells();
+        let from = self.order.partition_point(|p| p.0 < first);
+        for &(c, p) in self.order[from..].iter().take_while(|p| p.0 < end) {
+            let k = c - first;
+            self.metrics[p] = chunk.metrics[k];
+            for (o, v) in self.objectives.iter_mut().enumerate() {
+                v[p] = chunk.objectives[o][k];
+            }
+            if let Some(t) = &chunk.traction_ratio {
+                self.traction.get_or_insert_with(|| vec![f64::NAN; self.metrics.len()])[p] = t[k];
+            }
+        }
+    }
+
+    fn into_grid(self, axes: Vec<Axis>, values: Vec<Vec<f64>>, full_run: bool, timings: EvalTimings) -> Grid {
+        Grid {
+            axes,
+            values,
+            metrics: self.metrics,
+            objectives: self.objectives,
+            full_run,
+            traction_ratio: self.traction,
+            timings,
+        }
+    }
+}
+
+/// A 2-D slice of an N-D grid through the best cell of an objective.
+pub struct SliceView {
+    /// The axes it spans (x, y).
+    pub a: usize,
+    pub b: usize,
+    pub objective: usize,
+    /// The cell it passes through.
+    pub through: usize,
+    /// Its cells, x fastest (a grid of its own over axes `a` and `b`).
+    pub grid: Grid,
+}
+
+/// The cells the HTML report's interactive map carries: every cell of its view, or every
+/// k-th on an axis of more points ([`super::outputs::html::sample_axis`]).
+pub struct MapView {
+    /// The axes of the view (`bx` is absent on a 1-D scan).
+    pub ax: usize,
+    pub bx: usize,
+    /// The axis indices sampled.
+    pub sx: Vec<usize>,
+    pub sy: Vec<usize>,
+    /// The cell the view passes through (N-D: the first objective's best cell).
+    pub through: usize,
+    /// The cells, `sx` fastest (metrics and objectives only; its axes are the full grid's).
+    pub grid: Grid,
+}
+
+/// What the outputs read of an evaluated grid: its axes, the reductions over every cell,
+/// the cells its figures draw, and the refinement's seeds.
+pub struct Results {
+    pub axes: Vec<Axis>,
+    /// Axis values, per axis.
+    pub values: Vec<Vec<f64>>,
+    pub full_run: bool,
+    pub timings: EvalTimings,
+    pub stats: Reductions,
+    /// A scan of one or two axes: the cells its plots draw, as a grid (every cell; a 2-D
+    /// grid with more points on an axis than its maps have pixels, one cell per pixel:
+    /// [`crate::plot::heatmap::raster_indices`]).
+    pub plane: Option<Grid>,
+    /// Whether `plane` is reduced to the raster.
+    pub plane_reduced: bool,
+    pub map: MapView,
+    /// More than two axes: per view and objective, the slice through its best cell.
+    pub slices: Vec<SliceView>,
+    /// Per refined objective (by index), the cells its searches start from.
+    pub seeds: Vec<(usize, Vec<usize>)>,
+}
+
+impl Results {
+    pub fn cells(&self) -> usize {
+        self.stats.cells
+    }
+
+    pub fn shape(&self) -> Vec<usize> {
+        self.axes.iter().map(|a| a.points).collect()
+    }
+
+    pub fn grid_shape(&self) -> GridShape {
+        GridShape::new(&self.shape())
+    }
+
+    /// Axis values of cell `c`.
+    pub fn point(&self, c: usize) -> Vec<f64> {
+        super::evaluate::cell_point(&self.grid_shape(), &self.values, c)
+    }
+
+    pub fn best_cell(&self, o: usize) -> usize {
+        self.stats.best_cell(o)
+    }
+
+    /// The results of a whole grid in memory (the Python binding's scans, and tests).
+    pub fn of_grid(scan: &Scan, grid: &Grid, raster_px: usize) -> Result<Results> {
+        let mut c = Collector::new(scan, raster_px)?;
+        c.take(scan, 0, grid);
+        c.finish(scan, &mut MemorySource(grid))
+    }
+}
+
+/// Where the second pass reads cells from.
+pub trait Source {
+    /// Call `f(first, chunk)` for every chunk (in cell order) that holds one of `want`
+    /// (sorted).
+    fn chunks(&mut self, want: &[usize], f: &mut dyn FnMut(usize, &Grid)) -> Result<()>;
+}
+
+/// A grid in memory: one chunk.
+pub struct MemorySource<'a>(pub &'a Grid);
+
+impl Source for MemorySource<'_> {
+    fn chunks(&mut self, want: &[usize], f: &mut dyn FnMut(usize, &Grid)) -> Result<()> {
+        if !want.is_empty() {
+            f(0, self.0);
+        }
+        Ok(())
+    }
+}
+
+/// Parquet files of the grid's columns, each holding cells `first ..` in order: a scan's
+/// `grid.parquet`, or a merge's parts (which carry the exact merge's extra columns).
+pub struct ParquetSource<'a> {
+    pub scan: &'a Scan,
+    pub files: Vec<(PathBuf, usize)>,
+    pub full_run: bool,
+}
+
+impl ParquetSource<'_> {
+    /// Every chunk whose cells meet `want` (every chunk where `None`), in cell order.
+    pub fn each(&self, want: Option<&[usize]>, f: &mut dyn FnMut(usize, &Grid) -> Result<()>) -> Result<()> {
+        for (path, first) in &self.files {
+            let r = GroupReader::open(path)?;
+            let mut at = *first;
+            for g in 0..r.groups() {
+                let n = r.group_rows(g);
+                let range = at..at + n;
+                at += n;
+                if let Some(w) = want {
+                    let i = w.partition_point(|&c| c < range.start);
+                    if w.get(i).is_none_or(|&c| c >= range.end) {
+                        continue;
+                    }
+                }
+                let chunk = decode(self.scan, path, r.group(g)?, range.clone(), self.full_run)?;
+                f(range.start, &chunk)?;
+            }
+        }
+        Ok(())
+    }
+}
+
+impl Source for ParquetSource<'_> {
+    fn chunks(&mut self, want: &[usize], f: &mut dyn FnMut(usize, &Grid)) -> Result<()> {
+        self.each(Some(want), &mut |first, chunk| {
+            f(first, chunk);
+            Ok(())
+        })
+    }
+}
+
+fn bad(p: &Path, m: impl Into<String>) -> Error {
+    Error::Invalid { path: p.to_path_buf(), message: m.into() }
+}
+
+/// A row group of the grid's columns (cells `cells`) as a chunk: metrics from their
+/// columns (the exact merge's extra columns where the file has them), objectives recomputed
+/// from the metrics, the traction ratio from its column or, where absent, from the cells'
+/// configurations.
+pub fn decode(scan: &Scan, p: &Path, cols: Vec<Column>, cells: std::ops::Range<usize>, full_run: bool) -> Result<Grid> {
+    let g = scan.grid_spec()?;
+    let n = cells.len();
+    let col = |name: &str| cols.iter().find(|c| c.name == name);
+    let f64s = |name: &str| -> Result<&Vec<Option<f64>>> {
+        match col(name).map(|c| &c.data) {
+            Some(Data::F64(v)) if v.len() == n => Ok(v),
+            Some(Data::F64(v)) => Err(bad(p, format!("column {name:?} has {} rows, not {n}", v.len()))),
+            _ => Err(bad(p, format!("has no column {name:?}"))),
+        }
+    };
+    match col("cell").map(|c| &c.data) {
+        Some(Data::I64(v)) if v.len() == n && v.first().is_none_or(|&c| c as usize == cells.start) => {}
+        _ => return Err(bad(p, format!("rows do not hold cells {cells:?} in order (column \"cell\")"))),
+    }
+    let lim = match col("vmax_limited_by").map(|c| &c.data) {
+        Some(Data::Str(v)) if v.len() == n => v,
+        _ => return Err(bad(p, "has no column \"vmax_limited_by\" of its length")),
+    };
+    let mut metrics: Vec<Metrics> = vec![Metrics::blank(); n];
+    for (name, id, _) in &scan.metric_names.entries {
+        for (k, x) in f64s(name)?.iter().enumerate() {
+            metrics[k].set(*id, *x);
+        }
+    }
+    for (j, c) in scan.cycles.iter().enumerate() {
+        if let Ok(v) = f64s(&format!("_{}_missed_intervals", c.name)) {
+            for (k, x) in v.iter().enumerate() {
+                if let Some(cm) = metrics[k].cycles[j].as_mut() {
+                    cm.missed_intervals = x.unwrap_or(0.0) as u32;
+                }
+            }
+        }
+    }
+    for (k, l) in lim.iter().enumerate() {
+        metrics[k].vmax_limited_by =
+            TopSpeedLimit::parse(l).ok_or_else(|| bad(p, format!("vmax_limited_by {l:?} in row {k}")))?;
+    }
+    let objectives: Vec<Vec<f64>> = scan
+        .objectives
+        .iter()
+        .map(|o| metrics.iter().map(|m| o.objective.value(m, &scan.settings)).collect())
+        .collect();
+    let traction_ratio = match f64s("_traction_ratio") {
+        Ok(t) => Some(t.iter().map(|x| x.unwrap_or(f64::NAN)).collect()),
+        Err(_) => super::evaluate::traction_ratios(scan, cells)?,
+    };
+    Ok(Grid {
+        axes: g.axes.clone(),
+        values: g.axes.iter().map(|a| a.values()).collect(),
+        metrics,
+        objectives,
+        full_run,
+        traction_ratio,
+        timings: EvalTimings { setup: 0.0, simulate: 0.0, cycles: 0.0, metrics_objectives: 0.0 },
+    })
+}
+
+/// The cells of the 2-D slice of a grid of `shape` through cell `through`, over axes `a`
+/// (x, fastest) and `b`.
+pub fn slice_cells(shape: &GridShape, a: usize, b: usize, through: usize) -> Vec<usize> {
+    let mut idx = shape.indices(through);
+    let mut cells = Vec::with_capacity(shape.dims[a] * shape.dims[b]);
+    for j in 0..shape.dims[b] {
+        for i in 0..shape.dims[a] {
+            idx[a] = i;
+            idx[b] = j;
+            cells.push(shape.cell(&idx));
+        }
+    }
+    cells
+}
+
+/// The HTML map's view being gathered.
+struct MapGather {
+    ax: usize,
+    bx: usize,
+    sx: Vec<usize>,
+    sy: Vec<usize>,
+    gather: Gather,
+}
+
+/// The HTML map's view through cell `through`: axes, sampled indices and cells.
+fn map_cells(scan: &Scan, shape: &GridShape, through: usize) -> MapGather {
+    use super::outputs::html::sample_axis;
+    let (ax, bx) = scan.grid.as_ref().and_then(|g| g.views.first().copied()).unwrap_or((0, 1));
+    let at = shape.indices(through);
+    let (sx, sy) = (sample_axis(shape.dims[ax]), sample_axis(shape.dims.get(bx).copied().unwrap_or(1)));
+    let mut cells = Vec::with_capacity(sx.len() * sy.len());
+    for &iy in &sy {
+        for &ix in &sx {
+            let mut idx = at.clone();
+            idx[ax] = ix;
+            if let Some(slot) = idx.get_mut(bx) {
+                *slot = iy;
+            }
+            cells.push(shape.cell(&idx));
+        }
+    }
+    MapGather { ax, bx, sx, sy, gather: Gather::new(&cells, scan.objectives.len()) }
+}
+
+/// The plane of a 1-D or 2-D grid being gathered: its cells, and its (reduced) axes.
+struct PlaneGather {
+    gather: Gather,
+    axes: Vec<Axis>,
+    values: Vec<Vec<f64>>,
+    reduced: bool,
+}
+
+/// The first pass: every chunk folded in, in cell order.
+pub struct Collector {
+    stats: Option<Reductions>,
+    total: usize,
+    axes: Vec<Axis>,
+    values: Vec<Vec<f64>>,
+    shape: GridShape,
+    /// 1-D and 2-D grids: the plane's cells and its (reduced) axes.
+    plane: Option<PlaneGather>,
+    map: Option<MapGather>,
+    full_run: bool,
+    timings: EvalTimings,
+    seen: usize,
+}
+
+impl Collector {
+    pub fn new(scan: &Scan, raster_px: usize) -> Result<Collector> {
+        let g = scan.grid_spec()?;
+        let shape = g.shape();
+        let values: Vec<Vec<f64>> = g.axes.iter().map(|a| a.values()).collect();
+        let n_obj = scan.objectives.len();
+        let plane = match g.axes.len() {
+            1 => Some(PlaneGather {
+                gather: Gather::new(&(0..shape.cells()).collect::<Vec<_>>(), n_obj),
+                axes: g.axes.clone(),
+                values: values.clone(),
+                reduced: false,
+            }),
+            2 => {
+                let (nx, ny) = (shape.dims[0], shape.dims[1]);
+                let (ix, iy) = (
+                    crate::plot::heatmap::raster_indices(nx, raster_px, false),
+                    crate::plot::heatmap::raster_indices(ny, raster_px, true),
+                );
+                let reduced = ix.is_some() || iy.is_some();
+                let ix = ix.unwrap_or_else(|| (0..nx).collect());
+                let iy = iy.unwrap_or_else(|| (0..ny).collect());
+                let cells: Vec<usize> = iy.iter().flat_map(|&j| ix.iter().map(move |&i| i + nx * j)).collect();
+                let mut axes = g.axes.clone();
+                axes[0].points = ix.len();
+                axes[1].points = iy.len();
+                let vals = vec![ix.iter().map(|&i| values[0][i]).collect(), iy.iter().map(|&j| values[1][j]).collect()];
+                Some(PlaneGather { gather: Gather::new(&cells, n_obj), axes, values: vals, reduced })
+            }
+            _ => None,
+        };
+        let map = (g.axes.len() <= 2).then(|| map_cells(scan, &shape, 0));
+        Ok(Collector {
+            stats: Some(Reductions::empty(scan)),
+            total: shape.cells(),
+            axes: g.axes.clone(),
+            values,
+            shape,
+            plane,
+            map,
+            full_run: false,
+            timings: EvalTimings { setup: 0.0, simulate: 0.0, cycles: 0.0, metrics_objectives: 0.0 },
+            seen: 0,
+        })
+    }
+
+    /// Whether the chunks so far ran every cell to `t_end`.
+    pub fn full_run(&self) -> bool {
+        self.full_run
+    }
+
+    /// Fold in the chunk of cells `first ..` (chunks come in cell order).
+    pub fn take(&mut self, scan: &Scan, first: usize, chunk: &Grid) {
+        let reduced = Reductions::of_chunk(scan, chunk, first, self.total);
+        if let Some(s) = self.stats.as_mut() {
+            s.merge(reduced, scan);
+        }
+        self.seen = first + chunk.cells();
+        self.full_run = chunk.full_run;
+        let t = &mut self.timings;
+        t.setup += chunk.timings.setup;
+        t.simulate += chunk.timings.simulate;
+        t.cycles += chunk.timings.cycles;
+        t.metrics_objectives += chunk.timings.metrics_objectives;
+        if let Some(p) = self.plane.as_mut() {
+            p.gather.take(first, chunk);
+        }
+        if let Some(m) = self.map.as_mut() {
+            m.gather.take(first, chunk);
+        }
+    }
+
+    /// The second pass and the results.
+    pub fn finish(self, scan: &Scan, source: &mut dyn Source) -> Result<Results> {
+        let stats = self.stats.unwrap_or_else(|| Reductions::empty(scan));
+        let g = scan.grid_spec()?;
+        let n_obj = scan.objectives.len();
+        // N-D: the slices through each objective's best cell and the map's view.
+        let mut slices: Vec<(usize, usize, usize, usize, Gather)> = Vec::new();
+        if self.axes.len() > 2 {
+            for &(a, b) in &g.views {
+                for o in 0..n_obj {
+                    let through = stats.best_cell(o);
+                    slices.push((a, b, o, through, Gather::new(&slice_cells(&self.shape, a, b, through), n_obj)));
+                }
+            }
+        }
+        let map_in_pass2 = self.map.is_none();
+        let mut map = match self.map {
+            Some(m) => m,
+            None => map_cells(scan, &self.shape, stats.best_cell(0)),
+        };
+        // The seeds: the distinct cells among each refined objective's candidates, which
+        // needs their neighbours' values.
+        let nbs = crate::optimize::multistart::Neighbours::new(&self.shape.dims);
+        let mut neighbour_cells: Vec<usize> = g
+            .refine
+            .iter()
+            .flat_map(|&o| stats.objectives[o].candidates.iter().flat_map(|&(_, c)| nbs.of(c)))
+            .collect();
+        neighbour_cells.sort_unstable();
+        neighbour_cells.dedup();
+        let mut neighbour_values: Vec<Vec<Option<f64>>> = vec![vec![None; neighbour_cells.len()]; n_obj];
+        let mut want: Vec<usize> = neighbour_cells.clone();
+        for s in &slices {
+            want.extend(s.4.order.iter().map(|p| p.0));
+        }
+        if map_in_pass2 {
+            want.extend(map.gather.order.iter().map(|p| p.0));
+        }
+        want.sort_unstable();
+        want.dedup();
+        source.chunks(&want, &mut |first, chunk| {
+            for s in &mut slices {
+                s.4.take(first, chunk);
+            }
+            if map_in_pass2 {
+                map.gather.take(first, chunk);
+            }
+            let end = first + chunk.cells();
+            let from = neighbour_cells.partition_point(|&c| c < first);
+            for (i, &c) in neighbour_cells.iter().enumerate().skip(from).take_while(|(_, c)| **c < end) {
+                for &o in &g.refine {
+                    neighbour_values[o][i] =
+                        chunk.objective_valid(scan, o, c - first).then_some(chunk.objectives[o][c - first]);
+                }
+            }
+        })?;
+        let seeds = g
+            .refine
+            .iter()
+            .map(|&o| {
+                let value_of = |c: usize| neighbour_cells.binary_search(&c).ok().and_then(|i| neighbour_values[o][i]);
+                let s = crate::optimize::multistart::select_starts_among(
+                    &stats.objectives[o].candidates,
+                    value_of,
+                    &self.shape.dims,
+                    g.starts,
+                );
+                (o, s)
+            })
+            .collect();
+        let (full_run, timings) = (self.full_run, self.timings);
+        let (plane, plane_reduced) = match self.plane {
+            Some(p) => (Some(p.gather.into_grid(p.axes, p.values, full_run, timings)), p.reduced),
+            None => (None, false),
+        };
+        let slices = slices
+            .into_iter()
+            .map(|(a, b, objective, through, ga)| SliceView {
+                a,
+                b,
+                objective,
+                through,
+                grid: ga.into_grid(
+                    vec![self.axes[a].clone(), self.axes[b].clone()],
+                    vec![self.values[a].clone(), self.values[b].clone()],
+                    full_run,
+                    timings,
+                ),
+            })
+            .collect();
+        let MapGather { ax, bx, sx, sy, gather: mg } = map;
+        let map = MapView {
+            ax,
+            bx,
+            sx,
+            sy,
+            through: if self.axes.len() > 2 { stats.best_cell(0) } else { 0 },
+            grid: mg.into_grid(self.axes.clone(), self.values.clone(), full_run, timings),
+        };
+        debug_assert_eq!(self.seen, self.total);
+        Ok(Results {
+            axes: self.axes,
+            values: self.values,
+            full_run,
+            timings,
+            stats,
+            plane,
+            plane_reduced,
+            map,
+            slices,
+            seeds,
+        })
+    }
+}
+
+/// A Parquet file written a chunk at a time, one row group per chunk.
+pub struct ParquetStream {
+    path: PathBuf,
+    metadata: Vec<(String, String)>,
+    writer: Option<(crate::columnar::GroupWriter<std::io::BufWriter<std::fs::File>>, Vec<Column>)>,
+}
+
+impl ParquetStream {
+    pub fn new(path: PathBuf, metadata: Vec<(String, String)>) -> Self {
+        ParquetStream { path, metadata, writer: None }
+    }
+
+    fn werr(&self, e: impl std::fmt::Display) -> Error {
+        Error::Write { path: self.path.clone(), source: std::io::Error::other(e.to_string()) }
+    }
+
+    pub fn write(&mut self, cols: Vec<Column>) -> Result<()> {
+        if self.writer.is_none() {
+            let f =
+                std::fs::File::create(&self.path).map_err(|e| Error::Write { path: self.path.clone(), source: e })?;
+            let w =
+                crate::columnar::GroupWriter::new(std::io::BufWriter::with_capacity(1 << 20, f), &cols, &self.metadata)
+                    .map_err(|e| self.werr(e))?;
+            self.writer = Some((w, cols.clone()));
+        }
+        let r = self.writer.as_mut().map(|(w, _)| w.write(&cols)).unwrap_or(Ok(()));
+        r.map_err(|e| self.werr(e))
+    }
+
+    /// Close the file and flush it to disk.
+    pub fn finish(self) -> Result<()> {
+        let Some((w, template)) = self.writer else {
+            return Err(self.werr("no rows were written"));
+        };
+        let path = self.path.clone();
+        let werr = |e: std::io::Error| Error::Write { path: path.clone(), source: e };
+        let buf =
+            w.finish(&template).map_err(|e| Error::Write { path: path.clone(), source: std::io::Error::other(e) })?;
+        let f = buf.into_inner().map_err(|e| werr(e.into_error()))?;
+        f.sync_all().map_err(werr)
+    }
+}
+
+/// `grid.parquet` and, where asked for, `grid.csv` of a grid, written chunk by chunk. The
+/// Parquet file's row groups hold cells `k · CHUNK_CELLS …` whatever chunks the rows came
+/// in (a scan's evaluation, a merge's parts), so that a merged grid's file is the
+/// unsharded one, byte for byte.
+pub struct GridFiles {
+    parquet: ParquetStream,
+    /// Rows not yet written: cells `pending_first ..`.
+    pending: Vec<Column>,
+    pending_first: usize,
+    csv: Option<(PathBuf, std::io::BufWriter<std::fs::File>)>,
+}
+
+impl GridFiles {
+    /// Files in `dir` (the staging folder of an output set).
+    pub fn create(scan: &Scan, dir: &Path, csv: bool) -> Result<GridFiles> {
+        let parquet = ParquetStream::new(dir.join("grid.parquet"), vec![("drivespace.scan".into(), scan.name.clone())]);
+        let csv = match csv {
+            false => None,
+            true => {
+                use std::io::Write;
+                let p = dir.join("grid.csv");
+                let f = std::fs::File::create(&p).map_err(|e| Error::Write { path: p.clone(), source: e })?;
+                let mut w = std::io::BufWriter::with_capacity(1 << 20, f);
+                let header = super::outputs::files::grid_csv_header(scan, &scan.grid_spec()?.axes);
+                w.write_all(header.as_bytes()).map_err(|e| Error::Write { path: p.clone(), source: e })?;
+                Some((p, w))
+            }
+        };
+        Ok(GridFiles { parquet, csv, pending: Vec::new(), pending_first: 0 })
+    }
+
+    /// Write the chunk of cells `first ..`.
+    pub fn write(&mut self, scan: &Scan, first: usize, chunk: &Grid) -> Result<()> {
+        let cols = super::shard::grid_columns(scan, chunk, first..first + chunk.cells(), false);
+        if self.pending.is_empty() {
+            self.pending = cols;
+            self.pending_first = first;
+        } else {
+            for (a, b) in self.pending.iter_mut().zip(cols) {
+                a.data.append(b.data);
+            }
+        }
+        // Every complete group of cells k·CHUNK_CELLS … (k+1)·CHUNK_CELLS − 1 is written.
+        loop {
+            let rows = self.pending.first().map_or(0, |c| c.data.len());
+            let end = (self.pending_first / CHUNK_CELLS + 1) * CHUNK_CELLS;
+            let take = end - self.pending_first;
+            if rows < take {
+                break;
+            }
+            let rest: Vec<Column> = self
+                .pending
+                .iter_mut()
+                .map(|c| Column { name: c.name.clone(), data: c.data.split_off(take) })
+                .collect();
+            let group = std::mem::replace(&mut self.pending, rest);
+            self.parquet.write(group)?;
+            self.pending_first = end;
+        }
+        if let Some((p, w)) = self.csv.as_mut() {
+            super::outputs::files::write_grid_csv_rows(scan, chunk, first, w)
+                .map_err(|e| Error::Write { path: p.clone(), source: e })?;
+        }
+        Ok(())
+    }
+
+    pub fn finish(mut self) -> Result<()> {
+        if self.pending.first().is_some_and(|c| !c.data.is_empty()) {
+            self.parquet.write(std::mem::take(&mut self.pending))?;
+        }
+        self.parquet.finish()?;
+        if let Some((p, w)) = self.csv {
+            let f = w.into_inner().map_err(|e| Error::Write { path: p.clone(), source: e.into_error() })?;
+            f.sync_all().map_err(|e| Error::Write { path: p, source: e })?;
+        }
+        Ok(())
+    }
+}
