@@ -25,5 +25,6 @@ mod report;
 mod scan;
 mod shard;
 mod slurm;
+mod stream;
 mod two_motor_parts;
 mod two_motors;
