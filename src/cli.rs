@@ -863,6 +863,7 @@ fn cmd_scan(f: &FileArgs, out: Option<PathBuf>, b: &BackendArgs, o: ScanOpts) ->
         notice: notice.as_deref(),
         full: o.full,
         outputs: OutputOptions { image_scale: o.image_scale, write_csv: o.csv },
+        streaming: Default::default(),
         t0,
     };
     let summary = crate::scan::pipeline::run_scan(&scan, &opts, &out)?;
@@ -965,6 +966,7 @@ fn cmd_merge(dir: &std::path::Path, starts: Option<usize>, json_out: bool, image
         notice: Some(&notice),
         full: false,
         outputs: OutputOptions { image_scale, write_csv: csv },
+        streaming: Default::default(),
         t0,
     };
     let summary = crate::scan::pipeline::merge_parts(&scan, dir, &manifests, &opts, set, &carry)?;

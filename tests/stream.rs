@@ -10,7 +10,7 @@ use drivespace::scan::evaluate::{Grid, evaluate, evaluate_cells};
 use drivespace::scan::pipeline::{RunOptions, run_scan, run_scan_grid};
 use drivespace::scan::reduce::Reductions;
 use drivespace::scan::shard::Shard;
-use drivespace::scan::stream::{CHUNK_CELLS, ParquetSource, Results};
+use drivespace::scan::stream::{ParquetSource, Results};
 use drivespace::sim::select::Backend;
 
 use crate::common::{self, load, repo, tmp};
@@ -180,21 +180,28 @@ fn assert_same_folders(a: &Path, b: &Path) {
     }
 }
 
-/// A grid of more cells than a chunk: the streamed scan (several chunks, the second pass
-/// reading `grid.parquet` back for the seeds' neighbours and the N-D slices) writes every
-/// file the in-memory scan writes, byte for byte, in 2-D and in 3-D.
+/// A grid of more cells than a chunk: the streamed scan (several chunks; the second pass
+/// reading `grid.parquet` back for the seeds' neighbours and, in 3-D, the slices) writes
+/// every file the in-memory scan writes, byte for byte, in 2-D and in 3-D; with the
+/// default chunk (65,536 cells, values kept per cell) and with chunks of 1,000 cells and no
+/// values kept (every row group of the file then holds cells of several chunks).
 #[test]
 fn a_streamed_scan_writes_what_the_in_memory_scan_writes() {
     let d = tmp("stream-equal");
     let three = "scan.axes=[{path=\"vehicle.gear_ratio\", min=4.0, max=16.0, points=46}, {path=\"motor.max_torque_nm\", min=150.0, max=700.0, points=40}, {path=\"vehicle.body_mass_kg\", min=1250.0, max=1650.0, points=37}]";
-    for (tag, sets) in
-        [("2d", vec![axes(300, 230)]), ("3d", vec![three.to_string(), "scan.reference_points=[]".into()])]
-    {
+    let small = drivespace::scan::pipeline::Streaming { chunk_cells: 1000, values_kept_cells: 0 };
+    let cases = [
+        ("2d", vec![axes(300, 230)], Default::default()),
+        ("3d", vec![three.to_string(), "scan.reference_points=[]".into()], Default::default()),
+        ("2d-small", vec![axes(70, 61)], small),
+        ("3d-small", vec![three.replace("points=46", "points=9"), "scan.reference_points=[]".into()], small),
+    ];
+    for (tag, sets, streaming) in cases {
         let sets: Vec<&str> = sets.iter().map(|s| s.as_str()).collect();
         let scan = load(MINI, &sets);
         let cells = scan.grid.as_ref().unwrap().shape().cells();
-        assert!(cells > CHUNK_CELLS && cells < 2 * CHUNK_CELLS + CHUNK_CELLS / 2, "{tag}: {cells} cells");
-        let opts = RunOptions::new(&Backend::Cpu);
+        assert!(cells > streaming.chunk_cells, "{tag}: {cells} cells");
+        let opts = RunOptions { streaming, ..RunOptions::new(&Backend::Cpu) };
         let (streamed, held) = (d.join(format!("{tag}-streamed")), d.join(format!("{tag}-held")));
         run_scan(&scan, &opts, &streamed).unwrap();
         run_scan_grid(&scan, &opts, &held).unwrap();

@@ -25,13 +25,36 @@ pub struct RunOptions<'a> {
     pub notice: Option<&'a str>,
     pub full: bool,
     pub outputs: OutputOptions,
+    pub streaming: Streaming,
     pub t0: Instant,
+}
+
+/// How a scan streams: the cells evaluated at once, and the largest grid whose refined
+/// objectives are kept per cell for the seeds (beyond, a second pass reads the seeds'
+/// neighbours back). The outputs do not depend on either.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Streaming {
+    pub chunk_cells: usize,
+    pub values_kept_cells: usize,
+}
+
+impl Default for Streaming {
+    fn default() -> Self {
+        Streaming { chunk_cells: CHUNK_CELLS, values_kept_cells: super::stream::VALUES_KEPT_CELLS }
+    }
 }
 
 impl<'a> RunOptions<'a> {
     /// Defaults on `backend`: no notice, early exit, default outputs, started now.
     pub fn new(backend: &'a Backend) -> Self {
-        RunOptions { backend, notice: None, full: false, outputs: OutputOptions::default(), t0: Instant::now() }
+        RunOptions {
+            backend,
+            notice: None,
+            full: false,
+            outputs: OutputOptions::default(),
+            streaming: Streaming::default(),
+            t0: Instant::now(),
+        }
     }
 }
 
@@ -48,13 +71,14 @@ pub fn run_scan(scan: &Scan, opts: &RunOptions<'_>, out: &Path) -> Result<ScanSu
     let total = scan.grid_spec()?.shape().cells();
     super::evaluate::check_one_run(scan, total)?;
     // The first chunk's memory is checked before the output folder is touched.
-    super::evaluate::check_memory(scan, total.min(CHUNK_CELLS))?;
+    let chunk_cells = opts.streaming.chunk_cells.max(1);
+    super::evaluate::check_memory(scan, total.min(chunk_cells))?;
     let set = OutputSet::prepare(out)?;
     let dir = set.dir().to_path_buf();
     let mut files = GridFiles::create(scan, &dir, total <= CSV_MAX_CELLS || opts.outputs.write_csv)?;
-    let mut collect = Collector::new(scan, raster_px(opts))?;
+    let mut collect = Collector::new(scan, raster_px(opts), opts.streaming.values_kept_cells)?;
     let mut write_s = 0.0;
-    let results = if total <= CHUNK_CELLS {
+    let results = if total <= chunk_cells {
         let grid = super::evaluate::evaluate_cells(scan, opts.backend, opts.full, true, 0..total)?;
         let t = Instant::now();
         files.write(scan, 0, &grid)?;
@@ -64,8 +88,8 @@ pub fn run_scan(scan: &Scan, opts: &RunOptions<'_>, out: &Path) -> Result<ScanSu
         collect.finish(scan, &mut MemorySource(&grid))?
     } else {
         let bar = progress_bar(total as u64);
-        for start in (0..total).step_by(CHUNK_CELLS) {
-            let end = (start + CHUNK_CELLS).min(total);
+        for start in (0..total).step_by(chunk_cells) {
+            let end = (start + chunk_cells).min(total);
             let chunk = super::evaluate::evaluate_cells(scan, opts.backend, opts.full, false, start..end)?;
             let t = Instant::now();
             files.write(scan, start, &chunk)?;
@@ -183,7 +207,7 @@ pub fn merge_parts(
     let dir = set.dir().to_path_buf();
     let t = Instant::now();
     let mut files = GridFiles::create(scan, &dir, total <= CSV_MAX_CELLS || opts.outputs.write_csv)?;
-    let mut collect = Collector::new(scan, raster_px(opts))?;
+    let mut collect = Collector::new(scan, raster_px(opts), opts.streaming.values_kept_cells)?;
     let mut src = ParquetSource { scan, files: files_in, full_run: manifests[0].full_run };
     src.each(None, &mut |first, chunk| {
         files.write(scan, first, chunk)?;

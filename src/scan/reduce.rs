@@ -414,3 +414,79 @@ impl Reductions {
         self.objectives[o].best.as_ref().map_or(0, |b| b.cell)
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// Values of both signs over 12 decades, with zeros and repeats (a fixed LCG).
+    fn values(n: usize) -> Vec<f64> {
+        let mut x: u64 = 0x2545_f491_4f6c_dd1d;
+        (0..n)
+            .map(|k| {
+                x = x.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
+                let u = (x >> 11) as f64 / (1u64 << 53) as f64;
+                match k % 10 {
+                    0 => 0.0,
+                    1 => -(10f64.powf(6.0 * u - 3.0)),
+                    2 => 42.0,
+                    _ => 10f64.powf(12.0 * u - 4.0),
+                }
+            })
+            .collect()
+    }
+
+    fn sorted(v: &[f64], positive: bool) -> Vec<f64> {
+        let mut s: Vec<f64> = v.iter().copied().filter(|x| !positive || *x > 0.0).collect();
+        s.sort_by(f64::total_cmp);
+        s
+    }
+
+    #[test]
+    fn an_exact_sketch_gives_exact_ranks() {
+        let v = values(10_000);
+        let mut s = Sketch::new();
+        v.iter().for_each(|x| s.add(*x));
+        s.add(f64::NAN);
+        assert!(s.is_exact());
+        for positive in [false, true] {
+            let want = sorted(&v, positive);
+            assert_eq!(s.len(positive), want.len() as u64);
+            assert_eq!(s.range(positive), Some((want[0], want[want.len() - 1])));
+            for k in [0, 1, want.len() / 2, (want.len() - 1) * 95 / 100, want.len() - 1] {
+                assert_eq!(s.rank(k as u64, positive), Some(want[k]), "rank {k}");
+            }
+        }
+    }
+
+    /// Beyond 2^20 values the ranks come from buckets: within 0.1 % of the exact value (or
+    /// exact, for zero), inside the exact range; and merging sketches of any split of the
+    /// values gives the sketch of all of them.
+    #[test]
+    fn a_bucketed_sketch_is_within_its_bucket_width_and_merges_exactly() {
+        let v = values(3 * EXACT_VALUES);
+        let mut all = Sketch::new();
+        v.iter().for_each(|x| all.add(*x));
+        assert!(!all.is_exact());
+        for positive in [false, true] {
+            let want = sorted(&v, positive);
+            for q in [0.0, 0.05, 0.25, 0.5, 0.9, 0.95, 0.99, 1.0] {
+                let k = ((want.len() - 1) as f64 * q) as usize;
+                let got = all.rank(k as u64, positive).unwrap();
+                let tol = 1.1e-3 * want[k].abs();
+                assert!((got - want[k]).abs() <= tol, "q {q}, positive {positive}: {got} against {}", want[k]);
+            }
+        }
+        for cuts in [[EXACT_VALUES / 2, EXACT_VALUES], [10, 2 * EXACT_VALUES + 7], [EXACT_VALUES, 2 * EXACT_VALUES]] {
+            let mut merged = Sketch::new();
+            let mut from = 0;
+            for to in cuts.into_iter().chain([v.len()]) {
+                let mut part = Sketch::new();
+                v[from..to].iter().for_each(|x| part.add(*x));
+                merged.merge(part);
+                from = to;
+            }
+            assert_eq!(merged, all, "cuts {cuts:?}");
+        }
+    }
+}

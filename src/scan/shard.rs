@@ -21,7 +21,7 @@ use super::evaluate::{EvalTimings, Grid, cell_point};
 use super::{Scan, ScanSource};
 use crate::columnar::{Column, Data};
 use crate::error::{Error, Result};
-use crate::io::{sha256_hex, write_atomic};
+use crate::io::write_atomic;
 
 /// Shard `index` of `count` (0-based).
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -271,9 +271,21 @@ pub fn scan_of(m: &Manifest, out: &Path) -> Result<Scan> {
     Ok(scan)
 }
 
+/// SHA-256 of a file, read a megabyte at a time.
 fn sha256_file(p: &Path) -> Result<String> {
-    let bytes = std::fs::read(p).map_err(|e| Error::Read { path: p.to_path_buf(), source: e })?;
-    Ok(sha256_hex(&bytes))
+    use std::io::Read;
+    let rerr = |e| Error::Read { path: p.to_path_buf(), source: e };
+    let mut f = std::fs::File::open(p).map_err(rerr)?;
+    let mut h = Sha256::new();
+    let mut buf = vec![0u8; 1 << 20];
+    loop {
+        let n = f.read(&mut buf).map_err(rerr)?;
+        if n == 0 {
+            break;
+        }
+        h.update(&buf[..n]);
+    }
+    Ok(h.finalize().iter().map(|b| format!("{b:02x}")).collect())
 }
 
 /// The parts folder of a scan's output folder.
@@ -336,11 +348,17 @@ pub fn run_shard(
     let part = dir.join(format!("{}.parquet", shard.file_stem()));
     // Evaluated and written a chunk at a time into a temporary file beside the part, which
     // replaces the part once complete.
-    let tmp = tempfile::Builder::new()
-        .prefix(&format!(".{}.parquet.", shard.file_stem()))
-        .tempfile_in(&dir)
-        .map_err(|e| Error::Write { path: part.clone(), source: e })?
-        .into_temp_path();
+    let prefix = format!(".{}.parquet.", shard.file_stem());
+    let mut b = tempfile::Builder::new();
+    b.prefix(&prefix).suffix(".tmp");
+    // An ordinary file's mode (0666 less the umask), as every output: the merge may run as
+    // another user.
+    #[cfg(unix)]
+    {
+        use std::os::unix::fs::PermissionsExt as _;
+        b.permissions(std::fs::Permissions::from_mode(0o666));
+    }
+    let tmp = b.tempfile_in(&dir).map_err(|e| Error::Write { path: part.clone(), source: e })?.into_temp_path();
     let mut w =
         super::stream::ParquetStream::new(tmp.to_path_buf(), vec![("drivespace.part".into(), shard.file_stem())]);
     let bar = super::pipeline::progress_bar(range.len() as u64);

@@ -24,6 +24,10 @@ use crate::model::TopSpeedLimit;
 /// Cells evaluated at once (about 3 kB each while they run: 190 MB).
 pub const CHUNK_CELLS: usize = 1 << 16;
 
+/// Grids of up to this many cells keep each refined objective's value per cell (8 bytes a
+/// cell and objective), so that the seeds' neighbours need no second pass.
+pub const VALUES_KEPT_CELLS: usize = 1 << 21;
+
 /// Cells copied out of the stream into one view, in the view's order.
 struct Gather {
     /// `(cell, position in the view)`, by cell.
@@ -146,7 +150,7 @@ impl Results {
 
     /// The results of a whole grid in memory (the Python binding's scans, and tests).
     pub fn of_grid(scan: &Scan, grid: &Grid, raster_px: usize) -> Result<Results> {
-        let mut c = Collector::new(scan, raster_px)?;
+        let mut c = Collector::new(scan, raster_px, VALUES_KEPT_CELLS)?;
         c.take(scan, 0, grid);
         c.finish(scan, &mut MemorySource(grid))
     }
@@ -343,10 +347,14 @@ pub struct Collector {
     full_run: bool,
     timings: EvalTimings,
     seen: usize,
+    /// Grids of at most [`VALUES_KEPT_CELLS`]: per refined objective, its value in every
+    /// cell (NaN where the cell is not valid).
+    kept: Option<Vec<Vec<f64>>>,
 }
 
 impl Collector {
-    pub fn new(scan: &Scan, raster_px: usize) -> Result<Collector> {
+    /// `values_kept_cells`: [`crate::scan::pipeline::Streaming::values_kept_cells`].
+    pub fn new(scan: &Scan, raster_px: usize, values_kept_cells: usize) -> Result<Collector> {
         let g = scan.grid_spec()?;
         let shape = g.shape();
         let values: Vec<Vec<f64>> = g.axes.iter().map(|a| a.values()).collect();
@@ -377,9 +385,10 @@ impl Collector {
             _ => None,
         };
         let map = (g.axes.len() <= 2).then(|| map_cells(scan, &shape, 0));
+        let total = shape.cells();
         Ok(Collector {
             stats: Some(Reductions::empty(scan)),
-            total: shape.cells(),
+            total,
             axes: g.axes.clone(),
             values,
             shape,
@@ -388,6 +397,7 @@ impl Collector {
             full_run: false,
             timings: EvalTimings { setup: 0.0, simulate: 0.0, cycles: 0.0, metrics_objectives: 0.0 },
             seen: 0,
+            kept: (total <= values_kept_cells).then(|| vec![vec![f64::NAN; total]; g.refine.len()]),
         })
     }
 
@@ -399,6 +409,15 @@ impl Collector {
     /// Fold in the chunk of cells `first ..` (chunks come in cell order).
     pub fn take(&mut self, scan: &Scan, first: usize, chunk: &Grid) {
         let reduced = Reductions::of_chunk(scan, chunk, first, self.total);
+        if let (Some(v), Some(g)) = (self.kept.as_mut(), scan.grid.as_ref()) {
+            for (vals, &o) in v.iter_mut().zip(&g.refine) {
+                for k in 0..chunk.cells() {
+                    if chunk.objective_valid(scan, o, k) {
+                        vals[first + k] = chunk.objectives[o][k];
+                    }
+                }
+            }
+        }
         if let Some(s) = self.stats.as_mut() {
             s.merge(reduced, scan);
         }
@@ -440,11 +459,14 @@ impl Collector {
         // The seeds: the distinct cells among each refined objective's candidates, which
         // needs their neighbours' values.
         let nbs = crate::optimize::multistart::Neighbours::new(&self.shape.dims);
-        let mut neighbour_cells: Vec<usize> = g
-            .refine
-            .iter()
-            .flat_map(|&o| stats.objectives[o].candidates.iter().flat_map(|&(_, c)| nbs.of(c)))
-            .collect();
+        let mut neighbour_cells: Vec<usize> = match self.kept {
+            Some(_) => vec![],
+            None => g
+                .refine
+                .iter()
+                .flat_map(|&o| stats.objectives[o].candidates.iter().flat_map(|&(_, c)| nbs.of(c)))
+                .collect(),
+        };
         neighbour_cells.sort_unstable();
         neighbour_cells.dedup();
         let mut neighbour_values: Vec<Vec<Option<f64>>> = vec![vec![None; neighbour_cells.len()]; n_obj];
@@ -476,8 +498,13 @@ impl Collector {
         let seeds = g
             .refine
             .iter()
-            .map(|&o| {
-                let value_of = |c: usize| neighbour_cells.binary_search(&c).ok().and_then(|i| neighbour_values[o][i]);
+            .enumerate()
+            .map(|(r, &o)| {
+                let kept = self.kept.as_ref().map(|v| &v[r]);
+                let value_of = |c: usize| match kept {
+                    Some(v) => Some(v[c]).filter(|x| !x.is_nan()),
+                    None => neighbour_cells.binary_search(&c).ok().and_then(|i| neighbour_values[o][i]),
+                };
                 let s = crate::optimize::multistart::select_starts_among(
                     &stats.objectives[o].candidates,
                     value_of,
