@@ -293,11 +293,11 @@ impl CycleCoeffs {
     /// formula (the WGSL twin is `loss_w` in `shaders/common.wgsl`); none at standstill.
     #[inline(always)]
     pub fn loss_w(&self, m: f64, w: f64) -> f64 {
-        if w > 0.0 {
-            self.loss_cu * m * m + self.loss_fe * w + self.loss_ed * w * w + self.loss_0 + self.loss_inv * m.abs()
-        } else {
-            0.0
-        }
+        // Computed, then selected (not branched on): a lockstep of lanes then needs no
+        // if-conversion, which the vectoriser does not do at 256 bits.
+        let loss =
+            self.loss_cu * m * m + self.loss_fe * w + self.loss_ed * w * w + self.loss_0 + self.loss_inv * m.abs();
+        if w > 0.0 { loss } else { 0.0 }
     }
 
     /// The loss [W] at `(m, w)`: the loss model's, or where the configuration has one, its
@@ -403,7 +403,9 @@ pub fn interval_with<const WIND: bool, const BATTERY: bool>(
     let m_demand = m_net * if m_net > 0.0 { c.inv_drive_eff } else { c.drive_eff };
     let e = if BATTERY { fmin(envelope(w), c.battery_torque_nm(w)) } else { envelope(w) };
     let over_cap = v > c.v_cap_m_s;
-    let missed = over_cap || m_demand > e;
+    // `|`, not `||`: both sides are computed anyway, and a select keeps the lanes' loop
+    // free of branches.
+    let missed = over_cap | (m_demand > e);
     let m = if over_cap { 0.0 } else { fmin(fmax(m_demand, -e), e) };
     let loss = c.loss_with(map, m, w);
     let p_m = fmax(m * w + loss, -c.regen_max_w);
