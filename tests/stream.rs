@@ -195,6 +195,17 @@ fn a_streamed_scan_writes_what_the_in_memory_scan_writes() {
         ("3d", vec![three.to_string(), "scan.reference_points=[]".into()], Default::default()),
         ("2d-small", vec![axes(70, 61)], small),
         ("3d-small", vec![three.replace("points=46", "points=9"), "scan.reference_points=[]".into()], small),
+        // Runs of 12 s: most cells miss the quarter mile (their objectives penalised, their
+        // end-of-run quantities not published in grid.parquet, which the second pass reads).
+        (
+            "3d-missed",
+            vec![
+                three.replace("points=46", "points=9"),
+                "scan.reference_points=[]".into(),
+                "simulation.t_end_s=12.0".into(),
+            ],
+            small,
+        ),
     ];
     for (tag, sets, streaming) in cases {
         let sets: Vec<&str> = sets.iter().map(|s| s.as_str()).collect();

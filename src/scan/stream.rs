@@ -220,10 +220,9 @@ fn bad(p: &Path, m: impl Into<String>) -> Error {
     Error::Invalid { path: p.to_path_buf(), message: m.into() }
 }
 
-/// A row group of the grid's columns (cells `cells`) as a chunk: metrics from their
-/// columns (the exact merge's extra columns where the file has them), objectives recomputed
-/// from the metrics, the traction ratio from its column or, where absent, from the cells'
-/// configurations.
+/// A row group of the grid's columns (cells `cells`) as a chunk: metrics and objectives
+/// from their columns (the exact merge's extra columns where the file has them), the
+/// traction ratio from its column or, where absent, from the cells' configurations.
 pub fn decode(scan: &Scan, p: &Path, cols: Vec<Column>, cells: std::ops::Range<usize>, full_run: bool) -> Result<Grid> {
     let g = scan.grid_spec()?;
     let n = cells.len();
@@ -262,11 +261,20 @@ pub fn decode(scan: &Scan, p: &Path, cols: Vec<Column>, cells: std::ops::Range<u
         metrics[k].vmax_limited_by =
             TopSpeedLimit::parse(l).ok_or_else(|| bad(p, format!("vmax_limited_by {l:?} in row {k}")))?;
     }
+    // The objectives as written (a published grid.parquet leaves out what a run that stopped
+    // early does not give, which a penalty may use, so they are not recomputed from it).
     let objectives: Vec<Vec<f64>> = scan
         .objectives
         .iter()
-        .map(|o| metrics.iter().map(|m| o.objective.value(m, &scan.settings)).collect())
-        .collect();
+        .map(|o| {
+            let name = &o.objective.name;
+            f64s(name)?
+                .iter()
+                .enumerate()
+                .map(|(k, x)| x.ok_or_else(|| bad(p, format!("column {name:?} is null in row {k}"))))
+                .collect::<Result<Vec<f64>>>()
+        })
+        .collect::<Result<_>>()?;
     let traction_ratio = match f64s("_traction_ratio") {
         Ok(t) => Some(t.iter().map(|x| x.unwrap_or(f64::NAN)).collect()),
         Err(_) => super::evaluate::traction_ratios(scan, cells)?,
