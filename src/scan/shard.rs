@@ -414,7 +414,7 @@ fn short(h: &str) -> String {
 /// `part-<i>-of-<n>.json` whose manifest says that shard and names `part-<i>-of-<n>.parquet`
 /// beside it; one scan (its hash the hash of the text and `--set`s it carries), one build,
 /// one shard count, one `--full` setting; every shard exactly once. Returns the manifests in
-/// shard order. Each part's hash is verified as [`grid_from_parts`] reads it.
+/// shard order. Each part's hash is verified before it is read ([`verified_parts`]).
 pub fn check_parts(out: &Path) -> Result<Vec<Manifest>> {
     if !out.join(crate::io::OUTPUT_MARKER).is_file() {
         return Err(bad_set(out, "is not a drivespace output folder (no .drivespace-output): nothing to merge"));
