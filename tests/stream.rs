@@ -272,3 +272,26 @@ fn a_scan_and_a_merge_run_on_bounded_memory() {
     }
     std::fs::remove_dir_all(&d).ok();
 }
+
+/// A 1-D scan of more points than its line plots draw keeps every k-th cell and the last for
+/// them (memory bounded in 1-D too), and still finds the best cell over every point.
+#[test]
+fn a_long_one_axis_scan_draws_a_sample_of_its_line() {
+    use drivespace::scan::stream::LINE_POINTS;
+    let n = LINE_POINTS + 4_000;
+    let set = format!("scan.axes=[{{path=\"vehicle.gear_ratio\", min=4.0, max=16.0, points={n}}}]");
+    let scan = load(MINI, &[&set, "scan.reference_points=[]"]);
+    let whole = evaluate(&scan, &Backend::Cpu, false, false).unwrap();
+    let res = Results::of_grid(&scan, &whole, drivespace::plot::heatmap::PLOT_PX).unwrap();
+    let plane = res.plane.as_ref().unwrap();
+    assert!(res.plane_reduced);
+    assert!(plane.cells() <= LINE_POINTS + 1 && plane.cells() > LINE_POINTS / 2, "{}", plane.cells());
+    assert_eq!(plane.values[0].last(), whole.values[0].last(), "the last point is drawn");
+    for o in 0..scan.objectives.len() {
+        assert_eq!(res.best_cell(o), whole.best_cell(o), "objective {o}");
+    }
+    let out = tmp("stream-1d");
+    run_scan(&scan, &RunOptions::new(&Backend::Cpu), &out).unwrap();
+    assert!(out.join("line_j1.png").is_file());
+    std::fs::remove_dir_all(&out).ok();
+}

@@ -24,6 +24,9 @@ use crate::model::TopSpeedLimit;
 /// Cells evaluated at once (about 3 kB each while they run: 190 MB).
 pub const CHUNK_CELLS: usize = 1 << 16;
 
+/// Most points a 1-D scan's line plots draw (a longer axis is drawn from every k-th point).
+pub const LINE_POINTS: usize = 1 << 16;
+
 /// Grids of up to this many cells keep each refined objective's value per cell (8 bytes a
 /// cell and objective), so that the seeds' neighbours need no second pass.
 pub const VALUES_KEPT_CELLS: usize = 1 << 21;
@@ -115,7 +118,8 @@ pub struct Results {
     pub stats: Reductions,
     /// A scan of one or two axes: the cells its plots draw, as a grid (every cell; a 2-D
     /// grid with more points on an axis than its maps have pixels, one cell per pixel:
-    /// [`crate::plot::heatmap::raster_indices`]).
+    /// [`crate::plot::heatmap::raster_indices`]; a 1-D grid of more than [`LINE_POINTS`],
+    /// every k-th cell and the last).
     pub plane: Option<Grid>,
     /// Whether `plane` is reduced to the raster.
     pub plane_reduced: bool,
@@ -368,12 +372,20 @@ impl Collector {
         let values: Vec<Vec<f64>> = g.axes.iter().map(|a| a.values()).collect();
         let n_obj = scan.objectives.len();
         let plane = match g.axes.len() {
-            1 => Some(PlaneGather {
-                gather: Gather::new(&(0..shape.cells()).collect::<Vec<_>>(), n_obj),
-                axes: g.axes.clone(),
-                values: values.clone(),
-                reduced: false,
-            }),
+            1 => {
+                // A line of more points than a plot shows is drawn from every k-th (and the
+                // last), so that a 1-D scan's memory is bounded too.
+                let n = shape.cells();
+                let step = n.div_ceil(LINE_POINTS).max(1);
+                let mut cells: Vec<usize> = (0..n).step_by(step).collect();
+                if cells.last() != Some(&(n - 1)) {
+                    cells.push(n - 1);
+                }
+                let mut axes = g.axes.clone();
+                axes[0].points = cells.len();
+                let vals = vec![cells.iter().map(|&c| values[0][c]).collect()];
+                Some(PlaneGather { gather: Gather::new(&cells, n_obj), axes, values: vals, reduced: step > 1 })
+            }
             2 => {
                 let (nx, ny) = (shape.dims[0], shape.dims[1]);
                 let (ix, iy) = (
