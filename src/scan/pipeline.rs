@@ -78,32 +78,32 @@ pub fn run_scan(scan: &Scan, opts: &RunOptions<'_>, out: &Path) -> Result<ScanSu
     let mut files = GridFiles::create(scan, &dir, total <= CSV_MAX_CELLS || opts.outputs.write_csv)?;
     let mut collect = Collector::new(scan, raster_px(opts), opts.streaming.values_kept_cells)?;
     let mut write_s = 0.0;
-    let results = if total <= chunk_cells {
-        let grid = super::evaluate::evaluate_cells(scan, opts.backend, opts.full, true, 0..total)?;
+    // One chunk shows its own progress bar; several share one over the whole grid.
+    let one_chunk = total <= chunk_cells;
+    let bar = if one_chunk { indicatif::ProgressBar::hidden() } else { progress_bar(total as u64) };
+    let mut only: Option<super::evaluate::Grid> = None;
+    for start in (0..total).step_by(chunk_cells) {
+        let end = (start + chunk_cells).min(total);
+        let chunk = super::evaluate::evaluate_cells(scan, opts.backend, opts.full, one_chunk, start..end)?;
         let t = Instant::now();
-        files.write(scan, 0, &grid)?;
-        files.finish()?;
+        files.write(scan, start, &chunk)?;
         write_s += t.elapsed().as_secs_f64();
-        collect.take(scan, 0, &grid);
-        collect.finish(scan, &mut MemorySource(&grid))?
-    } else {
-        let bar = progress_bar(total as u64);
-        for start in (0..total).step_by(chunk_cells) {
-            let end = (start + chunk_cells).min(total);
-            let chunk = super::evaluate::evaluate_cells(scan, opts.backend, opts.full, false, start..end)?;
-            let t = Instant::now();
-            files.write(scan, start, &chunk)?;
-            write_s += t.elapsed().as_secs_f64();
-            collect.take(scan, start, &chunk);
-            bar.inc((end - start) as u64);
+        collect.take(scan, start, &chunk);
+        bar.inc((end - start) as u64);
+        // A grid of one chunk stays in memory for the second pass.
+        only = one_chunk.then_some(chunk);
+    }
+    bar.finish_and_clear();
+    let t = Instant::now();
+    files.finish()?;
+    write_s += t.elapsed().as_secs_f64();
+    let results = match &only {
+        Some(grid) => collect.finish(scan, &mut MemorySource(grid))?,
+        None => {
+            let full_run = collect.full_run();
+            let mut src = ParquetSource { scan, files: vec![(dir.join("grid.parquet"), 0)], full_run };
+            collect.finish(scan, &mut src)?
         }
-        bar.finish_and_clear();
-        let t = Instant::now();
-        files.finish()?;
-        write_s += t.elapsed().as_secs_f64();
-        let full_run = collect.full_run();
-        let mut src = ParquetSource { scan, files: vec![(dir.join("grid.parquet"), 0)], full_run };
-        collect.finish(scan, &mut src)?
     };
     finish_outputs(scan, &results, opts, set, &[], write_s)
 }

@@ -348,7 +348,7 @@ struct PlaneGather {
 
 /// The first pass: every chunk folded in, in cell order.
 pub struct Collector {
-    stats: Option<Reductions>,
+    stats: Reductions,
     total: usize,
     axes: Vec<Axis>,
     values: Vec<Vec<f64>>,
@@ -407,7 +407,7 @@ impl Collector {
         let map = (g.axes.len() <= 2).then(|| map_cells(scan, &shape, 0));
         let total = shape.cells();
         Ok(Collector {
-            stats: Some(Reductions::empty(scan)),
+            stats: Reductions::empty(scan),
             total,
             axes: g.axes.clone(),
             values,
@@ -438,9 +438,7 @@ impl Collector {
                 }
             }
         }
-        if let Some(s) = self.stats.as_mut() {
-            s.merge(reduced, scan);
-        }
+        self.stats.merge(reduced, scan);
         self.seen = first + chunk.cells();
         self.full_run = chunk.full_run;
         let t = &mut self.timings;
@@ -458,7 +456,7 @@ impl Collector {
 
     /// The second pass and the results.
     pub fn finish(self, scan: &Scan, source: &mut dyn Source) -> Result<Results> {
-        let stats = self.stats.unwrap_or_else(|| Reductions::empty(scan));
+        let stats = self.stats;
         let g = scan.grid_spec()?;
         let n_obj = scan.objectives.len();
         // N-D: the slices through each objective's best cell and the map's view.
