@@ -100,3 +100,32 @@ fn every_simd_level_gives_the_same_grid() {
     }
     std::fs::remove_dir_all(&d).ok();
 }
+
+/// The parity tests against the reference (acceleration and cycles, bit for bit) run again at
+/// every SIMD level this CPU supports: this test binary started once per level with
+/// `DRIVESPACE_SIMD` set, each run filtered to exactly those tests.
+#[test]
+fn reference_parity_holds_at_every_simd_level() {
+    use drivespace::sim::simd::{SimdLevel, detected};
+    const PARITY: [&str; 3] = [
+        "cpu_lockstep::lockstep_equals_reference_euler_interpolated",
+        "cpu_lockstep::lockstep_equals_reference_rk4_sampled_with_options",
+        "cycles::lockstep_matches_the_reference_bit_for_bit",
+    ];
+    let me = std::env::current_exe().unwrap();
+    for l in [SimdLevel::Baseline, SimdLevel::Avx2, SimdLevel::Avx512].into_iter().filter(|l| *l <= detected()) {
+        let o = std::process::Command::new(&me)
+            .env("DRIVESPACE_SIMD", l.name())
+            .args(PARITY)
+            .args(["--exact", "--test-threads", "2"])
+            .output()
+            .unwrap();
+        let text = String::from_utf8_lossy(&o.stdout);
+        assert!(o.status.success(), "parity at {}: {text}{}", l.name(), String::from_utf8_lossy(&o.stderr));
+        assert!(
+            text.contains(&format!("{} passed", PARITY.len())),
+            "parity at {}: not every test ran: {text}",
+            l.name()
+        );
+    }
+}

@@ -110,8 +110,17 @@ fn intervals_with_grade() -> Trace {
 /// whose size is not a multiple of the block.
 #[test]
 fn lockstep_matches_the_reference_bit_for_bit() {
-    let scan = load(MINI, &["vehicle.wind_speed_m_s=-3", "battery.regen_max_power_w=40000"]);
-    let configs = grid(&scan, (3.0, 20.0, 23), (150.0, 700.0, 9));
+    // With wind (the general block) and without (the lean block of explicit vectors, which
+    // a trace without grade takes).
+    for sets in
+        [&["vehicle.wind_speed_m_s=-3", "battery.regen_max_power_w=40000"][..], &["battery.regen_max_power_w=40000"]]
+    {
+        lockstep_matches_the_reference_with(&load(MINI, sets));
+    }
+}
+
+fn lockstep_matches_the_reference_with(scan: &drivespace::scan::Scan) {
+    let configs = grid(scan, (3.0, 20.0, 23), (150.0, 700.0, 9));
     let cc: Vec<CycleCoeffs> = configs.iter().map(CycleCoeffs::new).collect();
     for t in [Trace::built_in("wltc3b").unwrap(), Trace::built_in("us06").unwrap(), intervals_with_grade()] {
         let iv: Vec<Interval> = t.intervals();

@@ -1,19 +1,26 @@
 //! CPU fallback: configurations integrated in lockstep, in blocks of [`LANES`] held as
 //! structure-of-arrays, blocks spread over cores with rayon.
 //!
-//! The per-lane body is the reference scheme itself — [`step_with`] over
-//! [`accel_zones`] and [`clamp_speed`], all `#[inline(always)]` — written branch-free so
-//! that LLVM vectorises the lane loop; the block is compiled for AVX-512, AVX2 or baseline
-//! x86-64 and picked at run time. Events are recorded as crossings ([`RawRun`]) and finished
-//! in f64 like every other simulator's, so the lockstep reproduces the reference bit for
-//! bit (tests/cpu_lockstep.rs). Table curves, whose interpolation search does not
-//! vectorise, run the scalar reference per configuration (still parallel).
+//! Two kernels, both the reference scheme in the same f64 operations and order, so both
+//! reproduce the reference bit for bit (tests/cpu_lockstep.rs, at every SIMD level):
+//! - [`block_vec`], written with the explicit vectors of [`super::vector`] (8, 4 or 2 lanes
+//!   at AVX-512, AVX2, SSE2), for the common case: Euler, one motor, one speed, no wind, no
+//!   limits, no launch ramp. Sub-blocks of [`NV`] vectors keep their state in registers.
+//! - [`block`], whose per-lane body is [`step_with`] over [`accel_zones`] and
+//!   [`clamp_speed`], all `#[inline(always)]`, written branch-free so that LLVM vectorises
+//!   the lane loop: every other case (RK4, gearboxes, two motors, wind, limits).
+//!
+//! Each is compiled for AVX-512, AVX2 or baseline x86-64 and picked at run time. Events are
+//! recorded as crossings ([`RawRun`]) and finished in f64 like every other simulator's.
+//! Table curves, whose interpolation search does not vectorise, run the scalar reference
+//! per configuration (still parallel).
 
 use rayon::prelude::*;
 
 use super::params::{EVENT_SLOTS, NOT_REACHED, RawRun, cross};
 use super::reference::{GearState, Gearbox, clamp_speed, step_with};
-use super::simd::{Kernel, dispatch};
+use super::simd::{Isa, Kernel, dispatch};
+use super::vector::{Vf64, unroll};
 use super::{Integrator, MAX_DISTANCE_TARGETS, MAX_SPEED_TARGETS, Outcome, SimSettings, StopRule, simulate};
 use crate::model::dynamics::{accel_two_with, accel_zones_with, all_simple, for_each_coeff};
 use crate::model::{Coeffs, Config, fmax};
@@ -31,8 +38,13 @@ const BLOCKS_PER_TASK: usize = 8;
 /// coefficient of its list).
 macro_rules! define_soa {
     ($soa:ident, $c:ident ; $($(#[$doc:meta])* $name:ident),* $(,)?) => {
+        define_soa! { $soa, $c, LANES ; $($name),* }
+    };
+    ($soa:ident, $c:ident, $lanes:tt ; $($(#[$doc:meta])* $name:ident),* $(,)?) => {
+        // (A kernel reads the fields its body needs; the lean kernels leave some unread.)
+        #[allow(dead_code)]
         pub(crate) struct $soa {
-            $($name: [f64; LANES],)*
+            $($name: [f64; $lanes],)*
         }
 
         impl $soa {
@@ -43,6 +55,7 @@ macro_rules! define_soa {
             }
 
             #[inline(always)]
+            #[allow(dead_code)]
             pub(crate) fn lane(&self, l: usize) -> $c {
                 $c { $($name: self.$name[l],)* }
             }
@@ -185,10 +198,139 @@ fn block<const RK4: bool, const NS: usize, const ND: usize, const SIMPLE: bool, 
     })
 }
 
+/// Vectors per sub-block of the explicit kernel [`block_vec`]: enough independent chains to
+/// hide the division's latency, few enough that the state stays in registers (measured on the
+/// machine of BENCHMARKS.md, as the C anchor `bench-anchors/hand.c`: 4 at every level).
+const NV: usize = 4;
+
+/// The lean Euler block (one motor, one speed, no wind, no limits, no launch ramp) with
+/// explicit vectors `V`: the block's [`LANES`] in sub-blocks of [`NV`] vectors, each
+/// sub-block's speed, distance, peak and event steps held in registers for all its steps.
+/// The same operations in the same order as [`block`] with `SIMPLE` (the reference's
+/// [`accel_zones_with`], Euler, [`clamp_speed`], [`cross`]), so bit for bit its result; an
+/// event's values either side are written only in a step where some lane of the vector
+/// crosses. A sub-block stops early on its own, at the same check steps as [`block`].
+#[inline(always)]
+fn block_vec<V: Vf64, const NS: usize, const ND: usize>(c: &Soa, b: &BlockSettings) -> [RawRun; LANES] {
+    const NOT: f64 = NOT_REACHED;
+    let mut v_out = [0.0f64; LANES];
+    let mut s_out = [0.0f64; LANES];
+    let mut peak_out = [0.0f64; LANES];
+    let mut steps_out = [b.n_steps; LANES];
+    let mut ek_out = [[NOT; LANES]; EVENT_SLOTS];
+    let mut ex0 = [[0.0f64; LANES]; EVENT_SLOTS];
+    let mut ex1 = [[0.0f64; LANES]; EVENT_SLOTS];
+    let mut dv0 = [[0.0f64; LANES]; MAX_DISTANCE_TARGETS];
+    let mut dv1 = [[0.0f64; LANES]; MAX_DISTANCE_TARGETS];
+    let (zero, eps, one, not) = (V::splat(0.0), V::splat(1e-6), V::splat(1.0), V::splat(NOT));
+    let dt = V::splat(b.dt);
+    let speed: [V; NS] = std::array::from_fn(|j| V::splat(b.speed[j]));
+    let dist: [V; ND] = std::array::from_fn(|j| V::splat(b.dist[j]));
+    let sub = NV * V::W;
+    for o in (0..LANES).step_by(sub) {
+        let at = |j: usize| o + j * V::W;
+        let mut v = [zero; NV];
+        let mut s = [zero; NV];
+        let mut peak = [zero; NV];
+        let mut ek = [[not; NV]; NS];
+        let mut dk = [[not; NV]; ND];
+        let mut steps = b.n_steps;
+        for k in 0..b.n_steps {
+            let kf = V::splat(k as f64);
+            // Unrolled, so that each vector's state is its own registers.
+            unroll!(j < NV => {
+                let l = at(j);
+                let sf = V::load(&c.speed_factor[l..]);
+                let v_cap = V::load(&c.v_cap_m_s[l..]);
+                let (v0, s0) = (v[j], s[j]);
+                // accel_zones_with::<false, false>: zone_torque, the speed cap, resistance,
+                // friction.
+                let w = sf.mul(v0);
+                let inv_w = one.div(w.max(eps));
+                let m_e = V::load(&c.max_torque_nm[l..])
+                    .min(V::load(&c.power_w[l..]).mul(inv_w))
+                    .min(V::load(&c.power_w2[l..]).mul(inv_w).mul(inv_w));
+                let m_e = V::select(v0.le(v_cap), m_e, zero);
+                let res = V::load(&c.resist0_n[l..])
+                    .add(V::load(&c.resist1_n_s_m[l..]).mul(v0))
+                    .add(V::load(&c.drag_kg_m[l..]).mul(v0).mul(v0.abs()));
+                let fric = V::select(v0.gt(zero), V::load(&c.friction_force_n[l..]), zero);
+                let ft = m_e.mul(sf).sub(fric);
+                let a = ft.sub(res).mul(V::load(&c.inv_mass_1_kg[l..]));
+                let vn = v0.add(dt.mul(a));
+                let sn = s0.add(dt.mul(v0));
+                let vn = vn.min(v_cap).max(zero);
+                for e in 0..NS {
+                    let hit = V::and(ek[e][j].eq(not), vn.ge(speed[e]));
+                    if V::any(hit) {
+                        ek[e][j] = V::select(hit, kf, ek[e][j]);
+                        V::select(hit, v0, V::load(&ex0[e][l..])).store(&mut ex0[e][l..]);
+                        V::select(hit, vn, V::load(&ex1[e][l..])).store(&mut ex1[e][l..]);
+                    }
+                }
+                for e in 0..ND {
+                    let hit = V::and(dk[e][j].eq(not), sn.ge(dist[e]));
+                    if V::any(hit) {
+                        let slot = MAX_SPEED_TARGETS + e;
+                        dk[e][j] = V::select(hit, kf, dk[e][j]);
+                        V::select(hit, s0, V::load(&ex0[slot][l..])).store(&mut ex0[slot][l..]);
+                        V::select(hit, sn, V::load(&ex1[slot][l..])).store(&mut ex1[slot][l..]);
+                        V::select(hit, v0, V::load(&dv0[e][l..])).store(&mut dv0[e][l..]);
+                        V::select(hit, vn, V::load(&dv1[e][l..])).store(&mut dv1[e][l..]);
+                    }
+                }
+                v[j] = vn;
+                s[j] = sn;
+                peak[j] = peak[j].max(vn);
+            });
+            if b.stop_early && k % EXIT_CHECK_STEPS == EXIT_CHECK_STEPS - 1 {
+                let mut done = true;
+                for j in 0..NV {
+                    for e in ek.iter().chain(dk.iter()) {
+                        done &= V::bits(e[j].eq(not)) == 0;
+                    }
+                }
+                if done {
+                    steps = k + 1;
+                    break;
+                }
+            }
+        }
+        for j in 0..NV {
+            let l = at(j);
+            v[j].store(&mut v_out[l..]);
+            s[j].store(&mut s_out[l..]);
+            peak[j].store(&mut peak_out[l..]);
+            for e in 0..NS {
+                ek[e][j].store(&mut ek_out[e][l..]);
+            }
+            for e in 0..ND {
+                dk[e][j].store(&mut ek_out[MAX_SPEED_TARGETS + e][l..]);
+            }
+        }
+        steps_out[o..o + sub].fill(steps);
+    }
+    std::array::from_fn(|l| {
+        let mut r = RawRun::empty(v_out[l], s_out[l], peak_out[l], steps_out[l]);
+        for e in 0..EVENT_SLOTS {
+            if ek_out[e][l] != NOT {
+                r.ev_k[e] = ek_out[e][l] as u32;
+                r.ev_x0[e] = ex0[e][l];
+                r.ev_x1[e] = ex1[e][l];
+            }
+        }
+        for j in 0..MAX_DISTANCE_TARGETS {
+            r.dv0[j] = dv0[j][l];
+            r.dv1[j] = dv1[j][l];
+        }
+        r
+    })
+}
+
 /// Integrate a run of blocks with a chosen monomorphisation. `gb`: the gearboxes of
 /// multi-speed configurations (one per configuration), or empty.
 #[inline(always)]
-fn blocks_generic(
+fn blocks_generic<V: Vf64>(
     coeffs: &[Coeffs],
     gb: &[Gearbox],
     b: &BlockSettings,
@@ -217,7 +359,11 @@ fn blocks_generic(
                         block::<$rk, $ns, $nd, false, false, true>(&soa, &[], b)
                     }
                 } else if all_simple(chunk) {
-                    block::<$rk, $ns, $nd, true, false, false>(&soa, &[], b)
+                    if $rk {
+                        block::<$rk, $ns, $nd, true, false, false>(&soa, &[], b)
+                    } else {
+                        block_vec::<V, $ns, $nd>(&soa, b)
+                    }
                 } else {
                     block::<$rk, $ns, $nd, false, false, false>(&soa, &[], b)
                 };
@@ -259,10 +405,21 @@ struct Blocks<'a> {
 impl Kernel for Blocks<'_> {
     type Out = Vec<RawRun>;
     #[inline(always)]
-    fn run(self) -> Vec<RawRun> {
+    fn run<S: Isa>(self) -> Vec<RawRun> {
         let mut out = Vec::with_capacity(self.coeffs.len());
-        blocks_generic(self.coeffs, self.gb, self.b, self.rk4, self.ns, self.nd, &mut out);
+        blocks_generic::<S::F64>(self.coeffs, self.gb, self.b, self.rk4, self.ns, self.nd, &mut out);
         out
+    }
+}
+
+/// Lanes of one vector of the lean kernels at the level they run with: 8, 4, 2 (x86-64) or 1.
+pub fn vector_lanes() -> usize {
+    use super::simd::SimdLevel;
+    match super::simd::level() {
+        SimdLevel::Avx512 => 8,
+        SimdLevel::Avx2 => 4,
+        SimdLevel::Baseline if cfg!(target_arch = "x86_64") => 2,
+        SimdLevel::Baseline => 1,
     }
 }
 

@@ -8,7 +8,8 @@
 use rayon::prelude::*;
 
 use super::cpu::define_soa;
-use super::simd::{Kernel, dispatch};
+use super::simd::{Isa, Kernel, dispatch};
+use super::vector::{Vf64, unroll};
 use crate::model::curve::zone_torque;
 use crate::model::energy::{
     CycleCoeffs, CycleSums, IntervalOut, envelope_of, envelope_of_curve, for_each_cycle_coeff, interval_mapped,
@@ -19,6 +20,7 @@ use crate::model::trace::Interval;
 use crate::model::{Config, fmax};
 
 for_each_cycle_coeff!(define_soa, CycleSoa, CycleCoeffs);
+for_each_cycle_coeff!(define_soa, CycleSoaV, CycleCoeffs, VLANES);
 
 /// Call `$f::<GRADE, WIND, BATTERY, TWO>(args)` with the four flags known at run time, so
 /// that each combination compiles its own body (the terms a block does not need drop out;
@@ -344,7 +346,7 @@ struct GearBlocks<'a> {
 impl Kernel for GearBlocks<'_> {
     type Out = Vec<CycleSums>;
     #[inline(always)]
-    fn run(self) -> Vec<CycleSums> {
+    fn run<S: Isa>(self) -> Vec<CycleSums> {
         let (gears, intervals) = (self.gears, self.intervals);
         let wind = gears.iter().flatten().any(|c| c.wind_speed_m_s != 0.0);
         let battery = gears.iter().flatten().any(CycleCoeffs::has_battery_limit);
@@ -472,8 +474,90 @@ fn block<const GRADE: bool, const WIND: bool, const BATTERY: bool, const TWO: bo
     })
 }
 
+/// Configurations per block of the explicit kernel [`block_vec`]: 2 AVX-512, 4 AVX2 or 8 SSE2
+/// vectors, each with its coefficients and sums in registers (as the C anchor
+/// `bench-anchors/cycle.c`, whose best block is 2, 4 and 1–8 vectors at those levels).
+pub const VLANES: usize = 16;
+
+/// The lean block (one motor, no grade, no wind, no discharge limit) with explicit vectors
+/// `V`: [`interval_zones`] and [`CycleSums::add`] in the same operations and order, so bit for
+/// bit the reference's sums.
 #[inline(always)]
-fn blocks_generic(c: &[CycleCoeffs], intervals: &[Interval], has_grade: bool, out: &mut Vec<CycleSums>) {
+fn block_vec<V: Vf64>(c: &CycleSoaV, intervals: &[Interval]) -> [CycleSums; VLANES] {
+    const MAXV: usize = 8;
+    let nv = VLANES / V::W;
+    let (zero, eps, one) = (V::splat(0.0), V::splat(1e-6), V::splat(1.0));
+    let mut energy = [zero; MAXV];
+    let mut regen = [zero; MAXV];
+    let mut missed_s = [zero; MAXV];
+    let mut missed = [zero; MAXV];
+    for iv in intervals {
+        let (v, a, dt) = (V::splat(iv.v_mean_m_s), V::splat(iv.accel_m_s2), V::splat(iv.dt_s));
+        let v_abs = v.abs();
+        unroll!(j < nv => {
+            let l = j * V::W;
+            let ld = |x: &[f64; VLANES]| V::load(&x[l..]);
+            // demand_n::<false> without a grade.
+            let force = ld(&c.mass_kg)
+                .mul(a)
+                .add(ld(&c.drag_kg_m).mul(v).mul(v_abs))
+                .add(ld(&c.resist0_n).add(ld(&c.rolling1_n_s_m).mul(v)));
+            let w = ld(&c.speed_factor).mul(v);
+            let m_net = force.mul(ld(&c.inv_speed_factor));
+            let m_demand = m_net.mul(V::select(m_net.gt(zero), ld(&c.inv_drive_eff), ld(&c.drive_eff)));
+            // zone_torque.
+            let inv_w = one.div(w.max(eps));
+            let e = ld(&c.max_torque_nm)
+                .min(ld(&c.power_w).mul(inv_w))
+                .min(ld(&c.power_w2).mul(inv_w).mul(inv_w));
+            let over_cap = v.gt(ld(&c.v_cap_m_s));
+            let miss = V::or(over_cap, m_demand.gt(e));
+            let m = V::select(over_cap, zero, m_demand.max(e.neg()).min(e));
+            // CycleCoeffs::loss_w.
+            let loss = ld(&c.loss_cu)
+                .mul(m)
+                .mul(m)
+                .add(ld(&c.loss_fe).mul(w))
+                .add(ld(&c.loss_ed).mul(w).mul(w))
+                .add(ld(&c.loss_0))
+                .add(ld(&c.loss_inv).mul(m.abs()));
+            let loss = V::select(w.gt(zero), loss, zero);
+            let p_m = m.mul(w).add(loss).max(ld(&c.regen_max_w).neg());
+            let p_b = p_m.add(ld(&c.aux_power_w));
+            let en = p_b.mul(dt).mul(V::select(p_b.ge(zero), ld(&c.inv_sqrt_eta_b), ld(&c.sqrt_eta_b)));
+            energy[j] = energy[j].add(en);
+            regen[j] = regen[j].add(V::select(en.lt(zero), en.neg(), zero));
+            missed_s[j] = missed_s[j].add(V::select(miss, dt, zero));
+            missed[j] = missed[j].add(V::select(miss, one, zero));
+        });
+    }
+    let mut out = [[0.0f64; VLANES]; 4];
+    for j in 0..nv {
+        let l = j * V::W;
+        energy[j].store(&mut out[0][l..]);
+        regen[j].store(&mut out[1][l..]);
+        missed_s[j].store(&mut out[2][l..]);
+        missed[j].store(&mut out[3][l..]);
+    }
+    std::array::from_fn(|l| CycleSums {
+        energy_j: out[0][l],
+        regen_j: out[1][l],
+        missed_s: out[2][l],
+        missed: out[3][l] as u32,
+        ..CycleSums::default()
+    })
+}
+
+#[inline(always)]
+fn blocks_generic<V: Vf64>(c: &[CycleCoeffs], intervals: &[Interval], has_grade: bool, out: &mut Vec<CycleSums>) {
+    let lean = |c: &CycleCoeffs| c.wind_speed_m_s == 0.0 && !c.has_battery_limit() && !c.two_motors();
+    if !has_grade && c.iter().all(lean) {
+        for chunk in c.chunks(VLANES) {
+            let r = block_vec::<V>(&CycleSoaV::new(chunk), intervals);
+            out.extend_from_slice(&r[..chunk.len()]);
+        }
+        return;
+    }
     for chunk in c.chunks(LANES) {
         let soa = CycleSoa::new(chunk);
         let wind = chunk.iter().any(|c| c.wind_speed_m_s != 0.0);
@@ -494,9 +578,9 @@ struct Blocks<'a> {
 impl Kernel for Blocks<'_> {
     type Out = Vec<CycleSums>;
     #[inline(always)]
-    fn run(self) -> Vec<CycleSums> {
+    fn run<S: Isa>(self) -> Vec<CycleSums> {
         let mut out = Vec::with_capacity(self.c.len());
-        blocks_generic(self.c, self.intervals, self.has_grade, &mut out);
+        blocks_generic::<S::F64>(self.c, self.intervals, self.has_grade, &mut out);
         out
     }
 }
@@ -567,7 +651,7 @@ struct RangeBlocks<'a> {
 impl Kernel for RangeBlocks<'_> {
     type Out = Vec<Option<f64>>;
     #[inline(always)]
-    fn run(self) -> Vec<Option<f64>> {
+    fn run<S: Isa>(self) -> Vec<Option<f64>> {
         let mut out = Vec::with_capacity(self.c.len());
         for chunk in self.c.chunks(LANES) {
             let soa = CycleSoa::new(chunk);

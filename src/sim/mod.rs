@@ -9,6 +9,7 @@ pub mod params;
 pub mod reference;
 pub mod select;
 pub mod simd;
+pub mod vector;
 
 use serde::{Deserialize, Serialize};
 

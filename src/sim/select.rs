@@ -81,8 +81,8 @@ impl Backend {
         match self {
             Backend::Gpu(g) => format!("WGSL f32 on {} ({}, {})", g.info.name, g.info.backend, g.info.device_type),
             Backend::Cpu => format!(
-                "lockstep f64, {} lanes/block, {}, {} threads",
-                cpu::LANES,
+                "lockstep f64, explicit {}-lane vectors, {}, {} threads",
+                cpu::vector_lanes(),
                 cpu::simd_level(),
                 rayon::current_num_threads()
             ),

@@ -95,30 +95,66 @@ pub fn level() -> SimdLevel {
     })
 }
 
+/// An instruction-set level as a type, for kernels written with explicit vectors: `F64` is
+/// its vector of f64 ([`super::vector`]).
+pub trait Isa {
+    type F64: super::vector::Vf64;
+    const LEVEL: SimdLevel;
+}
+
+/// AVX-512 F/DQ/VL.
+#[cfg(target_arch = "x86_64")]
+pub struct Avx512;
+#[cfg(target_arch = "x86_64")]
+impl Isa for Avx512 {
+    type F64 = super::vector::F64x8;
+    const LEVEL: SimdLevel = SimdLevel::Avx512;
+}
+
+/// AVX2 + FMA.
+#[cfg(target_arch = "x86_64")]
+pub struct Avx2;
+#[cfg(target_arch = "x86_64")]
+impl Isa for Avx2 {
+    type F64 = super::vector::F64x4;
+    const LEVEL: SimdLevel = SimdLevel::Avx2;
+}
+
+/// The baseline: SSE2 on x86-64, one lane elsewhere.
+pub struct Base;
+impl Isa for Base {
+    #[cfg(target_arch = "x86_64")]
+    type F64 = super::vector::F64x2;
+    #[cfg(not(target_arch = "x86_64"))]
+    type F64 = super::vector::F64x1;
+    const LEVEL: SimdLevel = SimdLevel::Baseline;
+}
+
 /// A lockstep kernel: its whole body must be `#[inline(always)]` so that it is compiled
-/// for the level [`dispatch`] picks.
+/// for the level [`dispatch`] picks, which it is handed as `S` (auto-vectorised kernels
+/// ignore it; explicit ones take their vectors from it).
 pub trait Kernel {
     type Out;
-    fn run(self) -> Self::Out;
+    fn run<S: Isa>(self) -> Self::Out;
 }
 
 #[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "avx512f,avx512dq,avx512vl,avx2,fma")]
 #[inline(never)]
 unsafe fn run_avx512<K: Kernel>(k: K) -> K::Out {
-    k.run()
+    k.run::<Avx512>()
 }
 
 #[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "avx2,fma")]
 #[inline(never)]
 unsafe fn run_avx2<K: Kernel>(k: K) -> K::Out {
-    k.run()
+    k.run::<Avx2>()
 }
 
 #[inline(never)]
 fn run_baseline<K: Kernel>(k: K) -> K::Out {
-    k.run()
+    k.run::<Base>()
 }
 
 /// Run `k` compiled for [`level`].
