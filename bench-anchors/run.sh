@@ -39,7 +39,10 @@ gcc -O3 -march=native -ffp-contract=off -fno-trapping-math -DL=64 -o "$tmp/blk64
 printf '%-62s %s\n' "C f32, stepped through memory (auto-vectorised)" "$(all_cores config-steps/s "$tmp/mem32")"
 printf '%-62s %s\n' "C f64, block of 64 lanes (auto-vectorised)" "$(all_cores config-steps/s "$tmp/blk64")"
 
-printf '\n%-9s %-22s %12s %12s %7s\n' level workload "C hand" drivespace ratio
+# "C hand": contracted to FMA where the level has it (gcc's default in GNU C); "no FMA": the
+# same kernel with -ffp-contract=off, the IEEE operations drivespace runs (it keeps every
+# product and sum rounded, so that each level gives the reference's result bit for bit).
+printf '\n%-9s %-20s %11s %11s %11s %6s %6s\n' level workload "C hand" "C no FMA" drivespace ratio "no FMA"
 for lv in "${levels[@]}"; do
   case $lv in
     avx512) isa=512; f="-mavx512f -mavx512dq -mavx512vl -mavx2 -mfma"; nv=4; nvc=2 ;;
@@ -49,11 +52,16 @@ for lv in "${levels[@]}"; do
   # The block sizes are the best of NV = 1, 2, 4, 8 measured on the machine of BENCHMARKS.md.
   gcc -O3 $f -ffp-contract=fast -DISA=$isa -DNV=$nv -o "$tmp/hand-$lv" "$here/hand.c"
   gcc -O3 $f -ffp-contract=fast -DISA=$isa -DNV=$nvc -o "$tmp/cycle-$lv" "$here/cycle.c" -lm
+  gcc -O3 $f -ffp-contract=off -DISA=$isa -DNV=$nv -o "$tmp/hand-nofma-$lv" "$here/hand.c"
+  gcc -O3 $f -ffp-contract=off -DISA=$isa -DNV=$nvc -o "$tmp/cycle-nofma-$lv" "$here/cycle.c" -lm
   c_acc="$(all_cores config-steps/s "$tmp/hand-$lv")"
   c_cyc="$(all_cores config-intervals/s "$tmp/cycle-$lv" "$trace")"
+  n_acc="$(all_cores config-steps/s "$tmp/hand-nofma-$lv")"
+  n_cyc="$(all_cores config-intervals/s "$tmp/cycle-nofma-$lv" "$trace")"
   DRIVESPACE_SIMD=$lv "$bin" bench --backend cpu --reps 3 --json 2>/dev/null >"$tmp/ds-$lv.json"
   d_acc="$(json cpu <"$tmp/ds-$lv.json")"
   d_cyc="$(json cpu-cycle <"$tmp/ds-$lv.json")"
-  printf '%-9s %-22s %12s %12s %7.2f\n' "$lv" "acceleration (f64)" "$c_acc" "$d_acc" "$(python3 -c "print($d_acc/$c_acc)")"
-  printf '%-9s %-22s %12s %12s %7.2f\n' "$lv" "cycle WLTC 3b (f64)" "$c_cyc" "$d_cyc" "$(python3 -c "print($d_cyc/$c_cyc)")"
+  row() { printf '%-9s %-20s %11s %11s %11s %6.2f %6.2f\n' "$lv" "$1" "$2" "$3" "$4" "$(python3 -c "print($4/$2)")" "$(python3 -c "print($4/$3)")"; }
+  row "acceleration (f64)" "$c_acc" "$n_acc" "$d_acc"
+  row "cycle WLTC 3b (f64)" "$c_cyc" "$n_cyc" "$d_cyc"
 done

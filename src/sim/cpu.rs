@@ -222,7 +222,7 @@ fn block_vec<V: Vf64, const NS: usize, const ND: usize>(c: &Soa, b: &BlockSettin
     let mut ex1 = [[0.0f64; LANES]; EVENT_SLOTS];
     let mut dv0 = [[0.0f64; LANES]; MAX_DISTANCE_TARGETS];
     let mut dv1 = [[0.0f64; LANES]; MAX_DISTANCE_TARGETS];
-    let (zero, eps, one, not) = (V::splat(0.0), V::splat(1e-6), V::splat(1.0), V::splat(NOT));
+    let (zero, eps, one) = (V::splat(0.0), V::splat(1e-6), V::splat(1.0));
     let dt = V::splat(b.dt);
     let speed: [V; NS] = std::array::from_fn(|j| V::splat(b.speed[j]));
     let dist: [V; ND] = std::array::from_fn(|j| V::splat(b.dist[j]));
@@ -232,8 +232,10 @@ fn block_vec<V: Vf64, const NS: usize, const ND: usize>(c: &Soa, b: &BlockSettin
         let mut v = [zero; NV];
         let mut s = [zero; NV];
         let mut peak = [zero; NV];
-        let mut ek = [[not; NV]; NS];
-        let mut dk = [[not; NV]; ND];
+        // Lanes that have not reached each speed and distance event.
+        let all = zero.eq(zero);
+        let mut pend = [[all; NV]; NS];
+        let mut pend_d = [[all; NV]; ND];
         let mut steps = b.n_steps;
         for k in 0..b.n_steps {
             let kf = V::splat(k as f64);
@@ -260,23 +262,27 @@ fn block_vec<V: Vf64, const NS: usize, const ND: usize>(c: &Soa, b: &BlockSettin
                 let vn = v0.add(dt.mul(a));
                 let sn = s0.add(dt.mul(v0));
                 let vn = vn.min(v_cap).max(zero);
-                for e in 0..NS {
-                    let hit = V::and(ek[e][j].eq(not), vn.ge(speed[e]));
-                    if V::any(hit) {
-                        ek[e][j] = V::select(hit, kf, ek[e][j]);
-                        V::select(hit, v0, V::load(&ex0[e][l..])).store(&mut ex0[e][l..]);
-                        V::select(hit, vn, V::load(&ex1[e][l..])).store(&mut ex1[e][l..]);
+                // The lanes crossing an event in this step; one branch per vector, rarely
+                // taken, writes what they record.
+                let hs: [V::M; NS] = std::array::from_fn(|e| V::and(pend[e][j], vn.ge(speed[e])));
+                let hd: [V::M; ND] = std::array::from_fn(|e| V::and(pend_d[e][j], sn.ge(dist[e])));
+                let any = hs.iter().chain(hd.iter()).fold(hs[0], |a, &h| V::or(a, h));
+                if V::any(any) {
+                    for e in 0..NS {
+                        let h = hs[e];
+                        pend[e][j] = V::and_not(pend[e][j], h);
+                        V::select(h, kf, V::load(&ek_out[e][l..])).store(&mut ek_out[e][l..]);
+                        V::select(h, v0, V::load(&ex0[e][l..])).store(&mut ex0[e][l..]);
+                        V::select(h, vn, V::load(&ex1[e][l..])).store(&mut ex1[e][l..]);
                     }
-                }
-                for e in 0..ND {
-                    let hit = V::and(dk[e][j].eq(not), sn.ge(dist[e]));
-                    if V::any(hit) {
-                        let slot = MAX_SPEED_TARGETS + e;
-                        dk[e][j] = V::select(hit, kf, dk[e][j]);
-                        V::select(hit, s0, V::load(&ex0[slot][l..])).store(&mut ex0[slot][l..]);
-                        V::select(hit, sn, V::load(&ex1[slot][l..])).store(&mut ex1[slot][l..]);
-                        V::select(hit, v0, V::load(&dv0[e][l..])).store(&mut dv0[e][l..]);
-                        V::select(hit, vn, V::load(&dv1[e][l..])).store(&mut dv1[e][l..]);
+                    for e in 0..ND {
+                        let (h, slot) = (hd[e], MAX_SPEED_TARGETS + e);
+                        pend_d[e][j] = V::and_not(pend_d[e][j], h);
+                        V::select(h, kf, V::load(&ek_out[slot][l..])).store(&mut ek_out[slot][l..]);
+                        V::select(h, s0, V::load(&ex0[slot][l..])).store(&mut ex0[slot][l..]);
+                        V::select(h, sn, V::load(&ex1[slot][l..])).store(&mut ex1[slot][l..]);
+                        V::select(h, v0, V::load(&dv0[e][l..])).store(&mut dv0[e][l..]);
+                        V::select(h, vn, V::load(&dv1[e][l..])).store(&mut dv1[e][l..]);
                     }
                 }
                 v[j] = vn;
@@ -285,9 +291,9 @@ fn block_vec<V: Vf64, const NS: usize, const ND: usize>(c: &Soa, b: &BlockSettin
             });
             if b.stop_early && k % EXIT_CHECK_STEPS == EXIT_CHECK_STEPS - 1 {
                 let mut done = true;
-                for j in 0..NV {
-                    for e in ek.iter().chain(dk.iter()) {
-                        done &= V::bits(e[j].eq(not)) == 0;
+                for p in pend.iter().chain(pend_d.iter()) {
+                    for &m in p {
+                        done &= !V::any(m);
                     }
                 }
                 if done {
@@ -301,12 +307,6 @@ fn block_vec<V: Vf64, const NS: usize, const ND: usize>(c: &Soa, b: &BlockSettin
             v[j].store(&mut v_out[l..]);
             s[j].store(&mut s_out[l..]);
             peak[j].store(&mut peak_out[l..]);
-            for e in 0..NS {
-                ek[e][j].store(&mut ek_out[e][l..]);
-            }
-            for e in 0..ND {
-                dk[e][j].store(&mut ek_out[MAX_SPEED_TARGETS + e][l..]);
-            }
         }
         steps_out[o..o + sub].fill(steps);
     }

@@ -58,6 +58,8 @@ pub trait Vf64: Copy {
     fn eq(self, o: Self) -> Self::M;
     fn and(a: Self::M, b: Self::M) -> Self::M;
     fn or(a: Self::M, b: Self::M) -> Self::M;
+    /// `a & !b`.
+    fn and_not(a: Self::M, b: Self::M) -> Self::M;
     /// `m ? a : b`, lane by lane.
     fn select(m: Self::M, a: Self, b: Self) -> Self;
     /// Lane `l` set in bit `l`.
@@ -152,6 +154,10 @@ impl Vf64 for F64x1 {
     #[inline(always)]
     fn or(a: bool, b: bool) -> bool {
         a | b
+    }
+    #[inline(always)]
+    fn and_not(a: bool, b: bool) -> bool {
+        a & !b
     }
     #[inline(always)]
     fn select(m: bool, a: Self, b: Self) -> Self {
@@ -256,6 +262,10 @@ mod x86 {
             unsafe { _mm_or_pd(a, b) }
         }
         #[inline(always)]
+        fn and_not(a: __m128d, b: __m128d) -> __m128d {
+            unsafe { _mm_andnot_pd(b, a) }
+        }
+        #[inline(always)]
         fn select(m: __m128d, a: Self, b: Self) -> Self {
             F64x2(unsafe { _mm_or_pd(_mm_and_pd(m, a.0), _mm_andnot_pd(m, b.0)) })
         }
@@ -345,6 +355,10 @@ mod x86 {
         #[inline(always)]
         fn or(a: __m256d, b: __m256d) -> __m256d {
             unsafe { _mm256_or_pd(a, b) }
+        }
+        #[inline(always)]
+        fn and_not(a: __m256d, b: __m256d) -> __m256d {
+            unsafe { _mm256_andnot_pd(b, a) }
         }
         #[inline(always)]
         fn select(m: __m256d, a: Self, b: Self) -> Self {
@@ -438,6 +452,10 @@ mod x86 {
         #[inline(always)]
         fn or(a: __mmask8, b: __mmask8) -> __mmask8 {
             a | b
+        }
+        #[inline(always)]
+        fn and_not(a: __mmask8, b: __mmask8) -> __mmask8 {
+            a & !b
         }
         #[inline(always)]
         fn select(m: __mmask8, a: Self, b: Self) -> Self {
