@@ -85,10 +85,16 @@ pub fn run_scan(scan: &Scan, opts: &RunOptions<'_>, out: &Path) -> Result<ScanSu
     for start in (0..total).step_by(chunk_cells) {
         let end = (start + chunk_cells).min(total);
         let chunk = super::evaluate::evaluate_cells(scan, opts.backend, opts.full, one_chunk, start..end)?;
-        let t = Instant::now();
-        files.write(scan, start, &chunk)?;
-        write_s += t.elapsed().as_secs_f64();
-        collect.take(scan, start, &chunk);
+        // The rows are written while the reductions fold the same chunk: the writer's
+        // serial parts (Parquet encoding, the file) and the fold overlap on two cores.
+        let (written, ()) = rayon::join(
+            || {
+                let t = Instant::now();
+                files.write(scan, start, &chunk).map(|()| t.elapsed().as_secs_f64())
+            },
+            || collect.take(scan, start, &chunk),
+        );
+        write_s += written?;
         bar.inc((end - start) as u64);
         // A grid of one chunk stays in memory for the second pass.
         only = one_chunk.then_some(chunk);
