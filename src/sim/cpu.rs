@@ -359,7 +359,10 @@ fn blocks_generic<V: Vf64>(
                         block::<$rk, $ns, $nd, false, false, true>(&soa, &[], b)
                     }
                 } else if all_simple(chunk) {
-                    if $rk {
+                    // Stopping early, a block stops when all its 64 lanes are done, so
+                    // that a lane's end state does not depend on which of its neighbours
+                    // share a sub-block; the explicit kernel's sub-blocks would stop alone.
+                    if $rk || b.stop_early {
                         block::<$rk, $ns, $nd, true, false, false>(&soa, &[], b)
                     } else {
                         block_vec::<V, $ns, $nd>(&soa, b)
