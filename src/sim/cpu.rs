@@ -209,14 +209,13 @@ const NV: usize = 4;
 /// The same operations in the same order as [`block`] with `SIMPLE` (the reference's
 /// [`accel_zones_with`], Euler, [`clamp_speed`], [`cross`]), so bit for bit its result; an
 /// event's values either side are written only in a step where some lane of the vector
-/// crosses. A sub-block stops early on its own, at the same check steps as [`block`].
+/// crosses. Stopping early, the whole block stops at the step [`block`] stops at.
 #[inline(always)]
 fn block_vec<V: Vf64, const NS: usize, const ND: usize>(c: &Soa, b: &BlockSettings) -> [RawRun; LANES] {
     const NOT: f64 = NOT_REACHED;
     let mut v_out = [0.0f64; LANES];
     let mut s_out = [0.0f64; LANES];
     let mut peak_out = [0.0f64; LANES];
-    let mut steps_out = [b.n_steps; LANES];
     let mut ek_out = [[NOT; LANES]; EVENT_SLOTS];
     let mut ex0 = [[0.0f64; LANES]; EVENT_SLOTS];
     let mut ex1 = [[0.0f64; LANES]; EVENT_SLOTS];
@@ -227,89 +226,109 @@ fn block_vec<V: Vf64, const NS: usize, const ND: usize>(c: &Soa, b: &BlockSettin
     let speed: [V; NS] = std::array::from_fn(|j| V::splat(b.speed[j]));
     let dist: [V; ND] = std::array::from_fn(|j| V::splat(b.dist[j]));
     let sub = NV * V::W;
-    for o in (0..LANES).step_by(sub) {
-        let at = |j: usize| o + j * V::W;
-        let mut v = [zero; NV];
-        let mut s = [zero; NV];
-        let mut peak = [zero; NV];
-        // Lanes that have not reached each speed and distance event.
-        let all = zero.eq(zero);
-        let mut pend = [[all; NV]; NS];
-        let mut pend_d = [[all; NV]; ND];
-        let mut steps = b.n_steps;
-        for k in 0..b.n_steps {
-            let kf = V::splat(k as f64);
-            // Unrolled, so that each vector's state is its own registers.
-            unroll!(j < NV => {
-                let l = at(j);
-                let sf = V::load(&c.speed_factor[l..]);
-                let v_cap = V::load(&c.v_cap_m_s[l..]);
-                let (v0, s0) = (v[j], s[j]);
-                // accel_zones_with::<false, false>: zone_torque, the speed cap, resistance,
-                // friction.
-                let w = sf.mul(v0);
-                let inv_w = one.div(w.max(eps));
-                let m_e = V::load(&c.max_torque_nm[l..])
-                    .min(V::load(&c.power_w[l..]).mul(inv_w))
-                    .min(V::load(&c.power_w2[l..]).mul(inv_w).mul(inv_w));
-                let m_e = V::select(v0.le(v_cap), m_e, zero);
-                let res = V::load(&c.resist0_n[l..])
-                    .add(V::load(&c.resist1_n_s_m[l..]).mul(v0))
-                    .add(V::load(&c.drag_kg_m[l..]).mul(v0).mul(v0.abs()));
-                let fric = V::select(v0.gt(zero), V::load(&c.friction_force_n[l..]), zero);
-                let ft = m_e.mul(sf).sub(fric);
-                let a = ft.sub(res).mul(V::load(&c.inv_mass_1_kg[l..]));
-                let vn = v0.add(dt.mul(a));
-                let sn = s0.add(dt.mul(v0));
-                let vn = vn.min(v_cap).max(zero);
-                // The lanes crossing an event in this step; one branch per vector, rarely
-                // taken, writes what they record.
-                let hs: [V::M; NS] = std::array::from_fn(|e| V::and(pend[e][j], vn.ge(speed[e])));
-                let hd: [V::M; ND] = std::array::from_fn(|e| V::and(pend_d[e][j], sn.ge(dist[e])));
-                let any = hs.iter().chain(hd.iter()).fold(hs[0], |a, &h| V::or(a, h));
-                if V::any(any) {
-                    for e in 0..NS {
-                        let h = hs[e];
-                        pend[e][j] = V::and_not(pend[e][j], h);
-                        V::select(h, kf, V::load(&ek_out[e][l..])).store(&mut ek_out[e][l..]);
-                        V::select(h, v0, V::load(&ex0[e][l..])).store(&mut ex0[e][l..]);
-                        V::select(h, vn, V::load(&ex1[e][l..])).store(&mut ex1[e][l..]);
+    // Stopping early, the block stops as a whole, as [`block`] does: at the first check step
+    // where all its lanes are done, so that a lane's end state does not depend on which
+    // lanes share its sub-block. Each sub-block first runs until it is done (pass 0); those
+    // done before the last then run on to the block's step (pass 1, no event left).
+    let mut reached = [0u32; LANES];
+    let mut block_steps = b.n_steps;
+    for pass in 0..2 {
+        if pass == 1 {
+            if !b.stop_early {
+                break;
+            }
+            block_steps = reached[..LANES / sub].iter().copied().max().unwrap_or(0);
+        }
+        for (i, o) in (0..LANES).step_by(sub).enumerate() {
+            let (k0, k1) = if pass == 0 { (0, b.n_steps) } else { (reached[i], block_steps) };
+            if k0 >= k1 {
+                continue;
+            }
+            let check = pass == 0 && b.stop_early;
+            let at = |j: usize| o + j * V::W;
+            let mut v: [V; NV] = std::array::from_fn(|j| V::load(&v_out[at(j)..]));
+            let mut s: [V; NV] = std::array::from_fn(|j| V::load(&s_out[at(j)..]));
+            let mut peak: [V; NV] = std::array::from_fn(|j| V::load(&peak_out[at(j)..]));
+            // Lanes that have not reached each speed and distance event (none left in pass 1).
+            let pending = if pass == 0 { zero.eq(zero) } else { zero.lt(zero) };
+            let mut pend = [[pending; NV]; NS];
+            let mut pend_d = [[pending; NV]; ND];
+            let mut steps = k1;
+            for k in k0..k1 {
+                let kf = V::splat(k as f64);
+                // Unrolled, so that each vector's state is its own registers.
+                unroll!(j < NV => {
+                    let l = at(j);
+                    let sf = V::load(&c.speed_factor[l..]);
+                    let v_cap = V::load(&c.v_cap_m_s[l..]);
+                    let (v0, s0) = (v[j], s[j]);
+                    // accel_zones_with::<false, false>: zone_torque, the speed cap, resistance,
+                    // friction.
+                    let w = sf.mul(v0);
+                    let inv_w = one.div(w.max(eps));
+                    let m_e = V::load(&c.max_torque_nm[l..])
+                        .min(V::load(&c.power_w[l..]).mul(inv_w))
+                        .min(V::load(&c.power_w2[l..]).mul(inv_w).mul(inv_w));
+                    let m_e = V::select(v0.le(v_cap), m_e, zero);
+                    let res = V::load(&c.resist0_n[l..])
+                        .add(V::load(&c.resist1_n_s_m[l..]).mul(v0))
+                        .add(V::load(&c.drag_kg_m[l..]).mul(v0).mul(v0.abs()));
+                    let fric = V::select(v0.gt(zero), V::load(&c.friction_force_n[l..]), zero);
+                    let ft = m_e.mul(sf).sub(fric);
+                    let a = ft.sub(res).mul(V::load(&c.inv_mass_1_kg[l..]));
+                    let vn = v0.add(dt.mul(a));
+                    let sn = s0.add(dt.mul(v0));
+                    let vn = vn.min(v_cap).max(zero);
+                    // The lanes crossing an event in this step; one branch per vector, rarely
+                    // taken, writes what they record.
+                    let hs: [V::M; NS] = std::array::from_fn(|e| V::and(pend[e][j], vn.ge(speed[e])));
+                    let hd: [V::M; ND] = std::array::from_fn(|e| V::and(pend_d[e][j], sn.ge(dist[e])));
+                    let any = hs.iter().chain(hd.iter()).fold(hs[0], |a, &h| V::or(a, h));
+                    if V::any(any) {
+                        for e in 0..NS {
+                            let h = hs[e];
+                            pend[e][j] = V::and_not(pend[e][j], h);
+                            V::select(h, kf, V::load(&ek_out[e][l..])).store(&mut ek_out[e][l..]);
+                            V::select(h, v0, V::load(&ex0[e][l..])).store(&mut ex0[e][l..]);
+                            V::select(h, vn, V::load(&ex1[e][l..])).store(&mut ex1[e][l..]);
+                        }
+                        for e in 0..ND {
+                            let (h, slot) = (hd[e], MAX_SPEED_TARGETS + e);
+                            pend_d[e][j] = V::and_not(pend_d[e][j], h);
+                            V::select(h, kf, V::load(&ek_out[slot][l..])).store(&mut ek_out[slot][l..]);
+                            V::select(h, s0, V::load(&ex0[slot][l..])).store(&mut ex0[slot][l..]);
+                            V::select(h, sn, V::load(&ex1[slot][l..])).store(&mut ex1[slot][l..]);
+                            V::select(h, v0, V::load(&dv0[e][l..])).store(&mut dv0[e][l..]);
+                            V::select(h, vn, V::load(&dv1[e][l..])).store(&mut dv1[e][l..]);
+                        }
                     }
-                    for e in 0..ND {
-                        let (h, slot) = (hd[e], MAX_SPEED_TARGETS + e);
-                        pend_d[e][j] = V::and_not(pend_d[e][j], h);
-                        V::select(h, kf, V::load(&ek_out[slot][l..])).store(&mut ek_out[slot][l..]);
-                        V::select(h, s0, V::load(&ex0[slot][l..])).store(&mut ex0[slot][l..]);
-                        V::select(h, sn, V::load(&ex1[slot][l..])).store(&mut ex1[slot][l..]);
-                        V::select(h, v0, V::load(&dv0[e][l..])).store(&mut dv0[e][l..]);
-                        V::select(h, vn, V::load(&dv1[e][l..])).store(&mut dv1[e][l..]);
+                    v[j] = vn;
+                    s[j] = sn;
+                    peak[j] = peak[j].max(vn);
+                });
+                if check && k % EXIT_CHECK_STEPS == EXIT_CHECK_STEPS - 1 {
+                    let mut done = true;
+                    for p in pend.iter().chain(pend_d.iter()) {
+                        for &m in p {
+                            done &= !V::any(m);
+                        }
                     }
-                }
-                v[j] = vn;
-                s[j] = sn;
-                peak[j] = peak[j].max(vn);
-            });
-            if b.stop_early && k % EXIT_CHECK_STEPS == EXIT_CHECK_STEPS - 1 {
-                let mut done = true;
-                for p in pend.iter().chain(pend_d.iter()) {
-                    for &m in p {
-                        done &= !V::any(m);
+                    if done {
+                        steps = k + 1;
+                        break;
                     }
-                }
-                if done {
-                    steps = k + 1;
-                    break;
                 }
             }
+            for j in 0..NV {
+                let l = at(j);
+                v[j].store(&mut v_out[l..]);
+                s[j].store(&mut s_out[l..]);
+                peak[j].store(&mut peak_out[l..]);
+            }
+            reached[i] = steps;
         }
-        for j in 0..NV {
-            let l = at(j);
-            v[j].store(&mut v_out[l..]);
-            s[j].store(&mut s_out[l..]);
-            peak[j].store(&mut peak_out[l..]);
-        }
-        steps_out[o..o + sub].fill(steps);
     }
+    let steps_out = [block_steps; LANES];
     std::array::from_fn(|l| {
         let mut r = RawRun::empty(v_out[l], s_out[l], peak_out[l], steps_out[l]);
         for e in 0..EVENT_SLOTS {
@@ -359,10 +378,7 @@ fn blocks_generic<V: Vf64>(
                         block::<$rk, $ns, $nd, false, false, true>(&soa, &[], b)
                     }
                 } else if all_simple(chunk) {
-                    // Stopping early, a block stops when all its 64 lanes are done, so
-                    // that a lane's end state does not depend on which of its neighbours
-                    // share a sub-block; the explicit kernel's sub-blocks would stop alone.
-                    if $rk || b.stop_early {
+                    if $rk {
                         block::<$rk, $ns, $nd, true, false, false>(&soa, &[], b)
                     } else {
                         block_vec::<V, $ns, $nd>(&soa, b)

@@ -99,7 +99,6 @@ pub fn level() -> SimdLevel {
 /// its vector of f64 ([`super::vector`]).
 pub trait Isa {
     type F64: super::vector::Vf64;
-    const LEVEL: SimdLevel;
 }
 
 /// AVX-512 F/DQ/VL.
@@ -108,7 +107,6 @@ pub struct Avx512;
 #[cfg(target_arch = "x86_64")]
 impl Isa for Avx512 {
     type F64 = super::vector::F64x8;
-    const LEVEL: SimdLevel = SimdLevel::Avx512;
 }
 
 /// AVX2 + FMA.
@@ -117,7 +115,6 @@ pub struct Avx2;
 #[cfg(target_arch = "x86_64")]
 impl Isa for Avx2 {
     type F64 = super::vector::F64x4;
-    const LEVEL: SimdLevel = SimdLevel::Avx2;
 }
 
 /// The baseline: SSE2 on x86-64, one lane elsewhere.
@@ -127,7 +124,6 @@ impl Isa for Base {
     type F64 = super::vector::F64x2;
     #[cfg(not(target_arch = "x86_64"))]
     type F64 = super::vector::F64x1;
-    const LEVEL: SimdLevel = SimdLevel::Baseline;
 }
 
 /// A lockstep kernel: its whole body must be `#[inline(always)]` so that it is compiled
