@@ -178,24 +178,43 @@ fn block<const RK4: bool, const NS: usize, const ND: usize, const SIMPLE: bool, 
             }
         }
     }
+    let events = Events { ek: &ek, ex0: &ex0, ex1: &ex1, dv0: &dv0, dv1: &dv1 };
     std::array::from_fn(|l| {
-        let mut r = RawRun::empty(v[l], s[l], peak[l], steps);
+        let mut r = events.run(l, v[l], s[l], peak[l], steps);
         if GEARS && shift_v[l] != NOT {
             r.shift_v = Some(shift_v[l]);
         }
+        r
+    })
+}
+
+/// A block's event records, lane-major arrays as the kernels keep them.
+struct Events<'a> {
+    ek: &'a [[f64; LANES]; EVENT_SLOTS],
+    ex0: &'a [[f64; LANES]; EVENT_SLOTS],
+    ex1: &'a [[f64; LANES]; EVENT_SLOTS],
+    dv0: &'a [[f64; LANES]; MAX_DISTANCE_TARGETS],
+    dv1: &'a [[f64; LANES]; MAX_DISTANCE_TARGETS],
+}
+
+impl Events<'_> {
+    /// Lane `l`'s crossing record, with its end state.
+    #[inline(always)]
+    fn run(&self, l: usize, v: f64, s: f64, peak: f64, steps: u32) -> RawRun {
+        let mut r = RawRun::empty(v, s, peak, steps);
         for e in 0..EVENT_SLOTS {
-            if ek[e][l] != NOT {
-                r.ev_k[e] = ek[e][l] as u32;
-                r.ev_x0[e] = ex0[e][l];
-                r.ev_x1[e] = ex1[e][l];
+            if self.ek[e][l] != NOT_REACHED {
+                r.ev_k[e] = self.ek[e][l] as u32;
+                r.ev_x0[e] = self.ex0[e][l];
+                r.ev_x1[e] = self.ex1[e][l];
             }
         }
         for j in 0..MAX_DISTANCE_TARGETS {
-            r.dv0[j] = dv0[j][l];
-            r.dv1[j] = dv1[j][l];
+            r.dv0[j] = self.dv0[j][l];
+            r.dv1[j] = self.dv1[j][l];
         }
         r
-    })
+    }
 }
 
 /// Vectors per sub-block of the explicit kernel [`block_vec`]: enough independent chains to
@@ -328,22 +347,8 @@ fn block_vec<V: Vf64, const NS: usize, const ND: usize>(c: &Soa, b: &BlockSettin
             reached[i] = steps;
         }
     }
-    let steps_out = [block_steps; LANES];
-    std::array::from_fn(|l| {
-        let mut r = RawRun::empty(v_out[l], s_out[l], peak_out[l], steps_out[l]);
-        for e in 0..EVENT_SLOTS {
-            if ek_out[e][l] != NOT {
-                r.ev_k[e] = ek_out[e][l] as u32;
-                r.ev_x0[e] = ex0[e][l];
-                r.ev_x1[e] = ex1[e][l];
-            }
-        }
-        for j in 0..MAX_DISTANCE_TARGETS {
-            r.dv0[j] = dv0[j][l];
-            r.dv1[j] = dv1[j][l];
-        }
-        r
-    })
+    let events = Events { ek: &ek_out, ex0: &ex0, ex1: &ex1, dv0: &dv0, dv1: &dv1 };
+    std::array::from_fn(|l| events.run(l, v_out[l], s_out[l], peak_out[l], block_steps))
 }
 
 /// Integrate a run of blocks with a chosen monomorphisation. `gb`: the gearboxes of
