@@ -1,4 +1,4 @@
-// Same-machine anchor for SPEC §10: auto-vectorised C, configurations stepped through memory
+// Same-machine anchor for the reference workload: auto-vectorised C, configurations stepped through memory
 // (outer loop over steps, inner loop over all configurations), Mini couplings, Euler 0.01 s,
 // 512x512 grid, 2000 steps, t100 and quarter-mile crossing records, no early exit.
 #include <stdio.h>
