@@ -1,5 +1,6 @@
-// Same-machine anchor for the cycle workload: hand-vectorised C (intrinsics, f64) at one
-// instruction-set level (simd.h), the backward-facing interval of the lockstep (one motor,
+// Same-machine anchor for the cycle workload: hand-vectorised C (intrinsics, f64; f32 with
+// -DF32, its sums compensated as drivespace's cpu-f32 and GPU kernels, -DNOKAHAN without) at
+// one instruction-set level (simd.h), the backward-facing interval of the lockstep (one motor,
 // analytic curve, loss model, no grade, no wind, no discharge limit) for 512 x 512
 // configurations over a drive cycle read from a CSV of time_s,speed_m_s (argv[1]; WLTC 3b:
 // data/cycles/wltc3b.csv, 1800 intervals). A block of NV vectors of W lanes keeps its
@@ -16,7 +17,7 @@
 #define B (W*NV)
 #define MAXI 4096
 enum { MASS, DRAG, RES0, ROLL1, SF, ISF, IETA, ETA, MT, PW, PW2, VCAP, CU, FE, ED, L0, LINV, REGEN, AUX, ISQ, SQ, NC };
-static double co[NC][N], out[N];
+static REAL co[NC][N], out[N];
 static double iv_v[MAXI], iv_a[MAXI], iv_dt[MAXI];
 static double now(){struct timespec t; clock_gettime(CLOCK_MONOTONIC,&t); return t.tv_sec+1e-9*t.tv_nsec;}
 int main(int argc, char **argv){
@@ -40,8 +41,8 @@ int main(int argc, char **argv){
   const V eps=SET1(1e-6), zero=ZERO(), one=SET1(1.0);
   double t0=now();
   for(int b0=0;b0<N;b0+=B){
-    V C[NC][NV], e[NV], rg[NV], ms[NV], mc[NV];
-    for(int j=0;j<NV;j++){ for(int q=0;q<NC;q++) C[q][j]=LOAD(&co[q][b0+W*j]); e[j]=rg[j]=ms[j]=mc[j]=zero; }
+    V C[NC][NV], e[NV], rg[NV], ms[NV], mc[NV], ec[NV], rc[NV], mcc[NV];
+    for(int j=0;j<NV;j++){ for(int q=0;q<NC;q++) C[q][j]=LOAD(&co[q][b0+W*j]); e[j]=rg[j]=ms[j]=mc[j]=ec[j]=rc[j]=mcc[j]=zero; }
     for(int it=0; it<ni; it++){
       const V vv=SET1(iv_v[it]), aa=SET1(iv_a[it]), dt=SET1(iv_dt[it]), vabs=ABS(vv);
       for(int j=0;j<NV;j++){
@@ -59,15 +60,21 @@ int main(int argc, char **argv){
         V pm=MAX(ADD(MUL(mm,w),loss),SUB(zero,C[REGEN][j]));
         V pb=ADD(pm,C[AUX][j]);
         V en=MUL(MUL(pb,dt),SEL(GE(pb,zero),C[ISQ][j],C[SQ][j]));
+#if defined(F32) && !defined(NOKAHAN)
+        KAHAN_ADD(e[j],ec[j],en);
+        KAHAN_ADD_IF(LT(en,zero),rg[j],rc[j],SUB(zero,en));
+        KAHAN_ADD_IF(missed,ms[j],mcc[j],dt);
+#else
         e[j]=ADD(e[j],en);
         rg[j]=ADD(rg[j],ANDZ(LT(en,zero),SUB(zero,en)));
         ms[j]=ADD(ms[j],ANDZ(missed,dt));
+#endif
         mc[j]=ADD(mc[j],ANDZ(missed,one));
       }
     }
     for(int j=0;j<NV;j++) STORE(out+b0+W*j,ADD(ADD(e[j],rg[j]),ADD(ms[j],mc[j])));
   }
   double tt=now()-t0; double cs=(double)N*ni/tt; double chk=0; for(int c=0;c<N;c+=997) chk+=out[c];
-  printf("f64 cycle hand %s NV=%d single-thread: %.3e config-intervals/s (%.3f s, %d intervals) [check %g]\n", ISA_NAME, NV, cs, tt, ni, chk);
+  printf("%s cycle hand %s NV=%d single-thread: %.3e config-intervals/s (%.3f s, %d intervals) [check %g]\n", PREC, ISA_NAME, NV, cs, tt, ni, chk);
   return 0;
 }

@@ -1,6 +1,8 @@
-// Same-machine anchor: hand-vectorised C (intrinsics, f64) at one instruction-set level
-// (simd.h: -DISA=512, 256 or 128), a block of NV vectors of W lanes kept in registers for all
-// 2000 steps; same formulas and crossing records as blk.c.
+// Same-machine anchor: hand-vectorised C (intrinsics, f64; f32 with -DF32) at one
+// instruction-set level (simd.h: -DISA=512, 256 or 128), a block of NV vectors of W lanes kept
+// in registers for all 2000 steps; same formulas and crossing records as blk.c. In f32 the
+// speed and distance sums are compensated (Kahan), as in drivespace's cpu-f32 and GPU
+// kernels; -DNOKAHAN drops the compensation (the plain f32 ceiling).
 #include <stdio.h>
 #include <time.h>
 #include "simd.h"
@@ -9,7 +11,7 @@
 #endif
 #define N (512*512)
 #define B (W*NV)
-static double k_[N], mt[N], pw[N], pw2[N], ff[N], r0[N], r1[N], cd[N], im[N], vc[N], out[N];
+static REAL k_[N], mt[N], pw[N], pw2[N], ff[N], r0[N], r1[N], cd[N], im[N], vc[N], out[N];
 static double now(){struct timespec t; clock_gettime(CLOCK_MONOTONIC,&t); return t.tv_sec+1e-9*t.tv_nsec;}
 int main(){
   for(int a=0;a<512;a++) for(int b=0;b<512;b++){
@@ -24,15 +26,15 @@ int main(){
   double t0=now();
   for(int b0=0;b0<N;b0+=B){
     V K[NV],MT[NV],PW[NV],PW2[NV],FF[NV],R0[NV],R1[NV],CD[NV],IM[NV],VC[NV];
-    V v[NV],s[NV],ek[NV],ex0[NV],ex1[NV],dk[NV],ds0[NV],ds1[NV],dv0[NV],dv1[NV];
+    V v[NV],s[NV],ek[NV],ex0[NV],ex1[NV],dk[NV],ds0[NV],ds1[NV],dv0[NV],dv1[NV],kv[NV],ks[NV];
     for(int j=0;j<NV;j++){ int c=b0+W*j;
       K[j]=LOAD(k_+c); MT[j]=LOAD(mt+c); PW[j]=LOAD(pw+c); PW2[j]=LOAD(pw2+c);
       FF[j]=LOAD(ff+c); R0[j]=LOAD(r0+c); R1[j]=LOAD(r1+c); CD[j]=LOAD(cd+c);
       IM[j]=LOAD(im+c); VC[j]=LOAD(vc+c);
-      v[j]=s[j]=ex0[j]=ex1[j]=ds0[j]=ds1[j]=dv0[j]=dv1[j]=zero; ek[j]=dk[j]=SET1(-1.0);
+      v[j]=s[j]=ex0[j]=ex1[j]=ds0[j]=ds1[j]=dv0[j]=dv1[j]=kv[j]=ks[j]=zero; ek[j]=dk[j]=SET1(-1.0);
     }
     for(int step=0;step<2000;step++){
-      V kf=SET1((double)step);
+      V kf=SET1((REAL)step);
       for(int j=0;j<NV;j++){
         V vv=v[j], ss=s[j];
         V w=MUL(K[j],vv);
@@ -42,7 +44,11 @@ int main(){
         V res=ADD(ADD(R0[j],MUL(R1[j],vv)),MUL(MUL(CD[j],vv),vv));
         V fr=ANDZ(GT(vv,zero),FF[j]);
         V a=MUL(SUB(SUB(MUL(me,K[j]),fr),res),IM[j]);
+#if defined(F32) && !defined(NOKAHAN)
+        V vn=vv, sn=ss; KAHAN_ADD(vn,kv[j],MUL(dt,a)); KAHAN_ADD(sn,ks[j],MUL(dt,vv));
+#else
         V vn=ADD(vv,MUL(dt,a)), sn=ADD(ss,MUL(dt,vv));
+#endif
         vn=MAX(MIN(vn,VC[j]),zero);
         M h=MAND(LT(ek[j],zero),GE(vn,tv));
         ek[j]=SEL(h,kf,ek[j]); ex0[j]=SEL(h,vv,ex0[j]); ex1[j]=SEL(h,vn,ex1[j]);
@@ -56,6 +62,6 @@ int main(){
       o=ADD(o,ADD(ds0[j],dv1[j])); STORE(out+b0+W*j,o);}
   }
   double t=now()-t0; double cs=(double)N*2000/t; double chk=0; for(int c=0;c<N;c+=997) chk+=out[c];
-  printf("f64 hand %s NV=%d single-thread: %.3e config-steps/s (%.3f s) [check %g]\n", ISA_NAME, NV, cs, t, chk);
+  printf("%s hand %s NV=%d single-thread: %.3e config-steps/s (%.3f s) [check %g]\n", PREC, ISA_NAME, NV, cs, t, chk);
   return 0;
 }

@@ -288,6 +288,11 @@ pub enum BackendArg {
     Gpu,
     /// The CPU lockstep (f64).
     Cpu,
+    /// The CPU lockstep in f32 with the GPU kernel's compensated sums where its kernels
+    /// cover the run (Euler, one motor, one speed, no wind, limits or launch ramp; drive
+    /// cycles without grade, map or circuit), f64 elsewhere.
+    #[value(name = "cpu-f32")]
+    CpuF32,
 }
 
 impl From<BackendArg> for BackendChoice {
@@ -296,6 +301,7 @@ impl From<BackendArg> for BackendChoice {
             BackendArg::Auto => BackendChoice::Auto,
             BackendArg::Gpu => BackendChoice::Gpu,
             BackendArg::Cpu => BackendChoice::Cpu,
+            BackendArg::CpuF32 => BackendChoice::CpuF32,
         }
     }
 }

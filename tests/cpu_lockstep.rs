@@ -107,10 +107,14 @@ fn every_simd_level_gives_the_same_grid() {
 #[test]
 fn reference_parity_holds_at_every_simd_level() {
     use drivespace::sim::simd::{SimdLevel, detected};
-    const PARITY: [&str; 3] = [
+    const PARITY: [&str; 6] = [
         "cpu_lockstep::lockstep_equals_reference_euler_interpolated",
         "cpu_lockstep::lockstep_equals_reference_rk4_sampled_with_options",
         "cycles::lockstep_matches_the_reference_bit_for_bit",
+        // The f32 kernels: the GPU's parity with the f64 lockstep, at every level too.
+        "cpu_f32::acceleration_parity_with_the_f64_lockstep",
+        "cpu_f32::cycle_parity_with_the_f64_lockstep",
+        "cpu_f32::runs_outside_the_f32_kernels_are_the_f64_lockstep",
     ];
     let me = std::env::current_exe().unwrap();
     for l in [SimdLevel::Baseline, SimdLevel::Avx2, SimdLevel::Avx512].into_iter().filter(|l| *l <= detected()) {

@@ -135,12 +135,19 @@ fn lockstep_matches_the_reference_with(scan: &drivespace::scan::Scan) {
     }
 }
 
-/// GPU (f32, compensated sums) against the f64 CPU on a 256 x 256 grid over WLTC 3b: every
-/// energy metric within 1e-4 relative, and the same number of missed intervals except where
-/// an interval's demand lies within f32 rounding of the envelope or the speed cap.
+/// GPU (f32, compensated sums) against the f64 CPU on a 256 x 256 grid over WLTC 3b (see
+/// [`f32_parity_on_wltc`]).
 #[test]
 fn gpu_parity_on_wltc() {
     let Some(g) = gpu() else { return };
+    f32_parity_on_wltc(&Backend::Gpu(g));
+}
+
+/// An f32 backend (the GPU kernel, or `cpu-f32`) against the f64 CPU on a 256 x 256 grid over
+/// WLTC 3b: every energy metric within 1e-4 relative, and the same number of missed
+/// intervals except where an interval's demand lies within f32 rounding of the envelope or
+/// the speed cap.
+pub fn f32_parity_on_wltc(f32_backend: &Backend) {
     let table_dir = tmp("cycles-gpu-table");
     let table =
         common::mini_with_table(&table_dir, "[[0, 300], [200, 298], [400, 290], [600, 200], [900, 130], [1200, 95]]");
@@ -158,7 +165,7 @@ fn gpu_parity_on_wltc() {
         let t = if tag == "graded wind" { intervals_with_grade() } else { Trace::built_in("wltc3b").unwrap() };
         let iv = t.intervals();
         let cpu = Backend::Cpu.run_cycle(&configs, &cc, &iv, t.has_grade(), &|_| {}).unwrap();
-        let gpu = Backend::Gpu(g.clone()).run_cycle(&configs, &cc, &iv, t.has_grade(), &|_| {}).unwrap();
+        let gpu = f32_backend.run_cycle(&configs, &cc, &iv, t.has_grade(), &|_| {}).unwrap();
         let (mut worst, mut edge) = (0.0f64, 0);
         for (c, (a, b)) in cpu.iter().zip(&gpu).enumerate() {
             let close = |x: f64, y: f64, scale: f64| (x - y).abs() <= 1e-4 * x.abs().max(scale);
@@ -177,7 +184,7 @@ fn gpu_parity_on_wltc() {
         eprintln!(
             "cycle parity {tag}: {} cells on {}, worst energy rel {worst:.1e}, {edge} cells at the edge",
             configs.len(),
-            g.info.name
+            f32_backend.describe()
         );
         assert!(edge * 100 <= configs.len(), "{tag}: {edge} cells differ in missed intervals");
         // The compensated sums work: without them (or with a compensation the shader compiler
@@ -190,7 +197,7 @@ fn gpu_parity_on_wltc() {
 
 /// Whether some interval's demand is within 1e-5 relative of the envelope, or its speed of
 /// the cap (where f32 and f64 may decide differently).
-fn near_edge(cfg: &Config, c: &CycleCoeffs, iv: &[Interval]) -> bool {
+pub fn near_edge(cfg: &Config, c: &CycleCoeffs, iv: &[Interval]) -> bool {
     iv.iter().any(|i| {
         let v = i.v_mean_m_s;
         if (v - c.v_cap_m_s).abs() <= 1e-5 * c.v_cap_m_s {

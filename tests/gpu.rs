@@ -7,15 +7,15 @@
 use std::sync::Arc;
 
 use drivespace::model::energy::CycleCoeffs;
-use drivespace::model::{Coeffs, Config, V100_M_S};
+use drivespace::model::{Coeffs, V100_M_S};
 use drivespace::scan::Scan;
+use drivespace::sim::StopRule;
 use drivespace::sim::gpu::{GpuContext, shader};
 use drivespace::sim::params::{GpuCycleParams, GpuParams};
 use drivespace::sim::select::Backend;
-use drivespace::sim::{EventMode, StopRule};
 use wgpu::naga;
 
-use crate::common::{FRONT_TRACTION, gpu, grid, load, mini_with_table, repo, tmp};
+use crate::common::{FRONT_TRACTION, gpu, grid, load, mini_with_table, parity, repo, tmp};
 
 fn parse(name: &str, src: &str) -> naga::Module {
     naga::front::wgsl::parse_str(src).unwrap_or_else(|e| panic!("{name}: {}", e.emit_to_string(src)))
@@ -92,98 +92,6 @@ fn a_misaligned_struct_fails_the_layout_check() {
     check_layouts(&m, vec![("Bad", vec![("a", 0), ("b", 4), ("c", 8), ("d", 12)], 28)]);
 }
 
-/// Parity of the f32 kernel with the f64 lockstep over `configs`.
-///
-/// Tolerances: event times within 2 ms, speeds within 0.01 m/s, reached flags identical.
-/// Where a crossing is ill-conditioned — the car creeps up on the target with little
-/// acceleration left, so an f32 rounding of the speed moves the time a lot — the time is
-/// bounded instead by 0.01 m/s / a(target) (+ 2 ms), and a flag may differ only where the
-/// target lies within 0.01 m/s of the top speed reached (or 0.5 m of the end distance).
-fn parity(tag: &str, g: &Arc<GpuContext>, scan: &Scan, configs: &[Config], stop: StopRule) {
-    let coeffs: Vec<Coeffs> = configs.iter().map(Coeffs::new).collect();
-    let s = &scan.settings;
-    let want = Backend::Cpu.run(configs, &coeffs, s, stop, &|_| {}).expect("CPU run");
-    let backend = Backend::Gpu(g.clone());
-    let got = backend.run(configs, &coeffs, s, stop, &|_| {}).expect("GPU run");
-    let (mut plain, mut conditioned, mut quantised, mut flag_edge, mut unreached) = (0, 0, 0, 0, 0);
-    let (mut worst_t, mut worst_v): (f64, f64) = (0.0, 0.0);
-    for c in 0..configs.len() {
-        let (w, o) = (&want[c], &got[c]);
-        for j in 0..s.speed_targets_m_s.len() {
-            let target = s.speed_targets_m_s[j];
-            match (w.speed_event_s[j], o.speed_event_s[j]) {
-                (Some(a), Some(b)) => {
-                    let acc = coeffs[c].accel(target.min(coeffs[c].v_cap_m_s)).max(1e-9);
-                    let err = (a - b).abs();
-                    worst_t = worst_t.max(err);
-                    if err <= 0.002 {
-                        plain += 1;
-                    } else if s.events == EventMode::Sample && (err - s.dt_s).abs() < 1e-9 {
-                        // Sampled times are step times: a crossing within rounding of a
-                        // step boundary moves by exactly one step.
-                        quantised += 1;
-                    } else {
-                        assert!(err <= 0.01 / acc + 0.002, "{tag} cell {c} speed target {j}: {a} vs {b} (a = {acc})");
-                        conditioned += 1;
-                    }
-                }
-                (None, None) => unreached += 1,
-                (a, b) => {
-                    assert!(
-                        (w.v_peak_m_s - target).abs() < 0.01,
-                        "{tag} cell {c}: reached flag differs ({a:?} vs {b:?})"
-                    );
-                    flag_edge += 1;
-                }
-            }
-        }
-        for j in 0..s.distance_targets_m.len() {
-            match (w.distance_event[j], o.distance_event[j]) {
-                (Some(a), Some(b)) => {
-                    worst_t = worst_t.max((a.0 - b.0).abs());
-                    worst_v = worst_v.max((a.1 - b.1).abs());
-                    let dt_err = (a.0 - b.0).abs();
-                    if s.events == EventMode::Sample && (dt_err - s.dt_s).abs() < 1e-9 {
-                        quantised += 1;
-                    } else {
-                        assert!(dt_err <= 0.002, "{tag} cell {c} distance {j}: t {} vs {}", a.0, b.0);
-                        assert!((a.1 - b.1).abs() <= 0.01, "{tag} cell {c} distance {j}: v {} vs {}", a.1, b.1);
-                        plain += 1;
-                    }
-                }
-                (None, None) => unreached += 1,
-                (a, b) => {
-                    assert!(
-                        (w.s_end_m - s.distance_targets_m[j]).abs() < 0.5,
-                        "{tag} cell {c}: distance flag differs ({a:?} vs {b:?})"
-                    );
-                    flag_edge += 1;
-                }
-            }
-        }
-        if stop == StopRule::RunToEnd {
-            worst_v = worst_v.max((w.v_end_m_s - o.v_end_m_s).abs()).max((w.v_peak_m_s - o.v_peak_m_s).abs());
-            assert!(
-                (w.v_end_m_s - o.v_end_m_s).abs() <= 0.01,
-                "{tag} cell {c}: v_end {} vs {}",
-                w.v_end_m_s,
-                o.v_end_m_s
-            );
-            assert!((w.v_peak_m_s - o.v_peak_m_s).abs() <= 0.01, "{tag} cell {c}: v_peak");
-        }
-    }
-    eprintln!(
-        "{tag}: {} cells on {}: {plain} events within 2 ms, {conditioned} by the conditioning bound, {quantised} one sample step apart, {flag_edge} flag differences at the edge, {unreached} unreached in both; worst |dt| {:.2e} s, worst |dv| {:.2e} m/s",
-        configs.len(),
-        g.info.name,
-        worst_t,
-        worst_v
-    );
-    assert!(unreached > 0 || tag.contains("table"), "{tag}: the grid should include unreached cells");
-    assert!(flag_edge * 100 <= configs.len(), "{tag}: too many flag differences ({flag_edge})");
-    assert!(quantised * 100 <= configs.len(), "{tag}: too many one-step sample differences ({quantised})");
-}
-
 #[test]
 fn parity_tesla_every_zone_and_speed_limit() {
     let Some(g) = gpu() else { return };
@@ -192,7 +100,7 @@ fn parity_tesla_every_zone_and_speed_limit() {
     let scan = load("scans/tesla-s-p85.toml", &["simulation.t_end_s=25"]);
     let configs = grid(&scan, (1.5, 32.0, 61), (250.0, 900.0, 17));
     assert!(configs.iter().any(|c| c.speed_cap_m_s() < V100_M_S));
-    parity("tesla euler", &g, &scan, &configs, StopRule::RunToEnd);
+    parity("tesla euler", &Backend::Gpu(g.clone()), &scan, &configs, StopRule::RunToEnd);
 }
 
 #[test]
@@ -201,9 +109,9 @@ fn parity_mini_early_exit_and_rk4_sampled() {
     let scan =
         load("scans/mini-cooper-se.toml", &["simulation.speed_targets=[{name=\"t_60mph_s\", speed_m_s=26.8224}]"]);
     let configs = grid(&scan, (3.0, 45.0, 57), (120.0, 900.0, 19));
-    parity("mini euler early-exit", &g, &scan, &configs, StopRule::AllEvents);
+    parity("mini euler early-exit", &Backend::Gpu(g.clone()), &scan, &configs, StopRule::AllEvents);
     let scan = load("scans/mini-cooper-se.toml", &["simulation.integrator=rk4", "simulation.events=sample"]);
-    parity("mini rk4 sample", &g, &scan, &configs, StopRule::RunToEnd);
+    parity("mini rk4 sample", &Backend::Gpu(g.clone()), &scan, &configs, StopRule::RunToEnd);
 }
 
 #[test]
@@ -213,7 +121,7 @@ fn parity_options_traction_wind_grade() {
     sets.extend(FRONT_TRACTION);
     let scan = load("scans/mini-cooper-se.toml", &sets);
     let configs = grid(&scan, (3.0, 45.0, 41), (120.0, 900.0, 13));
-    parity("mini traction+wind+grade", &g, &scan, &configs, StopRule::RunToEnd);
+    parity("mini traction+wind+grade", &Backend::Gpu(g.clone()), &scan, &configs, StopRule::RunToEnd);
 }
 
 #[test]
@@ -224,7 +132,7 @@ fn parity_six_speed_targets() {
     let scan = load("scans/mini-cooper-se.toml", &["simulation.elasticity=true", targets]);
     assert_eq!(scan.settings.speed_targets_m_s.len(), drivespace::sim::MAX_SPEED_TARGETS);
     let configs = grid(&scan, (3.0, 20.0, 31), (120.0, 900.0, 11));
-    parity("mini six speed targets", &g, &scan, &configs, StopRule::AllEvents);
+    parity("mini six speed targets", &Backend::Gpu(g.clone()), &scan, &configs, StopRule::AllEvents);
 }
 
 #[test]
@@ -235,7 +143,7 @@ fn parity_battery_limit() {
     let configs = grid(&scan, (3.0, 45.0, 41), (120.0, 900.0, 13));
     let bound = configs.iter().filter(|c| drivespace::model::battery_limited_from(c).is_some()).count();
     assert!(bound > 0 && bound < configs.len(), "{bound} battery-limited cells");
-    parity("mini battery limit", &g, &scan, &configs, StopRule::RunToEnd);
+    parity("mini battery limit", &Backend::Gpu(g.clone()), &scan, &configs, StopRule::RunToEnd);
 }
 
 #[test]
@@ -246,7 +154,7 @@ fn parity_table_curve() {
     let path = mini_with_table(&dir, "[[0, 300], [200, 298], [400, 290], [600, 200], [900, 130], [1200, 95]]");
     let scan = Scan::load(&path, &[]).unwrap();
     let configs = grid(&scan, (3.0, 20.0, 35), (150.0, 800.0, 11));
-    parity("mini table", &g, &scan, &configs, StopRule::RunToEnd);
+    parity("mini table", &Backend::Gpu(g.clone()), &scan, &configs, StopRule::RunToEnd);
     std::fs::remove_dir_all(&dir).ok();
 }
 

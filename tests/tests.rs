@@ -7,6 +7,7 @@ mod common;
 mod battery;
 mod circuit;
 mod cli;
+mod cpu_f32;
 mod cpu_lockstep;
 mod cycles;
 mod datasheet;

@@ -76,8 +76,11 @@ fn backend(py: Python<'_>, name: &str, adapter: Option<&str>) -> PyResult<(Backe
     let choice = match name {
         "auto" => BackendChoice::Auto,
         "cpu" => BackendChoice::Cpu,
+        "cpu-f32" => BackendChoice::CpuF32,
         "gpu" => BackendChoice::Gpu,
-        other => return Err(input_error(format!("backend = {other:?}: one of \"auto\", \"cpu\", \"gpu\""))),
+        other => {
+            return Err(input_error(format!("backend = {other:?}: one of \"auto\", \"cpu\", \"cpu-f32\", \"gpu\"")));
+        }
     };
     let key = (name.to_string(), adapter.map(str::to_string));
     let mut chosen = BACKENDS.lock().unwrap_or_else(std::sync::PoisonError::into_inner);

@@ -20,7 +20,7 @@ use rayon::prelude::*;
 use super::params::{EVENT_SLOTS, NOT_REACHED, RawRun, cross};
 use super::reference::{GearState, Gearbox, clamp_speed, step_with};
 use super::simd::{Isa, Kernel, dispatch};
-use super::vector::{Vf64, unroll};
+use super::vector::{Elem, Simd, Vf32, Vf64, unroll};
 use super::{Integrator, MAX_DISTANCE_TARGETS, MAX_SPEED_TARGETS, Outcome, SimSettings, StopRule, simulate};
 use crate::model::dynamics::{accel_two_with, accel_zones_with, all_simple, for_each_coeff};
 use crate::model::{Coeffs, Config, fmax};
@@ -34,8 +34,10 @@ const EXIT_CHECK_STEPS: u32 = 16;
 /// Blocks per rayon task.
 const BLOCKS_PER_TASK: usize = 8;
 
-/// Generate `$soa`, the structure-of-arrays copy of a block of `$c` (one array per
-/// coefficient of its list).
+/// Generate `$soa<E, N>`, the structure-of-arrays copy of a block of `N` `$c` (one array per
+/// coefficient of its list, `N` = `$lanes` by default) in the element `E` (f64 by default;
+/// f32 for the f32 kernels, each coefficient rounded to nearest, as the GPU kernels'
+/// parameters are).
 macro_rules! define_soa {
     ($soa:ident, $c:ident ; $($(#[$doc:meta])* $name:ident),* $(,)?) => {
         define_soa! { $soa, $c, LANES ; $($name),* }
@@ -43,17 +45,19 @@ macro_rules! define_soa {
     ($soa:ident, $c:ident, $lanes:tt ; $($(#[$doc:meta])* $name:ident),* $(,)?) => {
         // (A kernel reads the fields its body needs; the lean kernels leave some unread.)
         #[allow(dead_code)]
-        pub(crate) struct $soa {
-            $($name: [f64; $lanes],)*
+        pub(crate) struct $soa<E = f64, const N: usize = $lanes> {
+            $($name: [E; N],)*
         }
 
-        impl $soa {
+        impl<E: $crate::sim::vector::Elem, const N: usize> $soa<E, N> {
             /// Lanes past the end of `c` repeat its last configuration.
             pub(crate) fn new(c: &[$c]) -> Self {
                 let last = c.len() - 1;
-                $soa { $($name: std::array::from_fn(|l| c[l.min(last)].$name),)* }
+                $soa { $($name: std::array::from_fn(|l| E::of_f64(c[l.min(last)].$name)),)* }
             }
+        }
 
+        impl<const N: usize> $soa<f64, N> {
             #[inline(always)]
             #[allow(dead_code)]
             pub(crate) fn lane(&self, l: usize) -> $c {
@@ -188,30 +192,32 @@ fn block<const RK4: bool, const NS: usize, const ND: usize, const SIMPLE: bool, 
     })
 }
 
-/// A block's event records, lane-major arrays as the kernels keep them.
-struct Events<'a> {
-    ek: &'a [[f64; LANES]; EVENT_SLOTS],
-    ex0: &'a [[f64; LANES]; EVENT_SLOTS],
-    ex1: &'a [[f64; LANES]; EVENT_SLOTS],
-    dv0: &'a [[f64; LANES]; MAX_DISTANCE_TARGETS],
-    dv1: &'a [[f64; LANES]; MAX_DISTANCE_TARGETS],
+/// A block's event records, lane-major arrays as the kernels keep them, in the kernel's
+/// element `E` (f64, or f32 for the f32 kernel).
+struct Events<'a, E> {
+    ek: &'a [[E; LANES]; EVENT_SLOTS],
+    ex0: &'a [[E; LANES]; EVENT_SLOTS],
+    ex1: &'a [[E; LANES]; EVENT_SLOTS],
+    dv0: &'a [[E; LANES]; MAX_DISTANCE_TARGETS],
+    dv1: &'a [[E; LANES]; MAX_DISTANCE_TARGETS],
 }
 
-impl Events<'_> {
+impl<E: Elem> Events<'_, E> {
     /// Lane `l`'s crossing record, with its end state.
     #[inline(always)]
-    fn run(&self, l: usize, v: f64, s: f64, peak: f64, steps: u32) -> RawRun {
-        let mut r = RawRun::empty(v, s, peak, steps);
+    fn run(&self, l: usize, v: E, s: E, peak: E, steps: u32) -> RawRun {
+        let mut r = RawRun::empty(v.into(), s.into(), peak.into(), steps);
         for e in 0..EVENT_SLOTS {
-            if self.ek[e][l] != NOT_REACHED {
-                r.ev_k[e] = self.ek[e][l] as u32;
-                r.ev_x0[e] = self.ex0[e][l];
-                r.ev_x1[e] = self.ex1[e][l];
+            let k: f64 = self.ek[e][l].into();
+            if k != NOT_REACHED {
+                r.ev_k[e] = k as u32;
+                r.ev_x0[e] = self.ex0[e][l].into();
+                r.ev_x1[e] = self.ex1[e][l].into();
             }
         }
         for j in 0..MAX_DISTANCE_TARGETS {
-            r.dv0[j] = self.dv0[j][l];
-            r.dv1[j] = self.dv1[j][l];
+            r.dv0[j] = self.dv0[j][l].into();
+            r.dv1[j] = self.dv1[j][l].into();
         }
         r
     }
@@ -225,25 +231,35 @@ const NV: usize = 4;
 /// The lean Euler block (one motor, one speed, no wind, no limits, no launch ramp) with
 /// explicit vectors `V`: the block's [`LANES`] in sub-blocks of [`NV`] vectors, each
 /// sub-block's speed, distance, peak and event steps held in registers for all its steps.
-/// The same operations in the same order as [`block`] with `SIMPLE` (the reference's
-/// [`accel_zones_with`], Euler, [`clamp_speed`], [`cross`]), so bit for bit its result; an
-/// event's values either side are written only in a step where some lane of the vector
+/// An event's values either side are written only in a step where some lane of the vector
 /// crosses. Stopping early, the whole block stops at the step [`block`] stops at.
+///
+/// In f64 (`KAHAN = false`): the same operations in the same order as [`block`] with
+/// `SIMPLE` (the reference's [`accel_zones_with`], Euler, [`clamp_speed`], [`cross`]), so bit
+/// for bit its result. In f32 (`KAHAN = true`, the `cpu-f32` backend): the GPU kernel's
+/// `advance` (`shaders/scan.wgsl`) with its compensated (Kahan) sums of speed and distance.
 #[inline(always)]
-fn block_vec<V: Vf64, const NS: usize, const ND: usize>(c: &Soa, b: &BlockSettings) -> [RawRun; LANES] {
-    const NOT: f64 = NOT_REACHED;
-    let mut v_out = [0.0f64; LANES];
-    let mut s_out = [0.0f64; LANES];
-    let mut peak_out = [0.0f64; LANES];
-    let mut ek_out = [[NOT; LANES]; EVENT_SLOTS];
-    let mut ex0 = [[0.0f64; LANES]; EVENT_SLOTS];
-    let mut ex1 = [[0.0f64; LANES]; EVENT_SLOTS];
-    let mut dv0 = [[0.0f64; LANES]; MAX_DISTANCE_TARGETS];
-    let mut dv1 = [[0.0f64; LANES]; MAX_DISTANCE_TARGETS];
-    let (zero, eps, one) = (V::splat(0.0), V::splat(1e-6), V::splat(1.0));
-    let dt = V::splat(b.dt);
-    let speed: [V; NS] = std::array::from_fn(|j| V::splat(b.speed[j]));
-    let dist: [V; ND] = std::array::from_fn(|j| V::splat(b.dist[j]));
+fn block_vec<V: Simd, const NS: usize, const ND: usize, const KAHAN: bool>(
+    c: &Soa<V::E>,
+    b: &BlockSettings,
+) -> [RawRun; LANES] {
+    let f = V::E::of_f64;
+    let not = f(NOT_REACHED);
+    let z = f(0.0);
+    let mut v_out = [z; LANES];
+    let mut s_out = [z; LANES];
+    let mut vc_out = [z; LANES];
+    let mut sc_out = [z; LANES];
+    let mut peak_out = [z; LANES];
+    let mut ek_out = [[not; LANES]; EVENT_SLOTS];
+    let mut ex0 = [[z; LANES]; EVENT_SLOTS];
+    let mut ex1 = [[z; LANES]; EVENT_SLOTS];
+    let mut dv0 = [[z; LANES]; MAX_DISTANCE_TARGETS];
+    let mut dv1 = [[z; LANES]; MAX_DISTANCE_TARGETS];
+    let (zero, eps, one) = (V::splat_f64(0.0), V::splat_f64(1e-6), V::splat_f64(1.0));
+    let dt = V::splat_f64(b.dt);
+    let speed: [V; NS] = std::array::from_fn(|j| V::splat_f64(b.speed[j]));
+    let dist: [V; ND] = std::array::from_fn(|j| V::splat_f64(b.dist[j]));
     let sub = NV * V::W;
     // Stopping early, the block stops as a whole, as [`block`] does: at the first check step
     // where all its lanes are done, so that a lane's end state does not depend on which
@@ -267,6 +283,8 @@ fn block_vec<V: Vf64, const NS: usize, const ND: usize>(c: &Soa, b: &BlockSettin
             let at = |j: usize| o + j * V::W;
             let mut v: [V; NV] = std::array::from_fn(|j| V::load(&v_out[at(j)..]));
             let mut s: [V; NV] = std::array::from_fn(|j| V::load(&s_out[at(j)..]));
+            let mut vc: [V; NV] = std::array::from_fn(|j| V::load(&vc_out[at(j)..]));
+            let mut sc: [V; NV] = std::array::from_fn(|j| V::load(&sc_out[at(j)..]));
             let mut peak: [V; NV] = std::array::from_fn(|j| V::load(&peak_out[at(j)..]));
             // Lanes that have not reached each speed and distance event (none left in pass 1).
             let pending = if pass == 0 { zero.eq(zero) } else { zero.lt(zero) };
@@ -274,30 +292,52 @@ fn block_vec<V: Vf64, const NS: usize, const ND: usize>(c: &Soa, b: &BlockSettin
             let mut pend_d = [[pending; NV]; ND];
             let mut steps = k1;
             for k in k0..k1 {
-                let kf = V::splat(k as f64);
+                let kf = V::splat_f64(k as f64);
                 // Unrolled, so that each vector's state is its own registers.
+                // Stage by stage over the sub-block's vectors, so that the independent
+                // chains sit side by side in the instruction stream.
+                macro_rules! each {
+                    ($j:ident => $e:expr) => {{
+                        const _: () = assert!(NV == 4);
+                        [{ let $j = 0usize; $e }, { let $j = 1usize; $e }, { let $j = 2usize; $e }, { let $j = 3usize; $e }]
+                    }};
+                }
+                let ld = |f: &[V::E; LANES], j: usize| V::load(&f[at(j)..]);
+                // accel_zones_with::<false, false>: zone_torque, the speed cap, resistance,
+                // friction.
+                let sf = each!(j => ld(&c.speed_factor, j));
+                let v_cap = each!(j => ld(&c.v_cap_m_s, j));
+                let (v0, s0) = (v, s);
+                let w = each!(j => sf[j].mul(v0[j]));
+                let inv_w = each!(j => one.div(w[j].max(eps)));
+                let m1 = each!(j => ld(&c.max_torque_nm, j).min(ld(&c.power_w, j).mul(inv_w[j])));
+                let m2 = each!(j => ld(&c.power_w2, j).mul(inv_w[j]).mul(inv_w[j]));
+                let m_e = each!(j => V::select(v0[j].le(v_cap[j]), m1[j].min(m2[j]), zero));
+                let res = each!(j => ld(&c.resist0_n, j)
+                    .add(ld(&c.resist1_n_s_m, j).mul(v0[j]))
+                    .add(ld(&c.drag_kg_m, j).mul(v0[j]).mul(v0[j].abs())));
+                let fric = each!(j => V::select(v0[j].gt(zero), ld(&c.friction_force_n, j), zero));
+                let ft = each!(j => m_e[j].mul(sf[j]).sub(fric[j]));
+                let a = each!(j => ft[j].sub(res[j]).mul(ld(&c.inv_mass_1_kg, j)));
+                let dv = each!(j => dt.mul(a[j]));
+                let ds = each!(j => dt.mul(v0[j]));
+                let (vn, sn) = if KAHAN {
+                    // sum + x compensated, as the kernel's `kahan`: y = x - c, t = sum + y,
+                    // c' = (t - sum) - y.
+                    let yv = each!(j => dv[j].sub(vc[j]));
+                    let ys = each!(j => ds[j].sub(sc[j]));
+                    let tv = each!(j => v0[j].add(yv[j]));
+                    let ts = each!(j => s0[j].add(ys[j]));
+                    vc = each!(j => tv[j].sub(v0[j]).sub(yv[j]));
+                    sc = each!(j => ts[j].sub(s0[j]).sub(ys[j]));
+                    (tv, ts)
+                } else {
+                    (each!(j => v0[j].add(dv[j])), each!(j => s0[j].add(ds[j])))
+                };
+                let vn = each!(j => vn[j].min(v_cap[j]).max(zero));
                 unroll!(j < NV => {
                     let l = at(j);
-                    let sf = V::load(&c.speed_factor[l..]);
-                    let v_cap = V::load(&c.v_cap_m_s[l..]);
-                    let (v0, s0) = (v[j], s[j]);
-                    // accel_zones_with::<false, false>: zone_torque, the speed cap, resistance,
-                    // friction.
-                    let w = sf.mul(v0);
-                    let inv_w = one.div(w.max(eps));
-                    let m_e = V::load(&c.max_torque_nm[l..])
-                        .min(V::load(&c.power_w[l..]).mul(inv_w))
-                        .min(V::load(&c.power_w2[l..]).mul(inv_w).mul(inv_w));
-                    let m_e = V::select(v0.le(v_cap), m_e, zero);
-                    let res = V::load(&c.resist0_n[l..])
-                        .add(V::load(&c.resist1_n_s_m[l..]).mul(v0))
-                        .add(V::load(&c.drag_kg_m[l..]).mul(v0).mul(v0.abs()));
-                    let fric = V::select(v0.gt(zero), V::load(&c.friction_force_n[l..]), zero);
-                    let ft = m_e.mul(sf).sub(fric);
-                    let a = ft.sub(res).mul(V::load(&c.inv_mass_1_kg[l..]));
-                    let vn = v0.add(dt.mul(a));
-                    let sn = s0.add(dt.mul(v0));
-                    let vn = vn.min(v_cap).max(zero);
+                    let (v0, s0, vn, sn) = (v0[j], s0[j], vn[j], sn[j]);
                     // The lanes crossing an event in this step; one branch per vector, rarely
                     // taken, writes what they record.
                     let hs: [V::M; NS] = std::array::from_fn(|e| V::and(pend[e][j], vn.ge(speed[e])));
@@ -343,6 +383,10 @@ fn block_vec<V: Vf64, const NS: usize, const ND: usize>(c: &Soa, b: &BlockSettin
                 v[j].store(&mut v_out[l..]);
                 s[j].store(&mut s_out[l..]);
                 peak[j].store(&mut peak_out[l..]);
+                if KAHAN {
+                    vc[j].store(&mut vc_out[l..]);
+                    sc[j].store(&mut sc_out[l..]);
+                }
             }
             reached[i] = steps;
         }
@@ -386,7 +430,7 @@ fn blocks_generic<V: Vf64>(
                     if $rk {
                         block::<$rk, $ns, $nd, true, false, false>(&soa, &[], b)
                     } else {
-                        block_vec::<V, $ns, $nd>(&soa, b)
+                        block_vec::<V, $ns, $nd, false>(&soa, b)
                     }
                 } else {
                     block::<$rk, $ns, $nd, false, false, false>(&soa, &[], b)
@@ -395,25 +439,44 @@ fn blocks_generic<V: Vf64>(
             }
         };
     }
-    macro_rules! by_targets {
-        ($rk:literal) => {
-            match (ns, nd) {
-                (1, 1) => go!($rk, 1, 1),
-                (2, 1) => go!($rk, 2, 1),
-                (3, 1) => go!($rk, 3, 1),
-                (4, 1) => go!($rk, 4, 1),
-                (5, 1) => go!($rk, 5, 1),
-                (6, 1) => go!($rk, 6, 1),
-                (1, 2) => go!($rk, 1, 2),
-                (2, 2) => go!($rk, 2, 2),
-                (3, 2) => go!($rk, 3, 2),
-                (4, 2) => go!($rk, 4, 2),
-                (5, 2) => go!($rk, 5, 2),
-                _ => go!($rk, 6, 2),
+    if rk4 { with_targets!(go(true) ns, nd) } else { with_targets!(go(false) ns, nd) }
+}
+
+/// `$go!($($pre,)* NS, ND)` with the run's numbers of speed and distance targets as
+/// constants, so that the kernels' event loops unroll.
+macro_rules! with_targets {
+    ($go:ident ($($pre:tt),*) $ns:expr, $nd:expr) => {
+        match ($ns, $nd) {
+            (1, 1) => $go!($($pre,)* 1, 1),
+            (2, 1) => $go!($($pre,)* 2, 1),
+            (3, 1) => $go!($($pre,)* 3, 1),
+            (4, 1) => $go!($($pre,)* 4, 1),
+            (5, 1) => $go!($($pre,)* 5, 1),
+            (6, 1) => $go!($($pre,)* 6, 1),
+            (1, 2) => $go!($($pre,)* 1, 2),
+            (2, 2) => $go!($($pre,)* 2, 2),
+            (3, 2) => $go!($($pre,)* 3, 2),
+            (4, 2) => $go!($($pre,)* 4, 2),
+            (5, 2) => $go!($($pre,)* 5, 2),
+            _ => $go!($($pre,)* 6, 2),
+        }
+    };
+}
+use with_targets;
+
+/// The lean blocks in f32 with explicit vectors `V` ([`block_vec`] with its compensated
+/// sums): the `cpu-f32` backend.
+#[inline(always)]
+fn blocks_f32<V: Vf32>(coeffs: &[Coeffs], b: &BlockSettings, ns: usize, nd: usize, out: &mut Vec<RawRun>) {
+    macro_rules! go {
+        ($ns:literal, $nd:literal) => {
+            for chunk in coeffs.chunks(LANES) {
+                let r = block_vec::<V, $ns, $nd, true>(&Soa::<f32>::new(chunk), b);
+                out.extend_from_slice(&r[..chunk.len()]);
             }
         };
     }
-    if rk4 { by_targets!(true) } else { by_targets!(false) }
+    with_targets!(go() ns, nd)
 }
 
 /// One rayon task's blocks, as a [`Kernel`] for the one SIMD dispatch.
@@ -424,6 +487,8 @@ struct Blocks<'a> {
     rk4: bool,
     ns: usize,
     nd: usize,
+    /// The f32 lean kernel (lean Euler runs only).
+    f32: bool,
 }
 
 impl Kernel for Blocks<'_> {
@@ -431,7 +496,11 @@ impl Kernel for Blocks<'_> {
     #[inline(always)]
     fn run<S: Isa>(self) -> Vec<RawRun> {
         let mut out = Vec::with_capacity(self.coeffs.len());
-        blocks_generic::<S::F64>(self.coeffs, self.gb, self.b, self.rk4, self.ns, self.nd, &mut out);
+        if self.f32 {
+            blocks_f32::<S::F32>(self.coeffs, self.b, self.ns, self.nd, &mut out);
+        } else {
+            blocks_generic::<S::F64>(self.coeffs, self.gb, self.b, self.rk4, self.ns, self.nd, &mut out);
+        }
         out
     }
 }
@@ -452,8 +521,8 @@ pub fn simd_level() -> &'static str {
     super::simd::level().name()
 }
 
-fn run_blocks(coeffs: &[Coeffs], gb: &[Gearbox], b: &BlockSettings, rk4: bool, ns: usize, nd: usize) -> Vec<RawRun> {
-    dispatch(Blocks { coeffs, gb, b, rk4, ns, nd })
+fn run_blocks(b: Blocks<'_>) -> Vec<RawRun> {
+    dispatch(b)
 }
 
 /// Integrate analytic-curve configurations in lockstep; `progress` is told the number of
@@ -464,7 +533,29 @@ pub fn run_lockstep(
     stop: StopRule,
     progress: &(dyn Fn(u64) + Sync),
 ) -> Vec<Outcome> {
-    run_lockstep_with(coeffs, &[], s, stop, progress)
+    run_lockstep_with(coeffs, &[], s, stop, progress, false)
+}
+
+/// [`run_lockstep`] in f32 with compensated sums (the `cpu-f32` backend), for lean Euler
+/// runs only (see [`lean_f32`]).
+pub fn run_lockstep_f32(
+    coeffs: &[Coeffs],
+    s: &SimSettings,
+    stop: StopRule,
+    progress: &(dyn Fn(u64) + Sync),
+) -> Vec<Outcome> {
+    debug_assert!(lean_f32(coeffs, s));
+    run_lockstep_with(coeffs, &[], s, stop, progress, true)
+}
+
+/// Whether the f32 kernel runs these configurations: Euler, one motor, one speed, no wind,
+/// limits or launch ramp (the lean kernel's case), and a step count the f32 step index holds
+/// exactly (2^24).
+pub fn lean_f32(coeffs: &[Coeffs], s: &SimSettings) -> bool {
+    s.integrator == Integrator::Euler
+        && s.n_steps() <= 1 << 24
+        && !coeffs.first().is_some_and(Coeffs::two_motors)
+        && all_simple(coeffs)
 }
 
 /// [`run_lockstep`] for multi-speed configurations: one [`Gearbox`] per configuration.
@@ -475,7 +566,7 @@ pub fn run_lockstep_gears(
     progress: &(dyn Fn(u64) + Sync),
 ) -> Vec<Outcome> {
     let coeffs: Vec<Coeffs> = gearboxes.iter().map(|g| g.gear[0]).collect();
-    run_lockstep_with(&coeffs, gearboxes, s, stop, progress)
+    run_lockstep_with(&coeffs, gearboxes, s, stop, progress, false)
 }
 
 fn run_lockstep_with(
@@ -484,6 +575,7 @@ fn run_lockstep_with(
     s: &SimSettings,
     stop: StopRule,
     progress: &(dyn Fn(u64) + Sync),
+    f32: bool,
 ) -> Vec<Outcome> {
     let mut speed = [f64::INFINITY; MAX_SPEED_TARGETS];
     let mut dist = [f64::INFINITY; MAX_DISTANCE_TARGETS];
@@ -502,7 +594,7 @@ fn run_lockstep_with(
         .enumerate()
         .flat_map_iter(|(j, chunk)| {
             let gb = if gearboxes.is_empty() { &[][..] } else { &gearboxes[j * task..j * task + chunk.len()] };
-            let r = run_blocks(chunk, gb, &b, rk4, ns, nd);
+            let r = run_blocks(Blocks { coeffs: chunk, gb, b: &b, rk4, ns, nd, f32 });
             progress(chunk.len() as u64);
             r.into_iter().map(|r| r.finish(s))
         })

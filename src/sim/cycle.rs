@@ -9,7 +9,7 @@ use rayon::prelude::*;
 
 use super::cpu::define_soa;
 use super::simd::{Isa, Kernel, dispatch};
-use super::vector::{Vf64, unroll};
+use super::vector::{Elem, Simd, Vf64, unroll};
 use crate::model::curve::zone_torque;
 use crate::model::energy::{
     CycleCoeffs, CycleSums, IntervalOut, envelope_of, envelope_of_curve, for_each_cycle_coeff, interval_mapped,
@@ -20,7 +20,6 @@ use crate::model::trace::Interval;
 use crate::model::{Config, fmax};
 
 for_each_cycle_coeff!(define_soa, CycleSoa, CycleCoeffs);
-for_each_cycle_coeff!(define_soa, CycleSoaV, CycleCoeffs, VLANES);
 
 /// Call `$f::<GRADE, WIND, BATTERY, TWO>(args)` with the four flags known at run time, so
 /// that each combination compiles its own body (the terms a block does not need drop out;
@@ -474,29 +473,50 @@ fn block<const GRADE: bool, const WIND: bool, const BATTERY: bool, const TWO: bo
     })
 }
 
-/// Configurations per block of the explicit kernel [`block_vec`]: 2 AVX-512, 4 AVX2 or 8 SSE2
-/// vectors, each with its coefficients and sums in registers (as the C anchor
+/// Configurations per block of the explicit f64 kernel [`block_vec`]: 2 AVX-512, 4 AVX2 or 8
+/// SSE2 vectors, each with its coefficients and sums in registers (as the C anchor
 /// `bench-anchors/cycle.c`, whose best block is 2, 4 and 1–8 vectors at those levels).
 pub const VLANES: usize = 16;
+/// The same for the f32 kernel: as many vectors of twice the lanes.
+pub const VLANES_F32: usize = 32;
 
 /// The lean block (one motor, no grade, no wind, no discharge limit) with explicit vectors
-/// `V`: [`interval_zones`] and [`CycleSums::add`] in the same operations and order, so bit for
-/// bit the reference's sums.
+/// `V`. In f64 (`KAHAN = false`): [`interval_zones`] and [`CycleSums::add`] in the same
+/// operations and order, so bit for bit the reference's sums. In f32 (`KAHAN = true`, the
+/// `cpu-f32` backend): the GPU kernel's `interval` (`shaders/cycle.wgsl`) with its compensated
+/// (Kahan) sums of energy, regeneration and missed time, finished as its state is
+/// (`sum - compensation`, in f64).
 #[inline(always)]
-fn block_vec<V: Vf64>(c: &CycleSoaV, intervals: &[Interval]) -> [CycleSums; VLANES] {
-    const MAXV: usize = 8;
-    let nv = VLANES / V::W;
-    let (zero, eps, one) = (V::splat(0.0), V::splat(1e-6), V::splat(1.0));
+fn block_vec<V: Simd, const N: usize, const KAHAN: bool>(
+    c: &CycleSoa<V::E, N>,
+    intervals: &[Interval],
+) -> [CycleSums; N] {
+    const MAXV: usize = 16;
+    let nv = N / V::W;
+    let (zero, eps, one) = (V::splat_f64(0.0), V::splat_f64(1e-6), V::splat_f64(1.0));
     let mut energy = [zero; MAXV];
     let mut regen = [zero; MAXV];
     let mut missed_s = [zero; MAXV];
     let mut missed = [zero; MAXV];
+    // The compensations (f32 only).
+    let mut energy_c = [zero; MAXV];
+    let mut regen_c = [zero; MAXV];
+    let mut missed_c = [zero; MAXV];
+    // sum + x, compensated as the kernel's `kahan` (y = x - c, t = sum + y, c' = (t - sum) - y),
+    // where `m` is set; else unchanged.
+    let kahan = |sum: &mut V, comp: &mut V, x: V, m: V::M| {
+        let y = x.sub(*comp);
+        let t = sum.add(y);
+        *comp = V::select(m, t.sub(*sum).sub(y), *comp);
+        *sum = V::select(m, t, *sum);
+    };
+    let every = zero.eq(zero);
     for iv in intervals {
-        let (v, a, dt) = (V::splat(iv.v_mean_m_s), V::splat(iv.accel_m_s2), V::splat(iv.dt_s));
+        let (v, a, dt) = (V::splat_f64(iv.v_mean_m_s), V::splat_f64(iv.accel_m_s2), V::splat_f64(iv.dt_s));
         let v_abs = v.abs();
         unroll!(j < nv => {
             let l = j * V::W;
-            let ld = |x: &[f64; VLANES]| V::load(&x[l..]);
+            let ld = |x: &[V::E; N]| V::load(&x[l..]);
             // demand_n::<false> without a grade.
             let force = ld(&c.mass_kg)
                 .mul(a)
@@ -525,35 +545,51 @@ fn block_vec<V: Vf64>(c: &CycleSoaV, intervals: &[Interval]) -> [CycleSums; VLAN
             let p_m = m.mul(w).add(loss).max(ld(&c.regen_max_w).neg());
             let p_b = p_m.add(ld(&c.aux_power_w));
             let en = p_b.mul(dt).mul(V::select(p_b.ge(zero), ld(&c.inv_sqrt_eta_b), ld(&c.sqrt_eta_b)));
-            energy[j] = energy[j].add(en);
-            regen[j] = regen[j].add(V::select(en.lt(zero), en.neg(), zero));
-            missed_s[j] = missed_s[j].add(V::select(miss, dt, zero));
+            if KAHAN {
+                kahan(&mut energy[j], &mut energy_c[j], en, every);
+                kahan(&mut regen[j], &mut regen_c[j], en.neg(), en.lt(zero));
+                kahan(&mut missed_s[j], &mut missed_c[j], dt, miss);
+            } else {
+                energy[j] = energy[j].add(en);
+                regen[j] = regen[j].add(V::select(en.lt(zero), en.neg(), zero));
+                missed_s[j] = missed_s[j].add(V::select(miss, dt, zero));
+            }
             missed[j] = missed[j].add(V::select(miss, one, zero));
         });
     }
-    let mut out = [[0.0f64; VLANES]; 4];
+    let z = V::E::of_f64(0.0);
+    let mut out = [[z; N]; 7];
     for j in 0..nv {
         let l = j * V::W;
         energy[j].store(&mut out[0][l..]);
         regen[j].store(&mut out[1][l..]);
         missed_s[j].store(&mut out[2][l..]);
         missed[j].store(&mut out[3][l..]);
+        energy_c[j].store(&mut out[4][l..]);
+        regen_c[j].store(&mut out[5][l..]);
+        missed_c[j].store(&mut out[6][l..]);
     }
+    let at = |k: usize, l: usize| -> f64 { out[k][l].into() };
     std::array::from_fn(|l| CycleSums {
-        energy_j: out[0][l],
-        regen_j: out[1][l],
-        missed_s: out[2][l],
-        missed: out[3][l] as u32,
+        energy_j: at(0, l) - at(4, l),
+        regen_j: at(1, l) - at(5, l),
+        missed_s: at(2, l) - at(6, l),
+        missed: at(3, l) as u32,
         ..CycleSums::default()
     })
 }
 
+/// Whether the lean kernels ([`block_vec`]) run this configuration over a trace without
+/// grade: no wind, no discharge limit, one motor.
+pub fn lean(c: &CycleCoeffs) -> bool {
+    c.wind_speed_m_s == 0.0 && !c.has_battery_limit() && !c.two_motors()
+}
+
 #[inline(always)]
 fn blocks_generic<V: Vf64>(c: &[CycleCoeffs], intervals: &[Interval], has_grade: bool, out: &mut Vec<CycleSums>) {
-    let lean = |c: &CycleCoeffs| c.wind_speed_m_s == 0.0 && !c.has_battery_limit() && !c.two_motors();
     if !has_grade && c.iter().all(lean) {
         for chunk in c.chunks(VLANES) {
-            let r = block_vec::<V>(&CycleSoaV::new(chunk), intervals);
+            let r = block_vec::<V, VLANES, false>(&CycleSoa::new(chunk), intervals);
             out.extend_from_slice(&r[..chunk.len()]);
         }
         return;
@@ -573,6 +609,8 @@ struct Blocks<'a> {
     c: &'a [CycleCoeffs],
     intervals: &'a [Interval],
     has_grade: bool,
+    /// The f32 lean kernel (lean configurations without grade only).
+    f32: bool,
 }
 
 impl Kernel for Blocks<'_> {
@@ -580,13 +618,20 @@ impl Kernel for Blocks<'_> {
     #[inline(always)]
     fn run<S: Isa>(self) -> Vec<CycleSums> {
         let mut out = Vec::with_capacity(self.c.len());
-        blocks_generic::<S::F64>(self.c, self.intervals, self.has_grade, &mut out);
+        if self.f32 {
+            for chunk in self.c.chunks(VLANES_F32) {
+                let r = block_vec::<S::F32, VLANES_F32, true>(&CycleSoa::<f32, VLANES_F32>::new(chunk), self.intervals);
+                out.extend_from_slice(&r[..chunk.len()]);
+            }
+        } else {
+            blocks_generic::<S::F64>(self.c, self.intervals, self.has_grade, &mut out);
+        }
         out
     }
 }
 
-fn run_blocks(c: &[CycleCoeffs], intervals: &[Interval], has_grade: bool) -> Vec<CycleSums> {
-    dispatch(Blocks { c, intervals, has_grade })
+fn run_blocks(b: Blocks<'_>) -> Vec<CycleSums> {
+    dispatch(b)
 }
 
 /// Every configuration over the intervals: the lockstep for analytic curves, the reference
@@ -610,6 +655,12 @@ pub fn run_cycle(
         return run_cycle_lockstep_gears(configs, intervals, has_grade);
     }
     run_cycle_lockstep(coeffs, intervals, has_grade, progress)
+}
+
+/// Whether the f32 lean kernel runs these configurations over a trace (the `cpu-f32`
+/// backend): single-speed analytic curves without a map or circuit ([`lean`] each), no grade.
+pub fn lean_f32(configs: &[Config], coeffs: &[CycleCoeffs], has_grade: bool) -> bool {
+    !has_grade && !configs.iter().any(|c| per_configuration(c) || c.gears() > 1) && coeffs.iter().all(lean)
 }
 
 /// Whether the CPU backend runs `cfg` on the f64 reference, one configuration per task
@@ -743,10 +794,31 @@ pub fn run_cycle_lockstep(
     has_grade: bool,
     progress: &(dyn Fn(u64) + Sync),
 ) -> Vec<CycleSums> {
+    run_cycle_lockstep_with(coeffs, intervals, has_grade, progress, false)
+}
+
+/// [`run_cycle_lockstep`] in f32 with compensated sums (the `cpu-f32` backend), for lean
+/// configurations ([`lean`]) over a trace without grade.
+pub fn run_cycle_lockstep_f32(
+    coeffs: &[CycleCoeffs],
+    intervals: &[Interval],
+    progress: &(dyn Fn(u64) + Sync),
+) -> Vec<CycleSums> {
+    debug_assert!(coeffs.iter().all(lean));
+    run_cycle_lockstep_with(coeffs, intervals, false, progress, true)
+}
+
+fn run_cycle_lockstep_with(
+    coeffs: &[CycleCoeffs],
+    intervals: &[Interval],
+    has_grade: bool,
+    progress: &(dyn Fn(u64) + Sync),
+    f32: bool,
+) -> Vec<CycleSums> {
     coeffs
         .par_chunks(LANES * BLOCKS_PER_TASK)
         .flat_map_iter(|chunk| {
-            let r = run_blocks(chunk, intervals, has_grade);
+            let r = run_blocks(Blocks { c: chunk, intervals, has_grade, f32 });
             progress(chunk.len() as u64);
             r
         })

@@ -2,6 +2,9 @@
 //! the command line), for a scan and for `bench` alike, and the uniform way to run a batch
 //! of configurations on it.
 //!
+//! `cpu-f32` runs the f32 lockstep (the GPU kernel's arithmetic and compensated sums, on the
+//! CPU's vectors) where its lean kernels cover the run, and the f64 lockstep elsewhere.
+//!
 //! `auto` takes a hardware GPU adapter when one exists. A software adapter (Mesa's
 //! lavapipe, a CPU rasteriser) is not taken by `auto`: it competes for the same cores as the
 //! CPU lockstep, which is faster on this kind of machine and integrates in f64 (see
@@ -33,6 +36,8 @@ pub enum BackendChoice {
     Gpu,
     /// The CPU lockstep (f64).
     Cpu,
+    /// The CPU lockstep in f32 with compensated sums where its kernels reach, f64 elsewhere.
+    CpuF32,
 }
 
 /// What the backends are chosen for.
@@ -51,6 +56,10 @@ pub enum Purpose {
 pub enum Backend {
     Gpu(Arc<GpuContext>),
     Cpu,
+    /// f32 on the CPU where the lean kernels cover a run (Euler, one motor and one speed,
+    /// no wind, limits or launch ramp; drive cycles without grade, map or circuit), the f64
+    /// lockstep elsewhere.
+    CpuF32,
 }
 
 impl Backend {
@@ -58,13 +67,14 @@ impl Backend {
         match self {
             Backend::Gpu(_) => "gpu",
             Backend::Cpu => "cpu",
+            Backend::CpuF32 => "cpu-f32",
         }
     }
 
     pub fn adapter(&self) -> Option<&AdapterSummary> {
         match self {
             Backend::Gpu(g) => Some(&g.info),
-            Backend::Cpu => None,
+            Backend::Cpu | Backend::CpuF32 => None,
         }
     }
 
@@ -73,6 +83,7 @@ impl Backend {
         match self {
             Backend::Gpu(g) => format!("gpu: {} ({}, {}), f32", g.info.name, g.info.backend, g.info.device_type),
             Backend::Cpu => format!("cpu: {}", self.kernel()),
+            Backend::CpuF32 => format!("cpu-f32: {}; f64 for the runs it does not cover", self.kernel()),
         }
     }
 
@@ -83,6 +94,12 @@ impl Backend {
             Backend::Cpu => format!(
                 "lockstep f64, explicit {}-lane vectors, {}, {} threads",
                 cpu::vector_lanes(),
+                cpu::simd_level(),
+                rayon::current_num_threads()
+            ),
+            Backend::CpuF32 => format!(
+                "lockstep f32 with compensated sums, explicit {}-lane vectors, {}, {} threads",
+                2 * cpu::vector_lanes(),
                 cpu::simd_level(),
                 rayon::current_num_threads()
             ),
@@ -109,6 +126,17 @@ impl Backend {
             Vec::new()
         };
         match self {
+            Backend::CpuF32
+                if table.is_none()
+                    && table_b.is_none()
+                    && gearboxes.is_empty()
+                    && !two_gears
+                    && cpu::lean_f32(coeffs, s) =>
+            {
+                check_f32(configs, |c| coeffs[c].named_values(), [None, None])?;
+                Ok(cpu::run_lockstep_f32(coeffs, s, stop, progress))
+            }
+            Backend::CpuF32 => Backend::Cpu.run(configs, coeffs, s, stop, progress),
             // A table on either motor: the reference, configuration by configuration (its
             // interpolation search does not vectorise).
             // Likewise two motors with a gearbox (each motor's own shift state).
@@ -167,6 +195,11 @@ impl Backend {
     ) -> Result<Vec<CycleSums>> {
         match self {
             Backend::Cpu => Ok(super::cycle::run_cycle(configs, coeffs, intervals, has_grade, progress)),
+            Backend::CpuF32 if super::cycle::lean_f32(configs, coeffs, has_grade) => {
+                check_f32(configs, |c| coeffs[c].named_values(), [None, None])?;
+                Ok(super::cycle::run_cycle_lockstep_f32(coeffs, intervals, progress))
+            }
+            Backend::CpuF32 => Backend::Cpu.run_cycle(configs, coeffs, intervals, has_grade, progress),
             Backend::Gpu(g) => {
                 let k = GpuCycleInputs::new(configs, coeffs)?;
                 g.run_cycle(&k.params, &k.run(has_grade), intervals, progress)
@@ -188,7 +221,8 @@ impl Backend {
             return Ok(vec![None; configs.len()]);
         }
         match self {
-            Backend::Cpu => Ok(super::cycle::run_range(configs, coeffs, intervals, has_grade)),
+            // The range run stays f64 on both CPU backends.
+            Backend::Cpu | Backend::CpuF32 => Ok(super::cycle::run_range(configs, coeffs, intervals, has_grade)),
             Backend::Gpu(g) => {
                 let k = GpuCycleInputs::new(configs, coeffs)?;
                 let mut r = g.run_range(&k.params, &k.run(has_grade), intervals)?;
@@ -328,7 +362,7 @@ fn check_f32<I: IntoIterator<Item = (&'static str, f64)>>(
 ) -> Result<()> {
     let bad = |what: String| {
         Err(Error::Unrepresentable(format!(
-            "{what} is outside the range of the GPU kernel's f32 ({:e} to {:e}); run it with --backend cpu (f64)",
+            "{what} is outside the range of f32 ({:e} to {:e}), in which the GPU and cpu-f32 kernels compute; run it with --backend cpu (f64)",
             f32::MIN_POSITIVE,
             f32::MAX
         )))
@@ -383,15 +417,16 @@ pub fn select_for(
     };
     match (choice, purpose) {
         (BackendChoice::Cpu, _) => Ok((vec![Backend::Cpu], None)),
+        (BackendChoice::CpuF32, _) => Ok((vec![Backend::CpuF32], None)),
         (BackendChoice::Gpu, _) => match GpuContext::open(adapter)? {
             Some(g) => Ok((vec![gpu(g)], None)),
             None => Err(no_adapter(adapter)),
         },
         (BackendChoice::Auto, Purpose::Bench) => match GpuContext::open(adapter)? {
-            Some(g) => Ok((vec![gpu(g), Backend::Cpu], None)),
+            Some(g) => Ok((vec![gpu(g), Backend::Cpu, Backend::CpuF32], None)),
             None if adapter.is_some() => Err(no_adapter(adapter)),
             None => Ok((
-                vec![Backend::Cpu],
+                vec![Backend::Cpu, Backend::CpuF32],
                 Some("notice: no GPU adapter found; benchmarking the CPU backends only".into()),
             )),
         },

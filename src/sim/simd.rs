@@ -95,10 +95,11 @@ pub fn level() -> SimdLevel {
     })
 }
 
-/// An instruction-set level as a type, for kernels written with explicit vectors: `F64` is
-/// its vector of f64 ([`super::vector`]).
+/// An instruction-set level as a type, for kernels written with explicit vectors: `F64` and
+/// `F32` are its vectors of f64 and f32 ([`super::vector`]), of the same width in bits.
 pub trait Isa {
     type F64: super::vector::Vf64;
+    type F32: super::vector::Vf32;
 }
 
 /// AVX-512 F/DQ/VL.
@@ -107,6 +108,7 @@ pub struct Avx512;
 #[cfg(target_arch = "x86_64")]
 impl Isa for Avx512 {
     type F64 = super::vector::F64x8;
+    type F32 = super::vector::F32x16;
 }
 
 /// AVX2 + FMA.
@@ -115,6 +117,7 @@ pub struct Avx2;
 #[cfg(target_arch = "x86_64")]
 impl Isa for Avx2 {
     type F64 = super::vector::F64x4;
+    type F32 = super::vector::F32x8;
 }
 
 /// The baseline: SSE2 on x86-64, one lane elsewhere.
@@ -124,6 +127,10 @@ impl Isa for Base {
     type F64 = super::vector::F64x2;
     #[cfg(not(target_arch = "x86_64"))]
     type F64 = super::vector::F64x1;
+    #[cfg(target_arch = "x86_64")]
+    type F32 = super::vector::F32x4;
+    #[cfg(not(target_arch = "x86_64"))]
+    type F32 = super::vector::F32x1;
 }
 
 /// A lockstep kernel: its whole body must be `#[inline(always)]` so that it is compiled

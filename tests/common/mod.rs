@@ -1,15 +1,17 @@
 //! Fixtures shared by the integration tests: repository paths, scan loading, the built
-//! binary, grids of configurations, a table-curve scan file, and the GPU adapter (or the
-//! skip notice).
+//! binary, grids of configurations, a table-curve scan file, the GPU adapter (or the skip
+//! notice), and the parity check of the f32 backends with the f64 lockstep.
 
 use std::path::{Path, PathBuf};
 use std::process::Command;
 use std::sync::Arc;
 
-use drivespace::model::Config;
 use drivespace::model::params::ParamPath;
+use drivespace::model::{Coeffs, Config};
 use drivespace::scan::Scan;
 use drivespace::sim::gpu::{GpuContext, device_descriptor, find_adapter};
+use drivespace::sim::select::Backend;
+use drivespace::sim::{EventMode, StopRule};
 
 /// A path inside the repository.
 pub fn repo(p: &str) -> PathBuf {
@@ -115,4 +117,97 @@ pub fn gpu() -> Option<Arc<GpuContext>> {
             None
         }
     }
+}
+
+/// Parity of an f32 backend (the GPU kernel, or `cpu-f32`) with the f64 lockstep over
+/// `configs`; returns the worst event-time difference [s].
+///
+/// Tolerances: event times within 2 ms, speeds within 0.01 m/s, reached flags identical.
+/// Where a crossing is ill-conditioned — the car creeps up on the target with little
+/// acceleration left, so an f32 rounding of the speed moves the time a lot — the time is
+/// bounded instead by 0.01 m/s / a(target) (+ 2 ms), and a flag may differ only where the
+/// target lies within 0.01 m/s of the top speed reached (or 0.5 m of the end distance).
+pub fn parity(tag: &str, backend: &Backend, scan: &Scan, configs: &[Config], stop: StopRule) -> f64 {
+    let coeffs: Vec<Coeffs> = configs.iter().map(Coeffs::new).collect();
+    let s = &scan.settings;
+    let want = Backend::Cpu.run(configs, &coeffs, s, stop, &|_| {}).expect("CPU run");
+    let got = backend.run(configs, &coeffs, s, stop, &|_| {}).expect("GPU run");
+    let (mut plain, mut conditioned, mut quantised, mut flag_edge, mut unreached) = (0, 0, 0, 0, 0);
+    let (mut worst_t, mut worst_v): (f64, f64) = (0.0, 0.0);
+    for c in 0..configs.len() {
+        let (w, o) = (&want[c], &got[c]);
+        for j in 0..s.speed_targets_m_s.len() {
+            let target = s.speed_targets_m_s[j];
+            match (w.speed_event_s[j], o.speed_event_s[j]) {
+                (Some(a), Some(b)) => {
+                    let acc = coeffs[c].accel(target.min(coeffs[c].v_cap_m_s)).max(1e-9);
+                    let err = (a - b).abs();
+                    worst_t = worst_t.max(err);
+                    if err <= 0.002 {
+                        plain += 1;
+                    } else if s.events == EventMode::Sample && (err - s.dt_s).abs() < 1e-9 {
+                        // Sampled times are step times: a crossing within rounding of a
+                        // step boundary moves by exactly one step.
+                        quantised += 1;
+                    } else {
+                        assert!(err <= 0.01 / acc + 0.002, "{tag} cell {c} speed target {j}: {a} vs {b} (a = {acc})");
+                        conditioned += 1;
+                    }
+                }
+                (None, None) => unreached += 1,
+                (a, b) => {
+                    assert!(
+                        (w.v_peak_m_s - target).abs() < 0.01,
+                        "{tag} cell {c}: reached flag differs ({a:?} vs {b:?})"
+                    );
+                    flag_edge += 1;
+                }
+            }
+        }
+        for j in 0..s.distance_targets_m.len() {
+            match (w.distance_event[j], o.distance_event[j]) {
+                (Some(a), Some(b)) => {
+                    worst_t = worst_t.max((a.0 - b.0).abs());
+                    worst_v = worst_v.max((a.1 - b.1).abs());
+                    let dt_err = (a.0 - b.0).abs();
+                    if s.events == EventMode::Sample && (dt_err - s.dt_s).abs() < 1e-9 {
+                        quantised += 1;
+                    } else {
+                        assert!(dt_err <= 0.002, "{tag} cell {c} distance {j}: t {} vs {}", a.0, b.0);
+                        assert!((a.1 - b.1).abs() <= 0.01, "{tag} cell {c} distance {j}: v {} vs {}", a.1, b.1);
+                        plain += 1;
+                    }
+                }
+                (None, None) => unreached += 1,
+                (a, b) => {
+                    assert!(
+                        (w.s_end_m - s.distance_targets_m[j]).abs() < 0.5,
+                        "{tag} cell {c}: distance flag differs ({a:?} vs {b:?})"
+                    );
+                    flag_edge += 1;
+                }
+            }
+        }
+        if stop == StopRule::RunToEnd {
+            worst_v = worst_v.max((w.v_end_m_s - o.v_end_m_s).abs()).max((w.v_peak_m_s - o.v_peak_m_s).abs());
+            assert!(
+                (w.v_end_m_s - o.v_end_m_s).abs() <= 0.01,
+                "{tag} cell {c}: v_end {} vs {}",
+                w.v_end_m_s,
+                o.v_end_m_s
+            );
+            assert!((w.v_peak_m_s - o.v_peak_m_s).abs() <= 0.01, "{tag} cell {c}: v_peak");
+        }
+    }
+    eprintln!(
+        "{tag}: {} cells on {}: {plain} events within 2 ms, {conditioned} by the conditioning bound, {quantised} one sample step apart, {flag_edge} flag differences at the edge, {unreached} unreached in both; worst |dt| {:.2e} s, worst |dv| {:.2e} m/s",
+        configs.len(),
+        backend.describe(),
+        worst_t,
+        worst_v
+    );
+    assert!(unreached > 0 || tag.contains("table"), "{tag}: the grid should include unreached cells");
+    assert!(flag_edge * 100 <= configs.len(), "{tag}: too many flag differences ({flag_edge})");
+    assert!(quantised * 100 <= configs.len(), "{tag}: too many one-step sample differences ({quantised})");
+    worst_t
 }
