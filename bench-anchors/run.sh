@@ -4,8 +4,9 @@
 # same time, and the figures are added; drivespace runs on its rayon pool (every core).
 #
 # For each instruction-set level this CPU has (AVX-512, AVX2 + FMA, the SSE2 baseline):
-# the hand-vectorised C kernels (hand.c: acceleration; cycle.c: WLTC 3b), then
-# `DRIVESPACE_SIMD=<level> drivespace bench --backend cpu`, and the ratio of the two.
+# the hand-vectorised C kernels (hand.c: acceleration; cycle.c: WLTC 3b) in f64 and in f32,
+# then `DRIVESPACE_SIMD=<level> drivespace bench --backend cpu` and `--backend cpu-f32`, and
+# the ratios.
 set -euo pipefail
 here="$(cd "$(dirname "$0")" && pwd)"
 root="$here/.."
@@ -64,4 +65,23 @@ for lv in "${levels[@]}"; do
   row() { printf '%-9s %-20s %11s %11s %11s %6.2f %6.2f\n' "$lv" "$1" "$2" "$3" "$4" "$(python3 -c "print($4/$2)")" "$(python3 -c "print($4/$3)")"; }
   row "acceleration (f64)" "$c_acc" "$n_acc" "$d_acc"
   row "cycle WLTC 3b (f64)" "$c_cyc" "$n_cyc" "$d_cyc"
+  # f32: "C hand" is the kernel with the compensated (Kahan) sums drivespace's cpu-f32 and the
+  # GPU kernels keep, without FMA (-ffp-contract=off: the compensation needs its roundings);
+  # "C no Kahan" the plain f32 sums, the ceiling without the compensation.
+  gcc -O3 $f -ffp-contract=off -DF32 -DISA=$isa -DNV=4 -o "$tmp/hand32-$lv" "$here/hand.c"
+  gcc -O3 $f -ffp-contract=off -DF32 -DNOKAHAN -DISA=$isa -DNV=4 -o "$tmp/hand32nk-$lv" "$here/hand.c"
+  gcc -O3 $f -ffp-contract=off -DF32 -DISA=$isa -DNV=$nvc -o "$tmp/cycle32-$lv" "$here/cycle.c" -lm
+  gcc -O3 $f -ffp-contract=off -DF32 -DNOKAHAN -DISA=$isa -DNV=$nvc -o "$tmp/cycle32nk-$lv" "$here/cycle.c" -lm
+  c_acc="$(all_cores config-steps/s "$tmp/hand32-$lv")"
+  n_acc="$(all_cores config-steps/s "$tmp/hand32nk-$lv")"
+  c_cyc="$(all_cores config-intervals/s "$tmp/cycle32-$lv" "$trace")"
+  n_cyc="$(all_cores config-intervals/s "$tmp/cycle32nk-$lv" "$trace")"
+  DRIVESPACE_SIMD=$lv "$bin" bench --backend cpu-f32 --reps 3 --json 2>/dev/null >"$tmp/ds32-$lv.json"
+  d_acc="$(json cpu-f32 <"$tmp/ds32-$lv.json")"
+  d_cyc="$(json cpu-f32-cycle <"$tmp/ds32-$lv.json")"
+  row "acceleration (f32)" "$c_acc" "$n_acc" "$d_acc"
+  row "cycle WLTC 3b (f32)" "$c_cyc" "$n_cyc" "$d_cyc"
 done
+echo
+echo "f64 rows: C hand = with FMA, C no FMA = without; f32 rows: C hand = Kahan sums, no FMA;"
+echo "C no FMA column = plain f32 sums (no Kahan). ratio = drivespace / C hand."

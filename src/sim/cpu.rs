@@ -15,6 +15,8 @@
 //! Table curves, whose interpolation search does not vectorise, run the scalar reference
 //! per configuration (still parallel).
 
+use std::sync::atomic::{AtomicBool, Ordering};
+
 use rayon::prelude::*;
 
 use super::params::{EVENT_SLOTS, NOT_REACHED, RawRun, cross};
@@ -37,12 +39,13 @@ const BLOCKS_PER_TASK: usize = 8;
 /// Generate `$soa<E, N>`, the structure-of-arrays copy of a block of `N` `$c` (one array per
 /// coefficient of its list, `N` = `$lanes` by default) in the element `E` (f64 by default;
 /// f32 for the f32 kernels, each coefficient rounded to nearest, as the GPU kernels'
-/// parameters are).
+/// parameters are). With `subset`, only the listed coefficients (a lean kernel's), and no
+/// `lane`.
 macro_rules! define_soa {
     ($soa:ident, $c:ident ; $($(#[$doc:meta])* $name:ident),* $(,)?) => {
         define_soa! { $soa, $c, LANES ; $($name),* }
     };
-    ($soa:ident, $c:ident, $lanes:tt ; $($(#[$doc:meta])* $name:ident),* $(,)?) => {
+    ($soa:ident, $c:ident, $lanes:tt, subset ; $($name:ident),* $(,)?) => {
         // (A kernel reads the fields its body needs; the lean kernels leave some unread.)
         #[allow(dead_code)]
         pub(crate) struct $soa<E = f64, const N: usize = $lanes> {
@@ -57,6 +60,25 @@ macro_rules! define_soa {
             }
         }
 
+        impl<E, const N: usize> $soa<E, N> {
+            /// The coefficients it holds.
+            #[allow(dead_code)]
+            pub(crate) const FIELDS: &'static [&'static str] = &[$(stringify!($name)),*];
+        }
+
+        impl<const N: usize> $soa<f32, N> {
+            /// [`Self::new`] in f32, and whether every listed coefficient of `c` fits f32
+            /// ([`crate::sim::select::fits_f32`]).
+            #[allow(dead_code)]
+            pub(crate) fn new_f32(c: &[$c]) -> (Self, bool) {
+                let fits = c.iter().fold(true, |a, k| a $(& $crate::sim::select::fits_f32(k.$name))*);
+                (Self::new(c), fits)
+            }
+        }
+    };
+    ($soa:ident, $c:ident, $lanes:tt ; $($(#[$doc:meta])* $name:ident),* $(,)?) => {
+        define_soa! { $soa, $c, $lanes, subset ; $($name),* }
+
         impl<const N: usize> $soa<f64, N> {
             #[inline(always)]
             #[allow(dead_code)]
@@ -68,6 +90,11 @@ macro_rules! define_soa {
 }
 pub(crate) use define_soa;
 for_each_coeff!(define_soa, Soa, Coeffs);
+// The coefficients the lean kernel [`block_vec`] reads.
+define_soa!(LeanSoa, Coeffs, LANES, subset; speed_factor, v_cap_m_s, max_torque_nm, power_w, power_w2, resist0_n,
+    resist1_n_s_m, drag_kg_m, friction_force_n, inv_mass_1_kg);
+/// The coefficients the lean kernels read (the f32 kernel checks only these fit f32).
+pub const LEAN_COEFFS: &[&str] = LeanSoa::<f64>::FIELDS;
 
 /// A lane's acceleration: the lean body where `SIMPLE`, the two-motor one where `TWO`. A
 /// function, forced inline, rather than a closure: a closure holding the two-motor body was
@@ -240,7 +267,7 @@ const NV: usize = 4;
 /// `advance` (`shaders/scan.wgsl`) with its compensated (Kahan) sums of speed and distance.
 #[inline(always)]
 fn block_vec<V: Simd, const NS: usize, const ND: usize, const KAHAN: bool>(
-    c: &Soa<V::E>,
+    c: &LeanSoa<V::E>,
     b: &BlockSettings,
 ) -> [RawRun; LANES] {
     let f = V::E::of_f64;
@@ -405,37 +432,38 @@ fn blocks_generic<V: Vf64>(
     rk4: bool,
     ns: usize,
     nd: usize,
-    out: &mut Vec<RawRun>,
+    out: &mut Output<'_>,
 ) {
     macro_rules! go {
         ($rk:literal, $ns:literal, $nd:literal) => {
             for (j, chunk) in coeffs.chunks(LANES).enumerate() {
-                let soa = Soa::new(chunk);
+                // (The full copy only for the kernels that read it.)
+                let soa = || Soa::new(chunk);
                 // No wind and no tyre limit in any lane (any gear): the leaner, bit-identical body.
                 let r = if !gb.is_empty() {
                     let g = &gb[j * LANES..(j * LANES + chunk.len())];
                     if g.iter().all(|g| all_simple(&g.gear[..g.n])) {
-                        block::<$rk, $ns, $nd, true, true, false>(&soa, g, b)
+                        block::<$rk, $ns, $nd, true, true, false>(&soa(), g, b)
                     } else {
-                        block::<$rk, $ns, $nd, false, true, false>(&soa, g, b)
+                        block::<$rk, $ns, $nd, false, true, false>(&soa(), g, b)
                     }
                 } else if chunk[0].two_motors() {
                     // Two motors (a scan's configurations all have one or all two).
                     if all_simple(chunk) {
-                        block::<$rk, $ns, $nd, true, false, true>(&soa, &[], b)
+                        block::<$rk, $ns, $nd, true, false, true>(&soa(), &[], b)
                     } else {
-                        block::<$rk, $ns, $nd, false, false, true>(&soa, &[], b)
+                        block::<$rk, $ns, $nd, false, false, true>(&soa(), &[], b)
                     }
                 } else if all_simple(chunk) {
                     if $rk {
-                        block::<$rk, $ns, $nd, true, false, false>(&soa, &[], b)
+                        block::<$rk, $ns, $nd, true, false, false>(&soa(), &[], b)
                     } else {
-                        block_vec::<V, $ns, $nd, false>(&soa, b)
+                        block_vec::<V, $ns, $nd, false>(&LeanSoa::new(chunk), b)
                     }
                 } else {
-                    block::<$rk, $ns, $nd, false, false, false>(&soa, &[], b)
+                    block::<$rk, $ns, $nd, false, false, false>(&soa(), &[], b)
                 };
-                out.extend_from_slice(&r[..chunk.len()]);
+                out.put(j, &r[..chunk.len()]);
             }
         };
     }
@@ -467,16 +495,39 @@ use with_targets;
 /// The lean blocks in f32 with explicit vectors `V` ([`block_vec`] with its compensated
 /// sums): the `cpu-f32` backend.
 #[inline(always)]
-fn blocks_f32<V: Vf32>(coeffs: &[Coeffs], b: &BlockSettings, ns: usize, nd: usize, out: &mut Vec<RawRun>) {
+fn blocks_f32<V: Vf32>(coeffs: &[Coeffs], b: &BlockSettings, ns: usize, nd: usize, out: &mut Output<'_>) {
     macro_rules! go {
         ($ns:literal, $nd:literal) => {
-            for chunk in coeffs.chunks(LANES) {
-                let r = block_vec::<V, $ns, $nd, true>(&Soa::<f32>::new(chunk), b);
-                out.extend_from_slice(&r[..chunk.len()]);
+            for (j, chunk) in coeffs.chunks(LANES).enumerate() {
+                let (soa, fits) = LeanSoa::<f32>::new_f32(chunk);
+                if !fits {
+                    out.unfit.store(true, Ordering::Relaxed);
+                    return;
+                }
+                let r = block_vec::<V, $ns, $nd, true>(&soa, b);
+                out.put(j, &r[..chunk.len()]);
             }
         };
     }
     with_targets!(go() ns, nd)
+}
+
+/// Where a task's blocks write their outcomes: block `j`'s lanes finished (event times in
+/// f64) straight into its slots.
+struct Output<'a> {
+    out: &'a mut [Outcome],
+    s: &'a SimSettings,
+    /// Set where an f32 kernel found a coefficient f32 cannot hold (and ran nothing more).
+    unfit: &'a AtomicBool,
+}
+
+impl Output<'_> {
+    #[inline(always)]
+    fn put(&mut self, j: usize, r: &[RawRun]) {
+        for (o, r) in self.out[j * LANES..].iter_mut().zip(r) {
+            *o = r.finish(self.s);
+        }
+    }
 }
 
 /// One rayon task's blocks, as a [`Kernel`] for the one SIMD dispatch.
@@ -489,19 +540,18 @@ struct Blocks<'a> {
     nd: usize,
     /// The f32 lean kernel (lean Euler runs only).
     f32: bool,
+    out: Output<'a>,
 }
 
 impl Kernel for Blocks<'_> {
-    type Out = Vec<RawRun>;
+    type Out = ();
     #[inline(always)]
-    fn run<S: Isa>(self) -> Vec<RawRun> {
-        let mut out = Vec::with_capacity(self.coeffs.len());
+    fn run<S: Isa>(mut self) {
         if self.f32 {
-            blocks_f32::<S::F32>(self.coeffs, self.b, self.ns, self.nd, &mut out);
+            blocks_f32::<S::F32>(self.coeffs, self.b, self.ns, self.nd, &mut self.out);
         } else {
-            blocks_generic::<S::F64>(self.coeffs, self.gb, self.b, self.rk4, self.ns, self.nd, &mut out);
+            blocks_generic::<S::F64>(self.coeffs, self.gb, self.b, self.rk4, self.ns, self.nd, &mut self.out);
         }
-        out
     }
 }
 
@@ -521,10 +571,6 @@ pub fn simd_level() -> &'static str {
     super::simd::level().name()
 }
 
-fn run_blocks(b: Blocks<'_>) -> Vec<RawRun> {
-    dispatch(b)
-}
-
 /// Integrate analytic-curve configurations in lockstep; `progress` is told the number of
 /// configurations done after each task.
 pub fn run_lockstep(
@@ -533,19 +579,22 @@ pub fn run_lockstep(
     stop: StopRule,
     progress: &(dyn Fn(u64) + Sync),
 ) -> Vec<Outcome> {
-    run_lockstep_with(coeffs, &[], s, stop, progress, false)
+    run_lockstep_with(coeffs, &[], s, stop, progress, false, &AtomicBool::new(false))
 }
 
 /// [`run_lockstep`] in f32 with compensated sums (the `cpu-f32` backend), for lean Euler
-/// runs only (see [`lean_f32`]).
+/// runs only (see [`lean_f32`]). `None` where a coefficient the kernel reads does not fit
+/// f32 (checked as each block is copied; the caller names it).
 pub fn run_lockstep_f32(
     coeffs: &[Coeffs],
     s: &SimSettings,
     stop: StopRule,
     progress: &(dyn Fn(u64) + Sync),
-) -> Vec<Outcome> {
+) -> Option<Vec<Outcome>> {
     debug_assert!(lean_f32(coeffs, s));
-    run_lockstep_with(coeffs, &[], s, stop, progress, true)
+    let unfit = AtomicBool::new(false);
+    let out = run_lockstep_with(coeffs, &[], s, stop, progress, true, &unfit);
+    (!unfit.load(Ordering::Relaxed)).then_some(out)
 }
 
 /// Whether the f32 kernel runs these configurations: Euler, one motor, one speed, no wind,
@@ -566,7 +615,7 @@ pub fn run_lockstep_gears(
     progress: &(dyn Fn(u64) + Sync),
 ) -> Vec<Outcome> {
     let coeffs: Vec<Coeffs> = gearboxes.iter().map(|g| g.gear[0]).collect();
-    run_lockstep_with(&coeffs, gearboxes, s, stop, progress, false)
+    run_lockstep_with(&coeffs, gearboxes, s, stop, progress, false, &AtomicBool::new(false))
 }
 
 fn run_lockstep_with(
@@ -576,6 +625,7 @@ fn run_lockstep_with(
     stop: StopRule,
     progress: &(dyn Fn(u64) + Sync),
     f32: bool,
+    unfit: &AtomicBool,
 ) -> Vec<Outcome> {
     let mut speed = [f64::INFINITY; MAX_SPEED_TARGETS];
     let mut dist = [f64::INFINITY; MAX_DISTANCE_TARGETS];
@@ -589,16 +639,14 @@ fn run_lockstep_with(
     let rk4 = s.integrator == Integrator::Rk4;
     // Each task finishes its own crossing records (event times in f64), in parallel.
     let task = LANES * BLOCKS_PER_TASK;
-    coeffs
-        .par_chunks(task)
-        .enumerate()
-        .flat_map_iter(|(j, chunk)| {
-            let gb = if gearboxes.is_empty() { &[][..] } else { &gearboxes[j * task..j * task + chunk.len()] };
-            let r = run_blocks(Blocks { coeffs: chunk, gb, b: &b, rk4, ns, nd, f32 });
-            progress(chunk.len() as u64);
-            r.into_iter().map(|r| r.finish(s))
-        })
-        .collect()
+    // Each task writes its outcomes into its own slots of the one result.
+    let mut out = vec![RawRun::empty(0.0, 0.0, 0.0, 0).finish(s); coeffs.len()];
+    out.par_chunks_mut(task).zip(coeffs.par_chunks(task)).enumerate().for_each(|(j, (o, chunk))| {
+        let gb = if gearboxes.is_empty() { &[][..] } else { &gearboxes[j * task..j * task + chunk.len()] };
+        dispatch(Blocks { coeffs: chunk, gb, b: &b, rk4, ns, nd, f32, out: Output { out: o, s, unfit } });
+        progress(chunk.len() as u64);
+    });
+    out
 }
 
 /// Per-configuration scalar reference over all configurations (any curve), parallel: the

@@ -5,6 +5,8 @@
 //! read once per block and broadcast. Table curves run the reference per configuration
 //! (still parallel).
 
+use std::sync::atomic::{AtomicBool, Ordering};
+
 use rayon::prelude::*;
 
 use super::cpu::define_soa;
@@ -20,6 +22,12 @@ use crate::model::trace::Interval;
 use crate::model::{Config, fmax};
 
 for_each_cycle_coeff!(define_soa, CycleSoa, CycleCoeffs);
+// The coefficients the lean kernel [`block_vec`] reads.
+define_soa!(CycleLeanSoa, CycleCoeffs, VLANES, subset; mass_kg, drag_kg_m, resist0_n, rolling1_n_s_m, speed_factor,
+    inv_speed_factor, inv_drive_eff, drive_eff, max_torque_nm, power_w, power_w2, v_cap_m_s, loss_cu, loss_fe, loss_ed,
+    loss_0, loss_inv, regen_max_w, aux_power_w, inv_sqrt_eta_b, sqrt_eta_b);
+/// The coefficients the lean kernels read (the f32 kernel checks only these fit f32).
+pub const LEAN_COEFFS: &[&str] = CycleLeanSoa::<f64>::FIELDS;
 
 /// Call `$f::<GRADE, WIND, BATTERY, TWO>(args)` with the four flags known at run time, so
 /// that each combination compiles its own body (the terms a block does not need drop out;
@@ -488,7 +496,7 @@ pub const VLANES_F32: usize = 32;
 /// (`sum - compensation`, in f64).
 #[inline(always)]
 fn block_vec<V: Simd, const N: usize, const KAHAN: bool>(
-    c: &CycleSoa<V::E, N>,
+    c: &CycleLeanSoa<V::E, N>,
     intervals: &[Interval],
 ) -> [CycleSums; N] {
     const MAXV: usize = 16;
@@ -589,7 +597,7 @@ pub fn lean(c: &CycleCoeffs) -> bool {
 fn blocks_generic<V: Vf64>(c: &[CycleCoeffs], intervals: &[Interval], has_grade: bool, out: &mut Vec<CycleSums>) {
     if !has_grade && c.iter().all(lean) {
         for chunk in c.chunks(VLANES) {
-            let r = block_vec::<V, VLANES, false>(&CycleSoa::new(chunk), intervals);
+            let r = block_vec::<V, VLANES, false>(&CycleLeanSoa::new(chunk), intervals);
             out.extend_from_slice(&r[..chunk.len()]);
         }
         return;
@@ -611,6 +619,8 @@ struct Blocks<'a> {
     has_grade: bool,
     /// The f32 lean kernel (lean configurations without grade only).
     f32: bool,
+    /// Set where the f32 kernel found a coefficient f32 cannot hold.
+    unfit: &'a AtomicBool,
 }
 
 impl Kernel for Blocks<'_> {
@@ -620,7 +630,12 @@ impl Kernel for Blocks<'_> {
         let mut out = Vec::with_capacity(self.c.len());
         if self.f32 {
             for chunk in self.c.chunks(VLANES_F32) {
-                let r = block_vec::<S::F32, VLANES_F32, true>(&CycleSoa::<f32, VLANES_F32>::new(chunk), self.intervals);
+                let (soa, fits) = CycleLeanSoa::<f32, VLANES_F32>::new_f32(chunk);
+                if !fits {
+                    self.unfit.store(true, Ordering::Relaxed);
+                    break;
+                }
+                let r = block_vec::<S::F32, VLANES_F32, true>(&soa, self.intervals);
                 out.extend_from_slice(&r[..chunk.len()]);
             }
         } else {
@@ -794,18 +809,21 @@ pub fn run_cycle_lockstep(
     has_grade: bool,
     progress: &(dyn Fn(u64) + Sync),
 ) -> Vec<CycleSums> {
-    run_cycle_lockstep_with(coeffs, intervals, has_grade, progress, false)
+    run_cycle_lockstep_with(coeffs, intervals, has_grade, progress, false, &AtomicBool::new(false))
 }
 
 /// [`run_cycle_lockstep`] in f32 with compensated sums (the `cpu-f32` backend), for lean
-/// configurations ([`lean`]) over a trace without grade.
+/// configurations ([`lean`]) over a trace without grade. `None` where a coefficient the
+/// kernel reads does not fit f32 (the caller names it).
 pub fn run_cycle_lockstep_f32(
     coeffs: &[CycleCoeffs],
     intervals: &[Interval],
     progress: &(dyn Fn(u64) + Sync),
-) -> Vec<CycleSums> {
+) -> Option<Vec<CycleSums>> {
     debug_assert!(coeffs.iter().all(lean));
-    run_cycle_lockstep_with(coeffs, intervals, false, progress, true)
+    let unfit = AtomicBool::new(false);
+    let out = run_cycle_lockstep_with(coeffs, intervals, false, progress, true, &unfit);
+    (!unfit.load(Ordering::Relaxed)).then_some(out)
 }
 
 fn run_cycle_lockstep_with(
@@ -814,11 +832,12 @@ fn run_cycle_lockstep_with(
     has_grade: bool,
     progress: &(dyn Fn(u64) + Sync),
     f32: bool,
+    unfit: &AtomicBool,
 ) -> Vec<CycleSums> {
     coeffs
         .par_chunks(LANES * BLOCKS_PER_TASK)
         .flat_map_iter(|chunk| {
-            let r = run_blocks(Blocks { c: chunk, intervals, has_grade, f32 });
+            let r = run_blocks(Blocks { c: chunk, intervals, has_grade, f32, unfit });
             progress(chunk.len() as u64);
             r
         })

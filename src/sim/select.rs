@@ -133,8 +133,10 @@ impl Backend {
                     && !two_gears
                     && cpu::lean_f32(coeffs, s) =>
             {
-                check_f32(configs, |c| coeffs[c].named_values(), [None, None])?;
-                Ok(cpu::run_lockstep_f32(coeffs, s, stop, progress))
+                match cpu::run_lockstep_f32(coeffs, s, stop, progress) {
+                    Some(out) => Ok(out),
+                    None => Err(unfit_coeff(coeffs, cpu::LEAN_COEFFS, |k| k.named_values())),
+                }
             }
             Backend::CpuF32 => Backend::Cpu.run(configs, coeffs, s, stop, progress),
             // A table on either motor: the reference, configuration by configuration (its
@@ -196,8 +198,10 @@ impl Backend {
         match self {
             Backend::Cpu => Ok(super::cycle::run_cycle(configs, coeffs, intervals, has_grade, progress)),
             Backend::CpuF32 if super::cycle::lean_f32(configs, coeffs, has_grade) => {
-                check_f32(configs, |c| coeffs[c].named_values(), [None, None])?;
-                Ok(super::cycle::run_cycle_lockstep_f32(coeffs, intervals, progress))
+                match super::cycle::run_cycle_lockstep_f32(coeffs, intervals, progress) {
+                    Some(out) => Ok(out),
+                    None => Err(unfit_coeff(coeffs, super::cycle::LEAN_COEFFS, |k| k.named_values())),
+                }
             }
             Backend::CpuF32 => Backend::Cpu.run_cycle(configs, coeffs, intervals, has_grade, progress),
             Backend::Gpu(g) => {
@@ -349,8 +353,34 @@ fn table_points(table: Option<&TorqueTable>) -> Vec<[f32; 2]> {
 
 /// Whether `x` survives the conversion to the kernel's f32: zero, or a normal f32 (not
 /// overflowing to infinity, not flushed towards zero).
-fn fits_f32(x: f64) -> bool {
-    x == 0.0 || (x.abs() >= f32::MIN_POSITIVE as f64 && x.abs() <= f32::MAX as f64)
+#[inline]
+pub(crate) fn fits_f32(x: f64) -> bool {
+    // (Without short cuts, so that a check over many values vectorises.)
+    (x == 0.0) | ((x.abs() >= f32::MIN_POSITIVE as f64) & (x.abs() <= f32::MAX as f64))
+}
+
+/// The error of a value an f32 kernel cannot represent (`what` names it).
+fn unrepresentable(what: String) -> Result<()> {
+    Err(Error::Unrepresentable(format!(
+        "{what} is outside the range of f32 ({:e} to {:e}), in which the GPU and cpu-f32 kernels compute; run it with --backend cpu (f64)",
+        f32::MIN_POSITIVE,
+        f32::MAX
+    )))
+}
+
+/// The error of the first cell of `coeffs` whose coefficient among `used` (the ones an f32
+/// kernel reads) does not fit f32, named from `named(k)`.
+fn unfit_coeff<K, I: IntoIterator<Item = (&'static str, f64)>>(
+    coeffs: &[K],
+    used: &[&str],
+    named: impl Fn(&K) -> I,
+) -> Error {
+    let misfit = |k: &K| named(k).into_iter().find(|(n, x)| used.contains(n) && !fits_f32(*x));
+    let what = match coeffs.iter().enumerate().find_map(|(c, k)| misfit(k).map(|m| (c, m))) {
+        Some((c, (name, x))) => format!("grid cell {c}: coefficient {name} = {x:e}"),
+        None => "a coefficient".into(),
+    };
+    unrepresentable(what).unwrap_err()
 }
 
 /// Refuse a batch an f32 kernel cannot represent, naming the first cell and coefficient
@@ -360,13 +390,7 @@ fn check_f32<I: IntoIterator<Item = (&'static str, f64)>>(
     values: impl Fn(usize) -> I,
     tables: [Option<&TorqueTable>; 2],
 ) -> Result<()> {
-    let bad = |what: String| {
-        Err(Error::Unrepresentable(format!(
-            "{what} is outside the range of f32 ({:e} to {:e}), in which the GPU and cpu-f32 kernels compute; run it with --backend cpu (f64)",
-            f32::MIN_POSITIVE,
-            f32::MAX
-        )))
-    };
+    let bad = unrepresentable;
     for (c, cfg) in configs.iter().enumerate() {
         if let Some((name, x)) = values(c).into_iter().find(|(_, x)| !fits_f32(*x)) {
             return bad(format!("grid cell {c}: coefficient {name} = {x:e}"));
