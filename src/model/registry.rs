@@ -488,7 +488,26 @@ impl ParamPath {
 
     /// The key and its datasheet forms, the key first, then its forms in registry order.
     pub fn with_forms(self) -> Vec<ParamPath> {
-        std::iter::once(self).chain(ParamPath::ALL.iter().copied().filter(|p| p.key().form_of == Some(self))).collect()
+        self.forms().to_vec()
+    }
+
+    /// [`Self::with_forms`] without allocating: every key's list is built once per process
+    /// (design resolution asks for it per key and grid cell).
+    pub fn forms(self) -> &'static [ParamPath] {
+        static FORMS: std::sync::OnceLock<Vec<Vec<ParamPath>>> = std::sync::OnceLock::new();
+        let all = FORMS.get_or_init(|| {
+            ParamPath::ALL
+                .iter()
+                .map(|&base| {
+                    std::iter::once(base)
+                        .chain(ParamPath::ALL.iter().copied().filter(|p| p.key().form_of == Some(base)))
+                        .collect()
+                })
+                .collect()
+        });
+        // (`ALL` lists the keys in declaration order, so a key's index is its discriminant.)
+        debug_assert_eq!(ParamPath::ALL[self as usize], self);
+        &all[self as usize]
     }
 
     /// The keys that give the same quantity another way (`vehicle.tyre` for
@@ -630,15 +649,18 @@ impl Inputs {
 
     /// Which of `base` and its datasheet forms are given, `base` first.
     pub fn given_forms(&self, base: ParamPath) -> Vec<ParamPath> {
-        base.with_forms().into_iter().filter(|p| self.has(*p)).collect()
+        base.forms().iter().copied().filter(|p| self.has(*p)).collect()
     }
 
     /// Whether any key of `section` (or of a table inside it) is given.
     pub fn has_section(&self, section: &str) -> bool {
-        ParamPath::ALL.iter().any(|p| {
+        let inside = |p: ParamPath| {
             let path = p.key().path;
-            path.starts_with(section) && path.as_bytes().get(section.len()) == Some(&b'.') && self.has(*p)
-        })
+            path.starts_with(section) && path.as_bytes().get(section.len()) == Some(&b'.')
+        };
+        // The given keys only (a number's slot is checked before its path is compared).
+        ParamPath::ALL.iter().any(|&p| self.numbers[p as usize].is_some() && inside(p))
+            || self.others.iter().any(|(p, _)| inside(*p))
     }
 }
 
