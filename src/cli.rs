@@ -317,10 +317,15 @@ pub struct BackendArgs {
     pub adapter: Option<String>,
 }
 
-/// `--adapter` picks a GPU: with `--backend cpu` it has no effect, which is said.
+/// `--adapter` picks a GPU: with `--backend cpu` or `cpu-f32` it has no effect, which is said.
 fn warn_ignored_adapter(b: &BackendArgs) {
-    if let (BackendArg::Cpu, Some(a)) = (b.backend, &b.adapter) {
-        eprintln!("notice: --adapter {a:?} is ignored with --backend cpu");
+    let name = match b.backend {
+        BackendArg::Cpu => "cpu",
+        BackendArg::CpuF32 => "cpu-f32",
+        BackendArg::Auto | BackendArg::Gpu => return,
+    };
+    if let Some(a) = &b.adapter {
+        eprintln!("notice: --adapter {a:?} is ignored with --backend {name}");
     }
 }
 

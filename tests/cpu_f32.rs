@@ -82,7 +82,8 @@ fn coefficients_outside_f32_are_refused() {
 }
 
 /// `--backend cpu-f32` on the command line: a scan names it in its summary, and `bench`
-/// reports its figures under `cpu-f32` and `cpu-f32-cycle`.
+/// reports its figures under `cpu-f32` and `cpu-f32-cycle` (saying that `--adapter` has no
+/// effect there).
 #[test]
 fn the_command_line_takes_cpu_f32() {
     let out = tmp("cpu-f32-scan");
@@ -99,9 +100,12 @@ fn the_command_line_takes_cpu_f32() {
     assert!(v["backend_detail"].as_str().unwrap().contains("f32 with compensated sums"), "{summary}");
     let o = bin()
         .args(["bench", "--backend", "cpu-f32", "--points", "64", "--steps", "100", "--reps", "1", "--json"])
+        .args(["--adapter", "nvidia"])
         .output()
         .unwrap();
-    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let stderr = String::from_utf8_lossy(&o.stderr);
+    assert!(o.status.success(), "{stderr}");
+    assert!(stderr.contains("--adapter \"nvidia\" is ignored with --backend cpu-f32"), "{stderr}");
     let v: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
     for key in ["cpu-f32", "cpu-f32-cycle"] {
         assert!(v[key]["config_steps_per_s"].as_f64().is_some_and(|x| x > 0.0), "{key}: {v}");
