@@ -555,15 +555,19 @@ impl Kernel for Blocks<'_> {
     }
 }
 
-/// Lanes of one vector of the lean kernels at the level they run with: 8, 4, 2 (x86-64) or 1.
-pub fn vector_lanes() -> usize {
-    use super::simd::SimdLevel;
-    match super::simd::level() {
-        SimdLevel::Avx512 => 8,
-        SimdLevel::Avx2 => 4,
-        SimdLevel::Baseline if cfg!(target_arch = "x86_64") => 2,
-        SimdLevel::Baseline => 1,
+/// Lanes of one vector of the lean kernels at the level they run with, `[f64, f32]`: the
+/// dispatched level's own vector types say (8 and 16 at AVX-512, 4 and 8 at AVX2, 2 and 4
+/// at SSE2, 1 and 1 elsewhere).
+pub fn vector_lanes() -> [usize; 2] {
+    struct Lanes;
+    impl Kernel for Lanes {
+        type Out = [usize; 2];
+        #[inline(always)]
+        fn run<S: Isa>(self) -> [usize; 2] {
+            [<S::F64 as Simd>::W, <S::F32 as Simd>::W]
+        }
     }
+    dispatch(Lanes)
 }
 
 /// The instruction set the lockstep kernels run with ([`super::simd::level`]).

@@ -93,13 +93,13 @@ impl Backend {
             Backend::Gpu(g) => format!("WGSL f32 on {} ({}, {})", g.info.name, g.info.backend, g.info.device_type),
             Backend::Cpu => format!(
                 "lockstep f64, explicit {}-lane vectors, {}, {} threads",
-                cpu::vector_lanes(),
+                cpu::vector_lanes()[0],
                 cpu::simd_level(),
                 rayon::current_num_threads()
             ),
             Backend::CpuF32 => format!(
                 "lockstep f32 with compensated sums, explicit {}-lane vectors, {}, {} threads",
-                2 * cpu::vector_lanes(),
+                cpu::vector_lanes()[1],
                 cpu::simd_level(),
                 rayon::current_num_threads()
             ),
@@ -360,12 +360,12 @@ pub(crate) fn fits_f32(x: f64) -> bool {
 }
 
 /// The error of a value an f32 kernel cannot represent (`what` names it).
-fn unrepresentable(what: String) -> Result<()> {
-    Err(Error::Unrepresentable(format!(
+fn unrepresentable(what: String) -> Error {
+    Error::Unrepresentable(format!(
         "{what} is outside the range of f32 ({:e} to {:e}), in which the GPU and cpu-f32 kernels compute; run it with --backend cpu (f64)",
         f32::MIN_POSITIVE,
         f32::MAX
-    )))
+    ))
 }
 
 /// The error of the first cell of `coeffs` whose coefficient among `used` (the ones an f32
@@ -380,7 +380,7 @@ fn unfit_coeff<K, I: IntoIterator<Item = (&'static str, f64)>>(
         Some((c, (name, x))) => format!("grid cell {c}: coefficient {name} = {x:e}"),
         None => "a coefficient".into(),
     };
-    unrepresentable(what).unwrap_err()
+    unrepresentable(what)
 }
 
 /// Refuse a batch an f32 kernel cannot represent, naming the first cell and coefficient
@@ -390,7 +390,7 @@ fn check_f32<I: IntoIterator<Item = (&'static str, f64)>>(
     values: impl Fn(usize) -> I,
     tables: [Option<&TorqueTable>; 2],
 ) -> Result<()> {
-    let bad = unrepresentable;
+    let bad = |what: String| Err(unrepresentable(what));
     for (c, cfg) in configs.iter().enumerate() {
         if let Some((name, x)) = values(c).into_iter().find(|(_, x)| !fits_f32(*x)) {
             return bad(format!("grid cell {c}: coefficient {name} = {x:e}"));
