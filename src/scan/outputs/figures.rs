@@ -156,42 +156,82 @@ pub fn plotted_metrics_of(
     (out, constant)
 }
 
-/// The iso-lines of a map: the file's contours, the traction limit, and on the map of
-/// objective `objective` its own constraint boundaries (one colour each; a boundary a file
-/// contour already draws at the same level is not drawn twice). Metric maps show no
-/// constraints: which objective's would they be?
-fn contours(scan: &Scan, grid: &Grid, objective: Option<usize>) -> Vec<ContourOverlay> {
-    let Some(g) = &scan.grid else { return vec![] };
-    if grid.axes.len() != 2 {
-        return vec![];
-    }
-    let (nx, ny) = (grid.axes[0].points, grid.axes[1].points);
-    let colors: [Color; 4] = [WHITE, CYAN, ORANGE, MAGENTA];
-    let mut out = Vec::new();
-    for (k, c) in g.contours.iter().enumerate() {
-        let values: Vec<Option<f64>> = (0..grid.metrics.len()).map(|i| grid.metric(i, c.metric)).collect();
-        let shown = |level: f64| {
-            let v = level * c.label_scale;
-            if v.fract() == 0.0 { format!("{v:.0}") } else { format!("{v:.1}") }
-        };
-        let family = c.label.replace("{}", &c.values.iter().map(|v| shown(*v)).collect::<Vec<_>>().join(", "));
-        for &level in &c.values {
-            out.push(ContourOverlay {
-                segments: contour_segments(&values, nx, ny, level),
-                label: c.label.replace("{}", &shown(level)),
-                color: colors[k % colors.len()],
-                family: family.clone(),
-            });
+/// The iso-lines of a 2-D grid's maps: the file's contours and the traction limit on every
+/// map, and on each objective's map its own constraint boundaries (one colour each; a
+/// boundary a file contour already draws at the same level is not drawn twice). Metric maps
+/// show no constraints: which objective's would they be? The shared lines are found once
+/// for every map that draws them.
+struct ContourParts {
+    /// The file's contours, in the file's order.
+    file: Vec<ContourOverlay>,
+    traction: Option<ContourOverlay>,
+    /// `(metric, level)` of every file contour, so that a constraint at a level already
+    /// drawn is not drawn twice.
+    drawn: Vec<(MetricId, u64)>,
+}
+
+impl ContourParts {
+    fn of(scan: &Scan, grid: &Grid) -> ContourParts {
+        let empty = ContourParts { file: vec![], traction: None, drawn: vec![] };
+        let Some(g) = &scan.grid else { return empty };
+        if grid.axes.len() != 2 {
+            return empty;
         }
+        let (nx, ny) = (grid.axes[0].points, grid.axes[1].points);
+        let colors: [Color; 4] = [WHITE, CYAN, ORANGE, MAGENTA];
+        // One task per contour family (its values read once), in the file's order.
+        let file: Vec<Vec<ContourOverlay>> = g
+            .contours
+            .par_iter()
+            .enumerate()
+            .map(|(k, c)| {
+                let values: Vec<Option<f64>> = (0..grid.metrics.len()).map(|i| grid.metric(i, c.metric)).collect();
+                let shown = |level: f64| {
+                    let v = level * c.label_scale;
+                    if v.fract() == 0.0 { format!("{v:.0}") } else { format!("{v:.1}") }
+                };
+                let family = c.label.replace("{}", &c.values.iter().map(|v| shown(*v)).collect::<Vec<_>>().join(", "));
+                c.values
+                    .iter()
+                    .map(|&level| ContourOverlay {
+                        segments: contour_segments(&values, nx, ny, level),
+                        label: c.label.replace("{}", &shown(level)),
+                        color: colors[k % colors.len()],
+                        family: family.clone(),
+                    })
+                    .collect()
+            })
+            .collect();
+        let traction = grid.traction_ratio.as_ref().map(|r| {
+            let values: Vec<Option<f64>> = r.iter().map(|v| Some(*v)).collect();
+            ContourOverlay {
+                segments: contour_segments(&values, nx, ny, 1.0),
+                label: "traction limit at launch".into(),
+                family: "traction limit at launch".into(),
+                color: RED,
+            }
+        });
+        let drawn = g.contours.iter().flat_map(|c| c.values.iter().map(move |v| (c.metric, v.to_bits()))).collect();
+        ContourParts { file: file.into_iter().flatten().collect(), traction, drawn }
     }
-    // The objective's own constraint boundaries (each metric and bound once).
-    let mut seen: Vec<(MetricId, u64)> =
-        g.contours.iter().flat_map(|c| c.values.iter().map(move |v| (c.metric, v.to_bits()))).collect();
-    let own: Vec<&crate::scan::ObjectiveSpec> = objective.map(|o| &scan.objectives[o]).into_iter().collect();
-    let constraint_colors: [Color; 3] = [RED, [255, 105, 180], [255, 215, 0]];
-    let mut k_constraint = 0;
-    for o in own {
-        for (metric, value, lower) in o.objective.constraints() {
+
+    /// A metric map's iso-lines: the file's contours, then the traction limit.
+    fn metric_maps(&self) -> Vec<ContourOverlay> {
+        self.file.iter().cloned().chain(self.traction.clone()).collect()
+    }
+
+    /// Objective `o`'s map: the file's contours, the objective's own constraint boundaries
+    /// (each metric and bound once, one colour each), then the traction limit.
+    fn objective_map(&self, scan: &Scan, grid: &Grid, o: usize) -> Vec<ContourOverlay> {
+        let mut out = self.file.clone();
+        if scan.grid.is_none() || grid.axes.len() != 2 {
+            return out;
+        }
+        let (nx, ny) = (grid.axes[0].points, grid.axes[1].points);
+        let mut seen = self.drawn.clone();
+        let constraint_colors: [Color; 3] = [RED, [255, 105, 180], [255, 215, 0]];
+        let mut k_constraint = 0;
+        for (metric, value, lower) in scan.objectives[o].objective.constraints() {
             if seen.contains(&(metric, value.to_bits())) {
                 continue;
             }
@@ -211,17 +251,9 @@ fn contours(scan: &Scan, grid: &Grid, objective: Option<usize>) -> Vec<ContourOv
                 color,
             });
         }
+        out.extend(self.traction.clone());
+        out
     }
-    if let Some(r) = &grid.traction_ratio {
-        let values: Vec<Option<f64>> = r.iter().map(|v| Some(*v)).collect();
-        out.push(ContourOverlay {
-            segments: contour_segments(&values, nx, ny, 1.0),
-            label: "traction limit at launch".into(),
-            family: "traction limit at launch".into(),
-            color: RED,
-        });
-    }
-    out
 }
 
 /// A figure of the scan: its file name and caption, and its drawing.
@@ -510,9 +542,14 @@ fn specs_of(
         }
         c
     };
-    let overlays = place(contours(scan, grid, None));
-    let mut specs: Vec<(String, HeatmapSpec, String)> = Vec::new();
-    for (o, spec) in scan.objectives.iter().enumerate().filter(|(o, _)| only.is_none_or(|k| k == *o)) {
+    let parts = ContourParts::of(scan, grid);
+    let overlays = place(parts.metric_maps());
+    // Each map's values are read, and its spec built, in a task of its own.
+    let objectives: Vec<usize> = (0..scan.objectives.len()).filter(|o| only.is_none_or(|k| k == *o)).collect();
+    let mut specs: Vec<(String, HeatmapSpec, String)> = objectives
+        .into_par_iter()
+        .map(|o| {
+        let spec = &scan.objectives[o];
         let name = &spec.objective.name;
         let r = refs.iter().find(|r| r.objective == o);
         let paths = r
@@ -545,7 +582,7 @@ fn specs_of(
         };
         let hatch_label = hatch_label(scan, o);
         let formula = spec.objective.formula(&scan.metric_names);
-        specs.push((
+        (
             format!("heatmap_{name}.png"),
             HeatmapSpec {
                 title: format!("{name} - {}", scan.name),
@@ -557,7 +594,7 @@ fn specs_of(
                 y: ym,
                 values,
                 log_color: spec.log_color,
-                contours: place(contours(scan, grid, Some(o))),
+                contours: place(parts.objective_map(scan, grid, o)),
                 paths,
                 best,
                 references,
@@ -569,10 +606,11 @@ fn specs_of(
                 raster,
             },
             format!("Objective {name}: J = {formula}; Nelder-Mead paths from the best distinct cells, the overall best (star) and reference points"),
-        ));
-    }
+        )
+        })
+        .collect();
     let plotted = if metrics { plotted_metrics_of(scan, axes, stats).0 } else { Vec::new() };
-    for (name, id) in plotted {
+    specs.par_extend(plotted.into_par_iter().map(|(name, id)| {
         // Engineering units for people (km/h, kW); the iso-lines are computed in SI.
         let (label, scale) = scan.metric_names.display_of(id);
         let values: Vec<Option<f64>> = (0..grid.cells()).map(|c| grid.metric(c, id).map(|v| v * scale)).collect();
@@ -582,7 +620,7 @@ fn specs_of(
             let ends = if span.n > 0 { [Some(span.lo * scale), Some(span.hi * scale)] } else { [None, None] };
             heatmap::color_range(&ends, false)
         });
-        specs.push((
+        (
             format!("heatmap_{name}.png"),
             HeatmapSpec {
                 title: format!("{label} - {}", scan.name),
@@ -606,8 +644,8 @@ fn specs_of(
                 raster,
             },
             format!("Metric {name}: {label}"),
-        ));
-    }
+        )
+    }));
     specs.into_iter().map(|(file, spec, caption)| (Image { file, caption }, spec)).collect()
 }
 
