@@ -7,11 +7,12 @@ use rayon::prelude::*;
 
 use crate::error::Result;
 use crate::io::write_atomic;
-use crate::scan::evaluate::{Grid, cell_point};
+use crate::scan::evaluate::Grid;
 use crate::scan::reduce::{FrontPoint, FrontSet, Reductions};
 use crate::scan::stream::Results;
 use crate::scan::summary::ScanSummary;
 use crate::scan::{ParetoPair, Scan};
+use crate::text::push_f64;
 
 /// The header of `grid.csv`: axis columns (named by path), every metric,
 /// `vmax_limited_by`, every objective.
@@ -35,24 +36,30 @@ pub fn write_grid_csv_rows(
     first: usize,
     out: &mut dyn std::io::Write,
 ) -> std::io::Result<()> {
-    let shape = chunk.grid_shape();
-    let row = |k: usize, buf: &mut Vec<u8>| -> std::io::Result<()> {
-        use std::io::Write;
-        for (j, v) in cell_point(&shape, &chunk.values, first + k).iter().enumerate() {
-            if j == 0 { write!(buf, "{v}")? } else { write!(buf, ",{v}")? }
+    let dims = chunk.shape();
+    // Numbers are written as std's Display writes them, by the faster `text::push_f64`.
+    let row = |k: usize, buf: &mut Vec<u8>| {
+        let mut rest = first + k;
+        for (j, (&n, v)) in dims.iter().zip(&chunk.values).enumerate() {
+            if j > 0 {
+                buf.push(b',');
+            }
+            push_f64(buf, v[rest % n]);
+            rest /= n;
         }
         for (_, id, _) in &scan.metric_names.entries {
-            match chunk.metric(k, *id) {
-                Some(v) => write!(buf, ",{v}")?,
-                None => buf.push(b','),
+            buf.push(b',');
+            if let Some(v) = chunk.metric(k, *id) {
+                push_f64(buf, v);
             }
         }
-        write!(buf, ",{}", chunk.metrics[k].vmax_limited_by.as_str())?;
+        buf.push(b',');
+        buf.extend_from_slice(chunk.metrics[k].vmax_limited_by.as_str().as_bytes());
         for o in &chunk.objectives {
-            write!(buf, ",{}", o[k])?;
+            buf.push(b',');
+            push_f64(buf, o[k]);
         }
         buf.push(b'\n');
-        Ok(())
     };
     const BATCH: usize = 1 << 16;
     let n = chunk.cells();
@@ -64,11 +71,11 @@ pub fn write_grid_csv_rows(
             .map(|cells| {
                 let mut buf = Vec::with_capacity(cells.len() * 400);
                 for k in cells {
-                    row(k, &mut buf)?;
+                    row(k, &mut buf);
                 }
-                Ok(buf)
+                buf
             })
-            .collect::<std::io::Result<_>>()?;
+            .collect();
         for p in parts {
             out.write_all(&p)?;
         }
