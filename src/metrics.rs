@@ -429,7 +429,7 @@ impl MetricNames {
 }
 
 /// All metrics of one configuration.
-#[derive(Debug, Clone, Copy, PartialEq)]
+#[derive(Debug, Clone, PartialEq)]
 pub struct Metrics {
     pub speed_time_s: [Option<f64>; MAX_SPEED_TARGETS],
     pub distance_time_s: [Option<f64>; MAX_DISTANCE_TARGETS],
@@ -461,14 +461,51 @@ pub struct Metrics {
     /// Two motors: the second motor's ratio, peak torque [Nm] and rated power [W].
     pub motor1: Option<[f64; 3]>,
     /// Per drive cycle of the scan, in its order (`None` past the last).
-    pub cycles: [Option<CycleMetrics>; MAX_CYCLES],
+    pub cycles: CycleSlots,
+}
+
+/// The drive cycles' metrics of one configuration, per cycle of the scan in its order
+/// (`None` past the last), held out of line: a grid holds one [`Metrics`] per cell, most
+/// scans drive no cycle, and four cycles' slots inline were two thirds of a cell's
+/// metrics (every pass over a grid read past them). Indexing reads `None` where nothing is
+/// held; indexing mutably makes the slots.
+#[derive(Debug, Clone, PartialEq, Default)]
+pub struct CycleSlots(Option<Box<[Option<CycleMetrics>; MAX_CYCLES]>>);
+
+const NO_CYCLE: Option<CycleMetrics> = None;
+
+impl CycleSlots {
+    /// Every slot, in order (all `None` where none is held).
+    pub fn iter(&self) -> std::slice::Iter<'_, Option<CycleMetrics>> {
+        const NONE: [Option<CycleMetrics>; MAX_CYCLES] = [NO_CYCLE; MAX_CYCLES];
+        self.0.as_deref().unwrap_or(&NONE).iter()
+    }
+}
+
+impl std::ops::Index<usize> for CycleSlots {
+    type Output = Option<CycleMetrics>;
+    fn index(&self, j: usize) -> &Option<CycleMetrics> {
+        match &self.0 {
+            Some(b) => &b[j],
+            None => {
+                assert!(j < MAX_CYCLES, "cycle slot {j} of {MAX_CYCLES}");
+                &NO_CYCLE
+            }
+        }
+    }
+}
+
+impl std::ops::IndexMut<usize> for CycleSlots {
+    fn index_mut(&mut self, j: usize) -> &mut Option<CycleMetrics> {
+        &mut self.0.get_or_insert_with(|| Box::new([None; MAX_CYCLES]))[j]
+    }
 }
 
 impl Metrics {
     /// The same metrics with the drive cycles' results.
     pub fn with_cycles(mut self, cycles: &[CycleMetrics]) -> Self {
-        for (o, c) in self.cycles.iter_mut().zip(cycles) {
-            *o = Some(*c);
+        for (j, c) in cycles.iter().enumerate().take(MAX_CYCLES) {
+            self.cycles[j] = Some(*c);
         }
         self
     }
@@ -511,7 +548,7 @@ impl Metrics {
             max_grade_100kmh_percent: crate::model::max_grade_percent(cfg, crate::model::V100_M_S),
             vmax_continuous_m_s: cfg.continuous_power_w.map(|p| crate::model::sustained_top_speed(cfg, p)),
             motor1: cfg.second().map(|b| [b.gear_ratio, b.curve.peak_torque_nm(), b.p_n_w]),
-            cycles: [None; MAX_CYCLES],
+            cycles: CycleSlots::default(),
         }
     }
 
@@ -541,7 +578,7 @@ impl Metrics {
             max_grade_100kmh_percent: None,
             vmax_continuous_m_s: None,
             motor1: None,
-            cycles: [None; MAX_CYCLES],
+            cycles: CycleSlots::default(),
         }
     }
 
@@ -742,6 +779,19 @@ pub fn epa_range(city: f64, highway: f64) -> f64 {
 mod tests {
     use super::*;
     use crate::model::energy::CycleMetrics;
+
+    /// A grid holds one per cell: the cycles' slots stay out of line.
+    #[test]
+    fn metrics_stay_small() {
+        let size = std::mem::size_of::<Metrics>();
+        assert!(size <= 448, "Metrics is {size} bytes");
+        let mut m = Metrics::blank();
+        assert_eq!(m.cycles[MAX_CYCLES - 1], None);
+        assert_eq!(m.cycles.iter().count(), MAX_CYCLES);
+        m.cycles[1] = Some(CycleMetrics::default());
+        assert_eq!(m.cycles.iter().flatten().count(), 1);
+        assert_eq!(m.clone(), m);
+    }
 
     fn with_cycle(wh_per_km: f64, miss_s: f64, range_km: Option<f64>) -> Metrics {
         let mut m = Metrics::blank();

@@ -114,16 +114,22 @@ pub fn push_f64(buf: &mut Vec<u8>, v: f64) {
 /// (whose first digit is at the decimal place `point`: `0.sig × 10^point`) and the next
 /// `sig` up; `false` where it is, or where the exact check would not fit in 128 bits.
 fn not_a_tie(v: f64, sig: &[u8], point: i32) -> bool {
+    // v = m × 2^e exactly.
+    let bits = v.to_bits();
+    let (frac, biased) = (bits & ((1u64 << 52) - 1), ((bits >> 52) & 0x7ff) as i32);
+    let (m, e) = if biased == 0 { (frac as u128, -1074) } else { ((frac | 1 << 52) as u128, biased - 1075) };
+    // Most values first: with 26 or more binary digits after the point (m odd × 2^-26 or
+    // finer), the exact decimal significand m × 5^26… has 19 digits or more, and a
+    // midpoint has at most 18.
+    if m != 0 && e + (m.trailing_zeros() as i32) < -25 {
+        return true;
+    }
     if sig.len() > 17 {
         return false;
     }
     // The midpoint: d × 10^k, with d the digits and a 5 after them.
     let d = sig.iter().fold(0u128, |a, &c| a * 10 + (c - b'0') as u128) * 10 + 5;
     let k = point - sig.len() as i32 - 1;
-    // v = m × 2^e exactly.
-    let bits = v.to_bits();
-    let (frac, biased) = (bits & ((1u64 << 52) - 1), ((bits >> 52) & 0x7ff) as i32);
-    let (m, e) = if biased == 0 { (frac as u128, -1074) } else { ((frac | 1 << 52) as u128, biased - 1075) };
     if k >= 0 {
         // Both sides integers: m × 2^e against d × 10^k (< 10^38 for k ≤ 20).
         if k > 20 {

@@ -338,7 +338,7 @@ impl Reductions {
                     st.colour.add(values[k]);
                 }
             }
-            st.best = best.map(|k| Best { cell: first + k, value: values[k], metrics: chunk.metrics[k] });
+            st.best = best.map(|k| Best { cell: first + k, value: values[k], metrics: chunk.metrics[k].clone() });
             st.candidates = smallest(cand, SEED_CANDIDATES);
         }
         for (span, (_, id, _)) in r.metrics.iter_mut().zip(&scan.metric_names.entries) {

@@ -17,7 +17,7 @@ use std::path::{Path, PathBuf};
 use serde::{Deserialize, Serialize};
 use sha2::{Digest, Sha256};
 
-use super::evaluate::{EvalTimings, Grid, cell_point};
+use super::evaluate::{EvalTimings, Grid};
 use super::{Scan, ScanSource};
 use crate::columnar::{Column, Data};
 use crate::error::{Error, Result};
@@ -153,13 +153,16 @@ impl Shard {
 /// `raw`: metrics as simulated (a part, for an exact merge), else as published (quantities
 /// that need a run to `t_end` are null when the cells stopped early, as in grid.csv).
 pub fn grid_columns(scan: &Scan, grid: &Grid, cells: Range<usize>, raw: bool) -> Vec<Column> {
-    let shape = grid.grid_shape();
     let first = cells.start;
     let local = |c: usize| c - first;
     let mut cols = vec![Column { name: "cell".into(), data: Data::I64(cells.clone().map(|c| c as i64).collect()) }];
-    let points: Vec<Vec<f64>> = cells.clone().map(|c| cell_point(&shape, &grid.values, c)).collect();
-    for (j, a) in grid.axes.iter().enumerate() {
-        cols.push(Column { name: a.path.name().into(), data: Data::F64(points.iter().map(|p| Some(p[j])).collect()) });
+    // Axis j's index in cell c: (c / stride_j) mod n_j, with the first axis fastest.
+    let mut stride = 1;
+    for (a, v) in grid.axes.iter().zip(&grid.values) {
+        let n = a.points;
+        let data = Data::F64(cells.clone().map(|c| Some(v[(c / stride) % n])).collect());
+        cols.push(Column { name: a.path.name().into(), data });
+        stride *= n;
     }
     let (a, b) = (local(cells.start), local(cells.end));
     let objectives: Vec<&[f64]> = grid.objectives.iter().map(|v| &v[a..b]).collect();

@@ -57,7 +57,7 @@ impl Gather {
         let from = self.order.partition_point(|p| p.0 < first);
         for &(c, p) in self.order[from..].iter().take_while(|p| p.0 < end) {
             let k = c - first;
-            self.metrics[p] = chunk.metrics[k];
+            self.metrics[p] = chunk.metrics[k].clone();
             for (o, v) in self.objectives.iter_mut().enumerate() {
                 v[p] = chunk.objectives[o][k];
             }
@@ -654,6 +654,11 @@ impl GridFiles {
     /// Write the chunk of cells `first ..`.
     pub fn write(&mut self, scan: &Scan, first: usize, chunk: &Grid) -> Result<()> {
         let cols = super::shard::grid_columns(scan, chunk, first..first + chunk.cells(), false);
+        // grid.csv holds the same columns (but `cell`), formatted from them.
+        if let Some((p, w)) = self.csv.as_mut() {
+            super::outputs::files::write_grid_csv_rows(&cols, w)
+                .map_err(|e| Error::Write { path: p.clone(), source: e })?;
+        }
         if self.pending.is_empty() {
             self.pending = cols;
             self.pending_first = first;
@@ -678,10 +683,6 @@ impl GridFiles {
             let group = std::mem::replace(&mut self.pending, rest);
             self.parquet.write(group)?;
             self.pending_first = end;
-        }
-        if let Some((p, w)) = self.csv.as_mut() {
-            super::outputs::files::write_grid_csv_rows(scan, chunk, first, w)
-                .map_err(|e| Error::Write { path: p.clone(), source: e })?;
         }
         Ok(())
     }

@@ -336,7 +336,7 @@ impl ScanSummary {
         for (o, spec) in scan.objectives.iter().enumerate() {
             let stats = &grid.stats.objectives[o];
             let (c, value, best_metrics) = match &stats.best {
-                Some(b) => (b.cell, b.value, b.metrics),
+                Some(b) => (b.cell, b.value, b.metrics.clone()),
                 None => (0, f64::NAN, crate::metrics::Metrics::blank()),
             };
             let mut metrics = MetricsRecord::new(&best_metrics, &scan.metric_names);

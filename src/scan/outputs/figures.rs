@@ -338,7 +338,7 @@ pub fn slice_grid(grid: &Grid, a: usize, b: usize, through: usize) -> (Grid, Vec
     let slice = Grid {
         axes: vec![grid.axes[a].clone(), grid.axes[b].clone()],
         values: vec![grid.values[a].clone(), grid.values[b].clone()],
-        metrics: cells.iter().map(|&c| grid.metrics[c]).collect(),
+        metrics: cells.iter().map(|&c| grid.metrics[c].clone()).collect(),
         objectives: grid.objectives.iter().map(|v| cells.iter().map(|&c| v[c]).collect()).collect(),
         full_run: grid.full_run,
         traction_ratio: grid.traction_ratio.as_ref().map(|t| cells.iter().map(|&c| t[c]).collect()),
@@ -502,7 +502,7 @@ pub fn reduce_to_raster(grid: &Grid, px: usize) -> Option<Grid> {
     Some(Grid {
         axes,
         values: vec![ix.iter().map(|&i| grid.values[0][i]).collect(), iy.iter().map(|&j| grid.values[1][j]).collect()],
-        metrics: cells.iter().map(|&c| grid.metrics[c]).collect(),
+        metrics: cells.iter().map(|&c| grid.metrics[c].clone()).collect(),
         objectives: grid.objectives.iter().map(|v| cells.iter().map(|&c| v[c]).collect()).collect(),
         full_run: grid.full_run,
         traction_ratio: grid.traction_ratio.as_ref().map(|t| cells.iter().map(|&c| t[c]).collect()),

@@ -5,6 +5,7 @@ use std::path::Path;
 
 use rayon::prelude::*;
 
+use crate::columnar::{Column, Data};
 use crate::error::Result;
 use crate::io::write_atomic;
 use crate::scan::evaluate::Grid;
@@ -28,41 +29,30 @@ pub fn grid_csv_header(scan: &Scan, axes: &[crate::scan::Axis]) -> String {
     header.join(",") + "\n"
 }
 
-/// The rows of `grid.csv` for a chunk holding cells `first ..` (unreached, or not simulated,
-/// values are empty fields), formatted in parallel and written in order.
-pub fn write_grid_csv_rows(
-    scan: &Scan,
-    chunk: &Grid,
-    first: usize,
-    out: &mut dyn std::io::Write,
-) -> std::io::Result<()> {
-    let dims = chunk.shape();
-    // Numbers are written as std's Display writes them, by the faster `text::push_f64`.
+/// The rows of `grid.csv` from a chunk's columns ([`crate::scan::shard::grid_columns`]):
+/// every column but `cell`, in order (a null is an empty field, numbers as std's Display
+/// writes them, by the faster [`push_f64`]), formatted in parallel and written in order.
+pub fn write_grid_csv_rows(cols: &[Column], out: &mut dyn std::io::Write) -> std::io::Result<()> {
+    let cols: Vec<&Column> = cols.iter().filter(|c| c.name != "cell").collect();
     let row = |k: usize, buf: &mut Vec<u8>| {
-        let mut rest = first + k;
-        for (j, (&n, v)) in dims.iter().zip(&chunk.values).enumerate() {
+        for (j, c) in cols.iter().enumerate() {
             if j > 0 {
                 buf.push(b',');
             }
-            push_f64(buf, v[rest % n]);
-            rest /= n;
-        }
-        for (_, id, _) in &scan.metric_names.entries {
-            buf.push(b',');
-            if let Some(v) = chunk.metric(k, *id) {
-                push_f64(buf, v);
+            match &c.data {
+                Data::F64(v) => {
+                    if let Some(x) = v[k] {
+                        push_f64(buf, x);
+                    }
+                }
+                Data::I64(v) => buf.extend_from_slice(v[k].to_string().as_bytes()),
+                Data::Str(v) => buf.extend_from_slice(v[k].as_bytes()),
             }
-        }
-        buf.push(b',');
-        buf.extend_from_slice(chunk.metrics[k].vmax_limited_by.as_str().as_bytes());
-        for o in &chunk.objectives {
-            buf.push(b',');
-            push_f64(buf, o[k]);
         }
         buf.push(b'\n');
     };
     const BATCH: usize = 1 << 16;
-    let n = chunk.cells();
+    let n = cols.first().map_or(0, |c| c.data.len());
     for start in (0..n).step_by(BATCH) {
         let end = (start + BATCH).min(n);
         let parts: Vec<Vec<u8>> = (start..end)
