@@ -38,6 +38,7 @@ pub fn did_you_mean<'a>(name: &str, candidates: impl IntoIterator<Item = &'a str
 /// a fraction of the cost: the digits come from `zmij` (Schubfach, shortest round trip,
 /// as std's), laid out here. `grid.csv` writes millions of numbers, and std's formatter
 /// was a tenth of the Mini scan's time.
+#[inline]
 pub fn push_f64(buf: &mut Vec<u8>, v: f64) {
     if !v.is_finite() {
         buf.extend_from_slice(if v.is_nan() {
@@ -49,8 +50,29 @@ pub fn push_f64(buf: &mut Vec<u8>, v: f64) {
         });
         return;
     }
+    let a = v.abs();
+    // Whole numbers below 2^53 are their own shortest digits: std writes the integer.
+    if a < 9e15 && v != 0.0 && v.fract() == 0.0 {
+        use std::io::Write;
+        let _ = write!(buf, "{}", v as i64);
+        return;
+    }
     let mut b = zmij::Buffer::new();
     let s = b.format_finite(v).as_bytes();
+    // Most numbers: zmij writes those from 1e-5 to 1e16 positionally as std does, but for
+    // the ".0" it keeps on whole numbers (the range is narrowed here, so that no rounding
+    // at its ends matters); and they have too many binary digits to be a tie (below).
+    if (2e-5..1e15).contains(&a) && !few_binary_digits(v) {
+        buf.extend_from_slice(s.strip_suffix(b".0").unwrap_or(s));
+        return;
+    }
+    lay_out(buf, v, s);
+}
+
+/// [`push_f64`] of a number zmij writes with an exponent, or that may be a tie: its digits
+/// `s` (zmij's text) laid out positionally.
+#[inline(never)]
+fn lay_out(buf: &mut Vec<u8>, v: f64, s: &[u8]) {
     let (neg, s) = match s.split_first() {
         Some((b'-', rest)) => (true, rest),
         _ => (false, s),
@@ -110,6 +132,17 @@ pub fn push_f64(buf: &mut Vec<u8>, v: f64) {
     }
 }
 
+/// Whether `v` (finite) has fewer than 26 binary digits after the point. With 26 or more
+/// (m odd × 2^-26 or finer), the exact decimal significand m × 5^26… has 19 digits or more,
+/// and a midpoint between two shortest candidates has at most 18: such a `v` is no tie.
+#[inline]
+fn few_binary_digits(v: f64) -> bool {
+    let bits = v.to_bits();
+    let (frac, biased) = (bits & ((1u64 << 52) - 1), ((bits >> 52) & 0x7ff) as i32);
+    let (m, e) = if biased == 0 { (frac, -1074) } else { (frac | 1 << 52, biased - 1075) };
+    m == 0 || e + (m.trailing_zeros() as i32) >= -25
+}
+
 /// Whether `v` (positive, finite) is certainly not exactly halfway between the digits `sig`
 /// (whose first digit is at the decimal place `point`: `0.sig × 10^point`) and the next
 /// `sig` up; `false` where it is, or where the exact check would not fit in 128 bits.
@@ -118,10 +151,7 @@ fn not_a_tie(v: f64, sig: &[u8], point: i32) -> bool {
     let bits = v.to_bits();
     let (frac, biased) = (bits & ((1u64 << 52) - 1), ((bits >> 52) & 0x7ff) as i32);
     let (m, e) = if biased == 0 { (frac as u128, -1074) } else { ((frac | 1 << 52) as u128, biased - 1075) };
-    // Most values first: with 26 or more binary digits after the point (m odd × 2^-26 or
-    // finer), the exact decimal significand m × 5^26… has 19 digits or more, and a
-    // midpoint has at most 18.
-    if m != 0 && e + (m.trailing_zeros() as i32) < -25 {
+    if !few_binary_digits(v) {
         return true;
     }
     if sig.len() > 17 {
@@ -254,6 +284,10 @@ mod tests {
             let few = (next() >> (next() % 64)) as f64 * 2f64.powi((next() % 140) as i32 - 70);
             same_as_std(few);
             same_as_std(-few);
+            // Whole numbers, up to and past 2^53.
+            let whole = (next() >> (next() % 64)) as f64;
+            same_as_std(whole);
+            same_as_std(-whole.trunc());
         }
     }
 }

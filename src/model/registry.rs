@@ -654,14 +654,32 @@ impl Inputs {
 
     /// Whether any key of `section` (or of a table inside it) is given.
     pub fn has_section(&self, section: &str) -> bool {
-        let inside = |p: ParamPath| {
-            let path = p.key().path;
-            path.starts_with(section) && path.as_bytes().get(section.len()) == Some(&b'.')
-        };
-        // The given keys only (a number's slot is checked before its path is compared).
-        ParamPath::ALL.iter().any(|&p| self.numbers[p as usize].is_some() && inside(p))
-            || self.others.iter().any(|(p, _)| inside(*p))
+        // The sections design resolution asks about for every cell: their keys listed once
+        // per process, so that only those slots are looked at.
+        const ASKED: [&str; 5] = ["traction", "vehicle.road_load", "motor", "motors[0]", "motors[1]"];
+        static MEMBERS: std::sync::OnceLock<Vec<Vec<ParamPath>>> = std::sync::OnceLock::new();
+        if let Some(k) = ASKED.iter().position(|s| *s == section) {
+            let members = &MEMBERS.get_or_init(|| {
+                ASKED.iter().map(|s| ParamPath::ALL.iter().copied().filter(|&p| in_section(p, s)).collect()).collect()
+            })[k];
+            return members.iter().any(|&p| self.numbers[p as usize].is_some())
+                || self.others.iter().any(|(p, _)| members.contains(p));
+        }
+        self.has_section_scanned(section)
     }
+
+    /// [`Inputs::has_section`] by looking at every given key (a number's slot is checked
+    /// before its path is compared).
+    fn has_section_scanned(&self, section: &str) -> bool {
+        ParamPath::ALL.iter().any(|&p| self.numbers[p as usize].is_some() && in_section(p, section))
+            || self.others.iter().any(|(p, _)| in_section(*p, section))
+    }
+}
+
+/// Whether key `p` lies in `section` (or in a table inside it).
+fn in_section(p: ParamPath, section: &str) -> bool {
+    let path = p.key().path;
+    path.starts_with(section) && path.as_bytes().get(section.len()) == Some(&b'.')
 }
 
 /// Why a physical section could not be read: the key's path and the problem.
@@ -919,6 +937,23 @@ mod tests {
         i.set(ParamPath::GearRatio2, 3.0);
         assert_eq!(i.list(ParamPath::GearRatios), Some(&[9.0, 4.0][..]));
         assert!(i.has_section("vehicle.road_load") && !i.has_section("traction"));
+        // The listed sections answer as the scan over every key does.
+        let mut checked = 0;
+        for text in [
+            "[vehicle]\nbody_mass_kg = 1000\n[vehicle.road_load]\na_n = 1\n",
+            "[motor]\nmax_torque_nm = 300\n[traction]\nfriction_coefficient = 1.0\n",
+            "[motor]\nkind = \"pmsm\"\n",
+            "[[motors]]\nmax_torque_nm = 300\n[[motors]]\nmax_torque_nm = 200\n",
+            "[[motors]]\nkind = \"pmsm\"\n",
+        ] {
+            let Ok(tree) = toml::from_str::<toml::Table>(text) else { panic!("{text}") };
+            let Ok(i) = read(&tree) else { continue };
+            checked += 1;
+            for s in ["traction", "vehicle.road_load", "motor", "motors[0]", "motors[1]", "vehicle", "battery"] {
+                assert_eq!(i.has_section(s), i.has_section_scanned(s), "{s} in {text:?}");
+            }
+        }
+        assert_eq!(checked, 5, "every snippet reads");
         assert_eq!(i.num(ParamPath::AirDensity), Some(1.225));
         let bad: toml::Table = toml::from_str("[vehicle]\nbody_mas_kg = 1\n").unwrap();
         let e = read(&bad).unwrap_err();
