@@ -35,6 +35,9 @@ pub const VALUES_KEPT_CELLS: usize = 1 << 21;
 struct Gather {
     /// `(cell, position in the view)`, by cell.
     order: Vec<(usize, usize)>,
+    /// The view is the whole grid in cell order (a plane of no more cells than pixels): its
+    /// metrics are appended chunk by chunk, not written over blanks.
+    whole: bool,
     metrics: Vec<Metrics>,
     objectives: Vec<Vec<f64>>,
     traction: Option<Vec<f64>>,
@@ -44,9 +47,11 @@ impl Gather {
     fn new(cells: &[usize], n_objectives: usize) -> Self {
         let mut order: Vec<(usize, usize)> = cells.iter().copied().enumerate().map(|(p, c)| (c, p)).collect();
         order.sort_unstable();
+        let whole = cells.iter().enumerate().all(|(p, &c)| p == c);
         Gather {
             order,
-            metrics: vec![Metrics::blank(); cells.len()],
+            whole,
+            metrics: if whole { Vec::with_capacity(cells.len()) } else { vec![Metrics::blank(); cells.len()] },
             objectives: vec![vec![f64::NAN; cells.len()]; n_objectives],
             traction: None,
         }
@@ -54,6 +59,23 @@ impl Gather {
 
     fn take(&mut self, first: usize, chunk: &Grid) {
         let end = first + chunk.cells();
+        if self.whole && first == self.metrics.len() {
+            let n = self.order.len().min(end) - first.min(self.order.len());
+            self.metrics.extend_from_slice(&chunk.metrics[..n]);
+            for (v, o) in self.objectives.iter_mut().zip(&chunk.objectives) {
+                v[first..first + n].copy_from_slice(&o[..n]);
+            }
+            if let Some(t) = &chunk.traction_ratio {
+                let len = self.order.len();
+                self.traction.get_or_insert_with(|| vec![f64::NAN; len])[first..first + n].copy_from_slice(&t[..n]);
+            }
+            return;
+        }
+        if self.whole {
+            // Out of order (not how the stream comes): blanks up to the view's size first.
+            self.metrics.resize(self.order.len(), Metrics::blank());
+            self.whole = false;
+        }
         let from = self.order.partition_point(|p| p.0 < first);
         for &(c, p) in self.order[from..].iter().take_while(|p| p.0 < end) {
             let k = c - first;
@@ -67,7 +89,8 @@ impl Gather {
         }
     }
 
-    fn into_grid(self, axes: Vec<Axis>, values: Vec<Vec<f64>>, full_run: bool, timings: EvalTimings) -> Grid {
+    fn into_grid(mut self, axes: Vec<Axis>, values: Vec<Vec<f64>>, full_run: bool, timings: EvalTimings) -> Grid {
+        self.metrics.resize(self.order.len(), Metrics::blank());
         Grid {
             axes,
             values,
