@@ -9,6 +9,7 @@ use super::outputs::{OutputOptions, Written, figures, files, html, report};
 use super::refine::refine_from;
 use super::stream::{CHUNK_CELLS, Collector, GridFiles, MemorySource, ParquetSource, Results};
 use super::summary::{ScanSummary, SummaryParts};
+use crate::columnar::Column;
 use crate::error::Result;
 use crate::io::OutputSet;
 use crate::sim::select::Backend;
@@ -77,41 +78,69 @@ pub fn run_scan(scan: &Scan, opts: &RunOptions<'_>, out: &Path) -> Result<ScanSu
     let dir = set.dir().to_path_buf();
     let mut files = GridFiles::create(scan, &dir, total <= CSV_MAX_CELLS || opts.outputs.write_csv)?;
     let mut collect = Collector::new(scan, raster_px(opts), opts.streaming.values_kept_cells)?;
-    let mut write_s = 0.0;
     // One chunk shows its own progress bar; several share one over the whole grid.
     let one_chunk = total <= chunk_cells;
     let bar = if one_chunk { indicatif::ProgressBar::hidden() } else { progress_bar(total as u64) };
-    let mut only: Option<super::evaluate::Grid> = None;
-    for start in (0..total).step_by(chunk_cells) {
-        let end = (start + chunk_cells).min(total);
-        let chunk = super::evaluate::evaluate_cells(scan, opts.backend, opts.full, one_chunk, start..end)?;
-        // The rows are written while the reductions fold the same chunk: the writer's
-        // serial parts (Parquet encoding, the file) and the fold overlap on two cores.
-        let (written, ()) = rayon::join(
-            || {
+    // The grid files are written on a thread of their own, a chunk's columns at a time,
+    // while the next chunk is evaluated and, after the last, while the searches run and the
+    // figures are drawn. The channel holds one chunk: the writer is at most two behind,
+    // which bounds the memory.
+    std::thread::scope(|sc| {
+        let (tx, rx) = std::sync::mpsc::sync_channel::<(usize, Vec<Column>)>(1);
+        let writer = sc.spawn(move || -> Result<f64> {
+            let mut busy_s = 0.0;
+            for (first, cols) in rx {
                 let t = Instant::now();
-                files.write(scan, start, &chunk).map(|()| t.elapsed().as_secs_f64())
-            },
-            || collect.take(scan, start, &chunk),
-        );
-        write_s += written?;
-        bar.inc((end - start) as u64);
-        // A grid of one chunk stays in memory for the second pass.
-        only = one_chunk.then_some(chunk);
-    }
-    bar.finish_and_clear();
-    let t = Instant::now();
-    files.finish()?;
-    write_s += t.elapsed().as_secs_f64();
-    let results = match &only {
-        Some(grid) => collect.finish(scan, &mut MemorySource(grid))?,
-        None => {
-            let full_run = collect.full_run();
-            let mut src = ParquetSource { scan, files: vec![(dir.join("grid.parquet"), 0)], full_run };
-            collect.finish(scan, &mut src)?
+                files.write_columns(first, cols)?;
+                busy_s += t.elapsed().as_secs_f64();
+            }
+            let t = Instant::now();
+            files.finish()?;
+            Ok(busy_s + t.elapsed().as_secs_f64())
+        });
+        let join = move || writer.join().unwrap_or_else(|e| std::panic::resume_unwind(e));
+        let mut only: Option<super::evaluate::Grid> = None;
+        for start in (0..total).step_by(chunk_cells) {
+            let end = (start + chunk_cells).min(total);
+            let chunk = super::evaluate::evaluate_cells(scan, opts.backend, opts.full, one_chunk, start..end)?;
+            // The chunk's columns are made while the reductions fold it.
+            let (cols, ()) = rayon::join(
+                || super::shard::grid_columns(scan, &chunk, start..end, false),
+                || collect.take(scan, start, &chunk),
+            );
+            if tx.send((start, cols)).is_err() {
+                // The writer stopped on an error: it says which.
+                drop(tx);
+                join()?;
+                unreachable!("the grid writer stops only on an error");
+            }
+            bar.inc((end - start) as u64);
+            // A grid of one chunk stays in memory for the second pass.
+            only = one_chunk.then_some(chunk);
         }
-    };
-    finish_outputs(scan, &results, opts, set, &[], write_s)
+        drop(tx);
+        bar.finish_and_clear();
+        match &only {
+            Some(grid) => {
+                let results = collect.finish(scan, &mut MemorySource(grid))?;
+                finish_outputs(scan, &results, opts, set, &[], join)
+            }
+            None if collect.reads_back() => {
+                // The second pass reads grid.parquet: it is finished first.
+                let write_s = join()?;
+                let full_run = collect.full_run();
+                let mut src = ParquetSource { scan, files: vec![(dir.join("grid.parquet"), 0)], full_run };
+                let results = collect.finish(scan, &mut src)?;
+                finish_outputs(scan, &results, opts, set, &[], || Ok(write_s))
+            }
+            None => {
+                let full_run = collect.full_run();
+                let mut src = ParquetSource { scan, files: vec![(dir.join("grid.parquet"), 0)], full_run };
+                let results = collect.finish(scan, &mut src)?;
+                finish_outputs(scan, &results, opts, set, &[], join)
+            }
+        }
+    })
 }
 
 /// A progress bar over the cells of a chunked evaluation (hidden off a terminal).
@@ -148,7 +177,7 @@ pub fn run_scan_grid(scan: &Scan, opts: &RunOptions<'_>, out: &Path) -> Result<(
     files.finish()?;
     let write_s = t.elapsed().as_secs_f64();
     let results = Results::of_grid(scan, &grid, raster_px(opts))?;
-    finish_outputs(scan, &results, opts, set, &[], write_s).map(|s| (s, grid))
+    finish_outputs(scan, &results, opts, set, &[], || Ok(write_s)).map(|s| (s, grid))
 }
 
 /// The scan without files: the grid evaluated, refined, and the summary that `summary.json`
@@ -223,20 +252,22 @@ pub fn merge_parts(
     files.finish()?;
     let results = collect.finish(scan, &mut src)?;
     let write_s = t.elapsed().as_secs_f64();
-    finish_outputs(scan, &results, opts, set, carry, write_s)
+    finish_outputs(scan, &results, opts, set, carry, || Ok(write_s))
 }
 
 /// Everything after the evaluation, shared by `scan` and `merge`: the refinement, the
 /// figures and both reports, written into the prepared output set beside the grid files,
 /// and committed. `carry` lists files to hard-link into the new set (the parts of a merged
-/// scan, as `(source, name inside the set)`).
+/// scan, as `(source, name inside the set)`). `grid_files` waits for the grid files (which
+/// may still be being written while the searches run and the figures are drawn) and gives
+/// the time spent writing them [s].
 pub fn finish_outputs(
     scan: &Scan,
     res: &Results,
     opts: &RunOptions<'_>,
     set: OutputSet,
     carry: &[(std::path::PathBuf, String)],
-    write_csv_s: f64,
+    grid_files: impl FnOnce() -> Result<f64>,
 ) -> Result<ScanSummary> {
     let out = set.dir();
     for (src, name) in carry {
@@ -262,6 +293,7 @@ pub fn finish_outputs(
     let figs = figures::figures(scan, res, &refs, &fronts, raster_px(opts));
     let images = figures::write_figures(figs, out, opts.outputs.image_scale)?;
     let images_s = t.elapsed().as_secs_f64();
+    let write_csv_s = grid_files()?;
 
     let files = (images.iter().map(|(i, _)| i.file.clone()).collect(), pareto);
     let summary = summarise(scan, res, &refs, &single, opts, files, [write_csv_s, refine_s, images_s]);

@@ -236,6 +236,10 @@ impl ParquetSource<'_> {
 
 impl Source for ParquetSource<'_> {
     fn chunks(&mut self, want: &[usize], f: &mut dyn FnMut(usize, &Grid)) -> Result<()> {
+        // Nothing wanted: the files are not opened (a scan's may still be being written).
+        if want.is_empty() {
+            return Ok(());
+        }
         self.each(Some(want), &mut |first, chunk| {
             f(first, chunk);
             Ok(())
@@ -447,6 +451,13 @@ impl Collector {
     /// Whether the chunks so far ran every cell to `t_end`.
     pub fn full_run(&self) -> bool {
         self.full_run
+    }
+
+    /// Whether [`Collector::finish`] reads cells back (the seeds' neighbours of a grid too
+    /// large to keep the refined objectives per cell; the slices and map of an N-D grid):
+    /// where not, its source is never asked for a cell.
+    pub fn reads_back(&self) -> bool {
+        self.kept.is_none() || self.axes.len() > 2
     }
 
     /// Fold in the chunk of cells `first ..` (chunks come in cell order).
@@ -676,7 +687,11 @@ impl GridFiles {
 
     /// Write the chunk of cells `first ..`.
     pub fn write(&mut self, scan: &Scan, first: usize, chunk: &Grid) -> Result<()> {
-        let cols = super::shard::grid_columns(scan, chunk, first..first + chunk.cells(), false);
+        self.write_columns(first, super::shard::grid_columns(scan, chunk, first..first + chunk.cells(), false))
+    }
+
+    /// Write the columns ([`super::shard::grid_columns`]) of the cells `first ..`.
+    pub fn write_columns(&mut self, first: usize, cols: Vec<Column>) -> Result<()> {
         // grid.csv holds the same columns (but `cell`), formatted from them.
         if let Some((p, w)) = self.csv.as_mut() {
             super::outputs::files::write_grid_csv_rows(&cols, w)
