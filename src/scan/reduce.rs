@@ -9,6 +9,7 @@
 //! * per metric: its lowest and highest value and how many cells have one;
 //! * per Pareto pair: the non-dominated cells and a thinned cloud of every cell.
 
+use rayon::prelude::*;
 use std::collections::BTreeMap;
 
 use super::evaluate::Grid;
@@ -317,7 +318,8 @@ impl Reductions {
         let n = chunk.cells();
         let mut r = Reductions::empty(scan);
         r.cells = n;
-        for (o, st) in r.objectives.iter_mut().enumerate() {
+        // Each objective, metric and front is a task of its own (each the same fold).
+        r.objectives.par_iter_mut().enumerate().for_each(|(o, st)| {
             let obj = &scan.objectives[o].objective;
             let values = &chunk.objectives[o];
             let mut best: Option<usize> = None;
@@ -340,17 +342,17 @@ impl Reductions {
             }
             st.best = best.map(|k| Best { cell: first + k, value: values[k], metrics: chunk.metrics[k].clone() });
             st.candidates = smallest(cand, SEED_CANDIDATES);
-        }
-        for (span, (_, id, _)) in r.metrics.iter_mut().zip(&scan.metric_names.entries) {
+        });
+        r.metrics.par_iter_mut().zip(&scan.metric_names.entries).for_each(|(span, (_, id, _))| {
             for k in 0..n {
                 if let Some(v) = chunk.metric(k, *id) {
                     span.add(v);
                 }
             }
-        }
+        });
         let stride = cloud_stride(total);
         let pairs: Vec<ParetoPair> = scan.grid.iter().flat_map(|g| g.pareto.iter().cloned()).collect();
-        for (set, pair) in r.fronts.iter_mut().zip(&pairs) {
+        r.fronts.par_iter_mut().zip(&pairs).for_each(|(set, pair)| {
             let mut pts = Vec::new();
             for k in 0..n {
                 let (a, b) = (chunk.metric(k, pair.a.0), chunk.metric(k, pair.b.0));
@@ -369,7 +371,7 @@ impl Reductions {
                 }
             }
             set.front = non_dominated(pts, pair);
-        }
+        });
         r
     }
 

@@ -35,9 +35,9 @@ pub const VALUES_KEPT_CELLS: usize = 1 << 21;
 struct Gather {
     /// `(cell, position in the view)`, by cell.
     order: Vec<(usize, usize)>,
-    /// The view is the whole grid in cell order (a plane of no more cells than pixels): its
-    /// metrics are appended chunk by chunk, not written over blanks.
-    whole: bool,
+    /// The view's order is the cells' order (a plane, reduced to the raster or not): the
+    /// metrics are appended as the chunks come, not written over blanks made first.
+    sequential: bool,
     metrics: Vec<Metrics>,
     objectives: Vec<Vec<f64>>,
     traction: Option<Vec<f64>>,
@@ -47,11 +47,11 @@ impl Gather {
     fn new(cells: &[usize], n_objectives: usize) -> Self {
         let mut order: Vec<(usize, usize)> = cells.iter().copied().enumerate().map(|(p, c)| (c, p)).collect();
         order.sort_unstable();
-        let whole = cells.iter().enumerate().all(|(p, &c)| p == c);
+        let sequential = order.iter().enumerate().all(|(i, &(_, p))| i == p);
         Gather {
             order,
-            whole,
-            metrics: if whole { Vec::with_capacity(cells.len()) } else { vec![Metrics::blank(); cells.len()] },
+            sequential,
+            metrics: if sequential { Vec::with_capacity(cells.len()) } else { vec![Metrics::blank(); cells.len()] },
             objectives: vec![vec![f64::NAN; cells.len()]; n_objectives],
             traction: None,
         }
@@ -59,32 +59,24 @@ impl Gather {
 
     fn take(&mut self, first: usize, chunk: &Grid) {
         let end = first + chunk.cells();
-        if self.whole && first == self.metrics.len() {
-            let n = self.order.len().min(end) - first.min(self.order.len());
-            self.metrics.extend_from_slice(&chunk.metrics[..n]);
-            for (v, o) in self.objectives.iter_mut().zip(&chunk.objectives) {
-                v[first..first + n].copy_from_slice(&o[..n]);
-            }
-            if let Some(t) = &chunk.traction_ratio {
-                let len = self.order.len();
-                self.traction.get_or_insert_with(|| vec![f64::NAN; len])[first..first + n].copy_from_slice(&t[..n]);
-            }
-            return;
-        }
-        if self.whole {
-            // Out of order (not how the stream comes): blanks up to the view's size first.
-            self.metrics.resize(self.order.len(), Metrics::blank());
-            self.whole = false;
-        }
         let from = self.order.partition_point(|p| p.0 < first);
+        if self.sequential && from != self.metrics.len() {
+            // A chunk out of order (not how the stream comes): blanks for the rest first.
+            self.metrics.resize(self.order.len(), Metrics::blank());
+            self.sequential = false;
+        }
         for &(c, p) in self.order[from..].iter().take_while(|p| p.0 < end) {
             let k = c - first;
-            self.metrics[p] = chunk.metrics[k].clone();
+            if self.sequential {
+                self.metrics.push(chunk.metrics[k].clone());
+            } else {
+                self.metrics[p] = chunk.metrics[k].clone();
+            }
             for (o, v) in self.objectives.iter_mut().enumerate() {
                 v[p] = chunk.objectives[o][k];
             }
             if let Some(t) = &chunk.traction_ratio {
-                self.traction.get_or_insert_with(|| vec![f64::NAN; self.metrics.len()])[p] = t[k];
+                self.traction.get_or_insert_with(|| vec![f64::NAN; self.order.len()])[p] = t[k];
             }
         }
     }
@@ -462,16 +454,31 @@ impl Collector {
 
     /// Fold in the chunk of cells `first ..` (chunks come in cell order).
     pub fn take(&mut self, scan: &Scan, first: usize, chunk: &Grid) {
-        let reduced = Reductions::of_chunk(scan, chunk, first, self.total);
-        if let (Some(v), Some(g)) = (self.kept.as_mut(), scan.grid.as_ref()) {
-            for (vals, &o) in v.iter_mut().zip(&g.refine) {
-                for k in 0..chunk.cells() {
-                    if chunk.objective_valid(scan, o, k) {
-                        vals[first + k] = chunk.objectives[o][k];
-                    }
+        use rayon::prelude::*;
+        let total = self.total;
+        // The reductions, the refined objectives kept per cell and the views' copies are
+        // independent: they run side by side.
+        let (kept, plane, map) = (&mut self.kept, &mut self.plane, &mut self.map);
+        let (reduced, ()) = rayon::join(
+            || Reductions::of_chunk(scan, chunk, first, total),
+            || {
+                if let (Some(v), Some(g)) = (kept.as_mut(), scan.grid.as_ref()) {
+                    v.par_iter_mut().zip(&g.refine).for_each(|(vals, &o)| {
+                        for k in 0..chunk.cells() {
+                            if chunk.objective_valid(scan, o, k) {
+                                vals[first + k] = chunk.objectives[o][k];
+                            }
+                        }
+                    });
                 }
-            }
-        }
+                if let Some(p) = plane.as_mut() {
+                    p.gather.take(first, chunk);
+                }
+                if let Some(m) = map.as_mut() {
+                    m.gather.take(first, chunk);
+                }
+            },
+        );
         self.stats.merge(reduced, scan);
         self.seen = first + chunk.cells();
         self.full_run = chunk.full_run;
@@ -480,12 +487,6 @@ impl Collector {
         t.simulate += chunk.timings.simulate;
         t.cycles += chunk.timings.cycles;
         t.metrics_objectives += chunk.timings.metrics_objectives;
-        if let Some(p) = self.plane.as_mut() {
-            p.gather.take(first, chunk);
-        }
-        if let Some(m) = self.map.as_mut() {
-            m.gather.take(first, chunk);
-        }
     }
 
     /// The second pass and the results.
