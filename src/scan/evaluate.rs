@@ -226,7 +226,10 @@ pub fn evaluate_cells(
     check_memory(scan, cells)?;
     let paths: Vec<ParamPath> = g.paths();
     let point = |c: usize| cell_point(&shape, &values, c);
-    let configs: Vec<Config> = range
+    // Collected in place, in order (a parallel collect into a `Result` goes through a list
+    // of pieces appended one by one: a copy of every configuration and reallocations), then
+    // the first error taken.
+    let configs: Vec<Result<Config>> = range
         .into_par_iter()
         .map(|c| {
             scan.design_at(&paths, &point(c)).resolve().map_err(|e| Error::Invalid {
@@ -234,7 +237,8 @@ pub fn evaluate_cells(
                 message: format!("grid cell {c} at {:?}: {e}", point(c)),
             })
         })
-        .collect::<Result<_>>()?;
+        .collect();
+    let configs: Vec<Config> = configs.into_iter().collect::<Result<_>>()?;
     let e = evaluate_configs(scan, backend, full, show_progress, &configs, t0)?;
     Ok(Grid {
         traction_ratio: e.traction_ratio,
@@ -271,7 +275,8 @@ pub fn evaluate_points(
     let t0 = Instant::now();
     check_memory(scan, xs.len())?;
     let names: Vec<&str> = paths.iter().map(|p| p.name()).collect();
-    let configs: Vec<Config> = xs
+    // In place, then the first error (as in `evaluate_cells`).
+    let configs: Vec<Result<Config>> = xs
         .par_iter()
         .enumerate()
         .map(|(k, x)| {
@@ -280,7 +285,8 @@ pub fn evaluate_points(
                 message: format!("point {k} ({names:?} = {x:?}): {e}"),
             })
         })
-        .collect::<Result<_>>()?;
+        .collect();
+    let configs: Vec<Config> = configs.into_iter().collect::<Result<_>>()?;
     evaluate_configs(scan, backend, full, false, &configs, t0)
 }
 
