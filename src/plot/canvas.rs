@@ -755,7 +755,16 @@ pub fn viridis(t: f64) -> Color {
     let k = (x.floor() as usize).min(VIRIDIS.len() - 2);
     let f = x - k as f64;
     let (a, b) = (VIRIDIS[k], VIRIDIS[k + 1]);
-    [0, 1, 2].map(|j| (a[j] as f64 + f * (b[j] as f64 - a[j] as f64)).round() as u8)
+    [0, 1, 2].map(|j| round_u8(a[j] as f64 + f * (b[j] as f64 - a[j] as f64)))
+}
+
+/// `x.round() as u8` for `x` in [0, 255], without the call to libm's `round` (x86-64's
+/// baseline has no rounding instruction; a heatmap rounds three channels per cell): the
+/// fraction above the truncation is exact, so ties go up as `round`'s do.
+#[inline]
+fn round_u8(x: f64) -> u8 {
+    let i = x as u8;
+    if x - i as f64 >= 0.5 && i < u8::MAX { i + 1 } else { i }
 }
 
 /// "Nice" tick values covering [lo, hi]: steps of 1, 2 or 5 × 10^k, about `n` of them.
@@ -816,6 +825,17 @@ pub fn wrap_px(s: &str, max_px: i32, size: i32) -> Vec<String> {
 
 #[cfg(test)]
 mod tests {
+    #[test]
+    fn round_u8_is_round() {
+        for k in 0..=2_550_000u32 {
+            let x = k as f64 / 10_000.0;
+            assert_eq!(super::round_u8(x), x.round() as u8, "{x}");
+        }
+        for x in [0.5, 1.5, 254.5, 0.49999999999999994, 254.49999999999997, 255.0, 0.0] {
+            assert_eq!(super::round_u8(x), x.round() as u8, "{x}");
+        }
+    }
+
     use super::*;
 
     #[test]
