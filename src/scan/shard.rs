@@ -180,12 +180,18 @@ pub fn result_columns(
     objectives: &[&[f64]],
     published: Option<bool>,
 ) -> Vec<Column> {
-    let mut cols = Vec::new();
-    for (n, id, _) in &scan.metric_names.entries {
-        let hidden = published.is_some_and(|full| !full && id.needs_full_run());
-        let v = metrics.iter().map(|m| if hidden { None } else { m.value(*id) }).collect();
-        cols.push(Column { name: n.clone(), data: Data::F64(v) });
-    }
+    use rayon::prelude::*;
+    // A column per task (each a pass over the cells' metrics).
+    let mut cols: Vec<Column> = scan
+        .metric_names
+        .entries
+        .par_iter()
+        .map(|(n, id, _)| {
+            let hidden = published.is_some_and(|full| !full && id.needs_full_run());
+            let v = metrics.iter().map(|m| if hidden { None } else { m.value(*id) }).collect();
+            Column { name: n.clone(), data: Data::F64(v) }
+        })
+        .collect();
     cols.push(Column {
         name: "vmax_limited_by".into(),
         data: Data::Str(metrics.iter().map(|m| m.vmax_limited_by.as_str().to_string()).collect()),
