@@ -469,12 +469,24 @@ pub struct Metrics {
 /// scans drive no cycle, and four cycles' slots inline were two thirds of a cell's
 /// metrics (every pass over a grid read past them). Indexing reads `None` where nothing is
 /// held; indexing mutably makes the slots.
-#[derive(Debug, Clone, PartialEq, Default)]
+#[derive(Debug, Clone, Default)]
 pub struct CycleSlots(Option<Box<[Option<CycleMetrics>; MAX_CYCLES]>>);
+
+/// Slot by slot: slots never made equal slots made empty.
+impl PartialEq for CycleSlots {
+    fn eq(&self, other: &Self) -> bool {
+        self.iter().eq(other.iter())
+    }
+}
 
 const NO_CYCLE: Option<CycleMetrics> = None;
 
 impl CycleSlots {
+    /// Cycle `j`'s metrics to change, where it has some (no slots are made).
+    pub fn get_mut(&mut self, j: usize) -> Option<&mut CycleMetrics> {
+        self.0.as_mut().and_then(|b| b[j].as_mut())
+    }
+
     /// Every slot, in order (all `None` where none is held).
     pub fn iter(&self) -> std::slice::Iter<'_, Option<CycleMetrics>> {
         const NONE: [Option<CycleMetrics>; MAX_CYCLES] = [NO_CYCLE; MAX_CYCLES];
@@ -788,8 +800,13 @@ mod tests {
         let mut m = Metrics::blank();
         assert_eq!(m.cycles[MAX_CYCLES - 1], None);
         assert_eq!(m.cycles.iter().count(), MAX_CYCLES);
+        assert!(m.cycles.get_mut(1).is_none());
+        let blank = m.clone();
+        m.cycles[1] = None;
+        assert_eq!(m, blank, "slots made empty equal slots never made");
         m.cycles[1] = Some(CycleMetrics::default());
         assert_eq!(m.cycles.iter().flatten().count(), 1);
+        assert_ne!(m, blank);
         assert_eq!(m.clone(), m);
     }
 

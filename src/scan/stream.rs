@@ -274,7 +274,7 @@ pub fn decode(scan: &Scan, p: &Path, cols: Vec<Column>, cells: std::ops::Range<u
     for (j, c) in scan.cycles.iter().enumerate() {
         if let Ok(v) = f64s(&format!("_{}_missed_intervals", c.name)) {
             for (k, x) in v.iter().enumerate() {
-                if let Some(cm) = metrics[k].cycles[j].as_mut() {
+                if let Some(cm) = metrics[k].cycles.get_mut(j) {
                     cm.missed_intervals = x.unwrap_or(0.0) as u32;
                 }
             }
