@@ -19,6 +19,17 @@ fn main() -> ExitCode {
         // SAFETY: at the start of main, before any other thread exists.
         unsafe { std::env::set_var("XDG_RUNTIME_DIR", std::env::temp_dir()) };
     }
+    // A scan allocates and frees chunk-sized buffers (tens of MB each) for every chunk, and
+    // glibc by default hands such blocks back to the kernel on free, so that every chunk
+    // pays its page faults again (about 0.07 s of the Mini scan's 1.4 s). Blocks up to
+    // 32 MB (glibc's ceiling for this setting) come from the heap instead, and freed memory
+    // is kept up to 1 GB. Peak memory is unchanged: the blocks are reused, not added.
+    #[cfg(all(target_os = "linux", target_env = "gnu"))]
+    // SAFETY: mallopt only sets allocator parameters; called before any allocation-heavy work.
+    unsafe {
+        libc::mallopt(libc::M_MMAP_THRESHOLD, 32 << 20);
+        libc::mallopt(libc::M_TRIM_THRESHOLD, 1 << 30);
+    }
     let cli = Cli::parse();
     match run(cli) {
         Ok(()) => ExitCode::SUCCESS,
