@@ -369,11 +369,13 @@ impl Design {
     /// At most one of `base` and its datasheet forms (the registry's `form_of`): the one
     /// given, if any; two given is an error with `reason`.
     fn one_form(&self, base: P, reason: &str) -> Result<Option<P>, ParamError> {
-        let given = self.inputs.given_forms(base);
-        if given.len() > 1 {
-            return Err(self.conflict(&given, reason));
+        // Without allocating on the common path (one form given, or none: every cell asks).
+        let mut given = base.forms().iter().copied().filter(|p| self.inputs.has(*p));
+        let first = given.next();
+        if given.next().is_some() {
+            return Err(self.conflict(&self.inputs.given_forms(base), reason));
         }
-        Ok(given.first().copied())
+        Ok(first)
     }
 
     /// A key as given, for an error: its number, text or list (`(missing)` where not given).

@@ -657,13 +657,23 @@ impl Inputs {
         // The sections design resolution asks about for every cell: their keys listed once
         // per process, so that only those slots are looked at.
         const ASKED: [&str; 5] = ["traction", "vehicle.road_load", "motor", "motors[0]", "motors[1]"];
-        static MEMBERS: std::sync::OnceLock<Vec<Vec<ParamPath>>> = std::sync::OnceLock::new();
+        type Members = (Vec<ParamPath>, Vec<bool>);
+        static MEMBERS: std::sync::OnceLock<Vec<Members>> = std::sync::OnceLock::new();
         if let Some(k) = ASKED.iter().position(|s| *s == section) {
-            let members = &MEMBERS.get_or_init(|| {
-                ASKED.iter().map(|s| ParamPath::ALL.iter().copied().filter(|&p| in_section(p, s)).collect()).collect()
+            let (members, inside) = &MEMBERS.get_or_init(|| {
+                ASKED
+                    .iter()
+                    .map(|s| {
+                        let mut inside = vec![false; ParamPath::ALL.len()];
+                        for &p in ParamPath::ALL {
+                            inside[p as usize] = in_section(p, s);
+                        }
+                        (ParamPath::ALL.iter().copied().filter(|&p| inside[p as usize]).collect(), inside)
+                    })
+                    .collect()
             })[k];
             return members.iter().any(|&p| self.numbers[p as usize].is_some())
-                || self.others.iter().any(|(p, _)| members.contains(p));
+                || self.others.iter().any(|(p, _)| inside[*p as usize]);
         }
         self.has_section_scanned(section)
     }
