@@ -109,10 +109,13 @@ pub fn run_scan(scan: &Scan, opts: &RunOptions<'_>, out: &Path) -> Result<ScanSu
                 || collect.take(scan, start, &chunk),
             );
             if tx.send((start, cols)).is_err() {
-                // The writer stopped on an error: it says which.
+                // The writer stopped, which it does only on an error: it says which.
                 drop(tx);
-                join()?;
-                unreachable!("the grid writer stops only on an error");
+                let stopped = || crate::error::Error::Write {
+                    path: dir.join("grid.parquet"),
+                    source: std::io::Error::other("the grid files' writer stopped"),
+                };
+                return Err(join().err().unwrap_or_else(stopped));
             }
             bar.inc((end - start) as u64);
             // A grid of one chunk stays in memory for the second pass.
@@ -120,26 +123,24 @@ pub fn run_scan(scan: &Scan, opts: &RunOptions<'_>, out: &Path) -> Result<ScanSu
         }
         drop(tx);
         bar.finish_and_clear();
-        match &only {
-            Some(grid) => {
-                let results = collect.finish(scan, &mut MemorySource(grid))?;
-                finish_outputs(scan, &results, opts, set, &[], join)
-            }
-            None if collect.reads_back() => {
-                // The second pass reads grid.parquet: it is finished first.
-                let write_s = join()?;
-                let full_run = collect.full_run();
-                let mut src = ParquetSource { scan, files: vec![(dir.join("grid.parquet"), 0)], full_run };
-                let results = collect.finish(scan, &mut src)?;
-                finish_outputs(scan, &results, opts, set, &[], || Ok(write_s))
-            }
+        // Where the second pass reads grid.parquet back, the file is finished first.
+        let mut join = Some(join);
+        let written = match only.is_none() && collect.reads_back() {
+            true => join.take().map(|j| j()).transpose()?,
+            false => None,
+        };
+        let results = match &only {
+            Some(grid) => collect.finish(scan, &mut MemorySource(grid))?,
             None => {
                 let full_run = collect.full_run();
                 let mut src = ParquetSource { scan, files: vec![(dir.join("grid.parquet"), 0)], full_run };
-                let results = collect.finish(scan, &mut src)?;
-                finish_outputs(scan, &results, opts, set, &[], join)
+                collect.finish(scan, &mut src)?
             }
-        }
+        };
+        finish_outputs(scan, &results, opts, set, &[], move || match join {
+            Some(j) => j(),
+            None => Ok(written.unwrap_or_default()),
+        })
     })
 }
 
