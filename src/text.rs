@@ -137,20 +137,24 @@ fn lay_out(buf: &mut Vec<u8>, v: f64, s: &[u8]) {
 /// and a midpoint between two shortest candidates has at most 18: such a `v` is no tie.
 #[inline]
 fn few_binary_digits(v: f64) -> bool {
+    let (m, e) = binary(v);
+    m == 0 || e + (m.trailing_zeros() as i32) >= -25
+}
+
+/// `|v| = m × 2^e` exactly (`v` finite; subnormals included).
+#[inline]
+fn binary(v: f64) -> (u64, i32) {
     let bits = v.to_bits();
     let (frac, biased) = (bits & ((1u64 << 52) - 1), ((bits >> 52) & 0x7ff) as i32);
-    let (m, e) = if biased == 0 { (frac, -1074) } else { (frac | 1 << 52, biased - 1075) };
-    m == 0 || e + (m.trailing_zeros() as i32) >= -25
+    if biased == 0 { (frac, -1074) } else { (frac | 1 << 52, biased - 1075) }
 }
 
 /// Whether `v` (positive, finite) is certainly not exactly halfway between the digits `sig`
 /// (whose first digit is at the decimal place `point`: `0.sig × 10^point`) and the next
 /// `sig` up; `false` where it is, or where the exact check would not fit in 128 bits.
 fn not_a_tie(v: f64, sig: &[u8], point: i32) -> bool {
-    // v = m × 2^e exactly.
-    let bits = v.to_bits();
-    let (frac, biased) = (bits & ((1u64 << 52) - 1), ((bits >> 52) & 0x7ff) as i32);
-    let (m, e) = if biased == 0 { (frac as u128, -1074) } else { ((frac | 1 << 52) as u128, biased - 1075) };
+    let (m, e) = binary(v);
+    let m = m as u128;
     if !few_binary_digits(v) {
         return true;
     }

@@ -168,11 +168,13 @@ struct ContourParts {
     /// `(metric, level)` of every file contour, so that a constraint at a level already
     /// drawn is not drawn twice.
     drawn: Vec<(MetricId, u64)>,
+    /// The cells per axis of a 2-D grid with a `[scan]` section (`None`: no lines at all).
+    raster: Option<(usize, usize)>,
 }
 
 impl ContourParts {
     fn of(scan: &Scan, grid: &Grid) -> ContourParts {
-        let empty = ContourParts { file: vec![], traction: None, drawn: vec![] };
+        let empty = ContourParts { file: vec![], traction: None, drawn: vec![], raster: None };
         let Some(g) = &scan.grid else { return empty };
         if grid.axes.len() != 2 {
             return empty;
@@ -212,7 +214,7 @@ impl ContourParts {
             }
         });
         let drawn = g.contours.iter().flat_map(|c| c.values.iter().map(move |v| (c.metric, v.to_bits()))).collect();
-        ContourParts { file: file.into_iter().flatten().collect(), traction, drawn }
+        ContourParts { file: file.into_iter().flatten().collect(), traction, drawn, raster: Some((nx, ny)) }
     }
 
     /// A metric map's iso-lines: the file's contours, then the traction limit.
@@ -224,10 +226,7 @@ impl ContourParts {
     /// (each metric and bound once, one colour each), then the traction limit.
     fn objective_map(&self, scan: &Scan, grid: &Grid, o: usize) -> Vec<ContourOverlay> {
         let mut out = self.file.clone();
-        if scan.grid.is_none() || grid.axes.len() != 2 {
-            return out;
-        }
-        let (nx, ny) = (grid.axes[0].points, grid.axes[1].points);
+        let Some((nx, ny)) = self.raster else { return out };
         let mut seen = self.drawn.clone();
         let constraint_colors: [Color; 3] = [RED, [255, 105, 180], [255, 215, 0]];
         let mut k_constraint = 0;

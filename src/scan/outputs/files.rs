@@ -45,7 +45,10 @@ pub fn write_grid_csv_rows(cols: &[Column], out: &mut dyn std::io::Write) -> std
                         push_f64(buf, x);
                     }
                 }
-                Data::I64(v) => buf.extend_from_slice(v[k].to_string().as_bytes()),
+                Data::I64(v) => {
+                    use std::io::Write;
+                    let _ = write!(buf, "{}", v[k]);
+                }
                 Data::Str(v) => buf.extend_from_slice(v[k].as_bytes()),
             }
         }
