@@ -3,6 +3,7 @@
 use std::path::{Path, PathBuf};
 use std::process::Output;
 
+use crate::common;
 use crate::common::bin;
 
 fn run(args: &[&str]) -> Output {
@@ -13,20 +14,20 @@ fn stderr(o: &Output) -> String {
     String::from_utf8_lossy(&o.stderr).into_owned()
 }
 
-fn tmpdir(tag: &str) -> PathBuf {
-    let d = std::env::temp_dir().join(format!("drivespace-cli-{tag}-{}", std::process::id()));
-    std::fs::create_dir_all(&d).unwrap();
-    d
+fn tmpdir(tag: &str) -> common::TmpDir {
+    common::tmp(&format!("cli-{tag}"))
 }
 
-/// The Mini file with one textual replacement, written to a temp file.
-fn mini_with(tag: &str, from: &str, to: &str) -> PathBuf {
+/// The Mini file with one textual replacement, written to a temp file: its folder (removed
+/// on drop) and its path.
+fn mini_with(tag: &str, from: &str, to: &str) -> (common::TmpDir, PathBuf) {
     let text =
         std::fs::read_to_string(Path::new(env!("CARGO_MANIFEST_DIR")).join("scans/mini-cooper-se.toml")).unwrap();
     assert!(text.contains(from), "fixture text {from:?} not in the Mini file");
-    let p = tmpdir(tag).join("scan.toml");
+    let d = tmpdir(tag);
+    let p = d.join("scan.toml");
     std::fs::write(&p, text.replacen(from, to, 1)).unwrap();
-    p
+    (d, p)
 }
 
 /// Exit 2, one line, naming what it should.
@@ -115,26 +116,26 @@ fn validate_ok() {
 
 #[test]
 fn bad_unknown_key_names_file_line_key() {
-    let p = mini_with("unknown", "drag_coefficient = 0.3", "drag_coefficient = 0.3\ndrag_coeff = 0.3");
+    let (_d, p) = mini_with("unknown", "drag_coefficient = 0.3", "drag_coefficient = 0.3\ndrag_coeff = 0.3");
     let ps = p.to_str().unwrap();
     bad(&["validate", ps], &[ps, ":11", "drag_coeff"]);
 }
 
 #[test]
 fn bad_missing_field() {
-    let p = mini_with("missing", "wheel_diameter_m = 0.616\n", "");
+    let (_d, p) = mini_with("missing", "wheel_diameter_m = 0.616\n", "");
     bad(&["simulate", p.to_str().unwrap()], &["wheel_diameter_m"]);
 }
 
 #[test]
 fn bad_wrong_type() {
-    let p = mini_with("type", "body_mass_kg = 1450.0", "body_mass_kg = \"heavy\"");
+    let (_d, p) = mini_with("type", "body_mass_kg = 1450.0", "body_mass_kg = \"heavy\"");
     bad(&["simulate", p.to_str().unwrap()], &["body_mass_kg", "heavy"]);
 }
 
 #[test]
 fn bad_syntax() {
-    let p = mini_with("syntax", "[motor]", "[motor");
+    let (_d, p) = mini_with("syntax", "[motor]", "[motor");
     bad(&["validate", p.to_str().unwrap()], &[p.to_str().unwrap()]);
 }
 
@@ -146,16 +147,16 @@ fn bad_non_positive_values() {
         ("gear_ratio = 13.0", "gear_ratio = -1.0", "vehicle.gear_ratio = -1"),
         ("dt_s = 0.01", "dt_s = 0.0", "simulation.dt_s = 0"),
     ] {
-        let p = mini_with("nonpos", from, to);
+        let (_d, p) = mini_with("nonpos", from, to);
         bad(&["simulate", p.to_str().unwrap()], &[key]);
     }
 }
 
 #[test]
 fn bad_nan_and_inf() {
-    let p = mini_with("nan", "drag_coefficient = 0.3", "drag_coefficient = nan");
+    let (_d, p) = mini_with("nan", "drag_coefficient = 0.3", "drag_coefficient = nan");
     bad(&["simulate", p.to_str().unwrap()], &["vehicle.drag_coefficient = NaN", "finite"]);
-    let p = mini_with("inf", "t_end_s = 30.0", "t_end_s = inf");
+    let (_d, p) = mini_with("inf", "t_end_s = 30.0", "t_end_s = inf");
     bad(&["simulate", p.to_str().unwrap()], &["simulation.t_end_s = inf"]);
     bad(
         &["simulate", "scans/mini-cooper-se.toml", "--set", "vehicle.frontal_area_m2=nan"],
@@ -165,14 +166,14 @@ fn bad_nan_and_inf() {
 
 #[test]
 fn bad_min_above_max_and_start_outside() {
-    let p = mini_with("minmax", "min = 100.0\nmax = 1000.0", "min = 1000.0\nmax = 100.0");
+    let (_d, p) = mini_with("minmax", "min = 100.0\nmax = 1000.0", "min = 1000.0\nmax = 100.0");
     bad(&["validate", p.to_str().unwrap()], &["motor.max_torque_nm", "min = 1000", "max = 100"]);
     bad(
         &["optimize", "scans/mini-cooper-se.toml", "--objective", "j3", "--start", "5000,13"],
         &["--start", "motor.max_torque_nm = 5000"],
     );
     bad(&["optimize", "scans/mini-cooper-se.toml", "--objective", "j3", "--start", "400"], &["--start", "2 design"]);
-    let p = mini_with("startfile", "min = 2.0\nmax = 20.0", "min = 2.0\nmax = 20.0\nstart = 25.0");
+    let (_d, p) = mini_with("startfile", "min = 2.0\nmax = 20.0", "min = 2.0\nmax = 20.0\nstart = 25.0");
     bad(&["validate", p.to_str().unwrap()], &["design[1].start = 25"]);
 }
 
@@ -190,7 +191,7 @@ fn bad_objective_and_set_path() {
 #[test]
 fn bad_missing_file_and_unknown_metric() {
     bad(&["simulate", "scans/no-such-file.toml"], &["scans/no-such-file.toml"]);
-    let p = mini_with("metric", "metric = \"p_n_w\", kind = \"linear\"", "metric = \"power\", kind = \"linear\"");
+    let (_d, p) = mini_with("metric", "metric = \"p_n_w\", kind = \"linear\"", "metric = \"power\", kind = \"linear\"");
     bad(&["validate", p.to_str().unwrap()], &["objectives.j2.terms[1].metric = \"power\""]);
 }
 

@@ -205,7 +205,8 @@ fn the_economy_choice_never_costs_more_than_either_gear() {
 
 #[test]
 fn the_two_speed_scan_maps_both_ratios_and_compares_with_one() {
-    let out = tmp("two-speed").join("out");
+    let d = tmp("two-speed");
+    let out = d.join("out");
     let o = bin().args(["scan", "scans/two-speed.toml", "--backend", "cpu", "--out"]).arg(&out).output().unwrap();
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
     for f in

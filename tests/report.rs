@@ -36,23 +36,23 @@ fn find_browser() -> Option<PathBuf> {
     None
 }
 
-/// A headless Chromium with its own profile, killed on drop.
+/// A headless Chromium with its own profile, killed on drop (the profile's folder goes
+/// after it, with the field).
 struct Browser {
     child: Child,
     port: u16,
-    profile: PathBuf,
+    _profile: common::TmpDir,
 }
 
 impl Drop for Browser {
     fn drop(&mut self) {
         let _ = self.child.kill();
         let _ = self.child.wait();
-        let _ = std::fs::remove_dir_all(&self.profile);
     }
 }
 
 impl Browser {
-    fn start(exe: &Path, profile: PathBuf) -> Browser {
+    fn start(exe: &Path, profile: common::TmpDir) -> Browser {
         let mut child = Command::new(exe)
             .args([
                 "--headless",
@@ -85,7 +85,7 @@ impl Browser {
             }
         });
         let port = rx.recv_timeout(Duration::from_secs(60)).expect("chromium prints its DevTools port");
-        Browser { child, port, profile }
+        Browser { child, port, _profile: profile }
     }
 
     /// The first page target's WebSocket URL (from the /json/list endpoint).
@@ -184,9 +184,10 @@ fn report_html_renders_and_hover_shows_the_cell() {
         eprintln!("notice: no chromium found; the report.html browser test is skipped");
         return;
     };
-    let out = common::tmp("report-html").join("out");
+    let d = common::tmp("report-html");
+    let out = d.join("out");
     // The file in a folder of a long name: a long unbroken path in the settings table.
-    let long = common::tmp("report-html").join("a".repeat(160));
+    let long = d.join("a".repeat(160));
     std::fs::create_dir_all(&long).unwrap();
     std::fs::copy(common::repo("scans/mini-cooper-se.toml"), long.join("mini.toml")).unwrap();
     let scan = drivespace::scan::Scan::load(&long.join("mini.toml"), &[]).unwrap();

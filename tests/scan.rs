@@ -1,8 +1,6 @@
 //! Scans end to end (CPU backend): outputs and their columns, refinement from grid cells,
 //! images; plus the plotting primitives on synthetic data.
 
-use std::path::PathBuf;
-
 use drivespace::io::write_atomic;
 use drivespace::plot::canvas::{BoxKind, NOT_REACHED, WHITE, viridis};
 use drivespace::plot::heatmap::{self, AxisMap, HeatmapSpec, contour_segments};
@@ -13,11 +11,11 @@ use serde_json::Value;
 use crate::common;
 use crate::common::{bin, repo};
 
-fn tmp(tag: &str) -> PathBuf {
+fn tmp(tag: &str) -> common::TmpDir {
     common::tmp(&format!("scan-{tag}"))
 }
 
-fn run_scan(file: &str, sets: &[&str], tag: &str) -> (PathBuf, Value) {
+fn run_scan(file: &str, sets: &[&str], tag: &str) -> (common::TmpDir, Value) {
     let sets: Vec<String> = sets.iter().map(|s| s.to_string()).collect();
     let scan = Scan::load(&repo(file), &sets).unwrap();
     let out = tmp(tag);

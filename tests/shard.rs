@@ -230,7 +230,7 @@ fn the_shipped_four_axis_scan_runs_sharded_and_unsharded_to_identical_results() 
 }
 
 /// A complete 3-shard set of the small 4-axis scan in a fresh folder: (scan file, output).
-fn three_parts(tag: &str, full: &[bool; 3]) -> (PathBuf, PathBuf, PathBuf) {
+fn three_parts(tag: &str, full: &[bool; 3]) -> (crate::common::TmpDir, PathBuf, PathBuf) {
     let d = tmp(tag);
     let f = small_4d(&d);
     let out = d.join("out");
@@ -289,24 +289,24 @@ fn merge_and_shards_refuse_what_would_corrupt_the_grid() {
     assert_eq!(sizes(), before, "files outside the folder changed");
 
     // A copy of a manifest under another name: an overlapping part.
-    let (_, _, out) = three_parts("shard-harden-overlap", &[false; 3]);
+    let (_d, _, out) = three_parts("shard-harden-overlap", &[false; 3]);
     std::fs::copy(out.join("parts/part-0-of-3.json"), out.join("parts/part-0-of-3.bak.json")).unwrap();
     merge_refused(&out, "part-0-of-3.bak.json: is not a part manifest name");
 
     // Manifests that would have panicked: a short hash, shard [0, 0], a shape that is not
     // the scan's, a scan text that is not the one hashed.
-    let (_, _, out) = three_parts("shard-harden-panics", &[false; 3]);
+    let (_d, _, out) = three_parts("shard-harden-panics", &[false; 3]);
     edit_manifest(&out, "part-2-of-3", |m| m["scan_hash"] = "abc".into());
     merge_refused(&out, "has no SHA-256 scan_hash");
-    let (_, _, out) = three_parts("shard-harden-zero", &[false; 3]);
+    let (_d, _, out) = three_parts("shard-harden-zero", &[false; 3]);
     edit_manifest(&out, "part-0-of-3", |m| m["shard"] = serde_json::json!([0, 0]));
     merge_refused(&out, "says it is shard [0, 0]");
-    let (_, _, out) = three_parts("shard-harden-shape", &[false; 3]);
+    let (_d, _, out) = three_parts("shard-harden-shape", &[false; 3]);
     for i in 0..3 {
         edit_manifest(&out, &format!("part-{i}-of-3"), |m| m["shape"] = serde_json::json!([16, 6, 3]));
     }
     merge_refused(&out, "has grid shape [16, 6, 3]");
-    let (_, _, out) = three_parts("shard-harden-text", &[false; 3]);
+    let (_d, _, out) = three_parts("shard-harden-text", &[false; 3]);
     edit_manifest(&out, "part-1-of-3", |m| {
         let t = m["scan_text"].as_str().unwrap().replace("points = 8 }", "points = 9 }");
         m["scan_text"] = t.into();
@@ -314,7 +314,7 @@ fn merge_and_shards_refuse_what_would_corrupt_the_grid() {
     merge_refused(&out, "does not hash to its scan_hash");
 
     // Parts run with and without --full do not merge; a --full resubmission redoes a part.
-    let (_, f, out) = three_parts("shard-harden-full", &[true, false, false]);
+    let (_d, f, out) = three_parts("shard-harden-full", &[true, false, false]);
     merge_refused(&out, "was run without --full and part-0-of-3.parquet with --full");
     let (rc, redo, err) = run(
         &["scan", f.to_str().unwrap(), "--backend", "cpu", "--shard", "1/3", "--full", "--out", out.to_str().unwrap()],
@@ -324,12 +324,12 @@ fn merge_and_shards_refuse_what_would_corrupt_the_grid() {
     assert!(redo.contains("written"), "a --full resubmission kept a part run without it: {redo}");
 
     // A folder with parts but without the output marker: refused before any part is read.
-    let (_, _, out) = three_parts("shard-harden-marker", &[false; 3]);
+    let (_d, _, out) = three_parts("shard-harden-marker", &[false; 3]);
     std::fs::remove_file(out.join(".drivespace-output")).unwrap();
     merge_refused(&out, "is not a drivespace output folder");
 
     // Parts of another build.
-    let (_, _, out) = three_parts("shard-harden-tool", &[false; 3]);
+    let (_d, _, out) = three_parts("shard-harden-tool", &[false; 3]);
     edit_manifest(&out, "part-2-of-3", |m| m["tool"] = "drivespace 0.0.1".into());
     merge_refused(&out, "was written by drivespace 0.0.1");
 

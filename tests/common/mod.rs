@@ -33,12 +33,49 @@ pub fn bin() -> Command {
     c
 }
 
-/// A fresh, empty temporary folder for one test.
-pub fn tmp(tag: &str) -> PathBuf {
+/// A fresh, empty temporary folder for one test, removed with everything in it when the
+/// test that made it ends. A failing test keeps its folder (the drop runs while the thread
+/// panics) and prints where it is, so that what it wrote can be read. A whole run of the
+/// suite writes several hundred megabytes of scan outputs; left behind, they fill a small
+/// disk within a few runs.
+pub fn tmp(tag: &str) -> TmpDir {
     let d = std::env::temp_dir().join(format!("drivespace-{tag}-{}", std::process::id()));
     let _ = std::fs::remove_dir_all(&d);
     std::fs::create_dir_all(&d).unwrap();
-    d
+    TmpDir(d)
+}
+
+/// A test's temporary folder; see [`tmp`].
+#[derive(Debug)]
+pub struct TmpDir(PathBuf);
+
+impl std::ops::Deref for TmpDir {
+    type Target = Path;
+    fn deref(&self) -> &Path {
+        &self.0
+    }
+}
+
+impl AsRef<Path> for TmpDir {
+    fn as_ref(&self) -> &Path {
+        &self.0
+    }
+}
+
+impl AsRef<std::ffi::OsStr> for TmpDir {
+    fn as_ref(&self) -> &std::ffi::OsStr {
+        self.0.as_os_str()
+    }
+}
+
+impl Drop for TmpDir {
+    fn drop(&mut self) {
+        if std::thread::panicking() {
+            eprintln!("kept for inspection: {}", self.0.display());
+        } else {
+            let _ = std::fs::remove_dir_all(&self.0);
+        }
+    }
 }
 
 /// The nominal design of `scan` over gear ratio `i = (lo, hi, n)` × peak torque
