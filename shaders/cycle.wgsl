@@ -1,7 +1,7 @@
-// drivespace drive-cycle kernel: one vehicle configuration per invocation walks the shared
-// trace (every invocation reads the same interval at the same time: a broadcast read), a
-// segment of `interval_count` intervals per dispatch, with its compensated sums kept on the
-// device between segments.
+// drivespace drive-cycle kernel: LANES vehicle configurations per invocation walk the shared
+// trace side by side (every invocation reads the same interval at the same time: a broadcast
+// read), a segment of `interval_count` intervals per dispatch, with their compensated sums
+// kept on the device between segments.
 //
 // Composed with the generated structs (CycleSettings, CycleParams, CycleState:
 // src/sim/params.rs) and shaders/common.wgsl (zone_torque, table_torque, loss_w, kahan) by
@@ -17,6 +17,7 @@ override RANGE: bool = false;    // the range run: the cycle again and again to 
 override TWO: bool = false;      // two motors, one per axle (the b_* fields of CycleParams)
 override CURVE_B: u32 = 0u;      // two motors: motor 1's curve, 0 analytic zones, 1 table
 override MAP_B: u32 = 0u;        // two motors: motor 1's efficiency map, as MAP
+override LANES: u32 = 1u;        // configurations per invocation, 1..4 (see main)
 
 @group(0) @binding(0) var<uniform> cs: CycleSettings;
 @group(0) @binding(1) var<storage, read> params: array<CycleParams>;
@@ -345,10 +346,11 @@ struct Step {
 // energy.rs: sync_power_w and with_sync — a change of gear state at the interval's start
 // speed v0 spins each rotor up (drawn through its drive) or down (recovered through it): the
 // interval's battery power and energy `o` with it.
-fn with_sync(o: vec4<f32>, was: CycleParams, now: CycleParams, iv: vec4<f32>) -> vec4<f32> {
+// `was` holds the rotor masses (motor 0's, motor 1's) of the state left.
+fn with_sync(o: vec4<f32>, was: vec2<f32>, now: CycleParams, iv: vec4<f32>) -> vec4<f32> {
     let v0 = iv.y - 0.5 * iv.z * iv.x;
-    let de_a = 0.5 * (now.rotor_mass_kg - was.rotor_mass_kg) * v0 * v0;
-    let de_b = 0.5 * (now.b_rotor_mass_kg - was.b_rotor_mass_kg) * v0 * v0;
+    let de_a = 0.5 * (now.rotor_mass_kg - was.x) * v0 * v0;
+    let de_b = 0.5 * (now.b_rotor_mass_kg - was.y) * v0 * v0;
     let e_a = de_a * select(now.drive_eff, now.inv_drive_eff, de_a > 0.0);
     let e_b = de_b * select(now.b_drive_eff, now.b_inv_drive_eff, de_b > 0.0);
     var r = o;
@@ -357,18 +359,35 @@ fn with_sync(o: vec4<f32>, was: CycleParams, now: CycleParams, iv: vec4<f32>) ->
     return r;
 }
 
+// `Gears` (generated: array<CycleParams, model::MAX_GEARS>) holds one configuration's
+// coefficients in each of its gears (gear pairs with two motors), read from the storage
+// buffer once per segment: read in every interval, lane by lane, they cost lavapipe five
+// times the kernel's arithmetic. Entries from N_GEARS on are unused.
+
+// The rotor masses (motor 0's, motor 1's) in gear state g, by a select per gear (the loop's
+// bound is a pipeline constant, so it unrolls and every index is constant: an indexed
+// private array would be a per-lane gather).
+fn rotors(gp: Gears, g: u32) -> vec2<f32> {
+    var r = vec2(gp[0].rotor_mass_kg, gp[0].b_rotor_mass_kg);
+    for (var k = 1u; k < N_GEARS; k = k + 1u) {
+        r = select(r, vec2(gp[k].rotor_mass_kg, gp[k].b_rotor_mass_kg), g == k);
+    }
+    return r;
+}
+
 // A two-motor interval in gear pair g, coming from pair prev.
-fn interval_two_from(i: u32, g: u32, prev: u32, iv: vec4<f32>) -> TwoOut {
-    var t = interval_two(params[i * N_GEARS + g], iv);
+fn interval_two_from(gp: Gears, g: u32, prev: u32, iv: vec4<f32>) -> TwoOut {
+    var t = interval_two(gp[g], iv);
     if (g != prev) {
-        t.o = with_sync(t.o, params[i * N_GEARS + prev], params[i * N_GEARS + g], iv);
+        t.o = with_sync(t.o, rotors(gp, prev), gp[g], iv);
     }
     return t;
 }
 
-fn step(i: u32, iv: vec4<f32>, prev: u32) -> Step {
+fn step(gp: Gears, iv: vec4<f32>, prev: u32) -> Step {
+    let p0 = gp[0];
     if (TWO) {
-        var t = interval_two_from(i, 0u, prev, iv);
+        var t = interval_two_from(gp, 0u, prev, iv);
         var k = 0u;
         if (N_GEARS > 1u) {
             // sim/cycle.rs: choose_gears_two — the least battery power of the gear pairs that
@@ -379,7 +398,7 @@ fn step(i: u32, iv: vec4<f32>, prev: u32) -> Step {
             var kb = 0u;
             var ks = 0u;
             for (var g = 1u; g < N_GEARS; g = g + 1u) {
-                let tg = interval_two_from(i, g, prev, iv);
+                let tg = interval_two_from(gp, g, prev, iv);
                 if (tg.o.w == 0.0) {
                     if (!have_best || tg.o.y < best.o.y) {
                         best = tg;
@@ -401,9 +420,9 @@ fn step(i: u32, iv: vec4<f32>, prev: u32) -> Step {
         }
         return Step(t.o, k, t.traction, t.front);
     }
-    var o = interval(params[i * N_GEARS], iv);
+    var o = interval(p0, iv);
     if (N_GEARS > 1u && prev != 0u) {
-        o = with_sync(o, params[i * N_GEARS + prev], params[i * N_GEARS], iv);
+        o = with_sync(o, rotors(gp, prev), p0, iv);
     }
     var k = 0u;
     if (N_GEARS > 1u) {
@@ -412,14 +431,14 @@ fn step(i: u32, iv: vec4<f32>, prev: u32) -> Step {
         var best = 0u;
         var found = o.w == 0.0;
         var strongest = 0u;
-        var f_best = o.z * params[i * N_GEARS].speed_factor;
+        var f_best = o.z * p0.speed_factor;
         var so = o;
         var bo = o;
         for (var g = 1u; g < N_GEARS; g = g + 1u) {
-            let pg = params[i * N_GEARS + g];
+            let pg = gp[g];
             var og = interval(pg, iv);
             if (g != prev) {
-                og = with_sync(og, params[i * N_GEARS + prev], pg, iv);
+                og = with_sync(og, rotors(gp, prev), pg, iv);
             }
             if (og.w == 0.0) {
                 if (!found || og.y < bo.y) {
@@ -446,98 +465,165 @@ fn step(i: u32, iv: vec4<f32>, prev: u32) -> Step {
     return Step(o, k, 0.0, 0.0);
 }
 
+// One interval (trace entry iv, index j within the cycle) of a configuration with
+// coefficients gp: its running sums st, advanced.
+fn advance(st_in: CycleState, gp: Gears, iv: vec4<f32>, j: u32) -> CycleState {
+    var st = st_in;
+    let p0 = gp[0];
+    let sp = step(gp, iv, st.prev_gear);
+    st.prev_gear = sp.gear;
+    var o = sp.o;
+    if (N_GEARS > 1u && !RANGE && !TWO) {
+        let d = iv.y * iv.x;
+        st.gear_m = st.gear_m + select(vec4(0.0), vec4(d), vec4(sp.gear) == vec4(0u, 1u, 2u, 3u));
+    }
+    // The charge drawn so far (compensated), and this interval's.
+    let drawn = st.charge_c - st.charge_comp;
+    var dq = o.x;
+    if (CIRCUIT != 0u) {
+        let c = through_circuit(p0, o.y, iv.x, drawn);
+        o.x = c.energy;
+        dq = c.charge;
+        if (c.over) {
+            o.w = 1.0;
+        }
+        st.peak_current_a = max(st.peak_current_a, c.current);
+        if (st.min_voltage_v == 0.0 || c.voltage < st.min_voltage_v) {
+            st.min_voltage_v = c.voltage;
+        }
+    }
+    let q = kahan1(st.charge_c, st.charge_comp, dq, cs.one);
+    st.charge_c = q.sum;
+    st.charge_comp = q.comp;
+    if (RANGE) {
+        // sim/cycle.rs: range_to_reserve.
+        let dd = iv.y * iv.x;
+        if (drawn + dq >= p0.range_charge_c) {
+            st.range_m = (st.dist_m - st.dist_comp) + dd * (p0.range_charge_c - drawn) / dq;
+            st.done = 1u;
+        }
+        let dist = kahan1(st.dist_m, st.dist_comp, dd, cs.one);
+        st.dist_m = dist.sum;
+        st.dist_comp = dist.comp;
+        if (j + 1u == cs.n_intervals && st.done == 0u) {
+            if (q.sum - q.comp <= st.charge_start_c) {
+                st.done = 2u;
+            }
+            st.charge_start_c = q.sum - q.comp;
+        }
+        return st;
+    }
+    if (TWO) {
+        st.traction_j = st.traction_j + sp.traction;
+        st.front_traction_j = st.front_traction_j + sp.front;
+    }
+    let de = o.x;
+    let e = kahan1(st.energy_j, st.energy_comp, de, cs.one);
+    st.energy_j = e.sum;
+    st.energy_comp = e.comp;
+    if (de < 0.0) {
+        let r = kahan1(st.regen_j, st.regen_comp, -de, cs.one);
+        st.regen_j = r.sum;
+        st.regen_comp = r.comp;
+    }
+    if (o.w != 0.0) {
+        let ms = kahan1(st.missed_s, st.missed_comp, iv.x, cs.one);
+        st.missed_s = ms.sum;
+        st.missed_comp = ms.comp;
+        st.missed = st.missed + 1u;
+    }
+    return st;
+}
+
+// The coefficients of the configuration in cell i, in each of its gears.
+fn load_gears(i: u32) -> Gears {
+    var gp: Gears;
+    for (var g = 0u; g < N_GEARS; g = g + 1u) {
+        gp[g] = params[i * N_GEARS + g];
+    }
+    return gp;
+}
+
+// Advance lane st (coefficients gp) by interval j unless its range run is over.
+fn lane(st: CycleState, gp: Gears, iv: vec4<f32>, j: u32) -> CycleState {
+    if (RANGE && st.done != 0u) {
+        return st;
+    }
+    return advance(st, gp, iv, j);
+}
+
+// 1 if the lane's range run is still going.
+fn running(st: CycleState) -> u32 {
+    return select(0u, 1u, RANGE && st.done == 0u);
+}
+
+// LANES configurations per invocation (the host pads the cells to a multiple of it): their
+// intervals side by side, independent chains in one invocation, as in the acceleration
+// kernel's vec4 lanes (a software rasteriser such as lavapipe runs an invocation's loop as
+// one SIMD chain). Every lane's state and coefficients stay in the invocation for the whole
+// segment. The lanes are separate variables, not an array indexed in a loop: with an
+// efficiency map or an OCV table (a search loop in every interval), the indexed form gave
+// wrong sums on lavapipe (Mesa 22.3, LLVM 15; tests/lossmap.rs and tests/circuit.rs catch it).
 @compute @workgroup_size(64)
 fn main(@builtin(global_invocation_id) gid: vec3<u32>) {
-    let i = gid.x;
-    if (i >= cs.n_cells) {
+    let i0 = gid.x * LANES;
+    if (i0 >= cs.n_cells) {
         return;
     }
-    let st = states[i];
-    var e = Kahan1(st.energy_j, st.energy_comp);
-    var r = Kahan1(st.regen_j, st.regen_comp);
-    var ms = Kahan1(st.missed_s, st.missed_comp);
-    var q = Kahan1(st.charge_c, st.charge_comp);
-    var dist = Kahan1(st.dist_m, st.dist_comp);
-    var mn = st.missed;
-    var gear_m = st.gear_m;
-    var peak_i = st.peak_current_a;
-    var min_v = st.min_voltage_v;
-    var q_start = st.charge_start_c;
-    var range_m = st.range_m;
-    var done = st.done;
-    var traction = st.traction_j;
-    var front = st.front_traction_j;
-    var prev = st.prev_gear;
-    let p0 = params[i * N_GEARS];
+    var st0 = states[i0];
+    var st1: CycleState;
+    var st2: CycleState;
+    var st3: CycleState;
+    let gp0 = load_gears(i0);
+    var gp1: Gears;
+    var gp2: Gears;
+    var gp3: Gears;
+    if (LANES > 1u) {
+        st1 = states[i0 + 1u];
+        gp1 = load_gears(i0 + 1u);
+    }
+    if (LANES > 2u) {
+        st2 = states[i0 + 2u];
+        gp2 = load_gears(i0 + 2u);
+    }
+    if (LANES > 3u) {
+        st3 = states[i0 + 3u];
+        gp3 = load_gears(i0 + 3u);
+    }
     let end = cs.interval_begin + cs.interval_count;
     for (var k = cs.interval_begin; k < end; k = k + 1u) {
-        if (RANGE && done != 0u) {
-            break;
-        }
         var j = k;
         if (RANGE) {
+            var live = running(st0);
+            if (LANES > 1u) { live += running(st1); }
+            if (LANES > 2u) { live += running(st2); }
+            if (LANES > 3u) { live += running(st3); }
+            if (live == 0u) {
+                break;
+            }
             j = k % cs.n_intervals;
         }
         let iv = trace[j];
-        let sp = step(i, iv, prev);
-        prev = sp.gear;
-        var o = sp.o;
-        if (N_GEARS > 1u && !RANGE && !TWO) {
-            let d = iv.y * iv.x;
-            gear_m = gear_m + select(vec4(0.0), vec4(d), vec4(sp.gear) == vec4(0u, 1u, 2u, 3u));
-        }
-        // The charge drawn so far (compensated), and this interval's.
-        let drawn = q.sum - q.comp;
-        var dq = o.x;
-        if (CIRCUIT != 0u) {
-            let c = through_circuit(p0, o.y, iv.x, drawn);
-            o.x = c.energy;
-            dq = c.charge;
-            if (c.over) {
-                o.w = 1.0;
-            }
-            peak_i = max(peak_i, c.current);
-            if (min_v == 0.0 || c.voltage < min_v) {
-                min_v = c.voltage;
-            }
-        }
-        if (RANGE) {
-            // sim/cycle.rs: range_to_reserve.
-            let dd = iv.y * iv.x;
-            if (drawn + dq >= p0.range_charge_c) {
-                range_m = (dist.sum - dist.comp) + dd * (p0.range_charge_c - drawn) / dq;
-                done = 1u;
-            }
-            q = kahan1(q.sum, q.comp, dq, cs.one);
-            dist = kahan1(dist.sum, dist.comp, dd, cs.one);
-            if (j + 1u == cs.n_intervals && done == 0u) {
-                if (q.sum - q.comp <= q_start) {
-                    done = 2u;
-                }
-                q_start = q.sum - q.comp;
-            }
-            continue;
-        }
-        q = kahan1(q.sum, q.comp, dq, cs.one);
-        if (TWO) {
-            traction = traction + sp.traction;
-            front = front + sp.front;
-        }
-        let de = o.x;
-        e = kahan1(e.sum, e.comp, de, cs.one);
-        if (de < 0.0) {
-            r = kahan1(r.sum, r.comp, -de, cs.one);
-        }
-        if (o.w != 0.0) {
-            ms = kahan1(ms.sum, ms.comp, iv.x, cs.one);
-            mn = mn + 1u;
-        }
+        st0 = lane(st0, gp0, iv, j);
+        if (LANES > 1u) { st1 = lane(st1, gp1, iv, j); }
+        if (LANES > 2u) { st2 = lane(st2, gp2, iv, j); }
+        if (LANES > 3u) { st3 = lane(st3, gp3, iv, j); }
     }
-    if (RANGE && done == 0u) {
-        atomicAdd(&unfinished, 1u);
+    states[i0] = st0;
+    var unfinished_here = running(st0);
+    if (LANES > 1u) {
+        states[i0 + 1u] = st1;
+        unfinished_here += running(st1);
     }
-    states[i] = CycleState(
-        e.sum, e.comp, r.sum, r.comp, ms.sum, ms.comp, mn, 0u, gear_m,
-        q.sum, q.comp, peak_i, min_v, dist.sum, dist.comp, q_start, range_m, done, traction, front, prev,
-    );
+    if (LANES > 2u) {
+        states[i0 + 2u] = st2;
+        unfinished_here += running(st2);
+    }
+    if (LANES > 3u) {
+        states[i0 + 3u] = st3;
+        unfinished_here += running(st3);
+    }
+    if (unfinished_here != 0u) {
+        atomicAdd(&unfinished, unfinished_here);
+    }
 }

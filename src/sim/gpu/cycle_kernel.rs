@@ -20,6 +20,19 @@ const MAP: usize = 5;
 const OCV: usize = 6;
 const COUNTER: usize = 7;
 
+/// Configurations per invocation (`LANES` in `shaders/cycle.wgsl`): 4 side by side gave
+/// 4.0–4.5e8 config-intervals/s on lavapipe against 2.9e8 for one (BENCHMARKS.md).
+const LANES: usize = 4;
+
+/// The lanes of a pipeline: one where an interval runs a search loop over an efficiency map
+/// or the OCV table, since several copies of that loop in one invocation gave wrong sums on
+/// lavapipe (Mesa 22.3, LLVM 15; every lane wrong even where all hold the same configuration,
+/// so the compiler, not the kernel; tests/lossmap.rs and tests/circuit.rs catch it). A torque
+/// table's search is not affected (tests/cycles.rs).
+fn lanes(map_mode: u32, map_b_mode: u32, circuit: u32) -> usize {
+    if map_mode != 0 || map_b_mode != 0 || circuit == 2 { 1 } else { LANES }
+}
+
 /// Most interval evaluations (cells × intervals) per dispatch: well under a second on any
 /// adapter, so no driver watchdog trips on a long trace.
 const SEGMENT_EVALS: u64 = 1 << 27;
@@ -155,6 +168,7 @@ impl GpuContext {
                 ("TWO", two as u32 as f64),
                 ("CURVE_B", key.7 as u32 as f64),
                 ("MAP_B", key.8 as f64),
+                ("LANES", lanes(map_mode, key.8, run.circuit) as f64),
             ];
             let p = Self::pipeline(
                 &self.device,
@@ -188,8 +202,19 @@ impl GpuContext {
         let (n_map_b_speeds, n_map_b_torques) = map_b.map_or((0, 0), |m| (m.n_speeds, m.n_torques));
         self.check_errors()?;
         let n_cfg = params.len() / gears;
-        let upload = |b: &mut Buffers, start: usize, n: usize, _n_pad: usize| {
-            b.write(self, PARAMS, bytemuck::cast_slice(&params[start * gears..(start + n) * gears]));
+        let lanes = lanes(map_mode, key.8, run.circuit);
+        // A chunk's configurations, padded to a whole number of invocations with copies of
+        // its last one (the copies' sums are not read back).
+        let upload = |b: &mut Buffers, start: usize, n: usize, n_pad: usize| {
+            let part = &params[start * gears..(start + n) * gears];
+            if n_pad == n {
+                b.write(self, PARAMS, bytemuck::cast_slice(part));
+            } else {
+                let last = &part[part.len() - gears..];
+                let mut v = part.to_vec();
+                (n..n_pad).for_each(|_| v.extend_from_slice(last));
+                b.write(self, PARAMS, bytemuck::cast_slice(&v));
+            }
         };
         let n_intervals = intervals.len() as u32;
         let settings = |n: usize, begin: u32, count: u32| {
@@ -244,8 +269,8 @@ impl GpuContext {
             pipeline: &pipeline,
             n: n_cfg,
             chunk: self.max_chunk.min(n_cfg.div_ceil(WORKGROUP as usize) * WORKGROUP as usize),
-            pad: 1,
-            per_group: WORKGROUP as usize,
+            pad: lanes,
+            per_group: WORKGROUP as usize * lanes,
             steps,
             segments: Segments::Evals(SEGMENT_EVALS),
             counter: range.then_some(COUNTER),

@@ -1,7 +1,8 @@
 //! The kernels' WGSL source, composed once per process: the structs generated from the Rust
 //! lists ([`crate::sim::params`]: `Params`, `P4` and `pack` from the coefficient list,
-//! `CycleParams` from the cycle list, `GearParams` and `in_gear` from the gear list, the
-//! settings and state structs from their `gpu_struct!` declarations), then
+//! `CycleParams` and `Gears` (an array of `model::MAX_GEARS` of them) from the cycle list,
+//! `GearParams` and `in_gear` from the gear list, the settings and state structs from their
+//! `gpu_struct!` declarations), then
 //! `shaders/common.wgsl` (the torque table and its lookup; the zone torque, the loss
 //! formula and the compensated sum, instantiated for `f32` and `vec4<f32>`), then the
 //! kernel's own file. Neither kernel file declares a struct that Rust also declares.
@@ -101,6 +102,12 @@ pub fn cycle_source() -> &'static str {
         wgsl_struct(&mut s, GpuCycleSettings::WGSL_NAME, &GpuCycleSettings::wgsl_fields());
         wgsl_struct(&mut s, GpuCycleParams::WGSL_NAME, &GpuCycleParams::wgsl_fields());
         wgsl_struct(&mut s, GpuCycleState::WGSL_NAME, &GpuCycleState::wgsl_fields());
+        let _ = writeln!(
+            s,
+            "// One configuration's coefficients in each of its gears.\nalias Gears = array<{}, {}>;\n",
+            GpuCycleParams::WGSL_NAME,
+            crate::model::MAX_GEARS
+        );
         s.push_str(&common());
         s.push_str(CYCLE_KERNEL);
         s
