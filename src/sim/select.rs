@@ -150,15 +150,13 @@ impl Backend {
                 cpu::run_lockstep_gears(&gearboxes, s, stop, progress)
             }),
             Backend::Gpu(g) => {
-                let every_gear = |c: usize| -> Vec<(&'static str, f64)> {
-                    match gearboxes.get(c) {
-                        Some(gb) => gb.gear[..gb.n].iter().flat_map(|k| k.named_values()).collect(),
-                        None => coeffs[c].named_values().to_vec(),
-                    }
+                let first_unfit = |c: usize| match gearboxes.get(c) {
+                    Some(gb) => gb.gear[..gb.n].iter().flat_map(|k| k.named_values()).find(|(_, x)| !fits_f32(*x)),
+                    None => coeffs[c].named_values().into_iter().find(|(_, x)| !fits_f32(*x)),
                 };
-                check_f32(configs, every_gear, [table.as_deref(), table_b.as_deref()])?;
+                check_f32(configs, first_unfit, [table.as_deref(), table_b.as_deref()])?;
                 let params: Vec<GpuParams> =
-                    configs.iter().zip(coeffs).map(|(c, k)| GpuParams::new(k, table_scales(c))).collect();
+                    configs.par_iter().zip(coeffs).map(|(c, k)| GpuParams::new(k, table_scales(c))).collect();
                 let gears: Vec<GpuGearParams> = if two_gears {
                     configs.par_iter().map(|c| GpuGearParams::new_two(c, s.dt_s)).collect()
                 } else {
@@ -168,7 +166,7 @@ impl Backend {
                 let simple = if two_gears {
                     false
                 } else if gearboxes.is_empty() {
-                    all_simple(coeffs)
+                    coeffs.par_iter().all(Coeffs::is_simple)
                 } else {
                     gearboxes.iter().all(|g| all_simple(&g.gear[..g.n]))
                 };
@@ -267,11 +265,14 @@ impl GpuCycleInputs {
         }
         check_f32(
             configs,
-            |c| per_gear[c * n..(c + 1) * n].iter().flat_map(|k| k.named_values()).collect::<Vec<_>>(),
+            |c| per_gear[c * n..(c + 1) * n].iter().flat_map(|k| k.named_values()).find(|(_, x)| !fits_f32(*x)),
             [table.as_deref(), table_b.as_deref()],
         )?;
-        let params: Vec<GpuCycleParams> =
-            per_gear.iter().enumerate().map(|(j, k)| GpuCycleParams::new(k, table_scales(&configs[j / n]))).collect();
+        let params: Vec<GpuCycleParams> = per_gear
+            .par_iter()
+            .enumerate()
+            .map(|(j, k)| GpuCycleParams::new(k, table_scales(&configs[j / n])))
+            .collect();
         // Each motor's map, shared by every configuration of the run.
         let shared_map = |of: &dyn Fn(&Config) -> Option<&Arc<LossMap>>| match configs.first().and_then(of) {
             Some(m) => {
@@ -385,19 +386,27 @@ fn unfit_coeff<K, I: IntoIterator<Item = (&'static str, f64)>>(
 
 /// Refuse a batch an f32 kernel cannot represent, naming the first cell and coefficient
 /// (the f64 CPU backend runs it). `values(c)` lists cell `c`'s coefficients.
-fn check_f32<I: IntoIterator<Item = (&'static str, f64)>>(
+/// Refuse a run an f32 kernel cannot represent, naming the first cell and value:
+/// `first_unfit(c)` is cell c's first coefficient outside f32's range. The cells are checked
+/// in parallel, without allocating.
+fn check_f32(
     configs: &[Config],
-    values: impl Fn(usize) -> I,
+    first_unfit: impl Fn(usize) -> Option<(&'static str, f64)> + Sync,
     tables: [Option<&TorqueTable>; 2],
 ) -> Result<()> {
     let bad = |what: String| Err(unrepresentable(what));
-    for (c, cfg) in configs.iter().enumerate() {
-        if let Some((name, x)) = values(c).into_iter().find(|(_, x)| !fits_f32(*x)) {
-            return bad(format!("grid cell {c}: coefficient {name} = {x:e}"));
+    let found = configs.par_iter().enumerate().find_map_first(|(c, cfg)| {
+        if let Some((name, x)) = first_unfit(c) {
+            return Some(format!("grid cell {c}: coefficient {name} = {x:e}"));
         }
-        if let Some(scale) = table_scales(cfg).into_iter().flatten().find(|x| !fits_f32(*x)) {
-            return bad(format!("grid cell {c}: table scale = {scale:e}"));
-        }
+        table_scales(cfg)
+            .into_iter()
+            .flatten()
+            .find(|x| !fits_f32(*x))
+            .map(|scale| format!("grid cell {c}: table scale = {scale:e}"))
+    });
+    if let Some(what) = found {
+        return bad(what);
     }
     for t in tables.into_iter().flatten() {
         if let Some(x) = t.speeds_rad_s.iter().chain(&t.torques_nm).find(|x| !fits_f32(**x)) {

@@ -5,7 +5,7 @@ use std::borrow::Cow;
 use std::collections::HashMap;
 
 use super::context::GpuContext;
-use super::dispatch::{Buffers, Plan, Progress, Segments, WORKGROUP, compute_layout, search_loops};
+use super::dispatch::{padded, Buffers, Plan, Progress, Segments, WORKGROUP, compute_layout, search_loops};
 use crate::error::Result;
 use crate::model::energy::CycleSums;
 use crate::model::trace::Interval;
@@ -207,14 +207,7 @@ impl GpuContext {
         // its last one (the copies' sums are not read back).
         let upload = |b: &mut Buffers, start: usize, n: usize, n_pad: usize| {
             let part = &params[start * gears..(start + n) * gears];
-            if n_pad == n {
-                b.write(self, PARAMS, bytemuck::cast_slice(part));
-            } else {
-                let last = &part[part.len() - gears..];
-                let mut v = part.to_vec();
-                (n..n_pad).for_each(|_| v.extend_from_slice(last));
-                b.write(self, PARAMS, bytemuck::cast_slice(&v));
-            }
+            b.write(self, PARAMS, bytemuck::cast_slice(&padded(part, n_pad, gears)));
         };
         let n_intervals = intervals.len() as u32;
         let settings = |n: usize, begin: u32, count: u32| {

@@ -188,6 +188,21 @@ pub(super) enum Progress {
     Configs,
 }
 
+/// A chunk's inputs, `per` entries per configuration, padded to `n_pad` configurations with
+/// copies of its last one; borrowed where no padding is needed (a copy of every chunk's
+/// inputs cost a software adapter's run a few per cent).
+pub(super) fn padded<T: Clone>(part: &[T], n_pad: usize, per: usize) -> std::borrow::Cow<'_, [T]> {
+    let n = part.len() / per;
+    if n_pad <= n || part.is_empty() {
+        return std::borrow::Cow::Borrowed(part);
+    }
+    let mut v = Vec::with_capacity(n_pad * per);
+    v.extend_from_slice(part);
+    let last = &part[part.len() - per..];
+    (n..n_pad).for_each(|_| v.extend_from_slice(last));
+    std::borrow::Cow::Owned(v)
+}
+
 /// One kernel run, as [`GpuContext::run_plan`] takes it.
 pub(super) struct Plan<'a, T> {
     pub kernel: &'static str,

@@ -5,7 +5,7 @@ use std::borrow::Cow;
 use std::collections::HashMap;
 
 use super::context::GpuContext;
-use super::dispatch::{
+use super::dispatch::{padded, 
     Buffers, GROUP_CELLS, PER_INVOCATION, Plan, Progress, Segments, WORKGROUP, compute_layout, search_loops,
 };
 use crate::error::{Error, Result};
@@ -132,13 +132,6 @@ pub struct GpuBatch<'a> {
     pub two: bool,
 }
 
-/// The first `n_pad` entries of `part` (its last entry repeated past its end).
-fn padded<T: bytemuck::Pod>(part: &[T], n_pad: usize) -> Vec<T> {
-    let mut v = part.to_vec();
-    v.resize(n_pad, part[part.len() - 1]);
-    v
-}
-
 impl GpuContext {
     /// Integrate a batch ([`GpuBatch`]) and return the crossing records. `progress(n)` is
     /// told configuration-steps done.
@@ -188,9 +181,9 @@ impl GpuContext {
         }
         self.check_errors()?;
         let upload = |b: &mut Buffers, start: usize, n: usize, n_pad: usize| {
-            b.write(self, PARAMS, bytemuck::cast_slice(&padded(&params[start..start + n], n_pad)));
+            b.write(self, PARAMS, bytemuck::cast_slice(&padded(&params[start..start + n], n_pad, 1)));
             if !gears.is_empty() {
-                b.write(self, GEARS, bytemuck::cast_slice(&padded(&gears[start..start + n], n_pad)));
+                b.write(self, GEARS, bytemuck::cast_slice(&padded(&gears[start..start + n], n_pad, 1)));
             }
         };
         let base = GpuSettings::new(s, 0, table.len() as u32, table_b.len() as u32);
