@@ -6,7 +6,8 @@
 # For each instruction-set level this CPU has (AVX-512, AVX2 + FMA, the SSE2 baseline):
 # the hand-vectorised C kernels (hand.c: acceleration; cycle.c: WLTC 3b) in f64 and in f32,
 # then `DRIVESPACE_SIMD=<level> drivespace bench --backend cpu` and `--backend cpu-f32`, and
-# the ratios.
+# the ratios. Last, where a Vulkan adapter exists, `drivespace bench --backend gpu` against the
+# auto-vectorised C f32 kernel.
 set -euo pipefail
 here="$(cd "$(dirname "$0")" && pwd)"
 root="$here/.."
@@ -85,3 +86,21 @@ done
 echo
 echo "f64 rows: C hand = with FMA, C no FMA = without; f32 rows: C hand = Kahan sums, no FMA;"
 echo "C no FMA column = plain f32 sums (no Kahan). ratio = drivespace / C hand."
+
+# The WGSL kernels on the machine's Vulkan adapter (lavapipe where there is no GPU) against
+# the auto-vectorised C f32 kernel, run again just before so that the two are side by side;
+# the cycle kernel beside the hand-vectorised C f32 cycle kernel of the first level.
+echo
+c_mem="$(all_cores config-steps/s "$tmp/mem32")"
+if "$bin" bench --backend gpu --reps 3 --json 2>/dev/null >"$tmp/gpu.json"; then
+  g_acc="$(json gpu <"$tmp/gpu.json")"
+  g_cyc="$(json gpu-cycle <"$tmp/gpu.json")"
+  c_cyc="$(all_cores config-intervals/s "$tmp/cycle32-${levels[0]}" "$trace")"
+  adapter="$(python3 -c 'import json,sys; print(json.load(sys.stdin)["gpu"]["detail"])' <"$tmp/gpu.json")"
+  echo "gpu: $adapter"
+  printf '%-30s %11s %11s %6s\n' workload "C f32" drivespace ratio
+  printf '%-30s %11s %11s %6.2f\n' "acceleration (C auto-vec.)" "$c_mem" "$g_acc" "$(python3 -c "print($g_acc/$c_mem)")"
+  printf '%-30s %11s %11s %6.2f\n' "cycle WLTC 3b (C hand, ${levels[0]})" "$c_cyc" "$g_cyc" "$(python3 -c "print($g_cyc/$c_cyc)")"
+else
+  echo "gpu: no adapter (drivespace bench --backend gpu failed); the WGSL rows are skipped"
+fi

@@ -154,7 +154,8 @@ fn the_range_lockstep_equals_the_reference() {
 }
 
 /// GPU parity of the cycle and range runs: the battery scan's circuit with its OCV table,
-/// a constant voltage, and no circuit; ranges, currents and voltages within 1e-5.
+/// a constant voltage, and no circuit; ranges, currents and voltages within 1e-5, also for
+/// a run of 7 configurations (the kernel's lanes padded).
 #[test]
 fn gpu_parity_of_the_circuit_and_the_range() {
     let Some(g) = gpu() else { return };
@@ -197,6 +198,17 @@ fn gpu_parity_of_the_circuit_and_the_range() {
             }
             eprintln!("{tag} {name}: worst rel energy, range, current, voltage {worst:?}");
             assert!(worst.iter().all(|&w| w < 1e-5), "{tag} {name}: {worst:?}");
+            // A count that is not a multiple of the kernel's lanes (the last invocation holds
+            // padding): the same results within the same tolerance.
+            let n = 7;
+            let (bp, rp) = (
+                gb.run_cycle(&configs[..n], &cc[..n], &iv, false, &|_| {}).unwrap(),
+                gb.run_range(&configs[..n], &cc[..n], &iv, false).unwrap(),
+            );
+            for k in 0..n {
+                assert!(rel(a[k].energy_j, bp[k].energy_j) < 1e-5, "{tag} {name}: cell {k} of {n}");
+                assert!(rel(ra[k].unwrap(), rp[k].unwrap()) < 1e-5, "{tag} {name}: range of cell {k} of {n}");
+            }
         }
     }
 }

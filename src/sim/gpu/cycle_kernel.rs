@@ -5,7 +5,7 @@ use std::borrow::Cow;
 use std::collections::HashMap;
 
 use super::context::GpuContext;
-use super::dispatch::{padded, Buffers, Plan, Progress, Segments, WORKGROUP, compute_layout, search_loops};
+use super::dispatch::{Buffers, Plan, Progress, Segments, WORKGROUP, compute_layout, padded, search_loops};
 use crate::error::Result;
 use crate::model::energy::CycleSums;
 use crate::model::trace::Interval;

@@ -5,8 +5,8 @@ use std::borrow::Cow;
 use std::collections::HashMap;
 
 use super::context::GpuContext;
-use super::dispatch::{padded, 
-    Buffers, GROUP_CELLS, PER_INVOCATION, Plan, Progress, Segments, WORKGROUP, compute_layout, search_loops,
+use super::dispatch::{
+    Buffers, GROUP_CELLS, PER_INVOCATION, Plan, Progress, Segments, WORKGROUP, compute_layout, padded, search_loops,
 };
 use crate::error::{Error, Result};
 use crate::sim::params::{GpuGearParams, GpuParams, GpuSettings, GpuState, RawRun};
