@@ -608,7 +608,7 @@ pub fn lean_f32(coeffs: &[Coeffs], s: &SimSettings) -> bool {
     s.integrator == Integrator::Euler
         && s.n_steps() <= 1 << 24
         && !coeffs.first().is_some_and(Coeffs::two_motors)
-        && all_simple(coeffs)
+        && coeffs.par_iter().all(Coeffs::is_simple)
 }
 
 /// [`run_lockstep`] for multi-speed configurations: one [`Gearbox`] per configuration.
@@ -643,8 +643,12 @@ fn run_lockstep_with(
     let rk4 = s.integrator == Integrator::Rk4;
     // Each task finishes its own crossing records (event times in f64), in parallel.
     let task = LANES * BLOCKS_PER_TASK;
-    // Each task writes its outcomes into its own slots of the one result.
-    let mut out = vec![RawRun::empty(0.0, 0.0, 0.0, 0).finish(s); coeffs.len()];
+    // Each task writes its outcomes into its own slots of the one result. (The result is
+    // filled in parallel first: filled on this thread, its pages were a fifth of a short
+    // run's time.)
+    let blank = RawRun::empty(0.0, 0.0, 0.0, 0).finish(s);
+    let mut out: Vec<Outcome> = Vec::with_capacity(coeffs.len());
+    out.par_extend((0..coeffs.len()).into_par_iter().map(|_| blank));
     out.par_chunks_mut(task).zip(coeffs.par_chunks(task)).enumerate().for_each(|(j, (o, chunk))| {
         let gb = if gearboxes.is_empty() { &[][..] } else { &gearboxes[j * task..j * task + chunk.len()] };
         dispatch(Blocks { coeffs: chunk, gb, b: &b, rk4, ns, nd, f32, out: Output { out: o, s, unfit } });
