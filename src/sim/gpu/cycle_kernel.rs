@@ -24,13 +24,15 @@ const COUNTER: usize = 7;
 /// 4.0–4.5e8 config-intervals/s on lavapipe against 2.9e8 for one (BENCHMARKS.md).
 const LANES: usize = 4;
 
-/// The lanes of a pipeline: one where an interval runs a search loop over an efficiency map
-/// or the OCV table, since several copies of that loop in one invocation gave wrong sums on
-/// lavapipe (Mesa 22.3, LLVM 15; every lane wrong even where all hold the same configuration,
-/// so the compiler, not the kernel; tests/lossmap.rs and tests/circuit.rs catch it). A torque
-/// table's search is not affected (tests/cycles.rs).
-fn lanes(map_mode: u32, map_b_mode: u32, circuit: u32) -> usize {
-    if map_mode != 0 || map_b_mode != 0 || circuit == 2 { 1 } else { LANES }
+/// The lanes of a pipeline: one where an interval runs a search loop (a torque table, an
+/// efficiency map, the OCV table), since several copies of such a loop in one invocation
+/// gave wrong sums on lavapipe (Mesa 22.3, LLVM 15): with a map or the OCV table, and with
+/// tables on both motors, every lane was wrong even where all held the same configuration, so
+/// the compiler, not the kernel (tests/lossmap.rs, tests/circuit.rs and
+/// tests/two_motor_parts.rs catch it). One motor's table passed, but is kept to one lane too:
+/// the fault is not understood well enough to trust the cases that happen to pass.
+fn lanes(tables: bool, map_mode: u32, map_b_mode: u32, circuit: u32) -> usize {
+    if tables || map_mode != 0 || map_b_mode != 0 || circuit == 2 { 1 } else { LANES }
 }
 
 /// Most interval evaluations (cells × intervals) per dispatch: well under a second on any
@@ -168,7 +170,7 @@ impl GpuContext {
                 ("TWO", two as u32 as f64),
                 ("CURVE_B", key.7 as u32 as f64),
                 ("MAP_B", key.8 as f64),
-                ("LANES", lanes(map_mode, key.8, run.circuit) as f64),
+                ("LANES", lanes(key.0 || key.7, map_mode, key.8, run.circuit) as f64),
             ];
             let p = Self::pipeline(
                 &self.device,
@@ -202,7 +204,7 @@ impl GpuContext {
         let (n_map_b_speeds, n_map_b_torques) = map_b.map_or((0, 0), |m| (m.n_speeds, m.n_torques));
         self.check_errors()?;
         let n_cfg = params.len() / gears;
-        let lanes = lanes(map_mode, key.8, run.circuit);
+        let lanes = lanes(key.0 || key.7, map_mode, key.8, run.circuit);
         // A chunk's configurations, padded to a whole number of invocations with copies of
         // its last one (the copies' sums are not read back).
         let upload = |b: &mut Buffers, start: usize, n: usize, n_pad: usize| {
