@@ -561,9 +561,10 @@ fn running(st: CycleState) -> u32 {
 // intervals side by side, independent chains in one invocation, as in the acceleration
 // kernel's vec4 lanes (a software rasteriser such as lavapipe runs an invocation's loop as
 // one SIMD chain). Every lane's state and coefficients stay in the invocation for the whole
-// segment. The lanes are separate variables, not an array indexed in a loop: with an
-// efficiency map or an OCV table (a search loop in every interval), the indexed form gave
-// wrong sums on lavapipe (Mesa 22.3, LLVM 15; tests/lossmap.rs and tests/circuit.rs catch it).
+// segment; the lanes are separate variables. Where an interval runs a search loop (a torque
+// table, an efficiency map, the OCV table), the host asks for one lane: several copies of
+// such a loop in one invocation gave wrong sums on lavapipe (src/sim/gpu/cycle_kernel.rs:
+// `lanes`).
 @compute @workgroup_size(64)
 fn main(@builtin(global_invocation_id) gid: vec3<u32>) {
     let i0 = gid.x * LANES;
