@@ -272,3 +272,19 @@ fn kernels_reuse_their_buffers_across_calls() {
     assert_eq!(&first.0[..496], &smaller.0[..], "a smaller run's results differ");
     assert_eq!(&first.1[..496], &smaller.1[..], "a smaller cycle run's results differ");
 }
+
+/// A coefficient f32 cannot hold is refused before the kernel runs, naming the first such
+/// cell and the coefficient (the check runs over the cells in parallel).
+#[test]
+fn coefficients_outside_f32_are_named() {
+    let Some(g) = gpu() else { return };
+    let scan = load("scans/mini-cooper-se.toml", &[]);
+    let configs = grid(&scan, (4.0, 16.0, 8), (150.0, 700.0, 8));
+    let mut coeffs: Vec<Coeffs> = configs.iter().map(Coeffs::new).collect();
+    coeffs[37].drag_kg_m = 1e39;
+    coeffs[50].drag_kg_m = 1e39;
+    let s = drivespace::sim::SimSettings::paper(1.0);
+    let e = Backend::Gpu(g).run(&configs, &coeffs, &s, StopRule::RunToEnd, &|_| {}).unwrap_err().to_string();
+    assert!(e.contains("grid cell 37: coefficient drag_kg_m = 1e39"), "{e}");
+    assert!(e.contains("--backend cpu"), "{e}");
+}

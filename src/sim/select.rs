@@ -151,8 +151,8 @@ impl Backend {
             }),
             Backend::Gpu(g) => {
                 let first_unfit = |c: usize| match gearboxes.get(c) {
-                    Some(gb) => gb.gear[..gb.n].iter().flat_map(|k| k.named_values()).find(|(_, x)| !fits_f32(*x)),
-                    None => coeffs[c].named_values().into_iter().find(|(_, x)| !fits_f32(*x)),
+                    Some(gb) => first_unfit_of(gb.gear[..gb.n].iter().flat_map(|k| k.named_values())),
+                    None => first_unfit_of(coeffs[c].named_values()),
                 };
                 check_f32(configs, first_unfit, [table.as_deref(), table_b.as_deref()])?;
                 let params: Vec<GpuParams> =
@@ -265,7 +265,7 @@ impl GpuCycleInputs {
         }
         check_f32(
             configs,
-            |c| per_gear[c * n..(c + 1) * n].iter().flat_map(|k| k.named_values()).find(|(_, x)| !fits_f32(*x)),
+            |c| first_unfit_of(per_gear[c * n..(c + 1) * n].iter().flat_map(|k| k.named_values())),
             [table.as_deref(), table_b.as_deref()],
         )?;
         let params: Vec<GpuCycleParams> = per_gear
@@ -386,6 +386,11 @@ fn unfit_coeff<K, I: IntoIterator<Item = (&'static str, f64)>>(
 
 /// Refuse a batch an f32 kernel cannot represent, naming the first cell and coefficient
 /// (the f64 CPU backend runs it). `values(c)` lists cell `c`'s coefficients.
+/// The first named value outside f32's range.
+fn first_unfit_of(values: impl IntoIterator<Item = (&'static str, f64)>) -> Option<(&'static str, f64)> {
+    values.into_iter().find(|(_, x)| !fits_f32(*x))
+}
+
 /// Refuse a run an f32 kernel cannot represent, naming the first cell and value:
 /// `first_unfit(c)` is cell c's first coefficient outside f32's range. The cells are checked
 /// in parallel, without allocating.

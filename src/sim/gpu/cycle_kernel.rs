@@ -159,6 +159,7 @@ impl GpuContext {
             !table_b.is_empty(),
             mode(map_b),
         );
+        let lanes = lanes(key.0 || key.7, map_mode, key.8, run.circuit);
         if !k.pipelines.contains_key(&key) {
             let constants = [
                 ("CURVE", key.0 as u32 as f64),
@@ -170,7 +171,7 @@ impl GpuContext {
                 ("TWO", two as u32 as f64),
                 ("CURVE_B", key.7 as u32 as f64),
                 ("MAP_B", key.8 as f64),
-                ("LANES", lanes(key.0 || key.7, map_mode, key.8, run.circuit) as f64),
+                ("LANES", lanes as f64),
             ];
             let p = Self::pipeline(
                 &self.device,
@@ -204,7 +205,6 @@ impl GpuContext {
         let (n_map_b_speeds, n_map_b_torques) = map_b.map_or((0, 0), |m| (m.n_speeds, m.n_torques));
         self.check_errors()?;
         let n_cfg = params.len() / gears;
-        let lanes = lanes(key.0 || key.7, map_mode, key.8, run.circuit);
         // A chunk's configurations, padded to a whole number of invocations with copies of
         // its last one (the copies' sums are not read back).
         let upload = |b: &mut Buffers, start: usize, n: usize, n_pad: usize| {
