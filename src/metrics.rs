@@ -533,11 +533,11 @@ impl Metrics {
         let mut dt = [None; MAX_DISTANCE_TARGETS];
         let mut dv = [None; MAX_DISTANCE_TARGETS];
         for j in 0..MAX_DISTANCE_TARGETS {
-            dt[j] = out.distance_event[j].map(|e| e.0);
-            dv[j] = out.distance_event[j].map(|e| e.1);
+            dt[j] = out.distance_event(j).map(|e| e.0);
+            dv[j] = out.distance_event(j).map(|e| e.1);
         }
         Metrics {
-            speed_time_s: out.speed_event_s,
+            speed_time_s: out.speed_events_s(),
             distance_time_s: dt,
             distance_speed_m_s: dv,
             vmax_m_s,
@@ -554,7 +554,7 @@ impl Metrics {
             max_torque_nm: cfg.curve.peak_torque_nm(),
             friction_torque_nm: cfg.friction_torque_nm,
             gear_ratio: cfg.gear_ratio,
-            shift_speed_m_s: out.shift_speed_m_s,
+            shift_speed_m_s: out.shift_speed_m_s(),
             battery_limited_from_m_s: crate::model::battery_limited_from(cfg),
             max_grade_percent: crate::model::max_grade_percent(cfg, 0.0),
             max_grade_100kmh_percent: crate::model::max_grade_percent(cfg, crate::model::V100_M_S),

@@ -58,21 +58,21 @@ fn a_battery_limit_gives_the_power_limited_launch() {
     let v_b = p / (m_max * k);
     assert!(v_b < V100_M_S && p < cfg.p_n_w, "the battery binds below 100 km/h and below the motor's power");
     let want = v_b * m / (m_max * k) + m * (V100_M_S * V100_M_S - v_b * v_b) / (2.0 * p);
-    let reference = simulate(&cfg, &scan.settings, StopRule::AllEvents).speed_event_s[0].unwrap();
+    let reference = simulate(&cfg, &scan.settings, StopRule::AllEvents).speed_event_s(0).unwrap();
     assert!((reference - want).abs() < 1e-3, "reference t100 {reference} vs closed form {want}");
     // Without the limit the same car is much quicker.
     let free = load(MINI, &LOSSLESS[..10]).nominal.resolve().unwrap();
-    let t_free = simulate(&free, &scan.settings, StopRule::AllEvents).speed_event_s[0].unwrap();
+    let t_free = simulate(&free, &scan.settings, StopRule::AllEvents).speed_event_s(0).unwrap();
     assert!(t_free < 0.7 * want, "{t_free} vs {want}");
 
     let coeffs = [Coeffs::new(&cfg)];
     let lock = cpu::run_lockstep(&coeffs, &scan.settings, StopRule::AllEvents, &|_| {});
-    assert_eq!(lock[0].speed_event_s[0], Some(reference), "the lockstep is the reference bit for bit");
+    assert_eq!(lock[0].speed_event_s(0), Some(reference), "the lockstep is the reference bit for bit");
     if let Some(g) = gpu() {
         let got = Backend::Gpu(g)
             .run(std::slice::from_ref(&cfg), &coeffs, &scan.settings, StopRule::AllEvents, &|_| {})
             .unwrap();
-        let t = got[0].speed_event_s[0].unwrap();
+        let t = got[0].speed_event_s(0).unwrap();
         assert!((t - want).abs() < 1e-3, "GPU t100 {t} vs closed form {want}");
     }
     // The battery limits the torque from v_b up.
@@ -134,7 +134,7 @@ fn lockstep_equals_reference_with_battery_limits() {
     let lock = cpu::run_lockstep(&coeffs, &scan.settings, StopRule::RunToEnd, &|_| {});
     for (c, (cfg, got)) in configs.iter().zip(&lock).enumerate() {
         let want = simulate(cfg, &scan.settings, StopRule::RunToEnd);
-        assert_eq!(got.speed_event_s, want.speed_event_s, "cell {c}");
+        assert_eq!(got.speed_events_s(), want.speed_events_s(), "cell {c}");
         assert_eq!((got.v_end_m_s, got.s_end_m), (want.v_end_m_s, want.s_end_m), "cell {c}");
     }
     let cc: Vec<CycleCoeffs> = configs.iter().map(CycleCoeffs::new).collect();

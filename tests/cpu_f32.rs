@@ -112,3 +112,31 @@ fn the_command_line_takes_cpu_f32() {
     }
     std::fs::remove_dir_all(&out).ok();
 }
+
+/// The f32 kernel checks each block as it copies it (not in a pass of its own): a batch whose
+/// configurations are lean in the first blocks and not in a later one (here, wind from cell
+/// 2048 on, in another task's blocks) runs on the f64 lockstep as a whole, as `cpu` does;
+/// a coefficient f32 cannot hold in an early block does not turn that into a refusal; and
+/// such a coefficient in a late block of a lean batch is refused, naming its cell.
+#[test]
+fn each_block_is_checked_as_it_runs() {
+    let lean = load("scans/mini-cooper-se.toml", &[]);
+    let windy = load("scans/mini-cooper-se.toml", &["vehicle.wind_speed_m_s=3"]);
+    let heavy = load("scans/mini-cooper-se.toml", &["vehicle.body_mass_kg=1e40", "couplings.body_mass_kg_per_kw=0"]);
+    let cells = |scan: &Scan, n: usize| grid(scan, (3.0, 20.0, n), (150.0, 700.0, 32));
+    let s = &lean.settings;
+    let run = |configs: &[Config]| {
+        let coeffs: Vec<Coeffs> = configs.iter().map(Coeffs::new).collect();
+        let f64 = Backend::Cpu.run(configs, &coeffs, s, StopRule::AllEvents, &|_| {}).unwrap();
+        (f64, Backend::CpuF32.run(configs, &coeffs, s, StopRule::AllEvents, &|_| {}))
+    };
+    let late_wind = [cells(&lean, 64), cells(&windy, 2)].concat();
+    let (want, got) = run(&late_wind);
+    assert_eq!(got.unwrap(), want, "wind in a late block: the f64 lockstep, bit for bit");
+    let unfit_then_wind = [cells(&heavy, 2), cells(&lean, 64), cells(&windy, 2)].concat();
+    let (want, got) = run(&unfit_then_wind);
+    assert_eq!(got.unwrap(), want, "not lean anywhere: the f64 lockstep, whatever else");
+    let late_unfit = [cells(&lean, 64), cells(&heavy, 2)].concat();
+    let err = run(&late_unfit).1.unwrap_err();
+    assert!(err.is_input() && err.to_string().contains("grid cell 2048: coefficient"), "{err}");
+}

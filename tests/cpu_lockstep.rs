@@ -20,8 +20,8 @@ fn compare(scan: &Scan, stop: StopRule) {
     let mut reached = 0;
     for (c, (cfg, got)) in configs.iter().zip(&lock).enumerate() {
         let want = simulate(cfg, &scan.settings, stop);
-        assert_eq!(got.speed_event_s, want.speed_event_s, "cell {c}");
-        assert_eq!(got.distance_event, want.distance_event, "cell {c}");
+        assert_eq!(got.speed_events_s(), want.speed_events_s(), "cell {c}");
+        assert_eq!(got.distance_events(), want.distance_events(), "cell {c}");
         if stop == StopRule::RunToEnd {
             assert_eq!(
                 (got.v_end_m_s, got.s_end_m, got.v_peak_m_s),
@@ -29,7 +29,7 @@ fn compare(scan: &Scan, stop: StopRule) {
                 "cell {c}"
             );
         }
-        reached += want.speed_event_s[0].is_some() as usize;
+        reached += want.speed_event_s(0).is_some() as usize;
     }
     assert!(reached > 0 && reached < configs.len(), "the grid must hold reached and unreached cells ({reached})");
 }

@@ -68,8 +68,8 @@ fn two_gears_with_constant_force_match_the_closed_form() {
         let t_shift_end = (n1 + ns) as f64 * dt;
         let want_t100 = t_shift_end + (V100_M_S - v_cap1) / a2;
         let out = simulate(&cfg, &scan.settings, StopRule::RunToEnd);
-        assert_eq!(out.shift_speed_m_s, Some(v_cap1), "shift at the first gear's cap");
-        let t100 = out.speed_event_s[0].unwrap();
+        assert_eq!(out.shift_speed_m_s(), Some(v_cap1), "shift at the first gear's cap");
+        let t100 = out.speed_event_s(0).unwrap();
         assert!((t100 - want_t100).abs() < 1e-9, "shift {shift}: t100 {t100} against {want_t100}");
         // The trace: gear 1, then the shift (no torque, constant speed), then gear 2.
         let (_, pts) = simulate_trace(&cfg, &scan.settings);
@@ -90,7 +90,7 @@ fn a_shift_time_delays_t100_by_exactly_the_coast() {
     let t100 = |shift: f64| {
         let scan = constant_force_car("[10.0, 5.0]", shift);
         let cfg = scan.nominal.resolve().unwrap();
-        simulate(&cfg, &scan.settings, StopRule::RunToEnd).speed_event_s[0].unwrap()
+        simulate(&cfg, &scan.settings, StopRule::RunToEnd).speed_event_s(0).unwrap()
     };
     let base = t100(0.0);
     for shift in [0.1, 0.3, 1.0] {
@@ -114,7 +114,7 @@ fn the_faster_gear_is_taken_when_it_accelerates_harder() {
     let scan = Scan::load(&repo("scans/two-speed.toml"), &[]).unwrap();
     let cfg = scan.nominal.resolve().unwrap();
     let out = simulate(&cfg, &scan.settings, StopRule::RunToEnd);
-    let v_shift = out.shift_speed_m_s.unwrap();
+    let v_shift = out.shift_speed_m_s().unwrap();
     let cap1 = cfg.in_gear(0).speed_cap_m_s();
     assert!(v_shift > 0.0 && v_shift <= cap1 + 1e-9, "shift at {v_shift} m/s, cap {cap1}");
 }
@@ -303,13 +303,13 @@ fn the_lockstep_reproduces_the_reference_with_gears() {
             for (k, (c, o)) in configs.iter().zip(&lock).enumerate() {
                 let want = simulate(c, &scan.settings, stop);
                 // Bit for bit, with the stop step rounded to the lockstep's exit checks.
-                assert_eq!(o.speed_event_s, want.speed_event_s, "{sets:?} cell {k}");
-                assert_eq!(o.distance_event, want.distance_event, "{sets:?} cell {k}");
-                assert_eq!(o.shift_speed_m_s, want.shift_speed_m_s, "{sets:?} cell {k}");
+                assert_eq!(o.speed_events_s(), want.speed_events_s(), "{sets:?} cell {k}");
+                assert_eq!(o.distance_events(), want.distance_events(), "{sets:?} cell {k}");
+                assert_eq!(o.shift_speed_m_s(), want.shift_speed_m_s(), "{sets:?} cell {k}");
                 if stop == StopRule::RunToEnd {
                     assert_eq!(*o, want, "{sets:?} cell {k}");
                 }
-                shifted += o.shift_speed_m_s.is_some() as usize;
+                shifted += o.shift_speed_m_s().is_some() as usize;
             }
             assert!(shifted > 100, "{sets:?}: most cars shift ({shifted})");
         }
@@ -361,12 +361,12 @@ fn gpu_gearboxes_match_the_reference() {
             let (mut worst_t, mut one_step) = (0.0f64, 0);
             for (k, (c, o)) in configs.iter().zip(&got).enumerate() {
                 let want = simulate(c, &scan.settings, stop);
-                let (a, w) = (o.shift_speed_m_s, want.shift_speed_m_s);
+                let (a, w) = (o.shift_speed_m_s(), want.shift_speed_m_s());
                 assert_eq!(a.is_some(), w.is_some(), "{sets:?} cell {k}: shifts");
                 if let (Some(a), Some(w)) = (a, w) {
                     assert!((a - w).abs() <= 1e-4 * w + 0.1 * dt * 30.0, "{sets:?} cell {k}: shift speed {a} vs {w}");
                 }
-                for (x, y) in o.speed_event_s.iter().zip(&want.speed_event_s) {
+                for (x, y) in o.speed_events_s().iter().zip(&want.speed_events_s()) {
                     match (x, y) {
                         (Some(x), Some(y)) => {
                             let d = (x - y).abs();

@@ -237,7 +237,7 @@ fn coefficients_outside_f32_are_refused_on_the_gpu() {
     assert!(err.is_input(), "{err}");
     assert!(err.to_string().contains("grid cell 0: coefficient") && err.to_string().contains("--backend cpu"), "{err}");
     let cpu = Backend::Cpu.run(&configs, &coeffs, &scan.settings, StopRule::AllEvents, &|_| {}).unwrap();
-    assert!(cpu.iter().all(|o| o.speed_event_s[0].is_none()), "a 1e40 kg car does not reach 100 km/h");
+    assert!(cpu.iter().all(|o| o.speed_event_s(0).is_none()), "a 1e40 kg car does not reach 100 km/h");
 }
 
 /// Both kernels keep their buffers, bind groups and pipelines between calls (as wgpu's

@@ -33,19 +33,19 @@ fn a_launch_ramp_costs_half_its_time() {
         assert!(k * V100_M_S < 400.0, "constant torque to 100 km/h");
         let a0 = cfg.curve.peak_torque_nm() * k / cfg.m_total_kg;
         let want = V100_M_S / a0 + r / 2.0;
-        let t = simulate(&cfg, &scan.settings, StopRule::AllEvents).speed_event_s[0].unwrap();
+        let t = simulate(&cfg, &scan.settings, StopRule::AllEvents).speed_event_s(0).unwrap();
         // 0.37 s is not a whole number of steps: the step where the ramp ends averages it
         // only approximately (at most a ramp step's worth, dt² a0 / r, of speed).
         let tol = if (r / 0.01f64).fract().abs() < 1e-9 || (r / 0.01f64).fract() > 1.0 - 1e-9 { 1e-9 } else { 1e-4 };
         assert!((t - want).abs() < tol, "ramp {r} s ({integrator}): t100 {t} vs {want}");
         let coeffs = [Coeffs::new(&cfg)];
         let lock = cpu::run_lockstep(&coeffs, &scan.settings, StopRule::AllEvents, &|_| {});
-        assert_eq!(lock[0].speed_event_s[0], Some(t), "the lockstep is the reference bit for bit");
+        assert_eq!(lock[0].speed_event_s(0), Some(t), "the lockstep is the reference bit for bit");
         if let Some(g) = gpu() {
             let got = Backend::Gpu(g)
                 .run(std::slice::from_ref(&cfg), &coeffs, &scan.settings, StopRule::AllEvents, &|_| {})
                 .unwrap();
-            let tg = got[0].speed_event_s[0].unwrap();
+            let tg = got[0].speed_event_s(0).unwrap();
             assert!((tg - want).abs() < 1e-3, "GPU t100 {tg} vs {want}");
         }
     }
@@ -78,15 +78,15 @@ fn lockstep_and_gpu_with_a_launch_ramp() {
         let lock = Backend::Cpu.run(&configs, &coeffs, &scan.settings, StopRule::RunToEnd, &|_| {}).unwrap();
         for (c, (cfg, got)) in configs.iter().zip(&lock).enumerate() {
             let want = simulate(cfg, &scan.settings, StopRule::RunToEnd);
-            assert_eq!(got.speed_event_s, want.speed_event_s, "{file} cell {c}");
+            assert_eq!(got.speed_events_s(), want.speed_events_s(), "{file} cell {c}");
             assert_eq!((got.v_end_m_s, got.s_end_m), (want.v_end_m_s, want.s_end_m), "{file} cell {c}");
-            assert_eq!(got.shift_speed_m_s, want.shift_speed_m_s, "{file} cell {c}");
+            assert_eq!(got.shift_speed_m_s(), want.shift_speed_m_s(), "{file} cell {c}");
         }
         if let Some(g) = gpu() {
             let want = &lock;
             let got = Backend::Gpu(g).run(&configs, &coeffs, &scan.settings, StopRule::RunToEnd, &|_| {}).unwrap();
             for (c, (a, b)) in want.iter().zip(&got).enumerate() {
-                for (x, y) in a.speed_event_s.iter().zip(&b.speed_event_s) {
+                for (x, y) in a.speed_events_s().iter().zip(&b.speed_events_s()) {
                     if let (Some(x), Some(y)) = (x, y) {
                         assert!((x - y).abs() < 2e-3, "{file} cell {c}: {x} vs {y}");
                     }
@@ -140,7 +140,7 @@ fn the_elasticity_closed_form_on_every_simulator() {
     assert!((m.value(user).unwrap() - 13.8889 / a0).abs() < 1e-9, "the file's target keeps its place");
     let coeffs = [Coeffs::new(&cfg)];
     let lock = cpu::run_lockstep(&coeffs, &scan.settings, StopRule::AllEvents, &|_| {});
-    assert_eq!(lock[0].speed_event_s, out.speed_event_s, "the lockstep is the reference bit for bit");
+    assert_eq!(lock[0].speed_events_s(), out.speed_events_s(), "the lockstep is the reference bit for bit");
     if let Some(g) = gpu() {
         let got = Backend::Gpu(g)
             .run(std::slice::from_ref(&cfg), &coeffs, &scan.settings, StopRule::AllEvents, &|_| {})

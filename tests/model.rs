@@ -56,8 +56,8 @@ fn drag_with_wind_and_grade() {
     assert!((Coeffs::new(&hill).resistance_n(0.0) - expect).abs() < 1e-9);
     // Uphill is slower.
     let st = SimSettings::paper(30.0);
-    let flat = simulate(&no_roll, &st, StopRule::AllEvents).speed_event_s[0].unwrap();
-    let up = simulate(&hill, &st, StopRule::AllEvents).speed_event_s[0].unwrap();
+    let flat = simulate(&no_roll, &st, StopRule::AllEvents).speed_event_s(0).unwrap();
+    let up = simulate(&hill, &st, StopRule::AllEvents).speed_event_s(0).unwrap();
     assert!(up > flat + 0.3, "uphill t100 {up} vs flat {flat}");
 }
 
@@ -114,8 +114,8 @@ fn traction_limit_is_self_consistent_and_off_by_default() {
     let st = SimSettings::paper(30.0);
     let free = mini().nominal.resolve().unwrap();
     assert!(free.traction.is_none());
-    let slow = simulate(&with_traction(&scan, DriveAxle::Front), &st, StopRule::AllEvents).speed_event_s[0].unwrap();
-    let fast = simulate(&with_traction(&scan, DriveAxle::Rear), &st, StopRule::AllEvents).speed_event_s[0].unwrap();
+    let slow = simulate(&with_traction(&scan, DriveAxle::Front), &st, StopRule::AllEvents).speed_event_s(0).unwrap();
+    let fast = simulate(&with_traction(&scan, DriveAxle::Rear), &st, StopRule::AllEvents).speed_event_s(0).unwrap();
     assert!(slow > fast, "front drive loses load when accelerating: {slow} vs {fast}");
 }
 
@@ -171,7 +171,7 @@ fn table_curve_matches_equivalent_pmsm() {
     let st = SimSettings::paper(30.0);
     let a = simulate(&cfg, &st, StopRule::AllEvents);
     let b = simulate(&tcfg, &st, StopRule::AllEvents);
-    let (ta, tb) = (a.speed_event_s[0].unwrap(), b.speed_event_s[0].unwrap());
+    let (ta, tb) = (a.speed_event_s(0).unwrap(), b.speed_event_s(0).unwrap());
     assert!((ta - tb).abs() < 0.01, "pmsm {ta} vs table {tb}");
     // Peak power of the sampled table is P_N of the curve, up to the chords of 1/w lying
     // above the hyperbola between points (1e-4 relative here).

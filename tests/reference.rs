@@ -232,7 +232,7 @@ fn analytic_constant_force() {
         s.integrator = integ;
         s.dt_s = dt;
         let out = simulate(&cfg, &s, StopRule::AllEvents);
-        (out.speed_event_s[0].unwrap(), out.distance_event[0].unwrap().0)
+        (out.speed_event_s(0).unwrap(), out.distance_event(0).unwrap().0)
     };
     // RK4 is exact for this polynomial trajectory; linear event interpolation inside a step
     // of 1e-4 s errs by at most a dt²/(8 v) ≈ 1e-10 s.
@@ -258,7 +258,32 @@ fn sample_event_mode() {
     let interp = simulate(&cfg, &st, StopRule::AllEvents);
     st.events = EventMode::Sample;
     let sampled = simulate(&cfg, &st, StopRule::AllEvents);
-    let (ti, ts) = (interp.speed_event_s[0].unwrap(), sampled.speed_event_s[0].unwrap());
+    let (ti, ts) = (interp.speed_event_s(0).unwrap(), sampled.speed_event_s(0).unwrap());
     assert!(ts >= ti && ts - ti < 0.01 + 1e-12);
     assert!(((ts / 0.01).round() - ts / 0.01).abs() < 1e-9, "sampled time {ts} is not a step time");
+}
+
+/// The compact outcome: what is set reads back, an event not reached reads as `None` and
+/// equals another not reached, and the record stays at 120 bytes (a 512 x 512 grid's result
+/// under glibc's 32 MB mapping threshold).
+#[test]
+fn outcome_reads_back_what_was_set() {
+    use drivespace::sim::{MAX_DISTANCE_TARGETS, MAX_SPEED_TARGETS, Outcome};
+    let mut a = Outcome::new(30.0, 400.0, 31.0, 2000);
+    assert_eq!(a.speed_events_s(), [None; MAX_SPEED_TARGETS]);
+    assert_eq!(a.distance_events(), [None; MAX_DISTANCE_TARGETS]);
+    assert_eq!(a.shift_speed_m_s(), None);
+    let b = a;
+    a.set_speed_event_s(1, Some(7.25));
+    a.set_distance_event(0, Some((15.5, 41.0)));
+    a.set_shift_speed_m_s(Some(12.0));
+    assert_eq!((a.speed_event_s(0), a.speed_event_s(1)), (None, Some(7.25)));
+    assert_eq!((a.distance_event(0), a.distance_event(1)), (Some((15.5, 41.0)), None));
+    assert_eq!(a.shift_speed_m_s(), Some(12.0));
+    assert_ne!(a, b);
+    a.set_speed_event_s(1, None);
+    a.set_distance_event(0, None);
+    a.set_shift_speed_m_s(None);
+    assert_eq!(a, b, "not reached equals not reached");
+    assert_eq!(std::mem::size_of::<Outcome>(), 120);
 }

@@ -125,9 +125,9 @@ fn a_table_motor_is_the_curve_it_samples() {
                 (simulate(&cfg, &s.settings, StopRule::RunToEnd), simulate(&want, &s.settings, StopRule::RunToEnd));
             let tag = format!("front table {front}, rear table {rear}, traction {}", !extra.is_empty());
             // 120 points per zone: the interpolation of P/w is within ~1e-5 of the curve.
-            let (x, y) = (a.speed_event_s[0].unwrap(), b.speed_event_s[0].unwrap());
+            let (x, y) = (a.speed_event_s(0).unwrap(), b.speed_event_s(0).unwrap());
             assert!((x - y).abs() <= 1e-3, "{tag}: t100 {x} against the analytic {y}");
-            let (x, y) = (a.distance_event[0].unwrap().0, b.distance_event[0].unwrap().0);
+            let (x, y) = (a.distance_event(0).unwrap().0, b.distance_event(0).unwrap().0);
             assert!((x - y).abs() <= 1e-3, "{tag}: quarter mile {x} against {y}");
             assert!((a.v_end_m_s - b.v_end_m_s).abs() <= 1e-4 * b.v_end_m_s, "{tag}: v_end");
             for iv in &cycles {
@@ -147,7 +147,7 @@ fn a_table_motor_is_the_curve_it_samples() {
             let cpu = Backend::Cpu.run(&cfgs, &coeffs, &s.settings, StopRule::AllEvents, &|_| {}).unwrap();
             for (c, o) in cfgs.iter().zip(&cpu) {
                 let r = simulate(c, &s.settings, StopRule::AllEvents);
-                assert_eq!(o.speed_event_s, r.speed_event_s, "{tag}");
+                assert_eq!(o.speed_events_s(), r.speed_events_s(), "{tag}");
             }
         }
     }
@@ -163,14 +163,18 @@ fn assert_gpu_parity(g: &Arc<GpuContext>, tag: &str, cfgs: &[Config], s: &SimSet
     let gpu = Backend::Gpu(g.clone()).run(cfgs, &coeffs, s, StopRule::RunToEnd, &|_| {}).unwrap();
     let mut worst: f64 = 0.0;
     for (k, (a, b)) in cpu.iter().zip(&gpu).enumerate() {
-        let (x, y) = (a.speed_event_s[0].unwrap(), b.speed_event_s[0].unwrap());
+        let (x, y) = (a.speed_event_s(0).unwrap(), b.speed_event_s(0).unwrap());
         worst = worst.max((x - y).abs());
         assert!((x - y).abs() <= 0.002, "{tag} cell {k}: t100 cpu {x} gpu {y}");
-        let (x, y) = (a.distance_event[0].unwrap().0, b.distance_event[0].unwrap().0);
+        let (x, y) = (a.distance_event(0).unwrap().0, b.distance_event(0).unwrap().0);
         assert!((x - y).abs() <= 0.002, "{tag} cell {k}: quarter mile cpu {x} gpu {y}");
         assert!((a.v_end_m_s - b.v_end_m_s).abs() <= 1e-3 * a.v_end_m_s, "{tag} cell {k}: v_end");
-        assert_eq!(a.shift_speed_m_s.is_some(), b.shift_speed_m_s.is_some(), "{tag} cell {k}: an upshift on one only");
-        if let (Some(x), Some(y)) = (a.shift_speed_m_s, b.shift_speed_m_s) {
+        assert_eq!(
+            a.shift_speed_m_s().is_some(),
+            b.shift_speed_m_s().is_some(),
+            "{tag} cell {k}: an upshift on one only"
+        );
+        if let (Some(x), Some(y)) = (a.shift_speed_m_s(), b.shift_speed_m_s()) {
             assert!((x - y).abs() <= 0.05, "{tag} cell {k}: shift speed cpu {x} gpu {y}");
         }
     }
@@ -421,11 +425,11 @@ fn a_gearbox_on_either_motor_is_the_one_motor_gearbox() {
             let (x, y) = (x.unwrap(), y.unwrap());
             assert!((x - y).abs() < 1e-5, "geared motor {geared}: {what} one motor {x}, two {y}");
         };
-        close(a.speed_event_s[0], b.speed_event_s[0], "t100");
-        close(a.distance_event[0].map(|d| d.0), b.distance_event[0].map(|d| d.0), "quarter mile");
-        close(a.shift_speed_m_s, b.shift_speed_m_s, "shift speed");
+        close(a.speed_event_s(0), b.speed_event_s(0), "t100");
+        close(a.distance_event(0).map(|d| d.0), b.distance_event(0).map(|d| d.0), "quarter mile");
+        close(a.shift_speed_m_s(), b.shift_speed_m_s(), "shift speed");
         close(Some(a.v_end_m_s), Some(b.v_end_m_s), "v_end");
-        assert!(b.shift_speed_m_s.unwrap() > 5.0, "it shifts on the way");
+        assert!(b.shift_speed_m_s().unwrap() > 5.0, "it shifts on the way");
         for iv in &cycles {
             let (x, y) = (
                 simulate_cycle(&c1, &CycleCoeffs::new(&c1), iv, false),

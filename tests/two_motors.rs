@@ -108,8 +108,8 @@ fn two_half_motors_are_the_one_motor() {
         let mut s = settings();
         s.integrator = one.settings.integrator;
         let (x, y) = (simulate(&a, &s, StopRule::RunToEnd), simulate(&b, &s, StopRule::RunToEnd));
-        let t100 = (x.speed_event_s[0].unwrap(), y.speed_event_s[0].unwrap());
-        let tq = (x.distance_event[0].unwrap().0, y.distance_event[0].unwrap().0);
+        let t100 = (x.speed_event_s(0).unwrap(), y.speed_event_s(0).unwrap());
+        let tq = (x.distance_event(0).unwrap().0, y.distance_event(0).unwrap().0);
         assert!((t100.0 - t100.1).abs() < 1e-6, "{tag}: t100 {t100:?}");
         assert!((tq.0 - tq.1).abs() < 1e-6, "{tag}: quarter mile {tq:?}");
         assert!((x.v_end_m_s - y.v_end_m_s).abs() < 1e-6, "{tag}: v(100 s) {} vs {}", x.v_end_m_s, y.v_end_m_s);
@@ -153,8 +153,8 @@ fn one_axle_at_zero_torque_is_the_other_motor_alone() {
     let s = settings();
     let (x, y) = (simulate(&two, &s, StopRule::RunToEnd), simulate(&alone, &s, StopRule::RunToEnd));
     for (a, b) in [
-        (x.speed_event_s[0].unwrap(), y.speed_event_s[0].unwrap()),
-        (x.distance_event[0].unwrap().0, y.distance_event[0].unwrap().0),
+        (x.speed_event_s(0).unwrap(), y.speed_event_s(0).unwrap()),
+        (x.distance_event(0).unwrap().0, y.distance_event(0).unwrap().0),
         (x.v_end_m_s, y.v_end_m_s),
     ] {
         assert!((a - b).abs() < 1e-9, "{a} vs {b}");
@@ -245,8 +245,8 @@ fn the_lockstep_reproduces_the_reference_with_two_motors() {
             let lock = run_lockstep(&coeffs, &s.settings, stop, &|_| {});
             for (k, (c, o)) in cfgs.iter().zip(&lock).enumerate() {
                 let want = simulate(c, &s.settings, stop);
-                assert_eq!(o.speed_event_s, want.speed_event_s, "{tag} cell {k}");
-                assert_eq!(o.distance_event, want.distance_event, "{tag} cell {k}");
+                assert_eq!(o.speed_events_s(), want.speed_events_s(), "{tag} cell {k}");
+                assert_eq!(o.distance_events(), want.distance_events(), "{tag} cell {k}");
                 if stop == StopRule::RunToEnd {
                     assert_eq!(*o, want, "{tag} cell {k}");
                 }
@@ -276,10 +276,10 @@ fn gpu_parity_of_both_kernels_with_two_motors() {
         let mut worst: f64 = 0.0;
         for (k, (a, b)) in cpu.iter().zip(&gpu).enumerate() {
             // The acceleration kernel's stated parity: event times within 2 ms.
-            let (x, y) = (a.speed_event_s[0].unwrap(), b.speed_event_s[0].unwrap());
+            let (x, y) = (a.speed_event_s(0).unwrap(), b.speed_event_s(0).unwrap());
             worst = worst.max((x - y).abs());
             assert!((x - y).abs() <= 0.002, "{tag} cell {k}: t100 cpu {x} gpu {y}");
-            let (x, y) = (a.distance_event[0].unwrap().0, b.distance_event[0].unwrap().0);
+            let (x, y) = (a.distance_event(0).unwrap().0, b.distance_event(0).unwrap().0);
             assert!((x - y).abs() <= 0.002, "{tag} cell {k}: quarter mile cpu {x} gpu {y}");
             assert!((a.v_end_m_s - b.v_end_m_s).abs() <= 1e-3 * a.v_end_m_s, "{tag} cell {k}: v_end");
         }

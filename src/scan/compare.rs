@@ -188,7 +188,7 @@ mod tests {
         assert!(t100(&runs[2]) < t100(&runs[0]));
         let cfg = runs[0].scan.nominal.resolve().unwrap();
         let direct = crate::sim::simulate(&cfg, &runs[0].scan.settings, crate::sim::StopRule::RunToEnd);
-        assert_eq!(Some(t100(&runs[0])), direct.speed_event_s[0]);
+        assert_eq!(Some(t100(&runs[0])), direct.speed_event_s(0));
         let t = table(&runs);
         assert!(t.contains("variant 2") && t.contains("motor.max_torque_nm=450; vehicle.gear_ratio=8"), "{t}");
         assert_eq!(t.lines().filter(|l| l.trim_start().starts_with("t100_s")).count(), 1, "{t}");

@@ -15,7 +15,8 @@
 //! Table curves, whose interpolation search does not vectorise, run the scalar reference
 //! per configuration (still parallel).
 
-use std::sync::atomic::{AtomicBool, Ordering};
+use std::mem::MaybeUninit;
+use std::sync::atomic::{AtomicU8, AtomicUsize, Ordering};
 
 use rayon::prelude::*;
 
@@ -269,7 +270,9 @@ const NV: usize = 4;
 fn block_vec<V: Simd, const NS: usize, const ND: usize, const KAHAN: bool>(
     c: &LeanSoa<V::E>,
     b: &BlockSettings,
-) -> [RawRun; LANES] {
+    out: &mut [MaybeUninit<Outcome>],
+    s: &SimSettings,
+) {
     let f = V::E::of_f64;
     let not = f(NOT_REACHED);
     let z = f(0.0);
@@ -418,8 +421,11 @@ fn block_vec<V: Simd, const NS: usize, const ND: usize, const KAHAN: bool>(
             reached[i] = steps;
         }
     }
+    // Each lane finished straight into its slot (no block-sized record array to copy).
     let events = Events { ek: &ek_out, ex0: &ex0, ex1: &ex1, dv0: &dv0, dv1: &dv1 };
-    std::array::from_fn(|l| events.run(l, v_out[l], s_out[l], peak_out[l], block_steps))
+    for (l, o) in out.iter_mut().enumerate() {
+        o.write(events.run(l, v_out[l], s_out[l], peak_out[l], block_steps).finish(s));
+    }
 }
 
 /// Integrate a run of blocks with a chosen monomorphisation. `gb`: the gearboxes of
@@ -435,7 +441,8 @@ fn blocks_generic<V: Vf64>(
     out: &mut Output<'_>,
 ) {
     macro_rules! go {
-        ($rk:literal, $ns:literal, $nd:literal) => {
+        ($rk:literal, $ns:literal, $nd:literal) => {{
+            let s = out.s;
             for (j, chunk) in coeffs.chunks(LANES).enumerate() {
                 // (The full copy only for the kernels that read it.)
                 let soa = || Soa::new(chunk);
@@ -458,14 +465,15 @@ fn blocks_generic<V: Vf64>(
                     if $rk {
                         block::<$rk, $ns, $nd, true, false, false>(&soa(), &[], b)
                     } else {
-                        block_vec::<V, $ns, $nd, false>(&LeanSoa::new(chunk), b)
+                        block_vec::<V, $ns, $nd, false>(&LeanSoa::new(chunk), b, out.slots(j, chunk.len()), s);
+                        continue;
                     }
                 } else {
                     block::<$rk, $ns, $nd, false, false, false>(&soa(), &[], b)
                 };
                 out.put(j, &r[..chunk.len()]);
             }
-        };
+        }};
     }
     if rk4 { with_targets!(go(true) ns, nd) } else { with_targets!(go(false) ns, nd) }
 }
@@ -493,40 +501,68 @@ macro_rules! with_targets {
 use with_targets;
 
 /// The lean blocks in f32 with explicit vectors `V` ([`block_vec`] with its compensated
-/// sums): the `cpu-f32` backend.
+/// sums): the `cpu-f32` backend. Each block is checked as it is copied: lean (no wind,
+/// limits or launch ramp), and every coefficient the kernel reads within f32's range; the
+/// first block that is not stops every task ([`Output::refuse`]).
 #[inline(always)]
 fn blocks_f32<V: Vf32>(coeffs: &[Coeffs], b: &BlockSettings, ns: usize, nd: usize, out: &mut Output<'_>) {
     macro_rules! go {
-        ($ns:literal, $nd:literal) => {
+        ($ns:literal, $nd:literal) => {{
+            let s = out.s;
             for (j, chunk) in coeffs.chunks(LANES).enumerate() {
-                let (soa, fits) = LeanSoa::<f32>::new_f32(chunk);
-                if !fits {
-                    out.unfit.store(true, Ordering::Relaxed);
+                if out.refused.load(Ordering::Relaxed) != F32_RAN {
                     return;
                 }
-                let r = block_vec::<V, $ns, $nd, true>(&soa, b);
-                out.put(j, &r[..chunk.len()]);
+                if !all_simple(chunk) {
+                    return out.refuse(F32_NOT_LEAN);
+                }
+                let (soa, fits) = LeanSoa::<f32>::new_f32(chunk);
+                if !fits {
+                    return out.refuse(F32_UNFIT);
+                }
+                block_vec::<V, $ns, $nd, true>(&soa, b, out.slots(j, chunk.len()), s);
             }
-        };
+        }};
     }
     with_targets!(go() ns, nd)
 }
 
+/// [`Output::refused`]: every block ran.
+const F32_RAN: u8 = 0;
+/// [`Output::refused`]: a block had a coefficient f32 cannot hold.
+const F32_UNFIT: u8 = 1;
+/// [`Output::refused`]: a block was not lean (wind, limits or a launch ramp).
+const F32_NOT_LEAN: u8 = 2;
+
 /// Where a task's blocks write their outcomes: block `j`'s lanes finished (event times in
-/// f64) straight into its slots.
+/// f64) straight into its slots, each slot written once (the result is not filled first).
 struct Output<'a> {
-    out: &'a mut [Outcome],
+    out: &'a mut [MaybeUninit<Outcome>],
     s: &'a SimSettings,
-    /// Set where an f32 kernel found a coefficient f32 cannot hold (and ran nothing more).
-    unfit: &'a AtomicBool,
+    /// [`F32_RAN`], or why an f32 kernel stopped ([`F32_UNFIT`], [`F32_NOT_LEAN`]): then
+    /// every task stops at its next block, and the result is not used.
+    refused: &'a AtomicU8,
 }
 
 impl Output<'_> {
+    /// Block `j`'s first `n` slots.
+    #[inline(always)]
+    fn slots(&mut self, j: usize, n: usize) -> &mut [MaybeUninit<Outcome>] {
+        &mut self.out[j * LANES..j * LANES + n]
+    }
+
     #[inline(always)]
     fn put(&mut self, j: usize, r: &[RawRun]) {
-        for (o, r) in self.out[j * LANES..].iter_mut().zip(r) {
-            *o = r.finish(self.s);
+        let s = self.s;
+        for (o, r) in self.slots(j, r.len()).iter_mut().zip(r) {
+            o.write(r.finish(s));
         }
+    }
+
+    /// Stop the f32 run, for `why`.
+    #[cold]
+    fn refuse(&self, why: u8) {
+        self.refused.store(why, Ordering::Relaxed);
     }
 }
 
@@ -583,32 +619,43 @@ pub fn run_lockstep(
     stop: StopRule,
     progress: &(dyn Fn(u64) + Sync),
 ) -> Vec<Outcome> {
-    run_lockstep_with(coeffs, &[], s, stop, progress, false, &AtomicBool::new(false))
+    run_lockstep_with(coeffs, &[], s, stop, progress, false).expect("the f64 kernels run every block")
 }
 
-/// [`run_lockstep`] in f32 with compensated sums (the `cpu-f32` backend), for lean Euler
-/// runs only (see [`lean_f32`]). `None` where a coefficient the kernel reads does not fit
-/// f32 (checked as each block is copied; the caller names it).
-pub fn run_lockstep_f32(
-    coeffs: &[Coeffs],
-    s: &SimSettings,
-    stop: StopRule,
-    progress: &(dyn Fn(u64) + Sync),
-) -> Option<Vec<Outcome>> {
-    debug_assert!(lean_f32(coeffs, s));
-    let unfit = AtomicBool::new(false);
-    let out = run_lockstep_with(coeffs, &[], s, stop, progress, true, &unfit);
-    (!unfit.load(Ordering::Relaxed)).then_some(out)
+/// What [`run_lockstep_f32`] did.
+#[derive(Debug)]
+pub enum F32Run {
+    /// Every configuration, integrated in f32.
+    Ran(Vec<Outcome>),
+    /// Some configuration is not lean (wind, limits or a launch ramp): the f64 lockstep
+    /// runs such a batch.
+    NotLean,
+    /// Every configuration is lean, but a coefficient the kernel reads does not fit f32
+    /// (the caller names it).
+    Unfit,
 }
 
-/// Whether the f32 kernel runs these configurations: Euler, one motor, one speed, no wind,
-/// limits or launch ramp (the lean kernel's case), and a step count the f32 step index holds
-/// exactly (2^24).
-pub fn lean_f32(coeffs: &[Coeffs], s: &SimSettings) -> bool {
-    s.integrator == Integrator::Euler
-        && s.n_steps() <= 1 << 24
-        && !coeffs.first().is_some_and(Coeffs::two_motors)
-        && coeffs.par_iter().all(Coeffs::is_simple)
+/// [`run_lockstep`] in f32 with compensated sums (the `cpu-f32` backend), where
+/// [`lean_f32_settings`] holds. Whether each configuration is lean (no wind, limits or
+/// launch ramp) and fits f32 is checked block by block as the kernel copies it, not in a
+/// pass of its own; the first block that fails stops the run.
+pub fn run_lockstep_f32(coeffs: &[Coeffs], s: &SimSettings, stop: StopRule, progress: &(dyn Fn(u64) + Sync)) -> F32Run {
+    debug_assert!(lean_f32_settings(coeffs, s));
+    match run_lockstep_with(coeffs, &[], s, stop, progress, true) {
+        Ok(out) => F32Run::Ran(out),
+        Err(F32_NOT_LEAN) => F32Run::NotLean,
+        // A block that does not fit may stop the run before a block that is not lean is
+        // reached; not lean wins (the f64 lockstep runs any coefficient).
+        Err(_) if !coeffs.par_iter().all(Coeffs::is_simple) => F32Run::NotLean,
+        Err(_) => F32Run::Unfit,
+    }
+}
+
+/// Whether the settings and kind of drive let the f32 kernel run a batch: Euler, one motor,
+/// and a step count the f32 step index holds exactly (2^24). Each configuration must also be
+/// lean (checked as it runs, [`run_lockstep_f32`]).
+pub fn lean_f32_settings(coeffs: &[Coeffs], s: &SimSettings) -> bool {
+    s.integrator == Integrator::Euler && s.n_steps() <= 1 << 24 && !coeffs.first().is_some_and(Coeffs::two_motors)
 }
 
 /// [`run_lockstep`] for multi-speed configurations: one [`Gearbox`] per configuration.
@@ -619,7 +666,7 @@ pub fn run_lockstep_gears(
     progress: &(dyn Fn(u64) + Sync),
 ) -> Vec<Outcome> {
     let coeffs: Vec<Coeffs> = gearboxes.iter().map(|g| g.gear[0]).collect();
-    run_lockstep_with(&coeffs, gearboxes, s, stop, progress, false, &AtomicBool::new(false))
+    run_lockstep_with(&coeffs, gearboxes, s, stop, progress, false).expect("the f64 kernels run every block")
 }
 
 fn run_lockstep_with(
@@ -629,8 +676,7 @@ fn run_lockstep_with(
     stop: StopRule,
     progress: &(dyn Fn(u64) + Sync),
     f32: bool,
-    unfit: &AtomicBool,
-) -> Vec<Outcome> {
+) -> Result<Vec<Outcome>, u8> {
     let mut speed = [f64::INFINITY; MAX_SPEED_TARGETS];
     let mut dist = [f64::INFINITY; MAX_DISTANCE_TARGETS];
     let ns = s.speed_targets_m_s.len().clamp(1, MAX_SPEED_TARGETS);
@@ -643,18 +689,42 @@ fn run_lockstep_with(
     let rk4 = s.integrator == Integrator::Rk4;
     // Each task finishes its own crossing records (event times in f64), in parallel.
     let task = LANES * BLOCKS_PER_TASK;
-    // Each task writes its outcomes into its own slots of the one result. (The result is
-    // filled in parallel first: filled on this thread, its pages were a fifth of a short
-    // run's time.)
-    let blank = RawRun::empty(0.0, 0.0, 0.0, 0).finish(s);
-    let mut out: Vec<Outcome> = Vec::with_capacity(coeffs.len());
-    out.par_extend((0..coeffs.len()).into_par_iter().map(|_| blank));
-    out.par_chunks_mut(task).zip(coeffs.par_chunks(task)).enumerate().for_each(|(j, (o, chunk))| {
-        let gb = if gearboxes.is_empty() { &[][..] } else { &gearboxes[j * task..j * task + chunk.len()] };
-        dispatch(Blocks { coeffs: chunk, gb, b: &b, rk4, ns, nd, f32, out: Output { out: o, s, unfit } });
-        progress(chunk.len() as u64);
-    });
-    out
+    // Each task writes its outcomes into its own slots of the one result, each slot once:
+    // the result is not filled first. (A fill on this thread was a fifth of a short run's
+    // time, and a parallel one still a third of the fixed cost: a fresh result this large
+    // is a fresh mapping, and the fill paid its page faults before the tasks wrote it again.)
+    let n = coeffs.len();
+    let mut out: Vec<Outcome> = Vec::with_capacity(n);
+    let refused = AtomicU8::new(F32_RAN);
+    let written = AtomicUsize::new(0);
+    out.spare_capacity_mut()[..n].par_chunks_mut(task).zip(coeffs.par_chunks(task)).enumerate().for_each(
+        |(j, (o, chunk))| {
+            let gb = if gearboxes.is_empty() { &[][..] } else { &gearboxes[j * task..j * task + chunk.len()] };
+            dispatch(Blocks {
+                coeffs: chunk,
+                gb,
+                b: &b,
+                rk4,
+                ns,
+                nd,
+                f32,
+                out: Output { out: o, s, refused: &refused },
+            });
+            progress(chunk.len() as u64);
+            written.fetch_add(chunk.len(), Ordering::Relaxed);
+        },
+    );
+    match refused.into_inner() {
+        F32_RAN => {
+            // Every block of every task wrote each of its lanes' slots (the blocks of a task
+            // are its chunks of LANES; a task that returns early refuses the run).
+            assert_eq!(written.into_inner(), n, "every configuration's outcome written");
+            // SAFETY: the first n slots are initialised (above), and n <= capacity.
+            unsafe { out.set_len(n) };
+            Ok(out)
+        }
+        why => Err(why),
+    }
 }
 
 /// Per-configuration scalar reference over all configurations (any curve), parallel: the

@@ -455,26 +455,19 @@ impl RawRun {
     /// Event times (f64) from the crossing record.
     pub fn finish(&self, s: &SimSettings) -> Outcome {
         let sample = s.events == EventMode::Sample;
-        let mut out = Outcome {
-            speed_event_s: [None; MAX_SPEED_TARGETS],
-            distance_event: [None; MAX_DISTANCE_TARGETS],
-            v_end_m_s: self.v_end_m_s,
-            s_end_m: self.s_end_m,
-            v_peak_m_s: self.v_peak_m_s,
-            steps_run: self.steps,
-            shift_speed_m_s: self.shift_v,
-        };
+        let mut out = Outcome::new(self.v_end_m_s, self.s_end_m, self.v_peak_m_s, self.steps);
+        out.set_shift_speed_m_s(self.shift_v);
         for (j, target) in s.speed_targets_m_s.iter().enumerate().take(MAX_SPEED_TARGETS) {
             if self.ev_k[j] != NONE {
-                out.speed_event_s[j] =
-                    Some(event_time(sample, s.dt_s, self.ev_k[j], self.ev_x0[j], self.ev_x1[j], *target).0);
+                let t = event_time(sample, s.dt_s, self.ev_k[j], self.ev_x0[j], self.ev_x1[j], *target).0;
+                out.set_speed_event_s(j, Some(t));
             }
         }
         for (j, d) in s.distance_targets_m.iter().enumerate().take(MAX_DISTANCE_TARGETS) {
             let e = MAX_SPEED_TARGETS + j;
             if self.ev_k[e] != NONE {
                 let (t, f) = event_time(sample, s.dt_s, self.ev_k[e], self.ev_x0[e], self.ev_x1[e], *d);
-                out.distance_event[j] = Some((t, self.dv0[j] + f * (self.dv1[j] - self.dv0[j])));
+                out.set_distance_event(j, Some((t, self.dv0[j] + f * (self.dv1[j] - self.dv0[j]))));
             }
         }
         out

@@ -7,19 +7,118 @@ use super::{Integrator, MAX_DISTANCE_TARGETS, MAX_SPEED_TARGETS, SimSettings, St
 use crate::model::dynamics::NO_TRACTION_LIMIT_N;
 use crate::model::{Coeffs, Config, Curve, MAX_GEARS, fmax, fmin};
 
-/// Events and end state of one run. `None` = not reached within `t_end`.
-#[derive(Debug, Clone, Copy, PartialEq)]
+/// Events and end state of one run. An event not reached within `t_end` reads as `None`.
+///
+/// Stored compactly: inside, an event not reached is NaN, and the accessors give it as
+/// `None` (120 bytes rather than the 192 of `Option`s; the result of a 512 × 512 grid is
+/// 31 MB rather than 50 MB, under glibc's mapping threshold, so that a scan's chunks and
+/// a benchmark's repetitions reuse its pages instead of faulting in fresh ones).
+#[derive(Clone, Copy)]
 pub struct Outcome {
-    pub speed_event_s: [Option<f64>; MAX_SPEED_TARGETS],
+    speed_event_s: [f64; MAX_SPEED_TARGETS],
     /// Time and speed at each distance target.
-    pub distance_event: [Option<(f64, f64)>; MAX_DISTANCE_TARGETS],
+    distance_event: [[f64; 2]; MAX_DISTANCE_TARGETS],
     /// Speed at the last simulated step (at `t_end` unless stopped early) [m/s].
     pub v_end_m_s: f64,
     pub s_end_m: f64,
     pub v_peak_m_s: f64,
     pub steps_run: u32,
+    shift_speed_m_s: f64,
+}
+
+/// `None` as NaN inside an [`Outcome`].
+#[inline(always)]
+fn stored(x: Option<f64>) -> f64 {
+    x.unwrap_or(f64::NAN)
+}
+
+/// NaN inside an [`Outcome`] as `None`.
+#[inline(always)]
+fn read(x: f64) -> Option<f64> {
+    (!x.is_nan()).then_some(x)
+}
+
+impl Outcome {
+    /// A run's end state, no event reached.
+    pub fn new(v_end_m_s: f64, s_end_m: f64, v_peak_m_s: f64, steps_run: u32) -> Self {
+        Outcome {
+            speed_event_s: [f64::NAN; MAX_SPEED_TARGETS],
+            distance_event: [[f64::NAN; 2]; MAX_DISTANCE_TARGETS],
+            v_end_m_s,
+            s_end_m,
+            v_peak_m_s,
+            steps_run,
+            shift_speed_m_s: f64::NAN,
+        }
+    }
+
+    /// Time at speed target `j` [s].
+    #[inline]
+    pub fn speed_event_s(&self, j: usize) -> Option<f64> {
+        read(self.speed_event_s[j])
+    }
+
+    /// Times at every speed target [s].
+    pub fn speed_events_s(&self) -> [Option<f64>; MAX_SPEED_TARGETS] {
+        self.speed_event_s.map(read)
+    }
+
+    /// Time [s] and speed [m/s] at distance target `j`.
+    #[inline]
+    pub fn distance_event(&self, j: usize) -> Option<(f64, f64)> {
+        let [t, v] = self.distance_event[j];
+        read(t).map(|t| (t, v))
+    }
+
+    /// Time and speed at every distance target.
+    pub fn distance_events(&self) -> [Option<(f64, f64)>; MAX_DISTANCE_TARGETS] {
+        std::array::from_fn(|j| self.distance_event(j))
+    }
+
     /// Speed at the first upshift [m/s] (`None`: one gear, or no shift).
-    pub shift_speed_m_s: Option<f64>,
+    #[inline]
+    pub fn shift_speed_m_s(&self) -> Option<f64> {
+        read(self.shift_speed_m_s)
+    }
+
+    pub fn set_speed_event_s(&mut self, j: usize, t_s: Option<f64>) {
+        self.speed_event_s[j] = stored(t_s);
+    }
+
+    pub fn set_distance_event(&mut self, j: usize, e: Option<(f64, f64)>) {
+        self.distance_event[j] = e.map_or([f64::NAN; 2], |(t, v)| [t, v]);
+    }
+
+    pub fn set_shift_speed_m_s(&mut self, v_m_s: Option<f64>) {
+        self.shift_speed_m_s = stored(v_m_s);
+    }
+}
+
+/// Equal as the `Option`s read (an event not reached equals one not reached).
+impl PartialEq for Outcome {
+    fn eq(&self, o: &Self) -> bool {
+        self.speed_events_s() == o.speed_events_s()
+            && self.distance_events() == o.distance_events()
+            && self.v_end_m_s == o.v_end_m_s
+            && self.s_end_m == o.s_end_m
+            && self.v_peak_m_s == o.v_peak_m_s
+            && self.steps_run == o.steps_run
+            && self.shift_speed_m_s() == o.shift_speed_m_s()
+    }
+}
+
+impl std::fmt::Debug for Outcome {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("Outcome")
+            .field("speed_event_s", &self.speed_events_s())
+            .field("distance_event", &self.distance_events())
+            .field("v_end_m_s", &self.v_end_m_s)
+            .field("s_end_m", &self.s_end_m)
+            .field("v_peak_m_s", &self.v_peak_m_s)
+            .field("steps_run", &self.steps_run)
+            .field("shift_speed_m_s", &self.shift_speed_m_s())
+            .finish()
+    }
 }
 
 /// One sample of a trace (for `simulate --plot`).

@@ -131,11 +131,12 @@ impl Backend {
                     && table_b.is_none()
                     && gearboxes.is_empty()
                     && !two_gears
-                    && cpu::lean_f32(coeffs, s) =>
+                    && cpu::lean_f32_settings(coeffs, s) =>
             {
                 match cpu::run_lockstep_f32(coeffs, s, stop, progress) {
-                    Some(out) => Ok(out),
-                    None => Err(unfit_coeff(coeffs, cpu::LEAN_COEFFS, |k| k.named_values())),
+                    cpu::F32Run::Ran(out) => Ok(out),
+                    cpu::F32Run::NotLean => Backend::Cpu.run(configs, coeffs, s, stop, progress),
+                    cpu::F32Run::Unfit => Err(unfit_coeff(coeffs, cpu::LEAN_COEFFS, |k| k.named_values())),
                 }
             }
             Backend::CpuF32 => Backend::Cpu.run(configs, coeffs, s, stop, progress),

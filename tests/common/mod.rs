@@ -175,7 +175,7 @@ pub fn parity(tag: &str, backend: &Backend, scan: &Scan, configs: &[Config], sto
         let (w, o) = (&want[c], &got[c]);
         for j in 0..s.speed_targets_m_s.len() {
             let target = s.speed_targets_m_s[j];
-            match (w.speed_event_s[j], o.speed_event_s[j]) {
+            match (w.speed_event_s(j), o.speed_event_s(j)) {
                 (Some(a), Some(b)) => {
                     let acc = coeffs[c].accel(target.min(coeffs[c].v_cap_m_s)).max(1e-9);
                     let err = (a - b).abs();
@@ -202,7 +202,7 @@ pub fn parity(tag: &str, backend: &Backend, scan: &Scan, configs: &[Config], sto
             }
         }
         for j in 0..s.distance_targets_m.len() {
-            match (w.distance_event[j], o.distance_event[j]) {
+            match (w.distance_event(j), o.distance_event(j)) {
                 (Some(a), Some(b)) => {
                     worst_t = worst_t.max((a.0 - b.0).abs());
                     worst_v = worst_v.max((a.1 - b.1).abs());
