@@ -8,7 +8,12 @@
 # then `DRIVESPACE_SIMD=<level> drivespace bench --backend cpu` and `--backend cpu-f32`, and
 # the ratios. Last, where a Vulkan adapter exists, `drivespace bench --backend gpu` against the
 # auto-vectorised C f32 kernel.
+#
+# On a shared machine the figures move by more than the margins between them. Noise only
+# slows a run, so each figure is the best of ROUNDS (default 3), and the rounds alternate
+# the C kernels and drivespace, so that a slow spell falls on both.
 set -euo pipefail
+rounds="${ROUNDS:-3}"
 here="$(cd "$(dirname "$0")" && pwd)"
 root="$here/.."
 tmp="$(mktemp -d)"
@@ -34,6 +39,8 @@ all_cores() {
 }
 # A figure of drivespace's JSON: key, then field.
 json() { python3 -c 'import json,sys; print("%.3e" % json.load(sys.stdin)[sys.argv[1]]["config_steps_per_s"])' "$1"; }
+# The larger of two figures (the first may be empty).
+best() { python3 -c 'import sys; print("%.3e" % max(float(x) for x in sys.argv[1:] if x))' "$@"; }
 
 # The auto-vectorised anchors of the f32 and block kernels (gcc's default width).
 gcc -O3 -march=native -ffp-contract=off -fno-trapping-math -DREAL=float -o "$tmp/mem32" "$here/ref.c" -lm
@@ -56,13 +63,16 @@ for lv in "${levels[@]}"; do
   gcc -O3 $f -ffp-contract=fast -DISA=$isa -DNV=$nvc -o "$tmp/cycle-$lv" "$here/cycle.c" -lm
   gcc -O3 $f -ffp-contract=off -DISA=$isa -DNV=$nv -o "$tmp/hand-nofma-$lv" "$here/hand.c"
   gcc -O3 $f -ffp-contract=off -DISA=$isa -DNV=$nvc -o "$tmp/cycle-nofma-$lv" "$here/cycle.c" -lm
-  c_acc="$(all_cores config-steps/s "$tmp/hand-$lv")"
-  c_cyc="$(all_cores config-intervals/s "$tmp/cycle-$lv" "$trace")"
-  n_acc="$(all_cores config-steps/s "$tmp/hand-nofma-$lv")"
-  n_cyc="$(all_cores config-intervals/s "$tmp/cycle-nofma-$lv" "$trace")"
-  DRIVESPACE_SIMD=$lv "$bin" bench --backend cpu --reps 3 --json 2>/dev/null >"$tmp/ds-$lv.json"
-  d_acc="$(json cpu <"$tmp/ds-$lv.json")"
-  d_cyc="$(json cpu-cycle <"$tmp/ds-$lv.json")"
+  c_acc= c_cyc= n_acc= n_cyc= d_acc= d_cyc=
+  for _ in $(seq "$rounds"); do
+    c_acc="$(best "$c_acc" "$(all_cores config-steps/s "$tmp/hand-$lv")")"
+    c_cyc="$(best "$c_cyc" "$(all_cores config-intervals/s "$tmp/cycle-$lv" "$trace")")"
+    n_acc="$(best "$n_acc" "$(all_cores config-steps/s "$tmp/hand-nofma-$lv")")"
+    n_cyc="$(best "$n_cyc" "$(all_cores config-intervals/s "$tmp/cycle-nofma-$lv" "$trace")")"
+    DRIVESPACE_SIMD=$lv "$bin" bench --backend cpu --reps 3 --json 2>/dev/null >"$tmp/ds-$lv.json"
+    d_acc="$(best "$d_acc" "$(json cpu <"$tmp/ds-$lv.json")")"
+    d_cyc="$(best "$d_cyc" "$(json cpu-cycle <"$tmp/ds-$lv.json")")"
+  done
   row() { printf '%-9s %-20s %11s %11s %11s %6.2f %6.2f\n' "$lv" "$1" "$2" "$3" "$4" "$(python3 -c "print($4/$2)")" "$(python3 -c "print($4/$3)")"; }
   row "acceleration (f64)" "$c_acc" "$n_acc" "$d_acc"
   row "cycle WLTC 3b (f64)" "$c_cyc" "$n_cyc" "$d_cyc"
@@ -73,29 +83,37 @@ for lv in "${levels[@]}"; do
   gcc -O3 $f -ffp-contract=off -DF32 -DNOKAHAN -DISA=$isa -DNV=4 -o "$tmp/hand32nk-$lv" "$here/hand.c"
   gcc -O3 $f -ffp-contract=off -DF32 -DISA=$isa -DNV=$nvc -o "$tmp/cycle32-$lv" "$here/cycle.c" -lm
   gcc -O3 $f -ffp-contract=off -DF32 -DNOKAHAN -DISA=$isa -DNV=$nvc -o "$tmp/cycle32nk-$lv" "$here/cycle.c" -lm
-  c_acc="$(all_cores config-steps/s "$tmp/hand32-$lv")"
-  n_acc="$(all_cores config-steps/s "$tmp/hand32nk-$lv")"
-  c_cyc="$(all_cores config-intervals/s "$tmp/cycle32-$lv" "$trace")"
-  n_cyc="$(all_cores config-intervals/s "$tmp/cycle32nk-$lv" "$trace")"
-  DRIVESPACE_SIMD=$lv "$bin" bench --backend cpu-f32 --reps 3 --json 2>/dev/null >"$tmp/ds32-$lv.json"
-  d_acc="$(json cpu-f32 <"$tmp/ds32-$lv.json")"
-  d_cyc="$(json cpu-f32-cycle <"$tmp/ds32-$lv.json")"
+  c_acc= c_cyc= n_acc= n_cyc= d_acc= d_cyc=
+  for _ in $(seq "$rounds"); do
+    c_acc="$(best "$c_acc" "$(all_cores config-steps/s "$tmp/hand32-$lv")")"
+    n_acc="$(best "$n_acc" "$(all_cores config-steps/s "$tmp/hand32nk-$lv")")"
+    c_cyc="$(best "$c_cyc" "$(all_cores config-intervals/s "$tmp/cycle32-$lv" "$trace")")"
+    n_cyc="$(best "$n_cyc" "$(all_cores config-intervals/s "$tmp/cycle32nk-$lv" "$trace")")"
+    DRIVESPACE_SIMD=$lv "$bin" bench --backend cpu-f32 --reps 3 --json 2>/dev/null >"$tmp/ds32-$lv.json"
+    d_acc="$(best "$d_acc" "$(json cpu-f32 <"$tmp/ds32-$lv.json")")"
+    d_cyc="$(best "$d_cyc" "$(json cpu-f32-cycle <"$tmp/ds32-$lv.json")")"
+  done
   row "acceleration (f32)" "$c_acc" "$n_acc" "$d_acc"
   row "cycle WLTC 3b (f32)" "$c_cyc" "$n_cyc" "$d_cyc"
 done
 echo
 echo "f64 rows: C hand = with FMA, C no FMA = without; f32 rows: C hand = Kahan sums, no FMA;"
 echo "C no FMA column = plain f32 sums (no Kahan). ratio = drivespace / C hand."
+echo "Each figure: the best of $rounds rounds (ROUNDS), C and drivespace alternating."
 
 # The WGSL kernels on the machine's Vulkan adapter (lavapipe where there is no GPU) against
 # the auto-vectorised C f32 kernel, run again just before so that the two are side by side;
 # the cycle kernel beside the hand-vectorised C f32 cycle kernel of the first level.
 echo
-c_mem="$(all_cores config-steps/s "$tmp/mem32")"
 if "$bin" bench --backend gpu --reps 3 --json 2>/dev/null >"$tmp/gpu.json"; then
-  g_acc="$(json gpu <"$tmp/gpu.json")"
-  g_cyc="$(json gpu-cycle <"$tmp/gpu.json")"
-  c_cyc="$(all_cores config-intervals/s "$tmp/cycle32-${levels[0]}" "$trace")"
+  c_mem= c_cyc= g_acc= g_cyc=
+  for r in $(seq "$rounds"); do
+    c_mem="$(best "$c_mem" "$(all_cores config-steps/s "$tmp/mem32")")"
+    c_cyc="$(best "$c_cyc" "$(all_cores config-intervals/s "$tmp/cycle32-${levels[0]}" "$trace")")"
+    [[ $r == 1 ]] || "$bin" bench --backend gpu --reps 3 --json 2>/dev/null >"$tmp/gpu.json"
+    g_acc="$(best "$g_acc" "$(json gpu <"$tmp/gpu.json")")"
+    g_cyc="$(best "$g_cyc" "$(json gpu-cycle <"$tmp/gpu.json")")"
+  done
   adapter="$(python3 -c 'import json,sys; print(json.load(sys.stdin)["gpu"]["detail"])' <"$tmp/gpu.json")"
   echo "gpu: $adapter"
   printf '%-30s %11s %11s %6s\n' workload "C f32" drivespace ratio

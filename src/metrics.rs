@@ -22,6 +22,10 @@ pub const MISSED_CYCLE_WH_PER_KM: f64 = 1000.0;
 /// See [`MISSED_CYCLE_WH_PER_KM`].
 pub const PENALTY_WH_PER_KM_PER_MISSED_S: f64 = 10.0;
 
+/// Cells per block where every metric of a block is read at once (the grid's columns, the
+/// metrics' spans): 1024 cells' metrics, about 400 KB, stay in a core's L2 cache.
+pub const CELL_BLOCK: usize = 1024;
+
 /// Which quantity a metric name refers to.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
 pub enum MetricId {

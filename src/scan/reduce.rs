@@ -14,7 +14,7 @@ use std::collections::BTreeMap;
 
 use super::evaluate::Grid;
 use super::{ParetoPair, Scan};
-use crate::metrics::Metrics;
+use crate::metrics::{MetricId, Metrics};
 
 /// Seed candidates kept per refined objective: the refinement's seeds are the distinct
 /// cells among these (exactly those of the whole grid while the grid has no more valid
@@ -343,13 +343,32 @@ impl Reductions {
             st.best = best.map(|k| Best { cell: first + k, value: values[k], metrics: chunk.metrics[k].clone() });
             st.candidates = smallest(cand, SEED_CANDIDATES);
         });
-        r.metrics.par_iter_mut().zip(&scan.metric_names.entries).for_each(|(span, (_, id, _))| {
-            for k in 0..n {
-                if let Some(v) = chunk.metric(k, *id) {
-                    span.add(v);
+        // Every metric of a block of cells at once (as the grid's columns are made): a pass
+        // over all the cells per metric read a cache line of each cell's metrics per metric.
+        let ids: Vec<Option<MetricId>> = scan
+            .metric_names
+            .entries
+            .iter()
+            .map(|(_, id, _)| (chunk.full_run || !id.needs_full_run()).then_some(*id))
+            .collect();
+        let empty = || vec![Span::default(); ids.len()];
+        r.metrics = chunk
+            .metrics
+            .par_chunks(crate::metrics::CELL_BLOCK)
+            .fold(empty, |mut spans, ms| {
+                for m in ms {
+                    for (span, id) in spans.iter_mut().zip(&ids) {
+                        if let Some(v) = id.and_then(|id| m.value(id)) {
+                            span.add(v);
+                        }
+                    }
                 }
-            }
-        });
+                spans
+            })
+            .reduce(empty, |mut a, b| {
+                a.iter_mut().zip(b).for_each(|(a, b)| a.merge(b));
+                a
+            });
         let stride = cloud_stride(total);
         let pairs: Vec<ParetoPair> = scan.grid.iter().flat_map(|g| g.pareto.iter().cloned()).collect();
         r.fronts.par_iter_mut().zip(&pairs).for_each(|(set, pair)| {

@@ -181,14 +181,27 @@ pub fn result_columns(
     published: Option<bool>,
 ) -> Vec<Column> {
     use rayon::prelude::*;
-    // A column per task (each a pass over the cells' metrics).
-    let mut cols: Vec<Column> = scan
-        .metric_names
-        .entries
+    let entries = &scan.metric_names.entries;
+    // The metrics shown (`None`: hidden, a quantity that needs a run to `t_end`).
+    let ids: Vec<Option<crate::metrics::MetricId>> = entries
+        .iter()
+        .map(|(_, id, _)| (!published.is_some_and(|full| !full && id.needs_full_run())).then_some(*id))
+        .collect();
+    // Every column of a block of cells at once, then the blocks joined: a pass over all the
+    // cells per column read a cache line of each cell's metrics (hundreds of bytes) per
+    // column, and was most of a chunk's fold.
+    let blocks: Vec<Vec<Vec<Option<f64>>>> = metrics
+        .par_chunks(crate::metrics::CELL_BLOCK)
+        .map(|ms| ids.iter().map(|id| ms.iter().map(|m| id.and_then(|id| m.value(id))).collect()).collect())
+        .collect();
+    let mut cols: Vec<Column> = entries
         .par_iter()
-        .map(|(n, id, _)| {
-            let hidden = published.is_some_and(|full| !full && id.needs_full_run());
-            let v = metrics.iter().map(|m| if hidden { None } else { m.value(*id) }).collect();
+        .enumerate()
+        .map(|(j, (n, _, _))| {
+            let mut v = Vec::with_capacity(metrics.len());
+            for b in &blocks {
+                v.extend_from_slice(&b[j]);
+            }
             Column { name: n.clone(), data: Data::F64(v) }
         })
         .collect();
