@@ -155,9 +155,25 @@ impl Backend {
                     Some(gb) => first_unfit_of(gb.gear[..gb.n].iter().flat_map(|k| k.named_values())),
                     None => first_unfit_of(coeffs[c].named_values()),
                 };
-                check_f32(configs, first_unfit, [table.as_deref(), table_b.as_deref()])?;
-                let params: Vec<GpuParams> =
-                    configs.par_iter().zip(coeffs).map(|(c, k)| GpuParams::new(k, table_scales(c))).collect();
+                // One pass packs each cell and checks it (f32's range; lean), while its
+                // coefficients are in cache: three passes over the grid's coefficients were a
+                // tenth of a short run on lavapipe. The first cell that does not fit is named
+                // by the full check, run only then.
+                let cell_fits = |c: usize, cfg: &Config| {
+                    first_unfit(c).is_none() && table_scales(cfg).into_iter().flatten().all(fits_f32)
+                };
+                let (params, flags): (Vec<GpuParams>, Vec<u8>) = configs
+                    .par_iter()
+                    .zip(coeffs)
+                    .enumerate()
+                    .map(|(c, (cfg, k))| {
+                        (GpuParams::new(k, table_scales(cfg)), !cell_fits(c, cfg) as u8 | (!k.is_simple() as u8) << 1)
+                    })
+                    .unzip();
+                if flags.par_iter().any(|f| f & 1 != 0) {
+                    check_f32(configs, first_unfit, [None, None])?;
+                }
+                check_tables_f32([table.as_deref(), table_b.as_deref()])?;
                 let gears: Vec<GpuGearParams> = if two_gears {
                     configs.par_iter().map(|c| GpuGearParams::new_two(c, s.dt_s)).collect()
                 } else {
@@ -167,7 +183,7 @@ impl Backend {
                 let simple = if two_gears {
                     false
                 } else if gearboxes.is_empty() {
-                    coeffs.par_iter().all(Coeffs::is_simple)
+                    flags.par_iter().all(|f| f & 2 == 0)
                 } else {
                     gearboxes.iter().all(|g| all_simple(&g.gear[..g.n]))
                 };
@@ -414,9 +430,14 @@ fn check_f32(
     if let Some(what) = found {
         return bad(what);
     }
+    check_tables_f32(tables)
+}
+
+/// Refuse torque tables an f32 kernel cannot represent, naming the first value.
+fn check_tables_f32(tables: [Option<&TorqueTable>; 2]) -> Result<()> {
     for t in tables.into_iter().flatten() {
         if let Some(x) = t.speeds_rad_s.iter().chain(&t.torques_nm).find(|x| !fits_f32(**x)) {
-            return bad(format!("torque table value {x:e}"));
+            return Err(unrepresentable(format!("torque table value {x:e}")));
         }
     }
     Ok(())
