@@ -192,8 +192,7 @@ impl Backend {
                 let two = coeffs.first().is_some_and(Coeffs::two_motors);
                 let batch =
                     GpuBatch { params: &params, gears: &gears, table: &points, table_b: &points_b, simple, two };
-                let raw = g.run(batch, s, stop, progress)?;
-                Ok(raw.par_iter().map(|r| r.finish(s)).collect())
+                g.run(batch, s, stop, progress)
             }
         }
     }

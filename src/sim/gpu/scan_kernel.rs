@@ -9,8 +9,8 @@ use super::dispatch::{
     Buffers, GROUP_CELLS, PER_INVOCATION, Plan, Progress, Segments, WORKGROUP, compute_layout, padded, search_loops,
 };
 use crate::error::{Error, Result};
-use crate::sim::params::{GpuGearParams, GpuParams, GpuSettings, GpuState, RawRun};
-use crate::sim::{SimSettings, StopRule};
+use crate::sim::params::{GpuGearParams, GpuParams, GpuSettings, GpuState};
+use crate::sim::{Outcome, SimSettings, StopRule};
 
 // Bindings (shaders/scan.wgsl; 0 is the settings uniform).
 const PARAMS: usize = 1;
@@ -133,15 +133,15 @@ pub struct GpuBatch<'a> {
 }
 
 impl GpuContext {
-    /// Integrate a batch ([`GpuBatch`]) and return the crossing records. `progress(n)` is
-    /// told configuration-steps done.
+    /// Integrate a batch ([`GpuBatch`]) and return each configuration's outcome (finished from
+    /// its crossing record in f64). `progress(n)` is told configuration-steps done.
     pub fn run(
         &self,
         batch: GpuBatch<'_>,
         s: &SimSettings,
         stop: StopRule,
         progress: &dyn Fn(u64),
-    ) -> Result<Vec<RawRun>> {
+    ) -> Result<Vec<Outcome>> {
         let GpuBatch { params, gears, table, table_b, simple, two } = batch;
         if params.is_empty() {
             return Ok(vec![]);
@@ -191,14 +191,15 @@ impl GpuContext {
             let st = GpuSettings { n_cells: n_pad as u32, step_begin: begin, step_count: count, ..base };
             bytemuck::bytes_of(&st).to_vec()
         };
+        // Each state finished (event times in f64) as it is read: no vector of crossing
+        // records between the mapping and the outcomes.
         let decode = |bytes: &[u8]| {
             use rayon::prelude::*;
+            let finish = |st: &GpuState| st.to_raw().finish(s);
             match bytemuck::try_cast_slice::<u8, GpuState>(bytes) {
-                Ok(states) => states.par_iter().map(GpuState::to_raw).collect::<Vec<_>>(),
+                Ok(states) => states.par_iter().map(finish).collect::<Vec<_>>(),
                 // A mapping without the struct's alignment: copy into an aligned Vec first.
-                Err(_) => {
-                    bytemuck::pod_collect_to_vec::<u8, GpuState>(bytes).par_iter().map(GpuState::to_raw).collect()
-                }
+                Err(_) => bytemuck::pod_collect_to_vec::<u8, GpuState>(bytes).par_iter().map(finish).collect(),
             }
         };
         // Per step: the step loop, the shift rule's (up to 3 tries), and the table's search in
