@@ -159,15 +159,13 @@ impl Backend {
                 // coefficients are in cache: three passes over the grid's coefficients were a
                 // tenth of a short run on lavapipe. The first cell that does not fit is named
                 // by the full check, run only then.
-                let cell_fits = |c: usize, cfg: &Config| {
-                    first_unfit(c).is_none() && table_scales(cfg).into_iter().flatten().all(fits_f32)
-                };
                 let (params, flags): (Vec<GpuParams>, Vec<u8>) = configs
                     .par_iter()
                     .zip(coeffs)
                     .enumerate()
                     .map(|(c, (cfg, k))| {
-                        (GpuParams::new(k, table_scales(cfg)), !cell_fits(c, cfg) as u8 | (!k.is_simple() as u8) << 1)
+                        let unfit = unfit_cell(c, cfg, &first_unfit).is_some();
+                        (GpuParams::new(k, table_scales(cfg)), unfit as u8 | (!k.is_simple() as u8) << 1)
                     })
                     .unzip();
                 if flags.par_iter().any(|f| f & 1 != 0) {
@@ -415,21 +413,24 @@ fn check_f32(
     first_unfit: impl Fn(usize) -> Option<(&'static str, f64)> + Sync,
     tables: [Option<&TorqueTable>; 2],
 ) -> Result<()> {
-    let bad = |what: String| Err(unrepresentable(what));
-    let found = configs.par_iter().enumerate().find_map_first(|(c, cfg)| {
-        if let Some((name, x)) = first_unfit(c) {
-            return Some(format!("grid cell {c}: coefficient {name} = {x:e}"));
-        }
-        table_scales(cfg)
-            .into_iter()
-            .flatten()
-            .find(|x| !fits_f32(*x))
-            .map(|scale| format!("grid cell {c}: table scale = {scale:e}"))
-    });
+    let found = configs.par_iter().enumerate().find_map_first(|(c, cfg)| unfit_cell(c, cfg, &first_unfit));
     if let Some(what) = found {
-        return bad(what);
+        return Err(unrepresentable(what));
     }
     check_tables_f32(tables)
+}
+
+/// What of cell `c` an f32 kernel cannot represent (its first coefficient outside f32's
+/// range, else its table scale), named; `None` where it fits. The string is made only then.
+fn unfit_cell(c: usize, cfg: &Config, first_unfit: &impl Fn(usize) -> Option<(&'static str, f64)>) -> Option<String> {
+    if let Some((name, x)) = first_unfit(c) {
+        return Some(format!("grid cell {c}: coefficient {name} = {x:e}"));
+    }
+    table_scales(cfg)
+        .into_iter()
+        .flatten()
+        .find(|x| !fits_f32(*x))
+        .map(|scale| format!("grid cell {c}: table scale = {scale:e}"))
 }
 
 /// Refuse torque tables an f32 kernel cannot represent, naming the first value.
