@@ -211,6 +211,12 @@ pub struct MetricNames {
 }
 
 impl MetricNames {
+    /// Each entry's metric where it is shown, `None` where hidden: a quantity that needs the
+    /// run to go on to `t_end` when the cells stopped early (`full_run` false).
+    pub fn shown(&self, full_run: bool) -> Vec<Option<MetricId>> {
+        self.entries.iter().map(|(_, id, _)| (full_run || !id.needs_full_run()).then_some(*id)).collect()
+    }
+
     /// Standard names plus the scan's extra targets: `speed_names[j]` names speed target
     /// j+1, `distance_names[j]` (time, speed) distance target j+1.
     pub fn new(speed_names: &[String], distance_names: &[(String, Option<String>)], cycle_names: &[String]) -> Self {

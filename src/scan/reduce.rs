@@ -14,7 +14,7 @@ use std::collections::BTreeMap;
 
 use super::evaluate::Grid;
 use super::{ParetoPair, Scan};
-use crate::metrics::{MetricId, Metrics};
+use crate::metrics::Metrics;
 
 /// Seed candidates kept per refined objective: the refinement's seeds are the distinct
 /// cells among these (exactly those of the whole grid while the grid has no more valid
@@ -345,12 +345,7 @@ impl Reductions {
         });
         // Every metric of a block of cells at once (as the grid's columns are made): a pass
         // over all the cells per metric read a cache line of each cell's metrics per metric.
-        let ids: Vec<Option<MetricId>> = scan
-            .metric_names
-            .entries
-            .iter()
-            .map(|(_, id, _)| (chunk.full_run || !id.needs_full_run()).then_some(*id))
-            .collect();
+        let ids = scan.metric_names.shown(chunk.full_run);
         let empty = || vec![Span::default(); ids.len()];
         r.metrics = chunk
             .metrics

@@ -182,11 +182,8 @@ pub fn result_columns(
 ) -> Vec<Column> {
     use rayon::prelude::*;
     let entries = &scan.metric_names.entries;
-    // The metrics shown (`None`: hidden, a quantity that needs a run to `t_end`).
-    let ids: Vec<Option<crate::metrics::MetricId>> = entries
-        .iter()
-        .map(|(_, id, _)| (!published.is_some_and(|full| !full && id.needs_full_run())).then_some(*id))
-        .collect();
+    // The metrics shown (`None` published as simulated: every one).
+    let ids = scan.metric_names.shown(published.unwrap_or(true));
     // Every column of a block of cells at once, then the blocks joined: a pass over all the
     // cells per column read a cache line of each cell's metrics (hundreds of bytes) per
     // column, and was most of a chunk's fold.
