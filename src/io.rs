@@ -2,7 +2,8 @@
 //!
 //! - [`write_atomic`]: one file, into a temporary file beside the target (an unpredictable
 //!   name created with `O_EXCL`, so a planted symlink cannot redirect it), flushed and
-//!   synced, then renamed over the target. A target that is a character device or a FIFO
+//!   synced, then renamed over the target. Inside an output set's staging folder the sync
+//!   waits for the commit, which syncs all the set's files at once. A target that is a character device or a FIFO
 //!   (`/dev/stdout`, a named pipe) is written through instead; a target that is a symbolic
 //!   link or a folder is refused.
 //! - [`OutputSet`]: a whole output folder. Its files are written into a fresh staging folder
@@ -142,12 +143,81 @@ pub fn write_atomic_with(path: &Path, fill: impl FnOnce(&mut dyn Write) -> std::
             let mut w = std::io::BufWriter::with_capacity(1 << 20, tmp);
             fill(&mut w).map_err(&werr)?;
             let tmp = w.into_inner().map_err(|e| werr(e.into_error()))?;
-            tmp.as_file().sync_all().map_err(&werr)?;
+            if in_staging(dir) {
+                // The set's commit syncs all its files together; here the write-back only
+                // starts, without waiting for it.
+                start_write_back(tmp.as_file());
+            } else {
+                tmp.as_file().sync_all().map_err(&werr)?;
+            }
             // The temporary file is removed if this fails (NamedTempFile's drop).
             tmp.persist(path).map_err(|e| werr(e.error))?;
             Ok(())
         }
     }
+}
+
+/// The staging folders of the [`OutputSet`]s open in this process.
+static STAGING: std::sync::Mutex<Vec<PathBuf>> = std::sync::Mutex::new(Vec::new());
+
+fn staging_dirs() -> std::sync::MutexGuard<'static, Vec<PathBuf>> {
+    STAGING.lock().unwrap_or_else(|e| e.into_inner())
+}
+
+/// Whether `dir` lies in an open output set's staging folder. A file there needs no sync of
+/// its own: it is renamed into place with the whole folder, after [`OutputSet::commit`] has
+/// synced every file in it, so that each file costs no wait on the disk of its own. (A sync
+/// of one small file also waits for whatever else the file system has to write first: the
+/// grid files, written on a thread of their own at the same time.)
+fn in_staging(dir: &Path) -> bool {
+    staging_dirs().iter().any(|s| dir.starts_with(s))
+}
+
+/// Start writing a file's data to the disk, without waiting (Linux; elsewhere nothing).
+fn start_write_back(f: &File) {
+    #[cfg(target_os = "linux")]
+    {
+        use std::os::unix::io::AsRawFd;
+        // SAFETY: a valid open descriptor; the call only schedules write-back.
+        let _ = unsafe { libc::sync_file_range(f.as_raw_fd(), 0, 0, libc::SYNC_FILE_RANGE_WRITE) };
+    }
+    #[cfg(not(target_os = "linux"))]
+    let _ = f;
+}
+
+/// Sync every regular file under `dir` (and each folder), several at a time: a file system
+/// that journals groups syncs that arrive together into one commit.
+fn sync_tree(dir: &Path) -> std::io::Result<()> {
+    let mut files = Vec::new();
+    let mut dirs = vec![dir.to_path_buf()];
+    while let Some(d) = dirs.pop() {
+        for e in std::fs::read_dir(&d)? {
+            let e = e?;
+            let t = e.file_type()?;
+            if t.is_dir() {
+                dirs.push(e.path());
+            } else if t.is_file() {
+                files.push(e.path());
+            }
+        }
+        files.push(d);
+    }
+    let workers = files.len().clamp(1, 8);
+    let next = std::sync::atomic::AtomicUsize::new(0);
+    std::thread::scope(|sc| {
+        let handles: Vec<_> = (0..workers)
+            .map(|_| {
+                sc.spawn(|| -> std::io::Result<()> {
+                    loop {
+                        let k = next.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
+                        let Some(p) = files.get(k) else { return Ok(()) };
+                        File::open(p)?.sync_all()?;
+                    }
+                })
+            })
+            .collect();
+        handles.into_iter().try_for_each(|h| h.join().unwrap_or_else(|e| std::panic::resume_unwind(e)))
+    })
 }
 
 /// The marker a scan leaves in its output folder: a folder with it may be replaced whole.
@@ -323,11 +393,13 @@ impl OutputSet {
             std::fs::set_permissions(staging.path(), std::fs::Permissions::from_mode(0o755))
                 .map_err(werr(staging.path()))?;
         }
+        staging_dirs().push(staging.path().to_path_buf());
+        let set = OutputSet { target: out, staging: Some(staging), _lock: lock };
         write_atomic(
-            &staging.path().join(OUTPUT_MARKER),
+            &set.dir().join(OUTPUT_MARKER),
             b"drivespace scan output: the next scan into this folder replaces it whole\n",
         )?;
-        Ok(OutputSet { target: out, staging: Some(staging), _lock: lock })
+        Ok(set)
     }
 
     /// Where the files go until [`OutputSet::commit`].
@@ -345,8 +417,10 @@ impl OutputSet {
     /// folder and leaves the target as it was.
     pub fn commit(mut self) -> Result<()> {
         let staging = self.staging.take().expect("commit once").keep();
+        unregister(&staging);
         let werr = werr(&self.target);
-        File::open(&staging).and_then(|d| d.sync_all()).map_err(&werr)?;
+        // Every file first (they were written without a sync each), then the folder.
+        sync_tree(&staging).map_err(&werr)?;
         if std::fs::symlink_metadata(&self.target).is_ok() {
             if exchange(&staging, &self.target).is_err() {
                 // No atomic exchange here (not Linux, or a file system without it): move the
@@ -366,6 +440,18 @@ impl OutputSet {
             let _ = File::open(p).and_then(|d| d.sync_all());
         }
         Ok(())
+    }
+}
+
+fn unregister(staging: &Path) {
+    staging_dirs().retain(|s| s != staging);
+}
+
+impl Drop for OutputSet {
+    fn drop(&mut self) {
+        if let Some(s) = &self.staging {
+            unregister(s.path());
+        }
     }
 }
 
