@@ -226,20 +226,13 @@ pub fn evaluate_cells(
     check_memory(scan, cells)?;
     let paths: Vec<ParamPath> = g.paths();
     let point = |c: usize| cell_point(&shape, &values, c);
-    // Collected in place, in order (a parallel collect into a `Result` goes through a list
-    // of pieces appended one by one: a copy of every configuration and reallocations), then
-    // the first error taken.
-    let configs: Vec<Result<Config>> = range
-        .into_par_iter()
-        .map(|c| {
-            scan.design_at(&paths, &point(c)).resolve().map_err(|e| Error::Invalid {
-                path: scan.path.clone(),
-                message: format!("grid cell {c} at {:?}: {e}", point(c)),
-            })
+    let set_up = set_up(range.into_par_iter(), |c| {
+        scan.design_at(&paths, &point(c)).resolve_with_coeffs().map_err(|e| Error::Invalid {
+            path: scan.path.clone(),
+            message: format!("grid cell {c} at {:?}: {e}", point(c)),
         })
-        .collect();
-    let configs: Vec<Config> = configs.into_iter().collect::<Result<_>>()?;
-    let e = evaluate_configs(scan, backend, full, show_progress, &configs, t0)?;
+    })?;
+    let e = evaluate_configs(scan, backend, full, show_progress, set_up, t0)?;
     Ok(Grid {
         traction_ratio: e.traction_ratio,
         axes: g.axes.clone(),
@@ -275,19 +268,54 @@ pub fn evaluate_points(
     let t0 = Instant::now();
     check_memory(scan, xs.len())?;
     let names: Vec<&str> = paths.iter().map(|p| p.name()).collect();
-    // In place, then the first error (as in `evaluate_cells`).
-    let configs: Vec<Result<Config>> = xs
-        .par_iter()
-        .enumerate()
-        .map(|(k, x)| {
-            scan.design_at(paths, x).resolve().map_err(|e| Error::Invalid {
-                path: scan.path.clone(),
-                message: format!("point {k} ({names:?} = {x:?}): {e}"),
+    let set_up = set_up(xs.par_iter().enumerate(), |(k, x)| {
+        scan.design_at(paths, x).resolve_with_coeffs().map_err(|e| Error::Invalid {
+            path: scan.path.clone(),
+            message: format!("point {k} ({names:?} = {x:?}): {e}"),
+        })
+    })?;
+    evaluate_configs(scan, backend, full, false, set_up, t0)
+}
+
+/// What the simulators need of each configuration, computed on the CPU before they run.
+pub struct SetUp {
+    pub configs: Vec<Config>,
+    pub coeffs: Vec<Coeffs>,
+    /// The steady top speed and what sets it.
+    pub tops: Vec<Top>,
+}
+
+/// A configuration's steady top speed [m/s] and what sets it.
+type Top = (f64, crate::model::TopSpeedLimit);
+
+/// Resolve every item of `items` with `resolve` and take its steady top speed, in one
+/// parallel pass; the first error (in order) is the result where any fails.
+fn set_up<I>(items: I, resolve: impl Fn(I::Item) -> Result<(Config, Coeffs)> + Sync + Send) -> Result<SetUp>
+where
+    I: IndexedParallelIterator,
+{
+    // Collected in place, in order (a parallel collect into a `Result` goes through a list
+    // of pieces appended one by one: a copy of every configuration and reallocations), then
+    // the first error taken.
+    let all: Vec<Result<(Config, Coeffs, Top)>> = items
+        .map(|x| {
+            resolve(x).map(|(cfg, k)| {
+                let top = steady_top_speed(&cfg);
+                (cfg, k, top)
             })
         })
         .collect();
-    let configs: Vec<Config> = configs.into_iter().collect::<Result<_>>()?;
-    evaluate_configs(scan, backend, full, false, &configs, t0)
+    if let Some(k) = all.iter().position(|r| r.is_err()) {
+        return Err(all.into_iter().nth(k).and_then(|r| r.err()).expect("an error at k"));
+    }
+    let (configs, (coeffs, tops)): (Vec<Config>, (Vec<Coeffs>, Vec<_>)) = all
+        .into_par_iter()
+        .map(|r| match r {
+            Ok((cfg, k, top)) => (cfg, (k, top)),
+            Err(_) => unreachable!("no error: checked above"),
+        })
+        .unzip();
+    Ok(SetUp { configs, coeffs, tops })
 }
 
 /// Simulate resolved configurations on `backend` (the full-throttle run, then each drive
@@ -297,12 +325,12 @@ pub fn evaluate_configs(
     backend: &Backend,
     full: bool,
     show_progress: bool,
-    configs: &[Config],
+    set_up: SetUp,
     t0: Instant,
 ) -> Result<Evaluated> {
+    let SetUp { configs, coeffs, tops } = set_up;
+    let configs = &configs[..];
     let cells = configs.len();
-    let coeffs: Vec<Coeffs> = configs.par_iter().map(Coeffs::new).collect();
-    let tops: Vec<_> = configs.par_iter().map(steady_top_speed).collect();
     let t_setup = t0.elapsed().as_secs_f64();
 
     let full_run = full || scan.objectives.iter().any(|o| o.objective.needs_full_run());
