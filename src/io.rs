@@ -3,7 +3,7 @@
 //! - [`write_atomic`]: one file, into a temporary file beside the target (an unpredictable
 //!   name created with `O_EXCL`, so a planted symlink cannot redirect it), flushed and
 //!   synced, then renamed over the target. Inside an output set's staging folder the sync
-//!   waits for the commit, which syncs all the set's files at once. A target that is a character device or a FIFO
+//!   runs on the set's own thread, and the commit waits for it. A target that is a character device or a FIFO
 //!   (`/dev/stdout`, a named pipe) is written through instead; a target that is a symbolic
 //!   link or a folder is refused.
 //! - [`OutputSet`]: a whole output folder. Its files are written into a fresh staging folder
@@ -143,12 +143,16 @@ pub fn write_atomic_with(path: &Path, fill: impl FnOnce(&mut dyn Write) -> std::
             let mut w = std::io::BufWriter::with_capacity(1 << 20, tmp);
             fill(&mut w).map_err(&werr)?;
             let tmp = w.into_inner().map_err(|e| werr(e.into_error()))?;
-            if in_staging(dir) {
-                // The set's commit syncs all its files together; here the write-back only
-                // starts, without waiting for it.
-                start_write_back(tmp.as_file());
-            } else {
-                tmp.as_file().sync_all().map_err(&werr)?;
+            match staging_syncer(dir) {
+                // Synced on the set's own thread (the commit waits for it), so that the
+                // thread writing the outputs does not wait on the disk.
+                Some(tx) => {
+                    let f = tmp.as_file().try_clone().map_err(&werr)?;
+                    if let Err(std::sync::mpsc::SendError(f)) = tx.send(f) {
+                        f.sync_all().map_err(&werr)?;
+                    }
+                }
+                None => tmp.as_file().sync_all().map_err(&werr)?,
             }
             // The temporary file is removed if this fails (NamedTempFile's drop).
             tmp.persist(path).map_err(|e| werr(e.error))?;
@@ -157,67 +161,50 @@ pub fn write_atomic_with(path: &Path, fill: impl FnOnce(&mut dyn Write) -> std::
     }
 }
 
-/// The staging folders of the [`OutputSet`]s open in this process.
-static STAGING: std::sync::Mutex<Vec<PathBuf>> = std::sync::Mutex::new(Vec::new());
+/// The staging folders of the [`OutputSet`]s open in this process, each with the channel to
+/// the thread that syncs the files written into it.
+type Staged = (PathBuf, std::sync::mpsc::Sender<File>);
+static STAGING: std::sync::Mutex<Vec<Staged>> = std::sync::Mutex::new(Vec::new());
 
-fn staging_dirs() -> std::sync::MutexGuard<'static, Vec<PathBuf>> {
+fn staging_dirs() -> std::sync::MutexGuard<'static, Vec<Staged>> {
     STAGING.lock().unwrap_or_else(|e| e.into_inner())
 }
 
-/// Whether `dir` lies in an open output set's staging folder. A file there needs no sync of
-/// its own: it is renamed into place with the whole folder, after [`OutputSet::commit`] has
-/// synced every file in it, so that each file costs no wait on the disk of its own. (A sync
-/// of one small file also waits for whatever else the file system has to write first: the
-/// grid files, written on a thread of their own at the same time.)
-fn in_staging(dir: &Path) -> bool {
-    staging_dirs().iter().any(|s| dir.starts_with(s))
+/// Where `dir` lies in an open output set's staging folder: the sender to that set's syncer.
+/// A file there is synced by that thread rather than by its writer, which goes on (a sync of
+/// one small file also waits for whatever else the file system has to write first: the grid
+/// files, written on a thread of their own at the same time). [`OutputSet::commit`] waits for
+/// every sync before the folder is swapped in.
+fn staging_syncer(dir: &Path) -> Option<std::sync::mpsc::Sender<File>> {
+    staging_dirs().iter().find(|(s, _)| dir.starts_with(s)).map(|(_, tx)| tx.clone())
 }
 
-/// Start writing a file's data to the disk, without waiting (Linux; elsewhere nothing).
-fn start_write_back(f: &File) {
-    #[cfg(target_os = "linux")]
-    {
-        use std::os::unix::io::AsRawFd;
-        // SAFETY: a valid open descriptor; the call only schedules write-back.
-        let _ = unsafe { libc::sync_file_range(f.as_raw_fd(), 0, 0, libc::SYNC_FILE_RANGE_WRITE) };
-    }
-    #[cfg(not(target_os = "linux"))]
-    let _ = f;
-}
-
-/// Sync every regular file under `dir` (and each folder), several at a time: a file system
-/// that journals groups syncs that arrive together into one commit.
-fn sync_tree(dir: &Path) -> std::io::Result<()> {
-    let mut files = Vec::new();
-    let mut dirs = vec![dir.to_path_buf()];
-    while let Some(d) = dirs.pop() {
-        for e in std::fs::read_dir(&d)? {
-            let e = e?;
-            let t = e.file_type()?;
-            if t.is_dir() {
-                dirs.push(e.path());
-            } else if t.is_file() {
-                files.push(e.path());
+/// The thread that syncs an output set's files, in the order they come; the first error.
+fn spawn_syncer() -> (std::sync::mpsc::Sender<File>, std::thread::JoinHandle<std::io::Result<()>>) {
+    let (tx, rx) = std::sync::mpsc::channel::<File>();
+    let handle = std::thread::spawn(move || {
+        let mut first = Ok(());
+        for f in rx {
+            if let Err(e) = f.sync_all()
+                && first.is_ok()
+            {
+                first = Err(e);
             }
         }
-        files.push(d);
+        first
+    });
+    (tx, handle)
+}
+
+/// Sync `dir` and every folder inside it (the files in them are synced by their writers).
+fn sync_folders(dir: &Path) -> std::io::Result<()> {
+    for e in std::fs::read_dir(dir)? {
+        let e = e?;
+        if e.file_type()?.is_dir() {
+            sync_folders(&e.path())?;
+        }
     }
-    let workers = files.len().clamp(1, 8);
-    let next = std::sync::atomic::AtomicUsize::new(0);
-    std::thread::scope(|sc| {
-        let handles: Vec<_> = (0..workers)
-            .map(|_| {
-                sc.spawn(|| -> std::io::Result<()> {
-                    loop {
-                        let k = next.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
-                        let Some(p) = files.get(k) else { return Ok(()) };
-                        File::open(p)?.sync_all()?;
-                    }
-                })
-            })
-            .collect();
-        handles.into_iter().try_for_each(|h| h.join().unwrap_or_else(|e| std::panic::resume_unwind(e)))
-    })
+    File::open(dir)?.sync_all()
 }
 
 /// The marker a scan leaves in its output folder: a folder with it may be replaced whole.
@@ -314,6 +301,8 @@ pub fn share_output(out: &Path) -> Result<File> {
 pub struct OutputSet {
     target: PathBuf,
     staging: Option<tempfile::TempDir>,
+    /// The thread that syncs the files written into the staging folder.
+    syncer: Option<std::thread::JoinHandle<std::io::Result<()>>>,
     _lock: File,
 }
 
@@ -393,8 +382,9 @@ impl OutputSet {
             std::fs::set_permissions(staging.path(), std::fs::Permissions::from_mode(0o755))
                 .map_err(werr(staging.path()))?;
         }
-        staging_dirs().push(staging.path().to_path_buf());
-        let set = OutputSet { target: out, staging: Some(staging), _lock: lock };
+        let (tx, syncer) = spawn_syncer();
+        staging_dirs().push((staging.path().to_path_buf(), tx));
+        let set = OutputSet { target: out, staging: Some(staging), syncer: Some(syncer), _lock: lock };
         write_atomic(
             &set.dir().join(OUTPUT_MARKER),
             b"drivespace scan output: the next scan into this folder replaces it whole\n",
@@ -419,8 +409,11 @@ impl OutputSet {
         let staging = self.staging.take().expect("commit once").keep();
         unregister(&staging);
         let werr = werr(&self.target);
-        // Every file first (they were written without a sync each), then the folder.
-        sync_tree(&staging).map_err(&werr)?;
+        // Every file first (the syncer ends once no writer can send it more), then the folders.
+        if let Some(h) = self.syncer.take() {
+            h.join().unwrap_or_else(|e| std::panic::resume_unwind(e)).map_err(&werr)?;
+        }
+        sync_folders(&staging).map_err(&werr)?;
         if std::fs::symlink_metadata(&self.target).is_ok() {
             if exchange(&staging, &self.target).is_err() {
                 // No atomic exchange here (not Linux, or a file system without it): move the
@@ -444,7 +437,7 @@ impl OutputSet {
 }
 
 fn unregister(staging: &Path) {
-    staging_dirs().retain(|s| s != staging);
+    staging_dirs().retain(|(s, _)| s != staging);
 }
 
 impl Drop for OutputSet {
