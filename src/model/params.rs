@@ -697,9 +697,10 @@ impl Design {
         }
         // With coast-down coefficients the motor's and driveline's spin losses are inside
         // A/B/C (the car coasts with the motor turning): the speed terms default to 0 there.
+        let road_load = i.has_section("vehicle.road_load");
         let spin = |p: P| match i.get(p) {
             Some(x) => non_negative(p, x),
-            None if i.has_section("vehicle.road_load") => Ok(0.0),
+            None if road_load => Ok(0.0),
             None => non_negative(p, self.num(p)),
         };
         let [cu, inv, fe, ed, c0] = k.losses;
@@ -1090,7 +1091,7 @@ impl Design {
         ];
         let coeffs = super::Coeffs::new(&cfg);
         for (name, value) in derived.into_iter().chain(coeffs.named_values()) {
-            if !value.is_finite() || (name == "inv_mass_1_kg" && value == 0.0) {
+            if !value.is_finite() || (value == 0.0 && name == "inv_mass_1_kg") {
                 return Err(err(
                     ErrKey::Derived(name),
                     value,

@@ -226,7 +226,8 @@ pub fn evaluate_cells(
     check_memory(scan, cells)?;
     let paths: Vec<ParamPath> = g.paths();
     let point = |c: usize| cell_point(&shape, &values, c);
-    let set_up = set_up(range.into_par_iter(), |c| {
+    let set_up = set_up(range.len(), |k| {
+        let c = range.start + k;
         scan.design_at(&paths, &point(c)).resolve_with_coeffs().map_err(|e| Error::Invalid {
             path: scan.path.clone(),
             message: format!("grid cell {c} at {:?}: {e}", point(c)),
@@ -268,7 +269,8 @@ pub fn evaluate_points(
     let t0 = Instant::now();
     check_memory(scan, xs.len())?;
     let names: Vec<&str> = paths.iter().map(|p| p.name()).collect();
-    let set_up = set_up(xs.par_iter().enumerate(), |(k, x)| {
+    let set_up = set_up(xs.len(), |k| {
+        let x = &xs[k];
         scan.design_at(paths, x).resolve_with_coeffs().map_err(|e| Error::Invalid {
             path: scan.path.clone(),
             message: format!("point {k} ({names:?} = {x:?}): {e}"),
@@ -288,33 +290,34 @@ pub struct SetUp {
 /// A configuration's steady top speed [m/s] and what sets it.
 type Top = (f64, crate::model::TopSpeedLimit);
 
-/// Resolve every item of `items` with `resolve` and take its steady top speed, in one
-/// parallel pass; the first error (in order) is the result where any fails.
-fn set_up<I>(items: I, resolve: impl Fn(I::Item) -> Result<(Config, Coeffs)> + Sync + Send) -> Result<SetUp>
-where
-    I: IndexedParallelIterator,
-{
-    // Collected in place, in order (a parallel collect into a `Result` goes through a list
-    // of pieces appended one by one: a copy of every configuration and reallocations), then
-    // the first error taken.
-    let all: Vec<Result<(Config, Coeffs, Top)>> = items
-        .map(|x| {
-            resolve(x).map(|(cfg, k)| {
-                let top = steady_top_speed(&cfg);
-                (cfg, k, top)
+/// Resolve items `0..n` with `resolve` and take each one's steady top speed, in parallel; the
+/// first error (in order) is the result where any fails.
+fn set_up(n: usize, resolve: impl Fn(usize) -> Result<(Config, Coeffs)> + Sync + Send) -> Result<SetUp> {
+    // A piece at a time, collected in place and in order (a parallel collect into a `Result`
+    // goes through a list of pieces appended one by one), then moved into the three lists. A
+    // piece stays under the size glibc would map afresh (and fault in) for every chunk.
+    const PIECE: usize = 16 << 10;
+    let mut out = (Vec::with_capacity(n), (Vec::with_capacity(n), Vec::with_capacity(n)));
+    for start in (0..n).step_by(PIECE) {
+        let piece: Vec<Result<(Config, (Coeffs, Top))>> = (start..(start + PIECE).min(n))
+            .into_par_iter()
+            .map(|k| {
+                resolve(k).map(|(cfg, c)| {
+                    let top = steady_top_speed(&cfg);
+                    (cfg, (c, top))
+                })
             })
-        })
-        .collect();
-    if let Some(k) = all.iter().position(|r| r.is_err()) {
-        return Err(all.into_iter().nth(k).and_then(|r| r.err()).expect("an error at k"));
-    }
-    let (configs, (coeffs, tops)): (Vec<Config>, (Vec<Coeffs>, Vec<_>)) = all
-        .into_par_iter()
-        .map(|r| match r {
-            Ok((cfg, k, top)) => (cfg, (k, top)),
+            .collect();
+        if let Some(k) = piece.iter().position(|r| r.is_err()) {
+            return Err(piece.into_iter().nth(k).and_then(|r| r.err()).expect("an error at k"));
+        }
+        // Moved into place in parallel.
+        out.par_extend(piece.into_par_iter().map(|r| match r {
+            Ok(x) => x,
             Err(_) => unreachable!("no error: checked above"),
-        })
-        .unzip();
+        }));
+    }
+    let (configs, (coeffs, tops)) = out;
     Ok(SetUp { configs, coeffs, tops })
 }
 
