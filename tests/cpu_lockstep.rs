@@ -34,53 +34,6 @@ fn compare(scan: &Scan, stop: StopRule) {
     assert!(reached > 0 && reached < configs.len(), "the grid must hold reached and unreached cells ({reached})");
 }
 
-/// A speed above a configuration's speed cap is never reached (each step clamps the speed to
-/// the cap), so an early stop does not wait for it. The Mini geared at 14 to 20 (66 to
-/// 95 km/h at the motor's top speed) stops soon after the quarter mile, in the reference
-/// and in the lockstep, rather than running to `t_end`; a car that can reach 100 km/h still
-/// waits for it.
-#[test]
-fn an_unreachable_speed_is_not_waited_for() {
-    let scan = load("scans/mini-cooper-se.toml", &[]);
-    let n_steps = scan.settings.n_steps();
-    let dt = scan.settings.dt_s;
-    let configs = common::grid(&scan, (14.0, 20.0, 8), (100.0, 1000.0, 8));
-    assert!(configs.iter().all(|c| c.speed_cap_m_s() < 100.0 / 3.6));
-    let coeffs: Vec<Coeffs> = configs.iter().map(Coeffs::new).collect();
-    let lock = cpu::run_lockstep(&coeffs, &scan.settings, StopRule::AllEvents, &|_| {});
-    // Whether a run of `steps` steps ends in the step that holds time `t`.
-    let ends_at = |steps: u32, t: f64| (f64::from(steps) - 1.0) * dt <= t + 1e-9 && t <= f64::from(steps) * dt + 1e-9;
-    let mut latest_quarter = 0.0f64;
-    for (c, (cfg, got)) in configs.iter().zip(&lock).enumerate() {
-        let want = simulate(cfg, &scan.settings, StopRule::AllEvents);
-        let (t_quarter, _) = want.distance_event(0).expect("the quarter mile is covered within t_end");
-        assert_eq!(want.speed_event_s(0), None, "cell {c}");
-        assert_eq!((got.speed_events_s(), got.distance_events()), (want.speed_events_s(), want.distance_events()));
-        // The reference stops in the step that covers the quarter mile.
-        assert!(
-            ends_at(want.steps_run, t_quarter),
-            "cell {c}: {} steps, quarter mile at {t_quarter} s",
-            want.steps_run
-        );
-        latest_quarter = latest_quarter.max(t_quarter);
-    }
-    // The lockstep stops its block as a whole, within a check interval of its slowest lane.
-    for (c, got) in lock.iter().enumerate() {
-        assert!(got.steps_run < n_steps, "cell {c} ran to t_end");
-        assert!(f64::from(got.steps_run) * dt <= latest_quarter + 0.2, "cell {c}: {} steps", got.steps_run);
-    }
-    // Geared to reach 100 km/h, the run waits for it as for the quarter mile.
-    let reachable = common::grid(&scan, (9.0, 9.0, 2), (100.0, 100.0, 2));
-    let out = simulate(&reachable[0], &scan.settings, StopRule::AllEvents);
-    let t100 = out.speed_event_s(0).expect("100 km/h is reached within t_end");
-    let t_quarter = out.distance_event(0).expect("the quarter mile is covered").0;
-    assert!(
-        ends_at(out.steps_run, t100.max(t_quarter)),
-        "{} steps: t100 {t100} s, quarter {t_quarter} s",
-        out.steps_run
-    );
-}
-
 #[test]
 fn lockstep_equals_reference_euler_interpolated() {
     compare(&load("scans/tesla-s-p85.toml", &["simulation.t_end_s=20"]), StopRule::RunToEnd);

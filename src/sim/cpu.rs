@@ -157,10 +157,6 @@ fn block<const RK4: bool, const NS: usize, const ND: usize, const SIMPLE: bool, 
     let integ = if RK4 { Integrator::Rk4 } else { Integrator::Euler };
     let dt = b.dt;
     let mut steps = b.n_steps;
-    // The fastest each lane can go: its speed cap, in every gear and shift. A speed target
-    // above it is never reached, and an early stop does not wait for it.
-    let bound: [f64; LANES] =
-        std::array::from_fn(|l| if GEARS { gb[l.min(gb.len() - 1)].speed_bound_m_s() } else { c.lane(l).v_cap_m_s });
     let acc = |c: &Coeffs, x: f64, ramp: f64| lane_accel::<SIMPLE, TWO>(c, x, ramp);
     for k in 0..b.n_steps {
         let kf = k as f64;
@@ -201,11 +197,8 @@ fn block<const RK4: bool, const NS: usize, const ND: usize, const SIMPLE: bool, 
         }
         if b.stop_early && k % EXIT_CHECK_STEPS == EXIT_CHECK_STEPS - 1 {
             let mut done = true;
-            for (ek, &target) in ek[..NS].iter().zip(&b.speed) {
-                done &= ek.iter().zip(&bound).all(|(&x, &cap)| x != NOT || target > cap);
-            }
-            for ek in &ek[MAX_SPEED_TARGETS..MAX_SPEED_TARGETS + ND] {
-                done &= ek.iter().all(|&x| x != NOT);
+            for j in (0..NS).chain(MAX_SPEED_TARGETS..MAX_SPEED_TARGETS + ND) {
+                done &= ek[j].iter().all(|&x| x != NOT);
             }
             // With gearboxes, the first upshift is an event too.
             if GEARS {
@@ -324,12 +317,8 @@ fn block_vec<V: Simd, const NS: usize, const ND: usize, const KAHAN: bool>(
             let mut sc: [V; NV] = std::array::from_fn(|j| V::load(&sc_out[at(j)..]));
             let mut peak: [V; NV] = std::array::from_fn(|j| V::load(&peak_out[at(j)..]));
             // Lanes that have not reached each speed and distance event (none left in pass 1).
-            // A speed above a lane's cap is never reached (the step clamps the speed to it):
-            // it is not waited for.
             let pending = if pass == 0 { zero.eq(zero) } else { zero.lt(zero) };
-            let mut pend: [[V::M; NV]; NS] = std::array::from_fn(|e| {
-                std::array::from_fn(|j| V::and(pending, speed[e].le(V::load(&c.v_cap_m_s[at(j)..]))))
-            });
+            let mut pend = [[pending; NV]; NS];
             let mut pend_d = [[pending; NV]; ND];
             let mut steps = k1;
             for k in k0..k1 {

@@ -80,7 +80,6 @@ impl SimSettings {
 pub enum StopRule {
     /// Always run to `t_end` (needed for `v_end`, `s_end`, `v_peak`).
     RunToEnd,
-    /// Stop once every event is reached that can be: a speed above the drive's cap (which
-    /// each step clamps the speed to) never is, and is not waited for.
+    /// Stop once every event is reached.
     AllEvents,
 }

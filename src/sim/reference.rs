@@ -151,12 +151,6 @@ pub struct Gearbox {
 }
 
 impl Gearbox {
-    /// The fastest the drive can go [m/s]: the highest speed cap of its gears and of the
-    /// shifts between them (each step clamps the speed to its state's cap).
-    pub fn speed_bound_m_s(&self) -> f64 {
-        self.gear[..self.n].iter().chain(&self.neutral[..self.n]).map(|c| c.v_cap_m_s).fold(0.0, f64::max)
-    }
-
     pub fn new(cfg: &Config, dt: f64) -> Gearbox {
         let n = cfg.gears().clamp(1, MAX_GEARS);
         let first = cfg.coeffs();
@@ -404,10 +398,6 @@ trait Drive {
     /// The step from `(v, s)`: the new `(v, s)`, the speed clamped to the state's cap.
     fn step(&self, settings: &SimSettings, v: f64, s: f64, ramp: f64) -> (f64, f64);
     fn after_step(&mut self);
-    /// The fastest the drive can go [m/s] (a speed target above it is never reached).
-    fn speed_bound_m_s(&self) -> f64 {
-        f64::INFINITY
-    }
 }
 
 /// One motor and its gearbox (a single-speed drive is one gear).
@@ -458,10 +448,6 @@ impl Drive for OneDrive<'_> {
     fn after_step(&mut self) {
         self.step_state = self.gs;
         self.gs.after_step();
-    }
-
-    fn speed_bound_m_s(&self) -> f64 {
-        self.gb.speed_bound_m_s()
     }
 }
 
@@ -673,11 +659,8 @@ fn run<D: Drive>(
     let (mut dv0, mut dv1) = ([0.0; MAX_DISTANCE_TARGETS], [0.0; MAX_DISTANCE_TARGETS]);
     let (mut v, mut s, mut v_peak, mut steps) = (0.0f64, 0.0f64, 0.0f64, 0u32);
     let mut shift_v = None;
-    // With a gearbox the first upshift is an event too: an early stop waits for it. A speed
-    // above the drive's cap is never reached: it is not waited for.
-    let bound = drive.speed_bound_m_s();
-    let reachable = settings.speed_targets_m_s[..ns].iter().filter(|&&v| v <= bound).count();
-    let mut pending = reachable + nd + drive.has_gears() as usize;
+    // With a gearbox the first upshift is an event too: an early stop waits for it.
+    let mut pending = ns + nd + drive.has_gears() as usize;
     for k in 0..n {
         let t_mid = (k as f64 + 0.5) * dt;
         let ramp = drive.launch(t_mid);
