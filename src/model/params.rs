@@ -826,12 +826,6 @@ impl Design {
     /// Validate and derive: the single place where `m1`, coupled `m2` and `J1`, `P_N`,
     /// `M_mu` and the traction limit are computed.
     pub fn resolve(&self) -> Result<Config, ParamError> {
-        self.resolve_with_coeffs().map(|(cfg, _)| cfg)
-    }
-
-    /// [`Design::resolve`], with the simulators' coefficients of the configuration, which
-    /// the validation computes anyway (a grid's set-up takes both at once).
-    pub fn resolve_with_coeffs(&self) -> Result<(Config, super::Coeffs), ParamError> {
         let i = &self.inputs;
         let awd = self.motor_entries()?;
         // Motor 0's keys: a `[motor]` file's, or the first `[[motors]]` entry's.
@@ -1111,7 +1105,7 @@ impl Design {
                 ));
             }
         }
-        Ok((cfg, coeffs))
+        Ok(cfg)
     }
 }
 

@@ -226,14 +226,20 @@ pub fn evaluate_cells(
     check_memory(scan, cells)?;
     let paths: Vec<ParamPath> = g.paths();
     let point = |c: usize| cell_point(&shape, &values, c);
-    let set_up = set_up(range.len(), |k| {
-        let c = range.start + k;
-        scan.design_at(&paths, &point(c)).resolve_with_coeffs().map_err(|e| Error::Invalid {
-            path: scan.path.clone(),
-            message: format!("grid cell {c} at {:?}: {e}", point(c)),
+    // Collected in place, in order (a parallel collect into a `Result` goes through a list
+    // of pieces appended one by one: a copy of every configuration and reallocations), then
+    // the first error taken.
+    let configs: Vec<Result<Config>> = range
+        .into_par_iter()
+        .map(|c| {
+            scan.design_at(&paths, &point(c)).resolve().map_err(|e| Error::Invalid {
+                path: scan.path.clone(),
+                message: format!("grid cell {c} at {:?}: {e}", point(c)),
+            })
         })
-    })?;
-    let e = evaluate_configs(scan, backend, full, show_progress, set_up, t0)?;
+        .collect();
+    let configs: Vec<Config> = configs.into_iter().collect::<Result<_>>()?;
+    let e = evaluate_configs(scan, backend, full, show_progress, &configs, t0)?;
     Ok(Grid {
         traction_ratio: e.traction_ratio,
         axes: g.axes.clone(),
@@ -269,56 +275,19 @@ pub fn evaluate_points(
     let t0 = Instant::now();
     check_memory(scan, xs.len())?;
     let names: Vec<&str> = paths.iter().map(|p| p.name()).collect();
-    let set_up = set_up(xs.len(), |k| {
-        let x = &xs[k];
-        scan.design_at(paths, x).resolve_with_coeffs().map_err(|e| Error::Invalid {
-            path: scan.path.clone(),
-            message: format!("point {k} ({names:?} = {x:?}): {e}"),
-        })
-    })?;
-    evaluate_configs(scan, backend, full, false, set_up, t0)
-}
-
-/// What the simulators need of each configuration, computed on the CPU before they run.
-pub struct SetUp {
-    pub configs: Vec<Config>,
-    pub coeffs: Vec<Coeffs>,
-    /// The steady top speed and what sets it.
-    pub tops: Vec<Top>,
-}
-
-/// A configuration's steady top speed [m/s] and what sets it.
-type Top = (f64, crate::model::TopSpeedLimit);
-
-/// Resolve items `0..n` with `resolve` and take each one's steady top speed, in parallel; the
-/// first error (in order) is the result where any fails.
-fn set_up(n: usize, resolve: impl Fn(usize) -> Result<(Config, Coeffs)> + Sync + Send) -> Result<SetUp> {
-    // A piece at a time, collected in place and in order (a parallel collect into a `Result`
-    // goes through a list of pieces appended one by one), then moved into the three lists. A
-    // piece stays under the size glibc would map afresh (and fault in) for every chunk.
-    const PIECE: usize = 16 << 10;
-    let mut out = (Vec::with_capacity(n), (Vec::with_capacity(n), Vec::with_capacity(n)));
-    for start in (0..n).step_by(PIECE) {
-        let piece: Vec<Result<(Config, (Coeffs, Top))>> = (start..(start + PIECE).min(n))
-            .into_par_iter()
-            .map(|k| {
-                resolve(k).map(|(cfg, c)| {
-                    let top = steady_top_speed(&cfg);
-                    (cfg, (c, top))
-                })
+    // In place, then the first error (as in `evaluate_cells`).
+    let configs: Vec<Result<Config>> = xs
+        .par_iter()
+        .enumerate()
+        .map(|(k, x)| {
+            scan.design_at(paths, x).resolve().map_err(|e| Error::Invalid {
+                path: scan.path.clone(),
+                message: format!("point {k} ({names:?} = {x:?}): {e}"),
             })
-            .collect();
-        if let Some(k) = piece.iter().position(|r| r.is_err()) {
-            return Err(piece.into_iter().nth(k).and_then(|r| r.err()).expect("an error at k"));
-        }
-        // Moved into place in parallel.
-        out.par_extend(piece.into_par_iter().map(|r| match r {
-            Ok(x) => x,
-            Err(_) => unreachable!("no error: checked above"),
-        }));
-    }
-    let (configs, (coeffs, tops)) = out;
-    Ok(SetUp { configs, coeffs, tops })
+        })
+        .collect();
+    let configs: Vec<Config> = configs.into_iter().collect::<Result<_>>()?;
+    evaluate_configs(scan, backend, full, false, &configs, t0)
 }
 
 /// Simulate resolved configurations on `backend` (the full-throttle run, then each drive
@@ -328,12 +297,12 @@ pub fn evaluate_configs(
     backend: &Backend,
     full: bool,
     show_progress: bool,
-    set_up: SetUp,
+    configs: &[Config],
     t0: Instant,
 ) -> Result<Evaluated> {
-    let SetUp { configs, coeffs, tops } = set_up;
-    let configs = &configs[..];
     let cells = configs.len();
+    let coeffs: Vec<Coeffs> = configs.par_iter().map(Coeffs::new).collect();
+    let tops: Vec<_> = configs.par_iter().map(steady_top_speed).collect();
     let t_setup = t0.elapsed().as_secs_f64();
 
     let full_run = full || scan.objectives.iter().any(|o| o.objective.needs_full_run());
