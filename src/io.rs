@@ -3,9 +3,9 @@
 //! - [`write_atomic`]: one file, into a temporary file beside the target (an unpredictable
 //!   name created with `O_EXCL`, so a planted symlink cannot redirect it), flushed and
 //!   synced, then renamed over the target. Inside an output set's staging folder the sync
-//!   runs on the set's own thread, and the commit waits for it. A target that is a character device or a FIFO
-//!   (`/dev/stdout`, a named pipe) is written through instead; a target that is a symbolic
-//!   link or a folder is refused.
+//!   runs on the set's own thread, and the commit waits for it. A target that is a
+//!   character device or a FIFO (`/dev/stdout`, a named pipe) is written through instead; a
+//!   target that is a symbolic link or a folder is refused.
 //! - [`OutputSet`]: a whole output folder. Its files are written into a fresh staging folder
 //!   beside it; [`OutputSet::commit`] swaps that folder in for the old one in one step
 //!   (`renameat2(RENAME_EXCHANGE)` on Linux). A lock beside the folder makes a second
