@@ -551,12 +551,30 @@ pub enum Value {
 pub struct Inputs {
     numbers: [Option<f64>; KEYS.len()],
     others: Arc<Vec<(ParamPath, Value)>>,
+    /// Bit `k`: whether a key of [`ASKED`]`[k]` is given. Kept by every change, so that the
+    /// sections design resolution asks about for every cell are one bit each (looking at
+    /// their keys was a quarter of a cell's resolution).
+    asked: u8,
 }
 
 impl Default for Inputs {
     fn default() -> Self {
-        Inputs { numbers: [None; KEYS.len()], others: Arc::new(Vec::new()) }
+        Inputs { numbers: [None; KEYS.len()], others: Arc::new(Vec::new()), asked: 0 }
     }
+}
+
+/// The sections design resolution asks about for every cell ([`Inputs::has_section`]).
+const ASKED: [&str; 5] = ["traction", "vehicle.road_load", "motor", "motors[0]", "motors[1]"];
+
+/// Per key, the bits of the [`ASKED`] sections it lies in.
+fn asked_bits(p: ParamPath) -> u8 {
+    static BITS: std::sync::OnceLock<Vec<u8>> = std::sync::OnceLock::new();
+    BITS.get_or_init(|| {
+        ParamPath::ALL
+            .iter()
+            .map(|&p| ASKED.iter().enumerate().filter(|(_, s)| in_section(p, s)).fold(0, |b, (k, _)| b | 1 << k))
+            .collect()
+    })[p as usize]
 }
 
 impl Inputs {
@@ -588,7 +606,10 @@ impl Inputs {
                     *slot = x;
                 }
             }
-            _ => self.numbers[p as usize] = Some(x),
+            _ => {
+                self.numbers[p as usize] = Some(x);
+                self.asked |= asked_bits(p);
+            }
         }
     }
 
@@ -598,6 +619,8 @@ impl Inputs {
         if self.others.iter().any(|(q, _)| *q == p) {
             Arc::make_mut(&mut self.others).retain(|(q, _)| *q != p);
         }
+        let given = ParamPath::ALL.iter().filter(|&&q| self.numbers[q as usize].is_some());
+        self.asked = given.chain(self.others.iter().map(|(q, _)| q)).fold(0, |b, &q| b | asked_bits(q));
     }
 
     /// The value of a non-numeric key.
@@ -612,6 +635,7 @@ impl Inputs {
             Some(slot) => slot.1 = v,
             None => others.push((p, v)),
         }
+        self.asked |= asked_bits(p);
     }
 
     pub fn text(&self, p: ParamPath) -> Option<&str> {
@@ -654,28 +678,10 @@ impl Inputs {
 
     /// Whether any key of `section` (or of a table inside it) is given.
     pub fn has_section(&self, section: &str) -> bool {
-        // The sections design resolution asks about for every cell: their keys listed once
-        // per process, so that only those slots are looked at.
-        const ASKED: [&str; 5] = ["traction", "vehicle.road_load", "motor", "motors[0]", "motors[1]"];
-        type Members = (Vec<ParamPath>, Vec<bool>);
-        static MEMBERS: std::sync::OnceLock<Vec<Members>> = std::sync::OnceLock::new();
-        if let Some(k) = ASKED.iter().position(|s| *s == section) {
-            let (members, inside) = &MEMBERS.get_or_init(|| {
-                ASKED
-                    .iter()
-                    .map(|s| {
-                        let mut inside = vec![false; ParamPath::ALL.len()];
-                        for &p in ParamPath::ALL {
-                            inside[p as usize] = in_section(p, s);
-                        }
-                        (ParamPath::ALL.iter().copied().filter(|&p| inside[p as usize]).collect(), inside)
-                    })
-                    .collect()
-            })[k];
-            return members.iter().any(|&p| self.numbers[p as usize].is_some())
-                || self.others.iter().any(|(p, _)| inside[*p as usize]);
+        match ASKED.iter().position(|s| *s == section) {
+            Some(k) => self.asked & 1 << k != 0,
+            None => self.has_section_scanned(section),
         }
-        self.has_section_scanned(section)
     }
 
     /// [`Inputs::has_section`] by looking at every given key (a number's slot is checked
@@ -957,10 +963,22 @@ mod tests {
             "[[motors]]\nkind = \"pmsm\"\n",
         ] {
             let Ok(tree) = toml::from_str::<toml::Table>(text) else { panic!("{text}") };
-            let Ok(i) = read(&tree) else { continue };
+            let Ok(mut i) = read(&tree) else { continue };
             checked += 1;
-            for s in ["traction", "vehicle.road_load", "motor", "motors[0]", "motors[1]", "vehicle", "battery"] {
-                assert_eq!(i.has_section(s), i.has_section_scanned(s), "{s} in {text:?}");
+            let same = |i: &Inputs, what: &str| {
+                for s in ["traction", "vehicle.road_load", "motor", "motors[0]", "motors[1]", "vehicle", "battery"] {
+                    assert_eq!(i.has_section(s), i.has_section_scanned(s), "{s} in {text:?} {what}");
+                }
+            };
+            same(&i, "as read");
+            // The sections' bits follow every change: a key set, a value set, keys cleared.
+            i.set(ParamPath::TractionFriction, 0.9);
+            same(&i, "with traction set");
+            i.set_value(ParamPath::MotorKind, Value::Text("pmsm".into()));
+            same(&i, "with motor.kind set");
+            for p in [ParamPath::TractionFriction, ParamPath::MotorKind, ParamPath::MaxTorque, ParamPath::RoadA] {
+                i.clear(p);
+                same(&i, &format!("with {} cleared", p.name()));
             }
         }
         assert_eq!(checked, 5, "every snippet reads");

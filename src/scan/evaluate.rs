@@ -228,15 +228,25 @@ pub fn evaluate_cells(
     let point = |c: usize| cell_point(&shape, &values, c);
     // Collected in place, in order (a parallel collect into a `Result` goes through a list
     // of pieces appended one by one: a copy of every configuration and reallocations), then
-    // the first error taken.
+    // the first error taken. Each task sets the axes' keys of one copy of the nominal design
+    // cell after cell (the same keys each time, so each cell's design is the nominal one
+    // with its axis values: [`Scan::design_at`] without a copy of the design per cell).
     let configs: Vec<Result<Config>> = range
         .into_par_iter()
-        .map(|c| {
-            scan.design_at(&paths, &point(c)).resolve().map_err(|e| Error::Invalid {
-                path: scan.path.clone(),
-                message: format!("grid cell {c} at {:?}: {e}", point(c)),
-            })
-        })
+        .map_init(
+            || scan.nominal.clone(),
+            |d, c| {
+                let mut rest = c;
+                for ((p, v), &n) in paths.iter().zip(&values).zip(&shape.dims) {
+                    d.set(*p, v[rest % n]);
+                    rest /= n;
+                }
+                d.resolve().map_err(|e| Error::Invalid {
+                    path: scan.path.clone(),
+                    message: format!("grid cell {c} at {:?}: {e}", point(c)),
+                })
+            },
+        )
         .collect();
     let configs: Vec<Config> = configs.into_iter().collect::<Result<_>>()?;
     let e = evaluate_configs(scan, backend, full, show_progress, &configs, t0)?;
