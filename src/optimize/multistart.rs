@@ -21,8 +21,13 @@ pub fn select_starts(values: &[f64], valid: &[bool], shape: &[usize], k: usize) 
 /// seeding a scan of its own).
 pub struct Neighbours {
     shape: GridShape,
+    /// Cells between neighbours along each axis.
+    strides: Vec<usize>,
     offsets: Vec<Vec<i64>>,
 }
+
+/// Axes whose indices [`Neighbours::of`] holds on the stack (a scan has at most 6).
+const INLINE_AXES: usize = 8;
 
 impl Neighbours {
     pub fn new(shape: &[usize]) -> Self {
@@ -37,22 +42,36 @@ impl Neighbours {
                 .flat_map(|j| [-1i64, 1].map(|d| (0..n_ax).map(|i| if i == j { d } else { 0 }).collect::<Vec<i64>>()))
                 .collect()
         };
-        Neighbours { shape: GridShape::new(shape), offsets }
+        let strides = shape.iter().scan(1, |s, &n| Some(std::mem::replace(s, *s * n))).collect();
+        Neighbours { shape: GridShape::new(shape), strides, offsets }
     }
 
-    /// The neighbours of cell `c` inside the grid.
+    /// The neighbours of cell `c` inside the grid. Without allocating (up to
+    /// [`INLINE_AXES`] axes): seeding asks this of every candidate cell.
     pub fn of(&self, c: usize) -> impl Iterator<Item = usize> + '_ {
-        let idx = self.shape.indices(c);
-        let mut nb = idx.clone();
+        let dims = &self.shape.dims;
+        let mut inline = [0usize; INLINE_AXES];
+        let heap = if dims.len() > INLINE_AXES {
+            self.shape.indices(c)
+        } else {
+            let mut rest = c;
+            for (i, &n) in inline.iter_mut().zip(dims) {
+                *i = rest % n;
+                rest /= n;
+            }
+            Vec::new()
+        };
         self.offsets.iter().filter_map(move |off| {
-            for j in 0..idx.len() {
+            let idx = if dims.len() > INLINE_AXES { &heap[..] } else { &inline[..dims.len()] };
+            let mut cell = c as i64;
+            for j in 0..dims.len() {
                 let u = idx[j] as i64 + off[j];
-                if u < 0 || u >= self.shape.dims[j] as i64 {
+                if u < 0 || u >= dims[j] as i64 {
                     return None;
                 }
-                nb[j] = u as usize;
+                cell += off[j] * self.strides[j] as i64;
             }
-            Some(self.shape.cell(&nb))
+            Some(cell as usize)
         })
     }
 }
@@ -71,9 +90,14 @@ pub fn select_starts_among(
     let is_local_min = |v: f64, c: usize| nbs.of(c).all(|o| !value_of(o).is_some_and(|w| w < v || (w == v && o < c)));
     let mut seeds: Vec<usize> = order.iter().filter(|&&(v, c)| is_local_min(v, c)).map(|p| p.1).take(k).collect();
     let r = 2.max(shape.iter().copied().max().unwrap_or(1) as i64 / 20);
+    // Chebyshev distance at least `r`, axis by axis (no index lists made per pair).
     let far = |a: usize, b: usize| {
-        let (p, q) = (grid.indices(a), grid.indices(b));
-        p.iter().zip(&q).map(|(x, y)| (*x as i64 - *y as i64).abs()).max().unwrap_or(0) >= r
+        let (mut a, mut b) = (a, b);
+        grid.dims.iter().any(|&n| {
+            let d = (a % n) as i64 - (b % n) as i64;
+            (a, b) = (a / n, b / n);
+            d.abs() >= r
+        })
     };
     for &(_, c) in order {
         if seeds.len() >= k {

@@ -2,15 +2,20 @@
 //! metric is negated by the caller).
 
 /// Indices of the non-dominated points: no other point is ≤ in both and < in one.
-/// O(n log n): sort by (a, b), sweep keeping the running minimum of b.
+/// O(n log n): sort by (a, b), sweep keeping the running minimum of b. The points are sorted
+/// with their indices, not through them (an index sort reads a point at random for every
+/// comparison: most of a chunk's reductions went there); ties keep index order.
 pub fn front(points: &[(f64, f64)]) -> Vec<usize> {
-    let mut idx: Vec<usize> =
-        (0..points.len()).filter(|&i| points[i].0.is_finite() && points[i].1.is_finite()).collect();
-    idx.sort_by(|&i, &j| points[i].0.total_cmp(&points[j].0).then(points[i].1.total_cmp(&points[j].1)));
+    let mut sorted: Vec<(f64, f64, usize)> = points
+        .iter()
+        .enumerate()
+        .filter(|(_, p)| p.0.is_finite() && p.1.is_finite())
+        .map(|(i, &(a, b))| (a, b, i))
+        .collect();
+    sorted.sort_unstable_by(|x, y| x.0.total_cmp(&y.0).then(x.1.total_cmp(&y.1)).then(x.2.cmp(&y.2)));
     let mut out = Vec::new();
     let (mut min_b, mut min_b_a) = (f64::INFINITY, f64::INFINITY);
-    for i in idx {
-        let (a, b) = points[i];
+    for (a, b, i) in sorted {
         let dominated = min_b < b || (min_b == b && min_b_a < a);
         if !dominated {
             out.push(i);

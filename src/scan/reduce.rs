@@ -282,15 +282,41 @@ fn non_dominated(points: Vec<FrontPoint>, pair: &ParetoPair) -> Vec<FrontPoint> 
     keep
 }
 
+/// The order of seed candidates: by value, then cell. Cells are distinct, so no two
+/// candidates are equal and an unstable sort gives the one order.
+fn candidate_order(a: &(f64, usize), b: &(f64, usize)) -> std::cmp::Ordering {
+    a.0.total_cmp(&b.0).then(a.1.cmp(&b.1))
+}
+
 /// Keep the `n` smallest `(value, cell)` pairs, ascending.
 fn smallest(mut v: Vec<(f64, usize)>, n: usize) -> Vec<(f64, usize)> {
-    let cmp = |a: &(f64, usize), b: &(f64, usize)| a.0.total_cmp(&b.0).then(a.1.cmp(&b.1));
     if v.len() > n {
-        v.select_nth_unstable_by(n, cmp);
+        v.select_nth_unstable_by(n, candidate_order);
         v.truncate(n);
     }
-    v.sort_by(cmp);
+    v.sort_unstable_by(candidate_order);
     v
+}
+
+/// [`smallest`] of two ascending lists (of distinct cells): merged in one pass.
+fn smallest_of_sorted(a: Vec<(f64, usize)>, b: Vec<(f64, usize)>, n: usize) -> Vec<(f64, usize)> {
+    let mut out = Vec::with_capacity((a.len() + b.len()).min(n));
+    let (mut a, mut b) = (a.into_iter().peekable(), b.into_iter().peekable());
+    while out.len() < n {
+        let next = match (a.peek(), b.peek()) {
+            (Some(x), Some(y)) => match candidate_order(x, y).is_le() {
+                true => a.next(),
+                false => b.next(),
+            },
+            (Some(_), None) => a.next(),
+            (None, _) => b.next(),
+        };
+        match next {
+            Some(c) => out.push(c),
+            None => break,
+        }
+    }
+    out
 }
 
 /// Every `stride`-th cell is in a Pareto plot's cloud.
@@ -407,9 +433,7 @@ impl Reductions {
                 }
                 (x, y) => x.or(y),
             };
-            let mut c = std::mem::take(&mut a.candidates);
-            c.extend(b.candidates);
-            a.candidates = smallest(c, SEED_CANDIDATES);
+            a.candidates = smallest_of_sorted(std::mem::take(&mut a.candidates), b.candidates, SEED_CANDIDATES);
             a.colour.merge(b.colour);
         }
         for (a, b) in self.metrics.iter_mut().zip(other.metrics) {

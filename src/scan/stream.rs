@@ -548,9 +548,12 @@ impl Collector {
                 }
             }
         })?;
+        // Each refined objective's seeds on a task of its own (each looks through up to
+        // every valid cell for local minima).
+        use rayon::prelude::*;
         let seeds = g
             .refine
-            .iter()
+            .par_iter()
             .enumerate()
             .map(|(r, &o)| {
                 let kept = self.kept.as_ref().map(|v| &v[r]);
