@@ -126,8 +126,10 @@ impl<W: std::io::Write + Send> GroupWriter<W> {
         // Doubles are written plain: a metric's values are nearly all distinct, so the
         // dictionary the writer tries first only costs time before it falls back (the Mini
         // scan's grid.parquet: 15 % less writing time, 7 % smaller).
+        // So is the cell number (distinct in every row: its dictionary was a hash of every
+        // cell before the fallback).
         for c in template {
-            if matches!(c.data, Data::F64(_)) {
+            if matches!(c.data, Data::F64(_)) || (c.name == "cell" && matches!(c.data, Data::I64(_))) {
                 b = b.set_column_dictionary_enabled(parquet::schema::types::ColumnPath::from(c.name.as_str()), false);
             }
         }

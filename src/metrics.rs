@@ -540,6 +540,7 @@ impl Metrics {
 
     /// As [`Metrics::new`] with a precomputed top speed.
     pub fn with_top_speed(cfg: &Config, out: &Outcome, vmax_m_s: f64, lim: TopSpeedLimit) -> Self {
+        let grades = crate::model::max_grades_percent(cfg, [0.0, crate::model::V100_M_S]);
         let mut dt = [None; MAX_DISTANCE_TARGETS];
         let mut dv = [None; MAX_DISTANCE_TARGETS];
         for j in 0..MAX_DISTANCE_TARGETS {
@@ -555,7 +556,7 @@ impl Metrics {
             v_end_m_s: out.v_end_m_s,
             s_end_m: out.s_end_m,
             v_peak_m_s: out.v_peak_m_s,
-            v_cap_m_s: cfg.top_gear().speed_cap_m_s(),
+            v_cap_m_s: cfg.top_speed_cap_m_s(),
             p_n_w: cfg.total_power_w(),
             m1_kg: cfg.m1_kg,
             m2_kg: cfg.m2_kg,
@@ -566,8 +567,8 @@ impl Metrics {
             gear_ratio: cfg.gear_ratio,
             shift_speed_m_s: out.shift_speed_m_s(),
             battery_limited_from_m_s: crate::model::battery_limited_from(cfg),
-            max_grade_percent: crate::model::max_grade_percent(cfg, 0.0),
-            max_grade_100kmh_percent: crate::model::max_grade_percent(cfg, crate::model::V100_M_S),
+            max_grade_percent: grades[0],
+            max_grade_100kmh_percent: grades[1],
             vmax_continuous_m_s: cfg.continuous_power_w.map(|p| crate::model::sustained_top_speed(cfg, p)),
             motor1: cfg.second().map(|b| [b.gear_ratio, b.curve.peak_torque_nm(), b.p_n_w]),
             cycles: CycleSlots::default(),

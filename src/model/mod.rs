@@ -321,6 +321,15 @@ impl Config {
     pub fn top_gear(&self) -> Config {
         self.in_state(self.gear_states() - 1)
     }
+
+    /// The top gear's speed cap [m/s]: [`Config::top_gear`]'s, without the copy where there
+    /// is one gear state (then the top gear is this configuration).
+    pub fn top_speed_cap_m_s(&self) -> f64 {
+        match self.gear_states() {
+            1 => self.speed_cap_m_s(),
+            _ => self.top_gear().speed_cap_m_s(),
+        }
+    }
 }
 
 /// Most gears of a gearbox.
@@ -393,20 +402,29 @@ fn steady_top_speed_one(cfg: &Config) -> (f64, TopSpeedLimit) {
 /// limits it). The vehicle's own `grade_percent` does not enter; rolling resistance is the
 /// model's (no `cos α`).
 pub fn max_grade_percent(cfg: &Config, v: f64) -> Option<f64> {
-    gears_of(cfg)
-        .filter_map(|cg| {
-            let cg = &*cg;
-            let c = cg.coeffs();
+    max_grades_percent(cfg, [v])[0]
+}
+
+/// [`max_grade_percent`] at each speed of `vs`, each gear's coefficients made once for all.
+pub fn max_grades_percent<const N: usize>(cfg: &Config, vs: [f64; N]) -> [Option<f64>; N] {
+    let mut best: [Option<f64>; N] = [None; N];
+    for cg in gears_of(cfg) {
+        let cg = &*cg;
+        let c = cg.coeffs();
+        for (b, &v) in best.iter_mut().zip(&vs) {
             if v > c.v_cap_m_s {
-                return None;
+                continue;
             }
             let f = c.steady_drive_force_n(cg, v);
             let rel = v - c.wind_speed_m_s;
             let r0 = cg.road_a_n + c.resist1_n_s_m * v + c.drag_kg_m * rel * rel.abs();
-            Some((f - r0) / (cg.m2_kg * cg.gravity_m_s2))
-        })
-        .reduce(f64::max)
-        .map(|x| if x >= 1.0 { MAX_GRADE_PERCENT } else { (100.0 * x.max(-1.0).asin().tan()).min(MAX_GRADE_PERCENT) })
+            let x = (f - r0) / (cg.m2_kg * cg.gravity_m_s2);
+            *b = Some(b.map_or(x, |y| y.max(x)));
+        }
+    }
+    best.map(|x| {
+        x.map(|x| if x >= 1.0 { MAX_GRADE_PERCENT } else { (100.0 * x.max(-1.0).asin().tan()).min(MAX_GRADE_PERCENT) })
+    })
 }
 
 /// The most [`max_grade_percent`] reports (84.3°).

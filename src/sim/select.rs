@@ -8,7 +8,9 @@
 //! `auto` takes a hardware GPU adapter when one exists. A software adapter (Mesa's
 //! lavapipe, a CPU rasteriser) is not taken by `auto`: it competes for the same cores as the
 //! CPU lockstep, which is faster on this kind of machine and integrates in f64 (see
-//! BENCHMARKS.md); `--backend gpu` (or `--adapter llvmpipe`) runs the shader on it.
+//! BENCHMARKS.md); `--backend gpu` (or `--adapter llvmpipe`) runs the shader on it. On a
+//! Linux machine without a GPU device node `auto` does not look for adapters at all
+//! ([`super::gpu::hardware_gpu_possible`]): every one it could find would be a software one.
 
 use std::sync::Arc;
 
@@ -451,6 +453,7 @@ fn no_adapter(adapter: Option<&str>) -> Error {
 }
 
 const NO_ADAPTER_NOTICE: &str = "notice: no GPU adapter found; using the CPU lockstep (f64)";
+const NO_GPU_DEVICE_NOTICE: &str = "notice: no GPU adapter found (no GPU device on this machine); using the CPU lockstep (f64); --backend gpu runs the shader on a software adapter (lavapipe) where one is installed";
 
 fn gpu(g: GpuContext) -> Backend {
     Backend::Gpu(Arc::new(g))
@@ -491,6 +494,11 @@ pub fn select_for(
             )),
         },
         (BackendChoice::Auto, Purpose::Scan) => {
+            // No GPU device on the machine: no adapter `auto` would take (a software one is
+            // not), and loading the Vulkan drivers to see that costs 40-60 ms of CPU.
+            if !super::gpu::hardware_gpu_possible() {
+                return Ok((vec![Backend::Cpu], Some(NO_GPU_DEVICE_NOTICE.into())));
+            }
             // Look before opening: a software adapter is not taken, so it need not be set up.
             match super::gpu::adapters().first() {
                 None => return Ok((vec![Backend::Cpu], Some(NO_ADAPTER_NOTICE.into()))),

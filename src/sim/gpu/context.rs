@@ -52,6 +52,26 @@ fn rank(t: wgpu::DeviceType) -> u8 {
     }
 }
 
+/// Whether this machine has a device node through which a driver reaches a hardware GPU:
+/// on Linux, a DRM render node (`/dev/dri/renderD*`: the Mesa and AMD drivers), NVIDIA's
+/// (`/dev/nvidiactl`), WSL's (`/dev/dxg`), Arm Mali's or Qualcomm Adreno's. Without one,
+/// every adapter wgpu could find runs on the CPU. Elsewhere there is no such cheap test:
+/// `true`.
+pub fn hardware_gpu_possible() -> bool {
+    #[cfg(target_os = "linux")]
+    {
+        let render_node = std::fs::read_dir("/dev/dri")
+            .map(|d| d.flatten().any(|e| e.file_name().to_string_lossy().starts_with("renderD")))
+            .unwrap_or(false);
+        render_node
+            || ["/dev/nvidiactl", "/dev/nvidia0", "/dev/dxg", "/dev/mali0", "/dev/kgsl-3d0"]
+                .iter()
+                .any(|p| std::path::Path::new(p).exists())
+    }
+    #[cfg(not(target_os = "linux"))]
+    true
+}
+
 /// Every adapter wgpu finds, hardware first.
 pub fn adapters() -> Vec<AdapterSummary> {
     let mut a = pollster::block_on(instance().enumerate_adapters(wgpu::Backends::PRIMARY));

@@ -16,6 +16,6 @@ mod dispatch;
 mod scan_kernel;
 pub mod shader;
 
-pub use context::{AdapterSummary, GpuContext, adapters, device_descriptor, find_adapter};
+pub use context::{AdapterSummary, GpuContext, adapters, device_descriptor, find_adapter, hardware_gpu_possible};
 pub use cycle_kernel::{CycleRun, GpuMap};
 pub use scan_kernel::GpuBatch;
