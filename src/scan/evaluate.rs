@@ -229,18 +229,18 @@ pub fn evaluate_cells(
     // Collected in place, in order (a parallel collect into a `Result` goes through a list
     // of pieces appended one by one: a copy of every configuration and reallocations), then
     // the first error taken. Each task sets the axes' keys of one copy of the nominal design
-    // cell after cell (the same keys each time, so each cell's design is the nominal one
-    // with its axis values: [`Scan::design_at`] without a copy of the design per cell).
+    // cell after cell ([`super::set_point`]: [`Scan::design_at`] without a copy per cell).
     let configs: Vec<Result<Config>> = range
         .into_par_iter()
         .map_init(
-            || scan.nominal.clone(),
-            |d, c| {
+            || (scan.nominal.clone(), vec![0.0; paths.len()]),
+            |(d, x), c| {
                 let mut rest = c;
-                for ((p, v), &n) in paths.iter().zip(&values).zip(&shape.dims) {
-                    d.set(*p, v[rest % n]);
+                for ((xj, v), &n) in x.iter_mut().zip(&values).zip(&shape.dims) {
+                    *xj = v[rest % n];
                     rest /= n;
                 }
+                super::set_point(d, &paths, x);
                 d.resolve().map_err(|e| Error::Invalid {
                     path: scan.path.clone(),
                     message: format!("grid cell {c} at {:?}: {e}", point(c)),

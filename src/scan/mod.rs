@@ -264,9 +264,7 @@ impl Scan {
     /// The nominal design with `paths[j] = x[j]`.
     pub fn design_at(&self, paths: &[ParamPath], x: &[f64]) -> Design {
         let mut d = self.nominal.clone();
-        for (p, v) in paths.iter().zip(x) {
-            d.set(*p, *v);
-        }
+        set_point(&mut d, paths, x);
         d
     }
 
@@ -286,6 +284,14 @@ impl Scan {
             }
         }
         Ok(())
+    }
+}
+
+/// Set `paths[j] = x[j]` in `d`. Over a copy of the nominal design, setting the same paths
+/// again for each point gives [`Scan::design_at`] of that point without a copy per point.
+pub fn set_point(d: &mut Design, paths: &[ParamPath], x: &[f64]) {
+    for (p, v) in paths.iter().zip(x) {
+        d.set(*p, *v);
     }
 }
 

@@ -12,6 +12,8 @@
 
 use std::path::{Path, PathBuf};
 
+use rayon::prelude::*;
+
 use super::evaluate::{EvalTimings, Grid};
 use super::reduce::Reductions;
 use super::{Axis, Scan};
@@ -454,7 +456,6 @@ impl Collector {
 
     /// Fold in the chunk of cells `first ..` (chunks come in cell order).
     pub fn take(&mut self, scan: &Scan, first: usize, chunk: &Grid) {
-        use rayon::prelude::*;
         let total = self.total;
         // The reductions, the refined objectives kept per cell and the views' copies are
         // independent: they run side by side.
@@ -550,7 +551,6 @@ impl Collector {
         })?;
         // Each refined objective's seeds on a task of its own (each looks through up to
         // every valid cell for local minima).
-        use rayon::prelude::*;
         let seeds = g
             .refine
             .par_iter()
