@@ -202,6 +202,76 @@ impl Grid {
     }
 }
 
+/// Each metric of the scan's names ([`crate::metrics::MetricNames::entries`], in order) over
+/// the cells of a grid, as published: `None` where the cell did not reach it, and in every
+/// cell for a quantity that needs the run to `t_end` when the cells stopped early. A
+/// chunk's are made once, in one pass over its cells' metrics, read by the folds
+/// ([`Reductions::of_columns`](super::reduce::Reductions::of_columns)) and moved into its
+/// grid files' columns ([`super::shard::grid_columns_of`]).
+pub struct MetricColumns {
+    /// Per entry, its metric where shown (`None`: hidden).
+    pub ids: Vec<Option<MetricId>>,
+    /// Per entry, its value in each cell.
+    pub values: Vec<Vec<Option<f64>>>,
+}
+
+impl MetricColumns {
+    /// The columns of `metrics`, published as they are where `full_run` is `None` (every
+    /// entry shown), else as a grid whose cells went on to `t_end` or not.
+    pub fn of(scan: &Scan, metrics: &[Metrics], full_run: Option<bool>) -> Self {
+        let ids = scan.metric_names.shown(full_run.unwrap_or(true));
+        let n = metrics.len();
+        let mut values: Vec<Vec<Option<f64>>> = ids.iter().map(|_| vec![None; n]).collect();
+        // Every column of a block of cells at once, written in place: a pass over all the
+        // cells per column reads a cache line of each cell's metrics (hundreds of bytes)
+        // per column.
+        let block = crate::metrics::CELL_BLOCK;
+        let mut parts: Vec<Vec<&mut [Option<f64>]>> = (0..n.div_ceil(block)).map(|_| Vec::new()).collect();
+        for col in values.iter_mut() {
+            for (part, piece) in parts.iter_mut().zip(col.chunks_mut(block)) {
+                part.push(piece);
+            }
+        }
+        parts.into_par_iter().zip(metrics.par_chunks(block)).for_each(|(mut part, ms)| {
+            for (piece, id) in part.iter_mut().zip(&ids) {
+                if let Some(id) = *id {
+                    for (v, m) in piece.iter_mut().zip(ms) {
+                        *v = m.value(id);
+                    }
+                }
+            }
+        });
+        MetricColumns { ids, values }
+    }
+
+    /// The column of metric `id` (`None`: not one of the names; [`Grid::metric`] has it).
+    pub fn get(&self, names: &crate::metrics::MetricNames, id: MetricId) -> Option<&[Option<f64>]> {
+        let j = names.entries.iter().position(|e| e.1 == id)?;
+        Some(&self.values[j])
+    }
+
+    /// Per objective, whether each cell reaches every event its terms use
+    /// ([`Grid::objective_valid`] of every cell, from the columns).
+    pub fn objective_validity(&self, scan: &Scan, grid: &Grid) -> Vec<Vec<bool>> {
+        let n = grid.cells();
+        scan.objectives
+            .par_iter()
+            .map(|o| {
+                let mut valid = vec![true; n];
+                for t in &o.objective.terms {
+                    match self.get(&scan.metric_names, t.metric) {
+                        Some(col) => valid.iter_mut().zip(col).for_each(|(ok, v)| *ok &= v.is_some()),
+                        None => {
+                            valid.iter_mut().enumerate().for_each(|(k, ok)| *ok &= grid.metric(k, t.metric).is_some())
+                        }
+                    }
+                }
+                valid
+            })
+            .collect()
+    }
+}
+
 /// Evaluate the scan's grid on `backend`. `full` forces every cell to run to `t_end`.
 pub fn evaluate(scan: &Scan, backend: &Backend, full: bool, show_progress: bool) -> Result<Grid> {
     let cells = scan.grid_spec()?.shape().cells();

@@ -103,11 +103,11 @@ pub fn run_scan(scan: &Scan, opts: &RunOptions<'_>, out: &Path) -> Result<ScanSu
         for start in (0..total).step_by(chunk_cells) {
             let end = (start + chunk_cells).min(total);
             let chunk = super::evaluate::evaluate_cells(scan, opts.backend, opts.full, one_chunk, start..end)?;
-            // The chunk's columns are made while the reductions fold it.
-            let (cols, ()) = rayon::join(
-                || super::shard::grid_columns(scan, &chunk, start..end, false),
-                || collect.take(scan, start, &chunk),
-            );
+            // The chunk's metric columns are made once: the folds read them, then they go
+            // into its grid files' columns.
+            let columns = super::evaluate::MetricColumns::of(scan, &chunk.metrics, Some(chunk.full_run));
+            collect.take_columns(scan, start, &chunk, &columns);
+            let cols = super::shard::grid_columns_of(scan, &chunk, start..end, columns);
             if tx.send((start, cols)).is_err() {
                 // The writer stopped, which it does only on an error: it says which.
                 drop(tx);
@@ -246,9 +246,9 @@ pub fn merge_parts(
     let mut collect = Collector::new(scan, raster_px(opts), opts.streaming.values_kept_cells)?;
     let mut src = ParquetSource { scan, files: files_in, full_run: manifests[0].full_run };
     src.each(None, &mut |first, chunk| {
-        files.write(scan, first, chunk)?;
-        collect.take(scan, first, chunk);
-        Ok(())
+        let columns = super::evaluate::MetricColumns::of(scan, &chunk.metrics, Some(chunk.full_run));
+        collect.take_columns(scan, first, chunk, &columns);
+        files.write_columns(first, super::shard::grid_columns_of(scan, chunk, first..first + chunk.cells(), columns))
     })?;
     files.finish()?;
     let results = collect.finish(scan, &mut src)?;

@@ -12,7 +12,7 @@
 use rayon::prelude::*;
 use std::collections::BTreeMap;
 
-use super::evaluate::Grid;
+use super::evaluate::{Grid, MetricColumns};
 use super::{ParetoPair, Scan};
 use crate::metrics::Metrics;
 
@@ -341,6 +341,23 @@ impl Reductions {
 
     /// The reductions of a chunk: `chunk` holds cells `first ..` of a grid of `total` cells.
     pub fn of_chunk(scan: &Scan, chunk: &Grid, first: usize, total: usize) -> Self {
+        let columns = MetricColumns::of(scan, &chunk.metrics, Some(chunk.full_run));
+        let valid = columns.objective_validity(scan, chunk);
+        Reductions::of_columns(scan, chunk, &columns, &valid, first, total)
+    }
+
+    /// [`Reductions::of_chunk`] from the chunk's metric columns (as published: made with
+    /// `Some(chunk.full_run)`) and each objective's validity per cell
+    /// ([`MetricColumns::objective_validity`]), which the grid files and the kept values
+    /// use too.
+    pub fn of_columns(
+        scan: &Scan,
+        chunk: &Grid,
+        columns: &MetricColumns,
+        valid: &[Vec<bool>],
+        first: usize,
+        total: usize,
+    ) -> Self {
         let n = chunk.cells();
         let mut r = Reductions::empty(scan);
         r.cells = n;
@@ -348,6 +365,7 @@ impl Reductions {
         r.objectives.par_iter_mut().enumerate().for_each(|(o, st)| {
             let obj = &scan.objectives[o].objective;
             let values = &chunk.objectives[o];
+            let valid = &valid[o];
             let mut best: Option<usize> = None;
             let mut cand = Vec::new();
             let constrained = !obj.constraints().is_empty();
@@ -355,7 +373,7 @@ impl Reductions {
                 if best.is_none_or(|b| values[k].total_cmp(&values[b]).is_lt()) {
                     best = Some(k);
                 }
-                if !chunk.objective_valid(scan, o, k) {
+                if !valid[k] {
                     continue;
                 }
                 st.reaching += 1;
@@ -369,33 +387,28 @@ impl Reductions {
             st.best = best.map(|k| Best { cell: first + k, value: values[k], metrics: chunk.metrics[k].clone() });
             st.candidates = smallest(cand, SEED_CANDIDATES);
         });
-        // Every metric of a block of cells at once (as the grid's columns are made): a pass
-        // over all the cells per metric read a cache line of each cell's metrics per metric.
-        let ids = scan.metric_names.shown(chunk.full_run);
-        let empty = || vec![Span::default(); ids.len()];
-        r.metrics = chunk
-            .metrics
-            .par_chunks(crate::metrics::CELL_BLOCK)
-            .fold(empty, |mut spans, ms| {
-                for m in ms {
-                    for (span, id) in spans.iter_mut().zip(&ids) {
-                        if let Some(v) = id.and_then(|id| m.value(id)) {
-                            span.add(v);
-                        }
-                    }
-                }
-                spans
+        r.metrics = columns
+            .values
+            .par_iter()
+            .map(|col| {
+                let mut span = Span::default();
+                col.iter().flatten().for_each(|&v| span.add(v));
+                span
             })
-            .reduce(empty, |mut a, b| {
-                a.iter_mut().zip(b).for_each(|(a, b)| a.merge(b));
-                a
-            });
+            .collect();
         let stride = cloud_stride(total);
         let pairs: Vec<ParetoPair> = scan.grid.iter().flat_map(|g| g.pareto.iter().cloned()).collect();
         r.fronts.par_iter_mut().zip(&pairs).for_each(|(set, pair)| {
+            let column = |id| {
+                columns
+                    .get(&scan.metric_names, id)
+                    .map(std::borrow::Cow::Borrowed)
+                    .unwrap_or_else(|| std::borrow::Cow::Owned((0..n).map(|k| chunk.metric(k, id)).collect::<Vec<_>>()))
+            };
+            let (ca, cb) = (column(pair.a.0), column(pair.b.0));
             let mut pts = Vec::new();
             for k in 0..n {
-                let (a, b) = (chunk.metric(k, pair.a.0), chunk.metric(k, pair.b.0));
+                let (a, b) = (ca[k], cb[k]);
                 let c = first + k;
                 if c.is_multiple_of(stride) {
                     set.cloud.push((c, a, b));

@@ -17,7 +17,7 @@ use std::path::{Path, PathBuf};
 use serde::{Deserialize, Serialize};
 use sha2::{Digest, Sha256};
 
-use super::evaluate::{EvalTimings, Grid};
+use super::evaluate::{EvalTimings, Grid, MetricColumns};
 use super::{Scan, ScanSource};
 use crate::columnar::{Column, Data};
 use crate::error::{Error, Result};
@@ -153,6 +153,13 @@ impl Shard {
 /// `raw`: metrics as simulated (a part, for an exact merge), else as published (quantities
 /// that need a run to `t_end` are null when the cells stopped early, as in grid.csv).
 pub fn grid_columns(scan: &Scan, grid: &Grid, cells: Range<usize>, raw: bool) -> Vec<Column> {
+    let mc = MetricColumns::of(scan, &grid.metrics[..cells.len()], (!raw).then_some(grid.full_run));
+    grid_columns_of(scan, grid, cells, mc)
+}
+
+/// [`grid_columns`] with the metric columns made already (a chunk's, which its folds read
+/// first).
+pub fn grid_columns_of(scan: &Scan, grid: &Grid, cells: Range<usize>, metrics: MetricColumns) -> Vec<Column> {
     let first = cells.start;
     let local = |c: usize| c - first;
     let mut cols = vec![Column { name: "cell".into(), data: Data::I64(cells.clone().map(|c| c as i64).collect()) }];
@@ -166,7 +173,7 @@ pub fn grid_columns(scan: &Scan, grid: &Grid, cells: Range<usize>, raw: bool) ->
     }
     let (a, b) = (local(cells.start), local(cells.end));
     let objectives: Vec<&[f64]> = grid.objectives.iter().map(|v| &v[a..b]).collect();
-    cols.extend(result_columns(scan, &grid.metrics[a..b], &objectives, (!raw).then_some(grid.full_run)));
+    cols.extend(result_columns_of(scan, &grid.metrics[a..b], &objectives, metrics));
     cols
 }
 
@@ -180,27 +187,20 @@ pub fn result_columns(
     objectives: &[&[f64]],
     published: Option<bool>,
 ) -> Vec<Column> {
-    use rayon::prelude::*;
+    result_columns_of(scan, metrics, objectives, MetricColumns::of(scan, metrics, published))
+}
+
+fn result_columns_of(
+    scan: &Scan,
+    metrics: &[crate::metrics::Metrics],
+    objectives: &[&[f64]],
+    columns: MetricColumns,
+) -> Vec<Column> {
     let entries = &scan.metric_names.entries;
-    // The metrics shown (`None` published as simulated: every one).
-    let ids = scan.metric_names.shown(published.unwrap_or(true));
-    // Every column of a block of cells at once, then the blocks joined: a pass over all the
-    // cells per column read a cache line of each cell's metrics (hundreds of bytes) per
-    // column, and was most of a chunk's fold.
-    let blocks: Vec<Vec<Vec<Option<f64>>>> = metrics
-        .par_chunks(crate::metrics::CELL_BLOCK)
-        .map(|ms| ids.iter().map(|id| ms.iter().map(|m| id.and_then(|id| m.value(id))).collect()).collect())
-        .collect();
     let mut cols: Vec<Column> = entries
-        .par_iter()
-        .enumerate()
-        .map(|(j, (n, _, _))| {
-            let mut v = Vec::with_capacity(metrics.len());
-            for b in &blocks {
-                v.extend_from_slice(&b[j]);
-            }
-            Column { name: n.clone(), data: Data::F64(v) }
-        })
+        .iter()
+        .zip(columns.values)
+        .map(|((n, _, _), v)| Column { name: n.clone(), data: Data::F64(v) })
         .collect();
     cols.push(Column {
         name: "vmax_limited_by".into(),

@@ -14,7 +14,7 @@ use std::path::{Path, PathBuf};
 
 use rayon::prelude::*;
 
-use super::evaluate::{EvalTimings, Grid};
+use super::evaluate::{EvalTimings, Grid, MetricColumns};
 use super::reduce::Reductions;
 use super::{Axis, Scan};
 use crate::columnar::{Column, Data, GroupReader};
@@ -456,19 +456,25 @@ impl Collector {
 
     /// Fold in the chunk of cells `first ..` (chunks come in cell order).
     pub fn take(&mut self, scan: &Scan, first: usize, chunk: &Grid) {
+        let columns = MetricColumns::of(scan, &chunk.metrics, Some(chunk.full_run));
+        self.take_columns(scan, first, chunk, &columns);
+    }
+
+    /// [`Collector::take`] with the chunk's metric columns made already (as published:
+    /// `Some(chunk.full_run)`), which its grid files' columns are made of afterwards.
+    pub fn take_columns(&mut self, scan: &Scan, first: usize, chunk: &Grid, columns: &MetricColumns) {
         let total = self.total;
+        let valid = columns.objective_validity(scan, chunk);
         // The reductions, the refined objectives kept per cell and the views' copies are
         // independent: they run side by side.
         let (kept, plane, map) = (&mut self.kept, &mut self.plane, &mut self.map);
         let (reduced, ()) = rayon::join(
-            || Reductions::of_chunk(scan, chunk, first, total),
+            || Reductions::of_columns(scan, chunk, columns, &valid, first, total),
             || {
                 if let (Some(v), Some(g)) = (kept.as_mut(), scan.grid.as_ref()) {
                     v.par_iter_mut().zip(&g.refine).for_each(|(vals, &o)| {
-                        for k in 0..chunk.cells() {
-                            if chunk.objective_valid(scan, o, k) {
-                                vals[first + k] = chunk.objectives[o][k];
-                            }
+                        for (k, _) in valid[o].iter().enumerate().filter(|(_, ok)| **ok) {
+                            vals[first + k] = chunk.objectives[o][k];
                         }
                     });
                 }
