@@ -7,6 +7,7 @@
 //! GPU code, no scan types), [`scan`] (the pipeline: parse → validate → evaluate → refine →
 //! outputs), [`bench`], and [`cli`] (clap, and nothing below it knows clap).
 
+pub mod alloc;
 pub mod bench;
 pub mod cli;
 pub mod columnar;

@@ -5,6 +5,10 @@ use std::process::ExitCode;
 use clap::Parser;
 use drivespace::cli::{Cli, run};
 
+/// Large blocks on huge pages where the kernel offers them ([`drivespace::alloc`]).
+#[global_allocator]
+static ALLOCATOR: drivespace::alloc::LargePages = drivespace::alloc::LargePages;
+
 /// An error is one line: control characters that a user's string may carry (a newline in a
 /// `--set`, a NUL in a name) are shown escaped.
 fn one_line(s: &str) -> String {
