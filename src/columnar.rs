@@ -4,6 +4,7 @@
 //! atomically through [`crate::io::write_atomic`]); read a row group at a time
 //! ([`GroupReader`]) or whole ([`read`]).
 
+use std::borrow::Cow;
 use std::path::Path;
 use std::sync::Arc;
 
@@ -29,7 +30,8 @@ pub enum Data {
     /// Doubles; `None` is null (not reached).
     F64(Vec<Option<f64>>),
     I64(Vec<i64>),
-    Str(Vec<String>),
+    /// Text; a column of a few labels (`vmax_limited_by`) borrows them, read ones own theirs.
+    Str(Vec<Cow<'static, str>>),
 }
 
 impl Data {
@@ -171,7 +173,12 @@ impl<W: std::io::Write + Send> GroupWriter<W> {
                     col.typed::<Int64Type>().write_batch(&v[r.clone()], None, None).map_err(|e| e.to_string())?;
                 }
                 Data::Str(v) => {
-                    let values: Vec<ByteArray> = v[r.clone()].iter().map(|s| ByteArray::from(s.as_str())).collect();
+                    // A label equal to the last shares its bytes (most neighbours are equal).
+                    let mut values: Vec<ByteArray> = Vec::with_capacity(r.len());
+                    for s in &v[r.clone()] {
+                        let same = values.last().filter(|b| b.data() == s.as_bytes()).cloned();
+                        values.push(same.unwrap_or_else(|| ByteArray::from(s.as_ref())));
+                    }
                     col.typed::<ByteArrayType>().write_batch(&values, None, None).map_err(|e| e.to_string())?;
                 }
             }
@@ -320,7 +327,7 @@ impl<R: parquet::file::reader::ChunkReader + 'static> GroupReader<R> {
                     let mut r = get_typed_column_reader::<ByteArrayType>(cr);
                     let mut vals = Vec::with_capacity(rows);
                     r.read_records(rows, None, None, &mut vals).map_err(|e| rerr(path, e))?;
-                    out.extend(vals.iter().map(|b| String::from_utf8_lossy(b.data()).into_owned()));
+                    out.extend(vals.iter().map(|b| Cow::Owned(String::from_utf8_lossy(b.data()).into_owned())));
                 }
             }
             if col.data.len() != rows {

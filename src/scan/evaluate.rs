@@ -211,43 +211,63 @@ impl Grid {
 pub struct MetricColumns {
     /// Per entry, its metric where shown (`None`: hidden).
     pub ids: Vec<Option<MetricId>>,
-    /// Per entry, its value in each cell.
+    /// Per entry, its value in each cell (empty where not made: [`MetricColumns::of_wanted`]).
     pub values: Vec<Vec<Option<f64>>>,
+    made: Vec<bool>,
 }
 
 impl MetricColumns {
     /// The columns of `metrics`, published as they are where `full_run` is `None` (every
     /// entry shown), else as a grid whose cells went on to `t_end` or not.
     pub fn of(scan: &Scan, metrics: &[Metrics], full_run: Option<bool>) -> Self {
+        Self::of_wanted(scan, metrics, full_run, None)
+    }
+
+    /// [`MetricColumns::of`] of the metrics `wanted` only (every one where `None`).
+    pub fn of_wanted(scan: &Scan, metrics: &[Metrics], full_run: Option<bool>, wanted: Option<&[MetricId]>) -> Self {
         let ids = scan.metric_names.shown(full_run.unwrap_or(true));
+        let made: Vec<bool> =
+            scan.metric_names.entries.iter().map(|e| wanted.is_none_or(|w| w.contains(&e.1))).collect();
         let n = metrics.len();
-        let mut values: Vec<Vec<Option<f64>>> = ids.iter().map(|_| vec![None; n]).collect();
+        let mut values: Vec<Vec<Option<f64>>> =
+            made.iter().map(|&m| if m { vec![None; n] } else { Vec::new() }).collect();
         // Every column of a block of cells at once, written in place: a pass over all the
         // cells per column reads a cache line of each cell's metrics (hundreds of bytes)
         // per column.
         let block = crate::metrics::CELL_BLOCK;
-        let mut parts: Vec<Vec<&mut [Option<f64>]>> = (0..n.div_ceil(block)).map(|_| Vec::new()).collect();
-        for col in values.iter_mut() {
-            for (part, piece) in parts.iter_mut().zip(col.chunks_mut(block)) {
-                part.push(piece);
+        // Per block of cells, each made column's piece of it.
+        type Pieces<'a> = Vec<(MetricId, &'a mut [Option<f64>])>;
+        let mut parts: Vec<Pieces<'_>> = (0..n.div_ceil(block)).map(|_| Vec::new()).collect();
+        for (col, id) in values.iter_mut().zip(&ids) {
+            if let Some(id) = *id {
+                for (part, piece) in parts.iter_mut().zip(col.chunks_mut(block)) {
+                    part.push((id, piece));
+                }
             }
         }
         parts.into_par_iter().zip(metrics.par_chunks(block)).for_each(|(mut part, ms)| {
-            for (piece, id) in part.iter_mut().zip(&ids) {
-                if let Some(id) = *id {
-                    for (v, m) in piece.iter_mut().zip(ms) {
-                        *v = m.value(id);
-                    }
+            for (id, piece) in part.iter_mut() {
+                for (v, m) in piece.iter_mut().zip(ms) {
+                    *v = m.value(*id);
                 }
             }
         });
-        MetricColumns { ids, values }
+        MetricColumns { ids, values, made }
     }
 
-    /// The column of metric `id` (`None`: not one of the names; [`Grid::metric`] has it).
+    /// The column of metric `id` (`None`: not one of the names, or not made;
+    /// [`Grid::metric`] has it).
     pub fn get(&self, names: &crate::metrics::MetricNames, id: MetricId) -> Option<&[Option<f64>]> {
         let j = names.entries.iter().position(|e| e.1 == id)?;
-        Some(&self.values[j])
+        self.made[j].then_some(&self.values[j][..])
+    }
+
+    /// The values of metric `id` in each cell of `grid` (whose metrics these columns are).
+    pub fn values_of<'a>(&'a self, scan: &Scan, grid: &Grid, id: MetricId) -> std::borrow::Cow<'a, [Option<f64>]> {
+        match self.get(&scan.metric_names, id) {
+            Some(col) => std::borrow::Cow::Borrowed(col),
+            None => std::borrow::Cow::Owned((0..grid.cells()).map(|k| grid.metric(k, id)).collect()),
+        }
     }
 
     /// Per objective, whether each cell reaches every event its terms use

@@ -399,13 +399,7 @@ impl Reductions {
         let stride = cloud_stride(total);
         let pairs: Vec<ParetoPair> = scan.grid.iter().flat_map(|g| g.pareto.iter().cloned()).collect();
         r.fronts.par_iter_mut().zip(&pairs).for_each(|(set, pair)| {
-            let column = |id| {
-                columns
-                    .get(&scan.metric_names, id)
-                    .map(std::borrow::Cow::Borrowed)
-                    .unwrap_or_else(|| std::borrow::Cow::Owned((0..n).map(|k| chunk.metric(k, id)).collect::<Vec<_>>()))
-            };
-            let (ca, cb) = (column(pair.a.0), column(pair.b.0));
+            let (ca, cb) = (columns.values_of(scan, chunk, pair.a.0), columns.values_of(scan, chunk, pair.b.0));
             let mut pts = Vec::new();
             for k in 0..n {
                 let (a, b) = (ca[k], cb[k]);

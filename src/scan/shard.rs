@@ -204,7 +204,7 @@ fn result_columns_of(
         .collect();
     cols.push(Column {
         name: "vmax_limited_by".into(),
-        data: Data::Str(metrics.iter().map(|m| m.vmax_limited_by.as_str().to_string()).collect()),
+        data: Data::Str(metrics.iter().map(|m| std::borrow::Cow::Borrowed(m.vmax_limited_by.as_str())).collect()),
     });
     for (o, spec) in scan.objectives.iter().enumerate() {
         let v = objectives[o].iter().map(|x| Some(*x)).collect();

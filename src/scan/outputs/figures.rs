@@ -15,7 +15,7 @@ use crate::plot::canvas::{CYAN, Canvas, Color, MAGENTA, ORANGE, RED, WHITE};
 use crate::plot::heatmap::{self, AxisMap, ContourOverlay, HeatmapSpec, SearchPath, contour_segments};
 use crate::plot::lines::{self, LinePlot, Panel, Series};
 use crate::plot::scatter::{self, Scatter};
-use crate::scan::evaluate::Grid;
+use crate::scan::evaluate::{Grid, MetricColumns};
 use crate::scan::inputs::fmt_sig;
 use crate::scan::reduce::{Reductions, Sketch};
 use crate::scan::refine::Refinement;
@@ -35,6 +35,13 @@ fn save(cv: &Canvas, out: &Path, file: &str, scale: f32) -> Result<Vec<u8>> {
 /// value (there J is its own terms, in its unit); the penalties of the rest, thousands of
 /// times the feasible values, would otherwise take the whole colour scale.
 pub fn objective_values(scan: &Scan, grid: &Grid, o: usize) -> (Vec<Option<f64>>, Vec<bool>) {
+    let valid: Vec<bool> = (0..grid.cells()).map(|c| grid.objective_valid(scan, o, c)).collect();
+    objective_values_of(scan, grid, o, &valid)
+}
+
+/// [`objective_values`] with the objective's validity per cell known
+/// ([`MetricColumns::objective_validity`]).
+fn objective_values_of(scan: &Scan, grid: &Grid, o: usize, valid: &[bool]) -> (Vec<Option<f64>>, Vec<bool>) {
     let obj = &scan.objectives[o].objective;
     let infeasible: Vec<bool> = if obj.constraints().is_empty() {
         vec![]
@@ -42,10 +49,7 @@ pub fn objective_values(scan: &Scan, grid: &Grid, o: usize) -> (Vec<Option<f64>>
         grid.metrics.iter().map(|m| !obj.feasible(m, &scan.settings)).collect()
     };
     let values = (0..grid.cells())
-        .map(|c| {
-            (grid.objective_valid(scan, o, c) && !infeasible.get(c).copied().unwrap_or(false))
-                .then_some(grid.objectives[o][c])
-        })
+        .map(|c| (valid[c] && !infeasible.get(c).copied().unwrap_or(false)).then_some(grid.objectives[o][c]))
         .collect();
     (values, infeasible)
 }
@@ -173,7 +177,7 @@ struct ContourParts {
 }
 
 impl ContourParts {
-    fn of(scan: &Scan, grid: &Grid) -> ContourParts {
+    fn of(scan: &Scan, grid: &Grid, columns: &MetricColumns) -> ContourParts {
         let empty = ContourParts { file: vec![], traction: None, drawn: vec![], raster: None };
         let Some(g) = &scan.grid else { return empty };
         if grid.axes.len() != 2 {
@@ -187,7 +191,7 @@ impl ContourParts {
             .par_iter()
             .enumerate()
             .map(|(k, c)| {
-                let values: Vec<Option<f64>> = (0..grid.metrics.len()).map(|i| grid.metric(i, c.metric)).collect();
+                let values = columns.values_of(scan, grid, c.metric);
                 let shown = |level: f64| {
                     let v = level * c.label_scale;
                     if v.fract() == 0.0 { format!("{v:.0}") } else { format!("{v:.1}") }
@@ -224,7 +228,7 @@ impl ContourParts {
 
     /// Objective `o`'s map: the file's contours, the objective's own constraint boundaries
     /// (each metric and bound once, one colour each), then the traction limit.
-    fn objective_map(&self, scan: &Scan, grid: &Grid, o: usize) -> Vec<ContourOverlay> {
+    fn objective_map(&self, scan: &Scan, grid: &Grid, columns: &MetricColumns, o: usize) -> Vec<ContourOverlay> {
         let mut out = self.file.clone();
         let Some((nx, ny)) = self.raster else { return out };
         let mut seen = self.drawn.clone();
@@ -237,7 +241,7 @@ impl ContourParts {
             seen.push((metric, value.to_bits()));
             let color = constraint_colors[k_constraint % constraint_colors.len()];
             k_constraint += 1;
-            let values: Vec<Option<f64>> = (0..grid.cells()).map(|i| grid.metric(i, metric)).collect();
+            let values = columns.values_of(scan, grid, metric);
             let label = format!(
                 "{} {} {value} (constraint)",
                 scan.metric_names.name_of(metric),
@@ -541,7 +545,19 @@ fn specs_of(
         }
         c
     };
-    let parts = ContourParts::of(scan, grid);
+    let plotted = if metrics { plotted_metrics_of(scan, axes, stats).0 } else { Vec::new() };
+    // The metrics the maps read (drawn, iso-lines, constraints, the objectives' terms), as
+    // columns made in one pass over the cells' metrics: a pass per map read a cache line
+    // of each cell's metrics per map.
+    let mut wanted: Vec<MetricId> = plotted.iter().map(|p| p.1).collect();
+    wanted.extend(g.contours.iter().map(|c| c.metric));
+    for o in &scan.objectives {
+        wanted.extend(o.objective.terms.iter().map(|t| t.metric));
+        wanted.extend(o.objective.constraints().iter().map(|c| c.0));
+    }
+    let columns = MetricColumns::of_wanted(scan, &grid.metrics, Some(grid.full_run), Some(&wanted));
+    let valid = columns.objective_validity(scan, grid);
+    let parts = ContourParts::of(scan, grid, &columns);
     let overlays = place(parts.metric_maps());
     // Each map's values are read, and its spec built, in a task of its own.
     let objectives: Vec<usize> = (0..scan.objectives.len()).filter(|o| only.is_none_or(|k| k == *o)).collect();
@@ -565,7 +581,7 @@ fn specs_of(
             .collect();
         // With constraints: the feasible cells on the colour scale, the rest hatched over
         // the grey of no value.
-        let (values, infeasible) = objective_values(scan, grid, o);
+        let (values, infeasible) = objective_values_of(scan, grid, o, &valid[o]);
         let grey_label = if infeasible.iter().any(|&b| b) {
             "not reached, or infeasible (hatched)".to_string()
         } else {
@@ -593,7 +609,7 @@ fn specs_of(
                 y: ym,
                 values,
                 log_color: spec.log_color,
-                contours: place(parts.objective_map(scan, grid, o)),
+                contours: place(parts.objective_map(scan, grid, &columns, o)),
                 paths,
                 best,
                 references,
@@ -608,11 +624,10 @@ fn specs_of(
         )
         })
         .collect();
-    let plotted = if metrics { plotted_metrics_of(scan, axes, stats).0 } else { Vec::new() };
     specs.par_extend(plotted.into_par_iter().map(|(name, id)| {
         // Engineering units for people (km/h, kW); the iso-lines are computed in SI.
         let (label, scale) = scan.metric_names.display_of(id);
-        let values: Vec<Option<f64>> = (0..grid.cells()).map(|c| grid.metric(c, id).map(|v| v * scale)).collect();
+        let values: Vec<Option<f64>> = columns.values_of(scan, grid, id).iter().map(|v| v.map(|v| v * scale)).collect();
         let color_range = reduced.then(|| {
             let k = scan.metric_names.entries.iter().position(|e| e.1 == id).unwrap_or(0);
             let span = stats.metrics[k];
