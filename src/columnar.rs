@@ -65,6 +65,15 @@ impl Data {
     pub fn is_empty(&self) -> bool {
         self.len() == 0
     }
+
+    /// No values, of the same type.
+    pub fn empty_like(&self) -> Data {
+        match self {
+            Data::F64(_) => Data::F64(Vec::new()),
+            Data::I64(_) => Data::I64(Vec::new()),
+            Data::Str(_) => Data::Str(Vec::new()),
+        }
+    }
 }
 
 /// Key-value metadata of a file.
@@ -193,17 +202,8 @@ impl<W: std::io::Write + Send> GroupWriter<W> {
     /// Close the file (an empty file gets one empty row group); returns the writer.
     pub fn finish(mut self, template: &[Column]) -> std::result::Result<W, String> {
         if self.rows == 0 {
-            let empty: Vec<Column> = template
-                .iter()
-                .map(|c| Column {
-                    name: c.name.clone(),
-                    data: match c.data {
-                        Data::F64(_) => Data::F64(vec![]),
-                        Data::I64(_) => Data::I64(vec![]),
-                        Data::Str(_) => Data::Str(vec![]),
-                    },
-                })
-                .collect();
+            let empty: Vec<Column> =
+                template.iter().map(|c| Column { name: c.name.clone(), data: c.data.empty_like() }).collect();
             self.group(&empty, 0..0)?;
         }
         self.w.into_inner().map_err(|e| e.to_string())

@@ -644,7 +644,9 @@ impl ParquetStream {
             let w =
                 crate::columnar::GroupWriter::new(std::io::BufWriter::with_capacity(1 << 20, f), &cols, &self.metadata)
                     .map_err(|e| self.werr(e))?;
-            self.writer = Some((w, cols.clone()));
+            // The columns' names and types, for the empty group of a file without rows.
+            let template = cols.iter().map(|c| Column { name: c.name.clone(), data: c.data.empty_like() }).collect();
+            self.writer = Some((w, template));
         }
         let r = self.writer.as_mut().map(|(w, _)| w.write(&cols)).unwrap_or(Ok(()));
         r.map_err(|e| self.werr(e))
@@ -707,7 +709,9 @@ impl GridFiles {
             super::outputs::files::write_grid_csv_rows(&cols, w)
                 .map_err(|e| Error::Write { path: p.clone(), source: e })?;
         }
-        if self.pending.is_empty() {
+        // Rows left of the last group are joined by the new ones; none left, the new
+        // columns are taken as they are (not copied onto the empty ones).
+        if self.pending.first().is_none_or(|c| c.data.is_empty()) {
             self.pending = cols;
             self.pending_first = first;
         } else {
