@@ -270,6 +270,17 @@ impl MetricColumns {
         }
     }
 
+    /// [`MetricColumns::values_of`], taken out (the column is no longer made).
+    pub fn take(&mut self, scan: &Scan, grid: &Grid, id: MetricId) -> Vec<Option<f64>> {
+        match scan.metric_names.entries.iter().position(|e| e.1 == id).filter(|&j| self.made[j]) {
+            Some(j) => {
+                self.made[j] = false;
+                std::mem::take(&mut self.values[j])
+            }
+            None => (0..grid.cells()).map(|k| grid.metric(k, id)).collect(),
+        }
+    }
+
     /// Per objective, whether each cell reaches every event its terms use
     /// ([`Grid::objective_valid`] of every cell, from the columns).
     pub fn objective_validity(&self, scan: &Scan, grid: &Grid) -> Vec<Vec<bool>> {

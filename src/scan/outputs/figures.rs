@@ -555,7 +555,7 @@ fn specs_of(
         wanted.extend(o.objective.terms.iter().map(|t| t.metric));
         wanted.extend(o.objective.constraints().iter().map(|c| c.0));
     }
-    let columns = MetricColumns::of_wanted(scan, &grid.metrics, Some(grid.full_run), Some(&wanted));
+    let mut columns = MetricColumns::of_wanted(scan, &grid.metrics, Some(grid.full_run), Some(&wanted));
     let valid = columns.objective_validity(scan, grid);
     let parts = ContourParts::of(scan, grid, &columns);
     let overlays = place(parts.metric_maps());
@@ -624,10 +624,12 @@ fn specs_of(
         )
         })
         .collect();
-    specs.par_extend(plotted.into_par_iter().map(|(name, id)| {
+    // The iso-lines and the objectives' maps are made: each metric map takes its column.
+    let taken: Vec<Vec<Option<f64>>> = plotted.iter().map(|(_, id)| columns.take(scan, grid, *id)).collect();
+    specs.par_extend(plotted.into_par_iter().zip(taken).map(|((name, id), mut values)| {
         // Engineering units for people (km/h, kW); the iso-lines are computed in SI.
         let (label, scale) = scan.metric_names.display_of(id);
-        let values: Vec<Option<f64>> = columns.values_of(scan, grid, id).iter().map(|v| v.map(|v| v * scale)).collect();
+        values.iter_mut().flatten().for_each(|v| *v *= scale);
         let color_range = reduced.then(|| {
             let k = scan.metric_names.entries.iter().position(|e| e.1 == id).unwrap_or(0);
             let span = stats.metrics[k];
