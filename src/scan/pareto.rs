@@ -6,16 +6,19 @@
 /// with their indices, not through them (an index sort reads a point at random for every
 /// comparison: most of a chunk's reductions went there); ties keep index order.
 pub fn front(points: &[(f64, f64)]) -> Vec<usize> {
-    let mut sorted: Vec<(f64, f64, usize)> = points
+    // Sorted as integers in the values' total order (`f64::total_cmp`): plain integer
+    // comparisons, about half the time of the comparator.
+    let mut sorted: Vec<(u64, u64, usize)> = points
         .iter()
         .enumerate()
         .filter(|(_, p)| p.0.is_finite() && p.1.is_finite())
-        .map(|(i, &(a, b))| (a, b, i))
+        .map(|(i, &(a, b))| (total_key(a), total_key(b), i))
         .collect();
-    sorted.sort_unstable_by(|x, y| x.0.total_cmp(&y.0).then(x.1.total_cmp(&y.1)).then(x.2.cmp(&y.2)));
+    sorted.sort_unstable();
     let mut out = Vec::new();
     let (mut min_b, mut min_b_a) = (f64::INFINITY, f64::INFINITY);
     for (a, b, i) in sorted {
+        let (a, b) = (from_total_key(a), from_total_key(b));
         let dominated = min_b < b || (min_b == b && min_b_a < a);
         if !dominated {
             out.push(i);
@@ -27,6 +30,18 @@ pub fn front(points: &[(f64, f64)]) -> Vec<usize> {
     }
     out.sort_unstable();
     out
+}
+
+/// An integer whose order is [`f64::total_cmp`]'s: the sign bit set for positive values,
+/// every bit flipped for negative ones.
+pub fn total_key(x: f64) -> u64 {
+    let b = x.to_bits();
+    if b >> 63 == 1 { !b } else { b | (1 << 63) }
+}
+
+/// The value of a [`total_key`], bit for bit.
+pub fn from_total_key(k: u64) -> f64 {
+    f64::from_bits(if k >> 63 == 1 { k & !(1 << 63) } else { !k })
 }
 
 /// The O(n²) definition, for tests.
@@ -44,6 +59,31 @@ pub fn front_brute_force(points: &[(f64, f64)]) -> Vec<usize> {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// The keys order as `total_cmp` does and give every value back, bit for bit.
+    #[test]
+    fn total_keys_keep_the_order_and_the_bits() {
+        let xs = [
+            f64::NEG_INFINITY,
+            -1e300,
+            -1.5,
+            -f64::MIN_POSITIVE,
+            -0.0,
+            0.0,
+            f64::MIN_POSITIVE,
+            1.0,
+            1e300,
+            f64::INFINITY,
+            f64::NAN,
+            -f64::NAN,
+        ];
+        for &a in &xs {
+            assert_eq!(from_total_key(total_key(a)).to_bits(), a.to_bits());
+            for &b in &xs {
+                assert_eq!(total_key(a).cmp(&total_key(b)), a.total_cmp(&b), "{a} vs {b}");
+            }
+        }
+    }
 
     #[test]
     fn matches_brute_force_on_a_synthetic_grid_with_ties() {

@@ -289,13 +289,17 @@ fn candidate_order(a: &(f64, usize), b: &(f64, usize)) -> std::cmp::Ordering {
 }
 
 /// Keep the `n` smallest `(value, cell)` pairs, ascending.
-fn smallest(mut v: Vec<(f64, usize)>, n: usize) -> Vec<(f64, usize)> {
-    if v.len() > n {
-        v.select_nth_unstable_by(n, candidate_order);
-        v.truncate(n);
+fn smallest(v: Vec<(f64, usize)>, n: usize) -> Vec<(f64, usize)> {
+    // As one integer each, the value's total order above the cell ([`candidate_order`]):
+    // integer comparisons sort in about half the comparator's time.
+    let mut keys: Vec<u128> =
+        v.into_iter().map(|(x, c)| (u128::from(super::pareto::total_key(x)) << 64) | c as u128).collect();
+    if keys.len() > n {
+        keys.select_nth_unstable(n);
+        keys.truncate(n);
     }
-    v.sort_unstable_by(candidate_order);
-    v
+    keys.sort_unstable();
+    keys.into_iter().map(|k| (super::pareto::from_total_key((k >> 64) as u64), k as u64 as usize)).collect()
 }
 
 /// [`smallest`] of two ascending lists (of distinct cells): merged in one pass.
