@@ -1,6 +1,7 @@
 //! Streaming evaluation and mergeable reductions: chunked evaluation equals the one-shot
-//! evaluation cell for cell; reductions folded over 1, 3 and 7 shards (in memory, and read
-//! back from their parts) equal those of the whole grid; a scan of more cells than a chunk
+//! evaluation cell for cell; a chunk's metric columns equal the per-cell reads; reductions
+//! folded over 1, 3 and 7 shards (in memory, and read back from their parts) equal those of
+//! the whole grid; a scan of more cells than a chunk
 //! writes exactly what the in-memory scan writes (2-D and N-D); a scan and a merge finish
 //! under an address-space limit far below what holding their grid would need.
 
@@ -96,6 +97,49 @@ fn chunked_evaluation_equals_the_one_shot_evaluation() {
         }
     }
     assert!(with_traction.nominal.resolve().unwrap().traction.is_some());
+}
+
+/// A chunk's metric columns, made once for its folds and files, hold what `Grid::metric`
+/// reads cell by cell (hidden where the cells stopped early), and the objectives' validity
+/// is `Grid::objective_valid`; columns not asked for fall back to the per-cell reads.
+#[test]
+fn metric_columns_equal_the_per_cell_reads() {
+    use drivespace::scan::evaluate::MetricColumns;
+    let sets = [axes(13, 11)];
+    let scan = load("scans/mini-cooper-se-paper.toml", &[&sets[0]]);
+    for full in [false, true] {
+        let grid = evaluate(&scan, &Backend::Cpu, full, false).unwrap();
+        let cols = MetricColumns::of(&scan, &grid.metrics, Some(grid.full_run));
+        let mut hidden = 0;
+        for (name, id, _) in &scan.metric_names.entries {
+            let col = cols.get(&scan.metric_names, *id).unwrap();
+            assert_eq!(col.len(), grid.cells());
+            for (c, v) in col.iter().enumerate() {
+                assert_eq!(
+                    v.map(f64::to_bits),
+                    grid.metric(c, *id).map(f64::to_bits),
+                    "{name} of cell {c}, full {full}"
+                );
+            }
+            hidden += usize::from(col.iter().all(|v| v.is_none()) && id.needs_full_run());
+        }
+        assert_eq!(hidden > 0, !grid.full_run, "quantities that need t_end are hidden exactly when cells stop early");
+        let valid = cols.objective_validity(&scan, &grid);
+        for (o, v) in valid.iter().enumerate() {
+            for (c, ok) in v.iter().enumerate() {
+                assert_eq!(*ok, grid.objective_valid(&scan, o, c), "objective {o}, cell {c}");
+            }
+        }
+        assert!(valid.iter().any(|v| v.iter().any(|ok| !ok)) && valid.iter().all(|v| v.iter().any(|ok| *ok)));
+        // Only some made: the others read cell by cell; a taken column is the same values.
+        let (t100, vmax) = (scan.metric_names.entries[0].1, drivespace::metrics::MetricId::Vmax);
+        let mut some = MetricColumns::of_wanted(&scan, &grid.metrics, Some(grid.full_run), Some(&[t100]));
+        assert!(some.get(&scan.metric_names, vmax).is_none());
+        assert_eq!(some.values_of(&scan, &grid, vmax).as_ref(), cols.get(&scan.metric_names, vmax).unwrap());
+        assert_eq!(some.take(&scan, &grid, t100), cols.get(&scan.metric_names, t100).unwrap());
+        assert!(some.get(&scan.metric_names, t100).is_none(), "taken");
+        assert_eq!(some.take(&scan, &grid, t100), cols.get(&scan.metric_names, t100).unwrap());
+    }
 }
 
 /// Reductions are associative: folded over the ranges of 1, 3 and 7 shards they equal those

@@ -282,7 +282,8 @@ impl MetricColumns {
     }
 
     /// Per objective, whether each cell reaches every event its terms use
-    /// ([`Grid::objective_valid`] of every cell, from the columns).
+    /// ([`Grid::objective_valid`] of every cell, from the columns: made as published,
+    /// `Some(grid.full_run)`, so that a hidden quantity counts as not reached).
     pub fn objective_validity(&self, scan: &Scan, grid: &Grid) -> Vec<Vec<bool>> {
         let n = grid.cells();
         scan.objectives
