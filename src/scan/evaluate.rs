@@ -209,8 +209,6 @@ impl Grid {
 /// ([`Reductions::of_columns`](super::reduce::Reductions::of_columns)) and moved into its
 /// grid files' columns ([`super::shard::grid_columns_of`]).
 pub struct MetricColumns {
-    /// Per entry, its metric where shown (`None`: hidden).
-    pub ids: Vec<Option<MetricId>>,
     /// Per entry, its value in each cell (empty where not made: [`MetricColumns::of_wanted`]).
     pub values: Vec<Vec<Option<f64>>>,
     made: Vec<bool>,
@@ -252,7 +250,7 @@ impl MetricColumns {
                 }
             }
         });
-        MetricColumns { ids, values, made }
+        MetricColumns { values, made }
     }
 
     /// The column of metric `id` (`None`: not one of the names, or not made;
@@ -277,7 +275,7 @@ impl MetricColumns {
                 self.made[j] = false;
                 std::mem::take(&mut self.values[j])
             }
-            None => (0..grid.cells()).map(|k| grid.metric(k, id)).collect(),
+            None => self.values_of(scan, grid, id).into_owned(),
         }
     }
 
@@ -291,12 +289,8 @@ impl MetricColumns {
             .map(|o| {
                 let mut valid = vec![true; n];
                 for t in &o.objective.terms {
-                    match self.get(&scan.metric_names, t.metric) {
-                        Some(col) => valid.iter_mut().zip(col).for_each(|(ok, v)| *ok &= v.is_some()),
-                        None => {
-                            valid.iter_mut().enumerate().for_each(|(k, ok)| *ok &= grid.metric(k, t.metric).is_some())
-                        }
-                    }
+                    let col = self.values_of(scan, grid, t.metric);
+                    valid.iter_mut().zip(col.iter()).for_each(|(ok, v)| *ok &= v.is_some());
                 }
                 valid
             })
