@@ -546,15 +546,12 @@ fn specs_of(
         c
     };
     let plotted = if metrics { plotted_metrics_of(scan, axes, stats).0 } else { Vec::new() };
-    // The metrics the maps read (drawn, iso-lines, constraints, the objectives' terms), as
-    // columns made in one pass over the cells' metrics: a pass per map read a cache line
-    // of each cell's metrics per map.
+    // The metrics the maps read (drawn, iso-lines, the objectives' terms, constraints among
+    // them), as columns made in one pass over the cells' metrics: a pass per map read a
+    // cache line of each cell's metrics per map.
     let mut wanted: Vec<MetricId> = plotted.iter().map(|p| p.1).collect();
     wanted.extend(g.contours.iter().map(|c| c.metric));
-    for o in &scan.objectives {
-        wanted.extend(o.objective.terms.iter().map(|t| t.metric));
-        wanted.extend(o.objective.constraints().iter().map(|c| c.0));
-    }
+    wanted.extend(scan.objectives.iter().flat_map(|o| o.objective.terms.iter().map(|t| t.metric)));
     let mut columns = MetricColumns::of_wanted(scan, &grid.metrics, Some(grid.full_run), Some(&wanted));
     let valid = columns.objective_validity(scan, grid);
     let parts = ContourParts::of(scan, grid, &columns);
