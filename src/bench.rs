@@ -23,6 +23,11 @@ pub struct BenchFigure {
     pub steps: u32,
     pub wall_s: f64,
     pub config_steps_per_s: f64,
+    /// On a GPU backend: the median of the runs' time in dispatch segments (submit to
+    /// completion, without the host's packing, uploads and readbacks), and the throughput
+    /// over it — the kernel's own rate, which the wall time hides where the device is fast.
+    pub kernel_s: Option<f64>,
+    pub kernel_config_steps_per_s: Option<f64>,
 }
 
 /// Host memory a benchmark cell needs: its configuration, coefficients, outcome, and the
@@ -81,6 +86,30 @@ fn figure(backend: &str, detail: String, configs: usize, steps: u32, wall_s: f64
         steps,
         wall_s,
         config_steps_per_s: configs as f64 * steps as f64 / wall_s,
+        kernel_s: None,
+        kernel_config_steps_per_s: None,
+    }
+}
+
+impl BenchFigure {
+    /// The figure with the kernel's share: `dispatch_s` per run (their median is kept).
+    fn with_dispatch(mut self, mut dispatch_s: Vec<f64>) -> BenchFigure {
+        if dispatch_s.is_empty() {
+            return self;
+        }
+        dispatch_s.sort_by(f64::total_cmp);
+        let k = dispatch_s[dispatch_s.len() / 2];
+        self.kernel_s = Some(k);
+        self.kernel_config_steps_per_s = (k > 0.0).then(|| self.configs as f64 * self.steps as f64 / k);
+        self
+    }
+}
+
+/// The dispatch seconds a GPU backend has spent so far (0 on the CPU).
+fn dispatch_s(backend: &Backend) -> f64 {
+    match backend {
+        Backend::Gpu(g) => g.dispatch_seconds(),
+        _ => 0.0,
     }
 }
 
@@ -109,17 +138,22 @@ pub fn bench_backend(backend: &Backend, scan: &Scan, n: usize, steps: u32, reps:
     if matches!(backend, Backend::Gpu(_)) {
         backend.run(&configs, &coeffs, &st, StopRule::RunToEnd, &none)?;
     }
-    let mut err = None;
-    let wall = median_time(reps, || match backend.run(&configs, &coeffs, &st, StopRule::RunToEnd, &none) {
-        Ok(r) => {
-            std::hint::black_box(r);
+    let (mut err, mut dispatch) = (None, Vec::new());
+    let wall = median_time(reps, || {
+        let d0 = dispatch_s(backend);
+        match backend.run(&configs, &coeffs, &st, StopRule::RunToEnd, &none) {
+            Ok(r) => {
+                std::hint::black_box(r);
+            }
+            Err(e) => err = Some(e),
         }
-        Err(e) => err = Some(e),
+        dispatch.push(dispatch_s(backend) - d0);
     });
     if let Some(e) = err {
         return Err(e);
     }
-    Ok(figure(backend.name(), backend.kernel(), configs.len(), steps, wall))
+    let fig = figure(backend.name(), backend.kernel(), configs.len(), steps, wall);
+    Ok(if matches!(backend, Backend::Gpu(_)) { fig.with_dispatch(dispatch) } else { fig })
 }
 
 /// The scalar baseline: the per-configuration reference loop over the first `cells`
@@ -148,15 +182,20 @@ pub fn bench_cycle(backend: &Backend, scan: &Scan, n: usize, reps: usize) -> Res
     if matches!(backend, Backend::Gpu(_)) {
         backend.run_cycle(&configs, &cc, &iv, false, &none)?;
     }
-    let mut err = None;
-    let wall = median_time(reps, || match backend.run_cycle(&configs, &cc, &iv, false, &none) {
-        Ok(r) => {
-            std::hint::black_box(r);
+    let (mut err, mut dispatch) = (None, Vec::new());
+    let wall = median_time(reps, || {
+        let d0 = dispatch_s(backend);
+        match backend.run_cycle(&configs, &cc, &iv, false, &none) {
+            Ok(r) => {
+                std::hint::black_box(r);
+            }
+            Err(e) => err = Some(e),
         }
-        Err(e) => err = Some(e),
+        dispatch.push(dispatch_s(backend) - d0);
     });
     if let Some(e) = err {
         return Err(e);
     }
-    Ok(figure(&format!("{}-cycle", backend.name()), backend.kernel(), configs.len(), iv.len() as u32, wall))
+    let fig = figure(&format!("{}-cycle", backend.name()), backend.kernel(), configs.len(), iv.len() as u32, wall);
+    Ok(if matches!(backend, Backend::Gpu(_)) { fig.with_dispatch(dispatch) } else { fig })
 }

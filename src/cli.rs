@@ -1113,6 +1113,10 @@ fn cmd_bench(b: &BackendArgs, points: usize, steps: u32, reps: usize, json_out: 
             configs: usize,
             steps: u32,
             detail: &'a str,
+            #[serde(skip_serializing_if = "Option::is_none")]
+            kernel_s: Option<f64>,
+            #[serde(skip_serializing_if = "Option::is_none")]
+            kernel_config_steps_per_s: Option<f64>,
         }
         let o: std::collections::BTreeMap<&str, Figure> = figs
             .iter()
@@ -1125,6 +1129,8 @@ fn cmd_bench(b: &BackendArgs, points: usize, steps: u32, reps: usize, json_out: 
                         configs: f.configs,
                         steps: f.steps,
                         detail: &f.detail,
+                        kernel_s: f.kernel_s,
+                        kernel_config_steps_per_s: f.kernel_config_steps_per_s,
                     },
                 )
             })
@@ -1140,6 +1146,9 @@ fn cmd_bench(b: &BackendArgs, points: usize, steps: u32, reps: usize, json_out: 
                 "  {:<10} {:>10.3e} {unit:<18}  {:>8.3} s for {} configs  [{}]",
                 f.backend, f.config_steps_per_s, f.wall_s, f.configs, f.detail
             );
+            if let (Some(k), Some(r)) = (f.kernel_s, f.kernel_config_steps_per_s) {
+                println!("  {:<10} {r:>10.3e} {unit:<18}  {k:>8.3} s in dispatches alone (the kernel's rate)", "");
+            }
         }
     }
     Ok(())

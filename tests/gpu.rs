@@ -288,3 +288,64 @@ fn coefficients_outside_f32_are_named() {
     assert!(e.contains("grid cell 37: coefficient drag_kg_m = 1e39"), "{e}");
     assert!(e.contains("--backend cpu"), "{e}");
 }
+
+/// `bench` reports a GPU backend's own rate beside the wall's: the time in dispatch
+/// segments, which is part of the run's wall time, and none on the CPU.
+#[test]
+fn bench_reports_the_kernels_dispatch_time() {
+    let Some(g) = gpu() else { return };
+    let scan = load("scans/mini-cooper-se.toml", &[]);
+    let gpu = Backend::Gpu(g);
+    for f in [
+        drivespace::bench::bench_backend(&gpu, &scan, 32, 200, 1).unwrap(),
+        drivespace::bench::bench_cycle(&gpu, &scan, 16, 1).unwrap(),
+    ] {
+        let (k, r) = (f.kernel_s.expect("dispatch time"), f.kernel_config_steps_per_s.expect("kernel rate"));
+        assert!(k > 0.0 && k <= f.wall_s, "{}: {k} s of dispatches in {} s", f.backend, f.wall_s);
+        assert!(r >= f.config_steps_per_s, "{}: kernel {r:e} below the wall's {:e}", f.backend, f.config_steps_per_s);
+        assert!((r * k / (f.configs as f64 * f.steps as f64) - 1.0).abs() < 1e-9, "{}", f.backend);
+    }
+    let cpu = drivespace::bench::bench_backend(&Backend::Cpu, &scan, 8, 20, 1).unwrap();
+    assert_eq!((cpu.kernel_s, cpu.kernel_config_steps_per_s), (None, None));
+}
+
+/// A device whose storage bindings are small (1 MiB) cuts both kernels' runs into chunks that
+/// fit each per-configuration buffer — the drive-cycle parameters are larger than the
+/// acceleration state the chunk size was once taken from — and gives the same results as a
+/// device with the adapter's own limits.
+#[test]
+fn chunks_fit_every_binding_of_a_small_device() {
+    let Some(g) = gpu() else { return };
+    let adapter = drivespace::sim::gpu::find_adapter(None).expect("the adapter gpu() found");
+    let info = adapter.get_info();
+    let mut desc = drivespace::sim::gpu::device_descriptor(&adapter);
+    desc.required_limits.max_storage_buffer_binding_size = 1 << 20;
+    let (device, queue) = pollster::block_on(adapter.request_device(&desc)).expect("a device with lower limits");
+    let small = Backend::Gpu(Arc::new(GpuContext::on_device(&info, device, queue).unwrap()));
+    let full = Backend::Gpu(g);
+    let scan = load("scans/mini-cooper-se.toml", &[]);
+    let configs = grid(&scan, (4.0, 16.0, 120), (150.0, 700.0, 100));
+    let n = configs.len();
+    let cc: Vec<CycleCoeffs> = configs.iter().map(CycleCoeffs::new).collect();
+    let iv = drivespace::model::trace::Trace::built_in("wltc3b").unwrap().intervals();
+    let cycle_params = n * std::mem::size_of::<GpuCycleParams>();
+    assert!(cycle_params > 2 << 20, "{n} configurations' cycle parameters ({cycle_params} B) span several bindings");
+    let a = full.run_cycle(&configs, &cc, &iv, false, &|_| {}).unwrap();
+    let b = small.run_cycle(&configs, &cc, &iv, false, &|_| {}).expect("the cycle kernel in chunks of 1 MiB bindings");
+    assert_eq!(a, b, "cycle sums in chunks");
+    let coeffs: Vec<Coeffs> = configs.iter().map(Coeffs::new).collect();
+    let s = &scan.settings;
+    let a = full.run(&configs, &coeffs, s, StopRule::AllEvents, &|_| {}).unwrap();
+    let b = small.run(&configs, &coeffs, s, StopRule::AllEvents, &|_| {}).expect("the scan kernel in chunks");
+    for (c, (x, y)) in a.iter().zip(&b).enumerate() {
+        let same = |p: f64, q: f64| p.to_bits() == q.to_bits();
+        assert!(
+            x.speed_events_s() == y.speed_events_s()
+                && x.distance_events() == y.distance_events()
+                && same(x.v_end_m_s, y.v_end_m_s)
+                && same(x.s_end_m, y.s_end_m)
+                && x.steps_run == y.steps_run,
+            "cell {c} differs in chunks"
+        );
+    }
+}

@@ -8,7 +8,7 @@ use super::cycle_kernel::CycleKernel;
 use super::dispatch::MAX_CHUNK;
 use super::scan_kernel::ScanKernel;
 use crate::error::{Error, Result};
-use crate::sim::params::GpuState;
+use crate::sim::params::{GpuParams, GpuState};
 
 /// wgpu's messages span lines; errors here are one line.
 pub(super) fn one_line(s: &str) -> String {
@@ -101,6 +101,25 @@ pub fn device_descriptor(adapter: &wgpu::Adapter) -> wgpu::DeviceDescriptor<'sta
     }
 }
 
+/// What bounds a kernel's chunk: its largest per-configuration buffer's bytes per
+/// configuration, the configurations one workgroup takes, and the multiple a chunk must be.
+#[derive(Clone, Copy, Debug)]
+pub(super) struct ChunkShape {
+    pub bytes_per_config: u64,
+    pub per_group: usize,
+    pub multiple: usize,
+}
+
+/// Most configurations per chunk: every per-configuration buffer within one storage binding
+/// of `max_binding_bytes`, at most `max_groups` workgroups, and at most [`MAX_CHUNK`]; a
+/// multiple of `shape.multiple`. `None` where not even one multiple fits.
+pub(super) fn chunk_cells(max_binding_bytes: u64, max_groups: usize, shape: ChunkShape) -> Option<usize> {
+    let by_binding = (max_binding_bytes / shape.bytes_per_config.max(1)) as usize;
+    let cells = by_binding.min(max_groups.saturating_mul(shape.per_group)).min(MAX_CHUNK);
+    let cells = cells / shape.multiple * shape.multiple;
+    (cells > 0).then_some(cells)
+}
+
 /// A device with the kernels' pipelines and buffers, built once and reused for every chunk
 /// and every call.
 pub struct GpuContext {
@@ -109,7 +128,12 @@ pub struct GpuContext {
     pub is_software: bool,
     pub(super) device: wgpu::Device,
     pub(super) queue: wgpu::Queue,
+    /// Configurations per chunk of a one-gear acceleration run (see [`Self::chunk_cells`]).
     pub(super) max_chunk: usize,
+    /// The largest storage binding the device allows [bytes].
+    max_binding_bytes: u64,
+    /// The most workgroups one dispatch may have along x.
+    max_groups: usize,
     errors: Arc<Mutex<Vec<String>>>,
     /// Measured configuration-steps per second of the last segment, to size the first
     /// segment of the next run.
@@ -126,6 +150,9 @@ pub struct GpuContext {
     pub(super) cycle: Mutex<Option<CycleKernel>>,
     /// Device buffers made so far (kernels reuse theirs across calls; see [`Self::buffers_made`]).
     pub(super) buffers_made: std::sync::atomic::AtomicUsize,
+    /// Nanoseconds spent in dispatch segments so far, submit to completion (see
+    /// [`Self::dispatch_seconds`]).
+    pub(super) dispatch_ns: std::sync::atomic::AtomicU64,
 }
 
 impl GpuContext {
@@ -167,22 +194,21 @@ impl GpuContext {
             });
         }
         let scan = ScanKernel::new(&device, &info.name)?;
-        let state_size = std::mem::size_of::<GpuState>() as u64;
-        let binding = limits.max_storage_buffer_binding_size.min(limits.max_buffer_size);
+        let max_binding_bytes = limits.max_storage_buffer_binding_size.min(limits.max_buffer_size);
+        let max_groups = limits.max_compute_workgroups_per_dimension as usize;
+        let per_config = std::mem::size_of::<GpuState>().max(std::mem::size_of::<GpuParams>()) as u64;
         let group = super::dispatch::GROUP_CELLS;
-        let max_chunk = ((binding / state_size) as usize)
-            .min(limits.max_compute_workgroups_per_dimension as usize * group)
-            .min(MAX_CHUNK);
-        let max_chunk = max_chunk / group * group;
-        if max_chunk == 0 {
-            return Err(Error::Gpu(format!("{}: storage buffers too small for one workgroup", info.name)));
-        }
+        let shape = ChunkShape { bytes_per_config: per_config, per_group: group, multiple: group };
+        let max_chunk = chunk_cells(max_binding_bytes, max_groups, shape)
+            .ok_or_else(|| Error::Gpu(format!("{}: storage buffers too small for one workgroup", info.name)))?;
         Ok(GpuContext {
             is_software: info.device_type == wgpu::DeviceType::Cpu,
             info: summary(&info),
             device,
             queue,
             max_chunk,
+            max_binding_bytes,
+            max_groups,
             errors,
             rate: Mutex::new(None),
             trace: std::env::var_os("DRIVESPACE_GPU_TRACE").is_some(),
@@ -190,6 +216,7 @@ impl GpuContext {
             scan: Mutex::new(scan),
             cycle: Mutex::new(None),
             buffers_made: std::sync::atomic::AtomicUsize::new(0),
+            dispatch_ns: std::sync::atomic::AtomicU64::new(0),
         })
     }
 
@@ -207,9 +234,27 @@ impl GpuContext {
         self.buffers_made.load(std::sync::atomic::Ordering::Relaxed)
     }
 
-    /// Configurations per chunk on this device.
+    /// Seconds spent in the kernels' dispatch segments since the context was opened, each
+    /// from its submit to its completion: the device's share of a run, without the host's
+    /// packing, uploads and readbacks. `bench` reports throughput over it as the kernel's.
+    pub fn dispatch_seconds(&self) -> f64 {
+        self.dispatch_ns.load(std::sync::atomic::Ordering::Relaxed) as f64 * 1e-9
+    }
+
+    /// Configurations per chunk of a one-gear acceleration run on this device.
     pub fn max_chunk(&self) -> usize {
         self.max_chunk
+    }
+
+    /// Configurations per chunk of a kernel of `shape` on this device (see [`chunk_cells`]);
+    /// an error where not even one workgroup's configurations fit in a binding.
+    pub(super) fn chunk_cells(&self, shape: ChunkShape) -> Result<usize> {
+        chunk_cells(self.max_binding_bytes, self.max_groups, shape).ok_or_else(|| {
+            Error::Gpu(format!(
+                "{}: a storage binding of at most {} bytes cannot hold {} configurations of {} bytes",
+                self.info.name, self.max_binding_bytes, shape.multiple, shape.bytes_per_config
+            ))
+        })
     }
 
     pub(super) fn check_errors(&self) -> Result<()> {

@@ -4,7 +4,7 @@
 use std::borrow::Cow;
 use std::collections::HashMap;
 
-use super::context::GpuContext;
+use super::context::{ChunkShape, GpuContext};
 use super::dispatch::{Buffers, Plan, Progress, Segments, WORKGROUP, compute_layout, padded, search_loops};
 use crate::error::Result;
 use crate::model::energy::CycleSums;
@@ -258,14 +258,19 @@ impl GpuContext {
                     1
                 };
         let loops_per_step = 1 + gears as u32 * (1 + per_gear) + (run.ocv.len() / 2) as u32;
+        // Every per-configuration buffer (each gear's parameters, the state) within a binding.
+        let bytes_per_config =
+            (gears * std::mem::size_of::<GpuCycleParams>()).max(std::mem::size_of::<GpuCycleState>()) as u64;
+        let per_group = WORKGROUP as usize * lanes;
+        let max_chunk = self.chunk_cells(ChunkShape { bytes_per_config, per_group, multiple: per_group })?;
         let plan = Plan {
             kernel: if range { "range" } else { "cycle" },
             loops_per_step,
             pipeline: &pipeline,
             n: n_cfg,
-            chunk: self.max_chunk.min(n_cfg.div_ceil(WORKGROUP as usize) * WORKGROUP as usize),
+            chunk: max_chunk.min(n_cfg.div_ceil(WORKGROUP as usize) * WORKGROUP as usize),
             pad: lanes,
-            per_group: WORKGROUP as usize * lanes,
+            per_group,
             steps,
             segments: Segments::Evals(SEGMENT_EVALS),
             counter: range.then_some(COUNTER),

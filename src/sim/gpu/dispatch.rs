@@ -305,7 +305,9 @@ impl GpuContext {
                         None
                     }
                 };
-                let took = t0.elapsed().as_secs_f64();
+                let took_time = t0.elapsed();
+                self.dispatch_ns.fetch_add(took_time.as_nanos() as u64, std::sync::atomic::Ordering::Relaxed);
+                let took = took_time.as_secs_f64();
                 if self.lose_device {
                     self.device.destroy();
                 }

@@ -4,7 +4,7 @@
 use std::borrow::Cow;
 use std::collections::HashMap;
 
-use super::context::GpuContext;
+use super::context::{ChunkShape, GpuContext};
 use super::dispatch::{
     Buffers, GROUP_CELLS, PER_INVOCATION, Plan, Progress, Segments, WORKGROUP, compute_layout, padded, search_loops,
 };
@@ -207,15 +207,26 @@ impl GpuContext {
         // per try).
         let searches: u32 = [table, table_b].iter().map(|t| if t.is_empty() { 0 } else { search_loops(t.len()) }).sum();
         let loops_per_step = 4 + 2 * 4 * (4 + 6) * searches;
+        // Every per-configuration buffer (parameters, gearbox, state) within a binding.
+        let per_group = WORKGROUP as usize * 4 * spec.sets() as usize;
+        let bytes_per_config = [
+            std::mem::size_of::<GpuParams>(),
+            std::mem::size_of::<GpuState>(),
+            if gears.is_empty() { 0 } else { std::mem::size_of::<GpuGearParams>() },
+        ]
+        .into_iter()
+        .max()
+        .unwrap_or(0) as u64;
+        let max_chunk = self.chunk_cells(ChunkShape { bytes_per_config, per_group, multiple: GROUP_CELLS })?;
         let plan = Plan {
             kernel: "scan",
             loops_per_step,
             pipeline: &pipeline,
             n: params.len(),
             // A multiple of GROUP_CELLS, so the padded tail of the last chunk still fits.
-            chunk: self.max_chunk.min(params.len().div_ceil(GROUP_CELLS) * GROUP_CELLS),
+            chunk: max_chunk.min(params.len().div_ceil(GROUP_CELLS) * GROUP_CELLS),
             pad: PER_INVOCATION,
-            per_group: WORKGROUP as usize * 4 * spec.sets() as usize,
+            per_group,
             steps: s.n_steps(),
             segments: Segments::Timed,
             counter: Some(UNFINISHED),
