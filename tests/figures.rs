@@ -31,8 +31,9 @@ fn shipped_figures(file: &str) -> Vec<Figure> {
     let refs = refine(&scan, &grid, scan.grid.as_ref().unwrap().starts);
     let fronts = pareto_fronts(&scan, &grid);
     let px = drivespace::plot::heatmap::PLOT_PX;
-    let res = drivespace::scan::stream::Results::of_grid(&scan, &grid, px).unwrap();
-    figures(&scan, &res, &refs, &fronts, px)
+    let mut res = drivespace::scan::stream::Results::of_grid(&scan, &grid, px).unwrap();
+    let plane = res.plane.take();
+    figures(&scan, &res, plane, &refs, &fronts, px)
 }
 
 /// Pairs of recorded boxes that collide: a label with any other box, or two legend entries.
@@ -268,5 +269,51 @@ fn svg_figures_are_bounded_by_their_pixels() {
         let (w, h) = (f.canvas.width() as usize, f.canvas.height() as usize);
         assert!(svg_elements(&svg) <= w * h, "{}: {} elements", f.image.file, svg_elements(&svg));
         assert!(svg.len() < 2_000_000, "{}: {} bytes", f.image.file, svg.len());
+    }
+}
+
+/// A scan's maps are drawn from its plane gathered as columns from the stream (the metrics
+/// the maps may read, each objective's infeasible cells), not from every cell's metrics:
+/// they equal, pixel for pixel, the maps drawn from the grid in memory — with constraints
+/// (hatched cells, constraint iso-lines), file contours, and an axis reduced to the raster.
+#[test]
+fn maps_from_the_gathered_plane_equal_the_maps_of_the_grid() {
+    use drivespace::plot::heatmap::{PLOT_PX, render};
+    let cases = [
+        (
+            "scans/mini-cooper-se-range.toml",
+            r#"scan.axes=[{path="vehicle.gear_ratio",min=4,max=14,points=40},{path="motor.max_torque_nm",min=150,max=500,points=36}]"#,
+        ),
+        (
+            "scans/mini-cooper-se.toml",
+            r#"scan.axes=[{path="vehicle.gear_ratio",min=4,max=16,points=700},{path="motor.max_torque_nm",min=150,max=700,points=9}]"#,
+        ),
+    ];
+    for (file, axes) in cases {
+        let scan = common::load(file, &[axes, "scan.reference_points=[]"]);
+        let grid = evaluate(&scan, &Backend::Cpu, false, false).unwrap();
+        let mut res = drivespace::scan::stream::Results::of_grid(&scan, &grid, PLOT_PX).unwrap();
+        assert!(matches!(res.plane, Some(drivespace::scan::stream::Plane::Map(_))), "{file}: a 2-D plane as columns");
+        let reduced = res.plane_reduced;
+        let plane = res.plane.take();
+        let streamed = figures(&scan, &res, plane, &[], &[], PLOT_PX);
+        let held = drivespace::scan::outputs::figures::heatmap_specs(&scan, &grid, &[]);
+        assert!(held.len() > 4, "{file}: {} maps", held.len());
+        for (image, spec) in &held {
+            let f = streamed.iter().find(|f| f.image.file == image.file).unwrap_or_else(|| panic!("{}", image.file));
+            let canvas = render(spec).0;
+            let (w, h) = (canvas.width(), canvas.height());
+            assert_eq!((w, h), (f.canvas.width(), f.canvas.height()), "{}", image.file);
+            let differ = (0..h)
+                .flat_map(|y| (0..w).map(move |x| (x, y)))
+                .filter(|&(x, y)| canvas.get(x, y) != f.canvas.get(x, y))
+                .count();
+            assert_eq!(differ, 0, "{file} {}: {differ} pixels differ (reduced: {reduced})", image.file);
+        }
+        if file.ends_with("range.toml") {
+            assert!(held.iter().any(|(_, s)| s.infeasible.iter().any(|&b| b)), "{file}: some cells hatched");
+        } else {
+            assert!(reduced, "{file}: 700 points on x are more than the plot's pixels");
+        }
     }
 }

@@ -327,7 +327,9 @@ fn a_long_one_axis_scan_draws_a_sample_of_its_line() {
     let scan = load(MINI, &[&set, "scan.reference_points=[]"]);
     let whole = evaluate(&scan, &Backend::Cpu, false, false).unwrap();
     let res = Results::of_grid(&scan, &whole, drivespace::plot::heatmap::PLOT_PX).unwrap();
-    let plane = res.plane.as_ref().unwrap();
+    let Some(drivespace::scan::stream::Plane::Line(plane)) = res.plane.as_ref() else {
+        panic!("a 1-D scan plots a line")
+    };
     assert!(res.plane_reduced);
     assert!(plane.cells() <= LINE_POINTS + 1 && plane.cells() > LINE_POINTS / 2, "{}", plane.cells());
     assert_eq!(plane.values[0].last(), whole.values[0].last(), "the last point is drawn");

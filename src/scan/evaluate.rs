@@ -283,13 +283,48 @@ impl MetricColumns {
     /// ([`Grid::objective_valid`] of every cell, from the columns: made as published,
     /// `Some(grid.full_run)`, so that a hidden quantity counts as not reached).
     pub fn objective_validity(&self, scan: &Scan, grid: &Grid) -> Vec<Vec<bool>> {
-        let n = grid.cells();
+        self.validity(scan, grid.cells(), |id| self.values_of(scan, grid, id))
+    }
+
+    /// Columns gathered elsewhere: `values[j]` of entry `j` of the scan's metric names where
+    /// `made[j]` (every one of `cells` cells).
+    pub fn from_parts(values: Vec<Vec<Option<f64>>>, made: Vec<bool>) -> Self {
+        MetricColumns { values, made }
+    }
+
+    /// The column of metric `id`, which was made: columns without their cells' metrics
+    /// (a gathered plane) have no fallback, and a figure that reads a metric it did not ask
+    /// for is a bug.
+    pub fn made(&self, scan: &Scan, id: MetricId) -> &[Option<f64>] {
+        self.get(&scan.metric_names, id).unwrap_or_else(|| panic!("the column of {id:?} was not made"))
+    }
+
+    /// [`MetricColumns::made`], taken out (the column is no longer made).
+    pub fn take_made(&mut self, scan: &Scan, id: MetricId) -> Vec<Option<f64>> {
+        self.made(scan, id);
+        let j = scan.metric_names.entries.iter().position(|e| e.1 == id).expect("made above");
+        self.made[j] = false;
+        std::mem::take(&mut self.values[j])
+    }
+
+    /// [`MetricColumns::objective_validity`] of `cells` cells whose terms' columns were all
+    /// made.
+    pub fn made_validity(&self, scan: &Scan, cells: usize) -> Vec<Vec<bool>> {
+        self.validity(scan, cells, |id| std::borrow::Cow::Borrowed(self.made(scan, id)))
+    }
+
+    fn validity<'a>(
+        &'a self,
+        scan: &Scan,
+        n: usize,
+        column: impl Fn(MetricId) -> std::borrow::Cow<'a, [Option<f64>]> + Sync,
+    ) -> Vec<Vec<bool>> {
         scan.objectives
             .par_iter()
             .map(|o| {
                 let mut valid = vec![true; n];
                 for t in &o.objective.terms {
-                    let col = self.values_of(scan, grid, t.metric);
+                    let col = column(t.metric);
                     valid.iter_mut().zip(col.iter()).for_each(|(ok, v)| *ok &= v.is_some());
                 }
                 valid

@@ -137,7 +137,7 @@ pub fn run_scan(scan: &Scan, opts: &RunOptions<'_>, out: &Path) -> Result<ScanSu
                 collect.finish(scan, &mut src)?
             }
         };
-        finish_outputs(scan, &results, opts, set, &[], move || match join {
+        finish_outputs(scan, results, opts, set, &[], move || match join {
             Some(j) => j(),
             None => Ok(written.unwrap_or_default()),
         })
@@ -178,7 +178,7 @@ pub fn run_scan_grid(scan: &Scan, opts: &RunOptions<'_>, out: &Path) -> Result<(
     files.finish()?;
     let write_s = t.elapsed().as_secs_f64();
     let results = Results::of_grid(scan, &grid, raster_px(opts))?;
-    finish_outputs(scan, &results, opts, set, &[], || Ok(write_s)).map(|s| (s, grid))
+    finish_outputs(scan, results, opts, set, &[], || Ok(write_s)).map(|s| (s, grid))
 }
 
 /// The scan without files: the grid evaluated, refined, and the summary that `summary.json`
@@ -253,7 +253,7 @@ pub fn merge_parts(
     files.finish()?;
     let results = collect.finish(scan, &mut src)?;
     let write_s = t.elapsed().as_secs_f64();
-    finish_outputs(scan, &results, opts, set, carry, || Ok(write_s))
+    finish_outputs(scan, results, opts, set, carry, || Ok(write_s))
 }
 
 /// Everything after the evaluation, shared by `scan` and `merge`: the refinement, the
@@ -264,13 +264,16 @@ pub fn merge_parts(
 /// the time spent writing them [s].
 pub fn finish_outputs(
     scan: &Scan,
-    res: &Results,
+    mut results: Results,
     opts: &RunOptions<'_>,
     set: OutputSet,
     carry: &[(std::path::PathBuf, String)],
     grid_files: impl FnOnce() -> Result<f64>,
 ) -> Result<ScanSummary> {
     let out = set.dir();
+    // The figures take the plane; everything after them reads the rest.
+    let plane = results.plane.take();
+    let res = &results;
     for (src, name) in carry {
         let dst = out.join(name);
         if let Some(d) = dst.parent() {
@@ -291,7 +294,7 @@ pub fn finish_outputs(
     for f in &fronts {
         pareto.push(files::write_pareto_csv(res, f, out)?);
     }
-    let figs = figures::figures(scan, res, &refs, &fronts, raster_px(opts));
+    let figs = figures::figures(scan, res, plane, &refs, &fronts, raster_px(opts));
     let images = figures::write_figures(figs, out, opts.outputs.image_scale)?;
     let images_s = t.elapsed().as_secs_f64();
     let write_csv_s = grid_files()?;

@@ -15,6 +15,7 @@ use std::path::{Path, PathBuf};
 use rayon::prelude::*;
 
 use super::evaluate::{EvalTimings, Grid, MetricColumns};
+use super::outputs::figures::DrawnCells;
 use super::reduce::Reductions;
 use super::{Axis, Scan};
 use crate::columnar::{Column, Data, GroupReader};
@@ -43,6 +44,21 @@ struct Gather {
     metrics: Vec<Metrics>,
     objectives: Vec<Vec<f64>>,
     traction: Option<Vec<f64>>,
+    /// A 2-D plane gathered as its maps read it: columns instead of `metrics`.
+    columns: Option<ColumnPlane>,
+}
+
+/// The metric columns and infeasible cells of a plane ([`DrawnCells`]), gathered a chunk's
+/// columns at a time: 16 bytes a cell for each metric the maps may read, rather than every
+/// cell's whole metrics (392 bytes), most of which no map reads.
+struct ColumnPlane {
+    /// Per entry of the scan's metric names, whether its column is gathered, and its value
+    /// at each position of the view (empty where not gathered).
+    made: Vec<bool>,
+    values: Vec<Vec<Option<f64>>>,
+    /// Per objective, whether each position fails one of its constraints (empty where it
+    /// has none).
+    infeasible: Vec<Vec<bool>>,
 }
 
 impl Gather {
@@ -56,6 +72,71 @@ impl Gather {
             metrics: if sequential { Vec::with_capacity(cells.len()) } else { vec![Metrics::blank(); cells.len()] },
             objectives: vec![vec![f64::NAN; cells.len()]; n_objectives],
             traction: None,
+            columns: None,
+        }
+    }
+
+    /// A gather of `cells` as the maps read them ([`DrawnCells`]): the columns of `wanted`
+    /// and each objective's infeasible cells, no metrics.
+    fn of_columns(scan: &Scan, cells: &[usize], wanted: &[crate::metrics::MetricId]) -> Self {
+        let n = cells.len();
+        let made: Vec<bool> = scan.metric_names.entries.iter().map(|e| wanted.contains(&e.1)).collect();
+        let values = made.iter().map(|&m| if m { vec![None; n] } else { Vec::new() }).collect();
+        let infeasible = scan
+            .objectives
+            .iter()
+            .map(|o| if o.objective.constraints().is_empty() { Vec::new() } else { vec![false; n] })
+            .collect();
+        let mut g = Gather { metrics: Vec::new(), ..Gather::new(cells, scan.objectives.len()) };
+        g.columns = Some(ColumnPlane { made, values, infeasible });
+        g
+    }
+
+    /// [`Gather::take`] of a column gather: the chunk's `columns` (all made, as published)
+    /// give the plane's, its cells' metrics the infeasible cells.
+    fn take_columns(&mut self, scan: &Scan, first: usize, chunk: &Grid, columns: &MetricColumns) {
+        let end = first + chunk.cells();
+        let from = self.order.partition_point(|p| p.0 < first);
+        let to = from + self.order[from..].partition_point(|p| p.0 < end);
+        let sel = &self.order[from..to];
+        let plane = self.columns.as_mut().expect("a column gather");
+        plane.values.par_iter_mut().zip(&plane.made).zip(&columns.values).filter(|((_, m), _)| **m).for_each(
+            |((out, _), col)| {
+                for &(c, p) in sel {
+                    out[p] = col[c - first];
+                }
+            },
+        );
+        for (o, inf) in plane.infeasible.iter_mut().enumerate().filter(|(_, v)| !v.is_empty()) {
+            let obj = &scan.objectives[o].objective;
+            for &(c, p) in sel {
+                inf[p] = !obj.feasible(&chunk.metrics[c - first], &scan.settings);
+            }
+        }
+        for (o, v) in self.objectives.iter_mut().enumerate() {
+            for &(c, p) in sel {
+                v[p] = chunk.objectives[o][c - first];
+            }
+        }
+        if let Some(t) = &chunk.traction_ratio {
+            let n = self.order.len();
+            let out = self.traction.get_or_insert_with(|| vec![f64::NAN; n]);
+            for &(c, p) in sel {
+                out[p] = t[c - first];
+            }
+        }
+    }
+
+    /// The cells of a column gather over (reduced) `axes`.
+    fn into_cells(self, axes: Vec<Axis>) -> DrawnCells {
+        let plane = self.columns.expect("a column gather");
+        DrawnCells {
+            axes,
+            cells: self.order.len(),
+            columns: MetricColumns::from_parts(plane.values, plane.made),
+            objectives: self.objectives,
+            infeasible: plane.infeasible,
+            traction_ratio: self.traction,
         }
     }
 
@@ -124,6 +205,14 @@ pub struct MapView {
     pub grid: Grid,
 }
 
+/// The cells a scan of one or two axes plots.
+pub enum Plane {
+    /// A 1-D scan's line: its cells as a grid.
+    Line(Grid),
+    /// A 2-D scan's maps: their cells as the maps read them.
+    Map(DrawnCells),
+}
+
 /// What the outputs read of an evaluated grid: its axes, the reductions over every cell,
 /// the cells its figures draw, and the refinement's seeds.
 pub struct Results {
@@ -137,7 +226,7 @@ pub struct Results {
     /// grid with more points on an axis than its maps have pixels, one cell per pixel:
     /// [`crate::plot::heatmap::raster_indices`]; a 1-D grid of more than [`LINE_POINTS`],
     /// every k-th cell and the last).
-    pub plane: Option<Grid>,
+    pub plane: Option<Plane>,
     /// Whether `plane` is reduced to the raster.
     pub plane_reduced: bool,
     pub map: MapView,
@@ -421,7 +510,8 @@ impl Collector {
                 axes[0].points = ix.len();
                 axes[1].points = iy.len();
                 let vals = vec![ix.iter().map(|&i| values[0][i]).collect(), iy.iter().map(|&j| values[1][j]).collect()];
-                Some(PlaneGather { gather: Gather::new(&cells, n_obj), axes, values: vals, reduced })
+                let wanted = crate::scan::outputs::figures::map_metrics(scan, &g.axes);
+                Some(PlaneGather { gather: Gather::of_columns(scan, &cells, &wanted), axes, values: vals, reduced })
             }
             _ => None,
         };
@@ -479,7 +569,10 @@ impl Collector {
                     });
                 }
                 if let Some(p) = plane.as_mut() {
-                    p.gather.take(first, chunk);
+                    match p.gather.columns.is_some() {
+                        true => p.gather.take_columns(scan, first, chunk, columns),
+                        false => p.gather.take(first, chunk),
+                    }
                 }
                 if let Some(m) = map.as_mut() {
                     m.gather.take(first, chunk);
@@ -578,7 +671,8 @@ impl Collector {
             .collect();
         let (full_run, timings) = (self.full_run, self.timings);
         let (plane, plane_reduced) = match self.plane {
-            Some(p) => (Some(p.gather.into_grid(p.axes, p.values, full_run, timings)), p.reduced),
+            Some(p) if p.gather.columns.is_some() => (Some(Plane::Map(p.gather.into_cells(p.axes))), p.reduced),
+            Some(p) => (Some(Plane::Line(p.gather.into_grid(p.axes, p.values, full_run, timings))), p.reduced),
             None => (None, false),
         };
         let slices = slices

@@ -10,6 +10,7 @@ use super::Image;
 use super::files::ParetoFront;
 use crate::error::Result;
 use crate::metrics::MetricId;
+use crate::metrics::Metrics;
 use crate::model::params::ParamPath;
 use crate::plot::canvas::{CYAN, Canvas, Color, MAGENTA, ORANGE, RED, WHITE};
 use crate::plot::heatmap::{self, AxisMap, ContourOverlay, HeatmapSpec, SearchPath, contour_segments};
@@ -19,7 +20,7 @@ use crate::scan::evaluate::{Grid, MetricColumns};
 use crate::scan::inputs::fmt_sig;
 use crate::scan::reduce::{Reductions, Sketch};
 use crate::scan::refine::Refinement;
-use crate::scan::stream::Results;
+use crate::scan::stream::{Plane, Results};
 use crate::scan::{Scan, Spacing};
 
 /// Write a figure as `file` (PNG at `scale`) and beside it as SVG; returns the PNG.
@@ -36,20 +37,26 @@ fn save(cv: &Canvas, out: &Path, file: &str, scale: f32) -> Result<Vec<u8>> {
 /// times the feasible values, would otherwise take the whole colour scale.
 pub fn objective_values(scan: &Scan, grid: &Grid, o: usize) -> (Vec<Option<f64>>, Vec<bool>) {
     let valid: Vec<bool> = (0..grid.cells()).map(|c| grid.objective_valid(scan, o, c)).collect();
-    objective_values_of(scan, grid, o, &valid)
+    objective_values_of(&grid.objectives[o], &valid, infeasible_cells(scan, o, &grid.metrics))
 }
 
-/// [`objective_values`] with the objective's validity per cell known
-/// ([`MetricColumns::objective_validity`]).
-fn objective_values_of(scan: &Scan, grid: &Grid, o: usize, valid: &[bool]) -> (Vec<Option<f64>>, Vec<bool>) {
+/// The cells whose `metrics` fail one of objective `o`'s constraints (empty where it has
+/// none).
+pub fn infeasible_cells(scan: &Scan, o: usize, metrics: &[Metrics]) -> Vec<bool> {
     let obj = &scan.objectives[o].objective;
-    let infeasible: Vec<bool> = if obj.constraints().is_empty() {
-        vec![]
-    } else {
-        grid.metrics.iter().map(|m| !obj.feasible(m, &scan.settings)).collect()
-    };
-    let values = (0..grid.cells())
-        .map(|c| (valid[c] && !infeasible.get(c).copied().unwrap_or(false)).then_some(grid.objectives[o][c]))
+    if obj.constraints().is_empty() {
+        return vec![];
+    }
+    metrics.iter().map(|m| !obj.feasible(m, &scan.settings)).collect()
+}
+
+/// [`objective_values`] from the objective's values per cell, its validity
+/// ([`MetricColumns::objective_validity`]) and its infeasible cells ([`infeasible_cells`]).
+fn objective_values_of(values: &[f64], valid: &[bool], infeasible: Vec<bool>) -> (Vec<Option<f64>>, Vec<bool>) {
+    let values = values
+        .iter()
+        .enumerate()
+        .map(|(c, &v)| (valid[c] && !infeasible.get(c).copied().unwrap_or(false)).then_some(v))
         .collect();
     (values, infeasible)
 }
@@ -138,10 +145,7 @@ pub fn plotted_metrics_of(
         entries.sort_by_key(|e| ids.iter().position(|i| *i == e.1.1).unwrap_or(usize::MAX));
     }
     for (k, (name, id, _)) in entries {
-        let dup = matches!(id, MetricId::GearRatio)
-            && axes.iter().any(|a| matches!(a.path, ParamPath::GearRatio | ParamPath::GearRatio0))
-            || matches!(id, MetricId::MaxTorque) && axes.iter().any(|a| a.path == ParamPath::MaxTorque);
-        if dup {
+        if duplicates_an_axis(*id, axes) {
             continue;
         }
         let span = stats.metrics[k];
@@ -158,6 +162,63 @@ pub fn plotted_metrics_of(
         }
     }
     (out, constant)
+}
+
+/// Whether metric `id` is an axis of the grid (the gear ratio or the peak torque), which a
+/// map of its own would only repeat.
+fn duplicates_an_axis(id: MetricId, axes: &[crate::scan::Axis]) -> bool {
+    matches!(id, MetricId::GearRatio)
+        && axes.iter().any(|a| matches!(a.path, ParamPath::GearRatio | ParamPath::GearRatio0))
+        || matches!(id, MetricId::MaxTorque) && axes.iter().any(|a| a.path == ParamPath::MaxTorque)
+}
+
+/// Every metric a 2-D grid's maps over `axes` may read: each the file's map choice draws
+/// (which of them vary is known only from the reductions over every cell), each contour's,
+/// and each objective's terms (constraints among them).
+pub fn map_metrics(scan: &Scan, axes: &[crate::scan::Axis]) -> Vec<MetricId> {
+    let choice = scan.grid.as_ref().map(|g| g.maps.clone()).unwrap_or_default();
+    let mut ids: Vec<MetricId> = scan
+        .metric_names
+        .entries
+        .iter()
+        .map(|e| e.1)
+        .filter(|&id| !duplicates_an_axis(id, axes) && choice.draws(id))
+        .collect();
+    ids.extend(scan.grid.iter().flat_map(|g| g.contours.iter().map(|c| c.metric)));
+    ids.extend(scan.objectives.iter().flat_map(|o| o.objective.terms.iter().map(|t| t.metric)));
+    ids
+}
+
+/// The cells a 2-D grid's maps draw, as the maps read them: the columns of
+/// [`map_metrics`] (as published), each objective's values and infeasible cells, and the
+/// traction ratio, without each cell's whole metrics. A scan gathers its plane this way from
+/// the stream of chunks ([`crate::scan::stream`]); [`DrawnCells::of_grid`] makes it of a
+/// grid in memory.
+pub struct DrawnCells {
+    /// The drawn cells' axes (the raster's where the grid is reduced to it).
+    pub axes: Vec<crate::scan::Axis>,
+    pub cells: usize,
+    pub columns: MetricColumns,
+    /// `objectives[o][c]`, as [`Grid::objectives`].
+    pub objectives: Vec<Vec<f64>>,
+    /// Per objective, its [`infeasible_cells`].
+    pub infeasible: Vec<Vec<bool>>,
+    pub traction_ratio: Option<Vec<f64>>,
+}
+
+impl DrawnCells {
+    /// The drawn cells of `grid`, every one of its cells.
+    pub fn of_grid(scan: &Scan, grid: &Grid) -> DrawnCells {
+        let wanted = map_metrics(scan, &grid.axes);
+        DrawnCells {
+            axes: grid.axes.clone(),
+            cells: grid.cells(),
+            columns: MetricColumns::of_wanted(scan, &grid.metrics, Some(grid.full_run), Some(&wanted)),
+            objectives: grid.objectives.clone(),
+            infeasible: (0..scan.objectives.len()).map(|o| infeasible_cells(scan, o, &grid.metrics)).collect(),
+            traction_ratio: grid.traction_ratio.clone(),
+        }
+    }
 }
 
 /// The iso-lines of a 2-D grid's maps: the file's contours and the traction limit on every
@@ -177,13 +238,13 @@ struct ContourParts {
 }
 
 impl ContourParts {
-    fn of(scan: &Scan, grid: &Grid, columns: &MetricColumns) -> ContourParts {
+    fn of(scan: &Scan, cells: &DrawnCells) -> ContourParts {
         let empty = ContourParts { file: vec![], traction: None, drawn: vec![], raster: None };
         let Some(g) = &scan.grid else { return empty };
-        if grid.axes.len() != 2 {
+        if cells.axes.len() != 2 {
             return empty;
         }
-        let (nx, ny) = (grid.axes[0].points, grid.axes[1].points);
+        let (nx, ny) = (cells.axes[0].points, cells.axes[1].points);
         let colors: [Color; 4] = [WHITE, CYAN, ORANGE, MAGENTA];
         // One task per contour family (its values read once), in the file's order.
         let file: Vec<Vec<ContourOverlay>> = g
@@ -191,7 +252,7 @@ impl ContourParts {
             .par_iter()
             .enumerate()
             .map(|(k, c)| {
-                let values = columns.values_of(scan, grid, c.metric);
+                let values = cells.columns.made(scan, c.metric);
                 let shown = |level: f64| {
                     let v = level * c.label_scale;
                     if v.fract() == 0.0 { format!("{v:.0}") } else { format!("{v:.1}") }
@@ -200,7 +261,7 @@ impl ContourParts {
                 c.values
                     .iter()
                     .map(|&level| ContourOverlay {
-                        segments: contour_segments(&values, nx, ny, level),
+                        segments: contour_segments(values, nx, ny, level),
                         label: c.label.replace("{}", &shown(level)),
                         color: colors[k % colors.len()],
                         family: family.clone(),
@@ -208,7 +269,7 @@ impl ContourParts {
                     .collect()
             })
             .collect();
-        let traction = grid.traction_ratio.as_ref().map(|r| {
+        let traction = cells.traction_ratio.as_ref().map(|r| {
             let values: Vec<Option<f64>> = r.iter().map(|v| Some(*v)).collect();
             ContourOverlay {
                 segments: contour_segments(&values, nx, ny, 1.0),
@@ -228,7 +289,7 @@ impl ContourParts {
 
     /// Objective `o`'s map: the file's contours, the objective's own constraint boundaries
     /// (each metric and bound once, one colour each), then the traction limit.
-    fn objective_map(&self, scan: &Scan, grid: &Grid, columns: &MetricColumns, o: usize) -> Vec<ContourOverlay> {
+    fn objective_map(&self, scan: &Scan, columns: &MetricColumns, o: usize) -> Vec<ContourOverlay> {
         let mut out = self.file.clone();
         let Some((nx, ny)) = self.raster else { return out };
         let mut seen = self.drawn.clone();
@@ -241,14 +302,14 @@ impl ContourParts {
             seen.push((metric, value.to_bits()));
             let color = constraint_colors[k_constraint % constraint_colors.len()];
             k_constraint += 1;
-            let values = columns.values_of(scan, grid, metric);
+            let values = columns.made(scan, metric);
             let label = format!(
                 "{} {} {value} (constraint)",
                 scan.metric_names.name_of(metric),
                 if lower { ">=" } else { "<=" }
             );
             out.push(ContourOverlay {
-                segments: contour_segments(&values, nx, ny, value),
+                segments: contour_segments(values, nx, ny, value),
                 family: label.clone(),
                 label,
                 color,
@@ -272,14 +333,16 @@ pub struct Figure {
 pub fn figures(
     scan: &Scan,
     res: &Results,
+    plane: Option<Plane>,
     refs: &[Refinement],
     fronts: &[ParetoFront],
     raster_px: usize,
 ) -> Vec<Figure> {
-    let mut out: Vec<Figure> = match (&res.plane, res.axes.len()) {
-        (Some(plane), 2) => specs_of(
+    let mut out: Vec<Figure> = match plane {
+        Some(Plane::Map(cells)) => specs_of(
             scan,
-            Drawn { grid: plane, axes: &res.axes, reduced: res.plane_reduced, stats: &res.stats },
+            Drawn { axes: &res.axes, reduced: res.plane_reduced, stats: &res.stats },
+            cells,
             refs,
             None,
             true,
@@ -288,11 +351,11 @@ pub fn figures(
         .into_par_iter()
         .map(|(image, spec)| Figure { image, canvas: heatmap::render(&spec).0 })
         .collect(),
-        (Some(plane), _) => line_plots(scan, plane, refs)
+        Some(Plane::Line(plane)) => line_plots(scan, &plane, refs)
             .into_par_iter()
             .map(|(image, p)| Figure { image, canvas: lines::render(&p).0 })
             .collect(),
-        (None, _) => slice_specs_px(scan, res, refs, raster_px)
+        None => slice_specs_px(scan, res, refs, raster_px)
             .into_par_iter()
             .map(|(image, spec)| Figure { image, canvas: heatmap::render(&spec).0 })
             .collect(),
@@ -440,12 +503,11 @@ pub fn heatmap_specs(scan: &Scan, grid: &Grid, refs: &[Refinement]) -> Vec<(Imag
     specs_of_grid(scan, grid, refs, None, true, heatmap::PLOT_PX)
 }
 
-/// A 2-D grid as its maps draw it: the cells drawn (`grid`: every cell, or one per pixel
-/// where `reduced`), the full grid's `axes`, and the reductions over every cell (the
+/// A 2-D grid as its maps draw it: the full grid's `axes`, whether the cells drawn are
+/// one per pixel (`reduced`) rather than every cell, and the reductions over every cell (the
 /// colour scales and which metrics vary come from these).
 #[derive(Clone, Copy)]
 pub struct Drawn<'a> {
-    pub grid: &'a Grid,
     pub axes: &'a [crate::scan::Axis],
     pub reduced: bool,
     pub stats: &'a Reductions,
@@ -462,9 +524,9 @@ fn specs_of_grid(
 ) -> Vec<(Image, HeatmapSpec)> {
     let stats = Reductions::of_grid(scan, grid);
     let reduced = reduce_to_raster(grid, raster_px);
-    let d =
-        Drawn { grid: reduced.as_ref().unwrap_or(grid), axes: &grid.axes, reduced: reduced.is_some(), stats: &stats };
-    specs_of(scan, d, refs, only, metrics, raster_px)
+    let cells = DrawnCells::of_grid(scan, reduced.as_ref().unwrap_or(grid));
+    let d = Drawn { axes: &grid.axes, reduced: reduced.is_some(), stats: &stats };
+    specs_of(scan, d, cells, refs, only, metrics, raster_px)
 }
 
 /// A fraction of a raster's plot (cell centres at `(k + ½)/p`) to the fraction of the full
@@ -515,20 +577,22 @@ pub fn reduce_to_raster(grid: &Grid, px: usize) -> Option<Grid> {
 
 /// The heatmaps of a 2-D grid: of objective `only` (every objective where `None`), then,
 /// with `metrics`, of every metric that varies.
+#[allow(clippy::too_many_arguments)]
 fn specs_of(
     scan: &Scan,
     drawn: Drawn<'_>,
+    mut cells: DrawnCells,
     refs: &[Refinement],
     only: Option<usize>,
     metrics: bool,
     raster_px: usize,
 ) -> Vec<(Image, HeatmapSpec)> {
     let g = scan.grid.as_ref().expect("grid");
-    let Drawn { grid, axes, reduced, stats } = drawn;
+    let Drawn { axes, reduced, stats } = drawn;
     // Values are placed by the full grid's axes; they are drawn from the raster.
     let (xm, ym) = (axis_map(&axes[0]), axis_map(&axes[1]));
     let (xl, yl) = (axes[0].path.label().to_string(), axes[1].path.label().to_string());
-    let raster = reduced.then(|| (grid.axes[0].points, grid.axes[1].points));
+    let raster = reduced.then(|| (cells.axes[0].points, cells.axes[1].points));
     // Iso-lines are found on the raster and placed where they cross the full grid (between
     // the cells the raster samples, interpolated along each axis).
     let place = |mut c: Vec<ContourOverlay>| {
@@ -546,15 +610,10 @@ fn specs_of(
         c
     };
     let plotted = if metrics { plotted_metrics_of(scan, axes, stats).0 } else { Vec::new() };
-    // The metrics the maps read (drawn, iso-lines, the objectives' terms, constraints among
-    // them), as columns made in one pass over the cells' metrics: a pass per map read a
-    // cache line of each cell's metrics per map.
-    let mut wanted: Vec<MetricId> = plotted.iter().map(|p| p.1).collect();
-    wanted.extend(g.contours.iter().map(|c| c.metric));
-    wanted.extend(scan.objectives.iter().flat_map(|o| o.objective.terms.iter().map(|t| t.metric)));
-    let mut columns = MetricColumns::of_wanted(scan, &grid.metrics, Some(grid.full_run), Some(&wanted));
-    let valid = columns.objective_validity(scan, grid);
-    let parts = ContourParts::of(scan, grid, &columns);
+    // The metrics the maps read come as columns ([`map_metrics`]); the validity of each
+    // objective from its terms' columns.
+    let valid = cells.columns.made_validity(scan, cells.cells);
+    let parts = ContourParts::of(scan, &cells);
     let overlays = place(parts.metric_maps());
     // Each map's values are read, and its spec built, in a task of its own.
     let objectives: Vec<usize> = (0..scan.objectives.len()).filter(|o| only.is_none_or(|k| k == *o)).collect();
@@ -578,7 +637,7 @@ fn specs_of(
             .collect();
         // With constraints: the feasible cells on the colour scale, the rest hatched over
         // the grey of no value.
-        let (values, infeasible) = objective_values_of(scan, grid, o, &valid[o]);
+        let (values, infeasible) = objective_values_of(&cells.objectives[o], &valid[o], cells.infeasible[o].clone());
         let grey_label = if infeasible.iter().any(|&b| b) {
             "not reached, or infeasible (hatched)".to_string()
         } else {
@@ -606,7 +665,7 @@ fn specs_of(
                 y: ym,
                 values,
                 log_color: spec.log_color,
-                contours: place(parts.objective_map(scan, grid, &columns, o)),
+                contours: place(parts.objective_map(scan, &cells.columns, o)),
                 paths,
                 best,
                 references,
@@ -622,7 +681,7 @@ fn specs_of(
         })
         .collect();
     // The iso-lines and the objectives' maps are made: each metric map takes its column.
-    let taken: Vec<Vec<Option<f64>>> = plotted.iter().map(|(_, id)| columns.take(scan, grid, *id)).collect();
+    let taken: Vec<Vec<Option<f64>>> = plotted.iter().map(|(_, id)| cells.columns.take_made(scan, *id)).collect();
     specs.par_extend(plotted.into_par_iter().zip(taken).map(|((name, id), mut values)| {
         // Engineering units for people (km/h, kW); the iso-lines are computed in SI.
         let (label, scale) = scan.metric_names.display_of(id);
