@@ -48,6 +48,19 @@ struct Gather {
     columns: Option<ColumnPlane>,
 }
 
+/// Write `v` at position `p` of `out`: appended where `p` is next (a view in the cells'
+/// order, as a 2-D plane is), else over `blank`s grown to it.
+fn put<T: Copy>(out: &mut Vec<T>, p: usize, v: T, blank: T) {
+    if p == out.len() {
+        out.push(v);
+    } else {
+        if p > out.len() {
+            out.resize(p + 1, blank);
+        }
+        out[p] = v;
+    }
+}
+
 /// The metric columns and infeasible cells of a plane ([`DrawnCells`]), gathered a chunk's
 /// columns at a time: 16 bytes a cell for each metric the maps may read, rather than every
 /// cell's whole metrics (392 bytes), most of which no map reads.
@@ -81,11 +94,14 @@ impl Gather {
     fn of_columns(scan: &Scan, cells: &[usize], wanted: &[crate::metrics::MetricId]) -> Self {
         let n = cells.len();
         let made: Vec<bool> = scan.metric_names.entries.iter().map(|e| wanted.contains(&e.1)).collect();
-        let values = made.iter().map(|&m| if m { vec![None; n] } else { Vec::new() }).collect();
+        // Reserved, not filled: each chunk's take writes its part (first touches of the
+        // memory included) beside the chunk's reductions, not all of it here before the
+        // first chunk.
+        let values = made.iter().map(|&m| if m { Vec::with_capacity(n) } else { Vec::new() }).collect();
         let infeasible = scan
             .objectives
             .iter()
-            .map(|o| if o.objective.constraints().is_empty() { Vec::new() } else { vec![false; n] })
+            .map(|o| if o.objective.constraints().is_empty() { Vec::new() } else { Vec::with_capacity(n) })
             .collect();
         let mut g = Gather { metrics: Vec::new(), ..Gather::new(cells, scan.objectives.len()) };
         g.columns = Some(ColumnPlane { made, values, infeasible });
@@ -103,14 +119,17 @@ impl Gather {
         plane.values.par_iter_mut().zip(&plane.made).zip(&columns.values).filter(|((_, m), _)| **m).for_each(
             |((out, _), col)| {
                 for &(c, p) in sel {
-                    out[p] = col[c - first];
+                    put(out, p, col[c - first], None);
                 }
             },
         );
-        for (o, inf) in plane.infeasible.iter_mut().enumerate().filter(|(_, v)| !v.is_empty()) {
+        for (o, inf) in plane.infeasible.iter_mut().enumerate() {
             let obj = &scan.objectives[o].objective;
+            if obj.constraints().is_empty() {
+                continue;
+            }
             for &(c, p) in sel {
-                inf[p] = !obj.feasible(&chunk.metrics[c - first], &scan.settings);
+                put(inf, p, !obj.feasible(&chunk.metrics[c - first], &scan.settings), false);
             }
         }
         for (o, v) in self.objectives.iter_mut().enumerate() {
@@ -128,8 +147,16 @@ impl Gather {
     }
 
     /// The cells of a column gather over (reduced) `axes`.
-    fn into_cells(self, axes: Vec<Axis>) -> DrawnCells {
-        let plane = self.columns.expect("a column gather");
+    fn into_cells(self, scan: &Scan, axes: Vec<Axis>) -> DrawnCells {
+        let mut plane = self.columns.expect("a column gather");
+        // Positions no chunk reached (none, once the stream is complete) as unreached.
+        let n = self.order.len();
+        plane.values.iter_mut().zip(&plane.made).filter(|(_, m)| **m).for_each(|(v, _)| v.resize(n, None));
+        for (o, inf) in plane.infeasible.iter_mut().enumerate() {
+            if !scan.objectives[o].objective.constraints().is_empty() {
+                inf.resize(n, false);
+            }
+        }
         DrawnCells {
             axes,
             cells: self.order.len(),
@@ -671,7 +698,7 @@ impl Collector {
             .collect();
         let (full_run, timings) = (self.full_run, self.timings);
         let (plane, plane_reduced) = match self.plane {
-            Some(p) if p.gather.columns.is_some() => (Some(Plane::Map(p.gather.into_cells(p.axes))), p.reduced),
+            Some(p) if p.gather.columns.is_some() => (Some(Plane::Map(p.gather.into_cells(scan, p.axes))), p.reduced),
             Some(p) => (Some(Plane::Line(p.gather.into_grid(p.axes, p.values, full_run, timings))), p.reduced),
             None => (None, false),
         };
