@@ -76,13 +76,22 @@ struct ColumnPlane {
 
 impl Gather {
     fn new(cells: &[usize], n_objectives: usize) -> Self {
+        Self::with(cells, n_objectives, true)
+    }
+
+    /// A gather of `cells`, with their metrics or (`metrics` false) without.
+    fn with(cells: &[usize], n_objectives: usize, metrics: bool) -> Self {
         let mut order: Vec<(usize, usize)> = cells.iter().copied().enumerate().map(|(p, c)| (c, p)).collect();
         order.sort_unstable();
         let sequential = order.iter().enumerate().all(|(i, &(_, p))| i == p);
         Gather {
             order,
             sequential,
-            metrics: if sequential { Vec::with_capacity(cells.len()) } else { vec![Metrics::blank(); cells.len()] },
+            metrics: match (metrics, sequential) {
+                (false, _) => Vec::new(),
+                (true, true) => Vec::with_capacity(cells.len()),
+                (true, false) => vec![Metrics::blank(); cells.len()],
+            },
             objectives: vec![vec![f64::NAN; cells.len()]; n_objectives],
             traction: None,
             columns: None,
@@ -103,7 +112,7 @@ impl Gather {
             .iter()
             .map(|o| if o.objective.constraints().is_empty() { Vec::new() } else { Vec::with_capacity(n) })
             .collect();
-        let mut g = Gather { metrics: Vec::new(), ..Gather::new(cells, scan.objectives.len()) };
+        let mut g = Gather::with(cells, scan.objectives.len(), false);
         g.columns = Some(ColumnPlane { made, values, infeasible });
         g
     }
@@ -249,10 +258,10 @@ pub struct Results {
     pub full_run: bool,
     pub timings: EvalTimings,
     pub stats: Reductions,
-    /// A scan of one or two axes: the cells its plots draw, as a grid (every cell; a 2-D
-    /// grid with more points on an axis than its maps have pixels, one cell per pixel:
+    /// A scan of one or two axes: the cells its plots draw (every cell; a 2-D grid with more
+    /// points on an axis than its maps have pixels, one cell per pixel:
     /// [`crate::plot::heatmap::raster_indices`]; a 1-D grid of more than [`LINE_POINTS`],
-    /// every k-th cell and the last).
+    /// every k-th cell and the last). The figures take it out.
     pub plane: Option<Plane>,
     /// Whether `plane` is reduced to the raster.
     pub plane_reduced: bool,
