@@ -120,9 +120,7 @@ impl Gather {
     /// [`Gather::take`] of a column gather: the chunk's `columns` (all made, as published)
     /// give the plane's, its cells' metrics the infeasible cells.
     fn take_columns(&mut self, scan: &Scan, first: usize, chunk: &Grid, columns: &MetricColumns) {
-        let end = first + chunk.cells();
-        let from = self.order.partition_point(|p| p.0 < first);
-        let to = from + self.order[from..].partition_point(|p| p.0 < end);
+        let (from, to) = self.span(first, chunk);
         let sel = &self.order[from..to];
         let plane = self.columns.as_mut().expect("a column gather");
         plane.values.par_iter_mut().zip(&plane.made).zip(&columns.values).filter(|((_, m), _)| **m).for_each(
@@ -141,18 +139,7 @@ impl Gather {
                 put(inf, p, !obj.feasible(&chunk.metrics[c - first], &scan.settings), false);
             }
         }
-        for (o, v) in self.objectives.iter_mut().enumerate() {
-            for &(c, p) in sel {
-                v[p] = chunk.objectives[o][c - first];
-            }
-        }
-        if let Some(t) = &chunk.traction_ratio {
-            let n = self.order.len();
-            let out = self.traction.get_or_insert_with(|| vec![f64::NAN; n]);
-            for &(c, p) in sel {
-                out[p] = t[c - first];
-            }
-        }
+        self.take_objectives(first, chunk, from..to);
     }
 
     /// The cells of a column gather over (reduced) `axes`.
@@ -177,25 +164,43 @@ impl Gather {
     }
 
     fn take(&mut self, first: usize, chunk: &Grid) {
-        let end = first + chunk.cells();
-        let from = self.order.partition_point(|p| p.0 < first);
+        let (from, to) = self.span(first, chunk);
         if self.sequential && from != self.metrics.len() {
             // A chunk out of order (not how the stream comes): blanks for the rest first.
             self.metrics.resize(self.order.len(), Metrics::blank());
             self.sequential = false;
         }
-        for &(c, p) in self.order[from..].iter().take_while(|p| p.0 < end) {
+        for &(c, p) in &self.order[from..to] {
             let k = c - first;
             if self.sequential {
                 self.metrics.push(chunk.metrics[k].clone());
             } else {
                 self.metrics[p] = chunk.metrics[k].clone();
             }
-            for (o, v) in self.objectives.iter_mut().enumerate() {
-                v[p] = chunk.objectives[o][k];
+        }
+        self.take_objectives(first, chunk, from..to);
+    }
+
+    /// The entries of `order` among the chunk's cells `first ..`: `order[from..to]`.
+    fn span(&self, first: usize, chunk: &Grid) -> (usize, usize) {
+        let end = first + chunk.cells();
+        let from = self.order.partition_point(|p| p.0 < first);
+        (from, from + self.order[from..].partition_point(|p| p.0 < end))
+    }
+
+    /// Each objective's value and the traction ratio of the cells `order[span]`.
+    fn take_objectives(&mut self, first: usize, chunk: &Grid, span: std::ops::Range<usize>) {
+        let sel = &self.order[span];
+        for (o, v) in self.objectives.iter_mut().enumerate() {
+            for &(c, p) in sel {
+                v[p] = chunk.objectives[o][c - first];
             }
-            if let Some(t) = &chunk.traction_ratio {
-                self.traction.get_or_insert_with(|| vec![f64::NAN; self.order.len()])[p] = t[k];
+        }
+        if let Some(t) = &chunk.traction_ratio {
+            let n = self.order.len();
+            let out = self.traction.get_or_insert_with(|| vec![f64::NAN; n]);
+            for &(c, p) in sel {
+                out[p] = t[c - first];
             }
         }
     }
