@@ -136,9 +136,9 @@ fn metric_columns_equal_the_per_cell_reads() {
         let mut some = MetricColumns::of_wanted(&scan, &grid.metrics, Some(grid.full_run), Some(&[t100]));
         assert!(some.get(&scan.metric_names, vmax).is_none());
         assert_eq!(some.values_of(&scan, &grid, vmax).as_ref(), cols.get(&scan.metric_names, vmax).unwrap());
-        assert_eq!(some.take(&scan, &grid, t100), cols.get(&scan.metric_names, t100).unwrap());
+        assert_eq!(some.take_made(&scan, t100), cols.get(&scan.metric_names, t100).unwrap());
         assert!(some.get(&scan.metric_names, t100).is_none(), "taken");
-        assert_eq!(some.take(&scan, &grid, t100), cols.get(&scan.metric_names, t100).unwrap());
+        assert_eq!(some.values_of(&scan, &grid, t100).as_ref(), cols.get(&scan.metric_names, t100).unwrap());
     }
 }
 

@@ -268,17 +268,6 @@ impl MetricColumns {
         }
     }
 
-    /// [`MetricColumns::values_of`], taken out (the column is no longer made).
-    pub fn take(&mut self, scan: &Scan, grid: &Grid, id: MetricId) -> Vec<Option<f64>> {
-        match scan.metric_names.entries.iter().position(|e| e.1 == id).filter(|&j| self.made[j]) {
-            Some(j) => {
-                self.made[j] = false;
-                std::mem::take(&mut self.values[j])
-            }
-            None => self.values_of(scan, grid, id).into_owned(),
-        }
-    }
-
     /// Per objective, whether each cell reaches every event its terms use
     /// ([`Grid::objective_valid`] of every cell, from the columns: made as published,
     /// `Some(grid.full_run)`, so that a hidden quantity counts as not reached).
