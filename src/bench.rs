@@ -105,11 +105,32 @@ impl BenchFigure {
     }
 }
 
-/// The dispatch seconds a GPU backend has spent so far (0 on the CPU).
-fn dispatch_s(backend: &Backend) -> f64 {
-    match backend {
-        Backend::Gpu(g) => g.dispatch_seconds(),
-        _ => 0.0,
+/// The median wall time of `reps` runs of `run` on `backend`, and on a GPU backend each
+/// run's time in dispatch segments (empty on the CPU); the first error stops the runs.
+fn timed_runs<T>(backend: &Backend, reps: usize, mut run: impl FnMut() -> Result<T>) -> Result<(f64, Vec<f64>)> {
+    let gpu = match backend {
+        Backend::Gpu(g) => Some(g),
+        _ => None,
+    };
+    let (mut err, mut dispatch) = (None, Vec::new());
+    let wall = median_time(reps, || {
+        if err.is_some() {
+            return;
+        }
+        let d0 = gpu.map(|g| g.dispatch_seconds());
+        match run() {
+            Ok(r) => {
+                std::hint::black_box(r);
+            }
+            Err(e) => err = Some(e),
+        }
+        if let (Some(g), Some(d0)) = (gpu, d0) {
+            dispatch.push(g.dispatch_seconds() - d0);
+        }
+    });
+    match err {
+        Some(e) => Err(e),
+        None => Ok((wall, dispatch)),
     }
 }
 
@@ -138,22 +159,9 @@ pub fn bench_backend(backend: &Backend, scan: &Scan, n: usize, steps: u32, reps:
     if matches!(backend, Backend::Gpu(_)) {
         backend.run(&configs, &coeffs, &st, StopRule::RunToEnd, &none)?;
     }
-    let (mut err, mut dispatch) = (None, Vec::new());
-    let wall = median_time(reps, || {
-        let d0 = dispatch_s(backend);
-        match backend.run(&configs, &coeffs, &st, StopRule::RunToEnd, &none) {
-            Ok(r) => {
-                std::hint::black_box(r);
-            }
-            Err(e) => err = Some(e),
-        }
-        dispatch.push(dispatch_s(backend) - d0);
-    });
-    if let Some(e) = err {
-        return Err(e);
-    }
-    let fig = figure(backend.name(), backend.kernel(), configs.len(), steps, wall);
-    Ok(if matches!(backend, Backend::Gpu(_)) { fig.with_dispatch(dispatch) } else { fig })
+    let (wall, dispatch) =
+        timed_runs(backend, reps, || backend.run(&configs, &coeffs, &st, StopRule::RunToEnd, &none))?;
+    Ok(figure(backend.name(), backend.kernel(), configs.len(), steps, wall).with_dispatch(dispatch))
 }
 
 /// The scalar baseline: the per-configuration reference loop over the first `cells`
@@ -182,20 +190,7 @@ pub fn bench_cycle(backend: &Backend, scan: &Scan, n: usize, reps: usize) -> Res
     if matches!(backend, Backend::Gpu(_)) {
         backend.run_cycle(&configs, &cc, &iv, false, &none)?;
     }
-    let (mut err, mut dispatch) = (None, Vec::new());
-    let wall = median_time(reps, || {
-        let d0 = dispatch_s(backend);
-        match backend.run_cycle(&configs, &cc, &iv, false, &none) {
-            Ok(r) => {
-                std::hint::black_box(r);
-            }
-            Err(e) => err = Some(e),
-        }
-        dispatch.push(dispatch_s(backend) - d0);
-    });
-    if let Some(e) = err {
-        return Err(e);
-    }
+    let (wall, dispatch) = timed_runs(backend, reps, || backend.run_cycle(&configs, &cc, &iv, false, &none))?;
     let fig = figure(&format!("{}-cycle", backend.name()), backend.kernel(), configs.len(), iv.len() as u32, wall);
-    Ok(if matches!(backend, Backend::Gpu(_)) { fig.with_dispatch(dispatch) } else { fig })
+    Ok(fig.with_dispatch(dispatch))
 }

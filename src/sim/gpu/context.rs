@@ -120,6 +120,14 @@ pub(super) fn chunk_cells(max_binding_bytes: u64, max_groups: usize, shape: Chun
     (cells > 0).then_some(cells)
 }
 
+/// The chunk shape of a one-gear acceleration run: its state or parameters, whichever is
+/// larger, and whole workgroups of the scan kernel.
+fn one_gear_shape() -> ChunkShape {
+    let group = super::dispatch::GROUP_CELLS;
+    let bytes_per_config = std::mem::size_of::<GpuState>().max(std::mem::size_of::<GpuParams>()) as u64;
+    ChunkShape { bytes_per_config, per_group: group, multiple: group }
+}
+
 /// A device with the kernels' pipelines and buffers, built once and reused for every chunk
 /// and every call.
 pub struct GpuContext {
@@ -128,8 +136,6 @@ pub struct GpuContext {
     pub is_software: bool,
     pub(super) device: wgpu::Device,
     pub(super) queue: wgpu::Queue,
-    /// Configurations per chunk of a one-gear acceleration run (see [`Self::chunk_cells`]).
-    pub(super) max_chunk: usize,
     /// The largest storage binding the device allows [bytes].
     max_binding_bytes: u64,
     /// The most workgroups one dispatch may have along x.
@@ -196,17 +202,14 @@ impl GpuContext {
         let scan = ScanKernel::new(&device, &info.name)?;
         let max_binding_bytes = limits.max_storage_buffer_binding_size.min(limits.max_buffer_size);
         let max_groups = limits.max_compute_workgroups_per_dimension as usize;
-        let per_config = std::mem::size_of::<GpuState>().max(std::mem::size_of::<GpuParams>()) as u64;
-        let group = super::dispatch::GROUP_CELLS;
-        let shape = ChunkShape { bytes_per_config: per_config, per_group: group, multiple: group };
-        let max_chunk = chunk_cells(max_binding_bytes, max_groups, shape)
+        // A device whose bindings cannot hold one workgroup fails at open, not at its first run.
+        chunk_cells(max_binding_bytes, max_groups, one_gear_shape())
             .ok_or_else(|| Error::Gpu(format!("{}: storage buffers too small for one workgroup", info.name)))?;
         Ok(GpuContext {
             is_software: info.device_type == wgpu::DeviceType::Cpu,
             info: summary(&info),
             device,
             queue,
-            max_chunk,
             max_binding_bytes,
             max_groups,
             errors,
@@ -243,7 +246,7 @@ impl GpuContext {
 
     /// Configurations per chunk of a one-gear acceleration run on this device.
     pub fn max_chunk(&self) -> usize {
-        self.max_chunk
+        chunk_cells(self.max_binding_bytes, self.max_groups, one_gear_shape()).unwrap_or(0)
     }
 
     /// Configurations per chunk of a kernel of `shape` on this device (see [`chunk_cells`]);
