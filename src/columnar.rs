@@ -93,6 +93,39 @@ fn rerr(path: &Path, e: impl std::fmt::Display) -> Error {
     Error::Invalid { path: path.to_path_buf(), message: format!("not a readable Parquet file: {e}") }
 }
 
+thread_local! {
+    /// Set while [`guarded`] runs the parquet crate: the panic hook stays silent then.
+    static GUARDED: std::cell::Cell<bool> = const { std::cell::Cell::new(false) };
+}
+
+/// Run `f` (a call into the parquet crate's reader) so that a panic inside it — the crate
+/// asserts and unwraps on some corrupt footers and pages — becomes an error naming the file,
+/// as any other unreadable file, and prints nothing. The one boundary every read of a
+/// Parquet file goes through.
+fn guarded<T>(path: &Path, f: impl FnOnce() -> Result<T>) -> Result<T> {
+    static HOOK: std::sync::Once = std::sync::Once::new();
+    HOOK.call_once(|| {
+        let previous = std::panic::take_hook();
+        std::panic::set_hook(Box::new(move |info| {
+            if !GUARDED.with(|g| g.get()) {
+                previous(info);
+            }
+        }));
+    });
+    let was = GUARDED.with(|g| g.replace(true));
+    let out = std::panic::catch_unwind(std::panic::AssertUnwindSafe(f));
+    GUARDED.with(|g| g.set(was));
+    out.unwrap_or_else(|panic| {
+        let what = panic
+            .downcast_ref::<String>()
+            .map(String::as_str)
+            .or_else(|| panic.downcast_ref::<&str>().copied())
+            .unwrap_or("the reader failed");
+        let what: String = what.lines().next().unwrap_or_default().chars().take(200).collect();
+        Err(rerr(path, format!("corrupt metadata or pages ({what})")))
+    })
+}
+
 /// The schema of `columns` (the same for every row group a [`GroupWriter`] writes).
 fn schema_of(columns: &[Column]) -> std::result::Result<Arc<Type>, String> {
     let fields = columns
@@ -262,7 +295,7 @@ impl GroupReader<std::fs::File> {
 
 impl<R: parquet::file::reader::ChunkReader + 'static> GroupReader<R> {
     pub fn new(path: &Path, data: R) -> Result<Self> {
-        let reader = SerializedFileReader::new(data).map_err(|e| rerr(path, e))?;
+        let reader = guarded(path, || SerializedFileReader::new(data).map_err(|e| rerr(path, e)))?;
         Ok(GroupReader { reader, path: path.to_path_buf() })
     }
 
@@ -302,6 +335,10 @@ impl<R: parquet::file::reader::ChunkReader + 'static> GroupReader<R> {
 
     /// Every column of row group `g`.
     pub fn group(&self, g: usize) -> Result<Vec<Column>> {
+        guarded(&self.path, || self.group_unguarded(g))
+    }
+
+    fn group_unguarded(&self, g: usize) -> Result<Vec<Column>> {
         let path = &self.path;
         let rg = self.reader.get_row_group(g).map_err(|e| rerr(path, e))?;
         let rows = rg.metadata().num_rows() as usize;

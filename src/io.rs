@@ -54,10 +54,45 @@ pub fn read_text_limited(path: &Path, limit: u64) -> Result<String> {
             message: format!("larger than {} MiB; not a scan input", limit >> 20),
         });
     }
+    READS.with(|r| {
+        if let Some(log) = r.borrow_mut().as_mut() {
+            log.push(FileRead { path: path.to_path_buf(), sha256: sha256_hex(&buf) });
+        }
+    });
     String::from_utf8(buf).map_err(|e| Error::Invalid {
         path: path.to_path_buf(),
         message: format!("not UTF-8 text (byte {})", e.utf8_error().valid_up_to()),
     })
+}
+
+/// One input file read through [`read_text_limited`]: its path as given and the SHA-256 of
+/// the bytes read.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct FileRead {
+    pub path: PathBuf,
+    pub sha256: String,
+}
+
+thread_local! {
+    static READS: std::cell::RefCell<Option<Vec<FileRead>>> = const { std::cell::RefCell::new(None) };
+}
+
+/// Run `f`, and return with its result every input file it read through
+/// [`read_text_limited`], in the order read. This is the one rule by which a scan knows
+/// the files it depends on (every motor's table and map, the OCV table, cycle traces, and
+/// whatever input comes next): a reader that goes through here cannot be left out of a
+/// shard's hash. Nested calls each see their own reads; the outer one sees them too.
+pub fn recording_reads<T>(f: impl FnOnce() -> T) -> (T, Vec<FileRead>) {
+    let outer = READS.with(|r| r.borrow_mut().replace(Vec::new()));
+    let out = f();
+    let mine = READS.with(|r| r.borrow_mut().take()).unwrap_or_default();
+    READS.with(|r| {
+        *r.borrow_mut() = outer.map(|mut o| {
+            o.extend(mine.iter().cloned());
+            o
+        })
+    });
+    (out, mine)
 }
 
 /// Largest scan file read.
@@ -228,20 +263,115 @@ pub fn mark_output_folder(out: &Path) -> Result<()> {
     if !out.join(OUTPUT_MARKER).exists() {
         write_atomic(
             &out.join(OUTPUT_MARKER),
-            b"drivespace scan output: the next scan into this folder replaces it whole\n",
+            MARKER_FIRST_LINE.as_bytes(),
         )?;
     }
     Ok(())
 }
 
-/// Whether a file name is one a scan or a merge writes: a folder holding anything else is
-/// not replaced (it would delete the user's files), marker or not.
-fn is_scan_output(name: &str) -> bool {
-    const FIXED: [&str; 7] =
-        ["grid.csv", "grid.parquet", "summary.json", "report.md", "report.html", "parts", OUTPUT_MARKER];
-    FIXED.contains(&name)
-        || ((name.starts_with("heatmap_") || name.starts_with("line_") || name.starts_with("pareto_"))
-            && (name.ends_with(".png") || name.ends_with(".svg") || name.ends_with(".csv")))
+/// The shard of a part's file stem `part-<i>-of-<n>` in plain decimals (no sign, no leading
+/// zeros, at most 7 digits), so that each shard has one name: the one rule for part names
+/// (the shards', the merge's and the output folder's).
+pub fn part_stem(stem: &str) -> Option<(usize, usize)> {
+    let (i, n) = stem.strip_prefix("part-")?.split_once("-of-")?;
+    let plain =
+        |s: &str| !s.is_empty() && s.bytes().all(|b| b.is_ascii_digit()) && (s == "0" || !s.starts_with('0')) && s.len() <= 7;
+    if !plain(i) || !plain(n) {
+        return None;
+    }
+    Some((i.parse().ok()?, n.parse().ok()?))
+}
+
+/// Whether `name` is one a shard writes inside `parts/`: a part or its manifest, or the
+/// temporary file a shard writes its part into (`.part-<i>-of-<n>.parquet.<random>.tmp`,
+/// left by a killed shard), or a manifest's temporary file.
+fn is_part_entry(name: &str) -> bool {
+    let stem_of = |n: &str| n.strip_suffix(".parquet").or_else(|| n.strip_suffix(".json")).map(str::to_string);
+    if let Some(stem) = stem_of(name) {
+        return part_stem(&stem).is_some();
+    }
+    // A temporary file: `.<part file>.<random>[.tmp]`.
+    let Some(rest) = name.strip_prefix('.') else { return false };
+    let rest = rest.strip_suffix(".tmp").unwrap_or(rest);
+    match rest.rsplit_once('.') {
+        Some((file, random)) => {
+            !random.is_empty() && random.bytes().all(|b| b.is_ascii_alphanumeric()) && stem_of(file).is_some_and(|s| part_stem(&s).is_some())
+        }
+        None => false,
+    }
+}
+
+/// What the marker of a committed output set lists: one line per entry, `file NAME` or
+/// `dir NAME`, after its first line.
+fn marker_text(entries: &[(String, bool)]) -> String {
+    let mut t = String::from(MARKER_FIRST_LINE);
+    for (name, dir) in entries {
+        t.push_str(if *dir { "dir " } else { "file " });
+        t.push_str(name);
+        t.push('\n');
+    }
+    t
+}
+
+const MARKER_FIRST_LINE: &str = "drivespace scan output: the next scan into this folder replaces it whole\n";
+
+/// The entries a marker lists (`None` for a marker that lists none: a shards' folder).
+fn marker_entries(text: &str) -> Option<Vec<(String, bool)>> {
+    let listed: Vec<(String, bool)> = text
+        .lines()
+        .skip(1)
+        .filter_map(|l| {
+            l.strip_prefix("file ").map(|n| (n.to_string(), false)).or_else(|| l.strip_prefix("dir ").map(|n| (n.to_string(), true)))
+        })
+        .collect();
+    if listed.is_empty() { None } else { Some(listed) }
+}
+
+/// The first entry of the output folder `out` that is not a drivespace output: a folder
+/// holding one is not replaced (the user's file would go with it), marker or not. An entry
+/// counts as an output only where the marker of the set that wrote the folder lists it by its
+/// exact name and kind (a file or a folder); a folder whose marker lists nothing (a shards'
+/// folder before its merge) may hold only the marker and `parts/`. Inside `parts/`, only
+/// the shards' files ([`is_part_entry`]), and `parts/` itself is a folder, not a link.
+fn first_foreign(out: &Path) -> Result<Option<String>> {
+    let marker = std::fs::symlink_metadata(out.join(OUTPUT_MARKER))
+        .ok()
+        .filter(|m| m.is_file() && m.len() < 1 << 20)
+        .and_then(|_| std::fs::read_to_string(out.join(OUTPUT_MARKER)).ok());
+    let listed = marker.as_deref().and_then(marker_entries);
+    for e in std::fs::read_dir(out).map_err(werr(out))? {
+        let e = e.map_err(werr(out))?;
+        let n = e.file_name().to_string_lossy().into_owned();
+        let t = e.file_type().map_err(werr(out))?;
+        let ok = if n == OUTPUT_MARKER {
+            t.is_file()
+        } else if n == "parts" {
+            t.is_dir() && parts_are_shards(&e.path())?
+        } else {
+            marker.is_some() && listed.as_ref().is_some_and(|l| l.iter().any(|(m, dir)| *m == n && *dir == t.is_dir() && !t.is_symlink()))
+        };
+        if !ok {
+            return Ok(Some(if n == "parts" { format!("parts/{}", first_foreign_part(&e.path())) } else { n }));
+        }
+    }
+    Ok(None)
+}
+
+/// Whether every entry of a `parts/` folder is a shard's regular file.
+fn parts_are_shards(dir: &Path) -> Result<bool> {
+    Ok(first_foreign_part(dir).is_empty())
+}
+
+/// The first entry of `parts/` that no shard wrote ("" where there is none).
+fn first_foreign_part(dir: &Path) -> String {
+    let Ok(entries) = std::fs::read_dir(dir) else { return String::new() };
+    for e in entries.flatten() {
+        let n = e.file_name().to_string_lossy().into_owned();
+        if !(is_part_entry(&n) && e.file_type().is_ok_and(|t| t.is_file())) {
+            return n;
+        }
+    }
+    String::new()
 }
 
 /// Open (never through a symbolic link) and lock `parent/.<name>.lock`: exclusively for a
@@ -329,17 +459,8 @@ impl OutputSet {
             Err(e) => return Err(werr(&out)(e)),
             Ok(m) if !m.is_dir() => return Err(refuse(&out, "--out exists and is not a folder")),
             Ok(_) => {
-                let entries = std::fs::read_dir(&out).map_err(werr(&out))?;
-                let mut foreign = None;
-                for e in entries {
-                    let e = e.map_err(werr(&out))?;
-                    let n = e.file_name().to_string_lossy().into_owned();
-                    if !is_scan_output(&n) && foreign.is_none() {
-                        foreign = Some(n);
-                    }
-                }
                 // Marked or not: the user's own files in the folder would go with it.
-                if let Some(f) = foreign {
+                if let Some(f) = first_foreign(&out)? {
                     return Err(refuse(
                         &out,
                         format!(
@@ -385,10 +506,7 @@ impl OutputSet {
         let (tx, syncer) = spawn_syncer();
         staging_dirs().push((staging.path().to_path_buf(), tx));
         let set = OutputSet { target: out, staging: Some(staging), syncer: Some(syncer), _lock: lock };
-        write_atomic(
-            &set.dir().join(OUTPUT_MARKER),
-            b"drivespace scan output: the next scan into this folder replaces it whole\n",
-        )?;
+        write_atomic(&set.dir().join(OUTPUT_MARKER), MARKER_FIRST_LINE.as_bytes())?;
         Ok(set)
     }
 
@@ -406,6 +524,17 @@ impl OutputSet {
     /// one, never a mix. Dropping an `OutputSet` without committing removes the staging
     /// folder and leaves the target as it was.
     pub fn commit(mut self) -> Result<()> {
+        // The marker lists what this set holds: the next run replaces those names and no
+        // others (a user's file beside them is never taken for an output).
+        let dir = self.dir().to_path_buf();
+        let mut entries: Vec<(String, bool)> = std::fs::read_dir(&dir)
+            .map_err(werr(&dir))?
+            .flatten()
+            .map(|e| (e.file_name().to_string_lossy().into_owned(), e.file_type().is_ok_and(|t| t.is_dir())))
+            .filter(|(n, _)| n != OUTPUT_MARKER && n != "parts")
+            .collect();
+        entries.sort();
+        write_atomic(&dir.join(OUTPUT_MARKER), marker_text(&entries).as_bytes())?;
         let staging = self.staging.take().expect("commit once").keep();
         unregister(&staging);
         let werr = werr(&self.target);

@@ -27,7 +27,7 @@ pub enum OcvError {
     Header { line: usize },
     #[error("line {line}: expected 2 numbers")]
     Line { line: usize },
-    #[error("line {line}: {what} = {value}: {why}")]
+    #[error("line {line}: {what} = {}: {why}", crate::model::params::shown(*value))]
     Value { line: usize, what: &'static str, value: f64, why: &'static str },
     #[error("line {line}: the states of charge must increase strictly")]
     Order { line: usize },
@@ -72,6 +72,9 @@ impl OcvTable {
             }
             if !(u.is_finite() && u > 0.0) {
                 return Err(value("voltage_v", u, "must be finite and > 0"));
+            }
+            if !crate::model::params::in_input_scale(u) {
+                return Err(value("voltage_v", u, "is out of scale (a physical input is 1e-9 to 1e9 in its unit)"));
             }
             if soc.last().is_some_and(|&l| s <= l) {
                 return Err(OcvError::Order { line: n + 1 });

@@ -72,9 +72,9 @@ pub fn battery_torque(q0: f64, fe: f64, ed: f64, cu4: f64, inv: f64, w: f64) -> 
 pub enum TableError {
     #[error("a torque table needs at least 2 points, got {0}")]
     TooFewPoints(usize),
-    #[error("point {point}: speed {speed_rad_s} rad/s must be finite and >= 0")]
+    #[error("point {point}: speed {} rad/s must be finite, >= 0 and at most 1e9", super::params::shown(*speed_rad_s))]
     Speed { point: usize, speed_rad_s: f64 },
-    #[error("point {point}: torque {torque_nm} Nm must be finite and >= 0")]
+    #[error("point {point}: torque {} Nm must be finite, >= 0 and 0 or 1e-9 to 1e9", super::params::shown(*torque_nm))]
     Torque { point: usize, torque_nm: f64 },
     #[error("point {point}: speeds must increase strictly ({previous_rad_s} then {speed_rad_s} rad/s)")]
     NotIncreasing { point: usize, previous_rad_s: f64, speed_rad_s: f64 },
@@ -103,10 +103,11 @@ impl TorqueTable {
             return Err(TableError::TooFewPoints(points.len()));
         }
         for (k, &(w, m)) in points.iter().enumerate() {
-            if !w.is_finite() || w < 0.0 {
+            let scaled = super::registry::in_input_scale;
+            if !w.is_finite() || w < 0.0 || !scaled(w) {
                 return Err(TableError::Speed { point: k, speed_rad_s: w });
             }
-            if !m.is_finite() || m < 0.0 {
+            if !m.is_finite() || m < 0.0 || !scaled(m) {
                 return Err(TableError::Torque { point: k, torque_nm: m });
             }
             if k > 0 && w <= points[k - 1].0 {

@@ -14,6 +14,9 @@ pub struct LossMap {
     /// The map gives only motoring torques (≥ 0): generating at `−M` loses what motoring at
     /// `M` does (mirrored).
     pub mirrored: bool,
+    /// The file line of each loss, in the order of `loss_w` (for the messages of
+    /// [`LossMap::check_bounded`]).
+    pub lines: Vec<usize>,
     /// The motor the map belongs to (the scan file's nominal motor): its peak torque,
     /// corner speed and rated power. A configuration of another size reads the map scaled.
     pub ref_torque_nm: f64,
@@ -30,7 +33,7 @@ pub enum MapError {
     Header { line: usize },
     #[error("line {line}: expected {n} numbers")]
     Line { line: usize, n: usize },
-    #[error("line {line}: {what} = {value}: {why}")]
+    #[error("line {line}: {what} = {}: {why}", crate::model::params::shown(*value))]
     Value { line: usize, what: &'static str, value: f64, why: &'static str },
     #[error(
         "line {line}: the grid is not in order: rows go speed by speed (increasing), torques increasing within each speed"
@@ -44,6 +47,10 @@ pub enum MapError {
     Torques { speed_rad_s: f64, got: f64, want: f64 },
     #[error("a map needs at least 2 speeds and 2 torques, got {speeds} x {torques}")]
     TooSmall { speeds: usize, torques: usize },
+    #[error(
+        "line {line}: the loss is {loss_w:e} W, beyond 2 x the motor's rated power + 10 x the shaft power there ({bound_w:e} W): no motor's map (a unit mistake?)"
+    )]
+    Unbounded { line: usize, loss_w: f64, bound_w: f64 },
     #[error(
         "the torques must span 0 (motoring only, mirrored) or run from negative to positive, got {min} .. {max} Nm"
     )]
@@ -101,10 +108,20 @@ pub fn parse_map_csv(text: &str) -> Result<LossMap, MapError> {
         if !m.is_finite() {
             return Err(value("torque_nm", m, "must be finite"));
         }
+        let scale_why = "is out of scale (a physical input is 1e-9 to 1e9 in its unit)";
+        if !in_input_scale(nums[ws]) {
+            return Err(value("speed", nums[ws], scale_why));
+        }
+        if !in_input_scale(m) {
+            return Err(value("torque_nm", m, scale_why));
+        }
         let loss = match kind {
             Value::Loss => {
                 if !x.is_finite() || x < 0.0 {
                     return Err(value("loss_w", x, "must be finite and >= 0"));
+                }
+                if !in_input_scale(x) {
+                    return Err(value("loss_w", x, scale_why));
                 }
                 x
             }
@@ -113,8 +130,17 @@ pub fn parse_map_csv(text: &str) -> Result<LossMap, MapError> {
                 if !(eta > 0.0 && eta <= 1.0) {
                     return Err(value("efficiency", x, "must be in (0, 1] (or (0, 100] as efficiency_percent)"));
                 }
+                if eta < MIN_MAP_EFFICIENCY && m * w != 0.0 {
+                    return Err(value("efficiency", x, "is below 1 % where the motor turns with torque: no motor's map"));
+                }
                 let p = (m * w).abs();
-                if m > 0.0 { p * (1.0 / eta - 1.0) } else { p * (1.0 - eta) }
+                if p == 0.0 {
+                    0.0
+                } else if m > 0.0 {
+                    p * (1.0 / eta - 1.0)
+                } else {
+                    p * (1.0 - eta)
+                }
             }
         };
         rows.push((n + 1, w, m, loss));
@@ -126,6 +152,7 @@ pub fn parse_map_csv(text: &str) -> Result<LossMap, MapError> {
     let mut speeds: Vec<f64> = Vec::new();
     let mut torques: Vec<f64> = Vec::new();
     let mut loss_w = Vec::with_capacity(rows.len());
+    let lines = rows.iter().map(|r| r.0).collect();
     let mut count = 0usize;
     for (k, &(line, w, m, l)) in rows.iter().enumerate() {
         let new_speed = speeds.last() != Some(&w);
@@ -176,12 +203,25 @@ pub fn parse_map_csv(text: &str) -> Result<LossMap, MapError> {
         speeds_rad_s: speeds,
         torques_nm: torques,
         loss_w,
+        lines,
         mirrored,
         ref_torque_nm: f64::NAN,
         ref_speed_rad_s: f64::NAN,
         ref_power_w: f64::NAN,
     })
 }
+
+/// The lowest efficiency a map may give where the motor delivers power (1 %): below it the
+/// loss is more than 99 times the shaft power, which is a typing or unit mistake.
+pub const MIN_MAP_EFFICIENCY: f64 = 0.01;
+/// A map's loss at any point is at most this many times its motor's rated power plus
+/// [`MAX_LOSS_PER_SHAFT_POWER`] times the shaft power there: a motor and inverter that lose
+/// more turn their rating into heat (an efficiency of 9 % when motoring at the rating).
+pub const MAX_LOSS_PER_RATED_POWER: f64 = 2.0;
+/// See [`MAX_LOSS_PER_RATED_POWER`].
+pub const MAX_LOSS_PER_SHAFT_POWER: f64 = 10.0;
+
+use crate::model::params::in_input_scale;
 
 /// The cell of a sorted axis holding `x` (clamped into the axis) and the fraction along it.
 #[inline]
@@ -206,6 +246,22 @@ impl LossMap {
         let lo = l(i, j) + fm * (l(i, j + 1) - l(i, j));
         let hi = l(i + 1, j) + fm * (l(i + 1, j + 1) - l(i + 1, j));
         lo + fw * (hi - lo)
+    }
+
+    /// Refuse a map whose loss at some point exceeds the physical bound
+    /// (`MAX_LOSS_PER_RATED_POWER · P_ref + MAX_LOSS_PER_SHAFT_POWER · |M w|`) of its reference
+    /// motor, naming the line. Every configuration reads the map scaled by `P_N / P_ref`, so
+    /// the scaled losses obey the same bound against their own motor's rating.
+    pub fn check_bounded(&self) -> Result<(), MapError> {
+        let nt = self.torques_nm.len();
+        for (k, &l) in self.loss_w.iter().enumerate() {
+            let (w, m) = (self.speeds_rad_s[k / nt], self.torques_nm[k % nt]);
+            let bound = MAX_LOSS_PER_RATED_POWER * self.ref_power_w + MAX_LOSS_PER_SHAFT_POWER * (m * w).abs();
+            if !(l <= bound) {
+                return Err(MapError::Unbounded { line: self.lines.get(k).copied().unwrap_or(0), loss_w: l, bound_w: bound });
+            }
+        }
+        Ok(())
     }
 
     /// The scale of a motor of peak torque `m_max`, corner speed `w_n` and rated power `p_n`

@@ -11,7 +11,7 @@ use std::sync::Arc;
 use super::curve::{NO_BATTERY_LIMIT_W, TableError};
 use super::energy::{Energy, NO_REGEN_LIMIT_W};
 use super::registry::ParamPath as P;
-pub use super::registry::{Inputs, ParamPath};
+pub use super::registry::{INPUT_MAX_MAGNITUDE, INPUT_MIN_MAGNITUDE, Inputs, ParamPath, in_input_scale};
 use super::{Config, Curve, MAX_GEARS, TorqueTable, Traction, ZoneCurve};
 
 /// What an error is about: an input key, a section, or a derived quantity.
@@ -47,13 +47,49 @@ pub struct ParamError {
     pub reason: String,
 }
 
-fn err(key: impl Into<ErrKey>, value: impl std::fmt::Display, reason: &str) -> ParamError {
-    ParamError { key: key.into(), value: value.to_string(), reason: reason.to_string() }
+/// A value as an error shows it: a number through [`shown`] (so that no message prints a
+/// 300-digit number), text as it is.
+pub trait ErrValue {
+    fn shown(&self) -> String;
+}
+
+impl ErrValue for f64 {
+    fn shown(&self) -> String {
+        shown(*self)
+    }
+}
+
+impl ErrValue for usize {
+    fn shown(&self) -> String {
+        self.to_string()
+    }
+}
+
+impl ErrValue for str {
+    fn shown(&self) -> String {
+        self.to_string()
+    }
+}
+
+impl ErrValue for String {
+    fn shown(&self) -> String {
+        self.clone()
+    }
+}
+
+impl<T: ErrValue + ?Sized> ErrValue for &T {
+    fn shown(&self) -> String {
+        (**self).shown()
+    }
+}
+
+fn err(key: impl Into<ErrKey>, value: impl ErrValue, reason: &str) -> ParamError {
+    ParamError { key: key.into(), value: value.shown(), reason: reason.to_string() }
 }
 
 /// A number as an error shows it: plain, or in exponent form beyond 1e15 (or below 1e-5), so
 /// that `-1e160` does not print as 161 digits.
-fn shown(v: f64) -> String {
+pub fn shown(v: f64) -> String {
     let a = v.abs();
     if v.is_finite() && a != 0.0 && !(1e-5..1e15).contains(&a) { format!("{v:e}") } else { v.to_string() }
 }
@@ -121,6 +157,12 @@ pub fn tyre_diameter_m(size: &str) -> Result<f64, ParamError> {
     let end = after.find(|c: char| !(c.is_ascii_digit() || c == '.')).unwrap_or(after.len());
     let (rim, suffix) = after.split_at(end);
     if !(suffix.is_empty() || suffix.starts_with(char::is_whitespace)) {
+        return Err(bad());
+    }
+    // A service description is a load index and speed rating (`91V`, `91/89V`) and marks
+    // such as `XL` or `M+S`: at most three short words of letters, digits, `/` and `+`.
+    let word = |w: &str| w.len() <= 8 && w.bytes().all(|b| b.is_ascii_alphanumeric() || b == b'/' || b == b'+');
+    if suffix.split_whitespace().count() > 3 || !suffix.split_whitespace().all(word) {
         return Err(bad());
     }
     let num = |x: &str| x.parse::<f64>().ok().filter(|v| v.is_finite() && *v > 0.0);
@@ -827,6 +869,16 @@ impl Design {
     /// `M_mu` and the traction limit are computed.
     pub fn resolve(&self) -> Result<Config, ParamError> {
         let i = &self.inputs;
+        if let Some((p, x)) = i.first_out_of_scale() {
+            let why = if x.is_finite() {
+                format!(
+                    "is out of scale: a physical input is 0 or of magnitude {INPUT_MIN_MAGNITUDE:e} to {INPUT_MAX_MAGNITUDE:e} in its unit (a unit mistake?)"
+                )
+            } else {
+                "must be a finite number".to_string()
+            };
+            return Err(err(p, x, &why));
+        }
         let awd = self.motor_entries()?;
         // Motor 0's keys: a `[motor]` file's, or the first `[[motors]]` entry's.
         let k0 = if awd.is_some() { &MOTORS[0] } else { &SINGLE_MOTOR };

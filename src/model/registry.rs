@@ -577,7 +577,34 @@ fn asked_bits(p: ParamPath) -> u8 {
     })[p as usize]
 }
 
+/// The smallest magnitude of a non-zero physical input, in its unit as given.
+pub const INPUT_MIN_MAGNITUDE: f64 = 1e-9;
+/// The largest magnitude of a physical input, in its unit as given. Every product of a few
+/// such numbers stays finite in f64 and inside f32's range, so a valid input cannot make a
+/// metric infinite or NaN on any backend.
+pub const INPUT_MAX_MAGNITUDE: f64 = 1e9;
+
+/// Whether `x` is 0, or finite with a magnitude within the input scale (the one rule every
+/// number of a design's inputs and of its tables obeys).
+#[inline]
+pub fn in_input_scale(x: f64) -> bool {
+    x == 0.0 || (INPUT_MIN_MAGNITUDE..=INPUT_MAX_MAGNITUDE).contains(&x.abs())
+}
+
 impl Inputs {
+    /// The first given number (a key, or an element of a list such as the gear ratios) that
+    /// is not finite or not within [`in_input_scale`], with its key.
+    pub fn first_out_of_scale(&self) -> Option<(ParamPath, f64)> {
+        if self.numbers.iter().all(|x| x.is_none_or(in_input_scale)) {
+            return self.others.iter().find_map(|(p, v)| match v {
+                Value::List(v) => v.iter().find(|x| !in_input_scale(**x)).map(|x| (*p, *x)),
+                Value::Points(v) => v.iter().flatten().find(|x| !in_input_scale(**x)).map(|x| (*p, *x)),
+                _ => None,
+            });
+        }
+        ParamPath::ALL.iter().find_map(|&p| self.numbers[p as usize].filter(|x| !in_input_scale(*x)).map(|x| (p, x)))
+    }
+
     /// A numeric key as given (`None` where the file leaves it out).
     pub fn get(&self, p: ParamPath) -> Option<f64> {
         match p.key().kind {

@@ -41,7 +41,7 @@ pub enum TraceError {
         "line 1 holds numbers, not a header: the units cannot be known; add a header such as time_s,speed_kmh (or time_s,speed_m_s)"
     )]
     NoHeader,
-    #[error("line {line}: {what} = {value}: {reason}")]
+    #[error("line {line}: {what} = {}: {reason}", crate::model::params::shown(*value))]
     Value { line: usize, what: &'static str, value: f64, reason: &'static str },
     #[error("a trace needs at least 2 points, got {0}")]
     TooShort(usize),
@@ -194,6 +194,9 @@ impl Trace {
             let bad = |what, value, reason| Err(TraceError::Value { line, what, value, reason });
             if !t.is_finite() {
                 return bad("time_s", t, "must be a finite number");
+            }
+            if !super::registry::in_input_scale(t) {
+                return bad("time_s", t, "is out of scale (a physical input is 1e-9 to 1e9 in its unit)");
             }
             match tr.time_s.last() {
                 None if t != 0.0 => return bad("time_s", t, "a trace starts at 0"),

@@ -322,6 +322,12 @@ impl MetricColumns {
     }
 }
 
+/// Whether the scan's cells run to `t_end` without `--full` (an objective needs a quantity
+/// that only a full run gives).
+pub fn runs_full(scan: &Scan) -> bool {
+    scan.objectives.iter().any(|o| o.objective.needs_full_run())
+}
+
 /// Evaluate the scan's grid on `backend`. `full` forces every cell to run to `t_end`.
 pub fn evaluate(scan: &Scan, backend: &Backend, full: bool, show_progress: bool) -> Result<Grid> {
     let cells = scan.grid_spec()?.shape().cells();
@@ -435,7 +441,7 @@ pub fn evaluate_configs(
     let tops: Vec<_> = configs.par_iter().map(steady_top_speed).collect();
     let t_setup = t0.elapsed().as_secs_f64();
 
-    let full_run = full || scan.objectives.iter().any(|o| o.objective.needs_full_run());
+    let full_run = full || runs_full(scan);
     let stop = if full_run { StopRule::RunToEnd } else { StopRule::AllEvents };
     let total = cells as u64 * scan.settings.n_steps() as u64;
     let bar = if show_progress && std::io::stderr().is_terminal() {

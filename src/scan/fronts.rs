@@ -27,16 +27,45 @@ pub fn parse_pair(pair: &str) -> Result<(String, String)> {
     let bad = |m: &str| Error::Argument { arg: format!("--pair {pair}"), message: m.into() };
     let names: Vec<&str> = pair.split(',').map(|s| s.trim().trim_start_matches('-')).collect();
     match names.as_slice() {
-        [a, b] if !a.is_empty() && !b.is_empty() => Ok((a.to_string(), b.to_string())),
+        [a, b] if is_name(a) && is_name(b) => Ok((a.to_string(), b.to_string())),
+        [a, b] if !a.is_empty() && !b.is_empty() => Err(bad("a metric name is 1 to 64 ASCII letters, digits and _")),
         _ => Err(bad("two metric names, a,b (as in scan.pareto)")),
     }
+}
+
+/// `--subject-to OBJECTIVE`, checked as a name (it becomes part of a file name: no path).
+pub fn check_subject_to(objective: &str) -> Result<()> {
+    if is_name(objective) {
+        Ok(())
+    } else {
+        Err(Error::Argument {
+            arg: format!("--subject-to {objective}"),
+            message: "an objective's name is 1 to 64 ASCII letters, digits and _".into(),
+        })
+    }
+}
+
+/// A metric's or objective's name as a scan writes it into file names (the rule of
+/// `scan/validate`): 1 to 64 ASCII letters, digits and `_`.
+fn is_name(n: &str) -> bool {
+    !n.is_empty()
+        && n.len() <= super::validate::MAX_NAME_LEN
+        && n.chars().all(|c| c.is_ascii_alphanumeric() || c == '_')
 }
 
 /// The front that the scan in `dir` wrote for this pair, labelled with the scan's name
 /// (from its summary.json; the folder's name where there is none).
 pub fn read_front(dir: &Path, a: &str, b: &str, subject_to: Option<&str>) -> Result<Front> {
+    if let Some(o) = subject_to {
+        check_subject_to(o)?;
+    }
     let name = format!("{}.csv", base(a, b, subject_to));
     let path = dir.join(&name);
+    // A missing file gets the list of the fronts that are there; anything else that is not a
+    // regular file of sane size (a FIFO, a link to a device) is refused by the one reader.
+    if std::fs::metadata(&path).is_ok() {
+        return parse_front(dir, &path, &crate::io::read_text_limited(&path, crate::io::MAX_TABLE_FILE_BYTES)?, a, b);
+    }
     let text = std::fs::read_to_string(&path).map_err(|e| {
         let mut there: Vec<String> = std::fs::read_dir(dir)
             .map(|d| {
@@ -55,6 +84,12 @@ pub fn read_front(dir: &Path, a: &str, b: &str, subject_to: Option<&str>) -> Res
             ),
         }
     })?;
+    parse_front(dir, &path, &text, a, b)
+}
+
+/// A front's points from its CSV text, labelled with its scan's name.
+fn parse_front(dir: &Path, path: &Path, text: &str, a: &str, b: &str) -> Result<Front> {
+    let path = path.to_path_buf();
     let mut lines = text.lines();
     let header: Vec<&str> = lines.next().unwrap_or("").split(',').collect();
     let col = |n: &str| {
@@ -68,14 +103,14 @@ pub fn read_front(dir: &Path, a: &str, b: &str, subject_to: Option<&str>) -> Res
     for (k, l) in lines.enumerate() {
         let f: Vec<&str> = l.split(',').collect();
         let num = |j: usize| -> Result<f64> {
-            f.get(j).and_then(|v| v.trim().parse::<f64>().ok()).ok_or_else(|| Error::Invalid {
+            f.get(j).and_then(|v| v.trim().parse::<f64>().ok()).filter(|x| x.is_finite()).ok_or_else(|| Error::Invalid {
                 path: path.clone(),
-                message: format!("line {}: {l:?}: column {j} is not a number", k + 2),
+                message: format!("line {}: column {j} is not a finite number: a front holds only finite points", k + 2),
             })
         };
         points.push((num(ka)?, num(kb)?));
     }
-    let label = std::fs::read_to_string(dir.join("summary.json"))
+    let label = crate::io::read_text_limited(&dir.join("summary.json"), crate::io::MAX_TABLE_FILE_BYTES)
         .ok()
         .and_then(|t| serde_json::from_str::<serde_json::Value>(&t).ok())
         .and_then(|v| v["scan"].as_str().map(str::to_string))

@@ -172,6 +172,10 @@ pub struct Scan {
     /// Inputs of the nominal design far outside production cars, each with its likely unit
     /// mistake ([`crate::model::plausible`]): printed by every command, not refused.
     pub warnings: Vec<String>,
+    /// Every input file the validation read beside the scan file (tables, maps, the OCV
+    /// table, cycle traces), with the SHA-256 of its bytes: all of them are in a shard's
+    /// scan hash ([`crate::io::recording_reads`]).
+    pub files_read: Vec<crate::io::FileRead>,
 }
 
 /// A scan file as read: its path, text and the `--set` overrides on top (what the parts of a

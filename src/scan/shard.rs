@@ -137,14 +137,8 @@ impl Shard {
     /// The shard of a file stem that is exactly `part-<i>-of-<n>` in plain decimals (no sign,
     /// no leading zeros), so that each shard has one name.
     pub fn from_stem(stem: &str) -> Option<Shard> {
-        let (i, n) = stem.strip_prefix("part-")?.split_once("-of-")?;
-        let plain = |s: &str| {
-            !s.is_empty() && s.bytes().all(|b| b.is_ascii_digit()) && (s == "0" || !s.starts_with('0')) && s.len() <= 7
-        };
-        if !plain(i) || !plain(n) {
-            return None;
-        }
-        Shard::new(i.parse().ok()?, n.parse().ok()?).ok()
+        let (i, n) = crate::io::part_stem(stem)?;
+        Shard::new(i, n).ok()
     }
 }
 
@@ -227,6 +221,11 @@ pub struct Manifest {
     pub cells: [usize; 2],
     pub full_run: bool,
     pub backend: String,
+    /// The precision the part's cells were computed in (`f64`, or `f32` on the GPU and
+    /// `cpu-f32` backends): parts of different precisions do not merge. The part file's own
+    /// metadata says the same, with `full_run` ([`PartIdentity`]), under its SHA-256.
+    #[serde(default)]
+    pub precision: String,
     pub part_file: String,
     pub part_sha256: String,
     /// The build that wrote the part (`drivespace <version>`): parts of different builds
@@ -235,18 +234,34 @@ pub struct Manifest {
     pub tool: String,
 }
 
+/// What a part file says about itself in its Parquet key-value metadata
+/// (`drivespace.part`): the part's name, whether its cells ran to `t_end`, and the precision
+/// they were computed in. The part's SHA-256 covers it, so a manifest edited to say another
+/// `full_run` or precision than its data is refused at the merge.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct PartIdentity {
+    pub part: String,
+    pub full_run: bool,
+    pub precision: String,
+}
+
+/// The key of [`PartIdentity`] in a part's metadata.
+pub const PART_METADATA_KEY: &str = "drivespace.part";
+
 /// What [`Manifest::tool`] holds for this build.
 pub fn tool_version() -> String {
     format!("drivespace {}", env!("CARGO_PKG_VERSION"))
 }
 
 /// The hash that identifies one scan across its parts: of the scan file's text, each
-/// `--set`, and what the scan read from other files (each cycle trace's points, a torque
-/// table's points), every piece preceded by its length, so that no two different scans —
-/// nor one scan whose cycle file changed between two shards — share it.
+/// `--set`, every input file the scan read (by one rule: whatever went through
+/// [`crate::io::recording_reads`] while it was validated, so that a new input file cannot be
+/// left out), and each cycle trace's points (built-in cycles read no file), every piece
+/// preceded by its length, so that no two different scans — nor one scan one of whose
+/// files changed between two shards — share it.
 pub fn scan_hash(src: &ScanSource, scan: &Scan) -> String {
     let mut h = Sha256::new();
-    h.update(b"drivespace scan v3\0");
+    h.update(b"drivespace scan v4\0");
     let mut piece = |bytes: &[u8]| {
         h.update((bytes.len() as u64).to_le_bytes());
         h.update(bytes);
@@ -255,22 +270,17 @@ pub fn scan_hash(src: &ScanSource, scan: &Scan) -> String {
     for s in &src.sets {
         piece(s.as_bytes());
     }
+    // Their contents in the order read, not their paths: a shard's path may be relative,
+    // the merge's is absolute.
+    for f in &scan.files_read {
+        piece(f.sha256.as_bytes());
+    }
     let floats = |v: &[f64]| v.iter().flat_map(|x| x.to_le_bytes()).collect::<Vec<u8>>();
     for c in &scan.cycles {
         piece(c.name.as_bytes());
         piece(&floats(&c.trace.time_s));
         piece(&floats(&c.trace.speed_m_s));
         piece(&floats(c.trace.grade_percent.as_deref().unwrap_or(&[])));
-    }
-    for t in [&scan.nominal.table, &scan.nominal.table_b].into_iter().flatten() {
-        piece(&floats(&t.speeds_rad_s));
-        piece(&floats(&t.torques_nm));
-    }
-    // An efficiency map, when the file names one (its content: the file can change on disk).
-    if let Some(m) = &scan.nominal.map {
-        piece(&floats(&m.speeds_rad_s));
-        piece(&floats(&m.torques_nm));
-        piece(&floats(&m.loss_w));
     }
     h.finalize().iter().map(|b| format!("{b:02x}")).collect()
 }
@@ -294,6 +304,10 @@ pub fn scan_of(m: &Manifest, out: &Path) -> Result<Scan> {
 fn sha256_file(p: &Path) -> Result<String> {
     use std::io::Read;
     let rerr = |e| Error::Read { path: p.to_path_buf(), source: e };
+    // Only a regular file (not through a link): a FIFO would block, a device never end.
+    if !std::fs::symlink_metadata(p).map_err(rerr)?.is_file() {
+        return Err(bad_set(p, "is not a regular file"));
+    }
     let mut f = std::fs::File::open(p).map_err(rerr)?;
     let mut h = Sha256::new();
     let mut buf = vec![0u8; 1 << 20];
@@ -314,10 +328,23 @@ pub fn parts_dir(out: &Path) -> PathBuf {
 
 /// Whether the part for `shard` already exists and verifies (same scan, same range, the
 /// file's hash as its manifest says).
-pub fn part_is_done(scan: &Scan, src: &ScanSource, shard: Shard, out: &Path, full: bool) -> Result<bool> {
+pub fn part_is_done(
+    scan: &Scan,
+    src: &ScanSource,
+    shard: Shard,
+    out: &Path,
+    full: bool,
+    backend_precision: &str,
+) -> Result<bool> {
     let dir = parts_dir(out);
     let mpath = dir.join(format!("{}.json", shard.file_stem()));
-    let Ok(text) = std::fs::read_to_string(&mpath) else { return Ok(false) };
+    // Only a regular manifest is read (a FIFO would block; a device never end).
+    if !std::fs::symlink_metadata(&mpath).is_ok_and(|m| m.is_file()) {
+        return Ok(false);
+    }
+    let Ok(text) = crate::io::read_text_limited(&mpath, crate::io::MAX_SCAN_FILE_BYTES + (1 << 20)) else {
+        return Ok(false);
+    };
     let Ok(m) = serde_json::from_str::<Manifest>(&text) else { return Ok(false) };
     let cells = scan.grid_spec()?.shape().cells();
     let r = shard.range(cells);
@@ -326,6 +353,7 @@ pub fn part_is_done(scan: &Scan, src: &ScanSource, shard: Shard, out: &Path, ful
         && m.cells == [r.start, r.end]
         && m.shard == [shard.index, shard.count]
         && m.full_run == full
+        && m.precision == backend_precision
         && m.tool == tool_version()
         && m.part_file == format!("{}.parquet", shard.file_stem());
     let verified = same && sha256_file(&dir.join(&m.part_file)).is_ok_and(|h| h == m.part_sha256);
@@ -356,13 +384,19 @@ pub fn run_shard(
     out: &Path,
     full: bool,
 ) -> Result<Option<Manifest>> {
-    if part_is_done(scan, src, shard, out, full)? {
+    let precision = backend.precision();
+    let dir = parts_dir(out);
+    // The parts folder is a folder of the output folder, never a link out of it.
+    if std::fs::symlink_metadata(&dir).is_ok_and(|m| !m.is_dir()) {
+        return Err(bad_set(&dir, "is not a folder (a symbolic link or a file): a shard writes its part only inside --out"));
+    }
+    if part_is_done(scan, src, shard, out, full, precision)? {
         return Ok(None);
     }
+    refuse_other_scans(&dir, &scan_hash(src, scan))?;
     let g = scan.grid_spec()?;
     let shape = g.shape();
     let range = shard.range(shape.cells());
-    let dir = parts_dir(out);
     std::fs::create_dir_all(&dir).map_err(|e| Error::Write { path: dir.clone(), source: e })?;
     let part = dir.join(format!("{}.parquet", shard.file_stem()));
     // Evaluated and written a chunk at a time into a temporary file beside the part, which
@@ -378,15 +412,23 @@ pub fn run_shard(
         b.permissions(std::fs::Permissions::from_mode(0o666));
     }
     let tmp = b.tempfile_in(&dir).map_err(|e| Error::Write { path: part.clone(), source: e })?.into_temp_path();
-    let mut w =
-        super::stream::ParquetStream::new(tmp.to_path_buf(), vec![("drivespace.part".into(), shard.file_stem())]);
+    // Whether the cells run to t_end is known before the first chunk: the part's metadata
+    // (written at its end) says so.
+    let full_run = full || super::evaluate::runs_full(scan);
+    let identity = PartIdentity { part: shard.file_stem(), full_run, precision: precision.to_string() };
+    let identity = serde_json::to_string(&identity).map_err(|e| Error::Write { path: part.clone(), source: e.into() })?;
+    let mut w = super::stream::ParquetStream::new(tmp.to_path_buf(), vec![(PART_METADATA_KEY.into(), identity)]);
     let bar = super::pipeline::progress_bar(range.len() as u64);
-    let mut full_run = full;
     let mut start = range.start;
     while start < range.end || start == range.start {
         let end = (start + super::stream::CHUNK_CELLS).min(range.end);
         let chunk = super::evaluate::evaluate_cells(scan, backend, full, false, start..end)?;
-        full_run = chunk.full_run;
+        if chunk.full_run != full_run {
+            return Err(Error::Invalid {
+                path: part.clone(),
+                message: format!("cells {start}..{end} ran to t_end = {} where the part says {full_run}", chunk.full_run),
+            });
+        }
         w.write(part_columns(scan, &chunk, start..end))?;
         bar.inc((end - start) as u64);
         if end >= range.end {
@@ -410,6 +452,7 @@ pub fn run_shard(
         cells: [range.start, range.end],
         full_run,
         backend: backend.describe(),
+        precision: precision.to_string(),
         part_file: format!("{}.parquet", shard.file_stem()),
         part_sha256,
         tool: tool_version(),
@@ -417,6 +460,37 @@ pub fn run_shard(
     let json = serde_json::to_string_pretty(&m).map_err(|e| Error::Write { path: part.clone(), source: e.into() })?;
     write_atomic(&dir.join(format!("{}.json", shard.file_stem())), json.as_bytes())?;
     Ok(Some(m))
+}
+
+/// Refuse to write a shard into a parts folder that holds parts of another scan (a merged
+/// folder of another study, or a typo in --out): its part of the same number would be
+/// replaced, and the set would no longer merge.
+fn refuse_other_scans(dir: &Path, hash: &str) -> Result<()> {
+    let Ok(entries) = std::fs::read_dir(dir) else { return Ok(()) };
+    for e in entries.flatten() {
+        let name = e.file_name().to_string_lossy().into_owned();
+        let Some(stem) = name.strip_suffix(".json") else { continue };
+        if Shard::from_stem(stem).is_none() || !e.file_type().is_ok_and(|t| t.is_file()) {
+            continue;
+        }
+        let Ok(text) = crate::io::read_text_limited(&e.path(), crate::io::MAX_SCAN_FILE_BYTES + (1 << 20)) else {
+            continue;
+        };
+        if let Ok(m) = serde_json::from_str::<Manifest>(&text)
+            && m.scan_hash != hash
+        {
+            return Err(bad_set(
+                &e.path(),
+                format!(
+                    "is a part of another scan ({} with hash {}…): a shard of this scan (hash {}…) would mix into its set; use another --out, or remove that scan's parts",
+                    m.scan,
+                    short(&m.scan_hash),
+                    short(hash)
+                ),
+            ));
+        }
+    }
+    Ok(())
 }
 
 fn bad_set(dir: &Path, m: impl Into<String>) -> Error {
@@ -510,6 +584,17 @@ pub fn check_parts(out: &Path) -> Result<Vec<Manifest>> {
                 format!("was written by {by}, not this {}: run the shards again", tool_version()),
             ));
         }
+        if m.precision != first.precision {
+            return Err(bad_set(
+                &dir.join(&m.part_file),
+                format!(
+                    "was computed in {} and {} in {}: parts of one merge share a precision; run the shards again on one kind of backend",
+                    show_precision(&m.precision),
+                    first.part_file,
+                    show_precision(&first.precision)
+                ),
+            ));
+        }
         if m.full_run != first.full_run {
             return Err(bad_set(
                 &dir.join(&m.part_file),
@@ -568,9 +653,46 @@ pub fn verified_parts(scan: &Scan, out: &Path, manifests: &[Manifest]) -> Result
         if sha256_file(&p)? != m.part_sha256 {
             return Err(bad_set(&p, "does not match its manifest's SHA-256 (damaged or from another run)"));
         }
+        check_part_file(&p, m)?;
         files.push((p, m.cells[0]));
     }
     Ok(files)
+}
+
+/// A verified part's file against its manifest: its own metadata ([`PartIdentity`]: name,
+/// `full_run`, precision) and its row count (the manifest's range of cells). Each row
+/// group's `cell` column is checked as it is decoded ([`super::stream::decode`]).
+fn check_part_file(p: &Path, m: &Manifest) -> Result<()> {
+    let r = crate::columnar::GroupReader::open(p)?;
+    let identity = r.metadata().into_iter().find(|(k, _)| k == PART_METADATA_KEY).map(|(_, v)| v);
+    let identity: Option<PartIdentity> = identity.and_then(|v| serde_json::from_str(&v).ok());
+    let Some(id) = identity else {
+        return Err(bad_set(p, format!("has no {PART_METADATA_KEY} metadata saying what it holds: run its shard again")));
+    };
+    let stem = m.part_file.trim_end_matches(".parquet");
+    if id.part != stem || id.full_run != m.full_run || id.precision != m.precision {
+        return Err(bad_set(
+            p,
+            format!(
+                "says it is {} (full_run = {}, {}) but its manifest says {stem} (full_run = {}, {}): the manifest was edited",
+                id.part,
+                id.full_run,
+                show_precision(&id.precision),
+                m.full_run,
+                show_precision(&m.precision)
+            ),
+        ));
+    }
+    let rows: usize = (0..r.groups()).map(|g| r.group_rows(g)).sum();
+    let want = m.cells[1].saturating_sub(m.cells[0]);
+    if rows != want {
+        return Err(bad_set(p, format!("holds {rows} rows, but its manifest's cells {:?} are {want}", m.cells)));
+    }
+    Ok(())
+}
+
+fn show_precision(p: &str) -> String {
+    if p.is_empty() { "an unknown precision".into() } else { p.to_string() }
 }
 
 /// Rebuild the whole grid in memory from a checked set of parts, verifying each part's

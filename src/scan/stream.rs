@@ -390,7 +390,7 @@ pub fn decode(scan: &Scan, p: &Path, cols: Vec<Column>, cells: std::ops::Range<u
         }
     };
     match col("cell").map(|c| &c.data) {
-        Some(Data::I64(v)) if v.len() == n && v.first().is_none_or(|&c| c as usize == cells.start) => {}
+        Some(Data::I64(v)) if v.len() == n && v.iter().zip(cells.start as i64..).all(|(&c, k)| c == k) => {}
         _ => return Err(bad(p, format!("rows do not hold cells {cells:?} in order (column \"cell\")"))),
     }
     let lim = match col("vmax_limited_by").map(|c| &c.data) {

@@ -81,6 +81,15 @@ impl Backend {
     }
 
     /// One line describing it, for humans.
+    /// The precision a backend computes in, as a part records it: `f32` (the GPU kernels,
+    /// and `cpu-f32` wherever its kernels cover a run) or `f64`.
+    pub fn precision(&self) -> &'static str {
+        match self {
+            Backend::Gpu(_) | Backend::CpuF32 => "f32",
+            Backend::Cpu => "f64",
+        }
+    }
+
     pub fn describe(&self) -> String {
         match self {
             Backend::Gpu(g) => format!("gpu: {} ({}, {}), f32", g.info.name, g.info.backend, g.info.device_type),

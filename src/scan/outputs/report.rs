@@ -167,7 +167,8 @@ pub fn report_md(w: &Written<'_>) -> String {
     for (title, rows) in &inputs.sections {
         let _ = writeln!(m, "| {title} | value | unit | datasheet form |\n|---|---|---|---|");
         for r in rows {
-            let cells: Vec<String> = r.iter().map(|c| c.replace('|', "\\|")).collect();
+            // Every cell as text: a file name or a tyre size from the file is no markup.
+            let cells: Vec<String> = r.iter().map(|c| md_text(c)).collect();
             let _ = writeln!(m, "| {} |", cells.join(" | "));
         }
         m.push('\n');

@@ -28,11 +28,20 @@ pub(crate) fn check_finite(path: &Path, key: &str, v: f64) -> Result<f64> {
 
 /// Validate every section of `raw` (`text` is the file's text, hashed for provenance;
 /// `sets` the overrides applied to it, recorded).
-pub fn scan(path: &Path, mut raw: ScanFile, text: &str, sets: &[String]) -> Result<Scan> {
+pub fn scan(path: &Path, raw: ScanFile, text: &str, sets: &[String]) -> Result<Scan> {
+    let (scan, files_read) = crate::io::recording_reads(|| scan_inner(path, raw, text, sets));
+    let mut scan = scan?;
+    scan.files_read = files_read;
+    Ok(scan)
+}
+
+fn scan_inner(path: &Path, mut raw: ScanFile, text: &str, sets: &[String]) -> Result<Scan> {
     name(path, &raw.name)?;
     motor::load_table(path, &mut raw.physical)?;
-    motor::load_map(path, &mut raw.physical)?;
+    // The OCV table before the maps: a map's reference motor is resolved with the battery
+    // it runs on (a circuit may take its voltage from the table).
     motor::load_ocv(path, &mut raw.physical)?;
+    motor::load_map(path, &mut raw.physical)?;
     let nominal = raw.physical.clone();
     let warnings = crate::model::plausible::warnings(&nominal.resolve().map_err(|e| invalid(path, e.to_string()))?);
     let cycles = cycles::cycles(path, &raw.cycles)?;
@@ -101,6 +110,7 @@ pub fn scan(path: &Path, mut raw: ScanFile, text: &str, sets: &[String]) -> Resu
         grid,
         defaults_applied: raw.defaults_applied,
         warnings,
+        files_read: Vec::new(),
     })
 }
 

@@ -81,18 +81,28 @@ pub(super) fn load_map(path: &Path, design: &mut Design) -> Result<()> {
     probe.map = a.clone().map(Arc::new);
     probe.map_b = b.clone().map(Arc::new);
     let nominal = probe.resolve().map_err(|e| invalid(path, e.to_string()))?;
-    let reference = |mut map: LossMap, curve: &crate::model::Curve, w_n: f64, p_n: f64| {
+    let reference = |mut map: LossMap, k: &MotorKeys, curve: &crate::model::Curve, w_n: f64, p_n: f64| {
         map.ref_torque_nm = curve.peak_torque_nm();
         map.ref_speed_rad_s = w_n;
         map.ref_power_w = p_n;
-        Arc::new(map)
+        match map.check_bounded() {
+            Ok(()) => Ok(Arc::new(map)),
+            Err(e) => {
+                let file = design.inputs.text(k.map_file).unwrap_or_default();
+                Err(invalid(&path.parent().unwrap_or(Path::new(".")).join(file), format!("{}: {e}", k.map_file.name())))
+            }
+        }
     };
-    if let Some(map) = a {
-        design.map = Some(reference(map, &nominal.curve, nominal.energy.corner_speed_rad_s, nominal.p_n_w));
-    }
-    if let (Some(map), Some(m)) = (b, nominal.second()) {
-        design.map_b = Some(reference(map, &m.curve, m.corner_speed_rad_s, m.p_n_w));
-    }
+    let a = match a {
+        Some(map) => Some(reference(map, &keys, &nominal.curve, nominal.energy.corner_speed_rad_s, nominal.p_n_w)?),
+        None => None,
+    };
+    let b = match (b, nominal.second()) {
+        (Some(map), Some(m)) => Some(reference(map, &MOTORS[1], &m.curve, m.corner_speed_rad_s, m.p_n_w)?),
+        _ => None,
+    };
+    design.map = a.or(design.map.take());
+    design.map_b = b.or(design.map_b.take());
     Ok(())
 }
 
