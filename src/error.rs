@@ -37,13 +37,44 @@ pub enum Error {
     /// A configuration the chosen backend cannot represent faithfully (f32 range).
     #[error("{0}")]
     Unrepresentable(String),
+    /// An error about one input key, with the key and its value as data (the message is the
+    /// inner error's): what the Python binding's `InputError.key` and `.value` carry.
+    #[error("{inner}")]
+    Keyed { inner: Box<Error>, key: String, value: Option<String> },
+}
+
+impl Error {
+    /// This error, carrying the key it is about and the value given (as the message shows it).
+    pub fn keyed(self, key: impl Into<String>, value: Option<String>) -> Error {
+        match self {
+            // The innermost key is the most precise; one wrapper is enough.
+            Error::Keyed { .. } => self,
+            inner => Error::Keyed { inner: Box::new(inner), key: key.into(), value },
+        }
+    }
+
+    /// The input key this error is about, and its value, where known.
+    pub fn key_value(&self) -> Option<(&str, Option<&str>)> {
+        match self {
+            Error::Keyed { key, value, .. } => Some((key, value.as_deref())),
+            _ => None,
+        }
+    }
+
+    /// The error without its key (the variant that says what went wrong).
+    pub fn unkeyed(&self) -> &Error {
+        match self {
+            Error::Keyed { inner, .. } => inner,
+            e => e,
+        }
+    }
 }
 
 impl Error {
     /// Bad input: exit code 2.
     pub fn is_input(&self) -> bool {
         matches!(
-            self,
+            self.unkeyed(),
             Error::Read { .. }
                 | Error::Parse { .. }
                 | Error::Invalid { .. }

@@ -327,6 +327,13 @@ fn marker_entries(text: &str) -> Option<Vec<(String, bool)>> {
     if listed.is_empty() { None } else { Some(listed) }
 }
 
+/// Whether `out` holds a committed output set (a scan's or a merge's: its marker lists the
+/// files it wrote), not only the parts of shards.
+pub fn is_committed_set(out: &Path) -> bool {
+    std::fs::symlink_metadata(out.join(OUTPUT_MARKER)).is_ok_and(|m| m.is_file() && m.len() < 1 << 20)
+        && std::fs::read_to_string(out.join(OUTPUT_MARKER)).is_ok_and(|t| marker_entries(&t).is_some())
+}
+
 /// The first entry of the output folder `out` that is not a drivespace output: a folder
 /// holding one is not replaced (the user's file would go with it), marker or not. An entry
 /// counts as an output only where the marker of the set that wrote the folder lists it by its

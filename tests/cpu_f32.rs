@@ -72,9 +72,12 @@ fn runs_outside_the_f32_kernels_are_the_f64_lockstep() {
 /// cell and the coefficient; `cpu` runs them.
 #[test]
 fn coefficients_outside_f32_are_refused() {
-    let scan = load("scans/mini-cooper-se.toml", &["vehicle.body_mass_kg=1e40", "couplings.body_mass_kg_per_kw=0"]);
+    // No input makes such a coefficient (inputs are at most 1e9 in their unit, refused
+    // before this), but the kernels keep their own check: one beyond f32's range is refused.
+    let scan = load("scans/mini-cooper-se.toml", &[]);
     let configs = grid(&scan, (4.0, 16.0, 3), (150.0, 700.0, 3));
-    let coeffs: Vec<Coeffs> = configs.iter().map(Coeffs::new).collect();
+    let mut coeffs: Vec<Coeffs> = configs.iter().map(Coeffs::new).collect();
+    coeffs[0].drag_kg_m = 1e39;
     let err = Backend::CpuF32.run(&configs, &coeffs, &scan.settings, StopRule::AllEvents, &|_| {}).unwrap_err();
     assert!(err.is_input(), "{err}");
     let msg = err.to_string();
@@ -122,21 +125,25 @@ fn the_command_line_takes_cpu_f32() {
 fn each_block_is_checked_as_it_runs() {
     let lean = load("scans/mini-cooper-se.toml", &[]);
     let windy = load("scans/mini-cooper-se.toml", &["vehicle.wind_speed_m_s=3"]);
-    let heavy = load("scans/mini-cooper-se.toml", &["vehicle.body_mass_kg=1e40", "couplings.body_mass_kg_per_kw=0"]);
     let cells = |scan: &Scan, n: usize| grid(scan, (3.0, 20.0, n), (150.0, 700.0, 32));
     let s = &lean.settings;
-    let run = |configs: &[Config]| {
-        let coeffs: Vec<Coeffs> = configs.iter().map(Coeffs::new).collect();
+    // The cells `unfit` get a coefficient f32 cannot hold (no input makes one: the check
+    // is the kernels' own).
+    let run_with = |configs: &[Config], unfit: std::ops::Range<usize>| {
+        let mut coeffs: Vec<Coeffs> = configs.iter().map(Coeffs::new).collect();
+        for c in unfit {
+            coeffs[c].drag_kg_m = 1e39;
+        }
         let f64 = Backend::Cpu.run(configs, &coeffs, s, StopRule::AllEvents, &|_| {}).unwrap();
         (f64, Backend::CpuF32.run(configs, &coeffs, s, StopRule::AllEvents, &|_| {}))
     };
     let late_wind = [cells(&lean, 64), cells(&windy, 2)].concat();
-    let (want, got) = run(&late_wind);
+    let (want, got) = run_with(&late_wind, 0..0);
     assert_eq!(got.unwrap(), want, "wind in a late block: the f64 lockstep, bit for bit");
-    let unfit_then_wind = [cells(&heavy, 2), cells(&lean, 64), cells(&windy, 2)].concat();
-    let (want, got) = run(&unfit_then_wind);
+    let unfit_then_wind = [cells(&lean, 2), cells(&lean, 64), cells(&windy, 2)].concat();
+    let (want, got) = run_with(&unfit_then_wind, 0..64);
     assert_eq!(got.unwrap(), want, "not lean anywhere: the f64 lockstep, whatever else");
-    let late_unfit = [cells(&lean, 64), cells(&heavy, 2)].concat();
-    let err = run(&late_unfit).1.unwrap_err();
+    let late_unfit = [cells(&lean, 64), cells(&lean, 2)].concat();
+    let err = run_with(&late_unfit, 2048..2112).1.unwrap_err();
     assert!(err.is_input() && err.to_string().contains("grid cell 2048: coefficient"), "{err}");
 }

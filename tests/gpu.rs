@@ -224,20 +224,24 @@ fn device_lost_mid_scan_is_an_error_and_writes_nothing() {
     }
 }
 
-/// A configuration whose coefficients f32 cannot hold (a mass of 1e40 kg: 1/m flushes
-/// towards zero) is refused on the GPU backend with an input error naming the cell and the
-/// coefficient, instead of giving nonsense times; the f64 CPU backend runs it.
+/// A configuration whose coefficients f32 cannot hold (a drag coefficient of 1e39 kg/m,
+/// set on the coefficients: no input makes one, inputs are at most 1e9 in their unit) is
+/// refused on the GPU backend with an input error naming the cell and the coefficient,
+/// instead of giving nonsense times; the f64 CPU backend runs it.
 #[test]
 fn coefficients_outside_f32_are_refused_on_the_gpu() {
     let Some(g) = gpu() else { return };
-    let scan = load("scans/mini-cooper-se.toml", &["vehicle.body_mass_kg=1e40", "couplings.body_mass_kg_per_kw=0"]);
+    let scan = load("scans/mini-cooper-se.toml", &[]);
     let configs = grid(&scan, (4.0, 16.0, 3), (150.0, 700.0, 3));
-    let coeffs: Vec<Coeffs> = configs.iter().map(Coeffs::new).collect();
+    let mut coeffs: Vec<Coeffs> = configs.iter().map(Coeffs::new).collect();
+    for c in &mut coeffs {
+        c.drag_kg_m = 1e39;
+    }
     let err = Backend::Gpu(g).run(&configs, &coeffs, &scan.settings, StopRule::AllEvents, &|_| {}).unwrap_err();
     assert!(err.is_input(), "{err}");
     assert!(err.to_string().contains("grid cell 0: coefficient") && err.to_string().contains("--backend cpu"), "{err}");
     let cpu = Backend::Cpu.run(&configs, &coeffs, &scan.settings, StopRule::AllEvents, &|_| {}).unwrap();
-    assert!(cpu.iter().all(|o| o.speed_event_s(0).is_none()), "a 1e40 kg car does not reach 100 km/h");
+    assert!(cpu.iter().all(|o| o.speed_event_s(0).is_none()), "a car of 1e39 kg/m drag does not reach 100 km/h");
 }
 
 /// Both kernels keep their buffers, bind groups and pipelines between calls (as wgpu's

@@ -126,8 +126,10 @@ fn degenerate_axes_and_steps_are_refused_quickly() {
 
 #[test]
 fn overflowing_physics_is_refused_not_reported() {
-    input_error(&run(&["simulate", MINI, "--set", "vehicle.body_mass_kg=1e308"]), "is not a finite number");
-    input_error(&run(&["validate", MINI, "--set", "motor.max_speed_rad_s=1e308"]), "derived p_n_w = inf");
+    // Refused as inputs out of scale (at most 1e9 in their unit), before anything derived
+    // from them overflows (the mass gave "not a finite number", the speed "p_n_w = inf").
+    input_error(&run(&["simulate", MINI, "--set", "vehicle.body_mass_kg=1e308"]), "body_mass_kg = 1e308: is out of scale");
+    input_error(&run(&["validate", MINI, "--set", "motor.max_speed_rad_s=1e308"]), "max_speed_rad_s = 1e308: is out of scale");
     // A non-finite metric is never written as `null` (which means "not reached").
     use drivespace::scan::summary::MetricValue;
     assert_eq!(serde_json::to_string(&MetricValue(None)).unwrap(), "null");
@@ -261,10 +263,14 @@ fn the_output_set_is_replaced_whole_and_locked() {
     assert!(o.status.success(), "{}", stderr(&o));
     let before = listing(&out);
     assert!(before.iter().any(|(n, _)| n == "summary.json") && before.iter().any(|(n, _)| n == ".drivespace-output"));
-    // A planted symlink inside the old set is removed with it, never written through.
+    // A planted symlink inside the old set is never written through: the set did not write
+    // it (its marker lists what it wrote, by exact name and kind), so the folder is refused
+    // until it is moved out.
     let victim = d.join("victim.txt");
     std::fs::write(&victim, "keep me").unwrap();
     std::os::unix::fs::symlink(&victim, out.join("heatmap_j9.png")).unwrap();
+    input_error(&run(&["scan", MINI, "--backend", "cpu", "--out", s(&out), "--set", SMALL]), "heatmap_j9.png");
+    std::fs::remove_file(out.join("heatmap_j9.png")).unwrap();
 
     // A second scan while one runs into the same folder fails at once (exit 2)...
     let mut first = spawn_scan(&out, 400);

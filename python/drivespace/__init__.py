@@ -15,6 +15,7 @@ CLI's one-line message and `path`, `key` and `value` attributes.
 from __future__ import annotations
 
 import json
+import os
 import warnings as _warnings
 from typing import Any, Mapping, Sequence
 
@@ -28,20 +29,51 @@ __all__ = ["DrivespaceError", "InputError", "Scan", "load", "toml_value"]
 
 def toml_value(v: Any) -> str:
     """A Python value as the TOML text a `--set` takes."""
-    if isinstance(v, bool):
+    if isinstance(v, (bool, np.bool_)):
         return "true" if v else "false"
-    if isinstance(v, (int, float, np.integer, np.floating)):
+    if isinstance(v, (int, np.integer)):
+        i = int(v)
+        if not -(2**63) <= i < 2**63:
+            raise InputError(f"set: {v!r} is outside the 64-bit integer range of TOML (give a float)")
+        return repr(i)
+    if isinstance(v, (float, np.floating)):
         f = float(v)
         if not np.isfinite(f):
             raise InputError(f"set: {v!r} is not a finite number")
-        return repr(int(v)) if isinstance(v, (int, np.integer)) else repr(f)
+        return repr(f)
     if isinstance(v, str):
-        return json.dumps(v)  # a JSON string is a TOML basic string
+        return _toml_string(v)
     if isinstance(v, Mapping):
-        return "{" + ", ".join(f"{k} = {toml_value(x)}" for k, x in v.items()) + "}"
+        return "{" + ", ".join(f"{_toml_key(k)} = {toml_value(x)}" for k, x in v.items()) + "}"
     if isinstance(v, (list, tuple, np.ndarray)):
         return "[" + ", ".join(toml_value(x) for x in v) + "]"
     raise InputError(f"set: {v!r}: a number, bool, string, list or dict")
+
+
+def _toml_string(s: str) -> str:
+    """A TOML basic string: any Unicode text as it is, with the quote, the backslash and
+    the control characters escaped (TOML's rule; JSON's escapes differ for DEL and for
+    characters beyond the BMP)."""
+    out = []
+    for c in s:
+        o = ord(c)
+        if 0xD800 <= o <= 0xDFFF:
+            raise InputError(f"set: {s!r} holds a lone surrogate (U+{o:04X}), which is not text")
+        if c in '"\\':
+            out.append("\\" + c)
+        elif o < 0x20 or o == 0x7F:
+            out.append(f"\\u{o:04X}")
+        else:
+            out.append(c)
+    return '"' + "".join(out) + '"'
+
+
+def _toml_key(k: Any) -> str:
+    """A key of an inline table: bare where TOML allows it, else quoted."""
+    k = str(k)
+    if k and all(c.isascii() and (c.isalnum() or c in "_-") for c in k):
+        return k
+    return _toml_string(k)
 
 
 def _column(kind: str, payload: Any) -> Any:
@@ -129,7 +161,10 @@ class Scan:
         of length n under grid.csv's names (NaN where an event is not reached), the points'
         own columns first. A point that does not resolve (a negative mass) raises
         InputError naming its row."""
-        a = np.ascontiguousarray(np.asarray(x, dtype="<f8"))
+        if np.ma.isMaskedArray(x) and np.ma.getmaskarray(x).any():
+            rows = sorted(set(np.argwhere(np.ma.getmaskarray(x)).reshape(-1, np.ndim(x))[:, 0].tolist()))
+            raise InputError(f"x: masked values in rows {rows[:10]}: fill or drop them (a mask is not a value)")
+        a = np.ascontiguousarray(np.asarray(np.ma.getdata(x), dtype="<f8"))
         if a.ndim == 1:
             a = a.reshape(1, -1)
         if a.ndim != 2:
@@ -147,7 +182,7 @@ def load(path: str, set: Mapping[str, Any] | None = None) -> Scan:
     """Load a scan file, with overrides as `--set` gives them: `{"vehicle.gear_ratio": 9,
     "scan.starts": 0}` (values as Python numbers, bools, strings, lists or dicts)."""
     sets = [f"{k}={toml_value(v)}" for k, v in (set or {}).items()]
-    s = Scan(_native.load(str(path), sets))
+    s = Scan(_native.load(os.fsdecode(os.fspath(path)), sets))
     for w in s.warnings:
         _warnings.warn(w, stacklevel=2)
     return s

@@ -31,33 +31,33 @@ create_exception!(
     "Bad input: a scan file, key, value or argument that drivespace refuses (the CLI's exit code 2)."
 );
 
-/// `key = value: reason` → (key, value), where the message names them.
-fn key_value(message: &str) -> (Option<String>, Option<String>) {
-    let head = message.split_once(": ").map_or(message, |(h, _)| h);
-    match head.split_once(" = ") {
-        Some((k, v)) if !k.contains(' ') => (Some(k.to_string()), Some(v.to_string())),
-        _ if !head.contains(' ') && !head.is_empty() => (Some(head.to_string()), None),
-        _ => (None, None),
-    }
-}
-
 /// The exception for a library error: the same one-line message as the CLI's, with `path`,
-/// `key` and `value` attributes (None where the error names none).
+/// `key` and `value` attributes from the error's data (None where it carries none).
 fn py_err(py: Python<'_>, e: drivespace::Error) -> PyErr {
     use drivespace::Error as E;
     let message = e.to_string();
-    let (path, rest) = match &e {
-        E::Read { path, .. } | E::Write { path, .. } | E::Output { path, .. } => (Some(path.clone()), String::new()),
-        E::Parse { path, message, .. } | E::Invalid { path, message } => (Some(path.clone()), message.clone()),
-        E::Argument { arg, message } => (None, format!("{arg}: {message}")),
-        _ => (None, String::new()),
+    let path = match e.unkeyed() {
+        E::Read { path, .. }
+        | E::Write { path, .. }
+        | E::Output { path, .. }
+        | E::Parse { path, .. }
+        | E::Invalid { path, .. } => Some(path.display().to_string()),
+        _ => None,
     };
-    let (key, value) = key_value(&rest);
+    let (key, value) = match e.key_value() {
+        Some((k, v)) => (Some(k.to_string()), v.map(str::to_string)),
+        None => (None, None),
+    };
     let err = if e.is_input() { InputError::new_err(message) } else { DrivespaceError::new_err(message) };
+    keyed_err(py, err, path, key, value)
+}
+
+/// `err` with its `path`, `key` and `value` attributes set.
+fn keyed_err(py: Python<'_>, err: PyErr, path: Option<String>, key: Option<String>, value: Option<String>) -> PyErr {
     let v = err.value(py);
     // Setting attributes on a fresh exception instance cannot fail; were it to, the message
     // still carries everything.
-    let _ = v.setattr("path", path.map(|p| p.display().to_string()));
+    let _ = v.setattr("path", path);
     let _ = v.setattr("key", key);
     let _ = v.setattr("value", value);
     err
@@ -91,6 +91,10 @@ fn backend(py: Python<'_>, name: &str, adapter: Option<&str>) -> PyResult<(Backe
     chosen.push((key, b.clone()));
     Ok(b)
 }
+
+/// Points `evaluate` runs between two checks for signals (about 0.1-0.5 s of work on two
+/// cores for an acceleration run with two drive cycles).
+const EVALUATE_PIECE_POINTS: usize = 16_384;
 
 /// Columns handed to Python: `(name, kind, payload)`.
 type Columns<'py> = Vec<(String, &'static str, Bound<'py, PyAny>)>;
@@ -248,6 +252,19 @@ impl NativeScan {
                 })
                 .collect::<PyResult<_>>()?,
         };
+        if let Some((j, p)) = paths.iter().enumerate().find(|(j, p)| paths[..*j].contains(p)) {
+            let first = paths.iter().position(|q| q == p).unwrap_or(0);
+            return Err(keyed_err(
+                py,
+                input_error(format!(
+                    "paths: {:?} is given twice (columns {first} and {j}); each column of x sets its own key",
+                    p.name()
+                )),
+                None,
+                Some(p.name().to_string()),
+                None,
+            ));
+        }
         if paths.is_empty() {
             return Err(input_error(format!(
                 "{}: design: no design variables ([[design]]); name the columns of x with paths=[...]",
@@ -255,7 +272,7 @@ impl NativeScan {
             )));
         }
         let d = paths.len();
-        if x.len() != n * d * 8 {
+        if n.checked_mul(d).and_then(|v| v.checked_mul(8)) != Some(x.len()) {
             return Err(input_error(format!("x: {} bytes for {n} points of {d} values (f64)", x.len())));
         }
         let flat: Vec<f64> = x.chunks_exact(8).map(|b| f64::from_le_bytes(b.try_into().expect("8 bytes"))).collect();
@@ -264,8 +281,25 @@ impl NativeScan {
         }
         let xs: Vec<Vec<f64>> = flat.chunks_exact(d).map(<[f64]>::to_vec).collect();
         let (b, _) = self::backend(py, backend, adapter)?;
-        let r = py.detach(|| drivespace::scan::evaluate::evaluate_points(scan, &b, &paths, &xs, full));
-        let e = r.map_err(|e| py_err(py, e))?;
+        // In pieces, with the signals checked between them: a Ctrl-C raises
+        // KeyboardInterrupt after the piece at hand, not when the whole batch is done.
+        let mut e: Option<drivespace::scan::evaluate::Evaluated> = None;
+        for (k, piece) in xs.chunks(EVALUATE_PIECE_POINTS).enumerate() {
+            let first = k * EVALUATE_PIECE_POINTS;
+            let r = py.detach(|| drivespace::scan::evaluate::evaluate_points_from(scan, &b, &paths, piece, full, first));
+            let part = r.map_err(|e| py_err(py, e))?;
+            py.check_signals()?;
+            match &mut e {
+                None => e = Some(part),
+                Some(all) => {
+                    all.metrics.extend(part.metrics);
+                    for (a, p) in all.objectives.iter_mut().zip(part.objectives) {
+                        a.extend(p);
+                    }
+                }
+            }
+        }
+        let e = e.ok_or_else(|| input_error("x: no points (n = 0)".into()))?;
         // The points' own columns, then the grid's result columns.
         let mut cols: Vec<drivespace::columnar::Column> = paths
             .iter()

@@ -73,8 +73,8 @@ impl OcvTable {
             if !(u.is_finite() && u > 0.0) {
                 return Err(value("voltage_v", u, "must be finite and > 0"));
             }
-            if !crate::model::params::in_input_scale(u) {
-                return Err(value("voltage_v", u, "is out of scale (a physical input is 1e-9 to 1e9 in its unit)"));
+            if !crate::model::params::in_input_scale(u) || u < crate::model::params::INPUT_MIN_MAGNITUDE {
+                return Err(value("voltage_v", u, "is out of scale (a voltage is 1e-9 to 1e9 V)"));
             }
             if soc.last().is_some_and(|&l| s <= l) {
                 return Err(OcvError::Order { line: n + 1 });

@@ -74,7 +74,7 @@ pub enum TableError {
     TooFewPoints(usize),
     #[error("point {point}: speed {} rad/s must be finite, >= 0 and at most 1e9", super::params::shown(*speed_rad_s))]
     Speed { point: usize, speed_rad_s: f64 },
-    #[error("point {point}: torque {} Nm must be finite, >= 0 and 0 or 1e-9 to 1e9", super::params::shown(*torque_nm))]
+    #[error("point {point}: torque {} Nm must be finite, >= 0 and at most 1e9", super::params::shown(*torque_nm))]
     Torque { point: usize, torque_nm: f64 },
     #[error("point {point}: speeds must increase strictly ({previous_rad_s} then {speed_rad_s} rad/s)")]
     NotIncreasing { point: usize, previous_rad_s: f64, speed_rad_s: f64 },

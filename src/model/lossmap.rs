@@ -108,7 +108,7 @@ pub fn parse_map_csv(text: &str) -> Result<LossMap, MapError> {
         if !m.is_finite() {
             return Err(value("torque_nm", m, "must be finite"));
         }
-        let scale_why = "is out of scale (a physical input is 1e-9 to 1e9 in its unit)";
+        let scale_why = "is out of scale (a physical input is at most 1e9 in its unit)";
         if !in_input_scale(nums[ws]) {
             return Err(value("speed", nums[ws], scale_why));
         }
@@ -129,9 +129,6 @@ pub fn parse_map_csv(text: &str) -> Result<LossMap, MapError> {
                 let eta = x * s;
                 if !(eta > 0.0 && eta <= 1.0) {
                     return Err(value("efficiency", x, "must be in (0, 1] (or (0, 100] as efficiency_percent)"));
-                }
-                if eta < MIN_MAP_EFFICIENCY && m * w != 0.0 {
-                    return Err(value("efficiency", x, "is below 1 % where the motor turns with torque: no motor's map"));
                 }
                 let p = (m * w).abs();
                 if p == 0.0 {
@@ -211,9 +208,6 @@ pub fn parse_map_csv(text: &str) -> Result<LossMap, MapError> {
     })
 }
 
-/// The lowest efficiency a map may give where the motor delivers power (1 %): below it the
-/// loss is more than 99 times the shaft power, which is a typing or unit mistake.
-pub const MIN_MAP_EFFICIENCY: f64 = 0.01;
 /// A map's loss at any point is at most this many times its motor's rated power plus
 /// [`MAX_LOSS_PER_SHAFT_POWER`] times the shaft power there: a motor and inverter that lose
 /// more turn their rating into heat (an efficiency of 9 % when motoring at the rating).

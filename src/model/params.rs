@@ -38,6 +38,19 @@ impl std::fmt::Display for ErrKey {
     }
 }
 
+impl ParamError {
+    /// This error as a scan file's (`path`), with its key and value as data.
+    pub fn in_file(&self, path: &std::path::Path) -> crate::error::Error {
+        self.with_context(path, "")
+    }
+
+    /// [`ParamError::in_file`] with `context` before the message (`grid cell 5 at …: `).
+    pub fn with_context(&self, path: &std::path::Path, context: &str) -> crate::error::Error {
+        crate::error::Error::Invalid { path: path.to_path_buf(), message: format!("{context}{self}") }
+            .keyed(self.key.to_string(), Some(self.value.clone()))
+    }
+}
+
 /// A value that failed validation: which key, which value, why.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
 #[error("{key} = {value}: {reason}")]
@@ -94,12 +107,21 @@ pub fn shown(v: f64) -> String {
     if v.is_finite() && a != 0.0 && !(1e-5..1e15).contains(&a) { format!("{v:e}") } else { v.to_string() }
 }
 
+/// The range of an efficiency: (0, 1], and no less than the smallest positive input.
+const EFFICIENCY_RANGE: &str = "must be in (0, 1] (and at least 1e-9)";
+
+/// A quantity that must be positive: the model divides by it or scales with it, so it is at
+/// least [`INPUT_MIN_MAGNITUDE`] (1e-9 in its unit), below which a positive input is a unit
+/// mistake and a quotient could overflow.
 fn positive(key: P, v: f64) -> Result<f64, ParamError> {
     if !v.is_finite() {
         return Err(err(key, shown(v), "must be a finite number"));
     }
     if v <= 0.0 {
         return Err(err(key, shown(v), "must be > 0"));
+    }
+    if v < INPUT_MIN_MAGNITUDE {
+        return Err(err(key, shown(v), "must be at least 1e-9 (a positive input this small is a unit mistake)"));
     }
     Ok(v)
 }
@@ -648,13 +670,13 @@ impl Design {
             None if resistance.is_some() => 1.0,
             _ => finite(P::BatteryRoundTrip, self.num(P::BatteryRoundTrip))?,
         };
-        if !(eta_b > 0.0 && eta_b <= 1.0) {
-            return Err(err(P::BatteryRoundTrip, eta_b, "must be in (0, 1]"));
+        if !(eta_b >= INPUT_MIN_MAGNITUDE && eta_b <= 1.0) {
+            return Err(err(P::BatteryRoundTrip, eta_b, EFFICIENCY_RANGE));
         }
         let aux = non_negative(P::BatteryAux, self.num(P::BatteryAux))?;
         let eta_c = finite(P::ChargerEfficiency, self.num(P::ChargerEfficiency))?;
-        if !(eta_c > 0.0 && eta_c <= 1.0) {
-            return Err(err(P::ChargerEfficiency, eta_c, "must be in (0, 1]"));
+        if !(eta_c >= INPUT_MIN_MAGNITUDE && eta_c <= 1.0) {
+            return Err(err(P::ChargerEfficiency, eta_c, EFFICIENCY_RANGE));
         }
         let regen = match i.get(P::BatteryRegenMax) {
             Some(p) => non_negative(P::BatteryRegenMax, p)?,
@@ -721,8 +743,8 @@ impl Design {
             Some(t) => non_negative(k.friction, t)?,
             None => {
                 let eta = finite(k.drive_efficiency, self.num(k.drive_efficiency))?;
-                if !(eta > 0.0 && eta <= 1.0) {
-                    return Err(err(k.drive_efficiency, eta, "must be in (0, 1]"));
+                if !(eta >= INPUT_MIN_MAGNITUDE && eta <= 1.0) {
+                    return Err(err(k.drive_efficiency, eta, EFFICIENCY_RANGE));
                 }
                 curve.peak_torque_nm() * (1.0 - eta)
             }
@@ -868,17 +890,34 @@ impl Design {
     /// Validate and derive: the single place where `m1`, coupled `m2` and `J1`, `P_N`,
     /// `M_mu` and the traction limit are computed.
     pub fn resolve(&self) -> Result<Config, ParamError> {
-        let i = &self.inputs;
-        if let Some((p, x)) = i.first_out_of_scale() {
-            let why = if x.is_finite() {
-                format!(
-                    "is out of scale: a physical input is 0 or of magnitude {INPUT_MIN_MAGNITUDE:e} to {INPUT_MAX_MAGNITUDE:e} in its unit (a unit mistake?)"
-                )
-            } else {
-                "must be a finite number".to_string()
-            };
-            return Err(err(p, x, &why));
+        // Every given number within the input scale: checked after the resolution, so that a
+        // key's own range check speaks first (`wind_speed_m_s = -1e160: must be within
+        // ±100 m/s`), and before its result is used, so that an out-of-scale input that
+        // passed every other check (an efficiency of 1e-300) never reaches a metric.
+        let scale = |i: &Inputs| {
+            i.first_out_of_scale().map(|(p, x)| {
+                let why = if x.is_finite() {
+                    format!("is out of scale: a physical input is at most {INPUT_MAX_MAGNITUDE:e} in its unit (a unit mistake?)")
+                } else {
+                    "must be a finite number".to_string()
+                };
+                err(p, x, &why)
+            })
+        };
+        match self.resolve_inputs() {
+            Ok(cfg) => match scale(&self.inputs) {
+                None => Ok(cfg),
+                Some(e) => Err(e),
+            },
+            Err(e) => match scale(&self.inputs) {
+                Some(s) if s.key != e.key => Err(s),
+                _ => Err(e),
+            },
         }
+    }
+
+    fn resolve_inputs(&self) -> Result<Config, ParamError> {
+        let i = &self.inputs;
         let awd = self.motor_entries()?;
         // Motor 0's keys: a `[motor]` file's, or the first `[[motors]]` entry's.
         let k0 = if awd.is_some() { &MOTORS[0] } else { &SINGLE_MOTOR };

@@ -577,18 +577,21 @@ fn asked_bits(p: ParamPath) -> u8 {
     })[p as usize]
 }
 
-/// The smallest magnitude of a non-zero physical input, in its unit as given.
+/// The smallest value of a physical input that must be positive (the model divides by it
+/// or scales with it: masses, efficiencies, the usable energy, a voltage), in its unit.
 pub const INPUT_MIN_MAGNITUDE: f64 = 1e-9;
 /// The largest magnitude of a physical input, in its unit as given. Every product of a few
-/// such numbers stays finite in f64 and inside f32's range, so a valid input cannot make a
-/// metric infinite or NaN on any backend.
+/// such numbers, and every quotient by a positive input of at least
+/// [`INPUT_MIN_MAGNITUDE`], stays finite in f64 and inside f32's range, so a valid input
+/// cannot make a metric infinite or NaN on any backend.
 pub const INPUT_MAX_MAGNITUDE: f64 = 1e9;
 
-/// Whether `x` is 0, or finite with a magnitude within the input scale (the one rule every
-/// number of a design's inputs and of its tables obeys).
+/// Whether `x` is finite with a magnitude of at most [`INPUT_MAX_MAGNITUDE`]: the one rule
+/// every number of a design's inputs and of its tables (torque tables, maps, the OCV table,
+/// traces) obeys.
 #[inline]
 pub fn in_input_scale(x: f64) -> bool {
-    x == 0.0 || (INPUT_MIN_MAGNITUDE..=INPUT_MAX_MAGNITUDE).contains(&x.abs())
+    x.abs() <= INPUT_MAX_MAGNITUDE
 }
 
 impl Inputs {

@@ -196,7 +196,7 @@ impl Trace {
                 return bad("time_s", t, "must be a finite number");
             }
             if !super::registry::in_input_scale(t) {
-                return bad("time_s", t, "is out of scale (a physical input is 1e-9 to 1e9 in its unit)");
+                return bad("time_s", t, "is out of scale (a physical input is at most 1e9 in its unit)");
             }
             match tr.time_s.last() {
                 None if t != 0.0 => return bad("time_s", t, "a trace starts at 0"),

@@ -51,7 +51,20 @@ pub fn compare(file: &Path, sets: &[String], variants: &[String], cycles: &[Stri
 /// empty ones dropped.
 pub fn split_variant(v: &str) -> Vec<String> {
     let (mut out, mut cur, mut quote) = (Vec::new(), String::new(), None::<char>);
+    let mut escaped = false;
     for c in v.chars() {
+        // Inside a TOML basic string ("..."), a backslash escapes the next character (`\"`
+        // does not end it); a literal string ('...') has no escapes.
+        if escaped {
+            escaped = false;
+            cur.push(c);
+            continue;
+        }
+        if c == '\\' && quote == Some('"') {
+            escaped = true;
+            cur.push(c);
+            continue;
+        }
         match (c, quote) {
             ('"' | '\'', None) => {
                 quote = Some(c);
@@ -201,5 +214,8 @@ mod tests {
             ["description=\"a;b\"", "vehicle.gear_ratio=9"]
         );
         assert_eq!(split_variant("x='p;q';y=1"), ["x='p;q'", "y=1"]);
+        // An escaped quote does not end a basic string; a literal string has no escapes.
+        assert_eq!(split_variant(r#"description="a\";b"; y=1"#), [r#"description="a\";b""#, "y=1"]);
+        assert_eq!(split_variant(r"x='a\';y=1"), [r"x='a\'", "y=1"]);
     }
 }

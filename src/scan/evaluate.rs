@@ -367,10 +367,7 @@ pub fn evaluate_cells(
                     rest /= n;
                 }
                 super::set_point(d, &paths, x);
-                d.resolve().map_err(|e| Error::Invalid {
-                    path: scan.path.clone(),
-                    message: format!("grid cell {c} at {:?}: {e}", point(c)),
-                })
+                d.resolve().map_err(|e| e.with_context(&scan.path, &format!("grid cell {c} at {:?}: ", point(c))))
             },
         )
         .collect();
@@ -408,6 +405,20 @@ pub fn evaluate_points(
     xs: &[Vec<f64>],
     full: bool,
 ) -> Result<Evaluated> {
+    evaluate_points_from(scan, backend, paths, xs, full, 0)
+}
+
+/// [`evaluate_points`] for rows `first..first + xs.len()` of a larger batch (errors name the
+/// row in the whole batch): the Python binding evaluates a batch in pieces, so that a
+/// Ctrl-C between two is delivered at once.
+pub fn evaluate_points_from(
+    scan: &Scan,
+    backend: &Backend,
+    paths: &[ParamPath],
+    xs: &[Vec<f64>],
+    full: bool,
+    first: usize,
+) -> Result<Evaluated> {
     let t0 = Instant::now();
     check_memory(scan, xs.len())?;
     let names: Vec<&str> = paths.iter().map(|p| p.name()).collect();
@@ -416,10 +427,8 @@ pub fn evaluate_points(
         .par_iter()
         .enumerate()
         .map(|(k, x)| {
-            scan.design_at(paths, x).resolve().map_err(|e| Error::Invalid {
-                path: scan.path.clone(),
-                message: format!("point {k} ({names:?} = {x:?}): {e}"),
-            })
+            let k = first + k;
+            scan.design_at(paths, x).resolve().map_err(|e| e.with_context(&scan.path, &format!("point {k} ({names:?} = {x:?}): ")))
         })
         .collect();
     let configs: Vec<Config> = configs.into_iter().collect::<Result<_>>()?;

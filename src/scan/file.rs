@@ -345,11 +345,27 @@ fn parse_set_value(raw: &str) -> std::result::Result<toml::Value, String> {
     match toml::from_str::<toml::Table>(&format!("v = {raw}")) {
         Ok(t) if t.len() == 1 && t.contains_key("v") => Ok(t.into_iter().next().map(|(_, v)| v).expect("one entry")),
         Ok(_) => Err(format!("the value {raw:?} is more than one TOML value")),
-        Err(_) if raw.contains(['\n', '\r', '=']) || raw.is_empty() => {
-            Err(format!("the value {raw:?} is not a TOML value (quote a string: --set key='\"text\"')"))
-        }
-        Err(_) => Ok(toml::Value::String(raw.to_string())),
+        // A bare word is a string (`pmsm`, `235/45R18`); anything else that is not TOML (an
+        // unterminated quote, a bracket, a space) is an error, never taken as text.
+        Err(_) if is_bare_word(raw) => Ok(toml::Value::String(raw.to_string())),
+        Err(_) => Err(format!("the value {raw:?} is not a TOML value (quote a string: --set key='\"text\"')")),
     }
+}
+
+/// An error of the `--set` `set` on the file `path`: the file named before the argument, and
+/// the set's key and value carried as data.
+fn set_error(path: &Path, set: &str, e: Error) -> Error {
+    let (key, value) = set.split_once('=').map_or((set, None), |(k, v)| (k, Some(v.trim().to_string())));
+    let e = match e {
+        Error::Argument { arg, message } => Error::Argument { arg: format!("{}: {arg}", path.display()), message },
+        other => other,
+    };
+    e.keyed(key.trim(), value)
+}
+
+/// Whether a `--set` value is a bare word: letters, digits and `_ - . / + :` only.
+fn is_bare_word(raw: &str) -> bool {
+    !raw.is_empty() && raw.chars().all(|c| c.is_alphanumeric() || "_-./+:".contains(c))
 }
 
 /// Apply one `PATH=VALUE` to the tree; the path's tables must exist or be creatable.
@@ -368,6 +384,12 @@ pub fn apply_set(root: &mut toml::Table, arg: &str) -> Result<()> {
     }
     let value = parse_set_value(raw.trim()).map_err(|m| bad(&m))?;
     let last = keys[keys.len() - 1];
+    // The motors of a `[[motors]]` file, whole (`motors=[{...}, {...}]`) or one entry whole
+    // (`motors[1]={...}`): the file's entries were split into the sections `motors[k]`, so
+    // these replace sections, and the result is checked as a file's `[[motors]]` would be.
+    if keys.len() == 1 && (last == "motors" || last.starts_with("motors[")) {
+        return set_motors(root, last, value).map_err(|m| bad(&m));
+    }
     // `name[k]`: one element of an array the file gives (`vehicle.gear_ratios[1]=9.0`).
     if let Some((name, idx)) = last.strip_suffix(']').and_then(|l| l.split_once('[')) {
         let k: usize = idx.parse().map_err(|_| bad(&format!("`{idx}` is not an index")))?;
@@ -389,6 +411,38 @@ pub fn apply_set(root: &mut toml::Table, arg: &str) -> Result<()> {
         }
     }
     Ok(())
+}
+
+/// `--set motors=[...]` or `--set motors[k]={...}` on a tree whose `[[motors]]` are split
+/// into `motors[k]` sections ([`registry::split_motors`]).
+fn set_motors(root: &mut toml::Table, key: &str, value: toml::Value) -> std::result::Result<(), String> {
+    let entries: Vec<String> = root.keys().filter(|k| k.starts_with("motors[")).cloned().collect();
+    let mut list: Vec<toml::Value> =
+        (0..entries.len()).filter_map(|k| root.get(&format!("motors[{k}]")).cloned()).collect();
+    if key == "motors" {
+        list = match value {
+            toml::Value::Array(a) => a,
+            other => return Err(format!("invalid type: {}, expected an array of tables (the [[motors]] entries)", other.type_str())),
+        };
+    } else {
+        let idx = key.strip_prefix("motors[").and_then(|r| r.strip_suffix(']')).unwrap_or("");
+        let k: usize = idx.parse().map_err(|_| format!("`{idx}` is not an index"))?;
+        if !value.is_table() {
+            return Err(format!("invalid type: {}, expected a table (one [[motors]] entry)", value.type_str()));
+        }
+        match k.cmp(&list.len()) {
+            std::cmp::Ordering::Less => list[k] = value,
+            std::cmp::Ordering::Equal => list.push(value),
+            std::cmp::Ordering::Greater => {
+                return Err(format!("the file has {} [[motors]] entries, so no entry {k} to set", list.len()));
+            }
+        }
+    }
+    for e in entries {
+        root.remove(&e);
+    }
+    root.insert("motors".into(), toml::Value::Array(list));
+    registry::split_motors(root).map_err(|e| e.message)
 }
 
 /// Remove the key at a dotted path, where the tree has it.
@@ -451,7 +505,8 @@ fn read_design(path: &Path, text: &str, tree: &toml::Table, sets: &[String]) -> 
             k == e.path || e.path.starts_with(&format!("{k}.")) || k.starts_with(&format!("{}.", e.path))
         });
         match from_set {
-            Some(s) => Error::Argument { arg: format!("{}: --set {s}", path.display()), message: e.message },
+            Some(s) => Error::Argument { arg: format!("{}: --set {s}", path.display()), message: e.message }
+                .keyed(e.path.clone(), s.split_once('=').map(|(_, v)| v.trim().to_string())),
             None => match locate(text, &e.path) {
                 Some((line, at)) => Error::Parse {
                     path: path.to_path_buf(),
@@ -477,10 +532,7 @@ pub fn parse(path: &Path, text: String, sets: &[String]) -> Result<(ScanFile, St
         message: format!("{}: {}", e.path, e.message),
     })?;
     for s in sets {
-        apply_set(&mut tree, s).map_err(|e| match e {
-            Error::Argument { arg, message } => Error::Argument { arg: format!("{}: {arg}", path.display()), message },
-            other => other,
-        })?;
+        apply_set(&mut tree, s).map_err(|e| set_error(path, s, e))?;
     }
     // Unknown keys first: a misspelt required key is named as the typo it is (with a
     // did-you-mean), not only as the key it leaves missing.
@@ -507,11 +559,10 @@ pub fn parse(path: &Path, text: String, sets: &[String]) -> Result<(ScanFile, St
             message.starts_with(&format!("unknown field `{key}`"))
                 || (!v.is_empty() && (message.contains(&format!("`{v}`")) || message.contains(&format!("\"{v}\""))))
         };
-        let named = match sets.iter().find(mentions) {
-            Some(s) => format!("--set {s}"),
-            None => format!("--set {}", sets.join(" --set ")),
-        };
-        Error::Argument { arg: format!("{}: {named}", path.display()), message }
+        match sets.iter().find(mentions) {
+            Some(s) => set_error(path, s, Error::Argument { arg: format!("--set {s}"), message }),
+            None => Error::Argument { arg: format!("{}: --set {}", path.display(), sets.join(" --set ")), message },
+        }
     })?;
     let file = ScanFile { physical: design, defaults_applied: defaults, ..file };
     Ok((file, text))

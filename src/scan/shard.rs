@@ -393,7 +393,9 @@ pub fn run_shard(
     if part_is_done(scan, src, shard, out, full, precision)? {
         return Ok(None);
     }
-    refuse_other_scans(&dir, &scan_hash(src, scan))?;
+    if crate::io::is_committed_set(out) {
+        refuse_other_scans(&dir, &scan_hash(src, scan))?;
+    }
     let g = scan.grid_spec()?;
     let shape = g.shape();
     let range = shard.range(shape.cells());
@@ -462,9 +464,11 @@ pub fn run_shard(
     Ok(Some(m))
 }
 
-/// Refuse to write a shard into a parts folder that holds parts of another scan (a merged
+/// Refuse to write a shard into a merged folder whose parts are another scan's (a merged
 /// folder of another study, or a typo in --out): its part of the same number would be
-/// replaced, and the set would no longer merge.
+/// replaced, and the published set would no longer merge. (In a folder of shards not yet
+/// merged, a changed scan's shard replaces its own part, and merge refuses the mixed set
+/// until every shard ran again.)
 fn refuse_other_scans(dir: &Path, hash: &str) -> Result<()> {
     let Ok(entries) = std::fs::read_dir(dir) else { return Ok(()) };
     for e in entries.flatten() {

@@ -43,7 +43,7 @@ fn scan_inner(path: &Path, mut raw: ScanFile, text: &str, sets: &[String]) -> Re
     motor::load_ocv(path, &mut raw.physical)?;
     motor::load_map(path, &mut raw.physical)?;
     let nominal = raw.physical.clone();
-    let warnings = crate::model::plausible::warnings(&nominal.resolve().map_err(|e| invalid(path, e.to_string()))?);
+    let warnings = crate::model::plausible::warnings(&nominal.resolve().map_err(|e| e.in_file(path))?);
     let cycles = cycles::cycles(path, &raw.cycles)?;
     // The battery-limit metric exists where the file, an axis or a design variable gives the
     // limit (files without one keep their columns).

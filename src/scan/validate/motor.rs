@@ -80,7 +80,7 @@ pub(super) fn load_map(path: &Path, design: &mut Design) -> Result<()> {
     let mut probe = design.clone();
     probe.map = a.clone().map(Arc::new);
     probe.map_b = b.clone().map(Arc::new);
-    let nominal = probe.resolve().map_err(|e| invalid(path, e.to_string()))?;
+    let nominal = probe.resolve().map_err(|e| e.in_file(path))?;
     let reference = |mut map: LossMap, k: &MotorKeys, curve: &crate::model::Curve, w_n: f64, p_n: f64| {
         map.ref_torque_nm = curve.peak_torque_nm();
         map.ref_speed_rad_s = w_n;
