@@ -18,6 +18,7 @@ mod gearbox;
 mod gpu;
 mod grade;
 mod hardening;
+mod hardening3;
 mod launch;
 mod lossmap;
 mod model;

@@ -365,7 +365,10 @@ fn set_error(path: &Path, set: &str, e: Error) -> Error {
 
 /// Whether a `--set` value is a bare word: letters, digits and `_ - . / + :` only.
 fn is_bare_word(raw: &str) -> bool {
-    !raw.is_empty() && raw.chars().all(|c| c.is_alphanumeric() || "_-./+:".contains(c))
+    // What looks like a number but is not TOML's (99999999999999999999 overflows i64) is
+    // a malformed number, not a word.
+    let numeric = raw.chars().all(|c| c.is_ascii_digit() || "+-._eE".contains(c));
+    !raw.is_empty() && !numeric && raw.chars().all(|c| c.is_alphanumeric() || "_-./+:".contains(c))
 }
 
 /// Apply one `PATH=VALUE` to the tree; the path's tables must exist or be creatable.

@@ -390,6 +390,14 @@ pub fn run_shard(
     if std::fs::symlink_metadata(&dir).is_ok_and(|m| !m.is_dir()) {
         return Err(bad_set(&dir, "is not a folder (a symbolic link or a file): a shard writes its part only inside --out"));
     }
+    // A FIFO or a device where the part or its manifest goes would block the write (or
+    // never end): refused, naming it.
+    for name in [format!("{}.parquet", shard.file_stem()), format!("{}.json", shard.file_stem())] {
+        let p = dir.join(&name);
+        if std::fs::symlink_metadata(&p).is_ok_and(|m| !m.is_file()) {
+            return Err(bad_set(&p, "is not a regular file (a FIFO, a device, a link or a folder); remove it and run the shard again"));
+        }
+    }
     if part_is_done(scan, src, shard, out, full, precision)? {
         return Ok(None);
     }
@@ -517,6 +525,9 @@ pub fn check_parts(out: &Path) -> Result<Vec<Manifest>> {
         return Err(bad_set(out, "is not a drivespace output folder (no .drivespace-output): nothing to merge"));
     }
     let dir = parts_dir(out);
+    if std::fs::symlink_metadata(&dir).is_ok_and(|m| !m.is_dir()) {
+        return Err(bad_set(&dir, "is not a folder (a symbolic link or a file): merge reads parts only inside the folder"));
+    }
     let entries = std::fs::read_dir(&dir).map_err(|e| Error::Read { path: dir.clone(), source: e })?;
     let mut manifests: Vec<Manifest> = Vec::new();
     for e in entries {
