@@ -261,10 +261,7 @@ pub fn mark_output_folder(out: &Path) -> Result<()> {
     }
     std::fs::create_dir_all(out).map_err(werr)?;
     if !out.join(OUTPUT_MARKER).exists() {
-        write_atomic(
-            &out.join(OUTPUT_MARKER),
-            MARKER_FIRST_LINE.as_bytes(),
-        )?;
+        write_atomic(&out.join(OUTPUT_MARKER), MARKER_FIRST_LINE.as_bytes())?;
     }
     Ok(())
 }
@@ -274,8 +271,9 @@ pub fn mark_output_folder(out: &Path) -> Result<()> {
 /// (the shards', the merge's and the output folder's).
 pub fn part_stem(stem: &str) -> Option<(usize, usize)> {
     let (i, n) = stem.strip_prefix("part-")?.split_once("-of-")?;
-    let plain =
-        |s: &str| !s.is_empty() && s.bytes().all(|b| b.is_ascii_digit()) && (s == "0" || !s.starts_with('0')) && s.len() <= 7;
+    let plain = |s: &str| {
+        !s.is_empty() && s.bytes().all(|b| b.is_ascii_digit()) && (s == "0" || !s.starts_with('0')) && s.len() <= 7
+    };
     if !plain(i) || !plain(n) {
         return None;
     }
@@ -295,7 +293,9 @@ fn is_part_entry(name: &str) -> bool {
     let rest = rest.strip_suffix(".tmp").unwrap_or(rest);
     match rest.rsplit_once('.') {
         Some((file, random)) => {
-            !random.is_empty() && random.bytes().all(|b| b.is_ascii_alphanumeric()) && stem_of(file).is_some_and(|s| part_stem(&s).is_some())
+            !random.is_empty()
+                && random.bytes().all(|b| b.is_ascii_alphanumeric())
+                && stem_of(file).is_some_and(|s| part_stem(&s).is_some())
         }
         None => false,
     }
@@ -321,7 +321,9 @@ fn marker_entries(text: &str) -> Option<Vec<(String, bool)>> {
         .lines()
         .skip(1)
         .filter_map(|l| {
-            l.strip_prefix("file ").map(|n| (n.to_string(), false)).or_else(|| l.strip_prefix("dir ").map(|n| (n.to_string(), true)))
+            l.strip_prefix("file ")
+                .map(|n| (n.to_string(), false))
+                .or_else(|| l.strip_prefix("dir ").map(|n| (n.to_string(), true)))
         })
         .collect();
     if listed.is_empty() { None } else { Some(listed) }
@@ -355,7 +357,10 @@ fn first_foreign(out: &Path) -> Result<Option<String>> {
         } else if n == "parts" {
             t.is_dir() && parts_are_shards(&e.path())?
         } else {
-            marker.is_some() && listed.as_ref().is_some_and(|l| l.iter().any(|(m, dir)| *m == n && *dir == t.is_dir() && !t.is_symlink()))
+            marker.is_some()
+                && listed
+                    .as_ref()
+                    .is_some_and(|l| l.iter().any(|(m, dir)| *m == n && *dir == t.is_dir() && !t.is_symlink()))
         };
         if !ok {
             return Ok(Some(if n == "parts" { format!("parts/{}", first_foreign_part(&e.path())) } else { n }));

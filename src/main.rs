@@ -28,11 +28,25 @@ fn main() -> ExitCode {
     // pays its page faults again (about 0.07 s of the Mini scan's 1.4 s). Blocks up to
     // 32 MB (glibc's ceiling for this setting) come from the heap instead, and freed memory
     // is kept up to 1 GB. Peak memory is unchanged: the blocks are reused, not added.
+    //
+    // Under an address-space limit (`ulimit -v`, `prlimit --as`, a batch job's), every
+    // thread's own malloc arena reserves 64 MB of address space it may never use: one arena
+    // serves every thread instead, so that the address space is what the run uses, and the
+    // memory check's figure holds ([`drivespace::scan::evaluate::available_memory_bytes`]).
     #[cfg(all(target_os = "linux", target_env = "gnu"))]
     // SAFETY: mallopt only sets allocator parameters; called before any allocation-heavy work.
     unsafe {
         libc::mallopt(libc::M_MMAP_THRESHOLD, 32 << 20);
         libc::mallopt(libc::M_TRIM_THRESHOLD, 1 << 30);
+        if drivespace::scan::evaluate::address_space_limited() {
+            libc::mallopt(libc::M_ARENA_MAX, 1);
+        }
+    }
+    // Too little address space to run at all (below the threads' stacks and the first
+    // buffers): one clear refusal, before a thread fails to start.
+    if let Err(e) = drivespace::scan::evaluate::check_startup_memory() {
+        eprintln!("error: {}", one_line(&format!("{e:#}")));
+        return ExitCode::from(2);
     }
     let cli = Cli::parse();
     match run(cli) {

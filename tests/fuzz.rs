@@ -356,3 +356,114 @@ fn part_manifests_never_panic() {
     }
     std::fs::remove_dir_all(&d).ok();
 }
+
+/// Efficiency maps and OCV tables from hostile CSV text (headers from their column names
+/// and others, rows of hostile cells): parsed or refused with a message, never a panic. A
+/// map that parses holds finite losses within the input scale, and its bound check (against
+/// any reference motor) answers without a panic; an OCV table that parses holds voltages
+/// of 1e-9 to 1e9 V, and its lookups are finite.
+#[test]
+fn map_and_ocv_csv_never_panic() {
+    let cases = std::env::var("PROPTEST_CASES").ok().and_then(|v| v.parse().ok()).unwrap_or(400);
+    let config = ProptestConfig { cases, failure_persistence: None, ..ProptestConfig::default() };
+    let mut runner = proptest::test_runner::TestRunner::new(config);
+    let column = prop_oneof![
+        Just("speed_rpm"),
+        Just("speed_rad_s"),
+        Just("torque_nm"),
+        Just("efficiency"),
+        Just("efficiency_percent"),
+        Just("loss_w"),
+        Just("soc"),
+        Just("soc_percent"),
+        Just("voltage_v"),
+        Just("x"),
+    ];
+    let strategy = (
+        prop::collection::vec(column, 0..4),
+        prop::collection::vec(prop::collection::vec(hostile_cell(), 0..4), 0..16),
+        prop_oneof![Just(0.0), Just(5e-324), Just(1.0), Just(1e5), Just(1e9), Just(f64::NAN)],
+    );
+    let result = runner.run(&strategy, |(header, rows, ref_power_w)| {
+        let mut text = header.join(",");
+        for r in &rows {
+            text.push('\n');
+            text.push_str(&r.join(","));
+        }
+        let r = catch_unwind(AssertUnwindSafe(|| {
+            if let Ok(mut m) = drivespace::model::lossmap::parse_map_csv(&text) {
+                assert!(m.loss_w.iter().all(|l| l.is_finite() && *l >= 0.0 && *l <= 1e9 * 1e9), "{:?}", m.loss_w);
+                m.ref_power_w = ref_power_w;
+                let _ = m.check_bounded();
+                let _ = m.at(100.0, 300.0);
+            }
+            if let Ok(t) = drivespace::model::battery::OcvTable::parse_csv(&text) {
+                assert!(t.voltage_v.iter().all(|u| (1e-9..=1e9).contains(u)), "{:?}", t.voltage_v);
+                assert!(t.at(0.5).is_finite() && t.mean_v().is_finite());
+            }
+        }));
+        assert!(r.is_ok(), "a map or OCV CSV panicked:\n{text}");
+        Ok(())
+    });
+    if let Err(e) = result {
+        panic!("{e}");
+    }
+}
+
+/// `evaluate`'s inputs (the Python binding's batch evaluator, through the library): hostile
+/// values on a few numeric keys give metrics or an error naming the point, never a panic,
+/// and every metric a point is given is finite.
+#[test]
+fn evaluate_inputs_never_panic_or_give_non_finite_metrics() {
+    use drivespace::model::params::ParamPath;
+    let cases = std::env::var("PROPTEST_CASES").ok().and_then(|v| v.parse::<u32>().ok()).unwrap_or(400) / 8;
+    let config = ProptestConfig { cases: cases.max(8), failure_persistence: None, ..ProptestConfig::default() };
+    let mut runner = proptest::test_runner::TestRunner::new(config);
+    let scan = common::load("scans/mini-cooper-se-range.toml", &[]);
+    let keys = [
+        ParamPath::BodyMass,
+        ParamPath::ChargerEfficiency,
+        ParamPath::BatteryUsable,
+        ParamPath::BatteryAux,
+        ParamPath::WindSpeed,
+        ParamPath::MaxTorque,
+    ];
+    let value = prop_oneof![
+        Just(0.0),
+        Just(-1.0),
+        Just(5e-324),
+        Just(1e-320),
+        Just(1e-10),
+        Just(1e-9),
+        Just(1e9),
+        Just(1e10),
+        Just(1e308),
+        Just(f64::NAN),
+        Just(f64::INFINITY),
+        (1e-3..1e4f64),
+    ];
+    let strategy = (0..keys.len(), prop::collection::vec(value, 1..4));
+    let result = runner.run(&strategy, |(k, xs)| {
+        let paths = [keys[k]];
+        let points: Vec<Vec<f64>> = xs.iter().map(|x| vec![*x]).collect();
+        let r = catch_unwind(AssertUnwindSafe(|| {
+            match drivespace::scan::evaluate::evaluate_points(&scan, &Backend::Cpu, &paths, &points, false) {
+                Ok(e) => {
+                    for m in &e.metrics {
+                        for (name, id, _) in &scan.metric_names.entries {
+                            if let Some(v) = m.value(*id) {
+                                assert!(v.is_finite(), "{name} = {v} at {:?} = {xs:?}", paths[0]);
+                            }
+                        }
+                    }
+                }
+                Err(e) => assert!(e.is_input(), "{e}"),
+            }
+        }));
+        assert!(r.is_ok(), "evaluate panicked on {:?} = {xs:?}", paths[0]);
+        Ok(())
+    });
+    if let Err(e) = result {
+        panic!("{e}");
+    }
+}

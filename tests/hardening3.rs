@@ -141,7 +141,8 @@ fn values_that_would_make_a_metric_non_finite_are_refused() {
     let map_scan = |map: &str| {
         let text = std::fs::read_to_string(scans.join("mini-cooper-se-range.toml")).unwrap();
         let f = scans.join(format!("with-{map}.toml"));
-        let text = text.replacen("[couplings]", &format!("[motor.efficiency_map]\nfile = \"maps/{map}\"\n\n[couplings]"), 1);
+        let text =
+            text.replacen("[couplings]", &format!("[motor.efficiency_map]\nfile = \"maps/{map}\"\n\n[couplings]"), 1);
         assert!(text.contains("efficiency_map"), "the range scan has a [couplings] section");
         std::fs::write(&f, text).unwrap();
         f
@@ -153,7 +154,13 @@ fn values_that_would_make_a_metric_non_finite_are_refused() {
     for r in &rows[1..] {
         let v: Vec<f64> = r.split(',').map(|x| x.parse().unwrap()).collect();
         let p = (v[0] * std::f64::consts::PI / 30.0 * v[1]).abs();
-        let e = if p == 0.0 { 0.9 } else if v[1] > 0.0 { p / (p + v[2]) } else { (1.0 - v[2] / p).max(0.05) };
+        let e = if p == 0.0 {
+            0.9
+        } else if v[1] > 0.0 {
+            p / (p + v[2])
+        } else {
+            (1.0 - v[2] / p).max(0.05)
+        };
         eta.push(format!("{},{},{}", v[0], v[1], e.clamp(0.05, 1.0)));
     }
     // A point where the motor turns with torque (speed and torque above 0).
@@ -187,7 +194,10 @@ fn values_that_would_make_a_metric_non_finite_are_refused() {
     let f32_map = map_scan("f32.csv");
     for backend in ["cpu", "cpu-f32", "gpu"] {
         let out = d.join(format!("out-{backend}"));
-        input_error(&run(&["scan", s(&f32_map), "--backend", backend, "--set", SMALL, "--out", s(&out)]), "loss_w = 1e39");
+        input_error(
+            &run(&["scan", s(&f32_map), "--backend", backend, "--set", SMALL, "--out", s(&out)]),
+            "loss_w = 1e39",
+        );
         assert!(!out.exists());
     }
     // Within the input scale but no motor's loss (500 MW at one point of a 108 kW motor).
@@ -200,7 +210,10 @@ fn values_that_would_make_a_metric_non_finite_are_refused() {
     let soc = lines[j].split(',').next().unwrap().to_string();
     lines[j] = format!("{soc},1e308");
     std::fs::write(scans.join("batteries/nmc-96s.csv"), lines.join("\n")).unwrap();
-    input_error(&run(&["validate", s(&scans.join("mini-cooper-se-battery.toml"))]), "voltage_v = 1e308: is out of scale");
+    input_error(
+        &run(&["validate", s(&scans.join("mini-cooper-se-battery.toml"))]),
+        "voltage_v = 1e308: is out of scale",
+    );
     for (set, needle) in [
         ("charger.efficiency=5e-324", "charger.efficiency = 5e-324: must be in (0, 1]"),
         ("battery.usable_kwh=1e-320", "battery.usable_kwh = 1e-320: must be at least 1e-9"),
@@ -212,7 +225,18 @@ fn values_that_would_make_a_metric_non_finite_are_refused() {
     }
     // What is accepted gives finite metrics: the summary of a small scan has no inf or NaN.
     let out = d.join("out");
-    ok(&run(&["scan", "scans/mini-cooper-se-range.toml", "--backend", "cpu", "--set", SMALL, "--set", "charger.efficiency=1e-9", "--out", s(&out)]));
+    ok(&run(&[
+        "scan",
+        "scans/mini-cooper-se-range.toml",
+        "--backend",
+        "cpu",
+        "--set",
+        SMALL,
+        "--set",
+        "charger.efficiency=1e-9",
+        "--out",
+        s(&out),
+    ]));
     let summary = std::fs::read_to_string(out.join("summary.json")).unwrap();
     assert!(!summary.contains("\"inf\"") && !summary.contains("NaN"), "{summary}");
 }
@@ -227,7 +251,11 @@ fn a_map_beside_an_ocv_table_needs_no_nominal_voltage() {
     let text = std::fs::read_to_string(scans.join("mini-cooper-se-battery.toml")).unwrap();
     assert!(!text.contains("nominal_voltage_v") && text.contains("internal_resistance_ohm"));
     let f = scans.join("map-ocv.toml");
-    std::fs::write(&f, text.replacen("[couplings]", "[motor.efficiency_map]\nfile = \"maps/mini-loss-model.csv\"\n\n[couplings]", 1)).unwrap();
+    std::fs::write(
+        &f,
+        text.replacen("[couplings]", "[motor.efficiency_map]\nfile = \"maps/mini-loss-model.csv\"\n\n[couplings]", 1),
+    )
+    .unwrap();
     ok(&run(&["validate", s(&f)]));
     let sim = ok(&run(&["simulate", s(&f), "--json"]));
     assert!(sim.contains("wltc3b_wh_per_km"), "{sim}");
@@ -381,7 +409,10 @@ fn fronts_reads_regular_files_and_finite_points() {
     std::fs::remove_file(&csv).unwrap();
     let fifo = std::process::Command::new("mkfifo").arg(&csv).status().unwrap();
     assert!(fifo.success());
-    input_error(&run_within(&["fronts", s(&out), "--pair", "t100_s,vmax_m_s", "--out", s(&plot)], 20), "not a regular file");
+    input_error(
+        &run_within(&["fronts", s(&out), "--pair", "t100_s,vmax_m_s", "--out", s(&plot)], 20),
+        "not a regular file",
+    );
     std::fs::remove_file(&csv).unwrap();
     std::fs::write(&csv, &good).unwrap();
     std::fs::remove_file(out.join("summary.json")).unwrap();
@@ -483,9 +514,16 @@ fn shards_read_regular_files_inside_the_folder() {
     std::fs::create_dir_all(&elsewhere).unwrap();
     std::fs::create_dir_all(&linked).unwrap();
     std::os::unix::fs::symlink(&elsewhere, linked.join("parts")).unwrap();
-    std::fs::write(linked.join(".drivespace-output"), "drivespace scan output: the next scan into this folder replaces it whole\n").unwrap();
+    std::fs::write(
+        linked.join(".drivespace-output"),
+        "drivespace scan output: the next scan into this folder replaces it whole\n",
+    )
+    .unwrap();
     let spec = "0/3";
-    input_error(&run(&["scan", s(&mini), "--backend", "cpu", "--shard", spec, "--out", s(&linked), "--set", SMALL]), "not a folder");
+    input_error(
+        &run(&["scan", s(&mini), "--backend", "cpu", "--shard", spec, "--out", s(&linked), "--set", SMALL]),
+        "not a folder",
+    );
     assert_eq!(std::fs::read_dir(&elsewhere).unwrap().count(), 0, "nothing written through the link");
     input_error(&run(&["merge", s(&linked)]), "not a folder");
 }
@@ -542,7 +580,12 @@ fn set_takes_the_motors_and_only_toml_values() {
     input_error(&run(&["validate", awd, "--set", "motors[0]=5"]), "expected a table");
     input_error(&run(&["compare", awd, "--variant", "motors=[]"]), "0 entries");
     // Not TOML: an unterminated string, a bracket, a space.
-    for bad in ["description=\"unterminated", "description=[1,", "description=a b", "vehicle.body_mass_kg=99999999999999999999"] {
+    for bad in [
+        "description=\"unterminated",
+        "description=[1,",
+        "description=a b",
+        "vehicle.body_mass_kg=99999999999999999999",
+    ] {
         input_error(&run(&["validate", MINI, "--set", bad]), "is not a TOML value");
     }
     // A bare word is still a string, and a tyre size still works bare.
@@ -550,4 +593,71 @@ fn set_takes_the_motors_and_only_toml_values() {
     // compare: an escaped quote does not end the string.
     let o = ok(&run(&["compare", MINI, "--variant", "description=\"a\\\";b\""]));
     assert!(o.contains("2 variants") || o.contains("variants"), "{o}");
+}
+
+/// Finding 9: under an address-space limit (`prlimit --as`, as `ulimit -v` or a batch job's
+/// limit) a scan, a shard, a merge and `validate` either run (smaller chunks where the
+/// default ones do not fit) or refuse before any work with exit 2 — never an abort (134),
+/// a failed thread (101) or a segfault (139). (Below about 20 MB the kernel cannot map the
+/// program at all and kills it at exec with SIGSEGV, before any of its code runs.)
+#[test]
+fn memory_limits_give_a_run_or_a_refusal_before_work() {
+    if std::process::Command::new("prlimit").arg("--version").output().is_err() {
+        eprintln!("SKIP: no prlimit");
+        return;
+    }
+    let exe = std::env::var_os("DRIVESPACE_TEST_BIN").unwrap_or_else(|| env!("CARGO_BIN_EXE_drivespace").into());
+    let limited = |mb: u64, args: &[&str]| {
+        std::process::Command::new("prlimit")
+            .arg(format!("--as={}", mb * 1_000_000))
+            .arg(&exe)
+            .args(args)
+            .current_dir(env!("CARGO_MANIFEST_DIR"))
+            .output()
+            .unwrap()
+    };
+    let d = tmp("h3-rlimit");
+    let axes = |n: usize| {
+        format!(
+            "scan.axes=[{{path=\"vehicle.gear_ratio\", min=4.0, max=16.0, points={n}}}, {{path=\"motor.max_torque_nm\", min=150.0, max=700.0, points={n}}}]"
+        )
+    };
+    let (mid, big) = (axes(300), axes(1000));
+    let mut ran = 0;
+    for (mb, grid) in [(20, &mid), (60, &mid), (150, &mid), (250, &mid), (400, &mid), (250, &big), (400, &big)] {
+        let out = d.join(format!("out-{mb}-{}", grid.len()));
+        let o = limited(mb, &["scan", MINI, "--backend", "cpu", "--set", grid, "--out", s(&out)]);
+        match o.status.code() {
+            Some(0) => {
+                assert!(out.join("summary.json").is_file());
+                ran += 1;
+            }
+            Some(2) => {
+                input_error(&o, "");
+                assert!(!out.exists(), "{mb} MB: refused after the work began");
+            }
+            c => panic!("{mb} MB: exit {c:?}: {}", stderr(&o)),
+        }
+    }
+    assert!(ran >= 2, "the 300 x 300 scan fits in 150 MB with smaller chunks");
+    // validate, a shard and a merge.
+    for mb in [20, 40, 120] {
+        let o = limited(mb, &["validate", MINI]);
+        assert!(matches!(o.status.code(), Some(0 | 2)), "{mb} MB: {:?} {}", o.status, stderr(&o));
+    }
+    let shards = d.join("shards");
+    for i in 0..3 {
+        let spec = format!("{i}/3");
+        let o = limited(130, &["scan", MINI, "--backend", "cpu", "--set", &mid, "--shard", &spec, "--out", s(&shards)]);
+        assert_eq!(o.status.code(), Some(0), "a shard fits in 130 MB: {}", stderr(&o));
+    }
+    for mb in [60, 130, 400] {
+        let o = limited(mb, &["merge", s(&shards)]);
+        match o.status.code() {
+            Some(0) => assert!(shards.join("grid.parquet").is_file()),
+            Some(2) => assert!(!shards.join("grid.parquet").exists(), "{mb} MB: refused after the work began"),
+            c => panic!("merge at {mb} MB: exit {c:?}: {}", stderr(&o)),
+        }
+    }
+    assert!(shards.join("grid.parquet").is_file(), "the merge runs in 400 MB");
 }

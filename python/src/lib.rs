@@ -286,7 +286,8 @@ impl NativeScan {
         let mut e: Option<drivespace::scan::evaluate::Evaluated> = None;
         for (k, piece) in xs.chunks(EVALUATE_PIECE_POINTS).enumerate() {
             let first = k * EVALUATE_PIECE_POINTS;
-            let r = py.detach(|| drivespace::scan::evaluate::evaluate_points_from(scan, &b, &paths, piece, full, first));
+            let r =
+                py.detach(|| drivespace::scan::evaluate::evaluate_points_from(scan, &b, &paths, piece, full, first));
             let part = r.map_err(|e| py_err(py, e))?;
             py.check_signals()?;
             match &mut e {

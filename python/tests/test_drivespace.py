@@ -204,3 +204,78 @@ def test_two_motor_files_and_their_paths():
                       backend="cpu")
     assert r["t100_s"][0] == got["t100_s"]
     assert r["motor1_gear_ratio"][1] == 12.0
+
+
+def test_errors_carry_key_and_value_as_data():
+    # A --set-style error: the key is the set's path, not the scan file's name.
+    with pytest.raises(drivespace.InputError) as e:
+        drivespace.load(MINI, set={"vehicle.no_such_key": 5})
+    assert e.value.key == "vehicle.no_such_key" and e.value.value == "5", (e.value.key, e.value.value)
+    with pytest.raises(drivespace.InputError) as e:
+        drivespace.load(MINI, set={"scan.starts": "many"})
+    assert e.value.key == "scan.starts", e.value.key
+    # An evaluate error names the point's key and value as data, as its message does.
+    scan = drivespace.load(RANGE)
+    with pytest.raises(drivespace.InputError) as e:
+        scan.evaluate([[1400.0], [-3.0]], paths=["vehicle.body_mass_kg"])
+    assert (e.value.key, e.value.value) == ("vehicle.body_mass_kg", "-3"), (e.value.key, e.value.value)
+    # The same path twice is refused, not one column dropped.
+    with pytest.raises(drivespace.InputError, match="given twice") as e:
+        scan.evaluate([[1400.0, 1500.0]], paths=["vehicle.body_mass_kg", "vehicle.body_mass_kg"])
+    assert e.value.key == "vehicle.body_mass_kg"
+
+
+def test_set_values_arrive_as_given():
+    # Non-ASCII text (beyond the BMP too) arrives as text, not as escaped JSON.
+    text = "café 🚗 \"quoted\" back\\slash tab\t del\x7f"
+    summary = drivespace.load(MINI, set={**SMALL, "objectives.j3.description": text}).scan(backend="cpu")[1]
+    assert summary["objectives"]["j3"]["description"] == text
+    # The CLI takes the same text from toml_value.
+    code, _, err = cli("validate", MINI, "--set", f"objectives.j3.description={drivespace.toml_value(text)}")
+    assert code == 0, err
+    # An int beyond 64 bits is refused with a reason, not "invalid type: a string".
+    with pytest.raises(drivespace.InputError, match="64-bit"):
+        drivespace.load(MINI, set={"vehicle.body_mass_kg": 2**70})
+    with pytest.raises(drivespace.InputError, match="surrogate"):
+        drivespace.load(MINI, set={"description": "\ud800"})
+    # A path as bytes or as a PathLike is the path it names.
+    assert drivespace.load(MINI.encode()).name == drivespace.load(pathlib.Path(MINI)).name
+
+
+def test_evaluate_refuses_masked_values():
+    scan = drivespace.load(RANGE)
+    x = np.ma.masked_array([[300.0, 9.0], [300.0, 10.0]], mask=[[False, False], [True, False]])
+    with pytest.raises(drivespace.InputError, match="masked values in rows \\[1\\]"):
+        scan.evaluate(x, backend="cpu")
+    # A masked array with nothing masked is its data.
+    clear = np.ma.masked_array([[300.0, 9.0]], mask=False)
+    assert scan.evaluate(clear, backend="cpu")["t100_s"][0] == scan.evaluate([[300.0, 9.0]], backend="cpu")["t100_s"][0]
+    # The native call checks its byte count without wrapping.
+    with pytest.raises(drivespace.InputError, match="bytes for"):
+        scan._native.evaluate(b"\0" * 16, 2**62, None, "cpu", None, False)
+
+
+def test_ctrl_c_interrupts_a_long_evaluate_promptly():
+    import signal
+    import threading
+    import time
+
+    scan = drivespace.load(RANGE)
+    rng = np.random.default_rng(3)
+    # Measure a piece, then size the batch to take at least 20 s.
+    probe = np.column_stack([rng.uniform(150, 500, 2000), rng.uniform(4, 14, 2000)])
+    t = time.perf_counter()
+    scan.evaluate(probe, backend="cpu")
+    per_point = (time.perf_counter() - t) / 2000
+    n = max(int(20.0 / per_point), 200_000)
+    x = np.column_stack([rng.uniform(150, 500, n), rng.uniform(4, 14, n)])
+    timer = threading.Timer(1.0, lambda: os.kill(os.getpid(), signal.SIGINT))
+    timer.start()
+    t = time.perf_counter()
+    with pytest.raises(KeyboardInterrupt):
+        scan.evaluate(x, backend="cpu")
+    elapsed = time.perf_counter() - t
+    timer.cancel()
+    # The signal came at 1 s; it is delivered after the piece at hand (16,384 points), well
+    # before the batch would end (20 s or more).
+    assert elapsed < 1.0 + 16_384 * per_point + 3.0, (elapsed, per_point, n)

@@ -252,7 +252,11 @@ impl LossMap {
             let (w, m) = (self.speeds_rad_s[k / nt], self.torques_nm[k % nt]);
             let bound = MAX_LOSS_PER_RATED_POWER * self.ref_power_w + MAX_LOSS_PER_SHAFT_POWER * (m * w).abs();
             if !(l <= bound) {
-                return Err(MapError::Unbounded { line: self.lines.get(k).copied().unwrap_or(0), loss_w: l, bound_w: bound });
+                return Err(MapError::Unbounded {
+                    line: self.lines.get(k).copied().unwrap_or(0),
+                    loss_w: l,
+                    bound_w: bound,
+                });
             }
         }
         Ok(())

@@ -83,6 +83,36 @@ fn cgroup_available() -> Option<u64> {
     best
 }
 
+/// Whether the process runs under an address-space limit (`RLIMIT_AS`).
+pub fn address_space_limited() -> bool {
+    #[cfg(target_os = "linux")]
+    {
+        let mut r = libc::rlimit { rlim_cur: 0, rlim_max: 0 };
+        // SAFETY: getrlimit writes the limit into `r`, a valid rlimit.
+        unsafe { libc::getrlimit(libc::RLIMIT_AS, &mut r) == 0 && r.rlim_cur != libc::RLIM_INFINITY }
+    }
+    #[cfg(not(target_os = "linux"))]
+    false
+}
+
+/// The least address space a run needs beyond what the process holds at its start: the
+/// worker threads' stacks, the thread pool, the first buffers and the output writers.
+pub const STARTUP_MEMORY_BYTES: u64 = 96 << 20;
+
+/// Refuse to start where the address-space limit leaves less than
+/// [`STARTUP_MEMORY_BYTES`]: below it a thread or a first buffer fails to be made, which
+/// would abort instead of saying why.
+pub fn check_startup_memory() -> Result<()> {
+    match address_space_available() {
+        Some(left) if left < STARTUP_MEMORY_BYTES => Err(Error::TooLarge(format!(
+            "the address-space limit (ulimit -v, prlimit --as) leaves {} MiB beyond the program itself; drivespace needs at least {} MiB more to run (raise the limit)",
+            left >> 20,
+            STARTUP_MEMORY_BYTES >> 20
+        ))),
+        _ => Ok(()),
+    }
+}
+
 fn address_space_available() -> Option<u64> {
     #[cfg(target_os = "linux")]
     {
@@ -118,14 +148,21 @@ pub fn check_one_run(scan: &Scan, cells: usize) -> Result<()> {
 pub fn check_memory(scan: &Scan, cells: usize) -> Result<()> {
     check_one_run(scan, cells)?;
     let need = cells as u64 * bytes_per_cell(scan.objectives.len()) as u64;
+    check_memory_bytes(scan, &format!("{cells} cells"), need)
+}
+
+/// Refuse a run that needs `need` bytes at its peak (`what` says for what) where they would
+/// not fit in memory (80 % of what is available).
+pub fn check_memory_bytes(scan: &Scan, what: &str, need: u64) -> Result<()> {
     if let Some(avail) = available_memory_bytes()
         && need > avail / 10 * 8
     {
+        let gib = |b: u64| b as f64 / (1u64 << 30) as f64;
         return Err(Error::TooLarge(format!(
-            "{}: scan.axes: {cells} cells need about {:.1} GiB of memory, more than the {:.1} GiB this process may still use (free memory, its cgroup's limit and its address-space limit); use fewer points, or run it as shards (scan --shard I/N, then merge)",
+            "{}: scan.axes: {what} need about {:.2} GiB of memory, more than the {:.2} GiB this process may still use (free memory, its cgroup's limit and its address-space limit); use fewer points, or run it as shards (scan --shard I/N, then merge)",
             scan.path.display(),
-            need as f64 / (1u64 << 30) as f64,
-            avail as f64 / (1u64 << 30) as f64
+            gib(need),
+            gib(avail)
         )));
     }
     Ok(())
@@ -344,12 +381,25 @@ pub fn evaluate_cells(
     show_progress: bool,
     range: std::ops::Range<usize>,
 ) -> Result<Grid> {
+    check_memory(scan, range.len())?;
+    evaluate_chunk(scan, backend, full, show_progress, range)
+}
+
+/// [`evaluate_cells`] without its memory check: for a run that checked the memory of all
+/// its chunks once, before the first ([`check_memory_bytes`]). Checked again per chunk, the
+/// memory the earlier chunks' results hold (kept by the allocator for the next) would read
+/// as taken, and a run that fits would be refused half-way.
+pub fn evaluate_chunk(
+    scan: &Scan,
+    backend: &Backend,
+    full: bool,
+    show_progress: bool,
+    range: std::ops::Range<usize>,
+) -> Result<Grid> {
     let g = scan.grid_spec()?;
     let t0 = Instant::now();
     let values: Vec<Vec<f64>> = g.axes.iter().map(|a| a.values()).collect();
     let shape = g.shape();
-    let cells = range.len();
-    check_memory(scan, cells)?;
     let paths: Vec<ParamPath> = g.paths();
     let point = |c: usize| cell_point(&shape, &values, c);
     // Collected in place, in order (a parallel collect into a `Result` goes through a list
@@ -428,7 +478,9 @@ pub fn evaluate_points_from(
         .enumerate()
         .map(|(k, x)| {
             let k = first + k;
-            scan.design_at(paths, x).resolve().map_err(|e| e.with_context(&scan.path, &format!("point {k} ({names:?} = {x:?}): ")))
+            scan.design_at(paths, x)
+                .resolve()
+                .map_err(|e| e.with_context(&scan.path, &format!("point {k} ({names:?} = {x:?}): ")))
         })
         .collect();
     let configs: Vec<Config> = configs.into_iter().collect::<Result<_>>()?;

@@ -425,7 +425,12 @@ fn set_motors(root: &mut toml::Table, key: &str, value: toml::Value) -> std::res
     if key == "motors" {
         list = match value {
             toml::Value::Array(a) => a,
-            other => return Err(format!("invalid type: {}, expected an array of tables (the [[motors]] entries)", other.type_str())),
+            other => {
+                return Err(format!(
+                    "invalid type: {}, expected an array of tables (the [[motors]] entries)",
+                    other.type_str()
+                ));
+            }
         };
     } else {
         let idx = key.strip_prefix("motors[").and_then(|r| r.strip_suffix(']')).unwrap_or("");

@@ -103,9 +103,14 @@ fn parse_front(dir: &Path, path: &Path, text: &str, a: &str, b: &str) -> Result<
     for (k, l) in lines.enumerate() {
         let f: Vec<&str> = l.split(',').collect();
         let num = |j: usize| -> Result<f64> {
-            f.get(j).and_then(|v| v.trim().parse::<f64>().ok()).filter(|x| x.is_finite()).ok_or_else(|| Error::Invalid {
-                path: path.clone(),
-                message: format!("line {}: column {j} is not a finite number: a front holds only finite points", k + 2),
+            f.get(j).and_then(|v| v.trim().parse::<f64>().ok()).filter(|x| x.is_finite()).ok_or_else(|| {
+                Error::Invalid {
+                    path: path.clone(),
+                    message: format!(
+                        "line {}: column {j} is not a finite number: a front holds only finite points",
+                        k + 2
+                    ),
+                }
             })
         };
         points.push((num(ka)?, num(kb)?));

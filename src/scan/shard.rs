@@ -388,14 +388,20 @@ pub fn run_shard(
     let dir = parts_dir(out);
     // The parts folder is a folder of the output folder, never a link out of it.
     if std::fs::symlink_metadata(&dir).is_ok_and(|m| !m.is_dir()) {
-        return Err(bad_set(&dir, "is not a folder (a symbolic link or a file): a shard writes its part only inside --out"));
+        return Err(bad_set(
+            &dir,
+            "is not a folder (a symbolic link or a file): a shard writes its part only inside --out",
+        ));
     }
     // A FIFO or a device where the part or its manifest goes would block the write (or
     // never end): refused, naming it.
     for name in [format!("{}.parquet", shard.file_stem()), format!("{}.json", shard.file_stem())] {
         let p = dir.join(&name);
         if std::fs::symlink_metadata(&p).is_ok_and(|m| !m.is_file()) {
-            return Err(bad_set(&p, "is not a regular file (a FIFO, a device, a link or a folder); remove it and run the shard again"));
+            return Err(bad_set(
+                &p,
+                "is not a regular file (a FIFO, a device, a link or a folder); remove it and run the shard again",
+            ));
         }
     }
     if part_is_done(scan, src, shard, out, full, precision)? {
@@ -407,6 +413,21 @@ pub fn run_shard(
     let g = scan.grid_spec()?;
     let shape = g.shape();
     let range = shard.range(shape.cells());
+    // The memory of the whole shard is checked before any work: a chunk being evaluated and
+    // the part's pending row group; where the chunks do not fit, smaller ones are taken (the
+    // part's bytes are the same: its row groups are set by the cells, not the chunks).
+    let per_cell = super::evaluate::bytes_per_cell(scan.objectives.len()) as u64;
+    let columns = 3 + g.axes.len() + scan.metric_names.entries.len() + scan.objectives.len() + scan.cycles.len();
+    let rows = range.len().min(super::stream::CHUNK_CELLS) as u64 * 9 * columns as u64;
+    let mut chunk_cells = super::stream::CHUNK_CELLS;
+    let need = |chunk: usize| range.len().min(chunk) as u64 * per_cell + rows + (32 << 20);
+    let what = |chunk: usize| format!("{} cells in chunks of {}", range.len(), range.len().min(chunk));
+    while super::evaluate::check_memory_bytes(scan, &what(chunk_cells), need(chunk_cells)).is_err()
+        && chunk_cells / 2 >= super::pipeline::MIN_CHUNK_CELLS
+    {
+        chunk_cells /= 2;
+    }
+    super::evaluate::check_memory_bytes(scan, &what(chunk_cells), need(chunk_cells))?;
     std::fs::create_dir_all(&dir).map_err(|e| Error::Write { path: dir.clone(), source: e })?;
     let part = dir.join(format!("{}.parquet", shard.file_stem()));
     // Evaluated and written a chunk at a time into a temporary file beside the part, which
@@ -426,17 +447,21 @@ pub fn run_shard(
     // (written at its end) says so.
     let full_run = full || super::evaluate::runs_full(scan);
     let identity = PartIdentity { part: shard.file_stem(), full_run, precision: precision.to_string() };
-    let identity = serde_json::to_string(&identity).map_err(|e| Error::Write { path: part.clone(), source: e.into() })?;
+    let identity =
+        serde_json::to_string(&identity).map_err(|e| Error::Write { path: part.clone(), source: e.into() })?;
     let mut w = super::stream::ParquetStream::new(tmp.to_path_buf(), vec![(PART_METADATA_KEY.into(), identity)]);
     let bar = super::pipeline::progress_bar(range.len() as u64);
     let mut start = range.start;
     while start < range.end || start == range.start {
-        let end = (start + super::stream::CHUNK_CELLS).min(range.end);
-        let chunk = super::evaluate::evaluate_cells(scan, backend, full, false, start..end)?;
+        let end = (start + chunk_cells).min(range.end);
+        let chunk = super::evaluate::evaluate_chunk(scan, backend, full, false, start..end)?;
         if chunk.full_run != full_run {
             return Err(Error::Invalid {
                 path: part.clone(),
-                message: format!("cells {start}..{end} ran to t_end = {} where the part says {full_run}", chunk.full_run),
+                message: format!(
+                    "cells {start}..{end} ran to t_end = {} where the part says {full_run}",
+                    chunk.full_run
+                ),
             });
         }
         w.write(part_columns(scan, &chunk, start..end))?;
@@ -526,7 +551,10 @@ pub fn check_parts(out: &Path) -> Result<Vec<Manifest>> {
     }
     let dir = parts_dir(out);
     if std::fs::symlink_metadata(&dir).is_ok_and(|m| !m.is_dir()) {
-        return Err(bad_set(&dir, "is not a folder (a symbolic link or a file): merge reads parts only inside the folder"));
+        return Err(bad_set(
+            &dir,
+            "is not a folder (a symbolic link or a file): merge reads parts only inside the folder",
+        ));
     }
     let entries = std::fs::read_dir(&dir).map_err(|e| Error::Read { path: dir.clone(), source: e })?;
     let mut manifests: Vec<Manifest> = Vec::new();
@@ -682,7 +710,10 @@ fn check_part_file(p: &Path, m: &Manifest) -> Result<()> {
     let identity = r.metadata().into_iter().find(|(k, _)| k == PART_METADATA_KEY).map(|(_, v)| v);
     let identity: Option<PartIdentity> = identity.and_then(|v| serde_json::from_str(&v).ok());
     let Some(id) = identity else {
-        return Err(bad_set(p, format!("has no {PART_METADATA_KEY} metadata saying what it holds: run its shard again")));
+        return Err(bad_set(
+            p,
+            format!("has no {PART_METADATA_KEY} metadata saying what it holds: run its shard again"),
+        ));
     };
     let stem = m.part_file.trim_end_matches(".parquet");
     if id.part != stem || id.full_run != m.full_run || id.precision != m.precision {
