@@ -16,6 +16,19 @@ fn one_line(s: &str) -> String {
 }
 
 fn main() -> ExitCode {
+    // Too little address space to run at all (below the threads' stacks and the first
+    // buffers): one clear refusal, before anything allocates (a failed allocation aborts)
+    // or a thread fails to start.
+    if let Some(left) = drivespace::scan::evaluate::address_space_headroom()
+        && left < drivespace::scan::evaluate::STARTUP_MEMORY_BYTES
+    {
+        eprintln!(
+            "error: the address-space limit (ulimit -v, prlimit --as) leaves {} MiB beyond the program itself; drivespace needs at least {} MiB more to run (raise the limit)",
+            left >> 20,
+            drivespace::scan::evaluate::STARTUP_MEMORY_BYTES >> 20
+        );
+        return ExitCode::from(2);
+    }
     // Mesa's Vulkan loader prints "error: XDG_RUNTIME_DIR is invalid or not set" on every
     // adapter query where the variable is unset (headless machines, CI): give it an existing
     // folder. Nothing is written there (no window system is used); real errors stay visible.
@@ -41,12 +54,6 @@ fn main() -> ExitCode {
         if drivespace::scan::evaluate::address_space_limited() {
             libc::mallopt(libc::M_ARENA_MAX, 1);
         }
-    }
-    // Too little address space to run at all (below the threads' stacks and the first
-    // buffers): one clear refusal, before a thread fails to start.
-    if let Err(e) = drivespace::scan::evaluate::check_startup_memory() {
-        eprintln!("error: {}", one_line(&format!("{e:#}")));
-        return ExitCode::from(2);
     }
     let cli = Cli::parse();
     match run(cli) {

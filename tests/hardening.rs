@@ -11,16 +11,16 @@ const MINI: &str = "scans/mini-cooper-se.toml";
 /// A small grid so that scans finish quickly.
 const SMALL: &str = "scan.axes=[{path=\"vehicle.gear_ratio\", min=4.0, max=16.0, points=12}, {path=\"motor.max_torque_nm\", min=150.0, max=700.0, points=10}]";
 
-fn run(args: &[&str]) -> Output {
+pub(crate) fn run(args: &[&str]) -> Output {
     bin().args(args).output().expect("run drivespace")
 }
 
-fn stderr(o: &Output) -> String {
+pub(crate) fn stderr(o: &Output) -> String {
     String::from_utf8_lossy(&o.stderr).into_owned()
 }
 
 /// Exit 2 with a one-line error that contains `needle`, and no panic.
-fn input_error(o: &Output, needle: &str) {
+pub(crate) fn input_error(o: &Output, needle: &str) {
     let e = stderr(o);
     assert_eq!(o.status.code(), Some(2), "exit code; stderr: {e}");
     assert!(!e.contains("panicked"), "{e}");
@@ -38,7 +38,7 @@ fn mini_edited(dir: &Path, edit: impl Fn(String) -> String) -> PathBuf {
     p
 }
 
-fn s(p: &Path) -> &str {
+pub(crate) fn s(p: &Path) -> &str {
     p.to_str().unwrap()
 }
 
@@ -403,7 +403,7 @@ fn long_torque_tables_scan_in_bounded_time() {
 }
 
 /// Run with a deadline: an input that blocks (a FIFO nobody writes) must not hang the run.
-fn run_within(args: &[&str], secs: u64) -> Output {
+pub(crate) fn run_within(args: &[&str], secs: u64) -> Output {
     let mut child: Child = bin().args(args).stdout(Stdio::piped()).stderr(Stdio::piped()).spawn().unwrap();
     let t0 = Instant::now();
     while child.try_wait().unwrap().is_none() {

@@ -3,55 +3,19 @@
 //! names the findings it covers; each failed on the build before the fix.
 
 use std::path::{Path, PathBuf};
-use std::process::{Child, Output, Stdio};
-use std::time::{Duration, Instant};
+use std::process::Output;
 
-use crate::common::{bin, repo, tmp};
+use crate::common::{repo, tmp};
+use crate::hardening::{input_error, run, run_within, s, stderr};
 
 const MINI: &str = "scans/mini-cooper-se.toml";
 const BATTERY: &str = "scans/mini-cooper-se-battery.toml";
 /// A small grid so that scans finish quickly.
 const SMALL: &str = "scan.axes=[{path=\"vehicle.gear_ratio\", min=4.0, max=16.0, points=8}, {path=\"motor.max_torque_nm\", min=150.0, max=700.0, points=6}]";
 
-fn run(args: &[&str]) -> Output {
-    bin().args(args).output().expect("run drivespace")
-}
-
-fn stderr(o: &Output) -> String {
-    String::from_utf8_lossy(&o.stderr).into_owned()
-}
-
-fn s(p: &Path) -> &str {
-    p.to_str().unwrap()
-}
-
-/// Exit 2 with a one-line error that contains `needle`, and no panic.
-fn input_error(o: &Output, needle: &str) {
-    let e = stderr(o);
-    assert_eq!(o.status.code(), Some(2), "exit code; stderr: {e}");
-    assert!(!e.contains("panicked"), "{e}");
-    let lines: Vec<&str> = e.lines().filter(|l| !l.contains("XDG_RUNTIME_DIR")).collect();
-    assert_eq!(lines.len(), 1, "one line: {e}");
-    assert!(lines[0].starts_with("error:") && lines[0].contains(needle), "{needle:?} not in {e}");
-}
-
 fn ok(o: &Output) -> String {
     assert!(o.status.success(), "{}", stderr(o));
     String::from_utf8_lossy(&o.stdout).into_owned()
-}
-
-/// Run with a deadline: an input that blocks must not hang the run.
-fn run_within(args: &[&str], secs: u64) -> Output {
-    let mut child: Child = bin().args(args).stdout(Stdio::piped()).stderr(Stdio::piped()).spawn().unwrap();
-    let t0 = Instant::now();
-    while child.try_wait().unwrap().is_none() {
-        if t0.elapsed() > Duration::from_secs(secs) {
-            child.kill().ok();
-            panic!("{args:?} still running after {secs} s");
-        }
-        std::thread::sleep(Duration::from_millis(50));
-    }
-    child.wait_with_output().unwrap()
 }
 
 /// The repository's `scans/` copied into `dir` (the files a scan reads beside it too).
@@ -598,8 +562,9 @@ fn set_takes_the_motors_and_only_toml_values() {
 /// Finding 9: under an address-space limit (`prlimit --as`, as `ulimit -v` or a batch job's
 /// limit) a scan, a shard, a merge and `validate` either run (smaller chunks where the
 /// default ones do not fit) or refuse before any work with exit 2 — never an abort (134),
-/// a failed thread (101) or a segfault (139). (Below about 20 MB the kernel cannot map the
-/// program at all and kills it at exec with SIGSEGV, before any of its code runs.)
+/// a failed thread (101) or a segfault (139). (Below about 20 MB the kernel or the dynamic
+/// loader cannot map the program and its libraries at all — SIGSEGV at exec, or exit 127 —
+/// before any of its code runs.)
 #[test]
 fn memory_limits_give_a_run_or_a_refusal_before_work() {
     if std::process::Command::new("prlimit").arg("--version").output().is_err() {
@@ -624,7 +589,7 @@ fn memory_limits_give_a_run_or_a_refusal_before_work() {
     };
     let (mid, big) = (axes(300), axes(1000));
     let mut ran = 0;
-    for (mb, grid) in [(20, &mid), (60, &mid), (150, &mid), (250, &mid), (400, &mid), (250, &big), (400, &big)] {
+    for (mb, grid) in [(24, &mid), (60, &mid), (150, &mid), (250, &mid), (400, &mid), (250, &big), (400, &big)] {
         let out = d.join(format!("out-{mb}-{}", grid.len()));
         let o = limited(mb, &["scan", MINI, "--backend", "cpu", "--set", grid, "--out", s(&out)]);
         match o.status.code() {
@@ -641,7 +606,7 @@ fn memory_limits_give_a_run_or_a_refusal_before_work() {
     }
     assert!(ran >= 2, "the 300 x 300 scan fits in 150 MB with smaller chunks");
     // validate, a shard and a merge.
-    for mb in [20, 40, 120] {
+    for mb in [24, 40, 120] {
         let o = limited(mb, &["validate", MINI]);
         assert!(matches!(o.status.code(), Some(0 | 2)), "{mb} MB: {:?} {}", o.status, stderr(&o));
     }
@@ -660,4 +625,44 @@ fn memory_limits_give_a_run_or_a_refusal_before_work() {
         }
     }
     assert!(shards.join("grid.parquet").is_file(), "the merge runs in 400 MB");
+}
+
+/// One CSV reader and one header rule for every table file: a map, an OCV table and a
+/// torque table written as a spreadsheet exports them (`Speed (rpm)`, semicolons with
+/// decimal commas, tabs) read as their canonical forms do.
+#[test]
+fn every_table_file_takes_the_spreadsheet_forms() {
+    use drivespace::model::battery::OcvTable;
+    use drivespace::model::lossmap::parse_map_csv;
+    use drivespace::model::params::parse_table_csv;
+    let map = std::fs::read_to_string(repo("scans/maps/mini-loss-model.csv")).unwrap();
+    let canonical = parse_map_csv(&map).unwrap();
+    let rows: Vec<&str> = map.lines().filter(|l| !l.starts_with('#') && !l.trim().is_empty()).skip(1).collect();
+    let semicolons = std::iter::once("Speed (rpm);Torque [Nm];Loss (W)".to_string())
+        .chain(rows.iter().map(|r| r.replace(',', ";").replace('.', ",")))
+        .collect::<Vec<_>>()
+        .join("\r\n");
+    let tabs = std::iter::once("SPEED_RPM\tTORQUE_NM\tLOSS_W".to_string())
+        .chain(rows.iter().map(|r| r.replace(',', "\t")))
+        .collect::<Vec<_>>()
+        .join("\n");
+    for text in [&semicolons, &tabs] {
+        let m = parse_map_csv(text).unwrap();
+        assert_eq!(
+            (m.speeds_rad_s.clone(), m.torques_nm.clone(), m.loss_w.clone()),
+            (canonical.speeds_rad_s.clone(), canonical.torques_nm.clone(), canonical.loss_w.clone())
+        );
+    }
+    let ocv = OcvTable::parse_csv("soc,voltage_v\n0,300\n0.5,350\n1,400\n").unwrap();
+    for text in [
+        "SOC (%);Voltage [V]\n0;300\n50;350\n100;400\n",
+        "Soc\tVoltage (V)\n0\t300\n0,5\t350\n1\t400\n".replace("0,5", "0.5").as_str(),
+    ] {
+        assert_eq!(OcvTable::parse_csv(text).unwrap(), ocv, "{text}");
+    }
+    let table = parse_table_csv("w_rad_s,torque_nm\n0,300\n400,290\n1200,95\n").unwrap();
+    assert_eq!(parse_table_csv("W (rad/s);Torque (Nm)\n0;300\n400;290\n1200;95\n").unwrap(), table);
+    // A map's header still names what it expects, and its forms.
+    let e = parse_map_csv("speed,torque,loss\n0,0,0\n").unwrap_err().to_string();
+    assert!(e.contains("speed_rpm") && e.contains("Speed (rpm)"), "{e}");
 }

@@ -23,7 +23,9 @@ pub struct OcvTable {
 /// What is wrong with an OCV file; the caller adds the file's name.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
 pub enum OcvError {
-    #[error("line {line}: expected a header naming soc or soc_percent, and voltage_v")]
+    #[error(
+        "line {line}: expected a header naming soc or soc_percent, and voltage_v (or `SOC (%)`, `Voltage [V]`, any case; commas, semicolons or tabs)"
+    )]
     Header { line: usize },
     #[error("line {line}: expected 2 numbers")]
     Line { line: usize },
@@ -40,30 +42,31 @@ impl OcvTable {
     /// (in either order), then one row per point, states of charge increasing. Blank lines
     /// and `#` comments are skipped.
     pub fn parse_csv(text: &str) -> Result<OcvTable, OcvError> {
+        use crate::model::csv::{self, Header, Sep};
         let mut cols: Option<(usize, f64, usize)> = None;
         let (mut soc, mut voltage_v) = (Vec::new(), Vec::new());
-        for (n, line) in text.lines().enumerate() {
-            let line = line.trim().trim_start_matches('\u{feff}');
-            if line.is_empty() || line.starts_with('#') {
-                continue;
-            }
-            let cells: Vec<&str> = line.split(',').map(str::trim).collect();
+        let mut sep = Sep::Comma;
+        for (line, text_line) in csv::lines(text) {
+            let n = line - 1;
             let Some((sc, scale, vc)) = cols else {
-                let find = |name: &str| cells.iter().position(|c| *c == name);
-                let bad = OcvError::Header { line: n + 1 };
-                let (sc, scale) = match (find("soc"), find("soc_percent")) {
+                // The header, by the one rule of every table file ([`csv::Header`]).
+                sep = Sep::of(text_line);
+                let heads: Vec<Header> = sep.cells(text_line).iter().map(|c| Header::of(c)).collect();
+                let find = |q: &str, units: &[&str]| heads.iter().position(|h| h.is(q, units));
+                let bad = OcvError::Header { line };
+                let (sc, scale) = match (find("soc", &csv::SHARE), find("soc", &csv::PERCENT)) {
                     (Some(j), None) => (j, 1.0),
                     (None, Some(j)) => (j, 0.01),
                     _ => return Err(bad),
                 };
-                let vc = find("voltage_v").ok_or(bad.clone())?;
-                if cells.len() != 2 {
+                let vc = find("voltage", &["v"]).ok_or(bad.clone())?;
+                if heads.len() != 2 {
                     return Err(bad);
                 }
                 cols = Some((sc, scale, vc));
                 continue;
             };
-            let nums: Option<Vec<f64>> = cells.iter().map(|c| c.parse::<f64>().ok()).collect();
+            let nums: Option<Vec<f64>> = sep.cells(text_line).iter().map(|c| sep.number(c)).collect();
             let nums = nums.filter(|v| v.len() == 2).ok_or(OcvError::Line { line: n + 1 })?;
             let (s, u) = (nums[sc] * scale, nums[vc]);
             let value = |what, value: f64, why| OcvError::Value { line: n + 1, what, value, why };

@@ -28,7 +28,7 @@ pub struct LossMap {
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
 pub enum MapError {
     #[error(
-        "line {line}: expected a header naming speed_rpm or speed_rad_s, torque_nm, and efficiency, efficiency_percent or loss_w"
+        "line {line}: expected a header naming speed_rpm or speed_rad_s, torque_nm, and efficiency, efficiency_percent or loss_w (or `Speed (rpm)`, `Torque [Nm]`, `Loss (W)`, any case; commas, semicolons or tabs)"
     )]
     Header { line: usize },
     #[error("line {line}: expected {n} numbers")]
@@ -70,35 +70,36 @@ pub fn parse_map_csv(text: &str) -> Result<LossMap, MapError> {
         Loss,
     }
     let mut cols: Option<(usize, f64, usize, usize, Value, usize)> = None;
+    let mut sep = Sep::Comma;
     let mut rows: Vec<(usize, f64, f64, f64)> = Vec::new();
-    for (n, line) in text.lines().enumerate() {
-        let line = line.trim().trim_start_matches('\u{feff}');
-        if line.is_empty() || line.starts_with('#') {
-            continue;
-        }
-        let cells: Vec<&str> = line.split(',').map(str::trim).collect();
+    for (line, text_line) in csv::lines(text) {
         let Some((ws, scale, mt, vc, kind, ncols)) = cols else {
-            let find = |name: &str| cells.iter().position(|c| *c == name);
-            let bad = MapError::Header { line: n + 1 };
-            let (ws, scale) = match (find("speed_rad_s"), find("speed_rpm")) {
+            // The header, by the one rule of every table file ([`csv::Header`]).
+            sep = Sep::of(text_line);
+            let heads: Vec<Header> = sep.cells(text_line).iter().map(|c| Header::of(c)).collect();
+            let find = |q: &str, units: &[&str]| heads.iter().position(|h| h.is(q, units));
+            let bad = MapError::Header { line };
+            let (ws, scale) = match (find("speed", &csv::RAD_S), find("speed", &csv::RPM)) {
                 (Some(j), None) => (j, 1.0),
                 (None, Some(j)) => (j, std::f64::consts::PI / 30.0),
                 _ => return Err(bad),
             };
-            let mt = find("torque_nm").ok_or(bad.clone())?;
-            let (vc, kind) = match (find("efficiency"), find("efficiency_percent"), find("loss_w")) {
-                (Some(j), None, None) => (j, Value::Efficiency(1.0)),
-                (None, Some(j), None) => (j, Value::Efficiency(0.01)),
-                (None, None, Some(j)) => (j, Value::Loss),
-                _ => return Err(bad),
-            };
-            if cells.len() != 3 {
+            let mt = find("torque", &csv::NM).ok_or(bad.clone())?;
+            let (vc, kind) =
+                match (find("efficiency", &csv::SHARE), find("efficiency", &csv::PERCENT), find("loss", &["w"])) {
+                    (Some(j), None, None) => (j, Value::Efficiency(1.0)),
+                    (None, Some(j), None) => (j, Value::Efficiency(0.01)),
+                    (None, None, Some(j)) => (j, Value::Loss),
+                    _ => return Err(bad),
+                };
+            if heads.len() != 3 {
                 return Err(bad);
             }
-            cols = Some((ws, scale, mt, vc, kind, cells.len()));
+            cols = Some((ws, scale, mt, vc, kind, heads.len()));
             continue;
         };
-        let nums: Option<Vec<f64>> = cells.iter().map(|c| c.parse::<f64>().ok()).collect();
+        let n = line - 1;
+        let nums: Option<Vec<f64>> = sep.cells(text_line).iter().map(|c| sep.number(c)).collect();
         let nums = nums.filter(|v| v.len() == ncols).ok_or(MapError::Line { line: n + 1, n: ncols })?;
         let (w, m, x) = (nums[ws] * scale, nums[mt], nums[vc]);
         let value = |what, value: f64, why| MapError::Value { line: n + 1, what, value, why };
@@ -215,6 +216,7 @@ pub const MAX_LOSS_PER_RATED_POWER: f64 = 2.0;
 /// See [`MAX_LOSS_PER_RATED_POWER`].
 pub const MAX_LOSS_PER_SHAFT_POWER: f64 = 10.0;
 
+use crate::model::csv::{self, Header, Sep};
 use crate::model::params::in_input_scale;
 
 /// The cell of a sorted axis holding `x` (clamped into the axis) and the fraction along it.
@@ -251,7 +253,8 @@ impl LossMap {
         for (k, &l) in self.loss_w.iter().enumerate() {
             let (w, m) = (self.speeds_rad_s[k / nt], self.torques_nm[k % nt]);
             let bound = MAX_LOSS_PER_RATED_POWER * self.ref_power_w + MAX_LOSS_PER_SHAFT_POWER * (m * w).abs();
-            if !(l <= bound) {
+            // (NaN is beyond every bound.)
+            if l.is_nan() || l > bound {
                 return Err(MapError::Unbounded {
                     line: self.lines.get(k).copied().unwrap_or(0),
                     loss_w: l,

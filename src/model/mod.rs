@@ -6,6 +6,7 @@
 //! CPU simulators and the WGSL kernel all mirror.
 
 pub mod battery;
+pub mod csv;
 pub mod curve;
 pub mod dynamics;
 pub mod energy;

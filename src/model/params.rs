@@ -670,12 +670,12 @@ impl Design {
             None if resistance.is_some() => 1.0,
             _ => finite(P::BatteryRoundTrip, self.num(P::BatteryRoundTrip))?,
         };
-        if !(eta_b >= INPUT_MIN_MAGNITUDE && eta_b <= 1.0) {
+        if !(INPUT_MIN_MAGNITUDE..=1.0).contains(&eta_b) {
             return Err(err(P::BatteryRoundTrip, eta_b, EFFICIENCY_RANGE));
         }
         let aux = non_negative(P::BatteryAux, self.num(P::BatteryAux))?;
         let eta_c = finite(P::ChargerEfficiency, self.num(P::ChargerEfficiency))?;
-        if !(eta_c >= INPUT_MIN_MAGNITUDE && eta_c <= 1.0) {
+        if !(INPUT_MIN_MAGNITUDE..=1.0).contains(&eta_c) {
             return Err(err(P::ChargerEfficiency, eta_c, EFFICIENCY_RANGE));
         }
         let regen = match i.get(P::BatteryRegenMax) {
@@ -743,7 +743,7 @@ impl Design {
             Some(t) => non_negative(k.friction, t)?,
             None => {
                 let eta = finite(k.drive_efficiency, self.num(k.drive_efficiency))?;
-                if !(eta >= INPUT_MIN_MAGNITUDE && eta <= 1.0) {
+                if !(INPUT_MIN_MAGNITUDE..=1.0).contains(&eta) {
                     return Err(err(k.drive_efficiency, eta, EFFICIENCY_RANGE));
                 }
                 curve.peak_torque_nm() * (1.0 - eta)
@@ -1204,38 +1204,39 @@ impl Design {
 /// header names the columns (`w_rad_s` or `speed_rpm`, and `torque_nm`, in either order),
 /// without one the columns are `w_rad_s,torque_nm`. Errors name the line.
 pub fn parse_table_csv(text: &str) -> Result<TorqueTable, TableError> {
+    use super::csv::{self, Header, Sep};
     let mut pts = Vec::new();
     // (speed column, its scale to rad/s, torque column)
     let mut cols: Option<(usize, f64, usize)> = None;
-    for (n, line) in text.lines().enumerate() {
-        let line = line.trim().trim_start_matches('\u{feff}');
-        if line.is_empty() || line.starts_with('#') {
-            continue;
-        }
-        let cells: Vec<&str> = line.split(',').map(str::trim).collect();
-        let numbers: Option<Vec<f64>> = cells.iter().map(|c| c.parse::<f64>().ok()).collect();
+    let mut sep: Option<Sep> = None;
+    for (line, text_line) in csv::lines(text) {
+        let sep = *sep.get_or_insert_with(|| Sep::of(text_line));
+        let cells = sep.cells(text_line);
+        let numbers: Option<Vec<f64>> = cells.iter().map(|c| sep.number(c)).collect();
         let Some(numbers) = numbers else {
             if pts.is_empty() && cols.is_none() {
-                // The header: read the columns by name.
-                let find = |names: &[&str]| cells.iter().position(|c| names.contains(c));
-                let bad = || TableError::CsvHeader { line: n + 1 };
-                let (w, scale) = match (find(&["w_rad_s"]), find(&["speed_rpm"])) {
+                // The header, by the one rule of every table file ([`csv::Header`]).
+                let heads: Vec<Header> = cells.iter().map(|c| Header::of(c)).collect();
+                let find = |q: &str, units: &[&str]| heads.iter().position(|h| h.is(q, units));
+                let bad = || TableError::CsvHeader { line };
+                let rad_s = find("w", &csv::RAD_S).or_else(|| find("speed", &csv::RAD_S));
+                let (w, scale) = match (rad_s, find("speed", &csv::RPM)) {
                     (Some(j), None) => (j, 1.0),
                     (None, Some(j)) => (j, std::f64::consts::PI / 30.0),
                     _ => return Err(bad()),
                 };
-                let m = find(&["torque_nm"]).ok_or_else(bad)?;
+                let m = find("torque", &csv::NM).ok_or_else(bad)?;
                 if cells.len() != 2 {
                     return Err(bad());
                 }
                 cols = Some((w, scale, m));
                 continue;
             }
-            return Err(TableError::CsvLine { line: n + 1 });
+            return Err(TableError::CsvLine { line });
         };
         let (w, scale, m) = cols.unwrap_or((0, 1.0, 1));
         if numbers.len() != 2 {
-            return Err(TableError::CsvLine { line: n + 1 });
+            return Err(TableError::CsvLine { line });
         }
         pts.push((numbers[w] * scale, numbers[m]));
     }

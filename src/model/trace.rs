@@ -63,13 +63,13 @@ enum Column {
 /// spreadsheet forms with the unit in brackets (`Time (s)`, `Speed [km/h]`, `v (mph)`,
 /// `Grade (%)`), any case. A speed without a unit is refused (it cannot be guessed).
 fn column_of(cell: &str) -> Result<Column, TraceError> {
-    let lower = cell.trim().to_ascii_lowercase();
-    let tokens: Vec<&str> = lower.split([' ', '_', '(', ')', '[', ']']).filter(|t| !t.is_empty()).collect();
-    let Some((&first, unit)) = tokens.split_first() else {
+    // The one header rule of every table file ([`super::csv::Header`]).
+    let h = super::csv::Header::of(cell);
+    if h.quantity.is_empty() {
         return Err(TraceError::UnknownColumn(cell.to_string()));
-    };
-    let unit = unit.join(" ");
-    match first {
+    }
+    let unit = h.unit;
+    match h.quantity.as_str() {
         "time" | "t" => match unit.as_str() {
             "s" | "sec" | "seconds" | "" => Ok(Column::Time),
             _ => Err(TraceError::TimeUnit(cell.to_string())),
@@ -133,22 +133,14 @@ impl Trace {
 
     /// Parse CSV text (see the module documentation).
     pub fn parse(name: &str, text: &str) -> Result<Trace, TraceError> {
-        let text = text.strip_prefix('\u{feff}').unwrap_or(text);
-        let mut lines = text.lines().enumerate().map(|(n, l)| (n + 1, l.trim_end_matches('\r').trim()));
-        let (_, header) = lines.by_ref().find(|(_, l)| !l.is_empty()).ok_or(TraceError::Header)?;
-        // Comma-, semicolon- or tab-separated; with semicolons, a decimal comma is read too.
-        let (sep, sep_name) = if header.contains('\t') {
-            ('\t', "tabs")
-        } else if header.contains(';') {
-            (';', "semicolons")
-        } else {
-            (',', "commas")
-        };
-        let number = |x: &str| -> Option<f64> {
-            let x = x.trim();
-            if sep == ';' { x.replace(',', ".").parse::<f64>().ok() } else { x.parse::<f64>().ok() }
-        };
-        let cols: Vec<&str> = header.split(sep).map(str::trim).collect();
+        // The one CSV reader of every table file (`model/csv.rs`): comma-, semicolon- or
+        // tab-separated, with semicolons a decimal comma read too.
+        let mut lines = super::csv::lines(text);
+        let (_, header) = lines.next().ok_or(TraceError::Header)?;
+        let sep = super::csv::Sep::of(header);
+        let sep_name = sep.name();
+        let number = |x: &str| sep.number(x);
+        let cols: Vec<&str> = sep.cells(header);
         if cols.iter().all(|c| number(c).is_some()) {
             return Err(TraceError::NoHeader);
         }
@@ -182,10 +174,7 @@ impl Trace {
             grade_percent: g_col.map(|_| Vec::new()),
         };
         for (line, l) in lines {
-            if l.is_empty() {
-                continue;
-            }
-            let vals: Vec<Option<f64>> = l.split(sep).map(number).collect();
+            let vals: Vec<Option<f64>> = l.split(sep.char()).map(number).collect();
             if vals.len() != cols.len() || vals.iter().any(Option::is_none) {
                 return Err(TraceError::Row { line, columns: cols.len(), sep: sep_name });
             }

@@ -99,18 +99,38 @@ pub fn address_space_limited() -> bool {
 /// worker threads' stacks, the thread pool, the first buffers and the output writers.
 pub const STARTUP_MEMORY_BYTES: u64 = 96 << 20;
 
-/// Refuse to start where the address-space limit leaves less than
-/// [`STARTUP_MEMORY_BYTES`]: below it a thread or a first buffer fails to be made, which
-/// would abort instead of saying why.
-pub fn check_startup_memory() -> Result<()> {
-    match address_space_available() {
-        Some(left) if left < STARTUP_MEMORY_BYTES => Err(Error::TooLarge(format!(
-            "the address-space limit (ulimit -v, prlimit --as) leaves {} MiB beyond the program itself; drivespace needs at least {} MiB more to run (raise the limit)",
-            left >> 20,
-            STARTUP_MEMORY_BYTES >> 20
-        ))),
-        _ => Ok(()),
+/// The address space left under the process's limit (`RLIMIT_AS`) beyond what it maps
+/// now, found without allocating (the first thing the binary does, where a limit may leave
+/// no room for even a small allocation): `None` where there is no limit.
+pub fn address_space_headroom() -> Option<u64> {
+    #[cfg(target_os = "linux")]
+    {
+        let mut r = libc::rlimit { rlim_cur: 0, rlim_max: 0 };
+        // SAFETY: getrlimit writes the limit into `r`, a valid rlimit.
+        if unsafe { libc::getrlimit(libc::RLIMIT_AS, &mut r) } != 0 || r.rlim_cur == libc::RLIM_INFINITY {
+            return None;
+        }
+        // /proc/self/statm: the first field is the mapped size in pages.
+        let mut buf = [0u8; 128];
+        // SAFETY: a NUL-terminated path; the descriptor is closed below; `read` writes at
+        // most `buf.len()` bytes into the stack buffer.
+        let n = unsafe {
+            let fd = libc::open(c"/proc/self/statm".as_ptr(), libc::O_RDONLY);
+            if fd < 0 {
+                return None;
+            }
+            let n = libc::read(fd, buf.as_mut_ptr().cast(), buf.len());
+            libc::close(fd);
+            n
+        };
+        let digits = buf[..n.max(0) as usize].iter().take_while(|b| b.is_ascii_digit());
+        let pages = digits.fold(0u64, |a, b| a * 10 + u64::from(b - b'0'));
+        // SAFETY: sysconf only reads a system value.
+        let page = unsafe { libc::sysconf(libc::_SC_PAGESIZE) }.max(4096) as u64;
+        Some(r.rlim_cur.saturating_sub(pages * page))
     }
+    #[cfg(not(target_os = "linux"))]
+    None
 }
 
 fn address_space_available() -> Option<u64> {
