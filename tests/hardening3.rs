@@ -184,6 +184,11 @@ fn values_that_would_make_a_metric_non_finite_are_refused() {
         ("battery.aux_power_w=1e300", "battery.aux_power_w = 1e300: is out of scale"),
         // Errors print huge numbers in exponent form, not as 300 digits.
         ("vehicle.shift_time_s=1e300", "= 1e300"),
+        ("simulation.dt_s=-1e300", "simulation.dt_s = -1e300: must be > 0"),
+        (
+            "scan.axes=[{path=\"vehicle.gear_ratio\", min=4.0, max=1e300, points=3}, {path=\"motor.max_torque_nm\", min=150.0, max=700.0, points=3}]",
+            "vehicle.gear_ratio = 1e300",
+        ),
     ] {
         input_error(&run(&["validate", BATTERY, "--set", set]), needle);
     }

@@ -28,6 +28,7 @@ pub mod stream;
 pub mod summary;
 pub mod validate;
 
+use crate::model::params::Num;
 use std::path::{Path, PathBuf};
 
 use crate::error::{Error, Result};
@@ -284,7 +285,7 @@ impl Scan {
         }
         for (v, d) in x.iter().zip(&self.design_vars) {
             if !v.is_finite() || *v < d.min || *v > d.max {
-                return Err(arg(format!("{} = {v}: outside [{}, {}]", d.path.name(), d.min, d.max)));
+                return Err(arg(format!("{} = {}: outside [{}, {}]", d.path.name(), Num(*v), Num(d.min), Num(d.max))));
             }
         }
         Ok(())

@@ -1,5 +1,6 @@
 //! `[[design]]` (the variables `optimize` searches over) and `[optimizer]`.
 
+use crate::model::params::Num;
 use std::path::Path;
 
 use super::{check_finite, check_paths_usable, invalid};
@@ -21,7 +22,7 @@ pub(super) fn variables(path: &Path, design: &[DesignVarSection], nominal: &Desi
         let min = check_finite(path, &format!("{key}.min"), d.min)?;
         let max = check_finite(path, &format!("{key}.max"), d.max)?;
         if min >= max {
-            return Err(inv(format!("{key} ({}): min = {min} must be < max = {max}", d.path)));
+            return Err(inv(format!("{key} ({}): min = {} must be < max = {}", d.path, Num(min), Num(max))));
         }
         let start = match d.start.or_else(|| nominal.get(p)) {
             Some(x) => check_finite(path, &format!("{key}.start"), x)?,
@@ -30,7 +31,13 @@ pub(super) fn variables(path: &Path, design: &[DesignVarSection], nominal: &Desi
             }
         };
         if start < min || start > max {
-            return Err(inv(format!("{key}.start = {start}: outside [{min}, {max}] of {}", d.path)));
+            return Err(inv(format!(
+                "{key}.start = {}: outside [{}, {}] of {}",
+                Num(start),
+                Num(min),
+                Num(max),
+                d.path
+            )));
         }
         if design_vars.iter().any(|v: &DesignVar| v.path == p) {
             return Err(inv(format!("{key}.path = {:?}: listed twice", d.path)));

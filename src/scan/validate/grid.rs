@@ -1,5 +1,6 @@
 //! `[scan]`: grid axes, refinement, overlays — validated against the design.
 
+use crate::model::params::Num;
 use std::path::Path;
 
 use super::{check_paths_usable, invalid};
@@ -36,16 +37,16 @@ pub(crate) fn validate(
             inv(format!("{key}.path = {:?}: not a numeric key; one of {}", a.path, ParamPath::all_names().join(", ")))
         })?;
         if !a.min.is_finite() || !a.max.is_finite() {
-            return Err(inv(format!("{key} ({}): min = {}, max = {}: must be finite", a.path, a.min, a.max)));
+            return Err(inv(format!("{key} ({}): min = {}, max = {}: must be finite", a.path, Num(a.min), Num(a.max))));
         }
         if a.min >= a.max {
-            return Err(inv(format!("{key} ({}): min = {} must be < max = {}", a.path, a.min, a.max)));
+            return Err(inv(format!("{key} ({}): min = {} must be < max = {}", a.path, Num(a.min), Num(a.max))));
         }
         if a.points < 2 {
             return Err(inv(format!("{key}.points = {}: must be >= 2", a.points)));
         }
         if a.spacing == Spacing::Log && a.min <= 0.0 {
-            return Err(inv(format!("{key}.min = {}: log spacing needs min > 0", a.min)));
+            return Err(inv(format!("{key}.min = {}: log spacing needs min > 0", Num(a.min))));
         }
         if axes.iter().any(|x: &Axis| x.path == p) {
             return Err(inv(format!("{key}.path = {:?}: used by two axes", a.path)));

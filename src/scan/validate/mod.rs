@@ -10,6 +10,7 @@ mod motor;
 mod objectives;
 mod simulation;
 
+use crate::model::params::Num;
 use std::path::Path;
 
 use super::{Scan, ScanFile};
@@ -23,7 +24,7 @@ pub(crate) fn invalid(path: &Path, message: impl Into<String>) -> Error {
 }
 
 pub(crate) fn check_finite(path: &Path, key: &str, v: f64) -> Result<f64> {
-    if v.is_finite() { Ok(v) } else { Err(invalid(path, format!("{key} = {v}: must be a finite number"))) }
+    if v.is_finite() { Ok(v) } else { Err(invalid(path, format!("{key} = {}: must be a finite number", Num(v)))) }
 }
 
 /// Validate every section of `raw` (`text` is the file's text, hashed for provenance;
@@ -207,9 +208,10 @@ pub(crate) fn check_paths_usable(
             let at: Vec<String> = vars
                 .iter()
                 .enumerate()
-                .map(|(j, (p, lo, hi))| format!("{} = {}", p.name(), if corner >> j & 1 == 1 { hi } else { lo }))
+                .map(|(j, (p, lo, hi))| format!("{} = {}", p.name(), Num(if corner >> j & 1 == 1 { *hi } else { *lo })))
                 .collect();
-            return Err(invalid(path, format!("at the corner {} of the design box: {e}", at.join(", "))));
+            return Err(invalid(path, format!("at the corner {} of the design box: {e}", at.join(", ")))
+                .keyed(e.key.to_string(), Some(e.value.clone())));
         }
     }
     Ok(())

@@ -1,5 +1,6 @@
 //! `[objectives.NAME]`: weighted terms over metrics, resolved to metric ids.
 
+use crate::model::params::Num;
 use std::collections::BTreeMap;
 use std::path::Path;
 
@@ -44,7 +45,7 @@ pub(super) fn objectives(
                     return Err(inv(format!("{key}.value: (missing): an at_least/at_most term needs a value")));
                 }
                 (false, Some(x)) => {
-                    return Err(inv(format!("{key}.value = {x}: only an at_least/at_most term takes a value")));
+                    return Err(inv(format!("{key}.value = {}: only an at_least/at_most term takes a value", Num(x))));
                 }
                 _ => {}
             }
@@ -55,7 +56,9 @@ pub(super) fn objectives(
                 (TermKindName::Squared, None) => {
                     return Err(inv(format!("{key}.target: (missing): a squared term needs a target")));
                 }
-                (_, Some(x)) => return Err(inv(format!("{key}.target = {x}: only a squared term takes a target"))),
+                (_, Some(x)) => {
+                    return Err(inv(format!("{key}.target = {}: only a squared term takes a target", Num(x))));
+                }
                 (TermKindName::Linear, None) => TermKind::Linear,
                 (TermKindName::Maximize, None) => TermKind::Maximize,
                 (TermKindName::AtLeast, None) => {

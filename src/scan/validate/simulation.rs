@@ -1,5 +1,6 @@
 //! `[simulation]`: integrator, step, horizon, event targets, and the metric names they give.
 
+use crate::model::params::Num;
 use std::path::Path;
 
 use super::cycles::CycleSpec;
@@ -33,10 +34,10 @@ pub(super) fn settings(
     let dt = check_finite(path, "simulation.dt_s", s.dt_s)?;
     let t_end = check_finite(path, "simulation.t_end_s", s.t_end_s)?;
     if dt <= 0.0 {
-        return Err(inv(format!("simulation.dt_s = {dt}: must be > 0")));
+        return Err(inv(format!("simulation.dt_s = {}: must be > 0", Num(dt))));
     }
     if t_end <= 0.0 {
-        return Err(inv(format!("simulation.t_end_s = {t_end}: must be > 0")));
+        return Err(inv(format!("simulation.t_end_s = {}: must be > 0", Num(t_end))));
     }
     if t_end / dt > 1e8 {
         return Err(inv(format!(
@@ -62,7 +63,7 @@ pub(super) fn settings(
     for t in &s.speed_targets {
         let v = check_finite(path, &format!("simulation.speed_targets.{}.speed_m_s", t.name), t.speed_m_s)?;
         if v <= 0.0 {
-            return Err(inv(format!("simulation.speed_targets.{}.speed_m_s = {v}: must be > 0", t.name)));
+            return Err(inv(format!("simulation.speed_targets.{}.speed_m_s = {}: must be > 0", t.name, Num(v))));
         }
         speed_targets.push(v);
     }
@@ -70,7 +71,7 @@ pub(super) fn settings(
     for t in &s.distance_targets {
         let d = check_finite(path, &format!("simulation.distance_targets.{}.distance_m", t.name), t.distance_m)?;
         if d <= 0.0 {
-            return Err(inv(format!("simulation.distance_targets.{}.distance_m = {d}: must be > 0", t.name)));
+            return Err(inv(format!("simulation.distance_targets.{}.distance_m = {}: must be > 0", t.name, Num(d))));
         }
         distance_targets.push(d);
     }
@@ -88,7 +89,11 @@ pub(super) fn settings(
         distance_targets_m: distance_targets,
     };
     if settings.n_steps() == 0 {
-        return Err(inv(format!("simulation.dt_s = {dt}: more than twice t_end_s = {t_end}; not one step would run")));
+        return Err(inv(format!(
+            "simulation.dt_s = {}: more than twice t_end_s = {}; not one step would run",
+            Num(dt),
+            Num(t_end)
+        )));
     }
     let speed_names: Vec<String> = s.speed_targets.iter().map(|t| t.name.clone()).collect();
     let dist_names: Vec<(String, Option<String>)> =
