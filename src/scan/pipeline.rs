@@ -257,21 +257,18 @@ pub fn check_run_memory(scan: &Scan, total: usize, chunk_cells: usize) -> Result
 }
 
 /// The largest chunk, `chunk_cells` or a power-of-two fraction of it down to
-/// [`MIN_CHUNK_CELLS`], with which a run of `total` cells fits in memory
+/// [`super::stream::MIN_CHUNK_CELLS`], with which a run of `total` cells fits in memory
 /// ([`check_run_memory`]); the refusal of the smallest where none does.
 pub fn fitting_chunk(scan: &Scan, total: usize, chunk_cells: usize) -> Result<usize> {
     let mut chunk = chunk_cells;
     loop {
         match check_run_memory(scan, total, chunk) {
             Ok(()) => return Ok(chunk),
-            Err(e) if chunk / 2 < MIN_CHUNK_CELLS || chunk >= total.saturating_mul(2) => return Err(e),
+            Err(e) if chunk / 2 < super::stream::MIN_CHUNK_CELLS || chunk >= total.saturating_mul(2) => return Err(e),
             Err(_) => chunk /= 2,
         }
     }
 }
-
-/// The smallest chunk a run under a memory limit falls back to.
-pub const MIN_CHUNK_CELLS: usize = 4096;
 
 pub fn merge_parts(
     scan: &Scan,

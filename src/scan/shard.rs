@@ -423,7 +423,7 @@ pub fn run_shard(
     let need = |chunk: usize| range.len().min(chunk) as u64 * per_cell + rows + (32 << 20);
     let what = |chunk: usize| format!("{} cells in chunks of {}", range.len(), range.len().min(chunk));
     while super::evaluate::check_memory_bytes(scan, &what(chunk_cells), need(chunk_cells)).is_err()
-        && chunk_cells / 2 >= super::pipeline::MIN_CHUNK_CELLS
+        && chunk_cells / 2 >= super::stream::MIN_CHUNK_CELLS
     {
         chunk_cells /= 2;
     }

@@ -26,6 +26,8 @@ use crate::model::TopSpeedLimit;
 
 /// Cells evaluated at once (about 3 kB each while they run: 190 MB).
 pub const CHUNK_CELLS: usize = 1 << 16;
+/// The smallest chunk a run under a memory limit falls back to.
+pub const MIN_CHUNK_CELLS: usize = 4096;
 
 /// Most points a 1-D scan's line plots draw (a longer axis is drawn from every k-th point).
 pub const LINE_POINTS: usize = 1 << 16;
