@@ -16,6 +16,28 @@ use crate::common;
 
 const FILES: [&str; 3] = ["scans/mini-cooper-se.toml", "scans/tesla-s-p85.toml", "scans/mini-cooper-se-paper.toml"];
 
+/// The number of cases a fuzz test runs: `default`, or `PROPTEST_CASES` where set (a longer
+/// local run).
+fn cases_or(default: u32) -> u32 {
+    std::env::var("PROPTEST_CASES").ok().and_then(|v| v.parse().ok()).unwrap_or(default)
+}
+
+/// The cases of the CSV and evaluate fuzz tests.
+fn cases() -> u32 {
+    cases_or(400)
+}
+
+/// A runner of `cases` cases that persists no failures.
+fn runner_of(cases: u32) -> proptest::test_runner::TestRunner {
+    let config = ProptestConfig { cases, failure_persistence: None, ..ProptestConfig::default() };
+    proptest::test_runner::TestRunner::new(config)
+}
+
+/// A runner of `default` cases, or `PROPTEST_CASES`.
+fn runner(default: u32) -> proptest::test_runner::TestRunner {
+    runner_of(cases_or(default))
+}
+
 /// Every dotted path of the tree's tables, leaves and tables alike.
 fn paths(t: &toml::Table, prefix: &str, out: &mut Vec<String>) {
     for (k, v) in t {
@@ -183,9 +205,8 @@ fn check(file: &str, text: &str, sets: &[String]) {
 /// not only the validator's first check.
 #[test]
 fn scan_files_never_panic() {
-    let cases = std::env::var("PROPTEST_CASES").ok().and_then(|v| v.parse().ok()).unwrap_or(400);
-    let config = ProptestConfig { cases, failure_persistence: None, ..ProptestConfig::default() };
-    let mut runner = proptest::test_runner::TestRunner::new(config);
+    let cases = cases();
+    let mut runner = runner_of(cases);
     let strategy = (0usize..3, prop::collection::vec(edit(), 1..5), prop::collection::vec(set_arg(), 0..3));
     let result = runner.run(&strategy, |(f, edits, sets)| {
         let file = FILES[f];
@@ -230,9 +251,7 @@ fn hostile_cell() -> impl Strategy<Value = String> {
 /// message, never a panic; a trace that parses has finite, bounded intervals.
 #[test]
 fn csv_inputs_never_panic() {
-    let cases = std::env::var("PROPTEST_CASES").ok().and_then(|v| v.parse().ok()).unwrap_or(400);
-    let config = ProptestConfig { cases, failure_persistence: None, ..ProptestConfig::default() };
-    let mut runner = proptest::test_runner::TestRunner::new(config);
+    let mut runner = runner(400);
     let column = prop_oneof![
         Just("time_s"),
         Just("speed_m_s"),
@@ -334,9 +353,7 @@ fn part_manifests_never_panic() {
         Just(serde_json::json!({"a": 1})),
         "[a-z/._-]{0,20}".prop_map(serde_json::Value::String),
     ];
-    let cases = std::env::var("PROPTEST_CASES").ok().and_then(|v| v.parse::<u32>().ok()).unwrap_or(400).min(200);
-    let config = ProptestConfig { cases, failure_persistence: None, ..ProptestConfig::default() };
-    let mut runner = proptest::test_runner::TestRunner::new(config);
+    let mut runner = runner_of(cases().min(200));
     let result = runner.run(&(0..fields.len(), value), |(f, v)| {
         let mut m: serde_json::Value = serde_json::from_str(&original).unwrap();
         m[fields[f]] = v.clone();
@@ -364,9 +381,7 @@ fn part_manifests_never_panic() {
 /// of 1e-9 to 1e9 V, and its lookups are finite.
 #[test]
 fn map_and_ocv_csv_never_panic() {
-    let cases = std::env::var("PROPTEST_CASES").ok().and_then(|v| v.parse().ok()).unwrap_or(400);
-    let config = ProptestConfig { cases, failure_persistence: None, ..ProptestConfig::default() };
-    let mut runner = proptest::test_runner::TestRunner::new(config);
+    let mut runner = runner(400);
     let column = prop_oneof![
         Just("speed_rpm"),
         Just("speed_rad_s"),
@@ -416,9 +431,8 @@ fn map_and_ocv_csv_never_panic() {
 #[test]
 fn evaluate_inputs_never_panic_or_give_non_finite_metrics() {
     use drivespace::model::params::ParamPath;
-    let cases = std::env::var("PROPTEST_CASES").ok().and_then(|v| v.parse::<u32>().ok()).unwrap_or(400) / 8;
-    let config = ProptestConfig { cases: cases.max(8), failure_persistence: None, ..ProptestConfig::default() };
-    let mut runner = proptest::test_runner::TestRunner::new(config);
+    // Each case evaluates up to three points: an eighth of the cases.
+    let mut runner = runner_of((cases() / 8).max(8));
     let scan = common::load("scans/mini-cooper-se-range.toml", &[]);
     let keys = [
         ParamPath::BodyMass,

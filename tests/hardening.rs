@@ -533,11 +533,7 @@ fn report_md_escapes_what_the_file_says() {
 /// chunk runs at any size: `stream::a_scan_and_a_merge_run_on_bounded_memory`.)
 #[test]
 fn memory_limits_of_the_process_are_honoured() {
-    if std::process::Command::new("prlimit").arg("--version").output().is_err() {
-        eprintln!("SKIP: no prlimit");
-        return;
-    }
-    let exe = std::env::var_os("DRIVESPACE_TEST_BIN").unwrap_or_else(|| env!("CARGO_BIN_EXE_drivespace").into());
+    let Some(exe) = crate::common::prlimit_exe() else { return };
     let d = tmp("harden-rlimit");
     let big = "scan.axes=[{path=\"vehicle.gear_ratio\", min=4.0, max=16.0, points=2000}, {path=\"motor.max_torque_nm\", min=150.0, max=700.0, points=2000}]";
     let out = d.join("out");

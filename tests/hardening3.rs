@@ -572,11 +572,7 @@ fn set_takes_the_motors_and_only_toml_values() {
 /// before any of its code runs.)
 #[test]
 fn memory_limits_give_a_run_or_a_refusal_before_work() {
-    if std::process::Command::new("prlimit").arg("--version").output().is_err() {
-        eprintln!("SKIP: no prlimit");
-        return;
-    }
-    let exe = std::env::var_os("DRIVESPACE_TEST_BIN").unwrap_or_else(|| env!("CARGO_BIN_EXE_drivespace").into());
+    let Some(exe) = crate::common::prlimit_exe() else { return };
     let limited = |mb: u64, args: &[&str]| {
         std::process::Command::new("prlimit")
             .arg(format!("--as={}", mb * 1_000_000))

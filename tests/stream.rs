@@ -273,11 +273,7 @@ fn a_streamed_scan_writes_what_the_in_memory_scan_writes() {
 /// grid equals the unsharded one.
 #[test]
 fn a_scan_and_a_merge_run_on_bounded_memory() {
-    if std::process::Command::new("prlimit").arg("--version").output().is_err() {
-        eprintln!("SKIP: no prlimit");
-        return;
-    }
-    let exe = std::env::var_os("DRIVESPACE_TEST_BIN").unwrap_or_else(|| env!("CARGO_BIN_EXE_drivespace").into());
+    let Some(exe) = crate::common::prlimit_exe() else { return };
     let d = tmp("stream-bounded");
     let grid = axes(1000, 1000);
     let limit = "--as=1200000000";

@@ -33,6 +33,16 @@ pub fn bin() -> Command {
     c
 }
 
+/// The binary for a run under `prlimit` (as [`bin`] finds it), or `None` with a skip
+/// notice where `prlimit` is not installed.
+pub fn prlimit_exe() -> Option<std::ffi::OsString> {
+    if Command::new("prlimit").arg("--version").output().is_err() {
+        eprintln!("SKIP: no prlimit");
+        return None;
+    }
+    Some(std::env::var_os("DRIVESPACE_TEST_BIN").unwrap_or_else(|| env!("CARGO_BIN_EXE_drivespace").into()))
+}
+
 /// A fresh, empty temporary folder for one test, removed with everything in it when the
 /// test that made it ends. A failing test keeps its folder (the drop runs while the thread
 /// panics) and prints where it is, so that what it wrote can be read. A whole run of the
