@@ -332,8 +332,14 @@ fn marker_entries(text: &str) -> Option<Vec<(String, bool)>> {
 /// Whether `out` holds a committed output set (a scan's or a merge's: its marker lists the
 /// files it wrote), not only the parts of shards.
 pub fn is_committed_set(out: &Path) -> bool {
-    std::fs::symlink_metadata(out.join(OUTPUT_MARKER)).is_ok_and(|m| m.is_file() && m.len() < 1 << 20)
-        && std::fs::read_to_string(out.join(OUTPUT_MARKER)).is_ok_and(|t| marker_entries(&t).is_some())
+    read_marker(out).as_deref().and_then(marker_entries).is_some()
+}
+
+/// The text of `out`'s marker, where it is a regular file of sane size.
+fn read_marker(out: &Path) -> Option<String> {
+    let p = out.join(OUTPUT_MARKER);
+    std::fs::symlink_metadata(&p).ok().filter(|m| m.is_file() && m.len() < 1 << 20)?;
+    std::fs::read_to_string(p).ok()
 }
 
 /// The first entry of the output folder `out` that is not a drivespace output: a folder
@@ -343,10 +349,7 @@ pub fn is_committed_set(out: &Path) -> bool {
 /// folder before its merge) may hold only the marker and `parts/`. Inside `parts/`, only
 /// the shards' files ([`is_part_entry`]), and `parts/` itself is a folder, not a link.
 fn first_foreign(out: &Path) -> Result<Option<String>> {
-    let marker = std::fs::symlink_metadata(out.join(OUTPUT_MARKER))
-        .ok()
-        .filter(|m| m.is_file() && m.len() < 1 << 20)
-        .and_then(|_| std::fs::read_to_string(out.join(OUTPUT_MARKER)).ok());
+    let marker = read_marker(out);
     let listed = marker.as_deref().and_then(marker_entries);
     for e in std::fs::read_dir(out).map_err(werr(out))? {
         let e = e.map_err(werr(out))?;
@@ -355,7 +358,7 @@ fn first_foreign(out: &Path) -> Result<Option<String>> {
         let ok = if n == OUTPUT_MARKER {
             t.is_file()
         } else if n == "parts" {
-            t.is_dir() && parts_are_shards(&e.path())?
+            t.is_dir() && first_foreign_part(&e.path()).is_empty()
         } else {
             marker.is_some()
                 && listed
@@ -367,11 +370,6 @@ fn first_foreign(out: &Path) -> Result<Option<String>> {
         }
     }
     Ok(None)
-}
-
-/// Whether every entry of a `parts/` folder is a shard's regular file.
-fn parts_are_shards(dir: &Path) -> Result<bool> {
-    Ok(first_foreign_part(dir).is_empty())
 }
 
 /// The first entry of `parts/` that no shard wrote ("" where there is none).

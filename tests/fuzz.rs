@@ -38,6 +38,22 @@ fn runner(default: u32) -> proptest::test_runner::TestRunner {
     runner_of(cases_or(default))
 }
 
+/// Run `check` on every case of `strategy`: a panic in it (a failed assertion, or one of
+/// the code under test) fails the test, naming the case.
+fn never_panics<S: Strategy>(mut runner: proptest::test_runner::TestRunner, strategy: S, check: impl Fn(&S::Value))
+where
+    S::Value: std::fmt::Debug,
+{
+    let result = runner.run(&strategy, |v| {
+        let r = catch_unwind(AssertUnwindSafe(|| check(&v)));
+        assert!(r.is_ok(), "a case panicked: {v:?}");
+        Ok(())
+    });
+    if let Err(e) = result {
+        panic!("{e}");
+    }
+}
+
 /// Every dotted path of the tree's tables, leaves and tables alike.
 fn paths(t: &toml::Table, prefix: &str, out: &mut Vec<String>) {
     for (k, v) in t {
@@ -251,45 +267,37 @@ fn hostile_cell() -> impl Strategy<Value = String> {
 /// message, never a panic; a trace that parses has finite, bounded intervals.
 #[test]
 fn csv_inputs_never_panic() {
-    let mut runner = runner(400);
-    let column = prop_oneof![
-        Just("time_s"),
-        Just("speed_m_s"),
-        Just("speed_kmh"),
-        Just("speed_mph"),
-        Just("grade_percent"),
-        Just("w_rad_s"),
-        Just("speed_rpm"),
-        Just("torque_nm"),
-        Just("x"),
-    ];
-    let strategy = (
-        prop::collection::vec(column, 0..4),
-        prop::collection::vec(prop::collection::vec(hostile_cell(), 0..4), 0..12),
-    );
-    let result = runner.run(&strategy, |(header, rows)| {
-        let mut text = header.join(",");
-        for r in &rows {
-            text.push('\n');
-            text.push_str(&r.join(","));
-        }
-        let r = catch_unwind(AssertUnwindSafe(|| {
-            if let Ok(t) = drivespace::model::trace::Trace::parse("fuzz", &text) {
-                for iv in t.intervals() {
-                    assert!(
-                        iv.dt_s >= 1e-3 && iv.v_mean_m_s.is_finite() && iv.accel_m_s2.abs() <= 30.0 + 1e-9,
-                        "{iv:?}"
-                    );
-                }
+    let runner = runner(400);
+    let names: &[&'static str] =
+        &["time_s", "speed_m_s", "speed_kmh", "speed_mph", "grade_percent", "w_rad_s", "speed_rpm", "torque_nm", "x"];
+    let strategy = csv_cells(names, 12);
+    never_panics(runner, strategy, |(header, rows)| {
+        let text = csv_text(header, rows);
+        if let Ok(t) = drivespace::model::trace::Trace::parse("fuzz", &text) {
+            for iv in t.intervals() {
+                assert!(iv.dt_s >= 1e-3 && iv.v_mean_m_s.is_finite() && iv.accel_m_s2.abs() <= 30.0 + 1e-9, "{iv:?}");
             }
-            let _ = drivespace::model::params::parse_table_csv(&text);
-        }));
-        assert!(r.is_ok(), "a CSV input panicked:\n{text}");
-        Ok(())
+        }
+        let _ = drivespace::model::params::parse_table_csv(&text);
     });
-    if let Err(e) = result {
-        panic!("{e}");
+}
+
+/// A header of up to 3 of `names` and up to `rows` rows of up to 3 hostile cells.
+fn csv_cells(names: &[&'static str], rows: usize) -> impl Strategy<Value = (Vec<&'static str>, Vec<Vec<String>>)> {
+    (
+        prop::collection::vec(prop::sample::select(names.to_vec()), 0..4),
+        prop::collection::vec(prop::collection::vec(hostile_cell(), 0..4), 0..rows),
+    )
+}
+
+/// CSV text of a header and rows of cells.
+fn csv_text(header: &[&str], rows: &[Vec<String>]) -> String {
+    let mut text = header.join(",");
+    for r in rows {
+        text.push('\n');
+        text.push_str(&r.join(","));
     }
+    text
 }
 
 /// Part manifests with one field replaced by a hostile JSON value (a real 2-shard set of the
@@ -381,48 +389,34 @@ fn part_manifests_never_panic() {
 /// of 1e-9 to 1e9 V, and its lookups are finite.
 #[test]
 fn map_and_ocv_csv_never_panic() {
-    let mut runner = runner(400);
-    let column = prop_oneof![
-        Just("speed_rpm"),
-        Just("speed_rad_s"),
-        Just("torque_nm"),
-        Just("efficiency"),
-        Just("efficiency_percent"),
-        Just("loss_w"),
-        Just("soc"),
-        Just("soc_percent"),
-        Just("voltage_v"),
-        Just("x"),
+    let runner = runner(400);
+    let names: &[&'static str] = &[
+        "speed_rpm",
+        "speed_rad_s",
+        "torque_nm",
+        "efficiency",
+        "efficiency_percent",
+        "loss_w",
+        "soc",
+        "soc_percent",
+        "voltage_v",
+        "x",
     ];
-    let strategy = (
-        prop::collection::vec(column, 0..4),
-        prop::collection::vec(prop::collection::vec(hostile_cell(), 0..4), 0..16),
-        prop_oneof![Just(0.0), Just(5e-324), Just(1.0), Just(1e5), Just(1e9), Just(f64::NAN)],
-    );
-    let result = runner.run(&strategy, |(header, rows, ref_power_w)| {
-        let mut text = header.join(",");
-        for r in &rows {
-            text.push('\n');
-            text.push_str(&r.join(","));
+    let strategy =
+        (csv_cells(names, 16), prop_oneof![Just(0.0), Just(5e-324), Just(1.0), Just(1e5), Just(1e9), Just(f64::NAN)]);
+    never_panics(runner, strategy, |((header, rows), ref_power_w)| {
+        let text = csv_text(header, rows);
+        if let Ok(mut m) = drivespace::model::lossmap::parse_map_csv(&text) {
+            assert!(m.loss_w.iter().all(|l| l.is_finite() && *l >= 0.0 && *l <= 1e9 * 1e9), "{:?}", m.loss_w);
+            m.ref_power_w = *ref_power_w;
+            let _ = m.check_bounded();
+            let _ = m.at(100.0, 300.0);
         }
-        let r = catch_unwind(AssertUnwindSafe(|| {
-            if let Ok(mut m) = drivespace::model::lossmap::parse_map_csv(&text) {
-                assert!(m.loss_w.iter().all(|l| l.is_finite() && *l >= 0.0 && *l <= 1e9 * 1e9), "{:?}", m.loss_w);
-                m.ref_power_w = ref_power_w;
-                let _ = m.check_bounded();
-                let _ = m.at(100.0, 300.0);
-            }
-            if let Ok(t) = drivespace::model::battery::OcvTable::parse_csv(&text) {
-                assert!(t.voltage_v.iter().all(|u| (1e-9..=1e9).contains(u)), "{:?}", t.voltage_v);
-                assert!(t.at(0.5).is_finite() && t.mean_v().is_finite());
-            }
-        }));
-        assert!(r.is_ok(), "a map or OCV CSV panicked:\n{text}");
-        Ok(())
+        if let Ok(t) = drivespace::model::battery::OcvTable::parse_csv(&text) {
+            assert!(t.voltage_v.iter().all(|u| (1e-9..=1e9).contains(u)), "{:?}", t.voltage_v);
+            assert!(t.at(0.5).is_finite() && t.mean_v().is_finite());
+        }
     });
-    if let Err(e) = result {
-        panic!("{e}");
-    }
 }
 
 /// `evaluate`'s inputs (the Python binding's batch evaluator, through the library): hostile
@@ -432,7 +426,7 @@ fn map_and_ocv_csv_never_panic() {
 fn evaluate_inputs_never_panic_or_give_non_finite_metrics() {
     use drivespace::model::params::ParamPath;
     // Each case evaluates up to three points: an eighth of the cases.
-    let mut runner = runner_of((cases() / 8).max(8));
+    let runner = runner_of((cases() / 8).max(8));
     let scan = common::load("scans/mini-cooper-se-range.toml", &[]);
     let keys = [
         ParamPath::BodyMass,
@@ -457,27 +451,20 @@ fn evaluate_inputs_never_panic_or_give_non_finite_metrics() {
         (1e-3..1e4f64),
     ];
     let strategy = (0..keys.len(), prop::collection::vec(value, 1..4));
-    let result = runner.run(&strategy, |(k, xs)| {
-        let paths = [keys[k]];
+    never_panics(runner, strategy, |(k, xs)| {
+        let paths = [keys[*k]];
         let points: Vec<Vec<f64>> = xs.iter().map(|x| vec![*x]).collect();
-        let r = catch_unwind(AssertUnwindSafe(|| {
-            match drivespace::scan::evaluate::evaluate_points(&scan, &Backend::Cpu, &paths, &points, false) {
-                Ok(e) => {
-                    for m in &e.metrics {
-                        for (name, id, _) in &scan.metric_names.entries {
-                            if let Some(v) = m.value(*id) {
-                                assert!(v.is_finite(), "{name} = {v} at {:?} = {xs:?}", paths[0]);
-                            }
+        match drivespace::scan::evaluate::evaluate_points(&scan, &Backend::Cpu, &paths, &points, false) {
+            Ok(e) => {
+                for m in &e.metrics {
+                    for (name, id, _) in &scan.metric_names.entries {
+                        if let Some(v) = m.value(*id) {
+                            assert!(v.is_finite(), "{name} = {v} at {:?} = {xs:?}", paths[0]);
                         }
                     }
                 }
-                Err(e) => assert!(e.is_input(), "{e}"),
             }
-        }));
-        assert!(r.is_ok(), "evaluate panicked on {:?} = {xs:?}", paths[0]);
-        Ok(())
+            Err(e) => assert!(e.is_input(), "{e}"),
+        }
     });
-    if let Err(e) = result {
-        panic!("{e}");
-    }
 }

@@ -128,14 +128,10 @@ fn degenerate_axes_and_steps_are_refused_quickly() {
 fn overflowing_physics_is_refused_not_reported() {
     // Refused as inputs out of scale (at most 1e9 in their unit), before anything derived
     // from them overflows (the mass gave "not a finite number", the speed "p_n_w = inf").
-    input_error(
-        &run(&["simulate", MINI, "--set", "vehicle.body_mass_kg=1e308"]),
-        "body_mass_kg = 1e308: is out of scale",
-    );
-    input_error(
-        &run(&["validate", MINI, "--set", "motor.max_speed_rad_s=1e308"]),
-        "max_speed_rad_s = 1e308: is out of scale",
-    );
+    for (command, set) in [("simulate", "vehicle.body_mass_kg=1e308"), ("validate", "motor.max_speed_rad_s=1e308")] {
+        let key = set.split_once('=').unwrap().0.rsplit('.').next().unwrap();
+        input_error(&run(&[command, MINI, "--set", set]), &format!("{key} = 1e308: is out of scale"));
+    }
     // A non-finite metric is never written as `null` (which means "not reached").
     use drivespace::scan::summary::MetricValue;
     assert_eq!(serde_json::to_string(&MetricValue(None)).unwrap(), "null");

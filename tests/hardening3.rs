@@ -238,6 +238,14 @@ fn three_shards(out: &Path, sets: &[&str]) {
     }
 }
 
+/// A test's folder with a three-shard set of the small Mini grid in its `out/`.
+fn shards_in(tag: &str) -> (crate::common::TmpDir, PathBuf) {
+    let d = tmp(tag);
+    let out = d.join("out");
+    three_shards(&out, &[SMALL]);
+    (d, out)
+}
+
 /// Edit a manifest's JSON in place.
 fn edit_manifest(out: &Path, stem: &str, f: impl Fn(&mut serde_json::Value)) {
     let p = out.join("parts").join(format!("{stem}.json"));
@@ -256,9 +264,7 @@ fn sha256(p: &Path) -> String {
 /// part of a part's identity, carried by the part file itself under its hash.
 #[test]
 fn a_part_is_what_its_manifest_says() {
-    let d = tmp("h3-parts");
-    let out = d.join("out");
-    three_shards(&out, &[SMALL]);
+    let (d, out) = shards_in("h3-parts");
     // A part of the same scan on a larger grid, its hash re-recorded: more rows.
     let other = d.join("other");
     let bigger = "scan.axes=[{path=\"vehicle.gear_ratio\", min=4.0, max=16.0, points=10}, {path=\"motor.max_torque_nm\", min=150.0, max=700.0, points=6}]";
@@ -298,9 +304,7 @@ fn a_part_is_what_its_manifest_says() {
 /// Parquet reader.
 #[test]
 fn damaged_part_footers_are_input_errors() {
-    let d = tmp("h3-footer");
-    let out = d.join("out");
-    three_shards(&out, &[SMALL]);
+    let (_d, out) = shards_in("h3-footer");
     let part = out.join("parts/part-0-of-3.parquet");
     let good = std::fs::read(&part).unwrap();
     let manifest = std::fs::read(out.join("parts/part-0-of-3.json")).unwrap();
@@ -450,9 +454,7 @@ fn user_files_beside_the_outputs_are_never_removed() {
 /// output folder is refused by the shard and by the merge.
 #[test]
 fn shards_read_regular_files_inside_the_folder() {
-    let d = tmp("h3-fifo");
-    let out = d.join("out");
-    three_shards(&out, &[SMALL]);
+    let (d, out) = shards_in("h3-fifo");
     let mini = repo(MINI);
     let spec = ["--set", SMALL];
     let shard_args = |i: &str| -> Vec<String> {

@@ -73,7 +73,7 @@ pub fn run_scan(scan: &Scan, opts: &RunOptions<'_>, out: &Path) -> Result<ScanSu
     super::evaluate::check_one_run(scan, total)?;
     // The whole run's memory is checked once, before the output folder is touched; where
     // the chunks do not fit, smaller ones are taken (the same results, in more row groups).
-    let chunk_cells = fitting_chunk(scan, total, opts.streaming.chunk_cells.max(1))?;
+    let chunk_cells = super::stream::fitting_chunk(scan, total, opts.streaming.chunk_cells.max(1), true)?;
     let set = OutputSet::prepare(out)?;
     let dir = set.dir().to_path_buf();
     let mut files = GridFiles::create(scan, &dir, total <= CSV_MAX_CELLS || opts.outputs.write_csv)?;
@@ -230,46 +230,6 @@ fn summarise(
 /// A sharded scan's parts merged: read a row group at a time (each part's SHA-256 verified
 /// first), written as one `grid.parquet` (and `grid.csv`), reduced, and finished as a scan
 /// is. Memory does not grow with the grid. `carry` as for [`finish_outputs`].
-/// Refuse a streamed run (a scan, a shard, a merge) of `total` cells in chunks of
-/// `chunk_cells` whose peak memory would not fit, before any work: a chunk being evaluated
-/// (or decoded), the chunk before it waiting for the grid files' writer, the 2-D plane the
-/// maps draw (its columns, each objective and the traction ratio, 8 bytes each), and a
-/// margin for the figures and the writers' buffers.
-pub fn check_run_memory(scan: &Scan, total: usize, chunk_cells: usize) -> Result<()> {
-    super::evaluate::check_one_run(scan, total)?;
-    let cells = total.min(chunk_cells) as u64;
-    // The chunk as evaluated, and the rows the grid files' writer holds: a row group of
-    // CHUNK_CELLS cells at most, whatever the chunks, as columns (the cell, the axes, every
-    // metric, every objective: 9 bytes a value at most).
-    let columns = 2 + scan.grid_spec()?.axes.len() + scan.metric_names.entries.len() + scan.objectives.len();
-    let rows = total.min(CHUNK_CELLS) as u64;
-    let chunk = cells * super::evaluate::bytes_per_cell(scan.objectives.len()) as u64 + rows * 9 * columns as u64;
-    let g = scan.grid_spec()?;
-    let plane = if g.axes.len() == 2 {
-        let per_cell = figures::map_metrics(scan, &g.axes).len() + 2 * scan.objectives.len() + 1;
-        total as u64 * per_cell as u64 * 8
-    } else {
-        0
-    };
-    const MARGIN_BYTES: u64 = 32 << 20;
-    let need = chunk + plane + MARGIN_BYTES;
-    super::evaluate::check_memory_bytes(scan, &format!("{total} cells in chunks of {}", total.min(chunk_cells)), need)
-}
-
-/// The largest chunk, `chunk_cells` or a power-of-two fraction of it down to
-/// [`super::stream::MIN_CHUNK_CELLS`], with which a run of `total` cells fits in memory
-/// ([`check_run_memory`]); the refusal of the smallest where none does.
-pub fn fitting_chunk(scan: &Scan, total: usize, chunk_cells: usize) -> Result<usize> {
-    let mut chunk = chunk_cells;
-    loop {
-        match check_run_memory(scan, total, chunk) {
-            Ok(()) => return Ok(chunk),
-            Err(e) if chunk / 2 < super::stream::MIN_CHUNK_CELLS || chunk >= total.saturating_mul(2) => return Err(e),
-            Err(_) => chunk /= 2,
-        }
-    }
-}
-
 pub fn merge_parts(
     scan: &Scan,
     out: &Path,
@@ -279,7 +239,7 @@ pub fn merge_parts(
     carry: &[(std::path::PathBuf, String)],
 ) -> Result<ScanSummary> {
     let total = scan.grid_spec()?.shape().cells();
-    check_run_memory(scan, total, super::stream::CHUNK_CELLS)?;
+    super::stream::check_run_memory(scan, total, CHUNK_CELLS, true)?;
     let files_in = super::shard::verified_parts(scan, out, manifests)?;
     let dir = set.dir().to_path_buf();
     let t = Instant::now();

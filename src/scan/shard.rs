@@ -413,21 +413,9 @@ pub fn run_shard(
     let g = scan.grid_spec()?;
     let shape = g.shape();
     let range = shard.range(shape.cells());
-    // The memory of the whole shard is checked before any work: a chunk being evaluated and
-    // the part's pending row group; where the chunks do not fit, smaller ones are taken (the
-    // part's bytes are the same: its row groups are set by the cells, not the chunks).
-    let per_cell = super::evaluate::bytes_per_cell(scan.objectives.len()) as u64;
-    let columns = 3 + g.axes.len() + scan.metric_names.entries.len() + scan.objectives.len() + scan.cycles.len();
-    let rows = range.len().min(super::stream::CHUNK_CELLS) as u64 * 9 * columns as u64;
-    let mut chunk_cells = super::stream::CHUNK_CELLS;
-    let need = |chunk: usize| range.len().min(chunk) as u64 * per_cell + rows + (32 << 20);
-    let what = |chunk: usize| format!("{} cells in chunks of {}", range.len(), range.len().min(chunk));
-    while super::evaluate::check_memory_bytes(scan, &what(chunk_cells), need(chunk_cells)).is_err()
-        && chunk_cells / 2 >= super::stream::MIN_CHUNK_CELLS
-    {
-        chunk_cells /= 2;
-    }
-    super::evaluate::check_memory_bytes(scan, &what(chunk_cells), need(chunk_cells))?;
+    // The memory of the whole shard is checked before any work, with smaller chunks where the
+    // default ones do not fit (the part's bytes are the same).
+    let chunk_cells = super::stream::fitting_chunk(scan, range.len(), super::stream::CHUNK_CELLS, false)?;
     std::fs::create_dir_all(&dir).map_err(|e| Error::Write { path: dir.clone(), source: e })?;
     let part = dir.join(format!("{}.parquet", shard.file_stem()));
     // Evaluated and written a chunk at a time into a temporary file beside the part, which

@@ -29,6 +29,48 @@ pub const CHUNK_CELLS: usize = 1 << 16;
 /// The smallest chunk a run under a memory limit falls back to.
 pub const MIN_CHUNK_CELLS: usize = 4096;
 
+/// Refuse a streamed run (a scan, a shard, a merge) of `total` cells in chunks of
+/// `chunk_cells` whose peak memory would not fit, before any work: a chunk being evaluated
+/// (or decoded), the rows the grid files' (or the part's) writer holds, the 2-D plane the
+/// maps draw where `plane` (its columns, each objective and the traction ratio, 8 bytes
+/// each), and a margin for the figures and the writers' buffers.
+pub fn check_run_memory(scan: &Scan, total: usize, chunk_cells: usize, plane: bool) -> Result<()> {
+    super::evaluate::check_one_run(scan, total)?;
+    let g = scan.grid_spec()?;
+    let cells = total.min(chunk_cells) as u64;
+    // The writer holds a row group of CHUNK_CELLS cells at most, whatever the chunks, as
+    // columns (the cell, the axes, every metric, every objective, a part's extra columns:
+    // 9 bytes a value at most).
+    let columns = 3 + g.axes.len() + scan.metric_names.entries.len() + scan.objectives.len() + scan.cycles.len();
+    let rows = total.min(CHUNK_CELLS) as u64;
+    let chunk = cells * super::evaluate::bytes_per_cell(scan.objectives.len()) as u64 + rows * 9 * columns as u64;
+    let plane = if plane && g.axes.len() == 2 {
+        let per_cell = super::outputs::figures::map_metrics(scan, &g.axes).len() + 2 * scan.objectives.len() + 1;
+        total as u64 * per_cell as u64 * 8
+    } else {
+        0
+    };
+    const MARGIN_BYTES: u64 = 32 << 20;
+    let need = chunk + plane + MARGIN_BYTES;
+    super::evaluate::check_memory_bytes(scan, &format!("{total} cells in chunks of {}", total.min(chunk_cells)), need)
+}
+
+/// The largest chunk, `chunk_cells` or a power-of-two fraction of it down to
+/// [`MIN_CHUNK_CELLS`], with which a run of `total` cells fits in memory
+/// ([`check_run_memory`]); the refusal of the smallest where none does. The files are the
+/// same whatever the chunk: their row groups are set by the cells.
+pub fn fitting_chunk(scan: &Scan, total: usize, chunk_cells: usize, plane: bool) -> Result<usize> {
+    // A chunk larger than the run is the run.
+    let mut chunk = chunk_cells.min(total.max(1));
+    loop {
+        match check_run_memory(scan, total, chunk, plane) {
+            Ok(()) => return Ok(chunk),
+            Err(e) if chunk / 2 < MIN_CHUNK_CELLS => return Err(e),
+            Err(_) => chunk /= 2,
+        }
+    }
+}
+
 /// Most points a 1-D scan's line plots draw (a longer axis is drawn from every k-th point).
 pub const LINE_POINTS: usize = 1 << 16;
 
