@@ -37,7 +37,7 @@ pub fn bytes_per_cell() -> usize {
         + std::mem::size_of::<Coeffs>()
         + std::mem::size_of::<crate::sim::Outcome>()
         + std::mem::size_of::<crate::sim::params::GpuParams>()
-        + std::mem::size_of::<crate::sim::params::RawRun>()
+        + std::mem::size_of::<crate::sim::events::RawRun>()
         + 2 * std::mem::size_of::<crate::sim::params::GpuState>()
 }
 

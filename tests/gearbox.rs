@@ -284,7 +284,7 @@ fn bad_gearbox_input_is_one_line_exit_2() {
 fn the_lockstep_reproduces_the_reference_with_gears() {
     use drivespace::model::params::ParamPath;
     use drivespace::sim::cpu::run_lockstep_gears;
-    use drivespace::sim::reference::Gearbox;
+    use drivespace::sim::gearbox::Gearbox;
     let variants: [&[&str]; 4] = [
         &[],
         &["simulation.integrator=\"rk4\""],

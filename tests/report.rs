@@ -15,7 +15,7 @@ use std::path::{Path, PathBuf};
 use std::process::{Child, Command, Stdio};
 use std::time::{Duration, Instant};
 
-use drivespace::scan::outputs::html::sample_axis;
+use drivespace::scan::drawn::sample_axis;
 use drivespace::sim::select::Backend;
 use serde_json::{Value, json};
 use tungstenite::{Message, WebSocket};

@@ -11,7 +11,8 @@ use drivespace::scan::evaluate::{Grid, evaluate, evaluate_cells};
 use drivespace::scan::pipeline::{RunOptions, run_scan, run_scan_grid};
 use drivespace::scan::reduce::Reductions;
 use drivespace::scan::shard::Shard;
-use drivespace::scan::stream::{ParquetSource, Results};
+use drivespace::scan::gridfile::ParquetSource;
+use drivespace::scan::stream::Results;
 use drivespace::sim::select::Backend;
 
 use crate::common::{self, load, repo, tmp};

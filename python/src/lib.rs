@@ -217,7 +217,7 @@ impl NativeScan {
             }
         });
         let (summary, grid) = r.map_err(|e| py_err(py, e))?;
-        let cols = drivespace::scan::shard::grid_columns(scan, &grid, 0..grid.cells(), false);
+        let cols = drivespace::scan::gridfile::grid_columns(scan, &grid, 0..grid.cells(), false);
         let cols = cols.into_iter().filter(|c| c.name != "cell").collect();
         Ok((columns(py, cols)?, summary.to_json()))
     }
@@ -311,7 +311,7 @@ impl NativeScan {
             })
             .collect();
         let objectives: Vec<&[f64]> = e.objectives.iter().map(Vec::as_slice).collect();
-        cols.extend(drivespace::scan::shard::result_columns(scan, &e.metrics, &objectives, Some(e.full_run)));
+        cols.extend(drivespace::scan::gridfile::result_columns(scan, &e.metrics, &objectives, Some(e.full_run)));
         columns(py, cols)
     }
 }

@@ -29,7 +29,7 @@ pub enum OcvError {
     Header { line: usize },
     #[error("line {line}: expected 2 numbers")]
     Line { line: usize },
-    #[error("line {line}: {what} = {}: {why}", crate::model::params::shown(*value))]
+    #[error("line {line}: {what} = {}: {why}", crate::model::registry::shown(*value))]
     Value { line: usize, what: &'static str, value: f64, why: &'static str },
     #[error("line {line}: the states of charge must increase strictly")]
     Order { line: usize },
@@ -76,7 +76,7 @@ impl OcvTable {
             if !(u.is_finite() && u > 0.0) {
                 return Err(value("voltage_v", u, "must be finite and > 0"));
             }
-            if !crate::model::params::in_input_scale(u) || u < crate::model::params::INPUT_MIN_MAGNITUDE {
+            if !crate::model::registry::in_input_scale(u) || u < crate::model::registry::INPUT_MIN_MAGNITUDE {
                 return Err(value("voltage_v", u, "is out of scale (a voltage is 1e-9 to 1e9 V)"));
             }
             if soc.last().is_some_and(|&l| s <= l) {

@@ -72,9 +72,9 @@ pub fn battery_torque(q0: f64, fe: f64, ed: f64, cu4: f64, inv: f64, w: f64) -> 
 pub enum TableError {
     #[error("a torque table needs at least 2 points, got {0}")]
     TooFewPoints(usize),
-    #[error("point {point}: speed {} rad/s must be finite, >= 0 and at most 1e9", super::params::shown(*speed_rad_s))]
+    #[error("point {point}: speed {} rad/s must be finite, >= 0 and at most 1e9", super::registry::shown(*speed_rad_s))]
     Speed { point: usize, speed_rad_s: f64 },
-    #[error("point {point}: torque {} Nm must be finite, >= 0 and at most 1e9", super::params::shown(*torque_nm))]
+    #[error("point {point}: torque {} Nm must be finite, >= 0 and at most 1e9", super::registry::shown(*torque_nm))]
     Torque { point: usize, torque_nm: f64 },
     #[error("point {point}: speeds must increase strictly ({previous_rad_s} then {speed_rad_s} rad/s)")]
     NotIncreasing { point: usize, previous_rad_s: f64, speed_rad_s: f64 },

@@ -33,7 +33,7 @@ pub enum MapError {
     Header { line: usize },
     #[error("line {line}: expected {n} numbers")]
     Line { line: usize, n: usize },
-    #[error("line {line}: {what} = {}: {why}", crate::model::params::shown(*value))]
+    #[error("line {line}: {what} = {}: {why}", crate::model::registry::shown(*value))]
     Value { line: usize, what: &'static str, value: f64, why: &'static str },
     #[error(
         "line {line}: the grid is not in order: rows go speed by speed (increasing), torques increasing within each speed"
@@ -217,7 +217,7 @@ pub const MAX_LOSS_PER_RATED_POWER: f64 = 2.0;
 pub const MAX_LOSS_PER_SHAFT_POWER: f64 = 10.0;
 
 use crate::model::csv::{self, Header, Sep};
-use crate::model::params::in_input_scale;
+use crate::model::registry::in_input_scale;
 
 /// The cell of a sorted axis holding `x` (clamped into the axis) and the fraction along it.
 #[inline]

@@ -11,7 +11,7 @@ use std::sync::Arc;
 use super::curve::{NO_BATTERY_LIMIT_W, TableError};
 use super::energy::{Energy, NO_REGEN_LIMIT_W};
 use super::registry::ParamPath as P;
-pub use super::registry::{INPUT_MAX_MAGNITUDE, INPUT_MIN_MAGNITUDE, Inputs, ParamPath, in_input_scale};
+pub use super::registry::{INPUT_MAX_MAGNITUDE, INPUT_MIN_MAGNITUDE, Inputs, Num, ParamPath, in_input_scale, shown};
 use super::{Config, Curve, MAX_GEARS, TorqueTable, Traction, ZoneCurve};
 
 /// What an error is about: an input key, a section, or a derived quantity.
@@ -98,23 +98,6 @@ impl<T: ErrValue + ?Sized> ErrValue for &T {
 
 fn err(key: impl Into<ErrKey>, value: impl ErrValue, reason: &str) -> ParamError {
     ParamError { key: key.into(), value: value.shown(), reason: reason.to_string() }
-}
-
-/// A number shown in a message as [`shown`] shows it: `format!("{}", Num(x))`.
-#[derive(Debug, Clone, Copy)]
-pub struct Num(pub f64);
-
-impl std::fmt::Display for Num {
-    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-        f.write_str(&shown(self.0))
-    }
-}
-
-/// A number as an error shows it: plain, or in exponent form beyond 1e15 (or below 1e-5), so
-/// that `-1e160` does not print as 161 digits.
-pub fn shown(v: f64) -> String {
-    let a = v.abs();
-    if v.is_finite() && a != 0.0 && !(1e-5..1e15).contains(&a) { format!("{v:e}") } else { v.to_string() }
 }
 
 /// The range of an efficiency: (0, 1], and no less than the smallest positive input.

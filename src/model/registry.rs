@@ -935,6 +935,23 @@ pub fn defaults_applied(tree: &toml::Table) -> Vec<(String, String)> {
         .collect()
 }
 
+/// A number shown in a message as [`shown`] shows it: `format!("{}", Num(x))`.
+#[derive(Debug, Clone, Copy)]
+pub struct Num(pub f64);
+
+impl std::fmt::Display for Num {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(&shown(self.0))
+    }
+}
+
+/// A number as an error shows it: plain, or in exponent form beyond 1e15 (or below 1e-5), so
+/// that `-1e160` does not print as 161 digits.
+pub fn shown(v: f64) -> String {
+    let a = v.abs();
+    if v.is_finite() && a != 0.0 && !(1e-5..1e15).contains(&a) { format!("{v:e}") } else { v.to_string() }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

@@ -41,7 +41,7 @@ pub enum TraceError {
         "line 1 holds numbers, not a header: the units cannot be known; add a header such as time_s,speed_kmh (or time_s,speed_m_s)"
     )]
     NoHeader,
-    #[error("line {line}: {what} = {}: {reason}", crate::model::params::shown(*value))]
+    #[error("line {line}: {what} = {}: {reason}", crate::model::registry::shown(*value))]
     Value { line: usize, what: &'static str, value: f64, reason: &'static str },
     #[error("a trace needs at least 2 points, got {0}")]
     TooShort(usize),

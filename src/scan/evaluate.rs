@@ -264,7 +264,7 @@ impl Grid {
 /// cell for a quantity that needs the run to `t_end` when the cells stopped early. A
 /// chunk's are made once, in one pass over its cells' metrics, read by the folds
 /// ([`Reductions::of_columns`](super::reduce::Reductions::of_columns)) and moved into its
-/// grid files' columns ([`super::shard::grid_columns_of`]).
+/// grid files' columns ([`super::gridfile::grid_columns_of`]).
 pub struct MetricColumns {
     /// Per entry, its value in each cell (empty where not made: [`MetricColumns::of_wanted`]).
     pub values: Vec<Vec<Option<f64>>>,

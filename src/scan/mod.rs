@@ -13,14 +13,17 @@
 
 pub mod api;
 pub mod compare;
+pub mod drawn;
 pub mod evaluate;
 pub mod file;
 pub mod fronts;
+pub mod gridfile;
 pub mod inputs;
 pub mod motor_map;
 pub mod outputs;
 pub mod pareto;
 pub mod pipeline;
+pub mod progress;
 pub mod reduce;
 pub mod refine;
 pub mod shard;

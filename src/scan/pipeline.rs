@@ -5,9 +5,11 @@ use std::time::Instant;
 
 use super::Scan;
 use super::evaluate::evaluate;
+use super::gridfile::{CHUNK_CELLS, GridFiles, MemorySource, ParquetSource};
 use super::outputs::{OutputOptions, Written, figures, files, html, report};
+use super::progress::progress_bar;
 use super::refine::refine_from;
-use super::stream::{CHUNK_CELLS, Collector, GridFiles, MemorySource, ParquetSource, Results};
+use super::stream::{Collector, Results};
 use super::summary::{ScanSummary, SummaryParts};
 use crate::columnar::Column;
 use crate::error::Result;
@@ -107,7 +109,7 @@ pub fn run_scan(scan: &Scan, opts: &RunOptions<'_>, out: &Path) -> Result<ScanSu
             // into its grid files' columns.
             let columns = super::evaluate::MetricColumns::of(scan, &chunk.metrics, Some(chunk.full_run));
             collect.take_columns(scan, start, &chunk, &columns);
-            let cols = super::shard::grid_columns_of(scan, &chunk, start..end, columns);
+            let cols = super::gridfile::grid_columns_of(scan, &chunk, start..end, columns);
             if tx.send((start, cols)).is_err() {
                 // The writer stopped, which it does only on an error: it says which.
                 drop(tx);
@@ -142,22 +144,6 @@ pub fn run_scan(scan: &Scan, opts: &RunOptions<'_>, out: &Path) -> Result<ScanSu
             None => Ok(written.unwrap_or_default()),
         })
     })
-}
-
-/// A progress bar over the cells of a chunked evaluation (hidden off a terminal).
-pub fn progress_bar(cells: u64) -> indicatif::ProgressBar {
-    use std::io::IsTerminal;
-    if !std::io::stderr().is_terminal() {
-        return indicatif::ProgressBar::hidden();
-    }
-    let b = indicatif::ProgressBar::new(cells);
-    b.set_style(
-        indicatif::ProgressStyle::with_template(
-            "{spinner} evaluating [{bar:40}] {percent}% {per_sec} cells, eta {eta}",
-        )
-        .unwrap_or_else(|_| indicatif::ProgressStyle::default_bar()),
-    );
-    b
 }
 
 /// The heatmaps' plot width in pixels at the output scale.
@@ -249,7 +235,7 @@ pub fn merge_parts(
     src.each(None, &mut |first, chunk| {
         let columns = super::evaluate::MetricColumns::of(scan, &chunk.metrics, Some(chunk.full_run));
         collect.take_columns(scan, first, chunk, &columns);
-        files.write_columns(first, super::shard::grid_columns_of(scan, chunk, first..first + chunk.cells(), columns))
+        files.write_columns(first, super::gridfile::grid_columns_of(scan, chunk, first..first + chunk.cells(), columns))
     })?;
     files.finish()?;
     let results = collect.finish(scan, &mut src)?;

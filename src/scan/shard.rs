@@ -17,7 +17,8 @@ use std::path::{Path, PathBuf};
 use serde::{Deserialize, Serialize};
 use sha2::{Digest, Sha256};
 
-use super::evaluate::{EvalTimings, Grid, MetricColumns};
+use super::evaluate::{EvalTimings, Grid};
+use super::gridfile::grid_columns;
 use super::{Scan, ScanSource};
 use crate::columnar::{Column, Data};
 use crate::error::{Error, Result};
@@ -140,71 +141,6 @@ impl Shard {
         let (i, n) = crate::io::part_stem(stem)?;
         Shard::new(i, n).ok()
     }
-}
-
-/// The grid's columns for cells `cells` (metrics and objectives indexed from
-/// `cells.start`): `cell`, the axes, every metric, `vmax_limited_by`, every objective.
-/// `raw`: metrics as simulated (a part, for an exact merge), else as published (quantities
-/// that need a run to `t_end` are null when the cells stopped early, as in grid.csv).
-pub fn grid_columns(scan: &Scan, grid: &Grid, cells: Range<usize>, raw: bool) -> Vec<Column> {
-    let mc = MetricColumns::of(scan, &grid.metrics[..cells.len()], (!raw).then_some(grid.full_run));
-    grid_columns_of(scan, grid, cells, mc)
-}
-
-/// [`grid_columns`] with the metric columns made already (a chunk's, which its folds read
-/// first).
-pub fn grid_columns_of(scan: &Scan, grid: &Grid, cells: Range<usize>, metrics: MetricColumns) -> Vec<Column> {
-    let first = cells.start;
-    let local = |c: usize| c - first;
-    let mut cols = vec![Column { name: "cell".into(), data: Data::I64(cells.clone().map(|c| c as i64).collect()) }];
-    // Axis j's index in cell c: (c / stride_j) mod n_j, with the first axis fastest.
-    let mut stride = 1;
-    for (a, v) in grid.axes.iter().zip(&grid.values) {
-        let n = a.points;
-        let data = Data::F64(cells.clone().map(|c| Some(v[(c / stride) % n])).collect());
-        cols.push(Column { name: a.path.name().into(), data });
-        stride *= n;
-    }
-    let (a, b) = (local(cells.start), local(cells.end));
-    let objectives: Vec<&[f64]> = grid.objectives.iter().map(|v| &v[a..b]).collect();
-    cols.extend(result_columns_of(scan, &grid.metrics[a..b], &objectives, metrics));
-    cols
-}
-
-/// The result columns of evaluated configurations: every metric, `vmax_limited_by`, every
-/// objective (`objectives[o][k]`). `published`: where given, whether every run went on to
-/// `t_end` (if not, the quantities that need it are null, as in grid.csv); `None` keeps the
-/// metrics as simulated. The grid's columns and the Python binding's `evaluate` share it.
-pub fn result_columns(
-    scan: &Scan,
-    metrics: &[crate::metrics::Metrics],
-    objectives: &[&[f64]],
-    published: Option<bool>,
-) -> Vec<Column> {
-    result_columns_of(scan, metrics, objectives, MetricColumns::of(scan, metrics, published))
-}
-
-fn result_columns_of(
-    scan: &Scan,
-    metrics: &[crate::metrics::Metrics],
-    objectives: &[&[f64]],
-    columns: MetricColumns,
-) -> Vec<Column> {
-    let entries = &scan.metric_names.entries;
-    let mut cols: Vec<Column> = entries
-        .iter()
-        .zip(columns.values)
-        .map(|((n, _, _), v)| Column { name: n.clone(), data: Data::F64(v) })
-        .collect();
-    cols.push(Column {
-        name: "vmax_limited_by".into(),
-        data: Data::Str(metrics.iter().map(|m| std::borrow::Cow::Borrowed(m.vmax_limited_by.as_str())).collect()),
-    });
-    for (o, spec) in scan.objectives.iter().enumerate() {
-        let v = objectives[o].iter().map(|x| Some(*x)).collect();
-        cols.push(Column { name: spec.objective.name.clone(), data: Data::F64(v) });
-    }
-    cols
 }
 
 /// What a part records about itself (`part-<i>-of-<n>.json`).
@@ -415,7 +351,7 @@ pub fn run_shard(
     let range = shard.range(shape.cells());
     // The memory of the whole shard is checked before any work, with smaller chunks where the
     // default ones do not fit (the part's bytes are the same).
-    let chunk_cells = super::stream::fitting_chunk(scan, range.len(), super::stream::CHUNK_CELLS, false)?;
+    let chunk_cells = super::stream::fitting_chunk(scan, range.len(), super::gridfile::CHUNK_CELLS, false)?;
     std::fs::create_dir_all(&dir).map_err(|e| Error::Write { path: dir.clone(), source: e })?;
     let part = dir.join(format!("{}.parquet", shard.file_stem()));
     // Evaluated and written a chunk at a time into a temporary file beside the part, which
@@ -437,8 +373,8 @@ pub fn run_shard(
     let identity = PartIdentity { part: shard.file_stem(), full_run, precision: precision.to_string() };
     let identity =
         serde_json::to_string(&identity).map_err(|e| Error::Write { path: part.clone(), source: e.into() })?;
-    let mut w = super::stream::ParquetStream::new(tmp.to_path_buf(), vec![(PART_METADATA_KEY.into(), identity)]);
-    let bar = super::pipeline::progress_bar(range.len() as u64);
+    let mut w = super::gridfile::ParquetStream::new(tmp.to_path_buf(), vec![(PART_METADATA_KEY.into(), identity)]);
+    let bar = super::progress::progress_bar(range.len() as u64);
     let mut start = range.start;
     while start < range.end || start == range.start {
         let end = (start + chunk_cells).min(range.end);
@@ -692,7 +628,7 @@ pub fn verified_parts(scan: &Scan, out: &Path, manifests: &[Manifest]) -> Result
 
 /// A verified part's file against its manifest: its own metadata ([`PartIdentity`]: name,
 /// `full_run`, precision) and its row count (the manifest's range of cells). Each row
-/// group's `cell` column is checked as it is decoded ([`super::stream::decode`]).
+/// group's `cell` column is checked as it is decoded ([`super::gridfile::decode`]).
 fn check_part_file(p: &Path, m: &Manifest) -> Result<()> {
     let r = crate::columnar::GroupReader::open(p)?;
     let identity = r.metadata().into_iter().find(|(k, _)| k == PART_METADATA_KEY).map(|(_, v)| v);
@@ -737,7 +673,7 @@ pub fn grid_from_parts(scan: &Scan, out: &Path, manifests: &[Manifest]) -> Resul
     super::evaluate::check_memory(scan, cells)?;
     let files = verified_parts(scan, out, manifests)?;
     let full_run = manifests[0].full_run;
-    let src = super::stream::ParquetSource { scan, files, full_run };
+    let src = super::gridfile::ParquetSource { scan, files, full_run };
     let mut grid = Grid {
         axes: g.axes.clone(),
         values: g.axes.iter().map(|a| a.values()).collect(),

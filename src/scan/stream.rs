@@ -10,24 +10,16 @@
 //! candidates) is read back in a second pass over the row groups that hold those cells
 //! (the grid file just written, or the parts), skipping the others by their cell range.
 
-use std::path::{Path, PathBuf};
-
 use rayon::prelude::*;
 
+use super::drawn::DrawnCells;
 use super::evaluate::{EvalTimings, Grid, MetricColumns};
-use super::outputs::figures::DrawnCells;
+use super::gridfile::{CHUNK_CELLS, MIN_CHUNK_CELLS, MemorySource, Source};
 use super::reduce::Reductions;
 use super::{Axis, Scan};
-use crate::columnar::{Column, Data, GroupReader};
-use crate::error::{Error, Result};
+use crate::error::Result;
 use crate::grid::GridShape;
 use crate::metrics::Metrics;
-use crate::model::TopSpeedLimit;
-
-/// Cells evaluated at once (about 3 kB each while they run: 190 MB).
-pub const CHUNK_CELLS: usize = 1 << 16;
-/// The smallest chunk a run under a memory limit falls back to.
-pub const MIN_CHUNK_CELLS: usize = 4096;
 
 /// Refuse a streamed run (a scan, a shard, a merge) of `total` cells in chunks of
 /// `chunk_cells` whose peak memory would not fit, before any work: a chunk being evaluated
@@ -45,7 +37,7 @@ pub fn check_run_memory(scan: &Scan, total: usize, chunk_cells: usize, plane: bo
     let rows = total.min(CHUNK_CELLS) as u64;
     let chunk = cells * super::evaluate::bytes_per_cell(scan.objectives.len()) as u64 + rows * 9 * columns as u64;
     let plane = if plane && g.axes.len() == 2 {
-        let per_cell = super::outputs::figures::map_metrics(scan, &g.axes).len() + 2 * scan.objectives.len() + 1;
+        let per_cell = super::drawn::map_metrics(scan, &g.axes).len() + 2 * scan.objectives.len() + 1;
         total as u64 * per_cell as u64 * 8
     } else {
         0
@@ -276,7 +268,7 @@ pub struct SliceView {
 }
 
 /// The cells the HTML report's interactive map carries: every cell of its view, or every
-/// k-th on an axis of more points ([`super::outputs::html::sample_axis`]).
+/// k-th on an axis of more points ([`super::drawn::sample_axis`]).
 pub struct MapView {
     /// The axes of the view (`bx` is absent on a 1-D scan).
     pub ax: usize,
@@ -351,144 +343,6 @@ impl Results {
     }
 }
 
-/// Where the second pass reads cells from.
-pub trait Source {
-    /// Call `f(first, chunk)` for every chunk (in cell order) that holds one of `want`
-    /// (sorted).
-    fn chunks(&mut self, want: &[usize], f: &mut dyn FnMut(usize, &Grid)) -> Result<()>;
-}
-
-/// A grid in memory: one chunk.
-pub struct MemorySource<'a>(pub &'a Grid);
-
-impl Source for MemorySource<'_> {
-    fn chunks(&mut self, want: &[usize], f: &mut dyn FnMut(usize, &Grid)) -> Result<()> {
-        if !want.is_empty() {
-            f(0, self.0);
-        }
-        Ok(())
-    }
-}
-
-/// Parquet files of the grid's columns, each holding cells `first ..` in order: a scan's
-/// `grid.parquet`, or a merge's parts (which carry the exact merge's extra columns).
-pub struct ParquetSource<'a> {
-    pub scan: &'a Scan,
-    pub files: Vec<(PathBuf, usize)>,
-    pub full_run: bool,
-}
-
-impl ParquetSource<'_> {
-    /// Every chunk whose cells meet `want` (every chunk where `None`), in cell order.
-    pub fn each(&self, want: Option<&[usize]>, f: &mut dyn FnMut(usize, &Grid) -> Result<()>) -> Result<()> {
-        for (path, first) in &self.files {
-            let r = GroupReader::open(path)?;
-            let mut at = *first;
-            for g in 0..r.groups() {
-                let n = r.group_rows(g);
-                let range = at..at + n;
-                at += n;
-                if let Some(w) = want {
-                    let i = w.partition_point(|&c| c < range.start);
-                    if w.get(i).is_none_or(|&c| c >= range.end) {
-                        continue;
-                    }
-                }
-                let chunk = decode(self.scan, path, r.group(g)?, range.clone(), self.full_run)?;
-                f(range.start, &chunk)?;
-            }
-        }
-        Ok(())
-    }
-}
-
-impl Source for ParquetSource<'_> {
-    fn chunks(&mut self, want: &[usize], f: &mut dyn FnMut(usize, &Grid)) -> Result<()> {
-        // Nothing wanted: the files are not opened (a scan's may still be being written).
-        if want.is_empty() {
-            return Ok(());
-        }
-        self.each(Some(want), &mut |first, chunk| {
-            f(first, chunk);
-            Ok(())
-        })
-    }
-}
-
-fn bad(p: &Path, m: impl Into<String>) -> Error {
-    Error::Invalid { path: p.to_path_buf(), message: m.into() }
-}
-
-/// A row group of the grid's columns (cells `cells`) as a chunk: metrics and objectives
-/// from their columns (the exact merge's extra columns where the file has them), the
-/// traction ratio from its column or, where absent, from the cells' configurations.
-pub fn decode(scan: &Scan, p: &Path, cols: Vec<Column>, cells: std::ops::Range<usize>, full_run: bool) -> Result<Grid> {
-    let g = scan.grid_spec()?;
-    let n = cells.len();
-    let col = |name: &str| cols.iter().find(|c| c.name == name);
-    let f64s = |name: &str| -> Result<&Vec<Option<f64>>> {
-        match col(name).map(|c| &c.data) {
-            Some(Data::F64(v)) if v.len() == n => Ok(v),
-            Some(Data::F64(v)) => Err(bad(p, format!("column {name:?} has {} rows, not {n}", v.len()))),
-            _ => Err(bad(p, format!("has no column {name:?}"))),
-        }
-    };
-    match col("cell").map(|c| &c.data) {
-        Some(Data::I64(v)) if v.len() == n && v.iter().zip(cells.start as i64..).all(|(&c, k)| c == k) => {}
-        _ => return Err(bad(p, format!("rows do not hold cells {cells:?} in order (column \"cell\")"))),
-    }
-    let lim = match col("vmax_limited_by").map(|c| &c.data) {
-        Some(Data::Str(v)) if v.len() == n => v,
-        _ => return Err(bad(p, "has no column \"vmax_limited_by\" of its length")),
-    };
-    let mut metrics: Vec<Metrics> = vec![Metrics::blank(); n];
-    for (name, id, _) in &scan.metric_names.entries {
-        for (k, x) in f64s(name)?.iter().enumerate() {
-            metrics[k].set(*id, *x);
-        }
-    }
-    for (j, c) in scan.cycles.iter().enumerate() {
-        if let Ok(v) = f64s(&format!("_{}_missed_intervals", c.name)) {
-            for (k, x) in v.iter().enumerate() {
-                if let Some(cm) = metrics[k].cycles.get_mut(j) {
-                    cm.missed_intervals = x.unwrap_or(0.0) as u32;
-                }
-            }
-        }
-    }
-    for (k, l) in lim.iter().enumerate() {
-        metrics[k].vmax_limited_by =
-            TopSpeedLimit::parse(l).ok_or_else(|| bad(p, format!("vmax_limited_by {l:?} in row {k}")))?;
-    }
-    // The objectives as written (a published grid.parquet leaves out what a run that stopped
-    // early does not give, which a penalty may use, so they are not recomputed from it).
-    let objectives: Vec<Vec<f64>> = scan
-        .objectives
-        .iter()
-        .map(|o| {
-            let name = &o.objective.name;
-            f64s(name)?
-                .iter()
-                .enumerate()
-                .map(|(k, x)| x.ok_or_else(|| bad(p, format!("column {name:?} is null in row {k}"))))
-                .collect::<Result<Vec<f64>>>()
-        })
-        .collect::<Result<_>>()?;
-    let traction_ratio = match f64s("_traction_ratio") {
-        Ok(t) => Some(t.iter().map(|x| x.unwrap_or(f64::NAN)).collect()),
-        Err(_) => super::evaluate::traction_ratios(scan, cells)?,
-    };
-    Ok(Grid {
-        axes: g.axes.clone(),
-        values: g.axes.iter().map(|a| a.values()).collect(),
-        metrics,
-        objectives,
-        full_run,
-        traction_ratio,
-        timings: EvalTimings { setup: 0.0, simulate: 0.0, cycles: 0.0, metrics_objectives: 0.0 },
-    })
-}
-
 /// The cells of the 2-D slice of a grid of `shape` through cell `through`, over axes `a`
 /// (x, fastest) and `b`.
 pub fn slice_cells(shape: &GridShape, a: usize, b: usize, through: usize) -> Vec<usize> {
@@ -515,7 +369,7 @@ struct MapGather {
 
 /// The HTML map's view through cell `through`: axes, sampled indices and cells.
 fn map_cells(scan: &Scan, shape: &GridShape, through: usize) -> MapGather {
-    use super::outputs::html::sample_axis;
+    use super::drawn::sample_axis;
     let (ax, bx) = scan.grid.as_ref().and_then(|g| g.views.first().copied()).unwrap_or((0, 1));
     let at = shape.indices(through);
     let (sx, sy) = (sample_axis(shape.dims[ax]), sample_axis(shape.dims.get(bx).copied().unwrap_or(1)));
@@ -595,7 +449,7 @@ impl Collector {
                 axes[0].points = ix.len();
                 axes[1].points = iy.len();
                 let vals = vec![ix.iter().map(|&i| values[0][i]).collect(), iy.iter().map(|&j| values[1][j]).collect()];
-                let wanted = crate::scan::outputs::figures::map_metrics(scan, &g.axes);
+                let wanted = crate::scan::drawn::map_metrics(scan, &g.axes);
                 Some(PlaneGather { gather: Gather::of_columns(scan, &cells, &wanted), axes, values: vals, reduced })
             }
             _ => None,
@@ -797,136 +651,5 @@ impl Collector {
             slices,
             seeds,
         })
-    }
-}
-
-/// A Parquet file written a chunk at a time, one row group per chunk.
-pub struct ParquetStream {
-    path: PathBuf,
-    metadata: Vec<(String, String)>,
-    writer: Option<(crate::columnar::GroupWriter<std::io::BufWriter<std::fs::File>>, Vec<Column>)>,
-}
-
-impl ParquetStream {
-    pub fn new(path: PathBuf, metadata: Vec<(String, String)>) -> Self {
-        ParquetStream { path, metadata, writer: None }
-    }
-
-    fn werr(&self, e: impl std::fmt::Display) -> Error {
-        Error::Write { path: self.path.clone(), source: std::io::Error::other(e.to_string()) }
-    }
-
-    pub fn write(&mut self, cols: Vec<Column>) -> Result<()> {
-        if self.writer.is_none() {
-            let f =
-                std::fs::File::create(&self.path).map_err(|e| Error::Write { path: self.path.clone(), source: e })?;
-            let w =
-                crate::columnar::GroupWriter::new(std::io::BufWriter::with_capacity(1 << 20, f), &cols, &self.metadata)
-                    .map_err(|e| self.werr(e))?;
-            // The columns' names and types, for the empty group of a file without rows.
-            let template = cols.iter().map(|c| Column { name: c.name.clone(), data: c.data.empty_like() }).collect();
-            self.writer = Some((w, template));
-        }
-        let r = self.writer.as_mut().map(|(w, _)| w.write(&cols)).unwrap_or(Ok(()));
-        r.map_err(|e| self.werr(e))
-    }
-
-    /// Close the file and flush it to disk.
-    pub fn finish(self) -> Result<()> {
-        let Some((w, template)) = self.writer else {
-            return Err(self.werr("no rows were written"));
-        };
-        let path = self.path.clone();
-        let werr = |e: std::io::Error| Error::Write { path: path.clone(), source: e };
-        let buf =
-            w.finish(&template).map_err(|e| Error::Write { path: path.clone(), source: std::io::Error::other(e) })?;
-        let f = buf.into_inner().map_err(|e| werr(e.into_error()))?;
-        f.sync_all().map_err(werr)
-    }
-}
-
-/// `grid.parquet` and, where asked for, `grid.csv` of a grid, written chunk by chunk. The
-/// Parquet file's row groups hold cells `k · CHUNK_CELLS …` whatever chunks the rows came
-/// in (a scan's evaluation, a merge's parts), so that a merged grid's file is the
-/// unsharded one, byte for byte.
-pub struct GridFiles {
-    parquet: ParquetStream,
-    /// Rows not yet written: cells `pending_first ..`.
-    pending: Vec<Column>,
-    pending_first: usize,
-    csv: Option<(PathBuf, std::io::BufWriter<std::fs::File>)>,
-}
-
-impl GridFiles {
-    /// Files in `dir` (the staging folder of an output set).
-    pub fn create(scan: &Scan, dir: &Path, csv: bool) -> Result<GridFiles> {
-        let parquet = ParquetStream::new(dir.join("grid.parquet"), vec![("drivespace.scan".into(), scan.name.clone())]);
-        let csv = match csv {
-            false => None,
-            true => {
-                use std::io::Write;
-                let p = dir.join("grid.csv");
-                let f = std::fs::File::create(&p).map_err(|e| Error::Write { path: p.clone(), source: e })?;
-                let mut w = std::io::BufWriter::with_capacity(1 << 20, f);
-                let header = super::outputs::files::grid_csv_header(scan, &scan.grid_spec()?.axes);
-                w.write_all(header.as_bytes()).map_err(|e| Error::Write { path: p.clone(), source: e })?;
-                Some((p, w))
-            }
-        };
-        Ok(GridFiles { parquet, csv, pending: Vec::new(), pending_first: 0 })
-    }
-
-    /// Write the chunk of cells `first ..`.
-    pub fn write(&mut self, scan: &Scan, first: usize, chunk: &Grid) -> Result<()> {
-        self.write_columns(first, super::shard::grid_columns(scan, chunk, first..first + chunk.cells(), false))
-    }
-
-    /// Write the columns ([`super::shard::grid_columns`]) of the cells `first ..`.
-    pub fn write_columns(&mut self, first: usize, cols: Vec<Column>) -> Result<()> {
-        // grid.csv holds the same columns (but `cell`), formatted from them.
-        if let Some((p, w)) = self.csv.as_mut() {
-            super::outputs::files::write_grid_csv_rows(&cols, w)
-                .map_err(|e| Error::Write { path: p.clone(), source: e })?;
-        }
-        // Rows left of the last group are joined by the new ones; none left, the new
-        // columns are taken as they are (not copied onto the empty ones).
-        if self.pending.first().is_none_or(|c| c.data.is_empty()) {
-            self.pending = cols;
-            self.pending_first = first;
-        } else {
-            for (a, b) in self.pending.iter_mut().zip(cols) {
-                a.data.append(b.data);
-            }
-        }
-        // Every complete group of cells k·CHUNK_CELLS … (k+1)·CHUNK_CELLS − 1 is written.
-        loop {
-            let rows = self.pending.first().map_or(0, |c| c.data.len());
-            let end = (self.pending_first / CHUNK_CELLS + 1) * CHUNK_CELLS;
-            let take = end - self.pending_first;
-            if rows < take {
-                break;
-            }
-            let rest: Vec<Column> = self
-                .pending
-                .iter_mut()
-                .map(|c| Column { name: c.name.clone(), data: c.data.split_off(take) })
-                .collect();
-            let group = std::mem::replace(&mut self.pending, rest);
-            self.parquet.write(group)?;
-            self.pending_first = end;
-        }
-        Ok(())
-    }
-
-    pub fn finish(mut self) -> Result<()> {
-        if self.pending.first().is_some_and(|c| !c.data.is_empty()) {
-            self.parquet.write(std::mem::take(&mut self.pending))?;
-        }
-        self.parquet.finish()?;
-        if let Some((p, w)) = self.csv {
-            let f = w.into_inner().map_err(|e| Error::Write { path: p.clone(), source: e.into_error() })?;
-            f.sync_all().map_err(|e| Error::Write { path: p, source: e })?;
-        }
-        Ok(())
     }
 }

@@ -15,13 +15,15 @@
 //! Table curves, whose interpolation search does not vectorise, run the scalar reference
 //! per configuration (still parallel).
 
+use super::soa::define_soa;
 use std::mem::MaybeUninit;
 use std::sync::atomic::{AtomicU8, AtomicUsize, Ordering};
 
 use rayon::prelude::*;
 
-use super::params::{EVENT_SLOTS, NOT_REACHED, RawRun, cross};
-use super::reference::{GearState, Gearbox, clamp_speed, step_with};
+use super::events::{EVENT_SLOTS, NOT_REACHED, RawRun, cross};
+use super::gearbox::{GearState, Gearbox};
+use super::reference::{clamp_speed, step_with};
 use super::simd::{Isa, Kernel, dispatch};
 use super::vector::{Elem, Simd, Vf32, Vf64, unroll};
 use super::{Integrator, MAX_DISTANCE_TARGETS, MAX_SPEED_TARGETS, Outcome, SimSettings, StopRule, simulate};
@@ -37,59 +39,6 @@ const EXIT_CHECK_STEPS: u32 = 16;
 /// Blocks per rayon task.
 const BLOCKS_PER_TASK: usize = 8;
 
-/// Generate `$soa<E, N>`, the structure-of-arrays copy of a block of `N` `$c` (one array per
-/// coefficient of its list, `N` = `$lanes` by default) in the element `E` (f64 by default;
-/// f32 for the f32 kernels, each coefficient rounded to nearest, as the GPU kernels'
-/// parameters are). With `subset`, only the listed coefficients (a lean kernel's), and no
-/// `lane`.
-macro_rules! define_soa {
-    ($soa:ident, $c:ident ; $($(#[$doc:meta])* $name:ident),* $(,)?) => {
-        define_soa! { $soa, $c, LANES ; $($name),* }
-    };
-    ($soa:ident, $c:ident, $lanes:tt, subset ; $($name:ident),* $(,)?) => {
-        // (A kernel reads the fields its body needs; the lean kernels leave some unread.)
-        #[allow(dead_code)]
-        pub(crate) struct $soa<E = f64, const N: usize = $lanes> {
-            $($name: [E; N],)*
-        }
-
-        impl<E: $crate::sim::vector::Elem, const N: usize> $soa<E, N> {
-            /// Lanes past the end of `c` repeat its last configuration.
-            pub(crate) fn new(c: &[$c]) -> Self {
-                let last = c.len() - 1;
-                $soa { $($name: std::array::from_fn(|l| E::of_f64(c[l.min(last)].$name)),)* }
-            }
-        }
-
-        impl<E, const N: usize> $soa<E, N> {
-            /// The coefficients it holds.
-            #[allow(dead_code)]
-            pub(crate) const FIELDS: &'static [&'static str] = &[$(stringify!($name)),*];
-        }
-
-        impl<const N: usize> $soa<f32, N> {
-            /// [`Self::new`] in f32, and whether every listed coefficient of `c` fits f32
-            /// ([`crate::sim::select::fits_f32`]).
-            #[allow(dead_code)]
-            pub(crate) fn new_f32(c: &[$c]) -> (Self, bool) {
-                let fits = c.iter().fold(true, |a, k| a $(& $crate::sim::select::fits_f32(k.$name))*);
-                (Self::new(c), fits)
-            }
-        }
-    };
-    ($soa:ident, $c:ident, $lanes:tt ; $($(#[$doc:meta])* $name:ident),* $(,)?) => {
-        define_soa! { $soa, $c, $lanes, subset ; $($name),* }
-
-        impl<const N: usize> $soa<f64, N> {
-            #[inline(always)]
-            #[allow(dead_code)]
-            pub(crate) fn lane(&self, l: usize) -> $c {
-                $c { $($name: self.$name[l],)* }
-            }
-        }
-    };
-}
-pub(crate) use define_soa;
 for_each_coeff!(define_soa, Soa, Coeffs);
 // The coefficients the lean kernel [`block_vec`] reads.
 define_soa!(LeanSoa, Coeffs, LANES, subset; speed_factor, v_cap_m_s, max_torque_nm, power_w, power_w2, resist0_n,

@@ -9,8 +9,8 @@ use std::sync::atomic::{AtomicBool, Ordering};
 
 use rayon::prelude::*;
 
-use super::cpu::define_soa;
 use super::simd::{Isa, Kernel, dispatch};
+use super::soa::define_soa;
 use super::vector::{Elem, Simd, Vf64, unroll};
 use crate::model::curve::zone_torque;
 use crate::model::energy::{

@@ -4,16 +4,20 @@
 
 pub mod cpu;
 pub mod cycle;
+pub mod events;
+pub mod gearbox;
 pub mod gpu;
 pub mod params;
 pub mod reference;
 pub mod select;
 pub mod simd;
+pub mod soa;
 pub mod vector;
 
 use serde::{Deserialize, Serialize};
 
-pub use reference::{Outcome, TracePoint, simulate, simulate_trace};
+pub use events::Outcome;
+pub use reference::{TracePoint, simulate, simulate_trace};
 
 /// Most speed targets a simulation tracks: t100, three a scan names, and the 80 and
 /// 120 km/h of the elasticity `t80_120_s`.

@@ -1,21 +1,16 @@
 //! Data shared with the WGSL kernel (`shaders/scan.wgsl`): `#[repr(C)]` bytemuck twins of
 //! its structs (checked against naga's layout in `tests/gpu.rs`), the packing of
-//! [`Coeffs`] into them (generated from the one coefficient list), and [`RawRun`]: a crossing record (step index and the values either
+//! [`Coeffs`] into them (generated from the one coefficient list), and [`RawRun`] (in [`super::events`]): a crossing record (step index and the values either
 //! side) that both the CPU lockstep and the GPU produce and [`RawRun::finish`] turns into
 //! event times in f64, with the same [`event_time`] the reference uses.
 
 use bytemuck::{Pod, Zeroable};
 
-use super::reference::event_time;
-use super::{EventMode, MAX_DISTANCE_TARGETS, MAX_SPEED_TARGETS, Outcome, SimSettings};
+use super::events::{EVENT_SLOTS, NONE, RawRun};
+use super::{MAX_DISTANCE_TARGETS, SimSettings};
 use crate::model::Coeffs;
 use crate::model::dynamics::for_each_coeff;
 use crate::model::energy::{CycleCoeffs, CycleSums, for_each_cycle_coeff};
-
-/// "Not reached" in a crossing record.
-pub const NONE: u32 = u32::MAX;
-/// Event slots: speed targets `0..MAX_SPEED_TARGETS`, distances after them.
-pub const EVENT_SLOTS: usize = MAX_SPEED_TARGETS + MAX_DISTANCE_TARGETS;
 
 /// Declare a `#[repr(C)]` bytemuck struct shared with the WGSL kernels, each field with its
 /// WGSL type: the Rust struct, and the WGSL declaration composed into the kernels'
@@ -283,7 +278,7 @@ gpu_struct! {
 
 /// `GpuGearParams` from the list of gear-dependent coefficients (fields of [`Coeffs`] that
 /// differ between the gears of one configuration): the Rust struct, its packing from a
-/// [`super::reference::Gearbox`], the WGSL struct and the shader's `in_gear`
+/// [`super::gearbox::Gearbox`], the WGSL struct and the shader's `in_gear`
 /// ([`super::gpu::shader`]) all follow the list.
 macro_rules! gear_params {
     ($($name:ident),* $(,)?) => {
@@ -324,7 +319,7 @@ macro_rules! gear_params {
             /// The gear-dependent coefficients, in order.
             pub const GEAR_COEFFS: &'static [&'static str] = &[$(stringify!($name)),*];
 
-            pub fn new(g: &super::reference::Gearbox) -> Self {
+            pub fn new(g: &super::gearbox::Gearbox) -> Self {
                 GpuGearParams {
                     n: g.n as u32,
                     shift_steps: g.shift_steps,
@@ -398,78 +393,5 @@ impl GpuState {
             r.shift_v = Some(self.shift_v_m_s as f64);
         }
         r
-    }
-}
-
-/// "Not reached" in the step slot of a crossing record kept in f64 (the lockstep's lanes and
-/// the reference keep their records this way; [`RawRun`] holds the step as a `u32`).
-pub const NOT_REACHED: f64 = -1.0;
-
-/// The one event-crossing rule of the CPU simulators: the first step `step` whose value
-/// after it, `after`, reaches `goal` records the step and the values either side (`before`,
-/// `after`), once. Branch-free, so that the lockstep's lane loop vectorises; returns whether
-/// this step crossed. The WGSL kernel's twin is `advance` in `shaders/scan.wgsl`.
-#[inline(always)]
-pub fn cross(slot: (&mut f64, &mut f64, &mut f64), step: f64, before: f64, after: f64, goal: f64) -> bool {
-    let (k, x0, x1) = slot;
-    let hit = *k == NOT_REACHED && after >= goal;
-    *k = if hit { step } else { *k };
-    *x0 = if hit { before } else { *x0 };
-    *x1 = if hit { after } else { *x1 };
-    hit
-}
-
-/// A run as a crossing record, before event times are taken.
-#[derive(Debug, Clone, Copy, PartialEq)]
-pub struct RawRun {
-    pub ev_k: [u32; EVENT_SLOTS],
-    pub ev_x0: [f64; EVENT_SLOTS],
-    pub ev_x1: [f64; EVENT_SLOTS],
-    pub dv0: [f64; MAX_DISTANCE_TARGETS],
-    pub dv1: [f64; MAX_DISTANCE_TARGETS],
-    pub v_end_m_s: f64,
-    pub s_end_m: f64,
-    pub v_peak_m_s: f64,
-    pub steps: u32,
-    /// Speed at the first upshift (multi-speed gearboxes).
-    pub shift_v: Option<f64>,
-}
-
-impl RawRun {
-    /// A record with no crossings and the given end state.
-    pub fn empty(v_end_m_s: f64, s_end_m: f64, v_peak_m_s: f64, steps: u32) -> Self {
-        RawRun {
-            ev_k: [NONE; EVENT_SLOTS],
-            ev_x0: [0.0; EVENT_SLOTS],
-            ev_x1: [0.0; EVENT_SLOTS],
-            dv0: [0.0; MAX_DISTANCE_TARGETS],
-            dv1: [0.0; MAX_DISTANCE_TARGETS],
-            v_end_m_s,
-            s_end_m,
-            v_peak_m_s,
-            steps,
-            shift_v: None,
-        }
-    }
-
-    /// Event times (f64) from the crossing record.
-    pub fn finish(&self, s: &SimSettings) -> Outcome {
-        let sample = s.events == EventMode::Sample;
-        let mut out = Outcome::new(self.v_end_m_s, self.s_end_m, self.v_peak_m_s, self.steps);
-        out.set_shift_speed_m_s(self.shift_v);
-        for (j, target) in s.speed_targets_m_s.iter().enumerate().take(MAX_SPEED_TARGETS) {
-            if self.ev_k[j] != NONE {
-                let t = event_time(sample, s.dt_s, self.ev_k[j], self.ev_x0[j], self.ev_x1[j], *target).0;
-                out.set_speed_event_s(j, Some(t));
-            }
-        }
-        for (j, d) in s.distance_targets_m.iter().enumerate().take(MAX_DISTANCE_TARGETS) {
-            let e = MAX_SPEED_TARGETS + j;
-            if self.ev_k[e] != NONE {
-                let (t, f) = event_time(sample, s.dt_s, self.ev_k[e], self.ev_x0[e], self.ev_x1[e], *d);
-                out.set_distance_event(j, Some((t, self.dv0[j] + f * (self.dv1[j] - self.dv0[j]))));
-            }
-        }
-        out
     }
 }

@@ -2,124 +2,10 @@
 //! as docs/model.md (section 4) states the scheme. The optimiser evaluates it, and the lockstep CPU and GPU
 //! scans are tested against it.
 
-use super::params::{EVENT_SLOTS, NOT_REACHED, RawRun, cross};
+use super::events::{EVENT_SLOTS, NOT_REACHED, Outcome, RawRun, cross};
+use super::gearbox::{GearState, Gearbox, TwoGearState};
 use super::{Integrator, MAX_DISTANCE_TARGETS, MAX_SPEED_TARGETS, SimSettings, StopRule};
-use crate::model::dynamics::NO_TRACTION_LIMIT_N;
-use crate::model::{Coeffs, Config, Curve, MAX_GEARS, fmax, fmin};
-
-/// Events and end state of one run. An event not reached within `t_end` reads as `None`.
-///
-/// Stored compactly: inside, an event not reached is NaN, and the accessors give it as
-/// `None` (120 bytes rather than the 192 of `Option`s; the result of a 512 × 512 grid is
-/// 31 MB rather than 50 MB, under glibc's mapping threshold, so that a scan's chunks and
-/// a benchmark's repetitions reuse its pages instead of faulting in fresh ones).
-#[derive(Clone, Copy)]
-pub struct Outcome {
-    speed_event_s: [f64; MAX_SPEED_TARGETS],
-    /// Time and speed at each distance target.
-    distance_event: [[f64; 2]; MAX_DISTANCE_TARGETS],
-    /// Speed at the last simulated step (at `t_end` unless stopped early) [m/s].
-    pub v_end_m_s: f64,
-    pub s_end_m: f64,
-    pub v_peak_m_s: f64,
-    pub steps_run: u32,
-    shift_speed_m_s: f64,
-}
-
-/// `None` as NaN inside an [`Outcome`].
-#[inline(always)]
-fn stored(x: Option<f64>) -> f64 {
-    x.unwrap_or(f64::NAN)
-}
-
-/// NaN inside an [`Outcome`] as `None`.
-#[inline(always)]
-fn read(x: f64) -> Option<f64> {
-    (!x.is_nan()).then_some(x)
-}
-
-impl Outcome {
-    /// A run's end state, no event reached.
-    pub fn new(v_end_m_s: f64, s_end_m: f64, v_peak_m_s: f64, steps_run: u32) -> Self {
-        Outcome {
-            speed_event_s: [f64::NAN; MAX_SPEED_TARGETS],
-            distance_event: [[f64::NAN; 2]; MAX_DISTANCE_TARGETS],
-            v_end_m_s,
-            s_end_m,
-            v_peak_m_s,
-            steps_run,
-            shift_speed_m_s: f64::NAN,
-        }
-    }
-
-    /// Time at speed target `j` [s].
-    #[inline]
-    pub fn speed_event_s(&self, j: usize) -> Option<f64> {
-        read(self.speed_event_s[j])
-    }
-
-    /// Times at every speed target [s].
-    pub fn speed_events_s(&self) -> [Option<f64>; MAX_SPEED_TARGETS] {
-        self.speed_event_s.map(read)
-    }
-
-    /// Time [s] and speed [m/s] at distance target `j`.
-    #[inline]
-    pub fn distance_event(&self, j: usize) -> Option<(f64, f64)> {
-        let [t, v] = self.distance_event[j];
-        read(t).map(|t| (t, v))
-    }
-
-    /// Time and speed at every distance target.
-    pub fn distance_events(&self) -> [Option<(f64, f64)>; MAX_DISTANCE_TARGETS] {
-        std::array::from_fn(|j| self.distance_event(j))
-    }
-
-    /// Speed at the first upshift [m/s] (`None`: one gear, or no shift).
-    #[inline]
-    pub fn shift_speed_m_s(&self) -> Option<f64> {
-        read(self.shift_speed_m_s)
-    }
-
-    pub fn set_speed_event_s(&mut self, j: usize, t_s: Option<f64>) {
-        self.speed_event_s[j] = stored(t_s);
-    }
-
-    pub fn set_distance_event(&mut self, j: usize, e: Option<(f64, f64)>) {
-        self.distance_event[j] = e.map_or([f64::NAN; 2], |(t, v)| [t, v]);
-    }
-
-    pub fn set_shift_speed_m_s(&mut self, v_m_s: Option<f64>) {
-        self.shift_speed_m_s = stored(v_m_s);
-    }
-}
-
-/// Equal as the `Option`s read (an event not reached equals one not reached).
-impl PartialEq for Outcome {
-    fn eq(&self, o: &Self) -> bool {
-        self.speed_events_s() == o.speed_events_s()
-            && self.distance_events() == o.distance_events()
-            && self.v_end_m_s == o.v_end_m_s
-            && self.s_end_m == o.s_end_m
-            && self.v_peak_m_s == o.v_peak_m_s
-            && self.steps_run == o.steps_run
-            && self.shift_speed_m_s() == o.shift_speed_m_s()
-    }
-}
-
-impl std::fmt::Debug for Outcome {
-    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-        f.debug_struct("Outcome")
-            .field("speed_event_s", &self.speed_events_s())
-            .field("distance_event", &self.distance_events())
-            .field("v_end_m_s", &self.v_end_m_s)
-            .field("s_end_m", &self.s_end_m)
-            .field("v_peak_m_s", &self.v_peak_m_s)
-            .field("steps_run", &self.steps_run)
-            .field("shift_speed_m_s", &self.shift_speed_m_s())
-            .finish()
-    }
-}
+use crate::model::{Coeffs, Config, Curve, fmax, fmin};
 
 /// One sample of a trace (for `simulate --plot`).
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -136,92 +22,6 @@ pub struct TracePoint {
     pub gear: u8,
     /// Whether a shift is under way (no torque reaches the wheels).
     pub shifting: bool,
-}
-
-/// A configuration's gearbox as the simulators step it: the coefficients in each gear, and
-/// while shifting into each gear (no torque, no friction, the rotor decoupled: mass
-/// `m2 + m3`; the speed cap that of the gear being engaged).
-#[derive(Debug, Clone)]
-pub struct Gearbox {
-    pub n: usize,
-    pub gear: [Coeffs; MAX_GEARS],
-    pub neutral: [Coeffs; MAX_GEARS],
-    /// Steps a shift lasts, `round(shift_time_s / dt)`.
-    pub shift_steps: u32,
-}
-
-impl Gearbox {
-    pub fn new(cfg: &Config, dt: f64) -> Gearbox {
-        let n = cfg.gears().clamp(1, MAX_GEARS);
-        let first = cfg.coeffs();
-        let mut gear = [first; MAX_GEARS];
-        for (g, slot) in gear.iter_mut().enumerate().take(n).skip(1) {
-            *slot = cfg.in_gear(g).coeffs();
-        }
-        let inv_decoupled = 1.0 / (cfg.m2_kg + cfg.m3_kg);
-        let neutral = gear.map(|c| Coeffs {
-            max_torque_nm: 0.0,
-            power_w: 0.0,
-            power_w2: 0.0,
-            friction_force_n: 0.0,
-            inv_mass_1_kg: inv_decoupled,
-            traction_a_n: NO_TRACTION_LIMIT_N,
-            traction_b: 0.0,
-            ..c
-        });
-        Gearbox { n, gear, neutral, shift_steps: (cfg.shift_time_s / dt).round() as u32 }
-    }
-
-    /// The gear to be in at speed `v`, coming from gear `g` at full throttle: up while the
-    /// next gear accelerates at least as hard, or the current one is at its speed cap
-    /// (several gears at once where the rule still holds; never down).
-    #[inline(always)]
-    pub fn target(&self, g: usize, v: f64, accel: impl Fn(&Coeffs, f64) -> f64) -> usize {
-        let mut t = g;
-        while t + 1 < self.n && (v >= self.gear[t].v_cap_m_s || accel(&self.gear[t + 1], v) >= accel(&self.gear[t], v))
-        {
-            t += 1;
-        }
-        t
-    }
-}
-
-/// Gear state of one run: the gear engaged (or being engaged) and the steps of the shift
-/// still to go.
-#[derive(Debug, Clone, Copy, Default)]
-pub struct GearState {
-    pub gear: usize,
-    pub shift_left: u32,
-}
-
-impl GearState {
-    /// Before step k: apply the shift rule (not during a shift). Returns whether an upshift
-    /// began.
-    #[inline(always)]
-    pub fn before_step(&mut self, gb: &Gearbox, v: f64, accel: impl Fn(&Coeffs, f64) -> f64) -> bool {
-        if gb.n <= 1 || self.shift_left > 0 {
-            return false;
-        }
-        let t = gb.target(self.gear, v, accel);
-        if t > self.gear {
-            self.gear = t;
-            self.shift_left = gb.shift_steps;
-            return true;
-        }
-        false
-    }
-
-    /// The coefficients of this step, and whether it is a shift step.
-    #[inline(always)]
-    pub fn coeffs<'a>(&self, gb: &'a Gearbox) -> (&'a Coeffs, bool) {
-        if self.shift_left > 0 { (&gb.neutral[self.gear], true) } else { (&gb.gear[self.gear], false) }
-    }
-
-    /// After the step.
-    #[inline(always)]
-    pub fn after_step(&mut self) {
-        self.shift_left = self.shift_left.saturating_sub(1);
-    }
 }
 
 /// Acceleration for any curve: the analytic path is [`crate::model::dynamics::accel_zones`];
@@ -287,20 +87,6 @@ pub fn step_with(accel: impl AccelFn, integrator: Integrator, dt: f64, v: f64, s
 #[inline(always)]
 pub fn clamp_speed(v: f64, v_cap: f64) -> f64 {
     fmax(fmin(v, v_cap), 0.0)
-}
-
-/// Time of an event whose crossing happened in step `k` (value `x0` at `t_k`, `x1` at
-/// `t_{k+1}`), and the fraction of the step at which it happened: linear interpolation, or
-/// `t_{k+1}` (fraction 1) in sample mode. Shared by every simulator, so all finish events
-/// with the same f64 arithmetic.
-#[inline]
-pub fn event_time(sample: bool, dt: f64, k: u32, x0: f64, x1: f64, target: f64) -> (f64, f64) {
-    if sample {
-        ((k + 1) as f64 * dt, 1.0)
-    } else {
-        let f = (target - x0) / (x1 - x0);
-        (k as f64 * dt + dt * f, f)
-    }
 }
 
 /// Simulate one configuration from standstill. Speed is clamped to `[0, v_cap]`
@@ -468,13 +254,6 @@ pub(crate) struct TwoDrive<'a> {
     up: [Option<(Config, Coeffs)>; 2],
     /// Each motor's own speed cap in each of its gears [m/s].
     caps: [Vec<f64>; 2],
-}
-
-/// Each motor's gear (0 = first) and the steps of its shift still to go.
-#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
-pub struct TwoGearState {
-    pub gear: [usize; 2],
-    pub shift_left: [u32; 2],
 }
 
 impl<'a> TwoDrive<'a> {

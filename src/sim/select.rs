@@ -12,15 +12,16 @@
 //! Linux machine without a GPU device node `auto` does not look for adapters at all
 //! ([`super::gpu::hardware_gpu_possible`]): every one it could find would be a software one.
 
+use super::soa::fits_f32;
 use std::sync::Arc;
 
 use rayon::prelude::*;
 
 use super::cpu;
+use super::gearbox::Gearbox;
 use super::gpu::{AdapterSummary, GpuBatch, GpuContext};
 use super::params::GpuCycleParams;
 use super::params::{GpuGearParams, GpuParams};
-use super::reference::Gearbox;
 use super::{Outcome, SimSettings, StopRule};
 use crate::error::{Error, Result};
 use crate::model::dynamics::all_simple;
@@ -375,14 +376,6 @@ fn table_points(table: Option<&TorqueTable>) -> Vec<[f32; 2]> {
     table
         .map(|t| t.speeds_rad_s.iter().zip(&t.torques_nm).map(|(w, m)| [*w as f32, *m as f32]).collect())
         .unwrap_or_default()
-}
-
-/// Whether `x` survives the conversion to the kernel's f32: zero, or a normal f32 (not
-/// overflowing to infinity, not flushed towards zero).
-#[inline]
-pub(crate) fn fits_f32(x: f64) -> bool {
-    // (Without short cuts, so that a check over many values vectorises.)
-    (x == 0.0) | ((x.abs() >= f32::MIN_POSITIVE as f64) & (x.abs() <= f32::MAX as f64))
 }
 
 /// The error of a value an f32 kernel cannot represent (`what` names it).

@@ -10,12 +10,12 @@ use super::Image;
 use super::files::ParetoFront;
 use crate::error::Result;
 use crate::metrics::MetricId;
-use crate::metrics::Metrics;
 use crate::model::params::ParamPath;
 use crate::plot::canvas::{CYAN, Canvas, Color, MAGENTA, ORANGE, RED, WHITE};
 use crate::plot::heatmap::{self, AxisMap, ContourOverlay, HeatmapSpec, SearchPath, contour_segments};
 use crate::plot::lines::{self, LinePlot, Panel, Series};
 use crate::plot::scatter::{self, Scatter};
+use crate::scan::drawn::{DrawnCells, duplicates_an_axis, infeasible_cells};
 use crate::scan::evaluate::{Grid, MetricColumns};
 use crate::scan::inputs::fmt_sig;
 use crate::scan::reduce::{Reductions, Sketch};
@@ -38,16 +38,6 @@ fn save(cv: &Canvas, out: &Path, file: &str, scale: f32) -> Result<Vec<u8>> {
 pub fn objective_values(scan: &Scan, grid: &Grid, o: usize) -> (Vec<Option<f64>>, Vec<bool>) {
     let valid: Vec<bool> = (0..grid.cells()).map(|c| grid.objective_valid(scan, o, c)).collect();
     objective_values_of(&grid.objectives[o], &valid, infeasible_cells(scan, o, &grid.metrics))
-}
-
-/// The cells whose `metrics` fail one of objective `o`'s constraints (empty where it has
-/// none).
-pub fn infeasible_cells(scan: &Scan, o: usize, metrics: &[Metrics]) -> Vec<bool> {
-    let obj = &scan.objectives[o].objective;
-    if obj.constraints().is_empty() {
-        return vec![];
-    }
-    metrics.iter().map(|m| !obj.feasible(m, &scan.settings)).collect()
 }
 
 /// [`objective_values`] from the objective's values per cell, its validity
@@ -162,63 +152,6 @@ pub fn plotted_metrics_of(
         }
     }
     (out, constant)
-}
-
-/// Whether metric `id` is an axis of the grid (the gear ratio or the peak torque), which a
-/// map of its own would only repeat.
-fn duplicates_an_axis(id: MetricId, axes: &[crate::scan::Axis]) -> bool {
-    matches!(id, MetricId::GearRatio)
-        && axes.iter().any(|a| matches!(a.path, ParamPath::GearRatio | ParamPath::GearRatio0))
-        || matches!(id, MetricId::MaxTorque) && axes.iter().any(|a| a.path == ParamPath::MaxTorque)
-}
-
-/// Every metric a 2-D grid's maps over `axes` may read: each the file's map choice draws
-/// (which of them vary is known only from the reductions over every cell), each contour's,
-/// and each objective's terms (constraints among them).
-pub fn map_metrics(scan: &Scan, axes: &[crate::scan::Axis]) -> Vec<MetricId> {
-    let choice = scan.grid.as_ref().map(|g| g.maps.clone()).unwrap_or_default();
-    let mut ids: Vec<MetricId> = scan
-        .metric_names
-        .entries
-        .iter()
-        .map(|e| e.1)
-        .filter(|&id| !duplicates_an_axis(id, axes) && choice.draws(id))
-        .collect();
-    ids.extend(scan.grid.iter().flat_map(|g| g.contours.iter().map(|c| c.metric)));
-    ids.extend(scan.objectives.iter().flat_map(|o| o.objective.terms.iter().map(|t| t.metric)));
-    ids
-}
-
-/// The cells a 2-D grid's maps draw, as the maps read them: the columns of
-/// [`map_metrics`] (as published), each objective's values and infeasible cells, and the
-/// traction ratio, without each cell's whole metrics. A scan gathers its plane this way from
-/// the stream of chunks ([`crate::scan::stream`]); [`DrawnCells::of_grid`] makes it of a
-/// grid in memory.
-pub struct DrawnCells {
-    /// The drawn cells' axes (the raster's where the grid is reduced to it).
-    pub axes: Vec<crate::scan::Axis>,
-    pub cells: usize,
-    pub columns: MetricColumns,
-    /// `objectives[o][c]`, as [`Grid::objectives`].
-    pub objectives: Vec<Vec<f64>>,
-    /// Per objective, its [`infeasible_cells`].
-    pub infeasible: Vec<Vec<bool>>,
-    pub traction_ratio: Option<Vec<f64>>,
-}
-
-impl DrawnCells {
-    /// The drawn cells of `grid`, every one of its cells.
-    pub fn of_grid(scan: &Scan, grid: &Grid) -> DrawnCells {
-        let wanted = map_metrics(scan, &grid.axes);
-        DrawnCells {
-            axes: grid.axes.clone(),
-            cells: grid.cells(),
-            columns: MetricColumns::of_wanted(scan, &grid.metrics, Some(grid.full_run), Some(&wanted)),
-            objectives: grid.objectives.clone(),
-            infeasible: (0..scan.objectives.len()).map(|o| infeasible_cells(scan, o, &grid.metrics)).collect(),
-            traction_ratio: grid.traction_ratio.clone(),
-        }
-    }
 }
 
 /// The iso-lines of a 2-D grid's maps: the file's contours and the traction limit on every

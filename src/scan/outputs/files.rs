@@ -3,9 +3,6 @@
 use std::fmt::Write as _;
 use std::path::Path;
 
-use rayon::prelude::*;
-
-use crate::columnar::{Column, Data};
 use crate::error::Result;
 use crate::io::write_atomic;
 use crate::scan::evaluate::Grid;
@@ -13,75 +10,6 @@ use crate::scan::reduce::{FrontPoint, FrontSet, Reductions};
 use crate::scan::stream::Results;
 use crate::scan::summary::ScanSummary;
 use crate::scan::{ParetoPair, Scan};
-use crate::text::push_f64;
-
-/// The header of `grid.csv`: axis columns (named by path), every metric,
-/// `vmax_limited_by`, every objective.
-pub fn grid_csv_header(scan: &Scan, axes: &[crate::scan::Axis]) -> String {
-    let mut header: Vec<String> = axes.iter().map(|a| a.path.name().to_string()).collect();
-    for (n, _, _) in &scan.metric_names.entries {
-        header.push(n.clone());
-    }
-    header.push("vmax_limited_by".into());
-    for o in &scan.objectives {
-        header.push(o.objective.name.clone());
-    }
-    header.join(",") + "\n"
-}
-
-/// The rows of `grid.csv` from a chunk's columns ([`crate::scan::shard::grid_columns`]):
-/// every column but `cell`, in order (a null is an empty field, numbers as std's Display
-/// writes them, by the faster [`push_f64`]), formatted in parallel and written in order.
-pub fn write_grid_csv_rows(cols: &[Column], out: &mut dyn std::io::Write) -> std::io::Result<()> {
-    let cols: Vec<&Column> = cols.iter().filter(|c| c.name != "cell").collect();
-    // The rows `range` as text. A number equal to the last one written in its column (a
-    // column that is constant, or changes with a slow axis only: a third of the Mini scan's
-    // columns) is copied from where that was written, not formatted again.
-    let rows = |range: std::ops::Range<usize>| -> Vec<u8> {
-        let mut buf = Vec::with_capacity(range.len() * 400);
-        let mut last: Vec<Option<(u64, std::ops::Range<usize>)>> = vec![None; cols.len()];
-        for k in range {
-            for (j, c) in cols.iter().enumerate() {
-                if j > 0 {
-                    buf.push(b',');
-                }
-                match &c.data {
-                    Data::F64(v) => {
-                        if let Some(x) = v[k] {
-                            match &last[j] {
-                                Some((bits, at)) if *bits == x.to_bits() => buf.extend_from_within(at.clone()),
-                                _ => {
-                                    let from = buf.len();
-                                    push_f64(&mut buf, x);
-                                    last[j] = Some((x.to_bits(), from..buf.len()));
-                                }
-                            }
-                        }
-                    }
-                    Data::I64(v) => {
-                        use std::io::Write;
-                        let _ = write!(buf, "{}", v[k]);
-                    }
-                    Data::Str(v) => buf.extend_from_slice(v[k].as_bytes()),
-                }
-            }
-            buf.push(b'\n');
-        }
-        buf
-    };
-    const BATCH: usize = 1 << 16;
-    const TASK: usize = 4096;
-    let n = cols.first().map_or(0, |c| c.data.len());
-    for start in (0..n).step_by(BATCH) {
-        let end = (start + BATCH).min(n);
-        let parts: Vec<Vec<u8>> =
-            (start..end).into_par_iter().step_by(TASK).map(|from| rows(from..(from + TASK).min(end))).collect();
-        for p in parts {
-            out.write_all(&p)?;
-        }
-    }
-    Ok(())
-}
 
 /// The Pareto front of one metric pair over the grid.
 pub struct ParetoFront {

@@ -16,12 +16,10 @@ use super::Written;
 use crate::error::Result;
 use crate::io::write_atomic;
 use crate::scan::Scan;
+use crate::scan::drawn::MAX_MAP_CELLS_PER_AXIS;
 use crate::scan::inputs::{fmt_clean, fmt_sig};
 use crate::scan::refine::Refinement;
 use crate::scan::stream::{MapView, Results};
-
-/// Largest number of cells per axis the interactive maps carry.
-pub const MAX_MAP_CELLS_PER_AXIS: usize = 160;
 
 fn esc(s: &str) -> String {
     let mut o = String::with_capacity(s.len());
@@ -50,19 +48,6 @@ fn f32_b64(values: impl Iterator<Item = f64>) -> String {
         bytes.extend_from_slice(&(v as f32).to_le_bytes());
     }
     base64::engine::general_purpose::STANDARD.encode(bytes)
-}
-
-/// Indices of an axis of `n` points to carry: all, or every k-th (the last one included).
-pub fn sample_axis(n: usize) -> Vec<usize> {
-    if n <= MAX_MAP_CELLS_PER_AXIS {
-        return (0..n).collect();
-    }
-    let step = n.div_ceil(MAX_MAP_CELLS_PER_AXIS);
-    let mut v: Vec<usize> = (0..n).step_by(step).collect();
-    if v.last() != Some(&(n - 1)) {
-        v.push(n - 1);
-    }
-    v
 }
 
 /// The data of the interactive maps (2-D scans: x × y; 1-D scans: one row).

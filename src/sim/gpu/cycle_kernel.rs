@@ -1,10 +1,10 @@
 //! The drive-cycle kernel (`shaders/cycle.wgsl`): its bindings, its pipeline
-//! specialisations and [`GpuContext::run_cycle`].
+//! specialisations and [`super::GpuContext::run_cycle`].
 
 use std::borrow::Cow;
 use std::collections::HashMap;
 
-use super::context::{ChunkShape, GpuContext};
+use super::device::{ChunkShape, Device};
 use super::dispatch::{Buffers, Plan, Progress, Segments, WORKGROUP, compute_layout, padded, search_loops};
 use crate::error::Result;
 use crate::model::energy::CycleSums;
@@ -49,7 +49,7 @@ pub(super) struct CycleKernel {
 }
 
 impl CycleKernel {
-    fn new(device: &wgpu::Device) -> CycleKernel {
+    pub(super) fn new(device: &wgpu::Device) -> CycleKernel {
         use wgpu::BufferUsages as U;
         let module = device.create_shader_module(wgpu::ShaderModuleDescriptor {
             label: Some("cycle kernel"),
@@ -100,34 +100,37 @@ pub struct CycleRun<'a> {
     pub has_grade: bool,
 }
 
-impl GpuContext {
+impl CycleKernel {
     /// Every configuration over the shared `intervals` (see [`CycleRun`]): the sums.
     /// `progress(n)` is told configurations done.
-    pub fn run_cycle(
-        &self,
+    pub(super) fn run_cycle(
+        &mut self,
+        dev: &Device,
         params: &[GpuCycleParams],
         run: &CycleRun<'_>,
         intervals: &[Interval],
         progress: &(dyn Fn(u64) + Sync),
     ) -> Result<Vec<CycleSums>> {
-        let states = self.cycle_states(params, run, intervals, false, progress)?;
+        let states = self.cycle_states(dev, params, run, intervals, false, progress)?;
         Ok(states.iter().map(GpuCycleState::sums).collect())
     }
 
     /// The range run of every configuration (`crate::sim::cycle::range_to_reserve`): the
     /// distance to the reserve [m], `None` where there is none.
-    pub fn run_range(
-        &self,
+    pub(super) fn run_range(
+        &mut self,
+        dev: &Device,
         params: &[GpuCycleParams],
         run: &CycleRun<'_>,
         intervals: &[Interval],
     ) -> Result<Vec<Option<f64>>> {
-        let states = self.cycle_states(params, run, intervals, true, &|_| {})?;
+        let states = self.cycle_states(dev, params, run, intervals, true, &|_| {})?;
         Ok(states.iter().map(GpuCycleState::range).collect())
     }
 
     fn cycle_states(
-        &self,
+        &mut self,
+        dev: &Device,
         params: &[GpuCycleParams],
         run: &CycleRun<'_>,
         intervals: &[Interval],
@@ -139,8 +142,7 @@ impl GpuContext {
         }
         let (table, table_b, map, map_b) = (run.table, run.table_b, run.map, run.map_b);
         let gears = run.gears.clamp(1, crate::model::MAX_GEARS);
-        let mut guard = self.cycle.lock().expect("cycle kernel");
-        let k = guard.get_or_insert_with(|| CycleKernel::new(&self.device));
+        let k = self;
         // The battery's discharge limit is compiled in only where some configuration has one.
         let no_limit = crate::model::curve::NO_BATTERY_LIMIT_W as f32;
         let battery = params.iter().any(|p| p.battery_q0_w != no_limit);
@@ -173,9 +175,9 @@ impl GpuContext {
                 ("MAP_B", key.8 as f64),
                 ("LANES", lanes as f64),
             ];
-            let p = Self::pipeline(
-                &self.device,
-                &self.info.name,
+            let p = Device::pipeline(
+                &dev.device,
+                &dev.info.name,
                 "drive-cycle",
                 &k.pipeline_layout,
                 &k.module,
@@ -188,28 +190,28 @@ impl GpuContext {
             .iter()
             .map(|i| [i.dt_s as f32, i.v_mean_m_s as f32, i.accel_m_s2 as f32, i.sin_grade as f32])
             .collect();
-        k.buffers.write(self, TRACE, bytemuck::cast_slice(&trace));
+        k.buffers.write(dev, TRACE, bytemuck::cast_slice(&trace));
         // Motor 0's table, then motor 1's.
         let points: Vec<[f32; 2]> =
             if table.is_empty() && table_b.is_empty() { vec![[0.0, 0.0]] } else { [table, table_b].concat() };
-        k.buffers.write(self, TABLE, bytemuck::cast_slice(&points));
+        k.buffers.write(dev, TABLE, bytemuck::cast_slice(&points));
         // Motor 0's map, then motor 1's.
         let (grid_a, grid_b) = (map.map_or(&[][..], |m| &m.values), map_b.map_or(&[][..], |m| &m.values));
         let grid: Vec<f32> =
             if grid_a.is_empty() && grid_b.is_empty() { vec![0.0; 4] } else { [grid_a, grid_b].concat() };
-        k.buffers.write(self, MAP, bytemuck::cast_slice(&grid));
+        k.buffers.write(dev, MAP, bytemuck::cast_slice(&grid));
         let ocv: &[f32] = if run.ocv.is_empty() { &[0.0; 4] } else { run.ocv };
-        k.buffers.write(self, OCV, bytemuck::cast_slice(ocv));
-        k.buffers.ensure(self, COUNTER, 4);
+        k.buffers.write(dev, OCV, bytemuck::cast_slice(ocv));
+        k.buffers.ensure(dev, COUNTER, 4);
         let (n_map_speeds, n_map_torques) = map.map_or((0, 0), |m| (m.n_speeds, m.n_torques));
         let (n_map_b_speeds, n_map_b_torques) = map_b.map_or((0, 0), |m| (m.n_speeds, m.n_torques));
-        self.check_errors()?;
+        dev.check_errors()?;
         let n_cfg = params.len() / gears;
         // A chunk's configurations, padded to a whole number of invocations with copies of
         // its last one (the copies' sums are not read back).
         let upload = |b: &mut Buffers, start: usize, n: usize, n_pad: usize| {
             let part = &params[start * gears..(start + n) * gears];
-            b.write(self, PARAMS, bytemuck::cast_slice(&padded(part, n_pad, gears)));
+            b.write(dev, PARAMS, bytemuck::cast_slice(&padded(part, n_pad, gears)));
         };
         let n_intervals = intervals.len() as u32;
         let settings = |n: usize, begin: u32, count: u32| {
@@ -262,7 +264,7 @@ impl GpuContext {
         let bytes_per_config =
             (gears * std::mem::size_of::<GpuCycleParams>()).max(std::mem::size_of::<GpuCycleState>()) as u64;
         let per_group = WORKGROUP as usize * lanes;
-        let max_chunk = self.chunk_cells(ChunkShape { bytes_per_config, per_group, multiple: per_group })?;
+        let max_chunk = dev.chunk_cells(ChunkShape { bytes_per_config, per_group, multiple: per_group })?;
         let plan = Plan {
             kernel: if range { "range" } else { "cycle" },
             loops_per_step,
@@ -282,7 +284,7 @@ impl GpuContext {
             decode: &decode,
             progress: Progress::Configs,
         };
-        self.run_plan(&mut k.buffers, &plan, progress)
+        dev.run_plan(&mut k.buffers, &plan, progress)
     }
 }
 

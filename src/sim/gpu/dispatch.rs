@@ -1,4 +1,4 @@
-//! The one chunk / segment / readback loop of both kernels ([`GpuContext::run_plan`]), over
+//! The one chunk / segment / readback loop of both kernels ([`Device::run_plan`]), over
 //! buffers each kernel keeps between calls ([`Buffers`]).
 //!
 //! A batch runs in chunks that respect the adapter's limits; each chunk in segments of steps
@@ -8,7 +8,7 @@
 
 use std::time::Instant;
 
-use super::context::GpuContext;
+use super::device::Device;
 use crate::error::Result;
 
 pub(super) const WORKGROUP: u32 = 64;
@@ -16,8 +16,6 @@ pub(super) const WORKGROUP: u32 = 64;
 pub(super) const PER_INVOCATION: usize = 8;
 /// Most configurations per workgroup; chunks are multiples of it.
 pub(super) const GROUP_CELLS: usize = WORKGROUP as usize * PER_INVOCATION;
-/// Most configurations per chunk (bounds device memory: 116 B state + 64 B params each).
-pub(super) const MAX_CHUNK: usize = 1 << 20;
 /// Target wall time of one dispatch segment on a hardware adapter: well under any driver
 /// watchdog's seconds, long enough that the fixed cost of a dispatch stays small.
 const SEGMENT_TARGET_S: f64 = 0.4;
@@ -77,7 +75,7 @@ impl Slot {
     }
 
     /// At least `size` bytes; whether a new buffer was made.
-    fn ensure(&mut self, ctx: &GpuContext, size: u64) -> bool {
+    fn ensure(&mut self, ctx: &Device, size: u64) -> bool {
         let dev = &ctx.device;
         let size = size.max(16).next_multiple_of(wgpu::COPY_BUFFER_ALIGNMENT);
         if self.buf.is_some() && self.size >= size {
@@ -133,14 +131,14 @@ impl Buffers {
     }
 
     /// Make binding `j` at least `size` bytes.
-    pub(super) fn ensure(&mut self, ctx: &GpuContext, j: usize, size: u64) {
+    pub(super) fn ensure(&mut self, ctx: &Device, j: usize, size: u64) {
         if self.slots[j].ensure(ctx, size) {
             self.bind = None;
         }
     }
 
     /// Write `bytes` at the start of binding `j` (grown to hold them).
-    pub(super) fn write(&mut self, ctx: &GpuContext, j: usize, bytes: &[u8]) {
+    pub(super) fn write(&mut self, ctx: &Device, j: usize, bytes: &[u8]) {
         self.ensure(ctx, j, bytes.len() as u64);
         if !bytes.is_empty() {
             ctx.queue.write_buffer(self.slots[j].get(), 0, bytes);
@@ -151,7 +149,7 @@ impl Buffers {
         self.slots[j].get()
     }
 
-    fn bind_group(&mut self, ctx: &GpuContext) -> &wgpu::BindGroup {
+    fn bind_group(&mut self, ctx: &Device) -> &wgpu::BindGroup {
         if self.bind.is_none() {
             let entries: Vec<wgpu::BindGroupEntry> = self
                 .slots
@@ -203,7 +201,7 @@ pub(super) fn padded<T: Clone>(part: &[T], n_pad: usize, per: usize) -> std::bor
     std::borrow::Cow::Owned(v)
 }
 
-/// One kernel run, as [`GpuContext::run_plan`] takes it.
+/// One kernel run, as [`Device::run_plan`] takes it.
 pub(super) struct Plan<'a, T> {
     pub kernel: &'static str,
     pub pipeline: &'a wgpu::ComputePipeline,
@@ -237,7 +235,7 @@ pub(super) struct Plan<'a, T> {
     pub progress: Progress,
 }
 
-impl GpuContext {
+impl Device {
     /// The one chunk / segment / readback loop of both kernels.
     pub(super) fn run_plan<T>(&self, b: &mut Buffers, plan: &Plan<'_, T>, progress: &dyn Fn(u64)) -> Result<Vec<T>> {
         let dev = &self.device;

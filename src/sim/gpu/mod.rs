@@ -12,10 +12,12 @@
 
 mod context;
 mod cycle_kernel;
+mod device;
 mod dispatch;
 mod scan_kernel;
 pub mod shader;
 
-pub use context::{AdapterSummary, GpuContext, adapters, device_descriptor, find_adapter, hardware_gpu_possible};
+pub use context::GpuContext;
 pub use cycle_kernel::{CycleRun, GpuMap};
+pub use device::{AdapterSummary, Device, adapters, device_descriptor, find_adapter, hardware_gpu_possible};
 pub use scan_kernel::GpuBatch;

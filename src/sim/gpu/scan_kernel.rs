@@ -1,10 +1,10 @@
 //! The acceleration kernel (`shaders/scan.wgsl`): its bindings, its pipeline
-//! specialisations and [`GpuContext::run`].
+//! specialisations and [`super::GpuContext::run`].
 
 use std::borrow::Cow;
 use std::collections::HashMap;
 
-use super::context::{ChunkShape, GpuContext};
+use super::device::{ChunkShape, Device};
 use super::dispatch::{
     Buffers, GROUP_CELLS, PER_INVOCATION, Plan, Progress, Segments, WORKGROUP, compute_layout, padded, search_loops,
 };
@@ -93,13 +93,12 @@ impl ScanKernel {
         if let Some(e) = pollster::block_on(scope.pop()) {
             return Err(Error::Gpu(format!(
                 "{adapter}: the kernel does not compile: {}",
-                super::context::one_line(&e.to_string())
+                super::device::one_line(&e.to_string())
             )));
         }
         // Settings, params, states, table, unfinished count, gearboxes.
         let (layout, pipeline_layout) = compute_layout(device, "scan", &[true, false, true, false, true]);
-        let common =
-            GpuContext::pipeline(device, adapter, "scan", &pipeline_layout, &module, &Spec::COMMON.constants())?;
+        let common = Device::pipeline(device, adapter, "scan", &pipeline_layout, &module, &Spec::COMMON.constants())?;
         let buffers = Buffers::new(
             "scan",
             layout,
@@ -116,7 +115,7 @@ impl ScanKernel {
     }
 }
 
-/// What [`GpuContext::run`] integrates: one `params` per configuration, their gearboxes
+/// What [`super::GpuContext::run`] integrates: one `params` per configuration, their gearboxes
 /// (one per configuration, or empty for single-speed drives), the points of a table curve
 /// shared by all (empty for analytic curves), and whether no configuration has wind or a
 /// tyre limit ([`crate::model::dynamics::all_simple`]).
@@ -132,11 +131,12 @@ pub struct GpuBatch<'a> {
     pub two: bool,
 }
 
-impl GpuContext {
+impl ScanKernel {
     /// Integrate a batch ([`GpuBatch`]) and return each configuration's outcome (finished from
     /// its crossing record in f64). `progress(n)` is told configuration-steps done.
-    pub fn run(
-        &self,
+    pub(super) fn run(
+        &mut self,
+        dev: &Device,
         batch: GpuBatch<'_>,
         s: &SimSettings,
         stop: StopRule,
@@ -157,12 +157,11 @@ impl GpuContext {
             gears: !gears.is_empty(),
             two,
         };
-        let mut guard = self.scan.lock().expect("scan kernel");
-        let k = &mut *guard;
+        let k = self;
         if !k.pipelines.contains_key(&spec) {
-            let p = Self::pipeline(
-                &self.device,
-                &self.info.name,
+            let p = Device::pipeline(
+                &dev.device,
+                &dev.info.name,
                 "scan",
                 &k.pipeline_layout,
                 &k.module,
@@ -175,15 +174,15 @@ impl GpuContext {
         // Motor 0's table, then motor 1's.
         let points: Vec<[f32; 2]> =
             if table.is_empty() && table_b.is_empty() { vec![[0.0, 0.0]] } else { [table, table_b].concat() };
-        k.buffers.write(self, TABLE, bytemuck::cast_slice(&points));
+        k.buffers.write(dev, TABLE, bytemuck::cast_slice(&points));
         if gears.is_empty() {
-            k.buffers.ensure(self, GEARS, std::mem::size_of::<GpuGearParams>() as u64);
+            k.buffers.ensure(dev, GEARS, std::mem::size_of::<GpuGearParams>() as u64);
         }
-        self.check_errors()?;
+        dev.check_errors()?;
         let upload = |b: &mut Buffers, start: usize, n: usize, n_pad: usize| {
-            b.write(self, PARAMS, bytemuck::cast_slice(&padded(&params[start..start + n], n_pad, 1)));
+            b.write(dev, PARAMS, bytemuck::cast_slice(&padded(&params[start..start + n], n_pad, 1)));
             if !gears.is_empty() {
-                b.write(self, GEARS, bytemuck::cast_slice(&padded(&gears[start..start + n], n_pad, 1)));
+                b.write(dev, GEARS, bytemuck::cast_slice(&padded(&gears[start..start + n], n_pad, 1)));
             }
         };
         let base = GpuSettings::new(s, 0, table.len() as u32, table_b.len() as u32);
@@ -217,7 +216,7 @@ impl GpuContext {
         .into_iter()
         .max()
         .unwrap_or(0) as u64;
-        let max_chunk = self.chunk_cells(ChunkShape { bytes_per_config, per_group, multiple: GROUP_CELLS })?;
+        let max_chunk = dev.chunk_cells(ChunkShape { bytes_per_config, per_group, multiple: GROUP_CELLS })?;
         let plan = Plan {
             kernel: "scan",
             loops_per_step,
@@ -238,6 +237,6 @@ impl GpuContext {
             decode: &decode,
             progress: Progress::ConfigSteps,
         };
-        self.run_plan(&mut k.buffers, &plan, progress)
+        dev.run_plan(&mut k.buffers, &plan, progress)
     }
 }
