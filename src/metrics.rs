@@ -26,69 +26,6 @@ pub const PENALTY_WH_PER_KM_PER_MISSED_S: f64 = 10.0;
 /// metrics' spans): 1024 cells' metrics, about 400 KB, stay in a core's L2 cache.
 pub const CELL_BLOCK: usize = 1024;
 
-/// Which quantity a metric name refers to.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
-pub enum MetricId {
-    /// Time to speed target j [s] (j = 0: `t100_s`).
-    SpeedTime(usize),
-    /// Time to distance target j [s] (j = 0: `t_quarter_s`).
-    DistanceTime(usize),
-    /// Speed at distance target j [m/s] (j = 0: `v_quarter_m_s`).
-    DistanceSpeed(usize),
-    /// Steady top speed [m/s].
-    Vmax,
-    /// Speed at `t_end` [m/s].
-    VEnd,
-    /// Distance at `t_end` [m].
-    SEnd,
-    /// Highest speed reached [m/s].
-    VPeak,
-    /// Speed cap `w_max d_w/(2i)` [m/s].
-    VCap,
-    PN,
-    M1,
-    M2,
-    M3,
-    MTotal,
-    MaxTorque,
-    GearRatio,
-    FrictionTorque,
-    /// Speed at the first upshift [m/s] (multi-speed gearboxes).
-    ShiftSpeed,
-    /// Lowest speed where the battery's discharge limit sets the full-throttle torque [m/s].
-    BatteryLimitedFrom,
-    /// Steepest grade held from a standing start [%].
-    MaxGrade,
-    /// Steepest grade held at 100 km/h [%].
-    MaxGrade100,
-    /// Sustained top speed on the motor's continuous rating [m/s].
-    VmaxContinuous,
-    /// Two motors: the second motor's ratio, peak torque [Nm] and rated power [W] (the
-    /// first motor's are `gear_ratio`, `max_torque_nm`; `p_n_w` is both motors').
-    Motor1GearRatio,
-    Motor1MaxTorque,
-    Motor1Power,
-    /// 80–120 km/h elasticity [s]: the times of speed targets `hi` (120 km/h) and `lo`
-    /// (80 km/h) of the full-throttle run, apart.
-    Elasticity {
-        lo: usize,
-        hi: usize,
-    },
-    /// A quantity of drive cycle j.
-    Cycle(usize, CycleQuantity),
-    /// The EPA label's combined consumption at the wall [Wh/km], from the UDDS and HWFET
-    /// cycles (their indexes): `(0.55 udds + 0.45 hwfet) / 0.7`.
-    EpaCombinedWall {
-        udds: usize,
-        hwfet: usize,
-    },
-    /// The EPA label's range [km]: `0.7 (0.55 R_udds + 0.45 R_hwfet)`.
-    EpaLabelRange {
-        udds: usize,
-        hwfet: usize,
-    },
-}
-
 /// The EPA's city/highway weighting (40 CFR 600: 55 % city, UDDS; 45 % highway, HWFET).
 pub const EPA_CITY_SHARE: f64 = 0.55;
 /// The EPA's derived 5-cycle adjustment of a battery EV's unadjusted dynamometer results
@@ -116,80 +53,367 @@ pub fn unit_of_name(name: &str) -> Option<(f64, usize, &'static str)> {
     NAME_UNITS.iter().find(|u| name.ends_with(u.0)).map(|&(_, f, d, u)| (f, d, u))
 }
 
-/// What a drive-cycle metric measures.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
-pub enum CycleQuantity {
-    /// Net battery energy [Wh] (`<cycle>_wh`).
-    Energy,
-    /// Consumption [Wh/km] (`<cycle>_wh_per_km`).
-    Consumption,
-    /// Time the car could not follow the trace [s] (`<cycle>_miss_s`).
-    Missed,
-    /// Energy returned to the battery [Wh] (`<cycle>_regen_wh`).
-    Regen,
-    /// Range to the reserve, driving the cycle repeatedly from full [km] (`<cycle>_range_km`).
-    Range,
-    /// Usable energy over the one cycle's consumption [km] (`<cycle>_range_estimate_km`).
-    RangeEstimate,
-    /// With a battery circuit: the highest discharge current [A] (`<cycle>_peak_current_a`).
-    PeakCurrent,
-    /// With a battery circuit: the lowest terminal voltage [V] (`<cycle>_min_voltage_v`).
-    MinVoltage,
-    /// Consumption at the wall, charger included [Wh/km] (`<cycle>_wall_wh_per_km`).
-    WallConsumption,
-    /// Share of the cycle's distance driven in gear k+1 [-] (`<cycle>_gear<k+1>_share`).
-    GearShare(usize),
-    /// Two motors: the front axle's share of the traction energy at the wheels [-]
-    /// (`<cycle>_front_share`).
-    FrontShare,
+/// The metrics, one row each, in output order within their gate (a grid's columns, the
+/// Python result keys and every table follow it): `Variant: field kind, "name", "label"
+/// ["unit"], gate, drawn, run, |r| computation [, missed |m| penalty]`.
+///
+/// - `kind`: `f64` (always a value) or `opt` (`None`: not reached, not given).
+/// - `gate`: the feature of the scan that adds the metric ([`Gate`]).
+/// - `drawn`: `map` where a scan draws its map by default, `hide` where another map or an
+///   axis shows it already.
+/// - `run`: `full` where the metric needs the run to go on to `t_end`, else `any`.
+/// - the computation reads a [`Run`] (the configuration, its outcome, the top speed and
+///   grades); `missed` is what an objective counts where the value is `None` (the speed at
+///   `t_end` where it gives none).
+///
+/// Adding a metric is one row here (and, for a new quantity of the model, its computation
+/// there): the enum variant, the [`Metrics`] field, its name, label, unit, gating, map
+/// choice, value, set and penalty all come from the row.
+macro_rules! scalar_metrics {
+    ($( $(#[$doc:meta])* $id:ident: $field:ident $kind:ident, $name:literal, $text:literal [$unit:literal],
+        $gate:ident, $drawn:ident, $run:ident, |$r:ident| $compute:expr $(, missed |$m:ident| $miss:expr)?; )*) => {
+        /// Which quantity a metric name refers to: a target's event (per target), a scalar
+        /// row of [`scalar_metrics!`], a derived index, or a drive cycle's quantity (per
+        /// cycle, [`cycle_metrics!`]).
+        #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
+        pub enum MetricId {
+            /// Time to speed target j [s] (j = 0: `t100_s`).
+            SpeedTime(usize),
+            /// Time to distance target j [s] (j = 0: `t_quarter_s`).
+            DistanceTime(usize),
+            /// Speed at distance target j [m/s] (j = 0: `v_quarter_m_s`).
+            DistanceSpeed(usize),
+            $( $(#[$doc])* $id, )*
+            /// 80–120 km/h elasticity [s]: the times of speed targets `hi` (120 km/h) and `lo`
+            /// (80 km/h) of the full-throttle run, apart.
+            Elasticity { lo: usize, hi: usize },
+            /// A quantity of drive cycle j.
+            Cycle(usize, CycleQuantity),
+            /// The EPA label's combined consumption at the wall [Wh/km], from the UDDS and
+            /// HWFET cycles (their indexes): `(0.55 udds + 0.45 hwfet) / 0.7`.
+            EpaCombinedWall { udds: usize, hwfet: usize },
+            /// The EPA label's range [km]: `0.7 (0.55 R_udds + 0.45 R_hwfet)`.
+            EpaLabelRange { udds: usize, hwfet: usize },
+        }
+
+        /// All metrics of one configuration.
+        #[derive(Debug, Clone, PartialEq)]
+        pub struct Metrics {
+            pub speed_time_s: [Option<f64>; MAX_SPEED_TARGETS],
+            pub distance_time_s: [Option<f64>; MAX_DISTANCE_TARGETS],
+            pub distance_speed_m_s: [Option<f64>; MAX_DISTANCE_TARGETS],
+            pub vmax_limited_by: TopSpeedLimit,
+            $( $(#[$doc])* pub $field: metric_kind!(type $kind), )*
+            /// Per drive cycle of the scan, in its order (`None` past the last).
+            pub cycles: CycleSlots,
+        }
+
+        /// The scalar rows, in output order.
+        pub const SCALAR_ROWS: &[MetricRow] = &[$(
+            MetricRow {
+                id: MetricId::$id,
+                name: $name,
+                label: concat!($text, " [", $unit, "]"),
+                unit: $unit,
+                gate: Gate::$gate,
+                drawn: metric_kind!(drawn $drawn),
+                full_run: metric_kind!(run $run),
+            },
+        )*];
+
+        impl Metrics {
+            /// Every scalar computed from the run (the rows' computations).
+            fn scalars_of(r: &Run<'_>, out: Metrics) -> Metrics {
+                Metrics { $( $field: { let $r = r; $compute }, )* ..out }
+            }
+
+            /// Metrics with nothing reached and every quantity 0 (filled in with [`Metrics::set`]).
+            pub fn blank() -> Self {
+                Metrics {
+                    speed_time_s: [None; MAX_SPEED_TARGETS],
+                    distance_time_s: [None; MAX_DISTANCE_TARGETS],
+                    distance_speed_m_s: [None; MAX_DISTANCE_TARGETS],
+                    vmax_limited_by: TopSpeedLimit::Power,
+                    $( $field: metric_kind!(zero $kind), )*
+                    cycles: CycleSlots::default(),
+                }
+            }
+
+            /// A scalar row's value (`None` outside: not a scalar).
+            fn scalar(&self, id: MetricId) -> Option<Option<f64>> {
+                match id {
+                    $( MetricId::$id => Some(metric_kind!(get $kind, self.$field)), )*
+                    _ => None,
+                }
+            }
+
+            /// Set a scalar row's value; `false` where `id` is not a scalar.
+            fn set_scalar(&mut self, id: MetricId, x: Option<f64>) -> bool {
+                match id {
+                    $( MetricId::$id => { self.$field = metric_kind!(put $kind, x); true } )*
+                    _ => false,
+                }
+            }
+
+            /// A scalar row's penalty where its value is `None` (the rows' `missed`).
+            fn scalar_missed(&self, id: MetricId) -> Option<f64> {
+                match id {
+                    $( $( MetricId::$id => { let $m = self; Some($miss) } )? )*
+                    _ => None,
+                }
+            }
+        }
+    };
 }
 
-impl CycleQuantity {
-    pub const ALL: [(CycleQuantity, &'static str, &'static str); 7] = [
-        (CycleQuantity::Energy, "wh", "cycle energy [Wh]"),
-        (CycleQuantity::Consumption, "wh_per_km", "cycle consumption [Wh/km]"),
-        (CycleQuantity::Missed, "miss_s", "time the trace is missed [s]"),
-        (CycleQuantity::Regen, "regen_wh", "regenerated energy [Wh]"),
-        (CycleQuantity::Range, "range_km", "range to reserve, repeated cycles [km]"),
-        (CycleQuantity::RangeEstimate, "range_estimate_km", "usable energy / consumption [km]"),
-        (CycleQuantity::WallConsumption, "wall_wh_per_km", "consumption at the wall [Wh/km]"),
-    ];
-    /// The quantities of a battery circuit (`with_circuit`).
-    pub const CIRCUIT: [(CycleQuantity, &'static str, &'static str); 2] = [
-        (CycleQuantity::PeakCurrent, "peak_current_a", "peak battery current [A]"),
-        (CycleQuantity::MinVoltage, "min_voltage_v", "lowest terminal voltage [V]"),
-    ];
+/// The per-kind parts of a metric row.
+macro_rules! metric_kind {
+    (type f64) => { f64 };
+    (type opt) => { Option<f64> };
+    (zero f64) => { 0.0 };
+    (zero opt) => { None };
+    (get f64, $e:expr) => { Some($e) };
+    (get opt, $e:expr) => { $e };
+    (put f64, $x:expr) => { $x.unwrap_or(f64::NAN) };
+    (put opt, $x:expr) => { $x };
+    (drawn map) => { true };
+    (drawn hide) => { false };
+    (run any) => { false };
+    (run full) => { true };
 }
+
+/// What a scalar metric's computation reads: the configuration, the outcome of its
+/// full-throttle run, its steady top speed and its grades (from standstill, at 100 km/h).
+pub struct Run<'a> {
+    pub cfg: &'a Config,
+    pub out: &'a Outcome,
+    pub vmax_m_s: f64,
+    pub grades: [Option<f64>; 2],
+}
+
+scalar_metrics! {
+    /// Steady top speed [m/s].
+    Vmax: vmax_m_s f64, "vmax_m_s", "top speed vmax" ["m/s"], Always, map, any, |r| r.vmax_m_s;
+    /// Speed at `t_end` [m/s].
+    VEnd: v_end_m_s f64, "v_end_m_s", "speed at t_end" ["m/s"], Always, map, full, |r| r.out.v_end_m_s;
+    /// Distance at `t_end` [m].
+    SEnd: s_end_m f64, "s_end_m", "distance at t_end" ["m"], Always, map, full, |r| r.out.s_end_m;
+    /// Highest speed reached [m/s].
+    VPeak: v_peak_m_s f64, "v_peak_m_s", "peak speed" ["m/s"], Always, map, full, |r| r.out.v_peak_m_s;
+    /// Speed cap `w_max d_w/(2i)` [m/s].
+    VCap: v_cap_m_s f64, "v_cap_m_s", "speed cap" ["m/s"], Always, hide, any, |r| r.cfg.top_speed_cap_m_s();
+    /// Rated power of every motor [W].
+    PN: p_n_w f64, "p_n_w", "rated power P_N" ["W"], Always, map, any, |r| r.cfg.total_power_w();
+    /// Rotor mass [kg].
+    M1: m1_kg f64, "m1_kg", "rotor mass m1" ["kg"], Always, hide, any, |r| r.cfg.m1_kg;
+    /// Body mass [kg].
+    M2: m2_kg f64, "m2_kg", "body mass m2" ["kg"], Always, hide, any, |r| r.cfg.m2_kg;
+    /// Rotating mass [kg].
+    M3: m3_kg f64, "m3_kg", "rotating mass m3" ["kg"], Always, hide, any, |r| r.cfg.m3_kg;
+    /// Total mass [kg].
+    MTotal: m_total_kg f64, "m_total_kg", "total mass m" ["kg"], Always, map, any, |r| r.cfg.m_total_kg;
+    /// Peak torque [Nm].
+    MaxTorque: max_torque_nm f64, "max_torque_nm", "peak torque M_max" ["Nm"], Always, hide, any,
+        |r| r.cfg.curve.peak_torque_nm();
+    /// Friction torque [Nm].
+    FrictionTorque: friction_torque_nm f64, "friction_torque_nm", "friction torque M_mu" ["Nm"], Always, hide, any,
+        |r| r.cfg.friction_torque_nm;
+    /// Gear ratio [-].
+    GearRatio: gear_ratio f64, "gear_ratio", "gear ratio i" ["-"], Always, hide, any, |r| r.cfg.gear_ratio;
+    /// Steepest grade held from a standing start [%] (`None`: none).
+    MaxGrade: max_grade_percent opt, "max_grade_percent", "steepest grade from standstill" ["%"], Always, map, any,
+        |r| r.grades[0], missed |_m| -100.0;
+    /// Steepest grade held at 100 km/h [%] (`None`: 100 km/h not reached, so no grade can be
+    /// held there).
+    MaxGrade100: max_grade_100kmh_percent opt, "max_grade_100kmh_percent", "steepest grade at 100 km/h" ["%"],
+        Always, map, any, |r| r.grades[1], missed |_m| -100.0;
+    /// Speed at the first upshift [m/s] (multi-speed gearboxes; `None`: no shift, so the car
+    /// stayed in first gear all the way: its peak speed counts).
+    ShiftSpeed: shift_speed_m_s opt, "shift_speed_m_s", "first upshift speed" ["m/s"], Gears, map, any,
+        |r| r.out.shift_speed_m_s(), missed |m| m.v_peak_m_s;
+    /// Lowest speed where the battery's discharge limit sets the full-throttle torque [m/s]
+    /// (`None`: never, or no limit; counts as the speed cap).
+    BatteryLimitedFrom: battery_limited_from_m_s opt, "battery_limited_from_m_s", "battery-limited from" ["m/s"],
+        BatteryLimit, map, any, |r| crate::model::battery_limited_from(r.cfg), missed |m| m.v_cap_m_s;
+    /// Two motors: the second motor's ratio [-] (the first motor's is `gear_ratio`).
+    Motor1GearRatio: motor1_gear_ratio opt, "motor1_gear_ratio", "motor 1 gear ratio" ["-"], TwoMotors, hide, any,
+        |r| r.cfg.second().map(|b| b.gear_ratio);
+    /// Two motors: the second motor's peak torque [Nm].
+    Motor1MaxTorque: motor1_max_torque_nm opt, "motor1_max_torque_nm", "motor 1 peak torque" ["Nm"], TwoMotors,
+        hide, any, |r| r.cfg.second().map(|b| b.curve.peak_torque_nm());
+    /// Two motors: the second motor's rated power [W] (`p_n_w` is both motors').
+    Motor1Power: motor1_p_n_w opt, "motor1_p_n_w", "motor 1 rated power" ["W"], TwoMotors, hide, any,
+        |r| r.cfg.second().map(|b| b.p_n_w);
+    /// Sustained top speed on the motor's continuous rating [m/s] (`None`: no rating given).
+    VmaxContinuous: vmax_continuous_m_s opt, "vmax_continuous_m_s", "sustained top speed on the continuous rating"
+        ["m/s"], ContinuousRating, map, any,
+        |r| r.cfg.continuous_power_w.map(|p| crate::model::sustained_top_speed(r.cfg, p)), missed |_m| 0.0;
+}
+
+/// A scalar metric's row ([`scalar_metrics!`]).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct MetricRow {
+    pub id: MetricId,
+    pub name: &'static str,
+    /// What a person reads, with the SI unit: `"top speed vmax [m/s]"`.
+    pub label: &'static str,
+    /// The SI unit (`-` for ratios and shares).
+    pub unit: &'static str,
+    pub gate: Gate,
+    /// Whether a scan draws its map by default.
+    pub drawn: bool,
+    /// Whether it needs the run to go on to `t_end`.
+    pub full_run: bool,
+}
+
+/// The feature of a scan that adds a metric. A scan's metrics come out gate by gate in this
+/// order: each gate's scalar rows, then its cycle rows per cycle.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord)]
+pub enum Gate {
+    /// Every scan.
+    Always,
+    /// The EPA label: UDDS and HWFET both driven.
+    Epa,
+    /// A multi-speed gearbox (on either motor).
+    Gears,
+    /// A battery discharge limit.
+    BatteryLimit,
+    /// A battery circuit (a nominal voltage or an OCV table).
+    Circuit,
+    /// Two motors.
+    TwoMotors,
+    /// A continuous rating.
+    ContinuousRating,
+    /// 80 and 120 km/h among the speed targets, asked for.
+    Elasticity,
+}
+
+/// Which features a scan has: which gated metrics it carries.
+#[derive(Debug, Clone, Copy, Default, PartialEq)]
+pub struct Features {
+    /// The one motor's gears (gear shares per gear where more than one).
+    pub gears: usize,
+    /// Two motors, one of them with a gearbox (the first upshift's speed, no gear shares).
+    pub two_motor_gears: bool,
+    pub battery_limit: bool,
+    pub circuit: bool,
+    pub two_motors: bool,
+    pub continuous_rating: bool,
+    /// The speed targets of 80 and 120 km/h (`lo`, `hi`), where the scan asks for the
+    /// elasticity.
+    pub elasticity: Option<(usize, usize)>,
+}
+
+impl Features {
+    /// Whether the scan carries the metrics of `gate` (the EPA label's: decided by its cycles).
+    pub fn has(&self, gate: Gate) -> bool {
+        match gate {
+            Gate::Always | Gate::Epa => true,
+            Gate::Gears => self.gears > 1 || self.two_motor_gears,
+            Gate::BatteryLimit => self.battery_limit,
+            Gate::Circuit => self.circuit,
+            Gate::TwoMotors => self.two_motors,
+            Gate::ContinuousRating => self.continuous_rating,
+            Gate::Elasticity => self.elasticity.is_some(),
+        }
+    }
+}
+
+/// The drive-cycle metrics, one row each: `Variant: field kind, "suffix", "label" ["unit"],
+/// gate, drawn`. A scan names them `<cycle>_<suffix>`; the field is [`CycleMetrics`]'s.
+/// Two quantities are not plain fields and are written out below: the gear shares (one per
+/// gear) and nothing else.
+macro_rules! cycle_metrics {
+    ($( $(#[$doc:meta])* $id:ident: $field:ident $kind:ident, $suffix:literal, $text:literal [$unit:literal],
+        $gate:ident, $drawn:ident; )*) => {
+        /// What a drive-cycle metric measures.
+        #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
+        pub enum CycleQuantity {
+            $( $(#[$doc])* $id, )*
+            /// Share of the cycle's distance driven in gear k+1 [-] (`<cycle>_gear<k+1>_share`).
+            GearShare(usize),
+        }
+
+        /// The plain cycle rows, in output order.
+        pub const CYCLE_ROWS: &[CycleRow] = &[$(
+            CycleRow {
+                quantity: CycleQuantity::$id,
+                suffix: $suffix,
+                label: concat!($text, " [", $unit, "]"),
+                gate: Gate::$gate,
+                drawn: metric_kind!(drawn $drawn),
+            },
+        )*];
+
+        /// A cycle's quantity from its metrics.
+        fn cycle_value(c: &CycleMetrics, q: CycleQuantity) -> Option<f64> {
+            match q {
+                $( CycleQuantity::$id => metric_kind!(get $kind, c.$field), )*
+                CycleQuantity::GearShare(k) => c.gear_share.get(k).copied(),
+            }
+        }
+
+        /// Set a cycle's quantity.
+        fn set_cycle_value(c: &mut CycleMetrics, q: CycleQuantity, x: Option<f64>) {
+            match q {
+                $( CycleQuantity::$id => c.$field = metric_kind!(put $kind, x), )*
+                CycleQuantity::GearShare(k) => c.gear_share[k] = x.unwrap_or(f64::NAN),
+            }
+        }
+    };
+}
+
+cycle_metrics! {
+    /// Net battery energy [Wh].
+    Energy: wh f64, "wh", "cycle energy" ["Wh"], Always, hide;
+    /// Consumption [Wh/km].
+    Consumption: wh_per_km f64, "wh_per_km", "cycle consumption" ["Wh/km"], Always, map;
+    /// Time the car could not follow the trace [s].
+    Missed: miss_s f64, "miss_s", "time the trace is missed" ["s"], Always, map;
+    /// Energy returned to the battery [Wh].
+    Regen: regen_wh f64, "regen_wh", "regenerated energy" ["Wh"], Always, hide;
+    /// Range to the reserve, driving the cycle repeatedly from full [km].
+    Range: range_km opt, "range_km", "range to reserve, repeated cycles" ["km"], Always, map;
+    /// Usable energy over the one cycle's consumption [km].
+    RangeEstimate: range_estimate_km opt, "range_estimate_km", "usable energy / consumption" ["km"], Always, hide;
+    /// Consumption at the wall, charger included [Wh/km].
+    WallConsumption: wall_wh_per_km f64, "wall_wh_per_km", "consumption at the wall" ["Wh/km"], Always, hide;
+    /// With a battery circuit: the highest discharge current [A].
+    PeakCurrent: peak_current_a opt, "peak_current_a", "peak battery current" ["A"], Circuit, map;
+    /// With a battery circuit: the lowest terminal voltage [V].
+    MinVoltage: min_voltage_v opt, "min_voltage_v", "lowest terminal voltage" ["V"], Circuit, map;
+    /// Two motors: the front axle's share of the traction energy at the wheels [-].
+    FrontShare: front_share f64, "front_share", "front axle's share of the traction energy" ["-"], TwoMotors, map;
+}
+
+/// A drive-cycle metric's row ([`cycle_metrics!`]).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct CycleRow {
+    pub quantity: CycleQuantity,
+    pub suffix: &'static str,
+    pub label: &'static str,
+    pub gate: Gate,
+    pub drawn: bool,
+}
+
+/// The gear shares' label (one row per gear, after the [`Gate::Gears`] scalars).
+const GEAR_SHARE_LABEL: &str = "share of the cycle distance in this gear [-]";
 
 impl MetricId {
-    /// Whether a scan draws the metric's map by default (`scan.maps` left out): the
-    /// performance indexes, the rated power and total mass the couplings give, grades,
-    /// shift speed and the cycles' consumption, range, misses, currents, voltages and gear
-    /// shares. Left out: the masses and friction the couplings derive (the total mass shows
-    /// them), the speed cap, the axes' own values, and the cycle quantities another map
-    /// repeats (energy is consumption times a fixed distance, the wall consumption a fixed
-    /// factor of it, the range estimate a proxy of the range).
+    /// Whether a scan draws the metric's map by default (`scan.maps` left out): the rows'
+    /// `drawn` (the masses and friction the couplings derive, the speed cap, the axes' own
+    /// values and the cycle quantities another map repeats are left out).
     pub fn drawn_by_default(self) -> bool {
-        use CycleQuantity as Q;
         match self {
-            MetricId::M1
-            | MetricId::M2
-            | MetricId::M3
-            | MetricId::MaxTorque
-            | MetricId::GearRatio
-            | MetricId::FrictionTorque
-            | MetricId::Motor1GearRatio
-            | MetricId::Motor1MaxTorque
-            | MetricId::Motor1Power
-            | MetricId::VCap => false,
-            MetricId::Cycle(_, q) => !matches!(q, Q::Energy | Q::Regen | Q::WallConsumption | Q::RangeEstimate),
-            _ => true,
+            MetricId::Cycle(_, CycleQuantity::GearShare(_)) => true,
+            MetricId::Cycle(_, q) => CYCLE_ROWS.iter().find(|r| r.quantity == q).is_none_or(|r| r.drawn),
+            id => SCALAR_ROWS.iter().find(|r| r.id == id).is_none_or(|r| r.drawn),
         }
     }
 
     /// Whether the metric needs the run to go on to `t_end`.
     pub fn needs_full_run(self) -> bool {
-        matches!(self, MetricId::VEnd | MetricId::SEnd | MetricId::VPeak)
+        SCALAR_ROWS.iter().any(|r| r.id == self && r.full_run)
     }
 
     /// Whether the metric comes from the time integration (vs derived from the config).
@@ -217,9 +441,16 @@ impl MetricNames {
         self.entries.iter().map(|(_, id, _)| (full_run || !id.needs_full_run()).then_some(*id)).collect()
     }
 
-    /// Standard names plus the scan's extra targets: `speed_names[j]` names speed target
-    /// j+1, `distance_names[j]` (time, speed) distance target j+1.
-    pub fn new(speed_names: &[String], distance_names: &[(String, Option<String>)], cycle_names: &[String]) -> Self {
+    /// Every metric of a scan with these targets, cycles and features, in output order:
+    /// the targets' events (`speed_names[j]` names speed target j+1, `distance_names[j]`
+    /// (time, speed) distance target j+1), then gate by gate ([`Gate`]) its scalar rows and
+    /// its cycle rows per cycle.
+    pub fn new(
+        speed_names: &[String],
+        distance_names: &[(String, Option<String>)],
+        cycle_names: &[String],
+        features: &Features,
+    ) -> Self {
         let mut e: Vec<(String, MetricId, &'static str)> = vec![
             ("t100_s".into(), MetricId::SpeedTime(0), "0-100 km/h time t100 [s]"),
             ("t_quarter_s".into(), MetricId::DistanceTime(0), "quarter-mile time [s]"),
@@ -234,151 +465,59 @@ impl MetricNames {
                 e.push((v.clone(), MetricId::DistanceSpeed(j + 1), "speed at distance target [m/s]"));
             }
         }
-        let rest: [(&str, MetricId, &'static str); 12] = [
-            ("vmax_m_s", MetricId::Vmax, "top speed vmax [m/s]"),
-            ("v_end_m_s", MetricId::VEnd, "speed at t_end [m/s]"),
-            ("s_end_m", MetricId::SEnd, "distance at t_end [m]"),
-            ("v_peak_m_s", MetricId::VPeak, "peak speed [m/s]"),
-            ("v_cap_m_s", MetricId::VCap, "speed cap [m/s]"),
-            ("p_n_w", MetricId::PN, "rated power P_N [W]"),
-            ("m1_kg", MetricId::M1, "rotor mass m1 [kg]"),
-            ("m2_kg", MetricId::M2, "body mass m2 [kg]"),
-            ("m3_kg", MetricId::M3, "rotating mass m3 [kg]"),
-            ("m_total_kg", MetricId::MTotal, "total mass m [kg]"),
-            ("max_torque_nm", MetricId::MaxTorque, "peak torque M_max [Nm]"),
-            ("friction_torque_nm", MetricId::FrictionTorque, "friction torque M_mu [Nm]"),
-        ];
-        e.extend(rest.iter().map(|(n, id, l)| (n.to_string(), *id, *l)));
-        e.push(("gear_ratio".into(), MetricId::GearRatio, "gear ratio i [-]"));
-        e.push(("max_grade_percent".into(), MetricId::MaxGrade, "steepest grade from standstill [%]"));
-        e.push(("max_grade_100kmh_percent".into(), MetricId::MaxGrade100, "steepest grade at 100 km/h [%]"));
-        for (j, c) in cycle_names.iter().enumerate() {
-            for (q, suffix, label) in CycleQuantity::ALL {
-                e.push((format!("{c}_{suffix}"), MetricId::Cycle(j, q), label));
-            }
-        }
         let find = |n: &str| cycle_names.iter().position(|c| c == n);
-        if let (Some(udds), Some(hwfet)) = (find("udds"), find("hwfet")) {
-            e.push((
-                "epa_combined_wall_wh_per_km".into(),
-                MetricId::EpaCombinedWall { udds, hwfet },
-                "EPA label consumption at the wall [Wh/km]",
-            ));
-            e.push(("epa_label_range_km".into(), MetricId::EpaLabelRange { udds, hwfet }, "EPA label range [km]"));
+        let gates = [
+            Gate::Always,
+            Gate::Epa,
+            Gate::Gears,
+            Gate::BatteryLimit,
+            Gate::Circuit,
+            Gate::TwoMotors,
+            Gate::ContinuousRating,
+            Gate::Elasticity,
+        ];
+        for gate in gates.into_iter().filter(|g| features.has(*g)) {
+            for r in SCALAR_ROWS.iter().filter(|r| r.gate == gate) {
+                e.push((r.name.into(), r.id, r.label));
+            }
+            match gate {
+                Gate::Epa => {
+                    if let (Some(udds), Some(hwfet)) = (find("udds"), find("hwfet")) {
+                        e.push((
+                            "epa_combined_wall_wh_per_km".into(),
+                            MetricId::EpaCombinedWall { udds, hwfet },
+                            "EPA label consumption at the wall [Wh/km]",
+                        ));
+                        e.push((
+                            "epa_label_range_km".into(),
+                            MetricId::EpaLabelRange { udds, hwfet },
+                            "EPA label range [km]",
+                        ));
+                    }
+                }
+                Gate::Elasticity => {
+                    if let Some((lo, hi)) = features.elasticity {
+                        e.push(("t80_120_s".into(), MetricId::Elasticity { lo, hi }, "80-120 km/h elasticity [s]"));
+                    }
+                }
+                _ => {}
+            }
+            for (j, c) in cycle_names.iter().enumerate() {
+                for r in CYCLE_ROWS.iter().filter(|r| r.gate == gate) {
+                    e.push((format!("{c}_{}", r.suffix), MetricId::Cycle(j, r.quantity), r.label));
+                }
+                if gate == Gate::Gears && features.gears > 1 {
+                    for k in 0..features.gears.min(crate::model::MAX_GEARS) {
+                        e.push((
+                            format!("{c}_gear{}_share", k + 1),
+                            MetricId::Cycle(j, CycleQuantity::GearShare(k)),
+                            GEAR_SHARE_LABEL,
+                        ));
+                    }
+                }
+            }
         }
         MetricNames { entries: e }
-    }
-
-    /// The scan's cycles: index and name.
-    fn cycles(&self) -> Vec<(usize, String)> {
-        self.entries
-            .iter()
-            .filter_map(|(n, id, _)| match id {
-                MetricId::Cycle(j, CycleQuantity::Energy) => Some((*j, n.trim_end_matches("_wh").to_string())),
-                _ => None,
-            })
-            .collect()
-    }
-
-    /// With the metrics of a gearbox of `gears` gears (none for one): the first upshift's
-    /// speed, and per cycle the share of its distance in each gear.
-    pub fn with_gears(mut self, gears: usize) -> Self {
-        if gears <= 1 {
-            return self;
-        }
-        let cycles = self.cycles();
-        self.entries.push(("shift_speed_m_s".into(), MetricId::ShiftSpeed, "first upshift speed [m/s]"));
-        for (j, c) in cycles {
-            for k in 0..gears.min(crate::model::MAX_GEARS) {
-                self.entries.push((
-                    format!("{c}_gear{}_share", k + 1),
-                    MetricId::Cycle(j, CycleQuantity::GearShare(k)),
-                    "share of the cycle distance in this gear [-]",
-                ));
-            }
-        }
-        self
-    }
-
-    /// With the first upshift's speed alone (two motors with a gearbox; see
-    /// [`MetricNames::with_gears`] for one motor's, which adds the gear shares).
-    pub fn with_shift_speed(mut self, on: bool) -> Self {
-        if on && !self.entries.iter().any(|e| e.1 == MetricId::ShiftSpeed) {
-            self.entries.push(("shift_speed_m_s".into(), MetricId::ShiftSpeed, "first upshift speed [m/s]"));
-        }
-        self
-    }
-
-    /// With the metrics of two motors: the second motor's ratio, peak torque and rated
-    /// power, and per cycle the front axle's share of the traction energy.
-    pub fn with_two_motors(mut self, two: bool) -> Self {
-        if !two {
-            return self;
-        }
-        for (n, id, l) in [
-            ("motor1_gear_ratio", MetricId::Motor1GearRatio, "motor 1 gear ratio [-]"),
-            ("motor1_max_torque_nm", MetricId::Motor1MaxTorque, "motor 1 peak torque [Nm]"),
-            ("motor1_p_n_w", MetricId::Motor1Power, "motor 1 rated power [W]"),
-        ] {
-            self.entries.push((n.into(), id, l));
-        }
-        for (j, c) in self.cycles() {
-            self.entries.push((
-                format!("{c}_front_share"),
-                MetricId::Cycle(j, CycleQuantity::FrontShare),
-                "front axle's share of the traction energy [-]",
-            ));
-        }
-        self
-    }
-
-    /// With the metrics of a battery circuit (a nominal voltage or an OCV table): per cycle
-    /// the peak current and the lowest terminal voltage.
-    pub fn with_circuit(mut self, circuit: bool) -> Self {
-        if !circuit {
-            return self;
-        }
-        let cycles = self.cycles();
-        for (j, c) in cycles {
-            for (q, suffix, label) in CycleQuantity::CIRCUIT {
-                self.entries.push((format!("{c}_{suffix}"), MetricId::Cycle(j, q), label));
-            }
-        }
-        self
-    }
-
-    /// With the metric of a battery discharge limit (where the scan gives one): the lowest
-    /// speed from which the battery, not the motor, sets the full-throttle torque.
-    pub fn with_battery_limit(mut self, limit: bool) -> Self {
-        if limit {
-            self.entries.push((
-                "battery_limited_from_m_s".into(),
-                MetricId::BatteryLimitedFrom,
-                "battery-limited from [m/s]",
-            ));
-        }
-        self
-    }
-
-    /// With the 80–120 km/h elasticity, from speed targets `lo` (80 km/h) and `hi` (120 km/h),
-    /// where the scan asks for it.
-    pub fn with_elasticity(mut self, targets: Option<(usize, usize)>) -> Self {
-        if let Some((lo, hi)) = targets {
-            self.entries.push(("t80_120_s".into(), MetricId::Elasticity { lo, hi }, "80-120 km/h elasticity [s]"));
-        }
-        self
-    }
-
-    /// With the sustained top speed on the motor's continuous rating (where the scan gives one).
-    pub fn with_continuous_rating(mut self, rated: bool) -> Self {
-        if rated {
-            self.entries.push((
-                "vmax_continuous_m_s".into(),
-                MetricId::VmaxContinuous,
-                "sustained top speed on the continuous rating [m/s]",
-            ));
-        }
-        self
     }
 
     pub fn find(&self, name: &str) -> Option<MetricId> {
@@ -436,42 +575,6 @@ impl MetricNames {
     pub fn names(&self) -> Vec<&str> {
         self.entries.iter().map(|e| e.0.as_str()).collect()
     }
-}
-
-/// All metrics of one configuration.
-#[derive(Debug, Clone, PartialEq)]
-pub struct Metrics {
-    pub speed_time_s: [Option<f64>; MAX_SPEED_TARGETS],
-    pub distance_time_s: [Option<f64>; MAX_DISTANCE_TARGETS],
-    pub distance_speed_m_s: [Option<f64>; MAX_DISTANCE_TARGETS],
-    pub vmax_m_s: f64,
-    pub vmax_limited_by: TopSpeedLimit,
-    pub v_end_m_s: f64,
-    pub s_end_m: f64,
-    pub v_peak_m_s: f64,
-    pub v_cap_m_s: f64,
-    pub p_n_w: f64,
-    pub m1_kg: f64,
-    pub m2_kg: f64,
-    pub m3_kg: f64,
-    pub m_total_kg: f64,
-    pub max_torque_nm: f64,
-    pub friction_torque_nm: f64,
-    pub gear_ratio: f64,
-    /// Speed at the first upshift [m/s] (`None`: one gear, or no shift).
-    pub shift_speed_m_s: Option<f64>,
-    /// Lowest speed where the battery limits the torque [m/s] (`None`: never, or no limit).
-    pub battery_limited_from_m_s: Option<f64>,
-    /// Steepest grade held from a standing start and at 100 km/h [%] (`None`: 100 km/h not
-    /// reached).
-    pub max_grade_percent: Option<f64>,
-    pub max_grade_100kmh_percent: Option<f64>,
-    /// Sustained top speed on the continuous rating [m/s] (`None`: no rating given).
-    pub vmax_continuous_m_s: Option<f64>,
-    /// Two motors: the second motor's ratio, peak torque [Nm] and rated power [W].
-    pub motor1: Option<[f64; 3]>,
-    /// Per drive cycle of the scan, in its order (`None` past the last).
-    pub cycles: CycleSlots,
 }
 
 /// The drive cycles' metrics of one configuration, per cycle of the scan in its order
@@ -547,148 +650,40 @@ impl Metrics {
             dt[j] = out.distance_event(j).map(|e| e.0);
             dv[j] = out.distance_event(j).map(|e| e.1);
         }
-        Metrics {
+        let events = Metrics {
             speed_time_s: out.speed_events_s(),
             distance_time_s: dt,
             distance_speed_m_s: dv,
-            vmax_m_s,
             vmax_limited_by: lim,
-            v_end_m_s: out.v_end_m_s,
-            s_end_m: out.s_end_m,
-            v_peak_m_s: out.v_peak_m_s,
-            v_cap_m_s: cfg.top_speed_cap_m_s(),
-            p_n_w: cfg.total_power_w(),
-            m1_kg: cfg.m1_kg,
-            m2_kg: cfg.m2_kg,
-            m3_kg: cfg.m3_kg,
-            m_total_kg: cfg.m_total_kg,
-            max_torque_nm: cfg.curve.peak_torque_nm(),
-            friction_torque_nm: cfg.friction_torque_nm,
-            gear_ratio: cfg.gear_ratio,
-            shift_speed_m_s: out.shift_speed_m_s(),
-            battery_limited_from_m_s: crate::model::battery_limited_from(cfg),
-            max_grade_percent: grades[0],
-            max_grade_100kmh_percent: grades[1],
-            vmax_continuous_m_s: cfg.continuous_power_w.map(|p| crate::model::sustained_top_speed(cfg, p)),
-            motor1: cfg.second().map(|b| [b.gear_ratio, b.curve.peak_torque_nm(), b.p_n_w]),
-            cycles: CycleSlots::default(),
-        }
-    }
-
-    /// Metrics with nothing reached and every quantity 0 (filled in with [`Metrics::set`]).
-    pub fn blank() -> Self {
-        Metrics {
-            speed_time_s: [None; MAX_SPEED_TARGETS],
-            distance_time_s: [None; MAX_DISTANCE_TARGETS],
-            distance_speed_m_s: [None; MAX_DISTANCE_TARGETS],
-            vmax_m_s: 0.0,
-            vmax_limited_by: TopSpeedLimit::Power,
-            v_end_m_s: 0.0,
-            s_end_m: 0.0,
-            v_peak_m_s: 0.0,
-            v_cap_m_s: 0.0,
-            p_n_w: 0.0,
-            m1_kg: 0.0,
-            m2_kg: 0.0,
-            m3_kg: 0.0,
-            m_total_kg: 0.0,
-            max_torque_nm: 0.0,
-            friction_torque_nm: 0.0,
-            gear_ratio: 0.0,
-            shift_speed_m_s: None,
-            battery_limited_from_m_s: None,
-            max_grade_percent: None,
-            max_grade_100kmh_percent: None,
-            vmax_continuous_m_s: None,
-            motor1: None,
-            cycles: CycleSlots::default(),
-        }
+            ..Metrics::blank()
+        };
+        Metrics::scalars_of(&Run { cfg, out, vmax_m_s, grades }, events)
     }
 
     /// Set a value (the inverse of [`Metrics::value`]; a cycle metric creates its cycle).
     pub fn set(&mut self, id: MetricId, x: Option<f64>) {
-        let f = x.unwrap_or(f64::NAN);
+        if self.set_scalar(id, x) {
+            return;
+        }
         match id {
             MetricId::SpeedTime(j) => self.speed_time_s[j] = x,
             MetricId::DistanceTime(j) => self.distance_time_s[j] = x,
             MetricId::DistanceSpeed(j) => self.distance_speed_m_s[j] = x,
-            MetricId::Vmax => self.vmax_m_s = f,
-            MetricId::VEnd => self.v_end_m_s = f,
-            MetricId::SEnd => self.s_end_m = f,
-            MetricId::VPeak => self.v_peak_m_s = f,
-            MetricId::VCap => self.v_cap_m_s = f,
-            MetricId::PN => self.p_n_w = f,
-            MetricId::M1 => self.m1_kg = f,
-            MetricId::M2 => self.m2_kg = f,
-            MetricId::M3 => self.m3_kg = f,
-            MetricId::MTotal => self.m_total_kg = f,
-            MetricId::MaxTorque => self.max_torque_nm = f,
-            MetricId::FrictionTorque => self.friction_torque_nm = f,
-            MetricId::GearRatio => self.gear_ratio = f,
-            MetricId::ShiftSpeed => self.shift_speed_m_s = x,
-            MetricId::BatteryLimitedFrom => self.battery_limited_from_m_s = x,
-            MetricId::MaxGrade => self.max_grade_percent = x,
-            MetricId::MaxGrade100 => self.max_grade_100kmh_percent = x,
-            MetricId::VmaxContinuous => self.vmax_continuous_m_s = x,
-            MetricId::Motor1GearRatio | MetricId::Motor1MaxTorque | MetricId::Motor1Power => {
-                let j = match id {
-                    MetricId::Motor1GearRatio => 0,
-                    MetricId::Motor1MaxTorque => 1,
-                    _ => 2,
-                };
-                match x {
-                    Some(v) => self.motor1.get_or_insert([f64::NAN; 3])[j] = v,
-                    None => self.motor1 = None,
-                }
-            }
-            // Derived from the cycles' own metrics, which are set on their own.
-            MetricId::EpaCombinedWall { .. } | MetricId::EpaLabelRange { .. } | MetricId::Elasticity { .. } => {}
-            MetricId::Cycle(j, q) => {
-                let c = self.cycles[j].get_or_insert_with(CycleMetrics::default);
-                match q {
-                    CycleQuantity::Energy => c.wh = f,
-                    CycleQuantity::Consumption => c.wh_per_km = f,
-                    CycleQuantity::Missed => c.miss_s = f,
-                    CycleQuantity::Regen => c.regen_wh = f,
-                    CycleQuantity::Range => c.range_km = x,
-                    CycleQuantity::RangeEstimate => c.range_estimate_km = x,
-                    CycleQuantity::PeakCurrent => c.peak_current_a = x,
-                    CycleQuantity::MinVoltage => c.min_voltage_v = x,
-                    CycleQuantity::WallConsumption => c.wall_wh_per_km = f,
-                    CycleQuantity::GearShare(k) => c.gear_share[k] = f,
-                    CycleQuantity::FrontShare => c.front_share = f,
-                }
-            }
+            MetricId::Cycle(j, q) => set_cycle_value(self.cycles[j].get_or_insert_with(CycleMetrics::default), q, x),
+            // Derived from the other metrics, which are set on their own (the scalars above).
+            _ => {}
         }
     }
 
     /// The value, or `None` where an event was not reached.
     pub fn value(&self, id: MetricId) -> Option<f64> {
+        if let Some(v) = self.scalar(id) {
+            return v;
+        }
         match id {
             MetricId::SpeedTime(j) => self.speed_time_s[j],
             MetricId::DistanceTime(j) => self.distance_time_s[j],
             MetricId::DistanceSpeed(j) => self.distance_speed_m_s[j],
-            MetricId::Vmax => Some(self.vmax_m_s),
-            MetricId::VEnd => Some(self.v_end_m_s),
-            MetricId::SEnd => Some(self.s_end_m),
-            MetricId::VPeak => Some(self.v_peak_m_s),
-            MetricId::VCap => Some(self.v_cap_m_s),
-            MetricId::PN => Some(self.p_n_w),
-            MetricId::M1 => Some(self.m1_kg),
-            MetricId::M2 => Some(self.m2_kg),
-            MetricId::M3 => Some(self.m3_kg),
-            MetricId::MTotal => Some(self.m_total_kg),
-            MetricId::MaxTorque => Some(self.max_torque_nm),
-            MetricId::FrictionTorque => Some(self.friction_torque_nm),
-            MetricId::GearRatio => Some(self.gear_ratio),
-            MetricId::ShiftSpeed => self.shift_speed_m_s,
-            MetricId::BatteryLimitedFrom => self.battery_limited_from_m_s,
-            MetricId::MaxGrade => self.max_grade_percent,
-            MetricId::MaxGrade100 => self.max_grade_100kmh_percent,
-            MetricId::VmaxContinuous => self.vmax_continuous_m_s,
-            MetricId::Motor1GearRatio => self.motor1.map(|m| m[0]),
-            MetricId::Motor1MaxTorque => self.motor1.map(|m| m[1]),
-            MetricId::Motor1Power => self.motor1.map(|m| m[2]),
             MetricId::Elasticity { lo, hi } => Some(self.speed_time_s[hi]? - self.speed_time_s[lo]?),
             MetricId::EpaCombinedWall { udds, hwfet } => {
                 let (u, h) = (self.cycles[udds]?, self.cycles[hwfet]?);
@@ -698,19 +693,9 @@ impl Metrics {
                 let (u, h) = (self.cycles[udds]?, self.cycles[hwfet]?);
                 Some(epa_range(u.range_km?, h.range_km?))
             }
-            MetricId::Cycle(j, q) => self.cycles[j].and_then(|c| match q {
-                CycleQuantity::Energy => Some(c.wh),
-                CycleQuantity::Consumption => Some(c.wh_per_km),
-                CycleQuantity::Missed => Some(c.miss_s),
-                CycleQuantity::Regen => Some(c.regen_wh),
-                CycleQuantity::Range => c.range_km,
-                CycleQuantity::RangeEstimate => c.range_estimate_km,
-                CycleQuantity::PeakCurrent => c.peak_current_a,
-                CycleQuantity::MinVoltage => c.min_voltage_v,
-                CycleQuantity::WallConsumption => Some(c.wall_wh_per_km),
-                CycleQuantity::GearShare(k) => c.gear_share.get(k).copied(),
-                CycleQuantity::FrontShare => Some(c.front_share),
-            }),
+            MetricId::Cycle(j, q) => self.cycles[j].and_then(|c| cycle_value(&c, q)),
+            // Every scalar is answered above.
+            _ => None,
         }
     }
 
@@ -774,14 +759,8 @@ impl Metrics {
             }
             // No range (no usable energy given, or no net consumption): none to count.
             MetricId::Cycle(..) => 0.0,
-            // No shift: the car stayed in first gear all the way (its cap is the first gear's).
-            MetricId::ShiftSpeed => self.v_peak_m_s,
-            // Never battery-limited: from above the speed cap.
-            MetricId::BatteryLimitedFrom => self.v_cap_m_s,
-            // 100 km/h not reached: no grade can be held there (the flat is the first).
-            MetricId::MaxGrade | MetricId::MaxGrade100 => -100.0,
-            MetricId::VmaxContinuous => 0.0,
-            _ => self.v_end_m_s,
+            // A scalar's own penalty where its row gives one, else the speed at t_end.
+            id => self.scalar_missed(id).unwrap_or(self.v_end_m_s),
         }
     }
 }

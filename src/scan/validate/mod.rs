@@ -58,13 +58,14 @@ fn scan_inner(path: &Path, mut raw: ScanFile, text: &str, sets: &[String]) -> Re
         path,
         &raw.simulation,
         &cycles,
-        simulation::Features {
+        crate::metrics::Features {
             gears: nominal.gear_ratios().map_or(1, |r| r.len()),
             battery_limit,
             continuous_rating: given(ParamPath::ContinuousPowerKw),
             circuit: given(ParamPath::BatteryNominalVoltage) || nominal.ocv.is_some(),
             two_motors: nominal.inputs.has_section("motors[1]"),
             two_motor_gears: nominal.resolve().is_ok_and(|c| c.has_two_motor_gearbox()),
+            elasticity: None,
         },
     )?;
     let design_vars = design::variables(path, &raw.design, &nominal)?;

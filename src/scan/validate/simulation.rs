@@ -6,29 +6,16 @@ use std::path::Path;
 use super::cycles::CycleSpec;
 use super::{check_finite, check_identifier, invalid};
 use crate::error::Result;
-use crate::metrics::MetricNames;
+use crate::metrics::{Features, MetricNames};
 use crate::model::{QUARTER_MILE_M, V100_M_S};
 use crate::scan::file::SimulationSection;
 use crate::sim::{MAX_DISTANCE_TARGETS, MAX_SPEED_TARGETS, SimSettings};
-
-/// What a design has that brings metrics of its own.
-pub(super) struct Features {
-    /// Gears of its gearbox (1: single speed).
-    pub gears: usize,
-    pub battery_limit: bool,
-    pub continuous_rating: bool,
-    pub circuit: bool,
-    pub two_motors: bool,
-    /// Two motors with a gearbox on either: the first upshift (no gear shares: the cycles
-    /// choose gear pairs).
-    pub two_motor_gears: bool,
-}
 
 pub(super) fn settings(
     path: &Path,
     s: &SimulationSection,
     cycles: &[CycleSpec],
-    f: Features,
+    features: Features,
 ) -> Result<(SimSettings, MetricNames)> {
     let inv = |m: String| invalid(path, m);
     let dt = check_finite(path, "simulation.dt_s", s.dt_s)?;
@@ -99,14 +86,7 @@ pub(super) fn settings(
     let dist_names: Vec<(String, Option<String>)> =
         s.distance_targets.iter().map(|t| (t.name.clone(), t.speed_name.clone())).collect();
     let cycle_names: Vec<String> = cycles.iter().map(|c| c.name.clone()).collect();
-    let metric_names = MetricNames::new(&speed_names, &dist_names, &cycle_names)
-        .with_gears(f.gears)
-        .with_shift_speed(f.two_motor_gears)
-        .with_battery_limit(f.battery_limit)
-        .with_circuit(f.circuit)
-        .with_two_motors(f.two_motors)
-        .with_continuous_rating(f.continuous_rating)
-        .with_elasticity(elasticity);
+    let metric_names = MetricNames::new(&speed_names, &dist_names, &cycle_names, &Features { elasticity, ..features });
     let mut seen = std::collections::HashSet::new();
     for n in metric_names.names() {
         check_identifier(path, "simulation: metric name", n)?;
