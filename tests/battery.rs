@@ -153,11 +153,9 @@ fn lockstep_equals_reference_with_battery_limits() {
     }
 }
 
-/// GPU parity of the cycle kernel with the limits on (the acceleration kernel's is in
-/// `gpu::parity_battery_limit`).
-#[test]
-fn gpu_cycle_parity_with_battery_limits() {
-    let Some(g) = gpu() else { return };
+// GPU parity of the cycle kernel with the limits on (the acceleration kernel's is in
+// `gpu::parity_battery_limit`).
+gpu_test!(gpu_cycle_parity_with_battery_limits, |g| {
     let scan = load(MINI, &["battery.max_discharge_power_kw=150", "battery.max_charge_power_kw=30"]);
     // Gear ratio x discharge limit (a scan axis like any other key).
     let axes = ((P::GearRatio, 3.0, 20.0, 48), (P::BatteryDischargeMax, 60.0, 200.0, 48));
@@ -188,7 +186,7 @@ fn gpu_cycle_parity_with_battery_limits() {
     let unlimited = Backend::Cpu.run_cycle(&free, &fc, &iv, false, &|_| {}).unwrap();
     let decided = cpu.iter().zip(&unlimited).filter(|(a, b)| a.missed > 0 && b.missed == 0).count();
     assert!(decided > 0 && cpu.iter().any(|s| s.missed == 0), "{decided} cells decided by the battery");
-}
+});
 
 #[test]
 fn bad_battery_limits_are_input_errors() {

@@ -153,12 +153,10 @@ fn the_range_lockstep_equals_the_reference() {
     }
 }
 
-/// GPU parity of the cycle and range runs: the battery scan's circuit with its OCV table,
-/// a constant voltage, and no circuit; ranges, currents and voltages within 1e-5, also for
-/// a run of 7 configurations (the kernel's lanes padded).
-#[test]
-fn gpu_parity_of_the_circuit_and_the_range() {
-    let Some(g) = gpu() else { return };
+// GPU parity of the cycle and range runs: the battery scan's circuit with its OCV table,
+// a constant voltage, and no circuit; ranges, currents and voltages within 1e-5, also for
+// a run of 7 configurations (the kernel's lanes padded).
+gpu_test!(gpu_parity_of_the_circuit_and_the_range, |g| {
     let variants: [(&str, &[&str]); 3] =
         [("OCV table", &[]), ("constant voltage", &["battery.nominal_voltage_v=360"]), ("no circuit", &[])];
     for (tag, sets) in variants {
@@ -211,7 +209,7 @@ fn gpu_parity_of_the_circuit_and_the_range() {
             }
         }
     }
-}
+});
 
 /// The battery scan runs on every shipped path: its axis is the resistance, and more
 /// resistance costs range and voltage and draws more current.

@@ -10,7 +10,7 @@ use drivespace::sim::cycle::{run_cycle_lockstep, simulate_cycle};
 use drivespace::sim::select::Backend;
 
 use crate::common;
-use crate::common::{bin, gpu, grid, load, tmp};
+use crate::common::{bin, grid, load, tmp};
 
 const MINI: &str = "scans/mini-cooper-se.toml";
 
@@ -135,13 +135,11 @@ fn lockstep_matches_the_reference_with(scan: &drivespace::scan::Scan) {
     }
 }
 
-/// GPU (f32, compensated sums) against the f64 CPU on a 256 x 256 grid over WLTC 3b (see
-/// [`f32_parity_on_wltc`]).
-#[test]
-fn gpu_parity_on_wltc() {
-    let Some(g) = gpu() else { return };
+// GPU (f32, compensated sums) against the f64 CPU on a 256 x 256 grid over WLTC 3b (see
+// [`f32_parity_on_wltc`]).
+gpu_test!(gpu_parity_on_wltc, |g| {
     f32_parity_on_wltc(&Backend::Gpu(g));
-}
+});
 
 /// An f32 backend (the GPU kernel, or `cpu-f32`) against the f64 CPU on a 256 x 256 grid over
 /// WLTC 3b: every energy metric within 1e-4 relative, and the same number of missed

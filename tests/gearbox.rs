@@ -342,13 +342,11 @@ fn the_cycle_lockstep_reproduces_the_reference_with_gears() {
     }
 }
 
-/// The WGSL kernel with gearboxes against the f64 reference: events within the GPU
-/// parity tolerances; a shift is an event, so where the f32 speed sits within rounding of
-/// the rule's threshold the shift (and what follows) may come one step apart.
-#[test]
-fn gpu_gearboxes_match_the_reference() {
+// The WGSL kernel with gearboxes against the f64 reference: events within the GPU
+// parity tolerances; a shift is an event, so where the f32 speed sits within rounding of
+// the rule's threshold the shift (and what follows) may come one step apart.
+gpu_test!(gpu_gearboxes_match_the_reference, |g| {
     use drivespace::model::params::ParamPath;
-    let Some(g) = gpu() else { return };
     let b = Backend::Gpu(g);
     for sets in [&[][..], &["simulation.integrator=\"rk4\"", "vehicle.wind_speed_m_s=-2.0"][..]] {
         let sets: Vec<String> = sets.iter().map(|s| s.to_string()).collect();
@@ -386,15 +384,13 @@ fn gpu_gearboxes_match_the_reference() {
             eprintln!("{sets:?} {stop:?}: worst relative event difference {worst_t:.2e}, {one_step} a step apart");
         }
     }
-}
+});
 
-/// The drive-cycle kernel with gearboxes against the f64 reference: energy within the
-/// cycle parity tolerance, the same gear choices (distance by gear) except where two gears
-/// need the same power within f32 rounding.
-#[test]
-fn gpu_cycle_gear_choice_matches_the_reference() {
+// The drive-cycle kernel with gearboxes against the f64 reference: energy within the
+// cycle parity tolerance, the same gear choices (distance by gear) except where two gears
+// need the same power within f32 rounding.
+gpu_test!(gpu_cycle_gear_choice_matches_the_reference, |g| {
     use drivespace::model::params::ParamPath;
-    let Some(g) = gpu() else { return };
     let b = Backend::Gpu(g);
     let scan = Scan::load(&repo("scans/two-speed.toml"), &[]).unwrap();
     let configs = grid_of(&scan, (ParamPath::GearRatio0, 10.0, 25.2, 20), (ParamPath::GearRatio1, 3.0, 8.6, 15));
@@ -418,7 +414,7 @@ fn gpu_cycle_gear_choice_matches_the_reference() {
         assert!(worst_share < 1e-3, "{name}: distance by gear differs by {worst_share}");
         eprintln!("{name}: worst energy {worst_e:.2e}, worst share {worst_share:.2e}");
     }
-}
+});
 
 #[test]
 fn compare_and_simulate_take_a_single_ratio_variant_of_a_gearbox_file() {

@@ -15,7 +15,7 @@ use drivespace::sim::params::{GpuCycleParams, GpuParams};
 use drivespace::sim::select::Backend;
 use wgpu::naga;
 
-use crate::common::{FRONT_TRACTION, gpu, grid, load, mini_with_table, parity, repo, tmp};
+use crate::common::{FRONT_TRACTION, grid, load, mini_with_table, parity, repo, tmp};
 
 fn parse(name: &str, src: &str) -> naga::Module {
     naga::front::wgsl::parse_str(src).unwrap_or_else(|e| panic!("{name}: {}", e.emit_to_string(src)))
@@ -92,63 +92,51 @@ fn a_misaligned_struct_fails_the_layout_check() {
     check_layouts(&m, vec![("Bad", vec![("a", 0), ("b", 4), ("c", 8), ("d", 12)], 28)]);
 }
 
-#[test]
-fn parity_tesla_every_zone_and_speed_limit() {
-    let Some(g) = gpu() else { return };
+gpu_test!(parity_tesla_every_zone_and_speed_limit, |g| {
     // i from 1.5 (power-limited, all three induction zones) to 32 (v_cap below 100 km/h:
     // t100 never reached); 25 s is too short for the quarter mile at the lowest ratios.
     let scan = load("scans/tesla-s-p85.toml", &["simulation.t_end_s=25"]);
     let configs = grid(&scan, (1.5, 32.0, 61), (250.0, 900.0, 17));
     assert!(configs.iter().any(|c| c.speed_cap_m_s() < V100_M_S));
     parity("tesla euler", &Backend::Gpu(g.clone()), &scan, &configs, StopRule::RunToEnd);
-}
+});
 
-#[test]
-fn parity_mini_early_exit_and_rk4_sampled() {
-    let Some(g) = gpu() else { return };
+gpu_test!(parity_mini_early_exit_and_rk4_sampled, |g| {
     let scan =
         load("scans/mini-cooper-se.toml", &["simulation.speed_targets=[{name=\"t_60mph_s\", speed_m_s=26.8224}]"]);
     let configs = grid(&scan, (3.0, 45.0, 57), (120.0, 900.0, 19));
     parity("mini euler early-exit", &Backend::Gpu(g.clone()), &scan, &configs, StopRule::AllEvents);
     let scan = load("scans/mini-cooper-se.toml", &["simulation.integrator=rk4", "simulation.events=sample"]);
     parity("mini rk4 sample", &Backend::Gpu(g.clone()), &scan, &configs, StopRule::RunToEnd);
-}
+});
 
-#[test]
-fn parity_options_traction_wind_grade() {
-    let Some(g) = gpu() else { return };
+gpu_test!(parity_options_traction_wind_grade, |g| {
     let mut sets = vec!["vehicle.wind_speed_m_s=-4", "vehicle.grade_percent=3"];
     sets.extend(FRONT_TRACTION);
     let scan = load("scans/mini-cooper-se.toml", &sets);
     let configs = grid(&scan, (3.0, 45.0, 41), (120.0, 900.0, 13));
     parity("mini traction+wind+grade", &Backend::Gpu(g.clone()), &scan, &configs, StopRule::RunToEnd);
-}
+});
 
-#[test]
-fn parity_six_speed_targets() {
-    let Some(g) = gpu() else { return };
+gpu_test!(parity_six_speed_targets, |g| {
     // Three targets of the file's own and the elasticity's two: every speed slot in use.
     let targets = "simulation.speed_targets=[{name=\"t_40_s\", speed_m_s=11.1}, {name=\"t_60_s\", speed_m_s=16.7}, {name=\"t_140_s\", speed_m_s=38.9}]";
     let scan = load("scans/mini-cooper-se.toml", &["simulation.elasticity=true", targets]);
     assert_eq!(scan.settings.speed_targets_m_s.len(), drivespace::sim::MAX_SPEED_TARGETS);
     let configs = grid(&scan, (3.0, 20.0, 31), (120.0, 900.0, 11));
     parity("mini six speed targets", &Backend::Gpu(g.clone()), &scan, &configs, StopRule::AllEvents);
-}
+});
 
-#[test]
-fn parity_battery_limit() {
-    let Some(g) = gpu() else { return };
+gpu_test!(parity_battery_limit, |g| {
     // 90 kW binds on most of the grid (the Mini's motor gives up to 290 kW here), not all.
     let scan = load("scans/mini-cooper-se.toml", &["battery.max_discharge_power_kw=90"]);
     let configs = grid(&scan, (3.0, 45.0, 41), (120.0, 900.0, 13));
     let bound = configs.iter().filter(|c| drivespace::model::battery_limited_from(c).is_some()).count();
     assert!(bound > 0 && bound < configs.len(), "{bound} battery-limited cells");
     parity("mini battery limit", &Backend::Gpu(g.clone()), &scan, &configs, StopRule::RunToEnd);
-}
+});
 
-#[test]
-fn parity_table_curve() {
-    let Some(g) = gpu() else { return };
+gpu_test!(parity_table_curve, |g| {
     let dir = tmp("gpu-table");
     // A measured-looking curve: torque sags a little before the corner, falls after it.
     let path = mini_with_table(&dir, "[[0, 300], [200, 298], [400, 290], [600, 200], [900, 130], [1200, 95]]");
@@ -156,16 +144,14 @@ fn parity_table_curve() {
     let configs = grid(&scan, (3.0, 20.0, 35), (150.0, 800.0, 11));
     parity("mini table", &Backend::Gpu(g.clone()), &scan, &configs, StopRule::RunToEnd);
     std::fs::remove_dir_all(&dir).ok();
-}
+});
 
-/// `scan` on the GPU adapter and on the CPU fallback: same cells, same columns, matching
-/// values, and the same refined optima.
-#[test]
-fn scan_matches_on_both_backends() {
-    let Some(g) = gpu() else { return };
+// `scan` on the GPU adapter and on the CPU fallback: same cells, same columns, matching
+// values, and the same refined optima.
+gpu_test!(scan_matches_on_both_backends, |g| {
     let sets = vec![
-        "scan.axes=[{path=\"vehicle.gear_ratio\", min=4.0, max=16.0, points=40}, {path=\"motor.max_torque_nm\", min=150.0, max=700.0, points=36}]".to_string(),
-    ];
+            "scan.axes=[{path=\"vehicle.gear_ratio\", min=4.0, max=16.0, points=40}, {path=\"motor.max_torque_nm\", min=150.0, max=700.0, points=36}]".to_string(),
+        ];
     let scan = Scan::load(&repo("scans/mini-cooper-se.toml"), &sets).unwrap();
     let dir = tmp("gpu-scan");
     let run = |b: &Backend, tag: &str| {
@@ -201,14 +187,12 @@ fn scan_matches_on_both_backends() {
         }
     }
     std::fs::remove_dir_all(&dir).ok();
-}
+});
 
-/// A device lost in the middle of a scan (destroyed for real after the first segment, by a
-/// context built with the test-only constructor): an error that is not an input error (the
-/// CLI's exit 1), names the adapter and the loss, and no outputs written.
-#[test]
-fn device_lost_mid_scan_is_an_error_and_writes_nothing() {
-    let Some(_) = gpu() else { return };
+// A device lost in the middle of a scan (destroyed for real after the first segment, by a
+// context built with the test-only constructor): an error that is not an input error (the
+// CLI's exit 1), names the adapter and the loss, and no outputs written.
+gpu_test!(device_lost_mid_scan_is_an_error_and_writes_nothing, |_g| {
     let ctx = GpuContext::open(None).unwrap().expect("adapter").losing_device_after_first_segment();
     let name = ctx.info.name.clone();
     let backend = Backend::Gpu(Arc::new(ctx));
@@ -222,15 +206,13 @@ fn device_lost_mid_scan_is_an_error_and_writes_nothing() {
     for f in ["grid.csv", "summary.json", "report.md"] {
         assert!(!out.join(f).exists(), "{f} written after a lost device");
     }
-}
+});
 
-/// A configuration whose coefficients f32 cannot hold (a drag coefficient of 1e39 kg/m,
-/// set on the coefficients: no input makes one, inputs are at most 1e9 in their unit) is
-/// refused on the GPU backend with an input error naming the cell and the coefficient,
-/// instead of giving nonsense times; the f64 CPU backend runs it.
-#[test]
-fn coefficients_outside_f32_are_refused_on_the_gpu() {
-    let Some(g) = gpu() else { return };
+// A configuration whose coefficients f32 cannot hold (a drag coefficient of 1e39 kg/m,
+// set on the coefficients: no input makes one, inputs are at most 1e9 in their unit) is
+// refused on the GPU backend with an input error naming the cell and the coefficient,
+// instead of giving nonsense times; the f64 CPU backend runs it.
+gpu_test!(coefficients_outside_f32_are_refused_on_the_gpu, |g| {
     let scan = load("scans/mini-cooper-se.toml", &[]);
     let configs = grid(&scan, (4.0, 16.0, 3), (150.0, 700.0, 3));
     let mut coeffs: Vec<Coeffs> = configs.iter().map(Coeffs::new).collect();
@@ -242,15 +224,13 @@ fn coefficients_outside_f32_are_refused_on_the_gpu() {
     assert!(err.to_string().contains("grid cell 0: coefficient") && err.to_string().contains("--backend cpu"), "{err}");
     let cpu = Backend::Cpu.run(&configs, &coeffs, &scan.settings, StopRule::AllEvents, &|_| {}).unwrap();
     assert!(cpu.iter().all(|o| o.speed_event_s(0).is_none()), "a car of 1e39 kg/m drag does not reach 100 km/h");
-}
+});
 
-/// Both kernels keep their buffers, bind groups and pipelines between calls (as wgpu's
-/// repeated-compute example does): a second run of the same batch makes no device buffer,
-/// gives the same results bit for bit, and a smaller batch reuses the larger one's buffers.
-#[test]
-fn kernels_reuse_their_buffers_across_calls() {
+// Both kernels keep their buffers, bind groups and pipelines between calls (as wgpu's
+// repeated-compute example does): a second run of the same batch makes no device buffer,
+// gives the same results bit for bit, and a smaller batch reuses the larger one's buffers.
+gpu_test!(kernels_reuse_their_buffers_across_calls, |g| {
     use drivespace::model::trace::Trace;
-    let Some(g) = gpu() else { return };
     let scan = load("scans/mini-cooper-se.toml", &[]);
     let configs = grid(&scan, (4.0, 16.0, 40), (150.0, 700.0, 30));
     let coeffs: Vec<Coeffs> = configs.iter().map(Coeffs::new).collect();
@@ -275,13 +255,11 @@ fn kernels_reuse_their_buffers_across_calls() {
     assert_eq!(g.buffers_made(), made, "a smaller run made new buffers");
     assert_eq!(&first.0[..496], &smaller.0[..], "a smaller run's results differ");
     assert_eq!(&first.1[..496], &smaller.1[..], "a smaller cycle run's results differ");
-}
+});
 
-/// A coefficient f32 cannot hold is refused before the kernel runs, naming the first such
-/// cell and the coefficient (the check runs over the cells in parallel).
-#[test]
-fn coefficients_outside_f32_are_named() {
-    let Some(g) = gpu() else { return };
+// A coefficient f32 cannot hold is refused before the kernel runs, naming the first such
+// cell and the coefficient (the check runs over the cells in parallel).
+gpu_test!(coefficients_outside_f32_are_named, |g| {
     let scan = load("scans/mini-cooper-se.toml", &[]);
     let configs = grid(&scan, (4.0, 16.0, 8), (150.0, 700.0, 8));
     let mut coeffs: Vec<Coeffs> = configs.iter().map(Coeffs::new).collect();
@@ -291,13 +269,11 @@ fn coefficients_outside_f32_are_named() {
     let e = Backend::Gpu(g).run(&configs, &coeffs, &s, StopRule::RunToEnd, &|_| {}).unwrap_err().to_string();
     assert!(e.contains("grid cell 37: coefficient drag_kg_m = 1e39"), "{e}");
     assert!(e.contains("--backend cpu"), "{e}");
-}
+});
 
-/// `bench` reports a GPU backend's own rate beside the wall's: the time in dispatch
-/// segments, which is part of the run's wall time, and none on the CPU.
-#[test]
-fn bench_reports_the_kernels_dispatch_time() {
-    let Some(g) = gpu() else { return };
+// `bench` reports a GPU backend's own rate beside the wall's: the time in dispatch
+// segments, which is part of the run's wall time, and none on the CPU.
+gpu_test!(bench_reports_the_kernels_dispatch_time, |g| {
     let scan = load("scans/mini-cooper-se.toml", &[]);
     let gpu = Backend::Gpu(g);
     for f in [
@@ -311,15 +287,13 @@ fn bench_reports_the_kernels_dispatch_time() {
     }
     let cpu = drivespace::bench::bench_backend(&Backend::Cpu, &scan, 8, 20, 1).unwrap();
     assert_eq!((cpu.kernel_s, cpu.kernel_config_steps_per_s), (None, None));
-}
+});
 
-/// A device whose storage bindings are small (1 MiB) cuts both kernels' runs into chunks that
-/// fit each per-configuration buffer — the drive-cycle parameters are larger than the
-/// acceleration state the chunk size was once taken from — and gives the same results as a
-/// device with the adapter's own limits.
-#[test]
-fn chunks_fit_every_binding_of_a_small_device() {
-    let Some(g) = gpu() else { return };
+// A device whose storage bindings are small (1 MiB) cuts both kernels' runs into chunks that
+// fit each per-configuration buffer — the drive-cycle parameters are larger than the
+// acceleration state the chunk size was once taken from — and gives the same results as a
+// device with the adapter's own limits.
+gpu_test!(chunks_fit_every_binding_of_a_small_device, |g| {
     let adapter = drivespace::sim::gpu::find_adapter(None).expect("the adapter gpu() found");
     let info = adapter.get_info();
     let mut desc = drivespace::sim::gpu::device_descriptor(&adapter);
@@ -352,4 +326,4 @@ fn chunks_fit_every_binding_of_a_small_device() {
             "cell {c} differs in chunks"
         );
     }
-}
+});

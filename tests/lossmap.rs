@@ -161,11 +161,9 @@ fn the_map_scales_with_the_motor_and_mirrors() {
     std::fs::remove_dir_all(&d).ok();
 }
 
-/// GPU (f32) against the CPU (f64, the reference per configuration) with a map, over a grid
-/// of sizes, so that the scaled reads cover the map: within 1e-5 relative.
-#[test]
-fn gpu_parity_with_a_map() {
-    let Some(g) = gpu() else { return };
+// GPU (f32) against the CPU (f64, the reference per configuration) with a map, over a grid
+// of sizes, so that the scaled reads cover the map: within 1e-5 relative.
+gpu_test!(gpu_parity_with_a_map, |g| {
     let scan = load(RANGE, &[EXAMPLE]);
     let configs = grid(&scan, (4.0, 10.0, 24), (150.0, 500.0, 16));
     let cc: Vec<CycleCoeffs> = configs.iter().map(CycleCoeffs::new).collect();
@@ -183,7 +181,7 @@ fn gpu_parity_with_a_map() {
         eprintln!("map parity {name}: worst energy rel {worst:.1e} on {}", g.info.name);
         assert!(worst < 1e-5, "{name}: {worst:.1e}");
     }
-}
+});
 
 #[test]
 fn bad_maps_are_input_errors() {

@@ -96,16 +96,8 @@ fn scan(text: &str) -> Scan {
 
 /// A grid over both ratios.
 fn configs(s: &Scan, n: usize) -> Vec<Config> {
-    let mut out = Vec::new();
-    for i in 0..n {
-        for j in 0..n {
-            let mut d = s.nominal.clone();
-            d.set(ParamPath::M0GearRatio, 5.0 + 8.0 * i as f64 / (n - 1) as f64);
-            d.set(ParamPath::M1GearRatio, 6.0 + 7.0 * j as f64 / (n - 1) as f64);
-            out.push(d.resolve().unwrap());
-        }
-    }
-    out
+    // Motor 1's ratio fastest.
+    crate::common::grid_of(s, (ParamPath::M1GearRatio, 6.0, 13.0, n), (ParamPath::M0GearRatio, 5.0, 13.0, n))
 }
 
 const TRACTION: &str = "[traction]\nenabled = true\nfriction_coefficient = 1.0\nfront_axle_load_fraction = 0.48\ncg_height_m = 0.55\nwheelbase_m = 2.875\n";
@@ -191,9 +183,7 @@ fn assert_gpu_parity(g: &Arc<GpuContext>, tag: &str, cfgs: &[Config], s: &SimSet
     eprintln!("{tag} on {}: worst t100 {worst:.1e} s, cycle energy rel {worst_e:.1e}", g.info.name);
 }
 
-#[test]
-fn gpu_parity_with_table_motors() {
-    let Some(g) = gpu() else { return };
+gpu_test!(gpu_parity_with_table_motors, |g| {
     for (front, rear, extra) in [(false, true, ""), (true, true, TRACTION), (true, false, TRACTION)] {
         let tag = format!("front table {front}, rear table {rear}, traction {}", !extra.is_empty());
         let s = scan(&car(front, rear, extra));
@@ -209,7 +199,7 @@ fn gpu_parity_with_table_motors() {
         }
         assert_gpu_parity(&g, &format!("table motors, {tag}"), &cfgs, &s.settings);
     }
-}
+});
 
 #[test]
 fn bad_table_motor_input_is_one_line_exit_2() {
@@ -363,9 +353,7 @@ fn a_map_per_motor_reproduces_the_loss_model_it_tabulates() {
     std::fs::remove_dir_all(&dir).ok();
 }
 
-#[test]
-fn gpu_parity_with_a_map_per_motor() {
-    let Some(g) = gpu() else { return };
+gpu_test!(gpu_parity_with_a_map_per_motor, |g| {
     let dir = tmp("two-motor-maps-gpu");
     let iv = Trace::built_in("wltc3b").unwrap().intervals();
     for maps in [[true, false], [false, true], [true, true]] {
@@ -384,7 +372,7 @@ fn gpu_parity_with_a_map_per_motor() {
         eprintln!("maps {maps:?} on {}: worst cycle energy rel {worst:.1e}", g.info.name);
     }
     std::fs::remove_dir_all(&dir).ok();
-}
+});
 
 /// A one-motor car with a two-speed gearbox, and the same car as two motors: the geared one on
 /// `geared` (0 or 1: its entry's place) and a negligible second motor (1e-6 Nm, no rotor,
@@ -482,9 +470,7 @@ t_end_s = 40.0
     )
 }
 
-#[test]
-fn gpu_parity_with_a_gearbox_per_motor() {
-    let Some(g) = gpu() else { return };
+gpu_test!(gpu_parity_with_a_gearbox_per_motor, |g| {
     let both = taycan_like(TRACTION).replace("gear_ratio = 8.05\n", "gear_ratios = [12.0, 8.05]\nshift_time_s = 0.2\n");
     for (tag, text) in [("rear two-speed", taycan_like("")), ("both geared, traction", both)] {
         let s = Scan::from_text(&repo("awd-gearbox.toml"), &text, &[]).unwrap_or_else(|e| panic!("{e}"));
@@ -500,7 +486,7 @@ fn gpu_parity_with_a_gearbox_per_motor() {
         }
         assert_gpu_parity(&g, &format!("gearbox per motor, {tag}"), &cfgs, &s.settings);
     }
-}
+});
 
 #[test]
 fn bad_gearbox_per_motor_input_is_one_line_exit_2() {

@@ -13,7 +13,7 @@ use drivespace::sim::cycle::{range_to_reserve, run_cycle_lockstep, run_range, si
 use drivespace::sim::select::Backend;
 use drivespace::sim::{SimSettings, StopRule, simulate, simulate_trace};
 
-use crate::common::{bin, gpu, repo, tmp};
+use crate::common::{bin, repo, tmp};
 
 const BODY: &str = r#"
 [vehicle]
@@ -205,16 +205,8 @@ fn a_traction_limited_launch_matches_the_closed_form() {
 
 /// A grid of two-motor configurations over both ratios (and variants of the file).
 fn configs(s: &Scan, n: usize) -> Vec<Config> {
-    let mut out = Vec::new();
-    for i in 0..n {
-        for j in 0..n {
-            let mut d = s.nominal.clone();
-            d.set(ParamPath::M0GearRatio, 4.0 + 12.0 * i as f64 / (n - 1) as f64);
-            d.set(ParamPath::M1GearRatio, 5.0 + 10.0 * j as f64 / (n - 1) as f64);
-            out.push(d.resolve().unwrap());
-        }
-    }
-    out
+    // Motor 1's ratio fastest.
+    crate::common::grid_of(s, (ParamPath::M1GearRatio, 5.0, 15.0, n), (ParamPath::M0GearRatio, 4.0, 16.0, n))
 }
 
 const VARIANTS: [(&str, &str, &[&str]); 4] = [
@@ -263,9 +255,7 @@ fn the_lockstep_reproduces_the_reference_with_two_motors() {
     }
 }
 
-#[test]
-fn gpu_parity_of_both_kernels_with_two_motors() {
-    let Some(g) = gpu() else { return };
+gpu_test!(gpu_parity_of_both_kernels_with_two_motors, |g| {
     let iv = Trace::built_in("wltc3b").unwrap().intervals();
     for (tag, extra, sets) in VARIANTS {
         let s = scan(&two_halves(extra), sets);
@@ -301,7 +291,7 @@ fn gpu_parity_of_both_kernels_with_two_motors() {
             g.info.name
         );
     }
-}
+});
 
 #[test]
 fn the_economy_split_is_never_worse_than_either_motor_alone() {
