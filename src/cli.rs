@@ -1,22 +1,21 @@
 //! Command-line interface: clap definitions and one function per command. Raw flags are
 //! parsed here, then validated into library types; the library does the work.
 
-use std::fmt::Write as _;
 use std::path::PathBuf;
 
 use clap::{Parser, Subcommand};
 use serde::Serialize;
 
 use crate::error::{Error, Result};
-use crate::io::write_atomic_with;
-use crate::metrics::{MetricId, Metrics};
+use crate::metrics::Metrics;
 use crate::scan::Scan;
 use crate::scan::inputs::{fmt_si, resolved};
 use crate::scan::outputs::OutputOptions;
 use crate::scan::pipeline::RunOptions;
-use crate::scan::summary::ScanSummary;
+use crate::scan::tables::{fmt_objective, metrics_table, scan_table};
+use crate::scan::traces;
 use crate::sim::select::{Backend, BackendChoice, Purpose, select, select_for};
-use crate::sim::{StopRule, simulate, simulate_trace};
+use crate::sim::{StopRule, simulate};
 
 /// Standard output that a closed pipe (`drivespace validate F | head -c1`) ends quietly:
 /// once a write fails with `BrokenPipe`, the rest is dropped and the command still succeeds.
@@ -96,15 +95,6 @@ impl FigureArgs {
             });
         }
         Ok(w as f32 / crate::plot::heatmap::W as f32)
-    }
-}
-
-/// Write a single figure: SVG where the name ends in `.svg`, otherwise PNG at `scale`.
-fn save_figure(cv: &crate::plot::Canvas, path: &std::path::Path, scale: f32) -> Result<()> {
-    if path.extension().is_some_and(|e| e.eq_ignore_ascii_case("svg")) {
-        cv.save_svg(path, scale)
-    } else {
-        cv.save_png(path, scale).map(|_| ())
     }
 }
 
@@ -260,6 +250,12 @@ pub enum Command {
     },
     /// List the GPU adapters wgpu finds.
     Devices,
+    /// Every scan-file key (its kind, unit, default, when it is required), from the registry;
+    /// with `--markdown`, the key and metric tables of docs/reference.md.
+    Keys {
+        #[arg(long)]
+        markdown: bool,
+    },
     /// Throughput of the reference workloads (acceleration, and WLTC 3b energy) on every
     /// available backend.
     Bench {
@@ -358,6 +354,10 @@ fn dispatch(cli: Cli) -> Result<()> {
             cmd_fronts(&dirs, &pair, subject_to.as_deref(), out.as_deref(), figure.scale()?)
         }
         Command::Devices => cmd_devices(),
+        Command::Keys { markdown } => {
+            print!("{}", if markdown { crate::keys::markdown() } else { crate::keys::text() });
+            Ok(())
+        }
         Command::Bench { backend, points, steps, reps, json } => cmd_bench(&backend, points, steps, reps, json),
     }
 }
@@ -374,264 +374,6 @@ fn warned(scan: Scan) -> Scan {
     scan
 }
 
-fn kmh(v_m_s: f64) -> f64 {
-    v_m_s * 3.6
-}
-
-fn fmt_time(t: Option<f64>) -> String {
-    t.map_or("not reached".to_string(), |t| format!("{t:.3} s"))
-}
-
-/// A short human table of one configuration's metrics.
-/// `cfg`, where given, is the configuration of `m`: with two motors, each is shown.
-pub fn metrics_table(scan: &Scan, m: &Metrics, cfg: Option<&crate::model::Config>) -> String {
-    let mut s = String::new();
-    let names = &scan.metric_names;
-    match cfg.and_then(|c| c.motors.as_ref().map(|k| (c, k))) {
-        Some((c, k)) => {
-            let kind = |j: usize| scan.nominal.inputs.text(crate::model::params::MOTORS[j].kind).unwrap_or("");
-            let clutch = |j: usize| if k.disconnect[j] { ", disconnects when idle" } else { "" };
-            // A gearbox's ratios, first gear first.
-            let ratio_text = |r: &[f64]| {
-                if r.len() == 1 {
-                    format!("i = {:.4}", r[0])
-                } else {
-                    let list: Vec<String> = r.iter().map(|i| crate::scan::inputs::fmt_clean(*i)).collect();
-                    format!("gears {}", list.join(" / "))
-                }
-            };
-            let mut line = |j: usize, ratios: &[f64], curve: &crate::model::Curve, p_n_w: f64, friction: f64| {
-                let _ = writeln!(
-                    s,
-                    "  motor {j}     {} axle, {}: {}, M_max = {:.1} Nm, P_N = {:.1} kW, M_mu = {friction:.2} Nm{}",
-                    k.axles[j].as_str(),
-                    kind(j),
-                    ratio_text(ratios),
-                    curve.peak_torque_nm(),
-                    p_n_w / 1000.0,
-                    clutch(j)
-                );
-            };
-            line(0, &c.gear_ratios, &c.curve, c.p_n_w, c.friction_torque_nm);
-            if let Some(b) = &k.second {
-                line(1, &b.gear_ratios, &b.curve, b.p_n_w, b.friction_torque_nm);
-                if c.has_two_motor_gearbox() {
-                    let shift = m
-                        .shift_speed_m_s
-                        .map_or("no upshift".to_string(), |v| format!("first upshift at {:.1} km/h", kmh(v)));
-                    let _ = writeln!(s, "  gearboxes   {shift} (either motor)");
-                }
-                let _ = writeln!(s, "  power       {:.1} kW from both motors", m.p_n_w / 1000.0);
-            }
-        }
-        None => {
-            let _ = writeln!(
-                s,
-                "  design      i = {:.4}, M_max = {:.1} Nm, P_N = {:.1} kW, M_mu = {:.2} Nm",
-                m.gear_ratio,
-                m.max_torque_nm,
-                m.p_n_w / 1000.0,
-                m.friction_torque_nm
-            );
-        }
-    }
-    let _ = writeln!(
-        s,
-        "  masses      m1 = {:.2} kg, m2 = {:.1} kg, m3 = {:.1} kg, m = {:.2} kg",
-        m.m1_kg, m.m2_kg, m.m3_kg, m.m_total_kg
-    );
-    let ratios = scan.nominal.gear_ratios().filter(|r| r.len() > 1);
-    if let Some(r) = ratios {
-        let list: Vec<String> = r.iter().map(|i| crate::scan::inputs::fmt_clean(*i)).collect();
-        let shift =
-            m.shift_speed_m_s.map_or("no upshift".to_string(), |v| format!("first upshift at {:.1} km/h", kmh(v)));
-        let _ = writeln!(s, "  gearbox     ratios {} ({shift})", list.join(" / "));
-    }
-    let _ = writeln!(s, "  0-100 km/h  {}", fmt_time(m.speed_time_s[0]));
-    // mph beside km/h only where the file asks for a US metric (a target named in mph).
-    let us = names.names().iter().any(|n| n.contains("mph"));
-    let vq = m.distance_speed_m_s[0].map_or(String::new(), |v| {
-        if us {
-            format!(" @ {:.1} km/h ({:.1} mph)", kmh(v), v / crate::model::MPH_M_S)
-        } else {
-            format!(" @ {:.1} km/h", kmh(v))
-        }
-    });
-    let _ = writeln!(s, "  1/4 mile    {}{vq}", fmt_time(m.distance_time_s[0]));
-    if let Some(id) = names.find("t80_120_s") {
-        let _ = writeln!(s, "  80-120 km/h {}", fmt_time(m.value(id)));
-    }
-    for (n, id, _) in &names.entries {
-        match id {
-            MetricId::SpeedTime(j) if *j > 0 => {
-                let _ = writeln!(s, "  {n:<11} {}", fmt_time(m.speed_time_s[*j]));
-            }
-            MetricId::DistanceTime(j) if *j > 0 => {
-                let _ = writeln!(s, "  {n:<11} {}", fmt_time(m.distance_time_s[*j]));
-            }
-            _ => {}
-        }
-    }
-    let _ = writeln!(
-        s,
-        "  top speed   {:.1} km/h ({:.2} m/s, set by the {})",
-        kmh(m.vmax_m_s),
-        m.vmax_m_s,
-        match m.vmax_limited_by {
-            crate::model::TopSpeedLimit::Power => "power (drag balances the motor)",
-            crate::model::TopSpeedLimit::Speed => "motor's speed limit",
-            crate::model::TopSpeedLimit::Limiter => "top-speed limiter",
-            crate::model::TopSpeedLimit::Battery => "battery's power limit",
-        }
-    );
-    let grade = |g: Option<f64>| g.map_or("-".to_string(), |g| format!("{g:.1} %"));
-    let _ = writeln!(
-        s,
-        "  max grade   {} from standstill, {} at 100 km/h",
-        grade(m.max_grade_percent),
-        grade(m.max_grade_100kmh_percent)
-    );
-    if let Some(v) = m.vmax_continuous_m_s {
-        let _ = writeln!(s, "  sustained   {:.1} km/h on the continuous rating", kmh(v));
-    }
-    if names.find("battery_limited_from_m_s").is_some() {
-        let _ = match m.battery_limited_from_m_s {
-            Some(v) => writeln!(s, "  battery     limits the torque from {:.1} km/h", kmh(v)),
-            None => writeln!(s, "  battery     never limits the torque"),
-        };
-    }
-    let _ = writeln!(s, "  v({:.0} s)    {:.1} km/h ({:.2} m/s)", scan.settings.t_end_s, kmh(m.v_end_m_s), m.v_end_m_s);
-    for (n, id, _) in &names.entries {
-        if matches!(id, MetricId::EpaCombinedWall { .. } | MetricId::EpaLabelRange { .. })
-            && let Some(x) = m.value(*id)
-        {
-            let unit = if n.ends_with("range_km") { "km" } else { "Wh/km at the wall" };
-            let _ = writeln!(s, "  {n:<11} {x:.1} {unit} (EPA label: 55 % UDDS, 45 % HWFET, adjusted by 0.7)");
-        }
-    }
-    for (spec, c) in scan.cycles.iter().zip(m.cycles.iter().flatten()) {
-        let range = match (c.range_km, c.range_estimate_km) {
-            (Some(r), Some(e)) => format!(", range {r:.0} km to reserve (usable / consumption {e:.0} km)"),
-            (None, Some(e)) => format!(", range: none within the range run (usable / consumption {e:.0} km)"),
-            _ => String::new(),
-        };
-        let _ = writeln!(
-            s,
-            "  {:<11} {:.1} Wh/km ({:.1} kWh/100 km), {:.3} kWh over {:.2} km, regen {:.3} kWh, missed {:.0} s{range}",
-            spec.name,
-            c.wh_per_km,
-            c.wh_per_km / 10.0,
-            c.wh / 1000.0,
-            spec.distance_m / 1000.0,
-            c.regen_wh / 1000.0,
-            c.miss_s
-        );
-        let _ = writeln!(s, "  {:<11} at the wall {:.1} Wh/km (charger included)", "", c.wall_wh_per_km);
-        if let (Some(i), Some(v)) = (c.peak_current_a, c.min_voltage_v) {
-            let _ = writeln!(s, "  {:<11} battery: peak current {i:.0} A, lowest terminal voltage {v:.1} V", "");
-        }
-        if ratios.is_some() {
-            let shares: Vec<String> = c
-                .gear_share
-                .iter()
-                .take(ratios.map_or(1, |r| r.len()))
-                .enumerate()
-                .map(|(k, x)| format!("gear {} {:.1} %", k + 1, 100.0 * x))
-                .collect();
-            let _ = writeln!(s, "  {:<11} distance by gear: {}", "", shares.join(", "));
-        }
-        if m.motor1.is_some() {
-            let _ = writeln!(
-                s,
-                "  {:<11} front axle {:.1} % of the traction energy (least-power split)",
-                "",
-                100.0 * c.front_share
-            );
-        }
-    }
-    s
-}
-
-/// A single-file output (`--plot`, `--trace-csv`, `--out map.png`) may name a folder that
-/// does not exist yet: create it.
-fn ensure_parent(p: &std::path::Path) -> Result<()> {
-    match p.parent().filter(|d| !d.as_os_str().is_empty()) {
-        Some(dir) => std::fs::create_dir_all(dir).map_err(|e| Error::Write { path: p.to_path_buf(), source: e }),
-        None => Ok(()),
-    }
-}
-
-/// `simulate --cycle ... --trace-csv`: one row per interval of each cycle.
-fn write_cycle_trace_csv(scan: &Scan, cfg: &crate::model::Config, p: &std::path::Path) -> Result<()> {
-    ensure_parent(p)?;
-    let cc = crate::model::energy::CycleCoeffs::new(cfg);
-    let rows: Vec<_> = scan
-        .cycles
-        .iter()
-        .map(|spec| {
-            let r = crate::sim::cycle::cycle_trace(cfg, &cc, &spec.intervals, spec.trace.has_grade());
-            (spec, r)
-        })
-        .collect();
-    let soc = cfg.energy.usable_j.is_some();
-    let circuit = cfg.energy.circuit;
-    let two = cfg.second().is_some();
-    write_atomic_with(p, |w| {
-        writeln!(
-            w,
-            "cycle,t_start_s,dt_s,speed_m_s,accel_m_s2,torque_nm,motor_speed_rad_s,loss_w,battery_w,energy_wh,missed{}{}{}{}",
-            match (two, cfg.gear_states() > 1) {
-                (false, true) => ",gear",
-                (true, true) => ",gear,motor1_gear",
-                _ => "",
-            },
-            if soc { ",soc" } else { "" },
-            if circuit { ",current_a,terminal_voltage_v" } else { "" },
-            if two { ",motor1_torque_nm,motor1_speed_rad_s,front_traction_j" } else { "" },
-        )?;
-        for (spec, r) in &rows {
-            let mut t = 0.0;
-            for row in r {
-                let (iv, o) = (&row.iv, &row.out);
-                // Two motors: the gear pair (motor 0's major), each motor's gear from 1.
-                let [_, nb] = cfg.motor_gears();
-                let gear = match (two, cfg.gear_states() > 1) {
-                    (false, true) => format!(",{}", row.gear + 1),
-                    (true, true) => format!(",{},{}", row.gear / nb + 1, row.gear % nb + 1),
-                    _ => String::new(),
-                };
-                let soc = row.soc.map_or(String::new(), |s| format!(",{s}"));
-                let circuit = if circuit { format!(",{},{}", o.current_a, o.voltage_v) } else { String::new() };
-                let second = if two {
-                    format!(",{},{},{}", o.torque_b_nm, o.motor_speed_b_rad_s, o.front_traction_j)
-                } else {
-                    String::new()
-                };
-                writeln!(
-                    w,
-                    "{},{t},{},{},{},{},{},{},{},{},{}{gear}{soc}{circuit}{second}",
-                    spec.name,
-                    iv.dt_s,
-                    iv.v_mean_m_s,
-                    iv.accel_m_s2,
-                    o.torque_nm,
-                    o.motor_speed_rad_s,
-                    o.loss_w,
-                    o.battery_w,
-                    row.energy_j / 3600.0,
-                    o.missed as u8
-                )?;
-                t += iv.dt_s;
-            }
-        }
-        Ok(())
-    })
-}
-
-/// Longest trace `simulate --plot/--trace-csv` records (8e7 steps: 3 GB in memory, 13 min
-/// of simulated time at the default 0.01 s step).
-pub const MAX_TRACE_STEPS: u64 = 80_000_000;
-
 fn cmd_simulate(
     f: &FileArgs,
     json_out: bool,
@@ -643,53 +385,31 @@ fn cmd_simulate(
     let scan = warned(Scan::load_nominal(&f.file, &f.sets, extra_cycles)?);
     let cfg = scan.nominal.resolve().map_err(|e| Error::Invalid { path: f.file.clone(), message: e.to_string() })?;
     let cycle_metrics = crate::scan::evaluate::cycles_at(&scan, &cfg);
-    if let (Some(p), false) = (&trace_csv, scan.cycles.is_empty()) {
-        write_cycle_trace_csv(&scan, &cfg, p)?;
-    }
-    if let (Some(p), false) = (&plot, scan.cycles.is_empty()) {
-        ensure_parent(p)?;
-        let cc = crate::model::energy::CycleCoeffs::new(&cfg);
-        let rows: Vec<(String, Vec<_>)> = scan
-            .cycles
-            .iter()
-            .map(|spec| {
-                let r = crate::sim::cycle::cycle_trace(&cfg, &cc, &spec.intervals, spec.trace.has_grade());
-                (spec.name.clone(), r)
-            })
-            .collect();
-        save_figure(&crate::plot::cycle::render(&scan.name, &rows, cfg.energy.circuit), p, image_scale)?;
-    }
-    let trace_csv = trace_csv.filter(|_| scan.cycles.is_empty());
-    let plot = plot.filter(|_| scan.cycles.is_empty());
-    let out = if plot.is_some() || trace_csv.is_some() {
-        // The trace is held in memory (one point per step): refuse one that is longer than
-        // any plot or CSV can use, or that would not fit.
-        let steps = scan.settings.n_steps() as u64;
-        let need = (steps + 1) * std::mem::size_of::<crate::sim::TracePoint>() as u64;
-        let avail = crate::scan::evaluate::available_memory_bytes();
-        if steps > MAX_TRACE_STEPS || avail.is_some_and(|a| need > a / 10 * 8) {
-            return Err(Error::TooLarge(format!(
-                "{}: --plot/--trace-csv: a trace of {steps} steps (about {:.1} GiB) is more than the {MAX_TRACE_STEPS} steps a trace may have, or than this machine's memory; use a larger simulation.dt_s or a shorter t_end_s",
-                f.file.display(),
-                need as f64 / (1u64 << 30) as f64,
-            )));
+    let out = if !scan.cycles.is_empty() {
+        // With cycles, the files are the cycles' traces, each traced once.
+        if plot.is_some() || trace_csv.is_some() {
+            let rows = traces::cycle_traces(&scan, &cfg);
+            if let Some(p) = &trace_csv {
+                traces::write_cycle_trace_csv(&cfg, &rows, p)?;
+            }
+            if let Some(p) = &plot {
+                traces::ensure_parent(p)?;
+                let cv = crate::plot::cycle::render(&scan.name, &rows, cfg.energy.circuit);
+                traces::save_figure(&cv, p, image_scale)?;
+            }
         }
+        simulate(&cfg, &scan.settings, StopRule::RunToEnd)
+    } else if plot.is_some() || trace_csv.is_some() {
         for p in plot.iter().chain(&trace_csv) {
-            ensure_parent(p)?;
+            traces::ensure_parent(p)?;
         }
-        let (out, trace) = simulate_trace(&cfg, &scan.settings);
+        let (out, trace) = traces::run_trace(&scan, &cfg, &f.file)?;
         if let Some(p) = &trace_csv {
-            write_atomic_with(p, |w| {
-                writeln!(w, "t_s,v_m_s,s_m,torque_nm,power_w")?;
-                for q in &trace {
-                    writeln!(w, "{},{},{},{},{}", q.t_s, q.v_m_s, q.s_m, q.torque_nm, q.power_w)?;
-                }
-                Ok(())
-            })?;
+            traces::write_trace_csv(&trace, p)?;
         }
         if let Some(p) = &plot {
             let m = Metrics::new(&cfg, &out);
-            save_figure(&crate::plot::trace::render(&scan.name, &m, &trace), p, image_scale)?;
+            traces::save_figure(&crate::plot::trace::render(&scan.name, &m, &trace), p, image_scale)?;
         }
         out
     } else {
@@ -742,11 +462,9 @@ fn cmd_optimize(f: &FileArgs, objective: &str, start: Option<Vec<f64>>, json_out
             o.evaluations,
             o.termination.as_str()
         );
-        let mut d = scan.nominal.clone();
-        for (v, x) in scan.design_vars.iter().zip(&o.x) {
-            d.set(v.path, *x);
-        }
-        print!("{}", metrics_table(&scan, &o.metrics, d.resolve().ok().as_ref()));
+        let paths: Vec<_> = scan.design_vars.iter().map(|v| v.path).collect();
+        let cfg = scan.design_at(&paths, &o.x).resolve().ok();
+        print!("{}", metrics_table(&scan, &o.metrics, cfg.as_ref()));
     }
     Ok(())
 }
@@ -760,18 +478,15 @@ fn cmd_validate(f: &FileArgs, json_out: bool) -> Result<()> {
         return Ok(());
     }
     println!("{}: ok — {}", f.file.display(), scan.name);
-    let table = |title: &str, rows: &[(String, f64, &'static str, String)]| {
+    let table = |title: &str, rows: &[crate::scan::inputs::Quantity]| {
         println!("  {title}");
         for (n, x, u, alt) in rows {
             let alt = if alt.is_empty() { String::new() } else { format!("  ({alt})") };
             println!("    {n:<36} {:>12} {u}{alt}", fmt_si(*x));
         }
     };
-    table("vehicle", &r.vehicle);
-    table("motor", &r.motor);
-    // The battery matters to drive cycles, and to full throttle where it limits the power.
-    if !scan.cycles.is_empty() || cfg_has_limit(&scan) {
-        table("battery", &r.battery);
+    for (title, rows) in r.sections() {
+        table(title, rows);
     }
     println!(
         "  speed cap v_cap {:.2} m/s ({:.1} km/h), set by the {}",
@@ -888,72 +603,6 @@ fn cmd_scan(f: &FileArgs, out: Option<PathBuf>, b: &BackendArgs, o: ScanOpts) ->
     Ok(())
 }
 
-/// An objective's value for people: plain decimals (scientific only when very small or
-/// large), with the unit of its leading linear term where it has one (`t100_s + penalties`
-/// is in seconds).
-pub fn fmt_objective(j: f64, o: &crate::objective::Objective, names: &crate::metrics::MetricNames) -> String {
-    let a = j.abs();
-    let num = if a != 0.0 && !(1e-3..1e7).contains(&a) {
-        format!("{j:.3e}")
-    } else if a >= 100.0 {
-        format!("{j:.2}")
-    } else {
-        format!("{j:.4}")
-    };
-    let unit = o.unit(names);
-    match unit {
-        Some(u) => format!("{num} {u}"),
-        None => num,
-    }
-}
-
-/// The human summary of a scan: each objective's refined optimum (or why there is none).
-pub fn scan_table(scan: &Scan, s: &ScanSummary, backend: &Backend) -> String {
-    let spec_of = |name: &str| {
-        scan.objectives.iter().find(|o| o.objective.name == name).expect("summary objectives are the scan's")
-    };
-    let mut t = String::new();
-    let _ = writeln!(t, "{} — scan on {}", s.scan, backend.describe());
-    let wd = s.objectives.keys().map(|k| k.len()).max().unwrap_or(10).max(10);
-    for (name, o) in &s.objectives {
-        let Some(best) = &o.best else {
-            if o.cells_reaching_all_events == 0 {
-                let _ = writeln!(
-                    t,
-                    "  {name:<wd$} no cell reaches every event the objective uses (see grid.csv); nothing refined"
-                );
-            } else {
-                let _ = writeln!(
-                    t,
-                    "  {name:<wd$} J = {} at the best grid cell (not refined)",
-                    fmt_objective(o.best_cell.objective, &spec_of(name).objective, &scan.metric_names)
-                );
-            }
-            continue;
-        };
-        let x: Vec<String> = best.x.iter().map(|(k, v)| format!("{k} = {v:.4}")).collect();
-        let mut notes: Vec<String> = best.on_bound.iter().map(|(k, b)| format!("{k} at its {b}")).collect();
-        if !best.feasible {
-            notes.push("infeasible".into());
-        }
-        let notes = if notes.is_empty() { String::new() } else { format!(" ({})", notes.join(", ")) };
-        let obj = &spec_of(name).objective;
-        let j = fmt_objective(best.objective, obj, &scan.metric_names);
-        let _ = writeln!(t, "  {name:<wd$} J = {j} at {}{notes}", x.join(", "));
-        // What the optimum is: the metrics its terms name, t100, consumption and range, and
-        // whether its constraints hold.
-        let value = |id| best.metrics.values.get(scan.metric_names.name_of(id)).and_then(|v| v.0);
-        let key = crate::scan::summary::key_metrics(scan, obj, value);
-        let verdict = match (obj.constraints().is_empty(), best.feasible) {
-            (true, _) => "",
-            (false, true) => "; every constraint holds",
-            (false, false) => "; a constraint is violated",
-        };
-        let _ = writeln!(t, "  {:<wd$} {}{verdict}", "", key.join(", "));
-    }
-    t
-}
-
 fn cmd_merge(dir: &std::path::Path, starts: Option<usize>, json_out: bool, image_scale: f32, csv: bool) -> Result<()> {
     let t0 = std::time::Instant::now();
     let manifests = crate::scan::shard::check_parts(dir)?;
@@ -993,19 +642,13 @@ fn cmd_merge(dir: &std::path::Path, starts: Option<usize>, json_out: bool, image
 
 fn cmd_motor_map(f: &FileArgs, extra_cycles: &[String], out: &std::path::Path, image_scale: f32) -> Result<()> {
     let scan = warned(Scan::load_with_cycles(&f.file, &f.sets, extra_cycles)?);
-    ensure_parent(out)?;
-    // With two motors, motor 1's map beside the given path: `<stem>-motor1.<ext>`.
+    traces::ensure_parent(out)?;
+    // With two motors, motor 1's map beside the given path.
     let two = scan.nominal.inputs.has_section("motors[1]");
     for k in 0..if two { 2 } else { 1 } {
         let map = crate::scan::motor_map::motor_map_of(&scan, k)?;
-        let path = if k == 0 {
-            out.to_path_buf()
-        } else {
-            let stem = out.file_stem().map_or("motor-map".into(), |s| s.to_string_lossy().into_owned());
-            let ext = out.extension().map_or("png".into(), |e| e.to_string_lossy().into_owned());
-            out.with_file_name(format!("{stem}-motor1.{ext}"))
-        };
-        save_figure(&crate::plot::heatmap::render(&map.spec).0, &path, image_scale)?;
+        let path = traces::motor_map_path(out, k);
+        traces::save_figure(&crate::plot::heatmap::render(&map.spec).0, &path, image_scale)?;
         let which = if two { format!("motor {k} map") } else { "motor map".into() };
         println!("{}: {which} written to {}", scan.name, path.display());
         for l in &map.legend {
@@ -1026,8 +669,8 @@ fn cmd_compare(
     let runs = compare::compare(&f.file, &f.sets, variants, cycles)?;
     print!("{}", compare::table(&runs));
     if let Some(p) = plot {
-        ensure_parent(p)?;
-        save_figure(&crate::plot::lines::render(&compare::plot(&runs)).0, p, image_scale)?;
+        traces::ensure_parent(p)?;
+        traces::save_figure(&crate::plot::lines::render(&compare::plot(&runs)).0, p, image_scale)?;
         println!("  plot written to {}", p.display());
     }
     Ok(())
@@ -1043,15 +686,9 @@ fn cmd_fronts(
     use crate::scan::fronts;
     let (a, b) = fronts::parse_pair(pair)?;
     let (plot, read) = fronts::overlay(dirs, &a, &b, subject_to)?;
-    let out = out.map_or_else(
-        || {
-            PathBuf::from("out")
-                .join(format!("{}.png", fronts::base(&a, &b, subject_to).replacen("pareto", "fronts", 1)))
-        },
-        std::path::Path::to_path_buf,
-    );
-    ensure_parent(&out)?;
-    save_figure(&crate::plot::scatter::render(&plot), &out, image_scale)?;
+    let out = out.map_or_else(|| traces::fronts_path(&a, &b, subject_to), std::path::Path::to_path_buf);
+    traces::ensure_parent(&out)?;
+    traces::save_figure(&crate::plot::scatter::render(&plot), &out, image_scale)?;
     println!("fronts of {a} vs {b} written to {}", out.display());
     for f in &read {
         println!("  {}: {} points", f.label, f.points.len());
@@ -1152,9 +789,4 @@ fn cmd_bench(b: &BackendArgs, points: usize, steps: u32, reps: usize, json_out: 
         }
     }
     Ok(())
-}
-
-/// Whether the nominal design has a battery discharge limit (which acts at full throttle).
-fn cfg_has_limit(scan: &Scan) -> bool {
-    scan.nominal.get(crate::model::params::ParamPath::BatteryDischargeMax).is_some()
 }

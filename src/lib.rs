@@ -14,6 +14,7 @@ pub mod columnar;
 pub mod error;
 pub mod grid;
 pub mod io;
+pub mod keys;
 pub mod metrics;
 pub mod model;
 pub mod objective;

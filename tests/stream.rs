@@ -8,10 +8,10 @@
 use std::path::Path;
 
 use drivespace::scan::evaluate::{Grid, evaluate, evaluate_cells};
+use drivespace::scan::gridfile::ParquetSource;
 use drivespace::scan::pipeline::{RunOptions, run_scan, run_scan_grid};
 use drivespace::scan::reduce::Reductions;
 use drivespace::scan::shard::Shard;
-use drivespace::scan::gridfile::ParquetSource;
 use drivespace::scan::stream::Results;
 use drivespace::sim::select::Backend;
 

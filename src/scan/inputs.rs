@@ -5,15 +5,24 @@ use serde::Serialize;
 
 use super::Scan;
 
+/// One resolved quantity: `(quantity, SI value, SI unit, datasheet form)`.
+pub type Quantity = (String, f64, &'static str, String);
+
 /// What `validate` prints: the resolved vehicle, every input and derived quantity.
 #[derive(Debug, Clone, Serialize)]
 pub struct Resolved {
     pub file: String,
     pub scan: String,
     /// `(quantity, SI value, SI unit, datasheet form)`.
-    pub vehicle: Vec<(String, f64, &'static str, String)>,
-    pub motor: Vec<(String, f64, &'static str, String)>,
-    pub battery: Vec<(String, f64, &'static str, String)>,
+    pub vehicle: Vec<Quantity>,
+    pub motor: Vec<Quantity>,
+    pub battery: Vec<Quantity>,
+    /// The `[couplings]` the file gives (every key of the section, from the registry's rows).
+    pub couplings: Vec<Quantity>,
+    /// Whether the battery matters to the scan: it drives cycles, or its discharge limit
+    /// bounds full throttle.
+    #[serde(skip)]
+    pub battery_shown: bool,
     pub speed_cap_m_s: f64,
     pub speed_cap_set_by: &'static str,
     pub cycles: Vec<String>,
@@ -228,12 +237,24 @@ pub fn resolved(scan: &Scan, cfg: &crate::model::Config) -> Resolved {
             format!("{:.0} kW", e.regen_max_power_w / 1000.0),
         ));
     }
+    let couplings = crate::model::registry::KEYS
+        .iter()
+        .zip(crate::model::params::ParamPath::ALL)
+        .filter(|(k, _)| k.section() == "couplings")
+        .filter_map(|(k, p)| {
+            let text = k.label.rsplit_once(" [").map_or(k.label, |(t, _)| t);
+            scan.nominal.get(*p).map(|x| q(text, x, k.unit, String::new()))
+        })
+        .collect();
     Resolved {
         file: scan.path.display().to_string(),
         scan: scan.name.clone(),
         vehicle,
         motor,
         battery,
+        couplings,
+        battery_shown: !scan.cycles.is_empty()
+            || scan.nominal.get(crate::model::params::ParamPath::BatteryDischargeMax).is_some(),
         speed_cap_m_s: cfg.top_gear().speed_cap_m_s(),
         speed_cap_set_by: if cfg.top_gear().limiter_binds() { "limiter" } else { "motor speed" },
         cycles: scan
@@ -242,6 +263,22 @@ pub fn resolved(scan: &Scan, cfg: &crate::model::Config) -> Resolved {
             .map(|c| format!("{} ({:.0} s, {:.3} km)", c.name, c.trace.duration_s(), c.distance_m / 1000.0))
             .collect(),
         defaults_applied: scan.defaults_applied.clone(),
+    }
+}
+
+impl Resolved {
+    /// The sections every view of the inputs shows (`validate`, report.md, report.html), in
+    /// order: the vehicle, the motor, the couplings where the file gives some, the battery
+    /// where it matters.
+    pub fn sections(&self) -> Vec<(&'static str, &[Quantity])> {
+        let mut s: Vec<(&'static str, &[Quantity])> = vec![("vehicle", &self.vehicle), ("motor", &self.motor)];
+        if !self.couplings.is_empty() {
+            s.push(("couplings", &self.couplings));
+        }
+        if self.battery_shown {
+            s.push(("battery", &self.battery));
+        }
+        s
     }
 }
 

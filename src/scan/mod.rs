@@ -29,6 +29,8 @@ pub mod refine;
 pub mod shard;
 pub mod stream;
 pub mod summary;
+pub mod tables;
+pub mod traces;
 pub mod validate;
 
 use crate::model::params::Num;

@@ -24,13 +24,11 @@ impl Inputs {
             return Inputs { sections: vec![], defaults_applied: vec![] };
         };
         let r: Resolved = resolved(scan, &cfg);
-        let rows = |v: &[(String, f64, &'static str, String)]| -> Vec<[String; 4]> {
+        let rows = |v: &[crate::scan::inputs::Quantity]| -> Vec<[String; 4]> {
             v.iter().map(|(n, x, u, alt)| [n.clone(), fmt_sig(*x, 6), u.to_string(), alt.clone()]).collect()
         };
-        let mut sections = vec![("vehicle".to_string(), rows(&r.vehicle)), ("motor".to_string(), rows(&r.motor))];
-        if !scan.cycles.is_empty() {
-            sections.push(("battery".to_string(), rows(&r.battery)));
-        }
+        let mut sections: Vec<(String, Vec<[String; 4]>)> =
+            r.sections().into_iter().map(|(title, v)| (title.to_string(), rows(v))).collect();
         let mut other = vec![[
             "speed cap v_cap".to_string(),
             fmt_sig(r.speed_cap_m_s, 6),
