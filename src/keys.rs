@@ -121,17 +121,7 @@ pub fn markdown() -> String {
         gate_text(Gate::Always),
         true,
     );
-    let gates = [
-        Gate::Always,
-        Gate::Epa,
-        Gate::Gears,
-        Gate::BatteryLimit,
-        Gate::Circuit,
-        Gate::TwoMotors,
-        Gate::ContinuousRating,
-        Gate::Elasticity,
-    ];
-    for gate in gates {
+    for gate in Gate::ALL {
         for r in SCALAR_ROWS.iter().filter(|r| r.gate == gate) {
             row(&mut s, r.name, r.label, r.unit, gate_text(gate), r.drawn);
         }

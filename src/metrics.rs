@@ -304,6 +304,20 @@ pub struct Features {
     pub elasticity: Option<(usize, usize)>,
 }
 
+impl Gate {
+    /// Every gate, in output order.
+    pub const ALL: [Gate; 8] = [
+        Gate::Always,
+        Gate::Epa,
+        Gate::Gears,
+        Gate::BatteryLimit,
+        Gate::Circuit,
+        Gate::TwoMotors,
+        Gate::ContinuousRating,
+        Gate::Elasticity,
+    ];
+}
+
 impl Features {
     /// Whether the scan carries the metrics of `gate` (the EPA label's: decided by its cycles).
     pub fn has(&self, gate: Gate) -> bool {
@@ -466,17 +480,7 @@ impl MetricNames {
             }
         }
         let find = |n: &str| cycle_names.iter().position(|c| c == n);
-        let gates = [
-            Gate::Always,
-            Gate::Epa,
-            Gate::Gears,
-            Gate::BatteryLimit,
-            Gate::Circuit,
-            Gate::TwoMotors,
-            Gate::ContinuousRating,
-            Gate::Elasticity,
-        ];
-        for gate in gates.into_iter().filter(|g| features.has(*g)) {
+        for gate in Gate::ALL.into_iter().filter(|g| features.has(*g)) {
             for r in SCALAR_ROWS.iter().filter(|r| r.gate == gate) {
                 e.push((r.name.into(), r.id, r.label));
             }
