@@ -1,11 +1,11 @@
 //! The reference of every scan-file key and every metric, generated from their rows: the
-//! input registry ([`crate::model::registry::KEYS`]) and the metric rows
+//! input registry ([`crate::model::registry::keys`]) and the metric rows
 //! ([`crate::metrics::SCALAR_ROWS`], [`crate::metrics::CYCLE_ROWS`]). `drivespace keys`
 //! prints it; `docs/reference.md` holds the Markdown form, which a test compares with
 //! [`markdown`], so that the documented keys cannot drift from the parsed ones.
 
 use crate::metrics::{CYCLE_ROWS, Gate, SCALAR_ROWS};
-use crate::model::registry::{KEYS, Key, Kind, Need, When};
+use crate::model::registry::{Key, Kind, Need, When, keys};
 
 /// What a key holds, as the reference says it.
 fn kind_text(k: Kind) -> String {
@@ -84,7 +84,7 @@ pub fn markdown() -> String {
          in the registry's order. Numeric keys can be `--set`, grid axes and design variables.\n\n\
          | key | holds | unit | default | required |\n|---|---|---|---|---|\n",
     );
-    for k in KEYS {
+    for k in keys() {
         s.push_str(&format!(
             "| `{}` | {} | {} | {} | {} |\n",
             k.path,
@@ -162,8 +162,8 @@ pub fn markdown() -> String {
 /// The reference as plain text: one line per key and per metric.
 pub fn text() -> String {
     let mut s = String::new();
-    let w = KEYS.iter().map(|k| k.path.len()).max().unwrap_or(0);
-    for k in KEYS {
+    let w = keys().iter().map(|k| k.path.len()).max().unwrap_or(0);
+    for k in keys() {
         let mut line = format!("{:w$}  {}", k.path, kind_text(k.kind));
         if !k.unit.is_empty() {
             line.push_str(&format!(" [{}]", k.unit));

@@ -300,7 +300,7 @@ fn the_key_reference_is_generated_from_the_rows() {
         "docs/reference.md's tables differ from `drivespace keys --markdown`; regenerate them"
     );
     // Every numeric key and every scalar metric is in it, once.
-    for k in drivespace::model::registry::KEYS {
+    for k in drivespace::model::registry::keys() {
         assert_eq!(generated.matches(&format!("| `{}` |", k.path)).count(), 1, "{}", k.path);
     }
     for r in drivespace::metrics::SCALAR_ROWS {

@@ -4,7 +4,7 @@
 //! grid against the exact split) and on the GPU; and their bad input.
 
 use drivespace::model::energy::CycleCoeffs;
-use drivespace::model::params::ParamPath;
+use drivespace::model::params::{MotorKey, ParamPath};
 use drivespace::model::trace::Trace;
 use drivespace::model::{Coeffs, Config, Curve, ZoneCurve};
 use drivespace::scan::Scan;
@@ -97,7 +97,11 @@ fn scan(text: &str) -> Scan {
 /// A grid over both ratios.
 fn configs(s: &Scan, n: usize) -> Vec<Config> {
     // Motor 1's ratio fastest.
-    crate::common::grid_of(s, (ParamPath::M1GearRatio, 6.0, 13.0, n), (ParamPath::M0GearRatio, 5.0, 13.0, n))
+    crate::common::grid_of(
+        s,
+        (ParamPath::motor(1, MotorKey::GearRatio), 6.0, 13.0, n),
+        (ParamPath::motor(0, MotorKey::GearRatio), 5.0, 13.0, n),
+    )
 }
 
 const TRACTION: &str = "[traction]\nenabled = true\nfriction_coefficient = 1.0\nfront_axle_load_fraction = 0.48\ncg_height_m = 0.55\nwheelbase_m = 2.875\n";
@@ -191,10 +195,10 @@ gpu_test!(gpu_parity_with_table_motors, |g| {
         // A torque scale per configuration on each table.
         for (k, c) in cfgs.iter_mut().enumerate() {
             let mut d = s.nominal.clone();
-            d.set(ParamPath::M0GearRatio, c.gear_ratio);
-            d.set(ParamPath::M1GearRatio, c.second().unwrap().gear_ratio);
-            d.set(ParamPath::M0MaxTorque, 200.0 + (k % 5) as f64 * 20.0);
-            d.set(ParamPath::M1MaxTorque, 380.0 + (k % 7) as f64 * 15.0);
+            d.set(ParamPath::motor(0, MotorKey::GearRatio), c.gear_ratio);
+            d.set(ParamPath::motor(1, MotorKey::GearRatio), c.second().unwrap().gear_ratio);
+            d.set(ParamPath::motor(0, MotorKey::MaxTorque), 200.0 + (k % 5) as f64 * 20.0);
+            d.set(ParamPath::motor(1, MotorKey::MaxTorque), 380.0 + (k % 7) as f64 * 15.0);
             *c = d.resolve().unwrap();
         }
         assert_gpu_parity(&g, &format!("table motors, {tag}"), &cfgs, &s.settings);
@@ -479,8 +483,8 @@ gpu_test!(gpu_parity_with_a_gearbox_per_motor, |g| {
         for i in 0..6 {
             for j in 0..6 {
                 let mut d = s.nominal.clone();
-                d.set(ParamPath::M0MaxTorque, 200.0 + 40.0 * i as f64);
-                d.set(ParamPath::M1MaxTorque, 400.0 + 60.0 * j as f64);
+                d.set(ParamPath::motor(0, MotorKey::MaxTorque), 200.0 + 40.0 * i as f64);
+                d.set(ParamPath::motor(1, MotorKey::MaxTorque), 400.0 + 60.0 * j as f64);
                 cfgs.push(d.resolve().unwrap());
             }
         }
@@ -602,8 +606,8 @@ fn a_motors_gear_is_a_path_like_any_other() {
     // motors[1].gear_ratios[j] as a design path: the design at (14, 7.5) is the file with
     // those ratios.
     let s = Scan::from_text(&repo("awd-gearbox.toml"), &taycan_like(""), &[]).unwrap();
-    let paths = [ParamPath::M1GearRatio0, ParamPath::M1GearRatio1];
-    assert_eq!(ParamPath::parse("motors[1].gear_ratios[1]"), Some(ParamPath::M1GearRatio1));
+    let paths = [ParamPath::motor(1, MotorKey::GearRatio0), ParamPath::motor(1, MotorKey::GearRatio1)];
+    assert_eq!(ParamPath::parse("motors[1].gear_ratios[1]"), Some(ParamPath::motor(1, MotorKey::GearRatio1)));
     let at = s.design_at(&paths, &[14.0, 7.5]).resolve().unwrap();
     let sets = vec!["motors[1].gear_ratios=[14.0, 7.5]".to_string()];
     let want = Scan::from_text(&repo("awd-gearbox.toml"), &taycan_like(""), &sets).unwrap().nominal.resolve().unwrap();

@@ -5,7 +5,7 @@
 //! shipped scans, and bad input.
 
 use drivespace::model::energy::{CycleCoeffs, interval_two_with, interval_with};
-use drivespace::model::params::ParamPath;
+use drivespace::model::params::{MotorKey, ParamPath};
 use drivespace::model::trace::Trace;
 use drivespace::model::{Coeffs, Config, Curve, ZoneCurve};
 use drivespace::scan::Scan;
@@ -206,7 +206,11 @@ fn a_traction_limited_launch_matches_the_closed_form() {
 /// A grid of two-motor configurations over both ratios (and variants of the file).
 fn configs(s: &Scan, n: usize) -> Vec<Config> {
     // Motor 1's ratio fastest.
-    crate::common::grid_of(s, (ParamPath::M1GearRatio, 5.0, 15.0, n), (ParamPath::M0GearRatio, 4.0, 16.0, n))
+    crate::common::grid_of(
+        s,
+        (ParamPath::motor(1, MotorKey::GearRatio), 5.0, 15.0, n),
+        (ParamPath::motor(0, MotorKey::GearRatio), 4.0, 16.0, n),
+    )
 }
 
 const VARIANTS: [(&str, &str, &[&str]); 4] = [

@@ -11,7 +11,9 @@ use std::sync::Arc;
 use super::curve::{NO_BATTERY_LIMIT_W, TableError};
 use super::energy::{Energy, NO_REGEN_LIMIT_W};
 use super::registry::ParamPath as P;
-pub use super::registry::{INPUT_MAX_MAGNITUDE, INPUT_MIN_MAGNITUDE, Inputs, Num, ParamPath, in_input_scale, shown};
+pub use super::registry::{
+    INPUT_MAX_MAGNITUDE, INPUT_MIN_MAGNITUDE, Inputs, MAX_MOTORS, MotorKey, Num, ParamPath, in_input_scale, shown,
+};
 use super::{Config, Curve, MAX_GEARS, TorqueTable, Traction, ZoneCurve};
 
 /// What an error is about: an input key, a section, or a derived quantity.
@@ -258,59 +260,52 @@ pub const SINGLE_MOTOR: MotorKeys = MotorKeys {
     disconnect: None,
 };
 
-/// The motors of a `[[motors]]` file, entry 0 and 1.
-pub const MOTORS: [MotorKeys; 2] = [
+/// The keys of entry `k` of a `[[motors]]` file: the registry's template for motor `k`.
+pub const fn motor_keys(k: usize) -> MotorKeys {
+    use super::registry::MotorKey as MK;
     MotorKeys {
-        kind: P::M0Kind,
-        gear_ratio: P::M0GearRatio,
-        gear_ratios: P::M0GearRatios,
-        shift_time: P::M0ShiftTime,
-        gearbox_mass: P::M0GearboxMass,
-        rotor_inertia: P::M0RotorInertia,
-        drive_efficiency: P::M0DriveEfficiency,
-        friction: P::M0FrictionTorque,
-        max_torque: P::M0MaxTorque,
-        max_speed: P::M0MaxSpeed,
-        max_speed_rpm: P::M0MaxSpeedRpm,
-        base_speed: P::M0BaseSpeed,
-        base_speed_rpm: P::M0BaseSpeedRpm,
-        zone_ratio: P::M0ZoneRatio,
-        max_power_kw: P::M0MaxPowerKw,
-        constant_power_end: P::M0ConstantPowerEnd,
-        losses: [P::M0LossCopper, P::M0LossInverter, P::M0LossIron, P::M0LossEddy, P::M0LossConstant],
-        spin_scaling: P::M0LossSpinScaling,
-        map_file: P::M0MapFile,
-        points: P::M0Points,
-        table_file: P::M0TableFile,
-        axle: Some(P::M0Axle),
-        disconnect: Some(P::M0Disconnect),
-    },
-    MotorKeys {
-        kind: P::M1Kind,
-        gear_ratio: P::M1GearRatio,
-        gear_ratios: P::M1GearRatios,
-        shift_time: P::M1ShiftTime,
-        gearbox_mass: P::M1GearboxMass,
-        rotor_inertia: P::M1RotorInertia,
-        drive_efficiency: P::M1DriveEfficiency,
-        friction: P::M1FrictionTorque,
-        max_torque: P::M1MaxTorque,
-        max_speed: P::M1MaxSpeed,
-        max_speed_rpm: P::M1MaxSpeedRpm,
-        base_speed: P::M1BaseSpeed,
-        base_speed_rpm: P::M1BaseSpeedRpm,
-        zone_ratio: P::M1ZoneRatio,
-        max_power_kw: P::M1MaxPowerKw,
-        constant_power_end: P::M1ConstantPowerEnd,
-        losses: [P::M1LossCopper, P::M1LossInverter, P::M1LossIron, P::M1LossEddy, P::M1LossConstant],
-        spin_scaling: P::M1LossSpinScaling,
-        map_file: P::M1MapFile,
-        points: P::M1Points,
-        table_file: P::M1TableFile,
-        axle: Some(P::M1Axle),
-        disconnect: Some(P::M1Disconnect),
-    },
-];
+        kind: P::motor(k, MK::Kind),
+        gear_ratio: P::motor(k, MK::GearRatio),
+        gear_ratios: P::motor(k, MK::GearRatios),
+        shift_time: P::motor(k, MK::ShiftTime),
+        gearbox_mass: P::motor(k, MK::GearboxMass),
+        rotor_inertia: P::motor(k, MK::RotorInertia),
+        drive_efficiency: P::motor(k, MK::DriveEfficiency),
+        friction: P::motor(k, MK::FrictionTorque),
+        max_torque: P::motor(k, MK::MaxTorque),
+        max_speed: P::motor(k, MK::MaxSpeed),
+        max_speed_rpm: P::motor(k, MK::MaxSpeedRpm),
+        base_speed: P::motor(k, MK::BaseSpeed),
+        base_speed_rpm: P::motor(k, MK::BaseSpeedRpm),
+        zone_ratio: P::motor(k, MK::ZoneRatio),
+        max_power_kw: P::motor(k, MK::MaxPowerKw),
+        constant_power_end: P::motor(k, MK::ConstantPowerEnd),
+        losses: [
+            P::motor(k, MK::LossCopper),
+            P::motor(k, MK::LossInverter),
+            P::motor(k, MK::LossIron),
+            P::motor(k, MK::LossEddy),
+            P::motor(k, MK::LossConstant),
+        ],
+        spin_scaling: P::motor(k, MK::LossSpinScaling),
+        map_file: P::motor(k, MK::MapFile),
+        points: P::motor(k, MK::Points),
+        table_file: P::motor(k, MK::TableFile),
+        axle: Some(P::motor(k, MK::Axle)),
+        disconnect: Some(P::motor(k, MK::Disconnect)),
+    }
+}
+
+/// The motors of a `[[motors]]` file, entry by entry.
+pub const MOTORS: [MotorKeys; MAX_MOTORS] = {
+    let mut a = [motor_keys(0); MAX_MOTORS];
+    let mut k = 1;
+    while k < MAX_MOTORS {
+        a[k] = motor_keys(k);
+        k += 1;
+    }
+    a
+};
 
 /// One motor's own resolved quantities ([`Design::motor_parts`]).
 struct MotorParts {
@@ -811,7 +806,7 @@ impl Design {
             self.axle_of(k)?;
         }
         if n == 2 && self.axle_of(&MOTORS[0])? == self.axle_of(&MOTORS[1])? {
-            let p = P::M1Axle;
+            let p = MOTORS[1].axle.unwrap_or(MOTORS[1].kind);
             return Err(err(
                 p,
                 self.given_text(p),
@@ -1068,8 +1063,9 @@ impl Design {
             None
         };
         let energy = self.energy(&motor0)?;
-        if let Some(key) =
-            [(&self.map, k0.map_file), (&self.map_b, P::M1MapFile)].iter().find_map(|(m, k)| m.as_ref().map(|_| *k))
+        if let Some(key) = [(&self.map, k0.map_file), (&self.map_b, MOTORS[1].map_file)]
+            .iter()
+            .find_map(|(m, k)| m.as_ref().map(|_| *k))
         {
             // Not yet combined: the discharge limit's closed form uses the loss model.
             if energy.has_discharge_limit() {

@@ -152,21 +152,53 @@ macro_rules! mkey {
     };
 }
 
+/// A key of the registry: its index in [`keys`]. The shared and one-motor keys are named
+/// constants (`ParamPath::BodyMass`); a `[[motors]]` entry's key is
+/// [`ParamPath::motor`]`(k, MotorKey::…)`, one template row expanded for every motor.
+#[derive(Clone, Copy, PartialEq, Eq, Hash, PartialOrd, Ord)]
+pub struct ParamPath(u16);
+
+impl std::fmt::Debug for ParamPath {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        write!(f, "ParamPath({:?})", self.name())
+    }
+}
+
 macro_rules! registry {
     ($($(#[$doc:meta])* $id:ident = $row:expr;)*) => {
-        /// Every key of the registry, in its order ([`KEYS`] holds the rows).
+        /// The indices of the shared and one-motor keys.
+        #[allow(non_camel_case_types, dead_code, clippy::upper_case_acronyms, clippy::enum_variant_names)]
+        #[repr(u16)]
+        enum Base {
+            $($id,)*
+        }
+
+        #[allow(non_upper_case_globals)]
+        impl ParamPath {
+            $($(#[$doc])* pub const $id: ParamPath = ParamPath(Base::$id as u16);)*
+        }
+
+        /// The rows of the shared and one-motor keys, in [`ParamPath`]'s order.
+        const BASE_KEYS: &[Key] = &[$($row,)*];
+    };
+}
+
+macro_rules! motor_template {
+    ($($(#[$doc:meta])* $id:ident = $row:expr;)*) => {
+        /// A key of a `[[motors]]` entry, `motors[k].<key>`: one row of the template,
+        /// written for motor 0 and expanded for every motor ([`keys`]).
         #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, PartialOrd, Ord)]
-        pub enum ParamPath {
+        pub enum MotorKey {
             $($(#[$doc])* $id,)*
         }
 
-        /// The rows, in [`ParamPath`]'s order.
-        pub const KEYS: &[Key] = &[$($row,)*];
-
-        impl ParamPath {
-            /// Every key, in order.
-            pub const ALL: &'static [ParamPath] = &[$(ParamPath::$id,)*];
+        impl MotorKey {
+            /// Every per-motor key, in template order.
+            pub const ALL: &'static [MotorKey] = &[$(MotorKey::$id,)*];
         }
+
+        /// The template: motor 0's rows (`motors[0].…`, labelled `motor 0 …`).
+        const MOTOR_TEMPLATE: &[Key] = &[$($row,)*];
     };
 }
 
@@ -275,102 +307,174 @@ registry! {
     MapFile = key("motor.efficiency_map.file", Kind::Text, "efficiency map file", "");
     LossSpinScaling = key("motor.losses.spin_scaling", Kind::Choice(&["sqrt", "rated_power"]), "spin-loss size", "")
         .default_text("sqrt (sqrt(P_N 100 kW))").when(When::CyclesOr("battery.max_discharge_power_kw"));
-    // The motors of a `[[motors]]` file (all-wheel drive): `motors[k].<key>`, each the twin of
-    // a `[motor]` or per-motor `[vehicle]` key above.
-    M0Kind = mkey!(0, "kind", Kind::Choice(&["pmsm", "induction", "table"]), "kind", "").need(Need::InSection);
-    M0Axle = mkey!(0, "axle", Kind::Choice(&["front", "rear"]), "axle", "").need(Need::InSection);
-    M0Disconnect = mkey!(0, "disconnect", Kind::Flag, "disconnect clutch", "");
-    M0GearRatio = mkey!(0, "gear_ratio", Kind::Number, "gear ratio i [-]", "-").need(Need::Unless(&["motors[0].gear_ratios"]));
-    M0GearRatios = mkey!(0, "gear_ratios", Kind::List, "gear ratios [-]", "-");
-    M0GearRatio0 = motor_gear(ParamPath::M0GearRatios, 0, "motor 0 first gear ratio [-]", "motors[0].gear_ratios[0]");
-    M0GearRatio1 = motor_gear(ParamPath::M0GearRatios, 1, "motor 0 second gear ratio [-]", "motors[0].gear_ratios[1]");
-    M0GearRatio2 = motor_gear(ParamPath::M0GearRatios, 2, "motor 0 third gear ratio [-]", "motors[0].gear_ratios[2]");
-    M0GearRatio3 = motor_gear(ParamPath::M0GearRatios, 3, "motor 0 fourth gear ratio [-]", "motors[0].gear_ratios[3]");
-    M0ShiftTime = mkey!(0, "shift_time_s", Kind::Number, "shift time [s]", "s").default(0.0, "0").when(When::With("motors[0].gear_ratios"));
-    M0GearboxMass = mkey!(0, "gearbox_mass_kg_per_extra_gear", Kind::Number, "gearbox mass per extra gear [kg]", "kg")
+}
+
+// The motors of a `[[motors]]` file (all-wheel drive): `motors[k].<key>`, each the twin of a
+// `[motor]` or per-motor `[vehicle]` key above, written once for motor 0.
+motor_template! {
+    Kind = mkey!(0, "kind", Kind::Choice(&["pmsm", "induction", "table"]), "kind", "").need(Need::InSection);
+    Axle = mkey!(0, "axle", Kind::Choice(&["front", "rear"]), "axle", "").need(Need::InSection);
+    Disconnect = mkey!(0, "disconnect", Kind::Flag, "disconnect clutch", "");
+    GearRatio = mkey!(0, "gear_ratio", Kind::Number, "gear ratio i [-]", "-").need(Need::Unless(&["motors[0].gear_ratios"]));
+    GearRatios = mkey!(0, "gear_ratios", Kind::List, "gear ratios [-]", "-");
+    GearRatio0 = motor_gear(ParamPath::motor(0, MotorKey::GearRatios), 0, "motor 0 first gear ratio [-]", "motors[0].gear_ratios[0]");
+    GearRatio1 = motor_gear(ParamPath::motor(0, MotorKey::GearRatios), 1, "motor 0 second gear ratio [-]", "motors[0].gear_ratios[1]");
+    GearRatio2 = motor_gear(ParamPath::motor(0, MotorKey::GearRatios), 2, "motor 0 third gear ratio [-]", "motors[0].gear_ratios[2]");
+    GearRatio3 = motor_gear(ParamPath::motor(0, MotorKey::GearRatios), 3, "motor 0 fourth gear ratio [-]", "motors[0].gear_ratios[3]");
+    ShiftTime = mkey!(0, "shift_time_s", Kind::Number, "shift time [s]", "s").default(0.0, "0").when(When::With("motors[0].gear_ratios"));
+    GearboxMass = mkey!(0, "gearbox_mass_kg_per_extra_gear", Kind::Number, "gearbox mass per extra gear [kg]", "kg")
         .default(0.0, "0").when(When::With("motors[0].gear_ratios"));
-    M0RotorInertia = mkey!(0, "rotor_inertia_kg_m2", Kind::Number, "rotor inertia J [kg m^2]", "kg m^2")
+    RotorInertia = mkey!(0, "rotor_inertia_kg_m2", Kind::Number, "rotor inertia J [kg m^2]", "kg m^2")
         .default_text("0.05 kg m^2 per 100 kW of the motor's P_N (the paper's coupling)")
         .when(When::Without("couplings.rotor_inertia_kg_m2_per_kw"));
-    M0DriveEfficiency = mkey!(0, "drive_efficiency", Kind::Number, "drive efficiency eta [-]", "-")
+    DriveEfficiency = mkey!(0, "drive_efficiency", Kind::Number, "drive efficiency eta [-]", "-")
         .default(0.97, "0.97 (M_mu = M_max (1 - eta))").when(When::Without("motors[0].friction_torque_nm"));
-    M0FrictionTorque = mkey!(0, "friction_torque_nm", Kind::Number, "friction torque M_mu [Nm]", "Nm");
-    M0MaxTorque = mkey!(0, "max_torque_nm", Kind::Number, "peak torque M_max [Nm]", "Nm").need(Need::ForKinds(ZONES, &[]));
-    M0MaxSpeed = mkey!(0, "max_speed_rad_s", Kind::Number, "max speed w_max [rad/s]", "rad/s").need(Need::ForKinds(ZONES, &[]));
-    M0MaxSpeedRpm = mkey!(0, "max_speed_rpm", Kind::Number, "max speed [rpm]", "rpm").form_of(ParamPath::M0MaxSpeed);
-    M0BaseSpeed = mkey!(0, "base_speed_rad_s", Kind::Number, "base speed w_N [rad/s]", "rad/s").need(Need::ForKinds(ZONES, &[]));
-    M0BaseSpeedRpm = mkey!(0, "base_speed_rpm", Kind::Number, "base speed [rpm]", "rpm").form_of(ParamPath::M0BaseSpeed);
-    M0ZoneRatio = mkey!(0, "zone_ratio", Kind::Number, "zone ratio w_max/w_N [-]", "-").for_kinds(&["pmsm"]).form_of(ParamPath::M0BaseSpeed);
-    M0MaxPowerKw = mkey!(0, "max_power_kw", Kind::Number, "peak power [kW]", "kW").form_of(ParamPath::M0BaseSpeed);
-    M0ConstantPowerEnd = mkey!(0, "constant_power_end_rad_s", Kind::Number, "constant-power end w_2 [rad/s]", "rad/s")
+    FrictionTorque = mkey!(0, "friction_torque_nm", Kind::Number, "friction torque M_mu [Nm]", "Nm");
+    MaxTorque = mkey!(0, "max_torque_nm", Kind::Number, "peak torque M_max [Nm]", "Nm").need(Need::ForKinds(ZONES, &[]));
+    MaxSpeed = mkey!(0, "max_speed_rad_s", Kind::Number, "max speed w_max [rad/s]", "rad/s").need(Need::ForKinds(ZONES, &[]));
+    MaxSpeedRpm = mkey!(0, "max_speed_rpm", Kind::Number, "max speed [rpm]", "rpm").form_of(ParamPath::motor(0, MotorKey::MaxSpeed));
+    BaseSpeed = mkey!(0, "base_speed_rad_s", Kind::Number, "base speed w_N [rad/s]", "rad/s").need(Need::ForKinds(ZONES, &[]));
+    BaseSpeedRpm = mkey!(0, "base_speed_rpm", Kind::Number, "base speed [rpm]", "rpm").form_of(ParamPath::motor(0, MotorKey::BaseSpeed));
+    ZoneRatio = mkey!(0, "zone_ratio", Kind::Number, "zone ratio w_max/w_N [-]", "-").for_kinds(&["pmsm"]).form_of(ParamPath::motor(0, MotorKey::BaseSpeed));
+    MaxPowerKw = mkey!(0, "max_power_kw", Kind::Number, "peak power [kW]", "kW").form_of(ParamPath::motor(0, MotorKey::BaseSpeed));
+    ConstantPowerEnd = mkey!(0, "constant_power_end_rad_s", Kind::Number, "constant-power end w_2 [rad/s]", "rad/s")
         .need(Need::ForKinds(&["induction"], &[])).for_kinds(&["induction"]);
-    M0Points = mkey!(0, "points", Kind::Points, "torque table points", "").need(Need::ForKinds(&["table"], &[]))
+    Points = mkey!(0, "points", Kind::Points, "torque table points", "").need(Need::ForKinds(&["table"], &[]))
         .for_kinds(&["table"]);
-    M0TableFile = mkey!(0, "file", Kind::Text, "torque table file", "").for_kinds(&["table"]).form_of(ParamPath::M0Points);
-    M0MapFile = mkey!(0, "efficiency_map.file", Kind::Text, "efficiency map file", "");
-    M0LossCopper = mkey!(0, "losses.copper", Kind::Number, "copper loss coefficient [-]", "-").default(0.035, "0.035").when(When::CyclesOr("battery.max_discharge_power_kw"));
-    M0LossInverter = mkey!(0, "losses.inverter", Kind::Number, "inverter loss coefficient [-]", "-").default(0.01, "0.01").when(When::CyclesOr("battery.max_discharge_power_kw"));
-    M0LossIron = mkey!(0, "losses.iron", Kind::Number, "iron loss coefficient [-]", "-").default(0.003, "0.003 (0 with [vehicle.road_load]: inside A/B/C)").when(When::CyclesOr("battery.max_discharge_power_kw"));
-    M0LossEddy = mkey!(0, "losses.eddy", Kind::Number, "eddy loss coefficient [-]", "-").default(0.0003, "0.0003 (0 with [vehicle.road_load]: inside A/B/C)").when(When::CyclesOr("battery.max_discharge_power_kw"));
-    M0LossConstant = mkey!(0, "losses.constant", Kind::Number, "constant loss coefficient [-]", "-").default(0.0, "0").when(When::CyclesOr("battery.max_discharge_power_kw"));
-    M0LossSpinScaling = mkey!(0, "losses.spin_scaling", Kind::Choice(&["sqrt", "rated_power"]), "spin-loss size", "")
+    TableFile = mkey!(0, "file", Kind::Text, "torque table file", "").for_kinds(&["table"]).form_of(ParamPath::motor(0, MotorKey::Points));
+    MapFile = mkey!(0, "efficiency_map.file", Kind::Text, "efficiency map file", "");
+    LossCopper = mkey!(0, "losses.copper", Kind::Number, "copper loss coefficient [-]", "-").default(0.035, "0.035").when(When::CyclesOr("battery.max_discharge_power_kw"));
+    LossInverter = mkey!(0, "losses.inverter", Kind::Number, "inverter loss coefficient [-]", "-").default(0.01, "0.01").when(When::CyclesOr("battery.max_discharge_power_kw"));
+    LossIron = mkey!(0, "losses.iron", Kind::Number, "iron loss coefficient [-]", "-").default(0.003, "0.003 (0 with [vehicle.road_load]: inside A/B/C)").when(When::CyclesOr("battery.max_discharge_power_kw"));
+    LossEddy = mkey!(0, "losses.eddy", Kind::Number, "eddy loss coefficient [-]", "-").default(0.0003, "0.0003 (0 with [vehicle.road_load]: inside A/B/C)").when(When::CyclesOr("battery.max_discharge_power_kw"));
+    LossConstant = mkey!(0, "losses.constant", Kind::Number, "constant loss coefficient [-]", "-").default(0.0, "0").when(When::CyclesOr("battery.max_discharge_power_kw"));
+    LossSpinScaling = mkey!(0, "losses.spin_scaling", Kind::Choice(&["sqrt", "rated_power"]), "spin-loss size", "")
         .default_text("sqrt (sqrt(P_N 100 kW))").when(When::CyclesOr("battery.max_discharge_power_kw"));
-    M1Kind = mkey!(1, "kind", Kind::Choice(&["pmsm", "induction", "table"]), "kind", "").need(Need::InSection);
-    M1Axle = mkey!(1, "axle", Kind::Choice(&["front", "rear"]), "axle", "").need(Need::InSection);
-    M1Disconnect = mkey!(1, "disconnect", Kind::Flag, "disconnect clutch", "");
-    M1GearRatio = mkey!(1, "gear_ratio", Kind::Number, "gear ratio i [-]", "-").need(Need::Unless(&["motors[1].gear_ratios"]));
-    M1GearRatios = mkey!(1, "gear_ratios", Kind::List, "gear ratios [-]", "-");
-    M1GearRatio0 = motor_gear(ParamPath::M1GearRatios, 0, "motor 1 first gear ratio [-]", "motors[1].gear_ratios[0]");
-    M1GearRatio1 = motor_gear(ParamPath::M1GearRatios, 1, "motor 1 second gear ratio [-]", "motors[1].gear_ratios[1]");
-    M1GearRatio2 = motor_gear(ParamPath::M1GearRatios, 2, "motor 1 third gear ratio [-]", "motors[1].gear_ratios[2]");
-    M1GearRatio3 = motor_gear(ParamPath::M1GearRatios, 3, "motor 1 fourth gear ratio [-]", "motors[1].gear_ratios[3]");
-    M1ShiftTime = mkey!(1, "shift_time_s", Kind::Number, "shift time [s]", "s").default(0.0, "0").when(When::With("motors[1].gear_ratios"));
-    M1GearboxMass = mkey!(1, "gearbox_mass_kg_per_extra_gear", Kind::Number, "gearbox mass per extra gear [kg]", "kg")
-        .default(0.0, "0").when(When::With("motors[1].gear_ratios"));
-    M1RotorInertia = mkey!(1, "rotor_inertia_kg_m2", Kind::Number, "rotor inertia J [kg m^2]", "kg m^2")
-        .default_text("0.05 kg m^2 per 100 kW of the motor's P_N (the paper's coupling)")
-        .when(When::Without("couplings.rotor_inertia_kg_m2_per_kw"));
-    M1DriveEfficiency = mkey!(1, "drive_efficiency", Kind::Number, "drive efficiency eta [-]", "-")
-        .default(0.97, "0.97 (M_mu = M_max (1 - eta))").when(When::Without("motors[1].friction_torque_nm"));
-    M1FrictionTorque = mkey!(1, "friction_torque_nm", Kind::Number, "friction torque M_mu [Nm]", "Nm");
-    M1MaxTorque = mkey!(1, "max_torque_nm", Kind::Number, "peak torque M_max [Nm]", "Nm").need(Need::ForKinds(ZONES, &[]));
-    M1MaxSpeed = mkey!(1, "max_speed_rad_s", Kind::Number, "max speed w_max [rad/s]", "rad/s").need(Need::ForKinds(ZONES, &[]));
-    M1MaxSpeedRpm = mkey!(1, "max_speed_rpm", Kind::Number, "max speed [rpm]", "rpm").form_of(ParamPath::M1MaxSpeed);
-    M1BaseSpeed = mkey!(1, "base_speed_rad_s", Kind::Number, "base speed w_N [rad/s]", "rad/s").need(Need::ForKinds(ZONES, &[]));
-    M1BaseSpeedRpm = mkey!(1, "base_speed_rpm", Kind::Number, "base speed [rpm]", "rpm").form_of(ParamPath::M1BaseSpeed);
-    M1ZoneRatio = mkey!(1, "zone_ratio", Kind::Number, "zone ratio w_max/w_N [-]", "-").for_kinds(&["pmsm"]).form_of(ParamPath::M1BaseSpeed);
-    M1MaxPowerKw = mkey!(1, "max_power_kw", Kind::Number, "peak power [kW]", "kW").form_of(ParamPath::M1BaseSpeed);
-    M1ConstantPowerEnd = mkey!(1, "constant_power_end_rad_s", Kind::Number, "constant-power end w_2 [rad/s]", "rad/s")
-        .need(Need::ForKinds(&["induction"], &[])).for_kinds(&["induction"]);
-    M1Points = mkey!(1, "points", Kind::Points, "torque table points", "").need(Need::ForKinds(&["table"], &[]))
-        .for_kinds(&["table"]);
-    M1TableFile = mkey!(1, "file", Kind::Text, "torque table file", "").for_kinds(&["table"]).form_of(ParamPath::M1Points);
-    M1MapFile = mkey!(1, "efficiency_map.file", Kind::Text, "efficiency map file", "");
-    M1LossCopper = mkey!(1, "losses.copper", Kind::Number, "copper loss coefficient [-]", "-").default(0.035, "0.035").when(When::CyclesOr("battery.max_discharge_power_kw"));
-    M1LossInverter = mkey!(1, "losses.inverter", Kind::Number, "inverter loss coefficient [-]", "-").default(0.01, "0.01").when(When::CyclesOr("battery.max_discharge_power_kw"));
-    M1LossIron = mkey!(1, "losses.iron", Kind::Number, "iron loss coefficient [-]", "-").default(0.003, "0.003 (0 with [vehicle.road_load]: inside A/B/C)").when(When::CyclesOr("battery.max_discharge_power_kw"));
-    M1LossEddy = mkey!(1, "losses.eddy", Kind::Number, "eddy loss coefficient [-]", "-").default(0.0003, "0.0003 (0 with [vehicle.road_load]: inside A/B/C)").when(When::CyclesOr("battery.max_discharge_power_kw"));
-    M1LossConstant = mkey!(1, "losses.constant", Kind::Number, "constant loss coefficient [-]", "-").default(0.0, "0").when(When::CyclesOr("battery.max_discharge_power_kw"));
-    M1LossSpinScaling = mkey!(1, "losses.spin_scaling", Kind::Choice(&["sqrt", "rated_power"]), "spin-loss size", "")
-        .default_text("sqrt (sqrt(P_N 100 kW))").when(When::CyclesOr("battery.max_discharge_power_kw"));
+}
+
+/// How many keys the registry has: the shared and one-motor keys, then the template once for
+/// every motor.
+pub const N_KEYS: usize = BASE_KEYS.len() + MAX_MOTORS * MotorKey::ALL.len();
+
+const ALL_KEYS: [ParamPath; N_KEYS] = {
+    let mut a = [ParamPath(0); N_KEYS];
+    let mut i = 0;
+    while i < N_KEYS {
+        a[i] = ParamPath(i as u16);
+        i += 1;
+    }
+    a
+};
+
+impl ParamPath {
+    /// Every key, in order.
+    pub const ALL: &'static [ParamPath] = &ALL_KEYS;
+
+    /// Key `key` of motor `k` of a `[[motors]]` file (`motors[k].<key>`).
+    pub const fn motor(k: usize, key: MotorKey) -> ParamPath {
+        ParamPath((BASE_KEYS.len() + k * MotorKey::ALL.len() + key as usize) as u16)
+    }
+
+    /// `Some((k, key))` where this is key `key` of motor `k` of a `[[motors]]` file.
+    pub const fn motor_key(self) -> Option<(usize, MotorKey)> {
+        let i = self.0 as usize;
+        if i < BASE_KEYS.len() {
+            return None;
+        }
+        let n = MotorKey::ALL.len();
+        Some(((i - BASE_KEYS.len()) / n, MotorKey::ALL[(i - BASE_KEYS.len()) % n]))
+    }
+}
+
+/// Every key's row, in [`ParamPath`]'s order: the shared and one-motor keys, then the
+/// template expanded for each motor ([`for_motor`]). Made once per process.
+pub fn keys() -> &'static [Key] {
+    static KEYS: std::sync::OnceLock<Vec<Key>> = std::sync::OnceLock::new();
+    KEYS.get_or_init(|| {
+        let mut v = BASE_KEYS.to_vec();
+        for k in 0..MAX_MOTORS {
+            v.extend(MOTOR_TEMPLATE.iter().map(|r| for_motor(r, k)));
+        }
+        v
+    })
+}
+
+/// A template row (motor 0's) as motor `k`'s: `motors[0]` → `motors[k]` in its path and in
+/// every key it names, `motor 0` → `motor k` in its label, its list and base key motor `k`'s.
+fn for_motor(r: &Key, k: usize) -> Key {
+    if k == 0 {
+        return *r;
+    }
+    let to = |s: &'static str| -> &'static str {
+        if s.contains("motors[0]") || s.starts_with("motor 0 ") {
+            let t = s.replace("motors[0]", &format!("motors[{k}]")).replacen("motor 0 ", &format!("motor {k} "), 1);
+            Box::leak(t.into_boxed_str())
+        } else {
+            s
+        }
+    };
+    let names = |ks: &'static [&'static str]| -> &'static [&'static str] {
+        Box::leak(ks.iter().map(|s| to(s)).collect::<Vec<_>>().into_boxed_slice())
+    };
+    let shift = |p: ParamPath| match p.motor_key() {
+        Some((0, m)) => ParamPath::motor(k, m),
+        _ => p,
+    };
+    Key {
+        path: to(r.path),
+        label: to(r.label),
+        kind: match r.kind {
+            Kind::Element { list, index } => Kind::Element { list: shift(list), index },
+            other => other,
+        },
+        default: r.default.map(|f| Fallback {
+            when: match f.when {
+                When::With(s) => When::With(to(s)),
+                When::Without(s) => When::Without(to(s)),
+                When::CyclesOr(s) => When::CyclesOr(to(s)),
+                w => w,
+            },
+            ..f
+        }),
+        need: match r.need {
+            Need::Unless(ks) => Need::Unless(names(ks)),
+            Need::ForKinds(kinds, unless) => Need::ForKinds(kinds, names(unless)),
+            n => n,
+        },
+        unit: r.unit,
+        for_kinds: r.for_kinds,
+        form_of: r.form_of.map(shift),
+    }
 }
 
 /// The sections a [`Design`](super::Design) is read from (the rest of a scan file is
 /// settings, read by `scan::file`).
-/// `motors[k]` is entry `k` of a `[[motors]]` array ([`split_motors`] names it so in the tree).
-pub const DESIGN_SECTIONS: [&str; 8] =
-    ["vehicle", "motor", "couplings", "traction", "battery", "charger", "motors[0]", "motors[1]"];
+pub fn design_sections() -> &'static [&'static str] {
+    static S: std::sync::OnceLock<Vec<&'static str>> = std::sync::OnceLock::new();
+    S.get_or_init(|| {
+        let mut v = vec!["vehicle", "motor", "couplings", "traction", "battery", "charger"];
+        v.extend((0..MAX_MOTORS).map(motor_section));
+        v
+    })
+}
+
+/// `motors[k]`, the section of entry `k` of a `[[motors]]` array.
+pub fn motor_section(k: usize) -> &'static str {
+    ParamPath::motor(k, MotorKey::Kind).key().section()
+}
+
 /// Tables inside design sections.
-const SUBSECTIONS: [&str; 8] = [
-    "vehicle.road_load",
-    "motor.losses",
-    "motor.efficiency_map",
-    "battery.ocv",
-    "motors[0].losses",
-    "motors[0].efficiency_map",
-    "motors[1].losses",
-    "motors[1].efficiency_map",
-];
+fn subsections() -> &'static [&'static str] {
+    static S: std::sync::OnceLock<Vec<&'static str>> = std::sync::OnceLock::new();
+    S.get_or_init(|| {
+        let mut v = vec!["vehicle.road_load", "motor.losses", "motor.efficiency_map", "battery.ocv"];
+        for k in 0..MAX_MOTORS {
+            v.push(ParamPath::motor(k, MotorKey::LossCopper).key().section());
+            v.push(ParamPath::motor(k, MotorKey::MapFile).key().section());
+        }
+        v
+    })
+}
 
 /// The `[vehicle]` keys a `[motor]` file gives for its one motor, which a `[[motors]]` file
 /// gives per motor (in each entry) instead.
@@ -427,7 +531,7 @@ pub fn split_motors(tree: &mut toml::Table) -> Result<(), ReadError> {
 impl ParamPath {
     /// The key's row.
     pub fn key(self) -> &'static Key {
-        &KEYS[self as usize]
+        &keys()[self.0 as usize]
     }
 
     /// The key of a path (any kind).
@@ -461,7 +565,7 @@ impl ParamPath {
     /// Whether the key is in a design section (not a settings row).
     pub fn is_design(self) -> bool {
         let s = self.key().path;
-        DESIGN_SECTIONS.iter().any(|d| s.starts_with(d) && s.as_bytes().get(d.len()) == Some(&b'.'))
+        design_sections().iter().any(|d| s.starts_with(d) && s.as_bytes().get(d.len()) == Some(&b'.'))
     }
 
     /// `vehicle.gear_ratios[k]`, for `k` below [`super::MAX_GEARS`].
@@ -506,8 +610,8 @@ impl ParamPath {
                 .collect()
         });
         // (`ALL` lists the keys in declaration order, so a key's index is its discriminant.)
-        debug_assert_eq!(ParamPath::ALL[self as usize], self);
-        &all[self as usize]
+        debug_assert_eq!(ParamPath::ALL[self.0 as usize], self);
+        &all[self.0 as usize]
     }
 
     /// The keys that give the same quantity another way (`vehicle.tyre` for
@@ -549,9 +653,9 @@ pub enum Value {
 /// until one changes.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Inputs {
-    numbers: [Option<f64>; KEYS.len()],
+    numbers: [Option<f64>; N_KEYS],
     others: Arc<Vec<(ParamPath, Value)>>,
-    /// Bit `k`: whether a key of [`ASKED`]`[k]` is given. Kept by every change, so that the
+    /// Bit `k`: whether a key of [`asked`]`[k]` is given. Kept by every change, so that the
     /// sections design resolution asks about for every cell are one bit each (looking at
     /// their keys was a quarter of a cell's resolution).
     asked: u8,
@@ -559,22 +663,30 @@ pub struct Inputs {
 
 impl Default for Inputs {
     fn default() -> Self {
-        Inputs { numbers: [None; KEYS.len()], others: Arc::new(Vec::new()), asked: 0 }
+        Inputs { numbers: [None; N_KEYS], others: Arc::new(Vec::new()), asked: 0 }
     }
 }
 
-/// The sections design resolution asks about for every cell ([`Inputs::has_section`]).
-const ASKED: [&str; 5] = ["traction", "vehicle.road_load", "motor", "motors[0]", "motors[1]"];
+/// The sections design resolution asks about for every cell ([`Inputs::has_section`]): the
+/// traction, the road load, the motor and every `[[motors]]` entry (one bit each).
+fn asked() -> &'static [&'static str] {
+    static S: std::sync::OnceLock<Vec<&'static str>> = std::sync::OnceLock::new();
+    S.get_or_init(|| {
+        let mut v = vec!["traction", "vehicle.road_load", "motor"];
+        v.extend((0..MAX_MOTORS).map(motor_section));
+        v
+    })
+}
 
-/// Per key, the bits of the [`ASKED`] sections it lies in.
+/// Per key, the bits of the [`asked`] sections it lies in.
 fn asked_bits(p: ParamPath) -> u8 {
     static BITS: std::sync::OnceLock<Vec<u8>> = std::sync::OnceLock::new();
     BITS.get_or_init(|| {
         ParamPath::ALL
             .iter()
-            .map(|&p| ASKED.iter().enumerate().filter(|(_, s)| in_section(p, s)).fold(0, |b, (k, _)| b | 1 << k))
+            .map(|&p| asked().iter().enumerate().filter(|(_, s)| in_section(p, s)).fold(0, |b, (k, _)| b | 1 << k))
             .collect()
-    })[p as usize]
+    })[p.0 as usize]
 }
 
 /// The smallest value of a physical input that must be positive (the model divides by it
@@ -605,7 +717,7 @@ impl Inputs {
                 _ => None,
             });
         }
-        ParamPath::ALL.iter().find_map(|&p| self.numbers[p as usize].filter(|x| !in_input_scale(*x)).map(|x| (p, x)))
+        ParamPath::ALL.iter().find_map(|&p| self.numbers[p.0 as usize].filter(|x| !in_input_scale(*x)).map(|x| (p, x)))
     }
 
     /// A numeric key as given (`None` where the file leaves it out).
@@ -615,7 +727,7 @@ impl Inputs {
                 Some(Value::List(v)) => v.get(index).copied(),
                 _ => None,
             },
-            _ => self.numbers[p as usize],
+            _ => self.numbers[p.0 as usize],
         }
     }
 
@@ -637,7 +749,7 @@ impl Inputs {
                 }
             }
             _ => {
-                self.numbers[p as usize] = Some(x);
+                self.numbers[p.0 as usize] = Some(x);
                 self.asked |= asked_bits(p);
             }
         }
@@ -645,11 +757,11 @@ impl Inputs {
 
     /// Clear a key of any kind.
     pub fn clear(&mut self, p: ParamPath) {
-        self.numbers[p as usize] = None;
+        self.numbers[p.0 as usize] = None;
         if self.others.iter().any(|(q, _)| *q == p) {
             Arc::make_mut(&mut self.others).retain(|(q, _)| *q != p);
         }
-        let given = ParamPath::ALL.iter().filter(|&&q| self.numbers[q as usize].is_some());
+        let given = ParamPath::ALL.iter().filter(|&&q| self.numbers[q.0 as usize].is_some());
         self.asked = given.chain(self.others.iter().map(|(q, _)| q)).fold(0, |b, &q| b | asked_bits(q));
     }
 
@@ -698,7 +810,7 @@ impl Inputs {
 
     /// Whether the key is given (any kind).
     pub fn has(&self, p: ParamPath) -> bool {
-        self.numbers[p as usize].is_some() || self.value(p).is_some()
+        self.numbers[p.0 as usize].is_some() || self.value(p).is_some()
     }
 
     /// Which of `base` and its datasheet forms are given, `base` first.
@@ -708,7 +820,7 @@ impl Inputs {
 
     /// Whether any key of `section` (or of a table inside it) is given.
     pub fn has_section(&self, section: &str) -> bool {
-        match ASKED.iter().position(|s| *s == section) {
+        match asked().iter().position(|s| *s == section) {
             Some(k) => self.asked & 1 << k != 0,
             None => self.has_section_scanned(section),
         }
@@ -717,7 +829,7 @@ impl Inputs {
     /// [`Inputs::has_section`] by looking at every given key (a number's slot is checked
     /// before its path is compared).
     fn has_section_scanned(&self, section: &str) -> bool {
-        ParamPath::ALL.iter().any(|&p| self.numbers[p as usize].is_some() && in_section(p, section))
+        ParamPath::ALL.iter().any(|&p| self.numbers[p.0 as usize].is_some() && in_section(p, section))
             || self.others.iter().any(|(p, _)| in_section(*p, section))
     }
 }
@@ -785,17 +897,17 @@ fn read_value(p: ParamPath, v: &toml::Value) -> Result<Option<Value>, String> {
 fn read_table(section: &str, t: &toml::Table, out: &mut Inputs) -> Result<(), ReadError> {
     for (name, v) in t {
         let path = format!("{section}.{name}");
-        if let (Some(sub), true) = (v.as_table(), SUBSECTIONS.contains(&path.as_str())) {
+        if let (Some(sub), true) = (v.as_table(), subsections().contains(&path.as_str())) {
             read_table(&path, sub, out)?;
             continue;
         }
         let Some(p) = ParamPath::find(&path).filter(|p| p.is_design() && p.gear_index().is_none()) else {
-            let known: Vec<&str> = KEYS
+            let known: Vec<&str> = keys()
                 .iter()
                 .filter(|k| k.section() == section && !matches!(k.kind, Kind::Element { .. }))
                 .map(|k| &k.path[section.len() + 1..])
                 .chain(
-                    SUBSECTIONS
+                    subsections()
                         .iter()
                         .filter(|s| s.starts_with(section) && s.len() > section.len())
                         .map(|s| &s[section.len() + 1..]),
@@ -820,7 +932,7 @@ fn read_table(section: &str, t: &toml::Table, out: &mut Inputs) -> Result<(), Re
 /// Read the design sections of a scan file's tree (the other sections are left alone).
 pub fn read(tree: &toml::Table) -> Result<Inputs, ReadError> {
     let mut out = Inputs::default();
-    for section in DESIGN_SECTIONS {
+    for &section in design_sections() {
         match tree.get(section) {
             None => {}
             Some(toml::Value::Table(t)) => read_table(section, t, &mut out)?,
@@ -860,7 +972,7 @@ fn missing_text(k: &Key, alternatives: &[&str], kind: Option<&str>) -> String {
                 f.is_empty() || kind.is_some_and(|m| f.contains(&m))
             })
         })
-        .map(|a| if SUBSECTIONS.contains(a) { format!("[{a}]") } else { a.to_string() })
+        .map(|a| if subsections().contains(a) { format!("[{a}]") } else { a.to_string() })
         .collect();
     if shown.is_empty() { k.path.to_string() } else { format!("{} (or {})", k.path, shown.join(", ")) }
 }
@@ -880,7 +992,7 @@ pub fn missing_keys(tree: &toml::Table) -> Vec<String> {
             out.push(format!("[{s}]"));
         }
     }
-    for k in KEYS {
+    for k in keys() {
         let section = k.section();
         let top = section.split('.').next().unwrap_or(section);
         // A `[motor]` beside `[[motors]]` is refused as a whole where the file is resolved.
@@ -919,7 +1031,8 @@ pub fn missing_keys(tree: &toml::Table) -> Vec<String> {
 /// the value used.
 pub fn defaults_applied(tree: &toml::Table) -> Vec<(String, String)> {
     let cycles = tree.get("cycles").and_then(|c| c.as_array()).is_some_and(|a| !a.is_empty());
-    KEYS.iter()
+    keys()
+        .iter()
         .filter(|k| applies_to(tree, k))
         .filter_map(|k| {
             let f = k.default?;
@@ -959,7 +1072,7 @@ mod tests {
     #[test]
     fn rows_are_consistent() {
         for (j, p) in ParamPath::ALL.iter().enumerate() {
-            assert_eq!(*p as usize, j);
+            assert_eq!(p.0 as usize, j);
             let k = p.key();
             assert_eq!(ParamPath::find(k.path), Some(*p), "{} is declared twice", k.path);
             if let Some(f) = k.default {
@@ -970,7 +1083,7 @@ mod tests {
                 _ => &[],
             } {
                 assert!(
-                    ParamPath::find(a).is_some() || SUBSECTIONS.contains(a) || DESIGN_SECTIONS.contains(a),
+                    ParamPath::find(a).is_some() || subsections().contains(a) || design_sections().contains(a),
                     "{}: alternative {a}",
                     k.path
                 );

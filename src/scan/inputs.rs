@@ -237,7 +237,7 @@ pub fn resolved(scan: &Scan, cfg: &crate::model::Config) -> Resolved {
             format!("{:.0} kW", e.regen_max_power_w / 1000.0),
         ));
     }
-    let couplings = crate::model::registry::KEYS
+    let couplings = crate::model::registry::keys()
         .iter()
         .zip(crate::model::params::ParamPath::ALL)
         .filter(|(k, _)| k.section() == "couplings")

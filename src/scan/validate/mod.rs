@@ -187,12 +187,12 @@ pub(crate) fn check_paths_usable(
                 ));
             }
         }
-        let lists = [
-            (ParamPath::GearRatio, ParamPath::GearRatios),
-            (ParamPath::M0GearRatio, ParamPath::M0GearRatios),
-            (ParamPath::M1GearRatio, ParamPath::M1GearRatios),
-        ];
-        if let Some((_, list)) = lists.iter().find(|(one, list)| one == p && nominal.inputs.list(*list).is_some()) {
+        use crate::model::params::MotorKey;
+        let lists = std::iter::once((ParamPath::GearRatio, ParamPath::GearRatios)).chain(
+            (0..crate::model::params::MAX_MOTORS)
+                .map(|k| (ParamPath::motor(k, MotorKey::GearRatio), ParamPath::motor(k, MotorKey::GearRatios))),
+        );
+        if let Some((_, list)) = lists.clone().find(|(one, list)| one == p && nominal.inputs.list(*list).is_some()) {
             return Err(invalid(
                 path,
                 format!("{name}: varied, but the file gives {}; vary {}[0] and so on", list.name(), list.name()),
