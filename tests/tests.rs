@@ -18,6 +18,7 @@ macro_rules! gpu_test {
 
 mod common;
 
+mod architecture;
 mod battery;
 mod circuit;
 mod cli;
