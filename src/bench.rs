@@ -194,3 +194,87 @@ pub fn bench_cycle(backend: &Backend, scan: &Scan, n: usize, reps: usize) -> Res
     let fig = figure(&format!("{}-cycle", backend.name()), backend.kernel(), configs.len(), iv.len() as u32, wall);
     Ok(fig.with_dispatch(dispatch))
 }
+
+/// The scan file of the reference workload (the Mini grid).
+const REFERENCE_SCAN: &str = include_str!("../scans/mini-cooper-se.toml");
+
+/// Check `bench`'s workload: at least 2 points and 1 step and 1 repetition, a grid no larger
+/// than a scan's, and memory for it.
+pub fn check_workload(points: usize, steps: u32, reps: usize) -> Result<()> {
+    use crate::error::Error;
+    if points < 2 || steps == 0 {
+        return Err(Error::Argument {
+            arg: "--points/--steps".into(),
+            message: "need at least 2 points and 1 step".into(),
+        });
+    }
+    if reps == 0 {
+        return Err(Error::Argument { arg: "--reps 0".into(), message: "need at least 1 repetition".into() });
+    }
+    let cells = points.checked_mul(points).filter(|&c| c <= crate::scan::validate::grid::MAX_CELLS);
+    let Some(cells) = cells else {
+        return Err(Error::TooLarge(format!(
+            "--points {points}: {points} x {points} cells is more than the {} a grid may have",
+            crate::scan::validate::grid::MAX_CELLS
+        )));
+    };
+    check_memory(cells)
+}
+
+/// The reference workloads on each backend: acceleration, the scalar loop beside the f64
+/// lockstep, and the WLTC 3b cycle.
+pub fn run_reference(backends: &[Backend], points: usize, steps: u32, reps: usize) -> Result<Vec<BenchFigure>> {
+    let scan = Scan::from_text(std::path::Path::new("scans/mini-cooper-se.toml (embedded)"), REFERENCE_SCAN, &[])?;
+    let mut figs = Vec::new();
+    for backend in backends {
+        figs.push(bench_backend(backend, &scan, points, steps, reps)?);
+        if matches!(backend, Backend::Cpu) {
+            figs.push(bench_scalar(&scan, points, steps, reps, 32768));
+        }
+        figs.push(bench_cycle(backend, &scan, points, reps)?);
+    }
+    Ok(figs)
+}
+
+/// `bench --json`: each figure under its backend's name.
+pub fn figures_json(figs: &[BenchFigure]) -> serde_json::Value {
+    let o: serde_json::Map<String, serde_json::Value> = figs
+        .iter()
+        .map(|f| {
+            let mut v = serde_json::json!({
+                "config_steps_per_s": f.config_steps_per_s,
+                "wall_s": f.wall_s,
+                "configs": f.configs,
+                "steps": f.steps,
+                "detail": f.detail,
+            });
+            if let (Some(k), Some(r)) = (f.kernel_s, f.kernel_config_steps_per_s) {
+                v["kernel_s"] = k.into();
+                v["kernel_config_steps_per_s"] = r.into();
+            }
+            (f.backend.clone(), v)
+        })
+        .collect();
+    serde_json::Value::Object(o)
+}
+
+/// `bench`'s table: one line per figure (and the kernel's own rate where measured).
+pub fn figures_text(figs: &[BenchFigure], points: usize, steps: u32, reps: usize) -> String {
+    use std::fmt::Write as _;
+    let mut t = format!(
+        "reference workload: {points} x {points} cells, {steps} Euler steps each, no early exit (median of {reps}); cycle workload: the same cells over WLTC 3b (1800 intervals)\n"
+    );
+    for f in figs {
+        let unit = if f.backend.ends_with("-cycle") { "config-intervals/s" } else { "config-steps/s" };
+        let _ = writeln!(
+            t,
+            "  {:<10} {:>10.3e} {unit:<18}  {:>8.3} s for {} configs  [{}]",
+            f.backend, f.config_steps_per_s, f.wall_s, f.configs, f.detail
+        );
+        if let (Some(k), Some(r)) = (f.kernel_s, f.kernel_config_steps_per_s) {
+            let _ =
+                writeln!(t, "  {:<10} {r:>10.3e} {unit:<18}  {k:>8.3} s in dispatches alone (the kernel's rate)", "");
+        }
+    }
+    t
+}

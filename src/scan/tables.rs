@@ -6,6 +6,7 @@ use std::fmt::Write as _;
 
 use crate::metrics::{MetricId, Metrics};
 use crate::scan::Scan;
+use crate::scan::inputs::{Resolved, fmt_si};
 use crate::scan::summary::ScanSummary;
 use crate::sim::select::Backend;
 
@@ -249,6 +250,99 @@ pub fn scan_table(scan: &Scan, s: &ScanSummary, backend: &Backend) -> String {
             (false, false) => "; a constraint is violated",
         };
         let _ = writeln!(t, "  {:<wd$} {}{verdict}", "", key.join(", "));
+    }
+    t
+}
+
+/// What `optimize` prints: the objective, the optimum and where it lies, what it reaches,
+/// the search, and the optimum's metrics.
+pub fn optimum_text(scan: &Scan, k: usize, o: &crate::scan::Optimum) -> String {
+    let mut t = String::new();
+    let objective = &scan.objectives[k].objective.name;
+    let obj = &scan.objectives[k].objective;
+    let _ = writeln!(t, "{} — objective {objective}: J = {}", scan.name, obj.formula(&scan.metric_names));
+    // Keys in name order, as `scan` prints them.
+    let mut xs: Vec<(&str, f64)> = scan.design_vars.iter().zip(&o.x).map(|(d, x)| (d.path.name(), *x)).collect();
+    xs.sort_by(|a, b| a.0.cmp(b.0));
+    let xs: Vec<String> = xs.iter().map(|(n, x)| format!("{n} = {x:.4}")).collect();
+    let _ = writeln!(t, "  optimum     {}", xs.join(", "));
+    let _ = writeln!(t, "  J           {}", fmt_objective(o.objective, obj, &scan.metric_names));
+    for (j, b) in &o.on_bound {
+        let d = &scan.design_vars[*j];
+        let v = if *b == "min" { d.min } else { d.max };
+        let _ =
+            writeln!(t, "  on bound    {} at its {b} {v} (the optimum may lie beyond the design box)", d.path.name());
+    }
+    let key = crate::scan::summary::key_metrics(scan, obj, |id| o.metrics.value(id));
+    let _ = writeln!(t, "  found       {}", key.join(", "));
+    if !obj.constraints().is_empty() {
+        if obj.feasible(&o.metrics, &scan.settings) {
+            let _ = writeln!(t, "  feasible    every constraint holds at the optimum");
+        } else {
+            let _ = writeln!(t, "  infeasible  a constraint term is violated at the optimum");
+        }
+    }
+    let _ = writeln!(
+        t,
+        "  search      {} iterations, {} evaluations, {}",
+        o.iterations,
+        o.evaluations,
+        o.termination.as_str()
+    );
+    let paths: Vec<_> = scan.design_vars.iter().map(|v| v.path).collect();
+    let cfg = scan.design_at(&paths, &o.x).resolve().ok();
+    t.push_str(&metrics_table(scan, &o.metrics, cfg.as_ref()));
+    t
+}
+
+/// What `validate` prints: the sections of the inputs as resolved ([`Resolved::sections`]),
+/// the speed cap, the simulation, cycles, design variables, objectives, grid and defaults.
+pub fn validate_text(scan: &Scan, r: &Resolved) -> String {
+    let mut t = String::new();
+    let _ = writeln!(t, "{}: ok — {}", scan.path.display(), scan.name);
+    let mut table = |title: &str, rows: &[crate::scan::inputs::Quantity]| {
+        let _ = writeln!(t, "  {title}");
+        for (n, x, u, alt) in rows {
+            let alt = if alt.is_empty() { String::new() } else { format!("  ({alt})") };
+            let _ = writeln!(t, "    {n:<36} {:>12} {u}{alt}", fmt_si(*x));
+        }
+    };
+    for (title, rows) in r.sections() {
+        table(title, rows);
+    }
+    let _ = writeln!(
+        t,
+        "  speed cap v_cap {:.2} m/s ({:.1} km/h), set by the {}",
+        r.speed_cap_m_s,
+        r.speed_cap_m_s * 3.6,
+        r.speed_cap_set_by
+    );
+    let _ = writeln!(
+        t,
+        "  simulation: {:?}, dt {} s, t_end {} s ({} steps), events {:?}",
+        scan.settings.integrator,
+        scan.settings.dt_s,
+        scan.settings.t_end_s,
+        scan.settings.n_steps(),
+        scan.settings.events
+    );
+    for c in &r.cycles {
+        let _ = writeln!(t, "  cycle {c}");
+    }
+    for d in &scan.design_vars {
+        let _ = writeln!(t, "  design variable {} in [{}, {}], start {}", d.path.name(), d.min, d.max, d.start);
+    }
+    for o in &scan.objectives {
+        let _ = writeln!(t, "  objective {}: {}", o.objective.name, o.objective.formula(&scan.metric_names));
+    }
+    if let Some(g) = &scan.grid {
+        let axes: Vec<String> =
+            g.axes.iter().map(|a| format!("{} [{}, {}] x {}", a.path.name(), a.min, a.max, a.points)).collect();
+        let _ = writeln!(t, "  grid: {}", axes.join(" by "));
+    }
+    if !r.defaults_applied.is_empty() {
+        let d: Vec<String> = r.defaults_applied.iter().map(|(k, v)| format!("{k} = {v}")).collect();
+        let _ = writeln!(t, "  defaults applied: {}", d.join(", "));
     }
     t
 }
