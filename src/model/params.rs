@@ -205,6 +205,8 @@ pub enum MotorKind {
 /// or entry `k` of a `[[motors]]` file's. The resolution reads every motor through these.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub struct MotorKeys {
+    /// Which motor: 0 for a `[motor]` file's, `k` for entry `k` of a `[[motors]]` file.
+    pub index: usize,
     pub kind: P,
     pub gear_ratio: P,
     pub gear_ratios: P,
@@ -235,6 +237,7 @@ pub struct MotorKeys {
 
 /// The motor of a `[motor]` file.
 pub const SINGLE_MOTOR: MotorKeys = MotorKeys {
+    index: 0,
     kind: P::MotorKind,
     gear_ratio: P::GearRatio,
     gear_ratios: P::GearRatios,
@@ -264,6 +267,7 @@ pub const SINGLE_MOTOR: MotorKeys = MotorKeys {
 pub const fn motor_keys(k: usize) -> MotorKeys {
     use super::registry::MotorKey as MK;
     MotorKeys {
+        index: k,
         kind: P::motor(k, MK::Kind),
         gear_ratio: P::motor(k, MK::GearRatio),
         gear_ratios: P::motor(k, MK::GearRatios),
@@ -347,13 +351,12 @@ impl DriveAxle {
 pub struct Design {
     /// The keys of the physical sections, as given.
     pub inputs: Inputs,
-    /// A table motor's curve once loaded (from `motor.points` or `motor.file`).
-    pub table: Option<Arc<TorqueTable>>,
-    /// An efficiency map once loaded (from `motor.efficiency_map.file`).
-    pub map: Option<Arc<super::lossmap::LossMap>>,
-    /// Motor 1's table and map in a `[[motors]]` file (`table` and `map` are motor 0's).
-    pub table_b: Option<Arc<TorqueTable>>,
-    pub map_b: Option<Arc<super::lossmap::LossMap>>,
+    /// Each table motor's curve once loaded (from `motor.points` or `motor.file`, or each
+    /// `[[motors]]` entry's), by motor.
+    pub tables: [Option<Arc<TorqueTable>>; MAX_MOTORS],
+    /// Each motor's efficiency map once loaded (from `motor.efficiency_map.file`, or each
+    /// entry's), by motor.
+    pub maps: [Option<Arc<super::lossmap::LossMap>>; MAX_MOTORS],
     /// An open-circuit voltage table once loaded (from `battery.ocv.file`).
     pub ocv: Option<Arc<super::battery::OcvTable>>,
 }
@@ -589,7 +592,7 @@ impl Design {
                 }))
             }
             MotorKind::Table => {
-                let table = if *k == MOTORS[1] { &self.table_b } else { &self.table };
+                let table = &self.tables[k.index];
                 let table = table.clone().ok_or_else(|| {
                     err(
                         k.points,
@@ -1063,10 +1066,8 @@ impl Design {
             None
         };
         let energy = self.energy(&motor0)?;
-        if let Some(key) = [(&self.map, k0.map_file), (&self.map_b, MOTORS[1].map_file)]
-            .iter()
-            .find_map(|(m, k)| m.as_ref().map(|_| *k))
-        {
+        let map_keys = std::iter::once(k0.map_file).chain(MOTORS[1..].iter().map(|k| k.map_file));
+        if let Some(key) = self.maps.iter().zip(map_keys).find_map(|(m, k)| m.as_ref().map(|_| k)) {
             // Not yet combined: the discharge limit's closed form uses the loss model.
             if energy.has_discharge_limit() {
                 return Err(self.conflict(
@@ -1099,7 +1100,7 @@ impl Design {
                             losses: m.losses,
                             spin_power_w: m.spin_power_w,
                             corner_speed_rad_s: m.corner_speed_rad_s,
-                            loss_map: self.map_b.clone(),
+                            loss_map: self.maps[1].clone(),
                         })
                     }
                 };
@@ -1150,7 +1151,7 @@ impl Design {
             curve,
             traction,
             energy,
-            loss_map: self.map.clone(),
+            loss_map: self.maps[0].clone(),
             ocv: self.ocv.clone(),
             motors,
         };

@@ -8,21 +8,26 @@ use super::invalid;
 use crate::error::Result;
 use crate::model::lossmap::{LossMap, parse_map_csv};
 use crate::model::params::{MOTORS, MotorKeys, ParamPath, SINGLE_MOTOR, parse_table_csv};
+use crate::model::registry::motor_section;
 use crate::model::{Design, MotorKind, TorqueTable};
 
 /// Load each table motor's points (a `[motor]` file's, or each `[[motors]]` entry's) into
-/// `design.table` (motor 1's into `design.table_b`) and drop the points: the design, cloned
-/// per evaluation, needs no copy of them. Points on other kinds are refused.
+/// `design.tables` and drop the points: the design, cloned per evaluation, needs no copy of
+/// them. Points on other kinds are refused.
 pub(super) fn load_table(path: &Path, design: &mut Design) -> Result<()> {
-    if !design.inputs.has_section("motors[0]") {
-        design.table = load_table_of(path, design, &SINGLE_MOTOR)?;
-        return Ok(());
-    }
-    design.table = load_table_of(path, design, &MOTORS[0])?;
-    if design.inputs.has_section("motors[1]") {
-        design.table_b = load_table_of(path, design, &MOTORS[1])?;
+    for k in motor_keys_of(design) {
+        design.tables[k.index] = load_table_of(path, design, &k)?;
     }
     Ok(())
+}
+
+/// The keys of every motor of the design: a `[motor]` file's one, or each `[[motors]]`
+/// entry's.
+fn motor_keys_of(design: &Design) -> Vec<MotorKeys> {
+    if !design.inputs.has_section(motor_section(0)) {
+        return vec![SINGLE_MOTOR];
+    }
+    MOTORS.iter().copied().filter(|k| design.inputs.has_section(motor_section(k.index))).collect()
 }
 
 /// The table of the motor of keys `k`, where it is a table motor (its points then cleared).
@@ -64,22 +69,24 @@ fn load_table_of(path: &Path, design: &mut Design, k: &MotorKeys) -> Result<Opti
 }
 
 /// Load each motor's efficiency map (`motor.efficiency_map.file`, or each `[[motors]]`
-/// entry's; a CSV beside the scan file) into `design.map` (motor 1's into `design.map_b`),
+/// entry's; a CSV beside the scan file) into `design.maps`,
 /// for the file's own motor: its nominal peak torque, corner speed and rated power are the
 /// map's reference, against which every configuration of a scan reads it scaled.
 pub(super) fn load_map(path: &Path, design: &mut Design) -> Result<()> {
-    let two = design.inputs.has_section("motors[0]");
-    let keys = if two { MOTORS[0] } else { SINGLE_MOTOR };
-    let a = read_map(path, design, &keys)?;
-    let b = if design.inputs.has_section("motors[1]") { read_map(path, design, &MOTORS[1])? } else { None };
-    if a.is_none() && b.is_none() {
+    let motors = motor_keys_of(design);
+    let mut read = Vec::with_capacity(motors.len());
+    for k in &motors {
+        read.push(read_map(path, design, k)?);
+    }
+    if read.iter().all(Option::is_none) {
         return Ok(());
     }
-    // The reference motors: the nominal design's (resolved without the maps, which the
-    // resolution checks against the battery limit the same way).
+    // The reference motors: the nominal design's (resolved with the maps unscaled, which
+    // the resolution checks against the battery limit the same way).
     let mut probe = design.clone();
-    probe.map = a.clone().map(Arc::new);
-    probe.map_b = b.clone().map(Arc::new);
+    for (k, m) in motors.iter().zip(&read) {
+        probe.maps[k.index] = m.clone().map(Arc::new);
+    }
     let nominal = probe.resolve().map_err(|e| e.in_file(path))?;
     let reference = |mut map: LossMap, k: &MotorKeys, curve: &crate::model::Curve, w_n: f64, p_n: f64| {
         map.ref_torque_nm = curve.peak_torque_nm();
@@ -93,16 +100,22 @@ pub(super) fn load_map(path: &Path, design: &mut Design) -> Result<()> {
             }
         }
     };
-    let a = match a {
-        Some(map) => Some(reference(map, &keys, &nominal.curve, nominal.energy.corner_speed_rad_s, nominal.p_n_w)?),
-        None => None,
-    };
-    let b = match (b, nominal.second()) {
-        (Some(map), Some(m)) => Some(reference(map, &MOTORS[1], &m.curve, m.corner_speed_rad_s, m.p_n_w)?),
-        _ => None,
-    };
-    design.map = a.or(design.map.take());
-    design.map_b = b.or(design.map_b.take());
+    for (k, map) in motors.iter().zip(read) {
+        // Motor 0's reference is the car's own motor; motor 1's the second motor's.
+        let scaled = match (map, k.index) {
+            (Some(map), 0) => {
+                Some(reference(map, k, &nominal.curve, nominal.energy.corner_speed_rad_s, nominal.p_n_w)?)
+            }
+            (Some(map), _) => match nominal.second() {
+                Some(m) => Some(reference(map, k, &m.curve, m.corner_speed_rad_s, m.p_n_w)?),
+                None => None,
+            },
+            (None, _) => None,
+        };
+        if scaled.is_some() {
+            design.maps[k.index] = scaled;
+        }
+    }
     Ok(())
 }
 
