@@ -71,7 +71,7 @@ fn gate_text(g: Gate) -> &'static str {
         Gate::Gears => "a gearbox",
         Gate::BatteryLimit => "a discharge limit (`battery.max_discharge_power_kw`)",
         Gate::Circuit => "a battery circuit",
-        Gate::TwoMotors => "two motors",
+        Gate::Motors => "two motors or more",
         Gate::ContinuousRating => "a continuous rating (`motor.continuous_power_kw`)",
         Gate::Elasticity => "the elasticity (`simulation.elasticity = true`)",
     }
@@ -136,6 +136,12 @@ pub fn markdown() -> String {
                     true,
                 );
                 row(&mut s, "epa_label_range_km", "EPA label range", "km", gate_text(gate), true);
+            }
+            Gate::Motors => {
+                for (_, suffix, what, unit) in crate::metrics::MOTOR_ROWS {
+                    let name = format!("motor<k>_{suffix}");
+                    row(&mut s, &name, &format!("motor k's {what} (k from 1)"), unit, gate_text(gate), false);
+                }
             }
             Gate::Elasticity => row(&mut s, "t80_120_s", "80-120 km/h elasticity", "s", gate_text(gate), true),
             _ => {}

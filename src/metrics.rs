@@ -5,6 +5,7 @@
 //! objectives turn it into a documented finite penalty ([`Metrics::penalised`]).
 
 use crate::model::energy::CycleMetrics;
+use crate::model::registry::MAX_MOTORS;
 use crate::model::{Config, TopSpeedLimit, steady_top_speed};
 use crate::sim::{MAX_CYCLES, MAX_DISTANCE_TARGETS, MAX_SPEED_TARGETS, Outcome, SimSettings};
 
@@ -87,6 +88,8 @@ macro_rules! scalar_metrics {
             /// 80–120 km/h elasticity [s]: the times of speed targets `hi` (120 km/h) and `lo`
             /// (80 km/h) of the full-throttle run, apart.
             Elasticity { lo: usize, hi: usize },
+            /// A quantity of motor k of a `[[motors]]` file beyond the first (`motor<k>_…`).
+            Motor(usize, MotorQuantity),
             /// A quantity of drive cycle j.
             Cycle(usize, CycleQuantity),
             /// The EPA label's combined consumption at the wall [Wh/km], from the UDDS and
@@ -104,6 +107,8 @@ macro_rules! scalar_metrics {
             pub distance_speed_m_s: [Option<f64>; MAX_DISTANCE_TARGETS],
             pub vmax_limited_by: TopSpeedLimit,
             $( $(#[$doc])* pub $field: metric_kind!(type $kind), )*
+            /// Motors 1 and up: each [`MotorQuantity`] (NaN where the car has no such motor).
+            pub motors: [[f64; MOTOR_ROWS.len()]; MAX_MOTORS - 1],
             /// Per drive cycle of the scan, in its order (`None` past the last).
             pub cycles: CycleSlots,
         }
@@ -135,6 +140,7 @@ macro_rules! scalar_metrics {
                     distance_speed_m_s: [None; MAX_DISTANCE_TARGETS],
                     vmax_limited_by: TopSpeedLimit::Power,
                     $( $field: metric_kind!(zero $kind), )*
+                    motors: [[f64::NAN; MOTOR_ROWS.len()]; MAX_MOTORS - 1],
                     cycles: CycleSlots::default(),
                 }
             }
@@ -235,15 +241,6 @@ scalar_metrics! {
     /// (`None`: never, or no limit; counts as the speed cap).
     BatteryLimitedFrom: battery_limited_from_m_s opt, "battery_limited_from_m_s", "battery-limited from" ["m/s"],
         BatteryLimit, map, any, |r| crate::model::battery_limited_from(r.cfg), missed |m| m.v_cap_m_s;
-    /// Two motors: the second motor's ratio [-] (the first motor's is `gear_ratio`).
-    Motor1GearRatio: motor1_gear_ratio opt, "motor1_gear_ratio", "motor 1 gear ratio" ["-"], TwoMotors, hide, any,
-        |r| r.cfg.second().map(|b| b.gear_ratio);
-    /// Two motors: the second motor's peak torque [Nm].
-    Motor1MaxTorque: motor1_max_torque_nm opt, "motor1_max_torque_nm", "motor 1 peak torque" ["Nm"], TwoMotors,
-        hide, any, |r| r.cfg.second().map(|b| b.curve.peak_torque_nm());
-    /// Two motors: the second motor's rated power [W] (`p_n_w` is both motors').
-    Motor1Power: motor1_p_n_w opt, "motor1_p_n_w", "motor 1 rated power" ["W"], TwoMotors, hide, any,
-        |r| r.cfg.second().map(|b| b.p_n_w);
     /// Sustained top speed on the motor's continuous rating [m/s] (`None`: no rating given).
     VmaxContinuous: vmax_continuous_m_s opt, "vmax_continuous_m_s", "sustained top speed on the continuous rating"
         ["m/s"], ContinuousRating, map, any,
@@ -280,8 +277,8 @@ pub enum Gate {
     BatteryLimit,
     /// A battery circuit (a nominal voltage or an OCV table).
     Circuit,
-    /// Two motors.
-    TwoMotors,
+    /// Two motors or more.
+    Motors,
     /// A continuous rating.
     ContinuousRating,
     /// 80 and 120 km/h among the speed targets, asked for.
@@ -297,7 +294,8 @@ pub struct Features {
     pub two_motor_gears: bool,
     pub battery_limit: bool,
     pub circuit: bool,
-    pub two_motors: bool,
+    /// How many motors the car has (1 for a `[motor]` file).
+    pub motors: usize,
     pub continuous_rating: bool,
     /// The speed targets of 80 and 120 km/h (`lo`, `hi`), where the scan asks for the
     /// elasticity.
@@ -312,7 +310,7 @@ impl Gate {
         Gate::Gears,
         Gate::BatteryLimit,
         Gate::Circuit,
-        Gate::TwoMotors,
+        Gate::Motors,
         Gate::ContinuousRating,
         Gate::Elasticity,
     ];
@@ -326,11 +324,38 @@ impl Features {
             Gate::Gears => self.gears > 1 || self.two_motor_gears,
             Gate::BatteryLimit => self.battery_limit,
             Gate::Circuit => self.circuit,
-            Gate::TwoMotors => self.two_motors,
+            Gate::Motors => self.motors > 1,
             Gate::ContinuousRating => self.continuous_rating,
             Gate::Elasticity => self.elasticity.is_some(),
         }
     }
+}
+
+/// A quantity of one motor beyond the first, named `motor<k>_<suffix>` (motor 0's are the
+/// car's own `gear_ratio` and `max_torque_nm`; `p_n_w` is every motor's).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
+pub enum MotorQuantity {
+    GearRatio,
+    MaxTorque,
+    Power,
+}
+
+/// The per-motor metrics, one row each: `(quantity, suffix, what, unit)`, in output order.
+pub const MOTOR_ROWS: [(MotorQuantity, &str, &str, &str); 3] = [
+    (MotorQuantity::GearRatio, "gear_ratio", "gear ratio", "-"),
+    (MotorQuantity::MaxTorque, "max_torque_nm", "peak torque", "Nm"),
+    (MotorQuantity::Power, "p_n_w", "rated power", "W"),
+];
+
+/// The label of quantity `q` of motor `k` (`motor 1 gear ratio [-]`), made once per process.
+fn motor_label(k: usize, q: MotorQuantity) -> &'static str {
+    static LABELS: std::sync::OnceLock<Vec<String>> = std::sync::OnceLock::new();
+    let labels = LABELS.get_or_init(|| {
+        (0..MAX_MOTORS)
+            .flat_map(|k| MOTOR_ROWS.iter().map(move |(_, _, what, unit)| format!("motor {k} {what} [{unit}]")))
+            .collect()
+    });
+    &labels[k * MOTOR_ROWS.len() + q as usize]
 }
 
 /// The drive-cycle metrics, one row each: `Variant: field kind, "suffix", "label" ["unit"],
@@ -397,7 +422,7 @@ cycle_metrics! {
     /// With a battery circuit: the lowest terminal voltage [V].
     MinVoltage: min_voltage_v opt, "min_voltage_v", "lowest terminal voltage" ["V"], Circuit, map;
     /// Two motors: the front axle's share of the traction energy at the wheels [-].
-    FrontShare: front_share f64, "front_share", "front axle's share of the traction energy" ["-"], TwoMotors, map;
+    FrontShare: front_share f64, "front_share", "front axle's share of the traction energy" ["-"], Motors, map;
 }
 
 /// A drive-cycle metric's row ([`cycle_metrics!`]).
@@ -420,6 +445,8 @@ impl MetricId {
     pub fn drawn_by_default(self) -> bool {
         match self {
             MetricId::Cycle(_, CycleQuantity::GearShare(_)) => true,
+            // The motors' ratios, torques and powers are axes or inputs of the scan.
+            MetricId::Motor(..) => false,
             MetricId::Cycle(_, q) => CYCLE_ROWS.iter().find(|r| r.quantity == q).is_none_or(|r| r.drawn),
             id => SCALAR_ROWS.iter().find(|r| r.id == id).is_none_or(|r| r.drawn),
         }
@@ -497,6 +524,13 @@ impl MetricNames {
                             MetricId::EpaLabelRange { udds, hwfet },
                             "EPA label range [km]",
                         ));
+                    }
+                }
+                Gate::Motors => {
+                    for k in 1..features.motors.min(MAX_MOTORS) {
+                        for (q, suffix, _, _) in MOTOR_ROWS {
+                            e.push((format!("motor{k}_{suffix}"), MetricId::Motor(k, q), motor_label(k, q)));
+                        }
                     }
                 }
                 Gate::Elasticity => {
@@ -654,7 +688,12 @@ impl Metrics {
             dt[j] = out.distance_event(j).map(|e| e.0);
             dv[j] = out.distance_event(j).map(|e| e.1);
         }
+        let mut motors = [[f64::NAN; MOTOR_ROWS.len()]; MAX_MOTORS - 1];
+        if let Some(b) = cfg.second() {
+            motors[0] = [b.gear_ratio, b.curve.peak_torque_nm(), b.p_n_w];
+        }
         let events = Metrics {
+            motors,
             speed_time_s: out.speed_events_s(),
             distance_time_s: dt,
             distance_speed_m_s: dv,
@@ -674,6 +713,11 @@ impl Metrics {
             MetricId::DistanceTime(j) => self.distance_time_s[j] = x,
             MetricId::DistanceSpeed(j) => self.distance_speed_m_s[j] = x,
             MetricId::Cycle(j, q) => set_cycle_value(self.cycles[j].get_or_insert_with(CycleMetrics::default), q, x),
+            MetricId::Motor(k, q) => {
+                if let Some(m) = k.checked_sub(1).and_then(|i| self.motors.get_mut(i)) {
+                    m[q as usize] = x.unwrap_or(f64::NAN);
+                }
+            }
             // Derived from the other metrics, which are set on their own (the scalars above).
             _ => {}
         }
@@ -698,6 +742,10 @@ impl Metrics {
                 Some(epa_range(u.range_km?, h.range_km?))
             }
             MetricId::Cycle(j, q) => self.cycles[j].and_then(|c| cycle_value(&c, q)),
+            MetricId::Motor(k, q) => {
+                let x = self.motors.get(k.checked_sub(1)?)?[q as usize];
+                (!x.is_nan()).then_some(x)
+            }
             // Every scalar is answered above.
             _ => None,
         }

@@ -176,7 +176,7 @@ pub fn metrics_table(scan: &Scan, m: &Metrics, cfg: Option<&crate::model::Config
                 .collect();
             let _ = writeln!(s, "  {:<11} distance by gear: {}", "", shares.join(", "));
         }
-        if m.motor1_gear_ratio.is_some() {
+        if m.value(MetricId::Motor(1, crate::metrics::MotorQuantity::GearRatio)).is_some() {
             let _ = writeln!(
                 s,
                 "  {:<11} front axle {:.1} % of the traction energy (least-power split)",

@@ -63,7 +63,10 @@ fn scan_inner(path: &Path, mut raw: ScanFile, text: &str, sets: &[String]) -> Re
             battery_limit,
             continuous_rating: given(ParamPath::ContinuousPowerKw),
             circuit: given(ParamPath::BatteryNominalVoltage) || nominal.ocv.is_some(),
-            two_motors: nominal.inputs.has_section("motors[1]"),
+            motors: (0..crate::model::params::MAX_MOTORS)
+                .filter(|&k| nominal.inputs.has_section(crate::model::registry::motor_section(k)))
+                .count()
+                .max(1),
             two_motor_gears: nominal.resolve().is_ok_and(|c| c.has_two_motor_gearbox()),
             elasticity: None,
         },
