@@ -107,8 +107,8 @@ macro_rules! scalar_metrics {
             pub distance_speed_m_s: [Option<f64>; MAX_DISTANCE_TARGETS],
             pub vmax_limited_by: TopSpeedLimit,
             $( $(#[$doc])* pub $field: metric_kind!(type $kind), )*
-            /// Motors 1 and up: each [`MotorQuantity`] (NaN where the car has no such motor).
-            pub motors: [[f64; MOTOR_ROWS.len()]; MAX_MOTORS - 1],
+            /// Motors 1 and up: each [`MotorQuantity`] (`None` where the car has no such motor).
+            pub motors: [[Option<f64>; MOTOR_ROWS.len()]; MAX_MOTORS - 1],
             /// Per drive cycle of the scan, in its order (`None` past the last).
             pub cycles: CycleSlots,
         }
@@ -140,7 +140,7 @@ macro_rules! scalar_metrics {
                     distance_speed_m_s: [None; MAX_DISTANCE_TARGETS],
                     vmax_limited_by: TopSpeedLimit::Power,
                     $( $field: metric_kind!(zero $kind), )*
-                    motors: [[f64::NAN; MOTOR_ROWS.len()]; MAX_MOTORS - 1],
+                    motors: [[None; MOTOR_ROWS.len()]; MAX_MOTORS - 1],
                     cycles: CycleSlots::default(),
                 }
             }
@@ -688,9 +688,9 @@ impl Metrics {
             dt[j] = out.distance_event(j).map(|e| e.0);
             dv[j] = out.distance_event(j).map(|e| e.1);
         }
-        let mut motors = [[f64::NAN; MOTOR_ROWS.len()]; MAX_MOTORS - 1];
+        let mut motors = [[None; MOTOR_ROWS.len()]; MAX_MOTORS - 1];
         if let Some(b) = cfg.second() {
-            motors[0] = [b.gear_ratio, b.curve.peak_torque_nm(), b.p_n_w];
+            motors[0] = [Some(b.gear_ratio), Some(b.curve.peak_torque_nm()), Some(b.p_n_w)];
         }
         let events = Metrics {
             motors,
@@ -715,7 +715,7 @@ impl Metrics {
             MetricId::Cycle(j, q) => set_cycle_value(self.cycles[j].get_or_insert_with(CycleMetrics::default), q, x),
             MetricId::Motor(k, q) => {
                 if let Some(m) = k.checked_sub(1).and_then(|i| self.motors.get_mut(i)) {
-                    m[q as usize] = x.unwrap_or(f64::NAN);
+                    m[q as usize] = x;
                 }
             }
             // Derived from the other metrics, which are set on their own (the scalars above).
@@ -743,8 +743,7 @@ impl Metrics {
             }
             MetricId::Cycle(j, q) => self.cycles[j].and_then(|c| cycle_value(&c, q)),
             MetricId::Motor(k, q) => {
-                let x = self.motors.get(k.checked_sub(1)?)?[q as usize];
-                (!x.is_nan()).then_some(x)
+                self.motors.get(k.checked_sub(1)?)?[q as usize]
             }
             // Every scalar is answered above.
             _ => None,
