@@ -742,9 +742,7 @@ impl Metrics {
                 Some(epa_range(u.range_km?, h.range_km?))
             }
             MetricId::Cycle(j, q) => self.cycles[j].and_then(|c| cycle_value(&c, q)),
-            MetricId::Motor(k, q) => {
-                self.motors.get(k.checked_sub(1)?)?[q as usize]
-            }
+            MetricId::Motor(k, q) => self.motors.get(k.checked_sub(1)?)?[q as usize],
             // Every scalar is answered above.
             _ => None,
         }
