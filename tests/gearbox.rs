@@ -270,12 +270,7 @@ fn bad_gearbox_input_is_one_line_exit_2() {
         ),
     ] {
         assert!(text.contains(from));
-        let f = dir.join("bad.toml");
-        std::fs::write(&f, text.replace(from, to)).unwrap();
-        let o = bin().arg("validate").arg(&f).output().unwrap();
-        let err = String::from_utf8_lossy(&o.stderr);
-        assert_eq!(o.status.code(), Some(2), "{err}");
-        assert!(err.contains(want) && err.trim().lines().count() == 1, "{err}");
+        crate::common::refused_by_validate(&dir, "bad.toml", &text.replace(from, to), want);
     }
     let _ = SimSettings::paper(1.0);
 }

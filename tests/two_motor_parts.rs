@@ -225,12 +225,7 @@ fn bad_table_motor_input_is_one_line_exit_2() {
         ("both.toml", both, "motors[1].file = \"rear.csv\": give motors[1].points or motors[1].file, not both"),
         ("descending.toml", descending, "motors[1].points: point 2: speeds must increase strictly"),
     ] {
-        let f = dir.join(name);
-        std::fs::write(&f, t).unwrap();
-        let o = bin().arg("validate").arg(&f).output().unwrap();
-        let err = String::from_utf8_lossy(&o.stderr);
-        assert_eq!(o.status.code(), Some(2), "{name}: {err}");
-        assert!(err.contains(want) && err.trim().lines().count() == 1, "{name}: {err}");
+        crate::common::refused_by_validate(&dir, name, &t, want);
     }
     // A table from a CSV file beside the scan file, equal to the same points inline.
     let inline = scan(&good).nominal.resolve().unwrap();

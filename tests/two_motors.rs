@@ -420,12 +420,7 @@ fn bad_two_motor_input_is_one_line_exit_2() {
         ("no-axle.toml", no_axle, "motors[0].axle"),
         ("one.toml", one, "traction.front_axle_load_fraction = 0.5: is for [[motors]] files"),
     ] {
-        let f = dir.join(name);
-        std::fs::write(&f, t).unwrap();
-        let o = bin().arg("validate").arg(&f).output().unwrap();
-        let err = String::from_utf8_lossy(&o.stderr);
-        assert_eq!(o.status.code(), Some(2), "{name}: {err}");
-        assert!(err.contains(want) && err.trim().lines().count() == 1, "{name}: {err}");
+        crate::common::refused_by_validate(&dir, name, &t, want);
     }
     std::fs::remove_dir_all(&dir).ok();
 }

@@ -33,6 +33,17 @@ pub fn bin() -> Command {
     c
 }
 
+/// Write `text` as `dir/name` and check that `validate` refuses it with exit 2 and a one-line
+/// error that contains `want`.
+pub fn refused_by_validate(dir: &Path, name: &str, text: &str, want: &str) {
+    let f = dir.join(name);
+    std::fs::write(&f, text).unwrap();
+    let o = bin().arg("validate").arg(&f).output().unwrap();
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert_eq!(o.status.code(), Some(2), "{name}: {err}");
+    assert!(err.contains(want) && err.trim().lines().count() == 1, "{name}: {err}");
+}
+
 /// The binary for a run under `prlimit` (as [`bin`] finds it), or `None` with a skip
 /// notice where `prlimit` is not installed.
 pub fn prlimit_exe() -> Option<std::ffi::OsString> {
