@@ -25,6 +25,25 @@ pub struct FileArgs {
     pub sets: Vec<String>,
 }
 
+/// What `scan` and `merge` write and print beyond the grid: the refinement's starts, the
+/// summary on stdout, the figures' width and grid.csv.
+#[derive(Debug, clap::Args)]
+pub struct OutputArgs {
+    /// Nelder–Mead starts per objective from the best distinct cells (overrides
+    /// `scan.starts`; 0 skips refinement).
+    #[arg(long, value_name = "K")]
+    pub starts: Option<usize>,
+    /// Print summary.json to stdout.
+    #[arg(long)]
+    pub json: bool,
+    #[command(flatten)]
+    pub figure: FigureArgs,
+    /// Write grid.csv also for grids of more than 10^6 cells (grid.parquet is always
+    /// written).
+    #[arg(long)]
+    pub csv: bool,
+}
+
 /// Size of the figures.
 #[derive(Debug, Clone, clap::Args)]
 pub struct FigureArgs {
@@ -108,15 +127,8 @@ pub enum Command {
         /// an objective needs v_end, s_end or v_peak).
         #[arg(long)]
         full: bool,
-        /// Nelder–Mead starts per objective from the best distinct cells (overrides
-        /// `scan.starts`; 0 skips refinement).
-        #[arg(long, value_name = "K")]
-        starts: Option<usize>,
-        /// Print summary.json to stdout.
-        #[arg(long)]
-        json: bool,
         #[command(flatten)]
-        figure: FigureArgs,
+        outputs: OutputArgs,
         /// Evaluate shard I of N only (cells ⌊I·cells/N⌋ up to ⌊(I+1)·cells/N⌋) and write
         /// OUT/parts/part-I-of-N.parquet and its manifest; `drivespace merge OUT` then makes
         /// the outputs. Defaults to the job array's task (SLURM_ARRAY_TASK_ID and
@@ -124,10 +136,6 @@ pub enum Command {
         /// with DRIVESPACE_SHARDS). A part that is already there and verifies is kept.
         #[arg(long, value_name = "I/N")]
         shard: Option<String>,
-        /// Write grid.csv also for grids of more than 10^6 cells (grid.parquet is always
-        /// written).
-        #[arg(long)]
-        csv: bool,
     },
     /// Merge the parts of a sharded scan (OUT/parts/) into the outputs an unsharded scan
     /// writes: grid, refinement, figures and reports, in OUT. Every part must be there and
@@ -135,16 +143,8 @@ pub enum Command {
     Merge {
         /// The sharded scan's output folder.
         dir: PathBuf,
-        /// Nelder–Mead starts per objective (overrides `scan.starts`).
-        #[arg(long, value_name = "K")]
-        starts: Option<usize>,
-        /// Print summary.json to stdout.
-        #[arg(long)]
-        json: bool,
         #[command(flatten)]
-        figure: FigureArgs,
-        #[arg(long)]
-        csv: bool,
+        outputs: OutputArgs,
     },
     /// Draw the motor + inverter efficiency map (motor speed x torque) with the
     /// full-throttle envelope and each drive cycle's operating points.

@@ -4,7 +4,7 @@
 mod args;
 mod stdout;
 
-pub use args::{BackendArg, BackendArgs, Cli, Command, FigureArgs, FileArgs};
+pub use args::{BackendArg, BackendArgs, Cli, Command, FigureArgs, FileArgs, OutputArgs};
 
 use std::path::PathBuf;
 
@@ -62,11 +62,18 @@ fn dispatch(cli: Cli) -> Result<()> {
         }
         Command::Optimize { file, objective, start, json } => cmd_optimize(&file, &objective, start, json),
         Command::Validate { file, json } => cmd_validate(&file, json),
-        Command::Scan { file, out, backend, full, starts, json, figure, shard, csv } => {
-            let opts = ScanOpts { full, starts, json_out: json, image_scale: figure.scale()?, shard, csv };
+        Command::Scan { file, out, backend, full, outputs: o, shard } => {
+            let opts = ScanOpts {
+                full,
+                starts: o.starts,
+                json_out: o.json,
+                image_scale: o.figure.scale()?,
+                shard,
+                csv: o.csv,
+            };
             cmd_scan(&file, out, &backend, opts)
         }
-        Command::Merge { dir, starts, json, figure, csv } => cmd_merge(&dir, starts, json, figure.scale()?, csv),
+        Command::Merge { dir, outputs: o } => cmd_merge(&dir, o.starts, o.json, o.figure.scale()?, o.csv),
         Command::MotorMap { file, cycles, out, figure } => cmd_motor_map(&file, &cycles, &out, figure.scale()?),
         Command::Compare { file, variants, cycles, plot, figure } => {
             cmd_compare(&file, &variants, &cycles, plot.as_deref(), figure.scale()?)
